@@ -1,0 +1,46 @@
+# Foundation every bevel package builds on: Status helpers, strict config loading, files, CLI.
+package(default_visibility = ["//visibility:public"])
+
+cc_library(
+    name = "status_macros",
+    srcs = ["status_macros.cc"],
+    hdrs = ["status_macros.h"],
+    deps = ["//third_party:absl"],
+)
+
+cc_library(
+    name = "status_matchers",
+    testonly = True,
+    hdrs = ["status_matchers.h"],
+    deps = [
+        ":status_macros",
+        "//third_party:absl",
+        "//third_party:gtest",
+    ],
+)
+
+cc_library(
+    name = "file",
+    srcs = ["file.cc"],
+    hdrs = ["file.h"],
+    deps = ["//third_party:absl"],
+)
+
+cc_library(
+    name = "textproto",
+    srcs = ["textproto.cc"],
+    hdrs = ["textproto.h"],
+    deps = [
+        ":file",
+        ":status_macros",
+        "//third_party:absl",
+        "//third_party:protobuf",
+    ],
+)
+
+cc_library(
+    name = "cli",
+    srcs = ["cli.cc"],
+    hdrs = ["cli.h"],
+    deps = ["//third_party:absl"],
+)

@@ -1,0 +1,41 @@
+load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
+
+bevel_cc_proto(
+    name = "test_config_proto",
+    src = "test_config.proto",
+)
+
+cc_test(
+    name = "status_macros_test",
+    size = "small",
+    srcs = ["status_macros_test.cc"],
+    deps = [
+        "//third_party:gtest_main",
+        "//tools/base:status_macros",
+        "//tools/base:status_matchers",
+    ],
+)
+
+cc_test(
+    name = "textproto_test",
+    size = "small",
+    srcs = ["textproto_test.cc"],
+    deps = [
+        ":test_config_proto",
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_test(
+    name = "file_test",
+    size = "small",
+    srcs = ["file_test.cc"],
+    deps = [
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+    ],
+)

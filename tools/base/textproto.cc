@@ -1,0 +1,86 @@
+#include "tools/base/textproto.h"
+
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "google/protobuf/io/tokenizer.h"
+#include "google/protobuf/text_format.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+
+namespace bevel {
+namespace {
+
+// Collects protobuf's parse errors, which carry the line, column and field name.
+class ErrorCollector : public google::protobuf::io::ErrorCollector {
+ public:
+  ErrorCollector(absl::string_view source, absl::string_view text)
+      : source_(source), lines_(absl::StrSplit(text, '\n')) {}
+  void AddError(int line, int column, const std::string& message) override {
+    // protobuf counts from 0; editors count from 1.
+    std::string error = absl::StrCat(source_, ":", line + 1, ":", column + 1, ": ", message);
+    // protobuf names the field for unknown fields but not for bad values: name it from the
+    // line, whose first word is the field.
+    if (line >= 0 && line < static_cast<int>(lines_.size())) {
+      absl::string_view rest = absl::StripLeadingAsciiWhitespace(lines_[line]);
+      size_t end = 0;
+      while (end < rest.size() && (absl::ascii_isalnum(rest[end]) || rest[end] == '_')) ++end;
+      if (end > 0 && !absl::StrContains(message, rest.substr(0, end))) {
+        absl::StrAppend(&error, " (field '", rest.substr(0, end), "')");
+      }
+    }
+    errors_.push_back(std::move(error));
+  }
+  void AddWarning(int line, int column, const std::string& message) override {
+    AddError(line, column, message);
+  }
+  const std::vector<std::string>& errors() const { return errors_; }
+
+ private:
+  std::string source_;
+  std::vector<absl::string_view> lines_;
+  std::vector<std::string> errors_;
+};
+
+}  // namespace
+
+absl::Status ParseTextProto(absl::string_view text, absl::string_view source_name,
+                            google::protobuf::Message* message) {
+  ErrorCollector collector(source_name, text);
+  google::protobuf::TextFormat::Parser parser;
+  parser.RecordErrorsTo(&collector);
+  parser.AllowUnknownField(false);
+  parser.AllowUnknownExtension(false);
+  if (!parser.MergeFromString(std::string(text), message) || !collector.errors().empty()) {
+    if (collector.errors().empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(source_name, ": not a valid ", message->GetTypeName()));
+    }
+    return absl::InvalidArgumentError(absl::StrCat(absl::StrJoin(collector.errors(), "; "),
+                                                   " (parsing ", message->GetTypeName(), ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message) {
+  BEVEL_ASSIGN_OR_RETURN(std::string text, ReadFileToString(path));
+  return ParseTextProto(text, path, message);
+}
+
+std::string ToTextProto(const google::protobuf::Message& message) {
+  std::string body;
+  google::protobuf::TextFormat::PrintToString(message, &body);
+  return absl::StrCat("# proto-file: ", message.GetDescriptor()->file()->name(),
+                      "\n# proto-message: ", message.GetDescriptor()->full_name(), "\n\n", body);
+}
+
+absl::Status WriteTextProto(const std::string& path, const google::protobuf::Message& message) {
+  return WriteFileAtomically(path, ToTextProto(message));
+}
+
+}  // namespace bevel

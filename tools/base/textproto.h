@@ -1,0 +1,34 @@
+// Strict text-proto configs: an unknown field, a bad value or a malformed line is an error that
+// names the file, the line and the field. Every binary loads its --config through here.
+//
+//   BevConfig config;
+//   BEVEL_RETURN_IF_ERROR(LoadTextProto("configs/bev.textproto", &config));
+#ifndef BEVEL_TOOLS_BASE_TEXTPROTO_H_
+#define BEVEL_TOOLS_BASE_TEXTPROTO_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/string_view.h"
+#include "google/protobuf/message.h"
+
+namespace bevel {
+
+// Parses `text` into `message` (merged over its current contents, so defaults set in code
+// stay unless the text overrides them). `source_name` names the text in errors.
+absl::Status ParseTextProto(absl::string_view text, absl::string_view source_name,
+                            google::protobuf::Message* message);
+
+// Reads and parses the file at `path`. Missing file: kNotFound; parse error: kInvalidArgument
+// with "path:line:column: message".
+absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message);
+
+// The text form of `message` with a header that names its schema, as checked-in configs have.
+std::string ToTextProto(const google::protobuf::Message& message);
+
+// Writes ToTextProto(message) to `path` atomically.
+absl::Status WriteTextProto(const std::string& path, const google::protobuf::Message& message);
+
+}  // namespace bevel
+
+#endif  // BEVEL_TOOLS_BASE_TEXTPROTO_H_
