@@ -20,7 +20,9 @@ struct Box3d {
   // The box moved by `T` (e.g. T_ego_from_global for a global box).
   Box3d Transformed(const RigidTransform& T) const;
   // Pose of the box frame in its parent frame.
-  RigidTransform pose() const { return RigidTransform::FromNuScenes({center_m.x(), center_m.y(), center_m.z()}, rotation); }
+  RigidTransform pose() const {
+    return RigidTransform::FromNuScenes({center_m.x(), center_m.y(), center_m.z()}, rotation);
+  }
 };
 
 // The 8 corners as columns, in the devkit's order (Box.corners): the first four face forward

@@ -25,9 +25,7 @@ QuaternionWxyz QuaternionFromYaw(double yaw_rad) {
 
 double YawOf(const Eigen::Matrix3d& rotation) { return std::atan2(rotation(1, 0), rotation(0, 0)); }
 
-double YawOf(const QuaternionWxyz& q) {
-  return YawOf(ToEigenQuaternion(q).toRotationMatrix());
-}
+double YawOf(const QuaternionWxyz& q) { return YawOf(ToEigenQuaternion(q).toRotationMatrix()); }
 
 double WrapToPi(double angle_rad) {
   if (!std::isfinite(angle_rad)) return angle_rad;

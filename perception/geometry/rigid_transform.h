@@ -42,7 +42,8 @@ double WrapToPi(double angle_rad);
 
 class RigidTransform {
  public:
-  RigidTransform() : rotation_(Eigen::Matrix3d::Identity()), translation_(Eigen::Vector3d::Zero()) {}
+  RigidTransform()
+      : rotation_(Eigen::Matrix3d::Identity()), translation_(Eigen::Vector3d::Zero()) {}
   RigidTransform(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& translation)
       : rotation_(rotation), translation_(translation) {}
 

@@ -67,8 +67,7 @@ absl::Status MakeDirectories(const std::string& path) {
   std::error_code error;
   std::filesystem::create_directories(path, error);
   if (error) {
-    return absl::InternalError(
-        absl::StrCat(path, ": cannot create directory: ", error.message()));
+    return absl::InternalError(absl::StrCat(path, ": cannot create directory: ", error.message()));
   }
   return absl::OkStatus();
 }

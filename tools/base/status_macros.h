@@ -26,19 +26,19 @@ absl::Status Annotate(const absl::Status& status, absl::string_view context);
 #define BEVEL_STATUS_CONCAT_(a, b) BEVEL_STATUS_CONCAT_INNER_(a, b)
 
 // Evaluates `expr` (an absl::Status) and returns it from the enclosing function if not OK.
-#define BEVEL_RETURN_IF_ERROR(expr)                    \
-  do {                                                 \
-    ::absl::Status bevel_status_ = (expr);             \
-    if (!bevel_status_.ok()) return bevel_status_;     \
+#define BEVEL_RETURN_IF_ERROR(expr)                \
+  do {                                             \
+    ::absl::Status bevel_status_ = (expr);         \
+    if (!bevel_status_.ok()) return bevel_status_; \
   } while (false)
 
 // Evaluates `expr` (an absl::StatusOr<T>); on error returns its status, else moves the value
 // into `lhs`, which may be a declaration (`auto x`, `const Foo& y` is not allowed).
-#define BEVEL_ASSIGN_OR_RETURN(lhs, expr)                                                     \
+#define BEVEL_ASSIGN_OR_RETURN(lhs, expr) \
   BEVEL_ASSIGN_OR_RETURN_IMPL_(BEVEL_STATUS_CONCAT_(bevel_statusor_, __LINE__), lhs, expr)
 
-#define BEVEL_ASSIGN_OR_RETURN_IMPL_(statusor, lhs, expr) \
-  auto statusor = (expr);                                 \
+#define BEVEL_ASSIGN_OR_RETURN_IMPL_(statusor, lhs, expr)  \
+  auto statusor = (expr);                                  \
   if (!statusor.ok()) return std::move(statusor).status(); \
   lhs = std::move(statusor).value()
 

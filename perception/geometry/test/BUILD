@@ -21,3 +21,15 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+# Not a test: run with tools/run_benchmarks.sh, or
+#   bazel run -c opt //perception/geometry/test:rigid_transform_benchmark
+cc_binary(
+    name = "rigid_transform_benchmark",
+    srcs = ["rigid_transform_benchmark.cc"],
+    tags = ["benchmark"],
+    deps = [
+        "//perception/geometry:rigid_transform",
+        "//third_party:benchmark_main",
+    ],
+)

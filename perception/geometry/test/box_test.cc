@@ -25,7 +25,8 @@ TEST(BoxTest, RotatedBoxLengthFollowsHeading) {
   box.size_wlh_m = {1.9, 4.6, 1.7};
   box.rotation = QuaternionFromYaw(M_PI / 6);
   const Eigen::Matrix<double, 3, 8> corners = BoxCorners(box);
-  const Eigen::Vector3d front_mid = 0.25 * (corners.col(0) + corners.col(1) + corners.col(2) + corners.col(3));
+  const Eigen::Vector3d front_mid =
+      0.25 * (corners.col(0) + corners.col(1) + corners.col(2) + corners.col(3));
   EXPECT_NEAR(front_mid.x(), 2.3 * std::cos(M_PI / 6), 1e-12);
   EXPECT_NEAR(front_mid.y(), 2.3 * std::sin(M_PI / 6), 1e-12);
   // Edge lengths are the size whatever the rotation.

@@ -95,7 +95,8 @@ TEST(RigidTransformTest, FromMatrixRejectsNonRigid) {
 }
 
 TEST(RigidTransformTest, TransformPointsComputesInDoubleStoresFloat) {
-  const RigidTransform T = RigidTransform::FromNuScenes({1000.25, -3.5, 0.125}, QuaternionFromYaw(0.3));
+  const RigidTransform T =
+      RigidTransform::FromNuScenes({1000.25, -3.5, 0.125}, QuaternionFromYaw(0.3));
   float points[2 * 5] = {1.1f, 2.2f, 3.3f, 40.f, 7.f, -0.5f, 0.25f, 9.75f, 255.f, 31.f};
   T.TransformPoints(points, 2, 5);
   const Eigen::Vector3d p0 = T * Eigen::Vector3d(double{1.1f}, double{2.2f}, double{3.3f});

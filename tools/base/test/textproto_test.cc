@@ -21,8 +21,8 @@ std::string TempPath(const std::string& name) {
 
 TEST(TextprotoTest, ParsesKnownFieldsAndKeepsDefaults) {
   test::TestConfig config;
-  ASSERT_OK(ParseTextProto("name: 'demo'\ncameras: 'CAM_FRONT'\ncameras: 'CAM_BACK'", "inline",
-                           &config));
+  ASSERT_OK(
+      ParseTextProto("name: 'demo'\ncameras: 'CAM_FRONT'\ncameras: 'CAM_BACK'", "inline", &config));
   EXPECT_EQ(config.name(), "demo");
   EXPECT_EQ(config.num_frames(), 4);  // default from the schema
   ASSERT_EQ(config.cameras_size(), 2);

@@ -1,0 +1,87 @@
+# The nuScenes v1.0 reader with the official devkit's semantics: tables, point files, sweeps,
+# labels, camera visibility, official splits and training windows.
+load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
+
+package(default_visibility = ["//visibility:public"])
+
+SIMDJSON_COPTS = [
+    "-mavx2",
+    "-mbmi",
+    "-mbmi2",
+    "-mlzcnt",
+    "-mpclmul",
+    "-mpopcnt",
+]
+
+cc_library(
+    name = "token",
+    srcs = ["token.cc"],
+    hdrs = ["token.h"],
+    deps = ["//third_party:absl"],
+)
+
+cc_library(
+    name = "point_cloud",
+    srcs = ["point_cloud.cc"],
+    hdrs = ["point_cloud.h"],
+    deps = [
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "tables",
+    hdrs = ["tables.h"],
+    deps = [
+        ":token",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
+    name = "json_table",
+    srcs = ["json_table.cc"],
+    hdrs = ["json_table.h"],
+    # simdjson's On-Demand parser picks its kernels at compile time: AVX2 (x86-64-v3, any x86
+    # server since 2013) is several times faster than the portable fallback.
+    copts = SIMDJSON_COPTS,
+    visibility = ["//visibility:private"],
+    deps = [
+        ":token",
+        "//third_party:absl",
+        "//third_party:simdjson",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "nuscenes",
+    srcs = ["nuscenes.cc"],
+    hdrs = ["nuscenes.h"],
+    copts = SIMDJSON_COPTS,
+    deps = [
+        ":json_table",
+        ":tables",
+        ":token",
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "table_writer",
+    srcs = ["table_writer.cc"],
+    hdrs = ["table_writer.h"],
+    deps = [
+        ":tables",
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)

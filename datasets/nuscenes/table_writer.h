@@ -1,0 +1,24 @@
+// Writes the 13 nuScenes tables as JSON files the official devkit loads: the synthetic world's
+// output and the tests' hand-made datasets. Numbers are written in their shortest exact form,
+// so a written dataroot reads back bit-identical.
+#ifndef BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_
+#define BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "datasets/nuscenes/tables.h"
+
+namespace bevel::nuscenes {
+
+// Writes <dataroot>/<version>/<table>.json for all 13 tables, each atomically. SampleData's
+// filename must point at storage that outlives the call.
+absl::Status WriteTables(const std::string& dataroot, const std::string& version,
+                         const Tables& tables);
+
+// One table as JSON text (exposed for tests that corrupt it).
+std::string TableJson(const Tables& tables, const std::string& table);
+
+}  // namespace bevel::nuscenes
+
+#endif  // BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_
