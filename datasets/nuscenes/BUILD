@@ -85,3 +85,83 @@ cc_library(
         "//tools/base:status_macros",
     ],
 )
+
+cc_library(
+    name = "sweeps",
+    srcs = ["sweeps.cc"],
+    hdrs = ["sweeps.h"],
+    deps = [
+        ":nuscenes",
+        ":point_cloud",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "labels",
+    srcs = ["labels.cc"],
+    hdrs = ["labels.h"],
+    deps = [
+        ":nuscenes",
+        "//perception/geometry:box",
+        "//third_party:eigen",
+    ],
+)
+
+# The official splits, compiled in as string constants.
+genrule(
+    name = "splits_cc",
+    srcs = [
+        "splits/train.txt",
+        "splits/val.txt",
+        "splits/test.txt",
+        "splits/mini_train.txt",
+        "splits/mini_val.txt",
+    ],
+    outs = ["splits_data.cc"],
+    cmd = """
+    (echo 'namespace bevel::nuscenes {'
+     for pair in Train:train Val:val Test:test MiniTrain:mini_train MiniVal:mini_val; do
+       name=$${pair%%:*}; file=$${pair#*:}
+       echo "extern const char kSplit$$name[] = R\\"split("
+       cat $$(dirname $(location splits/train.txt))/$$file.txt
+       echo ')split";'
+     done
+     echo '}') > $@
+    """,
+)
+
+cc_library(
+    name = "splits",
+    srcs = [
+        "splits.cc",
+        ":splits_cc",
+    ],
+    hdrs = ["splits.h"],
+    deps = ["//third_party:absl"],
+)
+
+bevel_cc_proto(
+    name = "windows_proto",
+    src = "windows.proto",
+)
+
+cc_library(
+    name = "windows",
+    srcs = ["windows.cc"],
+    hdrs = ["windows.h"],
+    deps = [
+        ":labels",
+        ":nuscenes",
+        ":splits",
+        ":windows_proto",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)
