@@ -165,3 +165,20 @@ cc_library(
         "//tools/base:textproto",
     ],
 )
+
+cc_library(
+    name = "dataset_builder",
+    srcs = ["dataset_builder.cc"],
+    hdrs = ["dataset_builder.h"],
+    deps = [
+        ":labels",
+        ":table_writer",
+        ":tables",
+        "//perception/geometry:box",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:png",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)

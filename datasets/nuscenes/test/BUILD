@@ -1,0 +1,78 @@
+cc_library(
+    name = "small_dataset",
+    testonly = True,
+    srcs = ["small_dataset.cc"],
+    hdrs = ["small_dataset.h"],
+    deps = [
+        "//datasets/nuscenes:dataset_builder",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:point_cloud",
+        "//perception/geometry:box",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+    ],
+)
+
+TEST_DEPS = [
+    ":small_dataset",
+    "//third_party:gtest_main",
+    "//tools/base:file",
+    "//tools/base:status_matchers",
+]
+
+cc_test(
+    name = "token_test",
+    size = "small",
+    srcs = ["token_test.cc"],
+    deps = TEST_DEPS + ["//datasets/nuscenes:token"],
+)
+
+cc_test(
+    name = "point_cloud_test",
+    size = "small",
+    srcs = ["point_cloud_test.cc"],
+    data = ["@shared//:fixtures"],
+    deps = TEST_DEPS + ["//datasets/nuscenes:point_cloud"],
+)
+
+cc_test(
+    name = "nuscenes_test",
+    size = "small",
+    srcs = ["nuscenes_test.cc"],
+    deps = TEST_DEPS + [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:table_writer",
+    ],
+)
+
+cc_test(
+    name = "sweeps_test",
+    size = "small",
+    srcs = ["sweeps_test.cc"],
+    deps = TEST_DEPS + [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:sweeps",
+    ],
+)
+
+cc_test(
+    name = "labels_test",
+    size = "small",
+    srcs = ["labels_test.cc"],
+    deps = TEST_DEPS + [
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+    ],
+)
+
+cc_test(
+    name = "windows_test",
+    size = "small",
+    srcs = ["windows_test.cc"],
+    deps = TEST_DEPS + [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:splits",
+        "//datasets/nuscenes:windows",
+        "//tools/base:textproto",
+    ],
+)

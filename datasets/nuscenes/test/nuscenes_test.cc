@@ -1,0 +1,262 @@
+#include "datasets/nuscenes/nuscenes.h"
+
+#include <cstdio>
+#include <cstdlib>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
+#include "datasets/nuscenes/table_writer.h"
+#include "datasets/nuscenes/test/small_dataset.h"
+#include "gtest/gtest.h"
+#include "tools/base/file.h"
+#include "tools/base/status_matchers.h"
+
+namespace bevel::nuscenes {
+namespace {
+
+using ::bevel::testing::StatusIs;
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using testing::kVersion;
+using testing::SmallDataset;
+
+class NuScenesTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = absl::StrCat(std::getenv("TEST_TMPDIR"), "/", info->name());
+    car_ = data_.AddCar({110, 201, 0.8}, {8, 1});
+    data_.AddCar({80, 190, 0.8}, {0, 0}, {0, 1, 2}, "vehicle.truck");
+    data_.Write(dir_);
+  }
+  std::string TablePath(const std::string& table) const {
+    return absl::StrCat(dir_, "/", kVersion, "/", table, ".json");
+  }
+  // Replaces the first `from` in a table's file with `to`.
+  void Corrupt(const std::string& table, const std::string& from, const std::string& to) {
+    std::string text = *ReadFileToString(TablePath(table));
+    const size_t at = text.find(from);
+    ASSERT_NE(at, std::string::npos) << from << " not in " << table;
+    text.replace(at, from.size(), to);
+    ASSERT_OK(WriteFileAtomically(TablePath(table), text));
+  }
+  absl::StatusOr<std::unique_ptr<NuScenes>> Load(int threads = 2) {
+    LoadOptions options;
+    options.num_threads = threads;
+    return NuScenes::Load(dir_, kVersion, options);
+  }
+
+  SmallDataset data_;
+  int32_t car_ = 0;
+  std::string dir_;
+};
+
+TEST_F(NuScenesTest, LoadsEveryTableWithItsRecords) {
+  ASSERT_OK_AND_ASSIGN(auto nusc, Load());
+  const Tables& written = data_.builder.tables();
+  EXPECT_EQ(nusc->categories().size(), written.category.size());
+  EXPECT_EQ(nusc->attributes().size(), 8u);
+  EXPECT_EQ(nusc->visibilities().size(), 4u);
+  EXPECT_EQ(nusc->sensors().size(), 7u);
+  EXPECT_EQ(nusc->scenes().size(), 1u);
+  EXPECT_EQ(nusc->samples().size(), 6u);
+  // 6 keyframes + 5 sweeps of lidar, 6 x 6 camera images.
+  EXPECT_EQ(nusc->sample_data().size(), 11u + 36u);
+  EXPECT_EQ(nusc->ego_poses().size(), nusc->sample_data().size());
+  EXPECT_EQ(nusc->sample_annotations().size(), 9u);
+  EXPECT_EQ(nusc->maps().size(), 1u);
+  // Values survive exactly, numbers included.
+  for (size_t i = 0; i < written.ego_pose.size(); ++i) {
+    EXPECT_EQ(nusc->ego_poses()[i].translation, written.ego_pose[i].translation);
+    EXPECT_EQ(nusc->ego_poses()[i].rotation, written.ego_pose[i].rotation);
+    EXPECT_EQ(nusc->ego_poses()[i].timestamp_us, written.ego_pose[i].timestamp_us);
+  }
+  for (size_t i = 0; i < written.calibrated_sensor.size(); ++i) {
+    EXPECT_EQ(nusc->calibrated_sensors()[i].camera_intrinsic,
+              written.calibrated_sensor[i].camera_intrinsic);
+    EXPECT_EQ(nusc->calibrated_sensors()[i].has_camera_intrinsic,
+              written.calibrated_sensor[i].has_camera_intrinsic);
+  }
+  EXPECT_EQ(nusc->sample_data()[3].filename, written.sample_data[3].filename);
+  EXPECT_EQ(nusc->visibilities()[3].token.ToString(), "4");
+}
+
+TEST_F(NuScenesTest, OneThreadAndTwoThreadsAgree) {
+  ASSERT_OK_AND_ASSIGN(auto one, Load(1));
+  ASSERT_OK_AND_ASSIGN(auto two, Load(2));
+  for (const char* table : {"sample_data", "sample_annotation", "ego_pose", "instance"}) {
+    EXPECT_EQ(TableJson(one->tables(), table), TableJson(two->tables(), table)) << table;
+  }
+}
+
+TEST_F(NuScenesTest, WrittenTablesReadBackIdentically) {
+  ASSERT_OK_AND_ASSIGN(auto nusc, Load());
+  for (const char* table : {"category", "attribute", "visibility", "instance", "sensor",
+                            "calibrated_sensor", "ego_pose", "log", "scene", "sample",
+                            "sample_data", "sample_annotation", "map"}) {
+    EXPECT_EQ(TableJson(nusc->tables(), table), *ReadFileToString(TablePath(table))) << table;
+  }
+}
+
+TEST_F(NuScenesTest, ReverseIndicesMatchTheDevkit) {
+  ASSERT_OK_AND_ASSIGN(auto nusc, Load());
+  const std::vector<int32_t> samples = nusc->SceneSamples(0);
+  ASSERT_EQ(samples.size(), 6u);
+  for (size_t k = 1; k < samples.size(); ++k) {
+    EXPECT_GT(nusc->samples()[samples[k]].timestamp_us,
+              nusc->samples()[samples[k - 1]].timestamp_us);
+  }
+  // sample['data'][channel] is the keyframe sample_data, not the sweep that also names it.
+  const int32_t lidar = nusc->SampleDataOf(samples[2], "LIDAR_TOP");
+  ASSERT_NE(lidar, kNone);
+  EXPECT_TRUE(nusc->sample_data()[lidar].is_key_frame);
+  EXPECT_EQ(nusc->sample_data()[lidar].timestamp_us, nusc->samples()[samples[2]].timestamp_us);
+  EXPECT_EQ(nusc->SensorOf(nusc->sample_data()[lidar]).channel, "LIDAR_TOP");
+  EXPECT_NE(nusc->SampleDataOf(samples[2], "CAM_BACK_LEFT"), kNone);
+  EXPECT_EQ(nusc->SampleDataOf(samples[2], "RADAR_FRONT"), kNone);
+  // The sweep before keyframe 2 is its prev.
+  const int32_t sweep = nusc->sample_data()[lidar].prev;
+  ASSERT_NE(sweep, kNone);
+  EXPECT_FALSE(nusc->sample_data()[sweep].is_key_frame);
+  // sample['anns'] in file order: the car then the truck at sample 0, the car alone at 5.
+  const auto anns0 = nusc->SampleAnnotations(samples[0]);
+  ASSERT_EQ(anns0.size(), 2u);
+  EXPECT_LT(anns0[0], anns0[1]);
+  EXPECT_EQ(nusc->CategoryNameOf(nusc->sample_annotations()[anns0[0]]), "vehicle.car");
+  EXPECT_EQ(nusc->CategoryNameOf(nusc->sample_annotations()[anns0[1]]), "vehicle.truck");
+  EXPECT_EQ(nusc->SampleAnnotations(samples[5]).size(), 1u);
+  // The instance's chain, first to last.
+  const std::vector<int32_t> chain = nusc->InstanceAnnotations(car_);
+  ASSERT_EQ(chain.size(), 6u);
+  EXPECT_EQ(chain.front(), nusc->instances()[car_].first_annotation);
+  EXPECT_EQ(chain.back(), nusc->instances()[car_].last_annotation);
+  // Tokens are unique per table only: an ego_pose shares its sample_data's token.
+  EXPECT_EQ(nusc->ego_poses()[nusc->sample_data()[lidar].ego_pose].token,
+            nusc->sample_data()[lidar].token);
+  EXPECT_EQ(nusc->FindSampleData(nusc->sample_data()[lidar].token), lidar);
+  EXPECT_EQ(nusc->FindSceneByName("scene-0061"), 0);
+}
+
+TEST_F(NuScenesTest, FieldsTheSchemaDoesNotNameAreIgnored) {
+  Corrupt("sample", "\"timestamp\":", "\"extra_field\": {\"nested\": [1, 2]}, \"timestamp\":");
+  Corrupt("sample_annotation", "\"num_radar_pts\":", "\"score\": 0.5, \"num_radar_pts\":");
+  EXPECT_OK(Load().status());
+}
+
+TEST_F(NuScenesTest, MissingTableNamesIt) {
+  ASSERT_EQ(std::remove(TablePath("visibility").c_str()), 0);
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kNotFound,
+                               AllOf(HasSubstr("visibility.json"), HasSubstr("missing"))));
+}
+
+TEST_F(NuScenesTest, MissingVersionFolder) {
+  EXPECT_THAT(NuScenes::Load(dir_, "v1.0-nope"),
+              StatusIs(absl::StatusCode::kNotFound, HasSubstr("v1.0-nope")));
+}
+
+TEST_F(NuScenesTest, MalformedJsonNamesTheFile) {
+  Corrupt("sample", "}", "");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("sample.json"), HasSubstr("malformed JSON"))));
+}
+
+TEST_F(NuScenesTest, NotAnArrayIsMalformed) {
+  ASSERT_OK(WriteFileAtomically(TablePath("log"), "{\"token\": 1}"));
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("log.json"), HasSubstr("array"))));
+}
+
+TEST_F(NuScenesTest, TrailingContentIsMalformed) {
+  std::string text = *ReadFileToString(TablePath("sensor"));
+  ASSERT_OK(WriteFileAtomically(TablePath("sensor"), text + "[]"));
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("sensor.json")));
+}
+
+TEST_F(NuScenesTest, MissingFieldNamesRecordAndField) {
+  Corrupt("ego_pose", "\"timestamp\": ", "\"time\": ");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("ego_pose.json"), HasSubstr("record 0"),
+                                     HasSubstr("field 'timestamp' is missing"))));
+}
+
+TEST_F(NuScenesTest, WrongTypeNamesRecordTokenAndField) {
+  const std::string token = data_.builder.tables().sample_annotation[0].token.ToString();
+  Corrupt("sample_annotation", "\"num_lidar_pts\": 50", "\"num_lidar_pts\": \"fifty\"");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("sample_annotation.json"), HasSubstr("record 0"),
+                                     HasSubstr(token), HasSubstr("num_lidar_pts"),
+                                     HasSubstr("not an integer"))));
+}
+
+TEST_F(NuScenesTest, WrongArrayLengthNamesTheField) {
+  Corrupt("calibrated_sensor", "\"rotation\": [", "\"rotation\": [0.5, ");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("calibrated_sensor.json"), HasSubstr("rotation"),
+                                     HasSubstr("5 elements, not 4"))));
+}
+
+TEST_F(NuScenesTest, DanglingTokenNamesFieldAndTargetTable) {
+  const std::string sample_token = data_.builder.tables().sample[3].token.ToString();
+  Corrupt("sample_annotation", "\"sample_token\": \"" + sample_token,
+          "\"sample_token\": \"" + std::string(32, 'f'));
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("sample_annotation.json"),
+                                     HasSubstr("field 'sample_token'"),
+                                     HasSubstr("names no record of sample.json"))));
+}
+
+TEST_F(NuScenesTest, MalformedTokenNamesTheField) {
+  const std::string token = data_.builder.tables().scene[0].log_token.ToString();
+  Corrupt("scene", token, "not-a-token");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("scene.json"), HasSubstr("log_token"))));
+}
+
+TEST_F(NuScenesTest, DuplicateTokenIsAnError) {
+  const Tables& t = data_.builder.tables();
+  Corrupt("sample", t.sample[1].token.ToString() + "\", \"timestamp",
+          t.sample[0].token.ToString() + "\", \"timestamp");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("sample.json"), HasSubstr("repeats record 0"))));
+}
+
+TEST_F(NuScenesTest, MapTableMustCoverLogsAndFilesMustExist) {
+  ASSERT_EQ(std::remove(absl::StrCat(dir_, "/maps/handmade.png").c_str()), 0);
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kNotFound,
+                               AllOf(HasSubstr("map.json"), HasSubstr("handmade.png"))));
+}
+
+TEST_F(NuScenesTest, EmptyMapTableIsRefused) {
+  ASSERT_OK(WriteFileAtomically(TablePath("map"), "[]"));
+  EXPECT_THAT(Load(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("map table is empty")));
+}
+
+TEST_F(NuScenesTest, LogWithoutMapIsRefused) {
+  const std::string log = data_.builder.tables().log[0].token.ToString();
+  Corrupt("map", "\"log_tokens\": [\"" + log + "\"]", "\"log_tokens\": []");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("log.json"), HasSubstr(log))));
+}
+
+TEST_F(NuScenesTest, CameraNeedsIntrinsicAndImageSize) {
+  Corrupt("sample_data", "\"width\": 1600", "\"width\": 0");
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("sample_data.json"), HasSubstr("'width'"),
+                                     HasSubstr("CAM_"))));
+}
+
+TEST_F(NuScenesTest, CameraWithoutIntrinsicIsRefused) {
+  std::string text = *ReadFileToString(TablePath("calibrated_sensor"));
+  const size_t at = text.find("\"camera_intrinsic\": [[");
+  ASSERT_NE(at, std::string::npos);
+  const size_t end = text.find("]]", at);
+  text.replace(at, end + 2 - at, "\"camera_intrinsic\": []");
+  ASSERT_OK(WriteFileAtomically(TablePath("calibrated_sensor"), text));
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("calibrated_sensor.json"),
+                                     HasSubstr("camera_intrinsic"))));
+}
+
+}  // namespace
+}  // namespace bevel::nuscenes
