@@ -1,5 +1,6 @@
 #include "datasets/nuscenes/test/small_dataset.h"
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 
@@ -13,8 +14,8 @@ namespace bevel::nuscenes::testing {
 using geometry::RigidTransform;
 
 SmallDataset::SmallDataset(int num_samples, int sweeps_between, double ego_speed,
-                           const std::string& scene_name)
-    : ego_speed_mps(ego_speed) {
+                           const std::string& scene_name, double ego_yaw)
+    : ego_speed_mps(ego_speed), ego_yaw_rad(ego_yaw) {
   builder.AddStandardTaxonomy();
   const int32_t log = builder.AddLog("handmade-town", "handmade-log");
   builder.AddMap("semantic_prior", "maps/handmade.png", {log});
@@ -54,7 +55,9 @@ SmallDataset::SmallDataset(int num_samples, int sweeps_between, double ego_speed
 
 RigidTransform SmallDataset::EgoAt(int64_t timestamp_us) const {
   const double t = 1e-6 * static_cast<double>(timestamp_us - kStartUs);
-  return RigidTransform::FromNuScenes({100.0 + ego_speed_mps * t, 200.0, 0.0}, {1, 0, 0, 0});
+  return RigidTransform::FromNuScenes({100.0 + ego_speed_mps * t * std::cos(ego_yaw_rad),
+                                       200.0 + ego_speed_mps * t * std::sin(ego_yaw_rad), 0.0},
+                                      geometry::QuaternionFromYaw(ego_yaw_rad));
 }
 
 int32_t SmallDataset::AddCar(const Eigen::Vector3d& start_global,

@@ -17,11 +17,11 @@ inline constexpr int64_t kStartUs = 1'532'402'927'647'951;  // like the real key
 inline constexpr int64_t kKeyframeStepUs = 500'000;
 
 // One scene of `num_samples` keyframes, 2 Hz; LIDAR_TOP with `sweeps_between` sweeps between
-// keyframes; the six cameras at keyframes. The ego starts at (100, 200, 0) heading +x and
-// drives at ego_speed_mps along +x.
+// keyframes; the six cameras at keyframes. The ego starts at (100, 200, 0) with heading
+// ego_yaw_rad and drives straight ahead at ego_speed_mps.
 struct SmallDataset {
   explicit SmallDataset(int num_samples = 6, int sweeps_between = 1, double ego_speed_mps = 5.0,
-                        const std::string& scene_name = "scene-0061");
+                        const std::string& scene_name = "scene-0061", double ego_yaw_rad = 0.0);
 
   // Ego pose at a time.
   geometry::RigidTransform EgoAt(int64_t timestamp_us) const;
@@ -39,6 +39,7 @@ struct SmallDataset {
   std::vector<int32_t> samples;
   std::vector<int32_t> lidar_sample_data;  // time order, keyframes and sweeps
   double ego_speed_mps;
+  double ego_yaw_rad;
   // Default: 3 points per sweep, one of them tagged with the sweep's number in intensity.
   std::vector<std::vector<float>> lidar_points;
 };
