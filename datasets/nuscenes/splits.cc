@@ -40,7 +40,9 @@ std::string OfficialSplitOf(absl::string_view scene_name) {
   static const auto* const kIndex = [] {
     auto* index = new absl::flat_hash_map<std::string, std::string>();
     for (const char* split : {"train", "val", "test"}) {
-      for (std::string& scene : *OfficialSplit(split)) index->emplace(std::move(scene), split);
+      // Keep the StatusOr alive: a range-for over `*OfficialSplit(...)` would dangle.
+      std::vector<std::string> scenes = *OfficialSplit(split);
+      for (std::string& scene : scenes) index->emplace(std::move(scene), split);
     }
     return index;
   }();

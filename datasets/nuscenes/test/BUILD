@@ -76,3 +76,10 @@ cc_test(
         "//tools/base:textproto",
     ],
 )
+
+cc_test(
+    name = "splits_test",
+    size = "small",
+    srcs = ["splits_test.cc"],
+    deps = TEST_DEPS + ["//datasets/nuscenes:splits"],
+)
