@@ -51,9 +51,9 @@ constexpr const char* kCategories[] = {
 };
 
 constexpr const char* kAttributes[] = {
-    "vehicle.moving",         "vehicle.stopped",         "vehicle.parked",
-    "cycle.with_rider",       "cycle.without_rider",     "pedestrian.sitting_lying_down",
-    "pedestrian.standing",    "pedestrian.moving",
+    "vehicle.moving",      "vehicle.stopped",     "vehicle.parked",
+    "cycle.with_rider",    "cycle.without_rider", "pedestrian.sitting_lying_down",
+    "pedestrian.standing", "pedestrian.moving",
 };
 
 }  // namespace
@@ -132,8 +132,7 @@ int32_t DatasetBuilder::AddSensor(const std::string& channel, const std::string&
   return static_cast<int32_t>(tables_.sensor.size() - 1);
 }
 
-int32_t DatasetBuilder::AddCalibratedSensor(int32_t sensor,
-                                            const RigidTransform& T_ego_from_sensor,
+int32_t DatasetBuilder::AddCalibratedSensor(int32_t sensor, const RigidTransform& T_ego_from_sensor,
                                             const Eigen::Matrix3d* intrinsic) {
   CalibratedSensor& c = tables_.calibrated_sensor.emplace_back();
   c.token = NewToken();
@@ -162,9 +161,9 @@ DatasetBuilder::Rig DatasetBuilder::AddNuScenesRig() {
   Eigen::Matrix3d R_ego_from_optical;
   R_ego_from_optical << 0, 0, 1, -1, 0, 0, 0, -1, 0;
   static constexpr double kYawDeg[6] = {0, 55, -55, 180, 110, -110};
-  static constexpr double kMount[6][3] = {{1.70, 0.00, 1.51}, {1.52, 0.49, 1.51},
+  static constexpr double kMount[6][3] = {{1.70, 0.00, 1.51},  {1.52, 0.49, 1.51},
                                           {1.55, -0.49, 1.52}, {0.03, 0.00, 1.57},
-                                          {1.04, 0.72, 1.56}, {1.03, -0.72, 1.56}};
+                                          {1.04, 0.72, 1.56},  {1.03, -0.72, 1.56}};
   for (int i = 0; i < 6; ++i) {
     const int32_t sensor = AddSensor(kCameraChannels[i], "camera");
     const Eigen::Matrix3d R =
@@ -214,9 +213,8 @@ int32_t DatasetBuilder::AddSample(int32_t scene, int64_t timestamp_us) {
 }
 
 int32_t DatasetBuilder::AddSampleData(int32_t sample, int32_t calibrated_sensor,
-                                      int64_t timestamp_us,
-                                      const RigidTransform& T_global_from_ego, bool is_key_frame,
-                                      const std::string& filename, int32_t width,
+                                      int64_t timestamp_us, const RigidTransform& T_global_from_ego,
+                                      bool is_key_frame, const std::string& filename, int32_t width,
                                       int32_t height) {
   const int32_t index = static_cast<int32_t>(tables_.sample_data.size());
   SampleData& sd = tables_.sample_data.emplace_back();

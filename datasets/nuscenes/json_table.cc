@@ -1,16 +1,19 @@
 #include "datasets/nuscenes/json_table.h"
 
-#include <cstring>
+#include <algorithm>
+#include <cstdlib>
 
 #include "tools/base/file.h"
 
 namespace bevel::nuscenes::internal {
 
 absl::string_view StringArena::Store(absl::string_view s) {
+  // No JSON string is near 2^40 bytes; saying so keeps GCC's -Wstringop-overflow quiet.
+  if (s.size() > (size_t{1} << 40)) std::abort();
   if (s.size() > kBlockBytes) {
     // Its own block, placed before the current one so that back() keeps filling.
     auto own = std::make_unique<char[]>(s.size());
-    std::memcpy(own.get(), s.data(), s.size());
+    std::copy(s.begin(), s.end(), own.get());
     absl::string_view stored(own.get(), s.size());
     blocks_.insert(blocks_.empty() ? blocks_.end() : blocks_.end() - 1, std::move(own));
     return stored;
@@ -20,15 +23,15 @@ absl::string_view StringArena::Store(absl::string_view s) {
     used_ = 0;
   }
   char* dst = blocks_.back().get() + used_;
-  std::memcpy(dst, s.data(), s.size());
+  std::copy(s.begin(), s.end(), dst);
   used_ += s.size();
   return absl::string_view(dst, s.size());
 }
 
 absl::Status JsonError(const std::string& path, simdjson::error_code error,
                        absl::string_view where) {
-  return absl::InvalidArgumentError(absl::StrCat(path, ": malformed JSON at ", where, ": ",
-                                                 simdjson::error_message(error)));
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ": malformed JSON at ", where, ": ", simdjson::error_message(error)));
 }
 
 absl::Status LoadPadded(const std::string& path, simdjson::padded_string* json) {
@@ -93,8 +96,7 @@ absl::Status RecordReader::ReadDouble(simdjson::ondemand::value value, absl::str
 absl::Status RecordReader::ReadInt64(simdjson::ondemand::value value, absl::string_view field,
                                      int64_t* out) {
   if (auto error = value.get_int64().get(*out)) {
-    return Error(field,
-                 absl::StrCat("is not an integer (", simdjson::error_message(error), ")"));
+    return Error(field, absl::StrCat("is not an integer (", simdjson::error_message(error), ")"));
   }
   return absl::OkStatus();
 }
@@ -111,8 +113,8 @@ absl::Status RecordReader::ReadInt32(simdjson::ondemand::value value, absl::stri
 absl::Status RecordReader::ReadBool(simdjson::ondemand::value value, absl::string_view field,
                                     bool* out) {
   if (auto error = value.get_bool().get(*out)) {
-    return Error(field, absl::StrCat("is not true or false (", simdjson::error_message(error),
-                                     ")"));
+    return Error(field,
+                 absl::StrCat("is not true or false (", simdjson::error_message(error), ")"));
   }
   return absl::OkStatus();
 }

@@ -10,8 +10,8 @@
 #include <memory>
 #include <string>
 #include <string_view>
-#include "absl/strings/string_view.h"
 #include <vector>
+#include "absl/strings/string_view.h"
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"

@@ -19,8 +19,7 @@ Eigen::Vector3d BoxVelocity(const NuScenes& nusc, int32_t annotation, double max
                                  last.translation[1] - first.translation[1],
                                  last.translation[2] - first.translation[2]);
   const double time_last = 1e-6 * static_cast<double>(nusc.samples()[last.sample].timestamp_us);
-  const double time_first =
-      1e-6 * static_cast<double>(nusc.samples()[first.sample].timestamp_us);
+  const double time_first = 1e-6 * static_cast<double>(nusc.samples()[first.sample].timestamp_us);
   const double time_diff = time_last - time_first;
   if (has_prev && has_next) max_time_diff_s *= 2;
   if (time_diff > max_time_diff_s) return Eigen::Vector3d(nan, nan, nan);
@@ -86,8 +85,7 @@ bool VisibleInCamera(const NuScenes& nusc, int32_t annotation, absl::string_view
   const SampleData& sd = nusc.sample_data()[sd_index];
   const CalibratedSensor& cs = nusc.calibrated_sensors()[sd.calibrated_sensor];
   if (!cs.has_camera_intrinsic) return false;
-  const Box3d in_camera =
-      BoxToSensor(BoxToEgo(GlobalBox(ann), nusc.ego_poses()[sd.ego_pose]), cs);
+  const Box3d in_camera = BoxToSensor(BoxToEgo(GlobalBox(ann), nusc.ego_poses()[sd.ego_pose]), cs);
   return BoxInImageAny(in_camera, cs.camera_intrinsic, sd.width, sd.height);
 }
 

@@ -16,8 +16,7 @@ namespace bevel::nuscenes {
 // global frame, m/s, where first = prev if it exists else the annotation, last = next if it
 // exists else the annotation. NaN (all three) when neither link exists, or when the time gap
 // exceeds max_time_diff_s, doubled when both links exist.
-Eigen::Vector3d BoxVelocity(const NuScenes& nusc, int32_t annotation,
-                            double max_time_diff_s = 1.5);
+Eigen::Vector3d BoxVelocity(const NuScenes& nusc, int32_t annotation, double max_time_diff_s = 1.5);
 
 // The annotation as a box in the global frame.
 geometry::Box3d GlobalBox(const SampleAnnotation& annotation);
@@ -33,9 +32,9 @@ Eigen::Vector3d VectorToEgo(const Eigen::Vector3d& v_global, const EgoPose& ego_
 bool BoxInImageAny(const geometry::Box3d& box_camera, const Eigen::Matrix3d& intrinsic,
                    int32_t width, int32_t height);
 
-inline constexpr std::array<const char*, 6> kCameraChannels = {
-    "CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT", "CAM_BACK", "CAM_BACK_LEFT",
-    "CAM_BACK_RIGHT"};
+inline constexpr std::array<const char*, 6> kCameraChannels = {"CAM_FRONT",       "CAM_FRONT_LEFT",
+                                                               "CAM_FRONT_RIGHT", "CAM_BACK",
+                                                               "CAM_BACK_LEFT",   "CAM_BACK_RIGHT"};
 
 // Whether `annotation` is in the image (ANY) of `channel`'s keyframe sample_data of its own
 // sample, as nusc.get_sample_data(cam, selected_anntokens=[ann]) would return it. False when

@@ -64,10 +64,9 @@ absl::Status BuildIndex(const std::string& path, const std::vector<Record>& reco
   for (size_t i = 0; i < records.size(); ++i) {
     auto [it, inserted] = index->emplace(records[i].token, static_cast<int32_t>(i));
     if (!inserted) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": record ", i, " (token ",
-                                                     records[i].token.ToString(),
-                                                     "): field 'token' repeats record ",
-                                                     it->second));
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": record ", i, " (token ", records[i].token.ToString(),
+                       "): field 'token' repeats record ", it->second));
     }
   }
   return absl::OkStatus();
@@ -83,15 +82,14 @@ absl::Status Resolve(const absl::flat_hash_map<Token, int32_t>& index, const Tok
       *out = kNone;
       return absl::OkStatus();
     }
-    return absl::InvalidArgumentError(absl::StrCat(path, ": record ", record, " (token ",
-                                                   own.ToString(), "): field '", field,
-                                                   "' is empty"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": record ", record, " (token ", own.ToString(), "): field '", field, "' is empty"));
   }
   auto it = index.find(token);
   if (it == index.end()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": record ", record, " (token ", own.ToString(), "): field '", field, "' = ",
-        token.ToString(), " names no record of ", target, ".json"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": record ", record, " (token ", own.ToString(), "): field '", field,
+                     "' = ", token.ToString(), " names no record of ", target, ".json"));
   }
   *out = it->second;
   return absl::OkStatus();
@@ -163,8 +161,7 @@ absl::Status NuScenesLoader::ReadInstances() {
                        case 2:
                          return r.ReadInt32(v, "nbr_annotations", &i.nbr_annotations);
                        case 3:
-                         return r.ReadToken(v, "first_annotation_token",
-                                            &i.first_annotation_token);
+                         return r.ReadToken(v, "first_annotation_token", &i.first_annotation_token);
                        case 4:
                          return r.ReadToken(v, "last_annotation_token", &i.last_annotation_token);
                      }
@@ -278,8 +275,8 @@ absl::Status NuScenesLoader::ReadLogs() {
 
 absl::Status NuScenesLoader::ReadScenes() {
   static constexpr std::array<const char*, 7> kFields = {
-      "token", "log_token", "nbr_samples", "first_sample_token", "last_sample_token", "name",
-      "description"};
+      "token", "log_token",  "nbr_samples", "first_sample_token", "last_sample_token",
+      "name",  "description"};
   return ReadTable(TablePath("scene"), kFields, 6, &nusc_.tables_.scene,
                    [](int f, value v, RecordReader& r, Scene& s) -> absl::Status {
                      switch (f) {
@@ -329,98 +326,107 @@ absl::Status NuScenesLoader::ReadSamples() {
 
 absl::Status NuScenesLoader::ReadSampleData() {
   static constexpr std::array<const char*, 11> kFields = {
-      "token", "sample_token", "ego_pose_token", "calibrated_sensor_token", "timestamp",
-      "is_key_frame", "filename", "prev", "next", "width", "height"};
+      "token",     "sample_token", "ego_pose_token", "calibrated_sensor_token",
+      "timestamp", "is_key_frame", "filename",       "prev",
+      "next",      "width",        "height"};
   auto arena = std::make_shared<internal::StringArena>();
   nusc_.string_storage_.push_back(arena);
   internal::StringArena* strings = arena.get();
-  return ReadTable(
-      TablePath("sample_data"), kFields, 9, &nusc_.tables_.sample_data,
-      [strings](int f, value v, RecordReader& r, SampleData& s) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-            r.set_token(s.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "sample_token", &s.sample_token);
-          case 2:
-            return r.ReadToken(v, "ego_pose_token", &s.ego_pose_token);
-          case 3:
-            return r.ReadToken(v, "calibrated_sensor_token", &s.calibrated_sensor_token);
-          case 4:
-            return r.ReadInt64(v, "timestamp", &s.timestamp_us);
-          case 5:
-            return r.ReadBool(v, "is_key_frame", &s.is_key_frame);
-          case 6:
-            return r.ReadStringView(v, "filename", strings, &s.filename);
-          case 7:
-            return r.ReadToken(v, "prev", &s.prev_token);
-          case 8:
-            return r.ReadToken(v, "next", &s.next_token);
-          case 9:
-            if (v.is_null()) return absl::OkStatus();
-            return r.ReadInt32(v, "width", &s.width);
-          case 10:
-            if (v.is_null()) return absl::OkStatus();
-            return r.ReadInt32(v, "height", &s.height);
-        }
-        return absl::OkStatus();
-      });
+  return ReadTable(TablePath("sample_data"), kFields, 9, &nusc_.tables_.sample_data,
+                   [strings](int f, value v, RecordReader& r, SampleData& s) -> absl::Status {
+                     switch (f) {
+                       case 0:
+                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
+                         r.set_token(s.token);
+                         return absl::OkStatus();
+                       case 1:
+                         return r.ReadToken(v, "sample_token", &s.sample_token);
+                       case 2:
+                         return r.ReadToken(v, "ego_pose_token", &s.ego_pose_token);
+                       case 3:
+                         return r.ReadToken(v, "calibrated_sensor_token",
+                                            &s.calibrated_sensor_token);
+                       case 4:
+                         return r.ReadInt64(v, "timestamp", &s.timestamp_us);
+                       case 5:
+                         return r.ReadBool(v, "is_key_frame", &s.is_key_frame);
+                       case 6:
+                         return r.ReadStringView(v, "filename", strings, &s.filename);
+                       case 7:
+                         return r.ReadToken(v, "prev", &s.prev_token);
+                       case 8:
+                         return r.ReadToken(v, "next", &s.next_token);
+                       case 9:
+                         if (v.is_null()) return absl::OkStatus();
+                         return r.ReadInt32(v, "width", &s.width);
+                       case 10:
+                         if (v.is_null()) return absl::OkStatus();
+                         return r.ReadInt32(v, "height", &s.height);
+                     }
+                     return absl::OkStatus();
+                   });
 }
 
 absl::Status NuScenesLoader::ReadSampleAnnotations() {
-  static constexpr std::array<const char*, 12> kFields = {
-      "token",    "sample_token", "instance_token", "visibility_token", "attribute_tokens",
-      "translation", "size",      "rotation",       "prev",             "next",
-      "num_lidar_pts", "num_radar_pts"};
+  static constexpr std::array<const char*, 12> kFields = {"token",
+                                                          "sample_token",
+                                                          "instance_token",
+                                                          "visibility_token",
+                                                          "attribute_tokens",
+                                                          "translation",
+                                                          "size",
+                                                          "rotation",
+                                                          "prev",
+                                                          "next",
+                                                          "num_lidar_pts",
+                                                          "num_radar_pts"};
   // Attribute tokens are resolved on the fly: the attribute table is read first.
   absl::flat_hash_map<Token, int32_t> attribute_index;
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("attribute"), nusc_.tables_.attribute, &attribute_index));
+  BEVEL_RETURN_IF_ERROR(
+      BuildIndex(TablePath("attribute"), nusc_.tables_.attribute, &attribute_index));
   std::vector<Token> scratch;
-  return ReadTable(
-      TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
-      [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
-            r.set_token(a.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "sample_token", &a.sample_token);
-          case 2:
-            return r.ReadToken(v, "instance_token", &a.instance_token);
-          case 3:
-            return r.ReadToken(v, "visibility_token", &a.visibility_token);
-          case 4:
-            BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
-            for (const Token& t : scratch) {
-              auto it = attribute_index.find(t);
-              if (it == attribute_index.end()) {
-                return r.Error("attribute_tokens",
-                               absl::StrCat("names ", t.ToString(),
-                                            ", which is no record of attribute.json"));
-              }
-              a.attributes.push_back(it->second);
-            }
-            return absl::OkStatus();
-          case 5:
-            return r.ReadArray(v, "translation", &a.translation);
-          case 6:
-            return r.ReadArray(v, "size", &a.size_wlh);
-          case 7:
-            return r.ReadArray(v, "rotation", &a.rotation);
-          case 8:
-            return r.ReadToken(v, "prev", &a.prev_token);
-          case 9:
-            return r.ReadToken(v, "next", &a.next_token);
-          case 10:
-            return r.ReadInt32(v, "num_lidar_pts", &a.num_lidar_pts);
-          case 11:
-            return r.ReadInt32(v, "num_radar_pts", &a.num_radar_pts);
-        }
-        return absl::OkStatus();
-      });
+  return ReadTable(TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
+                   [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
+                     switch (f) {
+                       case 0:
+                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
+                         r.set_token(a.token);
+                         return absl::OkStatus();
+                       case 1:
+                         return r.ReadToken(v, "sample_token", &a.sample_token);
+                       case 2:
+                         return r.ReadToken(v, "instance_token", &a.instance_token);
+                       case 3:
+                         return r.ReadToken(v, "visibility_token", &a.visibility_token);
+                       case 4:
+                         BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
+                         for (const Token& t : scratch) {
+                           auto it = attribute_index.find(t);
+                           if (it == attribute_index.end()) {
+                             return r.Error("attribute_tokens",
+                                            absl::StrCat("names ", t.ToString(),
+                                                         ", which is no record of attribute.json"));
+                           }
+                           a.attributes.push_back(it->second);
+                         }
+                         return absl::OkStatus();
+                       case 5:
+                         return r.ReadArray(v, "translation", &a.translation);
+                       case 6:
+                         return r.ReadArray(v, "size", &a.size_wlh);
+                       case 7:
+                         return r.ReadArray(v, "rotation", &a.rotation);
+                       case 8:
+                         return r.ReadToken(v, "prev", &a.prev_token);
+                       case 9:
+                         return r.ReadToken(v, "next", &a.next_token);
+                       case 10:
+                         return r.ReadInt32(v, "num_lidar_pts", &a.num_lidar_pts);
+                       case 11:
+                         return r.ReadInt32(v, "num_radar_pts", &a.num_radar_pts);
+                     }
+                     return absl::OkStatus();
+                   });
 }
 
 absl::Status NuScenesLoader::ReadMaps() {
@@ -467,13 +473,13 @@ absl::Status NuScenesLoader::Run() {
       {"map", &NuScenesLoader::ReadMaps},
   };
   // Fail fast, before any parsing, on a missing table.
-  for (const char* table : {"category", "attribute", "visibility", "instance", "sensor",
-                            "calibrated_sensor", "ego_pose", "log", "scene", "sample",
-                            "sample_data", "sample_annotation", "map"}) {
+  for (const char* table :
+       {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
+        "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
     const std::string path = TablePath(table);
     if (!FileExists(path)) {
-      return absl::NotFoundError(absl::StrCat(path, ": table ", table,
-                                              " is missing (a v1.0 dataroot has all 13)"));
+      return absl::NotFoundError(
+          absl::StrCat(path, ": table ", table, " is missing (a v1.0 dataroot has all 13)"));
     }
   }
   std::vector<absl::Status> status(tasks.size());
@@ -507,13 +513,13 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("category"), n.tables_.category, &category));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("visibility"), n.tables_.visibility, &visibility));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sensor"), n.tables_.sensor, &sensor));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("calibrated_sensor"), n.tables_.calibrated_sensor,
-                                   &calibrated));
+  BEVEL_RETURN_IF_ERROR(
+      BuildIndex(TablePath("calibrated_sensor"), n.tables_.calibrated_sensor, &calibrated));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("ego_pose"), n.tables_.ego_pose, &ego_pose));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("log"), n.tables_.log, &log));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sample"), n.tables_.sample, &n.sample_index_));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sample_data"), n.tables_.sample_data,
-                                   &n.sample_data_index_));
+  BEVEL_RETURN_IF_ERROR(
+      BuildIndex(TablePath("sample_data"), n.tables_.sample_data, &n.sample_data_index_));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sample_annotation"), n.tables_.sample_annotation,
                                    &n.annotation_index_));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("instance"), n.tables_.instance, &n.instance_index_));
@@ -525,8 +531,8 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
       Instance& r = n.tables_.instance[i];
       BEVEL_RETURN_IF_ERROR(Resolve(category, r.category_token, false, path, i, r.token,
                                     "category_token", "category", &r.category));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.first_annotation_token, false, path,
-                                    i, r.token, "first_annotation_token", "sample_annotation",
+      BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.first_annotation_token, false, path, i,
+                                    r.token, "first_annotation_token", "sample_annotation",
                                     &r.first_annotation));
       BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.last_annotation_token, false, path, i,
                                     r.token, "last_annotation_token", "sample_annotation",
@@ -537,9 +543,8 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
     const std::string path = TablePath("calibrated_sensor");
     for (size_t i = 0; i < n.tables_.calibrated_sensor.size(); ++i) {
       CalibratedSensor& r = n.tables_.calibrated_sensor[i];
-      BEVEL_RETURN_IF_ERROR(
-          Resolve(sensor, r.sensor_token, false, path, i, r.token, "sensor_token", "sensor",
-                  &r.sensor));
+      BEVEL_RETURN_IF_ERROR(Resolve(sensor, r.sensor_token, false, path, i, r.token, "sensor_token",
+                                    "sensor", &r.sensor));
     }
   }
   {
@@ -548,10 +553,10 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
       Scene& r = n.tables_.scene[i];
       BEVEL_RETURN_IF_ERROR(
           Resolve(log, r.log_token, false, path, i, r.token, "log_token", "log", &r.log));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.first_sample_token, false, path, i,
-                                    r.token, "first_sample_token", "sample", &r.first_sample));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.last_sample_token, false, path, i,
-                                    r.token, "last_sample_token", "sample", &r.last_sample));
+      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.first_sample_token, false, path, i, r.token,
+                                    "first_sample_token", "sample", &r.first_sample));
+      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.last_sample_token, false, path, i, r.token,
+                                    "last_sample_token", "sample", &r.last_sample));
     }
   }
   {
@@ -574,8 +579,8 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
                                     "sample_token", "sample", &r.sample));
       BEVEL_RETURN_IF_ERROR(Resolve(ego_pose, r.ego_pose_token, false, path, i, r.token,
                                     "ego_pose_token", "ego_pose", &r.ego_pose));
-      BEVEL_RETURN_IF_ERROR(Resolve(calibrated, r.calibrated_sensor_token, false, path, i,
-                                    r.token, "calibrated_sensor_token", "calibrated_sensor",
+      BEVEL_RETURN_IF_ERROR(Resolve(calibrated, r.calibrated_sensor_token, false, path, i, r.token,
+                                    "calibrated_sensor_token", "calibrated_sensor",
                                     &r.calibrated_sensor));
       BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, r.prev_token, true, path, i, r.token,
                                     "prev", "sample_data", &r.prev));
@@ -617,7 +622,8 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
     }
   }
   n.sample_annotation_offsets_.assign(n.tables_.sample.size() + 1, 0);
-  for (const SampleAnnotation& a : n.tables_.sample_annotation) ++n.sample_annotation_offsets_[a.sample + 1];
+  for (const SampleAnnotation& a : n.tables_.sample_annotation)
+    ++n.sample_annotation_offsets_[a.sample + 1];
   for (size_t s = 0; s < n.tables_.sample.size(); ++s) {
     n.sample_annotation_offsets_[s + 1] += n.sample_annotation_offsets_[s];
   }
@@ -625,7 +631,8 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
   std::vector<int32_t> fill(n.sample_annotation_offsets_.begin(),
                             n.sample_annotation_offsets_.end() - 1);
   for (size_t i = 0; i < n.tables_.sample_annotation.size(); ++i) {
-    n.sample_annotation_list_[fill[n.tables_.sample_annotation[i].sample]++] = static_cast<int32_t>(i);
+    n.sample_annotation_list_[fill[n.tables_.sample_annotation[i].sample]++] =
+        static_cast<int32_t>(i);
   }
   return absl::OkStatus();
 }
@@ -641,19 +648,20 @@ absl::Status NuScenesLoader::Validate() {
   }
   absl::flat_hash_map<Token, int32_t> log_in_map;
   for (size_t m = 0; m < n.tables_.map.size(); ++m) {
-    for (const Token& t : n.tables_.map[m].log_tokens) log_in_map.emplace(t, static_cast<int32_t>(m));
+    for (const Token& t : n.tables_.map[m].log_tokens)
+      log_in_map.emplace(t, static_cast<int32_t>(m));
     const std::string file = absl::StrCat(n.dataroot_, "/", n.tables_.map[m].filename);
     if (n.tables_.map[m].filename.empty() || !FileExists(file)) {
       return absl::NotFoundError(absl::StrCat(map_path, ": record ", m, " (token ",
-                                              n.tables_.map[m].token.ToString(), "): field 'filename' ",
-                                              file, " does not exist"));
+                                              n.tables_.map[m].token.ToString(),
+                                              "): field 'filename' ", file, " does not exist"));
     }
   }
   for (size_t l = 0; l < n.tables_.log.size(); ++l) {
     if (!log_in_map.contains(n.tables_.log[l].token)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          TablePath("log"), ": record ", l, " (token ", n.tables_.log[l].token.ToString(),
-          "): no map's log_tokens name this log"));
+      return absl::InvalidArgumentError(absl::StrCat(TablePath("log"), ": record ", l, " (token ",
+                                                     n.tables_.log[l].token.ToString(),
+                                                     "): no map's log_tokens name this log"));
     }
   }
   // Cameras need what box_in_image uses.
@@ -671,12 +679,13 @@ absl::Status NuScenesLoader::Validate() {
   const std::string sd_path = TablePath("sample_data");
   for (size_t i = 0; i < n.tables_.sample_data.size(); ++i) {
     const SampleData& sd = n.tables_.sample_data[i];
-    const Sensor& sensor = n.tables_.sensor[n.tables_.calibrated_sensor[sd.calibrated_sensor].sensor];
+    const Sensor& sensor =
+        n.tables_.sensor[n.tables_.calibrated_sensor[sd.calibrated_sensor].sensor];
     if (sensor.modality == "camera" && (sd.width <= 0 || sd.height <= 0)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          sd_path, ": record ", i, " (token ", sd.token.ToString(), "): field '",
-          sd.width <= 0 ? "width" : "height", "' is missing or not positive for camera ",
-          sensor.channel));
+      return absl::InvalidArgumentError(
+          absl::StrCat(sd_path, ": record ", i, " (token ", sd.token.ToString(), "): field '",
+                       sd.width <= 0 ? "width" : "height",
+                       "' is missing or not positive for camera ", sensor.channel));
     }
   }
   return absl::OkStatus();
@@ -690,9 +699,8 @@ absl::StatusOr<std::unique_ptr<NuScenes>> NuScenes::Load(const std::string& data
   nusc->version_ = version;
   const std::string version_dir = absl::StrCat(dataroot, "/", version);
   if (!FileExists(version_dir)) {
-    return absl::NotFoundError(
-        absl::StrCat(version_dir, ": no such folder (dataroot ", dataroot, ", version ", version,
-                     ")"));
+    return absl::NotFoundError(absl::StrCat(version_dir, ": no such folder (dataroot ", dataroot,
+                                            ", version ", version, ")"));
   }
   NuScenesLoader loader(nusc.get(), options);
   BEVEL_RETURN_IF_ERROR(loader.Run());
@@ -732,7 +740,8 @@ std::vector<int32_t> NuScenes::SceneSamples(int32_t scene) const {
 std::vector<int32_t> NuScenes::InstanceAnnotations(int32_t instance) const {
   std::vector<int32_t> out;
   for (int32_t a = tables_.instance[instance].first_annotation;
-       a != kNone && out.size() <= tables_.sample_annotation.size(); a = tables_.sample_annotation[a].next) {
+       a != kNone && out.size() <= tables_.sample_annotation.size();
+       a = tables_.sample_annotation[a].next) {
     out.push_back(a);
   }
   return out;

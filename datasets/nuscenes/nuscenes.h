@@ -17,8 +17,8 @@
 #include <cstdint>
 #include <memory>
 #include <string>
-#include "absl/strings/string_view.h"
 #include <vector>
+#include "absl/strings/string_view.h"
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/statusor.h"
@@ -51,13 +51,17 @@ class NuScenes {
   const std::vector<Visibility>& visibilities() const { return tables_.visibility; }
   const std::vector<Instance>& instances() const { return tables_.instance; }
   const std::vector<Sensor>& sensors() const { return tables_.sensor; }
-  const std::vector<CalibratedSensor>& calibrated_sensors() const { return tables_.calibrated_sensor; }
+  const std::vector<CalibratedSensor>& calibrated_sensors() const {
+    return tables_.calibrated_sensor;
+  }
   const std::vector<EgoPose>& ego_poses() const { return tables_.ego_pose; }
   const std::vector<Log>& logs() const { return tables_.log; }
   const std::vector<Scene>& scenes() const { return tables_.scene; }
   const std::vector<Sample>& samples() const { return tables_.sample; }
   const std::vector<SampleData>& sample_data() const { return tables_.sample_data; }
-  const std::vector<SampleAnnotation>& sample_annotations() const { return tables_.sample_annotation; }
+  const std::vector<SampleAnnotation>& sample_annotations() const {
+    return tables_.sample_annotation;
+  }
   const std::vector<Map>& maps() const { return tables_.map; }
 
   // Token to index within one table (tokens are unique per table, not across tables: an

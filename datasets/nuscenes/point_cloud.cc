@@ -16,10 +16,10 @@ absl::StatusOr<PointCloud> ReadPcdBin(const std::string& path) {
   BEVEL_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
   constexpr std::size_t kPointBytes = kPcdBinColumns * sizeof(float);
   if (bytes.size() % kPointBytes != 0) {
-    return absl::DataLossError(absl::StrCat(
-        path, ": ", bytes.size(), " bytes is not a whole number of 20-byte points (",
-        bytes.size() / kPointBytes, " points and ", bytes.size() % kPointBytes,
-        " bytes): truncated or not a nuScenes .pcd.bin"));
+    return absl::DataLossError(
+        absl::StrCat(path, ": ", bytes.size(), " bytes is not a whole number of 20-byte points (",
+                     bytes.size() / kPointBytes, " points and ", bytes.size() % kPointBytes,
+                     " bytes): truncated or not a nuScenes .pcd.bin"));
   }
   const std::size_t count = bytes.size() / kPointBytes;
   PointCloud cloud;
@@ -45,9 +45,8 @@ absl::Status WritePcdBin(const std::string& path, const std::vector<float>& poin
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": ", points.size(), " floats is not a multiple of 5 columns"));
   }
-  return WriteFileAtomically(
-      path, absl::string_view(reinterpret_cast<const char*>(points.data()),
-                              points.size() * sizeof(float)));
+  return WriteFileAtomically(path, absl::string_view(reinterpret_cast<const char*>(points.data()),
+                                                     points.size() * sizeof(float)));
 }
 
 }  // namespace bevel::nuscenes

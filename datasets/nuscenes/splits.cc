@@ -32,8 +32,8 @@ absl::StatusOr<std::vector<std::string>> OfficialSplit(absl::string_view name) {
   if (name == "test") return Lines(kSplitTest);
   if (name == "mini_train") return Lines(kSplitMiniTrain);
   if (name == "mini_val") return Lines(kSplitMiniVal);
-  return absl::InvalidArgumentError(absl::StrCat(
-      "unknown official split '", name, "' (train, val, test, mini_train, mini_val)"));
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown official split '", name, "' (train, val, test, mini_train, mini_val)"));
 }
 
 std::string OfficialSplitOf(absl::string_view scene_name) {

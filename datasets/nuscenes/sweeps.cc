@@ -67,8 +67,7 @@ absl::StatusOr<PointCloud> AccumulateSweeps(const NuScenes& nusc, int32_t sample
   const int32_t ref = nusc.SampleDataOf(sample, options.channel);
   if (ref == kNone) {
     return absl::NotFoundError(absl::StrCat("sample ", nusc.samples()[sample].token.ToString(),
-                                            " has no keyframe ", options.channel,
-                                            " sample_data"));
+                                            " has no keyframe ", options.channel, " sample_data"));
   }
   const SampleData& ref_sd = nusc.sample_data()[ref];
   const Eigen::Matrix4d ref_from_car = EgoFromSensor(nusc, ref_sd).inverse().ToMatrix();
@@ -79,7 +78,8 @@ absl::StatusOr<PointCloud> AccumulateSweeps(const NuScenes& nusc, int32_t sample
   std::vector<Eigen::Matrix4d> transforms;
   std::vector<double> lags;
   clouds.reserve(options.nsweeps);
-  for (int32_t sd_index = ref; sd_index != kNone && static_cast<int>(clouds.size()) < options.nsweeps;
+  for (int32_t sd_index = ref;
+       sd_index != kNone && static_cast<int>(clouds.size()) < options.nsweeps;
        sd_index = nusc.sample_data()[sd_index].prev) {
     const SampleData& sd = nusc.sample_data()[sd_index];
     BEVEL_ASSIGN_OR_RETURN(PointCloud cloud, ReadPcdBin(nusc.PathOf(sd)));
@@ -89,12 +89,11 @@ absl::StatusOr<PointCloud> AccumulateSweeps(const NuScenes& nusc, int32_t sample
     // The devkit's reduce(np.dot, [...]) multiplies left to right.
     const Eigen::Matrix4d car_from_sweep =
         Eigen::Matrix4d(car_from_global * global_from_car) * car_from_current;
-    transforms.push_back(options.frame == SweepFrame::kReferenceSensor
-                             ? Eigen::Matrix4d(
-                                   Eigen::Matrix4d(ref_from_car * car_from_global) *
-                                   global_from_car) *
-                                   car_from_current
-                             : car_from_sweep);
+    transforms.push_back(
+        options.frame == SweepFrame::kReferenceSensor
+            ? Eigen::Matrix4d(Eigen::Matrix4d(ref_from_car * car_from_global) * global_from_car) *
+                  car_from_current
+            : car_from_sweep);
     lags.push_back(ref_time_s - 1e-6 * static_cast<double>(sd.timestamp_us));
   }
   std::vector<const PointCloud*> pointers;

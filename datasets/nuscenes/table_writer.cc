@@ -13,7 +13,10 @@ namespace {
 // A minimal JSON emitter for flat records.
 class Json {
  public:
-  void BeginArray() { out_ += "[\n"; first_record_ = true; }
+  void BeginArray() {
+    out_ += "[\n";
+    first_record_ = true;
+  }
   void EndArray() { out_ += "\n]\n"; }
   void BeginRecord() {
     out_ += first_record_ ? "{" : ",\n{";
@@ -215,9 +218,8 @@ std::string TableJson(const Tables& t, const std::string& table) {
       j.Int("timestamp", r.timestamp_us);
       // The devkit's files say pcd for point clouds and jpg for images.
       absl::string_view name = r.filename;
-      j.String("fileformat", name.size() >= 4 && name.substr(name.size() - 4) == ".jpg"
-                                 ? "jpg"
-                                 : "pcd");
+      j.String("fileformat",
+               name.size() >= 4 && name.substr(name.size() - 4) == ".jpg" ? "jpg" : "pcd");
       j.Bool("is_key_frame", r.is_key_frame);
       j.Int("height", r.height);
       j.Int("width", r.width);
@@ -257,9 +259,9 @@ std::string TableJson(const Tables& t, const std::string& table) {
 
 absl::Status WriteTables(const std::string& dataroot, const std::string& version,
                          const Tables& tables) {
-  for (const char* table : {"category", "attribute", "visibility", "instance", "sensor",
-                            "calibrated_sensor", "ego_pose", "log", "scene", "sample",
-                            "sample_data", "sample_annotation", "map"}) {
+  for (const char* table :
+       {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
+        "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
     BEVEL_RETURN_IF_ERROR(WriteFileAtomically(
         absl::StrCat(dataroot, "/", version, "/", table, ".json"), TableJson(tables, table)));
   }

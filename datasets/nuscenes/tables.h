@@ -7,8 +7,8 @@
 #include <array>
 #include <cstdint>
 #include <string>
-#include "absl/strings/string_view.h"
 #include <vector>
+#include "absl/strings/string_view.h"
 
 #include "Eigen/Core"
 #include "absl/container/inlined_vector.h"

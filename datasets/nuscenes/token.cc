@@ -20,9 +20,8 @@ int HexValue(char c) {
 
 absl::StatusOr<Token> Token::Parse(absl::string_view text) {
   if (text.empty()) return Token();
-  if (text.size() <= 18 && std::all_of(text.begin(), text.end(), [](char c) {
-        return c >= '0' && c <= '9';
-      })) {
+  if (text.size() <= 18 &&
+      std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; })) {
     Token token;
     token.kind_ = Kind::kDecimal;
     for (char c : text) token.lo_ = token.lo_ * 10 + static_cast<uint64_t>(c - '0');

@@ -41,14 +41,12 @@ absl::Status ResolveWindowConfig(WindowConfig* config) {
   if (config->stride() < 1) return bad("stride", absl::StrCat(config->stride(), " < 1"));
   if (!(config->min_speed_mps() >= 0) || !(config->max_speed_mps() >= config->min_speed_mps())) {
     return bad("min_speed_mps", absl::StrCat("need 0 <= min_speed_mps (", config->min_speed_mps(),
-                                             ") <= max_speed_mps (", config->max_speed_mps(),
-                                             ")"));
+                                             ") <= max_speed_mps (", config->max_speed_mps(), ")"));
   }
   if (!(config->max_distance_m() > 0)) {
     return bad("max_distance_m", absl::StrCat(config->max_distance_m(), " is not positive"));
   }
-  if (config->min_visible_cameras() < 0 ||
-      config->min_visible_cameras() > config->cameras_size()) {
+  if (config->min_visible_cameras() < 0 || config->min_visible_cameras() > config->cameras_size()) {
     return bad("min_visible_cameras",
                absl::StrCat(config->min_visible_cameras(), " is outside 0..",
                             config->cameras_size(), " (the number of cameras)"));
@@ -78,8 +76,7 @@ absl::StatusOr<absl::flat_hash_map<std::string, std::string>> SceneSplits(
         auto [it, inserted] = out.emplace(scene, split.name());
         if (!inserted && it->second != split.name()) {
           return absl::InvalidArgumentError(absl::StrCat("scene ", scene, " is in both split ",
-                                                         it->second, " and split ",
-                                                         split.name()));
+                                                         it->second, " and split ", split.name()));
         }
       }
     }
@@ -105,8 +102,8 @@ KeepResult CheckAnnotation(const NuScenes& nusc, int32_t annotation, const Windo
   const int32_t ref = nusc.SampleDataOf(ann.sample, config.reference_channel());
   if (ref == kNone) return KeepResult::kDistance;
   const EgoPose& ego = nusc.ego_poses()[nusc.sample_data()[ref].ego_pose];
-  const double distance_m = std::hypot(ann.translation[0] - ego.translation[0],
-                                       ann.translation[1] - ego.translation[1]);
+  const double distance_m =
+      std::hypot(ann.translation[0] - ego.translation[0], ann.translation[1] - ego.translation[1]);
   if (distance_m > config.max_distance_m()) return KeepResult::kDistance;
   int visible = 0;
   for (const std::string& camera : config.cameras()) {
@@ -182,8 +179,7 @@ absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfi
       std::vector<int32_t> run;
       bool instance_has_windows = false;
       auto flush = [&] {
-        for (int start = 0; start + T <= static_cast<int>(run.size());
-             start += config.stride()) {
+        for (int start = 0; start + T <= static_cast<int>(run.size()); start += config.stride()) {
           Window& w = *index.add_windows();
           w.set_id(index.windows_size() - 1);
           w.set_split(split_it->second);
@@ -230,9 +226,9 @@ absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfi
 
 std::string WindowSummaryText(const WindowIndex& index) {
   const WindowSummary& s = index.summary();
-  std::string out = absl::StrFormat("windows of %d frames, %s, from %s/%s\n\n",
-                                    index.config().num_frames(), index.config().category(),
-                                    index.dataroot(), index.version());
+  std::string out =
+      absl::StrFormat("windows of %d frames, %s, from %s/%s\n\n", index.config().num_frames(),
+                      index.config().category(), index.dataroot(), index.version());
   absl::StrAppendFormat(&out, "%-12s %8s %18s %10s %8s\n", "split", "scenes", "scenes w/ windows",
                         "instances", "windows");
   for (const SplitSummary& split : s.splits()) {

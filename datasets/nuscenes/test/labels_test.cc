@@ -24,8 +24,8 @@ class BoxVelocityTest : public ::testing::Test {
   void SetUp() override {
     full_ = data_.AddCar({110, 201, 0.8}, {8, 1});
     single_ = data_.AddCar({120, 190, 0.8}, {3, 0}, {2});
-    start_gap_ = data_.AddCar({90, 210, 0.8}, {4, -2}, {0, 4});      // 2.0 s apart
-    edge_gap_ = data_.AddCar({90, 215, 0.8}, {4, -2}, {0, 3, 4});    // 1.5 s, then 0.5 s
+    start_gap_ = data_.AddCar({90, 210, 0.8}, {4, -2}, {0, 4});       // 2.0 s apart
+    edge_gap_ = data_.AddCar({90, 215, 0.8}, {4, -2}, {0, 3, 4});     // 1.5 s, then 0.5 s
     centred_gap_ = data_.AddCar({95, 220, 0.8}, {-6, 0}, {0, 4, 7});  // 2.0 s, then 1.5 s
     wide_gap_ = data_.AddCar({95, 225, 0.8}, {-6, 0}, {0, 1, 8});     // 0.5 s, then 3.5 s
     ASSERT_OK_AND_ASSIGN(nusc_, NuScenes::Load(data_.Write(TestDir()), kVersion));

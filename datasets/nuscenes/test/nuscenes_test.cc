@@ -91,9 +91,9 @@ TEST_F(NuScenesTest, OneThreadAndTwoThreadsAgree) {
 
 TEST_F(NuScenesTest, WrittenTablesReadBackIdentically) {
   ASSERT_OK_AND_ASSIGN(auto nusc, Load());
-  for (const char* table : {"category", "attribute", "visibility", "instance", "sensor",
-                            "calibrated_sensor", "ego_pose", "log", "scene", "sample",
-                            "sample_data", "sample_annotation", "map"}) {
+  for (const char* table :
+       {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
+        "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
     EXPECT_EQ(TableJson(nusc->tables(), table), *ReadFileToString(TablePath(table))) << table;
   }
 }
@@ -199,10 +199,10 @@ TEST_F(NuScenesTest, DanglingTokenNamesFieldAndTargetTable) {
   const std::string sample_token = data_.builder.tables().sample[3].token.ToString();
   Corrupt("sample_annotation", "\"sample_token\": \"" + sample_token,
           "\"sample_token\": \"" + std::string(32, 'f'));
-  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
-                               AllOf(HasSubstr("sample_annotation.json"),
-                                     HasSubstr("field 'sample_token'"),
-                                     HasSubstr("names no record of sample.json"))));
+  EXPECT_THAT(Load(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("sample_annotation.json"), HasSubstr("field 'sample_token'"),
+                             HasSubstr("names no record of sample.json"))));
 }
 
 TEST_F(NuScenesTest, MalformedTokenNamesTheField) {
@@ -253,9 +253,9 @@ TEST_F(NuScenesTest, CameraWithoutIntrinsicIsRefused) {
   const size_t end = text.find("]]", at);
   text.replace(at, end + 2 - at, "\"camera_intrinsic\": []");
   ASSERT_OK(WriteFileAtomically(TablePath("calibrated_sensor"), text));
-  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
-                               AllOf(HasSubstr("calibrated_sensor.json"),
-                                     HasSubstr("camera_intrinsic"))));
+  EXPECT_THAT(Load(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("calibrated_sensor.json"), HasSubstr("camera_intrinsic"))));
 }
 
 }  // namespace

@@ -60,10 +60,10 @@ TEST(PointCloudTest, TruncatedFileIsDataLossNamingTheFile) {
   ASSERT_OK(WritePcdBin(Temp("full.pcd.bin"), points));
   ASSERT_OK_AND_ASSIGN(std::string bytes, ReadFileToString(Temp("full.pcd.bin")));
   ASSERT_OK(WriteFileAtomically(Temp("cut.pcd.bin"), bytes.substr(0, 33)));
-  EXPECT_THAT(ReadPcdBin(Temp("cut.pcd.bin")),
-              StatusIs(absl::StatusCode::kDataLoss,
-                       AllOf(HasSubstr("cut.pcd.bin"), HasSubstr("33 bytes"),
-                             HasSubstr("1 points and 13 bytes"))));
+  EXPECT_THAT(
+      ReadPcdBin(Temp("cut.pcd.bin")),
+      StatusIs(absl::StatusCode::kDataLoss, AllOf(HasSubstr("cut.pcd.bin"), HasSubstr("33 bytes"),
+                                                  HasSubstr("1 points and 13 bytes"))));
 }
 
 TEST(PointCloudTest, SizeNotMultipleOf20IsAnError) {

@@ -13,8 +13,8 @@ using ::bevel::testing::StatusIs;
 TEST(SplitsTest, OfficialSplitSizesAndDisjointness) {
   // The devkit's splits.py: 700 train, 150 val, 150 test, 8 + 2 mini scenes.
   absl::flat_hash_set<std::string> all;
-  for (auto [name, size] : std::vector<std::pair<const char*, int>>{
-           {"train", 700}, {"val", 150}, {"test", 150}}) {
+  for (auto [name, size] :
+       std::vector<std::pair<const char*, int>>{{"train", 700}, {"val", 150}, {"test", 150}}) {
     ASSERT_OK_AND_ASSIGN(std::vector<std::string> scenes, OfficialSplit(name));
     EXPECT_EQ(static_cast<int>(scenes.size()), size) << name;
     for (const std::string& scene : scenes) {
@@ -30,8 +30,8 @@ TEST(SplitsTest, OfficialSplitSizesAndDisjointness) {
   EXPECT_EQ(OfficialSplitOf("scene-0103"), "val");
   EXPECT_EQ(OfficialSplitOf("scene-0061"), "train");
   EXPECT_EQ(OfficialSplitOf("synthetic-tiny-0001"), "");
-  EXPECT_THAT(OfficialSplit("trainval"), StatusIs(absl::StatusCode::kInvalidArgument,
-                                                  ::testing::HasSubstr("trainval")));
+  EXPECT_THAT(OfficialSplit("trainval"),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("trainval")));
 }
 
 }  // namespace

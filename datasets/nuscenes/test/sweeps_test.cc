@@ -41,9 +41,8 @@ TEST(SweepsTest, SceneStartGivesFewerSweepsWithDevkitTransformsAndLags) {
     // Sweeps come newest first; lidar_sample_data index 4 - j, tagged in intensity.
     const int32_t sd = data.lidar_sample_data[4 - j];
     const int64_t sweep_us = nusc->sample_data()[sd].timestamp_us;
-    EXPECT_EQ(cloud.time_lag_s[2 * j],
-              static_cast<float>(1e-6 * static_cast<double>(ref_us) -
-                                 1e-6 * static_cast<double>(sweep_us)));
+    EXPECT_EQ(cloud.time_lag_s[2 * j], static_cast<float>(1e-6 * static_cast<double>(ref_us) -
+                                                          1e-6 * static_cast<double>(sweep_us)));
     EXPECT_NEAR(cloud.time_lag_s[2 * j], 0.25 * j, 1e-6);
     EXPECT_EQ(cloud.intensity(2 * j), static_cast<float>(4 - j));
     EXPECT_EQ(cloud.intensity(2 * j + 1), 200.f);

@@ -34,8 +34,8 @@ TEST(TokenTest, VisibilityStyleDecimalTokens) {
 }
 
 TEST(TokenTest, MalformedTokensAreErrors) {
-  EXPECT_THAT(Token::Parse("ca9a282c"), StatusIs(absl::StatusCode::kInvalidArgument,
-                                                  HasSubstr("8 characters")));
+  EXPECT_THAT(Token::Parse("ca9a282c"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("8 characters")));
   EXPECT_THAT(Token::Parse("za9a282c9e77460f8360f564131a8af5"),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("non-hex")));
 }

@@ -14,10 +14,10 @@
 namespace bevel::nuscenes {
 namespace {
 
+using ::bevel::testing::StatusIs;
+using ::testing::HasSubstr;
 using testing::kVersion;
 using testing::SmallDataset;
-using ::testing::HasSubstr;
-using ::bevel::testing::StatusIs;
 
 std::string TestDir() {
   return absl::StrCat(std::getenv("TEST_TMPDIR"), "/",
@@ -32,19 +32,15 @@ WindowConfig ResolvedConfig(const std::string& text = "") {
 }
 
 WindowConfig TrainConfig(const std::string& extra = "") {
-  return ResolvedConfig(
-      absl::StrCat("split { name: 'train' scenes: 'handmade-0001' } ", extra));
+  return ResolvedConfig(absl::StrCat("split { name: 'train' scenes: 'handmade-0001' } ", extra));
 }
 
 // Six keyframes, the ego at 5 m/s along +x from (100, 200).
 class WindowsTest : public ::testing::Test {
  protected:
-  void Load() {
-    ASSERT_OK_AND_ASSIGN(nusc_, NuScenes::Load(data_.Write(TestDir()), kVersion));
-  }
+  void Load() { ASSERT_OK_AND_ASSIGN(nusc_, NuScenes::Load(data_.Write(TestDir()), kVersion)); }
   KeepResult Check(int32_t instance, int k, Eigen::Vector2d* label = nullptr) {
-    return CheckAnnotation(*nusc_, nusc_->InstanceAnnotations(instance)[k], TrainConfig(),
-                           label);
+    return CheckAnnotation(*nusc_, nusc_->InstanceAnnotations(instance)[k], TrainConfig(), label);
   }
 
   SmallDataset data_{6, 0, 5.0, "handmade-0001"};
@@ -75,11 +71,11 @@ TEST_F(WindowsTest, ResolveFillsCamerasSplitsAndChecksRanges) {
 TEST_F(WindowsTest, EachFilterRemovesWhatItShould) {
   const int32_t good = data_.AddCar({115, 202, 0.8}, {8, 0});
   const int32_t truck = data_.AddCar({115, 196, 0.8}, {8, 0}, {}, "vehicle.truck");
-  const int32_t lone = data_.AddCar({120, 195, 0.8}, {8, 0}, {3});        // NaN label
-  const int32_t slow = data_.AddCar({110, 205, 0.8}, {0.2, 0});           // under 0.5 m/s
-  const int32_t fast = data_.AddCar({110, 190, 0.8}, {31, 0});            // over 30 m/s
-  const int32_t far = data_.AddCar({100, 260, 0.8}, {5, 0});              // 60 m to the left
-  const int32_t overhead = data_.AddCar({101, 200, 30.0}, {5, 0});        // seen by no camera
+  const int32_t lone = data_.AddCar({120, 195, 0.8}, {8, 0}, {3});  // NaN label
+  const int32_t slow = data_.AddCar({110, 205, 0.8}, {0.2, 0});     // under 0.5 m/s
+  const int32_t fast = data_.AddCar({110, 190, 0.8}, {31, 0});      // over 30 m/s
+  const int32_t far = data_.AddCar({100, 260, 0.8}, {5, 0});        // 60 m to the left
+  const int32_t overhead = data_.AddCar({101, 200, 30.0}, {5, 0});  // seen by no camera
   Load();
   Eigen::Vector2d label;
   EXPECT_EQ(Check(good, 2, &label), KeepResult::kKept);
@@ -107,8 +103,7 @@ TEST_F(WindowsTest, EachFilterRemovesWhatItShould) {
   for (int w = 0; w < 3; ++w) {
     EXPECT_EQ(index.windows(w).id(), w);
     EXPECT_EQ(index.windows(w).split(), "train");
-    EXPECT_EQ(index.windows(w).instance_token(),
-              nusc_->instances()[good].token.ToString());
+    EXPECT_EQ(index.windows(w).instance_token(), nusc_->instances()[good].token.ToString());
     ASSERT_EQ(index.windows(w).frames_size(), 4);
     for (int k = 0; k < 4; ++k) {
       EXPECT_EQ(index.windows(w).frames(k).timestamp_us(),
@@ -133,21 +128,20 @@ TEST_F(WindowsTest, ThresholdsAreInclusiveConfigFields) {
   EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig(), nullptr), KeepResult::kSpeed);
   EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0.2"), nullptr),
             KeepResult::kKept);
-  EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0.1 max_speed_mps: 0.15"),
-                            nullptr),
-            KeepResult::kSpeed);
+  EXPECT_EQ(
+      CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0.1 max_speed_mps: 0.15"), nullptr),
+      KeepResult::kSpeed);
   // The ego is at (105, 200) at keyframe 2, the car at (110.2, 205): 7.21 m away.
-  EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0 max_distance_m: 7"),
-                            nullptr),
+  EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0 max_distance_m: 7"), nullptr),
             KeepResult::kDistance);
-  EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0 category: 'vehicle.bus'"),
+  EXPECT_EQ(
+      CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0 category: 'vehicle.bus'"), nullptr),
+      KeepResult::kCategory);
+  EXPECT_EQ(
+      CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0 cameras: 'CAM_BACK'"), nullptr),
+      KeepResult::kVisibility);  // it is ahead and to the left
+  EXPECT_EQ(CheckAnnotation(*nusc_, a, TrainConfig("min_speed_mps: 0 cameras: 'CAM_FRONT_LEFT'"),
                             nullptr),
-            KeepResult::kCategory);
-  EXPECT_EQ(CheckAnnotation(*nusc_, a,
-                            TrainConfig("min_speed_mps: 0 cameras: 'CAM_BACK'"), nullptr),
-            KeepResult::kVisibility);  // it is ahead and to the left
-  EXPECT_EQ(CheckAnnotation(*nusc_, a,
-                            TrainConfig("min_speed_mps: 0 cameras: 'CAM_FRONT_LEFT'"), nullptr),
             KeepResult::kKept);
 }
 
@@ -181,9 +175,8 @@ TEST_F(WindowsTest, SplitsFromConfigFileOrOfficialNames) {
   EXPECT_THAT(WindowSummaryText(none), HasSubstr("1 scenes are in no split"));
 
   // A split file beside the tables.
-  ASSERT_OK(WriteFileAtomically(
-      absl::StrCat(TestDir(), "/", kVersion, "/splits.textproto"),
-      "splits { name: 'val' scenes: 'handmade-0001' }\n"));
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(TestDir(), "/", kVersion, "/splits.textproto"),
+                                "splits { name: 'val' scenes: 'handmade-0001' }\n"));
   ASSERT_OK_AND_ASSIGN(WindowIndex from_file,
                        BuildWindows(*nusc_, ResolvedConfig("split_file: 'splits.textproto'")));
   ASSERT_EQ(from_file.windows_size(), 3);

@@ -1,0 +1,72 @@
+# The synthetic nuScenes-format world: roads, traffic, structures, a ray-cast spinning LiDAR,
+# and the generator that writes a complete dataroot (bevel's built-in dataset).
+load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
+
+package(default_visibility = ["//visibility:public"])
+
+# Ray casting is the hot loop; keep it optimized in fastbuild tests too.
+HOT_COPTS = ["-O2"]
+
+bevel_cc_proto(
+    name = "synthetic_proto",
+    src = "synthetic.proto",
+)
+
+cc_library(
+    name = "world",
+    copts = HOT_COPTS,
+    srcs = ["world.cc"],
+    hdrs = ["world.h"],
+    deps = [
+        ":synthetic_proto",
+        "//perception/geometry:box",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
+    name = "lidar_sim",
+    copts = HOT_COPTS,
+    srcs = ["lidar_sim.cc"],
+    hdrs = ["lidar_sim.h"],
+    deps = [
+        ":synthetic_proto",
+        ":world",
+        "//perception/geometry:rigid_transform",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
+    name = "presets",
+    srcs = ["presets.cc"],
+    hdrs = ["presets.h"],
+    deps = [
+        ":synthetic_proto",
+        "//third_party:absl",
+        "//third_party:protobuf",
+    ],
+)
+
+cc_library(
+    name = "generator",
+    copts = HOT_COPTS,
+    srcs = ["generator.cc"],
+    hdrs = ["generator.h"],
+    deps = [
+        ":lidar_sim",
+        ":presets",
+        ":synthetic_proto",
+        ":world",
+        "//datasets/nuscenes:dataset_builder",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:windows_proto",
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)

@@ -1,0 +1,342 @@
+#include "datasets/synthetic/generator.h"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "datasets/nuscenes/dataset_builder.h"
+#include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/windows.pb.h"
+#include "datasets/synthetic/lidar_sim.h"
+#include "datasets/synthetic/presets.h"
+#include "datasets/synthetic/world.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::synthetic {
+namespace {
+
+using geometry::RigidTransform;
+using nuscenes::DatasetBuilder;
+
+constexpr int64_t kSweepUs = 50'000;  // 20 Hz
+constexpr int64_t kFirstTimestampUs = 1'600'000'000'000'000;
+constexpr int64_t kSceneSpacingUs = 120'000'000;
+
+constexpr const char* kRadarChannels[5] = {"RADAR_FRONT", "RADAR_FRONT_LEFT", "RADAR_FRONT_RIGHT",
+                                           "RADAR_BACK_LEFT", "RADAR_BACK_RIGHT"};
+
+uint64_t Mix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+// nuScenes' LIDAR_TOP calibration: 0.94 m ahead of the rear axle, 1.84 m up, turned by -90
+// degrees about z (its +x points to the ego's right).
+RigidTransform LidarCalibration() {
+  return RigidTransform::FromNuScenes({0.943713, 0.0, 1.84023},
+                                      geometry::QuaternionFromYaw(-M_PI / 2));
+}
+
+// What a worker computes for one scene.
+struct SceneSim {
+  absl::Status status;
+  World world;
+  // [keyframe][vehicle]: lidar returns at that keyframe's sweep and visibility level.
+  std::vector<std::vector<int32_t>> points;
+  std::vector<std::vector<int32_t>> visibility;
+  int64_t lidar_points = 0;
+  int64_t rays = 0;
+  double seconds = 0;
+};
+
+std::string LidarFile(const World& w, int64_t ts, bool keyframe) {
+  return absl::StrCat(keyframe ? "samples" : "sweeps", "/LIDAR_TOP/", w.scene_name, "__LIDAR_TOP__",
+                      ts, ".pcd.bin");
+}
+
+int64_t SceneStartUs(int scene) { return kFirstTimestampUs + scene * kSceneSpacingUs; }
+
+double PlanarDistance(const geometry::Box3d& box, const RigidTransform& ego) {
+  return std::hypot(box.center_m.x() - ego.translation().x(),
+                    box.center_m.y() - ego.translation().y());
+}
+
+int32_t PointsInBox(const std::vector<float>& points, const geometry::Box3d& box_global,
+                    const RigidTransform& T_global_from_lidar) {
+  const RigidTransform T_box_from_lidar = box_global.pose().inverse() * T_global_from_lidar;
+  const Eigen::Vector3d half(0.5 * box_global.size_wlh_m[1], 0.5 * box_global.size_wlh_m[0],
+                             0.5 * box_global.size_wlh_m[2]);
+  // Cheap rejection in the sensor frame first: the box's bounding sphere.
+  const Eigen::Vector3d centre = T_global_from_lidar.inverse() * box_global.center_m;
+  const double r2 = half.squaredNorm();
+  int32_t n = 0;
+  for (size_t i = 0; i + 4 < points.size(); i += 5) {
+    const Eigen::Vector3d p(points[i], points[i + 1], points[i + 2]);
+    if ((p - centre).squaredNorm() > r2) continue;
+    const Eigen::Vector3d q = T_box_from_lidar * p;
+    if (std::abs(q.x()) <= half.x() && std::abs(q.y()) <= half.y() && std::abs(q.z()) <= half.z()) {
+      ++n;
+    }
+  }
+  return n;
+}
+
+SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::string& out_dir) {
+  const auto start = std::chrono::steady_clock::now();
+  SceneSim sim;
+  sim.world = MakeWorld(config, scene);
+  const World& w = sim.world;
+  const int K = config.keyframes_per_scene(), S = config.sweeps_per_keyframe();
+  const size_t V = w.vehicles.size();
+  sim.points.assign(K, std::vector<int32_t>(V, 0));
+  sim.visibility.assign(K, std::vector<int32_t>(V, 0));
+  Raycaster caster(w);
+  Rng rng(Mix(Mix(config.seed() ^ 0x11da5ULL) + static_cast<uint64_t>(scene)));
+  const RigidTransform T_ego_from_lidar = LidarCalibration();
+  const int64_t t0 = SceneStartUs(scene);
+  const double range = config.annotation_range_m();
+  for (int sweep = 0; sweep <= (K - 1) * S; ++sweep) {
+    const bool keyframe = sweep % S == 0;
+    const int64_t ts = t0 + sweep * kSweepUs;
+    const double t = 1e-6 * static_cast<double>(ts - t0);
+    if (config.write_points()) {
+      LidarSweep lidar = SimulateSweep(w, config.lidar(), T_ego_from_lidar, t, &caster, &rng);
+      sim.lidar_points += static_cast<int64_t>(lidar.points.size() / 5);
+      const absl::Status status = nuscenes::WritePcdBin(
+          absl::StrCat(out_dir, "/", LidarFile(w, ts, keyframe)), lidar.points);
+      if (!status.ok()) {
+        sim.status = status;
+        return sim;
+      }
+      if (keyframe) {
+        // num_lidar_pts as the devkit counts it: every point inside the annotation box.
+        const RigidTransform T_global_from_lidar = w.ego.PoseAt(t) * T_ego_from_lidar;
+        for (size_t v = 0; v < V; ++v) {
+          sim.points[sweep / S][v] =
+              PointsInBox(lidar.points, w.vehicles[v].BoxAt(t), T_global_from_lidar);
+        }
+      }
+    }
+    if (!keyframe) continue;
+    // Visibility from the sensor, with every vehicle where the annotation puts it.
+    const int k = sweep / S;
+    const RigidTransform ego = w.ego.PoseAt(t);
+    std::vector<OrientedBox> shapes;
+    std::vector<geometry::Box3d> boxes(V);
+    for (size_t v = 0; v < V; ++v) {
+      boxes[v] = w.vehicles[v].BoxAt(t);
+      VehicleShape(w.vehicles[v], static_cast<int32_t>(v), boxes[v], &shapes);
+    }
+    caster.SetDynamic(std::move(shapes));
+    const Eigen::Vector3d viewpoint = (ego * T_ego_from_lidar).translation();
+    for (size_t v = 0; v < V; ++v) {
+      const double d = PlanarDistance(boxes[v], ego);
+      if (d > range) continue;
+      sim.visibility[k][v] = VisibilityLevel(caster, boxes[v], static_cast<int32_t>(v), viewpoint);
+      if (!config.write_points()) {
+        // Tables only: a plausible count, falling with the square of the range.
+        sim.points[k][v] = static_cast<int32_t>(
+            std::lround(6000.0 * sim.visibility[k][v] / 4.0 / std::max(9.0, d * d)));
+      }
+    }
+  }
+  sim.rays = caster.rays_cast();
+  sim.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return sim;
+}
+
+std::string Describe(const World& w) {
+  std::map<std::string, int> counts;
+  for (const Vehicle& v : w.vehicles) ++counts[BehaviourName(v.behaviour)];
+  std::string out = absl::StrCat("synthetic: ", w.vehicles.size(), " vehicles (");
+  bool first = true;
+  for (const auto& [name, n] : counts) {
+    absl::StrAppend(&out, first ? "" : ", ", n, " ", name);
+    first = false;
+  }
+  absl::StrAppend(&out, "), ", w.structures.size(), " structures, ", w.roads.size() - 1,
+                  " crossings");
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
+                                                 const std::string& out_dir,
+                                                 const ProgressFn& progress) {
+  BEVEL_RETURN_IF_ERROR(ValidateConfig(config));
+  const std::string version = VersionName(config);
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/", version)));
+  if (config.write_points()) {
+    BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/samples/LIDAR_TOP")));
+    BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/sweeps/LIDAR_TOP")));
+  }
+
+  // Workers simulate scenes; this thread assembles them in order as they finish.
+  const int N = config.num_scenes();
+  std::vector<std::optional<SceneSim>> sims(N);
+  std::mutex mu;
+  std::condition_variable done;
+  std::atomic<int> next{0};
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> workers;
+  for (int i = 0; i < std::min(config.num_threads(), N); ++i) {
+    workers.emplace_back([&] {
+      for (int s = next++; s < N && !stop; s = next++) {
+        SceneSim sim = SimulateScene(config, s, out_dir);
+        std::lock_guard<std::mutex> lock(mu);
+        sims[s] = std::move(sim);
+        done.notify_all();
+      }
+    });
+  }
+  struct Joiner {
+    std::vector<std::thread>& threads;
+    std::atomic<bool>& stop;
+    ~Joiner() {
+      stop = true;
+      for (auto& t : threads) t.join();
+    }
+  } joiner{workers, stop};
+
+  DatasetBuilder b(Mix(config.seed()));
+  b.AddStandardTaxonomy();
+  const DatasetBuilder::Rig rig = b.AddNuScenesRig();
+  std::vector<int32_t> radars;
+  if (config.radars()) {
+    static constexpr double kRadarMount[5][4] = {{3.41, 0.0, 0.5, 0},
+                                                 {2.42, 0.8, 0.5, 90},
+                                                 {2.42, -0.8, 0.5, -90},
+                                                 {-0.56, 0.6, 0.5, 180},
+                                                 {-0.56, -0.6, 0.5, 180}};
+    for (int r = 0; r < 5; ++r) {
+      const int32_t sensor = b.AddSensor(kRadarChannels[r], "radar");
+      radars.push_back(b.AddCalibratedSensor(
+          sensor, RigidTransform::FromNuScenes(
+                      {kRadarMount[r][0], kRadarMount[r][1], kRadarMount[r][2]},
+                      geometry::QuaternionFromYaw(kRadarMount[r][3] * M_PI / 180))));
+    }
+  }
+  GenerationReport report;
+  report.dataroot = out_dir;
+  report.version = version;
+  std::vector<int32_t> logs;
+  nuscenes::SceneSplit split_file;
+  auto* train = split_file.add_splits();
+  train->set_name("train");
+  auto* val = split_file.add_splits();
+  val->set_name("val");
+  const auto start = std::chrono::steady_clock::now();
+  const int K = config.keyframes_per_scene(), S = config.sweeps_per_keyframe();
+  const int64_t keyframe_us = S * kSweepUs;
+  for (int s = 0; s < N; ++s) {
+    SceneSim sim;
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      done.wait(lock, [&] { return sims[s].has_value(); });
+      sim = std::move(*sims[s]);
+      sims[s].reset();
+    }
+    if (!sim.status.ok()) {
+      return Annotate(sim.status, absl::StrCat("synthetic scene ", s + 1));
+    }
+    const World& w = sim.world;
+    (s >= N - config.num_val_scenes() ? val : train)->add_scenes(w.scene_name);
+    const int32_t log = b.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
+    logs.push_back(log);
+    const int32_t scene = b.AddScene(w.scene_name, Describe(w), log);
+    const int64_t t0 = SceneStartUs(s);
+    auto ego_at = [&](int64_t ts) { return w.ego.PoseAt(1e-6 * static_cast<double>(ts - t0)); };
+    // Camera and radar frames between keyframes, when asked for (about 12 Hz).
+    auto add_frames = [&](int32_t sample, int32_t calibrated, const std::string& channel,
+                          int64_t t_prev, int64_t t_key, bool image) {
+      const char* ext = image ? ".jpg" : ".pcd";
+      const int32_t width = image ? rig.image_width : 0, height = image ? rig.image_height : 0;
+      if (config.camera_sweeps() && t_prev >= 0) {
+        for (int j = 1; j < 6; ++j) {
+          const int64_t ts = t_prev + j * (t_key - t_prev) / 6;
+          b.AddSampleData(
+              sample, calibrated, ts, ego_at(ts), false,
+              absl::StrCat("sweeps/", channel, "/", w.scene_name, "__", channel, "__", ts, ext),
+              width, height);
+        }
+      }
+      b.AddSampleData(
+          sample, calibrated, t_key, ego_at(t_key), true,
+          absl::StrCat("samples/", channel, "/", w.scene_name, "__", channel, "__", t_key, ext),
+          width, height);
+    };
+    std::vector<int32_t> instance_of(w.vehicles.size(), nuscenes::kNone);
+    for (int k = 0; k < K; ++k) {
+      const int64_t t_key = t0 + k * keyframe_us;
+      const int32_t sample = b.AddSample(scene, t_key);
+      for (int j = 1; k > 0 && j < S; ++j) {
+        const int64_t ts = t_key - keyframe_us + j * kSweepUs;
+        b.AddSampleData(sample, rig.lidar, ts, ego_at(ts), false, LidarFile(w, ts, false));
+      }
+      b.AddSampleData(sample, rig.lidar, t_key, ego_at(t_key), true, LidarFile(w, t_key, true));
+      const int64_t t_prev = k > 0 ? t_key - keyframe_us : -1;
+      for (int c = 0; c < 6; ++c) {
+        add_frames(sample, rig.cameras[c], nuscenes::kCameraChannels[c], t_prev, t_key, true);
+      }
+      for (size_t r = 0; r < radars.size(); ++r) {
+        add_frames(sample, radars[r], kRadarChannels[r], t_prev, t_key, false);
+      }
+      // Annotations: vehicles within range that the sensor sees.
+      const double t = 1e-6 * static_cast<double>(t_key - t0);
+      const RigidTransform ego = w.ego.PoseAt(t);
+      for (size_t v = 0; v < w.vehicles.size(); ++v) {
+        const Vehicle& vehicle = w.vehicles[v];
+        const geometry::Box3d box = vehicle.BoxAt(t);
+        if (PlanarDistance(box, ego) > config.annotation_range_m()) continue;
+        const int32_t points = sim.points[k][v];
+        if (config.write_points() && points == 0) continue;
+        if (instance_of[v] == nuscenes::kNone) {
+          instance_of[v] =
+              b.AddInstance(vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car");
+          report.instance_vehicle.push_back({s, static_cast<int32_t>(v)});
+        }
+        const char* attribute = vehicle.parked()                     ? "vehicle.parked"
+                                : vehicle.VelocityAt(t).norm() > 0.5 ? "vehicle.moving"
+                                                                     : "vehicle.stopped";
+        b.AddAnnotation(instance_of[v], sample, box, std::max(1, sim.visibility[k][v]), {attribute},
+                        points);
+      }
+    }
+    report.lidar_points += sim.lidar_points;
+    report.rays += sim.rays;
+    if (progress) {
+      const double elapsed =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      progress(s + 1, N,
+               absl::StrFormat("%s: %d vehicles, %.1f M lidar points, %.1f s; %.0f s elapsed, "
+                               "about %.0f s left",
+                               w.scene_name, w.vehicles.size(), 1e-6 * sim.lidar_points,
+                               sim.seconds, elapsed, elapsed / (s + 1) * (N - s - 1)));
+    }
+  }
+  b.AddMap("semantic_prior", "maps/synthetic.png", logs);
+  BEVEL_RETURN_IF_ERROR(b.Write(out_dir, version));
+  BEVEL_RETURN_IF_ERROR(
+      WriteTextProto(absl::StrCat(out_dir, "/", version, "/splits.textproto"), split_file));
+  BEVEL_RETURN_IF_ERROR(
+      WriteTextProto(absl::StrCat(out_dir, "/", version, "/synthetic.textproto"), config));
+  report.samples = static_cast<int64_t>(b.tables().sample.size());
+  report.sample_data = static_cast<int64_t>(b.tables().sample_data.size());
+  report.annotations = static_cast<int64_t>(b.tables().sample_annotation.size());
+  return report;
+}
+
+}  // namespace bevel::synthetic

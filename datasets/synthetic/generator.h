@@ -1,0 +1,51 @@
+// Writes a complete nuScenes-format dataroot from a SyntheticConfig: the 13 tables, the map
+// file, LIDAR_TOP .pcd.bin files for every sweep, a split file and the resolved config.
+// Scenes are simulated on worker threads; tables are assembled in scene order, so the output
+// is byte-identical for a seed whatever the thread count.
+//
+//   BEVEL_ASSIGN_OR_RETURN(SyntheticConfig config, PresetConfig("mini", /*seed=*/1));
+//   BEVEL_ASSIGN_OR_RETURN(GenerationReport report, GenerateDataset(config, "data/synthetic"));
+//
+// Layout (what the devkit expects, plus two bevel files beside the tables):
+//   <out>/v1.0-synthetic-<preset>/{scene,sample,...}.json   the 13 tables
+//   <out>/v1.0-synthetic-<preset>/splits.textproto          bevel.nuscenes.SceneSplit
+//   <out>/v1.0-synthetic-<preset>/synthetic.textproto       the resolved SyntheticConfig
+//   <out>/maps/synthetic.png
+//   <out>/samples/LIDAR_TOP/*.pcd.bin, <out>/sweeps/LIDAR_TOP/*.pcd.bin
+// Camera (and radar) sample_data records name the file a real dataroot would hold; no image
+// or radar file is written for any of them.
+#ifndef BEVEL_DATASETS_SYNTHETIC_GENERATOR_H_
+#define BEVEL_DATASETS_SYNTHETIC_GENERATOR_H_
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "datasets/synthetic/synthetic.pb.h"
+
+namespace bevel::synthetic {
+
+struct GenerationReport {
+  std::string dataroot;
+  std::string version;
+  int64_t samples = 0;
+  int64_t sample_data = 0;
+  int64_t annotations = 0;
+  int64_t lidar_points = 0;
+  int64_t rays = 0;
+  // instance table index -> (scene index, vehicle index in MakeWorld's World::vehicles).
+  std::vector<std::pair<int32_t, int32_t>> instance_vehicle;
+};
+
+// Called after each scene with (scenes done, scenes in all, a one-line status).
+using ProgressFn = std::function<void(int, int, const std::string&)>;
+
+absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
+                                                 const std::string& out_dir,
+                                                 const ProgressFn& progress = nullptr);
+
+}  // namespace bevel::synthetic
+
+#endif  // BEVEL_DATASETS_SYNTHETIC_GENERATOR_H_

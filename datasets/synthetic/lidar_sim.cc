@@ -1,0 +1,271 @@
+#include "datasets/synthetic/lidar_sim.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace bevel::synthetic {
+namespace {
+
+constexpr double kSweepS = 0.05;  // 20 Hz
+constexpr double kEps = 1e-6;
+
+OrientedBox MakeBox(const Eigen::Vector3d& center, const Eigen::Vector3d& size, double yaw,
+                    int32_t object, double intensity) {
+  OrientedBox b;
+  b.center_m = center;
+  b.half_m = 0.5 * size;
+  b.cos_yaw = std::cos(yaw);
+  b.sin_yaw = std::sin(yaw);
+  b.object = object;
+  b.intensity = static_cast<float>(intensity);
+  return b;
+}
+
+// Slab test in the box's frame; the entry distance, or infinity.
+double Intersect(const OrientedBox& b, const Eigen::Vector3d& o, const Eigen::Vector3d& d) {
+  const double dx = o.x() - b.center_m.x(), dy = o.y() - b.center_m.y();
+  const double ox[3] = {b.cos_yaw * dx + b.sin_yaw * dy, -b.sin_yaw * dx + b.cos_yaw * dy,
+                        o.z() - b.center_m.z()};
+  const double dd[3] = {b.cos_yaw * d.x() + b.sin_yaw * d.y(),
+                        -b.sin_yaw * d.x() + b.cos_yaw * d.y(), d.z()};
+  double t_near = -std::numeric_limits<double>::infinity();
+  double t_far = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    const double h = b.half_m[a];
+    if (std::abs(dd[a]) < 1e-12) {
+      if (ox[a] < -h || ox[a] > h) return std::numeric_limits<double>::infinity();
+      continue;
+    }
+    const double inv = 1.0 / dd[a];
+    double t0 = (-h - ox[a]) * inv, t1 = (h - ox[a]) * inv;
+    if (t0 > t1) std::swap(t0, t1);
+    t_near = std::max(t_near, t0);
+    t_far = std::min(t_far, t1);
+    if (t_near > t_far) return std::numeric_limits<double>::infinity();
+  }
+  // A ray that starts inside a box sees it from within: no return (the sensor is never inside).
+  return t_near > kEps ? t_near : std::numeric_limits<double>::infinity();
+}
+
+}  // namespace
+
+void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& box,
+                  std::vector<OrientedBox>* out) {
+  const double w = box.size_wlh_m[0], l = box.size_wlh_m[1], h = box.size_wlh_m[2];
+  const double yaw = box.yaw_rad();
+  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0);
+  const Eigen::Vector3d base(box.center_m.x(), box.center_m.y(), 0);
+  if (vehicle.kind == VehicleKind::kTruck) {
+    // Cab at the front, a taller cargo box behind it.
+    const double cab_l = 2.0;
+    out->push_back(MakeBox(base + (0.5 * l - 0.5 * cab_l) * fwd + Eigen::Vector3d(0, 0, 0.45 * h),
+                           {cab_l, w, 0.9 * h - 0.3}, yaw, index, vehicle.intensity));
+    out->push_back(MakeBox(base - 0.5 * cab_l * fwd + Eigen::Vector3d(0, 0, 0.5 * h + 0.15),
+                           {l - cab_l, w, h - 0.3}, yaw, index, vehicle.intensity));
+    return;
+  }
+  // A car: the body up to the belt line (with some ground clearance), a narrower, shorter cabin.
+  const double belt = 0.55 * h;
+  out->push_back(MakeBox(base + Eigen::Vector3d(0, 0, 0.5 * (0.18 + belt)), {l, w, belt - 0.18},
+                         yaw, index, vehicle.intensity));
+  out->push_back(MakeBox(base - 0.06 * l * fwd + Eigen::Vector3d(0, 0, 0.5 * (belt + h)),
+                         {0.55 * l, 0.88 * w, h - belt}, yaw, index, vehicle.intensity * 0.7));
+}
+
+Raycaster::Raycaster(const World& world, double cell_m) : cell_m_(cell_m) {
+  Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
+  for (const Path& road : world.roads) {
+    for (const Eigen::Vector2d& p : road.points()) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+  }
+  lo.array() -= 120;
+  hi.array() += 120;
+  min_ = lo;
+  nx_ = static_cast<int>(std::ceil((hi.x() - lo.x()) / cell_m_));
+  ny_ = static_cast<int>(std::ceil((hi.y() - lo.y()) / cell_m_));
+  static_cells_.resize(static_cast<size_t>(nx_) * ny_);
+  dynamic_cells_.resize(static_cells_.size());
+  std::vector<int32_t> unused;
+  for (const Structure& s : world.structures) {
+    static_.push_back(MakeBox(s.center_m, s.size_m, s.yaw_rad, RayHit::kStatic, s.intensity));
+    Bin(static_.back(), static_cast<int32_t>(static_.size()) - 1, &static_cells_, &unused);
+  }
+}
+
+void Raycaster::Bin(const OrientedBox& b, int32_t id, std::vector<std::vector<int32_t>>* cells,
+                    std::vector<int32_t>* touched) {
+  const double ex = std::abs(b.cos_yaw) * b.half_m.x() + std::abs(b.sin_yaw) * b.half_m.y();
+  const double ey = std::abs(b.sin_yaw) * b.half_m.x() + std::abs(b.cos_yaw) * b.half_m.y();
+  const int x0 = std::max(0, static_cast<int>((b.center_m.x() - ex - min_.x()) / cell_m_));
+  const int x1 = std::min(nx_ - 1, static_cast<int>((b.center_m.x() + ex - min_.x()) / cell_m_));
+  const int y0 = std::max(0, static_cast<int>((b.center_m.y() - ey - min_.y()) / cell_m_));
+  const int y1 = std::min(ny_ - 1, static_cast<int>((b.center_m.y() + ey - min_.y()) / cell_m_));
+  for (int x = x0; x <= x1; ++x) {
+    for (int y = y0; y <= y1; ++y) {
+      auto& cell = (*cells)[static_cast<size_t>(x) * ny_ + y];
+      if (cell.empty()) touched->push_back(x * ny_ + y);
+      cell.push_back(id);
+    }
+  }
+}
+
+void Raycaster::SetDynamic(std::vector<OrientedBox> boxes) {
+  for (int32_t c : dynamic_touched_) dynamic_cells_[c].clear();
+  dynamic_touched_.clear();
+  dynamic_ = std::move(boxes);
+  for (size_t i = 0; i < dynamic_.size(); ++i) {
+    Bin(dynamic_[i], static_cast<int32_t>(i), &dynamic_cells_, &dynamic_touched_);
+  }
+}
+
+RayHit Raycaster::Cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                       double max_range_m) const {
+  ++rays_;
+  RayHit hit;
+  double t_end = max_range_m;
+  if (d.z() < -1e-12) {
+    const double t_ground = -o.z() / d.z();
+    if (t_ground > 0 && t_ground <= t_end) {
+      t_end = t_ground;
+      hit.object = RayHit::kGround;
+      hit.range_m = t_ground;
+      hit.intensity = 6.0f;
+    }
+  }
+  double best = t_end;
+  auto test_cell = [&](int cx, int cy) {
+    const size_t c = static_cast<size_t>(cx) * ny_ + cy;
+    for (int32_t i : static_cells_[c]) {
+      const double t = Intersect(static_[i], o, d);
+      if (t < best) {
+        best = t;
+        hit = {t, RayHit::kStatic, static_[i].intensity};
+      }
+    }
+    for (int32_t i : dynamic_cells_[c]) {
+      const double t = Intersect(dynamic_[i], o, d);
+      if (t < best) {
+        best = t;
+        hit = {t, dynamic_[i].object, dynamic_[i].intensity};
+      }
+    }
+  };
+  // 2D grid traversal (Amanatides and Woo) in the ray's xy projection.
+  const double px = (o.x() - min_.x()) / cell_m_, py = (o.y() - min_.y()) / cell_m_;
+  int cx = static_cast<int>(std::floor(px)), cy = static_cast<int>(std::floor(py));
+  if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) return hit;
+  const double inf = std::numeric_limits<double>::infinity();
+  const int sx = d.x() > 0 ? 1 : -1, sy = d.y() > 0 ? 1 : -1;
+  const double tdx = std::abs(d.x()) > 1e-12 ? cell_m_ / std::abs(d.x()) : inf;
+  const double tdy = std::abs(d.y()) > 1e-12 ? cell_m_ / std::abs(d.y()) : inf;
+  double tmx = std::abs(d.x()) > 1e-12 ? ((sx > 0 ? cx + 1 - px : px - cx) * tdx) : inf;
+  double tmy = std::abs(d.y()) > 1e-12 ? ((sy > 0 ? cy + 1 - py : py - cy) * tdy) : inf;
+  while (true) {
+    test_cell(cx, cy);
+    const double t_exit = std::min(tmx, tmy);
+    if (best <= t_exit || t_exit > t_end) break;
+    if (tmx < tmy) {
+      cx += sx;
+      tmx += tdx;
+    } else {
+      cy += sy;
+      tmy += tdy;
+    }
+    if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) break;
+  }
+  return hit;
+}
+
+LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
+                         const geometry::RigidTransform& T_ego_from_sensor, double end_s,
+                         Raycaster* caster, Rng* rng) {
+  const int beams = config.beams(), steps = config.azimuth_steps();
+  const int chunks = std::max(1, config.motion_chunks());
+  std::vector<double> cos_e(beams), sin_e(beams);
+  for (int b = 0; b < beams; ++b) {
+    const double e =
+        (config.min_elevation_deg() +
+         (config.max_elevation_deg() - config.min_elevation_deg()) * b / std::max(1, beams - 1)) *
+        M_PI / 180.0;
+    cos_e[b] = std::cos(e);
+    sin_e[b] = std::sin(e);
+  }
+  const geometry::RigidTransform T_sensor_from_global =
+      (world.ego.PoseAt(end_s) * T_ego_from_sensor).inverse();
+  const Eigen::Matrix3d R_out = T_sensor_from_global.rotation();
+  const Eigen::Vector3d t_out = T_sensor_from_global.translation();
+  const double max_range = config.max_range_m();
+
+  LidarSweep sweep;
+  sweep.points.reserve(static_cast<size_t>(beams) * steps * 5);
+  sweep.points_per_vehicle.assign(world.vehicles.size(), 0);
+  std::vector<OrientedBox> shapes;
+  for (int chunk = 0; chunk < chunks; ++chunk) {
+    const int col0 = chunk * steps / chunks, col1 = (chunk + 1) * steps / chunks;
+    const double t_mid = end_s - kSweepS + kSweepS * (0.5 * (col0 + col1)) / steps;
+    shapes.clear();
+    for (size_t v = 0; v < world.vehicles.size(); ++v) {
+      VehicleShape(world.vehicles[v], static_cast<int32_t>(v), world.vehicles[v].BoxAt(t_mid),
+                   &shapes);
+    }
+    caster->SetDynamic(shapes);
+    for (int col = col0; col < col1; ++col) {
+      const double t = end_s - kSweepS + kSweepS * (col + 0.5) / steps;
+      const geometry::RigidTransform T_global_from_sensor = world.ego.PoseAt(t) * T_ego_from_sensor;
+      const Eigen::Vector3d origin = T_global_from_sensor.translation();
+      const Eigen::Matrix3d& R = T_global_from_sensor.rotation();
+      // Clockwise seen from above, as the real sensor spins.
+      const double az = -2.0 * M_PI * col / steps;
+      const double ca = std::cos(az), sa = std::sin(az);
+      for (int b = 0; b < beams; ++b) {
+        const Eigen::Vector3d dir = R * Eigen::Vector3d(cos_e[b] * ca, cos_e[b] * sa, sin_e[b]);
+        const RayHit hit = caster->Cast(origin, dir, max_range);
+        if (hit.object == RayHit::kNothing) continue;
+        const double drop = config.dropout_near() + (config.dropout_far() - config.dropout_near()) *
+                                                        hit.range_m / max_range;
+        if (rng->Uniform() < drop) continue;
+        const double range = hit.range_m + rng->Normal(0, config.range_noise_std_m());
+        const Eigen::Vector3d p = R_out * (origin + range * dir) + t_out;
+        const double falloff = 1.0 - 0.5 * hit.range_m / max_range;
+        const double intensity =
+            std::clamp(std::round(hit.intensity * falloff * rng->Uniform(0.7, 1.3)), 0.0, 255.0);
+        sweep.points.insert(
+            sweep.points.end(),
+            {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()),
+             static_cast<float>(intensity), static_cast<float>(b)});
+        if (hit.object >= 0) ++sweep.points_per_vehicle[hit.object];
+      }
+    }
+  }
+  return sweep;
+}
+
+int VisibilityLevel(const Raycaster& caster, const geometry::Box3d& box, int32_t vehicle,
+                    const Eigen::Vector3d& viewpoint) {
+  // The centre and 8 points around the box at 60 % of its height, pulled 10 % inwards.
+  const double yaw = box.yaw_rad();
+  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0),
+      left(-std::sin(yaw), std::cos(yaw), 0);
+  const double hl = 0.45 * box.size_wlh_m[1], hw = 0.45 * box.size_wlh_m[0];
+  const Eigen::Vector3d c(box.center_m.x(), box.center_m.y(), 0.6 * box.size_wlh_m[2]);
+  int seen = 0, total = 0;
+  for (int i = -1; i <= 1; ++i) {
+    for (int j = -1; j <= 1; ++j) {
+      const Eigen::Vector3d target = c + i * hl * fwd + j * hw * left;
+      const Eigen::Vector3d delta = target - viewpoint;
+      const double dist = delta.norm();
+      const RayHit hit = caster.Cast(viewpoint, delta / dist, dist + 3.0);
+      ++total;
+      if (hit.object == vehicle || hit.range_m >= dist - 0.3 || hit.object == RayHit::kNothing) {
+        ++seen;
+      }
+    }
+  }
+  const double fraction = static_cast<double>(seen) / total;
+  return fraction <= 0.4 ? 1 : fraction <= 0.6 ? 2 : fraction <= 0.8 ? 3 : 4;
+}
+
+}  // namespace bevel::synthetic

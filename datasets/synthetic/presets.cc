@@ -1,0 +1,98 @@
+#include "datasets/synthetic/presets.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace bevel::synthetic {
+
+absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t seed) {
+  SyntheticConfig c;
+  if (preset == "tiny") {
+    c.set_num_scenes(2);
+    c.set_num_val_scenes(1);
+    c.set_keyframes_per_scene(8);
+    c.set_min_cars(10);
+    c.set_max_cars(16);
+  } else if (preset == "mini") {
+    // Like v1.0-mini: 10 scenes of 20 s, 8 for training and 2 for validation.
+    c.set_num_scenes(10);
+    c.set_num_val_scenes(2);
+    c.set_keyframes_per_scene(40);
+  } else if (preset == "trainval-tables") {
+    // Real v1.0-trainval: 850 scenes, 34,149 samples, 2.63 M sample_data, 1.17 M annotations.
+    c.set_num_scenes(850);
+    c.set_num_val_scenes(150);
+    c.set_keyframes_per_scene(40);
+    c.set_min_cars(30);
+    c.set_max_cars(60);
+    c.set_write_points(false);
+    c.set_camera_sweeps(true);
+    c.set_radars(true);
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unknown preset '", preset, "' (tiny, mini, trainval-tables)"));
+  }
+  c.set_preset(std::string(preset));
+  c.set_seed(seed);
+  // Make the remaining defaults explicit, so that the config written beside the data says all.
+  for (auto* m : {static_cast<google::protobuf::Message*>(&c),
+                  static_cast<google::protobuf::Message*>(c.mutable_lidar())}) {
+    const auto* d = m->GetDescriptor();
+    const auto* r = m->GetReflection();
+    for (int i = 0; i < d->field_count(); ++i) {
+      const auto* f = d->field(i);
+      if (f->is_repeated() || r->HasField(*m, f)) continue;
+      switch (f->cpp_type()) {
+        case google::protobuf::FieldDescriptor::CPPTYPE_INT32:
+          r->SetInt32(m, f, r->GetInt32(*m, f));
+          break;
+        case google::protobuf::FieldDescriptor::CPPTYPE_UINT64:
+          r->SetUInt64(m, f, r->GetUInt64(*m, f));
+          break;
+        case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE:
+          r->SetDouble(m, f, r->GetDouble(*m, f));
+          break;
+        case google::protobuf::FieldDescriptor::CPPTYPE_BOOL:
+          r->SetBool(m, f, r->GetBool(*m, f));
+          break;
+        case google::protobuf::FieldDescriptor::CPPTYPE_STRING:
+          r->SetString(m, f, r->GetString(*m, f));
+          break;
+        default:
+          break;
+      }
+    }
+  }
+  return c;
+}
+
+absl::Status ValidateConfig(const SyntheticConfig& c) {
+  auto bad = [](const char* field, const std::string& why) {
+    return absl::InvalidArgumentError(absl::StrCat("SyntheticConfig.", field, ": ", why));
+  };
+  if (c.num_scenes() < 1) return bad("num_scenes", "must be at least 1");
+  if (c.num_val_scenes() < 0 || c.num_val_scenes() >= c.num_scenes() + (c.num_scenes() == 1)) {
+    return bad("num_val_scenes", absl::StrCat(c.num_val_scenes(), " is outside 0..num_scenes-1"));
+  }
+  if (c.keyframes_per_scene() < 2) return bad("keyframes_per_scene", "must be at least 2");
+  if (c.sweeps_per_keyframe() < 1) return bad("sweeps_per_keyframe", "must be at least 1");
+  if (c.min_cars() < 0 || c.max_cars() < c.min_cars()) {
+    return bad("min_cars", "need 0 <= min_cars <= max_cars");
+  }
+  if (!(c.parked_fraction() >= 0 && c.parked_fraction() <= 1)) {
+    return bad("parked_fraction", "must be in [0, 1]");
+  }
+  if (!(c.min_ego_speed_mps() >= 0 && c.max_ego_speed_mps() >= c.min_ego_speed_mps())) {
+    return bad("min_ego_speed_mps", "need 0 <= min_ego_speed_mps <= max_ego_speed_mps");
+  }
+  if (c.num_threads() < 1) return bad("num_threads", "must be at least 1");
+  const LidarConfig& l = c.lidar();
+  if (l.beams() < 1 || l.azimuth_steps() < 1) return bad("lidar", "beams and azimuth_steps >= 1");
+  if (!(l.max_range_m() > 0)) return bad("lidar.max_range_m", "must be positive");
+  return absl::OkStatus();
+}
+
+std::string VersionName(const SyntheticConfig& config) {
+  return absl::StrCat("v1.0-synthetic-", config.preset());
+}
+
+}  // namespace bevel::synthetic

@@ -1,0 +1,29 @@
+cc_test(
+    name = "lidar_sim_test",
+    size = "small",
+    srcs = ["lidar_sim_test.cc"],
+    deps = [
+        "//datasets/synthetic:lidar_sim",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
+    name = "generator_test",
+    size = "medium",
+    srcs = ["generator_test.cc"],
+    deps = [
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:splits",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:world",
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+    ],
+)

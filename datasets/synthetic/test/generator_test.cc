@@ -1,0 +1,245 @@
+#include "datasets/synthetic/generator.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/splits.h"
+#include "datasets/nuscenes/windows.h"
+#include "datasets/synthetic/presets.h"
+#include "datasets/synthetic/world.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tools/base/file.h"
+#include "tools/base/status_matchers.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::synthetic {
+namespace {
+
+namespace fs = std::filesystem;
+using ::bevel::testing::StatusIs;
+
+std::string TmpDir(const std::string& name) {
+  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/", name);
+}
+
+SyntheticConfig Tiny(int threads = 2) {
+  SyntheticConfig config = *PresetConfig("tiny", 7);
+  config.set_num_threads(threads);
+  return config;
+}
+
+// Every file under `root`, relative path -> contents.
+std::map<std::string, std::string> Files(const std::string& root) {
+  std::map<std::string, std::string> out;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (!entry.is_regular_file()) continue;
+    out[fs::relative(entry.path(), root).string()] = *ReadFileToString(entry.path().string());
+  }
+  return out;
+}
+
+class TinyDatasetTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new std::string(TmpDir("tiny"));
+    auto report = GenerateDataset(Tiny(), *dir_);
+    ASSERT_OK(report.status());
+    report_ = new GenerationReport(*std::move(report));
+    auto nusc = nuscenes::NuScenes::Load(*dir_, "v1.0-synthetic-tiny");
+    ASSERT_OK(nusc.status());
+    nusc_ = nusc->release();
+  }
+  static std::string* dir_;
+  static GenerationReport* report_;
+  static nuscenes::NuScenes* nusc_;
+};
+std::string* TinyDatasetTest::dir_ = nullptr;
+GenerationReport* TinyDatasetTest::report_ = nullptr;
+nuscenes::NuScenes* TinyDatasetTest::nusc_ = nullptr;
+
+TEST_F(TinyDatasetTest, TheReaderLoadsEveryTableAndPointFile) {
+  const nuscenes::NuScenes& n = *nusc_;
+  ASSERT_EQ(n.scenes().size(), 2u);
+  EXPECT_EQ(n.scenes()[0].name, "synthetic-tiny-0001");
+  EXPECT_EQ(n.samples().size(), 16u);
+  EXPECT_EQ(static_cast<int64_t>(n.sample_annotations().size()), report_->annotations);
+  EXPECT_GT(report_->annotations, 40);
+  EXPECT_EQ(n.maps().size(), 1u);
+  // One sample_data and one ego_pose per sweep; 7 intervals of 10 sweeps plus the first, and
+  // the six cameras at keyframes.
+  int lidar = 0;
+  for (const nuscenes::SampleData& sd : n.sample_data()) {
+    if (n.SensorOf(sd).channel != "LIDAR_TOP") continue;
+    ++lidar;
+    ASSERT_OK_AND_ASSIGN(nuscenes::PointCloud cloud, nuscenes::ReadPcdBin(n.PathOf(sd)));
+    EXPECT_GT(cloud.size(), 20000u);
+    EXPECT_LT(cloud.size(), 45000u);
+  }
+  EXPECT_EQ(lidar, 2 * 71);
+  EXPECT_EQ(n.sample_data().size(), 2u * (71 + 6 * 8));
+  EXPECT_EQ(n.ego_poses().size(), n.sample_data().size());
+  // Scene names and the version cannot be taken for real nuScenes.
+  EXPECT_EQ(nuscenes::OfficialSplitOf(n.scenes()[0].name), "");
+}
+
+TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
+  // The devkit's label is a chord: the displacement between the neighbouring annotations over
+  // their time difference, which is the mean velocity over [t1, t2]. It differs from the true
+  // velocity at t by at most a_max * max(t - t1, t2 - t), a_max being the largest acceleration
+  // (speed changes and turning) on [t1, t2]. That bound is the tolerance; the chord itself must
+  // match the simulated positions to rounding.
+  const nuscenes::NuScenes& n = *nusc_;
+  const SyntheticConfig config = Tiny();
+  std::vector<World> worlds;
+  for (int s = 0; s < config.num_scenes(); ++s) worlds.push_back(MakeWorld(config, s));
+  int checked = 0, nan = 0;
+  std::vector<double> errors;
+  for (size_t i = 0; i < n.instances().size(); ++i) {
+    const auto [scene, vehicle] = report_->instance_vehicle[i];
+    const Vehicle& v = worlds[scene].vehicles[vehicle];
+    const int64_t t0_us = n.samples()[n.SceneSamples(scene)[0]].timestamp_us;
+    auto time_of = [&](int32_t a) {
+      return 1e-6 * static_cast<double>(n.samples()[n.sample_annotations()[a].sample].timestamp_us -
+                                        t0_us);
+    };
+    for (int32_t a : n.InstanceAnnotations(static_cast<int32_t>(i))) {
+      const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
+      const Eigen::Vector3d label = nuscenes::BoxVelocity(n, a);
+      const int32_t first = ann.prev != nuscenes::kNone ? ann.prev : a;
+      const int32_t last = ann.next != nuscenes::kNone ? ann.next : a;
+      const double t = time_of(a), t1 = time_of(first), t2 = time_of(last);
+      if (!label.allFinite()) {
+        ++nan;
+        // Only where the devkit says so: no neighbour, or a gap too long.
+        EXPECT_TRUE(first == last || t2 - t1 > (first != a && last != a ? 3.0 : 1.5));
+        continue;
+      }
+      const Eigen::Vector2d chord = (v.PositionAt(t2) - v.PositionAt(t1)) / (t2 - t1);
+      EXPECT_NEAR(label.x(), chord.x(), 1e-6);
+      EXPECT_NEAR(label.y(), chord.y(), 1e-6);
+      EXPECT_NEAR(label.z(), 0.0, 1e-9);
+      double a_max = 0;
+      for (double s = t1; s < t2; s += 0.01) {
+        a_max = std::max(a_max, (v.VelocityAt(s + 0.01) - v.VelocityAt(s)).norm() / 0.01);
+      }
+      const double err = (label.head<2>() - v.VelocityAt(t)).norm();
+      EXPECT_LE(err, a_max * std::max(t - t1, t2 - t) + 0.01)
+          << BehaviourName(v.behaviour) << " at t=" << t;
+      errors.push_back(err);
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 40);
+  std::sort(errors.begin(), errors.end());
+  std::printf("box_velocity vs true velocity: %d labels, median %.3f m/s, max %.3f m/s; %d NaN\n",
+              checked, errors[errors.size() / 2], errors.back(), nan);
+}
+
+TEST_F(TinyDatasetTest, NumLidarPointsCountsPointsInTheBox) {
+  // num_lidar_pts is the devkit's count: keyframe points inside the annotation box, here
+  // recounted independently through the reader's box transforms (float rounding may move a
+  // point on a face across it).
+  const nuscenes::NuScenes& n = *nusc_;
+  int compared = 0;
+  for (int32_t sample : {n.SceneSamples(0)[3], n.SceneSamples(1)[6]}) {
+    const int32_t sd = n.SampleDataOf(sample, "LIDAR_TOP");
+    const nuscenes::SampleData& lidar = n.sample_data()[sd];
+    ASSERT_OK_AND_ASSIGN(nuscenes::PointCloud cloud, nuscenes::ReadPcdBin(n.PathOf(lidar)));
+    for (int32_t a : n.SampleAnnotations(sample)) {
+      const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
+      const geometry::Box3d box = nuscenes::BoxToSensor(
+          nuscenes::BoxToEgo(nuscenes::GlobalBox(ann), n.ego_poses()[lidar.ego_pose]),
+          n.calibrated_sensors()[lidar.calibrated_sensor]);
+      const geometry::RigidTransform T_box_from_sensor = box.pose().inverse();
+      int inside = 0;
+      for (size_t i = 0; i < cloud.size(); ++i) {
+        const Eigen::Vector3d q =
+            T_box_from_sensor * Eigen::Vector3d(cloud.x(i), cloud.y(i), cloud.z(i));
+        inside += std::abs(q.x()) <= 0.5 * box.size_wlh_m[1] &&
+                  std::abs(q.y()) <= 0.5 * box.size_wlh_m[0] &&
+                  std::abs(q.z()) <= 0.5 * box.size_wlh_m[2];
+      }
+      EXPECT_GE(ann.num_lidar_pts, 1);
+      EXPECT_NEAR(inside, ann.num_lidar_pts, 2) << ann.token.ToString();
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 5);
+}
+
+TEST_F(TinyDatasetTest, WindowsInTrainAndVal) {
+  nuscenes::WindowConfig config;
+  config.set_split_file("splits.textproto");
+  ASSERT_OK(nuscenes::ResolveWindowConfig(&config));
+  ASSERT_OK_AND_ASSIGN(nuscenes::WindowIndex index, nuscenes::BuildWindows(*nusc_, config));
+  ASSERT_EQ(index.summary().splits_size(), 2);
+  EXPECT_GT(index.summary().splits(0).windows(), 0) << nuscenes::WindowSummaryText(index);
+  EXPECT_GT(index.summary().splits(1).windows(), 0) << nuscenes::WindowSummaryText(index);
+}
+
+TEST(GeneratorTest, SameSeedGivesByteIdenticalFilesWhateverTheThreads) {
+  ASSERT_OK(GenerateDataset(Tiny(1), TmpDir("one_thread")).status());
+  ASSERT_OK(GenerateDataset(Tiny(2), TmpDir("two_threads")).status());
+  const auto a = Files(TmpDir("one_thread"));
+  const auto b = Files(TmpDir("two_threads"));
+  ASSERT_GT(a.size(), 150u);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [path, bytes] : a) {
+    ASSERT_TRUE(b.count(path)) << path;
+    // synthetic.textproto records the thread count; everything else must be identical.
+    if (path.find("synthetic.textproto") != std::string::npos) continue;
+    EXPECT_TRUE(bytes == b.at(path)) << path << " differs";
+  }
+  // Another seed gives another world.
+  SyntheticConfig other = Tiny();
+  other.set_seed(8);
+  ASSERT_OK(GenerateDataset(other, TmpDir("other_seed")).status());
+  EXPECT_NE(Files(TmpDir("other_seed")).at("v1.0-synthetic-tiny/sample_annotation.json"),
+            a.at("v1.0-synthetic-tiny/sample_annotation.json"));
+}
+
+TEST(GeneratorTest, MiniPresetHasWindowsInBothSplits) {
+  // The mini preset's world and traffic, with a coarser LiDAR so that the test stays quick: the
+  // number of returns per vehicle (and so which annotations exist) drops, the windows remain.
+  SyntheticConfig config = *PresetConfig("mini");
+  config.mutable_lidar()->set_azimuth_steps(460);
+  const std::string dir = TmpDir("mini");
+  ASSERT_OK_AND_ASSIGN(GenerationReport report, GenerateDataset(config, dir));
+  ASSERT_OK_AND_ASSIGN(auto nusc, nuscenes::NuScenes::Load(dir, "v1.0-synthetic-mini"));
+  EXPECT_EQ(nusc->scenes().size(), 10u);
+  EXPECT_EQ(nusc->samples().size(), 400u);
+  nuscenes::WindowConfig wc;
+  wc.set_split_file("splits.textproto");
+  ASSERT_OK(nuscenes::ResolveWindowConfig(&wc));
+  ASSERT_OK_AND_ASSIGN(nuscenes::WindowIndex index, nuscenes::BuildWindows(*nusc, wc));
+  std::printf("%s", nuscenes::WindowSummaryText(index).c_str());
+  EXPECT_EQ(index.summary().splits(0).scenes(), 8);
+  EXPECT_EQ(index.summary().splits(1).scenes(), 2);
+  EXPECT_GT(index.summary().splits(0).windows(), 400);
+  EXPECT_GT(index.summary().splits(1).windows(), 50);
+}
+
+TEST(GeneratorTest, BadConfigsNameTheField) {
+  SyntheticConfig config = Tiny();
+  config.set_num_scenes(0);
+  EXPECT_THAT(GenerateDataset(config, TmpDir("bad")).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("num_scenes")));
+  EXPECT_THAT(PresetConfig("huge").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("huge")));
+  config = Tiny();
+  config.set_min_cars(5);
+  config.set_max_cars(2);
+  EXPECT_THAT(GenerateDataset(config, TmpDir("bad")).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("min_cars")));
+}
+
+}  // namespace
+}  // namespace bevel::synthetic

@@ -1,0 +1,13 @@
+# Command-line tools around the libraries: dataset generation, export and inspection.
+cc_binary(
+    name = "make_synthetic_nuscenes",
+    srcs = ["make_synthetic_nuscenes.cc"],
+    deps = [
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)

@@ -1,0 +1,64 @@
+// Writes the synthetic nuScenes-format dataroot (see datasets/synthetic/generator.h).
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "tools/base/cli.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+ABSL_FLAG(std::string, preset, "tiny",
+          "tiny (tests, seconds), mini (the demo, 10 scenes of 20 s) "
+          "or trainval-tables (850 scenes of tables, no point files).");
+ABSL_FLAG(uint64_t, seed, 1, "World seed: the same seed gives byte-identical files.");
+ABSL_FLAG(std::string, out, "data/synthetic",
+          "Dataroot to write (relative paths are taken from "
+          "where `bazel run` was started).");
+ABSL_FLAG(std::string, config, "",
+          "Optional SyntheticConfig text proto whose fields override "
+          "the preset's.");
+ABSL_FLAG(int32_t, threads, 2, "Worker threads (the output does not depend on it).");
+
+namespace {
+
+absl::Status Run() {
+  BEVEL_ASSIGN_OR_RETURN(
+      bevel::synthetic::SyntheticConfig config,
+      bevel::synthetic::PresetConfig(absl::GetFlag(FLAGS_preset), absl::GetFlag(FLAGS_seed)));
+  if (!absl::GetFlag(FLAGS_config).empty()) {
+    bevel::synthetic::SyntheticConfig overrides;
+    BEVEL_RETURN_IF_ERROR(
+        bevel::LoadTextProto(bevel::ResolveUserPath(absl::GetFlag(FLAGS_config)), &overrides));
+    config.MergeFrom(overrides);
+  }
+  config.set_num_threads(absl::GetFlag(FLAGS_threads));
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  std::fprintf(stderr, "make_synthetic_nuscenes: %s, seed %llu, %d scenes -> %s\n",
+               config.preset().c_str(), static_cast<unsigned long long>(config.seed()),
+               config.num_scenes(), out.c_str());
+  BEVEL_ASSIGN_OR_RETURN(
+      bevel::synthetic::GenerationReport report,
+      bevel::synthetic::GenerateDataset(config, out, [](int done, int total, const std::string& s) {
+        std::fprintf(stderr, "  [%d/%d] %s\n", done, total, s.c_str());
+      }));
+  std::printf(
+      "wrote %s/%s: %lld samples, %lld sample_data, %lld annotations, %.1f M lidar "
+      "points (%.1f M rays)\n",
+      out.c_str(), report.version.c_str(), static_cast<long long>(report.samples),
+      static_cast<long long>(report.sample_data), static_cast<long long>(report.annotations),
+      1e-6 * report.lidar_points, 1e-6 * report.rays);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Writes a synthetic nuScenes-format dataroot with a simulated LIDAR_TOP.\n"
+                     "Usage: make_synthetic_nuscenes --preset=tiny|mini|trainval-tables "
+                     "[--seed=N] [--out=DIR]");
+  return bevel::ExitWith(Run());
+}
