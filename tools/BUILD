@@ -11,3 +11,15 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+cc_binary(
+    name = "nuscenes_export",
+    srcs = ["nuscenes_export.cc"],
+    deps = [
+        "//datasets/nuscenes:export",
+        "//datasets/nuscenes:nuscenes",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:status_macros",
+    ],
+)

@@ -182,3 +182,18 @@ cc_library(
         "//tools/base:status_macros",
     ],
 )
+
+cc_library(
+    name = "export",
+    srcs = ["export.cc"],
+    hdrs = ["export.h"],
+    deps = [
+        ":labels",
+        ":nuscenes",
+        ":sweeps",
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:npy",
+        "//tools/base:status_macros",
+    ],
+)

@@ -3,23 +3,33 @@
 #include <algorithm>
 #include <cstdlib>
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <utility>
+
 #include "tools/base/file.h"
 
 namespace bevel::nuscenes::internal {
 
 absl::string_view StringArena::Store(absl::string_view s) {
+  std::lock_guard<std::mutex> lock(mu_);
   // No JSON string is near 2^40 bytes; saying so keeps GCC's -Wstringop-overflow quiet.
   if (s.size() > (size_t{1} << 40)) std::abort();
   if (s.size() > kBlockBytes) {
     // Its own block, placed before the current one so that back() keeps filling.
-    auto own = std::make_unique<char[]>(s.size());
+    std::unique_ptr<char[]> own(new char[s.size()]);  // no zero-fill
     std::copy(s.begin(), s.end(), own.get());
     absl::string_view stored(own.get(), s.size());
     blocks_.insert(blocks_.empty() ? blocks_.end() : blocks_.end() - 1, std::move(own));
     return stored;
   }
   if (used_ + s.size() > kBlockBytes) {
-    blocks_.push_back(std::make_unique<char[]>(kBlockBytes));
+    blocks_.emplace_back(new char[kBlockBytes]);  // no zero-fill
     used_ = 0;
   }
   char* dst = blocks_.back().get() + used_;
@@ -34,10 +44,129 @@ absl::Status JsonError(const std::string& path, simdjson::error_code error,
       absl::StrCat(path, ": malformed JSON at ", where, ": ", simdjson::error_message(error)));
 }
 
+namespace {
+
+// An open file, closed on scope exit.
+class File {
+ public:
+  static absl::StatusOr<File> Open(const std::string& path) {
+    File f;
+    f.fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (f.fd_ < 0) return Errno(path, "open");
+    struct stat st;
+    if (::fstat(f.fd_, &st) != 0) return Errno(path, "stat");
+    f.size_ = st.st_size;
+    return f;
+  }
+  File() = default;
+  File(File&& o) noexcept : fd_(std::exchange(o.fd_, -1)), size_(o.size_) {}
+  ~File() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  int64_t size() const { return size_; }
+  // Reads exactly `n` bytes at `offset`.
+  absl::Status ReadAt(const std::string& path, int64_t offset, int64_t n, char* dst) const {
+    while (n > 0) {
+      const ssize_t got = ::pread(fd_, dst, static_cast<size_t>(n), offset);
+      if (got < 0 && errno == EINTR) continue;
+      if (got < 0) return Errno(path, "read");
+      if (got == 0) return absl::DataLossError(absl::StrCat(path, ": file shrank while reading"));
+      dst += got;
+      offset += got;
+      n -= got;
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  static absl::Status Errno(const std::string& path, const char* what) {
+    const int e = errno;
+    const std::string message = absl::StrCat(path, ": cannot ", what, ": ", std::strerror(e));
+    return e == ENOENT ? absl::NotFoundError(message) : absl::InternalError(message);
+  }
+  int fd_ = -1;
+  int64_t size_ = 0;
+};
+
+bool IsSpace(char c) { return c == ' ' || c == '\n' || c == '\r' || c == '\t'; }
+
+}  // namespace
+
+void AdviseHugePages(const void* data, size_t bytes) {
+  constexpr uintptr_t kHuge = uintptr_t{2} << 20;
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + kHuge - 1) & ~(kHuge - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(kHuge - 1);
+  if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+}
+
 absl::Status LoadPadded(const std::string& path, simdjson::padded_string* json) {
-  absl::StatusOr<std::string> bytes = ReadFileToString(path);
-  if (!bytes.ok()) return bytes.status();
-  *json = simdjson::padded_string(*bytes);
+  BEVEL_ASSIGN_OR_RETURN(File file, File::Open(path));
+  simdjson::padded_string buffer(static_cast<size_t>(file.size()));
+  BEVEL_RETURN_IF_ERROR(file.ReadAt(path, 0, file.size(), buffer.data()));
+  *json = std::move(buffer);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<Chunk>> SplitRecords(const std::string& path, int64_t target_bytes) {
+  BEVEL_ASSIGN_OR_RETURN(File file, File::Open(path));
+  const int64_t size = file.size();
+  std::vector<Chunk> chunks;
+  // The array's brackets: first and last non-space bytes.
+  constexpr int64_t kWindow = 1 << 16;
+  std::string window(kWindow, '\0');
+  const int64_t head = std::min(size, kWindow);
+  BEVEL_RETURN_IF_ERROR(file.ReadAt(path, 0, head, window.data()));
+  int64_t open = 0;
+  while (open < head && IsSpace(window[open])) ++open;
+  if (open >= head || window[open] != '[') return chunks;  // not an array: parse whole
+  const int64_t tail = std::min(size, kWindow);
+  BEVEL_RETURN_IF_ERROR(file.ReadAt(path, size - tail, tail, window.data()));
+  int64_t close = tail - 1;
+  while (close >= 0 && IsSpace(window[close])) --close;
+  if (close < 0 || window[close] != ']') return chunks;
+  close += size - tail;
+  if (close <= open) return chunks;
+
+  int64_t begin = open + 1;
+  while (close - begin > target_bytes) {
+    // The first record boundary at or after begin + target_bytes.
+    int64_t at = begin + target_bytes, comma = -1;
+    while (comma < 0 && at < close) {
+      const int64_t n = std::min(kWindow, close - at);
+      BEVEL_RETURN_IF_ERROR(file.ReadAt(path, at, n, window.data()));
+      for (int64_t i = 0; i < n && comma < 0; ++i) {
+        if (window[i] != '}') continue;
+        // '}' ws* ',' ws* '{' within the window (a boundary straddling it is found later).
+        int64_t j = i + 1;
+        while (j < n && IsSpace(window[j])) ++j;
+        if (j >= n || window[j] != ',') continue;
+        int64_t k = j + 1;
+        while (k < n && IsSpace(window[k])) ++k;
+        if (k >= n || window[k] != '{') continue;
+        comma = at + j;
+      }
+      at += n > 64 ? n - 64 : n;  // overlap, so that no boundary is split between windows
+    }
+    if (comma < 0) break;
+    chunks.push_back({begin, comma});
+    begin = comma + 1;
+  }
+  chunks.push_back({begin, close});
+  return chunks;
+}
+
+absl::Status ReadChunk(const std::string& path, const Chunk& chunk, simdjson::padded_string* json) {
+  const int64_t n = chunk.end - chunk.begin;
+  if (json->size() < static_cast<size_t>(n + 2) || json->size() > static_cast<size_t>(2 * n + 64)) {
+    *json = simdjson::padded_string(static_cast<size_t>(n + 2));
+  }
+  BEVEL_ASSIGN_OR_RETURN(File file, File::Open(path));
+  char* dst = json->data();
+  dst[0] = '[';
+  BEVEL_RETURN_IF_ERROR(file.ReadAt(path, chunk.begin, n, dst + 1));
+  // Pad a reused, larger buffer with spaces after the closing bracket.
+  std::fill(dst + n + 1, dst + json->size(), ' ');
+  dst[n + 1] = ']';
   return absl::OkStatus();
 }
 
@@ -50,6 +179,19 @@ absl::Status RecordReader::Error(absl::string_view field, absl::string_view what
 
 absl::Status RecordReader::ReadToken(simdjson::ondemand::value value, absl::string_view field,
                                      Token* out) {
+  // Fast path for the usual 32 hex digits: read them in place, with no unescaping copy. The
+  // buffer is padded, so looking 33 bytes ahead is safe; anything else takes the full path.
+  simdjson::ondemand::raw_json_string raw;
+  if (!value.get_raw_json_string().get(raw)) {
+    const char* p = raw.raw();
+    if (p[32] == '"') {
+      absl::StatusOr<Token> token = Token::Parse(absl::string_view(p, 32));
+      if (token.ok()) {
+        *out = *token;
+        return absl::OkStatus();
+      }
+    }
+  }
   std::string_view text;
   if (auto error = value.get_string().get(text)) {
     return Error(field, absl::StrCat("is not a string (", simdjson::error_message(error), ")"));

@@ -7,7 +7,10 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <atomic>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -25,9 +28,11 @@ namespace bevel::nuscenes::internal {
 // 4 MiB instead of one per string.
 class StringArena {
  public:
+  // Thread-safe: the chunks of one table are parsed concurrently.
   absl::string_view Store(absl::string_view s);
 
  private:
+  std::mutex mu_;
   static constexpr size_t kBlockBytes = 4 << 20;
   std::vector<std::unique_ptr<char[]>> blocks_;
   size_t used_ = kBlockBytes;
@@ -71,10 +76,12 @@ class RecordReader {
 // array in `path`, appending records to `out`. `fields` lists the schema's fields, the first
 // `num_required` of which every record must have; each may appear once. `on_field` receives the
 // index into `fields`, or -1 for a field the schema does not name, which it should ignore:
-// other datasets in the nuScenes schema add fields.
+// other datasets in the nuScenes schema add fields. `on_field` must be safe to call from
+// `num_threads` threads at once (records are independent).
 template <typename Record, size_t NumFields, typename OnField>
 absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
-                       size_t num_required, std::vector<Record>* out, OnField on_field);
+                       size_t num_required, std::vector<Record>* out, OnField on_field,
+                       int num_threads);
 
 absl::Status JsonError(const std::string& path, simdjson::error_code error,
                        absl::string_view where);
@@ -96,13 +103,34 @@ int FieldIndex(const std::array<const char*, NumFields>& fields, absl::string_vi
   return -1;
 }
 
+// A byte range of a table file holding whole records of its top-level array, without the
+// brackets and the commas between ranges.
+struct Chunk {
+  int64_t begin = 0;
+  int64_t end = 0;
+};
+
+// Splits the top-level array of `path` into ranges of about `target_bytes` at record
+// boundaries (a '}' then ',' then '{', whitespace allowed between). An empty result means the
+// file is not a plain array of objects; the caller then parses it whole and reports why.
+// A boundary found inside a string makes a chunk invalid JSON, which the caller detects.
+absl::StatusOr<std::vector<Chunk>> SplitRecords(const std::string& path, int64_t target_bytes);
+
+// Asks the kernel to back [data, data + bytes) with transparent huge pages, where it allows
+// madvise: trainval's tables are touched once each, and 4 KiB page faults would cost more than
+// the parsing.
+void AdviseHugePages(const void* data, size_t bytes);
+
+// Reads a chunk into `json` as its own array: '[' + records + ']'.
+absl::Status ReadChunk(const std::string& path, const Chunk& chunk, simdjson::padded_string* json);
+
+// Parses every record of the array in `json`; record numbers in errors start at `first_index`.
 template <typename Record, size_t NumFields, typename OnField>
-absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
-                       size_t num_required, std::vector<Record>* out, OnField on_field) {
+absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json,
+                          const std::array<const char*, NumFields>& fields, size_t num_required,
+                          size_t first_index, std::vector<Record>* out, OnField& on_field,
+                          simdjson::ondemand::parser& parser) {
   static_assert(NumFields <= 32, "required fields are tracked in a 32-bit mask");
-  simdjson::padded_string json;
-  BEVEL_RETURN_IF_ERROR(LoadPadded(path, &json));
-  simdjson::ondemand::parser parser;
   simdjson::ondemand::document doc;
   if (auto error = parser.iterate(json).get(doc)) return JsonError(path, error, "document");
   simdjson::ondemand::array records;
@@ -110,7 +138,9 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
     return JsonError(path, error, "the top level, which must be an array of records");
   }
   const uint32_t required = num_required == 32 ? ~0u : ((1u << num_required) - 1);
-  size_t index = 0;
+  std::array<absl::string_view, NumFields> names;
+  for (size_t i = 0; i < NumFields; ++i) names[i] = fields[i];
+  size_t index = first_index;
   for (auto element : records) {
     RecordReader reader(path, index);
     simdjson::ondemand::object object;
@@ -119,6 +149,7 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
     }
     Record& record = out->emplace_back();
     uint32_t seen = 0;
+    int expected = 0;  // files usually keep the schema's order: try the next field first
     for (auto field : object) {
       std::string_view raw_key;
       if (auto error = field.unescaped_key().get(raw_key)) {
@@ -129,7 +160,15 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
       if (auto error = field.value().get(value)) {
         return JsonError(path, error, absl::StrCat("record ", index, " field '", key, "'"));
       }
-      const int i = FieldIndex(fields, key);
+      int i = -1;
+      if (expected < static_cast<int>(NumFields) && names[expected] == key) {
+        i = expected;
+      } else {
+        for (size_t k = 0; k < NumFields; ++k) {
+          if (names[k] == key) i = static_cast<int>(k);
+        }
+      }
+      expected = i + 1;
       if (i >= 0) {
         if (seen & (1u << i)) return reader.Error(key, "appears twice");
         seen |= 1u << i;
@@ -146,6 +185,67 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
   if (!parser_at_end(doc)) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": malformed JSON: content after the array of records"));
+  }
+  return absl::OkStatus();
+}
+
+// Reads a table: its top-level array is cut into chunks of about 16 MiB that `num_threads`
+// threads read and parse concurrently, so memory stays at a few chunks whatever the file's
+// size (simdjson indexes a whole document at 4 bytes per byte). On any error the file is
+// parsed again whole and in order, so that the error names the true record index.
+template <typename Record, size_t NumFields, typename OnField>
+absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
+                       size_t num_required, std::vector<Record>* out, OnField on_field,
+                       int num_threads) {
+  auto parse_whole = [&]() -> absl::Status {
+    out->clear();
+    simdjson::padded_string json;
+    BEVEL_RETURN_IF_ERROR(LoadPadded(path, &json));
+    simdjson::ondemand::parser parser;
+    return ParseRecords(path, json, fields, num_required, 0, out, on_field, parser);
+  };
+  absl::StatusOr<std::vector<Chunk>> chunks = SplitRecords(path, int64_t{16} << 20);
+  if (!chunks.ok()) return chunks.status();
+  if (chunks->empty()) return parse_whole();
+  std::vector<std::vector<Record>> parts(chunks->size());
+  std::vector<absl::Status> status(chunks->size());
+  std::atomic<size_t> next{0};
+  auto worker = [&] {
+    // One buffer and one parser per thread, reused: simdjson's index costs 4 bytes per byte,
+    // and fresh allocations of it would be page-faulted in for every chunk.
+    simdjson::padded_string json;
+    simdjson::ondemand::parser parser;
+    for (size_t c = next++; c < chunks->size(); c = next++) {
+      // Virtual memory only: pages are touched as records arrive, and no reallocation copies
+      // them (no nuScenes record is under 64 bytes of JSON).
+      parts[c].reserve(static_cast<size_t>((*chunks)[c].end - (*chunks)[c].begin) / 64 + 16);
+      AdviseHugePages(parts[c].data(), parts[c].capacity() * sizeof(Record));
+      status[c] = ReadChunk(path, (*chunks)[c], &json);
+      if (status[c].ok()) {
+        status[c] =
+            ParseRecords(path, json, fields, num_required, 0, &parts[c], on_field, parser);
+      }
+    }
+  };
+  std::vector<std::thread> threads;
+  const int n = std::max(1, std::min<int>(num_threads, static_cast<int>(chunks->size())));
+  for (int t = 1; t < n; ++t) threads.emplace_back(worker);
+  worker();
+  for (std::thread& t : threads) t.join();
+  for (const absl::Status& s : status) {
+    if (!s.ok()) {
+      absl::Status whole = parse_whole();
+      return whole.ok() ? s : whole;
+    }
+  }
+  size_t total = 0;
+  for (const auto& part : parts) total += part.size();
+  out->clear();
+  out->reserve(total);
+  AdviseHugePages(out->data(), out->capacity() * sizeof(Record));
+  for (auto& part : parts) {
+    for (Record& r : part) out->push_back(std::move(r));
+    std::vector<Record>().swap(part);
   }
   return absl::OkStatus();
 }

@@ -53,6 +53,8 @@ class NuScenesLoader {
 
   NuScenes& nusc_;
   LoadOptions options_;
+  // Threads that parse the chunks of one table (see internal::ReadTable).
+  int chunk_threads_ = 1;
 };
 
 namespace {
@@ -95,6 +97,45 @@ absl::Status Resolve(const absl::flat_hash_map<Token, int32_t>& index, const Tok
   return absl::OkStatus();
 }
 
+// Runs fn(i) for i in [0, n) on `threads` threads in contiguous blocks; the error of the
+// lowest i wins, as a sequential loop would report it.
+template <typename Fn>
+absl::Status ParallelFor(size_t n, int threads, Fn fn) {
+  threads = std::max(1, std::min<int>(threads, static_cast<int>(n / 4096) + 1));
+  std::vector<absl::Status> status(threads);
+  auto block = [&](int t) {
+    const size_t begin = n * t / threads, end = n * (t + 1) / threads;
+    for (size_t i = begin; i < end; ++i) {
+      absl::Status s = fn(i);
+      if (!s.ok()) {
+        status[t] = std::move(s);
+        return;
+      }
+    }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(block, t);
+  block(0);
+  for (std::thread& w : workers) w.join();
+  for (absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+  return absl::OkStatus();
+}
+
+// A link to the record before or after `i` is resolved without hashing when it names that
+// neighbour (chains are often stored in order).
+template <typename Record>
+absl::Status ResolveLink(const std::vector<Record>& records,
+                         const absl::flat_hash_map<Token, int32_t>& index, size_t i,
+                         const Token& link, int step, const std::string& path, const char* field,
+                         const char* target, int32_t* out) {
+  const size_t j = i + step;
+  if (!link.is_null() && j < records.size() && records[j].token == link) {
+    *out = static_cast<int32_t>(j);
+    return absl::OkStatus();
+  }
+  return Resolve(index, link, true, path, i, records[i].token, field, target, out);
+}
+
 }  // namespace
 
 absl::Status NuScenesLoader::ReadCategories() {
@@ -110,7 +151,7 @@ absl::Status NuScenesLoader::ReadCategories() {
                          return r.ReadString(v, "name", &c.name);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadAttributes() {
@@ -126,7 +167,7 @@ absl::Status NuScenesLoader::ReadAttributes() {
                          return r.ReadString(v, "name", &a.name);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadVisibilities() {
@@ -142,7 +183,7 @@ absl::Status NuScenesLoader::ReadVisibilities() {
                          return r.ReadString(v, "level", &vis.level);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadInstances() {
@@ -166,7 +207,7 @@ absl::Status NuScenesLoader::ReadInstances() {
                          return r.ReadToken(v, "last_annotation_token", &i.last_annotation_token);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadSensors() {
@@ -184,7 +225,7 @@ absl::Status NuScenesLoader::ReadSensors() {
                          return r.ReadString(v, "modality", &s.modality);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadCalibratedSensors() {
@@ -226,7 +267,7 @@ absl::Status NuScenesLoader::ReadCalibratedSensors() {
           }
         }
         return absl::OkStatus();
-      });
+      }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadEgoPoses() {
@@ -247,7 +288,7 @@ absl::Status NuScenesLoader::ReadEgoPoses() {
                          return r.ReadArray(v, "translation", &e.translation);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadLogs() {
@@ -270,7 +311,7 @@ absl::Status NuScenesLoader::ReadLogs() {
                          return r.ReadString(v, "location", &l.location);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadScenes() {
@@ -298,7 +339,7 @@ absl::Status NuScenesLoader::ReadScenes() {
                          return r.ReadString(v, "description", &s.description);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadSamples() {
@@ -321,7 +362,7 @@ absl::Status NuScenesLoader::ReadSamples() {
                          return r.ReadToken(v, "scene_token", &s.scene_token);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadSampleData() {
@@ -364,7 +405,7 @@ absl::Status NuScenesLoader::ReadSampleData() {
                          return r.ReadInt32(v, "height", &s.height);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadSampleAnnotations() {
@@ -384,7 +425,6 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
   absl::flat_hash_map<Token, int32_t> attribute_index;
   BEVEL_RETURN_IF_ERROR(
       BuildIndex(TablePath("attribute"), nusc_.tables_.attribute, &attribute_index));
-  std::vector<Token> scratch;
   return ReadTable(TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
                    [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
                      switch (f) {
@@ -398,7 +438,9 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
                          return r.ReadToken(v, "instance_token", &a.instance_token);
                        case 3:
                          return r.ReadToken(v, "visibility_token", &a.visibility_token);
-                       case 4:
+                       case 4: {
+                         // Chunks are parsed on several threads: one scratch list each.
+                         thread_local std::vector<Token> scratch;
                          BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
                          for (const Token& t : scratch) {
                            auto it = attribute_index.find(t);
@@ -410,6 +452,7 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
                            a.attributes.push_back(it->second);
                          }
                          return absl::OkStatus();
+                       }
                        case 5:
                          return r.ReadArray(v, "translation", &a.translation);
                        case 6:
@@ -426,7 +469,7 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
                          return r.ReadInt32(v, "num_radar_pts", &a.num_radar_pts);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::ReadMaps() {
@@ -447,7 +490,7 @@ absl::Status NuScenesLoader::ReadMaps() {
                          return r.ReadString(v, "filename", &m.filename);
                      }
                      return absl::OkStatus();
-                   });
+                   }, chunk_threads_);
 }
 
 absl::Status NuScenesLoader::Run() {
@@ -484,14 +527,20 @@ absl::Status NuScenesLoader::Run() {
   }
   std::vector<absl::Status> status(tasks.size());
   std::vector<double> seconds(tasks.size());
-  // A shared queue, biggest tables first.
-  std::atomic<size_t> next_task{0};
+  auto run_task = [&](size_t i) {
+    const auto start = Clock::now();
+    status[i] = (this->*tasks[i].read)();
+    seconds[i] = std::chrono::duration<double>(Clock::now() - start).count();
+  };
+  // The big three (the first tasks) one after another, each parsed in chunks on every thread;
+  // memory then holds one table's chunks at a time. The small tables after them, one each.
+  constexpr size_t kBig = 3;
+  chunk_threads_ = std::max(1, options_.num_threads);
+  for (size_t i = 0; i < kBig; ++i) run_task(i);
+  chunk_threads_ = 1;
+  std::atomic<size_t> next_task{kBig};
   auto worker = [&] {
-    for (size_t i = next_task++; i < tasks.size(); i = next_task++) {
-      const auto start = Clock::now();
-      status[i] = (this->*tasks[i].read)();
-      seconds[i] = std::chrono::duration<double>(Clock::now() - start).count();
-    }
+    for (size_t i = next_task++; i < tasks.size(); i = next_task++) run_task(i);
   };
   std::vector<std::thread> workers;
   for (int t = 1; t < std::max(1, options_.num_threads); ++t) workers.emplace_back(worker);
@@ -510,18 +559,49 @@ absl::Status NuScenesLoader::Run() {
 absl::Status NuScenesLoader::ResolveAndIndex() {
   NuScenes& n = nusc_;
   absl::flat_hash_map<Token, int32_t> category, visibility, sensor, calibrated, ego_pose, log;
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("category"), n.tables_.category, &category));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("visibility"), n.tables_.visibility, &visibility));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sensor"), n.tables_.sensor, &sensor));
-  BEVEL_RETURN_IF_ERROR(
-      BuildIndex(TablePath("calibrated_sensor"), n.tables_.calibrated_sensor, &calibrated));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("ego_pose"), n.tables_.ego_pose, &ego_pose));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("log"), n.tables_.log, &log));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sample"), n.tables_.sample, &n.sample_index_));
-  BEVEL_RETURN_IF_ERROR(
-      BuildIndex(TablePath("sample_data"), n.tables_.sample_data, &n.sample_data_index_));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sample_annotation"), n.tables_.sample_annotation,
-                                   &n.annotation_index_));
+  // The three big indices on their own threads while this one builds the rest.
+  absl::Status sample_data_status, ego_pose_status, annotation_status;
+  {
+    std::vector<std::thread> builders;
+    auto build_sample_data = [&] {
+      sample_data_status =
+          BuildIndex(TablePath("sample_data"), n.tables_.sample_data, &n.sample_data_index_);
+    };
+    auto build_ego_pose = [&] {
+      ego_pose_status = BuildIndex(TablePath("ego_pose"), n.tables_.ego_pose, &ego_pose);
+    };
+    auto build_annotation = [&] {
+      annotation_status = BuildIndex(TablePath("sample_annotation"), n.tables_.sample_annotation,
+                                     &n.annotation_index_);
+    };
+    if (options_.num_threads > 1) {
+      builders.emplace_back(build_sample_data);
+      builders.emplace_back([&] {
+        build_ego_pose();
+        build_annotation();
+      });
+    } else {
+      build_sample_data();
+      build_ego_pose();
+      build_annotation();
+    }
+    // Small indices here, joining the builders before any error returns.
+    const absl::Status small = [&]() -> absl::Status {
+      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("category"), n.tables_.category, &category));
+      BEVEL_RETURN_IF_ERROR(
+          BuildIndex(TablePath("visibility"), n.tables_.visibility, &visibility));
+      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sensor"), n.tables_.sensor, &sensor));
+      BEVEL_RETURN_IF_ERROR(
+          BuildIndex(TablePath("calibrated_sensor"), n.tables_.calibrated_sensor, &calibrated));
+      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("log"), n.tables_.log, &log));
+      return BuildIndex(TablePath("sample"), n.tables_.sample, &n.sample_index_);
+    }();
+    for (std::thread& t : builders) t.join();
+    BEVEL_RETURN_IF_ERROR(small);
+  }
+  BEVEL_RETURN_IF_ERROR(sample_data_status);
+  BEVEL_RETURN_IF_ERROR(ego_pose_status);
+  BEVEL_RETURN_IF_ERROR(annotation_status);
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("instance"), n.tables_.instance, &n.instance_index_));
   BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("scene"), n.tables_.scene, &n.scene_index_));
 
@@ -571,10 +651,12 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
                                     "sample", &r.next));
     }
   }
+  const int threads = std::max(1, options_.num_threads);
   {
     const std::string path = TablePath("sample_data");
-    for (size_t i = 0; i < n.tables_.sample_data.size(); ++i) {
-      SampleData& r = n.tables_.sample_data[i];
+    auto& records = n.tables_.sample_data;
+    BEVEL_RETURN_IF_ERROR(ParallelFor(records.size(), threads, [&](size_t i) -> absl::Status {
+      SampleData& r = records[i];
       BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.sample_token, false, path, i, r.token,
                                     "sample_token", "sample", &r.sample));
       BEVEL_RETURN_IF_ERROR(Resolve(ego_pose, r.ego_pose_token, false, path, i, r.token,
@@ -582,27 +664,28 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
       BEVEL_RETURN_IF_ERROR(Resolve(calibrated, r.calibrated_sensor_token, false, path, i, r.token,
                                     "calibrated_sensor_token", "calibrated_sensor",
                                     &r.calibrated_sensor));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, r.prev_token, true, path, i, r.token,
-                                    "prev", "sample_data", &r.prev));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, r.next_token, true, path, i, r.token,
-                                    "next", "sample_data", &r.next));
-    }
+      BEVEL_RETURN_IF_ERROR(ResolveLink(records, n.sample_data_index_, i, r.prev_token, -1, path,
+                                        "prev", "sample_data", &r.prev));
+      return ResolveLink(records, n.sample_data_index_, i, r.next_token, 1, path, "next",
+                         "sample_data", &r.next);
+    }));
   }
   {
     const std::string path = TablePath("sample_annotation");
-    for (size_t i = 0; i < n.tables_.sample_annotation.size(); ++i) {
-      SampleAnnotation& r = n.tables_.sample_annotation[i];
+    auto& records = n.tables_.sample_annotation;
+    BEVEL_RETURN_IF_ERROR(ParallelFor(records.size(), threads, [&](size_t i) -> absl::Status {
+      SampleAnnotation& r = records[i];
       BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.sample_token, false, path, i, r.token,
                                     "sample_token", "sample", &r.sample));
       BEVEL_RETURN_IF_ERROR(Resolve(n.instance_index_, r.instance_token, false, path, i, r.token,
                                     "instance_token", "instance", &r.instance));
       BEVEL_RETURN_IF_ERROR(Resolve(visibility, r.visibility_token, true, path, i, r.token,
                                     "visibility_token", "visibility", &r.visibility));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.prev_token, true, path, i, r.token,
-                                    "prev", "sample_annotation", &r.prev));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.next_token, true, path, i, r.token,
-                                    "next", "sample_annotation", &r.next));
-    }
+      BEVEL_RETURN_IF_ERROR(ResolveLink(records, n.annotation_index_, i, r.prev_token, -1, path,
+                                        "prev", "sample_annotation", &r.prev));
+      return ResolveLink(records, n.annotation_index_, i, r.next_token, 1, path, "next",
+                         "sample_annotation", &r.next);
+    }));
   }
 
   // Reverse indices, as the devkit's __make_reverse_index__ builds them.

@@ -1,5 +1,7 @@
 #include "datasets/nuscenes/token.h"
 
+#include <array>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -9,11 +11,19 @@
 namespace bevel::nuscenes {
 namespace {
 
+// Hex digit values, 0xff for anything else: a table keeps the 6 M tokens of trainval cheap.
+constexpr std::array<uint8_t, 256> kHex = [] {
+  std::array<uint8_t, 256> t{};
+  for (auto& v : t) v = 0xff;
+  for (int c = '0'; c <= '9'; ++c) t[c] = static_cast<uint8_t>(c - '0');
+  for (int c = 'a'; c <= 'f'; ++c) t[c] = static_cast<uint8_t>(c - 'a' + 10);
+  for (int c = 'A'; c <= 'F'; ++c) t[c] = static_cast<uint8_t>(c - 'A' + 10);
+  return t;
+}();
+
 int HexValue(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
+  const uint8_t v = kHex[static_cast<unsigned char>(c)];
+  return v == 0xff ? -1 : v;
 }
 
 }  // namespace
@@ -34,13 +44,23 @@ absl::StatusOr<Token> Token::Parse(absl::string_view text) {
         absl::StrCat("token '", text, "' has ", text.size(), " characters, not 32"));
   }
   uint64_t halves[2] = {0, 0};
-  for (int i = 0; i < 32; ++i) {
-    const int v = HexValue(text[i]);
-    if (v < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("token '", text, "' has a non-hex character at ", i));
+  uint8_t bad = 0;
+  for (int h = 0; h < 2; ++h) {
+    uint64_t x = 0;
+    for (int i = 16 * h; i < 16 * h + 16; ++i) {
+      const uint8_t v = kHex[static_cast<unsigned char>(text[i])];
+      bad |= v;
+      x = (x << 4) | (v & 0xf);
     }
-    halves[i / 16] = (halves[i / 16] << 4) | static_cast<uint64_t>(v);
+    halves[h] = x;
+  }
+  if (bad & 0xf0) {
+    for (int i = 0; i < 32; ++i) {
+      if (HexValue(text[i]) < 0) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("token '", text, "' has a non-hex character at ", i));
+      }
+    }
   }
   return Token(halves[0], halves[1]);
 }

@@ -22,8 +22,8 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.set_num_scenes(850);
     c.set_num_val_scenes(150);
     c.set_keyframes_per_scene(40);
-    c.set_min_cars(30);
-    c.set_max_cars(60);
+    c.set_min_cars(60);
+    c.set_max_cars(100);
     c.set_write_points(false);
     c.set_camera_sweeps(true);
     c.set_radars(true);

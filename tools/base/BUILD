@@ -44,3 +44,14 @@ cc_library(
     hdrs = ["cli.h"],
     deps = ["//third_party:absl"],
 )
+
+cc_library(
+    name = "npy",
+    srcs = ["npy.cc"],
+    hdrs = ["npy.h"],
+    deps = [
+        ":file",
+        ":status_macros",
+        "//third_party:absl",
+    ],
+)

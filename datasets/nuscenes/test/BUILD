@@ -83,3 +83,32 @@ cc_test(
     srcs = ["splits_test.cc"],
     deps = TEST_DEPS + ["//datasets/nuscenes:splits"],
 )
+
+cc_test(
+    name = "export_test",
+    size = "small",
+    srcs = ["export_test.cc"],
+    deps = TEST_DEPS + [
+        "//datasets/nuscenes:export",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:sweeps",
+        "//tools/base:npy",
+    ],
+)
+
+# Not a test: run with tools/run_benchmarks.sh, or
+#   bazel run -c opt //datasets/nuscenes/test:nuscenes_benchmark
+cc_binary(
+    name = "nuscenes_benchmark",
+    srcs = ["nuscenes_benchmark.cc"],
+    tags = ["benchmark"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:sweeps",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//third_party:benchmark_main",
+        "//tools/base:file",
+    ],
+)

@@ -39,3 +39,15 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "npy_test",
+    size = "small",
+    srcs = ["npy_test.cc"],
+    deps = [
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:npy",
+        "//tools/base:status_matchers",
+    ],
+)

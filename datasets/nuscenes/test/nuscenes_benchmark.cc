@@ -1,0 +1,114 @@
+// Loader and multi-sweep speed.
+//   bazel run -c opt //datasets/nuscenes/test:nuscenes_benchmark
+// The load case reads trainval-scale tables: those of BEVEL_TRAINVAL_DATAROOT (with
+// BEVEL_TRAINVAL_VERSION, default v1.0-trainval) when set, else the synthetic
+// trainval-tables preset, generated once into $TMPDIR/bevel-benchmark (about a minute).
+#include <sys/resource.h>
+
+#include <cstdio>
+#include <cstdlib>
+
+#include "absl/strings/str_cat.h"
+#include "benchmark/benchmark.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/sweeps.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "tools/base/file.h"
+
+namespace bevel::nuscenes {
+namespace {
+
+double PeakRssGb() {
+  rusage usage;
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1e6;  // kB -> GB
+}
+
+std::pair<std::string, std::string> TrainvalTables() {
+  if (const char* root = std::getenv("BEVEL_TRAINVAL_DATAROOT")) {
+    const char* version = std::getenv("BEVEL_TRAINVAL_VERSION");
+    return {root, version ? version : "v1.0-trainval"};
+  }
+  const char* tmp = std::getenv("TMPDIR");
+  const std::string root = absl::StrCat(tmp ? tmp : "/tmp", "/bevel-benchmark");
+  const std::string version = "v1.0-synthetic-trainval-tables";
+  if (!FileExists(absl::StrCat(root, "/", version, "/synthetic.textproto"))) {
+    std::fprintf(stderr, "generating the trainval-tables preset into %s ...\n", root.c_str());
+    auto config = synthetic::PresetConfig("trainval-tables");
+    auto report = synthetic::GenerateDataset(*config, root);
+    if (!report.ok()) {
+      std::fprintf(stderr, "%s\n", report.status().ToString().c_str());
+      std::exit(1);
+    }
+  }
+  return {root, version};
+}
+
+void BM_LoadTrainvalTables(benchmark::State& state) {
+  const auto [root, version] = TrainvalTables();
+  // Peak memory is measured in a fresh process: generating the tables above costs more.
+  const double rss_before = PeakRssGb();
+  int64_t records = 0;
+  for (auto _ : state) {
+    LoadOptions options;
+    options.num_threads = static_cast<int>(state.range(0));
+    auto nusc = NuScenes::Load(root, version, options);
+    if (!nusc.ok()) {
+      state.SkipWithError(nusc.status().ToString().c_str());
+      return;
+    }
+    records = static_cast<int64_t>((*nusc)->sample_data().size() +
+                                   (*nusc)->ego_poses().size() +
+                                   (*nusc)->sample_annotations().size());
+  }
+  state.counters["records"] = static_cast<double>(records);
+  state.counters["peak_rss_GB"] = PeakRssGb();
+  state.counters["rss_before_GB"] = rss_before;
+  state.SetItemsProcessed(state.iterations() * records);
+}
+BENCHMARK(BM_LoadTrainvalTables)->Arg(1)->Arg(2)->Iterations(2)->Unit(benchmark::kSecond)->UseRealTime();
+
+// 10 sweeps of 35 k points each into the keyframe's frame, one core.
+void BM_Accumulate10Sweeps(benchmark::State& state) {
+  constexpr int kSweeps = 10, kPoints = 35'000;
+  std::vector<PointCloud> clouds(kSweeps);
+  uint64_t x = 12345;
+  auto next = [&] {
+    x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<float>((x >> 40) & 0xffff) / 65535.f;
+  };
+  for (auto& cloud : clouds) {
+    cloud.xyzi.resize(4 * kPoints);
+    for (int i = 0; i < kPoints; ++i) {
+      cloud.xyzi[4 * i] = 160 * next() - 80;
+      cloud.xyzi[4 * i + 1] = 160 * next() - 80;
+      cloud.xyzi[4 * i + 2] = 6 * next() - 3;
+      cloud.xyzi[4 * i + 3] = 255 * next();
+    }
+  }
+  std::vector<const PointCloud*> sweeps;
+  std::vector<Eigen::Matrix4d> transforms;
+  std::vector<double> lags;
+  for (int k = 0; k < kSweeps; ++k) {
+    sweeps.push_back(&clouds[k]);
+    Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+    T.block<3, 3>(0, 0) = Eigen::AngleAxisd(0.01 * k, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    T(0, 3) = -0.5 * k;
+    transforms.push_back(T);
+    lags.push_back(0.05 * k);
+  }
+  PointCloud out;
+  for (auto _ : state) {
+    AccumulateLoaded(sweeps, transforms, lags, 1.0, &out);
+    benchmark::DoNotOptimize(out.xyzi.data());
+  }
+  state.counters["points_out"] = static_cast<double>(out.size());
+  state.SetItemsProcessed(state.iterations() * kSweeps * kPoints);
+  state.SetBytesProcessed(state.iterations() * kSweeps * kPoints * 16 * 2);
+}
+BENCHMARK(BM_Accumulate10Sweeps)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace bevel::nuscenes
