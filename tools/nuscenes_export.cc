@@ -10,12 +10,15 @@
 #include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, dataroot, "", "nuScenes dataroot (the folder holding <version>/).");
-ABSL_FLAG(std::string, version, "v1.0-mini", "Table folder under the dataroot, e.g. "
+ABSL_FLAG(std::string, version, "v1.0-mini",
+          "Table folder under the dataroot, e.g. "
           "v1.0-trainval or v1.0-synthetic-mini.");
 ABSL_FLAG(std::string, out, "", "Output directory.");
-ABSL_FLAG(int32_t, samples, 10, "Keyframes to export point clouds and visibility for: the first "
+ABSL_FLAG(int32_t, samples, 10,
+          "Keyframes to export point clouds and visibility for: the first "
           "N by scene name, then timestamp (-1: all).");
-ABSL_FLAG(int32_t, nsweeps, 10, "Sweeps per keyframe, the keyframe included (the devkit's "
+ABSL_FLAG(int32_t, nsweeps, 10,
+          "Sweeps per keyframe, the keyframe included (the devkit's "
           "nsweeps).");
 
 namespace {
@@ -28,8 +31,8 @@ absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   bevel::nuscenes::LoadOptions load;
   load.verbose = true;
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::nuscenes::NuScenes::Load(
-                                        dataroot, absl::GetFlag(FLAGS_version), load));
+  BEVEL_ASSIGN_OR_RETURN(
+      auto nusc, bevel::nuscenes::NuScenes::Load(dataroot, absl::GetFlag(FLAGS_version), load));
   bevel::nuscenes::ExportOptions options;
   options.samples = absl::GetFlag(FLAGS_samples);
   options.nsweeps = absl::GetFlag(FLAGS_nsweeps);
@@ -39,11 +42,11 @@ absl::Status Run() {
         std::fprintf(stderr, "\r  multisweep %d/%d", done, total);
         if (done == total) std::fprintf(stderr, "\n");
       }));
-  std::printf("wrote %s: velocities.csv (%lld annotations, %lld NaN), multisweep/ (%d keyframes, "
-              "%lld points), visibility.csv (%lld rows)\n",
-              out.c_str(), static_cast<long long>(s.annotations),
-              static_cast<long long>(s.nan_velocities), s.samples,
-              static_cast<long long>(s.points), static_cast<long long>(s.visibility_rows));
+  std::printf(
+      "wrote %s: velocities.csv (%lld annotations, %lld NaN), multisweep/ (%d keyframes, "
+      "%lld points), visibility.csv (%lld rows)\n",
+      out.c_str(), static_cast<long long>(s.annotations), static_cast<long long>(s.nan_velocities),
+      s.samples, static_cast<long long>(s.points), static_cast<long long>(s.visibility_rows));
   return absl::OkStatus();
 }
 

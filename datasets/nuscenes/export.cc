@@ -35,9 +35,9 @@ std::vector<int32_t> FirstKeyframes(const NuScenes& nusc, int n) {
   return samples;
 }
 
-absl::StatusOr<ExportSummary> ExportForPython(
-    const NuScenes& nusc, const ExportOptions& options, const std::string& out_dir,
-    const std::function<void(int, int)>& progress) {
+absl::StatusOr<ExportSummary> ExportForPython(const NuScenes& nusc, const ExportOptions& options,
+                                              const std::string& out_dir,
+                                              const std::function<void(int, int)>& progress) {
   if (options.nsweeps < 1) {
     return absl::InvalidArgumentError(absl::StrCat("nsweeps: ", options.nsweeps, " < 1"));
   }
@@ -89,8 +89,7 @@ absl::StatusOr<ExportSummary> ExportForPython(
     ++summary.samples;
     if (progress) progress(static_cast<int>(i + 1), static_cast<int>(samples.size()));
   }
-  BEVEL_RETURN_IF_ERROR(
-      WriteFileAtomically(absl::StrCat(out_dir, "/visibility.csv"), visibility));
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/visibility.csv"), visibility));
   return summary;
 }
 

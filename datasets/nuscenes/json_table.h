@@ -4,15 +4,16 @@
 #ifndef BEVEL_DATASETS_NUSCENES_JSON_TABLE_H_
 #define BEVEL_DATASETS_NUSCENES_JSON_TABLE_H_
 
+#include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
-#include <atomic>
 #include <memory>
 #include <mutex>
-#include <thread>
 #include <string>
 #include <string_view>
+#include <thread>
 #include <vector>
 #include "absl/strings/string_view.h"
 
@@ -81,7 +82,7 @@ class RecordReader {
 template <typename Record, size_t NumFields, typename OnField>
 absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
                        size_t num_required, std::vector<Record>* out, OnField on_field,
-                       int num_threads);
+                       int num_threads, int64_t chunk_bytes);
 
 absl::Status JsonError(const std::string& path, simdjson::error_code error,
                        absl::string_view where);
@@ -125,10 +126,23 @@ void AdviseHugePages(const void* data, size_t bytes);
 absl::Status ReadChunk(const std::string& path, const Chunk& chunk, simdjson::padded_string* json);
 
 // Parses every record of the array in `json`; record numbers in errors start at `first_index`.
-template <typename Record, size_t NumFields, typename OnField>
+// Where parsed records go: appended to a vector, or into a preallocated range.
+template <typename Record>
+struct VectorSink {
+  std::vector<Record>* out;
+  Record* Next() { return &out->emplace_back(); }
+};
+template <typename Record>
+struct RangeSink {
+  Record* next;
+  Record* end;
+  Record* Next() { return next < end ? next++ : nullptr; }
+};
+
+template <typename Record, size_t NumFields, typename OnField, typename Sink>
 absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json,
                           const std::array<const char*, NumFields>& fields, size_t num_required,
-                          size_t first_index, std::vector<Record>* out, OnField& on_field,
+                          size_t first_index, Sink& sink, OnField& on_field,
                           simdjson::ondemand::parser& parser) {
   static_assert(NumFields <= 32, "required fields are tracked in a 32-bit mask");
   simdjson::ondemand::document doc;
@@ -147,7 +161,9 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
     if (auto error = element.get_object().get(object)) {
       return JsonError(path, error, absl::StrCat("record ", index));
     }
-    Record& record = out->emplace_back();
+    Record* slot = sink.Next();
+    if (slot == nullptr) return absl::DataLossError("more records than counted");
+    Record& record = *slot;
     uint32_t seen = 0;
     int expected = 0;  // files usually keep the schema's order: try the next field first
     for (auto field : object) {
@@ -196,56 +212,63 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
 template <typename Record, size_t NumFields, typename OnField>
 absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
                        size_t num_required, std::vector<Record>* out, OnField on_field,
-                       int num_threads) {
+                       int num_threads, int64_t chunk_bytes) {
   auto parse_whole = [&]() -> absl::Status {
     out->clear();
     simdjson::padded_string json;
     BEVEL_RETURN_IF_ERROR(LoadPadded(path, &json));
     simdjson::ondemand::parser parser;
-    return ParseRecords(path, json, fields, num_required, 0, out, on_field, parser);
+    VectorSink<Record> sink{out};
+    return ParseRecords<Record>(path, json, fields, num_required, 0, sink, on_field, parser);
   };
-  absl::StatusOr<std::vector<Chunk>> chunks = SplitRecords(path, int64_t{16} << 20);
+  absl::StatusOr<std::vector<Chunk>> chunks = SplitRecords(path, std::max<int64_t>(1, chunk_bytes));
   if (!chunks.ok()) return chunks.status();
   if (chunks->empty()) return parse_whole();
-  std::vector<std::vector<Record>> parts(chunks->size());
-  std::vector<absl::Status> status(chunks->size());
-  std::atomic<size_t> next{0};
-  auto worker = [&] {
-    // One buffer and one parser per thread, reused: simdjson's index costs 4 bytes per byte,
-    // and fresh allocations of it would be page-faulted in for every chunk.
-    simdjson::padded_string json;
-    simdjson::ondemand::parser parser;
-    for (size_t c = next++; c < chunks->size(); c = next++) {
-      // Virtual memory only: pages are touched as records arrive, and no reallocation copies
-      // them (no nuScenes record is under 64 bytes of JSON).
-      parts[c].reserve(static_cast<size_t>((*chunks)[c].end - (*chunks)[c].begin) / 64 + 16);
-      AdviseHugePages(parts[c].data(), parts[c].capacity() * sizeof(Record));
-      status[c] = ReadChunk(path, (*chunks)[c], &json);
-      if (status[c].ok()) {
-        status[c] =
-            ParseRecords(path, json, fields, num_required, 0, &parts[c], on_field, parser);
-      }
-    }
+  const size_t num_chunks = chunks->size();
+  const int n = std::max(1, std::min<int>(num_threads, static_cast<int>(num_chunks)));
+  auto parallel = [&](auto&& body) {
+    std::atomic<size_t> next{0};
+    auto worker = [&] {
+      simdjson::padded_string json;
+      simdjson::ondemand::parser parser;
+      for (size_t c = next++; c < num_chunks; c = next++) body(c, json, parser);
+    };
+    std::vector<std::thread> threads;
+    for (int t = 1; t < n; ++t) threads.emplace_back(worker);
+    worker();
+    for (std::thread& t : threads) t.join();
   };
-  std::vector<std::thread> threads;
-  const int n = std::max(1, std::min<int>(num_threads, static_cast<int>(chunks->size())));
-  for (int t = 1; t < n; ++t) threads.emplace_back(worker);
-  worker();
-  for (std::thread& t : threads) t.join();
-  for (const absl::Status& s : status) {
-    if (!s.ok()) {
-      absl::Status whole = parse_whole();
-      return whole.ok() ? s : whole;
-    }
-  }
-  size_t total = 0;
-  for (const auto& part : parts) total += part.size();
+  // Pass 1: records per chunk, counted as '{' (nuScenes records hold no nested objects; a '{'
+  // inside a string shows up as a count mismatch in pass 2, which then falls back).
+  std::vector<size_t> counts(num_chunks, 0);
+  std::vector<absl::Status> status(num_chunks);
+  parallel([&](size_t c, simdjson::padded_string& json, simdjson::ondemand::parser&) {
+    status[c] = ReadChunk(path, (*chunks)[c], &json);
+    if (status[c].ok())
+      counts[c] = static_cast<size_t>(std::count(json.data(), json.data() + json.size(), '{'));
+  });
+  for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+  std::vector<size_t> offsets(num_chunks + 1, 0);
+  for (size_t c = 0; c < num_chunks; ++c) offsets[c + 1] = offsets[c] + counts[c];
+  // Pass 2: each chunk parses straight into its place in the table.
   out->clear();
-  out->reserve(total);
+  out->reserve(offsets.back());
   AdviseHugePages(out->data(), out->capacity() * sizeof(Record));
-  for (auto& part : parts) {
-    for (Record& r : part) out->push_back(std::move(r));
-    std::vector<Record>().swap(part);
+  out->resize(offsets.back());
+  parallel([&](size_t c, simdjson::padded_string& json, simdjson::ondemand::parser& parser) {
+    status[c] = ReadChunk(path, (*chunks)[c], &json);
+    if (!status[c].ok()) return;
+    Record* begin = out->data() + offsets[c];
+    RangeSink<Record> sink{begin, out->data() + offsets[c + 1]};
+    status[c] = ParseRecords<Record>(path, json, fields, num_required, 0, sink, on_field, parser);
+    if (status[c].ok() && sink.next != sink.end) {
+      status[c] = absl::DataLossError("fewer records than counted");
+    }
+  });
+  for (const absl::Status& s : status) {
+    // A bad record, or a chunk cut inside a string or a nested object: parse again, whole and
+    // in order, which either succeeds or names the true record.
+    if (!s.ok()) return parse_whole();
   }
   return absl::OkStatus();
 }

@@ -140,92 +140,102 @@ absl::Status ResolveLink(const std::vector<Record>& records,
 
 absl::Status NuScenesLoader::ReadCategories() {
   static constexpr std::array<const char*, 2> kFields = {"token", "name"};
-  return ReadTable(TablePath("category"), kFields, 2, &nusc_.tables_.category,
-                   [](int f, value v, RecordReader& r, Category& c) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &c.token));
-                         r.set_token(c.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadString(v, "name", &c.name);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("category"), kFields, 2, &nusc_.tables_.category,
+      [](int f, value v, RecordReader& r, Category& c) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &c.token));
+            r.set_token(c.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadString(v, "name", &c.name);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadAttributes() {
   static constexpr std::array<const char*, 2> kFields = {"token", "name"};
-  return ReadTable(TablePath("attribute"), kFields, 2, &nusc_.tables_.attribute,
-                   [](int f, value v, RecordReader& r, Attribute& a) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
-                         r.set_token(a.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadString(v, "name", &a.name);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("attribute"), kFields, 2, &nusc_.tables_.attribute,
+      [](int f, value v, RecordReader& r, Attribute& a) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
+            r.set_token(a.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadString(v, "name", &a.name);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadVisibilities() {
   static constexpr std::array<const char*, 2> kFields = {"token", "level"};
-  return ReadTable(TablePath("visibility"), kFields, 2, &nusc_.tables_.visibility,
-                   [](int f, value v, RecordReader& r, Visibility& vis) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &vis.token));
-                         r.set_token(vis.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadString(v, "level", &vis.level);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("visibility"), kFields, 2, &nusc_.tables_.visibility,
+      [](int f, value v, RecordReader& r, Visibility& vis) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &vis.token));
+            r.set_token(vis.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadString(v, "level", &vis.level);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadInstances() {
   static constexpr std::array<const char*, 5> kFields = {
       "token", "category_token", "nbr_annotations", "first_annotation_token",
       "last_annotation_token"};
-  return ReadTable(TablePath("instance"), kFields, 5, &nusc_.tables_.instance,
-                   [](int f, value v, RecordReader& r, Instance& i) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &i.token));
-                         r.set_token(i.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadToken(v, "category_token", &i.category_token);
-                       case 2:
-                         return r.ReadInt32(v, "nbr_annotations", &i.nbr_annotations);
-                       case 3:
-                         return r.ReadToken(v, "first_annotation_token", &i.first_annotation_token);
-                       case 4:
-                         return r.ReadToken(v, "last_annotation_token", &i.last_annotation_token);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("instance"), kFields, 5, &nusc_.tables_.instance,
+      [](int f, value v, RecordReader& r, Instance& i) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &i.token));
+            r.set_token(i.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadToken(v, "category_token", &i.category_token);
+          case 2:
+            return r.ReadInt32(v, "nbr_annotations", &i.nbr_annotations);
+          case 3:
+            return r.ReadToken(v, "first_annotation_token", &i.first_annotation_token);
+          case 4:
+            return r.ReadToken(v, "last_annotation_token", &i.last_annotation_token);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadSensors() {
   static constexpr std::array<const char*, 3> kFields = {"token", "channel", "modality"};
-  return ReadTable(TablePath("sensor"), kFields, 3, &nusc_.tables_.sensor,
-                   [](int f, value v, RecordReader& r, Sensor& s) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-                         r.set_token(s.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadString(v, "channel", &s.channel);
-                       case 2:
-                         return r.ReadString(v, "modality", &s.modality);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("sensor"), kFields, 3, &nusc_.tables_.sensor,
+      [](int f, value v, RecordReader& r, Sensor& s) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
+            r.set_token(s.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadString(v, "channel", &s.channel);
+          case 2:
+            return r.ReadString(v, "modality", &s.modality);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadCalibratedSensors() {
@@ -267,102 +277,111 @@ absl::Status NuScenesLoader::ReadCalibratedSensors() {
           }
         }
         return absl::OkStatus();
-      }, chunk_threads_);
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadEgoPoses() {
   static constexpr std::array<const char*, 4> kFields = {"token", "timestamp", "rotation",
                                                          "translation"};
-  return ReadTable(TablePath("ego_pose"), kFields, 4, &nusc_.tables_.ego_pose,
-                   [](int f, value v, RecordReader& r, EgoPose& e) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &e.token));
-                         r.set_token(e.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadInt64(v, "timestamp", &e.timestamp_us);
-                       case 2:
-                         return r.ReadArray(v, "rotation", &e.rotation);
-                       case 3:
-                         return r.ReadArray(v, "translation", &e.translation);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("ego_pose"), kFields, 4, &nusc_.tables_.ego_pose,
+      [](int f, value v, RecordReader& r, EgoPose& e) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &e.token));
+            r.set_token(e.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadInt64(v, "timestamp", &e.timestamp_us);
+          case 2:
+            return r.ReadArray(v, "rotation", &e.rotation);
+          case 3:
+            return r.ReadArray(v, "translation", &e.translation);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadLogs() {
   static constexpr std::array<const char*, 5> kFields = {"token", "logfile", "vehicle",
                                                          "date_captured", "location"};
-  return ReadTable(TablePath("log"), kFields, 5, &nusc_.tables_.log,
-                   [](int f, value v, RecordReader& r, Log& l) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &l.token));
-                         r.set_token(l.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadString(v, "logfile", &l.logfile);
-                       case 2:
-                         return r.ReadString(v, "vehicle", &l.vehicle);
-                       case 3:
-                         return r.ReadString(v, "date_captured", &l.date_captured);
-                       case 4:
-                         return r.ReadString(v, "location", &l.location);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("log"), kFields, 5, &nusc_.tables_.log,
+      [](int f, value v, RecordReader& r, Log& l) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &l.token));
+            r.set_token(l.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadString(v, "logfile", &l.logfile);
+          case 2:
+            return r.ReadString(v, "vehicle", &l.vehicle);
+          case 3:
+            return r.ReadString(v, "date_captured", &l.date_captured);
+          case 4:
+            return r.ReadString(v, "location", &l.location);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadScenes() {
   static constexpr std::array<const char*, 7> kFields = {
       "token", "log_token",  "nbr_samples", "first_sample_token", "last_sample_token",
       "name",  "description"};
-  return ReadTable(TablePath("scene"), kFields, 6, &nusc_.tables_.scene,
-                   [](int f, value v, RecordReader& r, Scene& s) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-                         r.set_token(s.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadToken(v, "log_token", &s.log_token);
-                       case 2:
-                         return r.ReadInt32(v, "nbr_samples", &s.nbr_samples);
-                       case 3:
-                         return r.ReadToken(v, "first_sample_token", &s.first_sample_token);
-                       case 4:
-                         return r.ReadToken(v, "last_sample_token", &s.last_sample_token);
-                       case 5:
-                         return r.ReadString(v, "name", &s.name);
-                       case 6:
-                         return r.ReadString(v, "description", &s.description);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("scene"), kFields, 6, &nusc_.tables_.scene,
+      [](int f, value v, RecordReader& r, Scene& s) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
+            r.set_token(s.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadToken(v, "log_token", &s.log_token);
+          case 2:
+            return r.ReadInt32(v, "nbr_samples", &s.nbr_samples);
+          case 3:
+            return r.ReadToken(v, "first_sample_token", &s.first_sample_token);
+          case 4:
+            return r.ReadToken(v, "last_sample_token", &s.last_sample_token);
+          case 5:
+            return r.ReadString(v, "name", &s.name);
+          case 6:
+            return r.ReadString(v, "description", &s.description);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadSamples() {
   static constexpr std::array<const char*, 5> kFields = {"token", "timestamp", "prev", "next",
                                                          "scene_token"};
-  return ReadTable(TablePath("sample"), kFields, 5, &nusc_.tables_.sample,
-                   [](int f, value v, RecordReader& r, Sample& s) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-                         r.set_token(s.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadInt64(v, "timestamp", &s.timestamp_us);
-                       case 2:
-                         return r.ReadToken(v, "prev", &s.prev_token);
-                       case 3:
-                         return r.ReadToken(v, "next", &s.next_token);
-                       case 4:
-                         return r.ReadToken(v, "scene_token", &s.scene_token);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("sample"), kFields, 5, &nusc_.tables_.sample,
+      [](int f, value v, RecordReader& r, Sample& s) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
+            r.set_token(s.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadInt64(v, "timestamp", &s.timestamp_us);
+          case 2:
+            return r.ReadToken(v, "prev", &s.prev_token);
+          case 3:
+            return r.ReadToken(v, "next", &s.next_token);
+          case 4:
+            return r.ReadToken(v, "scene_token", &s.scene_token);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadSampleData() {
@@ -373,39 +392,40 @@ absl::Status NuScenesLoader::ReadSampleData() {
   auto arena = std::make_shared<internal::StringArena>();
   nusc_.string_storage_.push_back(arena);
   internal::StringArena* strings = arena.get();
-  return ReadTable(TablePath("sample_data"), kFields, 9, &nusc_.tables_.sample_data,
-                   [strings](int f, value v, RecordReader& r, SampleData& s) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-                         r.set_token(s.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadToken(v, "sample_token", &s.sample_token);
-                       case 2:
-                         return r.ReadToken(v, "ego_pose_token", &s.ego_pose_token);
-                       case 3:
-                         return r.ReadToken(v, "calibrated_sensor_token",
-                                            &s.calibrated_sensor_token);
-                       case 4:
-                         return r.ReadInt64(v, "timestamp", &s.timestamp_us);
-                       case 5:
-                         return r.ReadBool(v, "is_key_frame", &s.is_key_frame);
-                       case 6:
-                         return r.ReadStringView(v, "filename", strings, &s.filename);
-                       case 7:
-                         return r.ReadToken(v, "prev", &s.prev_token);
-                       case 8:
-                         return r.ReadToken(v, "next", &s.next_token);
-                       case 9:
-                         if (v.is_null()) return absl::OkStatus();
-                         return r.ReadInt32(v, "width", &s.width);
-                       case 10:
-                         if (v.is_null()) return absl::OkStatus();
-                         return r.ReadInt32(v, "height", &s.height);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("sample_data"), kFields, 9, &nusc_.tables_.sample_data,
+      [strings](int f, value v, RecordReader& r, SampleData& s) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
+            r.set_token(s.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadToken(v, "sample_token", &s.sample_token);
+          case 2:
+            return r.ReadToken(v, "ego_pose_token", &s.ego_pose_token);
+          case 3:
+            return r.ReadToken(v, "calibrated_sensor_token", &s.calibrated_sensor_token);
+          case 4:
+            return r.ReadInt64(v, "timestamp", &s.timestamp_us);
+          case 5:
+            return r.ReadBool(v, "is_key_frame", &s.is_key_frame);
+          case 6:
+            return r.ReadStringView(v, "filename", strings, &s.filename);
+          case 7:
+            return r.ReadToken(v, "prev", &s.prev_token);
+          case 8:
+            return r.ReadToken(v, "next", &s.next_token);
+          case 9:
+            if (v.is_null()) return absl::OkStatus();
+            return r.ReadInt32(v, "width", &s.width);
+          case 10:
+            if (v.is_null()) return absl::OkStatus();
+            return r.ReadInt32(v, "height", &s.height);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadSampleAnnotations() {
@@ -425,72 +445,76 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
   absl::flat_hash_map<Token, int32_t> attribute_index;
   BEVEL_RETURN_IF_ERROR(
       BuildIndex(TablePath("attribute"), nusc_.tables_.attribute, &attribute_index));
-  return ReadTable(TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
-                   [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
-                         r.set_token(a.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadToken(v, "sample_token", &a.sample_token);
-                       case 2:
-                         return r.ReadToken(v, "instance_token", &a.instance_token);
-                       case 3:
-                         return r.ReadToken(v, "visibility_token", &a.visibility_token);
-                       case 4: {
-                         // Chunks are parsed on several threads: one scratch list each.
-                         thread_local std::vector<Token> scratch;
-                         BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
-                         for (const Token& t : scratch) {
-                           auto it = attribute_index.find(t);
-                           if (it == attribute_index.end()) {
-                             return r.Error("attribute_tokens",
-                                            absl::StrCat("names ", t.ToString(),
-                                                         ", which is no record of attribute.json"));
-                           }
-                           a.attributes.push_back(it->second);
-                         }
-                         return absl::OkStatus();
-                       }
-                       case 5:
-                         return r.ReadArray(v, "translation", &a.translation);
-                       case 6:
-                         return r.ReadArray(v, "size", &a.size_wlh);
-                       case 7:
-                         return r.ReadArray(v, "rotation", &a.rotation);
-                       case 8:
-                         return r.ReadToken(v, "prev", &a.prev_token);
-                       case 9:
-                         return r.ReadToken(v, "next", &a.next_token);
-                       case 10:
-                         return r.ReadInt32(v, "num_lidar_pts", &a.num_lidar_pts);
-                       case 11:
-                         return r.ReadInt32(v, "num_radar_pts", &a.num_radar_pts);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
+      [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
+            r.set_token(a.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadToken(v, "sample_token", &a.sample_token);
+          case 2:
+            return r.ReadToken(v, "instance_token", &a.instance_token);
+          case 3:
+            return r.ReadToken(v, "visibility_token", &a.visibility_token);
+          case 4: {
+            // Chunks are parsed on several threads: one scratch list each.
+            thread_local std::vector<Token> scratch;
+            BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
+            for (const Token& t : scratch) {
+              auto it = attribute_index.find(t);
+              if (it == attribute_index.end()) {
+                return r.Error(
+                    "attribute_tokens",
+                    absl::StrCat("names ", t.ToString(), ", which is no record of attribute.json"));
+              }
+              a.attributes.push_back(it->second);
+            }
+            return absl::OkStatus();
+          }
+          case 5:
+            return r.ReadArray(v, "translation", &a.translation);
+          case 6:
+            return r.ReadArray(v, "size", &a.size_wlh);
+          case 7:
+            return r.ReadArray(v, "rotation", &a.rotation);
+          case 8:
+            return r.ReadToken(v, "prev", &a.prev_token);
+          case 9:
+            return r.ReadToken(v, "next", &a.next_token);
+          case 10:
+            return r.ReadInt32(v, "num_lidar_pts", &a.num_lidar_pts);
+          case 11:
+            return r.ReadInt32(v, "num_radar_pts", &a.num_radar_pts);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::ReadMaps() {
   static constexpr std::array<const char*, 4> kFields = {"token", "log_tokens", "category",
                                                          "filename"};
-  return ReadTable(TablePath("map"), kFields, 4, &nusc_.tables_.map,
-                   [](int f, value v, RecordReader& r, Map& m) -> absl::Status {
-                     switch (f) {
-                       case 0:
-                         BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &m.token));
-                         r.set_token(m.token);
-                         return absl::OkStatus();
-                       case 1:
-                         return r.ReadTokens(v, "log_tokens", &m.log_tokens);
-                       case 2:
-                         return r.ReadString(v, "category", &m.category);
-                       case 3:
-                         return r.ReadString(v, "filename", &m.filename);
-                     }
-                     return absl::OkStatus();
-                   }, chunk_threads_);
+  return ReadTable(
+      TablePath("map"), kFields, 4, &nusc_.tables_.map,
+      [](int f, value v, RecordReader& r, Map& m) -> absl::Status {
+        switch (f) {
+          case 0:
+            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &m.token));
+            r.set_token(m.token);
+            return absl::OkStatus();
+          case 1:
+            return r.ReadTokens(v, "log_tokens", &m.log_tokens);
+          case 2:
+            return r.ReadString(v, "category", &m.category);
+          case 3:
+            return r.ReadString(v, "filename", &m.filename);
+        }
+        return absl::OkStatus();
+      },
+      chunk_threads_, options_.chunk_bytes);
 }
 
 absl::Status NuScenesLoader::Run() {
@@ -552,8 +576,14 @@ absl::Status NuScenesLoader::Run() {
       std::fprintf(stderr, "nuscenes: read %-18s in %6.2f s\n", tasks[i].table, seconds[i]);
     }
   }
+  const auto index_start = Clock::now();
   BEVEL_RETURN_IF_ERROR(ResolveAndIndex());
-  return Validate();
+  BEVEL_RETURN_IF_ERROR(Validate());
+  if (options_.verbose) {
+    std::fprintf(stderr, "nuscenes: indexed and checked   in %6.2f s\n",
+                 std::chrono::duration<double>(Clock::now() - index_start).count());
+  }
+  return absl::OkStatus();
 }
 
 absl::Status NuScenesLoader::ResolveAndIndex() {
@@ -588,8 +618,7 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
     // Small indices here, joining the builders before any error returns.
     const absl::Status small = [&]() -> absl::Status {
       BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("category"), n.tables_.category, &category));
-      BEVEL_RETURN_IF_ERROR(
-          BuildIndex(TablePath("visibility"), n.tables_.visibility, &visibility));
+      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("visibility"), n.tables_.visibility, &visibility));
       BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sensor"), n.tables_.sensor, &sensor));
       BEVEL_RETURN_IF_ERROR(
           BuildIndex(TablePath("calibrated_sensor"), n.tables_.calibrated_sensor, &calibrated));

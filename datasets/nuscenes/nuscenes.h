@@ -33,6 +33,8 @@ struct LoadOptions {
   int num_threads = 2;
   // Print one line per table with its size and time to stderr.
   bool verbose = false;
+  // Big tables are parsed in chunks of about this many bytes (tests make it small).
+  int64_t chunk_bytes = int64_t{16} << 20;
 };
 
 class NuScenes {

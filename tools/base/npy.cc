@@ -17,8 +17,8 @@ constexpr char kMagic[] = "\x93NUMPY";
 
 std::string NpyFloat32(absl::Span<const float> data, const std::vector<int64_t>& shape) {
   // numpy writes (4, 3) for two dimensions and (5,) for one.
-  const std::string dims = shape.size() == 1 ? absl::StrCat(shape[0], ",")
-                                             : absl::StrJoin(shape, ", ");
+  const std::string dims =
+      shape.size() == 1 ? absl::StrCat(shape[0], ",") : absl::StrJoin(shape, ", ");
   std::string header =
       absl::StrCat("{'descr': '<f4', 'fortran_order': False, 'shape': (", dims, "), }");
   // Magic (6) + version (2) + length (2) + header + '\n', padded to a multiple of 64.
@@ -41,8 +41,8 @@ absl::Status WriteNpyFloat32(const std::string& path, absl::Span<const float> da
   int64_t count = 1;
   for (int64_t d : shape) count *= d;
   if (count != static_cast<int64_t>(data.size())) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": shape holds ", count,
-                                                   " values but the data has ", data.size()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": shape holds ", count, " values but the data has ", data.size()));
   }
   return WriteFileAtomically(path, NpyFloat32(data, shape));
 }
@@ -76,8 +76,8 @@ absl::StatusOr<NpyArray> ReadNpyFloat32(const std::string& path) {
   }
   const size_t data_bytes = bytes.size() - 10 - header_len;
   if (data_bytes != static_cast<size_t>(count) * sizeof(float)) {
-    return absl::DataLossError(absl::StrCat(path, ": shape needs ", count * 4, " data bytes, file has ",
-                                            data_bytes, " (truncated?)"));
+    return absl::DataLossError(absl::StrCat(path, ": shape needs ", count * 4,
+                                            " data bytes, file has ", data_bytes, " (truncated?)"));
   }
   array.data.resize(count);
   std::memcpy(array.data.data(), bytes.data() + 10 + header_len, data_bytes);

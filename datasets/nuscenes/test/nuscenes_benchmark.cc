@@ -59,8 +59,7 @@ void BM_LoadTrainvalTables(benchmark::State& state) {
       state.SkipWithError(nusc.status().ToString().c_str());
       return;
     }
-    records = static_cast<int64_t>((*nusc)->sample_data().size() +
-                                   (*nusc)->ego_poses().size() +
+    records = static_cast<int64_t>((*nusc)->sample_data().size() + (*nusc)->ego_poses().size() +
                                    (*nusc)->sample_annotations().size());
   }
   state.counters["records"] = static_cast<double>(records);
@@ -68,7 +67,12 @@ void BM_LoadTrainvalTables(benchmark::State& state) {
   state.counters["rss_before_GB"] = rss_before;
   state.SetItemsProcessed(state.iterations() * records);
 }
-BENCHMARK(BM_LoadTrainvalTables)->Arg(1)->Arg(2)->Iterations(2)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_LoadTrainvalTables)
+    ->Arg(1)
+    ->Arg(2)
+    ->Iterations(2)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime();
 
 // 10 sweeps of 35 k points each into the keyframe's frame, one core.
 void BM_Accumulate10Sweeps(benchmark::State& state) {

@@ -98,6 +98,29 @@ TEST_F(NuScenesTest, WrittenTablesReadBackIdentically) {
   }
 }
 
+TEST_F(NuScenesTest, ChunkedParsingReadsTheSameTables) {
+  // Tiny chunks: every table is cut into many pieces parsed on two threads.
+  LoadOptions options;
+  options.num_threads = 2;
+  options.chunk_bytes = 300;
+  ASSERT_OK_AND_ASSIGN(auto chunked, NuScenes::Load(dir_, kVersion, options));
+  for (const char* table :
+       {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
+        "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
+    EXPECT_EQ(TableJson(chunked->tables(), table), *ReadFileToString(TablePath(table))) << table;
+  }
+  // A bad record deep in a chunked table still names its true index: break record 20.
+  std::string text = *ReadFileToString(TablePath("sample_data"));
+  size_t at = 0;
+  for (int k = 0; k <= 20; ++k) at = text.find("\"timestamp\": ", at + 1);
+  ASSERT_NE(at, std::string::npos);
+  text.insert(at + 13, "\"x\", \"was\": ");
+  ASSERT_OK(WriteFileAtomically(TablePath("sample_data"), text));
+  EXPECT_THAT(NuScenes::Load(dir_, kVersion, options),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("sample_data.json: record 20 "), HasSubstr("timestamp"))));
+}
+
 TEST_F(NuScenesTest, ReverseIndicesMatchTheDevkit) {
   ASSERT_OK_AND_ASSIGN(auto nusc, Load());
   const std::vector<int32_t> samples = nusc->SceneSamples(0);
