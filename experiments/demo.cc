@@ -12,9 +12,11 @@
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
-ABSL_FLAG(std::string, config, "", "ExperimentConfig text proto (default: "
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto (default: "
           "experiments/configs/demo.textproto).");
-ABSL_FLAG(std::string, out, "runs/demo", "Run directory (relative paths are taken from where "
+ABSL_FLAG(std::string, out, "runs/demo",
+          "Run directory (relative paths are taken from where "
           "`bazel run` was started).");
 
 namespace {

@@ -33,7 +33,8 @@ absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& d
   const std::string tables = absl::StrCat(data.dataroot(), "/", data.version());
   if (!FileExists(tables)) {
     if (data.synthetic_preset().empty()) {
-      return absl::NotFoundError(absl::StrCat(tables, " does not exist (and the config names no "
+      return absl::NotFoundError(absl::StrCat(tables,
+                                              " does not exist (and the config names no "
                                               "synthetic_preset to generate)"));
     }
     BEVEL_ASSIGN_OR_RETURN(synthetic::SyntheticConfig config,
@@ -45,13 +46,12 @@ absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& d
     }
     std::fprintf(stderr, "generating the synthetic %s dataset into %s\n",
                  data.synthetic_preset().c_str(), data.dataroot().c_str());
-    BEVEL_RETURN_IF_ERROR(
-        synthetic::GenerateDataset(config, data.dataroot(),
-                                   [](int done, int total, const std::string& line) {
-                                     std::fprintf(stderr, "  [%d/%d] %s\n", done, total,
-                                                  line.c_str());
-                                   })
-            .status());
+    BEVEL_RETURN_IF_ERROR(synthetic::GenerateDataset(
+                              config, data.dataroot(),
+                              [](int done, int total, const std::string& line) {
+                                std::fprintf(stderr, "  [%d/%d] %s\n", done, total, line.c_str());
+                              })
+                              .status());
   }
   nuscenes::LoadOptions options;
   return nuscenes::NuScenes::Load(data.dataroot(), data.version(), options);

@@ -1,0 +1,36 @@
+# BEV tensors and target crops (SPEC.md sections 4 and 5), and their pictures.
+load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
+
+package(default_visibility = ["//visibility:public"])
+
+bevel_cc_proto(
+    name = "bev_proto",
+    src = "bev.proto",
+)
+
+cc_library(
+    name = "bev_rasterizer",
+    srcs = ["bev_rasterizer.cc"],
+    hdrs = ["bev_rasterizer.h"],
+    # The hot path of data preparation: optimized in tests too.
+    copts = ["-O2"],
+    deps = [
+        ":bev_proto",
+        "//third_party:absl",
+    ],
+)
+
+# Not a test: tools/run_benchmarks.sh, or bazel run -c opt //perception/bev:bev_benchmark
+cc_binary(
+    name = "bev_benchmark",
+    srcs = ["bev_benchmark.cc"],
+    tags = ["benchmark"],
+    deps = [
+        ":bev_rasterizer",
+        "//datasets/synthetic:lidar_sim",
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:world",
+        "//perception/geometry:rigid_transform",
+        "//third_party:benchmark_main",
+    ],
+)

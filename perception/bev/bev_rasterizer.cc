@@ -1,0 +1,214 @@
+#include "perception/bev/bev_rasterizer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+
+namespace bevel::bev {
+namespace {
+
+absl::Status Bad(const char* message, const char* field, double value) {
+  return absl::InvalidArgumentError(absl::StrCat(message, ".", field, ": ", value, " is invalid"));
+}
+
+// floor(a / b) exactly, usually with a multiply by inv_b = 1 / b.
+inline double FloorDiv(double a, double b, double inv_b) {
+  const double q = a * inv_b;
+  const double f = std::floor(q);
+  if (q - f > 1e-9 && f + 1 - q > 1e-9) return f;
+  return std::floor(a / b);
+}
+
+}  // namespace
+
+absl::Status ResolveBevConfig(BevConfig* c) {
+  c->set_extent_m(c->extent_m());
+  c->set_cell_size_m(c->cell_size_m());
+  c->set_min_z_m(c->min_z_m());
+  c->set_max_z_m(c->max_z_m());
+  c->set_bin_min_z_m(c->bin_min_z_m());
+  c->set_bin_size_m(c->bin_size_m());
+  c->set_num_height_bins(c->num_height_bins());
+  c->set_nsweeps(c->nsweeps());
+  if (!(c->cell_size_m() > 0)) return Bad("BevConfig", "cell_size_m", c->cell_size_m());
+  if (!(c->extent_m() >= c->cell_size_m())) return Bad("BevConfig", "extent_m", c->extent_m());
+  const double cells = c->extent_m() / c->cell_size_m();
+  if (std::abs(cells - std::round(cells)) > 1e-6) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("BevConfig.extent_m: ", c->extent_m(), " is not a whole number of ",
+                     c->cell_size_m(), " m cells"));
+  }
+  if (!(c->max_z_m() > c->min_z_m())) return Bad("BevConfig", "max_z_m", c->max_z_m());
+  if (!(c->bin_size_m() > 0)) return Bad("BevConfig", "bin_size_m", c->bin_size_m());
+  if (c->num_height_bins() < 1 || c->num_height_bins() > 64) {
+    return Bad("BevConfig", "num_height_bins", c->num_height_bins());
+  }
+  if (c->nsweeps() < 1) return Bad("BevConfig", "nsweeps", c->nsweeps());
+  return absl::OkStatus();
+}
+
+absl::Status ResolveCropConfig(CropConfig* c) {
+  c->set_size_cells(c->size_cells());
+  c->set_cell_size_m(c->cell_size_m());
+  c->set_nsweeps(c->nsweeps());
+  if (c->size_cells() < 1) return Bad("CropConfig", "size_cells", c->size_cells());
+  if (!(c->cell_size_m() > 0)) return Bad("CropConfig", "cell_size_m", c->cell_size_m());
+  if (c->nsweeps() < 1) return Bad("CropConfig", "nsweeps", c->nsweeps());
+  return absl::OkStatus();
+}
+
+int NumChannels(const BevConfig& config) { return kBaseChannels + config.num_height_bins(); }
+
+BevConfig CropGridConfig(const BevConfig& bev, const CropConfig& crop) {
+  BevConfig out = bev;
+  out.set_cell_size_m(crop.cell_size_m());
+  out.set_extent_m(crop.size_cells() * crop.cell_size_m());
+  out.set_nsweeps(crop.nsweeps());
+  return out;
+}
+
+BevRasterizer::BevRasterizer(const BevConfig& config) : config_(config) {
+  size_ = static_cast<int>(std::lround(config.extent_m() / config.cell_size_m()));
+  bins_ = config.num_height_bins();
+  half_extent_ = 0.5 * config.extent_m();
+  inv_cell_ = 1.0 / config.cell_size_m();
+  inv_bin_ = 1.0 / config.bin_size_m();
+  slot_of_cell_.assign(static_cast<size_t>(size_) * size_, -1);
+}
+
+void BevRasterizer::Begin() {
+  for (int32_t cell : touched_) slot_of_cell_[cell] = -1;
+  touched_.clear();
+  cells_.clear();
+  bin_counts_.clear();
+}
+
+__attribute__((always_inline)) inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
+  // SPEC.md: indices from the float32 values in double precision, by the formula's division.
+  // A multiply by the inverse is the same except within rounding of a cell edge, where the
+  // division decides.
+  const double row_f = FloorDiv(half_extent_ - u, config_.cell_size_m(), inv_cell_);
+  const double col_f = FloorDiv(half_extent_ - v, config_.cell_size_m(), inv_cell_);
+  if (!(row_f >= 0 && row_f < size_ && col_f >= 0 && col_f < size_)) return;
+  const double zd = z;
+  if (!(zd >= config_.min_z_m() && zd <= config_.max_z_m())) return;
+  const int32_t cell = static_cast<int32_t>(row_f) * size_ + static_cast<int32_t>(col_f);
+  int32_t slot = slot_of_cell_[cell];
+  if (slot < 0) {
+    slot = static_cast<int32_t>(cells_.size());
+    slot_of_cell_[cell] = slot;
+    touched_.push_back(cell);
+    cells_.push_back({0, -std::numeric_limits<float>::infinity(),
+                      std::numeric_limits<float>::infinity(), 0.0, 0.0});
+    bin_counts_.resize(bin_counts_.size() + bins_, 0);
+  }
+  Cell& c = cells_[slot];
+  ++c.count;
+  c.sum_z += zd;
+  c.sum_intensity += intensity;
+  c.max_z = std::max(c.max_z, z);
+  c.min_z = std::min(c.min_z, z);
+  const double bin_f = FloorDiv(zd - config_.bin_min_z_m(), config_.bin_size_m(), inv_bin_);
+  const int bin = bin_f < 0 ? 0 : bin_f >= bins_ ? bins_ - 1 : static_cast<int>(bin_f);
+  ++bin_counts_[static_cast<size_t>(slot) * bins_ + bin];
+}
+
+void BevRasterizer::Finish(BevImage* out) {
+  out->channels = kBaseChannels + bins_;
+  out->rows = out->cols = size_;
+  const size_t plane = static_cast<size_t>(size_) * size_;
+  out->data.assign(plane * out->channels, 0.0f);
+  float* d = out->data.data();
+  for (size_t s = 0; s < touched_.size(); ++s) {
+    const size_t cell = static_cast<size_t>(touched_[s]);
+    const Cell& c = cells_[s];
+    d[cell] = static_cast<float>(std::log1p(static_cast<double>(c.count)));
+    d[plane + cell] = static_cast<float>(c.sum_z / c.count);
+    d[2 * plane + cell] = c.max_z;
+    d[3 * plane + cell] = c.min_z;
+    d[4 * plane + cell] = static_cast<float>(static_cast<double>(c.max_z) - c.min_z);
+    d[5 * plane + cell] = static_cast<float>(c.sum_intensity / c.count / 255.0);
+    const uint32_t* bins = &bin_counts_[s * bins_];
+    for (int b = 0; b < bins_; ++b) {
+      if (bins[b] != 0) {
+        d[(kBaseChannels + b) * plane + cell] =
+            static_cast<float>(std::log1p(static_cast<double>(bins[b])));
+      }
+    }
+  }
+}
+
+void BevRasterizer::Rasterize(const float* points, size_t count, size_t stride, BevImage* out) {
+  Begin();
+  for (size_t i = 0; i < count; ++i) {
+    const float* p = points + i * stride;
+    Add(p[0], p[1], p[2], p[3]);
+  }
+  Finish(out);
+}
+
+void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride,
+                                  double center_x, double center_y, double yaw_rad,
+                                  BevImage* out) {
+  Begin();
+  const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
+  // Anything farther than the crop's half diagonal cannot land in it.
+  // A cheap float test first, with a margin for its rounding; the exact work is in double.
+  const float reach = static_cast<float>(half_extent_ * M_SQRT2 + 0.01);
+  const float x_lo = static_cast<float>(center_x) - reach, x_hi = static_cast<float>(center_x) + reach;
+  const float y_lo = static_cast<float>(center_y) - reach, y_hi = static_cast<float>(center_y) + reach;
+  for (size_t i = 0; i < count; ++i) {
+    const float* p = points + i * stride;
+    if (p[0] < x_lo || p[0] > x_hi || p[1] < y_lo || p[1] > y_hi) continue;
+    const double dx = p[0] - center_x, dy = p[1] - center_y;
+    Add(c * dx + s * dy, -s * dx + c * dy, p[2], p[3]);
+  }
+  Finish(out);
+}
+
+void ChannelStatsAccumulator::Add(const BevImage& image) {
+  const size_t plane = image.plane();
+  for (size_t cell = 0; cell < plane; ++cell) {
+    if (image.data[cell] == 0.0f) continue;  // log1p(count) is 0 only for empty cells
+    ++cells_;
+    for (size_t c = 0; c < sum_.size(); ++c) {
+      const double v = image.data[c * plane + cell];
+      sum_[c] += v;
+      sum_sq_[c] += v * v;
+    }
+  }
+}
+
+ChannelStats ChannelStatsAccumulator::Finish() const {
+  ChannelStats stats;
+  stats.set_cells(cells_);
+  for (size_t c = 0; c < sum_.size(); ++c) {
+    const double mean = cells_ > 0 ? sum_[c] / cells_ : 0.0;
+    const double var = cells_ > 0 ? std::max(0.0, sum_sq_[c] / cells_ - mean * mean) : 0.0;
+    stats.add_mean(mean);
+    stats.add_std(std::sqrt(var));
+  }
+  return stats;
+}
+
+absl::Status Normalize(const ChannelStats& stats, BevImage* image) {
+  if (stats.mean_size() != image->channels || stats.std_size() != image->channels) {
+    return absl::InvalidArgumentError(absl::StrCat("ChannelStats has ", stats.mean_size(),
+                                                   " channels, the image ", image->channels));
+  }
+  const size_t plane = image->plane();
+  for (size_t cell = 0; cell < plane; ++cell) {
+    if (image->data[cell] == 0.0f) continue;
+    for (int c = 0; c < image->channels; ++c) {
+      const double std = stats.std(c) > 0 ? stats.std(c) : 1.0;
+      float& v = image->data[c * plane + cell];
+      v = static_cast<float>((v - stats.mean(c)) / std);
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace bevel::bev
