@@ -32,9 +32,9 @@ const std::vector<float>& Points(int sweeps) {
     for (size_t i = 0; i + 4 < sweep.points.size(); i += 5) {
       const Eigen::Vector3d p =
           T * Eigen::Vector3d(sweep.points[i], sweep.points[i + 1], sweep.points[i + 2]);
-      points.insert(points.end(), {static_cast<float>(p.x()), static_cast<float>(p.y()),
-                                   static_cast<float>(p.z()), sweep.points[i + 3],
-                                   sweep.points[i + 4]});
+      points.insert(points.end(),
+                    {static_cast<float>(p.x()), static_cast<float>(p.y()),
+                     static_cast<float>(p.z()), sweep.points[i + 3], sweep.points[i + 4]});
     }
   }
   return points;

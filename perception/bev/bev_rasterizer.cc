@@ -14,14 +14,6 @@ absl::Status Bad(const char* message, const char* field, double value) {
   return absl::InvalidArgumentError(absl::StrCat(message, ".", field, ": ", value, " is invalid"));
 }
 
-// floor(a / b) exactly, usually with a multiply by inv_b = 1 / b.
-inline double FloorDiv(double a, double b, double inv_b) {
-  const double q = a * inv_b;
-  const double f = std::floor(q);
-  if (q - f > 1e-9 && f + 1 - q > 1e-9) return f;
-  return std::floor(a / b);
-}
-
 }  // namespace
 
 absl::Status ResolveBevConfig(BevConfig* c) {
@@ -37,9 +29,9 @@ absl::Status ResolveBevConfig(BevConfig* c) {
   if (!(c->extent_m() >= c->cell_size_m())) return Bad("BevConfig", "extent_m", c->extent_m());
   const double cells = c->extent_m() / c->cell_size_m();
   if (std::abs(cells - std::round(cells)) > 1e-6) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("BevConfig.extent_m: ", c->extent_m(), " is not a whole number of ",
-                     c->cell_size_m(), " m cells"));
+    return absl::InvalidArgumentError(absl::StrCat("BevConfig.extent_m: ", c->extent_m(),
+                                                   " is not a whole number of ", c->cell_size_m(),
+                                                   " m cells"));
   }
   if (!(c->max_z_m() > c->min_z_m())) return Bad("BevConfig", "max_z_m", c->max_z_m());
   if (!(c->bin_size_m() > 0)) return Bad("BevConfig", "bin_size_m", c->bin_size_m());
@@ -75,7 +67,6 @@ BevRasterizer::BevRasterizer(const BevConfig& config) : config_(config) {
   bins_ = config.num_height_bins();
   half_extent_ = 0.5 * config.extent_m();
   inv_cell_ = 1.0 / config.cell_size_m();
-  inv_bin_ = 1.0 / config.bin_size_m();
   slot_of_cell_.assign(static_cast<size_t>(size_) * size_, -1);
 }
 
@@ -86,12 +77,11 @@ void BevRasterizer::Begin() {
   bin_counts_.clear();
 }
 
-__attribute__((always_inline)) inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
-  // SPEC.md: indices from the float32 values in double precision, by the formula's division.
-  // A multiply by the inverse is the same except within rounding of a cell edge, where the
-  // division decides.
-  const double row_f = FloorDiv(half_extent_ - u, config_.cell_size_m(), inv_cell_);
-  const double col_f = FloorDiv(half_extent_ - v, config_.cell_size_m(), inv_cell_);
+inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
+  // SPEC.md: indices from the float32 values in double precision, by the formula's division
+  // (a multiply by the inverse would move points that sit on a cell edge).
+  const double row_f = std::floor((half_extent_ - u) / config_.cell_size_m());
+  const double col_f = std::floor((half_extent_ - v) / config_.cell_size_m());
   if (!(row_f >= 0 && row_f < size_ && col_f >= 0 && col_f < size_)) return;
   const double zd = z;
   if (!(zd >= config_.min_z_m() && zd <= config_.max_z_m())) return;
@@ -111,7 +101,7 @@ __attribute__((always_inline)) inline void BevRasterizer::Add(double u, double v
   c.sum_intensity += intensity;
   c.max_z = std::max(c.max_z, z);
   c.min_z = std::min(c.min_z, z);
-  const double bin_f = FloorDiv(zd - config_.bin_min_z_m(), config_.bin_size_m(), inv_bin_);
+  const double bin_f = std::floor((zd - config_.bin_min_z_m()) / config_.bin_size_m());
   const int bin = bin_f < 0 ? 0 : bin_f >= bins_ ? bins_ - 1 : static_cast<int>(bin_f);
   ++bin_counts_[static_cast<size_t>(slot) * bins_ + bin];
 }
@@ -150,19 +140,26 @@ void BevRasterizer::Rasterize(const float* points, size_t count, size_t stride, 
   Finish(out);
 }
 
-void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride,
-                                  double center_x, double center_y, double yaw_rad,
-                                  BevImage* out) {
+void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride, double center_x,
+                                  double center_y, double yaw_rad, BevImage* out) {
   Begin();
   const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
   // Anything farther than the crop's half diagonal cannot land in it.
   // A cheap float test first, with a margin for its rounding; the exact work is in double.
   const float reach = static_cast<float>(half_extent_ * M_SQRT2 + 0.01);
-  const float x_lo = static_cast<float>(center_x) - reach, x_hi = static_cast<float>(center_x) + reach;
-  const float y_lo = static_cast<float>(center_y) - reach, y_hi = static_cast<float>(center_y) + reach;
+  const float x_lo = static_cast<float>(center_x) - reach,
+              x_hi = static_cast<float>(center_x) + reach;
+  const float y_lo = static_cast<float>(center_y) - reach,
+              y_hi = static_cast<float>(center_y) + reach;
+  const float fcx = static_cast<float>(center_x), fcy = static_cast<float>(center_y);
+  const float fc = static_cast<float>(c), fs = static_cast<float>(s);
+  const float half = static_cast<float>(half_extent_ + 0.01);
   for (size_t i = 0; i < count; ++i) {
     const float* p = points + i * stride;
     if (p[0] < x_lo || p[0] > x_hi || p[1] < y_lo || p[1] > y_hi) continue;
+    // The rotated square in float, with a margin, before the exact double-precision work.
+    const float fx = p[0] - fcx, fy = p[1] - fcy;
+    if (std::abs(fc * fx + fs * fy) > half || std::abs(fc * fy - fs * fx) > half) continue;
     const double dx = p[0] - center_x, dy = p[1] - center_y;
     Add(c * dx + s * dy, -s * dx + c * dy, p[2], p[3]);
   }

@@ -52,8 +52,10 @@ TEST(BevRasterizerTest, EveryChannelOfOneCellExactly) {
   EXPECT_FLOAT_EQ(image.at(4, r, c), 5.0f);
   EXPECT_FLOAT_EQ(image.at(5, r, c), 25.0 / 255.0);
   for (int b = 0; b < 16; ++b) {
-    const double expected = b == 0 ? std::log1p(1.0) : b == 4 ? std::log1p(2.0)
-                                                    : b == 15 ? std::log1p(1.0) : 0.0;
+    const double expected = b == 0    ? std::log1p(1.0)
+                            : b == 4  ? std::log1p(2.0)
+                            : b == 15 ? std::log1p(1.0)
+                                      : 0.0;
     EXPECT_FLOAT_EQ(image.at(6 + b, r, c), expected) << "bin " << b;
   }
   // Every channel of every other cell is 0.
@@ -70,9 +72,9 @@ TEST(BevRasterizerTest, EveryChannelOfOneCellExactly) {
 
 TEST(BevRasterizerTest, HeightBinEdges) {
   // z = -1.0 starts bin 0; -0.75 starts bin 1; 2.99 is bin 15; 3.0 and up clip to 15.
-  const std::vector<std::pair<float, int>> cases = {
-      {-1.0f, 0}, {-0.75f, 1}, {-0.76f, 0}, {0.0f, 4}, {2.99f, 15}, {3.0f, 15}, {6.9f, 15},
-      {-2.9f, 0}};
+  const std::vector<std::pair<float, int>> cases = {{-1.0f, 0}, {-0.75f, 1}, {-0.76f, 0},
+                                                    {0.0f, 4},  {2.99f, 15}, {3.0f, 15},
+                                                    {6.9f, 15}, {-2.9f, 0}};
   for (const auto& [z, bin] : cases) {
     const BevImage image = Raster({1.1f, 1.1f, z, 0.f});
     for (int b = 0; b < 16; ++b) {
@@ -83,9 +85,9 @@ TEST(BevRasterizerTest, HeightBinEdges) {
 
 TEST(BevRasterizerTest, CellIndexingRowFromXColFromY) {
   // +x is up the image (row 0 at x just under 50), +y to the left (col 0 at y just under 50).
-  const BevImage image = Raster({49.9f, 49.9f, 0.f, 0.f,     //
-                                 -49.9f, -49.9f, 0.f, 0.f,   //
-                                 49.9f, -49.9f, 0.f, 0.f,    //
+  const BevImage image = Raster({49.9f, 49.9f, 0.f, 0.f,    //
+                                 -49.9f, -49.9f, 0.f, 0.f,  //
+                                 49.9f, -49.9f, 0.f, 0.f,   //
                                  0.1f, 0.1f, 0.f, 0.f});
   EXPECT_GT(image.at(0, 0, 0), 0);
   EXPECT_GT(image.at(0, 499, 499), 0);
@@ -95,15 +97,15 @@ TEST(BevRasterizerTest, CellIndexingRowFromXColFromY) {
 }
 
 TEST(BevRasterizerTest, PointsOutsideTheGridOrHeightRangeAreDropped) {
-  const BevImage image = Raster({50.01f, 0.f, 0.f, 0.f,   // row -1
-                                 -50.f, 0.f, 0.f, 0.f,    // row 500
-                                 0.f, 50.01f, 0.f, 0.f,   // col -1
-                                 0.f, -50.f, 0.f, 0.f,    // col 500
-                                 5.f, 5.f, 7.01f, 0.f,    // above 7 m
-                                 5.f, 5.f, -3.01f, 0.f,   // below -3 m
-                                 5.f, 5.f, std::nanf(""), 0.f,
-                                 6.f, 6.f, 7.0f, 0.f,     // the ends are kept
-                                 6.f, 6.f, -3.0f, 0.f});
+  const BevImage image =
+      Raster({50.01f, 0.f,    0.f,           0.f,                       // row -1
+              -50.f,  0.f,    0.f,           0.f,                       // row 500
+              0.f,    50.01f, 0.f,           0.f,                       // col -1
+              0.f,    -50.f,  0.f,           0.f,                       // col 500
+              5.f,    5.f,    7.01f,         0.f,                       // above 7 m
+              5.f,    5.f,    -3.01f,        0.f,                       // below -3 m
+              5.f,    5.f,    std::nanf(""), 0.f, 6.f, 6.f, 7.0f, 0.f,  // the ends are kept
+              6.f,    6.f,    -3.0f,         0.f});
   EXPECT_EQ(Occupied(image), 1);
   EXPECT_FLOAT_EQ(image.at(0, 220, 220), std::log1p(2.0));
 }
@@ -196,16 +198,16 @@ TEST(ChannelStatsTest, MeanAndStdOverOccupiedCellsAndNormalize) {
 TEST(BevConfigTest, BadFieldsAreNamed) {
   BevConfig c;
   c.set_cell_size_m(0.3);  // 100 / 0.3 is no whole number
-  EXPECT_THAT(ResolveBevConfig(&c), StatusIs(absl::StatusCode::kInvalidArgument,
-                                             ::testing::HasSubstr("extent_m")));
+  EXPECT_THAT(ResolveBevConfig(&c),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("extent_m")));
   c = BevConfig();
   c.set_max_z_m(-5);
-  EXPECT_THAT(ResolveBevConfig(&c), StatusIs(absl::StatusCode::kInvalidArgument,
-                                             ::testing::HasSubstr("max_z_m")));
+  EXPECT_THAT(ResolveBevConfig(&c),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("max_z_m")));
   CropConfig crop;
   crop.set_nsweeps(0);
-  EXPECT_THAT(ResolveCropConfig(&crop), StatusIs(absl::StatusCode::kInvalidArgument,
-                                                 ::testing::HasSubstr("nsweeps")));
+  EXPECT_THAT(ResolveCropConfig(&crop),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("nsweeps")));
 }
 
 }  // namespace
