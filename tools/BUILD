@@ -23,3 +23,23 @@ cc_binary(
         "//tools/base:status_macros",
     ],
 )
+
+cc_binary(
+    name = "render_bev",
+    srcs = ["render_bev.cc"],
+    deps = [
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:sweeps",
+        "//perception/bev:bev_rasterizer",
+        "//perception/bev:bev_render",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:npy",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)

@@ -348,10 +348,12 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
       v.behaviour = Behaviour::kParked;
       const double side = rng.Bernoulli(0.5) ? 1 : -1;
       double s = 0;
-      for (int tries = 0; tries < 20; ++tries) {
+      bool free = false;
+      for (int tries = 0; tries < 20 && !free; ++tries) {
         s = kRoadBehindEgo + rng.Uniform(-60, 40 * D * 0.4 + 80);
-        if (free_start(side * kParkedOffset, s)) break;
+        free = free_start(side * kParkedOffset, s);
       }
+      if (!free) continue;  // the kerb is full
       lane_starts.push_back({side * kParkedOffset, s});
       v.path = main;
       v.start_s = s;
@@ -402,10 +404,12 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
     // Same direction as the ego.
     const double lane = rng.Bernoulli(0.5) ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
     double s = 0;
-    for (int tries = 0; tries < 20; ++tries) {
+    bool free = false;
+    for (int tries = 0; tries < 20 && !free; ++tries) {
       s = kRoadBehindEgo + rng.Uniform(-70, 120);
-      if (free_start(lane, s)) break;
+      free = free_start(lane, s);
     }
+    if (!free) continue;  // the lane is full
     lane_starts.push_back({lane, s});
     v.path = main;
     v.start_s = s;

@@ -34,3 +34,15 @@ cc_binary(
         "//third_party:benchmark_main",
     ],
 )
+
+cc_library(
+    name = "bev_render",
+    srcs = ["bev_render.cc"],
+    hdrs = ["bev_render.h"],
+    deps = [
+        ":bev_proto",
+        ":bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:cairo",
+    ],
+)
