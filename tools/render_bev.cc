@@ -29,11 +29,14 @@
 
 ABSL_FLAG(std::string, dataroot, "", "nuScenes dataroot (with --version and --sample).");
 ABSL_FLAG(std::string, version, "v1.0-synthetic-mini", "Table folder under the dataroot.");
-ABSL_FLAG(std::string, sample, "", "Keyframe sample token (default: the first keyframe of the "
+ABSL_FLAG(std::string, sample, "",
+          "Keyframe sample token (default: the first keyframe of the "
           "first scene).");
-ABSL_FLAG(std::string, pcd, "", "A bare .pcd.bin instead of a dataroot: points taken as in the "
+ABSL_FLAG(std::string, pcd, "",
+          "A bare .pcd.bin instead of a dataroot: points taken as in the "
           "ego frame unless --sensor_to_ego is given.");
-ABSL_FLAG(std::string, sensor_to_ego, "", "4 x 4 transform from the .pcd.bin's frame to the ego "
+ABSL_FLAG(std::string, sensor_to_ego, "",
+          "4 x 4 transform from the .pcd.bin's frame to the ego "
           "frame, 16 comma-separated numbers, row-major.");
 ABSL_FLAG(std::string, out_dir, "runs/bev", "Where bev.npy and the PNGs go.");
 ABSL_FLAG(std::string, channels, "0,2,4,5,10", "BEV channels to draw (SPEC.md order).");
@@ -87,12 +90,12 @@ absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out_dir));
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
   std::vector<int> channels;
-  for (absl::string_view c : absl::StrSplit(absl::GetFlag(FLAGS_channels), ',',
-                                            absl::SkipWhitespace())) {
+  for (absl::string_view c :
+       absl::StrSplit(absl::GetFlag(FLAGS_channels), ',', absl::SkipWhitespace())) {
     int ch;
     if (!absl::SimpleAtoi(c, &ch) || ch < 0 || ch >= bevel::bev::NumChannels(config)) {
-      return absl::InvalidArgumentError(absl::StrCat("--channels: '", c, "' is not in 0..",
-                                                     bevel::bev::NumChannels(config) - 1));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--channels: '", c, "' is not in 0..", bevel::bev::NumChannels(config) - 1));
     }
     channels.push_back(ch);
   }
@@ -150,8 +153,8 @@ absl::Status Run() {
   bevel::bev::BevRasterizer rasterizer(config);
   BevImage image;
   rasterizer.Rasterize(cloud.xyzi.data(), cloud.size(), 4, &image);
-  BEVEL_RETURN_IF_ERROR(bevel::WriteNpyFloat32(
-      absl::StrCat(out, "/bev.npy"), image.data, {image.channels, image.rows, image.cols}));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteNpyFloat32(absl::StrCat(out, "/bev.npy"), image.data,
+                                               {image.channels, image.rows, image.cols}));
   for (int ch : channels) {
     BEVEL_RETURN_IF_ERROR(bevel::bev::WriteChannelPng(
         image, ch, config.extent_m(), config.cell_size_m(), 2, boxes,

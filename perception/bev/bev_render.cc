@@ -15,14 +15,14 @@ namespace {
 
 // Viridis at 9 stops: readable in grey and for colour-blind readers.
 constexpr std::array<std::array<double, 3>, 9> kViridis = {{{0.267, 0.005, 0.329},
-                                                           {0.278, 0.175, 0.483},
-                                                           {0.229, 0.322, 0.546},
-                                                           {0.173, 0.449, 0.558},
-                                                           {0.128, 0.567, 0.551},
-                                                           {0.153, 0.680, 0.504},
-                                                           {0.369, 0.789, 0.383},
-                                                           {0.678, 0.864, 0.190},
-                                                           {0.993, 0.906, 0.144}}};
+                                                            {0.278, 0.175, 0.483},
+                                                            {0.229, 0.322, 0.546},
+                                                            {0.173, 0.449, 0.558},
+                                                            {0.128, 0.567, 0.551},
+                                                            {0.153, 0.680, 0.504},
+                                                            {0.369, 0.789, 0.383},
+                                                            {0.678, 0.864, 0.190},
+                                                            {0.993, 0.906, 0.144}}};
 
 std::array<double, 3> Viridis(double t) {
   t = std::clamp(t, 0.0, 1.0) * (kViridis.size() - 1);
@@ -36,8 +36,8 @@ std::array<double, 3> Viridis(double t) {
 }  // namespace
 
 std::string ChannelName(const BevConfig& config, int channel) {
-  static const char* kBase[kBaseChannels] = {"log1p(count)", "mean z", "max z",
-                                             "min z",        "max z - min z", "mean intensity / 255"};
+  static const char* kBase[kBaseChannels] = {
+      "log1p(count)", "mean z", "max z", "min z", "max z - min z", "mean intensity / 255"};
   if (channel < kBaseChannels) return kBase[channel];
   const int b = channel - kBaseChannels;
   const double lo = config.bin_min_z_m() + b * config.bin_size_m();
@@ -73,7 +73,8 @@ absl::Status WriteChannelPng(const BevImage& image, int channel, double extent_m
     for (int c = 0; c < image.cols; ++c) {
       const size_t cell = static_cast<size_t>(r) * image.cols + c;
       std::array<double, 3> rgb = {0.08, 0.08, 0.10};  // empty
-      if (image.data[cell] != 0.0f) rgb = Viridis((image.data[channel * plane + cell] - lo) / (hi - lo));
+      if (image.data[cell] != 0.0f)
+        rgb = Viridis((image.data[channel * plane + cell] - lo) / (hi - lo));
       for (int dy = 0; dy < ppc; ++dy) {
         uint32_t* row = reinterpret_cast<uint32_t*>(px + (r * ppc + dy) * stride);
         for (int dx = 0; dx < ppc; ++dx) {
@@ -128,8 +129,8 @@ absl::Status WriteChannelPng(const BevImage& image, int channel, double extent_m
   const cairo_status_t status = cairo_surface_write_to_png(surface, tmp.c_str());
   cairo_surface_destroy(surface);
   if (status != CAIRO_STATUS_SUCCESS) {
-    return absl::InternalError(absl::StrCat(path, ": cannot write PNG: ",
-                                            cairo_status_to_string(status)));
+    return absl::InternalError(
+        absl::StrCat(path, ": cannot write PNG: ", cairo_status_to_string(status)));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     return absl::InternalError(absl::StrCat(path, ": cannot rename the written PNG into place"));

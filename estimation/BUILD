@@ -1,0 +1,60 @@
+# Box noise (SPEC.md section 7), the classical estimators (section 8) and the evaluation that
+# the learning code reuses.
+load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
+
+package(default_visibility = ["//visibility:public"])
+
+bevel_cc_proto(
+    name = "estimation_proto",
+    src = "estimation.proto",
+)
+
+cc_library(
+    name = "track",
+    srcs = ["track.cc"],
+    hdrs = ["track.h"],
+    deps = [
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows_proto",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
+    name = "box_noise",
+    srcs = ["box_noise.cc"],
+    hdrs = ["box_noise.h"],
+    deps = [
+        ":estimation_proto",
+        ":track",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:protobuf",
+    ],
+)
+
+cc_library(
+    name = "estimators",
+    srcs = ["estimators.cc"],
+    hdrs = ["estimators.h"],
+    deps = [
+        ":estimation_proto",
+        ":track",
+        "//third_party:absl",
+        "//third_party:ceres",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
+    name = "evaluation",
+    srcs = ["evaluation.cc"],
+    hdrs = ["evaluation.h"],
+    deps = [
+        ":track",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)

@@ -1,0 +1,54 @@
+// The classical velocity estimators of SPEC.md section 8, behind one interface: a window's
+// (noisy) boxes and timestamps in, the planar velocity at the final frame out, in the final
+// keyframe's ego frame, m/s.
+//
+//   for (const auto& e : MakeBaselines(config)) Eigen::Vector2d v = e->Estimate(noisy_track);
+#ifndef BEVEL_ESTIMATION_ESTIMATORS_H_
+#define BEVEL_ESTIMATION_ESTIMATORS_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "estimation/estimation.pb.h"
+#include "estimation/track.h"
+
+namespace bevel::estimation {
+
+absl::Status ResolveEstimatorConfig(EstimatorConfig* config);
+
+class VelocityEstimator {
+ public:
+  virtual ~VelocityEstimator() = default;
+  // The column name in reports: fd, kalman_rts, ceres_cv, ceres_ctrv.
+  virtual std::string name() const = 0;
+  // `track` has at least two frames in time order.
+  virtual Eigen::Vector2d Estimate(const Track& track) const = 0;
+};
+
+// The measurement covariance of a box centre seen from `ego_xy` (SPEC.md section 8): radial
+// variance (radial_std_per_m * s * d)^2 and lateral variance factor * (lateral_std_per_m * s *
+// d)^2, rotated by the bearing; d = max(range, 1 m).
+Eigen::Matrix2d MeasurementCovariance(const EstimatorConfig& config, const Eigen::Vector2d& z,
+                                      const Eigen::Vector2d& ego_xy);
+
+// v = (p_T - p_(T-1)) / dt of the last two centres.
+Eigen::Vector2d FiniteDifference(const Track& track);
+
+// The forward Kalman filter and RTS smoother; returns the smoothed state (px, py, vx, vy) at
+// every frame.
+std::vector<Eigen::Vector4d> KalmanRtsStates(const EstimatorConfig& config, const Track& track);
+
+enum class MotionModel { kConstantVelocity, kConstantTurnRate };
+// Robust weighted least-squares fit of a motion model to the centres with Ceres.
+Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& config, const Track& track,
+                                   MotionModel model);
+
+// fd, kalman_rts, ceres_cv, ceres_ctrv, in that order.
+std::vector<std::unique_ptr<VelocityEstimator>> MakeBaselines(const EstimatorConfig& config);
+
+}  // namespace bevel::estimation
+
+#endif  // BEVEL_ESTIMATION_ESTIMATORS_H_

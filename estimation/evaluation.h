@@ -1,0 +1,66 @@
+// Vector-error evaluation shared by the baselines and the model (SPEC.md section 10): mean,
+// median, P90, P95 of ||v_hat - v_gt|| per method, broken down by target distance and speed;
+// the paper's table-2 layout in Markdown, the same numbers as JSON, and windows.csv for
+// recomputing everything independently.
+#ifndef BEVEL_ESTIMATION_EVALUATION_H_
+#define BEVEL_ESTIMATION_EVALUATION_H_
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "estimation/track.h"
+
+namespace bevel::estimation {
+
+// One evaluated window: its truth and noisy tracks, the label and every method's estimate.
+struct WindowResult {
+  int64_t window_id = 0;
+  std::string instance_token;
+  std::vector<std::string> sample_tokens;
+  Track truth, noisy;
+  Eigen::Vector2d label = Eigen::Vector2d::Zero();  // final ego frame, m/s
+  std::map<std::string, Eigen::Vector2d> estimates;
+  double distance_m() const;  // target's planar distance from the final ego origin
+  double speed_mps() const { return label.norm(); }
+};
+
+struct ErrorStats {
+  int64_t windows = 0;
+  double mean = 0, median = 0, p90 = 0, p95 = 0;  // m/s; NaN with no windows
+};
+// Percentiles interpolate linearly between order statistics, as numpy.percentile does.
+ErrorStats Stats(std::vector<double> errors);
+
+struct Breakdown {
+  std::string label;  // e.g. "10-20 m"
+  ErrorStats stats;
+};
+struct MethodReport {
+  std::string name;
+  ErrorStats all;
+  std::vector<Breakdown> by_distance, by_speed;
+};
+
+// `methods` in report order; every result must hold an estimate for each.
+std::vector<MethodReport> Evaluate(const std::vector<WindowResult>& results,
+                                   const std::vector<std::string>& methods);
+
+// The paper's table 2 (method, windows, mean, median, P90, P95, change vs fd) and the
+// breakdowns, with the config that produced them appended.
+std::string ReportMarkdown(const std::vector<MethodReport>& reports, const std::string& title,
+                           const std::string& config_text);
+// {"methods": [{"name", "windows", "mean_mps", "median_mps", "p90_mps", "p95_mps",
+//   "by_distance": [...], "by_speed": [...]}], ...extra}; `extra` is spliced in verbatim as
+// further top-level members (may be empty).
+std::string ReportJson(const std::vector<MethodReport>& reports, const std::string& extra = "");
+
+// One row per (window, frame): ids, the frame's ego origin, truth and noisy boxes; labels and
+// estimates on the final frame's row only. Columns <method>_vx,<method>_vy in `methods` order.
+std::string WindowsCsv(const std::vector<WindowResult>& results,
+                       const std::vector<std::string>& methods);
+
+}  // namespace bevel::estimation
+
+#endif  // BEVEL_ESTIMATION_EVALUATION_H_

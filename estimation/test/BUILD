@@ -1,0 +1,14 @@
+cc_test(
+    name = "estimation_test",
+    size = "small",
+    srcs = ["estimation_test.cc"],
+    deps = [
+        "//estimation:box_noise",
+        "//estimation:estimators",
+        "//estimation:evaluation",
+        "//perception/geometry:rigid_transform",
+        "//third_party:eigen",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)

@@ -1,0 +1,55 @@
+#include "estimation/track.h"
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/labels.h"
+
+namespace bevel::estimation {
+
+absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
+                                       const nuscenes::Window& window,
+                                       const std::string& reference_channel) {
+  if (window.frames_size() == 0) {
+    return absl::InvalidArgumentError(absl::StrCat("window ", window.id(), " has no frames"));
+  }
+  auto ego_of = [&](const nuscenes::WindowFrame& f) -> absl::StatusOr<const nuscenes::EgoPose*> {
+    auto token = nuscenes::Token::Parse(f.sample_token());
+    if (!token.ok()) return token.status();
+    const int32_t sample = nusc.FindSample(*token);
+    const int32_t sd =
+        sample == nuscenes::kNone ? nuscenes::kNone : nusc.SampleDataOf(sample, reference_channel);
+    if (sd == nuscenes::kNone) {
+      return absl::NotFoundError(absl::StrCat("window ", window.id(), ": sample ",
+                                              f.sample_token(), " has no ", reference_channel));
+    }
+    return &nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
+  };
+  auto final_ego = ego_of(window.frames(window.frames_size() - 1));
+  if (!final_ego.ok()) return final_ego.status();
+  Track track;
+  for (const nuscenes::WindowFrame& f : window.frames()) {
+    auto token = nuscenes::Token::Parse(f.annotation_token());
+    if (!token.ok()) return token.status();
+    const int32_t a = nusc.FindSampleAnnotation(*token);
+    if (a == nuscenes::kNone) {
+      return absl::NotFoundError(absl::StrCat("window ", window.id(), ": annotation ",
+                                              f.annotation_token(), " is not in the dataset"));
+    }
+    auto ego = ego_of(f);
+    if (!ego.ok()) return ego.status();
+    const geometry::Box3d box = nuscenes::BoxToEgo(
+        nuscenes::GlobalBox(nusc.sample_annotations()[a]), **final_ego);
+    TrackFrame frame;
+    frame.timestamp_us = f.timestamp_us();
+    const Eigen::Vector3d origin(
+        (*ego)->translation[0], (*ego)->translation[1], (*ego)->translation[2]);
+    const Eigen::Vector3d final_origin((*final_ego)->translation[0],
+                                       (*final_ego)->translation[1], (*final_ego)->translation[2]);
+    frame.ego_xy = nuscenes::VectorToEgo(origin - final_origin, **final_ego).head<2>();
+    frame.box = {box.center_m.x(), box.center_m.y(), box.center_m.z(), box.size_wlh_m[1],
+                 box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+    track.push_back(frame);
+  }
+  return track;
+}
+
+}  // namespace bevel::estimation

@@ -1,0 +1,43 @@
+// A window's box track as the estimators see it: every position in the final keyframe's ego
+// frame, with each frame's own ego origin (the line of sight of its measurement).
+#ifndef BEVEL_ESTIMATION_TRACK_H_
+#define BEVEL_ESTIMATION_TRACK_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/windows.pb.h"
+
+namespace bevel::estimation {
+
+struct BoxState {
+  double x = 0, y = 0, z = 0;  // centre, m
+  double l = 0, w = 0, h = 0;  // size, m
+  double yaw = 0;              // rad, about +z from +x
+};
+
+struct TrackFrame {
+  int64_t timestamp_us = 0;
+  Eigen::Vector2d ego_xy = Eigen::Vector2d::Zero();  // this frame's ego origin
+  BoxState box;
+};
+
+using Track = std::vector<TrackFrame>;
+
+// The ground-truth track of a window (annotation boxes moved into the final keyframe's ego
+// frame, through that keyframe's LIDAR_TOP ego pose).
+absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
+                                       const nuscenes::Window& window,
+                                       const std::string& reference_channel = "LIDAR_TOP");
+
+inline double SecondsBetween(const TrackFrame& a, const TrackFrame& b) {
+  return 1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us);
+}
+
+}  // namespace bevel::estimation
+
+#endif  // BEVEL_ESTIMATION_TRACK_H_
