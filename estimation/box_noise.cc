@@ -59,7 +59,8 @@ BoxNoise::Offsets BoxNoise::DrawOffsets(double d, NoiseRng& rng) const {
   Offsets o;
   o.depth = d * (std::exp(rng.Normal(0, config_.depth_log_std() * s)) - 1);
   if (rng.Uniform() < config_.depth_outlier_prob()) {
-    o.depth += rng.Laplace(0, s * (config_.depth_outlier_base_m() + config_.depth_outlier_per_m() * d));
+    o.depth +=
+        rng.Laplace(0, s * (config_.depth_outlier_base_m() + config_.depth_outlier_per_m() * d));
   }
   o.lateral = rng.Laplace(0, config_.lateral_per_m() * s * d);
   o.height = rng.Laplace(config_.height_loc_m() * s,
@@ -67,8 +68,8 @@ BoxNoise::Offsets BoxNoise::DrawOffsets(double d, NoiseRng& rng) const {
   return o;
 }
 
-BoxState BoxNoise::PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_xy,
-                               const Offsets& o, NoiseRng& rng) const {
+BoxState BoxNoise::PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_xy, const Offsets& o,
+                               NoiseRng& rng) const {
   const double s = config_.scale();
   const Eigen::Vector2d rel(box.x - ego_xy.x(), box.y - ego_xy.y());
   const double range = rel.norm();
@@ -82,15 +83,14 @@ BoxState BoxNoise::PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_x
   // Size: toward the class mean, one shared factor, then per-dimension noise and floors.
   const double k = config_.size_shrink();
   const double factor = std::exp(rng.Normal(0, config_.size_log_std() * s));
-  out.l = std::max(config_.min_length_m(),
-                   (box.l + k * (config_.mean_length_m() - box.l)) * factor +
-                       rng.Laplace(0, config_.length_laplace_m() * s));
-  out.w = std::max(config_.min_width_m(),
-                   (box.w + k * (config_.mean_width_m() - box.w)) * factor +
-                       rng.Laplace(0, config_.width_laplace_m() * s));
-  out.h = std::max(config_.min_height_m(),
-                   (box.h + k * (config_.mean_height_m() - box.h)) * factor +
-                       rng.Laplace(0, config_.height_laplace_m() * s));
+  out.l =
+      std::max(config_.min_length_m(), (box.l + k * (config_.mean_length_m() - box.l)) * factor +
+                                           rng.Laplace(0, config_.length_laplace_m() * s));
+  out.w = std::max(config_.min_width_m(), (box.w + k * (config_.mean_width_m() - box.w)) * factor +
+                                              rng.Laplace(0, config_.width_laplace_m() * s));
+  out.h =
+      std::max(config_.min_height_m(), (box.h + k * (config_.mean_height_m() - box.h)) * factor +
+                                           rng.Laplace(0, config_.height_laplace_m() * s));
   // Yaw: a four-part mixture.
   const double u = rng.Uniform();
   const double p_flip = config_.p_flip(), p_side = config_.side_flip_ratio() * p_flip;
@@ -125,7 +125,8 @@ Track BoxNoise::Apply(const Track& truth, int64_t window_id) const {
   Offsets previous{0, 0, 0};
   for (size_t k = 0; k < truth.size(); ++k) {
     const BoxState& b = truth[k].box;
-    const double d = std::max(std::hypot(b.x - truth[k].ego_xy.x(), b.y - truth[k].ego_xy.y()), 1.0);
+    const double d =
+        std::max(std::hypot(b.x - truth[k].ego_xy.x(), b.y - truth[k].ego_xy.y()), 1.0);
     Offsets o = DrawOffsets(d, rng);
     if (rho > 0 && k > 0) {
       // AR(1) about the height's location: same marginal spread, errors that persist.

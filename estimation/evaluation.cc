@@ -17,10 +17,16 @@ struct Bin {
   double lo, hi;
   const char* label;
 };
-constexpr Bin kDistanceBins[] = {{0, 10, "0-10 m"},   {10, 20, "10-20 m"}, {20, 30, "20-30 m"},
-                                 {30, 40, "30-40 m"}, {40, 50.0001, "40-50 m"}};
-constexpr Bin kSpeedBins[] = {{0, 5, "0-5 m/s"},     {5, 10, "5-10 m/s"}, {10, 15, "10-15 m/s"},
-                              {15, 20, "15-20 m/s"}, {20, 1e9, "20+ m/s"}};
+constexpr Bin kDistanceBins[] = {{0, 10, "0-10 m"},
+                                 {10, 20, "10-20 m"},
+                                 {20, 30, "20-30 m"},
+                                 {30, 40, "30-40 m"},
+                                 {40, 50.0001, "40-50 m"}};
+constexpr Bin kSpeedBins[] = {{0, 5, "0-5 m/s"},
+                              {5, 10, "5-10 m/s"},
+                              {10, 15, "10-15 m/s"},
+                              {15, 20, "15-20 m/s"},
+                              {20, 1e9, "20+ m/s"}};
 
 std::string Num(double v) {
   if (!std::isfinite(v)) return "null";
@@ -96,8 +102,10 @@ std::vector<MethodReport> Evaluate(const std::vector<WindowResult>& results,
       }
     }
     r.all = Stats(all);
-    for (size_t b = 0; b < by_d.size(); ++b) r.by_distance.push_back({kDistanceBins[b].label, Stats(by_d[b])});
-    for (size_t b = 0; b < by_s.size(); ++b) r.by_speed.push_back({kSpeedBins[b].label, Stats(by_s[b])});
+    for (size_t b = 0; b < by_d.size(); ++b)
+      r.by_distance.push_back({kDistanceBins[b].label, Stats(by_d[b])});
+    for (size_t b = 0; b < by_s.size(); ++b)
+      r.by_speed.push_back({kSpeedBins[b].label, Stats(by_s[b])});
     out.push_back(r);
   }
   return out;
@@ -115,9 +123,11 @@ std::string ReportMarkdown(const std::vector<MethodReport>& reports, const std::
   for (const MethodReport& r : reports) {
     if (r.name == "fd") fd_mean = r.all.mean;
   }
-  std::string md = absl::StrCat("# ", title, "\n\nVector error ||v_hat - v_gt|| in m/s on the same ",
-                                "windows and the same noisy boxes for every method. Lower is better.\n\n");
-  absl::StrAppend(&md, "| Method | Windows | Mean vector error | Median | P90 | P95 | vs FD | Notes |\n",
+  std::string md =
+      absl::StrCat("# ", title, "\n\nVector error ||v_hat - v_gt|| in m/s on the same ",
+                   "windows and the same noisy boxes for every method. Lower is better.\n\n");
+  absl::StrAppend(&md,
+                  "| Method | Windows | Mean vector error | Median | P90 | P95 | vs FD | Notes |\n",
                   "|---|---|---|---|---|---|---|---|\n");
   for (const MethodReport& r : reports) {
     const auto note = kNotes.find(r.name);

@@ -18,8 +18,8 @@ absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
     const int32_t sd =
         sample == nuscenes::kNone ? nuscenes::kNone : nusc.SampleDataOf(sample, reference_channel);
     if (sd == nuscenes::kNone) {
-      return absl::NotFoundError(absl::StrCat("window ", window.id(), ": sample ",
-                                              f.sample_token(), " has no ", reference_channel));
+      return absl::NotFoundError(absl::StrCat("window ", window.id(), ": sample ", f.sample_token(),
+                                              " has no ", reference_channel));
     }
     return &nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
   };
@@ -36,16 +36,16 @@ absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
     }
     auto ego = ego_of(f);
     if (!ego.ok()) return ego.status();
-    const geometry::Box3d box = nuscenes::BoxToEgo(
-        nuscenes::GlobalBox(nusc.sample_annotations()[a]), **final_ego);
+    const geometry::Box3d box =
+        nuscenes::BoxToEgo(nuscenes::GlobalBox(nusc.sample_annotations()[a]), **final_ego);
     TrackFrame frame;
     frame.timestamp_us = f.timestamp_us();
-    const Eigen::Vector3d origin(
-        (*ego)->translation[0], (*ego)->translation[1], (*ego)->translation[2]);
-    const Eigen::Vector3d final_origin((*final_ego)->translation[0],
-                                       (*final_ego)->translation[1], (*final_ego)->translation[2]);
+    const Eigen::Vector3d origin((*ego)->translation[0], (*ego)->translation[1],
+                                 (*ego)->translation[2]);
+    const Eigen::Vector3d final_origin((*final_ego)->translation[0], (*final_ego)->translation[1],
+                                       (*final_ego)->translation[2]);
     frame.ego_xy = nuscenes::VectorToEgo(origin - final_origin, **final_ego).head<2>();
-    frame.box = {box.center_m.x(), box.center_m.y(), box.center_m.z(), box.size_wlh_m[1],
+    frame.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
                  box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
     track.push_back(frame);
   }

@@ -8,7 +8,10 @@ exports_files(glob(["configs/*.textproto"]))
 bevel_cc_proto(
     name = "experiment_proto",
     src = "experiment.proto",
-    deps = ["//datasets/nuscenes:windows_proto"],
+    deps = [
+        "//datasets/nuscenes:windows_proto",
+        "//estimation:estimation_proto",
+    ],
 )
 
 cc_library(
@@ -21,6 +24,10 @@ cc_library(
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
+        "//estimation:box_noise",
+        "//estimation:estimators",
+        "//estimation:evaluation",
+        "//estimation:track",
         "//third_party:absl",
         "//tools/base:cli",
         "//tools/base:file",
@@ -36,6 +43,21 @@ cc_binary(
     deps = [
         ":pipeline",
         "//datasets/nuscenes:windows",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_binary(
+    name = "baselines",
+    srcs = ["baselines.cc"],
+    data = ["configs/demo.textproto"],
+    deps = [
+        ":pipeline",
+        "//estimation:evaluation",
         "//third_party:absl",
         "//tools/base:cli",
         "//tools/base:file",

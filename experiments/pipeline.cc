@@ -1,11 +1,16 @@
 #include "experiments/pipeline.h"
 
+#include <atomic>
 #include <cstdio>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "estimation/box_noise.h"
+#include "estimation/estimators.h"
+#include "estimation/track.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
@@ -26,6 +31,9 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   config.set_name(config.name());
   config.set_seed(config.seed());
   BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
+  BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
+  BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
+  config.set_eval_split(config.eval_split());
   return config;
 }
 
@@ -65,6 +73,58 @@ absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& n
   BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));
   BEVEL_RETURN_IF_ERROR(nuscenes::WriteWindowIndex(out_dir, index));
   return index;
+}
+
+absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
+    const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
+    const ExperimentConfig& config, const std::string& split) {
+  std::vector<const nuscenes::Window*> windows;
+  for (const nuscenes::Window& w : index.windows()) {
+    if (w.split() == split) windows.push_back(&w);
+  }
+  std::vector<estimation::WindowResult> results(windows.size());
+  std::vector<absl::Status> status(windows.size());
+  const estimation::BoxNoise noise(config.noise());
+  const auto baselines = estimation::MakeBaselines(config.estimators());
+  std::atomic<size_t> next{0};
+  auto worker = [&] {
+    for (size_t i = next++; i < windows.size(); i = next++) {
+      const nuscenes::Window& w = *windows[i];
+      auto truth = estimation::GroundTruthTrack(nusc, w, config.windows().reference_channel());
+      if (!truth.ok()) {
+        status[i] = truth.status();
+        continue;
+      }
+      estimation::WindowResult& r = results[i];
+      r.window_id = w.id();
+      r.instance_token = w.instance_token();
+      for (const auto& f : w.frames()) r.sample_tokens.push_back(f.sample_token());
+      r.truth = *std::move(truth);
+      r.noisy = noise.Apply(r.truth, w.id());  // ground truth never goes further than this
+      r.label = Eigen::Vector2d(w.label_vx_mps(), w.label_vy_mps());
+      for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(r.noisy);
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 1; t < 2; ++t) threads.emplace_back(worker);
+  worker();
+  for (auto& t : threads) t.join();
+  for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+  return results;
+}
+
+absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
+                          const std::vector<std::string>& methods, const ExperimentConfig& config,
+                          const std::string& title, const std::string& out_dir,
+                          const std::string& json_extra) {
+  const auto reports = estimation::Evaluate(results, methods);
+  BEVEL_RETURN_IF_ERROR(
+      WriteFileAtomically(absl::StrCat(out_dir, "/report.md"),
+                          estimation::ReportMarkdown(reports, title, ToTextProto(config))));
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.json"),
+                                            estimation::ReportJson(reports, json_extra)));
+  return WriteFileAtomically(absl::StrCat(out_dir, "/windows.csv"),
+                             estimation::WindowsCsv(results, methods));
 }
 
 }  // namespace bevel::experiments

@@ -9,6 +9,7 @@
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.pb.h"
+#include "estimation/evaluation.h"
 #include "experiments/experiment.pb.h"
 
 namespace bevel::experiments {
@@ -26,6 +27,24 @@ absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& d
 absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& nusc,
                                                      ExperimentConfig* config,
                                                      const std::string& out_dir);
+
+// The windows of config.eval_split with their ground truth and noisy tracks and every
+// baseline's estimate (fd, kalman_rts, ceres_cv, ceres_ctrv), on worker threads.
+absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
+    const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
+    const ExperimentConfig& config, const std::string& split);
+
+inline const std::vector<std::string>& BaselineNames() {
+  static const auto* names =
+      new std::vector<std::string>{"fd", "kalman_rts", "ceres_cv", "ceres_ctrv"};
+  return *names;
+}
+
+// report.md, report.json and windows.csv for `methods`, with the resolved config.
+absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
+                          const std::vector<std::string>& methods, const ExperimentConfig& config,
+                          const std::string& title, const std::string& out_dir,
+                          const std::string& json_extra = "");
 
 }  // namespace bevel::experiments
 

@@ -190,8 +190,9 @@ TEST(EstimatorsTest, KalmanRtsEqualsTheBatchPosterior) {
   // The smoothed states are the posterior means of a linear-Gaussian model, which the normal
   // equations of the stacked problem give directly.
   const EstimatorConfig c = Estimators();
-  Track t = MakeTrack([](double s) { return Eigen::Vector2d(12 + 6 * s + 0.3 * std::sin(5 * s), 4 + s); },
-                      5, {1, -2});
+  Track t =
+      MakeTrack([](double s) { return Eigen::Vector2d(12 + 6 * s + 0.3 * std::sin(5 * s), 4 + s); },
+                5, {1, -2});
   t[3].timestamp_us += 20'000;  // uneven spacing
   const std::vector<Eigen::Vector4d> smoothed = KalmanRtsStates(c, t);
   // Prior: x_0 ~ N((z_0, 0), diag(R_xx, R_yy, 100, 100)), x_k = F x_(k-1) + w_k; the filter
@@ -241,8 +242,8 @@ TEST(EstimatorsTest, KalmanRtsEqualsTheBatchPosterior) {
 
 TEST(EstimatorsTest, CeresRecoversNoiseFreeConstantVelocityAndTurnRate) {
   const EstimatorConfig c = Estimators();
-  const Track cv = MakeTrack([](double s) { return Eigen::Vector2d(-8 + 9 * s, 15 - 4 * s); }, 4,
-                             {2, 1});
+  const Track cv =
+      MakeTrack([](double s) { return Eigen::Vector2d(-8 + 9 * s, 15 - 4 * s); }, 4, {2, 1});
   const Eigen::Vector2d v_cv = CeresTrajectoryFit(c, cv, MotionModel::kConstantVelocity);
   EXPECT_NEAR(v_cv.x(), 9, 1e-6);
   EXPECT_NEAR(v_cv.y(), -4, 1e-6);
@@ -269,7 +270,7 @@ TEST(EvaluationTest, StatsMatchNumpyPercentiles) {
   EXPECT_EQ(s.windows, 4);
   EXPECT_DOUBLE_EQ(s.mean, 2.5);
   EXPECT_DOUBLE_EQ(s.median, 2.5);
-  EXPECT_DOUBLE_EQ(s.p90, 3.7);   // numpy.percentile([1,2,3,4], 90)
+  EXPECT_DOUBLE_EQ(s.p90, 3.7);  // numpy.percentile([1,2,3,4], 90)
   EXPECT_DOUBLE_EQ(s.p95, 3.85);
   EXPECT_TRUE(std::isnan(Stats({}).mean));
 }
@@ -298,7 +299,8 @@ TEST(EvaluationTest, ReportsAndCsv) {
   EXPECT_THAT(md, ::testing::HasSubstr("-66.7 %"));
   const std::string csv = WindowsCsv(results, {"fd", "kalman_rts"});
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 8);
-  EXPECT_THAT(csv, ::testing::HasSubstr(",label_vx,label_vy,fd_vx,fd_vy,kalman_rts_vx,kalman_rts_vy\n"));
+  EXPECT_THAT(csv,
+              ::testing::HasSubstr(",label_vx,label_vy,fd_vx,fd_vy,kalman_rts_vx,kalman_rts_vy\n"));
   EXPECT_THAT(csv, ::testing::HasSubstr(",3,0,4,0,3,0.5\n"));
 }
 

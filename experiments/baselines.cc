@@ -1,0 +1,60 @@
+// The classical baselines on the held-out windows, with the same noisy boxes for every method.
+//   bazel run //experiments:baselines -- [--config=FILE] [--dataroot=D --version=V] --out=DIR
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "experiments/pipeline.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+ABSL_FLAG(std::string, config, "", "ExperimentConfig text proto (default: "
+          "experiments/configs/demo.textproto: the synthetic mini dataset).");
+ABSL_FLAG(std::string, dataroot, "", "Overrides the config's dataroot.");
+ABSL_FLAG(std::string, version, "", "Overrides the config's version.");
+ABSL_FLAG(std::string, out, "runs/baselines", "Run directory.");
+
+namespace {
+
+absl::Status Run() {
+  BEVEL_ASSIGN_OR_RETURN(bevel::experiments::ExperimentConfig config,
+                         bevel::experiments::LoadExperimentConfig(
+                             absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
+  if (!absl::GetFlag(FLAGS_dataroot).empty()) {
+    config.mutable_data()->set_dataroot(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)));
+    config.mutable_data()->set_synthetic_preset("");
+  }
+  if (!absl::GetFlag(FLAGS_version).empty()) {
+    config.mutable_data()->set_version(absl::GetFlag(FLAGS_version));
+  }
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteTextProto(absl::StrCat(out, "/config.textproto"), config));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::experiments::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, bevel::experiments::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(auto results, bevel::experiments::EvaluateBaselines(
+                                           *nusc, index, config, config.eval_split()));
+  if (results.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "no windows in split '", config.eval_split(), "' (see ", out, "/windows_summary.txt)"));
+  }
+  BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
+      results, bevel::experiments::BaselineNames(), config,
+      absl::StrCat("Baselines on ", config.data().version(), " ", config.eval_split()), out));
+  BEVEL_ASSIGN_OR_RETURN(std::string md, bevel::ReadFileToString(absl::StrCat(out, "/report.md")));
+  std::printf("%s\n", md.substr(0, md.find("\n## Config")).c_str());
+  std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto\n", out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Runs FD, Kalman + RTS and the Ceres fits on the held-out windows.\n"
+                     "Usage: baselines [--config=FILE] [--dataroot=D --version=V] [--out=DIR]");
+  return bevel::ExitWith(Run());
+}
