@@ -5,12 +5,18 @@ package(default_visibility = ["//visibility:public"])
 
 exports_files(glob(["configs/*.textproto"]))
 
+filegroup(
+    name = "configs",
+    srcs = glob(["configs/*.textproto"]),
+)
+
 bevel_cc_proto(
     name = "experiment_proto",
     src = "experiment.proto",
     deps = [
         "//datasets/nuscenes:windows_proto",
         "//estimation:estimation_proto",
+        "//learning:learning_proto",
     ],
 )
 
@@ -28,8 +34,43 @@ cc_library(
         "//estimation:estimators",
         "//estimation:evaluation",
         "//estimation:track",
+        "//learning:learning_config",
         "//third_party:absl",
         "//tools/base:cli",
+        "//tools/base:parallel",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_library(
+    name = "figures",
+    srcs = ["figures.cc"],
+    hdrs = ["figures.h"],
+    deps = [
+        "//estimation:evaluation",
+        "//learning:learning_proto",
+        "//third_party:absl",
+        "//tools/base:plot",
+    ],
+)
+
+cc_library(
+    name = "training",
+    srcs = ["training.cc"],
+    hdrs = ["training.h"],
+    deps = [
+        ":experiment_proto",
+        ":figures",
+        ":pipeline",
+        "//datasets/nuscenes:nuscenes",
+        "//estimation:evaluation",
+        "//learning:learning_proto",
+        "//learning:predictor",
+        "//learning:trainer",
+        "//learning:window_dataset",
+        "//third_party:absl",
         "//tools/base:file",
         "//tools/base:status_macros",
         "//tools/base:textproto",
@@ -42,6 +83,7 @@ cc_binary(
     data = ["configs/demo.textproto"],
     deps = [
         ":pipeline",
+        ":training",
         "//datasets/nuscenes:windows",
         "//third_party:absl",
         "//tools/base:cli",
@@ -63,5 +105,53 @@ cc_binary(
         "//tools/base:file",
         "//tools/base:status_macros",
         "//tools/base:textproto",
+    ],
+)
+
+cc_binary(
+    name = "train",
+    srcs = ["train.cc"],
+    data = glob(["configs/*.textproto"]),
+    deps = [
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+        ":pipeline",
+        ":training",
+    ],
+)
+
+cc_binary(
+    name = "evaluate",
+    srcs = ["evaluate.cc"],
+    data = glob(["configs/*.textproto"]),
+    deps = [
+        "//learning:predictor",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+        ":pipeline",
+        ":training",
+    ],
+)
+
+cc_binary(
+    name = "prepare",
+    srcs = ["prepare.cc"],
+    data = glob(["configs/*.textproto"]),
+    deps = [
+        "//datasets/nuscenes:windows",
+        "//learning:window_dataset",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+        ":pipeline",
+        ":training",
     ],
 )

@@ -11,7 +11,8 @@
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
-ABSL_FLAG(std::string, config, "", "ExperimentConfig text proto (default: "
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto (default: "
           "experiments/configs/demo.textproto: the synthetic mini dataset).");
 ABSL_FLAG(std::string, dataroot, "", "Overrides the config's dataroot.");
 ABSL_FLAG(std::string, version, "", "Overrides the config's version.");
@@ -35,11 +36,11 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::WriteTextProto(absl::StrCat(out, "/config.textproto"), config));
   BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::experiments::LoadData(config.data()));
   BEVEL_ASSIGN_OR_RETURN(auto index, bevel::experiments::PrepareWindows(*nusc, &config, out));
-  BEVEL_ASSIGN_OR_RETURN(auto results, bevel::experiments::EvaluateBaselines(
-                                           *nusc, index, config, config.eval_split()));
+  BEVEL_ASSIGN_OR_RETURN(auto results, bevel::experiments::EvaluateBaselines(*nusc, index, config,
+                                                                             config.eval_split()));
   if (results.empty()) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "no windows in split '", config.eval_split(), "' (see ", out, "/windows_summary.txt)"));
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", config.eval_split(),
+                                                      "' (see ", out, "/windows_summary.txt)"));
   }
   BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
       results, bevel::experiments::BaselineNames(), config,

@@ -1,43 +1,78 @@
-// The README's main command: the end-to-end pipeline on the built-in synthetic dataset.
-//   bazel run //experiments:demo [-- --out=runs/demo] [--config=FILE]
+// The README's main command: bevel end to end on the built-in synthetic dataset. Generates
+// the mini dataset when absent, builds windows, runs the baselines, trains the CPU-sized
+// residual model, evaluates every method on the held-out scenes with the same noisy boxes,
+// and writes the report, windows.csv, figures and the checkpoint into the run directory.
+//   bazel run //experiments:demo [-- --out=runs/demo] [--config=FILE] [--resume]
+#include <chrono>
 #include <cstdio>
 #include <string>
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "datasets/nuscenes/windows.h"
 #include "experiments/pipeline.h"
+#include "experiments/training.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, config, "",
-          "ExperimentConfig text proto (default: "
-          "experiments/configs/demo.textproto).");
+          "ExperimentConfig text proto (default: experiments/configs/demo.textproto, the "
+          "CPU-sized model on the synthetic mini dataset).");
 ABSL_FLAG(std::string, out, "runs/demo",
-          "Run directory (relative paths are taken from where "
-          "`bazel run` was started).");
+          "Run directory (relative paths are taken from where `bazel run` was started).");
+ABSL_FLAG(bool, resume, false,
+          "Continue training from <out>/checkpoint.pt when it exists (same config).");
 
 namespace {
 
-absl::Status Run() {
-  BEVEL_ASSIGN_OR_RETURN(bevel::experiments::ExperimentConfig config,
-                         bevel::experiments::LoadExperimentConfig(
-                             absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
-  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteTextProto(absl::StrCat(out, "/config.textproto"), config));
+using Clock = std::chrono::steady_clock;
 
-  std::fprintf(stderr, "[1/2] data: %s/%s\n", config.data().dataroot().c_str(),
+absl::Status Run() {
+  const Clock::time_point start = Clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  namespace ex = bevel::experiments;
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
+
+  std::fprintf(stderr, "[1/5 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::experiments::LoadData(config.data()));
-  std::fprintf(stderr, "[2/2] windows\n");
-  BEVEL_ASSIGN_OR_RETURN(bevel::nuscenes::WindowIndex index,
-                         bevel::experiments::PrepareWindows(*nusc, &config, out));
-  std::printf("%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
-  std::printf("run directory: %s (config.textproto, windows.pb, windows_summary.txt)\n",
-              out.c_str());
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  std::fprintf(stderr, "[2/5 %5.0fs] windows\n", elapsed());
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
+  std::fprintf(stderr, "[3/5 %5.0fs] baselines on %s\n", elapsed(), config.eval_split().c_str());
+  BEVEL_ASSIGN_OR_RETURN(auto results,
+                         ex::EvaluateBaselines(*nusc, index, config, config.eval_split()));
+  if (results.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", config.eval_split(),
+                                                      "' (see ", out, "/windows_summary.txt)"));
+  }
+  std::fprintf(stderr, "[4/5 %5.0fs] training the residual model\n", elapsed());
+  BEVEL_ASSIGN_OR_RETURN(auto meta,
+                         ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
+  std::fprintf(stderr, "[5/5 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
+  const std::string checkpoint = absl::StrCat(out, "/checkpoint.pt");
+  BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, config, checkpoint, &results));
+  std::vector<std::string> methods = ex::BaselineNames();
+  methods.push_back(ex::kModelName);
+  const auto& last = meta.history(meta.history_size() - 1);
+  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+      results, methods, config,
+      absl::StrCat("bevel demo: ", config.data().version(), " ", config.eval_split()), out,
+      absl::StrFormat("\"training\": {\"epochs\": %d, \"optimizer_steps\": %d, "
+                      "\"final_train_loss\": %.6f, \"final_val_loss\": %.6f}",
+                      meta.epochs_done(), meta.optimizer_steps(), last.train_loss(),
+                      last.val_loss())));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
+  BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
+  std::printf(
+      "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
+      "figures/, checkpoint.pt, config.textproto\n",
+      elapsed(), out.c_str());
   return absl::OkStatus();
 }
 
@@ -46,6 +81,6 @@ absl::Status Run() {
 int main(int argc, char** argv) {
   bevel::InitProgram(argc, argv,
                      "Runs bevel end to end on the built-in synthetic dataset.\n"
-                     "Usage: demo [--out=runs/demo] [--config=FILE]");
+                     "Usage: demo [--out=runs/demo] [--config=FILE] [--resume]");
   return bevel::ExitWith(Run());
 }

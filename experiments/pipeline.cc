@@ -11,12 +11,27 @@
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
 #include "estimation/track.h"
+#include "learning/learning_config.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
+#include "tools/base/parallel.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
 namespace bevel::experiments {
+
+std::vector<const nuscenes::Window*> WindowsOf(const nuscenes::WindowIndex& index,
+                                               const std::string& split) {
+  std::vector<const nuscenes::Window*> windows;
+  for (const nuscenes::Window& w : index.windows()) {
+    if (w.split() == split) windows.push_back(&w);
+  }
+  return windows;
+}
+
+int Threads(const ExperimentConfig& config) {
+  return config.threads() > 0 ? config.threads() : HardwareThreads();
+}
 
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path) {
@@ -34,7 +49,36 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
   config.set_eval_split(config.eval_split());
+  config.set_train_split(config.train_split());
+  config.set_threads(config.threads());
+  learning::InputConfig& input = *config.mutable_input();
+  if (input.has_num_frames() && input.num_frames() != config.windows().num_frames()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": input.num_frames (", input.num_frames(), ") differs from windows.num_frames (",
+        config.windows().num_frames(), "); set windows.num_frames only"));
+  }
+  input.set_num_frames(config.windows().num_frames());
+  input.set_reference_channel(config.windows().reference_channel());
+  *input.mutable_estimators() = config.estimators();
+  BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
+  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
+  BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   return config;
+}
+
+absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
+                                          const std::string& default_path,
+                                          const std::string& out_dir) {
+  BEVEL_ASSIGN_OR_RETURN(ExperimentConfig config, LoadExperimentConfig(config_path, default_path));
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));
+  BEVEL_RETURN_IF_ERROR(WriteTextProto(absl::StrCat(out_dir, "/config.textproto"), config));
+  return config;
+}
+
+absl::Status PrintReport(const std::string& out_dir) {
+  BEVEL_ASSIGN_OR_RETURN(std::string md, ReadFileToString(absl::StrCat(out_dir, "/report.md")));
+  std::printf("%s\n", md.substr(0, md.find("\n## Config")).c_str());
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& data) {
@@ -78,37 +122,27 @@ absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& n
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& split) {
-  std::vector<const nuscenes::Window*> windows;
-  for (const nuscenes::Window& w : index.windows()) {
-    if (w.split() == split) windows.push_back(&w);
-  }
+  const std::vector<const nuscenes::Window*> windows = WindowsOf(index, split);
   std::vector<estimation::WindowResult> results(windows.size());
   std::vector<absl::Status> status(windows.size());
   const estimation::BoxNoise noise(config.noise());
   const auto baselines = estimation::MakeBaselines(config.estimators());
-  std::atomic<size_t> next{0};
-  auto worker = [&] {
-    for (size_t i = next++; i < windows.size(); i = next++) {
-      const nuscenes::Window& w = *windows[i];
-      auto truth = estimation::GroundTruthTrack(nusc, w, config.windows().reference_channel());
-      if (!truth.ok()) {
-        status[i] = truth.status();
-        continue;
-      }
-      estimation::WindowResult& r = results[i];
-      r.window_id = w.id();
-      r.instance_token = w.instance_token();
-      for (const auto& f : w.frames()) r.sample_tokens.push_back(f.sample_token());
-      r.truth = *std::move(truth);
-      r.noisy = noise.Apply(r.truth, w.id());  // ground truth never goes further than this
-      r.label = Eigen::Vector2d(w.label_vx_mps(), w.label_vy_mps());
-      for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(r.noisy);
+  ParallelFor(windows.size(), Threads(config), [&](size_t i) {
+    const nuscenes::Window& w = *windows[i];
+    auto truth = estimation::GroundTruthTrack(nusc, w, config.windows().reference_channel());
+    if (!truth.ok()) {
+      status[i] = truth.status();
+      return;
     }
-  };
-  std::vector<std::thread> threads;
-  for (int t = 1; t < 2; ++t) threads.emplace_back(worker);
-  worker();
-  for (auto& t : threads) t.join();
+    estimation::WindowResult& r = results[i];
+    r.window_id = w.id();
+    r.instance_token = w.instance_token();
+    for (const auto& f : w.frames()) r.sample_tokens.push_back(f.sample_token());
+    r.truth = *std::move(truth);
+    r.noisy = noise.Apply(r.truth, w.id());  // ground truth never goes further than this
+    r.label = Eigen::Vector2d(w.label_vx_mps(), w.label_vy_mps());
+    for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(r.noisy);
+  });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
   return results;
 }

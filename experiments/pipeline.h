@@ -14,10 +14,24 @@
 
 namespace bevel::experiments {
 
+// The windows of one split, in index order.
+std::vector<const nuscenes::Window*> WindowsOf(const nuscenes::WindowIndex& index,
+                                               const std::string& split);
+// config.threads, or every core.
+int Threads(const ExperimentConfig& config);
+
 // Reads --config (or the built-in default config when `path` is empty) strictly, makes every
 // default explicit and resolves relative data paths against the user's directory.
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path);
+
+// LoadExperimentConfig, then the run directory with the resolved config.textproto in it.
+absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
+                                          const std::string& default_path,
+                                          const std::string& out_dir);
+
+// Prints report.md of a run directory up to its config section.
+absl::Status PrintReport(const std::string& out_dir);
 
 // Generates the synthetic preset into the dataroot when the version folder is absent (and the
 // config names a preset), then loads the tables.

@@ -55,3 +55,20 @@ cc_library(
         "//third_party:absl",
     ],
 )
+
+cc_library(
+    name = "parallel",
+    hdrs = ["parallel.h"],
+    linkopts = ["-lpthread"],
+)
+
+cc_library(
+    name = "plot",
+    srcs = ["plot.cc"],
+    hdrs = ["plot.h"],
+    deps = [
+        ":file",
+        "//third_party:absl",
+        "//third_party:cairo",
+    ],
+)

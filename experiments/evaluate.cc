@@ -1,0 +1,68 @@
+// Scores a checkpoint and the baselines on the held-out windows, with the same noisy boxes.
+// With no --config, the experiment config stored in the checkpoint is used.
+//   bazel run //experiments:evaluate -- --checkpoint=runs/demo/checkpoint.pt --out=DIR
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "experiments/pipeline.h"
+#include "experiments/training.h"
+#include "learning/predictor.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+ABSL_FLAG(std::string, checkpoint, "", "Checkpoint to evaluate (required).");
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto for the data, windows and noise (default: the one "
+          "stored in the checkpoint).");
+ABSL_FLAG(std::string, out, "runs/evaluate", "Run directory.");
+
+namespace {
+
+absl::Status Run() {
+  namespace ex = bevel::experiments;
+  const std::string checkpoint = bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint));
+  if (checkpoint.empty()) return absl::InvalidArgumentError("--checkpoint is required");
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(auto predictor, bevel::learning::Predictor::Load(checkpoint));
+  std::string config_path = absl::GetFlag(FLAGS_config);
+  if (config_path.empty()) {
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
+    config_path = absl::StrCat(out, "/checkpoint_config.textproto");
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, predictor->meta().run_config()));
+  }
+  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config, ex::StartRun(config_path, "", out));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(auto results,
+                         ex::EvaluateBaselines(*nusc, index, config, config.eval_split()));
+  if (results.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("no windows in split '", config.eval_split(), "'"));
+  }
+  BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, config, checkpoint, &results));
+  std::vector<std::string> methods = ex::BaselineNames();
+  methods.push_back(ex::kModelName);
+  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+      results, methods, config,
+      absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(), " ",
+                   config.eval_split()),
+      out));
+  const auto& meta = predictor->meta();
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
+  BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
+  std::printf("wrote %s: report.md, report.json, windows.csv, figures/\n", out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Evaluates a checkpoint against FD, Kalman + RTS and the Ceres fits.\n"
+                     "Usage: evaluate --checkpoint=FILE [--config=FILE] [--out=DIR]");
+  return bevel::ExitWith(Run());
+}

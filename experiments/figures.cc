@@ -1,0 +1,126 @@
+#include "experiments/figures.h"
+
+#include <algorithm>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "tools/base/plot.h"
+
+namespace bevel::experiments {
+namespace {
+
+// One colour per method across every figure.
+std::string ColorOf(const std::string& method) {
+  static const std::map<std::string, std::string> colors = {
+      {"ground truth", "#000000"}, {"fd", "#ff7f0e"},         {"kalman_rts", "#1f77b4"},
+      {"ceres_cv", "#9467bd"},     {"ceres_ctrv", "#8c564b"}, {"residual_model", "#d62728"}};
+  auto it = colors.find(method);
+  return it == colors.end() ? "" : it->second;
+}
+
+}  // namespace
+
+absl::Status PlotLossCurves(const learning::CheckpointMeta& meta, const std::string& path) {
+  Figure fig(900, 520, 1, 1);
+  Panel& p = fig.panel(0);
+  p.title = "Huber loss on the normalized target, per epoch";
+  p.x_label = "epoch";
+  p.y_label = "loss";
+  Series train{"train (fresh noise each epoch)", {}, {}, "#1f77b4", false, true};
+  Series val{"validation (evaluation noise)", {}, {}, "#d62728", false, true};
+  for (const auto& r : meta.history()) {
+    train.x.push_back(r.epoch());
+    train.y.push_back(r.train_loss());
+    val.x.push_back(r.epoch());
+    val.y.push_back(r.val_loss());
+  }
+  p.series = {train, val};
+  p.y_min = 0;
+  return fig.WritePng(path);
+}
+
+absl::Status PlotVelocityCurves(const std::vector<estimation::WindowResult>& results,
+                                const std::vector<std::string>& methods, const std::string& dir,
+                                int max_instances) {
+  std::map<std::string, std::vector<const estimation::WindowResult*>> by_instance;
+  for (const auto& r : results) by_instance[r.instance_token].push_back(&r);
+  std::vector<std::pair<std::string, std::vector<const estimation::WindowResult*>>> instances(
+      by_instance.begin(), by_instance.end());
+  // Longest tracks first; ties by token, so the choice is reproducible.
+  std::stable_sort(instances.begin(), instances.end(), [](const auto& a, const auto& b) {
+    return a.second.size() > b.second.size();
+  });
+  if (static_cast<int>(instances.size()) > max_instances) instances.resize(max_instances);
+  std::vector<std::string> shown;
+  for (const char* m : {"fd", "kalman_rts", "residual_model"}) {
+    if (std::find(methods.begin(), methods.end(), m) != methods.end()) shown.push_back(m);
+  }
+  const int rows = std::max<int>(1, instances.size());
+  Figure fig(1500, 330 * rows, 3, rows);
+  fig.title = "Velocity at each window's final frame (final ego frame): ground truth and estimates";
+  for (int i = 0; i < static_cast<int>(instances.size()); ++i) {
+    auto& windows = instances[i].second;
+    std::sort(windows.begin(), windows.end(), [](const auto* a, const auto* b) {
+      return a->truth.back().timestamp_us < b->truth.back().timestamp_us;
+    });
+    const int64_t t0 = windows.front()->truth.back().timestamp_us;
+    const char* component_names[] = {"vx", "vy", "speed"};
+    for (int c = 0; c < 3; ++c) {
+      Panel& p = fig.panel(i * 3 + c);
+      p.title = absl::StrCat("instance ", instances[i].first.substr(0, 8), ": ",
+                             component_names[c]);
+      p.x_label = "time since first window (s)";
+      p.y_label = "m/s";
+      auto value = [c](const Eigen::Vector2d& v) { return c < 2 ? v[c] : v.norm(); };
+      Series truth{"ground truth", {}, {}, ColorOf("ground truth"), false, true};
+      std::vector<Series> estimates;
+      for (const std::string& m : shown) estimates.push_back({m, {}, {}, ColorOf(m), m == "fd", true});
+      for (const auto* r : windows) {
+        const double t = 1e-6 * (r->truth.back().timestamp_us - t0);
+        truth.x.push_back(t);
+        truth.y.push_back(value(r->label));
+        for (size_t k = 0; k < shown.size(); ++k) {
+          estimates[k].x.push_back(t);
+          estimates[k].y.push_back(value(r->estimates.at(shown[k])));
+        }
+      }
+      p.series.push_back(truth);
+      for (auto& s : estimates) p.series.push_back(s);
+    }
+  }
+  return fig.WritePng(absl::StrCat(dir, "/velocity_curves.png"));
+}
+
+absl::Status PlotErrorDistribution(const std::vector<estimation::WindowResult>& results,
+                                   const std::vector<std::string>& methods,
+                                   const std::string& path) {
+  Figure fig(900, 560, 1, 1);
+  Panel& p = fig.panel(0);
+  p.title = absl::StrCat("Vector error ||v_hat - v_gt||, ", results.size(), " windows");
+  p.x_label = "error (m/s)";
+  p.y_label = "fraction of windows with a smaller error";
+  double p95_max = 0;
+  for (const std::string& m : methods) {
+    std::vector<double> e;
+    for (const auto& r : results) e.push_back((r.estimates.at(m) - r.label).norm());
+    std::sort(e.begin(), e.end());
+    double mean = 0;
+    for (double v : e) mean += v;
+    mean /= std::max<size_t>(1, e.size());
+    Series s{absl::StrFormat("%s (mean %.3f)", m, mean), {}, {}, ColorOf(m), false, false};
+    for (size_t i = 0; i < e.size(); ++i) {
+      s.x.push_back(e[i]);
+      s.y.push_back(static_cast<double>(i + 1) / e.size());
+    }
+    if (!e.empty()) p95_max = std::max(p95_max, e[static_cast<size_t>(0.95 * (e.size() - 1))]);
+    p.series.push_back(s);
+  }
+  p.x_min = 0;
+  p.x_max = std::max(1.0, 1.2 * p95_max);
+  p.y_min = 0;
+  p.y_max = 1;
+  return fig.WritePng(path);
+}
+
+}  // namespace bevel::experiments

@@ -1,0 +1,53 @@
+// Prepares an experiment: data (generated when synthetic and absent), the window index with
+// its summary, and the training split's normalization statistics.
+//   bazel run //experiments:prepare -- --config=FILE --out=DIR
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/windows.h"
+#include "experiments/pipeline.h"
+#include "learning/window_dataset.h"
+#include "tools/base/cli.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto (default: experiments/configs/demo.textproto).");
+ABSL_FLAG(std::string, out, "runs/prepare", "Run directory.");
+
+namespace {
+
+absl::Status Run() {
+  namespace ex = bevel::experiments;
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
+                         ex::StartRun(absl::GetFlag(FLAGS_config),
+                                      "experiments/configs/demo.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  std::printf("%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
+  BEVEL_ASSIGN_OR_RETURN(
+      auto train, bevel::learning::WindowDataset::Build(
+                      *nusc, ex::WindowsOf(index, config.train_split()), config.input(),
+                      config.model(), ex::Threads(config), [](size_t done, size_t total) {
+                        std::fprintf(stderr, "  %zu/%zu keyframes rasterized\n", done, total);
+                      }));
+  const auto normalization = train->ComputeNormalization(config.noise(), ex::Threads(config));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::WriteTextProto(absl::StrCat(out, "/normalization.textproto"), normalization));
+  std::printf("wrote %s: config.textproto, windows.pb, windows_summary.txt, "
+              "normalization.textproto (%zu training keyframes, %zu windows)\n",
+              out.c_str(), train->keyframes().size(), train->size());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Builds an experiment's windows and normalization statistics.\n"
+                     "Usage: prepare [--config=FILE] [--out=DIR]");
+  return bevel::ExitWith(Run());
+}

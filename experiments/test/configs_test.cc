@@ -1,0 +1,75 @@
+// Every checked-in experiment config parses strictly and resolves; the paper's and the
+// ablations' say what they claim.
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "experiments/pipeline.h"
+#include "tools/base/file.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "learning/learning_config.h"
+#include "tools/base/status_matchers.h"
+
+namespace bevel::experiments {
+namespace {
+
+using ::bevel::testing::StatusIs;
+using ::testing::HasSubstr;
+
+ExperimentConfig Load(const std::string& name) {
+  auto config = LoadExperimentConfig(absl::StrCat("experiments/configs/", name), "");
+  EXPECT_OK(config.status()) << name;
+  return config.ok() ? *config : ExperimentConfig();
+}
+
+TEST(ConfigsTest, PaperConfigurationIsTheSpecs) {
+  const ExperimentConfig c = Load("paper.textproto");
+  EXPECT_EQ(c.input().bev().extent_m() / c.input().bev().cell_size_m(), 500);
+  EXPECT_EQ(c.input().bev().nsweeps(), 10);
+  EXPECT_EQ(c.input().crop().size_cells(), 64);
+  EXPECT_EQ(c.input().crop().nsweeps(), 3);
+  EXPECT_EQ(c.input().num_frames(), 4);
+  EXPECT_EQ(learning::FusionWidth(c.model()), 448);
+  EXPECT_EQ(c.model().head_hidden_dim(), 318);
+  EXPECT_EQ(c.train().epochs(), 30);
+  EXPECT_EQ(c.train().batch_size(), 10);
+  EXPECT_EQ(c.train().accumulation_steps(), 4);
+  EXPECT_DOUBLE_EQ(c.train().learning_rate(), 2e-4);
+  EXPECT_DOUBLE_EQ(c.train().huber_delta(), 0.5);
+  EXPECT_DOUBLE_EQ(c.noise().scale(), 0.5);
+  EXPECT_TRUE(c.model().use_bev() && c.model().use_crop() && c.model().residual());
+}
+
+TEST(ConfigsTest, AblationsChangeOneThingEach) {
+  const ExperimentConfig demo = Load("demo.textproto");
+  EXPECT_TRUE(demo.model().use_bev() && demo.model().use_crop() && demo.model().residual());
+  EXPECT_EQ(demo.model().prior(), learning::ModelConfig::FINITE_DIFFERENCE);
+  const ExperimentConfig no_crop = Load("ablation_no_crop.textproto");
+  EXPECT_FALSE(no_crop.model().use_crop());
+  EXPECT_TRUE(no_crop.model().use_bev());
+  const ExperimentConfig no_bev = Load("ablation_no_bev.textproto");
+  EXPECT_FALSE(no_bev.model().use_bev());
+  EXPECT_TRUE(no_bev.model().use_crop());
+  const ExperimentConfig direct = Load("ablation_direct.textproto");
+  EXPECT_FALSE(direct.model().residual());
+  const ExperimentConfig kalman = Load("ablation_kalman_prior.textproto");
+  EXPECT_EQ(kalman.model().prior(), learning::ModelConfig::KALMAN_RTS);
+  for (const ExperimentConfig* c : {&no_crop, &no_bev, &direct, &kalman}) {
+    EXPECT_EQ(c->train().epochs(), demo.train().epochs()) << c->name();
+    EXPECT_NE(c->name(), demo.name());
+  }
+}
+
+TEST(ConfigsTest, UnknownFieldIsAnErrorNamingFileAndField) {
+  const std::string path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/bad.textproto");
+  ASSERT_OK(WriteFileAtomically(path, "name: \"x\"\nmodel { bev_embed_dimm: 3 }\n"));
+  EXPECT_THAT(LoadExperimentConfig(path, "").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       ::testing::AllOf(HasSubstr("bad.textproto"), HasSubstr("bev_embed_dimm"))));
+  ASSERT_OK(WriteFileAtomically(path, "input { num_frames: 5 }\n"));
+  EXPECT_THAT(LoadExperimentConfig(path, "").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("num_frames")));
+}
+
+}  // namespace
+}  // namespace bevel::experiments

@@ -1,0 +1,44 @@
+// Trains the residual model of an experiment config and writes the checkpoint.
+//   bazel run //experiments:train -- --config=FILE --out=DIR [--resume]
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "experiments/pipeline.h"
+#include "experiments/training.h"
+#include "tools/base/cli.h"
+#include "tools/base/status_macros.h"
+
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto (default: experiments/configs/demo.textproto).");
+ABSL_FLAG(std::string, out, "runs/train", "Run directory.");
+ABSL_FLAG(bool, resume, false, "Continue from <out>/checkpoint.pt when it exists.");
+
+namespace {
+
+absl::Status Run() {
+  namespace ex = bevel::experiments;
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
+                         ex::StartRun(absl::GetFlag(FLAGS_config),
+                                      "experiments/configs/demo.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(auto meta,
+                         ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, out));
+  std::printf("trained %d epochs (%lld optimizer steps); wrote %s/checkpoint.pt and "
+              "figures/loss.png\n",
+              meta.epochs_done(), static_cast<long long>(meta.optimizer_steps()), out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Trains the residual velocity model.\n"
+                     "Usage: train [--config=FILE] [--out=DIR] [--resume]");
+  return bevel::ExitWith(Run());
+}

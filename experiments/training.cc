@@ -1,0 +1,107 @@
+#include "experiments/training.h"
+
+#include <chrono>
+#include <cstdio>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "experiments/figures.h"
+#include "experiments/pipeline.h"
+#include "learning/predictor.h"
+#include "learning/trainer.h"
+#include "learning/window_dataset.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::experiments {
+namespace {
+
+learning::ProgressFn KeyframeProgress(const std::string& what) {
+  return [what](size_t done, size_t total) {
+    std::fprintf(stderr, "  %s: %zu/%zu keyframes rasterized\n", what.c_str(), done, total);
+  };
+}
+
+}  // namespace
+
+absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nusc,
+                                                    const nuscenes::WindowIndex& index,
+                                                    const ExperimentConfig& config,
+                                                    const std::string& run_dir, bool resume) {
+  const auto train_windows = WindowsOf(index, config.train_split());
+  const auto val_windows = WindowsOf(index, config.eval_split());
+  if (train_windows.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("no windows in the training split \"", config.train_split(), "\""));
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  BEVEL_ASSIGN_OR_RETURN(auto train,
+                         learning::WindowDataset::Build(nusc, train_windows, config.input(),
+                                                        config.model(), Threads(config),
+                                                        KeyframeProgress("train")));
+  BEVEL_ASSIGN_OR_RETURN(auto val,
+                         learning::WindowDataset::Build(nusc, val_windows, config.input(),
+                                                        config.model(), Threads(config),
+                                                        KeyframeProgress("val")));
+  // Statistics from the training split only, under a training noise draw.
+  estimation::NoiseConfig train_noise = config.noise();
+  train_noise.set_seed(learning::EpochNoiseSeed(config.noise().seed() ^ config.train().seed(), -1));
+  const learning::Normalization normalization =
+      train->ComputeNormalization(train_noise, Threads(config));
+  BEVEL_RETURN_IF_ERROR(train->SetNormalization(normalization));
+  BEVEL_RETURN_IF_ERROR(val->SetNormalization(normalization));
+  BEVEL_RETURN_IF_ERROR(
+      WriteTextProto(absl::StrCat(run_dir, "/normalization.textproto"), normalization));
+  std::fprintf(stderr, "  datasets: %zu train windows, %zu val windows, %zu + %zu keyframes, %.1f s\n",
+               train->size(), val->size(), train->keyframes().size(), val->keyframes().size(),
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+
+  learning::TrainSetup setup;
+  *setup.meta.mutable_input() = config.input();
+  *setup.meta.mutable_model() = config.model();
+  *setup.meta.mutable_train() = config.train();
+  *setup.meta.mutable_normalization() = normalization;
+  setup.meta.set_run_config(ToTextProto(config));
+  setup.train_noise = train_noise;
+  setup.val_noise = config.noise();
+  setup.checkpoint_path = absl::StrCat(run_dir, "/checkpoint.pt");
+  setup.resume = resume;
+  std::fprintf(stderr, "  training on %s\n", learning::DescribeDevice(config.train()).c_str());
+  return learning::Train(setup, *train, val.get());
+}
+
+absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
+                               const ExperimentConfig& config, const std::string& checkpoint,
+                               std::vector<estimation::WindowResult>* results) {
+  BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
+  const auto windows = WindowsOf(index, config.eval_split());
+  BEVEL_ASSIGN_OR_RETURN(auto data, predictor->BuildDataset(nusc, windows, Threads(config),
+                                                           KeyframeProgress("evaluation")));
+  const std::vector<Eigen::Vector2d> v = predictor->Predict(*data, config.noise());
+  std::map<int64_t, size_t> row_of;
+  for (size_t i = 0; i < results->size(); ++i) row_of[(*results)[i].window_id] = i;
+  for (size_t i = 0; i < data->size(); ++i) {
+    auto it = row_of.find(data->window(i).window.id());
+    if (it == row_of.end()) {
+      return absl::InternalError(
+          absl::StrCat("window ", data->window(i).window.id(), " has no baseline result"));
+    }
+    (*results)[it->second].estimates[kModelName] = v[i];
+  }
+  return absl::OkStatus();
+}
+
+absl::Status WriteFigures(const std::vector<estimation::WindowResult>& results,
+                          const std::vector<std::string>& methods,
+                          const learning::CheckpointMeta* meta, const std::string& run_dir) {
+  const std::string dir = absl::StrCat(run_dir, "/figures");
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(dir));
+  if (meta != nullptr && meta->history_size() > 0) {
+    BEVEL_RETURN_IF_ERROR(PlotLossCurves(*meta, absl::StrCat(dir, "/loss.png")));
+  }
+  BEVEL_RETURN_IF_ERROR(PlotVelocityCurves(results, methods, dir, /*max_instances=*/4));
+  return PlotErrorDistribution(results, methods, absl::StrCat(dir, "/error_distribution.png"));
+}
+
+}  // namespace bevel::experiments

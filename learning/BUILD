@@ -1,0 +1,138 @@
+# The LibTorch TemporalVelocityPredictor, its dataset, trainer, checkpoints and inference.
+# Headers that include LibTorch (model, batch, checkpoint) are for learning/ itself; other
+# packages use the torch-free trainer.h, predictor.h and window_dataset.h.
+load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
+
+package(default_visibility = ["//visibility:public"])
+
+bevel_cc_proto(
+    name = "learning_proto",
+    src = "learning.proto",
+    deps = [
+        "//estimation:estimation_proto",
+        "//perception/bev:bev_proto",
+    ],
+)
+
+cc_library(
+    name = "learning_config",
+    srcs = ["learning_config.cc"],
+    hdrs = ["learning_config.h"],
+    deps = [
+        ":learning_proto",
+        "//estimation:estimators",
+        "//perception/bev:bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:protobuf",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "window_dataset",
+    srcs = ["window_dataset.cc"],
+    hdrs = ["window_dataset.h"],
+    copts = ["-O2"],
+    deps = [
+        ":learning_proto",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:sweeps",
+        "//datasets/nuscenes:windows_proto",
+        "//estimation:box_noise",
+        "//estimation:estimators",
+        "//estimation:track",
+        "//perception/bev:bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:parallel",
+    ],
+)
+
+cc_library(
+    name = "model",
+    srcs = ["model.cc"],
+    hdrs = ["model.h"],
+    deps = [
+        ":learning_proto",
+        "//third_party:libtorch",
+    ],
+)
+
+cc_library(
+    name = "batch",
+    srcs = ["batch.cc"],
+    hdrs = ["batch.h"],
+    deps = [
+        ":model",
+        ":window_dataset",
+        "//third_party:libtorch",
+        "//tools/base:parallel",
+    ],
+)
+
+cc_library(
+    name = "checkpoint",
+    srcs = ["checkpoint.cc"],
+    hdrs = ["checkpoint.h"],
+    deps = [
+        ":learning_proto",
+        ":model",
+        "//third_party:absl",
+        "//third_party:libtorch",
+        "//tools/base:file",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_library(
+    name = "trainer",
+    srcs = ["trainer.cc"],
+    hdrs = ["trainer.h"],
+    deps = [
+        ":batch",
+        ":checkpoint",
+        ":learning_proto",
+        ":model",
+        ":window_dataset",
+        "//estimation:estimation_proto",
+        "//third_party:absl",
+        "//third_party:libtorch",
+        "//third_party:protobuf",
+        "//tools/base:file",
+        "//tools/base:parallel",
+    ],
+)
+
+cc_library(
+    name = "predictor",
+    srcs = ["predictor.cc"],
+    hdrs = ["predictor.h"],
+    deps = [
+        ":batch",
+        ":checkpoint",
+        ":learning_proto",
+        ":model",
+        ":window_dataset",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//third_party:libtorch",
+        "//tools/base:parallel",
+    ],
+)
+
+# Not a test: tools/run_benchmarks.sh, or bazel run -c opt //learning:model_benchmark
+cc_binary(
+    name = "model_benchmark",
+    srcs = ["model_benchmark.cc"],
+    data = ["//experiments:configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":learning_config",
+        ":model",
+        "//experiments:experiment_proto",
+        "//third_party:benchmark_main",
+        "//third_party:libtorch",
+        "//tools/base:parallel",
+        "//tools/base:textproto",
+    ],
+)

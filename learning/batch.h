@@ -1,0 +1,30 @@
+// Samples to model tensors. Keyframes that several windows of a batch share are copied (and
+// later encoded) once. LibTorch header: learning/ internal.
+#ifndef BEVEL_LEARNING_BATCH_H_
+#define BEVEL_LEARNING_BATCH_H_
+
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "learning/model.h"
+#include "learning/window_dataset.h"
+
+namespace bevel::learning {
+
+struct Batch {
+  ModelInputs inputs;
+  torch::Tensor targets;  // B x 2, normalized
+};
+
+// Samples of `indices` under `noise`, built on `threads` threads (one crop rasterizer each);
+// the result does not depend on the thread count.
+std::vector<Sample> MakeSamples(const WindowDataset& data, const std::vector<size_t>& indices,
+                                const estimation::BoxNoise& noise, int threads);
+
+Batch Collate(const WindowDataset& data, const ModelConfig& model,
+              const std::vector<Sample>& samples);
+
+}  // namespace bevel::learning
+
+#endif  // BEVEL_LEARNING_BATCH_H_

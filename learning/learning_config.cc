@@ -1,0 +1,138 @@
+#include "learning/learning_config.h"
+
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "google/protobuf/message.h"
+#include "estimation/estimators.h"
+#include "perception/bev/bev_rasterizer.h"
+#include "tools/base/status_macros.h"
+
+namespace bevel::learning {
+namespace {
+
+absl::Status Positive(const char* field, double value) {
+  if (!(value > 0)) {
+    return absl::InvalidArgumentError(absl::StrCat(field, " must be > 0, got ", value));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status InRange(const char* field, double value, double lo, double hi) {
+  if (!(value >= lo && value <= hi)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " must be in [", lo, ", ", hi, "], got ", value));
+  }
+  return absl::OkStatus();
+}
+
+// Sets every unset singular scalar field to its declared default, so that printing the
+// message shows it.
+void FillScalarDefaults(google::protobuf::Message* m) {
+  const auto* descriptor = m->GetDescriptor();
+  const auto* reflection = m->GetReflection();
+  for (int i = 0; i < descriptor->field_count(); ++i) {
+    const auto* field = descriptor->field(i);
+    if (field->is_repeated() || reflection->HasField(*m, field)) continue;
+    switch (field->cpp_type()) {
+      case google::protobuf::FieldDescriptor::CPPTYPE_INT32:
+        reflection->SetInt32(m, field, field->default_value_int32());
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_UINT64:
+        reflection->SetUInt64(m, field, field->default_value_uint64());
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE:
+        reflection->SetDouble(m, field, field->default_value_double());
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_BOOL:
+        reflection->SetBool(m, field, field->default_value_bool());
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_ENUM:
+        reflection->SetEnum(m, field, field->default_value_enum());
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_STRING:
+        reflection->SetString(m, field, field->default_value_string());
+        break;
+      default:
+        break;
+    }
+  }
+}
+
+}  // namespace
+
+int FusionWidth(const ModelConfig& config) {
+  return config.box_embed_dim() + (config.use_bev() ? config.bev_embed_dim() : 0) +
+         (config.use_crop() ? config.crop_embed_dim() : 0);
+}
+
+absl::Status ResolveModelConfig(ModelConfig* c) {
+  if (c->bev_stage_channels_size() == 0) {
+    for (int w : {64, 128, 256, 384}) c->add_bev_stage_channels(w);
+  }
+  if (c->crop_channels_size() == 0) {
+    for (int w : {32, 64, 128}) c->add_crop_channels(w);
+  }
+  FillScalarDefaults(c);
+  for (int w : c->bev_stage_channels()) BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_stage_channels", w));
+  for (int w : c->crop_channels()) BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.crop_channels", w));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_stem_channels", c->bev_stem_channels()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_blocks_per_stage", c->bev_blocks_per_stage()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_pool_cells", c->bev_pool_cells()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_embed_dim", c->bev_embed_dim()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.crop_pool_cells", c->crop_pool_cells()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.crop_embed_dim", c->crop_embed_dim()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.box_embed_dim", c->box_embed_dim()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.transformer_layers", c->transformer_layers()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.transformer_heads", c->transformer_heads()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.transformer_ffn_dim", c->transformer_ffn_dim()));
+  BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.head_hidden_dim", c->head_hidden_dim()));
+  BEVEL_RETURN_IF_ERROR(InRange("ModelConfig.transformer_dropout", c->transformer_dropout(), 0, 0.9));
+  BEVEL_RETURN_IF_ERROR(InRange("ModelConfig.head_dropout", c->head_dropout(), 0, 0.9));
+  if (FusionWidth(*c) % c->transformer_heads() != 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "ModelConfig.transformer_heads: the fusion width ", FusionWidth(*c),
+        " (box_embed_dim + bev_embed_dim + crop_embed_dim of the branches in use) is not a "
+        "multiple of ",
+        c->transformer_heads()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ResolveInputConfig(InputConfig* c) {
+  c->set_num_frames(c->num_frames());
+  c->set_reference_channel(c->reference_channel());
+  BEVEL_RETURN_IF_ERROR(InRange("InputConfig.num_frames", c->num_frames(), 2, 8));
+  BEVEL_RETURN_IF_ERROR(bev::ResolveBevConfig(c->mutable_bev()));
+  BEVEL_RETURN_IF_ERROR(bev::ResolveCropConfig(c->mutable_crop()));
+  return estimation::ResolveEstimatorConfig(c->mutable_estimators());
+}
+
+absl::Status ResolveTrainConfig(TrainConfig* c) {
+  FillScalarDefaults(c);
+  BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.epochs", c->epochs()));
+  BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.batch_size", c->batch_size()));
+  BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.accumulation_steps", c->accumulation_steps()));
+  BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.learning_rate", c->learning_rate()));
+  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.min_learning_rate", c->min_learning_rate(), 0,
+                                c->learning_rate()));
+  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.weight_decay", c->weight_decay(), 0, 1));
+  BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.grad_clip_norm", c->grad_clip_norm()));
+  BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.huber_delta", c->huber_delta()));
+  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.data_threads", c->data_threads(), 0, 64));
+  if (c->device() != "auto" && c->device() != "cpu" && c->device() != "cuda") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "TrainConfig.device must be \"auto\", \"cpu\" or \"cuda\", got \"", c->device(), "\""));
+  }
+  for (const std::string& name : c->freeze()) {
+    if (name != "bev_encoder" && name != "crop_encoder" && name != "box_encoder" &&
+        name != "temporal" && name != "head") {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "TrainConfig.freeze: unknown submodule \"", name,
+          "\" (bev_encoder, crop_encoder, box_encoder, temporal, head)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace bevel::learning

@@ -1,0 +1,20 @@
+// Resolution of the learning configs: every default made explicit (so that a run directory's
+// config.textproto says everything) and every range checked, errors naming the field.
+#ifndef BEVEL_LEARNING_LEARNING_CONFIG_H_
+#define BEVEL_LEARNING_LEARNING_CONFIG_H_
+
+#include "absl/status/status.h"
+#include "learning/learning.pb.h"
+
+namespace bevel::learning {
+
+absl::Status ResolveModelConfig(ModelConfig* config);
+absl::Status ResolveInputConfig(InputConfig* config);
+absl::Status ResolveTrainConfig(TrainConfig* config);
+
+// The width of the per-frame fusion, the Transformer's d_model.
+int FusionWidth(const ModelConfig& config);
+
+}  // namespace bevel::learning
+
+#endif  // BEVEL_LEARNING_LEARNING_CONFIG_H_

@@ -1,0 +1,63 @@
+#include "learning/predictor.h"
+
+#include <torch/torch.h>
+
+#include "learning/batch.h"
+#include "learning/checkpoint.h"
+#include "learning/model.h"
+#include "tools/base/parallel.h"
+
+namespace bevel::learning {
+
+struct Predictor::Impl {
+  CheckpointMeta meta;
+  TemporalVelocityPredictor model{nullptr};
+};
+
+Predictor::Predictor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Predictor::~Predictor() = default;
+
+absl::StatusOr<std::unique_ptr<Predictor>> Predictor::Load(const std::string& checkpoint_path) {
+  auto impl = std::make_unique<Impl>();
+  auto model = LoadCheckpoint(checkpoint_path, &impl->meta);
+  if (!model.ok()) return model.status();
+  impl->model = *std::move(model);
+  impl->model->SetTraining(false);
+  return std::unique_ptr<Predictor>(new Predictor(std::move(impl)));
+}
+
+const CheckpointMeta& Predictor::meta() const { return impl_->meta; }
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::BuildDataset(
+    const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+    int num_threads, const ProgressFn& progress) const {
+  auto data = WindowDataset::Build(nusc, windows, impl_->meta.input(), impl_->meta.model(),
+                                   num_threads, progress);
+  if (!data.ok()) return data.status();
+  absl::Status s = (*data)->SetNormalization(impl_->meta.normalization());
+  if (!s.ok()) return s;
+  return data;
+}
+
+std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
+                                                const estimation::NoiseConfig& noise,
+                                                int batch_size) const {
+  torch::NoGradGuard no_grad;
+  impl_->model->SetTraining(false);
+  const estimation::BoxNoise box_noise(noise);
+  std::vector<Eigen::Vector2d> out(data.size());
+  for (size_t begin = 0; begin < data.size(); begin += batch_size) {
+    std::vector<size_t> indices;
+    for (size_t i = begin; i < std::min(data.size(), begin + batch_size); ++i) indices.push_back(i);
+    const std::vector<Sample> samples = MakeSamples(data, indices, box_noise, HardwareThreads());
+    const Batch batch = Collate(data, impl_->meta.model(), samples);
+    const torch::Tensor y = impl_->model->forward(batch.inputs).contiguous();
+    const float* values = y.data_ptr<float>();
+    for (size_t j = 0; j < samples.size(); ++j) {
+      out[begin + j] = data.Decode(values + 2 * j, samples[j]);
+    }
+  }
+  return out;
+}
+
+}  // namespace bevel::learning

@@ -1,0 +1,44 @@
+// Inference from a checkpoint alone: the checkpoint's input config says how to build the
+// dataset, its normalization is applied, and the model's output is decoded to a velocity.
+//
+//   auto predictor = Predictor::Load("runs/demo/checkpoint.pt");
+//   auto data = (*predictor)->BuildDataset(nusc, windows, threads);
+//   auto velocities = (*predictor)->Predict(**data, noise_config);
+#ifndef BEVEL_LEARNING_PREDICTOR_H_
+#define BEVEL_LEARNING_PREDICTOR_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "learning/learning.pb.h"
+#include "learning/window_dataset.h"
+
+namespace bevel::learning {
+
+class Predictor {
+ public:
+  static absl::StatusOr<std::unique_ptr<Predictor>> Load(const std::string& checkpoint_path);
+  ~Predictor();
+
+  const CheckpointMeta& meta() const;
+  // Windows as this model's inputs, normalized with its training statistics.
+  absl::StatusOr<std::unique_ptr<WindowDataset>> BuildDataset(
+      const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+      int num_threads, const ProgressFn& progress = nullptr) const;
+  // The velocity of every window, final ego frame, m/s, under the noise drawn for its id.
+  std::vector<Eigen::Vector2d> Predict(const WindowDataset& data,
+                                       const estimation::NoiseConfig& noise,
+                                       int batch_size = 32) const;
+
+ private:
+  struct Impl;
+  explicit Predictor(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace bevel::learning
+
+#endif  // BEVEL_LEARNING_PREDICTOR_H_

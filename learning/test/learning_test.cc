@@ -1,0 +1,404 @@
+// Tests of the model, the dataset, the trainer, checkpoints and inference, on the synthetic
+// tiny dataset.
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+
+#include <torch/torch.h>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/windows.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "estimation/box_noise.h"
+#include "estimation/estimators.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "learning/batch.h"
+#include "learning/checkpoint.h"
+#include "learning/learning_config.h"
+#include "learning/model.h"
+#include "learning/predictor.h"
+#include "learning/trainer.h"
+#include "learning/window_dataset.h"
+#include "tools/base/status_matchers.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::learning {
+namespace {
+
+using ::bevel::testing::StatusIs;
+using ::testing::HasSubstr;
+
+std::string TmpPath(const std::string& name) {
+  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/", name);
+}
+
+ModelConfig SmallModel() {
+  ModelConfig m;
+  ParseTextProto(R"pb(
+                   bev_stem_channels: 8
+                   bev_stage_channels: [ 8, 16 ]
+                   bev_blocks_per_stage: 1
+                   bev_pool_cells: 2
+                   bev_embed_dim: 16
+                   crop_channels: [ 8, 16 ]
+                   crop_pool_cells: 2
+                   crop_embed_dim: 16
+                   box_embed_dim: 16
+                   transformer_ffn_dim: 32
+                   head_hidden_dim: 32
+                 )pb",
+                 "small model", &m)
+      .IgnoreError();
+  EXPECT_OK(ResolveModelConfig(&m));
+  return m;
+}
+
+InputConfig SmallInput() {
+  InputConfig input;
+  input.mutable_bev()->set_extent_m(100);
+  input.mutable_bev()->set_cell_size_m(4);  // 25 x 25
+  input.mutable_crop()->set_size_cells(16);
+  input.mutable_crop()->set_cell_size_m(1.0);
+  EXPECT_OK(ResolveInputConfig(&input));
+  return input;
+}
+
+estimation::NoiseConfig Noise() {
+  estimation::NoiseConfig n;
+  EXPECT_OK(estimation::ResolveNoiseConfig(&n));
+  return n;
+}
+
+ModelInputs RandomInputs(const ModelConfig& m, int batch, int keyframes, int bev_cells,
+                         int crop_cells) {
+  ModelInputs in;
+  in.bev = torch::randn({keyframes, 22, bev_cells, bev_cells});
+  in.bev_index = torch::randint(0, keyframes, {batch, 4}, torch::kInt64);
+  in.crops = torch::randn({batch, 4, 22, crop_cells, crop_cells});
+  in.boxes = torch::randn({batch, 4, kBoxFeatures});
+  (void)m;
+  return in;
+}
+
+TEST(ModelTest, OutputShapes) {
+  torch::manual_seed(0);
+  for (const auto& [use_bev, use_crop] :
+       std::vector<std::pair<bool, bool>>{{true, true}, {false, true}, {true, false}}) {
+    ModelConfig m = SmallModel();
+    m.set_use_bev(use_bev);
+    m.set_use_crop(use_crop);
+    TemporalVelocityPredictor model(m, 4, 22);
+    ModelInputs in = RandomInputs(m, 3, 5, 25, 16);
+    EXPECT_EQ(model->forward(in).sizes(), (std::vector<int64_t>{3, 2}));
+    if (use_bev) {
+      EXPECT_EQ(model->EncodeBev(in.bev).sizes(), (std::vector<int64_t>{5, 16}));
+    }
+  }
+}
+
+TEST(ModelTest, PaperConfigurationHasAbout4point5MParameters) {
+  ModelConfig m;
+  ASSERT_OK(ResolveModelConfig(&m));
+  EXPECT_EQ(FusionWidth(m), 448);
+  TemporalVelocityPredictor model(m, 4, 22);
+  const int64_t n = CountParameters(*model);
+  EXPECT_GT(n, 4.3e6) << n;
+  EXPECT_LT(n, 4.7e6) << n;
+  // The Transformer alone, by hand: per layer, in/out projections and the FFN with biases,
+  // two LayerNorms.
+  const int64_t d = 448, f = 512;
+  const int64_t layer = 3 * d * d + 3 * d + d * d + d + d * f + f + f * d + d + 4 * d;
+  int64_t temporal = 0;
+  for (const auto& p : model->named_parameters()) {
+    if (p.key().rfind("temporal.", 0) == 0) temporal += p.value().numel();
+  }
+  EXPECT_EQ(temporal, 2 * layer + 4 * d);
+}
+
+TEST(ModelTest, SharedKeyframesEncodedOnceGiveTheSameOutput) {
+  torch::manual_seed(1);
+  ModelConfig m = SmallModel();
+  TemporalVelocityPredictor model(m, 4, 22);
+  model->SetTraining(false);
+  torch::NoGradGuard no_grad;
+  ModelInputs shared = RandomInputs(m, 4, 3, 25, 16);
+  // The same batch with every frame's keyframe copied out: 16 BEVs instead of 3.
+  ModelInputs copied = shared;
+  copied.bev = shared.bev.index_select(0, shared.bev_index.reshape({-1}));
+  copied.bev_index = torch::arange(16, torch::kInt64).reshape({4, 4});
+  EXPECT_TRUE(torch::allclose(model->forward(shared), model->forward(copied), 1e-5, 1e-6));
+}
+
+TEST(ModelTest, FreezeRejectsUnknownNames) {
+  TemporalVelocityPredictor model(SmallModel(), 4, 22);
+  EXPECT_THROW(model->Freeze({"nope"}), std::invalid_argument);
+}
+
+TEST(ConfigTest, ErrorsNameTheField) {
+  ModelConfig m = SmallModel();
+  m.set_transformer_heads(5);  // 48 is not a multiple of 5
+  EXPECT_THAT(ResolveModelConfig(&m),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("transformer_heads")));
+  TrainConfig t;
+  t.add_freeze("bev");
+  EXPECT_THAT(ResolveTrainConfig(&t),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("TrainConfig.freeze")));
+  TrainConfig lr;
+  lr.set_learning_rate(-1);
+  EXPECT_THAT(ResolveTrainConfig(&lr),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("learning_rate")));
+}
+
+TEST(BoxFeaturesTest, KnownValues) {
+  estimation::Track track(3);
+  for (int k = 0; k < 3; ++k) {
+    track[k].timestamp_us = 1000000 + k * 500000;
+    track[k].box = {1.0 + 2.0 * k * k, -1.0 * k, 0.5, 4.5, 1.9, 1.6, 0.1 * k};
+  }
+  const std::vector<float> f = BoxFeatures(track, 0.05);
+  ASSERT_EQ(f.size(), 30u);
+  // Frame 0 uses the forward difference: x 1 -> 3 over 0.5 s.
+  EXPECT_FLOAT_EQ(f[7], 0.5f);
+  EXPECT_FLOAT_EQ(f[8], 4.0f);
+  EXPECT_FLOAT_EQ(f[9], -2.0f);
+  // Frame 2: x 3 -> 9 over 0.5 s; the box itself.
+  EXPECT_FLOAT_EQ(f[20], 9.0f);
+  EXPECT_FLOAT_EQ(f[21], -2.0f);
+  EXPECT_FLOAT_EQ(f[23], 4.5f);
+  EXPECT_FLOAT_EQ(f[24], 1.9f);
+  EXPECT_FLOAT_EQ(f[26], 0.2f);
+  EXPECT_FLOAT_EQ(f[28], 12.0f);
+  EXPECT_FLOAT_EQ(f[29], -2.0f);
+}
+
+// The tiny synthetic dataset, its windows, and normalized train and val datasets.
+class TinyTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const std::string root = TmpPath("tiny");
+    auto config = synthetic::PresetConfig("tiny", 3);
+    ASSERT_OK(config.status());
+    ASSERT_OK(synthetic::GenerateDataset(*config, root).status());
+    auto nusc = nuscenes::NuScenes::Load(root, "v1.0-synthetic-tiny");
+    ASSERT_OK(nusc.status());
+    nusc_ = nusc->release();
+    nuscenes::WindowConfig wc;
+    wc.set_split_file("splits.textproto");
+    ASSERT_OK(nuscenes::ResolveWindowConfig(&wc));
+    auto index = nuscenes::BuildWindows(*nusc_, wc);
+    ASSERT_OK(index.status());
+    index_ = new nuscenes::WindowIndex(*std::move(index));
+  }
+  static void TearDownTestSuite() {
+    delete nusc_;
+    delete index_;
+  }
+
+  static std::vector<const nuscenes::Window*> Split(const std::string& name) {
+    std::vector<const nuscenes::Window*> out;
+    for (const auto& w : index_->windows()) {
+      if (w.split() == name) out.push_back(&w);
+    }
+    return out;
+  }
+
+  struct Data {
+    std::unique_ptr<WindowDataset> train, val;
+    Normalization normalization;
+  };
+  static Data MakeData(const ModelConfig& model) {
+    Data d;
+    auto train = WindowDataset::Build(*nusc_, Split("train"), SmallInput(), model, 2);
+    auto val = WindowDataset::Build(*nusc_, Split("val"), SmallInput(), model, 2);
+    EXPECT_OK(train.status());
+    EXPECT_OK(val.status());
+    d.train = *std::move(train);
+    d.val = *std::move(val);
+    estimation::NoiseConfig noise = Noise();
+    noise.set_seed(99);
+    d.normalization = d.train->ComputeNormalization(noise, 2);
+    EXPECT_OK(d.train->SetNormalization(d.normalization));
+    EXPECT_OK(d.val->SetNormalization(d.normalization));
+    return d;
+  }
+
+  static TrainSetup Setup(const Data& d, const ModelConfig& model, int epochs,
+                          const std::string& checkpoint) {
+    TrainSetup s;
+    *s.meta.mutable_input() = SmallInput();
+    *s.meta.mutable_model() = model;
+    TrainConfig t;
+    t.set_epochs(epochs);
+    t.set_batch_size(8);
+    t.set_accumulation_steps(2);
+    t.set_learning_rate(2e-3);
+    EXPECT_OK(ResolveTrainConfig(&t));
+    *s.meta.mutable_train() = t;
+    *s.meta.mutable_normalization() = d.normalization;
+    s.train_noise = Noise();
+    s.train_noise.set_seed(5);
+    s.val_noise = Noise();
+    s.checkpoint_path = checkpoint;
+    s.show_progress = false;
+    return s;
+  }
+
+  static nuscenes::NuScenes* nusc_;
+  static nuscenes::WindowIndex* index_;
+};
+nuscenes::NuScenes* TinyTest::nusc_ = nullptr;
+nuscenes::WindowIndex* TinyTest::index_ = nullptr;
+
+// Every tensor of a checkpoint's model, by name.
+std::map<std::string, torch::Tensor> Weights(const std::string& checkpoint) {
+  CheckpointMeta meta;
+  auto model = LoadCheckpoint(checkpoint, &meta);
+  EXPECT_OK(model.status());
+  std::map<std::string, torch::Tensor> out;
+  for (const auto& p : (*model)->named_parameters()) out[p.key()] = p.value();
+  for (const auto& b : (*model)->named_buffers()) out[b.key()] = b.value();
+  return out;
+}
+
+TEST_F(TinyTest, DatasetHasWindowsSharedKeyframesAndNoGroundTruthInInputs) {
+  Data d = MakeData(SmallModel());
+  ASSERT_GT(d.train->size(), 4u);
+  ASSERT_GT(d.val->size(), 0u);
+  // Windows overlap with stride 1, so keyframes are shared.
+  EXPECT_LT(d.train->keyframes().size(), d.train->size() * 4);
+  EXPECT_EQ(d.train->keyframes()[0].bev.size(), 22u * 25 * 25);
+
+  // The box features are the noisy boxes: another noise seed changes them, the label stays.
+  bev::BevRasterizer rasterizer(d.train->crop_grid());
+  estimation::NoiseConfig a = Noise(), b = Noise();
+  b.set_seed(a.seed() + 1);
+  const Sample sa = d.train->MakeSample(0, estimation::BoxNoise(a), &rasterizer);
+  const Sample sb = d.train->MakeSample(0, estimation::BoxNoise(b), &rasterizer);
+  EXPECT_NE(sa.boxes, sb.boxes);
+  EXPECT_NE(sa.crops, sb.crops);
+  EXPECT_EQ(sa.label, sb.label);
+  // Decoding the normalized target gives the label back: target = label - FD prior.
+  const float target[2] = {sa.target[0], sa.target[1]};
+  EXPECT_NEAR((d.train->Decode(target, sa) - sa.label).norm(), 0.0, 1e-4);
+  EXPECT_NEAR((sa.prior - estimation::FiniteDifference(sa.noisy)).norm(), 0.0, 1e-12);
+}
+
+TEST_F(TinyTest, ShortRunLowersValidationLossAndIsDeterministic) {
+  const ModelConfig model = SmallModel();
+  Data d = MakeData(model);
+  TrainSetup setup = Setup(d, model, 12, TmpPath("run_a.pt"));
+  ASSERT_OK_AND_ASSIGN(CheckpointMeta a, Train(setup, *d.train, d.val.get()));
+  ASSERT_EQ(a.history_size(), 12);
+  EXPECT_LT(a.history(11).val_loss(), a.history(0).val_loss());
+
+  setup.checkpoint_path = TmpPath("run_b.pt");
+  ASSERT_OK_AND_ASSIGN(CheckpointMeta b, Train(setup, *d.train, d.val.get()));
+  for (int e = 0; e < 12; ++e) {
+    EXPECT_EQ(a.history(e).train_loss(), b.history(e).train_loss()) << "epoch " << e + 1;
+    EXPECT_EQ(a.history(e).val_loss(), b.history(e).val_loss()) << "epoch " << e + 1;
+  }
+}
+
+TEST_F(TinyTest, ResumedRunEndsWithTheSameWeights) {
+  const ModelConfig model = SmallModel();
+  Data d = MakeData(model);
+  TrainSetup whole = Setup(d, model, 3, TmpPath("whole.pt"));
+  ASSERT_OK(Train(whole, *d.train, d.val.get()).status());
+
+  TrainSetup part = Setup(d, model, 3, TmpPath("resumed.pt"));
+  part.stop_after_epochs = 1;  // interrupted after the first epoch's checkpoint
+  ASSERT_OK_AND_ASSIGN(CheckpointMeta first, Train(part, *d.train, d.val.get()));
+  EXPECT_EQ(first.epochs_done(), 1);
+  part.stop_after_epochs = 0;
+  part.resume = true;
+  ASSERT_OK_AND_ASSIGN(CheckpointMeta resumed, Train(part, *d.train, d.val.get()));
+  EXPECT_EQ(resumed.epochs_done(), 3);
+  EXPECT_EQ(resumed.history_size(), 3);
+
+  const auto w1 = Weights(TmpPath("whole.pt")), w2 = Weights(TmpPath("resumed.pt"));
+  ASSERT_EQ(w1.size(), w2.size());
+  for (const auto& [name, tensor] : w1) {
+    EXPECT_TRUE(torch::equal(tensor, w2.at(name))) << name;
+  }
+
+  // A different config does not resume silently.
+  TrainSetup other = part;
+  other.meta.mutable_train()->set_learning_rate(1e-4);
+  EXPECT_THAT(Train(other, *d.train, d.val.get()).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("cannot resume")));
+}
+
+TEST_F(TinyTest, CheckpointRoundTripGivesBitIdenticalPredictions) {
+  const ModelConfig model = SmallModel();
+  Data d = MakeData(model);
+  TrainSetup setup = Setup(d, model, 2, TmpPath("roundtrip.pt"));
+  ASSERT_OK(Train(setup, *d.train, d.val.get()).status());
+
+  // In memory: the loaded model's own forward pass on the validation windows.
+  CheckpointMeta meta;
+  ASSERT_OK_AND_ASSIGN(TemporalVelocityPredictor net, LoadCheckpoint(setup.checkpoint_path, &meta));
+  net->SetTraining(false);
+  std::vector<size_t> all(d.val->size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = i;
+  const std::vector<Sample> samples =
+      MakeSamples(*d.val, all, estimation::BoxNoise(setup.val_noise), 1);
+  torch::Tensor y;
+  {
+    torch::NoGradGuard no_grad;
+    y = net->forward(Collate(*d.val, model, samples).inputs).contiguous();
+  }
+  // Saved again and loaded by the predictor, which rebuilds the dataset from the checkpoint.
+  ASSERT_OK(SaveCheckpoint(TmpPath("roundtrip2.pt"), meta, net, nullptr));
+  ASSERT_OK_AND_ASSIGN(auto predictor, Predictor::Load(TmpPath("roundtrip2.pt")));
+  ASSERT_OK_AND_ASSIGN(auto data, predictor->BuildDataset(*nusc_, Split("val"), 2));
+  // The same batch as above: batch composition changes float rounding inside the kernels.
+  const std::vector<Eigen::Vector2d> v =
+      predictor->Predict(*data, setup.val_noise, static_cast<int>(samples.size()));
+  ASSERT_EQ(v.size(), samples.size());
+  for (size_t i = 0; i < v.size(); ++i) {
+    const Eigen::Vector2d expected = d.val->Decode(y.data_ptr<float>() + 2 * i, samples[i]);
+    EXPECT_EQ(v[i].x(), expected.x()) << i;
+    EXPECT_EQ(v[i].y(), expected.y()) << i;
+  }
+}
+
+TEST_F(TinyTest, FrozenSubmodulesDoNotChange) {
+  const ModelConfig model = SmallModel();
+  Data d = MakeData(model);
+  TrainSetup setup = Setup(d, model, 2, TmpPath("frozen.pt"));
+  setup.meta.mutable_train()->add_freeze("bev_encoder");
+  setup.meta.mutable_train()->add_freeze("crop_encoder");
+  ASSERT_OK(Train(setup, *d.train, d.val.get()).status());
+  // The trainer's initial weights: the same seed, the same construction.
+  torch::manual_seed(setup.meta.train().seed());
+  TemporalVelocityPredictor initial(model, 4, 22);
+  std::map<std::string, torch::Tensor> before;
+  for (const auto& p : initial->named_parameters()) before[p.key()] = p.value();
+  for (const auto& b : initial->named_buffers()) before[b.key()] = b.value();
+  int frozen = 0, changed = 0;
+  for (const auto& [name, tensor] : Weights(setup.checkpoint_path)) {
+    const bool is_frozen = name.rfind("bev_encoder.", 0) == 0 || name.rfind("crop_encoder.", 0) == 0;
+    if (is_frozen) {
+      ++frozen;
+      EXPECT_TRUE(torch::equal(tensor, before.at(name))) << name;  // BatchNorm statistics too
+    } else if (!torch::equal(tensor, before.at(name))) {
+      ++changed;
+    }
+  }
+  EXPECT_GT(frozen, 10);
+  EXPECT_GT(changed, 10);
+}
+
+TEST_F(TinyTest, BadCheckpointsAreErrorsNamingTheFile) {
+  EXPECT_THAT(Predictor::Load(TmpPath("missing.pt")).status(),
+              StatusIs(absl::StatusCode::kNotFound, HasSubstr("missing.pt")));
+  std::ofstream(TmpPath("garbage.pt")) << "not a checkpoint";
+  EXPECT_THAT(Predictor::Load(TmpPath("garbage.pt")).status(),
+              StatusIs(absl::StatusCode::kDataLoss, HasSubstr("garbage.pt")));
+}
+
+}  // namespace
+}  // namespace bevel::learning

@@ -1,0 +1,46 @@
+// Training per SPEC.md section 10: AdamW, cosine decay, gradient clipping, accumulation, Huber
+// loss on the normalized target, fixed seeds; a checkpoint after every epoch, written
+// atomically, from which an interrupted run resumes to the same weights as an uninterrupted
+// one (each epoch's shuffling, noise and dropout are seeded by (seed, epoch) alone).
+//
+//   TrainSetup setup;
+//   setup.meta = ...;  // input, model, train, normalization, run_config
+//   auto meta = Train(setup, *train_data, val_data.get());
+#ifndef BEVEL_LEARNING_TRAINER_H_
+#define BEVEL_LEARNING_TRAINER_H_
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "estimation/estimation.pb.h"
+#include "learning/learning.pb.h"
+#include "learning/window_dataset.h"
+
+namespace bevel::learning {
+
+struct TrainSetup {
+  // Resolved input, model and train configs, the training split's normalization (already
+  // applied to the datasets) and the run's config text.
+  CheckpointMeta meta;
+  // Training noise; each epoch draws with EpochNoiseSeed(seed, epoch) when resample_noise.
+  estimation::NoiseConfig train_noise;
+  // Validation noise: the evaluation draw, fixed.
+  estimation::NoiseConfig val_noise;
+  std::string checkpoint_path;
+  // Continue from checkpoint_path when it exists (its configs must match).
+  bool resume = false;
+  // > 0: return once this many epochs are done (an interruption, for tests).
+  int stop_after_epochs = 0;
+  bool show_progress = true;
+};
+
+// Returns the final meta (history included). `val` may be null.
+absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDataset& train,
+                                     const WindowDataset* val);
+
+// The device and precision a config asks for on this machine, in words.
+std::string DescribeDevice(const TrainConfig& config);
+
+}  // namespace bevel::learning
+
+#endif  // BEVEL_LEARNING_TRAINER_H_

@@ -1,0 +1,314 @@
+#include "learning/window_dataset.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <map>
+#include <mutex>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/sweeps.h"
+#include "estimation/estimators.h"
+#include "tools/base/parallel.h"
+
+namespace bevel::learning {
+namespace {
+
+// Running mean and variance in double precision (Welford would do; sums suffice here).
+struct Moments {
+  std::vector<double> sum, sum_sq;
+  int64_t n = 0;
+  explicit Moments(int dims) : sum(dims), sum_sq(dims) {}
+  void Add(const float* x) {
+    for (size_t d = 0; d < sum.size(); ++d) {
+      sum[d] += x[d];
+      sum_sq[d] += static_cast<double>(x[d]) * x[d];
+    }
+    ++n;
+  }
+  void Write(google::protobuf::RepeatedField<double>* mean,
+             google::protobuf::RepeatedField<double>* std) const {
+    for (size_t d = 0; d < sum.size(); ++d) {
+      const double m = n ? sum[d] / n : 0.0;
+      const double var = n ? std::max(0.0, sum_sq[d] / n - m * m) : 1.0;
+      mean->Add(m);
+      std->Add(var > 1e-12 ? std::sqrt(var) : 1.0);
+    }
+  }
+};
+
+}  // namespace
+
+uint64_t EpochNoiseSeed(uint64_t base_seed, int epoch) {
+  // splitmix64 of (base, epoch): decorrelated streams, never the evaluation seed itself.
+  uint64_t z = base_seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(epoch + 1) *
+                                                       0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s) {
+  const size_t t_count = noisy.size();
+  std::vector<float> f(t_count * 10);
+  for (size_t k = 0; k < t_count; ++k) {
+    const size_t a = k == 0 ? 0 : k - 1, b = k == 0 ? std::min<size_t>(1, t_count - 1) : k;
+    double dt = estimation::SecondsBetween(noisy[a], noisy[b]);
+    if (!(dt >= min_dt_s)) dt = min_dt_s;
+    const estimation::BoxState& box = noisy[k].box;
+    float* row = &f[k * 10];
+    row[0] = static_cast<float>(box.x);
+    row[1] = static_cast<float>(box.y);
+    row[2] = static_cast<float>(box.z);
+    row[3] = static_cast<float>(box.l);
+    row[4] = static_cast<float>(box.w);
+    row[5] = static_cast<float>(box.h);
+    row[6] = static_cast<float>(box.yaw);
+    row[7] = static_cast<float>(dt);
+    row[8] = static_cast<float>((noisy[b].box.x - noisy[a].box.x) / dt);
+    row[9] = static_cast<float>((noisy[b].box.y - noisy[a].box.y) / dt);
+  }
+  return f;
+}
+
+WindowDataset::WindowDataset(const InputConfig& input, const ModelConfig& model)
+    : input_(input), model_(model) {
+  channels_ = bev::NumChannels(input.bev());
+  bev_cells_ = static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
+  crop_cells_ = input.crop().size_cells();
+}
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
+    const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+    const InputConfig& input, const ModelConfig& model, int num_threads,
+    const ProgressFn& progress) {
+  std::unique_ptr<WindowDataset> data(new WindowDataset(input, model));
+  const std::string& channel = input.reference_channel();
+  std::map<int32_t, int32_t> keyframe_of_sample;
+  std::vector<geometry::RigidTransform> global_from_ego;
+
+  for (const nuscenes::Window* w : windows) {
+    if (w->frames_size() != input.num_frames()) {
+      return absl::InvalidArgumentError(absl::StrCat("window ", w->id(), " has ", w->frames_size(),
+                                                     " frames; InputConfig.num_frames is ",
+                                                     input.num_frames()));
+    }
+    DatasetWindow dw;
+    dw.window = *w;
+    auto truth = estimation::GroundTruthTrack(nusc, *w, channel);
+    if (!truth.ok()) return truth.status();
+    dw.truth = *std::move(truth);
+    dw.label = Eigen::Vector2d(w->label_vx_mps(), w->label_vy_mps());
+    std::vector<geometry::RigidTransform> poses;
+    for (const nuscenes::WindowFrame& f : w->frames()) {
+      auto token = nuscenes::Token::Parse(f.sample_token());
+      if (!token.ok()) return token.status();
+      const int32_t sample = nusc.FindSample(*token);
+      const int32_t sd = sample == nuscenes::kNone ? nuscenes::kNone
+                                                   : nusc.SampleDataOf(sample, channel);
+      if (sd == nuscenes::kNone) {
+        return absl::NotFoundError(absl::StrCat("window ", w->id(), ": sample ", f.sample_token(),
+                                                " has no ", channel, " sample_data"));
+      }
+      auto [it, inserted] =
+          keyframe_of_sample.emplace(sample, static_cast<int32_t>(data->keyframes_.size()));
+      if (inserted) {
+        Keyframe kf;
+        kf.sample = sample;
+        data->keyframes_.push_back(std::move(kf));
+        global_from_ego.push_back(nuscenes::GlobalFromEgo(nusc, nusc.sample_data()[sd]));
+      }
+      DatasetFrame frame;
+      frame.keyframe = it->second;
+      dw.frames.push_back(frame);
+    }
+    // Planar transform from the final keyframe's ego frame to each frame's.
+    const geometry::RigidTransform& final_pose = global_from_ego[dw.frames.back().keyframe];
+    for (DatasetFrame& frame : dw.frames) {
+      const geometry::RigidTransform k_from_final =
+          global_from_ego[frame.keyframe].inverse() * final_pose;
+      frame.theta_rad = k_from_final.yaw();
+      frame.tx_m = k_from_final.translation().x();
+      frame.ty_m = k_from_final.translation().y();
+    }
+    data->windows_.push_back(std::move(dw));
+  }
+
+  // Each keyframe once: its full BEV and its crop-sweep points, both in its ego frame.
+  const size_t total = data->keyframes_.size();
+  std::vector<absl::Status> status(total);
+  std::atomic<size_t> done{0};
+  std::mutex progress_mutex;
+  ParallelFor(total, std::max(1, num_threads), [&](size_t i) {
+    // Scratch is cheap next to reading ten sweeps.
+    bev::BevRasterizer rasterizer(input.bev());
+    Keyframe& kf = data->keyframes_[i];
+    nuscenes::SweepOptions options;
+    options.channel = channel;
+    options.frame = nuscenes::SweepFrame::kReferenceEgo;
+    options.nsweeps = input.bev().nsweeps();
+    auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
+    if (!cloud.ok()) {
+      status[i] = cloud.status();
+      return;
+    }
+    bev::BevImage image;
+    rasterizer.Rasterize(cloud->xyzi.data(), cloud->size(), 4, &image);
+    kf.bev = std::move(image.data);
+    options.nsweeps = input.crop().nsweeps();
+    cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
+    if (!cloud.ok()) {
+      status[i] = cloud.status();
+      return;
+    }
+    kf.crop_points = std::move(cloud->xyzi);
+    const size_t d = ++done;
+    if (progress && (d % 16 == 0 || d == total)) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      progress(d, total);
+    }
+  });
+  for (const absl::Status& s : status) {
+    if (!s.ok()) return s;
+  }
+  return data;
+}
+
+void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
+                         bev::BevRasterizer* crop_rasterizer, Sample* s) const {
+  const DatasetWindow& w = windows_[i];
+  const int t_count = num_frames();
+  s->index = i;
+  s->noisy = noisy;
+  s->label = w.label;
+  s->keyframes.resize(t_count);
+  const size_t crop_size = static_cast<size_t>(channels_) * crop_cells_ * crop_cells_;
+  s->crops.assign(model_.use_crop() ? crop_size * t_count : 0, 0.0f);
+  bev::BevImage crop;
+  for (int k = 0; k < t_count; ++k) {
+    const DatasetFrame& f = w.frames[k];
+    s->keyframes[k] = f.keyframe;
+    if (!model_.use_crop()) continue;
+    // The noisy box, moved into its own keyframe's ego frame, centres the crop.
+    const estimation::BoxState& box = noisy[k].box;
+    const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
+    const double cx = c * box.x - sn * box.y + f.tx_m;
+    const double cy = sn * box.x + c * box.y + f.ty_m;
+    const std::vector<float>& points = keyframes_[f.keyframe].crop_points;
+    crop_rasterizer->RasterizeCrop(points.data(), points.size() / 4, 4, cx, cy,
+                                   box.yaw + f.theta_rad, &crop);
+    std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
+  }
+  s->boxes = BoxFeatures(noisy, input_.estimators().min_dt_s());
+  if (model_.prior() == ModelConfig::KALMAN_RTS) {
+    s->prior = estimation::KalmanRtsStates(input_.estimators(), noisy).back().tail<2>();
+  } else {
+    s->prior = estimation::FiniteDifference(noisy);
+  }
+  const Eigen::Vector2d target = model_.residual() ? Eigen::Vector2d(w.label - s->prior) : w.label;
+  s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
+}
+
+Normalization WindowDataset::ComputeNormalization(const estimation::NoiseConfig& noise_config,
+                                                  int num_threads) const {
+  Normalization out;
+  bev::ChannelStatsAccumulator bev_stats(channels_);
+  bev::BevImage image;
+  image.channels = channels_;
+  image.rows = image.cols = bev_cells_;
+  for (const Keyframe& kf : keyframes_) {
+    image.data = kf.bev;
+    bev_stats.Add(image);
+  }
+  *out.mutable_bev() = bev_stats.Finish();
+
+  const estimation::BoxNoise noise(noise_config);
+  std::vector<Sample> samples(windows_.size());
+  const bev::BevConfig crop_grid = this->crop_grid();
+  ParallelFor(windows_.size(), std::max(1, num_threads), [&](size_t i) {
+    bev::BevRasterizer rasterizer(crop_grid);
+    Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), &rasterizer,
+         &samples[i]);
+  });
+  bev::ChannelStatsAccumulator crop_stats(channels_);
+  Moments boxes(10), targets(2);
+  bev::BevImage crop;
+  crop.channels = channels_;
+  crop.rows = crop.cols = crop_cells_;
+  const size_t crop_size = static_cast<size_t>(channels_) * crop_cells_ * crop_cells_;
+  for (const Sample& s : samples) {
+    for (int k = 0; k < num_frames(); ++k) {
+      boxes.Add(&s.boxes[k * 10]);
+      if (model_.use_crop()) {
+        crop.data.assign(s.crops.begin() + k * crop_size, s.crops.begin() + (k + 1) * crop_size);
+        crop_stats.Add(crop);
+      }
+    }
+    targets.Add(s.target.data());
+  }
+  *out.mutable_crop() = crop_stats.Finish();
+  boxes.Write(out.mutable_box_mean(), out.mutable_box_std());
+  targets.Write(out.mutable_target_mean(), out.mutable_target_std());
+  return out;
+}
+
+absl::Status WindowDataset::SetNormalization(const Normalization& n) {
+  if (normalized_) return absl::FailedPreconditionError("SetNormalization: already normalized");
+  if (n.bev().mean_size() != channels_ || n.crop().mean_size() != channels_ ||
+      n.box_mean_size() != 10 || n.box_std_size() != 10 || n.target_mean_size() != 2 ||
+      n.target_std_size() != 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Normalization: expected ", channels_, " BEV and crop channels, 10 box features and 2 "
+        "targets; got ", n.bev().mean_size(), ", ", n.crop().mean_size(), ", ", n.box_mean_size(),
+        " and ", n.target_mean_size()));
+  }
+  bev::BevImage image;
+  image.channels = channels_;
+  image.rows = image.cols = bev_cells_;
+  for (Keyframe& kf : keyframes_) {
+    image.data = std::move(kf.bev);
+    absl::Status s = bev::Normalize(n.bev(), &image);
+    if (!s.ok()) return s;
+    kf.bev = std::move(image.data);
+  }
+  normalization_ = n;
+  normalized_ = true;
+  return absl::OkStatus();
+}
+
+Sample WindowDataset::MakeSample(size_t i, const estimation::BoxNoise& noise,
+                                 bev::BevRasterizer* crop_rasterizer) const {
+  Sample s;
+  Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), crop_rasterizer, &s);
+  if (!normalized_) return s;
+  if (model_.use_crop()) {
+    bev::BevImage crop;
+    crop.channels = channels_;
+    crop.rows = crop.cols = crop_cells_;
+    const size_t crop_size = static_cast<size_t>(channels_) * crop_cells_ * crop_cells_;
+    for (int k = 0; k < num_frames(); ++k) {
+      crop.data.assign(s.crops.begin() + k * crop_size, s.crops.begin() + (k + 1) * crop_size);
+      bev::Normalize(normalization_.crop(), &crop).IgnoreError();  // sizes checked above
+      std::copy(crop.data.begin(), crop.data.end(), s.crops.begin() + k * crop_size);
+    }
+  }
+  for (int k = 0; k < num_frames(); ++k) {
+    for (int d = 0; d < 10; ++d) {
+      float& v = s.boxes[k * 10 + d];
+      v = static_cast<float>((v - normalization_.box_mean(d)) / normalization_.box_std(d));
+    }
+  }
+  for (int d = 0; d < 2; ++d) {
+    s.target[d] = static_cast<float>((s.target[d] - normalization_.target_mean(d)) /
+                                     normalization_.target_std(d));
+  }
+  return s;
+}
+
+Eigen::Vector2d WindowDataset::Decode(const float output[2], const Sample& sample) const {
+  Eigen::Vector2d v(output[0] * normalization_.target_std(0) + normalization_.target_mean(0),
+                    output[1] * normalization_.target_std(1) + normalization_.target_mean(1));
+  return model_.residual() ? Eigen::Vector2d(v + sample.prior) : v;
+}
+
+}  // namespace bevel::learning

@@ -1,0 +1,124 @@
+// Windows as model inputs (SPEC.md sections 4-6): for every window, per frame, the keyframe's
+// full BEV, a crop around the noisy box, and the 10 box features; the prior and the target.
+//
+// Build() rasterizes each keyframe's BEV once (windows share keyframes) and keeps its
+// crop-sweep points, so that crops can follow freshly drawn noisy boxes every epoch.
+// Ground truth enters only through the noise model and the label: crops, box features and
+// the prior come from the noisy boxes.
+//
+//   auto data = WindowDataset::Build(nusc, windows, input, model, threads, progress);
+//   Normalization norm = (*data)->ComputeNormalization(noise_config);
+//   (*data)->SetNormalization(norm);
+//   Sample s = (*data)->MakeSample(i, BoxNoise(noise_config), &crop_rasterizer);
+#ifndef BEVEL_LEARNING_WINDOW_DATASET_H_
+#define BEVEL_LEARNING_WINDOW_DATASET_H_
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/windows.pb.h"
+#include "estimation/box_noise.h"
+#include "estimation/track.h"
+#include "learning/learning.pb.h"
+#include "perception/bev/bev_rasterizer.h"
+
+namespace bevel::learning {
+
+struct Keyframe {
+  int32_t sample = 0;
+  std::vector<float> bev;          // C x H x W, normalized once SetNormalization ran
+  std::vector<float> crop_points;  // x, y, z, intensity in the keyframe's ego frame
+};
+
+struct DatasetFrame {
+  int32_t keyframe = 0;  // into keyframes()
+  // The final keyframe's ego frame to this frame's, in the plane: p_k = R(theta) p + t.
+  double theta_rad = 0, tx_m = 0, ty_m = 0;
+};
+
+struct DatasetWindow {
+  nuscenes::Window window;
+  estimation::Track truth;  // for the noise model and scoring only
+  std::vector<DatasetFrame> frames;
+  Eigen::Vector2d label = Eigen::Vector2d::Zero();
+};
+
+// One window's model inputs, normalized, and what is needed to turn the output into a
+// velocity and to score it.
+struct Sample {
+  size_t index = 0;
+  std::vector<int32_t> keyframes;  // T
+  std::vector<float> crops;        // T x C x S x S
+  std::vector<float> boxes;        // T x 10
+  std::array<float, 2> target{};   // normalized
+  Eigen::Vector2d prior = Eigen::Vector2d::Zero();
+  Eigen::Vector2d label = Eigen::Vector2d::Zero();
+  estimation::Track noisy;
+};
+
+using ProgressFn = std::function<void(size_t done, size_t total)>;
+
+class WindowDataset {
+ public:
+  // `input` and `model` resolved. Errors name the window and the point file.
+  static absl::StatusOr<std::unique_ptr<WindowDataset>> Build(
+      const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+      const InputConfig& input, const ModelConfig& model, int num_threads,
+      const ProgressFn& progress = nullptr);
+
+  size_t size() const { return windows_.size(); }
+  const DatasetWindow& window(size_t i) const { return windows_[i]; }
+  const std::vector<Keyframe>& keyframes() const { return keyframes_; }
+  int channels() const { return channels_; }
+  int bev_cells() const { return bev_cells_; }
+  int crop_cells() const { return crop_cells_; }
+  int num_frames() const { return input_.num_frames(); }
+  const InputConfig& input() const { return input_; }
+
+  // Training-split statistics under `noise` (one draw per window): BEV channels over occupied
+  // keyframe cells, crop channels over occupied crop cells, box features and targets.
+  Normalization ComputeNormalization(const estimation::NoiseConfig& noise, int num_threads) const;
+  // Normalizes the BEVs in place and every later sample's crops, boxes and target. Once.
+  absl::Status SetNormalization(const Normalization& normalization);
+
+  // Window i under `noise` (drawn for its window id). Thread-safe given one crop rasterizer
+  // (bev::CropGridConfig of the input) per thread.
+  Sample MakeSample(size_t i, const estimation::BoxNoise& noise,
+                    bev::BevRasterizer* crop_rasterizer) const;
+  // The model's normalized output as a velocity in the final ego frame, m/s.
+  Eigen::Vector2d Decode(const float output[2], const Sample& sample) const;
+
+  bev::BevConfig crop_grid() const { return bev::CropGridConfig(input_.bev(), input_.crop()); }
+
+ private:
+  WindowDataset(const InputConfig& input, const ModelConfig& model);
+  // Unnormalized crops, box features, prior and target of a noisy track.
+  void Fill(size_t i, const estimation::Track& noisy, bev::BevRasterizer* crop_rasterizer,
+            Sample* sample) const;
+
+  InputConfig input_;
+  ModelConfig model_;
+  int channels_ = 0, bev_cells_ = 0, crop_cells_ = 0;
+  std::vector<Keyframe> keyframes_;
+  std::vector<DatasetWindow> windows_;
+  bool normalized_ = false;
+  Normalization normalization_;
+};
+
+// The 10 box features of SPEC.md section 6, T x 10 row-major: x, y, z, l, w, h, yaw, dt,
+// vx, vy, with v_k the difference to the previous frame (forward difference at k = 0).
+std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s);
+
+// A seed for (base, epoch) draws that differ from the evaluation draw.
+uint64_t EpochNoiseSeed(uint64_t base_seed, int epoch);
+
+}  // namespace bevel::learning
+
+#endif  // BEVEL_LEARNING_WINDOW_DATASET_H_

@@ -1,0 +1,209 @@
+#include "tools/base/plot.h"
+
+#include "cairo/cairo.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "tools/base/file.h"
+
+namespace bevel {
+namespace {
+
+struct Rgb {
+  double r, g, b;
+};
+
+// Tableau-like palette, readable on white.
+const Rgb kPalette[] = {{0.12, 0.47, 0.71}, {1.00, 0.50, 0.05}, {0.17, 0.63, 0.17},
+                        {0.84, 0.15, 0.16}, {0.58, 0.40, 0.74}, {0.55, 0.34, 0.29},
+                        {0.89, 0.47, 0.76}, {0.50, 0.50, 0.50}};
+
+Rgb ParseColor(const std::string& hex, int index) {
+  unsigned r, g, b;
+  if (hex.size() == 7 && std::sscanf(hex.c_str(), "#%02x%02x%02x", &r, &g, &b) == 3) {
+    return {r / 255.0, g / 255.0, b / 255.0};
+  }
+  return kPalette[index % 8];
+}
+
+// Round tick step giving about `target` ticks.
+double TickStep(double span, int target) {
+  const double raw = span / std::max(1, target);
+  const double mag = std::pow(10.0, std::floor(std::log10(raw)));
+  for (double m : {1.0, 2.0, 2.5, 5.0, 10.0}) {
+    if (raw <= m * mag) return m * mag;
+  }
+  return 10 * mag;
+}
+
+void Text(cairo_t* cr, double x, double y, const std::string& s, double size, double align_x,
+          double align_y, bool bold = false, bool vertical = false) {
+  cairo_select_font_face(cr, "DejaVu Sans", CAIRO_FONT_SLANT_NORMAL,
+                         bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(cr, size);
+  cairo_text_extents_t e;
+  cairo_text_extents(cr, s.c_str(), &e);
+  cairo_save(cr);
+  cairo_translate(cr, x, y);
+  if (vertical) cairo_rotate(cr, -M_PI / 2);
+  cairo_move_to(cr, -e.x_bearing - align_x * e.width, -e.y_bearing - align_y * e.height);
+  cairo_show_text(cr, s.c_str());
+  cairo_restore(cr);
+}
+
+std::string TickLabel(double v, double step) {
+  if (std::abs(v) < 1e-12 * step) v = 0;
+  const int decimals = std::max(0, static_cast<int>(-std::floor(std::log10(step) + 1e-9)));
+  return absl::StrFormat("%.*f", decimals, v);
+}
+
+void DrawPanel(cairo_t* cr, const Panel& p, double x0, double y0, double w, double h) {
+  const double left = x0 + 70, right = x0 + w - 20, top = y0 + 40, bottom = y0 + h - 55;
+  double xmin = p.x_min, xmax = p.x_max, ymin = p.y_min, ymax = p.y_max;
+  double dxmin = INFINITY, dxmax = -INFINITY, dymin = INFINITY, dymax = -INFINITY;
+  for (const Series& s : p.series) {
+    for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
+      if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i])) continue;
+      dxmin = std::min(dxmin, s.x[i]);
+      dxmax = std::max(dxmax, s.x[i]);
+      dymin = std::min(dymin, s.y[i]);
+      dymax = std::max(dymax, s.y[i]);
+    }
+  }
+  if (!std::isfinite(dxmin)) dxmin = 0, dxmax = 1, dymin = 0, dymax = 1;
+  if (std::isnan(xmin)) xmin = dxmin;
+  if (std::isnan(xmax)) xmax = dxmax;
+  if (std::isnan(ymin)) ymin = dymin - 0.05 * (dymax - dymin);
+  if (std::isnan(ymax)) ymax = dymax + 0.05 * (dymax - dymin);
+  if (xmax <= xmin) xmax = xmin + 1;
+  if (ymax <= ymin) ymax = ymin + 1;
+  auto px = [&](double x) { return left + (x - xmin) / (xmax - xmin) * (right - left); };
+  auto py = [&](double y) { return bottom - (y - ymin) / (ymax - ymin) * (bottom - top); };
+
+  // Grid and ticks.
+  cairo_set_line_width(cr, 1);
+  const double xs = TickStep(xmax - xmin, 6), ys = TickStep(ymax - ymin, 5);
+  for (double t = std::ceil(xmin / xs) * xs; t <= xmax + 1e-9 * xs; t += xs) {
+    cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
+    cairo_move_to(cr, px(t), top);
+    cairo_line_to(cr, px(t), bottom);
+    cairo_stroke(cr);
+    cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
+    Text(cr, px(t), bottom + 6, TickLabel(t, xs), 12, 0.5, 0);
+  }
+  for (double t = std::ceil(ymin / ys) * ys; t <= ymax + 1e-9 * ys; t += ys) {
+    cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
+    cairo_move_to(cr, left, py(t));
+    cairo_line_to(cr, right, py(t));
+    cairo_stroke(cr);
+    cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
+    Text(cr, left - 6, py(t), TickLabel(t, ys), 12, 1, 0.5);
+  }
+  cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
+  cairo_rectangle(cr, left, top, right - left, bottom - top);
+  cairo_stroke(cr);
+  Text(cr, (left + right) / 2, y0 + 12, p.title, 15, 0.5, 0, /*bold=*/true);
+  Text(cr, (left + right) / 2, bottom + 28, p.x_label, 13, 0.5, 0);
+  Text(cr, x0 + 14, (top + bottom) / 2, p.y_label, 13, 0.5, 0, false, /*vertical=*/true);
+
+  // Series, clipped to the plot area.
+  cairo_save(cr);
+  cairo_rectangle(cr, left, top, right - left, bottom - top);
+  cairo_clip(cr);
+  int index = 0;
+  for (const Series& s : p.series) {
+    const Rgb c = ParseColor(s.color, index++);
+    cairo_set_source_rgb(cr, c.r, c.g, c.b);
+    cairo_set_line_width(cr, 2);
+    const double dash[] = {6, 4};
+    cairo_set_dash(cr, dash, s.dashed ? 2 : 0, 0);
+    bool pen_down = false;
+    for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
+      if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i])) {
+        pen_down = false;
+        continue;
+      }
+      if (pen_down) {
+        cairo_line_to(cr, px(s.x[i]), py(s.y[i]));
+      } else {
+        cairo_move_to(cr, px(s.x[i]), py(s.y[i]));
+      }
+      pen_down = true;
+    }
+    cairo_stroke(cr);
+    cairo_set_dash(cr, dash, 0, 0);
+    if (s.markers) {
+      for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
+        if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i])) continue;
+        cairo_arc(cr, px(s.x[i]), py(s.y[i]), 3, 0, 2 * M_PI);
+        cairo_fill(cr);
+      }
+    }
+  }
+  cairo_restore(cr);
+
+  // Legend, top right.
+  double ly = top + 10;
+  index = 0;
+  for (const Series& s : p.series) {
+    const Rgb c = ParseColor(s.color, index++);
+    if (s.name.empty()) continue;
+    cairo_set_source_rgba(cr, 1, 1, 1, 0.85);
+    cairo_rectangle(cr, right - 190, ly - 8, 185, 18);
+    cairo_fill(cr);
+    cairo_set_source_rgb(cr, c.r, c.g, c.b);
+    cairo_set_line_width(cr, 2);
+    const double dash[] = {6, 4};
+    cairo_set_dash(cr, dash, s.dashed ? 2 : 0, 0);
+    cairo_move_to(cr, right - 185, ly);
+    cairo_line_to(cr, right - 160, ly);
+    cairo_stroke(cr);
+    cairo_set_dash(cr, dash, 0, 0);
+    cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+    Text(cr, right - 154, ly, s.name, 12, 0, 0.5);
+    ly += 18;
+  }
+}
+
+cairo_status_t AppendToString(void* closure, const unsigned char* data, unsigned int length) {
+  static_cast<std::string*>(closure)->append(reinterpret_cast<const char*>(data), length);
+  return CAIRO_STATUS_SUCCESS;
+}
+
+}  // namespace
+
+Figure::Figure(int width_px, int height_px, int columns, int rows)
+    : width_(width_px), height_(height_px), columns_(columns), rows_(rows),
+      panels_(static_cast<size_t>(columns * rows)) {}
+
+absl::Status Figure::WritePng(const std::string& path) const {
+  cairo_surface_t* surface = cairo_image_surface_create(CAIRO_FORMAT_RGB24, width_, height_);
+  cairo_t* cr = cairo_create(surface);
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_paint(cr);
+  const double title_h = title.empty() ? 0 : 34;
+  if (!title.empty()) {
+    cairo_set_source_rgb(cr, 0, 0, 0);
+    Text(cr, width_ / 2.0, 10, title, 17, 0.5, 0, /*bold=*/true);
+  }
+  const double pw = static_cast<double>(width_) / columns_;
+  const double ph = (height_ - title_h) / rows_;
+  for (int i = 0; i < static_cast<int>(panels_.size()); ++i) {
+    DrawPanel(cr, panels_[i], (i % columns_) * pw, title_h + (i / columns_) * ph, pw, ph);
+  }
+  std::string png;
+  const cairo_status_t status = cairo_surface_write_to_png_stream(surface, AppendToString, &png);
+  cairo_destroy(cr);
+  cairo_surface_destroy(surface);
+  if (status != CAIRO_STATUS_SUCCESS) {
+    return absl::InternalError(
+        absl::StrCat(path, ": cairo could not encode the PNG: ", cairo_status_to_string(status)));
+  }
+  return WriteFileAtomically(path, png);
+}
+
+}  // namespace bevel
