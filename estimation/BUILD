@@ -58,3 +58,19 @@ cc_library(
         "//third_party:eigen",
     ],
 )
+
+cc_library(
+    name = "detector_matching",
+    srcs = ["detector_matching.cc"],
+    hdrs = ["detector_matching.h"],
+    deps = [
+        ":track",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//datasets/nuscenes:windows_proto",
+        "//perception/geometry:box",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)

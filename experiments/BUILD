@@ -15,6 +15,7 @@ bevel_cc_proto(
     src = "experiment.proto",
     deps = [
         "//datasets/nuscenes:windows_proto",
+        "//datasets/synthetic:synthetic_proto",
         "//estimation:estimation_proto",
         "//learning:learning_proto",
     ],
@@ -84,6 +85,9 @@ cc_binary(
     deps = [
         ":pipeline",
         ":training",
+        ":detector_transfer",
+        "//datasets/nuscenes:results",
+        "//datasets/synthetic:synthetic_detector",
         "//datasets/nuscenes:windows",
         "//third_party:absl",
         "//tools/base:cli",
@@ -153,5 +157,42 @@ cc_binary(
         "//tools/base:textproto",
         ":pipeline",
         ":training",
+    ],
+)
+
+cc_library(
+    name = "detector_transfer",
+    srcs = ["detector_transfer.cc"],
+    hdrs = ["detector_transfer.h"],
+    deps = [
+        ":experiment_proto",
+        ":pipeline",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//datasets/nuscenes:sweeps",
+        "//estimation:detector_matching",
+        "//estimation:estimators",
+        "//learning:predictor",
+        "//learning:trainer",
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_binary(
+    name = "transfer",
+    srcs = ["transfer.cc"],
+    data = glob(["configs/*.textproto"]),
+    deps = [
+        ":pipeline",
+        ":detector_transfer",
+        "//datasets/nuscenes:results",
+        "//datasets/synthetic:synthetic_detector",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
     ],
 )

@@ -10,7 +10,10 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.h"
+#include "datasets/synthetic/synthetic_detector.h"
+#include "experiments/detector_transfer.h"
 #include "experiments/pipeline.h"
 #include "experiments/training.h"
 #include "tools/base/cli.h"
@@ -38,27 +41,34 @@ absl::Status Run() {
       ex::ExperimentConfig config,
       ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
 
-  std::fprintf(stderr, "[1/5 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
+  std::fprintf(stderr, "[1/6 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  std::fprintf(stderr, "[2/5 %5.0fs] windows\n", elapsed());
+  std::fprintf(stderr, "[2/6 %5.0fs] windows\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
-  std::fprintf(stderr, "[3/5 %5.0fs] baselines on %s\n", elapsed(), config.eval_split().c_str());
+  std::fprintf(stderr, "[3/6 %5.0fs] baselines on %s\n", elapsed(), config.eval_split().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto results,
                          ex::EvaluateBaselines(*nusc, index, config, config.eval_split()));
   if (results.empty()) {
     return absl::FailedPreconditionError(absl::StrCat("no windows in split '", config.eval_split(),
                                                       "' (see ", out, "/windows_summary.txt)"));
   }
-  std::fprintf(stderr, "[4/5 %5.0fs] training the residual model\n", elapsed());
+  std::fprintf(stderr, "[4/6 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
-  std::fprintf(stderr, "[5/5 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
+  std::fprintf(stderr, "[5/6 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(out, "/checkpoint.pt");
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, config, checkpoint, &results));
   std::vector<std::string> methods = ex::BaselineNames();
   methods.push_back(ex::kModelName);
+  std::fprintf(stderr, "[6/6 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
+  const bevel::nuscenes::Results detections =
+      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector());
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/detections.json"),
+                                                   bevel::nuscenes::ResultsToJson(detections)));
+  BEVEL_ASSIGN_OR_RETURN(auto transfer,
+                         ex::RunTransfer(*nusc, index, config, checkpoint, detections, out));
   const auto& last = meta.history(meta.history_size() - 1);
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       results, methods, config,
@@ -66,12 +76,14 @@ absl::Status Run() {
       absl::StrFormat("\"training\": {\"epochs\": %d, \"optimizer_steps\": %d, "
                       "\"final_train_loss\": %.6f, \"final_val_loss\": %.6f}",
                       meta.epochs_done(), meta.optimizer_steps(), last.train_loss(),
-                      last.val_loss())));
+                      last.val_loss()) +
+          ", " + ex::TransferJson(transfer),
+      ex::TransferMarkdown(transfer)));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
-      "figures/, checkpoint.pt, config.textproto\n",
+      "figures/, checkpoint.pt, detections.json, refined_results.json, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

@@ -46,11 +46,11 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, config, checkpoint, &results));
   std::vector<std::string> methods = ex::BaselineNames();
   methods.push_back(ex::kModelName);
-  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
-      results, methods, config,
-      absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(), " ",
-                   config.eval_split()),
-      out));
+  BEVEL_RETURN_IF_ERROR(
+      ex::WriteReports(results, methods, config,
+                       absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(),
+                                    " ", config.eval_split()),
+                       out));
   const auto& meta = predictor->meta();
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));

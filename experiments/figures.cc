@@ -48,9 +48,8 @@ absl::Status PlotVelocityCurves(const std::vector<estimation::WindowResult>& res
   std::vector<std::pair<std::string, std::vector<const estimation::WindowResult*>>> instances(
       by_instance.begin(), by_instance.end());
   // Longest tracks first; ties by token, so the choice is reproducible.
-  std::stable_sort(instances.begin(), instances.end(), [](const auto& a, const auto& b) {
-    return a.second.size() > b.second.size();
-  });
+  std::stable_sort(instances.begin(), instances.end(),
+                   [](const auto& a, const auto& b) { return a.second.size() > b.second.size(); });
   if (static_cast<int>(instances.size()) > max_instances) instances.resize(max_instances);
   std::vector<std::string> shown;
   for (const char* m : {"fd", "kalman_rts", "residual_model"}) {
@@ -68,14 +67,15 @@ absl::Status PlotVelocityCurves(const std::vector<estimation::WindowResult>& res
     const char* component_names[] = {"vx", "vy", "speed"};
     for (int c = 0; c < 3; ++c) {
       Panel& p = fig.panel(i * 3 + c);
-      p.title = absl::StrCat("instance ", instances[i].first.substr(0, 8), ": ",
-                             component_names[c]);
+      p.title =
+          absl::StrCat("instance ", instances[i].first.substr(0, 8), ": ", component_names[c]);
       p.x_label = "time since first window (s)";
       p.y_label = "m/s";
       auto value = [c](const Eigen::Vector2d& v) { return c < 2 ? v[c] : v.norm(); };
       Series truth{"ground truth", {}, {}, ColorOf("ground truth"), false, true};
       std::vector<Series> estimates;
-      for (const std::string& m : shown) estimates.push_back({m, {}, {}, ColorOf(m), m == "fd", true});
+      for (const std::string& m : shown)
+        estimates.push_back({m, {}, {}, ColorOf(m), m == "fd", true});
       for (const auto* r : windows) {
         const double t = 1e-6 * (r->truth.back().timestamp_us - t0);
         truth.x.push_back(t);

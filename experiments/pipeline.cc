@@ -63,7 +63,33 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
+  BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
   return config;
+}
+
+absl::Status ResolveTransferConfig(TransferConfig* c) {
+  if (c->thresholds_m_size() == 0) {
+    for (double t : {2.0, 5.0, 10.0}) c->add_thresholds_m(t);
+  }
+  c->set_detection_class(c->detection_class());
+  c->set_min_score(c->min_score());
+  c->set_holdout_fraction(c->holdout_fraction());
+  c->set_split_seed(c->split_seed());
+  c->set_finetune_epochs(c->finetune_epochs());
+  c->set_finetune_learning_rate(c->finetune_learning_rate());
+  c->mutable_synthetic_detector()->set_seed(c->synthetic_detector().seed());
+  for (double t : c->thresholds_m()) {
+    if (!(t > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat("TransferConfig.thresholds_m: ", t, " <= 0"));
+    }
+  }
+  if (!(c->holdout_fraction() > 0 && c->holdout_fraction() < 1)) {
+    return absl::InvalidArgumentError("TransferConfig.holdout_fraction must be in (0, 1)");
+  }
+  if (c->finetune_epochs() < 1) {
+    return absl::InvalidArgumentError("TransferConfig.finetune_epochs must be >= 1");
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
@@ -150,11 +176,15 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
 absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
                           const std::vector<std::string>& methods, const ExperimentConfig& config,
                           const std::string& title, const std::string& out_dir,
-                          const std::string& json_extra) {
+                          const std::string& json_extra, const std::string& markdown_extra) {
   const auto reports = estimation::Evaluate(results, methods);
-  BEVEL_RETURN_IF_ERROR(
-      WriteFileAtomically(absl::StrCat(out_dir, "/report.md"),
-                          estimation::ReportMarkdown(reports, title, ToTextProto(config))));
+  std::string md = estimation::ReportMarkdown(reports, title, ToTextProto(config));
+  if (!markdown_extra.empty()) {
+    const size_t config_at = md.find("\n## Config");
+    md.insert(config_at == std::string::npos ? md.size() : config_at + 1,
+              absl::StrCat(markdown_extra, "\n"));
+  }
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.md"), md));
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.json"),
                                             estimation::ReportJson(reports, json_extra)));
   return WriteFileAtomically(absl::StrCat(out_dir, "/windows.csv"),

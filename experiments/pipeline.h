@@ -25,6 +25,9 @@ int Threads(const ExperimentConfig& config);
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path);
 
+// Fills TransferConfig's defaults (thresholds 2, 5, 10 m) and checks ranges.
+absl::Status ResolveTransferConfig(TransferConfig* config);
+
 // LoadExperimentConfig, then the run directory with the resolved config.textproto in it.
 absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
                                           const std::string& default_path,
@@ -58,7 +61,8 @@ inline const std::vector<std::string>& BaselineNames() {
 absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
                           const std::vector<std::string>& methods, const ExperimentConfig& config,
                           const std::string& title, const std::string& out_dir,
-                          const std::string& json_extra = "");
+                          const std::string& json_extra = "",
+                          const std::string& markdown_extra = "");
 
 }  // namespace bevel::experiments
 

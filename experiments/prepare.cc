@@ -22,9 +22,9 @@ namespace {
 absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
-                         ex::StartRun(absl::GetFlag(FLAGS_config),
-                                      "experiments/configs/demo.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
   std::printf("%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
@@ -37,9 +37,10 @@ absl::Status Run() {
   const auto normalization = train->ComputeNormalization(config.noise(), ex::Threads(config));
   BEVEL_RETURN_IF_ERROR(
       bevel::WriteTextProto(absl::StrCat(out, "/normalization.textproto"), normalization));
-  std::printf("wrote %s: config.textproto, windows.pb, windows_summary.txt, "
-              "normalization.textproto (%zu training keyframes, %zu windows)\n",
-              out.c_str(), train->keyframes().size(), train->size());
+  std::printf(
+      "wrote %s: config.textproto, windows.pb, windows_summary.txt, "
+      "normalization.textproto (%zu training keyframes, %zu windows)\n",
+      out.c_str(), train->keyframes().size(), train->size());
   return absl::OkStatus();
 }
 

@@ -20,17 +20,18 @@ namespace {
 absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
-                         ex::StartRun(absl::GetFlag(FLAGS_config),
-                                      "experiments/configs/demo.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, out));
-  std::printf("trained %d epochs (%lld optimizer steps); wrote %s/checkpoint.pt and "
-              "figures/loss.png\n",
-              meta.epochs_done(), static_cast<long long>(meta.optimizer_steps()), out.c_str());
+  std::printf(
+      "trained %d epochs (%lld optimizer steps); wrote %s/checkpoint.pt and "
+      "figures/loss.png\n",
+      meta.epochs_done(), static_cast<long long>(meta.optimizer_steps()), out.c_str());
   return absl::OkStatus();
 }
 

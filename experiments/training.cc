@@ -36,14 +36,12 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
         absl::StrCat("no windows in the training split \"", config.train_split(), "\""));
   }
   const auto t0 = std::chrono::steady_clock::now();
-  BEVEL_ASSIGN_OR_RETURN(auto train,
-                         learning::WindowDataset::Build(nusc, train_windows, config.input(),
-                                                        config.model(), Threads(config),
-                                                        KeyframeProgress("train")));
-  BEVEL_ASSIGN_OR_RETURN(auto val,
-                         learning::WindowDataset::Build(nusc, val_windows, config.input(),
-                                                        config.model(), Threads(config),
-                                                        KeyframeProgress("val")));
+  BEVEL_ASSIGN_OR_RETURN(auto train, learning::WindowDataset::Build(
+                                         nusc, train_windows, config.input(), config.model(),
+                                         Threads(config), KeyframeProgress("train")));
+  BEVEL_ASSIGN_OR_RETURN(
+      auto val, learning::WindowDataset::Build(nusc, val_windows, config.input(), config.model(),
+                                               Threads(config), KeyframeProgress("val")));
   // Statistics from the training split only, under a training noise draw.
   estimation::NoiseConfig train_noise = config.noise();
   train_noise.set_seed(learning::EpochNoiseSeed(config.noise().seed() ^ config.train().seed(), -1));
@@ -53,7 +51,8 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
   BEVEL_RETURN_IF_ERROR(val->SetNormalization(normalization));
   BEVEL_RETURN_IF_ERROR(
       WriteTextProto(absl::StrCat(run_dir, "/normalization.textproto"), normalization));
-  std::fprintf(stderr, "  datasets: %zu train windows, %zu val windows, %zu + %zu keyframes, %.1f s\n",
+  std::fprintf(stderr,
+               "  datasets: %zu train windows, %zu val windows, %zu + %zu keyframes, %.1f s\n",
                train->size(), val->size(), train->keyframes().size(), val->keyframes().size(),
                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 
@@ -77,7 +76,7 @@ absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::W
   BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
   const auto windows = WindowsOf(index, config.eval_split());
   BEVEL_ASSIGN_OR_RETURN(auto data, predictor->BuildDataset(nusc, windows, Threads(config),
-                                                           KeyframeProgress("evaluation")));
+                                                            KeyframeProgress("evaluation")));
   const std::vector<Eigen::Vector2d> v = predictor->Predict(*data, config.noise());
   std::map<int64_t, size_t> row_of;
   for (size_t i = 0; i < results->size(); ++i) row_of[(*results)[i].window_id] = i;

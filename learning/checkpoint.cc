@@ -79,8 +79,9 @@ absl::StatusOr<TemporalVelocityPredictor> LoadCheckpoint(const std::string& path
     model->load(weights);
     return model;
   } catch (const c10::Error& e) {
-    return absl::DataLossError(absl::StrCat(path, ": weights do not match the model its meta "
-                                                  "describes: ",
+    return absl::DataLossError(absl::StrCat(path,
+                                            ": weights do not match the model its meta "
+                                            "describes: ",
                                             e.what_without_backtrace()));
   }
 }

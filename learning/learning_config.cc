@@ -3,8 +3,8 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "google/protobuf/message.h"
 #include "estimation/estimators.h"
+#include "google/protobuf/message.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "tools/base/status_macros.h"
 
@@ -74,7 +74,8 @@ absl::Status ResolveModelConfig(ModelConfig* c) {
     for (int w : {32, 64, 128}) c->add_crop_channels(w);
   }
   FillScalarDefaults(c);
-  for (int w : c->bev_stage_channels()) BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_stage_channels", w));
+  for (int w : c->bev_stage_channels())
+    BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_stage_channels", w));
   for (int w : c->crop_channels()) BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.crop_channels", w));
   BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_stem_channels", c->bev_stem_channels()));
   BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.bev_blocks_per_stage", c->bev_blocks_per_stage()));
@@ -87,7 +88,8 @@ absl::Status ResolveModelConfig(ModelConfig* c) {
   BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.transformer_heads", c->transformer_heads()));
   BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.transformer_ffn_dim", c->transformer_ffn_dim()));
   BEVEL_RETURN_IF_ERROR(Positive("ModelConfig.head_hidden_dim", c->head_hidden_dim()));
-  BEVEL_RETURN_IF_ERROR(InRange("ModelConfig.transformer_dropout", c->transformer_dropout(), 0, 0.9));
+  BEVEL_RETURN_IF_ERROR(
+      InRange("ModelConfig.transformer_dropout", c->transformer_dropout(), 0, 0.9));
   BEVEL_RETURN_IF_ERROR(InRange("ModelConfig.head_dropout", c->head_dropout(), 0, 0.9));
   if (FusionWidth(*c) % c->transformer_heads() != 0) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -114,8 +116,8 @@ absl::Status ResolveTrainConfig(TrainConfig* c) {
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.batch_size", c->batch_size()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.accumulation_steps", c->accumulation_steps()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.learning_rate", c->learning_rate()));
-  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.min_learning_rate", c->min_learning_rate(), 0,
-                                c->learning_rate()));
+  BEVEL_RETURN_IF_ERROR(
+      InRange("TrainConfig.min_learning_rate", c->min_learning_rate(), 0, c->learning_rate()));
   BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.weight_decay", c->weight_decay(), 0, 1));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.grad_clip_norm", c->grad_clip_norm()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.huber_delta", c->huber_delta()));
@@ -127,9 +129,9 @@ absl::Status ResolveTrainConfig(TrainConfig* c) {
   for (const std::string& name : c->freeze()) {
     if (name != "bev_encoder" && name != "crop_encoder" && name != "box_encoder" &&
         name != "temporal" && name != "head") {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "TrainConfig.freeze: unknown submodule \"", name,
-          "\" (bev_encoder, crop_encoder, box_encoder, temporal, head)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("TrainConfig.freeze: unknown submodule \"", name,
+                       "\" (bev_encoder, crop_encoder, box_encoder, temporal, head)"));
     }
   }
   return absl::OkStatus();

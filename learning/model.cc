@@ -88,17 +88,14 @@ torch::Tensor CropEncoderImpl::forward(const torch::Tensor& crops) {
   return torch::relu(embed_(features_->forward(crops)));
 }
 
-TemporalEncoderImpl::TemporalEncoderImpl(const ModelConfig& config, int num_frames,
-                                         int d_model) {
-  positions_ =
-      register_parameter("positions", torch::randn({1, num_frames, d_model}));
+TemporalEncoderImpl::TemporalEncoderImpl(const ModelConfig& config, int num_frames, int d_model) {
+  positions_ = register_parameter("positions", torch::randn({1, num_frames, d_model}));
   nn::TransformerEncoderLayer layer(
       nn::TransformerEncoderLayerOptions(d_model, config.transformer_heads())
           .dim_feedforward(config.transformer_ffn_dim())
           .dropout(config.transformer_dropout()));
-  encoder_ = register_module(
-      "encoder",
-      nn::TransformerEncoder(nn::TransformerEncoderOptions(layer, config.transformer_layers())));
+  encoder_ = register_module("encoder", nn::TransformerEncoder(nn::TransformerEncoderOptions(
+                                            layer, config.transformer_layers())));
 }
 
 torch::Tensor TemporalEncoderImpl::forward(const torch::Tensor& frames) {
@@ -121,10 +118,9 @@ TemporalVelocityPredictorImpl::TemporalVelocityPredictorImpl(const ModelConfig& 
   }
   box_encoder_ = register_module("box_encoder", nn::Linear(kBoxFeatures, config.box_embed_dim()));
   temporal_ = register_module("temporal", TemporalEncoder(config, num_frames, d_model));
-  head_ = register_module(
-      "head", nn::Sequential(nn::Linear(d_model, config.head_hidden_dim()), nn::ReLU(),
-                             nn::Dropout(config.head_dropout()),
-                             nn::Linear(config.head_hidden_dim(), 2)));
+  head_ = register_module("head", nn::Sequential(nn::Linear(d_model, config.head_hidden_dim()),
+                                                 nn::ReLU(), nn::Dropout(config.head_dropout()),
+                                                 nn::Linear(config.head_hidden_dim(), 2)));
 }
 
 torch::Tensor TemporalVelocityPredictorImpl::EncodeBev(const torch::Tensor& bev) {
@@ -148,8 +144,8 @@ torch::Tensor TemporalVelocityPredictorImpl::ForwardFromBevEmbeddings(
   std::vector<torch::Tensor> parts;
   if (config_.use_bev()) parts.push_back(bev_embeddings);
   if (config_.use_crop()) {
-    parts.push_back(crop_encoder_->forward(inputs.crops.flatten(0, 1))
-                        .reshape({batch, num_frames_, -1}));
+    parts.push_back(
+        crop_encoder_->forward(inputs.crops.flatten(0, 1)).reshape({batch, num_frames_, -1}));
   }
   parts.push_back(box_encoder_(inputs.boxes));
   return head_->forward(temporal_->forward(torch::cat(parts, /*dim=*/2)));

@@ -36,8 +36,8 @@ Setup FromConfig(const std::string& name) {
 ModelInputs Inputs(const Setup& s, int windows, int keyframes) {
   ModelInputs in;
   in.bev = torch::randn({keyframes, 22, s.bev_cells, s.bev_cells});
-  in.bev_index = torch::remainder(torch::arange(windows * 4, torch::kInt64), keyframes)
-                     .reshape({windows, 4});
+  in.bev_index =
+      torch::remainder(torch::arange(windows * 4, torch::kInt64), keyframes).reshape({windows, 4});
   in.crops = torch::randn({windows, 4, 22, s.crop_cells, s.crop_cells});
   in.boxes = torch::randn({windows, 4, kBoxFeatures});
   return in;
@@ -53,9 +53,10 @@ void Inference(benchmark::State& state, const std::string& config, int windows) 
   torch::NoGradGuard no_grad;
   for (auto _ : state) benchmark::DoNotOptimize(model->forward(in));
   state.SetItemsProcessed(state.iterations() * windows);
-  state.counters["ms_per_window"] = benchmark::Counter(
-      1e3 * windows * state.iterations(),
-      benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  // Seconds per window (printed with an SI prefix: m = milliseconds).
+  state.counters["s_per_window"] =
+      benchmark::Counter(static_cast<double>(windows * state.iterations()),
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
   state.counters["params"] = CountParameters(*model);
 }
 

@@ -39,17 +39,17 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::BuildDataset(
   return data;
 }
 
-std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
-                                                const estimation::NoiseConfig& noise,
-                                                int batch_size) const {
+std::vector<Eigen::Vector2d> Predictor::Run(
+    const WindowDataset& data,
+    const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,
+    int batch_size) const {
   torch::NoGradGuard no_grad;
   impl_->model->SetTraining(false);
-  const estimation::BoxNoise box_noise(noise);
   std::vector<Eigen::Vector2d> out(data.size());
   for (size_t begin = 0; begin < data.size(); begin += batch_size) {
     std::vector<size_t> indices;
     for (size_t i = begin; i < std::min(data.size(), begin + batch_size); ++i) indices.push_back(i);
-    const std::vector<Sample> samples = MakeSamples(data, indices, box_noise, HardwareThreads());
+    const std::vector<Sample> samples = make(indices);
     const Batch batch = Collate(data, impl_->meta.model(), samples);
     const torch::Tensor y = impl_->model->forward(batch.inputs).contiguous();
     const float* values = y.data_ptr<float>();
@@ -58,6 +58,33 @@ std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
     }
   }
   return out;
+}
+
+std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
+                                                const estimation::NoiseConfig& noise,
+                                                int batch_size) const {
+  const estimation::BoxNoise box_noise(noise);
+  return Run(
+      data,
+      [&](const std::vector<size_t>& indices) {
+        return MakeSamples(data, indices, box_noise, HardwareThreads());
+      },
+      batch_size);
+}
+
+std::vector<Eigen::Vector2d> Predictor::PredictTracks(const WindowDataset& data,
+                                                      const std::vector<estimation::Track>& tracks,
+                                                      int batch_size) const {
+  bev::BevRasterizer rasterizer(data.crop_grid());
+  return Run(
+      data,
+      [&](const std::vector<size_t>& indices) {
+        std::vector<Sample> samples;
+        for (size_t i : indices)
+          samples.push_back(data.MakeSampleFromTrack(i, tracks[i], &rasterizer));
+        return samples;
+      },
+      batch_size);
 }
 
 }  // namespace bevel::learning

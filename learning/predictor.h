@@ -7,6 +7,7 @@
 #ifndef BEVEL_LEARNING_PREDICTOR_H_
 #define BEVEL_LEARNING_PREDICTOR_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -32,10 +33,18 @@ class Predictor {
   std::vector<Eigen::Vector2d> Predict(const WindowDataset& data,
                                        const estimation::NoiseConfig& noise,
                                        int batch_size = 32) const;
+  // The same with given input boxes per window (a detector's), index-aligned with `data`.
+  std::vector<Eigen::Vector2d> PredictTracks(const WindowDataset& data,
+                                             const std::vector<estimation::Track>& tracks,
+                                             int batch_size = 32) const;
 
  private:
   struct Impl;
   explicit Predictor(std::unique_ptr<Impl> impl);
+  std::vector<Eigen::Vector2d> Run(
+      const WindowDataset& data,
+      const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,
+      int batch_size) const;
   std::unique_ptr<Impl> impl_;
 };
 

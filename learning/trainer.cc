@@ -81,8 +81,9 @@ class AutocastScope {
 class Prefetcher {
  public:
   Prefetcher(const WindowDataset& data, std::vector<std::vector<size_t>> batches,
-             const estimation::BoxNoise& noise, int threads)
-      : data_(data), batches_(std::move(batches)), noise_(noise) {
+             const estimation::BoxNoise& noise, const std::vector<estimation::Track>* tracks,
+             int threads)
+      : data_(data), batches_(std::move(batches)), noise_(noise), tracks_(tracks) {
     const bev::BevConfig grid = data.crop_grid();
     for (int t = 0; t < std::max(1, threads); ++t) {
       rasterizers_.push_back(std::make_unique<bev::BevRasterizer>(grid));
@@ -120,7 +121,9 @@ class Prefetcher {
     std::vector<Sample> out;
     out.reserve(batches_[b].size());
     for (size_t i : batches_[b]) {
-      out.push_back(data_.MakeSample(i, noise_, rasterizers_[worker].get()));
+      out.push_back(tracks_ != nullptr
+                        ? data_.MakeSampleFromTrack(i, (*tracks_)[i], rasterizers_[worker].get())
+                        : data_.MakeSample(i, noise_, rasterizers_[worker].get()));
     }
     return out;
   }
@@ -130,7 +133,8 @@ class Prefetcher {
       size_t b;
       {
         std::unique_lock<std::mutex> lock(mutex_);
-        cv_.wait(lock, [&] { return stop_ || (next_ < batches_.size() && next_ < consumed_ + kDepth); });
+        cv_.wait(lock,
+                 [&] { return stop_ || (next_ < batches_.size() && next_ < consumed_ + kDepth); });
         if (stop_) return;
         b = next_++;
       }
@@ -146,6 +150,7 @@ class Prefetcher {
   const WindowDataset& data_;
   std::vector<std::vector<size_t>> batches_;
   const estimation::BoxNoise& noise_;
+  const std::vector<estimation::Track>* tracks_;
   std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers_;
   std::vector<std::thread> workers_;
   std::mutex mutex_;
@@ -157,8 +162,7 @@ class Prefetcher {
 
 torch::Tensor Loss(const torch::Tensor& out, const torch::Tensor& target, double delta) {
   return torch::nn::functional::huber_loss(
-      out.to(torch::kFloat32), target,
-      torch::nn::functional::HuberLossFuncOptions().delta(delta));
+      out.to(torch::kFloat32), target, torch::nn::functional::HuberLossFuncOptions().delta(delta));
 }
 
 std::string FormatDuration(double s) {
@@ -200,6 +204,11 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
   const TrainConfig& tc = setup.meta.train();
   const ModelConfig& mc = setup.meta.model();
   if (train.size() == 0) return absl::InvalidArgumentError("Train: no training windows");
+  if ((setup.train_tracks != nullptr && setup.train_tracks->size() != train.size()) ||
+      (setup.val_tracks != nullptr &&
+       (val == nullptr || setup.val_tracks->size() != val->size()))) {
+    return absl::InvalidArgumentError("Train: fixed tracks do not match the datasets' windows");
+  }
   const torch::Device device = ResolveDevice(tc);
   if (device.is_cuda() && !torch::cuda::is_available()) {
     return absl::FailedPreconditionError(
@@ -226,6 +235,16 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     model = *std::move(loaded);
     meta = saved;
   } else {
+    if (!setup.init_checkpoint.empty()) {
+      CheckpointMeta pretrained;
+      auto loaded = LoadCheckpoint(setup.init_checkpoint, &pretrained);
+      if (!loaded.ok()) return loaded.status();
+      if (!google::protobuf::util::MessageDifferencer::Equals(pretrained.model(), mc)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            setup.init_checkpoint, ": its model config differs from the one to train"));
+      }
+      model = *std::move(loaded);
+    }
     meta.set_epochs_done(0);
     meta.set_optimizer_steps(0);
     meta.clear_history();
@@ -241,8 +260,7 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     if (p.requires_grad()) trainable.push_back(p);
   }
   torch::optim::AdamW optimizer(
-      trainable,
-      torch::optim::AdamWOptions(tc.learning_rate()).weight_decay(tc.weight_decay()));
+      trainable, torch::optim::AdamWOptions(tc.learning_rate()).weight_decay(tc.weight_decay()));
   if (meta.epochs_done() > 0) {
     absl::Status s = LoadOptimizerState(setup.checkpoint_path, &optimizer);
     if (!s.ok()) return s;
@@ -255,15 +273,23 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
   const double total_steps = static_cast<double>(steps_per_epoch) * tc.epochs();
   auto lr_at = [&](int64_t step) {
     const double progress = std::min(1.0, step / total_steps);
-    return tc.min_learning_rate() + 0.5 * (tc.learning_rate() - tc.min_learning_rate()) *
-                                        (1.0 + std::cos(M_PI * progress));
+    return tc.min_learning_rate() +
+           0.5 * (tc.learning_rate() - tc.min_learning_rate()) * (1.0 + std::cos(M_PI * progress));
   };
 
   std::vector<Sample> val_samples;
   if (val != nullptr && tc.validate() && val->size() > 0) {
     std::vector<size_t> all(val->size());
     for (size_t i = 0; i < all.size(); ++i) all[i] = i;
-    val_samples = MakeSamples(*val, all, estimation::BoxNoise(setup.val_noise), HardwareThreads());
+    if (setup.val_tracks != nullptr) {
+      bev::BevRasterizer rasterizer(val->crop_grid());
+      for (size_t i : all) {
+        val_samples.push_back(val->MakeSampleFromTrack(i, (*setup.val_tracks)[i], &rasterizer));
+      }
+    } else {
+      val_samples =
+          MakeSamples(*val, all, estimation::BoxNoise(setup.val_noise), HardwareThreads());
+    }
   }
 
   const bool tty = isatty(fileno(stderr));
@@ -285,7 +311,7 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     estimation::NoiseConfig noise_config = setup.train_noise;
     if (tc.resample_noise()) noise_config.set_seed(EpochNoiseSeed(setup.train_noise.seed(), epoch));
     const estimation::BoxNoise noise(noise_config);
-    Prefetcher prefetch(train, batches, noise, tc.data_threads());
+    Prefetcher prefetch(train, batches, noise, setup.train_tracks, tc.data_threads());
 
     model->SetTraining(true);
     optimizer.zero_grad();
@@ -325,7 +351,8 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
         const double rate = samples_this_run / std::max(1e-9, SecondsSince(run_start));
         const double left =
             (static_cast<double>(tc.epochs() - epoch) * n - seen) / std::max(1e-9, rate);
-        std::fprintf(stderr, "%sepoch %d/%d  batch %zu/%zu  step %lld  loss %.4f  %.0f samples/s  ETA %s%s",
+        std::fprintf(stderr,
+                     "%sepoch %d/%d  batch %zu/%zu  step %lld  loss %.4f  %.0f samples/s  ETA %s%s",
                      tty ? "\r" : "  ", epoch + 1, tc.epochs(), b + 1, batches_per_epoch,
                      static_cast<long long>(meta.optimizer_steps()), loss_sum / seen, rate,
                      FormatDuration(left).c_str(), tty ? "   " : "\n");
@@ -335,8 +362,8 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     record->set_epoch(epoch + 1);
     record->set_train_loss(loss_sum / seen);
     record->set_val_loss(val_samples.empty() ? std::nan("")
-                                             : ValidationLoss(model, *val, val_samples, mc,
-                                                              device, bf16, tc.huber_delta()));
+                                             : ValidationLoss(model, *val, val_samples, mc, device,
+                                                              bf16, tc.huber_delta()));
     record->set_learning_rate(lr_at(meta.optimizer_steps()));
     record->set_seconds(SecondsSince(epoch_start));
     record->set_samples_per_second(seen / record->seconds());

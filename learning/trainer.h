@@ -29,9 +29,16 @@ struct TrainSetup {
   std::string checkpoint_path;
   // Continue from checkpoint_path when it exists (its configs must match).
   bool resume = false;
+  // Start from these weights (a pretrained checkpoint with the same model config) instead of
+  // a fresh initialization; its optimizer state and history are not used.
+  std::string init_checkpoint;
   // > 0: return once this many epochs are done (an interruption, for tests).
   int stop_after_epochs = 0;
   bool show_progress = true;
+  // Fixed input boxes per window (a detector's), index-aligned with the datasets; when set
+  // they replace the noise model (fine-tuning on a detector).
+  const std::vector<estimation::Track>* train_tracks = nullptr;
+  const std::vector<estimation::Track>* val_tracks = nullptr;
 };
 
 // Returns the final meta (history included). `val` may be null.

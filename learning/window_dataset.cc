@@ -41,8 +41,8 @@ struct Moments {
 
 uint64_t EpochNoiseSeed(uint64_t base_seed, int epoch) {
   // splitmix64 of (base, epoch): decorrelated streams, never the evaluation seed itself.
-  uint64_t z = base_seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(epoch + 1) *
-                                                       0xBF58476D1CE4E5B9ull;
+  uint64_t z =
+      base_seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(epoch + 1) * 0xBF58476D1CE4E5B9ull;
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
   z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
   return z ^ (z >> 31);
@@ -104,8 +104,8 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
       auto token = nuscenes::Token::Parse(f.sample_token());
       if (!token.ok()) return token.status();
       const int32_t sample = nusc.FindSample(*token);
-      const int32_t sd = sample == nuscenes::kNone ? nuscenes::kNone
-                                                   : nusc.SampleDataOf(sample, channel);
+      const int32_t sd =
+          sample == nuscenes::kNone ? nuscenes::kNone : nusc.SampleDataOf(sample, channel);
       if (sd == nuscenes::kNone) {
         return absl::NotFoundError(absl::StrCat("window ", w->id(), ": sample ", f.sample_token(),
                                                 " has no ", channel, " sample_data"));
@@ -227,8 +227,7 @@ Normalization WindowDataset::ComputeNormalization(const estimation::NoiseConfig&
   const bev::BevConfig crop_grid = this->crop_grid();
   ParallelFor(windows_.size(), std::max(1, num_threads), [&](size_t i) {
     bev::BevRasterizer rasterizer(crop_grid);
-    Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), &rasterizer,
-         &samples[i]);
+    Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), &rasterizer, &samples[i]);
   });
   bev::ChannelStatsAccumulator crop_stats(channels_);
   Moments boxes(10), targets(2);
@@ -257,10 +256,12 @@ absl::Status WindowDataset::SetNormalization(const Normalization& n) {
   if (n.bev().mean_size() != channels_ || n.crop().mean_size() != channels_ ||
       n.box_mean_size() != 10 || n.box_std_size() != 10 || n.target_mean_size() != 2 ||
       n.target_std_size() != 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "Normalization: expected ", channels_, " BEV and crop channels, 10 box features and 2 "
-        "targets; got ", n.bev().mean_size(), ", ", n.crop().mean_size(), ", ", n.box_mean_size(),
-        " and ", n.target_mean_size()));
+    return absl::InvalidArgumentError(absl::StrCat("Normalization: expected ", channels_,
+                                                   " BEV and crop channels, 10 box features and 2 "
+                                                   "targets; got ",
+                                                   n.bev().mean_size(), ", ", n.crop().mean_size(),
+                                                   ", ", n.box_mean_size(), " and ",
+                                                   n.target_mean_size()));
   }
   bev::BevImage image;
   image.channels = channels_;
@@ -278,8 +279,14 @@ absl::Status WindowDataset::SetNormalization(const Normalization& n) {
 
 Sample WindowDataset::MakeSample(size_t i, const estimation::BoxNoise& noise,
                                  bev::BevRasterizer* crop_rasterizer) const {
+  return MakeSampleFromTrack(i, noise.Apply(windows_[i].truth, windows_[i].window.id()),
+                             crop_rasterizer);
+}
+
+Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& boxes,
+                                          bev::BevRasterizer* crop_rasterizer) const {
   Sample s;
-  Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), crop_rasterizer, &s);
+  Fill(i, boxes, crop_rasterizer, &s);
   if (!normalized_) return s;
   if (model_.use_crop()) {
     bev::BevImage crop;

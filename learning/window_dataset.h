@@ -92,6 +92,9 @@ class WindowDataset {
   // (bev::CropGridConfig of the input) per thread.
   Sample MakeSample(size_t i, const estimation::BoxNoise& noise,
                     bev::BevRasterizer* crop_rasterizer) const;
+  // Window i with the given input boxes (a detector's, say) instead of noisy ground truth.
+  Sample MakeSampleFromTrack(size_t i, const estimation::Track& boxes,
+                             bev::BevRasterizer* crop_rasterizer) const;
   // The model's normalized output as a velocity in the final ego frame, m/s.
   Eigen::Vector2d Decode(const float output[2], const Sample& sample) const;
 

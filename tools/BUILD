@@ -43,3 +43,15 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+cc_binary(
+    name = "results_check",
+    srcs = ["results_check.cc"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:status_macros",
+    ],
+)

@@ -197,3 +197,15 @@ cc_library(
         "//tools/base:status_macros",
     ],
 )
+
+cc_library(
+    name = "results",
+    srcs = ["results.cc"],
+    hdrs = ["results.h"],
+    deps = [
+        ":nuscenes",
+        "//third_party:absl",
+        "//third_party:simdjson",
+        "//tools/base:file",
+    ],
+)

@@ -70,3 +70,16 @@ cc_library(
         "//tools/base:textproto",
     ],
 )
+
+cc_library(
+    name = "synthetic_detector",
+    srcs = ["synthetic_detector.cc"],
+    hdrs = ["synthetic_detector.h"],
+    deps = [
+        ":synthetic_proto",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//perception/geometry:rigid_transform",
+    ],
+)

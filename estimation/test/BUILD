@@ -12,3 +12,13 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "detector_matching_test",
+    size = "small",
+    srcs = ["detector_matching_test.cc"],
+    deps = [
+        "//estimation:detector_matching",
+        "//third_party:gtest_main",
+    ],
+)

@@ -10,3 +10,21 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "transfer_test",
+    size = "large",
+    srcs = ["transfer_test.cc"],
+    deps = [
+        "//datasets/synthetic:synthetic_detector",
+        "//experiments:pipeline",
+        "//experiments:training",
+        "//experiments:detector_transfer",
+        "//learning:checkpoint",
+        "//third_party:gtest_main",
+        "//third_party:libtorch",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+    ],
+)

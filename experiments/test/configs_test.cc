@@ -4,10 +4,10 @@
 
 #include "absl/strings/str_cat.h"
 #include "experiments/pipeline.h"
-#include "tools/base/file.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learning/learning_config.h"
+#include "tools/base/file.h"
 #include "tools/base/status_matchers.h"
 
 namespace bevel::experiments {

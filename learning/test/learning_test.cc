@@ -380,7 +380,8 @@ TEST_F(TinyTest, FrozenSubmodulesDoNotChange) {
   for (const auto& b : initial->named_buffers()) before[b.key()] = b.value();
   int frozen = 0, changed = 0;
   for (const auto& [name, tensor] : Weights(setup.checkpoint_path)) {
-    const bool is_frozen = name.rfind("bev_encoder.", 0) == 0 || name.rfind("crop_encoder.", 0) == 0;
+    const bool is_frozen =
+        name.rfind("bev_encoder.", 0) == 0 || name.rfind("crop_encoder.", 0) == 0;
     if (is_frozen) {
       ++frozen;
       EXPECT_TRUE(torch::equal(tensor, before.at(name))) << name;  // BatchNorm statistics too

@@ -46,3 +46,33 @@ cc_library(
         "//third_party:cairo",
     ],
 )
+
+cc_library(
+    name = "bev_cache",
+    srcs = ["bev_cache.cc"],
+    hdrs = ["bev_cache.h"],
+    copts = ["-O2"],
+    deps = [
+        ":bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+# Not a test: tools/run_benchmarks.sh, or bazel run -c opt //perception/bev:bev_cache_benchmark
+cc_binary(
+    name = "bev_cache_benchmark",
+    srcs = ["bev_cache_benchmark.cc"],
+    tags = ["benchmark"],
+    deps = [
+        ":bev_cache",
+        ":bev_rasterizer",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:sweeps",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//third_party:absl",
+        "//third_party:benchmark_main",
+        "//tools/base:file",
+    ],
+)

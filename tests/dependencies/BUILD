@@ -24,6 +24,7 @@ cc_test(
     name = "cairo_png_test",
     size = "small",
     srcs = ["cairo_png_test.cc"],
+    linkopts = ["-lfontconfig"],
     deps = [
         "//third_party:cairo",
         "//third_party:gtest_main",

@@ -31,9 +31,7 @@ void ParallelFor(size_t n, int threads, Fn&& fn) {
   ParallelForWorkers(n, threads, [&](size_t i, int) { fn(i); });
 }
 
-inline int HardwareThreads() {
-  return std::max(1u, std::thread::hardware_concurrency());
-}
+inline int HardwareThreads() { return std::max(1u, std::thread::hardware_concurrency()); }
 
 }  // namespace bevel
 

@@ -177,7 +177,10 @@ cairo_status_t AppendToString(void* closure, const unsigned char* data, unsigned
 }  // namespace
 
 Figure::Figure(int width_px, int height_px, int columns, int rows)
-    : width_(width_px), height_(height_px), columns_(columns), rows_(rows),
+    : width_(width_px),
+      height_(height_px),
+      columns_(columns),
+      rows_(rows),
       panels_(static_cast<size_t>(columns * rows)) {}
 
 absl::Status Figure::WritePng(const std::string& path) const {

@@ -112,3 +112,15 @@ cc_binary(
         "//tools/base:file",
     ],
 )
+
+cc_test(
+    name = "results_test",
+    srcs = ["results_test.cc"],
+    deps = [
+        "//datasets/nuscenes:results",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+    ],
+)

@@ -11,3 +11,14 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "bev_cache_test",
+    srcs = ["bev_cache_test.cc"],
+    deps = [
+        "//perception/bev:bev_cache",
+        "//perception/bev:bev_rasterizer",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)

@@ -1,0 +1,69 @@
+// The detector-transfer diagnostic for a dataroot, a checkpoint and a results file.
+//   bazel run //experiments:transfer -- --config=FILE
+//       --checkpoint=runs/demo/checkpoint.pt --results=detections.json --out=DIR
+// Without --results, the built-in synthetic detector's file is written and used.
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/results.h"
+#include "datasets/synthetic/synthetic_detector.h"
+#include "experiments/pipeline.h"
+#include "experiments/detector_transfer.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto (default: experiments/configs/demo.textproto).");
+ABSL_FLAG(std::string, checkpoint, "runs/demo/checkpoint.pt", "The pretrained model.");
+ABSL_FLAG(std::string, results, "",
+          "A nuScenes detection or tracking results file (default: the synthetic detector's).");
+ABSL_FLAG(std::string, out, "runs/transfer", "Run directory.");
+
+namespace {
+
+absl::Status Run() {
+  namespace ex = bevel::experiments;
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
+                         ex::StartRun(absl::GetFlag(FLAGS_config),
+                                      "experiments/configs/demo.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  bevel::nuscenes::Results results;
+  if (absl::GetFlag(FLAGS_results).empty()) {
+    results = bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector());
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/detections.json"),
+                                                     bevel::nuscenes::ResultsToJson(results)));
+  } else {
+    BEVEL_ASSIGN_OR_RETURN(results, bevel::nuscenes::ReadResults(
+                                        bevel::ResolveUserPath(absl::GetFlag(FLAGS_results))));
+  }
+  for (const std::string& problem : bevel::nuscenes::ValidateResults(results, nusc.get())) {
+    std::fprintf(stderr, "results: %s\n", problem.c_str());
+  }
+  BEVEL_ASSIGN_OR_RETURN(
+      auto rows, ex::RunTransfer(*nusc, index, config,
+                                 bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)), results,
+                                 out));
+  const std::string md = ex::TransferMarkdown(rows);
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/report.md"), md));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/report.json"),
+                                                   absl::StrCat("{", ex::TransferJson(rows), "}\n")));
+  std::printf("%s\nwrote %s: report.md, report.json, refined_results.json\n", md.c_str(),
+              out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Detector transfer: matched windows, frozen-encoder fine-tuning, a refined "
+                     "results file.\n"
+                     "Usage: transfer [--config=FILE] [--checkpoint=FILE] [--results=FILE] "
+                     "[--out=DIR]");
+  return bevel::ExitWith(Run());
+}
