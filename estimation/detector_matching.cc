@@ -15,8 +15,8 @@ int NearestMatch(const std::vector<nuscenes::ResultBox>& boxes,
   for (size_t i = 0; i < boxes.size(); ++i) {
     const nuscenes::ResultBox& b = boxes[i];
     if (b.name != config.detection_class || b.score < config.min_score) continue;
-    const double d = std::hypot(b.translation[0] - center_global.x(),
-                                b.translation[1] - center_global.y());
+    const double d =
+        std::hypot(b.translation[0] - center_global.x(), b.translation[1] - center_global.y());
     if (d <= best_d && (best < 0 || d < best_d)) {
       best = static_cast<int>(i);
       best_d = d;
@@ -70,8 +70,7 @@ absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(
     if (!truth.ok()) return truth.status();
     auto final_token = nuscenes::Token::Parse(w->frames(w->frames_size() - 1).sample_token());
     if (!final_token.ok()) return final_token.status();
-    const int32_t final_sd =
-        nusc.SampleDataOf(nusc.FindSample(*final_token), reference_channel);
+    const int32_t final_sd = nusc.SampleDataOf(nusc.FindSample(*final_token), reference_channel);
     const nuscenes::EgoPose& final_ego = nusc.ego_poses()[nusc.sample_data()[final_sd].ego_pose];
     dw.boxes = *truth;
     for (int k = 0; k < w->frames_size(); ++k) {
@@ -81,7 +80,7 @@ absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(
       global.size_wlh_m = r.size_wlh;
       global.rotation = r.rotation;
       const geometry::Box3d ego = nuscenes::BoxToEgo(global, final_ego);
-      dw.boxes[k].box = {ego.center_m.x(), ego.center_m.y(), ego.center_m.z(), ego.size_wlh_m[1],
+      dw.boxes[k].box = {ego.center_m.x(),  ego.center_m.y(),  ego.center_m.z(), ego.size_wlh_m[1],
                          ego.size_wlh_m[0], ego.size_wlh_m[2], ego.yaw_rad()};
       if (k + 1 == w->frames_size()) {
         dw.detector_velocity =

@@ -51,10 +51,9 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
     match.min_score = tc.min_score();
     match.threshold_m = tc.thresholds_m(t);
     estimation::MatchSummary summary;
-    BEVEL_ASSIGN_OR_RETURN(auto matched,
-                           estimation::MatchWindows(nusc, eval_windows, results, match,
-                                                    config.windows().reference_channel(),
-                                                    &summary));
+    BEVEL_ASSIGN_OR_RETURN(
+        auto matched, estimation::MatchWindows(nusc, eval_windows, results, match,
+                                               config.windows().reference_channel(), &summary));
     TransferRow row;
     row.threshold_m = match.threshold_m;
     row.target_frames = summary.target_frames;
@@ -82,8 +81,8 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
                  static_cast<long long>(row.complete_windows), tune_w.size(), held_w.size());
     row.windows = static_cast<int64_t>(held_w.size());
     if (held_w.empty() || tune_w.empty()) {
-      row.pretrained_mps = row.finetuned_mps = row.detector_mps = row.fd_mps =
-          row.kalman_rts_mps = std::nan("");
+      row.pretrained_mps = row.finetuned_mps = row.detector_mps = row.fd_mps = row.kalman_rts_mps =
+          std::nan("");
       rows.push_back(row);
       continue;
     }

@@ -21,8 +21,7 @@ struct TransferRow {
   double threshold_m = 0;
   int64_t target_frames = 0, matched_frames = 0, complete_windows = 0;
   int64_t windows = 0;  // held-out windows scored
-  double pretrained_mps = 0, finetuned_mps = 0, detector_mps = 0, fd_mps = 0,
-         kalman_rts_mps = 0;
+  double pretrained_mps = 0, finetuned_mps = 0, detector_mps = 0, fd_mps = 0, kalman_rts_mps = 0;
 };
 
 // Runs the diagnostic with the model of `checkpoint`; fine-tuned checkpoints and the refined

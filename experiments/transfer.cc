@@ -9,8 +9,8 @@
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic_detector.h"
-#include "experiments/pipeline.h"
 #include "experiments/detector_transfer.h"
+#include "experiments/pipeline.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
@@ -27,9 +27,9 @@ namespace {
 absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
-                         ex::StartRun(absl::GetFlag(FLAGS_config),
-                                      "experiments/configs/demo.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
   bevel::nuscenes::Results results;
@@ -45,13 +45,13 @@ absl::Status Run() {
     std::fprintf(stderr, "results: %s\n", problem.c_str());
   }
   BEVEL_ASSIGN_OR_RETURN(
-      auto rows, ex::RunTransfer(*nusc, index, config,
-                                 bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)), results,
-                                 out));
+      auto rows,
+      ex::RunTransfer(*nusc, index, config, bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)),
+                      results, out));
   const std::string md = ex::TransferMarkdown(rows);
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/report.md"), md));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/report.json"),
-                                                   absl::StrCat("{", ex::TransferJson(rows), "}\n")));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
+      absl::StrCat(out, "/report.json"), absl::StrCat("{", ex::TransferJson(rows), "}\n")));
   std::printf("%s\nwrote %s: report.md, report.json, refined_results.json\n", md.c_str(),
               out.c_str());
   return absl::OkStatus();

@@ -28,6 +28,7 @@ cc_binary(
     name = "render_bev",
     srcs = ["render_bev.cc"],
     deps = [
+        "//estimation:box_noise",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",

@@ -18,6 +18,7 @@
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/sweeps.h"
+#include "estimation/box_noise.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "perception/bev/bev_render.h"
 #include "perception/geometry/rigid_transform.h"
@@ -45,6 +46,8 @@ ABSL_FLAG(double, extent_m, -1, "Grid side, m (default 100).");
 ABSL_FLAG(double, cell_size_m, -1, "Cell side, m (default 0.2).");
 ABSL_FLAG(int32_t, nsweeps, -1, "Sweeps per keyframe (default 10).");
 ABSL_FLAG(int32_t, crops, 4, "Crops to draw, of the cars nearest the ego (dataroot mode).");
+ABSL_FLAG(uint64_t, noise_seed, 7,
+          "Seed of the SPEC.md section 7 box noise for the noisy boxes (dataroot mode).");
 
 namespace {
 
@@ -103,6 +106,7 @@ absl::Status Run() {
   bevel::nuscenes::PointCloud cloud, crop_cloud;
   std::vector<DrawnBox> boxes;
   std::vector<bevel::geometry::Box3d> cars;
+  std::vector<bevel::estimation::BoxState> noisy_cars;  // the model's input boxes
   std::string title;
   if (!absl::GetFlag(FLAGS_pcd).empty()) {
     const std::string path = bevel::ResolveUserPath(absl::GetFlag(FLAGS_pcd));
@@ -146,6 +150,19 @@ absl::Status Run() {
                        box.yaw_rad(), car ? 0.2 : 0.9, car ? 1.0 : 0.5, car ? 0.3 : 0.1});
       if (car) cars.push_back(box);
     }
+    // Noisy boxes as the model sees them: the line of sight from this keyframe's ego origin.
+    bevel::estimation::NoiseConfig noise_config;
+    BEVEL_RETURN_IF_ERROR(bevel::estimation::ResolveNoiseConfig(&noise_config));
+    const bevel::estimation::BoxNoise noise(noise_config);
+    bevel::estimation::NoiseRng rng(absl::GetFlag(FLAGS_noise_seed));
+    for (const auto& box : cars) {
+      const bevel::estimation::BoxState truth{
+          box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
+          box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+      const auto n = noise.Perturb(truth, Eigen::Vector2d::Zero(), rng);
+      noisy_cars.push_back(n);
+      boxes.push_back({n.x, n.y, n.l, n.w, n.yaw, 1.0, 0.2, 0.8});
+    }
     title = absl::StrCat(nusc->scenes()[nusc->samples()[sample].scene].name, " sample ",
                          nusc->samples()[sample].token.ToString());
   }
@@ -159,29 +176,36 @@ absl::Status Run() {
     BEVEL_RETURN_IF_ERROR(bevel::bev::WriteChannelPng(
         image, ch, config.extent_m(), config.cell_size_m(), 2, boxes,
         absl::StrCat(title, ": ", bevel::bev::ChannelName(config, ch),
-                     boxes.empty() ? "" : "; boxes: green car, orange other"),
+                     boxes.empty() ? "" : "; boxes: green car, orange other, magenta noisy car"),
         absl::StrCat(out, "/bev_channel", ch, ".png")));
   }
-  // Crops of the nearest cars, centred on their boxes, heading up.
-  std::sort(cars.begin(), cars.end(),
-            [](const bevel::geometry::Box3d& a, const bevel::geometry::Box3d& b) {
-              return std::hypot(a.center_m.x(), a.center_m.y()) <
-                     std::hypot(b.center_m.x(), b.center_m.y());
-            });
+  // Crops of the nearest cars, centred on their noisy boxes (as the model sees them), heading
+  // up; the ground-truth box is drawn where it lies in that frame.
+  std::vector<size_t> order(cars.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return std::hypot(cars[a].center_m.x(), cars[a].center_m.y()) <
+           std::hypot(cars[b].center_m.x(), cars[b].center_m.y());
+  });
   bevel::bev::CropConfig crop;
   BEVEL_RETURN_IF_ERROR(bevel::bev::ResolveCropConfig(&crop));
   bevel::bev::BevRasterizer crop_rasterizer(bevel::bev::CropGridConfig(config, crop));
   int written = 0;
-  for (size_t k = 0; k < cars.size() && written < absl::GetFlag(FLAGS_crops); ++k) {
+  for (size_t k = 0; k < order.size() && written < absl::GetFlag(FLAGS_crops); ++k) {
     BevImage crop_image;
-    const auto& box = cars[k];
-    crop_rasterizer.RasterizeCrop(crop_cloud.xyzi.data(), crop_cloud.size(), 4, box.center_m.x(),
-                                  box.center_m.y(), box.yaw_rad(), &crop_image);
-    const std::vector<DrawnBox> own = {
-        {0, 0, box.size_wlh_m[1], box.size_wlh_m[0], 0, 0.2, 1.0, 0.3}};
+    const auto& box = cars[order[k]];
+    const auto& n = noisy_cars[order[k]];
+    crop_rasterizer.RasterizeCrop(crop_cloud.xyzi.data(), crop_cloud.size(), 4, n.x, n.y, n.yaw,
+                                  &crop_image);
+    const double c = std::cos(n.yaw), sn = std::sin(n.yaw);
+    const double dx = box.center_m.x() - n.x, dy = box.center_m.y() - n.y;
+    const std::vector<DrawnBox> own = {{c * dx + sn * dy, -sn * dx + c * dy, box.size_wlh_m[1],
+                                        box.size_wlh_m[0], box.yaw_rad() - n.yaw, 0.2, 1.0, 0.3},
+                                       {0, 0, n.l, n.w, 0, 1.0, 0.2, 0.8}};
     BEVEL_RETURN_IF_ERROR(bevel::bev::WriteChannelPng(
         crop_image, 2, crop.size_cells() * crop.cell_size_m(), crop.cell_size_m(), 6, own,
-        absl::StrFormat("car %.1f m away, max z", std::hypot(box.center_m.x(), box.center_m.y())),
+        absl::StrFormat("car %.1f m away, max z; centred on the noisy box (magenta), truth green",
+                        std::hypot(box.center_m.x(), box.center_m.y())),
         absl::StrCat(out, "/crop", written, ".png")));
     ++written;
   }

@@ -18,14 +18,15 @@ ABSL_FLAG(std::string, version, "v1.0-trainval", "The version under --dataroot."
 namespace {
 
 absl::Status Run() {
-  if (absl::GetFlag(FLAGS_results).empty()) return absl::InvalidArgumentError("--results is required");
-  BEVEL_ASSIGN_OR_RETURN(auto results,
-                         bevel::nuscenes::ReadResults(bevel::ResolveUserPath(absl::GetFlag(FLAGS_results))));
+  if (absl::GetFlag(FLAGS_results).empty())
+    return absl::InvalidArgumentError("--results is required");
+  BEVEL_ASSIGN_OR_RETURN(auto results, bevel::nuscenes::ReadResults(
+                                           bevel::ResolveUserPath(absl::GetFlag(FLAGS_results))));
   std::unique_ptr<bevel::nuscenes::NuScenes> nusc;
   if (!absl::GetFlag(FLAGS_dataroot).empty()) {
-    BEVEL_ASSIGN_OR_RETURN(nusc, bevel::nuscenes::NuScenes::Load(
-                                     bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
-                                     absl::GetFlag(FLAGS_version)));
+    BEVEL_ASSIGN_OR_RETURN(
+        nusc, bevel::nuscenes::NuScenes::Load(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
+                                              absl::GetFlag(FLAGS_version)));
   }
   std::map<std::string, size_t> per_class;
   for (const auto& [sample, boxes] : results.boxes) {

@@ -19,8 +19,8 @@ class BoxError {
   BoxError(const std::string& path, const std::string& sample, size_t index)
       : path_(path), sample_(sample), index_(index) {}
   absl::Status operator()(absl::string_view field, absl::string_view what) const {
-    return absl::InvalidArgumentError(absl::StrCat(path_, ": results[\"", sample_, "\"][",
-                                                   index_, "].", field, ": ", what));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path_, ": results[\"", sample_, "\"][", index_, "].", field, ": ", what));
   }
 
  private:
@@ -44,7 +44,8 @@ absl::Status ReadArray(const object& box, const char* field, const BoxError& err
     double d;
     if (v.get(d) != simdjson::SUCCESS) {
       int64_t n;
-      if (v.get(n) != simdjson::SUCCESS) return error(field, absl::StrCat("[", i, "] is not a number"));
+      if (v.get(n) != simdjson::SUCCESS)
+        return error(field, absl::StrCat("[", i, "] is not a number"));
       d = static_cast<double>(n);
     }
     if (!std::isfinite(d)) return error(field, absl::StrCat("[", i, "] is not finite"));
@@ -61,8 +62,7 @@ absl::Status ReadString(const object& box, const char* field, const BoxError& er
   return absl::OkStatus();
 }
 
-absl::Status ReadNumber(const object& box, const char* field, const BoxError& error,
-                        double* out) {
+absl::Status ReadNumber(const object& box, const char* field, const BoxError& error, double* out) {
   element v;
   if (box[field].get(v) != simdjson::SUCCESS) return error(field, "missing");
   if (v.get(*out) != simdjson::SUCCESS) {
@@ -102,7 +102,7 @@ size_t Results::num_boxes() const {
 
 const std::vector<std::string>& DetectionClasses() {
   static const auto* classes = new std::vector<std::string>{
-      "car",        "truck",   "bus",     "trailer",       "construction_vehicle",
+      "car",        "truck",      "bus",     "trailer",      "construction_vehicle",
       "pedestrian", "motorcycle", "bicycle", "traffic_cone", "barrier"};
   return *classes;
 }
@@ -181,21 +181,21 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
   for (const std::string& sample : results.samples) {
     const auto& boxes = results.boxes.at(sample);
     if (boxes.size() > kMaxBoxesPerSample) {
-      problems.push_back(absl::StrCat("sample ", sample, ": ", boxes.size(),
-                                      " boxes, at most ", kMaxBoxesPerSample, " are allowed"));
+      problems.push_back(absl::StrCat("sample ", sample, ": ", boxes.size(), " boxes, at most ",
+                                      kMaxBoxesPerSample, " are allowed"));
     }
     for (size_t i = 0; i < boxes.size(); ++i) {
       if (!classes.count(boxes[i].name)) {
-        problems.push_back(absl::StrCat("sample ", sample, " box ", i, ": unknown class \"",
-                                        boxes[i].name, "\""));
+        problems.push_back(
+            absl::StrCat("sample ", sample, " box ", i, ": unknown class \"", boxes[i].name, "\""));
       }
       if (boxes[i].sample_token != sample) {
         problems.push_back(absl::StrCat("sample ", sample, " box ", i, ": sample_token ",
                                         boxes[i].sample_token, " differs from its key"));
       }
       if (boxes[i].score < 0 || boxes[i].score > 1) {
-        problems.push_back(absl::StrCat("sample ", sample, " box ", i, ": score ",
-                                        boxes[i].score, " outside [0, 1]"));
+        problems.push_back(absl::StrCat("sample ", sample, " box ", i, ": score ", boxes[i].score,
+                                        " outside [0, 1]"));
       }
     }
     if (nusc != nullptr) {
@@ -235,8 +235,8 @@ std::string ResultsToJson(const Results& results) {
     bool first = true;
     for (const ResultBox& b : results.boxes.at(sample)) {
       absl::StrAppend(&out, first ? "" : ", ", "{\"sample_token\": ", Quote(b.sample_token),
-                      ", \"translation\": ", Array(b.translation), ", \"size\": ",
-                      Array(b.size_wlh), ", \"rotation\": ", Array(b.rotation),
+                      ", \"translation\": ", Array(b.translation),
+                      ", \"size\": ", Array(b.size_wlh), ", \"rotation\": ", Array(b.rotation),
                       ", \"velocity\": ", Array(b.velocity));
       if (results.tracking) {
         absl::StrAppend(&out, ", \"tracking_id\": ", Quote(b.tracking_id),

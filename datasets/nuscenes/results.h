@@ -23,11 +23,11 @@ inline constexpr int kMaxBoxesPerSample = 500;
 struct ResultBox {
   std::string sample_token;
   std::array<double, 3> translation{};  // global, m
-  std::array<double, 3> size_wlh{};      // m
-  std::array<double, 4> rotation{};      // w, x, y, z; global
-  std::array<double, 2> velocity{};      // global vx, vy, m/s
-  std::string name;                      // detection_name or tracking_name
-  double score = 0;                      // detection_score or tracking_score
+  std::array<double, 3> size_wlh{};     // m
+  std::array<double, 4> rotation{};     // w, x, y, z; global
+  std::array<double, 2> velocity{};     // global vx, vy, m/s
+  std::string name;                     // detection_name or tracking_name
+  double score = 0;                     // detection_score or tracking_score
   std::string attribute_name;
   std::string tracking_id;  // tracking files only
 };
@@ -52,8 +52,9 @@ absl::StatusOr<Results> ReadResults(const std::string& path);
 // sample, a box whose sample_token differs from its key, and, given a dataset, samples that
 // are not in it and samples of it that are missing from the file (with `expected_samples`,
 // only those are required).
-std::vector<std::string> ValidateResults(const Results& results, const NuScenes* nusc,
-                                         const std::vector<std::string>* expected_samples = nullptr);
+std::vector<std::string> ValidateResults(
+    const Results& results, const NuScenes* nusc,
+    const std::vector<std::string>* expected_samples = nullptr);
 
 // The file back as JSON, every number with full precision; ReadResults(WriteResults(r)) == r.
 std::string ResultsToJson(const Results& results);

@@ -73,8 +73,7 @@ nuscenes::Results SyntheticDetections(const nuscenes::NuScenes& nusc,
         if (rng.Uniform() < config.miss_probability()) continue;  // draws above stay in step
         nuscenes::ResultBox b;
         b.sample_token = token;
-        b.translation = {ann.translation[0] + t.ox, ann.translation[1] + t.oy,
-                         ann.translation[2]};
+        b.translation = {ann.translation[0] + t.ox, ann.translation[1] + t.oy, ann.translation[2]};
         b.size_wlh = {ann.size_wlh[0] * t.size_factor, ann.size_wlh[1] * t.size_factor,
                       ann.size_wlh[2] * t.size_factor};
         const double yaw = geometry::YawOf(ann.rotation) + yaw_noise;

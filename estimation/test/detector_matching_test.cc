@@ -14,8 +14,8 @@ nuscenes::ResultBox Box(double x, double y, const std::string& name, double scor
 }
 
 TEST(NearestMatchTest, NearestWins) {
-  const std::vector<nuscenes::ResultBox> boxes = {Box(11.5, 0, "car", 0.9), Box(10.4, 0.3, "car", 0.5),
-                                                  Box(9.0, 0, "car", 0.9)};
+  const std::vector<nuscenes::ResultBox> boxes = {
+      Box(11.5, 0, "car", 0.9), Box(10.4, 0.3, "car", 0.5), Box(9.0, 0, "car", 0.9)};
   MatchConfig config;
   EXPECT_EQ(NearestMatch(boxes, {10, 0}, config), 1);  // 0.5 m beats 1.0 m and 1.5 m
 }
@@ -24,7 +24,7 @@ TEST(NearestMatchTest, ThresholdEdgesArePlanarAndInclusive) {
   MatchConfig config;
   config.threshold_m = 2.0;
   std::vector<nuscenes::ResultBox> boxes = {Box(12.0, 0, "car", 0.9)};
-  boxes[0].translation[2] = 50;  // height does not count
+  boxes[0].translation[2] = 50;                        // height does not count
   EXPECT_EQ(NearestMatch(boxes, {10, 0}, config), 0);  // exactly 2 m
   boxes[0].translation[0] = 12.001;
   EXPECT_EQ(NearestMatch(boxes, {10, 0}, config), -1);
@@ -33,8 +33,8 @@ TEST(NearestMatchTest, ThresholdEdgesArePlanarAndInclusive) {
 }
 
 TEST(NearestMatchTest, ScoreCutOffAndClassFilter) {
-  const std::vector<nuscenes::ResultBox> boxes = {Box(10.1, 0, "car", 0.29), Box(10.2, 0, "truck", 0.9),
-                                                  Box(11.0, 0, "car", 0.3)};
+  const std::vector<nuscenes::ResultBox> boxes = {
+      Box(10.1, 0, "car", 0.29), Box(10.2, 0, "truck", 0.9), Box(11.0, 0, "car", 0.3)};
   MatchConfig config;
   EXPECT_EQ(NearestMatch(boxes, {10, 0}, config), 2);  // 0.29 < 0.3 and the truck skipped
   config.min_score = 0.31;

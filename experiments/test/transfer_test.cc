@@ -20,20 +20,37 @@ namespace {
 TEST(TransferTest, FineTunesWithFrozenEncodersAndRefinesOnlyVelocities) {
   const std::string tmp = std::getenv("TEST_TMPDIR");
   const std::string path = absl::StrCat(tmp, "/transfer.textproto");
-  ASSERT_OK(WriteFileAtomically(path, absl::StrCat(R"pb(
-    name: "transfer_test"
-    data { dataroot: ")pb", tmp, R"pb(/data" version: "v1.0-synthetic-tiny" synthetic_preset: "tiny" }
-    windows { split_file: "splits.textproto" }
-    input { bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 } }
-    model {
-      bev_stem_channels: 8 bev_stage_channels: [8, 16] bev_blocks_per_stage: 1
-      bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [8, 16] crop_pool_cells: 2
-      crop_embed_dim: 16 box_embed_dim: 16 transformer_ffn_dim: 32 head_hidden_dim: 32
-    }
-    train { epochs: 2 batch_size: 8 accumulation_steps: 1 }
-    eval_split: "train"  # tiny has few val windows; this tests the mechanics
-    transfer { thresholds_m: [5] finetune_epochs: 2 }
-  )pb")));
+  ASSERT_OK(WriteFileAtomically(
+      path, absl::StrCat(
+                R"pb(
+                  name: "transfer_test"
+                  data { dataroot: ")pb",
+                tmp, R"pb(/data " version: " v1 .0 - synthetic - tiny " synthetic_preset: " tiny " }
+                          windows { split_file: "splits.textproto" }
+                          input {
+                            bev { extent_m: 100 cell_size_m: 4 }
+                            crop { size_cells: 16 cell_size_m: 1 }
+                          }
+                          model {
+                            bev_stem_channels: 8
+                            bev_stage_channels: [ 8, 16 ]
+                            bev_blocks_per_stage: 1
+                            bev_pool_cells: 2
+                            bev_embed_dim: 16
+                            crop_channels: [ 8, 16 ]
+                            crop_pool_cells: 2
+                            crop_embed_dim: 16
+                            box_embed_dim: 16
+                            transformer_ffn_dim: 32
+                            head_hidden_dim: 32
+                          }
+                          train { epochs: 2 batch_size: 8 accumulation_steps: 1 }
+                          eval_split: "train"  # tiny has few val windows; this tests the mechanics
+                          transfer {
+                            thresholds_m: [ 5 ]
+                            finetune_epochs: 2
+                          }
+                )pb")));
   ASSERT_OK_AND_ASSIGN(ExperimentConfig config, LoadExperimentConfig(path, ""));
   ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
   ASSERT_OK_AND_ASSIGN(auto index, PrepareWindows(*nusc, &config, tmp));
@@ -53,7 +70,8 @@ TEST(TransferTest, FineTunesWithFrozenEncodersAndRefinesOnlyVelocities) {
   // Frozen encoders bit-identical to the pretrained ones; the rest moved.
   learning::CheckpointMeta a, b;
   ASSERT_OK_AND_ASSIGN(auto pretrained, learning::LoadCheckpoint(checkpoint, &a));
-  ASSERT_OK_AND_ASSIGN(auto tuned, learning::LoadCheckpoint(absl::StrCat(tmp, "/transfer_5m.pt"), &b));
+  ASSERT_OK_AND_ASSIGN(auto tuned,
+                       learning::LoadCheckpoint(absl::StrCat(tmp, "/transfer_5m.pt"), &b));
   auto tensors = [](learning::TemporalVelocityPredictor& m) {
     std::map<std::string, torch::Tensor> out;
     for (const auto& p : m->named_parameters()) out[p.key()] = p.value();

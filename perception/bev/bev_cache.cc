@@ -50,8 +50,7 @@ std::string EncodeSparseHalf(const BevImage& image) {
   return out;
 }
 
-absl::Status DecodeSparseHalf(const std::string& bytes, const std::string& source,
-                              BevImage* out) {
+absl::Status DecodeSparseHalf(const std::string& bytes, const std::string& source, BevImage* out) {
   constexpr size_t kHeader = 4 + 5 * sizeof(uint32_t);
   if (bytes.size() < kHeader || std::memcmp(bytes.data(), kMagic, 4) != 0) {
     return absl::DataLossError(absl::StrCat(source, ": not a BEV cache file (bad header)"));
@@ -61,8 +60,8 @@ absl::Status DecodeSparseHalf(const std::string& bytes, const std::string& sourc
   const auto [version, channels, rows, cols, occupied] =
       std::tuple{header[0], header[1], header[2], header[3], header[4]};
   if (version != kVersion) {
-    return absl::DataLossError(absl::StrCat(source, ": BEV cache version ", version,
-                                            ", this build reads ", kVersion));
+    return absl::DataLossError(
+        absl::StrCat(source, ": BEV cache version ", version, ", this build reads ", kVersion));
   }
   const uint64_t plane = static_cast<uint64_t>(rows) * cols;
   const uint64_t expected = kHeader + occupied * (sizeof(uint32_t) + channels * sizeof(uint16_t));

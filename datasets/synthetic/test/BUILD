@@ -27,3 +27,17 @@ cc_test(
         "//tools/base:textproto",
     ],
 )
+
+# Not a test: tools/run_benchmarks.sh, or bazel run -c opt //datasets/synthetic/test:lidar_benchmark
+cc_binary(
+    name = "lidar_benchmark",
+    srcs = ["lidar_benchmark.cc"],
+    tags = ["benchmark"],
+    deps = [
+        "//datasets/synthetic:lidar_sim",
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:world",
+        "//perception/geometry:rigid_transform",
+        "//third_party:benchmark_main",
+    ],
+)

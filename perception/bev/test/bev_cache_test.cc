@@ -18,7 +18,7 @@ BevImage Image() {
   config.set_cell_size_m(1);
   EXPECT_OK(ResolveBevConfig(&config));
   BevRasterizer rasterizer(config);
-  const float points[] = {0.5f, 0.5f, 0.1f, 10.0f, 0.6f, 0.4f, 1.3f, 200.0f,
+  const float points[] = {0.5f,  0.5f, 0.1f,  10.0f, 0.6f, 0.4f,  1.3f, 200.0f,
                           -3.5f, 2.5f, -0.7f, 55.0f, 3.9f, -3.9f, 2.9f, 1.0f};
   BevImage image;
   rasterizer.Rasterize(points, 4, 4, &image);
