@@ -60,6 +60,8 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   input.set_num_frames(config.windows().num_frames());
   input.set_reference_channel(config.windows().reference_channel());
   *input.mutable_estimators() = config.estimators();
+  if (!input.bev_cache_dir().empty())
+    input.set_bev_cache_dir(ResolveUserPath(input.bev_cache_dir()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));

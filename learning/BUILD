@@ -41,9 +41,11 @@ cc_library(
         "//estimation:box_noise",
         "//estimation:estimators",
         "//estimation:track",
+        "//perception/bev:bev_cache",
         "//perception/bev:bev_rasterizer",
         "//third_party:absl",
         "//third_party:eigen",
+        "//tools/base:file",
         "//tools/base:parallel",
     ],
 )

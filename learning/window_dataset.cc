@@ -9,6 +9,8 @@
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "estimation/estimators.h"
+#include "perception/bev/bev_cache.h"
+#include "tools/base/file.h"
 #include "tools/base/parallel.h"
 
 namespace bevel::learning {
@@ -135,6 +137,13 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
   }
 
   // Each keyframe once: its full BEV and its crop-sweep points, both in its ego frame.
+  if (!input.bev_cache_dir().empty()) {
+    absl::Status s = MakeDirectories(input.bev_cache_dir());
+    if (!s.ok()) return s;
+  }
+  // The cache key: a hash of the BEV config, so that another grid never reads these files.
+  const std::string bev_key = absl::StrCat(
+      absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16));
   const size_t total = data->keyframes_.size();
   std::vector<absl::Status> status(total);
   std::atomic<size_t> done{0};
@@ -147,16 +156,50 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     options.channel = channel;
     options.frame = nuscenes::SweepFrame::kReferenceEgo;
     options.nsweeps = input.bev().nsweeps();
-    auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
-    if (!cloud.ok()) {
-      status[i] = cloud.status();
-      return;
-    }
     bev::BevImage image;
-    rasterizer.Rasterize(cloud->xyzi.data(), cloud->size(), 4, &image);
+    const std::string cache_path =
+        input.bev_cache_dir().empty()
+            ? ""
+            : absl::StrCat(input.bev_cache_dir(), "/", nusc.samples()[kf.sample].token.ToString(),
+                           "_", bev_key, ".bevc");
+    bool cached = false;
+    if (!cache_path.empty() && FileExists(cache_path)) {
+      auto bytes = ReadFileToString(cache_path);
+      absl::Status s =
+          bytes.ok() ? bev::DecodeSparseHalf(*bytes, cache_path, &image) : bytes.status();
+      if (s.ok() && image.data.size() != static_cast<size_t>(data->channels_) * data->bev_cells_ *
+                                             data->bev_cells_) {
+        s = absl::DataLossError(absl::StrCat(cache_path, ": cached BEV has the wrong shape"));
+      }
+      if (!s.ok()) {
+        status[i] = s;
+        return;
+      }
+      cached = true;
+    }
+    if (!cached) {
+      auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
+      if (!cloud.ok()) {
+        status[i] = cloud.status();
+        return;
+      }
+      rasterizer.Rasterize(cloud->xyzi.data(), cloud->size(), 4, &image);
+      if (!cache_path.empty()) {
+        absl::Status s = WriteFileAtomically(cache_path, bev::EncodeSparseHalf(image));
+        if (!s.ok()) {
+          status[i] = s;
+          return;
+        }
+        // Train on exactly what a later run reads back.
+        bev::DecodeSparseHalf(bev::EncodeSparseHalf(image), cache_path, &image).IgnoreError();
+      }
+    }
     kf.bev = std::move(image.data);
-    options.nsweeps = input.crop().nsweeps();
-    cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
+    auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, [&] {
+      nuscenes::SweepOptions crop_options = options;
+      crop_options.nsweeps = input.crop().nsweeps();
+      return crop_options;
+    }());
     if (!cloud.ok()) {
       status[i] = cloud.status();
       return;

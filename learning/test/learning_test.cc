@@ -2,6 +2,7 @@
 // tiny dataset.
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 
 #include <torch/torch.h>
@@ -284,6 +285,32 @@ TEST_F(TinyTest, DatasetHasWindowsSharedKeyframesAndNoGroundTruthInInputs) {
   const float target[2] = {sa.target[0], sa.target[1]};
   EXPECT_NEAR((d.train->Decode(target, sa) - sa.label).norm(), 0.0, 1e-4);
   EXPECT_NEAR((sa.prior - estimation::FiniteDifference(sa.noisy)).norm(), 0.0, 1e-12);
+}
+
+TEST_F(TinyTest, BevCacheIsWrittenOnceAndReadBack) {
+  const ModelConfig model = SmallModel();
+  InputConfig cached = SmallInput();
+  cached.set_bev_cache_dir(TmpPath("bev_cache"));
+  ASSERT_OK_AND_ASSIGN(auto plain,
+                       WindowDataset::Build(*nusc_, Split("train"), SmallInput(), model, 2));
+  ASSERT_OK_AND_ASSIGN(auto first, WindowDataset::Build(*nusc_, Split("train"), cached, model, 2));
+  ASSERT_OK_AND_ASSIGN(auto second, WindowDataset::Build(*nusc_, Split("train"), cached, model, 2));
+  ASSERT_EQ(first->keyframes().size(), plain->keyframes().size());
+  for (size_t k = 0; k < plain->keyframes().size(); ++k) {
+    const auto& a = plain->keyframes()[k].bev;
+    const auto& b = first->keyframes()[k].bev;
+    EXPECT_EQ(b, second->keyframes()[k].bev) << k;  // the first run trains on what it cached
+    for (size_t i = 0; i < a.size(); ++i) {
+      ASSERT_NEAR(b[i], a[i], std::abs(a[i]) / 2048 + 1e-7) << k << " " << i;
+    }
+  }
+  // A corrupt cache file is an error naming it, not a silent re-rasterization.
+  for (const auto& entry : std::filesystem::directory_iterator(TmpPath("bev_cache"))) {
+    std::ofstream(entry.path()) << "junk";
+    break;
+  }
+  EXPECT_THAT(WindowDataset::Build(*nusc_, Split("train"), cached, model, 2).status(),
+              StatusIs(absl::StatusCode::kDataLoss, HasSubstr(".bevc")));
 }
 
 TEST_F(TinyTest, ShortRunLowersValidationLossAndIsDeterministic) {
