@@ -73,8 +73,58 @@ std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s) 
   return f;
 }
 
+void TileCropPoints(std::vector<float> xyzi, Keyframe* kf) {
+  const size_t n = xyzi.size() / 4;
+  double min_x = 0, min_y = 0, max_x = 0, max_y = 0;
+  for (size_t i = 0; i < n; ++i) {
+    min_x = std::min<double>(min_x, xyzi[4 * i]);
+    max_x = std::max<double>(max_x, xyzi[4 * i]);
+    min_y = std::min<double>(min_y, xyzi[4 * i + 1]);
+    max_y = std::max<double>(max_y, xyzi[4 * i + 1]);
+  }
+  const double tile = Keyframe::kCropTileM;
+  kf->tile_origin_x = min_x;
+  kf->tile_origin_y = min_y;
+  kf->tile_rows = static_cast<int>((max_x - min_x) / tile) + 1;
+  kf->tile_cols = static_cast<int>((max_y - min_y) / tile) + 1;
+  const size_t tiles = static_cast<size_t>(kf->tile_rows) * kf->tile_cols;
+  std::vector<uint32_t> tile_of(n);
+  kf->tile_begin.assign(tiles + 1, 0);
+  for (size_t i = 0; i < n; ++i) {
+    const int r = static_cast<int>((xyzi[4 * i] - min_x) / tile);
+    const int c = static_cast<int>((xyzi[4 * i + 1] - min_y) / tile);
+    tile_of[i] = static_cast<uint32_t>(std::min(r, kf->tile_rows - 1) * kf->tile_cols +
+                                       std::min(c, kf->tile_cols - 1));
+    ++kf->tile_begin[tile_of[i] + 1];
+  }
+  for (size_t t = 0; t < tiles; ++t) kf->tile_begin[t + 1] += kf->tile_begin[t];
+  std::vector<uint32_t> next(kf->tile_begin.begin(), kf->tile_begin.end() - 1);
+  kf->crop_points.resize(xyzi.size());
+  for (size_t i = 0; i < n; ++i) {
+    std::copy_n(&xyzi[4 * i], 4, &kf->crop_points[4 * static_cast<size_t>(next[tile_of[i]]++)]);
+  }
+}
+
+void Keyframe::GatherNear(double x, double y, double radius_m, std::vector<float>* out) const {
+  if (tile_rows == 0) return;
+  auto clamp_index = [](double v, int n) {
+    return std::max(0, std::min(n - 1, static_cast<int>(std::floor(v))));
+  };
+  const int r0 = clamp_index((x - radius_m - tile_origin_x) / kCropTileM, tile_rows);
+  const int r1 = clamp_index((x + radius_m - tile_origin_x) / kCropTileM, tile_rows);
+  const int c0 = clamp_index((y - radius_m - tile_origin_y) / kCropTileM, tile_cols);
+  const int c1 = clamp_index((y + radius_m - tile_origin_y) / kCropTileM, tile_cols);
+  for (int r = r0; r <= r1; ++r) {
+    const size_t begin = tile_begin[r * tile_cols + c0], end = tile_begin[r * tile_cols + c1 + 1];
+    out->insert(out->end(), crop_points.begin() + 4 * begin, crop_points.begin() + 4 * end);
+  }
+}
+
 WindowDataset::WindowDataset(const InputConfig& input, const ModelConfig& model)
     : input_(input), model_(model) {
+  // Half the crop's diagonal, plus a cell of slack: every point a crop can hold is this near.
+  crop_half_diagonal_m_ =
+      (0.5 * std::sqrt(2.0) * input.crop().size_cells() + 1) * input.crop().cell_size_m();
   channels_ = bev::NumChannels(input.bev());
   bev_cells_ = static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
   crop_cells_ = input.crop().size_cells();
@@ -204,7 +254,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
       status[i] = cloud.status();
       return;
     }
-    kf.crop_points = std::move(cloud->xyzi);
+    TileCropPoints(std::move(cloud->xyzi), &kf);
     const size_t d = ++done;
     if (progress && (d % 16 == 0 || d == total)) {
       std::lock_guard<std::mutex> lock(progress_mutex);
@@ -237,9 +287,13 @@ void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
     const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
     const double cx = c * box.x - sn * box.y + f.tx_m;
     const double cy = sn * box.x + c * box.y + f.ty_m;
-    const std::vector<float>& points = keyframes_[f.keyframe].crop_points;
-    crop_rasterizer->RasterizeCrop(points.data(), points.size() / 4, 4, cx, cy,
-                                   box.yaw + f.theta_rad, &crop);
+    // Only the points near the crop: the rasterizer would drop the others anyway, and the
+    // result does not depend on their order (counts, extrema, exact double sums).
+    thread_local std::vector<float> near;
+    near.clear();
+    keyframes_[f.keyframe].GatherNear(cx, cy, crop_half_diagonal_m_, &near);
+    crop_rasterizer->RasterizeCrop(near.data(), near.size() / 4, 4, cx, cy, box.yaw + f.theta_rad,
+                                   &crop);
     std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
   }
   s->boxes = BoxFeatures(noisy, input_.estimators().min_dt_s());

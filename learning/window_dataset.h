@@ -33,9 +33,23 @@ namespace bevel::learning {
 
 struct Keyframe {
   int32_t sample = 0;
-  std::vector<float> bev;          // C x H x W, normalized once SetNormalization ran
-  std::vector<float> crop_points;  // x, y, z, intensity in the keyframe's ego frame
+  std::vector<float> bev;  // C x H x W, normalized once SetNormalization ran
+  // The crop sweeps' points (x, y, z, intensity in the keyframe's ego frame), grouped by
+  // square tiles of kCropTileM so that a crop reads only the tiles it overlaps: tile (i, j)
+  // (row-major from the tile_origin corner, tile_cols wide) holds the points
+  // [tile_begin[t], tile_begin[t + 1]) in their original order.
+  std::vector<float> crop_points;
+  std::vector<uint32_t> tile_begin;
+  double tile_origin_x = 0, tile_origin_y = 0;
+  int tile_rows = 0, tile_cols = 0;
+  static constexpr double kCropTileM = 8.0;
+  // Appends to `out` the points of the tiles that overlap the square of half side `radius_m`
+  // around (x, y), tile by tile.
+  void GatherNear(double x, double y, double radius_m, std::vector<float>* out) const;
 };
+
+// Groups `xyzi` by tiles (see Keyframe) into `kf`.
+void TileCropPoints(std::vector<float> xyzi, Keyframe* kf);
 
 struct DatasetFrame {
   int32_t keyframe = 0;  // into keyframes()
@@ -109,6 +123,7 @@ class WindowDataset {
   InputConfig input_;
   ModelConfig model_;
   int channels_ = 0, bev_cells_ = 0, crop_cells_ = 0;
+  double crop_half_diagonal_m_ = 0;
   std::vector<Keyframe> keyframes_;
   std::vector<DatasetWindow> windows_;
   bool normalized_ = false;

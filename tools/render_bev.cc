@@ -204,7 +204,7 @@ absl::Status Run() {
                                        {0, 0, n.l, n.w, 0, 1.0, 0.2, 0.8}};
     BEVEL_RETURN_IF_ERROR(bevel::bev::WriteChannelPng(
         crop_image, 2, crop.size_cells() * crop.cell_size_m(), crop.cell_size_m(), 6, own,
-        absl::StrFormat("car %.1f m away, max z; centred on the noisy box (magenta), truth green",
+        absl::StrFormat("car %.1f m: max z; noisy box magenta, truth green",
                         std::hypot(box.center_m.x(), box.center_m.y())),
         absl::StrCat(out, "/crop", written, ".png")));
     ++written;

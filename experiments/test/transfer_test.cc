@@ -5,6 +5,7 @@
 #include <cstdlib>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/pipeline.h"
 #include "experiments/training.h"
@@ -20,37 +21,24 @@ namespace {
 TEST(TransferTest, FineTunesWithFrozenEncodersAndRefinesOnlyVelocities) {
   const std::string tmp = std::getenv("TEST_TMPDIR");
   const std::string path = absl::StrCat(tmp, "/transfer.textproto");
-  ASSERT_OK(WriteFileAtomically(
-      path, absl::StrCat(
-                R"pb(
-                  name: "transfer_test"
-                  data { dataroot: ")pb",
-                tmp, R"pb(/data " version: " v1 .0 - synthetic - tiny " synthetic_preset: " tiny " }
-                          windows { split_file: "splits.textproto" }
-                          input {
-                            bev { extent_m: 100 cell_size_m: 4 }
-                            crop { size_cells: 16 cell_size_m: 1 }
-                          }
-                          model {
-                            bev_stem_channels: 8
-                            bev_stage_channels: [ 8, 16 ]
-                            bev_blocks_per_stage: 1
-                            bev_pool_cells: 2
-                            bev_embed_dim: 16
-                            crop_channels: [ 8, 16 ]
-                            crop_pool_cells: 2
-                            crop_embed_dim: 16
-                            box_embed_dim: 16
-                            transformer_ffn_dim: 32
-                            head_hidden_dim: 32
-                          }
-                          train { epochs: 2 batch_size: 8 accumulation_steps: 1 }
-                          eval_split: "train"  # tiny has few val windows; this tests the mechanics
-                          transfer {
-                            thresholds_m: [ 5 ]
-                            finetune_epochs: 2
-                          }
-                )pb")));
+  // A "txt" raw string: clang-format would reformat a "pb" one, quotes included.
+  const std::string text = absl::StrReplaceAll(R"txt(
+name: "transfer_test"
+data { dataroot: "DATAROOT" version: "v1.0-synthetic-tiny" synthetic_preset: "tiny" }
+windows { split_file: "splits.textproto" }
+input { bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 } }
+model {
+  bev_stem_channels: 8 bev_stage_channels: [8, 16] bev_blocks_per_stage: 1
+  bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [8, 16] crop_pool_cells: 2
+  crop_embed_dim: 16 box_embed_dim: 16 transformer_ffn_dim: 32 head_hidden_dim: 32
+}
+train { epochs: 2 batch_size: 8 accumulation_steps: 1 }
+# tiny has few val windows; this tests the mechanics
+eval_split: "train"
+transfer { thresholds_m: [5] finetune_epochs: 2 }
+)txt",
+                                               {{"DATAROOT", absl::StrCat(tmp, "/data")}});
+  ASSERT_OK(WriteFileAtomically(path, text));
   ASSERT_OK_AND_ASSIGN(ExperimentConfig config, LoadExperimentConfig(path, ""));
   ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
   ASSERT_OK_AND_ASSIGN(auto index, PrepareWindows(*nusc, &config, tmp));

@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include <torch/torch.h>
 
@@ -285,6 +286,31 @@ TEST_F(TinyTest, DatasetHasWindowsSharedKeyframesAndNoGroundTruthInInputs) {
   const float target[2] = {sa.target[0], sa.target[1]};
   EXPECT_NEAR((d.train->Decode(target, sa) - sa.label).norm(), 0.0, 1e-4);
   EXPECT_NEAR((sa.prior - estimation::FiniteDifference(sa.noisy)).norm(), 0.0, 1e-12);
+}
+
+TEST(KeyframeTest, CropsFromNearbyTilesEqualCropsFromAllPoints) {
+  // Random points around the ego, tiled; crops at many poses read only the tiles they overlap.
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> xy(-60, 60), z(-2, 4), intensity(0, 255);
+  std::vector<float> points;
+  for (int i = 0; i < 20000; ++i)
+    points.insert(points.end(), {xy(rng), xy(rng), z(rng), intensity(rng)});
+  Keyframe kf;
+  TileCropPoints(points, &kf);
+  EXPECT_EQ(kf.crop_points.size(), points.size());
+  const InputConfig input = SmallInput();
+  bev::BevRasterizer rasterizer(bev::CropGridConfig(input.bev(), input.crop()));
+  const double radius = (0.5 * std::sqrt(2.0) * 16 + 1) * 1.0;
+  for (const auto& [cx, cy, yaw] : std::vector<std::array<double, 3>>{
+           {0, 0, 0}, {10.3, -7.9, 0.7}, {-55, 58, 2.5}, {31, 4, -1.2}, {70, 70, 0.3}}) {
+    bev::BevImage all, near;
+    rasterizer.RasterizeCrop(points.data(), points.size() / 4, 4, cx, cy, yaw, &all);
+    std::vector<float> subset;
+    kf.GatherNear(cx, cy, radius, &subset);
+    EXPECT_LT(subset.size(), points.size() / 4);
+    rasterizer.RasterizeCrop(subset.data(), subset.size() / 4, 4, cx, cy, yaw, &near);
+    EXPECT_EQ(all.data, near.data) << cx << ", " << cy;
+  }
 }
 
 TEST_F(TinyTest, BevCacheIsWrittenOnceAndReadBack) {
