@@ -146,25 +146,34 @@ void DrawPanel(cairo_t* cr, const Panel& p, double x0, double y0, double w, doub
   }
   cairo_restore(cr);
 
-  // Legend, top right.
+  // Legend, top right, as wide as its longest name.
+  cairo_select_font_face(cr, "DejaVu Sans", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(cr, 12);
+  double text_w = 0;
+  for (const Series& s : p.series) {
+    cairo_text_extents_t e;
+    cairo_text_extents(cr, s.name.c_str(), &e);
+    text_w = std::max(text_w, e.x_advance);
+  }
+  const double box_w = 40 + text_w, box_x = right - box_w - 5;
   double ly = top + 10;
   index = 0;
   for (const Series& s : p.series) {
     const Rgb c = ParseColor(s.color, index++);
     if (s.name.empty()) continue;
     cairo_set_source_rgba(cr, 1, 1, 1, 0.85);
-    cairo_rectangle(cr, right - 190, ly - 8, 185, 18);
+    cairo_rectangle(cr, box_x, ly - 8, box_w, 18);
     cairo_fill(cr);
     cairo_set_source_rgb(cr, c.r, c.g, c.b);
     cairo_set_line_width(cr, 2);
     const double dash[] = {6, 4};
     cairo_set_dash(cr, dash, s.dashed ? 2 : 0, 0);
-    cairo_move_to(cr, right - 185, ly);
-    cairo_line_to(cr, right - 160, ly);
+    cairo_move_to(cr, box_x + 5, ly);
+    cairo_line_to(cr, box_x + 30, ly);
     cairo_stroke(cr);
     cairo_set_dash(cr, dash, 0, 0);
     cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
-    Text(cr, right - 154, ly, s.name, 12, 0, 0.5);
+    Text(cr, box_x + 36, ly, s.name, 12, 0, 0.5);
     ly += 18;
   }
 }

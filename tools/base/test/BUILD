@@ -51,3 +51,15 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "plot_test",
+    size = "small",
+    srcs = ["plot_test.cc"],
+    deps = [
+        "//third_party:gtest_main",
+        "//third_party:png",
+        "//tools/base:plot",
+        "//tools/base:status_matchers",
+    ],
+)
