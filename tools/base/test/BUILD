@@ -56,7 +56,9 @@ cc_test(
     name = "plot_test",
     size = "small",
     srcs = ["plot_test.cc"],
+    linkopts = ["-lfontconfig"],
     deps = [
+        "//third_party:cairo",
         "//third_party:gtest_main",
         "//third_party:png",
         "//tools/base:plot",

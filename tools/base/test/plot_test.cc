@@ -1,5 +1,7 @@
 #include "tools/base/plot.h"
 
+#include <cairo/cairo.h>
+#include <fontconfig/fontconfig.h>
 #include <png.h>
 
 #include <cstdlib>
@@ -55,6 +57,17 @@ TEST(PlotTest, UnwritablePathIsAnError) {
   ASSERT_OK(fig.WritePng(file));
   EXPECT_FALSE(fig.WritePng(file + "/x.png").ok());
 }
+
+// Releases cairo's and fontconfig's process-lifetime caches at exit, so that LeakSanitizer
+// (bazel test --config=asan) reports only real leaks.
+class ReleaseFontCaches : public ::testing::Environment {
+ public:
+  void TearDown() override {
+    cairo_debug_reset_static_data();
+    FcFini();
+  }
+};
+const auto* const kReleaseFontCaches = ::testing::AddGlobalTestEnvironment(new ReleaseFontCaches);
 
 }  // namespace
 }  // namespace bevel
