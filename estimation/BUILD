@@ -32,6 +32,7 @@ cc_library(
         "//perception/geometry:rigid_transform",
         "//third_party:absl",
         "//third_party:protobuf",
+        "//tools/base:textproto",
     ],
 )
 

@@ -5,22 +5,15 @@
 
 #include "absl/strings/str_cat.h"
 #include "perception/geometry/rigid_transform.h"
+#include "tools/base/textproto.h"
 
 namespace bevel::estimation {
 
 absl::Status ResolveNoiseConfig(NoiseConfig* c) {
   // Every field explicit, so that the run directory's config says all.
+  FillScalarDefaults(c);
   const auto* d = c->GetDescriptor();
   const auto* r = c->GetReflection();
-  for (int i = 0; i < d->field_count(); ++i) {
-    const auto* f = d->field(i);
-    if (r->HasField(*c, f)) continue;
-    if (f->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) {
-      r->SetDouble(c, f, r->GetDouble(*c, f));
-    } else if (f->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_UINT64) {
-      r->SetUInt64(c, f, r->GetUInt64(*c, f));
-    }
-  }
   for (int i = 0; i < d->field_count(); ++i) {
     const auto* f = d->field(i);
     if (f->cpp_type() != google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE) continue;

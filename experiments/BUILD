@@ -172,6 +172,7 @@ cc_library(
         "//datasets/nuscenes:sweeps",
         "//estimation:detector_matching",
         "//estimation:estimators",
+        "//estimation:evaluation",
         "//learning:predictor",
         "//learning:trainer",
         "//third_party:absl",

@@ -45,8 +45,7 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
       results, bevel::experiments::BaselineNames(), config,
       absl::StrCat("Baselines on ", config.data().version(), " ", config.eval_split()), out));
-  BEVEL_ASSIGN_OR_RETURN(std::string md, bevel::ReadFileToString(absl::StrCat(out, "/report.md")));
-  std::printf("%s\n", md.substr(0, md.find("\n## Config")).c_str());
+  BEVEL_RETURN_IF_ERROR(bevel::experiments::PrintReport(out));
   std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto\n", out.c_str());
   return absl::OkStatus();
 }

@@ -8,6 +8,7 @@
 #include "datasets/nuscenes/sweeps.h"
 #include "estimation/detector_matching.h"
 #include "estimation/estimators.h"
+#include "estimation/evaluation.h"
 #include "experiments/pipeline.h"
 #include "learning/predictor.h"
 #include "learning/trainer.h"
@@ -20,9 +21,9 @@ namespace {
 
 double MeanError(const std::vector<Eigen::Vector2d>& estimates,
                  const std::vector<Eigen::Vector2d>& labels) {
-  double sum = 0;
-  for (size_t i = 0; i < estimates.size(); ++i) sum += (estimates[i] - labels[i]).norm();
-  return estimates.empty() ? std::nan("") : sum / estimates.size();
+  std::vector<double> errors;
+  for (size_t i = 0; i < estimates.size(); ++i) errors.push_back((estimates[i] - labels[i]).norm());
+  return estimation::Stats(std::move(errors)).mean;
 }
 
 bool HeldOut(const std::string& instance_token, const TransferConfig& config) {
@@ -62,7 +63,7 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
     // Split by instance.
     std::vector<const nuscenes::Window*> tune_w, held_w;
     std::vector<estimation::Track> tune_tracks, held_tracks;
-    std::vector<const estimation::DetectorWindow*> held_dw;
+    std::vector<const estimation::DetectorWindow*> held_dw, tune_dw;
     for (const auto& dw : matched) {
       if (HeldOut(dw.window->instance_token(), tc)) {
         held_w.push_back(dw.window);
@@ -71,6 +72,7 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
       } else {
         tune_w.push_back(dw.window);
         tune_tracks.push_back(dw.boxes);
+        tune_dw.push_back(&dw);
       }
     }
     std::fprintf(stderr,
@@ -138,10 +140,6 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
           refined.boxes[sample][box].velocity = {vg.x(), vg.y()};
         }
       };
-      std::vector<const estimation::DetectorWindow*> tune_dw;
-      for (const auto& dw : matched) {
-        if (!HeldOut(dw.window->instance_token(), tc)) tune_dw.push_back(&dw);
-      }
       refine(*held, held_tracks, held_dw);
       refine(*tune, tune_tracks, tune_dw);
     }

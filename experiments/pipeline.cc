@@ -39,18 +39,12 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   BEVEL_RETURN_IF_ERROR(
       LoadTextProto(path.empty() ? default_path : ResolveUserPath(path), &config));
   DataConfig& data = *config.mutable_data();
+  FillScalarDefaults(&data);
   data.set_dataroot(ResolveUserPath(data.dataroot()));
-  data.set_version(data.version());
-  data.set_synthetic_preset(data.synthetic_preset());
-  data.set_synthetic_seed(data.synthetic_seed());
-  config.set_name(config.name());
-  config.set_seed(config.seed());
+  FillScalarDefaults(&config);
   BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
-  config.set_eval_split(config.eval_split());
-  config.set_train_split(config.train_split());
-  config.set_threads(config.threads());
   learning::InputConfig& input = *config.mutable_input();
   if (input.has_num_frames() && input.num_frames() != config.windows().num_frames()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -73,12 +67,7 @@ absl::Status ResolveTransferConfig(TransferConfig* c) {
   if (c->thresholds_m_size() == 0) {
     for (double t : {2.0, 5.0, 10.0}) c->add_thresholds_m(t);
   }
-  c->set_detection_class(c->detection_class());
-  c->set_min_score(c->min_score());
-  c->set_holdout_fraction(c->holdout_fraction());
-  c->set_split_seed(c->split_seed());
-  c->set_finetune_epochs(c->finetune_epochs());
-  c->set_finetune_learning_rate(c->finetune_learning_rate());
+  FillScalarDefaults(c);
   c->mutable_synthetic_detector()->set_seed(c->synthetic_detector().seed());
   for (double t : c->thresholds_m()) {
     if (!(t > 0)) {

@@ -25,6 +25,7 @@ cc_library(
         "//third_party:absl",
         "//third_party:protobuf",
         "//tools/base:status_macros",
+        "//tools/base:textproto",
     ],
 )
 

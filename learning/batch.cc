@@ -8,17 +8,37 @@
 
 namespace bevel::learning {
 
-std::vector<Sample> MakeSamples(const WindowDataset& data, const std::vector<size_t>& indices,
-                                const estimation::BoxNoise& noise, int threads) {
-  std::vector<Sample> out(indices.size());
+namespace {
+
+// make(i, rasterizer) for every i in [0, n), one crop rasterizer per thread.
+template <typename Make>
+std::vector<Sample> MakeInParallel(const WindowDataset& data, size_t n, int threads, Make make) {
+  std::vector<Sample> out(n);
   const bev::BevConfig grid = data.crop_grid();
   std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;
-  const int n = std::max(1, threads);
-  for (int t = 0; t < n; ++t) rasterizers.push_back(std::make_unique<bev::BevRasterizer>(grid));
-  ParallelForWorkers(indices.size(), n, [&](size_t i, int worker) {
-    out[i] = data.MakeSample(indices[i], noise, rasterizers[worker].get());
-  });
+  const int count = std::max(1, threads);
+  for (int t = 0; t < count; ++t) rasterizers.push_back(std::make_unique<bev::BevRasterizer>(grid));
+  ParallelForWorkers(n, count,
+                     [&](size_t i, int worker) { out[i] = make(i, rasterizers[worker].get()); });
   return out;
+}
+
+}  // namespace
+
+std::vector<Sample> MakeSamples(const WindowDataset& data, const std::vector<size_t>& indices,
+                                const estimation::BoxNoise& noise, int threads) {
+  return MakeInParallel(data, indices.size(), threads, [&](size_t i, bev::BevRasterizer* r) {
+    return data.MakeSample(indices[i], noise, r);
+  });
+}
+
+std::vector<Sample> MakeSamplesFromTracks(const WindowDataset& data,
+                                          const std::vector<size_t>& indices,
+                                          const std::vector<estimation::Track>& tracks,
+                                          int threads) {
+  return MakeInParallel(data, indices.size(), threads, [&](size_t i, bev::BevRasterizer* r) {
+    return data.MakeSampleFromTrack(indices[i], tracks[indices[i]], r);
+  });
 }
 
 Batch Collate(const WindowDataset& data, const ModelConfig& model,

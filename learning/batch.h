@@ -22,6 +22,12 @@ struct Batch {
 std::vector<Sample> MakeSamples(const WindowDataset& data, const std::vector<size_t>& indices,
                                 const estimation::BoxNoise& noise, int threads);
 
+// The same with given input boxes per window (a detector's), tracks[i] for window indices[i].
+std::vector<Sample> MakeSamplesFromTracks(const WindowDataset& data,
+                                          const std::vector<size_t>& indices,
+                                          const std::vector<estimation::Track>& tracks,
+                                          int threads);
+
 Batch Collate(const WindowDataset& data, const ModelConfig& model,
               const std::vector<Sample>& samples);
 

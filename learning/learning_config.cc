@@ -4,9 +4,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "estimation/estimators.h"
-#include "google/protobuf/message.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
 
 namespace bevel::learning {
 namespace {
@@ -24,39 +24,6 @@ absl::Status InRange(const char* field, double value, double lo, double hi) {
         absl::StrCat(field, " must be in [", lo, ", ", hi, "], got ", value));
   }
   return absl::OkStatus();
-}
-
-// Sets every unset singular scalar field to its declared default, so that printing the
-// message shows it.
-void FillScalarDefaults(google::protobuf::Message* m) {
-  const auto* descriptor = m->GetDescriptor();
-  const auto* reflection = m->GetReflection();
-  for (int i = 0; i < descriptor->field_count(); ++i) {
-    const auto* field = descriptor->field(i);
-    if (field->is_repeated() || reflection->HasField(*m, field)) continue;
-    switch (field->cpp_type()) {
-      case google::protobuf::FieldDescriptor::CPPTYPE_INT32:
-        reflection->SetInt32(m, field, field->default_value_int32());
-        break;
-      case google::protobuf::FieldDescriptor::CPPTYPE_UINT64:
-        reflection->SetUInt64(m, field, field->default_value_uint64());
-        break;
-      case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE:
-        reflection->SetDouble(m, field, field->default_value_double());
-        break;
-      case google::protobuf::FieldDescriptor::CPPTYPE_BOOL:
-        reflection->SetBool(m, field, field->default_value_bool());
-        break;
-      case google::protobuf::FieldDescriptor::CPPTYPE_ENUM:
-        reflection->SetEnum(m, field, field->default_value_enum());
-        break;
-      case google::protobuf::FieldDescriptor::CPPTYPE_STRING:
-        reflection->SetString(m, field, field->default_value_string());
-        break;
-      default:
-        break;
-    }
-  }
 }
 
 }  // namespace

@@ -75,14 +75,10 @@ std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
 std::vector<Eigen::Vector2d> Predictor::PredictTracks(const WindowDataset& data,
                                                       const std::vector<estimation::Track>& tracks,
                                                       int batch_size) const {
-  bev::BevRasterizer rasterizer(data.crop_grid());
   return Run(
       data,
       [&](const std::vector<size_t>& indices) {
-        std::vector<Sample> samples;
-        for (size_t i : indices)
-          samples.push_back(data.MakeSampleFromTrack(i, tracks[i], &rasterizer));
-        return samples;
+        return MakeSamplesFromTracks(data, indices, tracks, HardwareThreads());
       },
       batch_size);
 }

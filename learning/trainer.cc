@@ -282,10 +282,7 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     std::vector<size_t> all(val->size());
     for (size_t i = 0; i < all.size(); ++i) all[i] = i;
     if (setup.val_tracks != nullptr) {
-      bev::BevRasterizer rasterizer(val->crop_grid());
-      for (size_t i : all) {
-        val_samples.push_back(val->MakeSampleFromTrack(i, (*setup.val_tracks)[i], &rasterizer));
-      }
+      val_samples = MakeSamplesFromTracks(*val, all, *setup.val_tracks, HardwareThreads());
     } else {
       val_samples =
           MakeSamples(*val, all, estimation::BoxNoise(setup.val_noise), HardwareThreads());

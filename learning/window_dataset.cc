@@ -151,7 +151,6 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     if (!truth.ok()) return truth.status();
     dw.truth = *std::move(truth);
     dw.label = Eigen::Vector2d(w->label_vx_mps(), w->label_vy_mps());
-    std::vector<geometry::RigidTransform> poses;
     for (const nuscenes::WindowFrame& f : w->frames()) {
       auto token = nuscenes::Token::Parse(f.sample_token());
       if (!token.ok()) return token.status();
@@ -235,21 +234,19 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
       }
       rasterizer.Rasterize(cloud->xyzi.data(), cloud->size(), 4, &image);
       if (!cache_path.empty()) {
-        absl::Status s = WriteFileAtomically(cache_path, bev::EncodeSparseHalf(image));
+        const std::string encoded = bev::EncodeSparseHalf(image);
+        absl::Status s = WriteFileAtomically(cache_path, encoded);
         if (!s.ok()) {
           status[i] = s;
           return;
         }
         // Train on exactly what a later run reads back.
-        bev::DecodeSparseHalf(bev::EncodeSparseHalf(image), cache_path, &image).IgnoreError();
+        bev::DecodeSparseHalf(encoded, cache_path, &image).IgnoreError();
       }
     }
     kf.bev = std::move(image.data);
-    auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, [&] {
-      nuscenes::SweepOptions crop_options = options;
-      crop_options.nsweeps = input.crop().nsweeps();
-      return crop_options;
-    }());
+    options.nsweeps = input.crop().nsweeps();
+    auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
     if (!cloud.ok()) {
       status[i] = cloud.status();
       return;
@@ -322,9 +319,13 @@ Normalization WindowDataset::ComputeNormalization(const estimation::NoiseConfig&
   const estimation::BoxNoise noise(noise_config);
   std::vector<Sample> samples(windows_.size());
   const bev::BevConfig crop_grid = this->crop_grid();
-  ParallelFor(windows_.size(), std::max(1, num_threads), [&](size_t i) {
-    bev::BevRasterizer rasterizer(crop_grid);
-    Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), &rasterizer, &samples[i]);
+  const int threads = std::max(1, num_threads);
+  std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;
+  for (int t = 0; t < threads; ++t)
+    rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
+  ParallelForWorkers(windows_.size(), threads, [&](size_t i, int worker) {
+    Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), rasterizers[worker].get(),
+         &samples[i]);
   });
   bev::ChannelStatsAccumulator crop_stats(channels_);
   Moments boxes(10), targets(2);

@@ -47,6 +47,7 @@ cc_library(
         ":synthetic_proto",
         "//third_party:absl",
         "//third_party:protobuf",
+        "//tools/base:textproto",
     ],
 )
 

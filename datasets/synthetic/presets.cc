@@ -1,6 +1,7 @@
 #include "datasets/synthetic/presets.h"
 
 #include "absl/strings/str_cat.h"
+#include "tools/base/textproto.h"
 
 namespace bevel::synthetic {
 
@@ -34,34 +35,8 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
   c.set_preset(std::string(preset));
   c.set_seed(seed);
   // Make the remaining defaults explicit, so that the config written beside the data says all.
-  for (auto* m : {static_cast<google::protobuf::Message*>(&c),
-                  static_cast<google::protobuf::Message*>(c.mutable_lidar())}) {
-    const auto* d = m->GetDescriptor();
-    const auto* r = m->GetReflection();
-    for (int i = 0; i < d->field_count(); ++i) {
-      const auto* f = d->field(i);
-      if (f->is_repeated() || r->HasField(*m, f)) continue;
-      switch (f->cpp_type()) {
-        case google::protobuf::FieldDescriptor::CPPTYPE_INT32:
-          r->SetInt32(m, f, r->GetInt32(*m, f));
-          break;
-        case google::protobuf::FieldDescriptor::CPPTYPE_UINT64:
-          r->SetUInt64(m, f, r->GetUInt64(*m, f));
-          break;
-        case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE:
-          r->SetDouble(m, f, r->GetDouble(*m, f));
-          break;
-        case google::protobuf::FieldDescriptor::CPPTYPE_BOOL:
-          r->SetBool(m, f, r->GetBool(*m, f));
-          break;
-        case google::protobuf::FieldDescriptor::CPPTYPE_STRING:
-          r->SetString(m, f, r->GetString(*m, f));
-          break;
-        default:
-          break;
-      }
-    }
-  }
+  FillScalarDefaults(&c);
+  FillScalarDefaults(c.mutable_lidar());
   return c;
 }
 

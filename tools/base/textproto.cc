@@ -49,6 +49,46 @@ class ErrorCollector : public google::protobuf::io::ErrorCollector {
 
 }  // namespace
 
+void FillScalarDefaults(google::protobuf::Message* m) {
+  const auto* d = m->GetDescriptor();
+  const auto* r = m->GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const auto* f = d->field(i);
+    if (f->is_repeated() || r->HasField(*m, f)) continue;
+    switch (f->cpp_type()) {
+      case google::protobuf::FieldDescriptor::CPPTYPE_INT32:
+        r->SetInt32(m, f, r->GetInt32(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_INT64:
+        r->SetInt64(m, f, r->GetInt64(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_UINT32:
+        r->SetUInt32(m, f, r->GetUInt32(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_UINT64:
+        r->SetUInt64(m, f, r->GetUInt64(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE:
+        r->SetDouble(m, f, r->GetDouble(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_FLOAT:
+        r->SetFloat(m, f, r->GetFloat(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_BOOL:
+        r->SetBool(m, f, r->GetBool(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_ENUM:
+        r->SetEnum(m, f, r->GetEnum(*m, f));
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_STRING:
+        r->SetString(m, f, r->GetString(*m, f));
+        break;
+      default:  // messages
+        break;
+    }
+  }
+}
+
 absl::Status ParseTextProto(absl::string_view text, absl::string_view source_name,
                             google::protobuf::Message* message) {
   ErrorCollector collector(source_name, text);

@@ -19,6 +19,10 @@ namespace bevel {
 absl::Status ParseTextProto(absl::string_view text, absl::string_view source_name,
                             google::protobuf::Message* message);
 
+// Sets every unset singular scalar field (numbers, bools, strings, enums) of `message` to its
+// declared default, so that printing it shows every value. Nested messages are left alone.
+void FillScalarDefaults(google::protobuf::Message* message);
+
 // Reads and parses the file at `path`. Missing file: kNotFound; parse error: kInvalidArgument
 // with "path:line:column: message".
 absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message);
