@@ -21,6 +21,16 @@ cc_library(
 )
 
 cc_library(
+    name = "token_index",
+    srcs = ["token_index.cc"],
+    hdrs = ["token_index.h"],
+    deps = [
+        ":token",
+        "//third_party:absl",
+    ],
+)
+
+cc_library(
     name = "point_cloud",
     srcs = ["point_cloud.cc"],
     hdrs = ["point_cloud.h"],
@@ -68,6 +78,7 @@ cc_library(
         ":json_table",
         ":tables",
         ":token",
+        ":token_index",
         "//third_party:absl",
         "//tools/base:file",
         "//tools/base:status_macros",

@@ -1,7 +1,9 @@
 #include "datasets/nuscenes/json_table.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cstdlib>
+#include <new>
 
 #include <fcntl.h>
 #include <sys/mman.h>
@@ -10,31 +12,60 @@
 
 #include <cerrno>
 #include <cstring>
+#include <memory>
+#include <thread>
 #include <utility>
 
 #include "tools/base/file.h"
 
 namespace bevel::nuscenes::internal {
 
-absl::string_view StringArena::Store(absl::string_view s) {
+namespace {
+std::atomic<uint64_t> next_arena_id{1};
+constexpr size_t kHugePage = size_t{2} << 20;
+
+// The block a thread is filling, and for which arena.
+struct ArenaCursor {
+  uint64_t arena = 0;
+  char* next = nullptr;
+  char* end = nullptr;
+};
+thread_local ArenaCursor arena_cursor;
+}  // namespace
+
+StringArena::StringArena() : id_(next_arena_id++) {}
+
+StringArena::~StringArena() {
+  for (auto& [block, bytes] : blocks_) ::operator delete(block, std::align_val_t(kHugePage));
+}
+
+char* StringArena::NewBlock(size_t bytes) {
+  // Uninitialized and aligned, so that huge pages cover all of it.
+  char* block = static_cast<char*>(::operator new(bytes, std::align_val_t(kHugePage)));
+  AdviseHugePages(block, bytes);
   std::lock_guard<std::mutex> lock(mu_);
+  blocks_.emplace_back(block, bytes);
+  return block;
+}
+
+absl::string_view StringArena::Store(absl::string_view s) {
   // No JSON string is near 2^40 bytes; saying so keeps GCC's -Wstringop-overflow quiet.
   if (s.size() > (size_t{1} << 40)) std::abort();
-  if (s.size() > kBlockBytes) {
-    // Its own block, placed before the current one so that back() keeps filling.
-    std::unique_ptr<char[]> own(new char[s.size()]);  // no zero-fill
-    std::copy(s.begin(), s.end(), own.get());
-    absl::string_view stored(own.get(), s.size());
-    blocks_.insert(blocks_.empty() ? blocks_.end() : blocks_.end() - 1, std::move(own));
-    return stored;
+  ArenaCursor& cursor = arena_cursor;
+  if (s.size() > kBlockBytes / 16) {
+    // Its own block, so that the thread's current one keeps filling.
+    char* own = NewBlock(s.size());
+    std::copy(s.begin(), s.end(), own);
+    return absl::string_view(own, s.size());
   }
-  if (used_ + s.size() > kBlockBytes) {
-    blocks_.emplace_back(new char[kBlockBytes]);  // no zero-fill
-    used_ = 0;
+  if (cursor.arena != id_ || static_cast<size_t>(cursor.end - cursor.next) < s.size()) {
+    cursor.next = NewBlock(kBlockBytes);
+    cursor.end = cursor.next + kBlockBytes;
+    cursor.arena = id_;
   }
-  char* dst = blocks_.back().get() + used_;
+  char* dst = cursor.next;
   std::copy(s.begin(), s.end(), dst);
-  used_ += s.size();
+  cursor.next += s.size();
   return absl::string_view(dst, s.size());
 }
 
@@ -97,6 +128,42 @@ void AdviseHugePages(const void* data, size_t bytes) {
   const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + kHuge - 1) & ~(kHuge - 1);
   const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(kHuge - 1);
   if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+}
+
+void PrefaultParallel(void* data, size_t bytes, int threads) {
+  AdviseHugePages(data, bytes);
+  constexpr size_t kPage = 4096;
+  char* base = static_cast<char*>(data);
+  const size_t pages = (bytes + kPage - 1) / kPage;
+  threads = std::max(1, std::min<int>(threads, static_cast<int>(pages / 256) + 1));
+  auto touch = [&](int t) {
+    // Contiguous blocks, so that each huge page is faulted by one thread.
+    for (size_t p = pages * t / threads; p < pages * (t + 1) / threads; ++p) {
+      static_cast<volatile char*>(base)[std::min(p * kPage, bytes - 1)] = 0;
+    }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(touch, t);
+  if (bytes > 0) touch(0);
+  for (std::thread& w : workers) w.join();
+}
+
+absl::StatusOr<size_t> CountByte(const std::string& path, const Chunk& chunk, char byte) {
+  BEVEL_ASSIGN_OR_RETURN(File file, File::Open(path));
+  constexpr int64_t kBuffer = 256 << 10;
+  thread_local std::unique_ptr<char[]> buffer(new char[kBuffer]);
+  size_t count = 0;
+  for (int64_t at = chunk.begin; at < chunk.end; at += kBuffer) {
+    const int64_t n = std::min(kBuffer, chunk.end - at);
+    BEVEL_RETURN_IF_ERROR(file.ReadAt(path, at, n, buffer.get()));
+    // memchr is vectorized; records are hundreds of bytes apart.
+    const char* end = buffer.get() + n;
+    for (const char* p = buffer.get();
+         (p = static_cast<const char*>(std::memchr(p, byte, end - p))) != nullptr; ++p) {
+      ++count;
+    }
+  }
+  return count;
 }
 
 absl::Status LoadPadded(const std::string& path, simdjson::padded_string* json) {

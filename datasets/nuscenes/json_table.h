@@ -25,18 +25,26 @@
 
 namespace bevel::nuscenes::internal {
 
-// Append-only storage for many short strings (sample_data filenames): one allocation per
-// 4 MiB instead of one per string.
+// Append-only storage for many short strings (sample_data filenames): each thread fills its
+// own 32 MiB blocks (huge pages where allowed), so that neither a lock nor 4 KiB page faults
+// slow the parse threads down.
 class StringArena {
  public:
+  StringArena();
+  ~StringArena();
+  StringArena(const StringArena&) = delete;
+  StringArena& operator=(const StringArena&) = delete;
+
   // Thread-safe: the chunks of one table are parsed concurrently.
   absl::string_view Store(absl::string_view s);
 
  private:
+  char* NewBlock(size_t bytes);
+
+  static constexpr size_t kBlockBytes = 32 << 20;
+  const uint64_t id_;  // tells this arena's blocks from a dead one's at the same address
   std::mutex mu_;
-  static constexpr size_t kBlockBytes = 4 << 20;
-  std::vector<std::unique_ptr<char[]>> blocks_;
-  size_t used_ = kBlockBytes;
+  std::vector<std::pair<char*, size_t>> blocks_;  // guarded by mu_
 };
 
 // Reads the fields of one record.
@@ -122,6 +130,13 @@ absl::StatusOr<std::vector<Chunk>> SplitRecords(const std::string& path, int64_t
 // the parsing.
 void AdviseHugePages(const void* data, size_t bytes);
 
+// Huge pages for [data, data + bytes), then a write to each page from `threads` threads: the
+// memory is fresh from the allocator and not yet used, so its contents do not matter.
+void PrefaultParallel(void* data, size_t bytes, int threads);
+
+// How often `byte` occurs in a chunk, read through a small buffer that stays in cache.
+absl::StatusOr<size_t> CountByte(const std::string& path, const Chunk& chunk, char byte);
+
 // Reads a chunk into `json` as its own array: '[' + records + ']'.
 absl::Status ReadChunk(const std::string& path, const Chunk& chunk, simdjson::padded_string* json);
 
@@ -205,7 +220,7 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
   return absl::OkStatus();
 }
 
-// Reads a table: its top-level array is cut into chunks of about 16 MiB that `num_threads`
+// Reads a table: its top-level array is cut into chunks of about 4 MiB that `num_threads`
 // threads read and parse concurrently, so memory stays at a few chunks whatever the file's
 // size (simdjson indexes a whole document at 4 bytes per byte). On any error the file is
 // parsed again whole and in order, so that the error names the true record index.
@@ -242,10 +257,10 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
   // inside a string shows up as a count mismatch in pass 2, which then falls back).
   std::vector<size_t> counts(num_chunks, 0);
   std::vector<absl::Status> status(num_chunks);
-  parallel([&](size_t c, simdjson::padded_string& json, simdjson::ondemand::parser&) {
-    status[c] = ReadChunk(path, (*chunks)[c], &json);
-    if (status[c].ok())
-      counts[c] = static_cast<size_t>(std::count(json.data(), json.data() + json.size(), '{'));
+  parallel([&](size_t c, simdjson::padded_string&, simdjson::ondemand::parser&) {
+    absl::StatusOr<size_t> count = CountByte(path, (*chunks)[c], '{');
+    if (count.ok()) counts[c] = *count;
+    status[c] = count.status();
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
   std::vector<size_t> offsets(num_chunks + 1, 0);
@@ -253,7 +268,9 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
   // Pass 2: each chunk parses straight into its place in the table.
   out->clear();
   out->reserve(offsets.back());
-  AdviseHugePages(out->data(), out->capacity() * sizeof(Record));
+  // Fresh pages cost more to fault in (zeroing, and in a VM the host's own fault) than the
+  // parse takes: fault them in on every thread, before the one-thread value-initialization.
+  PrefaultParallel(out->data(), out->capacity() * sizeof(Record), n);
   out->resize(offsets.back());
   parallel([&](size_t c, simdjson::padded_string& json, simdjson::ondemand::parser& parser) {
     status[c] = ReadChunk(path, (*chunks)[c], &json);

@@ -5,11 +5,14 @@
 #include <chrono>
 #include <cstdio>
 #include <functional>
+#include <mutex>
 #include <thread>
 #include <utility>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/json_table.h"
+#include "datasets/nuscenes/token_index.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 
@@ -59,26 +62,13 @@ class NuScenesLoader {
 
 namespace {
 
-template <typename Record>
-absl::Status BuildIndex(const std::string& path, const std::vector<Record>& records,
-                        absl::flat_hash_map<Token, int32_t>* index) {
-  index->reserve(records.size());
-  for (size_t i = 0; i < records.size(); ++i) {
-    auto [it, inserted] = index->emplace(records[i].token, static_cast<int32_t>(i));
-    if (!inserted) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ": record ", i, " (token ", records[i].token.ToString(),
-                       "): field 'token' repeats record ", it->second));
-    }
-  }
-  return absl::OkStatus();
-}
-
-// Resolves `token` to an index in the table `target`. An empty token is allowed only where
-// `nullable` (prev/next links).
-absl::Status Resolve(const absl::flat_hash_map<Token, int32_t>& index, const Token& token,
+// Resolves `token` to an index in the table `target` (records `table`, index `index`). An
+// empty token is allowed only where `nullable` (prev/next links). `hint`, when not kNone, is
+// tried first: the record the token most likely names, found without hashing.
+template <typename Target>
+absl::Status Resolve(const TokenIndex& index, const std::vector<Target>& table, const Token& token,
                      bool nullable, const std::string& path, size_t record, const Token& own,
-                     const char* field, const char* target, int32_t* out) {
+                     const char* field, const char* target, int32_t* out, int32_t hint = kNone) {
   if (token.is_null()) {
     if (nullable) {
       *out = kNone;
@@ -87,53 +77,33 @@ absl::Status Resolve(const absl::flat_hash_map<Token, int32_t>& index, const Tok
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": record ", record, " (token ", own.ToString(), "): field '", field, "' is empty"));
   }
-  auto it = index.find(token);
-  if (it == index.end()) {
+  if (hint != kNone && table[hint].token == token) {
+    *out = hint;
+    return absl::OkStatus();
+  }
+  const int32_t found = index.Find(table, token);
+  if (found == TokenIndex::kAbsent) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": record ", record, " (token ", own.ToString(), "): field '", field,
                      "' = ", token.ToString(), " names no record of ", target, ".json"));
   }
-  *out = it->second;
+  *out = found;
   return absl::OkStatus();
 }
 
-// Runs fn(i) for i in [0, n) on `threads` threads in contiguous blocks; the error of the
-// lowest i wins, as a sequential loop would report it.
+// Runs fn(begin, end) over [0, n) cut into one contiguous block per thread; the error of the
+// lowest block wins, as a sequential loop would report it when each block stops at its first.
 template <typename Fn>
-absl::Status ParallelFor(size_t n, int threads, Fn fn) {
+absl::Status ParallelBlocks(size_t n, int threads, Fn fn) {
   threads = std::max(1, std::min<int>(threads, static_cast<int>(n / 4096) + 1));
   std::vector<absl::Status> status(threads);
-  auto block = [&](int t) {
-    const size_t begin = n * t / threads, end = n * (t + 1) / threads;
-    for (size_t i = begin; i < end; ++i) {
-      absl::Status s = fn(i);
-      if (!s.ok()) {
-        status[t] = std::move(s);
-        return;
-      }
-    }
-  };
+  auto block = [&](int t) { status[t] = fn(n * t / threads, n * (t + 1) / threads); };
   std::vector<std::thread> workers;
   for (int t = 1; t < threads; ++t) workers.emplace_back(block, t);
   block(0);
   for (std::thread& w : workers) w.join();
   for (absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
   return absl::OkStatus();
-}
-
-// A link to the record before or after `i` is resolved without hashing when it names that
-// neighbour (chains are often stored in order).
-template <typename Record>
-absl::Status ResolveLink(const std::vector<Record>& records,
-                         const absl::flat_hash_map<Token, int32_t>& index, size_t i,
-                         const Token& link, int step, const std::string& path, const char* field,
-                         const char* target, int32_t* out) {
-  const size_t j = i + step;
-  if (!link.is_null() && j < records.size() && records[j].token == link) {
-    *out = static_cast<int32_t>(j);
-    return absl::OkStatus();
-  }
-  return Resolve(index, link, true, path, i, records[i].token, field, target, out);
 }
 
 }  // namespace
@@ -442,9 +412,8 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
                                                           "num_lidar_pts",
                                                           "num_radar_pts"};
   // Attribute tokens are resolved on the fly: the attribute table is read first.
-  absl::flat_hash_map<Token, int32_t> attribute_index;
-  BEVEL_RETURN_IF_ERROR(
-      BuildIndex(TablePath("attribute"), nusc_.tables_.attribute, &attribute_index));
+  TokenIndex attribute_index;
+  BEVEL_RETURN_IF_ERROR(attribute_index.Build(TablePath("attribute"), nusc_.tables_.attribute, 1));
   return ReadTable(
       TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
       [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
@@ -464,13 +433,13 @@ absl::Status NuScenesLoader::ReadSampleAnnotations() {
             thread_local std::vector<Token> scratch;
             BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
             for (const Token& t : scratch) {
-              auto it = attribute_index.find(t);
-              if (it == attribute_index.end()) {
+              const int32_t attribute = attribute_index.Find(nusc_.tables_.attribute, t);
+              if (attribute == TokenIndex::kAbsent) {
                 return r.Error(
                     "attribute_tokens",
                     absl::StrCat("names ", t.ToString(), ", which is no record of attribute.json"));
               }
-              a.attributes.push_back(it->second);
+              a.attributes.push_back(attribute);
             }
             return absl::OkStatus();
           }
@@ -588,133 +557,162 @@ absl::Status NuScenesLoader::Run() {
 
 absl::Status NuScenesLoader::ResolveAndIndex() {
   NuScenes& n = nusc_;
-  absl::flat_hash_map<Token, int32_t> category, visibility, sensor, calibrated, ego_pose, log;
-  // The three big indices on their own threads while this one builds the rest.
-  absl::Status sample_data_status, ego_pose_status, annotation_status;
-  {
-    std::vector<std::thread> builders;
-    auto build_sample_data = [&] {
-      sample_data_status =
-          BuildIndex(TablePath("sample_data"), n.tables_.sample_data, &n.sample_data_index_);
-    };
-    auto build_ego_pose = [&] {
-      ego_pose_status = BuildIndex(TablePath("ego_pose"), n.tables_.ego_pose, &ego_pose);
-    };
-    auto build_annotation = [&] {
-      annotation_status = BuildIndex(TablePath("sample_annotation"), n.tables_.sample_annotation,
-                                     &n.annotation_index_);
-    };
-    if (options_.num_threads > 1) {
-      builders.emplace_back(build_sample_data);
-      builders.emplace_back([&] {
-        build_ego_pose();
-        build_annotation();
-      });
-    } else {
-      build_sample_data();
-      build_ego_pose();
-      build_annotation();
-    }
-    // Small indices here, joining the builders before any error returns.
-    const absl::Status small = [&]() -> absl::Status {
-      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("category"), n.tables_.category, &category));
-      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("visibility"), n.tables_.visibility, &visibility));
-      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("sensor"), n.tables_.sensor, &sensor));
-      BEVEL_RETURN_IF_ERROR(
-          BuildIndex(TablePath("calibrated_sensor"), n.tables_.calibrated_sensor, &calibrated));
-      BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("log"), n.tables_.log, &log));
-      return BuildIndex(TablePath("sample"), n.tables_.sample, &n.sample_index_);
-    }();
-    for (std::thread& t : builders) t.join();
-    BEVEL_RETURN_IF_ERROR(small);
-  }
-  BEVEL_RETURN_IF_ERROR(sample_data_status);
-  BEVEL_RETURN_IF_ERROR(ego_pose_status);
-  BEVEL_RETURN_IF_ERROR(annotation_status);
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("instance"), n.tables_.instance, &n.instance_index_));
-  BEVEL_RETURN_IF_ERROR(BuildIndex(TablePath("scene"), n.tables_.scene, &n.scene_index_));
+  Tables& t = n.tables_;
+  const int threads = std::max(1, options_.num_threads);
+  // The two big indices on every thread; the small ones are cheap.
+  BEVEL_RETURN_IF_ERROR(
+      n.sample_data_index_.Build(TablePath("sample_data"), t.sample_data, threads));
+  BEVEL_RETURN_IF_ERROR(
+      n.annotation_index_.Build(TablePath("sample_annotation"), t.sample_annotation, threads));
+  TokenIndex category, visibility, sensor, calibrated, log;
+  BEVEL_RETURN_IF_ERROR(category.Build(TablePath("category"), t.category, 1));
+  BEVEL_RETURN_IF_ERROR(visibility.Build(TablePath("visibility"), t.visibility, 1));
+  BEVEL_RETURN_IF_ERROR(sensor.Build(TablePath("sensor"), t.sensor, 1));
+  BEVEL_RETURN_IF_ERROR(calibrated.Build(TablePath("calibrated_sensor"), t.calibrated_sensor, 1));
+  BEVEL_RETURN_IF_ERROR(log.Build(TablePath("log"), t.log, 1));
+  BEVEL_RETURN_IF_ERROR(n.sample_index_.Build(TablePath("sample"), t.sample, 1));
+  BEVEL_RETURN_IF_ERROR(n.instance_index_.Build(TablePath("instance"), t.instance, threads));
+  BEVEL_RETURN_IF_ERROR(n.scene_index_.Build(TablePath("scene"), t.scene, 1));
 
   {
     const std::string path = TablePath("instance");
-    for (size_t i = 0; i < n.tables_.instance.size(); ++i) {
-      Instance& r = n.tables_.instance[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(category, r.category_token, false, path, i, r.token,
+    for (size_t i = 0; i < t.instance.size(); ++i) {
+      Instance& r = t.instance[i];
+      BEVEL_RETURN_IF_ERROR(Resolve(category, t.category, r.category_token, false, path, i, r.token,
                                     "category_token", "category", &r.category));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.first_annotation_token, false, path, i,
-                                    r.token, "first_annotation_token", "sample_annotation",
-                                    &r.first_annotation));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, r.last_annotation_token, false, path, i,
-                                    r.token, "last_annotation_token", "sample_annotation",
-                                    &r.last_annotation));
+      BEVEL_RETURN_IF_ERROR(
+          Resolve(n.annotation_index_, t.sample_annotation, r.first_annotation_token, false, path,
+                  i, r.token, "first_annotation_token", "sample_annotation", &r.first_annotation));
+      BEVEL_RETURN_IF_ERROR(
+          Resolve(n.annotation_index_, t.sample_annotation, r.last_annotation_token, false, path, i,
+                  r.token, "last_annotation_token", "sample_annotation", &r.last_annotation));
     }
   }
   {
     const std::string path = TablePath("calibrated_sensor");
-    for (size_t i = 0; i < n.tables_.calibrated_sensor.size(); ++i) {
-      CalibratedSensor& r = n.tables_.calibrated_sensor[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(sensor, r.sensor_token, false, path, i, r.token, "sensor_token",
-                                    "sensor", &r.sensor));
+    for (size_t i = 0; i < t.calibrated_sensor.size(); ++i) {
+      CalibratedSensor& r = t.calibrated_sensor[i];
+      BEVEL_RETURN_IF_ERROR(Resolve(sensor, t.sensor, r.sensor_token, false, path, i, r.token,
+                                    "sensor_token", "sensor", &r.sensor));
     }
   }
   {
     const std::string path = TablePath("scene");
-    for (size_t i = 0; i < n.tables_.scene.size(); ++i) {
-      Scene& r = n.tables_.scene[i];
+    for (size_t i = 0; i < t.scene.size(); ++i) {
+      Scene& r = t.scene[i];
       BEVEL_RETURN_IF_ERROR(
-          Resolve(log, r.log_token, false, path, i, r.token, "log_token", "log", &r.log));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.first_sample_token, false, path, i, r.token,
-                                    "first_sample_token", "sample", &r.first_sample));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.last_sample_token, false, path, i, r.token,
-                                    "last_sample_token", "sample", &r.last_sample));
+          Resolve(log, t.log, r.log_token, false, path, i, r.token, "log_token", "log", &r.log));
+      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.first_sample_token, false, path, i,
+                                    r.token, "first_sample_token", "sample", &r.first_sample));
+      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.last_sample_token, false, path, i,
+                                    r.token, "last_sample_token", "sample", &r.last_sample));
     }
   }
   {
     const std::string path = TablePath("sample");
-    for (size_t i = 0; i < n.tables_.sample.size(); ++i) {
-      Sample& r = n.tables_.sample[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(n.scene_index_, r.scene_token, false, path, i, r.token,
+    for (size_t i = 0; i < t.sample.size(); ++i) {
+      Sample& r = t.sample[i];
+      BEVEL_RETURN_IF_ERROR(Resolve(n.scene_index_, t.scene, r.scene_token, false, path, i, r.token,
                                     "scene_token", "scene", &r.scene));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.prev_token, true, path, i, r.token, "prev",
-                                    "sample", &r.prev));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.next_token, true, path, i, r.token, "next",
-                                    "sample", &r.next));
+      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.prev_token, true, path, i, r.token,
+                                    "prev", "sample", &r.prev,
+                                    i > 0 ? static_cast<int32_t>(i - 1) : kNone));
+      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.next_token, true, path, i, r.token,
+                                    "next", "sample", &r.next,
+                                    i + 1 < t.sample.size() ? static_cast<int32_t>(i + 1) : kNone));
     }
   }
-  const int threads = std::max(1, options_.num_threads);
   {
+    // nuScenes gives each sample_data its own ego_pose under the same token, and ego_pose.json
+    // usually lists them in the same order: then record i's pose is ego_pose[i], and the tokens
+    // are unique because sample_data's are. Only otherwise is an ego_pose index built (which
+    // also checks its tokens for repeats).
     const std::string path = TablePath("sample_data");
-    auto& records = n.tables_.sample_data;
-    BEVEL_RETURN_IF_ERROR(ParallelFor(records.size(), threads, [&](size_t i) -> absl::Status {
-      SampleData& r = records[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.sample_token, false, path, i, r.token,
-                                    "sample_token", "sample", &r.sample));
-      BEVEL_RETURN_IF_ERROR(Resolve(ego_pose, r.ego_pose_token, false, path, i, r.token,
-                                    "ego_pose_token", "ego_pose", &r.ego_pose));
-      BEVEL_RETURN_IF_ERROR(Resolve(calibrated, r.calibrated_sensor_token, false, path, i, r.token,
-                                    "calibrated_sensor_token", "calibrated_sensor",
-                                    &r.calibrated_sensor));
-      BEVEL_RETURN_IF_ERROR(ResolveLink(records, n.sample_data_index_, i, r.prev_token, -1, path,
-                                        "prev", "sample_data", &r.prev));
-      return ResolveLink(records, n.sample_data_index_, i, r.next_token, 1, path, "next",
-                         "sample_data", &r.next);
-    }));
+    const std::string ego_path = TablePath("ego_pose");
+    auto& records = t.sample_data;
+    TokenIndex ego_pose;
+    std::once_flag ego_pose_once;
+    absl::Status ego_pose_status;
+    auto ego_pose_index = [&]() -> absl::Status {
+      std::call_once(ego_pose_once,
+                     [&] { ego_pose_status = ego_pose.Build(ego_path, t.ego_pose, 1); });
+      return ego_pose_status;
+    };
+    const bool same_size = t.ego_pose.size() == records.size();
+    const size_t num_calibrated = t.calibrated_sensor.size();
+    BEVEL_RETURN_IF_ERROR(
+        ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
+          // A sensor's records form its prev/next chain in time order, so the record before
+          // (after) one of a sensor is usually the one its prev (next) names.
+          std::vector<int32_t> neighbour(num_calibrated, kNone);
+          for (size_t i = begin; i < end; ++i) {
+            SampleData& r = records[i];
+            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
+                                          r.token, "sample_token", "sample", &r.sample,
+                                          i > begin ? records[i - 1].sample : kNone));
+            if (same_size && r.ego_pose_token == r.token && t.ego_pose[i].token == r.token) {
+              r.ego_pose = static_cast<int32_t>(i);
+            } else {
+              BEVEL_RETURN_IF_ERROR(ego_pose_index());
+              BEVEL_RETURN_IF_ERROR(Resolve(ego_pose, t.ego_pose, r.ego_pose_token, false, path, i,
+                                            r.token, "ego_pose_token", "ego_pose", &r.ego_pose));
+            }
+            BEVEL_RETURN_IF_ERROR(Resolve(
+                calibrated, t.calibrated_sensor, r.calibrated_sensor_token, false, path, i, r.token,
+                "calibrated_sensor_token", "calibrated_sensor", &r.calibrated_sensor,
+                i > begin ? records[i - 1].calibrated_sensor : kNone));
+            int32_t& before = neighbour[r.calibrated_sensor];
+            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, records, r.prev_token, true, path,
+                                          i, r.token, "prev", "sample_data", &r.prev, before));
+            before = static_cast<int32_t>(i);
+          }
+          std::fill(neighbour.begin(), neighbour.end(), kNone);
+          for (size_t i = end; i-- > begin;) {
+            SampleData& r = records[i];
+            int32_t& after = neighbour[r.calibrated_sensor];
+            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, records, r.next_token, true, path,
+                                          i, r.token, "next", "sample_data", &r.next, after));
+            after = static_cast<int32_t>(i);
+          }
+          return absl::OkStatus();
+        }));
+    // Extra ego_pose records beyond sample_data's could repeat a token: index them to check.
+    if (!same_size) BEVEL_RETURN_IF_ERROR(ego_pose_index());
   }
   {
     const std::string path = TablePath("sample_annotation");
-    auto& records = n.tables_.sample_annotation;
-    BEVEL_RETURN_IF_ERROR(ParallelFor(records.size(), threads, [&](size_t i) -> absl::Status {
-      SampleAnnotation& r = records[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, r.sample_token, false, path, i, r.token,
-                                    "sample_token", "sample", &r.sample));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.instance_index_, r.instance_token, false, path, i, r.token,
-                                    "instance_token", "instance", &r.instance));
-      BEVEL_RETURN_IF_ERROR(Resolve(visibility, r.visibility_token, true, path, i, r.token,
-                                    "visibility_token", "visibility", &r.visibility));
-      BEVEL_RETURN_IF_ERROR(ResolveLink(records, n.annotation_index_, i, r.prev_token, -1, path,
-                                        "prev", "sample_annotation", &r.prev));
-      return ResolveLink(records, n.annotation_index_, i, r.next_token, 1, path, "next",
-                         "sample_annotation", &r.next);
-    }));
+    auto& records = t.sample_annotation;
+    const size_t num_instances = t.instance.size();
+    BEVEL_RETURN_IF_ERROR(
+        ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
+          // As for sample_data, with an instance's annotations for a sensor's records.
+          std::vector<int32_t> neighbour(num_instances, kNone);
+          for (size_t i = begin; i < end; ++i) {
+            SampleAnnotation& r = records[i];
+            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
+                                          r.token, "sample_token", "sample", &r.sample,
+                                          i > begin ? records[i - 1].sample : kNone));
+            BEVEL_RETURN_IF_ERROR(Resolve(n.instance_index_, t.instance, r.instance_token, false,
+                                          path, i, r.token, "instance_token", "instance",
+                                          &r.instance));
+            BEVEL_RETURN_IF_ERROR(Resolve(visibility, t.visibility, r.visibility_token, true, path,
+                                          i, r.token, "visibility_token", "visibility",
+                                          &r.visibility));
+            int32_t& before = neighbour[r.instance];
+            BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, records, r.prev_token, true, path, i,
+                                          r.token, "prev", "sample_annotation", &r.prev, before));
+            before = static_cast<int32_t>(i);
+          }
+          std::fill(neighbour.begin(), neighbour.end(), kNone);
+          for (size_t i = end; i-- > begin;) {
+            SampleAnnotation& r = records[i];
+            int32_t& after = neighbour[r.instance];
+            BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, records, r.next_token, true, path, i,
+                                          r.token, "next", "sample_annotation", &r.next, after));
+            after = static_cast<int32_t>(i);
+          }
+          return absl::OkStatus();
+        }));
   }
 
   // Reverse indices, as the devkit's __make_reverse_index__ builds them.

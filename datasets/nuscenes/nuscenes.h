@@ -20,11 +20,11 @@
 #include <vector>
 #include "absl/strings/string_view.h"
 
-#include "absl/container/flat_hash_map.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "datasets/nuscenes/tables.h"
 #include "datasets/nuscenes/token.h"
+#include "datasets/nuscenes/token_index.h"
 
 namespace bevel::nuscenes {
 
@@ -33,8 +33,9 @@ struct LoadOptions {
   int num_threads = 2;
   // Print one line per table with its size and time to stderr.
   bool verbose = false;
-  // Big tables are parsed in chunks of about this many bytes (tests make it small).
-  int64_t chunk_bytes = int64_t{16} << 20;
+  // Big tables are parsed in chunks of about this many bytes (tests make it small). 4 MiB
+  // keeps a chunk and simdjson's index of it in cache; 16 MiB loads trainval 1.5x slower.
+  int64_t chunk_bytes = int64_t{4} << 20;
 };
 
 class NuScenes {
@@ -68,11 +69,17 @@ class NuScenes {
 
   // Token to index within one table (tokens are unique per table, not across tables: an
   // ego_pose shares its sample_data's token). kNone when absent.
-  int32_t FindSample(const Token& token) const { return Find(sample_index_, token); }
-  int32_t FindSampleData(const Token& token) const { return Find(sample_data_index_, token); }
-  int32_t FindSampleAnnotation(const Token& token) const { return Find(annotation_index_, token); }
-  int32_t FindInstance(const Token& token) const { return Find(instance_index_, token); }
-  int32_t FindScene(const Token& token) const { return Find(scene_index_, token); }
+  int32_t FindSample(const Token& token) const { return sample_index_.Find(tables_.sample, token); }
+  int32_t FindSampleData(const Token& token) const {
+    return sample_data_index_.Find(tables_.sample_data, token);
+  }
+  int32_t FindSampleAnnotation(const Token& token) const {
+    return annotation_index_.Find(tables_.sample_annotation, token);
+  }
+  int32_t FindInstance(const Token& token) const {
+    return instance_index_.Find(tables_.instance, token);
+  }
+  int32_t FindScene(const Token& token) const { return scene_index_.Find(tables_.scene, token); }
   int32_t FindSceneByName(absl::string_view name) const;
 
   // The devkit's sample['data'][channel]: the keyframe sample_data of `channel` for `sample`,
@@ -96,10 +103,6 @@ class NuScenes {
  private:
   friend class NuScenesLoader;
   NuScenes() = default;
-  static int32_t Find(const absl::flat_hash_map<Token, int32_t>& index, const Token& token) {
-    auto it = index.find(token);
-    return it == index.end() ? kNone : it->second;
-  }
 
   std::string dataroot_;
   std::string version_;
@@ -107,11 +110,11 @@ class NuScenes {
   // Owns the bytes SampleData::filename points to.
   std::vector<std::shared_ptr<void>> string_storage_;
 
-  absl::flat_hash_map<Token, int32_t> sample_index_;
-  absl::flat_hash_map<Token, int32_t> sample_data_index_;
-  absl::flat_hash_map<Token, int32_t> annotation_index_;
-  absl::flat_hash_map<Token, int32_t> instance_index_;
-  absl::flat_hash_map<Token, int32_t> scene_index_;
+  TokenIndex sample_index_;
+  TokenIndex sample_data_index_;
+  TokenIndex annotation_index_;
+  TokenIndex instance_index_;
+  TokenIndex scene_index_;
 
   // sample -> (channel index, sample_data) pairs; channels are few.
   std::vector<std::vector<std::pair<int32_t, int32_t>>> sample_channels_;

@@ -28,6 +28,13 @@ cc_test(
 )
 
 cc_test(
+    name = "token_index_test",
+    size = "small",
+    srcs = ["token_index_test.cc"],
+    deps = TEST_DEPS + ["//datasets/nuscenes:token_index"],
+)
+
+cc_test(
     name = "point_cloud_test",
     size = "small",
     srcs = ["point_cloud_test.cc"],

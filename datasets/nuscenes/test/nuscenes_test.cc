@@ -1,7 +1,11 @@
 #include "datasets/nuscenes/nuscenes.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
@@ -158,6 +162,126 @@ TEST_F(NuScenesTest, ReverseIndicesMatchTheDevkit) {
             nusc->sample_data()[lidar].token);
   EXPECT_EQ(nusc->FindSampleData(nusc->sample_data()[lidar].token), lidar);
   EXPECT_EQ(nusc->FindSceneByName("scene-0061"), 0);
+}
+
+// Every resolved link names the record whose token the file gives.
+template <typename Record>
+void ExpectLink(const std::vector<Record>& table, int32_t index, const Token& token,
+                const std::string& what) {
+  if (token.is_null()) {
+    EXPECT_EQ(index, kNone) << what;
+  } else {
+    ASSERT_GE(index, 0) << what;
+    ASSERT_LT(index, static_cast<int32_t>(table.size())) << what;
+    EXPECT_EQ(table[index].token, token) << what;
+  }
+}
+
+void ExpectLinksMatchTokens(const NuScenes& nusc) {
+  for (const SampleData& r : nusc.sample_data()) {
+    ExpectLink(nusc.samples(), r.sample, r.sample_token, "sample_data.sample");
+    ExpectLink(nusc.ego_poses(), r.ego_pose, r.ego_pose_token, "sample_data.ego_pose");
+    ExpectLink(nusc.calibrated_sensors(), r.calibrated_sensor, r.calibrated_sensor_token,
+               "sample_data.calibrated_sensor");
+    ExpectLink(nusc.sample_data(), r.prev, r.prev_token, "sample_data.prev");
+    ExpectLink(nusc.sample_data(), r.next, r.next_token, "sample_data.next");
+  }
+  for (const SampleAnnotation& r : nusc.sample_annotations()) {
+    ExpectLink(nusc.samples(), r.sample, r.sample_token, "sample_annotation.sample");
+    ExpectLink(nusc.instances(), r.instance, r.instance_token, "sample_annotation.instance");
+    ExpectLink(nusc.sample_annotations(), r.prev, r.prev_token, "sample_annotation.prev");
+    ExpectLink(nusc.sample_annotations(), r.next, r.next_token, "sample_annotation.next");
+  }
+  for (const Sample& r : nusc.samples()) {
+    ExpectLink(nusc.samples(), r.prev, r.prev_token, "sample.prev");
+    ExpectLink(nusc.samples(), r.next, r.next_token, "sample.next");
+    ExpectLink(nusc.scenes(), r.scene, r.scene_token, "sample.scene");
+  }
+  for (const Instance& r : nusc.instances()) {
+    ExpectLink(nusc.sample_annotations(), r.first_annotation, r.first_annotation_token,
+               "instance.first_annotation");
+    ExpectLink(nusc.sample_annotations(), r.last_annotation, r.last_annotation_token,
+               "instance.last_annotation");
+  }
+}
+
+std::vector<Token> Tokens(const NuScenes& nusc, const std::vector<int32_t>& annotations) {
+  std::vector<Token> out;
+  for (int32_t a : annotations) out.push_back(nusc.sample_annotations()[a].token);
+  return out;
+}
+
+// The loader resolves most links from a record's neighbours (sample_data of one sensor, the
+// annotations of one instance, ego_pose[i] for sample_data[i]) before it hashes. Tables in
+// another order must resolve the same, on one thread and on several.
+TEST(NuScenesOrderTest, RecordsInAnyOrderResolveTheSame) {
+  // Over 4,096 sample_data and annotations, so that two threads resolve in two blocks.
+  SmallDataset data(/*num_samples=*/300, /*sweeps_between=*/9);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> uniform(-30, 30);
+  for (int car = 0; car < 15; ++car) {
+    data.AddCar({100 + uniform(rng), 200 + uniform(rng), 0.8}, {uniform(rng) / 5, 0});
+  }
+  const std::string dir = absl::StrCat(std::getenv("TEST_TMPDIR"), "/any_order");
+  data.Write(dir);
+  ASSERT_OK_AND_ASSIGN(auto ordered, NuScenes::Load(dir, kVersion));
+  ASSERT_GT(ordered->sample_data().size(), 4096u);
+  ASSERT_GT(ordered->sample_annotations().size(), 4096u);
+  ExpectLinksMatchTokens(*ordered);
+
+  Tables shuffled = data.builder.tables();
+  std::shuffle(shuffled.sample_data.begin(), shuffled.sample_data.end(), rng);
+  std::shuffle(shuffled.ego_pose.begin(), shuffled.ego_pose.end(), rng);
+  std::shuffle(shuffled.sample_annotation.begin(), shuffled.sample_annotation.end(), rng);
+  std::shuffle(shuffled.sample.begin(), shuffled.sample.end(), rng);
+  std::shuffle(shuffled.instance.begin(), shuffled.instance.end(), rng);
+  ASSERT_OK(WriteTables(dir, kVersion, shuffled));
+  for (int threads : {1, 2}) {
+    LoadOptions options;
+    options.num_threads = threads;
+    options.chunk_bytes = 64 << 10;
+    ASSERT_OK_AND_ASSIGN(auto nusc, NuScenes::Load(dir, kVersion, options));
+    ExpectLinksMatchTokens(*nusc);
+    // The same chains and reverse indices, token for token.
+    for (const Instance& instance : ordered->instances()) {
+      const int32_t i = nusc->FindInstance(instance.token);
+      ASSERT_NE(i, kNone);
+      EXPECT_EQ(
+          Tokens(*nusc, nusc->InstanceAnnotations(i)),
+          Tokens(*ordered, ordered->InstanceAnnotations(ordered->FindInstance(instance.token))));
+    }
+    for (const Sample& sample : ordered->samples()) {
+      const int32_t s = nusc->FindSample(sample.token);
+      ASSERT_NE(s, kNone);
+      const int32_t lidar = nusc->SampleDataOf(s, "LIDAR_TOP");
+      ASSERT_NE(lidar, kNone);
+      EXPECT_EQ(
+          nusc->sample_data()[lidar].token,
+          ordered
+              ->sample_data()[ordered->SampleDataOf(ordered->FindSample(sample.token), "LIDAR_TOP")]
+              .token);
+      auto tokens_of = [](const NuScenes& n, int32_t sample_index) {
+        std::vector<Token> out;
+        for (int32_t a : n.SampleAnnotations(sample_index)) {
+          out.push_back(n.sample_annotations()[a].token);
+        }
+        std::sort(out.begin(), out.end());
+        return out;
+      };
+      EXPECT_EQ(tokens_of(*nusc, s), tokens_of(*ordered, ordered->FindSample(sample.token)));
+    }
+  }
+}
+
+TEST_F(NuScenesTest, RepeatedEgoPoseTokenIsAnError) {
+  // One more ego_pose than sample_data, repeating the first one's token.
+  Tables tables = data_.builder.tables();
+  tables.ego_pose.push_back(tables.ego_pose[0]);
+  ASSERT_OK(WriteTables(dir_, kVersion, tables));
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
+                               AllOf(HasSubstr("ego_pose.json: record " +
+                                               std::to_string(tables.ego_pose.size() - 1)),
+                                     HasSubstr("repeats record 0"))));
 }
 
 TEST_F(NuScenesTest, FieldsTheSchemaDoesNotNameAreIgnored) {
