@@ -1,6 +1,7 @@
 #include "datasets/nuscenes/nuscenes.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -90,6 +91,98 @@ absl::Status Resolve(const TokenIndex& index, const std::vector<Target>& table, 
   *out = found;
   return absl::OkStatus();
 }
+
+// Links that a record's neighbours did not resolve, queued and looked up kSize at a time in
+// three sweeps (fetch the slots, fetch the records they name, compare), so that their cache
+// misses overlap: in a table whose order is no help every link is two misses in memory far
+// bigger than the cache. Errors come out in queue order, as a sequential loop would meet them.
+class LinkBatch {
+ public:
+  // `table` is the vector of records `index` was built from.
+  template <typename Target>
+  struct Into {
+    const TokenIndex& index;
+    const std::vector<Target>& table;
+    const char* name;  // the target table, for errors
+  };
+
+  explicit LinkBatch(const std::string& path) : path_(path) {}
+
+  // Resolves `token` into *out: at once when it is empty or `hint` names it, else queued.
+  template <typename Target>
+  absl::Status Add(const Into<Target>& into, size_t record, const Token& own, const Token& token,
+                   bool nullable, const char* field, int32_t* out, int32_t hint) {
+    if (token.is_null() || (hint != kNone && into.table[hint].token == token)) {
+      return Resolve(into.index, into.table, token, nullable, path_, record, own, field, into.name,
+                     out, hint);
+    }
+    pending_[size_++] = {&into.index,
+                         &into.table,
+                         &FindIn<Target>,
+                         &RecordAt<Target>,
+                         into.name,
+                         record,
+                         &own,
+                         &token,
+                         field,
+                         out};
+    return size_ == kSize ? Flush() : absl::OkStatus();
+  }
+
+  // Resolves every queued link; fails with the first that names no record.
+  absl::Status Flush() {
+    for (size_t k = 0; k < size_; ++k) pending_[k].index->PrefetchSlot(*pending_[k].token);
+    for (size_t k = 0; k < size_; ++k) {
+      const Pending& p = pending_[k];
+      const int32_t candidate = p.index->Candidate(*p.token);
+      if (candidate != TokenIndex::kAbsent) __builtin_prefetch(p.record_at(p.table, candidate));
+    }
+    const size_t n = std::exchange(size_, 0);
+    for (size_t k = 0; k < n; ++k) {
+      const Pending& p = pending_[k];
+      *p.out = p.find(*p.index, p.table, *p.token);
+      if (*p.out == TokenIndex::kAbsent) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            path_, ": record ", p.record, " (token ", p.own->ToString(), "): field '", p.field,
+            "' = ", p.token->ToString(), " names no record of ", p.target, ".json"));
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  // `status`, the error of the record being read, unless a queued link of an earlier record
+  // fails too: that one comes first.
+  absl::Status FlushBefore(absl::Status status) {
+    absl::Status queued = Flush();
+    return queued.ok() ? status : queued;
+  }
+
+ private:
+  template <typename Target>
+  static int32_t FindIn(const TokenIndex& index, const void* table, const Token& token) {
+    return index.Find(*static_cast<const std::vector<Target>*>(table), token);
+  }
+  template <typename Target>
+  static const void* RecordAt(const void* table, int32_t i) {
+    return &(*static_cast<const std::vector<Target>*>(table))[i];
+  }
+  struct Pending {
+    const TokenIndex* index;
+    const void* table;
+    int32_t (*find)(const TokenIndex&, const void*, const Token&);
+    const void* (*record_at)(const void*, int32_t);
+    const char* target;
+    size_t record;
+    const Token* own;
+    const Token* token;
+    const char* field;
+    int32_t* out;
+  };
+  static constexpr size_t kSize = 64;
+  const std::string& path_;
+  std::array<Pending, kSize> pending_;
+  size_t size_ = 0;
+};
 
 // Runs fn(begin, end) over [0, n) cut into one contiguous block per thread; the error of the
 // lowest block wins, as a sequential loop would report it when each block stops at its first.
@@ -645,7 +738,11 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
           // A sensor's records form its prev/next chain in time order, so the record before
           // (after) one of a sensor is usually the one its prev (next) names.
           std::vector<int32_t> neighbour(num_calibrated, kNone);
-          for (size_t i = begin; i < end; ++i) {
+          LinkBatch links(path);
+          const LinkBatch::Into<SampleData> into_sample_data{n.sample_data_index_, records,
+                                                             "sample_data"};
+          const LinkBatch::Into<EgoPose> into_ego_pose{ego_pose, t.ego_pose, "ego_pose"};
+          auto forward = [&](size_t i) -> absl::Status {
             SampleData& r = records[i];
             BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
                                           r.token, "sample_token", "sample", &r.sample,
@@ -654,26 +751,35 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
               r.ego_pose = static_cast<int32_t>(i);
             } else {
               BEVEL_RETURN_IF_ERROR(ego_pose_index());
-              BEVEL_RETURN_IF_ERROR(Resolve(ego_pose, t.ego_pose, r.ego_pose_token, false, path, i,
-                                            r.token, "ego_pose_token", "ego_pose", &r.ego_pose));
+              BEVEL_RETURN_IF_ERROR(links.Add(into_ego_pose, i, r.token, r.ego_pose_token, false,
+                                              "ego_pose_token", &r.ego_pose, kNone));
             }
             BEVEL_RETURN_IF_ERROR(Resolve(
                 calibrated, t.calibrated_sensor, r.calibrated_sensor_token, false, path, i, r.token,
                 "calibrated_sensor_token", "calibrated_sensor", &r.calibrated_sensor,
                 i > begin ? records[i - 1].calibrated_sensor : kNone));
             int32_t& before = neighbour[r.calibrated_sensor];
-            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, records, r.prev_token, true, path,
-                                          i, r.token, "prev", "sample_data", &r.prev, before));
+            BEVEL_RETURN_IF_ERROR(links.Add(into_sample_data, i, r.token, r.prev_token, true,
+                                            "prev", &r.prev, before));
             before = static_cast<int32_t>(i);
+            return absl::OkStatus();
+          };
+          for (size_t i = begin; i < end; ++i) {
+            if (absl::Status s = forward(i); !s.ok()) return links.FlushBefore(std::move(s));
           }
+          BEVEL_RETURN_IF_ERROR(links.Flush());
           std::fill(neighbour.begin(), neighbour.end(), kNone);
           for (size_t i = end; i-- > begin;) {
             SampleData& r = records[i];
             int32_t& after = neighbour[r.calibrated_sensor];
-            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_data_index_, records, r.next_token, true, path,
-                                          i, r.token, "next", "sample_data", &r.next, after));
+            if (absl::Status s = links.Add(into_sample_data, i, r.token, r.next_token, true, "next",
+                                           &r.next, after);
+                !s.ok()) {
+              return links.FlushBefore(std::move(s));
+            }
             after = static_cast<int32_t>(i);
           }
+          BEVEL_RETURN_IF_ERROR(links.Flush());
           return absl::OkStatus();
         }));
     // Extra ego_pose records beyond sample_data's could repeat a token: index them to check.
@@ -687,7 +793,10 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
         ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
           // As for sample_data, with an instance's annotations for a sensor's records.
           std::vector<int32_t> neighbour(num_instances, kNone);
-          for (size_t i = begin; i < end; ++i) {
+          LinkBatch links(path);
+          const LinkBatch::Into<SampleAnnotation> into_annotation{n.annotation_index_, records,
+                                                                  "sample_annotation"};
+          auto forward = [&](size_t i) -> absl::Status {
             SampleAnnotation& r = records[i];
             BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
                                           r.token, "sample_token", "sample", &r.sample,
@@ -699,18 +808,27 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
                                           i, r.token, "visibility_token", "visibility",
                                           &r.visibility));
             int32_t& before = neighbour[r.instance];
-            BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, records, r.prev_token, true, path, i,
-                                          r.token, "prev", "sample_annotation", &r.prev, before));
+            BEVEL_RETURN_IF_ERROR(links.Add(into_annotation, i, r.token, r.prev_token, true, "prev",
+                                            &r.prev, before));
             before = static_cast<int32_t>(i);
+            return absl::OkStatus();
+          };
+          for (size_t i = begin; i < end; ++i) {
+            if (absl::Status s = forward(i); !s.ok()) return links.FlushBefore(std::move(s));
           }
+          BEVEL_RETURN_IF_ERROR(links.Flush());
           std::fill(neighbour.begin(), neighbour.end(), kNone);
           for (size_t i = end; i-- > begin;) {
             SampleAnnotation& r = records[i];
             int32_t& after = neighbour[r.instance];
-            BEVEL_RETURN_IF_ERROR(Resolve(n.annotation_index_, records, r.next_token, true, path, i,
-                                          r.token, "next", "sample_annotation", &r.next, after));
+            if (absl::Status s = links.Add(into_annotation, i, r.token, r.next_token, true, "next",
+                                           &r.next, after);
+                !s.ok()) {
+              return links.FlushBefore(std::move(s));
+            }
             after = static_cast<int32_t>(i);
           }
+          BEVEL_RETURN_IF_ERROR(links.Flush());
           return absl::OkStatus();
         }));
   }

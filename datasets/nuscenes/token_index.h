@@ -50,6 +50,25 @@ class TokenIndex {
 
   size_t size() const { return size_; }
 
+  // For batched lookups that overlap their cache misses: PrefetchSlot(token) first, later
+  // Candidate(token), the record the first slot with the token's tag points to (kAbsent if
+  // none), whose memory the caller may prefetch before calling Find.
+  void PrefetchSlot(const Token& token) const {
+    if (mask_ != 0) __builtin_prefetch(&slots_[Hash(token) & mask_]);
+  }
+  int32_t Candidate(const Token& token) const {
+    if (mask_ == 0) return kAbsent;
+    const uint64_t h = Hash(token);
+    const uint32_t tag = static_cast<uint32_t>(h >> 32);
+    for (uint64_t pos = h & mask_;; pos = (pos + 1) & mask_) {
+      const uint64_t slot = slots_[pos].load(std::memory_order_relaxed);
+      if (slot == 0) return kAbsent;
+      if (static_cast<uint32_t>(slot >> 32) == tag) {
+        return static_cast<int32_t>(static_cast<uint32_t>(slot) - 1);
+      }
+    }
+  }
+
  private:
   static uint64_t Hash(const Token& token) {
     uint64_t x = token.hi() * 0x9E3779B97F4A7C15ULL ^ token.lo();
@@ -74,7 +93,9 @@ class TokenIndex {
 
 template <typename Record>
 bool TokenIndex::InsertRange(const std::vector<Record>& records, size_t begin, size_t end) {
+  constexpr size_t kAhead = 16;  // slots are random: fetch the one 16 records on early
   for (size_t i = begin; i < end; ++i) {
+    if (i + kAhead < end) __builtin_prefetch(&slots_[Hash(records[i + kAhead].token) & mask_]);
     const Token& token = records[i].token;
     const uint64_t h = Hash(token);
     const uint64_t mine = (h >> 32 << 32) | (static_cast<uint64_t>(i) + 1);

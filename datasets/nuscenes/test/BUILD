@@ -113,6 +113,7 @@ cc_binary(
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:sweeps",
+        "//datasets/nuscenes:table_writer",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//third_party:benchmark_main",

@@ -5,14 +5,17 @@
 // trainval-tables preset, generated once into $TMPDIR/bevel-benchmark (about a minute).
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <random>
 
 #include "absl/strings/str_cat.h"
 #include "benchmark/benchmark.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/sweeps.h"
+#include "datasets/nuscenes/table_writer.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
 #include "tools/base/file.h"
@@ -46,8 +49,38 @@ std::pair<std::string, std::string> TrainvalTables() {
   return {root, version};
 }
 
-void BM_LoadTrainvalTables(benchmark::State& state) {
+// The same tables with sample_data, ego_pose, sample_annotation, sample and instance each in
+// its own random order: the loader's neighbour hints all miss and every link is hashed, the
+// worst case for a dataset whose files keep no useful order. Written once beside the others.
+std::pair<std::string, std::string> ShuffledTrainvalTables() {
   const auto [root, version] = TrainvalTables();
+  const std::string shuffled = version + "-shuffled";
+  const std::string done = absl::StrCat(root, "/", shuffled, "/written");
+  if (!FileExists(done)) {
+    std::fprintf(stderr, "writing %s/%s ...\n", root.c_str(), shuffled.c_str());
+    auto nusc = NuScenes::Load(root, version);
+    if (!nusc.ok()) {
+      std::fprintf(stderr, "%s\n", nusc.status().ToString().c_str());
+      std::exit(1);
+    }
+    Tables tables = (*nusc)->tables();  // filenames point into *nusc, alive until written
+    std::mt19937 rng(1);
+    std::shuffle(tables.sample_data.begin(), tables.sample_data.end(), rng);
+    std::shuffle(tables.ego_pose.begin(), tables.ego_pose.end(), rng);
+    std::shuffle(tables.sample_annotation.begin(), tables.sample_annotation.end(), rng);
+    std::shuffle(tables.sample.begin(), tables.sample.end(), rng);
+    std::shuffle(tables.instance.begin(), tables.instance.end(), rng);
+    absl::Status s = WriteTables(root, shuffled, tables);
+    if (s.ok()) s = WriteFileAtomically(done, "all 13 tables\n");
+    if (!s.ok()) {
+      std::fprintf(stderr, "%s\n", s.ToString().c_str());
+      std::exit(1);
+    }
+  }
+  return {root, shuffled};
+}
+
+void LoadTables(benchmark::State& state, const std::string& root, const std::string& version) {
   // Peak memory is measured in a fresh process: generating the tables above costs more.
   const double rss_before = PeakRssGb();
   int64_t records = 0;
@@ -67,8 +100,23 @@ void BM_LoadTrainvalTables(benchmark::State& state) {
   state.counters["rss_before_GB"] = rss_before;
   state.SetItemsProcessed(state.iterations() * records);
 }
+
+void BM_LoadTrainvalTables(benchmark::State& state) {
+  const auto [root, version] = TrainvalTables();
+  LoadTables(state, root, version);
+}
 BENCHMARK(BM_LoadTrainvalTables)
     ->Arg(1)
+    ->Arg(2)
+    ->Iterations(2)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime();
+
+void BM_LoadShuffledTrainvalTables(benchmark::State& state) {
+  const auto [root, version] = ShuffledTrainvalTables();
+  LoadTables(state, root, version);
+}
+BENCHMARK(BM_LoadShuffledTrainvalTables)
     ->Arg(2)
     ->Iterations(2)
     ->Unit(benchmark::kSecond)

@@ -214,28 +214,42 @@ std::vector<Token> Tokens(const NuScenes& nusc, const std::vector<int32_t>& anno
 // The loader resolves most links from a record's neighbours (sample_data of one sensor, the
 // annotations of one instance, ego_pose[i] for sample_data[i]) before it hashes. Tables in
 // another order must resolve the same, on one thread and on several.
-TEST(NuScenesOrderTest, RecordsInAnyOrderResolveTheSame) {
+class NuScenesOrderTest : public ::testing::Test {
+ protected:
   // Over 4,096 sample_data and annotations, so that two threads resolve in two blocks.
-  SmallDataset data(/*num_samples=*/300, /*sweeps_between=*/9);
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<double> uniform(-30, 30);
-  for (int car = 0; car < 15; ++car) {
-    data.AddCar({100 + uniform(rng), 200 + uniform(rng), 0.8}, {uniform(rng) / 5, 0});
+  NuScenesOrderTest() : data_(/*num_samples=*/300, /*sweeps_between=*/9) {
+    std::uniform_real_distribution<double> uniform(-30, 30);
+    for (int car = 0; car < 15; ++car) {
+      data_.AddCar({100 + uniform(rng_), 200 + uniform(rng_), 0.8}, {uniform(rng_) / 5, 0});
+    }
+    const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = absl::StrCat(std::getenv("TEST_TMPDIR"), "/", info->name());
+    data_.Write(dir_);
   }
-  const std::string dir = absl::StrCat(std::getenv("TEST_TMPDIR"), "/any_order");
-  data.Write(dir);
+  // The tables with the big ones each in a random order; their filenames point into data_.
+  Tables Shuffled() {
+    Tables shuffled = data_.builder.tables();
+    std::shuffle(shuffled.sample_data.begin(), shuffled.sample_data.end(), rng_);
+    std::shuffle(shuffled.ego_pose.begin(), shuffled.ego_pose.end(), rng_);
+    std::shuffle(shuffled.sample_annotation.begin(), shuffled.sample_annotation.end(), rng_);
+    std::shuffle(shuffled.sample.begin(), shuffled.sample.end(), rng_);
+    std::shuffle(shuffled.instance.begin(), shuffled.instance.end(), rng_);
+    return shuffled;
+  }
+
+  std::mt19937 rng_{7};
+  SmallDataset data_;
+  std::string dir_;
+};
+
+TEST_F(NuScenesOrderTest, RecordsInAnyOrderResolveTheSame) {
+  const std::string& dir = dir_;
   ASSERT_OK_AND_ASSIGN(auto ordered, NuScenes::Load(dir, kVersion));
   ASSERT_GT(ordered->sample_data().size(), 4096u);
   ASSERT_GT(ordered->sample_annotations().size(), 4096u);
   ExpectLinksMatchTokens(*ordered);
 
-  Tables shuffled = data.builder.tables();
-  std::shuffle(shuffled.sample_data.begin(), shuffled.sample_data.end(), rng);
-  std::shuffle(shuffled.ego_pose.begin(), shuffled.ego_pose.end(), rng);
-  std::shuffle(shuffled.sample_annotation.begin(), shuffled.sample_annotation.end(), rng);
-  std::shuffle(shuffled.sample.begin(), shuffled.sample.end(), rng);
-  std::shuffle(shuffled.instance.begin(), shuffled.instance.end(), rng);
-  ASSERT_OK(WriteTables(dir, kVersion, shuffled));
+  ASSERT_OK(WriteTables(dir, kVersion, Shuffled()));
   for (int threads : {1, 2}) {
     LoadOptions options;
     options.num_threads = threads;
@@ -271,6 +285,35 @@ TEST(NuScenesOrderTest, RecordsInAnyOrderResolveTheSame) {
       EXPECT_EQ(tokens_of(*nusc, s), tokens_of(*ordered, ordered->FindSample(sample.token)));
     }
   }
+}
+
+TEST_F(NuScenesOrderTest, FirstBadLinkInFileOrderIsNamed) {
+  // Record 100's prev names nothing (a link looked up in a batch), record 110's sample_token
+  // names nothing (resolved at once): a sequential reader meets record 100 first.
+  Tables tables = Shuffled();
+  tables.sample_data[100].prev_token = Token(1, 2);
+  tables.sample_data[110].sample_token = Token(3, 4);
+  tables.sample_annotation[4000].next_token = Token(5, 6);
+  ASSERT_OK(WriteTables(dir_, kVersion, tables));
+  for (int threads : {1, 2}) {
+    LoadOptions options;
+    options.num_threads = threads;
+    EXPECT_THAT(NuScenes::Load(dir_, kVersion, options),
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         AllOf(HasSubstr("sample_data.json: record 100 (token " +
+                                         tables.sample_data[100].token.ToString()),
+                               HasSubstr("field 'prev' = " + Token(1, 2).ToString() +
+                                         " names no record of sample_data.json"))))
+        << threads;
+    tables.sample_data[100].prev_token = tables.sample_data[100].token;  // now a valid link
+    tables.sample_data[110].sample_token = tables.sample_data[111].sample_token;
+  }
+  // Once sample_data is sound, the annotation's next is named.
+  ASSERT_OK(WriteTables(dir_, kVersion, tables));
+  EXPECT_THAT(NuScenes::Load(dir_, kVersion),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("sample_annotation.json: record 4000 "),
+                             HasSubstr("field 'next' = " + Token(5, 6).ToString()))));
 }
 
 TEST_F(NuScenesTest, RepeatedEgoPoseTokenIsAnError) {
