@@ -251,13 +251,7 @@ absl::Status RecordReader::ReadToken(simdjson::ondemand::value value, absl::stri
   simdjson::ondemand::raw_json_string raw;
   if (!value.get_raw_json_string().get(raw)) {
     const char* p = raw.raw();
-    if (p[32] == '"') {
-      absl::StatusOr<Token> token = Token::Parse(absl::string_view(p, 32));
-      if (token.ok()) {
-        *out = *token;
-        return absl::OkStatus();
-      }
-    }
+    if (p[32] == '"' && Token::ParseHex32(p, out)) return absl::OkStatus();
   }
   std::string_view text;
   if (auto error = value.get_string().get(text)) {

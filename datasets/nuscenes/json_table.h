@@ -167,7 +167,7 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
     return JsonError(path, error, "the top level, which must be an array of records");
   }
   const uint32_t required = num_required == 32 ? ~0u : ((1u << num_required) - 1);
-  std::array<absl::string_view, NumFields> names;
+  std::array<std::string_view, NumFields> names;
   for (size_t i = 0; i < NumFields; ++i) names[i] = fields[i];
   size_t index = first_index;
   for (auto element : records) {
@@ -182,22 +182,34 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
     uint32_t seen = 0;
     int expected = 0;  // files usually keep the schema's order: try the next field first
     for (auto field : object) {
-      std::string_view raw_key;
-      if (auto error = field.unescaped_key().get(raw_key)) {
+      simdjson::ondemand::raw_json_string raw_key;
+      if (auto error = field.key().get(raw_key)) {
         return JsonError(path, error, absl::StrCat("a key of record ", index));
       }
-      const absl::string_view key(raw_key.data(), raw_key.size());
+      // Keys are matched in the raw JSON, with no unescaping copy; only a key with an escape
+      // in it takes the slow path.
+      int i = -1;
+      if (expected < static_cast<int>(NumFields) && raw_key.unsafe_is_equal(names[expected])) {
+        i = expected;
+      } else {
+        for (size_t k = 0; k < NumFields && i < 0; ++k) {
+          if (raw_key.unsafe_is_equal(names[k])) i = static_cast<int>(k);
+        }
+      }
+      absl::string_view key = i >= 0 ? absl::string_view(fields[i]) : absl::string_view();
+      if (i < 0) {
+        std::string_view unescaped;
+        if (auto error = field.unescaped_key().get(unescaped)) {
+          return JsonError(path, error, absl::StrCat("a key of record ", index));
+        }
+        key = absl::string_view(unescaped.data(), unescaped.size());
+        for (size_t k = 0; k < NumFields && i < 0; ++k) {
+          if (names[k] == unescaped) i = static_cast<int>(k);
+        }
+      }
       simdjson::ondemand::value value;
       if (auto error = field.value().get(value)) {
         return JsonError(path, error, absl::StrCat("record ", index, " field '", key, "'"));
-      }
-      int i = -1;
-      if (expected < static_cast<int>(NumFields) && names[expected] == key) {
-        i = expected;
-      } else {
-        for (size_t k = 0; k < NumFields; ++k) {
-          if (names[k] == key) i = static_cast<int>(k);
-        }
       }
       expected = i + 1;
       if (i >= 0) {

@@ -1,6 +1,9 @@
 #include "datasets/nuscenes/token.h"
 
 #include <array>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <algorithm>
 #include <cstdio>
@@ -26,7 +29,51 @@ int HexValue(char c) {
   return v == 0xff ? -1 : v;
 }
 
+// 16 hex digits to 64 bits, or false. Trainval holds about 15 M tokens, so this is worth
+// doing 16 characters at a time.
+bool DecodeHex16(const char* p, uint64_t* out) {
+#if defined(__SSE2__)
+  const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+  // Letters to lower case; digits already have the 0x20 bit. Bytes >= 0x80 compare negative,
+  // so they are neither digits nor letters.
+  const __m128i lower = _mm_or_si128(v, _mm_set1_epi8(0x20));
+  const __m128i digit = _mm_and_si128(_mm_cmpgt_epi8(v, _mm_set1_epi8('0' - 1)),
+                                      _mm_cmplt_epi8(v, _mm_set1_epi8('9' + 1)));
+  const __m128i letter = _mm_and_si128(_mm_cmpgt_epi8(lower, _mm_set1_epi8('a' - 1)),
+                                       _mm_cmplt_epi8(lower, _mm_set1_epi8('f' + 1)));
+  if (_mm_movemask_epi8(_mm_or_si128(digit, letter)) != 0xffff) return false;
+  const __m128i offset = _mm_or_si128(_mm_and_si128(digit, _mm_set1_epi8('0')),
+                                      _mm_andnot_si128(digit, _mm_set1_epi8('a' - 10)));
+  const __m128i nibbles = _mm_sub_epi8(lower, offset);
+  // Each 16-bit lane holds digits 2k (low byte) and 2k+1: make it one byte, high nibble first.
+  const __m128i bytes =
+      _mm_or_si128(_mm_slli_epi16(_mm_and_si128(nibbles, _mm_set1_epi16(0x00ff)), 4),
+                   _mm_srli_epi16(nibbles, 8));
+  const uint64_t packed = static_cast<uint64_t>(_mm_cvtsi128_si64(_mm_packus_epi16(bytes, bytes)));
+  *out = __builtin_bswap64(packed);  // the first digit pair is the most significant byte
+  return true;
+#else
+  uint64_t x = 0;
+  uint8_t bad = 0;
+  for (int i = 0; i < 16; ++i) {
+    const uint8_t v = kHex[static_cast<unsigned char>(p[i])];
+    bad |= v;
+    x = (x << 4) | (v & 0xf);
+  }
+  if (bad & 0xf0) return false;
+  *out = x;
+  return true;
+#endif
+}
+
 }  // namespace
+
+bool Token::ParseHex32(const char* digits, Token* out) {
+  uint64_t hi = 0, lo = 0;
+  if (!DecodeHex16(digits, &hi) || !DecodeHex16(digits + 16, &lo)) return false;
+  *out = Token(hi, lo);
+  return true;
+}
 
 absl::StatusOr<Token> Token::Parse(absl::string_view text) {
   if (text.empty()) return Token();
@@ -43,26 +90,15 @@ absl::StatusOr<Token> Token::Parse(absl::string_view text) {
     return absl::InvalidArgumentError(
         absl::StrCat("token '", text, "' has ", text.size(), " characters, not 32"));
   }
-  uint64_t halves[2] = {0, 0};
-  uint8_t bad = 0;
-  for (int h = 0; h < 2; ++h) {
-    uint64_t x = 0;
-    for (int i = 16 * h; i < 16 * h + 16; ++i) {
-      const uint8_t v = kHex[static_cast<unsigned char>(text[i])];
-      bad |= v;
-      x = (x << 4) | (v & 0xf);
-    }
-    halves[h] = x;
-  }
-  if (bad & 0xf0) {
-    for (int i = 0; i < 32; ++i) {
-      if (HexValue(text[i]) < 0) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("token '", text, "' has a non-hex character at ", i));
-      }
+  Token token;
+  if (ParseHex32(text.data(), &token)) return token;
+  for (int i = 0; i < 32; ++i) {
+    if (HexValue(text[i]) < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("token '", text, "' has a non-hex character at ", i));
     }
   }
-  return Token(halves[0], halves[1]);
+  return absl::InternalError(absl::StrCat("token '", text, "': hex digits not decoded"));
 }
 
 Token Token::FromStringOrDie(absl::string_view text) {

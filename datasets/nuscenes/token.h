@@ -21,6 +21,9 @@ class Token {
   // "" gives the null token; 32 hex digits a token; 1 to 18 decimal digits a short numeric
   // token; anything else is an error.
   static absl::StatusOr<Token> Parse(absl::string_view text);
+  // The fast path for the usual token: exactly 32 hex digits at `digits` (no terminator
+  // needed). False, leaving *out alone, for anything else.
+  static bool ParseHex32(const char* digits, Token* out);
   // For literals in tests and tools; dies on a malformed token.
   static Token FromStringOrDie(absl::string_view text);
 

@@ -333,6 +333,16 @@ TEST_F(NuScenesTest, FieldsTheSchemaDoesNotNameAreIgnored) {
   EXPECT_OK(Load().status());
 }
 
+TEST_F(NuScenesTest, EscapedKeysAreTheSameKeys) {
+  // JSON allows escapes in keys: "timest\u0061mp" is "timestamp" (matched on a slower path).
+  ASSERT_OK_AND_ASSIGN(auto plain, Load());
+  Corrupt("sample", "\"timestamp\":", "\"timest\\u0061mp\":");
+  Corrupt("sample_data", "\"token\":", "\"\\u0074oken\":");
+  ASSERT_OK_AND_ASSIGN(auto escaped, Load());
+  EXPECT_EQ(escaped->samples()[0].timestamp_us, plain->samples()[0].timestamp_us);
+  EXPECT_EQ(escaped->sample_data()[0].token, plain->sample_data()[0].token);
+}
+
 TEST_F(NuScenesTest, MissingTableNamesIt) {
   ASSERT_EQ(std::remove(TablePath("visibility").c_str()), 0);
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kNotFound,

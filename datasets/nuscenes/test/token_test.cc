@@ -1,5 +1,9 @@
 #include "datasets/nuscenes/token.h"
 
+#include <cctype>
+#include <cstdlib>
+#include <string>
+
 #include "absl/container/flat_hash_set.h"
 #include "gtest/gtest.h"
 #include "tools/base/status_matchers.h"
@@ -46,6 +50,29 @@ TEST(TokenTest, HashesDistinguishTokens) {
   EXPECT_EQ(set.size(), 1000u);
   EXPECT_TRUE(set.contains(Token(5, 35)));
   EXPECT_FALSE(set.contains(Token(5, 36)));
+}
+
+TEST(TokenTest, Hex32FastPathAgreesWithStrtoullForEveryByte) {
+  // Every byte value at every position: only hex digits pass, and the value is strtoull's.
+  const std::string base = "0123456789abcdefABCDEF0123456789";
+  for (int position = 0; position < 32; ++position) {
+    for (int byte = 0; byte < 256; ++byte) {
+      std::string text = base;
+      text[position] = static_cast<char>(byte);
+      Token token;
+      const bool ok = Token::ParseHex32(text.data(), &token);
+      ASSERT_EQ(ok, std::isxdigit(byte) != 0) << position << " " << byte;
+      if (!ok) {
+        EXPECT_FALSE(Token::Parse(text).ok());
+        continue;
+      }
+      const uint64_t hi = std::strtoull(text.substr(0, 16).c_str(), nullptr, 16);
+      const uint64_t lo = std::strtoull(text.substr(16).c_str(), nullptr, 16);
+      ASSERT_EQ(token.hi(), hi) << text;
+      ASSERT_EQ(token.lo(), lo) << text;
+      ASSERT_EQ(*Token::Parse(text), token);
+    }
+  }
 }
 
 }  // namespace
