@@ -184,6 +184,40 @@ class LinkBatch {
   size_t size_ = 0;
 };
 
+// Resolves prev and next of records [begin, end) of a table whose records form one chain per
+// group (a sensor's sample_data, an instance's annotations), mostly in time order: the group's
+// record before (after) one is usually the one its prev (next) names. `others(i)` first
+// resolves record i's other links, which give its group, `group_of(record)`.
+template <typename Record, typename Others, typename GroupOf>
+absl::Status ResolveChains(std::vector<Record>& records, const LinkBatch::Into<Record>& into,
+                           size_t begin, size_t end, size_t num_groups, LinkBatch& links,
+                           Others others, GroupOf group_of) {
+  std::vector<int32_t> neighbour(num_groups, kNone);
+  auto forward = [&](size_t i) -> absl::Status {
+    BEVEL_RETURN_IF_ERROR(others(i));
+    Record& r = records[i];
+    int32_t& before = neighbour[group_of(r)];
+    BEVEL_RETURN_IF_ERROR(links.Add(into, i, r.token, r.prev_token, true, "prev", &r.prev, before));
+    before = static_cast<int32_t>(i);
+    return absl::OkStatus();
+  };
+  for (size_t i = begin; i < end; ++i) {
+    if (absl::Status s = forward(i); !s.ok()) return links.FlushBefore(std::move(s));
+  }
+  BEVEL_RETURN_IF_ERROR(links.Flush());
+  std::fill(neighbour.begin(), neighbour.end(), kNone);
+  for (size_t i = end; i-- > begin;) {
+    Record& r = records[i];
+    int32_t& after = neighbour[group_of(r)];
+    if (absl::Status s = links.Add(into, i, r.token, r.next_token, true, "next", &r.next, after);
+        !s.ok()) {
+      return links.FlushBefore(std::move(s));
+    }
+    after = static_cast<int32_t>(i);
+  }
+  return links.Flush();
+}
+
 // Runs fn(begin, end) over [0, n) cut into one contiguous block per thread; the error of the
 // lowest block wins, as a sequential loop would report it when each block stops at its first.
 template <typename Fn>
@@ -735,14 +769,11 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
     const size_t num_calibrated = t.calibrated_sensor.size();
     BEVEL_RETURN_IF_ERROR(
         ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
-          // A sensor's records form its prev/next chain in time order, so the record before
-          // (after) one of a sensor is usually the one its prev (next) names.
-          std::vector<int32_t> neighbour(num_calibrated, kNone);
           LinkBatch links(path);
           const LinkBatch::Into<SampleData> into_sample_data{n.sample_data_index_, records,
                                                              "sample_data"};
           const LinkBatch::Into<EgoPose> into_ego_pose{ego_pose, t.ego_pose, "ego_pose"};
-          auto forward = [&](size_t i) -> absl::Status {
+          auto others = [&](size_t i) -> absl::Status {
             SampleData& r = records[i];
             BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
                                           r.token, "sample_token", "sample", &r.sample,
@@ -754,33 +785,13 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
               BEVEL_RETURN_IF_ERROR(links.Add(into_ego_pose, i, r.token, r.ego_pose_token, false,
                                               "ego_pose_token", &r.ego_pose, kNone));
             }
-            BEVEL_RETURN_IF_ERROR(Resolve(
-                calibrated, t.calibrated_sensor, r.calibrated_sensor_token, false, path, i, r.token,
-                "calibrated_sensor_token", "calibrated_sensor", &r.calibrated_sensor,
-                i > begin ? records[i - 1].calibrated_sensor : kNone));
-            int32_t& before = neighbour[r.calibrated_sensor];
-            BEVEL_RETURN_IF_ERROR(links.Add(into_sample_data, i, r.token, r.prev_token, true,
-                                            "prev", &r.prev, before));
-            before = static_cast<int32_t>(i);
-            return absl::OkStatus();
+            return Resolve(calibrated, t.calibrated_sensor, r.calibrated_sensor_token, false, path,
+                           i, r.token, "calibrated_sensor_token", "calibrated_sensor",
+                           &r.calibrated_sensor,
+                           i > begin ? records[i - 1].calibrated_sensor : kNone);
           };
-          for (size_t i = begin; i < end; ++i) {
-            if (absl::Status s = forward(i); !s.ok()) return links.FlushBefore(std::move(s));
-          }
-          BEVEL_RETURN_IF_ERROR(links.Flush());
-          std::fill(neighbour.begin(), neighbour.end(), kNone);
-          for (size_t i = end; i-- > begin;) {
-            SampleData& r = records[i];
-            int32_t& after = neighbour[r.calibrated_sensor];
-            if (absl::Status s = links.Add(into_sample_data, i, r.token, r.next_token, true, "next",
-                                           &r.next, after);
-                !s.ok()) {
-              return links.FlushBefore(std::move(s));
-            }
-            after = static_cast<int32_t>(i);
-          }
-          BEVEL_RETURN_IF_ERROR(links.Flush());
-          return absl::OkStatus();
+          return ResolveChains(records, into_sample_data, begin, end, num_calibrated, links, others,
+                               [](const SampleData& r) { return r.calibrated_sensor; });
         }));
     // Extra ego_pose records beyond sample_data's could repeat a token: index them to check.
     if (!same_size) BEVEL_RETURN_IF_ERROR(ego_pose_index());
@@ -791,12 +802,10 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
     const size_t num_instances = t.instance.size();
     BEVEL_RETURN_IF_ERROR(
         ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
-          // As for sample_data, with an instance's annotations for a sensor's records.
-          std::vector<int32_t> neighbour(num_instances, kNone);
           LinkBatch links(path);
           const LinkBatch::Into<SampleAnnotation> into_annotation{n.annotation_index_, records,
                                                                   "sample_annotation"};
-          auto forward = [&](size_t i) -> absl::Status {
+          auto others = [&](size_t i) -> absl::Status {
             SampleAnnotation& r = records[i];
             BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
                                           r.token, "sample_token", "sample", &r.sample,
@@ -804,32 +813,11 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
             BEVEL_RETURN_IF_ERROR(Resolve(n.instance_index_, t.instance, r.instance_token, false,
                                           path, i, r.token, "instance_token", "instance",
                                           &r.instance));
-            BEVEL_RETURN_IF_ERROR(Resolve(visibility, t.visibility, r.visibility_token, true, path,
-                                          i, r.token, "visibility_token", "visibility",
-                                          &r.visibility));
-            int32_t& before = neighbour[r.instance];
-            BEVEL_RETURN_IF_ERROR(links.Add(into_annotation, i, r.token, r.prev_token, true, "prev",
-                                            &r.prev, before));
-            before = static_cast<int32_t>(i);
-            return absl::OkStatus();
+            return Resolve(visibility, t.visibility, r.visibility_token, true, path, i, r.token,
+                           "visibility_token", "visibility", &r.visibility);
           };
-          for (size_t i = begin; i < end; ++i) {
-            if (absl::Status s = forward(i); !s.ok()) return links.FlushBefore(std::move(s));
-          }
-          BEVEL_RETURN_IF_ERROR(links.Flush());
-          std::fill(neighbour.begin(), neighbour.end(), kNone);
-          for (size_t i = end; i-- > begin;) {
-            SampleAnnotation& r = records[i];
-            int32_t& after = neighbour[r.instance];
-            if (absl::Status s = links.Add(into_annotation, i, r.token, r.next_token, true, "next",
-                                           &r.next, after);
-                !s.ok()) {
-              return links.FlushBefore(std::move(s));
-            }
-            after = static_cast<int32_t>(i);
-          }
-          BEVEL_RETURN_IF_ERROR(links.Flush());
-          return absl::OkStatus();
+          return ResolveChains(records, into_annotation, begin, end, num_instances, links, others,
+                               [](const SampleAnnotation& r) { return r.instance; });
         }));
   }
 

@@ -37,15 +37,7 @@ class TokenIndex {
   // index was built from. Safe to call from many threads.
   template <typename Record>
   int32_t Find(const std::vector<Record>& records, const Token& token) const {
-    if (mask_ == 0) return kAbsent;
-    const uint64_t h = Hash(token);
-    const uint32_t tag = static_cast<uint32_t>(h >> 32);
-    for (uint64_t pos = h & mask_;; pos = (pos + 1) & mask_) {
-      const uint64_t slot = slots_[pos].load(std::memory_order_relaxed);
-      if (slot == 0) return kAbsent;
-      const int32_t i = static_cast<int32_t>(static_cast<uint32_t>(slot) - 1);
-      if (static_cast<uint32_t>(slot >> 32) == tag && records[i].token == token) return i;
-    }
+    return Probe(token, [&](int32_t i) { return records[i].token == token; });
   }
 
   size_t size() const { return size_; }
@@ -57,19 +49,23 @@ class TokenIndex {
     if (mask_ != 0) __builtin_prefetch(&slots_[Hash(token) & mask_]);
   }
   int32_t Candidate(const Token& token) const {
+    return Probe(token, [](int32_t) { return true; });
+  }
+
+ private:
+  // The first record in the token's probe sequence with its tag for which match(i) holds.
+  template <typename Match>
+  int32_t Probe(const Token& token, Match match) const {
     if (mask_ == 0) return kAbsent;
     const uint64_t h = Hash(token);
     const uint32_t tag = static_cast<uint32_t>(h >> 32);
     for (uint64_t pos = h & mask_;; pos = (pos + 1) & mask_) {
       const uint64_t slot = slots_[pos].load(std::memory_order_relaxed);
       if (slot == 0) return kAbsent;
-      if (static_cast<uint32_t>(slot >> 32) == tag) {
-        return static_cast<int32_t>(static_cast<uint32_t>(slot) - 1);
-      }
+      const int32_t i = static_cast<int32_t>(static_cast<uint32_t>(slot) - 1);
+      if (static_cast<uint32_t>(slot >> 32) == tag && match(i)) return i;
     }
   }
-
- private:
   static uint64_t Hash(const Token& token) {
     uint64_t x = token.hi() * 0x9E3779B97F4A7C15ULL ^ token.lo();
     x ^= x >> 31;
