@@ -98,7 +98,8 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
       kalman.push_back(
           estimation::KalmanRtsStates(config.estimators(), held_tracks[i]).back().tail<2>());
     }
-    row.pretrained_mps = MeanError(predictor->PredictTracks(*held, held_tracks), labels);
+    BEVEL_ASSIGN_OR_RETURN(const auto pretrained, predictor->PredictTracks(*held, held_tracks));
+    row.pretrained_mps = MeanError(pretrained, labels);
     row.detector_mps = MeanError(detector, labels);
     row.fd_mps = MeanError(fd, labels);
     row.kalman_rts_mps = MeanError(kalman, labels);
@@ -120,15 +121,16 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
         absl::StrCat(out_dir, "/transfer_", absl::StrFormat("%g", match.threshold_m), "m.pt");
     BEVEL_RETURN_IF_ERROR(learning::Train(setup, *tune, held.get()).status());
     BEVEL_ASSIGN_OR_RETURN(auto tuned, learning::Predictor::Load(setup.checkpoint_path));
-    row.finetuned_mps = MeanError(tuned->PredictTracks(*held, held_tracks), labels);
+    BEVEL_ASSIGN_OR_RETURN(const auto finetuned, tuned->PredictTracks(*held, held_tracks));
+    row.finetuned_mps = MeanError(finetuned, labels);
     rows.push_back(row);
 
     if (t == 0) {
       // The refined results file: every window's final box gets the fine-tuned velocity.
       auto refine = [&](const learning::WindowDataset& data,
                         const std::vector<estimation::Track>& tracks,
-                        const std::vector<const estimation::DetectorWindow*>& dws) {
-        const auto v = tuned->PredictTracks(data, tracks);
+                        const std::vector<const estimation::DetectorWindow*>& dws) -> absl::Status {
+        BEVEL_ASSIGN_OR_RETURN(const auto v, tuned->PredictTracks(data, tracks));
         for (size_t i = 0; i < dws.size(); ++i) {
           const auto& [sample, box] = dws[i]->matched.back();
           const int32_t s = nusc.FindSample(*nuscenes::Token::Parse(sample));
@@ -139,9 +141,10 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
               global_from_ego.rotation() * Eigen::Vector3d(v[i].x(), v[i].y(), 0.0);
           refined.boxes[sample][box].velocity = {vg.x(), vg.y()};
         }
+        return absl::OkStatus();
       };
-      refine(*held, held_tracks, held_dw);
-      refine(*tune, tune_tracks, tune_dw);
+      BEVEL_RETURN_IF_ERROR(refine(*held, held_tracks, held_dw));
+      BEVEL_RETURN_IF_ERROR(refine(*tune, tune_tracks, tune_dw));
     }
   }
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/refined_results.json"),

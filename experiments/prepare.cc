@@ -34,7 +34,8 @@ absl::Status Run() {
                       config.model(), ex::Threads(config), [](size_t done, size_t total) {
                         std::fprintf(stderr, "  %zu/%zu keyframes rasterized\n", done, total);
                       }));
-  const auto normalization = train->ComputeNormalization(config.noise(), ex::Threads(config));
+  BEVEL_ASSIGN_OR_RETURN(const auto normalization,
+                         train->ComputeNormalization(config.noise(), ex::Threads(config)));
   BEVEL_RETURN_IF_ERROR(
       bevel::WriteTextProto(absl::StrCat(out, "/normalization.textproto"), normalization));
   std::printf(

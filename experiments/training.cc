@@ -45,8 +45,8 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
   // Statistics from the training split only, under a training noise draw.
   estimation::NoiseConfig train_noise = config.noise();
   train_noise.set_seed(learning::EpochNoiseSeed(config.noise().seed() ^ config.train().seed(), -1));
-  const learning::Normalization normalization =
-      train->ComputeNormalization(train_noise, Threads(config));
+  BEVEL_ASSIGN_OR_RETURN(const learning::Normalization normalization,
+                         train->ComputeNormalization(train_noise, Threads(config)));
   BEVEL_RETURN_IF_ERROR(train->SetNormalization(normalization));
   BEVEL_RETURN_IF_ERROR(val->SetNormalization(normalization));
   BEVEL_RETURN_IF_ERROR(
@@ -77,7 +77,8 @@ absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::W
   const auto windows = WindowsOf(index, config.eval_split());
   BEVEL_ASSIGN_OR_RETURN(auto data, predictor->BuildDataset(nusc, windows, Threads(config),
                                                             KeyframeProgress("evaluation")));
-  const std::vector<Eigen::Vector2d> v = predictor->Predict(*data, config.noise());
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector2d> v,
+                         predictor->Predict(*data, config.noise()));
   std::map<int64_t, size_t> row_of;
   for (size_t i = 0; i < results->size(); ++i) row_of[(*results)[i].window_id] = i;
   for (size_t i = 0; i < data->size(); ++i) {

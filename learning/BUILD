@@ -48,6 +48,7 @@ cc_library(
         "//third_party:eigen",
         "//tools/base:file",
         "//tools/base:parallel",
+        "//tools/base:status_macros",
     ],
 )
 

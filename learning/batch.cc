@@ -41,8 +41,11 @@ std::vector<Sample> MakeSamplesFromTracks(const WindowDataset& data,
   });
 }
 
-Batch Collate(const WindowDataset& data, const ModelConfig& model,
-              const std::vector<Sample>& samples) {
+absl::StatusOr<Batch> Collate(const WindowDataset& data, const ModelConfig& model,
+                              const std::vector<Sample>& samples) {
+  for (const Sample& s : samples) {
+    if (!s.status.ok()) return s.status;
+  }
   const int64_t batch = static_cast<int64_t>(samples.size());
   const int64_t t_count = data.num_frames();
   const int64_t channels = data.channels();
@@ -66,7 +69,9 @@ Batch Collate(const WindowDataset& data, const ModelConfig& model,
     const size_t plane = static_cast<size_t>(channels * cells * cells);
     float* dst = out.inputs.bev.data_ptr<float>();
     for (size_t r = 0; r < rows.size(); ++r) {
-      std::memcpy(dst + r * plane, data.keyframes()[rows[r]].bev.data(), plane * sizeof(float));
+      absl::StatusOr<std::shared_ptr<const Keyframe>> kf = data.GetKeyframe(rows[r]);
+      if (!kf.ok()) return kf.status();
+      std::memcpy(dst + r * plane, (*kf)->bev.data(), plane * sizeof(float));
     }
   }
   if (model.use_crop()) {

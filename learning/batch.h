@@ -7,6 +7,8 @@
 
 #include <torch/torch.h>
 
+#include "absl/status/statusor.h"
+
 #include "learning/model.h"
 #include "learning/window_dataset.h"
 
@@ -28,8 +30,10 @@ std::vector<Sample> MakeSamplesFromTracks(const WindowDataset& data,
                                           const std::vector<estimation::Track>& tracks,
                                           int threads);
 
-Batch Collate(const WindowDataset& data, const ModelConfig& model,
-              const std::vector<Sample>& samples);
+// Fails on a sample whose status is not OK, or a keyframe that cannot be loaded (streamed
+// datasets only).
+absl::StatusOr<Batch> Collate(const WindowDataset& data, const ModelConfig& model,
+                              const std::vector<Sample>& samples);
 
 }  // namespace bevel::learning
 

@@ -6,6 +6,7 @@
 #include "learning/checkpoint.h"
 #include "learning/model.h"
 #include "tools/base/parallel.h"
+#include "tools/base/status_macros.h"
 
 namespace bevel::learning {
 
@@ -39,7 +40,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::BuildDataset(
   return data;
 }
 
-std::vector<Eigen::Vector2d> Predictor::Run(
+absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::Run(
     const WindowDataset& data,
     const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,
     int batch_size) const {
@@ -50,7 +51,7 @@ std::vector<Eigen::Vector2d> Predictor::Run(
     std::vector<size_t> indices;
     for (size_t i = begin; i < std::min(data.size(), begin + batch_size); ++i) indices.push_back(i);
     const std::vector<Sample> samples = make(indices);
-    const Batch batch = Collate(data, impl_->meta.model(), samples);
+    BEVEL_ASSIGN_OR_RETURN(const Batch batch, Collate(data, impl_->meta.model(), samples));
     const torch::Tensor y = impl_->model->forward(batch.inputs).contiguous();
     const float* values = y.data_ptr<float>();
     for (size_t j = 0; j < samples.size(); ++j) {
@@ -60,9 +61,8 @@ std::vector<Eigen::Vector2d> Predictor::Run(
   return out;
 }
 
-std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
-                                                const estimation::NoiseConfig& noise,
-                                                int batch_size) const {
+absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::Predict(
+    const WindowDataset& data, const estimation::NoiseConfig& noise, int batch_size) const {
   const estimation::BoxNoise box_noise(noise);
   return Run(
       data,
@@ -72,9 +72,8 @@ std::vector<Eigen::Vector2d> Predictor::Predict(const WindowDataset& data,
       batch_size);
 }
 
-std::vector<Eigen::Vector2d> Predictor::PredictTracks(const WindowDataset& data,
-                                                      const std::vector<estimation::Track>& tracks,
-                                                      int batch_size) const {
+absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::PredictTracks(
+    const WindowDataset& data, const std::vector<estimation::Track>& tracks, int batch_size) const {
   return Run(
       data,
       [&](const std::vector<size_t>& indices) {

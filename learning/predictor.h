@@ -30,18 +30,18 @@ class Predictor {
       const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
       int num_threads, const ProgressFn& progress = nullptr) const;
   // The velocity of every window, final ego frame, m/s, under the noise drawn for its id.
-  std::vector<Eigen::Vector2d> Predict(const WindowDataset& data,
-                                       const estimation::NoiseConfig& noise,
-                                       int batch_size = 32) const;
+  absl::StatusOr<std::vector<Eigen::Vector2d>> Predict(const WindowDataset& data,
+                                                       const estimation::NoiseConfig& noise,
+                                                       int batch_size = 32) const;
   // The same with given input boxes per window (a detector's), index-aligned with `data`.
-  std::vector<Eigen::Vector2d> PredictTracks(const WindowDataset& data,
-                                             const std::vector<estimation::Track>& tracks,
-                                             int batch_size = 32) const;
+  absl::StatusOr<std::vector<Eigen::Vector2d>> PredictTracks(
+      const WindowDataset& data, const std::vector<estimation::Track>& tracks,
+      int batch_size = 32) const;
 
  private:
   struct Impl;
   explicit Predictor(std::unique_ptr<Impl> impl);
-  std::vector<Eigen::Vector2d> Run(
+  absl::StatusOr<std::vector<Eigen::Vector2d>> Run(
       const WindowDataset& data,
       const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,
       int batch_size) const;

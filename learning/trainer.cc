@@ -22,6 +22,7 @@
 #include "learning/model.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
+#include "tools/base/status_macros.h"
 
 namespace bevel::learning {
 namespace {
@@ -171,22 +172,29 @@ std::string FormatDuration(double s) {
                      : absl::StrFormat("%ds", total);
 }
 
-double ValidationLoss(TemporalVelocityPredictor& model, const WindowDataset& val,
-                      const std::vector<Sample>& samples, const ModelConfig& model_config,
-                      const torch::Device& device, bool bf16, double delta) {
+// Validation samples are made again each epoch, 64 at a time: the evaluation draw is fixed,
+// so they are the same every time, and a big split's crops never all sit in memory.
+absl::StatusOr<double> ValidationLoss(TemporalVelocityPredictor& model, const WindowDataset& val,
+                                      const TrainSetup& setup, const ModelConfig& model_config,
+                                      const torch::Device& device, bool bf16, double delta) {
   torch::NoGradGuard no_grad;
   model->SetTraining(false);
+  const estimation::BoxNoise noise(setup.val_noise);
   double sum = 0;
   const size_t chunk = 64;
-  for (size_t begin = 0; begin < samples.size(); begin += chunk) {
-    const std::vector<Sample> part(samples.begin() + begin,
-                                   samples.begin() + std::min(samples.size(), begin + chunk));
-    Batch batch = Collate(val, model_config, part);
+  for (size_t begin = 0; begin < val.size(); begin += chunk) {
+    std::vector<size_t> part;
+    for (size_t i = begin; i < std::min(val.size(), begin + chunk); ++i) part.push_back(i);
+    const std::vector<Sample> samples =
+        setup.val_tracks != nullptr
+            ? MakeSamplesFromTracks(val, part, *setup.val_tracks, HardwareThreads())
+            : MakeSamples(val, part, noise, HardwareThreads());
+    BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(val, model_config, samples));
     AutocastScope autocast(bf16, device);
     torch::Tensor out = model->forward(batch.inputs.to(device));
     sum += Loss(out, batch.targets.to(device), delta).item<double>() * part.size();
   }
-  return samples.empty() ? std::nan("") : sum / samples.size();
+  return val.size() == 0 ? std::nan("") : sum / val.size();
 }
 
 }  // namespace
@@ -277,17 +285,7 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
            0.5 * (tc.learning_rate() - tc.min_learning_rate()) * (1.0 + std::cos(M_PI * progress));
   };
 
-  std::vector<Sample> val_samples;
-  if (val != nullptr && tc.validate() && val->size() > 0) {
-    std::vector<size_t> all(val->size());
-    for (size_t i = 0; i < all.size(); ++i) all[i] = i;
-    if (setup.val_tracks != nullptr) {
-      val_samples = MakeSamplesFromTracks(*val, all, *setup.val_tracks, HardwareThreads());
-    } else {
-      val_samples =
-          MakeSamples(*val, all, estimation::BoxNoise(setup.val_noise), HardwareThreads());
-    }
-  }
+  const bool validate = val != nullptr && tc.validate() && val->size() > 0;
 
   const bool tty = isatty(fileno(stderr));
   const Clock::time_point run_start = Clock::now();
@@ -319,7 +317,7 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
       const size_t group_begin = b - b % tc.accumulation_steps();
       const size_t group_size =
           std::min<size_t>(tc.accumulation_steps(), batches_per_epoch - group_begin);
-      Batch batch = Collate(train, mc, prefetch.Next());
+      BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(train, mc, prefetch.Next()));
       torch::Tensor loss;
       {
         AutocastScope autocast(bf16, device);
@@ -358,9 +356,12 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     EpochRecord* record = meta.add_history();
     record->set_epoch(epoch + 1);
     record->set_train_loss(loss_sum / seen);
-    record->set_val_loss(val_samples.empty() ? std::nan("")
-                                             : ValidationLoss(model, *val, val_samples, mc, device,
-                                                              bf16, tc.huber_delta()));
+    double val_loss = std::nan("");
+    if (validate) {
+      BEVEL_ASSIGN_OR_RETURN(
+          val_loss, ValidationLoss(model, *val, setup, mc, device, bf16, tc.huber_delta()));
+    }
+    record->set_val_loss(val_loss);
     record->set_learning_rate(lr_at(meta.optimizer_steps()));
     record->set_seconds(SecondsSince(epoch_start));
     record->set_samples_per_second(seen / record->seconds());

@@ -12,6 +12,7 @@
 #include "perception/bev/bev_cache.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
+#include "tools/base/status_macros.h"
 
 namespace bevel::learning {
 namespace {
@@ -185,73 +186,25 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     data->windows_.push_back(std::move(dw));
   }
 
-  // Each keyframe once: its full BEV and its crop-sweep points, both in its ego frame.
+  // Each keyframe once: its full BEV and its crop-sweep points, both in its ego frame. When
+  // streamed, they are read here only to check every file (and to fill the BEV cache).
   if (!input.bev_cache_dir().empty()) {
     absl::Status s = MakeDirectories(input.bev_cache_dir());
     if (!s.ok()) return s;
   }
+  data->nusc_ = &nusc;
   // The cache key: a hash of the BEV config, so that another grid never reads these files.
-  const std::string bev_key = absl::StrCat(
+  data->bev_key_ = absl::StrCat(
       absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16));
   const size_t total = data->keyframes_.size();
   std::vector<absl::Status> status(total);
   std::atomic<size_t> done{0};
   std::mutex progress_mutex;
   ParallelFor(total, std::max(1, num_threads), [&](size_t i) {
-    // Scratch is cheap next to reading ten sweeps.
-    bev::BevRasterizer rasterizer(input.bev());
-    Keyframe& kf = data->keyframes_[i];
-    nuscenes::SweepOptions options;
-    options.channel = channel;
-    options.frame = nuscenes::SweepFrame::kReferenceEgo;
-    options.nsweeps = input.bev().nsweeps();
-    bev::BevImage image;
-    const std::string cache_path =
-        input.bev_cache_dir().empty()
-            ? ""
-            : absl::StrCat(input.bev_cache_dir(), "/", nusc.samples()[kf.sample].token.ToString(),
-                           "_", bev_key, ".bevc");
-    bool cached = false;
-    if (!cache_path.empty() && FileExists(cache_path)) {
-      auto bytes = ReadFileToString(cache_path);
-      absl::Status s =
-          bytes.ok() ? bev::DecodeSparseHalf(*bytes, cache_path, &image) : bytes.status();
-      if (s.ok() && image.data.size() != static_cast<size_t>(data->channels_) * data->bev_cells_ *
-                                             data->bev_cells_) {
-        s = absl::DataLossError(absl::StrCat(cache_path, ": cached BEV has the wrong shape"));
-      }
-      if (!s.ok()) {
-        status[i] = s;
-        return;
-      }
-      cached = true;
-    }
-    if (!cached) {
-      auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
-      if (!cloud.ok()) {
-        status[i] = cloud.status();
-        return;
-      }
-      rasterizer.Rasterize(cloud->xyzi.data(), cloud->size(), 4, &image);
-      if (!cache_path.empty()) {
-        const std::string encoded = bev::EncodeSparseHalf(image);
-        absl::Status s = WriteFileAtomically(cache_path, encoded);
-        if (!s.ok()) {
-          status[i] = s;
-          return;
-        }
-        // Train on exactly what a later run reads back.
-        bev::DecodeSparseHalf(encoded, cache_path, &image).IgnoreError();
-      }
-    }
-    kf.bev = std::move(image.data);
-    options.nsweeps = input.crop().nsweeps();
-    auto cloud = nuscenes::AccumulateSweeps(nusc, kf.sample, options);
-    if (!cloud.ok()) {
-      status[i] = cloud.status();
-      return;
-    }
-    TileCropPoints(std::move(cloud->xyzi), &kf);
+    Keyframe kf;
+    status[i] = data->LoadKeyframe(static_cast<int32_t>(i), &kf);
+    if (!status[i].ok()) return;
+    if (!data->streamed()) data->keyframes_[i] = std::move(kf);
     const size_t d = ++done;
     if (progress && (d % 16 == 0 || d == total)) {
       std::lock_guard<std::mutex> lock(progress_mutex);
@@ -262,6 +215,106 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     if (!s.ok()) return s;
   }
   return data;
+}
+
+absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
+  const nuscenes::NuScenes& nusc = *nusc_;
+  kf->sample = keyframes_[k].sample;
+  // Scratch is cheap next to reading ten sweeps.
+  bev::BevRasterizer rasterizer(input_.bev());
+  nuscenes::SweepOptions options;
+  options.channel = input_.reference_channel();
+  options.frame = nuscenes::SweepFrame::kReferenceEgo;
+  options.nsweeps = input_.bev().nsweeps();
+  bev::BevImage image;
+  const std::string cache_path =
+      input_.bev_cache_dir().empty()
+          ? ""
+          : absl::StrCat(input_.bev_cache_dir(), "/", nusc.samples()[kf->sample].token.ToString(),
+                         "_", bev_key_, ".bevc");
+  bool cached = false;
+  if (!cache_path.empty() && FileExists(cache_path)) {
+    auto bytes = ReadFileToString(cache_path);
+    absl::Status s =
+        bytes.ok() ? bev::DecodeSparseHalf(*bytes, cache_path, &image) : bytes.status();
+    if (s.ok() && image.data.size() != static_cast<size_t>(channels_) * bev_cells_ * bev_cells_) {
+      s = absl::DataLossError(absl::StrCat(cache_path, ": cached BEV has the wrong shape"));
+    }
+    if (!s.ok()) return s;
+    cached = true;
+  }
+  if (!cached) {
+    auto cloud = nuscenes::AccumulateSweeps(nusc, kf->sample, options);
+    if (!cloud.ok()) return cloud.status();
+    rasterizer.Rasterize(cloud->xyzi.data(), cloud->size(), 4, &image);
+    if (!cache_path.empty()) {
+      const std::string encoded = bev::EncodeSparseHalf(image);
+      absl::Status s = WriteFileAtomically(cache_path, encoded);
+      if (!s.ok()) return s;
+      // Train on exactly what a later run reads back.
+      bev::DecodeSparseHalf(encoded, cache_path, &image).IgnoreError();
+    }
+  }
+  if (streamed() && normalized_) {
+    absl::Status s = bev::Normalize(normalization_.bev(), &image);
+    if (!s.ok()) return s;
+  }
+  kf->bev = std::move(image.data);
+  options.nsweeps = input_.crop().nsweeps();
+  auto cloud = nuscenes::AccumulateSweeps(nusc, kf->sample, options);
+  if (!cloud.ok()) return cloud.status();
+  TileCropPoints(std::move(cloud->xyzi), kf);
+  return absl::OkStatus();
+}
+
+size_t WindowDataset::keyframes_held() const {
+  std::lock_guard<std::mutex> lock(cache_mutex_);
+  return cache_.size();
+}
+
+size_t WindowDataset::keyframe_bytes_held() const {
+  std::lock_guard<std::mutex> lock(cache_mutex_);
+  return cache_bytes_;
+}
+
+absl::StatusOr<std::shared_ptr<const Keyframe>> WindowDataset::GetKeyframe(int32_t k) const {
+  if (k < 0 || static_cast<size_t>(k) >= keyframes_.size()) {
+    return absl::OutOfRangeError(
+        absl::StrCat("keyframe ", k, " of a dataset of ", keyframes_.size()));
+  }
+  // In memory: a pointer that owns nothing.
+  if (!streamed())
+    return std::shared_ptr<const Keyframe>(std::shared_ptr<const Keyframe>(), &keyframes_[k]);
+  {
+    std::lock_guard<std::mutex> lock(cache_mutex_);
+    auto it = cache_.find(k);
+    if (it != cache_.end()) {
+      recency_.splice(recency_.begin(), recency_, it->second.position);
+      return it->second.keyframe;
+    }
+  }
+  // Loaded outside the lock, so that threads load different keyframes at once; two threads
+  // that want the same one both load it and the first keeps its copy.
+  auto loaded = std::make_shared<Keyframe>();
+  BEVEL_RETURN_IF_ERROR(LoadKeyframe(k, loaded.get()));
+  auto bytes_of = [](const Keyframe& kf) {
+    return (kf.bev.size() + kf.crop_points.size() + kf.tile_begin.size()) * sizeof(float);
+  };
+  std::lock_guard<std::mutex> lock(cache_mutex_);
+  auto it = cache_.find(k);
+  if (it != cache_.end()) return it->second.keyframe;
+  recency_.push_front(k);
+  cache_[k] = Cached{loaded, recency_.begin()};
+  cache_bytes_ += bytes_of(*loaded);
+  const size_t budget = static_cast<size_t>(input_.keyframe_memory_mib()) << 20;
+  // Samples still holding an evicted keyframe keep it alive until they are done with it.
+  while (cache_bytes_ > budget && recency_.size() > 1) {
+    const int32_t oldest = recency_.back();
+    recency_.pop_back();
+    cache_bytes_ -= bytes_of(*cache_[oldest].keyframe);
+    cache_.erase(oldest);
+  }
+  return std::shared_ptr<const Keyframe>(std::move(loaded));
 }
 
 void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
@@ -288,7 +341,12 @@ void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
     // result does not depend on their order (counts, extrema, exact double sums).
     thread_local std::vector<float> near;
     near.clear();
-    keyframes_[f.keyframe].GatherNear(cx, cy, crop_half_diagonal_m_, &near);
+    absl::StatusOr<std::shared_ptr<const Keyframe>> kf = GetKeyframe(f.keyframe);
+    if (!kf.ok()) {
+      s->status = kf.status();
+      return;
+    }
+    (*kf)->GatherNear(cx, cy, crop_half_diagonal_m_, &near);
     crop_rasterizer->RasterizeCrop(near.data(), near.size() / 4, 4, cx, cy, box.yaw + f.theta_rad,
                                    &crop);
     std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
@@ -303,45 +361,59 @@ void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
   s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
 }
 
-Normalization WindowDataset::ComputeNormalization(const estimation::NoiseConfig& noise_config,
-                                                  int num_threads) const {
+absl::StatusOr<Normalization> WindowDataset::ComputeNormalization(
+    const estimation::NoiseConfig& noise_config, int num_threads) const {
   Normalization out;
+  const int threads = std::max(1, num_threads);
+  // In blocks, so that streamed keyframes and the samples' crops never all sit in memory; the
+  // sums run in index order whatever the thread count.
+  constexpr size_t kBlock = 256;
   bev::ChannelStatsAccumulator bev_stats(channels_);
   bev::BevImage image;
   image.channels = channels_;
   image.rows = image.cols = bev_cells_;
-  for (const Keyframe& kf : keyframes_) {
-    image.data = kf.bev;
-    bev_stats.Add(image);
+  for (size_t begin = 0; begin < keyframes_.size(); begin += kBlock) {
+    const size_t n = std::min(kBlock, keyframes_.size() - begin);
+    std::vector<absl::StatusOr<std::shared_ptr<const Keyframe>>> block(n);
+    ParallelFor(n, threads,
+                [&](size_t j) { block[j] = GetKeyframe(static_cast<int32_t>(begin + j)); });
+    for (auto& kf : block) {
+      if (!kf.ok()) return kf.status();
+      image.data = (*kf)->bev;
+      bev_stats.Add(image);
+    }
   }
   *out.mutable_bev() = bev_stats.Finish();
 
   const estimation::BoxNoise noise(noise_config);
-  std::vector<Sample> samples(windows_.size());
   const bev::BevConfig crop_grid = this->crop_grid();
-  const int threads = std::max(1, num_threads);
   std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;
   for (int t = 0; t < threads; ++t)
     rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
-  ParallelForWorkers(windows_.size(), threads, [&](size_t i, int worker) {
-    Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), rasterizers[worker].get(),
-         &samples[i]);
-  });
   bev::ChannelStatsAccumulator crop_stats(channels_);
   Moments boxes(10), targets(2);
   bev::BevImage crop;
   crop.channels = channels_;
   crop.rows = crop.cols = crop_cells_;
   const size_t crop_size = static_cast<size_t>(channels_) * crop_cells_ * crop_cells_;
-  for (const Sample& s : samples) {
-    for (int k = 0; k < num_frames(); ++k) {
-      boxes.Add(&s.boxes[k * 10]);
-      if (model_.use_crop()) {
-        crop.data.assign(s.crops.begin() + k * crop_size, s.crops.begin() + (k + 1) * crop_size);
-        crop_stats.Add(crop);
+  for (size_t begin = 0; begin < windows_.size(); begin += kBlock) {
+    std::vector<Sample> samples(std::min(kBlock, windows_.size() - begin));
+    ParallelForWorkers(samples.size(), threads, [&](size_t j, int worker) {
+      const size_t i = begin + j;
+      Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), rasterizers[worker].get(),
+           &samples[j]);
+    });
+    for (const Sample& s : samples) {
+      if (!s.status.ok()) return s.status;
+      for (int k = 0; k < num_frames(); ++k) {
+        boxes.Add(&s.boxes[k * 10]);
+        if (model_.use_crop()) {
+          crop.data.assign(s.crops.begin() + k * crop_size, s.crops.begin() + (k + 1) * crop_size);
+          crop_stats.Add(crop);
+        }
       }
+      targets.Add(s.target.data());
     }
-    targets.Add(s.target.data());
   }
   *out.mutable_crop() = crop_stats.Finish();
   boxes.Write(out.mutable_box_mean(), out.mutable_box_std());
@@ -365,6 +437,7 @@ absl::Status WindowDataset::SetNormalization(const Normalization& n) {
   image.channels = channels_;
   image.rows = image.cols = bev_cells_;
   for (Keyframe& kf : keyframes_) {
+    if (streamed()) break;  // normalized as they are loaded
     image.data = std::move(kf.bev);
     absl::Status s = bev::Normalize(n.bev(), &image);
     if (!s.ok()) return s;
@@ -372,6 +445,11 @@ absl::Status WindowDataset::SetNormalization(const Normalization& n) {
   }
   normalization_ = n;
   normalized_ = true;
+  // Streamed keyframes loaded before now are not normalized: load them again.
+  std::lock_guard<std::mutex> lock(cache_mutex_);
+  cache_.clear();
+  recency_.clear();
+  cache_bytes_ = 0;
   return absl::OkStatus();
 }
 
@@ -385,7 +463,7 @@ Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& box
                                           bev::BevRasterizer* crop_rasterizer) const {
   Sample s;
   Fill(i, boxes, crop_rasterizer, &s);
-  if (!normalized_) return s;
+  if (!normalized_ || !s.status.ok()) return s;  // an incomplete sample is only its status
   if (model_.use_crop()) {
     bev::BevImage crop;
     crop.channels = channels_;

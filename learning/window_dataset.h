@@ -16,8 +16,11 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <list>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "Eigen/Core"
@@ -75,6 +78,9 @@ struct Sample {
   Eigen::Vector2d prior = Eigen::Vector2d::Zero();
   Eigen::Vector2d label = Eigen::Vector2d::Zero();
   estimation::Track noisy;
+  // Not OK when a keyframe could not be loaded (only when keyframes are streamed); Collate
+  // refuses such a sample.
+  absl::Status status;
 };
 
 using ProgressFn = std::function<void(size_t done, size_t total)>;
@@ -89,7 +95,17 @@ class WindowDataset {
 
   size_t size() const { return windows_.size(); }
   const DatasetWindow& window(size_t i) const { return windows_[i]; }
+  // Every keyframe; when streamed (InputConfig.keyframe_memory_mib > 0) only `sample` is set
+  // here, and GetKeyframe has the rest.
   const std::vector<Keyframe>& keyframes() const { return keyframes_; }
+  bool streamed() const { return input_.keyframe_memory_mib() > 0; }
+  // Keyframe k whole (its BEV normalized once SetNormalization ran): the one in memory, or
+  // loaded now or kept from before when streamed. Thread-safe. The nuScenes object Build read
+  // must outlive a streamed dataset.
+  absl::StatusOr<std::shared_ptr<const Keyframe>> GetKeyframe(int32_t k) const;
+  // Streamed keyframes held now, and their bytes: at most keyframe_memory_mib, or one.
+  size_t keyframes_held() const;
+  size_t keyframe_bytes_held() const;
   int channels() const { return channels_; }
   int bev_cells() const { return bev_cells_; }
   int crop_cells() const { return crop_cells_; }
@@ -98,7 +114,8 @@ class WindowDataset {
 
   // Training-split statistics under `noise` (one draw per window): BEV channels over occupied
   // keyframe cells, crop channels over occupied crop cells, box features and targets.
-  Normalization ComputeNormalization(const estimation::NoiseConfig& noise, int num_threads) const;
+  absl::StatusOr<Normalization> ComputeNormalization(const estimation::NoiseConfig& noise,
+                                                     int num_threads) const;
   // Normalizes the BEVs in place and every later sample's crops, boxes and target. Once.
   absl::Status SetNormalization(const Normalization& normalization);
 
@@ -120,14 +137,29 @@ class WindowDataset {
   void Fill(size_t i, const estimation::Track& noisy, bev::BevRasterizer* crop_rasterizer,
             Sample* sample) const;
 
+  // Keyframe k's BEV (normalized when streamed and normalized_) and crop points, from files.
+  absl::Status LoadKeyframe(int32_t k, Keyframe* out) const;
+
   InputConfig input_;
   ModelConfig model_;
+  const nuscenes::NuScenes* nusc_ = nullptr;
+  std::string bev_key_;  // the BEV cache's key for this BEV config
   int channels_ = 0, bev_cells_ = 0, crop_cells_ = 0;
   double crop_half_diagonal_m_ = 0;
   std::vector<Keyframe> keyframes_;
   std::vector<DatasetWindow> windows_;
   bool normalized_ = false;
   Normalization normalization_;
+
+  // Streamed keyframes, most recently used first.
+  struct Cached {
+    std::shared_ptr<const Keyframe> keyframe;
+    std::list<int32_t>::iterator position;
+  };
+  mutable std::mutex cache_mutex_;
+  mutable std::list<int32_t> recency_;
+  mutable std::unordered_map<int32_t, Cached> cache_;
+  mutable size_t cache_bytes_ = 0;
 };
 
 // The 10 box features of SPEC.md section 6, T x 10 row-major: x, y, z, l, w, h, yaw, dt,

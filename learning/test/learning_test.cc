@@ -221,7 +221,9 @@ class TinyTest : public ::testing::Test {
     d.val = *std::move(val);
     estimation::NoiseConfig noise = Noise();
     noise.set_seed(99);
-    d.normalization = d.train->ComputeNormalization(noise, 2);
+    auto normalization = d.train->ComputeNormalization(noise, 2);
+    EXPECT_OK(normalization.status());
+    d.normalization = *normalization;
     EXPECT_OK(d.train->SetNormalization(d.normalization));
     EXPECT_OK(d.val->SetNormalization(d.normalization));
     return d;
@@ -339,6 +341,60 @@ TEST_F(TinyTest, BevCacheIsWrittenOnceAndReadBack) {
               StatusIs(absl::StatusCode::kDataLoss, HasSubstr(".bevc")));
 }
 
+TEST_F(TinyTest, StreamedKeyframesGiveTheSameNormalizationSamplesAndBatches) {
+  const ModelConfig model = SmallModel();
+  for (const bool use_cache : {false, true}) {
+    InputConfig in_memory = SmallInput();
+    if (use_cache) in_memory.set_bev_cache_dir(TmpPath("stream_cache"));
+    InputConfig streamed = in_memory;
+    // Two of the tiny dataset's keyframes (about 1.7 MB each, mostly crop points) fit in 4 MiB:
+    // most loads evict another one.
+    streamed.set_keyframe_memory_mib(4);
+    ASSERT_OK_AND_ASSIGN(auto a, WindowDataset::Build(*nusc_, Split("train"), in_memory, model, 2));
+    ASSERT_OK_AND_ASSIGN(auto b, WindowDataset::Build(*nusc_, Split("train"), streamed, model, 2));
+    ASSERT_TRUE(b->streamed());
+    ASSERT_GE(b->keyframes().size(), 8u);
+    EXPECT_TRUE(b->keyframes()[0].bev.empty());  // nothing held but the sample
+    ASSERT_OK_AND_ASSIGN(const Normalization na, a->ComputeNormalization(Noise(), 2));
+    ASSERT_OK_AND_ASSIGN(const Normalization nb, b->ComputeNormalization(Noise(), 2));
+    EXPECT_EQ(na.SerializeAsString(), nb.SerializeAsString()) << use_cache;
+    ASSERT_OK(a->SetNormalization(na));
+    ASSERT_OK(b->SetNormalization(nb));
+    for (size_t k = 0; k < a->keyframes().size(); ++k) {
+      ASSERT_OK_AND_ASSIGN(auto kf, b->GetKeyframe(static_cast<int32_t>(k)));
+      EXPECT_EQ(kf->bev, a->keyframes()[k].bev) << k;
+      EXPECT_EQ(kf->crop_points, a->keyframes()[k].crop_points) << k;
+    }
+    std::vector<size_t> all(a->size());
+    for (size_t i = 0; i < all.size(); ++i) all[i] = i;
+    const estimation::BoxNoise noise(Noise());
+    const std::vector<Sample> sa = MakeSamples(*a, all, noise, 2);
+    const std::vector<Sample> sb = MakeSamples(*b, all, noise, 2);
+    for (size_t i = 0; i < all.size(); ++i) {
+      ASSERT_OK(sb[i].status);
+      EXPECT_EQ(sa[i].crops, sb[i].crops) << i;
+      EXPECT_EQ(sa[i].boxes, sb[i].boxes) << i;
+    }
+    // Held within the budget, and fewer than all.
+    EXPECT_LE(b->keyframe_bytes_held(), size_t{4} << 20);
+    EXPECT_GE(b->keyframes_held(), 1u);
+    EXPECT_LT(b->keyframes_held(), b->keyframes().size());
+    ASSERT_OK_AND_ASSIGN(const Batch ba, Collate(*a, model, sa));
+    ASSERT_OK_AND_ASSIGN(const Batch bb, Collate(*b, model, sb));
+    EXPECT_TRUE(torch::equal(ba.inputs.bev, bb.inputs.bev));
+    EXPECT_TRUE(torch::equal(ba.inputs.crops, bb.inputs.crops));
+    if (!use_cache) continue;
+    // A cache file spoilt after the build: the keyframe's next load fails, naming the file, and
+    // the sample that needed it cannot be collated.
+    for (const auto& entry : std::filesystem::directory_iterator(TmpPath("stream_cache"))) {
+      std::ofstream(entry.path()) << "junk";
+    }
+    const std::vector<Sample> spoilt = MakeSamples(*b, all, noise, 2);
+    EXPECT_THAT(Collate(*b, model, spoilt).status(),
+                StatusIs(absl::StatusCode::kDataLoss, HasSubstr(".bevc")));
+  }
+}
+
 TEST_F(TinyTest, ShortRunLowersValidationLossAndIsDeterministic) {
   const ModelConfig model = SmallModel();
   Data d = MakeData(model);
@@ -401,15 +457,17 @@ TEST_F(TinyTest, CheckpointRoundTripGivesBitIdenticalPredictions) {
   torch::Tensor y;
   {
     torch::NoGradGuard no_grad;
-    y = net->forward(Collate(*d.val, model, samples).inputs).contiguous();
+    ASSERT_OK_AND_ASSIGN(const Batch batch, Collate(*d.val, model, samples));
+    y = net->forward(batch.inputs).contiguous();
   }
   // Saved again and loaded by the predictor, which rebuilds the dataset from the checkpoint.
   ASSERT_OK(SaveCheckpoint(TmpPath("roundtrip2.pt"), meta, net, nullptr));
   ASSERT_OK_AND_ASSIGN(auto predictor, Predictor::Load(TmpPath("roundtrip2.pt")));
   ASSERT_OK_AND_ASSIGN(auto data, predictor->BuildDataset(*nusc_, Split("val"), 2));
   // The same batch as above: batch composition changes float rounding inside the kernels.
-  const std::vector<Eigen::Vector2d> v =
-      predictor->Predict(*data, setup.val_noise, static_cast<int>(samples.size()));
+  ASSERT_OK_AND_ASSIGN(
+      const std::vector<Eigen::Vector2d> v,
+      predictor->Predict(*data, setup.val_noise, static_cast<int>(samples.size())));
   ASSERT_EQ(v.size(), samples.size());
   for (size_t i = 0; i < v.size(); ++i) {
     const Eigen::Vector2d expected = d.val->Decode(y.data_ptr<float>() + 2 * i, samples[i]);
