@@ -140,3 +140,24 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+# Not a test: bazel run -c opt //learning:keyframe_stream_benchmark
+cc_binary(
+    name = "keyframe_stream_benchmark",
+    srcs = ["keyframe_stream_benchmark.cc"],
+    data = ["//experiments:configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":learning_config",
+        ":window_dataset",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//experiments:experiment_proto",
+        "//third_party:absl",
+        "//third_party:benchmark_main",
+        "//tools/base:file",
+        "//tools/base:textproto",
+    ],
+)
