@@ -27,6 +27,7 @@ cc_library(
     deps = [
         ":token",
         "//third_party:absl",
+        "//tools/base:parallel",
     ],
 )
 
@@ -66,6 +67,7 @@ cc_library(
         "//third_party:simdjson",
         "//tools/base:file",
         "//tools/base:status_macros",
+        "//tools/base:parallel",
     ],
 )
 
@@ -82,6 +84,7 @@ cc_library(
         "//third_party:absl",
         "//tools/base:file",
         "//tools/base:status_macros",
+        "//tools/base:parallel",
     ],
 )
 

@@ -13,7 +13,6 @@
 #include <cerrno>
 #include <cstring>
 #include <memory>
-#include <thread>
 #include <utility>
 
 #include "tools/base/file.h"
@@ -136,16 +135,13 @@ void PrefaultParallel(void* data, size_t bytes, int threads) {
   char* base = static_cast<char*>(data);
   const size_t pages = (bytes + kPage - 1) / kPage;
   threads = std::max(1, std::min<int>(threads, static_cast<int>(pages / 256) + 1));
-  auto touch = [&](int t) {
-    // Contiguous blocks, so that each huge page is faulted by one thread.
+  if (bytes == 0) return;
+  // Contiguous blocks, so that each huge page is faulted by one thread.
+  ParallelFor(threads, threads, [&](size_t t) {
     for (size_t p = pages * t / threads; p < pages * (t + 1) / threads; ++p) {
       static_cast<volatile char*>(base)[std::min(p * kPage, bytes - 1)] = 0;
     }
-  };
-  std::vector<std::thread> workers;
-  for (int t = 1; t < threads; ++t) workers.emplace_back(touch, t);
-  if (bytes > 0) touch(0);
-  for (std::thread& w : workers) w.join();
+  });
 }
 
 absl::StatusOr<size_t> CountByte(const std::string& path, const Chunk& chunk, char byte) {

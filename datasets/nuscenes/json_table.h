@@ -6,14 +6,12 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <string_view>
-#include <thread>
 #include <vector>
 #include "absl/strings/string_view.h"
 
@@ -21,6 +19,7 @@
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/token.h"
 #include "simdjson.h"
+#include "tools/base/parallel.h"
 #include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes::internal {
@@ -253,23 +252,11 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
   if (chunks->empty()) return parse_whole();
   const size_t num_chunks = chunks->size();
   const int n = std::max(1, std::min<int>(num_threads, static_cast<int>(num_chunks)));
-  auto parallel = [&](auto&& body) {
-    std::atomic<size_t> next{0};
-    auto worker = [&] {
-      simdjson::padded_string json;
-      simdjson::ondemand::parser parser;
-      for (size_t c = next++; c < num_chunks; c = next++) body(c, json, parser);
-    };
-    std::vector<std::thread> threads;
-    for (int t = 1; t < n; ++t) threads.emplace_back(worker);
-    worker();
-    for (std::thread& t : threads) t.join();
-  };
   // Pass 1: records per chunk, counted as '{' (nuScenes records hold no nested objects; a '{'
   // inside a string shows up as a count mismatch in pass 2, which then falls back).
   std::vector<size_t> counts(num_chunks, 0);
   std::vector<absl::Status> status(num_chunks);
-  parallel([&](size_t c, simdjson::padded_string&, simdjson::ondemand::parser&) {
+  ParallelFor(num_chunks, n, [&](size_t c) {
     absl::StatusOr<size_t> count = CountByte(path, (*chunks)[c], '{');
     if (count.ok()) counts[c] = *count;
     status[c] = count.status();
@@ -284,7 +271,12 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
   // parse takes: fault them in on every thread, before the one-thread value-initialization.
   PrefaultParallel(out->data(), out->capacity() * sizeof(Record), n);
   out->resize(offsets.back());
-  parallel([&](size_t c, simdjson::padded_string& json, simdjson::ondemand::parser& parser) {
+  // One chunk buffer and parser per thread, reused from chunk to chunk.
+  std::vector<simdjson::padded_string> buffers(n);
+  std::vector<simdjson::ondemand::parser> parsers(n);
+  ParallelForWorkers(num_chunks, n, [&](size_t c, int worker) {
+    simdjson::padded_string& json = buffers[worker];
+    simdjson::ondemand::parser& parser = parsers[worker];
     status[c] = ReadChunk(path, (*chunks)[c], &json);
     if (!status[c].ok()) return;
     Record* begin = out->data() + offsets[c];

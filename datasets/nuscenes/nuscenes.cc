@@ -2,12 +2,10 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <functional>
 #include <mutex>
-#include <thread>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
@@ -15,6 +13,7 @@
 #include "datasets/nuscenes/json_table.h"
 #include "datasets/nuscenes/token_index.h"
 #include "tools/base/file.h"
+#include "tools/base/parallel.h"
 #include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
@@ -224,11 +223,8 @@ template <typename Fn>
 absl::Status ParallelBlocks(size_t n, int threads, Fn fn) {
   threads = std::max(1, std::min<int>(threads, static_cast<int>(n / 4096) + 1));
   std::vector<absl::Status> status(threads);
-  auto block = [&](int t) { status[t] = fn(n * t / threads, n * (t + 1) / threads); };
-  std::vector<std::thread> workers;
-  for (int t = 1; t < threads; ++t) workers.emplace_back(block, t);
-  block(0);
-  for (std::thread& w : workers) w.join();
+  ParallelFor(threads, threads,
+              [&](size_t t) { status[t] = fn(n * t / threads, n * (t + 1) / threads); });
   for (absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
   return absl::OkStatus();
 }
@@ -658,14 +654,8 @@ absl::Status NuScenesLoader::Run() {
   chunk_threads_ = std::max(1, options_.num_threads);
   for (size_t i = 0; i < kBig; ++i) run_task(i);
   chunk_threads_ = 1;
-  std::atomic<size_t> next_task{kBig};
-  auto worker = [&] {
-    for (size_t i = next_task++; i < tasks.size(); i = next_task++) run_task(i);
-  };
-  std::vector<std::thread> workers;
-  for (int t = 1; t < std::max(1, options_.num_threads); ++t) workers.emplace_back(worker);
-  worker();
-  for (std::thread& w : workers) w.join();
+  ParallelFor(tasks.size() - kBig, std::max(1, options_.num_threads),
+              [&](size_t i) { run_task(kBig + i); });
   for (size_t i = 0; i < tasks.size(); ++i) {
     BEVEL_RETURN_IF_ERROR(status[i]);
     if (options_.verbose) {

@@ -13,7 +13,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -21,6 +20,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/token.h"
+#include "tools/base/parallel.h"
 
 namespace bevel::nuscenes {
 
@@ -79,8 +79,6 @@ class TokenIndex {
   // at a token already present.
   template <typename Record>
   bool InsertRange(const std::vector<Record>& records, size_t begin, size_t end);
-  // Runs fn(t) for t < threads on that many threads.
-  static void RunThreads(int threads, const std::function<void(int)>& fn);
 
   std::unique_ptr<std::atomic<uint64_t>[]> slots_;
   uint64_t mask_ = 0;
@@ -118,8 +116,9 @@ absl::Status TokenIndex::Build(const std::string& path, const std::vector<Record
   threads = static_cast<int>(std::max<size_t>(1, std::min<size_t>(threads, n / 65536 + 1)));
   Reset(n, threads);
   std::vector<char> ok(threads, 1);
-  RunThreads(threads,
-             [&](int t) { ok[t] = InsertRange(records, n * t / threads, n * (t + 1) / threads); });
+  ParallelFor(threads, threads, [&](size_t t) {
+    ok[t] = InsertRange(records, n * t / threads, n * (t + 1) / threads);
+  });
   if (std::find(ok.begin(), ok.end(), 0) == ok.end()) return absl::OkStatus();
   // A repeat: insert again in file order on one thread, so that the error names the first
   // repeat and the record it repeats, as a sequential reader would.
