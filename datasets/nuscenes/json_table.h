@@ -185,27 +185,25 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
       if (auto error = field.key().get(raw_key)) {
         return JsonError(path, error, absl::StrCat("a key of record ", index));
       }
-      // Keys are matched in the raw JSON, with no unescaping copy; only a key with an escape
-      // in it takes the slow path.
+      // The key as written, read in place with no unescaping copy, unless it holds an escape.
+      const char* raw = raw_key.raw();
+      size_t length = 0;
+      while (raw[length] != '"' && raw[length] != '\\') ++length;
+      std::string_view key_text(raw, length);
+      if (raw[length] == '\\') {
+        if (auto error = field.unescaped_key().get(key_text)) {
+          return JsonError(path, error, absl::StrCat("a key of record ", index));
+        }
+      }
       int i = -1;
-      if (expected < static_cast<int>(NumFields) && raw_key.unsafe_is_equal(names[expected])) {
+      if (expected < static_cast<int>(NumFields) && names[expected] == key_text) {
         i = expected;
       } else {
         for (size_t k = 0; k < NumFields && i < 0; ++k) {
-          if (raw_key.unsafe_is_equal(names[k])) i = static_cast<int>(k);
+          if (names[k] == key_text) i = static_cast<int>(k);
         }
       }
-      absl::string_view key = i >= 0 ? absl::string_view(fields[i]) : absl::string_view();
-      if (i < 0) {
-        std::string_view unescaped;
-        if (auto error = field.unescaped_key().get(unescaped)) {
-          return JsonError(path, error, absl::StrCat("a key of record ", index));
-        }
-        key = absl::string_view(unescaped.data(), unescaped.size());
-        for (size_t k = 0; k < NumFields && i < 0; ++k) {
-          if (names[k] == unescaped) i = static_cast<int>(k);
-        }
-      }
+      const absl::string_view key(key_text.data(), key_text.size());
       simdjson::ondemand::value value;
       if (auto error = field.value().get(value)) {
         return JsonError(path, error, absl::StrCat("record ", index, " field '", key, "'"));
