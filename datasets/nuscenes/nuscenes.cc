@@ -62,6 +62,13 @@ class NuScenesLoader {
 
 namespace {
 
+absl::Status NoRecordError(const std::string& path, size_t record, const Token& own,
+                           const char* field, const Token& token, const char* target) {
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ": record ", record, " (token ", own.ToString(), "): field '", field,
+                   "' = ", token.ToString(), " names no record of ", target, ".json"));
+}
+
 // Resolves `token` to an index in the table `target` (records `table`, index `index`). An
 // empty token is allowed only where `nullable` (prev/next links). `hint`, when not kNone, is
 // tried first: the record the token most likely names, found without hashing.
@@ -82,11 +89,7 @@ absl::Status Resolve(const TokenIndex& index, const std::vector<Target>& table, 
     return absl::OkStatus();
   }
   const int32_t found = index.Find(table, token);
-  if (found == TokenIndex::kAbsent) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": record ", record, " (token ", own.ToString(), "): field '", field,
-                     "' = ", token.ToString(), " names no record of ", target, ".json"));
-  }
+  if (found == TokenIndex::kAbsent) return NoRecordError(path, record, own, field, token, target);
   *out = found;
   return absl::OkStatus();
 }
@@ -111,9 +114,13 @@ class LinkBatch {
   template <typename Target>
   absl::Status Add(const Into<Target>& into, size_t record, const Token& own, const Token& token,
                    bool nullable, const char* field, int32_t* out, int32_t hint) {
-    if (token.is_null() || (hint != kNone && into.table[hint].token == token)) {
+    if (token.is_null()) {
       return Resolve(into.index, into.table, token, nullable, path_, record, own, field, into.name,
-                     out, hint);
+                     out);
+    }
+    if (hint != kNone && into.table[hint].token == token) {
+      *out = hint;
+      return absl::OkStatus();
     }
     pending_[size_++] = {&into.index,
                          &into.table,
@@ -141,9 +148,7 @@ class LinkBatch {
       const Pending& p = pending_[k];
       *p.out = p.find(*p.index, p.table, *p.token);
       if (*p.out == TokenIndex::kAbsent) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            path_, ": record ", p.record, " (token ", p.own->ToString(), "): field '", p.field,
-            "' = ", p.token->ToString(), " names no record of ", p.target, ".json"));
+        return NoRecordError(path_, p.record, *p.own, p.field, *p.token, p.target);
       }
     }
     return absl::OkStatus();
