@@ -34,9 +34,8 @@ absl::Status Run() {
     config_path = absl::StrCat(out, "/checkpoint_config.textproto");
     BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, predictor->meta().run_config()));
   }
-  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config, ex::StartRun(config_path, "", out));
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(config_path, "", out));
+  auto& [config, nusc, index] = run;
   BEVEL_ASSIGN_OR_RETURN(auto results,
                          ex::EvaluateBaselines(*nusc, index, config, config.eval_split()));
   if (results.empty()) {

@@ -136,6 +136,15 @@ absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& n
   return index;
 }
 
+absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::string& default_path,
+                                  const std::string& out_dir) {
+  OpenedRun run;
+  BEVEL_ASSIGN_OR_RETURN(run.config, StartRun(config_path, default_path, out_dir));
+  BEVEL_ASSIGN_OR_RETURN(run.nusc, LoadData(run.config.data()));
+  BEVEL_ASSIGN_OR_RETURN(run.index, PrepareWindows(*run.nusc, &run.config, out_dir));
+  return run;
+}
+
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& split) {

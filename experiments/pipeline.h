@@ -45,6 +45,17 @@ absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& n
                                                      ExperimentConfig* config,
                                                      const std::string& out_dir);
 
+// What the experiment binaries start from: the run directory with its resolved config, the
+// loaded data and the windows.
+struct OpenedRun {
+  ExperimentConfig config;
+  std::unique_ptr<nuscenes::NuScenes> nusc;
+  nuscenes::WindowIndex index;
+};
+// StartRun, LoadData and PrepareWindows, in that order.
+absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::string& default_path,
+                                  const std::string& out_dir);
+
 // The windows of config.eval_split with their ground truth and noisy tracks and every
 // baseline's estimate (fd, kalman_rts, ceres_cv, ceres_ctrv), on worker threads.
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(

@@ -20,11 +20,9 @@ namespace {
 absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(
-      ex::ExperimentConfig config,
-      ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
+                                                        "experiments/configs/demo.textproto", out));
+  auto& [config, nusc, index] = run;
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, out));

@@ -27,11 +27,9 @@ namespace {
 absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(
-      ex::ExperimentConfig config,
-      ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
+                                                        "experiments/configs/demo.textproto", out));
+  auto& [config, nusc, index] = run;
   bevel::nuscenes::Results results;
   if (absl::GetFlag(FLAGS_results).empty()) {
     results = bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector());
