@@ -50,10 +50,17 @@ cc_library(
 )
 
 cc_library(
+    name = "bootstrap",
+    srcs = ["bootstrap.cc"],
+    hdrs = ["bootstrap.h"],
+)
+
+cc_library(
     name = "evaluation",
     srcs = ["evaluation.cc"],
     hdrs = ["evaluation.h"],
     deps = [
+        ":bootstrap",
         ":track",
         "//third_party:absl",
         "//third_party:eigen",

@@ -65,31 +65,38 @@ ErrorStats Stats(std::vector<double> e) {
   double sum = 0;
   for (double v : e) sum += v;
   s.mean = sum / e.size();
-  auto pct = [&](double q) {
-    const double pos = q / 100.0 * (e.size() - 1);
-    const size_t i = static_cast<size_t>(std::floor(pos));
-    const double f = pos - i;
-    return i + 1 < e.size() ? e[i] + f * (e[i + 1] - e[i]) : e[i];
-  };
-  s.median = pct(50);
-  s.p90 = pct(90);
-  s.p95 = pct(95);
+  s.median = Percentile(e, 50);
+  s.p90 = Percentile(e, 90);
+  s.p95 = Percentile(e, 95);
   return s;
 }
 
-std::vector<MethodReport> Evaluate(const std::vector<WindowResult>& results,
-                                   const std::vector<std::string>& methods) {
-  std::vector<MethodReport> out;
+std::string PairedDifference::Verdict() const {
+  if (ci.hi < 0) return "better";
+  if (ci.lo > 0) return "worse";
+  return "not distinguishable";
+}
+
+Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std::string>& methods,
+                const EvaluateOptions& options) {
+  Report out;
+  out.bootstrap = options.bootstrap;
+  // Errors per method, index-aligned with the windows that hold the method's estimate.
+  std::map<std::string, std::vector<double>> errors;
+  std::map<std::string, std::vector<size_t>> rows;
   for (const std::string& m : methods) {
     MethodReport r;
     r.name = m;
-    std::vector<double> all;
+    std::vector<double>& all = errors[m];
+    std::vector<std::string> instance_of;
     std::vector<std::vector<double>> by_d(std::size(kDistanceBins)), by_s(std::size(kSpeedBins));
     for (const WindowResult& w : results) {
       const auto it = w.estimates.find(m);
       if (it == w.estimates.end()) continue;
       const double err = (it->second - w.label).norm();
       all.push_back(err);
+      instance_of.push_back(w.instance_token);
+      rows[m].push_back(&w - results.data());
       for (size_t b = 0; b < std::size(kDistanceBins); ++b) {
         if (w.distance_m() >= kDistanceBins[b].lo && w.distance_m() < kDistanceBins[b].hi) {
           by_d[b].push_back(err);
@@ -102,39 +109,104 @@ std::vector<MethodReport> Evaluate(const std::vector<WindowResult>& results,
       }
     }
     r.all = Stats(all);
+    const InstanceBootstrap boot(instance_of, options.bootstrap);
+    r.instances = boot.instances();
+    r.ci = boot.Intervals(all);
     for (size_t b = 0; b < by_d.size(); ++b)
       r.by_distance.push_back({kDistanceBins[b].label, Stats(by_d[b])});
     for (size_t b = 0; b < by_s.size(); ++b)
       r.by_speed.push_back({kSpeedBins[b].label, Stats(by_s[b])});
-    out.push_back(r);
+    out.methods.push_back(r);
+  }
+  // The reference: the classical method with the lowest mean error.
+  const MethodReport* best = nullptr;
+  for (const MethodReport& r : out.methods) {
+    const bool classical = options.classical.empty() ||
+                           std::find(options.classical.begin(), options.classical.end(), r.name) !=
+                               options.classical.end();
+    if (classical && r.all.windows > 0 && (best == nullptr || r.all.mean < best->all.mean)) {
+      best = &r;
+    }
+  }
+  if (best == nullptr) return out;
+  out.reference = best->name;
+  for (const MethodReport& r : out.methods) {
+    if (r.name == out.reference) continue;
+    // Windows that hold both estimates.
+    std::map<size_t, double> ref_error;
+    for (size_t k = 0; k < rows[out.reference].size(); ++k) {
+      ref_error[rows[out.reference][k]] = errors[out.reference][k];
+    }
+    std::vector<double> diff;
+    std::vector<std::string> instance_of;
+    for (size_t k = 0; k < rows[r.name].size(); ++k) {
+      const auto it = ref_error.find(rows[r.name][k]);
+      if (it == ref_error.end()) continue;
+      diff.push_back(errors[r.name][k] - it->second);
+      instance_of.push_back(results[it->first].instance_token);
+    }
+    PairedDifference d;
+    d.method = r.name;
+    d.reference = out.reference;
+    d.mean_mps = Stats(diff).mean;
+    d.ci = InstanceBootstrap(instance_of, options.bootstrap).MeanInterval(diff);
+    out.paired.push_back(d);
   }
   return out;
 }
 
-std::string ReportMarkdown(const std::vector<MethodReport>& reports, const std::string& title,
+std::string ReportMarkdown(const Report& report, const std::string& title,
                            const std::string& config_text) {
+  const std::vector<MethodReport>& reports = report.methods;
   static const std::map<std::string, std::string> kNotes = {
       {"fd", "No training; uses the last two noisy box centres"},
       {"kalman_rts", "Constant-velocity Kalman filter + RTS smoother over the T frames"},
       {"ceres_cv", "Robust constant-velocity trajectory fit (Ceres)"},
       {"ceres_ctrv", "Robust constant-turn-rate trajectory fit (Ceres)"},
-      {"residual_model", "BEV, crop and box features with a temporal Transformer, on FD"}};
+      {"residual_model", "BEV, crop and box features with a temporal Transformer, on its prior"}};
   double fd_mean = kNan;
   for (const MethodReport& r : reports) {
     if (r.name == "fd") fd_mean = r.all.mean;
   }
-  std::string md =
-      absl::StrCat("# ", title, "\n\nVector error ||v_hat - v_gt|| in m/s on the same ",
-                   "windows and the same noisy boxes for every method. Lower is better.\n\n");
+  const int confidence = static_cast<int>(std::lround(100 * report.bootstrap.confidence));
+  std::string md = absl::StrFormat(
+      "# %s\n\nVector error ||v_hat - v_gt|| in m/s on the same windows and the same noisy "
+      "boxes for every method. Lower is better. Brackets: %d %% intervals from a percentile "
+      "bootstrap over instances (whole tracks resampled, not windows; %d resamples, seed %d).\n\n",
+      title, confidence, report.bootstrap.resamples, report.bootstrap.seed);
   absl::StrAppend(&md,
-                  "| Method | Windows | Mean vector error | Median | P90 | P95 | vs FD | Notes |\n",
-                  "|---|---|---|---|---|---|---|---|\n");
+                  "| Method | Windows | Instances | Mean vector error | Median | P90 | P95 | vs FD "
+                  "| Notes |\n",
+                  "|---|---|---|---|---|---|---|---|---|\n");
+  auto ci = [](double v, const Interval& i) {
+    return absl::StrFormat("%.3f [%.3f, %.3f]", v, i.lo, i.hi);
+  };
   for (const MethodReport& r : reports) {
-    const auto note = kNotes.find(r.name);
-    absl::StrAppendFormat(&md, "| %s | %d | %.3f m/s | %.3f | %.3f | %.3f | %+.1f %% | %s |\n",
-                          r.name, r.all.windows, r.all.mean, r.all.median, r.all.p90, r.all.p95,
+    auto note = kNotes.find(r.name);
+    if (note == kNotes.end() && r.name.rfind("residual_model", 0) == 0) {
+      note = kNotes.find("residual_model");
+    }
+    absl::StrAppendFormat(&md, "| %s | %d | %d | %s m/s | %s | %s | %.3f | %+.1f %% | %s |\n",
+                          r.name, r.all.windows, r.instances, ci(r.all.mean, r.ci.mean),
+                          ci(r.all.median, r.ci.median), ci(r.all.p90, r.ci.p90), r.all.p95,
                           100.0 * (r.all.mean / fd_mean - 1.0),
                           note == kNotes.end() ? "" : note->second);
+  }
+  if (!report.reference.empty()) {
+    absl::StrAppendFormat(
+        &md,
+        "\n## Paired difference to the best classical method (%s)\n\nMean over the same "
+        "windows of (method's error - %s's error), m/s; negative is better. A method is "
+        "called better or worse only when the %d %% interval of this difference excludes 0.\n\n"
+        "| Method | Mean difference | %d %% interval | Verdict |\n|---|---|---|---|\n",
+        report.reference, report.reference, confidence, confidence);
+    for (const PairedDifference& d : report.paired) {
+      absl::StrAppendFormat(
+          &md, "| %s | %+.3f | [%+.3f, %+.3f] | %s |\n", d.method, d.mean_mps, d.ci.lo, d.ci.hi,
+          d.Verdict() == "not distinguishable"
+              ? std::string("not distinguishable on this data (the interval contains 0)")
+              : absl::StrCat(d.Verdict(), " than ", d.reference, " (the interval excludes 0)"));
+    }
   }
   auto breakdown = [&](const char* heading, auto member) {
     absl::StrAppend(&md, "\n## Mean error by ", heading, "\n\n| Method |");
@@ -159,11 +231,19 @@ std::string ReportMarkdown(const std::vector<MethodReport>& reports, const std::
   return md;
 }
 
-std::string ReportJson(const std::vector<MethodReport>& reports, const std::string& extra) {
-  std::string j = "{\n  \"methods\": [";
+std::string ReportJson(const Report& report, const std::string& extra) {
+  const std::vector<MethodReport>& reports = report.methods;
+  auto pair = [](const Interval& i) { return absl::StrCat("[", Num(i.lo), ", ", Num(i.hi), "]"); };
+  std::string j = absl::StrCat(
+      "{\n  \"bootstrap\": {\"over\": \"instances\", \"resamples\": ", report.bootstrap.resamples,
+      ", \"confidence\": ", Num(report.bootstrap.confidence), ", \"seed\": ", report.bootstrap.seed,
+      "},\n  \"methods\": [");
   for (size_t i = 0; i < reports.size(); ++i) {
     const MethodReport& r = reports[i];
-    absl::StrAppend(&j, i ? "," : "", "\n    {\"name\": \"", r.name, "\", ", StatsJson(r.all));
+    absl::StrAppend(&j, i ? "," : "", "\n    {\"name\": \"", r.name, "\", ", StatsJson(r.all),
+                    ", \"instances\": ", r.instances, ", \"mean_ci_mps\": ", pair(r.ci.mean),
+                    ", \"median_ci_mps\": ", pair(r.ci.median),
+                    ", \"p90_ci_mps\": ", pair(r.ci.p90));
     auto list = [&](const char* key, const std::vector<Breakdown>& bins) {
       absl::StrAppend(&j, ",\n     \"", key, "\": [");
       for (size_t b = 0; b < bins.size(); ++b) {
@@ -175,6 +255,15 @@ std::string ReportJson(const std::vector<MethodReport>& reports, const std::stri
     list("by_distance", r.by_distance);
     list("by_speed", r.by_speed);
     absl::StrAppend(&j, "}");
+  }
+  absl::StrAppend(&j, "\n  ],\n  \"reference\": ",
+                  report.reference.empty() ? "null" : absl::StrCat("\"", report.reference, "\""),
+                  ",\n  \"paired_differences\": [");
+  for (size_t i = 0; i < report.paired.size(); ++i) {
+    const PairedDifference& d = report.paired[i];
+    absl::StrAppend(&j, i ? "," : "", "\n    {\"method\": \"", d.method, "\", \"reference\": \"",
+                    d.reference, "\", \"mean_mps\": ", Num(d.mean_mps),
+                    ", \"ci_mps\": ", pair(d.ci), ", \"verdict\": \"", d.Verdict(), "\"}");
   }
   absl::StrAppend(&j, "\n  ]", extra.empty() ? "" : ",\n  ", extra, "\n}\n");
   return j;

@@ -1,7 +1,8 @@
 // Vector-error evaluation shared by the baselines and the model (SPEC.md section 10): mean,
-// median, P90, P95 of ||v_hat - v_gt|| per method, broken down by target distance and speed;
-// the paper's table-2 layout in Markdown, the same numbers as JSON, and windows.csv for
-// recomputing everything independently.
+// median, P90, P95 of ||v_hat - v_gt|| per method, broken down by target distance and speed,
+// with 95 % intervals from a bootstrap over instances and every method's paired difference to
+// the best classical method; the paper's table-2 layout in Markdown, the same numbers as JSON,
+// and windows.csv for recomputing everything independently.
 #ifndef BEVEL_ESTIMATION_EVALUATION_H_
 #define BEVEL_ESTIMATION_EVALUATION_H_
 
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "estimation/bootstrap.h"
 #include "estimation/track.h"
 
 namespace bevel::estimation {
@@ -40,21 +42,52 @@ struct Breakdown {
 struct MethodReport {
   std::string name;
   ErrorStats all;
+  int64_t instances = 0;  // distinct instances among the windows
+  // 95 % (BootstrapConfig.confidence) intervals, resampling instances.
+  BootstrapIntervals ci;
   std::vector<Breakdown> by_distance, by_speed;
 };
 
-// `methods` in report order; every result must hold an estimate for each.
-std::vector<MethodReport> Evaluate(const std::vector<WindowResult>& results,
-                                   const std::vector<std::string>& methods);
+// mean(error of `method` - error of `reference`) over the same windows: negative means
+// `method` is better; `ci` from the same bootstrap over instances.
+struct PairedDifference {
+  std::string method, reference;
+  double mean_mps = 0;
+  Interval ci;
+  // "better" or "worse" when the interval excludes 0, else "not distinguishable".
+  std::string Verdict() const;
+};
 
-// The paper's table 2 (method, windows, mean, median, P90, P95, change vs fd) and the
-// breakdowns, with the config that produced them appended.
-std::string ReportMarkdown(const std::vector<MethodReport>& reports, const std::string& title,
+struct Report {
+  std::vector<MethodReport> methods;
+  // The classical method with the lowest mean error, and every other method against it.
+  std::string reference;
+  std::vector<PairedDifference> paired;
+  BootstrapConfig bootstrap;
+};
+
+struct EvaluateOptions {
+  // The methods the paired differences are measured against (the best of them by mean);
+  // empty: every method.
+  std::vector<std::string> classical;
+  BootstrapConfig bootstrap;
+};
+
+// `methods` in report order; every result must hold an estimate for each.
+Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std::string>& methods,
+                const EvaluateOptions& options = {});
+
+// The paper's table 2 (method, windows, instances, mean, median, P90 with their intervals, P95,
+// change vs fd), the paired differences and the breakdowns, with the config that produced
+// them appended.
+std::string ReportMarkdown(const Report& report, const std::string& title,
                            const std::string& config_text);
-// {"methods": [{"name", "windows", "mean_mps", "median_mps", "p90_mps", "p95_mps",
-//   "by_distance": [...], "by_speed": [...]}], ...extra}; `extra` is spliced in verbatim as
-// further top-level members (may be empty).
-std::string ReportJson(const std::vector<MethodReport>& reports, const std::string& extra = "");
+// {"bootstrap": {...}, "methods": [{"name", "windows", "instances", "mean_mps", "mean_ci_mps",
+//   "median_mps", "median_ci_mps", "p90_mps", "p90_ci_mps", "p95_mps", "by_distance": [...],
+//   "by_speed": [...]}], "reference": ..., "paired_differences": [{"method", "reference",
+//   "mean_mps", "ci_mps", "verdict"}], ...extra}; `extra` is spliced in verbatim as further
+// top-level members (may be empty).
+std::string ReportJson(const Report& report, const std::string& extra = "");
 
 // One row per (window, frame): ids, the frame's ego origin, truth and noisy boxes; labels and
 // estimates on the final frame's row only. Columns <method>_vx,<method>_vy in `methods` order.

@@ -98,6 +98,27 @@ cc_binary(
 )
 
 cc_binary(
+    name = "benchmark",
+    srcs = ["benchmark.cc"],
+    data = ["configs/bench.textproto"],
+    deps = [
+        ":detector_transfer",
+        ":figures",
+        ":pipeline",
+        ":training",
+        "//datasets/nuscenes:results",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:synthetic_detector",
+        "//learning:predictor",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_binary(
     name = "baselines",
     srcs = ["baselines.cc"],
     data = ["configs/demo.textproto"],

@@ -36,15 +36,16 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::WriteTextProto(absl::StrCat(out, "/config.textproto"), config));
   BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::experiments::LoadData(config.data()));
   BEVEL_ASSIGN_OR_RETURN(auto index, bevel::experiments::PrepareWindows(*nusc, &config, out));
-  BEVEL_ASSIGN_OR_RETURN(auto results, bevel::experiments::EvaluateBaselines(*nusc, index, config,
-                                                                             config.eval_split()));
+  const std::string& split = bevel::experiments::FinalSplit(config);
+  BEVEL_ASSIGN_OR_RETURN(auto results,
+                         bevel::experiments::EvaluateBaselines(*nusc, index, config, split));
   if (results.empty()) {
-    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", config.eval_split(),
-                                                      "' (see ", out, "/windows_summary.txt)"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));
   }
   BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
-      results, bevel::experiments::BaselineNames(), config,
-      absl::StrCat("Baselines on ", config.data().version(), " ", config.eval_split()), out));
+      bevel::experiments::EvaluateMethods(results, bevel::experiments::BaselineNames(), config),
+      results, config, absl::StrCat("Baselines on ", config.data().version(), " ", split), out));
   BEVEL_RETURN_IF_ERROR(bevel::experiments::PrintReport(out));
   std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto\n", out.c_str());
   return absl::OkStatus();

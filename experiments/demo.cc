@@ -47,19 +47,20 @@ absl::Status Run() {
   std::fprintf(stderr, "[2/6 %5.0fs] windows\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
-  std::fprintf(stderr, "[3/6 %5.0fs] baselines on %s\n", elapsed(), config.eval_split().c_str());
-  BEVEL_ASSIGN_OR_RETURN(auto results,
-                         ex::EvaluateBaselines(*nusc, index, config, config.eval_split()));
+  const std::string& split = ex::FinalSplit(config);
+  std::fprintf(stderr, "[3/6 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, index, config, split));
   if (results.empty()) {
-    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", config.eval_split(),
-                                                      "' (see ", out, "/windows_summary.txt)"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));
   }
   std::fprintf(stderr, "[4/6 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
   std::fprintf(stderr, "[5/6 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(out, "/checkpoint.pt");
-  BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, config, checkpoint, &results));
+  BEVEL_RETURN_IF_ERROR(
+      ex::AddModelEstimates(*nusc, index, config, checkpoint, split, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames();
   methods.push_back(ex::kModelName);
   std::fprintf(stderr, "[6/6 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
@@ -71,8 +72,10 @@ absl::Status Run() {
                          ex::RunTransfer(*nusc, index, config, checkpoint, detections, out));
   const auto& last = meta.history(meta.history_size() - 1);
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
-      results, methods, config,
-      absl::StrCat("bevel demo: ", config.data().version(), " ", config.eval_split()), out,
+      ex::EvaluateMethods(results, methods, config), results, config,
+      absl::StrCat("bevel demo: ", config.data().version(), " ", split,
+                   split == config.eval_split() ? " (also the per-epoch validation split)" : ""),
+      out,
       absl::StrFormat("\"training\": {\"epochs\": %d, \"optimizer_steps\": %d, "
                       "\"final_train_loss\": %.6f, \"final_val_loss\": %.6f}",
                       meta.epochs_done(), meta.optimizer_steps(), last.train_loss(),

@@ -43,7 +43,7 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
                                                      const std::string& out_dir) {
   const TransferConfig& tc = config.transfer();  // resolved by LoadExperimentConfig
   BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
-  const auto eval_windows = WindowsOf(index, config.eval_split());
+  const auto eval_windows = WindowsOf(index, FinalSplit(config));
   std::vector<TransferRow> rows;
   nuscenes::Results refined = results;
   for (int t = 0; t < tc.thresholds_m_size(); ++t) {

@@ -36,20 +36,19 @@ absl::Status Run() {
   }
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(config_path, "", out));
   auto& [config, nusc, index] = run;
-  BEVEL_ASSIGN_OR_RETURN(auto results,
-                         ex::EvaluateBaselines(*nusc, index, config, config.eval_split()));
+  const std::string& split = ex::FinalSplit(config);
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, index, config, split));
   if (results.empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("no windows in split '", config.eval_split(), "'"));
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split, "'"));
   }
-  BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, config, checkpoint, &results));
+  BEVEL_RETURN_IF_ERROR(
+      ex::AddModelEstimates(*nusc, index, config, checkpoint, split, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames();
   methods.push_back(ex::kModelName);
-  BEVEL_RETURN_IF_ERROR(
-      ex::WriteReports(results, methods, config,
-                       absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(),
-                                    " ", config.eval_split()),
-                       out));
+  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+      ex::EvaluateMethods(results, methods, config), results, config,
+      absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(), " ", split),
+      out));
   const auto& meta = predictor->meta();
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));

@@ -15,7 +15,8 @@ std::string ColorOf(const std::string& method) {
   static const std::map<std::string, std::string> colors = {
       {"ground truth", "#000000"}, {"fd", "#ff7f0e"},         {"kalman_rts", "#1f77b4"},
       {"ceres_cv", "#9467bd"},     {"ceres_ctrv", "#8c564b"}, {"residual_model", "#d62728"}};
-  auto it = colors.find(method);
+  // residual_model_seed<s>: the model's colour.
+  auto it = colors.find(method.rfind("residual_model", 0) == 0 ? "residual_model" : method);
   return it == colors.end() ? "" : it->second;
 }
 
@@ -52,8 +53,15 @@ absl::Status PlotVelocityCurves(const std::vector<estimation::WindowResult>& res
                    [](const auto& a, const auto& b) { return a.second.size() > b.second.size(); });
   if (static_cast<int>(instances.size()) > max_instances) instances.resize(max_instances);
   std::vector<std::string> shown;
-  for (const char* m : {"fd", "kalman_rts", "residual_model"}) {
+  for (const char* m : {"fd", "kalman_rts"}) {
     if (std::find(methods.begin(), methods.end(), m) != methods.end()) shown.push_back(m);
+  }
+  // The first model (residual_model, or residual_model_seed<s> in the benchmark).
+  for (const std::string& m : methods) {
+    if (m.rfind("residual_model", 0) == 0) {
+      shown.push_back(m);
+      break;
+    }
   }
   const int rows = std::max<int>(1, instances.size());
   Figure fig(1500, 330 * rows, 3, rows);
@@ -120,6 +128,40 @@ absl::Status PlotErrorDistribution(const std::vector<estimation::WindowResult>& 
   p.x_max = std::max(1.0, 1.2 * p95_max);
   p.y_min = 0;
   p.y_max = 1;
+  return fig.WritePng(path);
+}
+
+absl::Status PlotPairedDifferences(const estimation::Report& report, const std::string& path) {
+  const int rows = static_cast<int>(report.paired.size());
+  Figure fig(1000, 160 + 45 * std::max(rows, 1), 1, 1);
+  Panel& p = fig.panel(0);
+  p.title = absl::StrFormat(
+      "Mean error difference to %s, m/s, with %.0f %% bootstrap intervals over instances "
+      "(left of 0: better)",
+      report.reference, 100 * report.bootstrap.confidence);
+  p.x_label = absl::StrCat("mean(method error - ", report.reference, " error), m/s");
+  p.y_label = "row";
+  double lo = 0, hi = 0;
+  for (int i = 0; i < rows; ++i) {
+    const estimation::PairedDifference& d = report.paired[i];
+    const double y = rows - i;
+    const std::string color = ColorOf(d.method);
+    p.series.push_back({absl::StrFormat("%d: %s %+.3f [%+.3f, %+.3f]", rows - i, d.method,
+                                        d.mean_mps, d.ci.lo, d.ci.hi),
+                        {d.ci.lo, d.mean_mps, d.ci.hi},
+                        {y, y, y},
+                        color,
+                        false,
+                        true});
+    lo = std::min(lo, d.ci.lo);
+    hi = std::max(hi, d.ci.hi);
+  }
+  p.series.push_back({"no difference", {0, 0}, {0.5, rows + 0.5}, "#000000", true, false});
+  const double pad = 0.1 * std::max(hi - lo, 0.1);
+  p.x_min = lo - pad;
+  p.x_max = hi + pad;
+  p.y_min = 0;
+  p.y_max = rows + 1;
   return fig.WritePng(path);
 }
 

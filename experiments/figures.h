@@ -26,6 +26,10 @@ absl::Status PlotErrorDistribution(const std::vector<estimation::WindowResult>& 
                                    const std::vector<std::string>& methods,
                                    const std::string& path);
 
+// Every method's paired difference to the report's reference method with its interval, one row
+// each, and the line of no difference.
+absl::Status PlotPairedDifferences(const estimation::Report& report, const std::string& path);
+
 }  // namespace bevel::experiments
 
 #endif  // BEVEL_EXPERIMENTS_FIGURES_H_

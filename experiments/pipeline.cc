@@ -1,5 +1,6 @@
 #include "experiments/pipeline.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <thread>
@@ -33,6 +34,10 @@ int Threads(const ExperimentConfig& config) {
   return config.threads() > 0 ? config.threads() : HardwareThreads();
 }
 
+const std::string& FinalSplit(const ExperimentConfig& config) {
+  return config.test_split().empty() ? config.eval_split() : config.test_split();
+}
+
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path) {
   ExperimentConfig config;
@@ -60,6 +65,22 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
+  if (config.bootstrap_resamples() < 100) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": bootstrap_resamples (", config.bootstrap_resamples(), ") must be at least 100"));
+  }
+  if (!config.test_split().empty()) {
+    if (config.test_split() == config.train_split() || config.test_split() == config.eval_split()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": test_split \"", config.test_split(),
+                       "\" is also train_split or eval_split; the test split must stay untouched"));
+    }
+    const auto& built = config.windows().build_splits();
+    if (std::find(built.begin(), built.end(), config.test_split()) == built.end()) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": test_split \"", config.test_split(),
+                                                     "\" is not in windows.build_splits"));
+    }
+  }
   return config;
 }
 
@@ -100,7 +121,16 @@ absl::Status PrintReport(const std::string& out_dir) {
 
 absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& data) {
   const std::string tables = absl::StrCat(data.dataroot(), "/", data.version());
-  if (!FileExists(tables)) {
+  // The generator writes synthetic.textproto last: a version folder without it is what an
+  // interrupted generation left, and is generated again.
+  const bool unfinished = FileExists(tables) && !data.synthetic_preset().empty() &&
+                          data.version().rfind("v1.0-synthetic-", 0) == 0 &&
+                          !FileExists(absl::StrCat(tables, "/synthetic.textproto"));
+  if (unfinished) {
+    std::fprintf(stderr, "%s: an earlier generation did not finish; generating it again\n",
+                 tables.c_str());
+  }
+  if (!FileExists(tables) || unfinished) {
     if (data.synthetic_preset().empty()) {
       return absl::NotFoundError(absl::StrCat(tables,
                                               " does not exist (and the config names no "
@@ -173,12 +203,24 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
   return results;
 }
 
-absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
-                          const std::vector<std::string>& methods, const ExperimentConfig& config,
-                          const std::string& title, const std::string& out_dir,
-                          const std::string& json_extra, const std::string& markdown_extra) {
-  const auto reports = estimation::Evaluate(results, methods);
-  std::string md = estimation::ReportMarkdown(reports, title, ToTextProto(config));
+estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& results,
+                                   const std::vector<std::string>& methods,
+                                   const ExperimentConfig& config) {
+  estimation::EvaluateOptions options;
+  options.classical = BaselineNames();
+  options.bootstrap.seed = config.seed();
+  options.bootstrap.resamples = config.bootstrap_resamples();
+  return estimation::Evaluate(results, methods, options);
+}
+
+absl::Status WriteReports(const estimation::Report& report,
+                          const std::vector<estimation::WindowResult>& results,
+                          const ExperimentConfig& config, const std::string& title,
+                          const std::string& out_dir, const std::string& json_extra,
+                          const std::string& markdown_extra) {
+  std::vector<std::string> methods;
+  for (const auto& m : report.methods) methods.push_back(m.name);
+  std::string md = estimation::ReportMarkdown(report, title, ToTextProto(config));
   if (!markdown_extra.empty()) {
     const size_t config_at = md.find("\n## Config");
     md.insert(config_at == std::string::npos ? md.size() : config_at + 1,
@@ -186,7 +228,7 @@ absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
   }
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.md"), md));
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.json"),
-                                            estimation::ReportJson(reports, json_extra)));
+                                            estimation::ReportJson(report, json_extra)));
   return WriteFileAtomically(absl::StrCat(out_dir, "/windows.csv"),
                              estimation::WindowsCsv(results, methods));
 }

@@ -19,6 +19,8 @@ std::vector<const nuscenes::Window*> WindowsOf(const nuscenes::WindowIndex& inde
                                                const std::string& split);
 // config.threads, or every core.
 int Threads(const ExperimentConfig& config);
+// The split the final evaluation reads: test_split, or eval_split when there is none.
+const std::string& FinalSplit(const ExperimentConfig& config);
 
 // Reads --config (or the built-in default config when `path` is empty) strictly, makes every
 // default explicit and resolves relative data paths against the user's directory.
@@ -68,11 +70,17 @@ inline const std::vector<std::string>& BaselineNames() {
   return *names;
 }
 
-// report.md, report.json and windows.csv for `methods`, with the resolved config.
-absl::Status WriteReports(const std::vector<estimation::WindowResult>& results,
-                          const std::vector<std::string>& methods, const ExperimentConfig& config,
-                          const std::string& title, const std::string& out_dir,
-                          const std::string& json_extra = "",
+// Every method's statistics with intervals from the bootstrap over instances (config.seed,
+// config.bootstrap_resamples) and the paired differences to the best of BaselineNames().
+estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& results,
+                                   const std::vector<std::string>& methods,
+                                   const ExperimentConfig& config);
+
+// report.md, report.json and windows.csv for `report`'s methods, with the resolved config.
+absl::Status WriteReports(const estimation::Report& report,
+                          const std::vector<estimation::WindowResult>& results,
+                          const ExperimentConfig& config, const std::string& title,
+                          const std::string& out_dir, const std::string& json_extra = "",
                           const std::string& markdown_extra = "");
 
 }  // namespace bevel::experiments

@@ -30,6 +30,9 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
                                                     const ExperimentConfig& config,
                                                     const std::string& run_dir, bool resume) {
   const auto train_windows = WindowsOf(index, config.train_split());
+  if (!config.test_split().empty() && config.eval_split() == config.test_split()) {
+    return absl::InvalidArgumentError("training would validate on the test split");
+  }
   const auto val_windows = WindowsOf(index, config.eval_split());
   if (train_windows.empty()) {
     return absl::FailedPreconditionError(
@@ -72,9 +75,10 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
 
 absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
                                const ExperimentConfig& config, const std::string& checkpoint,
+                               const std::string& split, const std::string& method,
                                std::vector<estimation::WindowResult>* results) {
   BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
-  const auto windows = WindowsOf(index, config.eval_split());
+  const auto windows = WindowsOf(index, split);
   BEVEL_ASSIGN_OR_RETURN(auto data, predictor->BuildDataset(nusc, windows, Threads(config),
                                                             KeyframeProgress("evaluation")));
   BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector2d> v,
@@ -87,7 +91,7 @@ absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::W
       return absl::InternalError(
           absl::StrCat("window ", data->window(i).window.id(), " has no baseline result"));
     }
-    (*results)[it->second].estimates[kModelName] = v[i];
+    (*results)[it->second].estimates[method] = v[i];
   }
   return absl::OkStatus();
 }

@@ -18,17 +18,18 @@ namespace bevel::experiments {
 
 inline constexpr char kModelName[] = "residual_model";
 
-// Trains on config.train_split, validating on config.eval_split, writing
-// <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`).
+// Trains on config.train_split, validating on config.eval_split (never config.test_split),
+// writing <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`).
 absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nusc,
                                                     const nuscenes::WindowIndex& index,
                                                     const ExperimentConfig& config,
                                                     const std::string& run_dir, bool resume);
 
-// Adds the checkpoint's estimate, named kModelName, to every result (the results of
-// EvaluateBaselines: same windows, same noisy boxes).
+// Adds the checkpoint's estimate on the windows of `split`, named `method`, to every result
+// (the results of EvaluateBaselines on that split: same windows, same noisy boxes).
 absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
                                const ExperimentConfig& config, const std::string& checkpoint,
+                               const std::string& split, const std::string& method,
                                std::vector<estimation::WindowResult>* results);
 
 // The figures of a run: loss per epoch, velocity curves of representative instances and the

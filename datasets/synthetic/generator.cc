@@ -238,6 +238,11 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
   train->set_name("train");
   auto* val = split_file.add_splits();
   val->set_name("val");
+  nuscenes::SplitScenes* test = nullptr;
+  if (config.num_test_scenes() > 0) {
+    test = split_file.add_splits();
+    test->set_name("test");
+  }
   const auto start = std::chrono::steady_clock::now();
   const int K = config.keyframes_per_scene(), S = config.sweeps_per_keyframe();
   const int64_t keyframe_us = S * kSweepUs;
@@ -253,7 +258,11 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
       return Annotate(sim.status, absl::StrCat("synthetic scene ", s + 1));
     }
     const World& w = sim.world;
-    (s >= N - config.num_val_scenes() ? val : train)->add_scenes(w.scene_name);
+    const int T = config.num_test_scenes();
+    (s >= N - T                             ? test
+     : s >= N - T - config.num_val_scenes() ? val
+                                            : train)
+        ->add_scenes(w.scene_name);
     const int32_t log = b.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
     logs.push_back(log);
     const int32_t scene = b.AddScene(w.scene_name, Describe(w), log);

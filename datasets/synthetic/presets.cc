@@ -18,6 +18,14 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.set_num_scenes(10);
     c.set_num_val_scenes(2);
     c.set_keyframes_per_scene(40);
+  } else if (preset == "bench") {
+    // The benchmark (docs/benchmark.md): scenes of 20 s like mini's, split by scene into 60
+    // train, 10 val and 30 test, so that the test split holds about 2,000 windows of about
+    // 180 instances.
+    c.set_num_scenes(100);
+    c.set_num_val_scenes(10);
+    c.set_num_test_scenes(30);
+    c.set_keyframes_per_scene(40);
   } else if (preset == "trainval-tables") {
     // Real v1.0-trainval: 850 scenes, 34,149 samples, 2.63 M sample_data, 1.17 M annotations.
     c.set_num_scenes(850);
@@ -30,7 +38,7 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.set_radars(true);
   } else {
     return absl::InvalidArgumentError(
-        absl::StrCat("unknown preset '", preset, "' (tiny, mini, trainval-tables)"));
+        absl::StrCat("unknown preset '", preset, "' (tiny, mini, bench, trainval-tables)"));
   }
   c.set_preset(std::string(preset));
   c.set_seed(seed);
@@ -47,6 +55,12 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
   if (c.num_scenes() < 1) return bad("num_scenes", "must be at least 1");
   if (c.num_val_scenes() < 0 || c.num_val_scenes() >= c.num_scenes() + (c.num_scenes() == 1)) {
     return bad("num_val_scenes", absl::StrCat(c.num_val_scenes(), " is outside 0..num_scenes-1"));
+  }
+  if (c.num_test_scenes() < 0 ||
+      (c.num_test_scenes() > 0 && c.num_val_scenes() + c.num_test_scenes() >= c.num_scenes())) {
+    return bad("num_test_scenes",
+               absl::StrCat(c.num_test_scenes(), " leaves no training scene (num_scenes ",
+                            c.num_scenes(), ", num_val_scenes ", c.num_val_scenes(), ")"));
   }
   if (c.keyframes_per_scene() < 2) return bad("keyframes_per_scene", "must be at least 2");
   if (c.sweeps_per_keyframe() < 1) return bad("sweeps_per_keyframe", "must be at least 1");

@@ -22,3 +22,14 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "bootstrap_test",
+    size = "small",
+    srcs = ["bootstrap_test.cc"],
+    deps = [
+        "//estimation:bootstrap",
+        "//estimation:evaluation",
+        "//third_party:gtest_main",
+    ],
+)

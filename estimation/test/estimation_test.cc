@@ -286,16 +286,20 @@ TEST(EvaluationTest, ReportsAndCsv) {
     results[i].estimates["kalman_rts"] = {3, 0.5};
     results[i].sample_tokens = {"a", "b", "c", "d"};
   }
-  const auto reports = Evaluate(results, {"fd", "kalman_rts"});
+  results[1].instance_token = "other";
+  const Report report = Evaluate(results, {"fd", "kalman_rts"});
+  const auto& reports = report.methods;
   ASSERT_EQ(reports.size(), 2u);
   EXPECT_DOUBLE_EQ(reports[0].all.mean, 1.5);
   EXPECT_DOUBLE_EQ(reports[1].all.mean, 0.5);
+  EXPECT_EQ(reports[0].instances, 2);
   EXPECT_EQ(reports[0].by_distance[0].stats.windows, 1);  // 9.5 m away
   EXPECT_EQ(reports[0].by_distance[2].stats.windows, 1);  // 29.5 m away
-  const std::string json = ReportJson(reports);
+  EXPECT_EQ(report.reference, "kalman_rts");
+  const std::string json = ReportJson(report);
   EXPECT_THAT(json, ::testing::HasSubstr("\"name\": \"fd\", \"windows\": 2, \"mean_mps\": 1.5"));
-  const std::string md = ReportMarkdown(reports, "t", "x: 1\n");
-  EXPECT_THAT(md, ::testing::HasSubstr("| kalman_rts | 2 | 0.500 m/s"));
+  const std::string md = ReportMarkdown(report, "t", "x: 1\n");
+  EXPECT_THAT(md, ::testing::HasSubstr("| kalman_rts | 2 | 2 | 0.500 [0.500, 0.500] m/s"));
   EXPECT_THAT(md, ::testing::HasSubstr("-66.7 %"));
   const std::string csv = WindowsCsv(results, {"fd", "kalman_rts"});
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 8);

@@ -28,3 +28,21 @@ cc_test(
         "//tools/base:textproto",
     ],
 )
+
+cc_test(
+    name = "test_split_test",
+    size = "large",
+    srcs = ["test_split_test.cc"],
+    deps = [
+        "//datasets/nuscenes:windows_proto",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//experiments:pipeline",
+        "//experiments:training",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+    ],
+)

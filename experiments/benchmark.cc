@@ -1,0 +1,275 @@
+// The benchmark (docs/benchmark.md): every method on an untouched test split, with 95 %
+// intervals from a bootstrap over instances, the model trained with several seeds. Generates
+// the synthetic `bench` dataset when absent, trains one model per seed (validating on val,
+// never opening a test keyframe), then evaluates every method, the detector transfer included,
+// on test. Run it again and it resumes: finished seeds are kept, an interrupted one continues
+// from its last epoch.
+//   bazel run //experiments:benchmark [-- --config=FILE --out=runs/bench]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "datasets/nuscenes/results.h"
+#include "datasets/nuscenes/windows.h"
+#include "datasets/synthetic/synthetic_detector.h"
+#include "experiments/detector_transfer.h"
+#include "experiments/figures.h"
+#include "experiments/pipeline.h"
+#include "experiments/training.h"
+#include "learning/predictor.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto (default: experiments/configs/bench.textproto).");
+ABSL_FLAG(std::string, out, "runs/bench",
+          "Run directory (relative paths are taken from where `bazel run` was started). A run "
+          "directory holding another config is refused.");
+
+namespace {
+
+namespace ex = bevel::experiments;
+using Clock = std::chrono::steady_clock;
+
+std::string ModelName(uint64_t seed) { return absl::StrCat(ex::kModelName, "_seed", seed); }
+
+struct SeedRow {
+  uint64_t seed = 0;
+  const bevel::estimation::MethodReport* method = nullptr;
+  const bevel::estimation::PairedDifference* paired = nullptr;
+};
+
+double SampleStd(const std::vector<double>& v) {
+  if (v.size() < 2) return 0;
+  double mean = 0, ss = 0;
+  for (double x : v) mean += x / v.size();
+  for (double x : v) ss += (x - mean) * (x - mean);
+  return std::sqrt(ss / (v.size() - 1));
+}
+
+// The seeds' table and spread, as Markdown and as JSON members.
+std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report& report,
+                                                const std::vector<uint64_t>& seeds) {
+  std::vector<SeedRow> rows;
+  for (uint64_t s : seeds) {
+    SeedRow row{s};
+    for (const auto& m : report.methods) {
+      if (m.name == ModelName(s)) row.method = &m;
+    }
+    for (const auto& d : report.paired) {
+      if (d.method == ModelName(s)) row.paired = &d;
+    }
+    rows.push_back(row);
+  }
+  std::string md = absl::StrFormat(
+      "## The model, seed by seed\n\nEach seed trains its own model (TrainConfig.seed: "
+      "initialization, shuffling, dropout and the training noise). Paired difference: mean of "
+      "(model error - %s error) on the same test windows.\n\n"
+      "| Seed | Mean | Median | P90 | Paired difference to %s | Verdict |\n"
+      "|---|---|---|---|---|---|\n",
+      report.reference, report.reference);
+  std::string json = "\"seeds\": [";
+  std::vector<double> means, diffs;
+  int better = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const SeedRow& r = rows[i];
+    if (r.method == nullptr || r.paired == nullptr) continue;
+    means.push_back(r.method->all.mean);
+    diffs.push_back(r.paired->mean_mps);
+    better += r.paired->Verdict() == "better";
+    absl::StrAppendFormat(
+        &md, "| %d | %.3f [%.3f, %.3f] | %.3f | %.3f | %+.3f [%+.3f, %+.3f] | %s |\n", r.seed,
+        r.method->all.mean, r.method->ci.mean.lo, r.method->ci.mean.hi, r.method->all.median,
+        r.method->all.p90, r.paired->mean_mps, r.paired->ci.lo, r.paired->ci.hi,
+        r.paired->Verdict());
+    absl::StrAppendFormat(&json,
+                          "%s{\"seed\": %d, \"method\": \"%s\", \"mean_mps\": %.6f, "
+                          "\"paired_mean_mps\": %.6f, \"paired_ci_mps\": [%.6f, %.6f], "
+                          "\"verdict\": \"%s\"}",
+                          i ? ", " : "", r.seed, r.method->name, r.method->all.mean,
+                          r.paired->mean_mps, r.paired->ci.lo, r.paired->ci.hi,
+                          r.paired->Verdict());
+  }
+  double mean_of_means = 0;
+  for (double m : means) mean_of_means += m / std::max<size_t>(1, means.size());
+  const auto [lo, hi] = std::minmax_element(means.begin(), means.end());
+  if (!means.empty()) {
+    absl::StrAppendFormat(
+        &md,
+        "\nSpread over %d seeds: mean error %.3f m/s on average, standard deviation %.3f, "
+        "range %.3f-%.3f; %d of %d seeds have a paired interval entirely below 0 (better than "
+        "%s), the rest contain 0 or lie above it.\n",
+        means.size(), mean_of_means, SampleStd(means), *lo, *hi, better, means.size(),
+        report.reference);
+    absl::StrAppendFormat(&json,
+                          "], \"seed_spread\": {\"seeds\": %d, \"mean_of_means_mps\": %.6f, "
+                          "\"std_mps\": %.6f, \"min_mps\": %.6f, \"max_mps\": %.6f, "
+                          "\"paired_std_mps\": %.6f, \"seeds_better\": %d}",
+                          means.size(), mean_of_means, SampleStd(means), *lo, *hi,
+                          SampleStd(diffs), better);
+  } else {
+    json += "]";
+  }
+  return {md, json};
+}
+
+absl::Status Run() {
+  const Clock::time_point start = Clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
+                         ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config),
+                                                  "experiments/configs/bench.textproto"));
+  if (config.test_split().empty()) {
+    return absl::InvalidArgumentError("the benchmark needs a config with a test_split");
+  }
+  // Resuming is only sound with the same config.
+  const std::string config_path = absl::StrCat(out, "/config.textproto");
+  const std::string config_text = bevel::ToTextProto(config);
+  if (bevel::FileExists(config_path)) {
+    BEVEL_ASSIGN_OR_RETURN(const std::string held, bevel::ReadFileToString(config_path));
+    if (held != config_text) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(config_path,
+                       " holds another config: resume with that config, or give another --out"));
+    }
+    std::fprintf(stderr, "resuming the benchmark in %s\n", out.c_str());
+  }
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, config_text));
+
+  std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
+  if (seeds.empty()) seeds.push_back(config.train().seed());
+  const int stages = 4 + static_cast<int>(seeds.size());
+  int stage = 0;
+  std::vector<double> seed_seconds;
+  auto progress = [&](const std::string& what) {
+    ++stage;
+    std::string eta;
+    if (!seed_seconds.empty()) {
+      double per_seed = 0;
+      for (double s : seed_seconds) per_seed += s / seed_seconds.size();
+      const int seeds_left = static_cast<int>(seeds.size() - seed_seconds.size());
+      // Evaluation and transfer: measured as about a third of one seed's training on 2 cores.
+      eta = absl::StrFormat(", about %.0f min left", (seeds_left + 0.35) * per_seed / 60);
+    }
+    std::fprintf(stderr, "[bench %d/%d %6.0fs%s] %s\n", stage, stages, elapsed(), eta.c_str(),
+                 what.c_str());
+  };
+
+  progress(absl::StrCat("data: ", config.data().dataroot(), "/", config.data().version()));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
+  const std::string& test = config.test_split();
+
+  progress(absl::StrCat("baselines on ", test));
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, index, config, test));
+  if (results.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("no windows in split '", test, "' (see ", out, "/windows_summary.txt)"));
+  }
+
+  std::vector<std::string> methods = ex::BaselineNames();
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    const uint64_t seed = seeds[i];
+    progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
+                             seeds.size(), config.train_split(), config.eval_split()));
+    const Clock::time_point seed_start = Clock::now();
+    ex::ExperimentConfig seed_config = config;
+    seed_config.mutable_train()->set_seed(seed);
+    seed_config.clear_train_seeds();
+    const std::string dir = absl::StrCat(out, "/seed_", seed);
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+    BEVEL_RETURN_IF_ERROR(
+        bevel::WriteTextProto(absl::StrCat(dir, "/config.textproto"), seed_config));
+    const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
+    bool trained = false;
+    if (bevel::FileExists(checkpoint)) {
+      BEVEL_ASSIGN_OR_RETURN(auto done, bevel::learning::Predictor::Load(checkpoint));
+      trained = done->meta().epochs_done() >= seed_config.train().epochs();
+    }
+    if (trained) {
+      std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
+    } else {
+      BEVEL_ASSIGN_OR_RETURN(auto meta, ex::TrainModel(*nusc, index, seed_config, dir,
+                                                       bevel::FileExists(checkpoint)));
+      BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
+      BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
+    }
+    // Only now, with training over, are the test keyframes read.
+    BEVEL_RETURN_IF_ERROR(
+        ex::AddModelEstimates(*nusc, index, seed_config, checkpoint, test, ModelName(seed),
+                              &results));
+    methods.push_back(ModelName(seed));
+    if (!trained) {
+      seed_seconds.push_back(
+          std::chrono::duration<double>(Clock::now() - seed_start).count());
+    }
+  }
+
+  progress(absl::StrFormat("detector transfer on %s with the model of seed %d", test, seeds[0]));
+  const std::string transfer_dir = absl::StrCat(out, "/transfer");
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(transfer_dir));
+  const bevel::nuscenes::Results detections =
+      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector());
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(transfer_dir, "/detections.json"),
+                                                   bevel::nuscenes::ResultsToJson(detections)));
+  ex::ExperimentConfig transfer_config = config;
+  transfer_config.mutable_train()->set_seed(seeds[0]);
+  BEVEL_ASSIGN_OR_RETURN(
+      auto transfer,
+      ex::RunTransfer(*nusc, index, transfer_config,
+                      absl::StrCat(out, "/seed_", seeds[0], "/checkpoint.pt"), detections,
+                      transfer_dir));
+
+  progress("reports and figures");
+  const bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
+  const auto [seed_md, seed_json] = SeedSection(report, seeds);
+  const std::string header = absl::StrFormat(
+      "Test split \"%s\": %d windows of %d instances; it was read only by this final "
+      "evaluation (training validated on \"%s\"). The model is trained with %d seeds.\n",
+      test, report.methods.front().all.windows, report.methods.front().instances,
+      config.eval_split(), seeds.size());
+  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+      report, results, config,
+      absl::StrCat("bevel benchmark: ", config.data().version(), " ", test), out,
+      absl::StrFormat("\"test_split\": \"%s\", \"validation_split\": \"%s\", ", test,
+                      config.eval_split()) +
+          seed_json + ", " + ex::TransferJson(transfer) +
+          absl::StrFormat(", \"seconds\": %.0f", elapsed()),
+      absl::StrCat("## About this run\n\n", header, "\n", seed_md, "\n",
+                   ex::TransferMarkdown(transfer),
+                   absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
+                                   "half of the test instances, scored on the other half.\n",
+                                   seeds[0]))));
+  std::vector<std::string> shown = ex::BaselineNames();
+  shown.push_back(ModelName(seeds[0]));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, out));
+  BEVEL_RETURN_IF_ERROR(
+      ex::PlotPairedDifferences(report, absl::StrCat(out, "/figures/paired_differences.png")));
+  BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
+  std::printf(
+      "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
+      "(paired_differences.png, error_distribution.png, velocity_curves.png), seed_<s>/, "
+      "transfer/, config.textproto\n",
+      elapsed(), out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Runs the benchmark: every method on the untouched test split, with "
+                     "intervals, the model trained with several seeds.\n"
+                     "Usage: benchmark [--config=FILE] [--out=runs/bench]");
+  return bevel::ExitWith(Run());
+}

@@ -1,0 +1,121 @@
+// The untouched test split: training (per-epoch validation and normalization included) never
+// opens a test keyframe. The test scene's LiDAR files are deleted before training, which must
+// still succeed; only the final evaluation on the test split needs them, and fails naming one.
+#include <cstdlib>
+#include <filesystem>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
+#include "datasets/nuscenes/windows.pb.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "experiments/pipeline.h"
+#include "experiments/training.h"
+#include "gtest/gtest.h"
+#include "tools/base/file.h"
+#include "tools/base/status_matchers.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::experiments {
+namespace {
+
+constexpr char kConfig[] = R"txt(
+name: "test_split_test"
+data { dataroot: "DATAROOT" version: "v1.0-synthetic-tiny" synthetic_preset: "" }
+windows { split_file: "splits.textproto" build_splits: ["train", "val", "test"] }
+input { bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 } }
+model {
+  bev_stem_channels: 8 bev_stage_channels: [8, 16] bev_blocks_per_stage: 1
+  bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [8, 16] crop_pool_cells: 2
+  crop_embed_dim: 16 box_embed_dim: 16 transformer_ffn_dim: 32 head_hidden_dim: 32
+}
+train { epochs: 1 batch_size: 8 accumulation_steps: 1 }
+eval_split: "val"
+test_split: "test"
+)txt";
+
+TEST(TestSplitTest, TrainingNeverOpensATestKeyframe) {
+  const std::string tmp = std::getenv("TEST_TMPDIR");
+  const std::string dataroot = absl::StrCat(tmp, "/data");
+  ASSERT_OK_AND_ASSIGN(synthetic::SyntheticConfig synth, synthetic::PresetConfig("tiny", 4));
+  synth.set_num_scenes(4);
+  synth.set_num_val_scenes(1);
+  synth.set_num_test_scenes(1);
+  ASSERT_OK(synthetic::GenerateDataset(synth, dataroot).status());
+
+  // The split file: two train scenes, then one val and one test scene, in that order.
+  nuscenes::SceneSplit split;
+  ASSERT_OK(LoadTextProto(absl::StrCat(dataroot, "/v1.0-synthetic-tiny/splits.textproto"), &split));
+  ASSERT_EQ(split.splits_size(), 3);
+  EXPECT_EQ(split.splits(0).scenes_size(), 2);
+  EXPECT_EQ(split.splits(1).name(), "val");
+  ASSERT_EQ(split.splits(2).name(), "test");
+  ASSERT_EQ(split.splits(2).scenes_size(), 1);
+  const std::string test_scene = split.splits(2).scenes(0);
+  EXPECT_EQ(test_scene, "synthetic-tiny-0004");
+
+  // Withhold every LiDAR file of the test scene, keyframes and sweeps.
+  int removed = 0;
+  for (const char* dir : {"/samples/LIDAR_TOP", "/sweeps/LIDAR_TOP"}) {
+    for (const auto& entry : std::filesystem::directory_iterator(absl::StrCat(dataroot, dir))) {
+      if (absl::StartsWith(entry.path().filename().string(), test_scene + "__")) {
+        std::filesystem::remove(entry.path());
+        ++removed;
+      }
+    }
+  }
+  ASSERT_EQ(removed, synth.keyframes_per_scene() +
+                         (synth.keyframes_per_scene() - 1) * (synth.sweeps_per_keyframe() - 1));
+
+  const std::string path = absl::StrCat(tmp, "/config.textproto");
+  ASSERT_OK(WriteFileAtomically(path, absl::StrReplaceAll(kConfig, {{"DATAROOT", dataroot}})));
+  ASSERT_OK_AND_ASSIGN(ExperimentConfig config, LoadExperimentConfig(path, ""));
+  EXPECT_EQ(FinalSplit(config), "test");
+  ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
+  ASSERT_OK_AND_ASSIGN(auto index, PrepareWindows(*nusc, &config, tmp));
+  ASSERT_FALSE(WindowsOf(index, "test").empty());
+  ASSERT_FALSE(WindowsOf(index, "val").empty());
+
+  // Training with validation every epoch and normalization: no test file is needed.
+  ASSERT_OK(TrainModel(*nusc, index, config, tmp, false).status());
+  // The baselines read boxes only.
+  ASSERT_OK_AND_ASSIGN(auto results, EvaluateBaselines(*nusc, index, config, "test"));
+  ASSERT_FALSE(results.empty());
+  // The final evaluation does read the test keyframes: without them it fails, naming one.
+  const absl::Status evaluated = AddModelEstimates(*nusc, index, config,
+                                                   absl::StrCat(tmp, "/checkpoint.pt"), "test",
+                                                   kModelName, &results);
+  EXPECT_FALSE(evaluated.ok());
+  EXPECT_TRUE(absl::StrContains(evaluated.message(), test_scene)) << evaluated;
+  // ...while on val it works.
+  ASSERT_OK_AND_ASSIGN(auto val_results, EvaluateBaselines(*nusc, index, config, "val"));
+  EXPECT_OK(AddModelEstimates(*nusc, index, config, absl::StrCat(tmp, "/checkpoint.pt"), "val",
+                              kModelName, &val_results));
+}
+
+TEST(TestSplitTest, ConfigsThatWouldTouchTheTestSplitAreRefused) {
+  const std::string tmp = std::getenv("TEST_TMPDIR");
+  const std::string path = absl::StrCat(tmp, "/bad.textproto");
+  const std::string good = absl::StrReplaceAll(kConfig, {{"DATAROOT", tmp}});
+  ASSERT_OK(WriteFileAtomically(path, good));
+  ASSERT_OK(LoadExperimentConfig(path, "").status());
+  const std::vector<std::pair<std::string, std::string>> edits = {
+      {"eval_split: \"val\"", "eval_split: \"test\""},
+      {"eval_split: \"val\"", "eval_split: \"val\" train_split: \"test\""},
+      {"build_splits: [\"train\", \"val\", \"test\"]", "build_splits: [\"train\", \"val\"]"},
+      {"eval_split: \"val\"", "eval_split: \"val\" bootstrap_resamples: 10"}};
+  for (const auto& [from, to] : edits) {
+    ASSERT_TRUE(absl::StrContains(good, from));
+    ASSERT_OK(WriteFileAtomically(path, absl::StrReplaceAll(good, {{from, to}})));
+    const auto config = LoadExperimentConfig(path, "");
+    ASSERT_FALSE(config.ok()) << to;
+    // Refused for the reason under test, not as a parse error.
+    EXPECT_TRUE(absl::StrContains(config.status().message(), "test_split") ||
+                absl::StrContains(config.status().message(), "bootstrap_resamples"))
+        << config.status();
+  }
+}
+
+}  // namespace
+}  // namespace bevel::experiments
