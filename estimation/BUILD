@@ -50,6 +50,41 @@ cc_library(
 )
 
 cc_library(
+    name = "lidar_estimators",
+    srcs = ["lidar_estimators.cc"],
+    hdrs = ["lidar_estimators.h"],
+    deps = [
+        ":estimation_proto",
+        ":estimators",
+        ":track",
+        "//third_party:absl",
+        "//third_party:ceres",
+        "//third_party:eigen",
+        "//third_party:nanoflann",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_library(
+    name = "target_points",
+    srcs = ["target_points.cc"],
+    hdrs = ["target_points.h"],
+    deps = [
+        ":estimation_proto",
+        ":lidar_estimators",
+        ":track",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:sweeps",
+        "//datasets/nuscenes:token",
+        "//datasets/nuscenes:windows_proto",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
     name = "bootstrap",
     srcs = ["bootstrap.cc"],
     hdrs = ["bootstrap.h"],
@@ -80,5 +115,26 @@ cc_library(
         "//perception/geometry:box",
         "//third_party:absl",
         "//third_party:eigen",
+    ],
+)
+
+# Not a test: tools/run_benchmarks.sh, or bazel run -c opt //estimation:lidar_estimators_benchmark
+cc_binary(
+    name = "lidar_estimators_benchmark",
+    srcs = ["lidar_estimators_benchmark.cc"],
+    tags = ["benchmark"],
+    deps = [
+        ":box_noise",
+        ":estimators",
+        ":lidar_estimators",
+        ":target_points",
+        ":track",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//third_party:absl",
+        "//third_party:benchmark_main",
+        "//tools/base:file",
     ],
 )

@@ -56,7 +56,9 @@ Eigen::Vector2d FiniteDifference(const Track& track) {
          dt;
 }
 
-std::vector<Eigen::Vector4d> KalmanRtsStates(const EstimatorConfig& c, const Track& track) {
+std::vector<Eigen::Vector4d> KalmanRtsStates(
+    const EstimatorConfig& c, const Track& track,
+    const std::vector<Eigen::Matrix2d>* measurement_covariances) {
   using Mat4 = Eigen::Matrix4d;
   const size_t n = track.size();
   std::vector<Eigen::Vector4d> x_f(n), x_p(n);
@@ -66,7 +68,9 @@ std::vector<Eigen::Vector4d> KalmanRtsStates(const EstimatorConfig& c, const Tra
   const double q = c.sigma_a_mps2() * c.sigma_a_mps2();
   for (size_t k = 0; k < n; ++k) {
     const Eigen::Vector2d z(track[k].box.x, track[k].box.y);
-    const Eigen::Matrix2d R = MeasurementCovariance(c, z, track[k].ego_xy);
+    const Eigen::Matrix2d R = measurement_covariances != nullptr
+                                  ? (*measurement_covariances)[k]
+                                  : MeasurementCovariance(c, z, track[k].ego_xy);
     if (k == 0) {
       x_f[0] << z, 0, 0;
       P_f[0] = Eigen::Vector4d(R(0, 0), R(1, 1), c.initial_velocity_var(), c.initial_velocity_var())

@@ -38,8 +38,11 @@ Eigen::Matrix2d MeasurementCovariance(const EstimatorConfig& config, const Eigen
 Eigen::Vector2d FiniteDifference(const Track& track);
 
 // The forward Kalman filter and RTS smoother; returns the smoothed state (px, py, vx, vy) at
-// every frame.
-std::vector<Eigen::Vector4d> KalmanRtsStates(const EstimatorConfig& config, const Track& track);
+// every frame. Measurement covariances: `measurement_covariances` (one per frame) when given,
+// else MeasurementCovariance of each box centre.
+std::vector<Eigen::Vector4d> KalmanRtsStates(
+    const EstimatorConfig& config, const Track& track,
+    const std::vector<Eigen::Matrix2d>* measurement_covariances = nullptr);
 
 enum class MotionModel { kConstantVelocity, kConstantTurnRate };
 // Robust weighted least-squares fit of a motion model to the centres with Ceres.

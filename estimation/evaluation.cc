@@ -217,8 +217,11 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
     for (const MethodReport& r : reports) {
       absl::StrAppend(&md, "| ", r.name, " |");
       for (const Breakdown& b : (r.*member)) {
-        absl::StrAppendFormat(&md, b.stats.windows ? " %.3f (%d) |" : " - (%d) |",
-                              b.stats.windows ? b.stats.mean : 0.0, b.stats.windows);
+        if (b.stats.windows > 0) {
+          absl::StrAppendFormat(&md, " %.3f (%d) |", b.stats.mean, b.stats.windows);
+        } else {
+          absl::StrAppend(&md, " - (0) |");
+        }
       }
       absl::StrAppend(&md, "\n");
     }

@@ -24,6 +24,8 @@ struct WindowResult {
   Track truth, noisy;
   Eigen::Vector2d label = Eigen::Vector2d::Zero();  // final ego frame, m/s
   std::map<std::string, Eigen::Vector2d> estimates;
+  // The point-based estimators' LidarFlag bits, per method (absent: a plain fit).
+  std::map<std::string, uint32_t> flags;
   double distance_m() const;  // target's planar distance from the final ego origin
   double speed_mps() const { return label.norm(); }
 };

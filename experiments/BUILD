@@ -34,6 +34,8 @@ cc_library(
         "//estimation:box_noise",
         "//estimation:estimators",
         "//estimation:evaluation",
+        "//estimation:lidar_estimators",
+        "//estimation:target_points",
         "//estimation:track",
         "//learning:learning_config",
         "//third_party:absl",
@@ -114,6 +116,7 @@ cc_binary(
         "//tools/base:cli",
         "//tools/base:file",
         "//tools/base:status_macros",
+        "//third_party:protobuf",
         "//tools/base:textproto",
     ],
 )

@@ -44,7 +44,8 @@ absl::Status Run() {
         absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));
   }
   BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
-      bevel::experiments::EvaluateMethods(results, bevel::experiments::BaselineNames(), config),
+      bevel::experiments::EvaluateMethods(results, bevel::experiments::BaselineNames(config),
+                                          config),
       results, config, absl::StrCat("Baselines on ", config.data().version(), " ", split), out));
   BEVEL_RETURN_IF_ERROR(bevel::experiments::PrintReport(out));
   std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto\n", out.c_str());

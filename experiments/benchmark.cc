@@ -21,6 +21,7 @@
 #include "experiments/figures.h"
 #include "experiments/pipeline.h"
 #include "experiments/training.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "learning/predictor.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
@@ -84,11 +85,11 @@ std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report&
     means.push_back(r.method->all.mean);
     diffs.push_back(r.paired->mean_mps);
     better += r.paired->Verdict() == "better";
-    absl::StrAppendFormat(
-        &md, "| %d | %.3f [%.3f, %.3f] | %.3f | %.3f | %+.3f [%+.3f, %+.3f] | %s |\n", r.seed,
-        r.method->all.mean, r.method->ci.mean.lo, r.method->ci.mean.hi, r.method->all.median,
-        r.method->all.p90, r.paired->mean_mps, r.paired->ci.lo, r.paired->ci.hi,
-        r.paired->Verdict());
+    absl::StrAppendFormat(&md,
+                          "| %d | %.3f [%.3f, %.3f] | %.3f | %.3f | %+.3f [%+.3f, %+.3f] | %s |\n",
+                          r.seed, r.method->all.mean, r.method->ci.mean.lo, r.method->ci.mean.hi,
+                          r.method->all.median, r.method->all.p90, r.paired->mean_mps,
+                          r.paired->ci.lo, r.paired->ci.hi, r.paired->Verdict());
     absl::StrAppendFormat(&json,
                           "%s{\"seed\": %d, \"method\": \"%s\", \"mean_mps\": %.6f, "
                           "\"paired_mean_mps\": %.6f, \"paired_ci_mps\": [%.6f, %.6f], "
@@ -112,35 +113,58 @@ std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report&
                           "], \"seed_spread\": {\"seeds\": %d, \"mean_of_means_mps\": %.6f, "
                           "\"std_mps\": %.6f, \"min_mps\": %.6f, \"max_mps\": %.6f, "
                           "\"paired_std_mps\": %.6f, \"seeds_better\": %d}",
-                          means.size(), mean_of_means, SampleStd(means), *lo, *hi,
-                          SampleStd(diffs), better);
+                          means.size(), mean_of_means, SampleStd(means), *lo, *hi, SampleStd(diffs),
+                          better);
   } else {
     json += "]";
   }
   return {md, json};
 }
 
+// What the trained models depend on.
+std::string TrainingPart(const ex::ExperimentConfig& c) {
+  ex::ExperimentConfig t;
+  *t.mutable_data() = c.data();
+  *t.mutable_windows() = c.windows();
+  *t.mutable_noise() = c.noise();
+  *t.mutable_input() = c.input();
+  *t.mutable_model() = c.model();
+  *t.mutable_train() = c.train();
+  t.set_train_split(c.train_split());
+  t.set_eval_split(c.eval_split());
+  t.set_test_split(c.test_split());
+  *t.mutable_train_seeds() = c.train_seeds();
+  return bevel::ToTextProto(t);
+}
+
 absl::Status Run() {
   const Clock::time_point start = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig config,
-                         ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config),
-                                                  "experiments/configs/bench.textproto"));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/bench.textproto"));
   if (config.test_split().empty()) {
     return absl::InvalidArgumentError("the benchmark needs a config with a test_split");
   }
-  // Resuming is only sound with the same config.
+  // Resuming keeps the trained models, which is sound only when everything they depend on is
+  // the same; evaluation settings (baselines, bootstrap, transfer) may change, as every method
+  // is evaluated again anyway.
   const std::string config_path = absl::StrCat(out, "/config.textproto");
   const std::string config_text = bevel::ToTextProto(config);
   if (bevel::FileExists(config_path)) {
-    BEVEL_ASSIGN_OR_RETURN(const std::string held, bevel::ReadFileToString(config_path));
-    if (held != config_text) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(config_path,
-                       " holds another config: resume with that config, or give another --out"));
+    ex::ExperimentConfig held;
+    BEVEL_RETURN_IF_ERROR(bevel::LoadTextProto(config_path, &held));
+    if (TrainingPart(held) != TrainingPart(config)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          config_path,
+          " was made with other data, windows, noise, model or training settings: resume with "
+          "that config, or give another --out"));
     }
-    std::fprintf(stderr, "resuming the benchmark in %s\n", out.c_str());
+    std::fprintf(stderr, "resuming the benchmark in %s%s\n", out.c_str(),
+                 bevel::ToTextProto(held) == config_text
+                     ? ""
+                     : " (evaluation settings changed: every method is evaluated again)");
   }
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, config_text));
@@ -177,7 +201,7 @@ absl::Status Run() {
         absl::StrCat("no windows in split '", test, "' (see ", out, "/windows_summary.txt)"));
   }
 
-  std::vector<std::string> methods = ex::BaselineNames();
+  std::vector<std::string> methods = ex::BaselineNames(config);
   for (size_t i = 0; i < seeds.size(); ++i) {
     const uint64_t seed = seeds[i];
     progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
@@ -194,24 +218,30 @@ absl::Status Run() {
     bool trained = false;
     if (bevel::FileExists(checkpoint)) {
       BEVEL_ASSIGN_OR_RETURN(auto done, bevel::learning::Predictor::Load(checkpoint));
-      trained = done->meta().epochs_done() >= seed_config.train().epochs();
+      const auto& meta = done->meta();
+      using google::protobuf::util::MessageDifferencer;
+      if (!MessageDifferencer::Equals(meta.input(), seed_config.input()) ||
+          !MessageDifferencer::Equals(meta.model(), seed_config.model()) ||
+          !MessageDifferencer::Equals(meta.train(), seed_config.train())) {
+        return absl::FailedPreconditionError(
+            absl::StrCat(checkpoint, " was trained with another input, model or training config"));
+      }
+      trained = meta.epochs_done() >= seed_config.train().epochs();
     }
     if (trained) {
       std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
     } else {
-      BEVEL_ASSIGN_OR_RETURN(auto meta, ex::TrainModel(*nusc, index, seed_config, dir,
-                                                       bevel::FileExists(checkpoint)));
+      BEVEL_ASSIGN_OR_RETURN(
+          auto meta, ex::TrainModel(*nusc, index, seed_config, dir, bevel::FileExists(checkpoint)));
       BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
       BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
     }
     // Only now, with training over, are the test keyframes read.
-    BEVEL_RETURN_IF_ERROR(
-        ex::AddModelEstimates(*nusc, index, seed_config, checkpoint, test, ModelName(seed),
-                              &results));
+    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, seed_config, checkpoint, test,
+                                                ModelName(seed), &results));
     methods.push_back(ModelName(seed));
     if (!trained) {
-      seed_seconds.push_back(
-          std::chrono::duration<double>(Clock::now() - seed_start).count());
+      seed_seconds.push_back(std::chrono::duration<double>(Clock::now() - seed_start).count());
     }
   }
 
@@ -224,11 +254,10 @@ absl::Status Run() {
                                                    bevel::nuscenes::ResultsToJson(detections)));
   ex::ExperimentConfig transfer_config = config;
   transfer_config.mutable_train()->set_seed(seeds[0]);
-  BEVEL_ASSIGN_OR_RETURN(
-      auto transfer,
-      ex::RunTransfer(*nusc, index, transfer_config,
-                      absl::StrCat(out, "/seed_", seeds[0], "/checkpoint.pt"), detections,
-                      transfer_dir));
+  BEVEL_ASSIGN_OR_RETURN(auto transfer,
+                         ex::RunTransfer(*nusc, index, transfer_config,
+                                         absl::StrCat(out, "/seed_", seeds[0], "/checkpoint.pt"),
+                                         detections, transfer_dir));
 
   progress("reports and figures");
   const bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
@@ -250,7 +279,7 @@ absl::Status Run() {
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
                                    "half of the test instances, scored on the other half.\n",
                                    seeds[0]))));
-  std::vector<std::string> shown = ex::BaselineNames();
+  std::vector<std::string> shown = ex::BaselineNames(config);
   shown.push_back(ModelName(seeds[0]));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, out));
   BEVEL_RETURN_IF_ERROR(

@@ -61,7 +61,7 @@ absl::Status Run() {
   const std::string checkpoint = absl::StrCat(out, "/checkpoint.pt");
   BEVEL_RETURN_IF_ERROR(
       ex::AddModelEstimates(*nusc, index, config, checkpoint, split, ex::kModelName, &results));
-  std::vector<std::string> methods = ex::BaselineNames();
+  std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
   std::fprintf(stderr, "[6/6 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
   const bevel::nuscenes::Results detections =

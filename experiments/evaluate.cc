@@ -43,7 +43,7 @@ absl::Status Run() {
   }
   BEVEL_RETURN_IF_ERROR(
       ex::AddModelEstimates(*nusc, index, config, checkpoint, split, ex::kModelName, &results));
-  std::vector<std::string> methods = ex::BaselineNames();
+  std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,

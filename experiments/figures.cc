@@ -13,8 +13,11 @@ namespace {
 // One colour per method across every figure.
 std::string ColorOf(const std::string& method) {
   static const std::map<std::string, std::string> colors = {
-      {"ground truth", "#000000"}, {"fd", "#ff7f0e"},         {"kalman_rts", "#1f77b4"},
-      {"ceres_cv", "#9467bd"},     {"ceres_ctrv", "#8c564b"}, {"residual_model", "#d62728"}};
+      {"ground truth", "#000000"},       {"fd", "#ff7f0e"},
+      {"kalman_rts", "#1f77b4"},         {"ceres_cv", "#9467bd"},
+      {"ceres_ctrv", "#8c564b"},         {"residual_model", "#d62728"},
+      {"lidar_refit_kalman", "#2ca02c"}, {"lidar_icp", "#17becf"},
+      {"lidar_sweep_flow", "#bcbd22"}};
   // residual_model_seed<s>: the model's colour.
   auto it = colors.find(method.rfind("residual_model", 0) == 0 ? "residual_model" : method);
   return it == colors.end() ? "" : it->second;
@@ -159,7 +162,7 @@ absl::Status PlotPairedDifferences(const estimation::Report& report, const std::
   p.series.push_back({"no difference", {0, 0}, {0.5, rows + 0.5}, "#000000", true, false});
   const double pad = 0.1 * std::max(hi - lo, 0.1);
   p.x_min = lo - pad;
-  p.x_max = hi + pad;
+  p.x_max = hi + 8 * pad;  // room on the right for the legend
   p.y_min = 0;
   p.y_max = rows + 1;
   return fig.WritePng(path);

@@ -3,14 +3,18 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdio>
+#include <map>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
+#include "estimation/lidar_estimators.h"
+#include "estimation/target_points.h"
 #include "estimation/track.h"
 #include "learning/learning_config.h"
 #include "tools/base/cli.h"
@@ -32,6 +36,14 @@ std::vector<const nuscenes::Window*> WindowsOf(const nuscenes::WindowIndex& inde
 
 int Threads(const ExperimentConfig& config) {
   return config.threads() > 0 ? config.threads() : HardwareThreads();
+}
+
+std::vector<std::string> BaselineNames(const ExperimentConfig& config) {
+  std::vector<std::string> names = {"fd", "kalman_rts", "ceres_cv", "ceres_ctrv"};
+  if (config.lidar_baselines()) {
+    for (const std::string& n : estimation::LidarEstimatorNames()) names.push_back(n);
+  }
+  return names;
 }
 
 const std::string& FinalSplit(const ExperimentConfig& config) {
@@ -65,6 +77,7 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
+  BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(config.mutable_lidar()));
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": bootstrap_resamples (", config.bootstrap_resamples(), ") must be at least 100"));
@@ -183,6 +196,8 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
   std::vector<absl::Status> status(windows.size());
   const estimation::BoxNoise noise(config.noise());
   const auto baselines = estimation::MakeBaselines(config.estimators());
+  const estimation::TargetPointSource points(nusc, config.lidar(),
+                                             config.windows().reference_channel());
   ParallelFor(windows.size(), Threads(config), [&](size_t i) {
     const nuscenes::Window& w = *windows[i];
     auto truth = estimation::GroundTruthTrack(nusc, w, config.windows().reference_channel());
@@ -198,16 +213,56 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     r.noisy = noise.Apply(r.truth, w.id());  // ground truth never goes further than this
     r.label = Eigen::Vector2d(w.label_vx_mps(), w.label_vy_mps());
     for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(r.noisy);
+    if (!config.lidar_baselines()) return;
+    auto target = points.Gather(w, r.noisy);  // selected by the noisy boxes alone
+    if (!target.ok()) {
+      status[i] = target.status();
+      return;
+    }
+    for (const std::string& name : estimation::LidarEstimatorNames()) {
+      const estimation::LidarEstimate e = estimation::LidarEstimateByName(
+          name, config.lidar(), config.estimators(), r.noisy, *target);
+      r.estimates[name] = e.velocity;
+      if (e.flags != estimation::kLidarOk) r.flags[name] = e.flags;
+    }
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
   return results;
 }
 
+namespace {
+
+// How often the point-based estimators fell back or fitted from one side, per method.
+std::string LidarFlagsMarkdown(const std::vector<estimation::WindowResult>& results) {
+  std::map<std::string, std::map<std::string, int>> counts;
+  for (const auto& r : results) {
+    for (const auto& [method, flags] : r.flags) {
+      for (uint32_t bit = 1; bit <= estimation::kFallback; bit <<= 1) {
+        if (flags & bit) ++counts[method][estimation::FlagNames(bit)];
+      }
+    }
+  }
+  if (counts.empty()) return "";
+  std::string md = absl::StrCat(
+      "## Point-based estimators: flagged windows (of ", results.size(),
+      ")\n\nfallback: the window's velocity came from the noisy boxes, not the points; "
+      "too_few_points, oversized (a cluster longer than a vehicle), one_side, "
+      "registration_failed: frames or pairs of the window.\n\n| Method | Flags |\n|---|---|\n");
+  for (const auto& [method, by_flag] : counts) {
+    std::vector<std::string> parts;
+    for (const auto& [flag, n] : by_flag) parts.push_back(absl::StrCat(flag, " ", n));
+    absl::StrAppend(&md, "| ", method, " | ", absl::StrJoin(parts, ", "), " |\n");
+  }
+  return md + "\n";
+}
+
+}  // namespace
+
 estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& results,
                                    const std::vector<std::string>& methods,
                                    const ExperimentConfig& config) {
   estimation::EvaluateOptions options;
-  options.classical = BaselineNames();
+  options.classical = BaselineNames(config);
   options.bootstrap.seed = config.seed();
   options.bootstrap.resamples = config.bootstrap_resamples();
   return estimation::Evaluate(results, methods, options);
@@ -221,10 +276,11 @@ absl::Status WriteReports(const estimation::Report& report,
   std::vector<std::string> methods;
   for (const auto& m : report.methods) methods.push_back(m.name);
   std::string md = estimation::ReportMarkdown(report, title, ToTextProto(config));
-  if (!markdown_extra.empty()) {
+  const std::string flags = LidarFlagsMarkdown(results);
+  if (!markdown_extra.empty() || !flags.empty()) {
     const size_t config_at = md.find("\n## Config");
     md.insert(config_at == std::string::npos ? md.size() : config_at + 1,
-              absl::StrCat(markdown_extra, "\n"));
+              absl::StrCat(flags, markdown_extra, markdown_extra.empty() ? "" : "\n"));
   }
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.md"), md));
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.json"),

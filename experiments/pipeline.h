@@ -58,17 +58,16 @@ struct OpenedRun {
 absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::string& default_path,
                                   const std::string& out_dir);
 
-// The windows of config.eval_split with their ground truth and noisy tracks and every
-// baseline's estimate (fd, kalman_rts, ceres_cv, ceres_ctrv), on worker threads.
+// The windows of `split` with their ground truth and noisy tracks and every baseline's
+// estimate (BaselineNames), on worker threads. The point-based estimators read each window's
+// keyframes' sweeps; errors name the window and the file.
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& split);
 
-inline const std::vector<std::string>& BaselineNames() {
-  static const auto* names =
-      new std::vector<std::string>{"fd", "kalman_rts", "ceres_cv", "ceres_ctrv"};
-  return *names;
-}
+// fd, kalman_rts, ceres_cv, ceres_ctrv, then the point-based estimators when
+// config.lidar_baselines.
+std::vector<std::string> BaselineNames(const ExperimentConfig& config);
 
 // Every method's statistics with intervals from the bootstrap over instances (config.seed,
 // config.bootstrap_resamples) and the paired differences to the best of BaselineNames().

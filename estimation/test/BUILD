@@ -33,3 +33,16 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "lidar_estimators_test",
+    size = "small",
+    srcs = ["lidar_estimators_test.cc"],
+    deps = [
+        "//estimation:estimators",
+        "//estimation:lidar_estimators",
+        "//third_party:eigen",
+        "//third_party:gtest_main",
+        "//tools/base:textproto",
+    ],
+)

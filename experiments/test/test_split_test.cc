@@ -83,9 +83,8 @@ TEST(TestSplitTest, TrainingNeverOpensATestKeyframe) {
   ASSERT_OK_AND_ASSIGN(auto results, EvaluateBaselines(*nusc, index, config, "test"));
   ASSERT_FALSE(results.empty());
   // The final evaluation does read the test keyframes: without them it fails, naming one.
-  const absl::Status evaluated = AddModelEstimates(*nusc, index, config,
-                                                   absl::StrCat(tmp, "/checkpoint.pt"), "test",
-                                                   kModelName, &results);
+  const absl::Status evaluated = AddModelEstimates(
+      *nusc, index, config, absl::StrCat(tmp, "/checkpoint.pt"), "test", kModelName, &results);
   EXPECT_FALSE(evaluated.ok());
   EXPECT_TRUE(absl::StrContains(evaluated.message(), test_scene)) << evaluated;
   // ...while on val it works.

@@ -1,0 +1,645 @@
+#include "estimation/lidar_estimators.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "Eigen/Eigenvalues"
+#include "ceres/ceres.h"
+#include "nanoflann.hpp"
+#include "estimation/estimators.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::estimation {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+// The keyframe sweep's points: time lags below this (sweeps are 50 ms apart).
+constexpr double kKeyframeSweepLagS = 0.025;
+
+double WrapAngle(double a) { return std::remainder(a, 2 * M_PI); }
+
+Eigen::Vector2d CentreOf(const TrackFrame& f) { return {f.box.x, f.box.y}; }
+
+// Zhang et al.'s closeness criterion of the points' projections on the axes at `theta`.
+double Closeness(const std::vector<Eigen::Vector2d>& pts, double theta) {
+  const Eigen::Vector2d e1(std::cos(theta), std::sin(theta)), e2(-std::sin(theta), std::cos(theta));
+  double min1 = 1e300, max1 = -1e300, min2 = 1e300, max2 = -1e300;
+  for (const auto& p : pts) {
+    const double c1 = p.dot(e1), c2 = p.dot(e2);
+    min1 = std::min(min1, c1);
+    max1 = std::max(max1, c1);
+    min2 = std::min(min2, c2);
+    max2 = std::max(max2, c2);
+  }
+  double score = 0;
+  for (const auto& p : pts) {
+    const double c1 = p.dot(e1), c2 = p.dot(e2);
+    const double d1 = std::min(max1 - c1, c1 - min1), d2 = std::min(max2 - c2, c2 - min2);
+    score += 1.0 / std::max(std::min(d1, d2), 0.01);
+  }
+  return score;
+}
+
+// Union-find over points closer than `gap` in the plane, via a hash grid of `gap` cells.
+std::vector<int> Clusters(const std::vector<Eigen::Vector2d>& pts, double gap) {
+  std::vector<int> parent(pts.size());
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  absl::flat_hash_map<std::pair<int64_t, int64_t>, std::vector<int>> grid;
+  auto cell = [gap](double v) { return static_cast<int64_t>(std::floor(v / gap)); };
+  for (size_t i = 0; i < pts.size(); ++i) {
+    grid[{cell(pts[i].x()), cell(pts[i].y())}].push_back(static_cast<int>(i));
+  }
+  const double gap2 = gap * gap;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const int64_t cx = cell(pts[i].x()), cy = cell(pts[i].y());
+    for (int64_t dx = -1; dx <= 1; ++dx) {
+      for (int64_t dy = -1; dy <= 1; ++dy) {
+        const auto it = grid.find({cx + dx, cy + dy});
+        if (it == grid.end()) continue;
+        for (int j : it->second) {
+          if ((pts[i] - pts[j]).squaredNorm() <= gap2) parent[find(i)] = find(j);
+        }
+      }
+    }
+  }
+  std::vector<int> label(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) label[i] = find(static_cast<int>(i));
+  return label;
+}
+
+double SearchRadius(const LidarEstimatorConfig& c, const TrackFrame& noisy) {
+  const double range = (CentreOf(noisy) - noisy.ego_xy).norm();
+  return std::max(noisy.box.l, noisy.box.w) / 2 + c.margin_m() + c.margin_per_m() * range;
+}
+
+BoxFit NoisyBoxFit(const EstimatorConfig& estimators, const TrackFrame& noisy, int points,
+                   uint32_t flags) {
+  BoxFit fit;
+  fit.centre = CentreOf(noisy);
+  fit.yaw = noisy.box.yaw;
+  fit.covariance = MeasurementCovariance(estimators, fit.centre, noisy.ego_xy);
+  fit.points = points;
+  fit.flags = flags;
+  return fit;
+}
+
+Eigen::Matrix2d Rot(double theta) {
+  Eigen::Matrix2d r;
+  r << std::cos(theta), -std::sin(theta), std::sin(theta), std::cos(theta);
+  return r;
+}
+
+// Point-to-line along the target's normal (zero where the target is not line-like), plus a
+// weak point-to-point term that keeps the problem well posed on a single straight side.
+struct IcpResidual {
+  Eigen::Vector2d p, q, n;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    const T c = ceres::cos(x[0]), s = ceres::sin(x[0]);
+    const T ex = c * p.x() - s * p.y() + x[1] - q.x();
+    const T ey = s * p.x() + c * p.y() + x[2] - q.y();
+    const double w = n.squaredNorm() > 0 ? 0.1 : 1.0;
+    r[0] = n.x() * ex + n.y() * ey;
+    r[1] = w * ex;
+    r[2] = w * ey;
+    return true;
+  }
+};
+
+// A point set as nanoflann reads it.
+struct PointSet2 {
+  const std::vector<Eigen::Vector2d>* points;
+  size_t kdtree_get_point_count() const { return points->size(); }
+  double kdtree_get_pt(size_t i, size_t d) const { return (*points)[i][static_cast<int>(d)]; }
+  template <class Box>
+  bool kdtree_get_bbox(Box&) const {
+    return false;
+  }
+};
+using KdTree2 =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointSet2>, PointSet2, 2>;
+
+// Pair velocity residuals (in units of std) of v(tau) = v0 + a tau.
+struct LinearVelocityResidual {
+  double tau, std;
+  Eigen::Vector2d v;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = (x[0] + x[2] * tau - v.x()) / std;
+    r[1] = (x[1] + x[3] * tau - v.y()) / std;
+    return true;
+  }
+};
+// A zero-mean prior on the acceleration: with three pairs, one bad pair must not tilt the line.
+struct AccelerationPrior {
+  double std;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = x[2] / std;
+    r[1] = x[3] / std;
+    return true;
+  }
+};
+
+// The velocity at tau = 0 from (tau_i, v_i): a Cauchy-robust linear fit in time with a prior
+// on the acceleration (the mean for a single pair).
+Eigen::Vector2d RobustVelocityAtZero(const LidarEstimatorConfig& c, const std::vector<double>& tau,
+                                     const std::vector<Eigen::Vector2d>& v) {
+  if (v.size() < 2) return v.front();
+  double x[4] = {v.front().x(), v.front().y(), 0, 0};
+  ceres::Problem problem;
+  for (size_t i = 0; i < v.size(); ++i) {
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<LinearVelocityResidual, 2, 4>(
+            new LinearVelocityResidual{tau[i], c.pair_velocity_std_mps(), v[i]}),
+        new ceres::CauchyLoss(1.0), x);
+  }
+  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AccelerationPrior, 2, 4>(
+                               new AccelerationPrior{c.acceleration_prior_mps2()}),
+                           nullptr, x);
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = 50;
+  options.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  const Eigen::Vector2d out(x[0], x[1]);
+  return out.allFinite() ? out : v.front();
+}
+
+// Velocity of the noisy boxes' Kalman + RTS at the final frame: fallbacks and initial guesses.
+Eigen::Vector2d NoisyKalmanVelocity(const EstimatorConfig& estimators, const Track& noisy) {
+  return KalmanRtsStates(estimators, noisy).back().tail<2>();
+}
+
+// One point per occupied `cell` (their centroid).
+std::vector<Eigen::Vector2d> Thin(const std::vector<Eigen::Vector2d>& pts, double cell) {
+  absl::flat_hash_map<std::pair<int64_t, int64_t>, std::pair<Eigen::Vector2d, int>> cells;
+  std::vector<std::pair<int64_t, int64_t>> order;
+  for (const auto& p : pts) {
+    const std::pair<int64_t, int64_t> key{static_cast<int64_t>(std::floor(p.x() / cell)),
+                                          static_cast<int64_t>(std::floor(p.y() / cell))};
+    auto [it, inserted] = cells.try_emplace(key, Eigen::Vector2d::Zero(), 0);
+    if (inserted) order.push_back(key);
+    it->second.first += p;
+    ++it->second.second;
+  }
+  std::vector<Eigen::Vector2d> out;
+  out.reserve(order.size());
+  for (const auto& key : order) {
+    const auto& [sum, n] = cells[key];
+    out.push_back(sum / n);
+  }
+  return out;
+}
+
+}  // namespace
+
+// RegisterIcp on sets already thinned.
+PlanarMotion RegisterThinned(const LidarEstimatorConfig& c,
+                             const std::vector<Eigen::Vector2d>& source,
+                             const std::vector<Eigen::Vector2d>& target,
+                             const PlanarMotion& initial);
+
+absl::Status ResolveLidarEstimatorConfig(LidarEstimatorConfig* c) {
+  FillScalarDefaults(c);
+  auto bad = [](const char* field, const std::string& why) {
+    return absl::InvalidArgumentError(absl::StrCat("LidarEstimatorConfig.", field, ": ", why));
+  };
+  for (const auto& [name, v] : {std::pair<const char*, double>{"margin_m", c->margin_m()},
+                                {"margin_per_m", c->margin_per_m()},
+                                {"ground_clearance_m", c->ground_clearance_m()},
+                                {"fit_std_base_m", c->fit_std_base_m()},
+                                {"fit_points_scale", c->fit_points_scale()},
+                                {"fill_std_fraction", c->fill_std_fraction()}}) {
+    if (!(v >= 0) || !std::isfinite(v)) return bad(name, absl::StrCat(v, " must be >= 0"));
+  }
+  for (const auto& [name, v] :
+       {std::pair<const char*, double>{"cluster_gap_m", c->cluster_gap_m()},
+        {"search_step_deg", c->search_step_deg()},
+        {"refine_step_deg", c->refine_step_deg()},
+        {"icp_max_correspondence_m", c->icp_max_correspondence_m()},
+        {"icp_huber_m", c->icp_huber_m()},
+        {"pair_velocity_std_mps", c->pair_velocity_std_mps()},
+        {"acceleration_prior_mps2", c->acceleration_prior_mps2()}}) {
+    if (!(v > 0) || !std::isfinite(v)) return bad(name, absl::StrCat(v, " must be > 0"));
+  }
+  if (c->search_step_deg() > 45 || c->refine_step_deg() > c->search_step_deg()) {
+    return bad("refine_step_deg", "need refine_step_deg <= search_step_deg <= 45");
+  }
+  if (!(c->max_extent_ratio() >= 1)) return bad("max_extent_ratio", "must be >= 1");
+  if (c->min_points() < 3) return bad("min_points", "must be at least 3");
+  if (c->icp_iterations() < 1 || c->icp_iterations() > 1000) {
+    return bad("icp_iterations", "must be in 1..1000");
+  }
+  if (c->nsweeps() < 1 || c->nsweeps() > 100) return bad("nsweeps", "must be in 1..100");
+  if (c->flow_sweeps() < 1 || 2 * c->flow_sweeps() > c->nsweeps()) {
+    return bad("flow_sweeps", "need 1 <= flow_sweeps <= nsweeps / 2");
+  }
+  return absl::OkStatus();
+}
+
+std::string FlagNames(uint32_t flags) {
+  if (flags == kLidarOk) return "ok";
+  std::vector<std::string> names;
+  if (flags & kTooFewPoints) names.push_back("too_few_points");
+  if (flags & kOneSide) names.push_back("one_side");
+  if (flags & kOversized) names.push_back("oversized");
+  if (flags & kRegistrationFailed) names.push_back("registration_failed");
+  if (flags & kFallback) names.push_back("fallback");
+  return absl::StrJoin(names, "+");
+}
+
+Eigen::Vector2d PlanarMotion::Apply(const Eigen::Vector2d& p) const { return Rot(theta) * p + t; }
+
+std::vector<Eigen::Vector2d> TargetCluster(const LidarEstimatorConfig& c, const TrackFrame& noisy,
+                                           const TargetPoints& points, double min_lag_s,
+                                           double max_lag_s) {
+  const Eigen::Vector2d centre = CentreOf(noisy);
+  const double radius = SearchRadius(c, noisy);
+  std::vector<Eigen::Vector3d> region;
+  for (size_t i = 0; i < points.xyz.size(); ++i) {
+    const double lag = i < points.time_lag_s.size() ? points.time_lag_s[i] : 0.0;
+    if (lag < min_lag_s || lag > max_lag_s) continue;
+    if ((points.xyz[i].head<2>() - centre).norm() <= radius) region.push_back(points.xyz[i]);
+  }
+  if (region.empty()) return {};
+  std::vector<double> z(region.size());
+  for (size_t i = 0; i < region.size(); ++i) z[i] = region[i].z();
+  const size_t k = static_cast<size_t>(0.05 * static_cast<double>(z.size() - 1));
+  std::nth_element(z.begin(), z.begin() + k, z.end());
+  const double ground = z[k] + c.ground_clearance_m();
+  std::vector<Eigen::Vector2d> above;
+  for (const auto& p : region) {
+    if (p.z() > ground) above.push_back(p.head<2>());
+  }
+  if (above.empty()) return {};
+  const std::vector<int> label = Clusters(above, c.cluster_gap_m());
+  // The cluster with the most points near the noisy centre (ties: the larger cluster).
+  const double inner = std::max(noisy.box.l, noisy.box.w) / 2 + 0.5 * (radius - std::max(noisy.box.l, noisy.box.w) / 2);
+  absl::flat_hash_map<int, std::pair<int, int>> support;  // label -> (near, all)
+  for (size_t i = 0; i < above.size(); ++i) {
+    auto& s = support[label[i]];
+    s.first += (above[i] - centre).norm() <= inner;
+    s.second += 1;
+  }
+  int best = label[0];
+  for (const auto& [l, s] : support) {
+    const auto& b = support[best];
+    if (s.first > b.first || (s.first == b.first && s.second > b.second) ||
+        (s.first == b.first && s.second == b.second && l < best)) {
+      best = l;
+    }
+  }
+  std::vector<Eigen::Vector2d> out;
+  for (size_t i = 0; i < above.size(); ++i) {
+    if (label[i] == best) out.push_back(above[i]);
+  }
+  return out;
+}
+
+BoxFit FitRectangle(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                    const TrackFrame& noisy, const std::vector<Eigen::Vector2d>& cluster) {
+  const int n = static_cast<int>(cluster.size());
+  if (n < c.min_points()) return NoisyBoxFit(estimators, noisy, n, kTooFewPoints);
+  // Coarse search over 90 degrees, then a fine one around the best.
+  double best = 0, best_score = -1;
+  for (double a = 0; a < 90.0; a += c.search_step_deg()) {
+    const double s = Closeness(cluster, a * kDeg);
+    if (s > best_score) best_score = s, best = a * kDeg;
+  }
+  const double coarse = best;
+  for (double d = -c.search_step_deg(); d <= c.search_step_deg(); d += c.refine_step_deg()) {
+    const double s = Closeness(cluster, coarse + d * kDeg);
+    if (s > best_score) best_score = s, best = coarse + d * kDeg;
+  }
+  // Of the four headings the rectangle allows, the one nearest the noisy box's.
+  double yaw = best;
+  for (int k = 1; k < 4; ++k) {
+    const double cand = best + k * M_PI / 2;
+    if (std::abs(WrapAngle(cand - noisy.box.yaw)) < std::abs(WrapAngle(yaw - noisy.box.yaw))) {
+      yaw = cand;
+    }
+  }
+  yaw = WrapAngle(yaw);
+  const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw)), v(-std::sin(yaw), std::cos(yaw));
+  double amin = 1e300, amax = -1e300, bmin = 1e300, bmax = -1e300;
+  for (const auto& p : cluster) {
+    amin = std::min(amin, p.dot(u));
+    amax = std::max(amax, p.dot(u));
+    bmin = std::min(bmin, p.dot(v));
+    bmax = std::max(bmax, p.dot(v));
+  }
+  const double L = std::max(noisy.box.l, 0.1), W = std::max(noisy.box.w, 0.1);
+  BoxFit fit;
+  fit.points = n;
+  if (amax - amin > c.max_extent_ratio() * std::max(L, W) ||
+      bmax - bmin > c.max_extent_ratio() * std::max(L, W)) {
+    return NoisyBoxFit(estimators, noisy, n, kOversized);
+  }
+  if (std::min(amax - amin, bmax - bmin) < 0.15) fit.flags |= kOneSide;
+  // Along each axis: both edges seen, or the edge nearer the sensor and the prior size.
+  const Eigen::Vector2d s = noisy.ego_xy;
+  auto place = [](double lo, double hi, double sensor, double size, bool* filled) {
+    if (hi - lo >= 0.9 * size) {
+      *filled = false;
+      return 0.5 * (lo + hi);
+    }
+    *filled = true;
+    return std::abs(sensor - lo) <= std::abs(sensor - hi) ? lo + size / 2 : hi - size / 2;
+  };
+  bool filled_a = false, filled_b = false;
+  const double ca = place(amin, amax, s.dot(u), L, &filled_a);
+  const double cb = place(bmin, bmax, s.dot(v), W, &filled_b);
+  fit.centre = ca * u + cb * v;
+  fit.yaw = yaw;
+  // Quality: RMS distance of the points to the nearest observed edge.
+  double ss = 0;
+  for (const auto& p : cluster) {
+    const double a = p.dot(u), b = p.dot(v);
+    const double d = std::min(std::min(a - amin, amax - a), std::min(b - bmin, bmax - b));
+    ss += d * d;
+  }
+  const double sigma = (c.fit_std_base_m() + std::sqrt(ss / n)) * std::sqrt(1 + c.fit_points_scale() / n);
+  const double fa = filled_a ? c.fill_std_fraction() * L : 0, fb = filled_b ? c.fill_std_fraction() * W : 0;
+  Eigen::Matrix2d basis;
+  basis.col(0) = u;
+  basis.col(1) = v;
+  fit.covariance = basis * Eigen::Vector2d(sigma * sigma + fa * fa, sigma * sigma + fb * fb).asDiagonal() *
+                   basis.transpose();
+  return fit;
+}
+
+PlanarMotion RegisterIcp(const LidarEstimatorConfig& c, const std::vector<Eigen::Vector2d>& source,
+                         const std::vector<Eigen::Vector2d>& target, const PlanarMotion& initial) {
+  PlanarMotion m = initial;
+  m.ok = false;
+  m.correspondences = 0;
+  if (static_cast<int>(source.size()) < c.min_points() ||
+      static_cast<int>(target.size()) < c.min_points()) {
+    return m;
+  }
+  // Registration reads at most one point per 10 cm cell of each set (the centroid): a near car
+  // has thousands of returns, and these keep its outline.
+  const std::vector<Eigen::Vector2d> src = Thin(source, 0.1), tgt = Thin(target, 0.1);
+  return RegisterThinned(c, src, tgt, initial);
+}
+
+PlanarMotion RegisterThinned(const LidarEstimatorConfig& c,
+                             const std::vector<Eigen::Vector2d>& source,
+                             const std::vector<Eigen::Vector2d>& target,
+                             const PlanarMotion& initial) {
+  PlanarMotion m = initial;
+  m.ok = false;
+  m.correspondences = 0;
+  if (static_cast<int>(source.size()) < c.min_points() ||
+      static_cast<int>(target.size()) < c.min_points()) {
+    return m;
+  }
+  const PointSet2 cloud{&target};
+  KdTree2 tree(2, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+  tree.buildIndex();
+  // Target normals from each point's neighbours: point-to-line where the surface is a line,
+  // which lets the source slide along a car's side instead of locking onto the wrong points.
+  const size_t k = std::min<size_t>(8, target.size());
+  std::vector<Eigen::Vector2d> normal(target.size(), Eigen::Vector2d::Zero());
+  std::vector<size_t> idx(k);
+  std::vector<double> d2(k);
+  for (size_t i = 0; i < target.size(); ++i) {
+    nanoflann::KNNResultSet<double> result(k);
+    result.init(idx.data(), d2.data());
+    tree.findNeighbors(result, target[i].data(), nanoflann::SearchParams(10));
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (size_t j = 0; j < k; ++j) mean += target[idx[j]] / static_cast<double>(k);
+    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+    for (size_t j = 0; j < k; ++j) {
+      const Eigen::Vector2d d = target[idx[j]] - mean;
+      cov += d * d.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
+    if (eig.eigenvalues()(1) > 0 && eig.eigenvalues()(0) < 0.05 * eig.eigenvalues()(1)) {
+      normal[i] = eig.eigenvectors().col(0);
+    }
+  }
+  double x[3] = {initial.theta, initial.t.x(), initial.t.y()};
+  const int iterations = std::max(1, c.icp_iterations());
+  for (int it = 0; it < iterations; ++it) {
+    // Wide gates first, from a guess that may be off by metres, then the configured one.
+    const double gate = c.icp_max_correspondence_m() * (it < iterations / 3       ? 4.0
+                                                        : it < 2 * iterations / 3 ? 2.0
+                                                                                  : 1.0);
+    const Eigen::Matrix2d R = Rot(x[0]);
+    const Eigen::Vector2d t(x[1], x[2]);
+    ceres::Problem problem;
+    int pairs = 0;
+    for (const auto& p : source) {
+      const Eigen::Vector2d q = R * p + t;
+      size_t j = 0;
+      double dist2 = 0;
+      nanoflann::KNNResultSet<double> result(1);
+      result.init(&j, &dist2);
+      tree.findNeighbors(result, q.data(), nanoflann::SearchParams(10));
+      if (dist2 > gate * gate) continue;
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<IcpResidual, 3, 3>(
+                                   new IcpResidual{p, target[j], normal[j]}),
+                               new ceres::HuberLoss(c.icp_huber_m()), x);
+      ++pairs;
+    }
+    m.correspondences = pairs;
+    if (pairs < std::max(3, c.min_points() / 2)) return m;
+    const double before[3] = {x[0], x[1], x[2]};
+    ceres::Solver::Options options;
+    options.linear_solver_type = ceres::DENSE_QR;
+    options.max_num_iterations = 5;  // the correspondences change after each solve anyway
+    options.num_threads = 1;
+    ceres::Solver::Summary summary;
+    ceres::Solve(options, &problem, &summary);
+    const double step =
+        std::hypot(x[1] - before[1], x[2] - before[2]) + std::abs(x[0] - before[0]);
+    // Converged at this gate: on to the next one (or done at the last).
+    if (step < 1e-6) {
+      if (it >= 2 * iterations / 3) break;
+      it = it < iterations / 3 ? iterations / 3 - 1 : 2 * iterations / 3 - 1;
+    }
+  }
+  m.theta = x[0];
+  m.t = Eigen::Vector2d(x[1], x[2]);
+  double ss = 0;
+  const double cap2 = c.icp_max_correspondence_m() * c.icp_max_correspondence_m();
+  for (const auto& p : source) {
+    const Eigen::Vector2d q = m.Apply(p);
+    size_t j = 0;
+    double dist2 = 0;
+    nanoflann::KNNResultSet<double> result(1);
+    result.init(&j, &dist2);
+    tree.findNeighbors(result, q.data(), nanoflann::SearchParams(10));
+    ss += std::min(dist2, cap2);
+  }
+  m.rms_m = std::sqrt(ss / static_cast<double>(source.size()));
+  m.ok = std::isfinite(x[0]) && m.t.allFinite() &&
+         m.correspondences >=
+             std::max<int>(c.min_points(), 0.3 * static_cast<double>(source.size()));
+  return m;
+}
+
+LidarEstimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                                  const Track& noisy, const std::vector<TargetPoints>& points) {
+  LidarEstimate out;
+  Track refit = noisy;
+  std::vector<Eigen::Matrix2d> R(noisy.size());
+  int fitted = 0;
+  for (size_t k = 0; k < noisy.size(); ++k) {
+    const BoxFit fit = FitRectangle(
+        c, estimators, noisy[k], TargetCluster(c, noisy[k], points[k], -1.0, kKeyframeSweepLagS));
+    refit[k].box.x = fit.centre.x();
+    refit[k].box.y = fit.centre.y();
+    R[k] = fit.covariance;
+    out.flags |= fit.flags;
+    fitted += (fit.flags & (kTooFewPoints | kOversized)) == 0;
+  }
+  if (fitted == 0) out.flags |= kFallback;
+  out.velocity = KalmanRtsStates(estimators, refit, &R).back().tail<2>();
+  if (!out.velocity.allFinite()) {
+    out.velocity = NoisyKalmanVelocity(estimators, noisy);
+    out.flags |= kFallback;
+  }
+  return out;
+}
+
+LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                                   const Track& noisy, const std::vector<TargetPoints>& points) {
+  const size_t n = noisy.size();
+  std::vector<std::vector<Eigen::Vector2d>> clusters(n);
+  for (size_t k = 0; k < n; ++k) {
+    clusters[k] = TargetCluster(c, noisy[k], points[k], -1.0, kKeyframeSweepLagS);
+  }
+  LidarEstimate out;
+  std::vector<BoxFit> fits(n);
+  for (size_t k = 0; k < n; ++k) fits[k] = FitRectangle(c, estimators, noisy[k], clusters[k]);
+  const Eigen::Vector2d v_kalman = NoisyKalmanVelocity(estimators, noisy);
+  // The material point followed back from the final frame: the refitted centre there.
+  const BoxFit& last = fits[n - 1];
+  out.flags |= last.flags & (kTooFewPoints | kOversized | kOneSide);
+  Eigen::Vector2d r = last.centre;
+  std::vector<double> tau;
+  std::vector<Eigen::Vector2d> v;
+  for (size_t k = n - 1; k-- > 0;) {
+    const Eigen::Vector2d m0 =
+        clusters[k].empty() ? CentreOf(noisy[k])
+                            : std::accumulate(clusters[k].begin(), clusters[k].end(),
+                                              Eigen::Vector2d(Eigen::Vector2d::Zero())) /
+                                  static_cast<double>(clusters[k].size());
+    double theta = WrapAngle(noisy[k + 1].box.yaw - noisy[k].box.yaw);
+    if (std::abs(theta) > 0.5) theta = 0;  // a yaw flip of the noisy box, not a turn
+    // Starts: the noisy boxes' motion, the refitted boxes' motion, the Kalman velocity.
+    std::vector<Eigen::Vector2d> moves = {CentreOf(noisy[k + 1]) - CentreOf(noisy[k]),
+                                          v_kalman * SecondsBetween(noisy[k], noisy[k + 1])};
+    if (fits[k].flags == kLidarOk && fits[k + 1].flags == kLidarOk) {
+      moves.push_back(fits[k + 1].centre - fits[k].centre);
+    }
+    PlanarMotion m;
+    for (const Eigen::Vector2d& move : moves) {
+      PlanarMotion init;
+      init.theta = theta;
+      init.t = m0 + move - Rot(theta) * m0;
+      const PlanarMotion tried = RegisterIcp(c, clusters[k], clusters[k + 1], init);
+      if (tried.ok && (!m.ok || tried.rms_m < m.rms_m)) m = tried;
+    }
+    const double dt = std::max(estimators.min_dt_s(), SecondsBetween(noisy[k], noisy[k + 1]));
+    if (!m.ok) {
+      out.flags |= kRegistrationFailed;
+      break;  // the chain back from the final frame is broken here
+    }
+    const Eigen::Vector2d r_prev = Rot(-m.theta) * (r - m.t);
+    tau.push_back(1e-6 * static_cast<double>((noisy[k].timestamp_us + noisy[k + 1].timestamp_us) / 2 -
+                                             noisy[n - 1].timestamp_us));
+    v.push_back((r - r_prev) / dt);
+    r = r_prev;
+  }
+  if (v.empty()) {
+    const LidarEstimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
+    out.velocity = refit.velocity;
+    out.flags |= refit.flags | kFallback;
+    return out;
+  }
+  out.velocity = RobustVelocityAtZero(c, tau, v);
+  return out;
+}
+
+LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                                const Track& noisy, const std::vector<TargetPoints>& points) {
+  LidarEstimate out;
+  const TrackFrame& f = noisy.back();
+  const TargetPoints& p = points.back();
+  // The distinct sweep lags in ascending order: the keyframe sweep first, the earliest last.
+  std::vector<double> lags(p.time_lag_s.begin(), p.time_lag_s.end());
+  std::sort(lags.begin(), lags.end());
+  lags.erase(std::unique(lags.begin(), lags.end(),
+                         [](double a, double b) { return std::abs(a - b) < 1e-4; }),
+             lags.end());
+  const int k = c.flow_sweeps();
+  auto fallback = [&](uint32_t flags) {
+    const LidarEstimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
+    out.velocity = refit.velocity;
+    out.flags = flags | refit.flags | kFallback;
+    return out;
+  };
+  if (static_cast<int>(lags.size()) < 2 * k) return fallback(kTooFewPoints);
+  const double late_max = lags[k - 1] + 1e-4, early_min = lags[lags.size() - k] - 1e-4;
+  double lag_late = 0, lag_early = 0;
+  for (int i = 0; i < k; ++i) {
+    lag_late += lags[i] / k;
+    lag_early += lags[lags.size() - 1 - i] / k;
+  }
+  const double dt = lag_early - lag_late;
+  // The earliest sweeps see the target where it was: their search region moves back along the
+  // noisy boxes' velocity.
+  const Eigen::Vector2d v_init = NoisyKalmanVelocity(estimators, noisy);
+  TrackFrame f_early = f;
+  f_early.box.x -= v_init.x() * dt;
+  f_early.box.y -= v_init.y() * dt;
+  const auto late = TargetCluster(c, f, p, -1.0, late_max);
+  const auto early = TargetCluster(c, f_early, p, early_min, 1e9);
+  if (static_cast<int>(late.size()) < c.min_points() ||
+      static_cast<int>(early.size()) < c.min_points()) {
+    return fallback(kTooFewPoints);
+  }
+  PlanarMotion m;
+  for (const Eigen::Vector2d& v0 :
+       {v_init, RefitKalmanEstimate(c, estimators, noisy, points).velocity}) {
+    PlanarMotion init;
+    init.t = v0 * dt;
+    const PlanarMotion tried = RegisterIcp(c, early, late, init);
+    if (tried.ok && (!m.ok || tried.rms_m < m.rms_m)) m = tried;
+  }
+  if (!m.ok || !(dt > 0)) return fallback(kRegistrationFailed);
+  const BoxFit fit = FitRectangle(c, estimators, f, late);
+  out.flags |= fit.flags & (kTooFewPoints | kOversized | kOneSide);
+  const Eigen::Vector2d r = fit.centre;
+  out.velocity = (r - Rot(-m.theta) * (r - m.t)) / dt;
+  return out;
+}
+
+const std::vector<std::string>& LidarEstimatorNames() {
+  static const auto* names =
+      new std::vector<std::string>{"lidar_refit_kalman", "lidar_icp", "lidar_sweep_flow"};
+  return *names;
+}
+
+LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& c,
+                                  const EstimatorConfig& estimators, const Track& noisy,
+                                  const std::vector<TargetPoints>& points) {
+  if (name == "lidar_refit_kalman") return RefitKalmanEstimate(c, estimators, noisy, points);
+  if (name == "lidar_icp") return RegistrationEstimate(c, estimators, noisy, points);
+  return SweepFlowEstimate(c, estimators, noisy, points);
+}
+
+}  // namespace bevel::estimation

@@ -1,0 +1,113 @@
+// Classical velocity estimators on a target's LiDAR points (what a perception engineer would
+// compare a learned refiner with): a rectangle refit of every keyframe's points followed by
+// Kalman + RTS, keyframe-to-keyframe registration (ICP in Ceres), and the motion within one
+// keyframe's accumulated sweeps. Inputs are the points near each noisy box, the ego origins and
+// the noisy boxes; never ground truth. Every estimate is finite: a frame or window the points
+// cannot support falls back to the noisy boxes and says so in its flags.
+//
+//   TargetPoints pts = ...;  // per frame, final ego frame (estimation/target_points.h)
+//   LidarEstimate e = RefitKalmanEstimate(config, estimators, noisy, points);
+#ifndef BEVEL_ESTIMATION_LIDAR_ESTIMATORS_H_
+#define BEVEL_ESTIMATION_LIDAR_ESTIMATORS_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "estimation/estimation.pb.h"
+#include "estimation/track.h"
+
+namespace bevel::estimation {
+
+// Makes every default explicit and checks ranges; errors name the field.
+absl::Status ResolveLidarEstimatorConfig(LidarEstimatorConfig* config);
+
+// The LiDAR returns around one frame's noisy box, in the final keyframe's ego frame.
+struct TargetPoints {
+  std::vector<Eigen::Vector3d> xyz;
+  // Per point: the keyframe's time minus its sweep's time, s (0 for the keyframe sweep).
+  std::vector<double> time_lag_s;
+};
+
+// Why an estimate is not a plain fit; a bit set.
+enum LidarFlag : uint32_t {
+  kLidarOk = 0,
+  kTooFewPoints = 1u << 0,     // fewer than min_points target points: the noisy box is used
+  kOneSide = 1u << 1,          // points on one side only: yaw and one extent from that side
+  kOversized = 1u << 2,        // the cluster is longer than a vehicle: the noisy box is used
+  kRegistrationFailed = 1u << 3,  // ICP found too few correspondences: the pair is skipped
+  kFallback = 1u << 4,         // the window's velocity did not come from the points
+};
+// "ok", or the flags' names joined by '+'.
+std::string FlagNames(uint32_t flags);
+
+// A rectangle fitted to one frame's target points.
+struct BoxFit {
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  double yaw = 0;
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Identity();
+  int points = 0;  // target points after ground removal and clustering
+  uint32_t flags = kLidarOk;
+};
+
+// The target's points of one frame: the keyframe sweep (time lag below max_lag_s) inside the
+// search region, ground removed, the cluster most supported near the noisy centre.
+std::vector<Eigen::Vector2d> TargetCluster(const LidarEstimatorConfig& config,
+                                           const TrackFrame& noisy, const TargetPoints& points,
+                                           double min_lag_s, double max_lag_s);
+
+// Search-based rectangle fitting (closeness criterion over yaw), the yaw nearest the noisy
+// box's modulo 90 degrees, the noisy size as the prior for the edges the sensor cannot see.
+BoxFit FitRectangle(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
+                    const TrackFrame& noisy, const std::vector<Eigen::Vector2d>& cluster);
+
+// A planar rigid motion p' = R(theta) p + t.
+struct PlanarMotion {
+  double theta = 0;
+  Eigen::Vector2d t = Eigen::Vector2d::Zero();
+  int correspondences = 0;
+  // RMS distance of the source points to their nearest target point after the motion, each
+  // capped at icp_max_correspondence_m: how well the motion explains the points.
+  double rms_m = 0;
+  bool ok = false;
+  Eigen::Vector2d Apply(const Eigen::Vector2d& p) const;
+};
+// Robust ICP (point-to-line where the target is line-like) from `source` to `target`,
+// starting at `initial`.
+PlanarMotion RegisterIcp(const LidarEstimatorConfig& config,
+                         const std::vector<Eigen::Vector2d>& source,
+                         const std::vector<Eigen::Vector2d>& target, const PlanarMotion& initial);
+
+struct LidarEstimate {
+  Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // final ego frame, m/s
+  uint32_t flags = kLidarOk;                           // the union over the frames used
+};
+
+// Box refit at every frame, then Kalman + RTS with the fits' covariances.
+LidarEstimate RefitKalmanEstimate(const LidarEstimatorConfig& config,
+                                  const EstimatorConfig& estimators, const Track& noisy,
+                                  const std::vector<TargetPoints>& points);
+// Registration of consecutive keyframes' target points, initialised from the noisy boxes'
+// motion (and, as further starts, the refitted boxes' motion and the noisy boxes' Kalman
+// velocity; the start whose result explains the points best wins), chained back from the final
+// frame's refitted centre; the velocity at the final frame from a robust fit over the pairs'
+// velocities, linear in time with a prior on the acceleration.
+LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& config,
+                                   const EstimatorConfig& estimators, const Track& noisy,
+                                   const std::vector<TargetPoints>& points);
+// The final keyframe alone: its earliest sweeps registered to its latest ones.
+LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& config,
+                                const EstimatorConfig& estimators, const Track& noisy,
+                                const std::vector<TargetPoints>& points);
+
+// Report names, in report order, and the estimate of one of them.
+const std::vector<std::string>& LidarEstimatorNames();  // lidar_refit_kalman, lidar_icp, ...
+LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& config,
+                                  const EstimatorConfig& estimators, const Track& noisy,
+                                  const std::vector<TargetPoints>& points);
+
+}  // namespace bevel::estimation
+
+#endif  // BEVEL_ESTIMATION_LIDAR_ESTIMATORS_H_
