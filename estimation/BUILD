@@ -88,6 +88,7 @@ cc_library(
     name = "bootstrap",
     srcs = ["bootstrap.cc"],
     hdrs = ["bootstrap.h"],
+    deps = ["//tools/base:splitmix"],
 )
 
 cc_library(
@@ -132,9 +133,7 @@ cc_binary(
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:generator",
-        "//datasets/synthetic:presets",
         "//third_party:absl",
         "//third_party:benchmark_main",
-        "//tools/base:file",
     ],
 )

@@ -3,17 +3,10 @@
 #include <algorithm>
 #include <map>
 #include <random>
+#include "tools/base/splitmix.h"
 
 namespace bevel::estimation {
 namespace {
-
-// splitmix64: independent, reproducible streams per resample.
-uint64_t Mix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
 
 // The q-th percentile of unsorted `v` (reordered), as Percentile() of the sorted values.
 double SelectPercentile(std::vector<double>* v, double q) {
@@ -51,7 +44,7 @@ InstanceBootstrap::InstanceBootstrap(const std::vector<std::string>& group_of,
 
 template <typename Fn>
 void InstanceBootstrap::Draw(int b, Fn&& fn) const {
-  std::mt19937_64 rng(Mix(config_.seed ^ Mix(static_cast<uint64_t>(b))));
+  std::mt19937_64 rng(SplitMix64(config_.seed ^ SplitMix64(static_cast<uint64_t>(b))));
   const uint64_t n = members_.size();
   for (uint64_t k = 0; k < n; ++k) {
     // Multiply-shift instead of std::uniform_int_distribution, whose algorithm the standard

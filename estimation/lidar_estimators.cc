@@ -4,13 +4,13 @@
 #include <cmath>
 #include <numeric>
 
+#include "Eigen/Eigenvalues"
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "Eigen/Eigenvalues"
 #include "ceres/ceres.h"
-#include "nanoflann.hpp"
 #include "estimation/estimators.h"
+#include "nanoflann.hpp"
 #include "tools/base/textproto.h"
 
 namespace bevel::estimation {
@@ -44,34 +44,40 @@ double Closeness(const std::vector<Eigen::Vector2d>& pts, double theta) {
   return score;
 }
 
-// Union-find over points closer than `gap` in the plane, via a hash grid of `gap` cells.
+// Connected components of the occupied `gap`-sized grid cells (8-neighbourhood): points in
+// touching cells are one object. Linear in the points, however dense a near car is.
 std::vector<int> Clusters(const std::vector<Eigen::Vector2d>& pts, double gap) {
-  std::vector<int> parent(pts.size());
-  std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int i) {
-    while (parent[i] != i) i = parent[i] = parent[parent[i]];
-    return i;
-  };
-  absl::flat_hash_map<std::pair<int64_t, int64_t>, std::vector<int>> grid;
-  auto cell = [gap](double v) { return static_cast<int64_t>(std::floor(v / gap)); };
+  absl::flat_hash_map<std::pair<int64_t, int64_t>, int> cell_index;
+  std::vector<std::pair<int64_t, int64_t>> cells;
+  std::vector<int> cell_of(pts.size());
   for (size_t i = 0; i < pts.size(); ++i) {
-    grid[{cell(pts[i].x()), cell(pts[i].y())}].push_back(static_cast<int>(i));
+    const std::pair<int64_t, int64_t> key{static_cast<int64_t>(std::floor(pts[i].x() / gap)),
+                                          static_cast<int64_t>(std::floor(pts[i].y() / gap))};
+    auto [it, inserted] = cell_index.try_emplace(key, static_cast<int>(cells.size()));
+    if (inserted) cells.push_back(key);
+    cell_of[i] = it->second;
   }
-  const double gap2 = gap * gap;
-  for (size_t i = 0; i < pts.size(); ++i) {
-    const int64_t cx = cell(pts[i].x()), cy = cell(pts[i].y());
-    for (int64_t dx = -1; dx <= 1; ++dx) {
-      for (int64_t dy = -1; dy <= 1; ++dy) {
-        const auto it = grid.find({cx + dx, cy + dy});
-        if (it == grid.end()) continue;
-        for (int j : it->second) {
-          if ((pts[i] - pts[j]).squaredNorm() <= gap2) parent[find(i)] = find(j);
+  std::vector<int> component(cells.size(), -1);
+  std::vector<int> stack;
+  for (size_t start = 0; start < cells.size(); ++start) {
+    if (component[start] >= 0) continue;
+    component[start] = static_cast<int>(start);
+    stack.assign(1, static_cast<int>(start));
+    while (!stack.empty()) {
+      const auto [cx, cy] = cells[stack.back()];
+      stack.pop_back();
+      for (int64_t dx = -1; dx <= 1; ++dx) {
+        for (int64_t dy = -1; dy <= 1; ++dy) {
+          const auto it = cell_index.find({cx + dx, cy + dy});
+          if (it == cell_index.end() || component[it->second] >= 0) continue;
+          component[it->second] = static_cast<int>(start);
+          stack.push_back(it->second);
         }
       }
     }
   }
   std::vector<int> label(pts.size());
-  for (size_t i = 0; i < pts.size(); ++i) label[i] = find(static_cast<int>(i));
+  for (size_t i = 0; i < pts.size(); ++i) label[i] = component[cell_of[i]];
   return label;
 }
 
@@ -124,8 +130,8 @@ struct PointSet2 {
     return false;
   }
 };
-using KdTree2 =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointSet2>, PointSet2, 2>;
+using KdTree2 = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointSet2>,
+                                                    PointSet2, 2>;
 
 // Pair velocity residuals (in units of std) of v(tau) = v0 + a tau.
 struct LinearVelocityResidual {
@@ -222,14 +228,13 @@ absl::Status ResolveLidarEstimatorConfig(LidarEstimatorConfig* c) {
                                 {"fill_std_fraction", c->fill_std_fraction()}}) {
     if (!(v >= 0) || !std::isfinite(v)) return bad(name, absl::StrCat(v, " must be >= 0"));
   }
-  for (const auto& [name, v] :
-       {std::pair<const char*, double>{"cluster_gap_m", c->cluster_gap_m()},
-        {"search_step_deg", c->search_step_deg()},
-        {"refine_step_deg", c->refine_step_deg()},
-        {"icp_max_correspondence_m", c->icp_max_correspondence_m()},
-        {"icp_huber_m", c->icp_huber_m()},
-        {"pair_velocity_std_mps", c->pair_velocity_std_mps()},
-        {"acceleration_prior_mps2", c->acceleration_prior_mps2()}}) {
+  for (const auto& [name, v] : {std::pair<const char*, double>{"cluster_gap_m", c->cluster_gap_m()},
+                                {"search_step_deg", c->search_step_deg()},
+                                {"refine_step_deg", c->refine_step_deg()},
+                                {"icp_max_correspondence_m", c->icp_max_correspondence_m()},
+                                {"icp_huber_m", c->icp_huber_m()},
+                                {"pair_velocity_std_mps", c->pair_velocity_std_mps()},
+                                {"acceleration_prior_mps2", c->acceleration_prior_mps2()}}) {
     if (!(v > 0) || !std::isfinite(v)) return bad(name, absl::StrCat(v, " must be > 0"));
   }
   if (c->search_step_deg() > 45 || c->refine_step_deg() > c->search_step_deg()) {
@@ -284,7 +289,8 @@ std::vector<Eigen::Vector2d> TargetCluster(const LidarEstimatorConfig& c, const 
   if (above.empty()) return {};
   const std::vector<int> label = Clusters(above, c.cluster_gap_m());
   // The cluster with the most points near the noisy centre (ties: the larger cluster).
-  const double inner = std::max(noisy.box.l, noisy.box.w) / 2 + 0.5 * (radius - std::max(noisy.box.l, noisy.box.w) / 2);
+  const double inner = std::max(noisy.box.l, noisy.box.w) / 2 +
+                       0.5 * (radius - std::max(noisy.box.l, noisy.box.w) / 2);
   absl::flat_hash_map<int, std::pair<int, int>> support;  // label -> (near, all)
   for (size_t i = 0; i < above.size(); ++i) {
     auto& s = support[label[i]];
@@ -310,13 +316,16 @@ BoxFit FitRectangle(const LidarEstimatorConfig& c, const EstimatorConfig& estima
                     const TrackFrame& noisy, const std::vector<Eigen::Vector2d>& cluster) {
   const int n = static_cast<int>(cluster.size());
   if (n < c.min_points()) return NoisyBoxFit(estimators, noisy, n, kTooFewPoints);
-  // Coarse search over 90 degrees, then a fine one around the best.
+  // Coarse search over 90 degrees on at most one point per 5 cm cell (a near car has thousands
+  // of returns), then a fine one around the best on every point.
+  const std::vector<Eigen::Vector2d> thin = n > 200 ? Thin(cluster, 0.05) : cluster;
   double best = 0, best_score = -1;
   for (double a = 0; a < 90.0; a += c.search_step_deg()) {
-    const double s = Closeness(cluster, a * kDeg);
+    const double s = Closeness(thin, a * kDeg);
     if (s > best_score) best_score = s, best = a * kDeg;
   }
   const double coarse = best;
+  best_score = -1;
   for (double d = -c.search_step_deg(); d <= c.search_step_deg(); d += c.refine_step_deg()) {
     const double s = Closeness(cluster, coarse + d * kDeg);
     if (s > best_score) best_score = s, best = coarse + d * kDeg;
@@ -368,25 +377,21 @@ BoxFit FitRectangle(const LidarEstimatorConfig& c, const EstimatorConfig& estima
     const double d = std::min(std::min(a - amin, amax - a), std::min(b - bmin, bmax - b));
     ss += d * d;
   }
-  const double sigma = (c.fit_std_base_m() + std::sqrt(ss / n)) * std::sqrt(1 + c.fit_points_scale() / n);
-  const double fa = filled_a ? c.fill_std_fraction() * L : 0, fb = filled_b ? c.fill_std_fraction() * W : 0;
+  const double sigma =
+      (c.fit_std_base_m() + std::sqrt(ss / n)) * std::sqrt(1 + c.fit_points_scale() / n);
+  const double fa = filled_a ? c.fill_std_fraction() * L : 0,
+               fb = filled_b ? c.fill_std_fraction() * W : 0;
   Eigen::Matrix2d basis;
   basis.col(0) = u;
   basis.col(1) = v;
-  fit.covariance = basis * Eigen::Vector2d(sigma * sigma + fa * fa, sigma * sigma + fb * fb).asDiagonal() *
+  fit.covariance = basis *
+                   Eigen::Vector2d(sigma * sigma + fa * fa, sigma * sigma + fb * fb).asDiagonal() *
                    basis.transpose();
   return fit;
 }
 
 PlanarMotion RegisterIcp(const LidarEstimatorConfig& c, const std::vector<Eigen::Vector2d>& source,
                          const std::vector<Eigen::Vector2d>& target, const PlanarMotion& initial) {
-  PlanarMotion m = initial;
-  m.ok = false;
-  m.correspondences = 0;
-  if (static_cast<int>(source.size()) < c.min_points() ||
-      static_cast<int>(target.size()) < c.min_points()) {
-    return m;
-  }
   // Registration reads at most one point per 10 cm cell of each set (the centroid): a near car
   // has thousands of returns, and these keep its outline.
   const std::vector<Eigen::Vector2d> src = Thin(source, 0.1), tgt = Thin(target, 0.1);
@@ -462,8 +467,7 @@ PlanarMotion RegisterThinned(const LidarEstimatorConfig& c,
     options.num_threads = 1;
     ceres::Solver::Summary summary;
     ceres::Solve(options, &problem, &summary);
-    const double step =
-        std::hypot(x[1] - before[1], x[2] - before[2]) + std::abs(x[0] - before[0]);
+    const double step = std::hypot(x[1] - before[1], x[2] - before[2]) + std::abs(x[0] - before[0]);
     // Converged at this gate: on to the next one (or done at the last).
     if (step < 1e-6) {
       if (it >= 2 * iterations / 3) break;
@@ -484,9 +488,9 @@ PlanarMotion RegisterThinned(const LidarEstimatorConfig& c,
     ss += std::min(dist2, cap2);
   }
   m.rms_m = std::sqrt(ss / static_cast<double>(source.size()));
-  m.ok = std::isfinite(x[0]) && m.t.allFinite() &&
-         m.correspondences >=
-             std::max<int>(c.min_points(), 0.3 * static_cast<double>(source.size()));
+  m.ok =
+      std::isfinite(x[0]) && m.t.allFinite() &&
+      m.correspondences >= std::max<int>(c.min_points(), 0.3 * static_cast<double>(source.size()));
   return m;
 }
 
@@ -532,11 +536,11 @@ LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const Estimato
   std::vector<double> tau;
   std::vector<Eigen::Vector2d> v;
   for (size_t k = n - 1; k-- > 0;) {
-    const Eigen::Vector2d m0 =
-        clusters[k].empty() ? CentreOf(noisy[k])
-                            : std::accumulate(clusters[k].begin(), clusters[k].end(),
-                                              Eigen::Vector2d(Eigen::Vector2d::Zero())) /
-                                  static_cast<double>(clusters[k].size());
+    const Eigen::Vector2d m0 = clusters[k].empty()
+                                   ? CentreOf(noisy[k])
+                                   : std::accumulate(clusters[k].begin(), clusters[k].end(),
+                                                     Eigen::Vector2d(Eigen::Vector2d::Zero())) /
+                                         static_cast<double>(clusters[k].size());
     double theta = WrapAngle(noisy[k + 1].box.yaw - noisy[k].box.yaw);
     if (std::abs(theta) > 0.5) theta = 0;  // a yaw flip of the noisy box, not a turn
     // Starts: the noisy boxes' motion, the refitted boxes' motion, the Kalman velocity.
@@ -559,8 +563,9 @@ LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const Estimato
       break;  // the chain back from the final frame is broken here
     }
     const Eigen::Vector2d r_prev = Rot(-m.theta) * (r - m.t);
-    tau.push_back(1e-6 * static_cast<double>((noisy[k].timestamp_us + noisy[k + 1].timestamp_us) / 2 -
-                                             noisy[n - 1].timestamp_us));
+    tau.push_back(1e-6 *
+                  static_cast<double>((noisy[k].timestamp_us + noisy[k + 1].timestamp_us) / 2 -
+                                      noisy[n - 1].timestamp_us));
     v.push_back((r - r_prev) / dt);
     r = r_prev;
   }

@@ -34,11 +34,11 @@ struct TargetPoints {
 // Why an estimate is not a plain fit; a bit set.
 enum LidarFlag : uint32_t {
   kLidarOk = 0,
-  kTooFewPoints = 1u << 0,     // fewer than min_points target points: the noisy box is used
-  kOneSide = 1u << 1,          // points on one side only: yaw and one extent from that side
-  kOversized = 1u << 2,        // the cluster is longer than a vehicle: the noisy box is used
+  kTooFewPoints = 1u << 0,        // fewer than min_points target points: the noisy box is used
+  kOneSide = 1u << 1,             // points on one side only: yaw and one extent from that side
+  kOversized = 1u << 2,           // the cluster is longer than a vehicle: the noisy box is used
   kRegistrationFailed = 1u << 3,  // ICP found too few correspondences: the pair is skipped
-  kFallback = 1u << 4,         // the window's velocity did not come from the points
+  kFallback = 1u << 4,            // the window's velocity did not come from the points
 };
 // "ok", or the flags' names joined by '+'.
 std::string FlagNames(uint32_t flags);

@@ -10,13 +10,11 @@
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
-#include "datasets/synthetic/presets.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
 #include "estimation/target_points.h"
 #include "estimation/track.h"
-#include "tools/base/file.h"
 
 namespace bevel::estimation {
 namespace {
@@ -40,15 +38,9 @@ const Data& GetData() {
     auto* d = new Data;
     const char* tmp = std::getenv("TMPDIR");
     const std::string root = absl::StrCat(tmp ? tmp : "/tmp", "/bevel-lidar-benchmark");
-    const std::string version = "v1.0-synthetic-tiny";
-    if (!FileExists(absl::StrCat(root, "/", version, "/synthetic.textproto"))) {
-      auto config = synthetic::PresetConfig("tiny", 3);
-      if (!config.ok()) Die(config.status());
-      if (auto report = synthetic::GenerateDataset(*config, root); !report.ok()) {
-        Die(report.status());
-      }
-    }
-    auto nusc = nuscenes::NuScenes::Load(root, version);
+    auto version = synthetic::EnsureDataset("tiny", 3, root);
+    if (!version.ok()) Die(version.status());
+    auto nusc = nuscenes::NuScenes::Load(root, *version);
     if (!nusc.ok()) Die(nusc.status());
     d->nusc = *std::move(nusc);
     nuscenes::WindowConfig wc;
@@ -106,8 +98,7 @@ void BM_Estimator(benchmark::State& state, const std::string& name) {
 BENCHMARK(BM_GatherTargetPoints)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Estimator, lidar_refit_kalman, std::string("lidar_refit_kalman"))
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Estimator, lidar_icp, std::string("lidar_icp"))
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Estimator, lidar_icp, std::string("lidar_icp"))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Estimator, lidar_sweep_flow, std::string("lidar_sweep_flow"))
     ->Unit(benchmark::kMillisecond);
 

@@ -53,20 +53,20 @@ absl::StatusOr<std::shared_ptr<const nuscenes::PointCloud>> TargetPointSource::K
   return shared;
 }
 
-absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(
-    const nuscenes::Window& window, const Track& noisy) const {
+absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscenes::Window& window,
+                                                                    const Track& noisy) const {
   if (window.frames_size() != static_cast<int>(noisy.size()) || noisy.empty()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("window ", window.id(), ": ", window.frames_size(), " frames but ",
-                     noisy.size(), " noisy boxes"));
+    return absl::InvalidArgumentError(absl::StrCat("window ", window.id(), ": ",
+                                                   window.frames_size(), " frames but ",
+                                                   noisy.size(), " noisy boxes"));
   }
   auto sample_of = [&](const nuscenes::WindowFrame& f) -> absl::StatusOr<int32_t> {
     auto token = nuscenes::Token::Parse(f.sample_token());
     if (!token.ok()) return token.status();
     const int32_t sample = nusc_.FindSample(*token);
     if (sample == nuscenes::kNone || nusc_.SampleDataOf(sample, channel_) == nuscenes::kNone) {
-      return absl::NotFoundError(absl::StrCat("window ", window.id(), ": sample ",
-                                              f.sample_token(), " has no ", channel_));
+      return absl::NotFoundError(absl::StrCat("window ", window.id(), ": sample ", f.sample_token(),
+                                              " has no ", channel_));
     }
     return sample;
   };
@@ -83,8 +83,8 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(
     const bool last = k + 1 == noisy.size();
     auto cloud = Keyframe(*sample, last ? config_.nsweeps() : 1);
     if (!cloud.ok()) {
-      return absl::Status(cloud.status().code(), absl::StrCat("window ", window.id(), " frame ",
-                                                              k, ": ", cloud.status().message()));
+      return absl::Status(cloud.status().code(), absl::StrCat("window ", window.id(), " frame ", k,
+                                                              ": ", cloud.status().message()));
     }
     const geometry::RigidTransform final_from_k =
         final_from_global *
@@ -94,8 +94,8 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(
     const TrackFrame& f = noisy[k];
     const Eigen::Vector3d centre_k = k_from_final * Eigen::Vector3d(f.box.x, f.box.y, f.box.z);
     const double range = std::hypot(f.box.x - f.ego_xy.x(), f.box.y - f.ego_xy.y());
-    const double radius = std::max(f.box.l, f.box.w) / 2 + config_.margin_m() +
-                          config_.margin_per_m() * range + 1.0;
+    const double radius =
+        std::max(f.box.l, f.box.w) / 2 + config_.margin_m() + config_.margin_per_m() * range + 1.0;
     const double r2 = radius * radius;
     // Earlier sweeps saw the target up to half a second back along its path.
     const double r2_earlier = (radius + kEarlierSweepMarginM) * (radius + kEarlierSweepMarginM);

@@ -29,7 +29,8 @@ class TargetPointSource {
   // Keeps the accumulated sweeps of the `cache_keyframes` most recently used keyframes
   // (windows of one track share 3 of their 4 keyframes). Thread-safe.
   TargetPointSource(const nuscenes::NuScenes& nusc, const LidarEstimatorConfig& config,
-                    const std::string& reference_channel = "LIDAR_TOP", size_t cache_keyframes = 32);
+                    const std::string& reference_channel = "LIDAR_TOP",
+                    size_t cache_keyframes = 32);
 
   // Points within the search radius (lidar_estimators.h) plus 1 m of each noisy box, per frame:
   // the keyframe sweep, and for the final frame also the earliest flow_sweeps sweeps (within
@@ -50,8 +51,8 @@ class TargetPointSource {
   size_t capacity_;
   mutable std::mutex mu_;
   mutable std::list<int64_t> recency_;  // keys (sample * 1000 + nsweeps), most recent first
-  mutable std::unordered_map<int64_t, std::pair<std::shared_ptr<const nuscenes::PointCloud>,
-                                                std::list<int64_t>::iterator>>
+  mutable std::unordered_map<
+      int64_t, std::pair<std::shared_ptr<const nuscenes::PointCloud>, std::list<int64_t>::iterator>>
       cache_;
 };
 

@@ -102,7 +102,10 @@ cc_binary(
 cc_binary(
     name = "benchmark",
     srcs = ["benchmark.cc"],
-    data = ["configs/bench.textproto"],
+    data = [
+        "configs/bench.textproto",
+        "configs/bench_lidar_prior.textproto",
+    ],
     deps = [
         ":detector_transfer",
         ":figures",

@@ -71,13 +71,21 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   input.set_num_frames(config.windows().num_frames());
   input.set_reference_channel(config.windows().reference_channel());
   *input.mutable_estimators() = config.estimators();
+  BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(config.mutable_lidar()));
+  if (input.has_lidar()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": input.lidar is taken from lidar; set lidar only"));
+  }
+  // Only a LiDAR prior puts it into the checkpoint's input.
+  if (config.model().prior() == learning::ModelConfig::LIDAR_REFIT_KALMAN) {
+    *input.mutable_lidar() = config.lidar();
+  }
   if (!input.bev_cache_dir().empty())
     input.set_bev_cache_dir(ResolveUserPath(input.bev_cache_dir()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
-  BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(config.mutable_lidar()));
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": bootstrap_resamples (", config.bootstrap_resamples(), ") must be at least 100"));

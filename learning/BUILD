@@ -21,6 +21,7 @@ cc_library(
     deps = [
         ":learning_proto",
         "//estimation:estimators",
+        "//estimation:lidar_estimators",
         "//perception/bev:bev_rasterizer",
         "//third_party:absl",
         "//third_party:protobuf",
@@ -41,6 +42,7 @@ cc_library(
         "//datasets/nuscenes:windows_proto",
         "//estimation:box_noise",
         "//estimation:estimators",
+        "//estimation:lidar_estimators",
         "//estimation:track",
         "//perception/bev:bev_cache",
         "//perception/bev:bev_rasterizer",

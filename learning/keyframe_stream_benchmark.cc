@@ -28,15 +28,9 @@ void Die(const absl::Status& status) {
 void BM_StreamedKeyframeMiss(benchmark::State& state) {
   const char* tmp = std::getenv("TMPDIR");
   const std::string root = absl::StrCat(tmp ? tmp : "/tmp", "/bevel-stream-benchmark");
-  const std::string version = "v1.0-synthetic-tiny";
-  if (!FileExists(absl::StrCat(root, "/", version, "/synthetic.textproto"))) {
-    auto config = synthetic::PresetConfig("tiny", 3);
-    if (!config.ok()) Die(config.status());
-    if (auto report = synthetic::GenerateDataset(*config, root); !report.ok()) {
-      Die(report.status());
-    }
-  }
-  auto nusc = nuscenes::NuScenes::Load(root, version);
+  auto version = synthetic::EnsureDataset("tiny", 3, root);
+  if (!version.ok()) Die(version.status());
+  auto nusc = nuscenes::NuScenes::Load(root, *version);
   if (!nusc.ok()) Die(nusc.status());
   nuscenes::WindowConfig wc;
   wc.set_split_file("splits.textproto");

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "estimation/estimators.h"
+#include "estimation/lidar_estimators.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
@@ -74,6 +75,9 @@ absl::Status ResolveInputConfig(InputConfig* c) {
   BEVEL_RETURN_IF_ERROR(InRange("InputConfig.num_frames", c->num_frames(), 2, 8));
   BEVEL_RETURN_IF_ERROR(bev::ResolveBevConfig(c->mutable_bev()));
   BEVEL_RETURN_IF_ERROR(bev::ResolveCropConfig(c->mutable_crop()));
+  if (c->has_lidar()) {
+    BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(c->mutable_lidar()));
+  }
   return estimation::ResolveEstimatorConfig(c->mutable_estimators());
 }
 

@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "estimation/estimators.h"
+#include "estimation/lidar_estimators.h"
 #include "perception/bev/bev_cache.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
@@ -263,6 +264,13 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   options.nsweeps = input_.crop().nsweeps();
   auto cloud = nuscenes::AccumulateSweeps(nusc, kf->sample, options);
   if (!cloud.ok()) return cloud.status();
+  if (model_.prior() == ModelConfig::LIDAR_REFIT_KALMAN) {
+    kf->prior_xyz.clear();
+    for (size_t p = 0; p < cloud->size(); ++p) {
+      if (!cloud->time_lag_s.empty() && cloud->time_lag_s[p] >= 0.025f) continue;
+      kf->prior_xyz.insert(kf->prior_xyz.end(), {cloud->x(p), cloud->y(p), cloud->z(p)});
+    }
+  }
   TileCropPoints(std::move(cloud->xyzi), kf);
   return absl::OkStatus();
 }
@@ -298,7 +306,8 @@ absl::StatusOr<std::shared_ptr<const Keyframe>> WindowDataset::GetKeyframe(int32
   auto loaded = std::make_shared<Keyframe>();
   BEVEL_RETURN_IF_ERROR(LoadKeyframe(k, loaded.get()));
   auto bytes_of = [](const Keyframe& kf) {
-    return (kf.bev.size() + kf.crop_points.size() + kf.tile_begin.size()) * sizeof(float);
+    return (kf.bev.size() + kf.crop_points.size() + kf.tile_begin.size() + kf.prior_xyz.size()) *
+           sizeof(float);
   };
   std::lock_guard<std::mutex> lock(cache_mutex_);
   auto it = cache_.find(k);
@@ -352,13 +361,47 @@ void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
     std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
   }
   s->boxes = BoxFeatures(noisy, input_.estimators().min_dt_s());
-  if (model_.prior() == ModelConfig::KALMAN_RTS) {
-    s->prior = estimation::KalmanRtsStates(input_.estimators(), noisy).back().tail<2>();
-  } else {
-    s->prior = estimation::FiniteDifference(noisy);
+  absl::StatusOr<Eigen::Vector2d> prior = Prior(i, noisy);
+  if (!prior.ok()) {
+    s->status = prior.status();
+    return;
   }
+  s->prior = *prior;
   const Eigen::Vector2d target = model_.residual() ? Eigen::Vector2d(w.label - s->prior) : w.label;
   s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
+}
+
+absl::StatusOr<Eigen::Vector2d> WindowDataset::Prior(size_t i,
+                                                     const estimation::Track& noisy) const {
+  if (model_.prior() == ModelConfig::KALMAN_RTS) {
+    return Eigen::Vector2d(
+        estimation::KalmanRtsStates(input_.estimators(), noisy).back().tail<2>());
+  }
+  if (model_.prior() != ModelConfig::LIDAR_REFIT_KALMAN) return estimation::FiniteDifference(noisy);
+  // Each frame's keyframe-sweep points near its noisy box, moved into the final ego frame.
+  const DatasetWindow& w = windows_[i];
+  std::vector<estimation::TargetPoints> points(noisy.size());
+  for (size_t k = 0; k < noisy.size(); ++k) {
+    const DatasetFrame& f = w.frames[k];
+    BEVEL_ASSIGN_OR_RETURN(std::shared_ptr<const Keyframe> kf, GetKeyframe(f.keyframe));
+    const estimation::BoxState& box = noisy[k].box;
+    const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
+    const double cx = c * box.x - sn * box.y + f.tx_m, cy = sn * box.x + c * box.y + f.ty_m;
+    const double range = std::hypot(box.x - noisy[k].ego_xy.x(), box.y - noisy[k].ego_xy.y());
+    const double radius = std::max(box.l, box.w) / 2 + input_.lidar().margin_m() +
+                          input_.lidar().margin_per_m() * range + 1.0;
+    const std::vector<float>& xyz = kf->prior_xyz;
+    for (size_t p = 0; p + 2 < xyz.size(); p += 3) {
+      const double dx = xyz[p] - cx, dy = xyz[p + 1] - cy;
+      if (dx * dx + dy * dy > radius * radius) continue;
+      // p_k = R(theta) p + t, so p = R(-theta) (p_k - t).
+      const double ux = xyz[p] - f.tx_m, uy = xyz[p + 1] - f.ty_m;
+      points[k].xyz.emplace_back(c * ux + sn * uy, -sn * ux + c * uy, xyz[p + 2]);
+      points[k].time_lag_s.push_back(0.0);
+    }
+  }
+  return estimation::RefitKalmanEstimate(input_.lidar(), input_.estimators(), noisy, points)
+      .velocity;
 }
 
 absl::StatusOr<Normalization> WindowDataset::ComputeNormalization(

@@ -46,6 +46,8 @@ struct Keyframe {
   double tile_origin_x = 0, tile_origin_y = 0;
   int tile_rows = 0, tile_cols = 0;
   static constexpr double kCropTileM = 8.0;
+  // The keyframe sweep's points (x, y, z, keyframe ego frame), for the LiDAR prior only.
+  std::vector<float> prior_xyz;
   // Appends to `out` the points of the tiles that overlap the square of half side `radius_m`
   // around (x, y), tile by tile.
   void GatherNear(double x, double y, double radius_m, std::vector<float>* out) const;
@@ -133,6 +135,9 @@ class WindowDataset {
 
  private:
   WindowDataset(const InputConfig& input, const ModelConfig& model);
+  // The prior of a noisy track (ModelConfig.prior); the LiDAR prior reads the frames' keyframe
+  // sweeps, so it can fail when keyframes are streamed.
+  absl::StatusOr<Eigen::Vector2d> Prior(size_t i, const estimation::Track& noisy) const;
   // Unnormalized crops, box features, prior and target of a noisy track.
   void Fill(size_t i, const estimation::Track& noisy, bev::BevRasterizer* crop_rasterizer,
             Sample* sample) const;

@@ -185,6 +185,7 @@ cc_library(
     srcs = ["dataset_builder.cc"],
     hdrs = ["dataset_builder.h"],
     deps = [
+        "//tools/base:splitmix",
         ":labels",
         ":table_writer",
         ":tables",

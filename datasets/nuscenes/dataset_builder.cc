@@ -8,6 +8,7 @@
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/table_writer.h"
 #include "tools/base/file.h"
+#include "tools/base/splitmix.h"
 #include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
@@ -15,14 +16,6 @@ namespace bevel::nuscenes {
 using geometry::RigidTransform;
 
 namespace {
-
-// SplitMix64: a fast, well-mixed deterministic stream for tokens.
-uint64_t Mix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
 
 constexpr const char* kCategories[] = {
     "animal",
@@ -58,11 +51,12 @@ constexpr const char* kAttributes[] = {
 
 }  // namespace
 
-DatasetBuilder::DatasetBuilder(uint64_t token_seed) : token_seed_(Mix(token_seed)) {}
+DatasetBuilder::DatasetBuilder(uint64_t token_seed) : token_seed_(SplitMix64(token_seed)) {}
 
 Token DatasetBuilder::NewToken() {
   const uint64_t n = token_counter_++;
-  return Token(Mix(token_seed_ ^ Mix(2 * n)), Mix(token_seed_ ^ Mix(2 * n + 1)));
+  return Token(SplitMix64(token_seed_ ^ SplitMix64(2 * n)),
+               SplitMix64(token_seed_ ^ SplitMix64(2 * n + 1)));
 }
 
 void DatasetBuilder::AddStandardTaxonomy() {

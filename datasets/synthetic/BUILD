@@ -18,6 +18,7 @@ cc_library(
     srcs = ["world.cc"],
     hdrs = ["world.h"],
     deps = [
+        "//tools/base:splitmix",
         ":synthetic_proto",
         "//perception/geometry:box",
         "//perception/geometry:rigid_transform",
@@ -57,6 +58,7 @@ cc_library(
     srcs = ["generator.cc"],
     hdrs = ["generator.h"],
     deps = [
+        "//tools/base:splitmix",
         ":lidar_sim",
         ":presets",
         ":synthetic_proto",

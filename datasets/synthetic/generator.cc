@@ -19,6 +19,7 @@
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/world.h"
 #include "tools/base/file.h"
+#include "tools/base/splitmix.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
@@ -34,13 +35,6 @@ constexpr int64_t kSceneSpacingUs = 120'000'000;
 
 constexpr const char* kRadarChannels[5] = {"RADAR_FRONT", "RADAR_FRONT_LEFT", "RADAR_FRONT_RIGHT",
                                            "RADAR_BACK_LEFT", "RADAR_BACK_RIGHT"};
-
-uint64_t Mix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
 
 // nuScenes' LIDAR_TOP calibration: 0.94 m ahead of the rear axle, 1.84 m up, turned by -90
 // degrees about z (its +x points to the ego's right).
@@ -103,7 +97,7 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
   sim.points.assign(K, std::vector<int32_t>(V, 0));
   sim.visibility.assign(K, std::vector<int32_t>(V, 0));
   Raycaster caster(w);
-  Rng rng(Mix(Mix(config.seed() ^ 0x11da5ULL) + static_cast<uint64_t>(scene)));
+  Rng rng(SplitMix64(SplitMix64(config.seed() ^ 0x11da5ULL) + static_cast<uint64_t>(scene)));
   const RigidTransform T_ego_from_lidar = LidarCalibration();
   const int64_t t0 = SceneStartUs(scene);
   const double range = config.annotation_range_m();
@@ -211,7 +205,7 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
     }
   } joiner{workers, stop};
 
-  DatasetBuilder b(Mix(config.seed()));
+  DatasetBuilder b(SplitMix64(config.seed()));
   b.AddStandardTaxonomy();
   const DatasetBuilder::Rig rig = b.AddNuScenesRig();
   std::vector<int32_t> radars;
@@ -346,6 +340,17 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
   report.sample_data = static_cast<int64_t>(b.tables().sample_data.size());
   report.annotations = static_cast<int64_t>(b.tables().sample_annotation.size());
   return report;
+}
+
+absl::StatusOr<std::string> EnsureDataset(const std::string& preset, uint64_t seed,
+                                          const std::string& out_dir) {
+  BEVEL_ASSIGN_OR_RETURN(SyntheticConfig config, PresetConfig(preset, seed));
+  const std::string version = VersionName(config);
+  // synthetic.textproto is written last.
+  if (!FileExists(absl::StrCat(out_dir, "/", version, "/synthetic.textproto"))) {
+    BEVEL_RETURN_IF_ERROR(GenerateDataset(config, out_dir).status());
+  }
+  return version;
 }
 
 }  // namespace bevel::synthetic

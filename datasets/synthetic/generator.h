@@ -46,6 +46,11 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
                                                  const std::string& out_dir,
                                                  const ProgressFn& progress = nullptr);
 
+// The dataroot of `preset` (generated with `seed` into `out_dir` unless a finished generation
+// is there, as benchmarks and tests want it): its version name.
+absl::StatusOr<std::string> EnsureDataset(const std::string& preset, uint64_t seed,
+                                          const std::string& out_dir);
+
 }  // namespace bevel::synthetic
 
 #endif  // BEVEL_DATASETS_SYNTHETIC_GENERATOR_H_

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_format.h"
+#include "tools/base/splitmix.h"
 
 namespace bevel::synthetic {
 namespace {
@@ -15,13 +16,6 @@ constexpr double kRoadBehindEgo = 250.0;  // main road length behind the ego's s
 constexpr double kSampleStep = 1.0;       // polyline spacing, m
 
 Eigen::Vector2d LeftNormal(const Eigen::Vector2d& t) { return {-t.y(), t.x()}; }
-
-uint64_t Mix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
 
 }  // namespace
 
@@ -303,7 +297,7 @@ Eigen::Vector3d CarSize(Rng& rng, VehicleKind kind) {
 }  // namespace
 
 World MakeWorld(const SyntheticConfig& config, int scene_index) {
-  Rng rng(Mix(Mix(config.seed()) ^ static_cast<uint64_t>(scene_index)));
+  Rng rng(SplitMix64(SplitMix64(config.seed()) ^ static_cast<uint64_t>(scene_index)));
   World w;
   w.scene_name = absl::StrFormat("synthetic-%s-%04d", config.preset(), scene_index + 1);
   w.duration_s = 0.05 * config.sweeps_per_keyframe() * (config.keyframes_per_scene() - 1);

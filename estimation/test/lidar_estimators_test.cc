@@ -201,8 +201,8 @@ TEST(LidarEstimatorsTest, WallBesideTheTarget) {
   const TrackFrame noisy = Frame(0, 12.4, 5.5, 0.02);
   // A metre away: another object; the fit is the car's.
   const TargetPoints apart = with_wall(1.0);
-  const BoxFit fit = FitRectangle(Config(), Estimators(), noisy,
-                                  TargetCluster(Config(), noisy, apart, -1, 0.025));
+  const BoxFit fit =
+      FitRectangle(Config(), Estimators(), noisy, TargetCluster(Config(), noisy, apart, -1, 0.025));
   EXPECT_EQ(fit.flags, kLidarOk) << FlagNames(fit.flags);
   EXPECT_LT((fit.centre - Eigen::Vector2d(12, 6)).norm(), 0.05);
   // Touching: one cluster longer than a car; the noisy box is used, flagged.

@@ -79,16 +79,24 @@ TEST(TestSplitTest, TrainingNeverOpensATestKeyframe) {
 
   // Training with validation every epoch and normalization: no test file is needed.
   ASSERT_OK(TrainModel(*nusc, index, config, tmp, false).status());
-  // The baselines read boxes only.
+  // The final evaluation reads the test keyframes: the point-based baselines fail without
+  // them, naming the test scene's file; the box-only ones do not need them.
+  const auto with_points = EvaluateBaselines(*nusc, index, config, "test");
+  EXPECT_FALSE(with_points.ok());
+  EXPECT_TRUE(absl::StrContains(with_points.status().message(), test_scene))
+      << with_points.status();
+  config.set_lidar_baselines(false);
   ASSERT_OK_AND_ASSIGN(auto results, EvaluateBaselines(*nusc, index, config, "test"));
   ASSERT_FALSE(results.empty());
-  // The final evaluation does read the test keyframes: without them it fails, naming one.
+  // So does the model's: without them it fails, naming one.
   const absl::Status evaluated = AddModelEstimates(
       *nusc, index, config, absl::StrCat(tmp, "/checkpoint.pt"), "test", kModelName, &results);
   EXPECT_FALSE(evaluated.ok());
   EXPECT_TRUE(absl::StrContains(evaluated.message(), test_scene)) << evaluated;
   // ...while on val it works.
+  config.set_lidar_baselines(true);
   ASSERT_OK_AND_ASSIGN(auto val_results, EvaluateBaselines(*nusc, index, config, "val"));
+  EXPECT_TRUE(val_results.front().estimates.count("lidar_icp"));
   EXPECT_OK(AddModelEstimates(*nusc, index, config, absl::StrCat(tmp, "/checkpoint.pt"), "val",
                               kModelName, &val_results));
 }

@@ -9,6 +9,8 @@ cc_test(
         "//datasets/synthetic:presets",
         "//estimation:box_noise",
         "//estimation:estimators",
+        "//estimation:lidar_estimators",
+        "//estimation:target_points",
         "//learning:batch",
         "//learning:checkpoint",
         "//learning:learning_config",

@@ -15,6 +15,8 @@
 #include "datasets/synthetic/presets.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
+#include "estimation/lidar_estimators.h"
+#include "estimation/target_points.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learning/batch.h"
@@ -288,6 +290,38 @@ TEST_F(TinyTest, DatasetHasWindowsSharedKeyframesAndNoGroundTruthInInputs) {
   const float target[2] = {sa.target[0], sa.target[1]};
   EXPECT_NEAR((d.train->Decode(target, sa) - sa.label).norm(), 0.0, 1e-4);
   EXPECT_NEAR((sa.prior - estimation::FiniteDifference(sa.noisy)).norm(), 0.0, 1e-12);
+}
+
+// The LiDAR prior is the lidar_refit_kalman baseline on the same noisy boxes: the dataset's
+// keyframe-sweep points (planar frame changes) against TargetPointSource's (3D ego poses).
+TEST_F(TinyTest, LidarPriorIsTheLidarRefitBaseline) {
+  ModelConfig model = SmallModel();
+  model.set_prior(ModelConfig::LIDAR_REFIT_KALMAN);
+  InputConfig input = SmallInput();
+  input.mutable_lidar();
+  ASSERT_OK(ResolveInputConfig(&input));
+  for (const int64_t memory_mib : {0, 1}) {  // in memory, and streamed
+    input.set_keyframe_memory_mib(memory_mib);
+    ASSERT_OK_AND_ASSIGN(auto data, WindowDataset::Build(*nusc_, Split("train"), input, model, 2));
+    const estimation::BoxNoise noise(Noise());
+    const estimation::TargetPointSource source(*nusc_, input.lidar());
+    bev::BevRasterizer rasterizer(data->crop_grid());
+    int compared = 0;
+    for (size_t i = 0; i < data->size(); ++i) {
+      const Sample s = data->MakeSample(i, noise, &rasterizer);
+      ASSERT_OK(s.status);
+      ASSERT_OK_AND_ASSIGN(auto points, source.Gather(data->window(i).window, s.noisy));
+      const Eigen::Vector2d baseline =
+          estimation::RefitKalmanEstimate(input.lidar(), input.estimators(), s.noisy, points)
+              .velocity;
+      EXPECT_LT((s.prior - baseline).norm(), 0.02) << "window " << i;
+      EXPECT_TRUE(s.prior.allFinite());
+      // Not the FD prior.
+      EXPECT_GT((s.prior - estimation::FiniteDifference(s.noisy)).norm(), 1e-6);
+      ++compared;
+    }
+    EXPECT_GT(compared, 3);
+  }
 }
 
 TEST(KeyframeTest, CropsFromNearbyTilesEqualCropsFromAllPoints) {

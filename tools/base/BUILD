@@ -63,6 +63,11 @@ cc_library(
 )
 
 cc_library(
+    name = "splitmix",
+    hdrs = ["splitmix.h"],
+)
+
+cc_library(
     name = "plot",
     srcs = ["plot.cc"],
     hdrs = ["plot.h"],
