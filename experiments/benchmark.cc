@@ -106,9 +106,10 @@ std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report&
         &md,
         "\nSpread over %d seeds: mean error %.3f m/s on average, standard deviation %.3f, "
         "range %.3f-%.3f; %d of %d seeds have a paired interval entirely below 0 (better than "
-        "%s), the rest contain 0 or lie above it.\n",
+        "%s)%s.\n",
         means.size(), mean_of_means, SampleStd(means), *lo, *hi, better, means.size(),
-        report.reference);
+        report.reference,
+        better == static_cast<int>(means.size()) ? "" : "; the others' contain 0 or lie above it");
     absl::StrAppendFormat(&json,
                           "], \"seed_spread\": {\"seeds\": %d, \"mean_of_means_mps\": %.6f, "
                           "\"std_mps\": %.6f, \"min_mps\": %.6f, \"max_mps\": %.6f, "

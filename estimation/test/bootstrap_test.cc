@@ -91,7 +91,10 @@ TEST(BootstrapTest, CoverageOfTheTrueMean) {
   for (int t = 0; t < trials; ++t) {
     std::vector<double> v(n);
     for (double& x : v) x = expo(rng);
-    const InstanceBootstrap boot(Groups(n, 1), {.resamples = 1000, .seed = uint64_t(t)});
+    BootstrapConfig config;
+    config.resamples = 1000;
+    config.seed = static_cast<uint64_t>(t);
+    const InstanceBootstrap boot(Groups(n, 1), config);
     covered += boot.MeanInterval(v).Contains(1.0);
   }
   EXPECT_GE(covered, 0.90 * trials);
@@ -129,7 +132,9 @@ TEST(BootstrapTest, PairedDifferenceInEvaluate) {
     r.estimates["b"] = {10 + e + 0.3, 0};
     r.estimates["model"] = {10 + e * (i % 2 ? 1.0 : 0.99), 0};
   }
-  const Report report = Evaluate(results, {"a", "b", "model"}, {.classical = {"a", "b"}});
+  EvaluateOptions options;
+  options.classical = {"a", "b"};
+  const Report report = Evaluate(results, {"a", "b", "model"}, options);
   EXPECT_EQ(report.reference, "a");
   ASSERT_EQ(report.paired.size(), 2u);
   EXPECT_EQ(report.paired[0].method, "b");

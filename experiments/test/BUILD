@@ -8,6 +8,7 @@ cc_test(
         "//third_party:gtest_main",
         "//tools/base:file",
         "//tools/base:status_matchers",
+        "//tools/base:textproto",
     ],
 )
 

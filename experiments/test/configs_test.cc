@@ -9,6 +9,7 @@
 #include "learning/learning_config.h"
 #include "tools/base/file.h"
 #include "tools/base/status_matchers.h"
+#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {
@@ -54,10 +55,37 @@ TEST(ConfigsTest, AblationsChangeOneThingEach) {
   EXPECT_FALSE(direct.model().residual());
   const ExperimentConfig kalman = Load("ablation_kalman_prior.textproto");
   EXPECT_EQ(kalman.model().prior(), learning::ModelConfig::KALMAN_RTS);
-  for (const ExperimentConfig* c : {&no_crop, &no_bev, &direct, &kalman}) {
+  const ExperimentConfig lidar = Load("ablation_lidar_prior.textproto");
+  EXPECT_EQ(lidar.model().prior(), learning::ModelConfig::LIDAR_REFIT_KALMAN);
+  // The LiDAR prior's settings travel in the checkpoint's input; no other prior carries them.
+  EXPECT_TRUE(lidar.input().has_lidar());
+  EXPECT_FALSE(demo.input().has_lidar());
+  EXPECT_EQ(lidar.input().lidar().margin_m(), demo.lidar().margin_m());
+  for (const ExperimentConfig* c : {&no_crop, &no_bev, &direct, &kalman, &lidar}) {
     EXPECT_EQ(c->train().epochs(), demo.train().epochs()) << c->name();
     EXPECT_NE(c->name(), demo.name());
   }
+}
+
+// The benchmark: an untouched test split, three seeds, the demo's model; its LiDAR twin differs
+// in the prior only.
+TEST(ConfigsTest, BenchmarkConfigs) {
+  const ExperimentConfig demo = Load("demo.textproto");
+  const ExperimentConfig bench = Load("bench.textproto");
+  EXPECT_EQ(bench.test_split(), "test");
+  EXPECT_EQ(bench.eval_split(), "val");
+  EXPECT_EQ(bench.train_split(), "train");
+  EXPECT_EQ(bench.train_seeds_size(), 3);
+  EXPECT_EQ(bench.data().synthetic_preset(), "bench");
+  EXPECT_TRUE(bench.lidar_baselines());
+  EXPECT_EQ(ToTextProto(bench.model()), ToTextProto(demo.model()));
+  EXPECT_EQ(ToTextProto(bench.input()), ToTextProto(demo.input()));
+  ExperimentConfig twin = Load("bench_lidar_prior.textproto");
+  EXPECT_EQ(twin.model().prior(), learning::ModelConfig::LIDAR_REFIT_KALMAN);
+  twin.mutable_model()->set_prior(bench.model().prior());
+  twin.mutable_input()->clear_lidar();
+  twin.set_name(bench.name());
+  EXPECT_EQ(ToTextProto(twin), ToTextProto(bench));
 }
 
 TEST(ConfigsTest, UnknownFieldIsAnErrorNamingFileAndField) {
