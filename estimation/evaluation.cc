@@ -130,13 +130,13 @@ Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std:
   }
   if (best == nullptr) return out;
   out.reference = best->name;
+  // The reference's error by window, to pair with every other method's.
+  std::map<size_t, double> ref_error;
+  for (size_t k = 0; k < rows[out.reference].size(); ++k) {
+    ref_error[rows[out.reference][k]] = errors[out.reference][k];
+  }
   for (const MethodReport& r : out.methods) {
     if (r.name == out.reference) continue;
-    // Windows that hold both estimates.
-    std::map<size_t, double> ref_error;
-    for (size_t k = 0; k < rows[out.reference].size(); ++k) {
-      ref_error[rows[out.reference][k]] = errors[out.reference][k];
-    }
     std::vector<double> diff;
     std::vector<std::string> instance_of;
     for (size_t k = 0; k < rows[r.name].size(); ++k) {

@@ -17,8 +17,6 @@ namespace bevel::estimation {
 namespace {
 
 constexpr double kDeg = M_PI / 180.0;
-// The keyframe sweep's points: time lags below this (sweeps are 50 ms apart).
-constexpr double kKeyframeSweepLagS = 0.025;
 
 double WrapAngle(double a) { return std::remainder(a, 2 * M_PI); }
 
@@ -79,11 +77,6 @@ std::vector<int> Clusters(const std::vector<Eigen::Vector2d>& pts, double gap) {
   std::vector<int> label(pts.size());
   for (size_t i = 0; i < pts.size(); ++i) label[i] = component[cell_of[i]];
   return label;
-}
-
-double SearchRadius(const LidarEstimatorConfig& c, const TrackFrame& noisy) {
-  const double range = (CentreOf(noisy) - noisy.ego_xy).norm();
-  return std::max(noisy.box.l, noisy.box.w) / 2 + c.margin_m() + c.margin_per_m() * range;
 }
 
 BoxFit NoisyBoxFit(const EstimatorConfig& estimators, const TrackFrame& noisy, int points,
@@ -207,13 +200,150 @@ std::vector<Eigen::Vector2d> Thin(const std::vector<Eigen::Vector2d>& pts, doubl
   return out;
 }
 
+// A registration target: thinned points, their k-d tree and line normals, built once for every
+// start.
+class IcpTarget {
+ public:
+  explicit IcpTarget(std::vector<Eigen::Vector2d> points)
+      : points_(std::move(points)),
+        set_{&points_},
+        tree_(2, set_, nanoflann::KDTreeSingleIndexAdaptorParams(10)),
+        normal_(points_.size(), Eigen::Vector2d::Zero()) {
+    tree_.buildIndex();
+    // Normals from each point's neighbours: point-to-line where the surface is a line, which
+    // lets the source slide along a car's side instead of locking onto the wrong points.
+    const size_t k = std::min<size_t>(8, points_.size());
+    std::vector<size_t> idx(k);
+    std::vector<double> d2(k);
+    for (size_t i = 0; i < points_.size(); ++i) {
+      nanoflann::KNNResultSet<double> result(k);
+      result.init(idx.data(), d2.data());
+      tree_.findNeighbors(result, points_[i].data(), nanoflann::SearchParams(10));
+      Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+      for (size_t j = 0; j < k; ++j) mean += points_[idx[j]] / static_cast<double>(k);
+      Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+      for (size_t j = 0; j < k; ++j) {
+        const Eigen::Vector2d d = points_[idx[j]] - mean;
+        cov += d * d.transpose();
+      }
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
+      if (eig.eigenvalues()(1) > 0 && eig.eigenvalues()(0) < 0.05 * eig.eigenvalues()(1)) {
+        normal_[i] = eig.eigenvectors().col(0);
+      }
+    }
+  }
+  IcpTarget(const IcpTarget&) = delete;  // the tree points into points_
+  IcpTarget& operator=(const IcpTarget&) = delete;
+
+  size_t size() const { return points_.size(); }
+  const Eigen::Vector2d& point(size_t j) const { return points_[j]; }
+  const Eigen::Vector2d& normal(size_t j) const { return normal_[j]; }
+  // The nearest point's index and squared distance.
+  double Nearest(const Eigen::Vector2d& q, size_t* j) const {
+    double dist2 = 0;
+    nanoflann::KNNResultSet<double> result(1);
+    result.init(j, &dist2);
+    tree_.findNeighbors(result, q.data(), nanoflann::SearchParams(10));
+    return dist2;
+  }
+
+ private:
+  std::vector<Eigen::Vector2d> points_;
+  PointSet2 set_;
+  KdTree2 tree_;
+  std::vector<Eigen::Vector2d> normal_;
+};
+
+PlanarMotion RegisterPrepared(const LidarEstimatorConfig& c,
+                              const std::vector<Eigen::Vector2d>& source, const IcpTarget& target,
+                              const PlanarMotion& initial) {
+  PlanarMotion m = initial;
+  m.ok = false;
+  m.correspondences = 0;
+  double x[3] = {initial.theta, initial.t.x(), initial.t.y()};
+  const int iterations = std::max(1, c.icp_iterations());
+  for (int it = 0; it < iterations; ++it) {
+    // Wide gates first, from a guess that may be off by metres, then the configured one.
+    const double gate = c.icp_max_correspondence_m() * (it < iterations / 3       ? 4.0
+                                                        : it < 2 * iterations / 3 ? 2.0
+                                                                                  : 1.0);
+    const Eigen::Matrix2d R = Rot(x[0]);
+    const Eigen::Vector2d t(x[1], x[2]);
+    ceres::Problem problem;
+    int pairs = 0;
+    for (const auto& p : source) {
+      size_t j = 0;
+      if (target.Nearest(R * p + t, &j) > gate * gate) continue;
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<IcpResidual, 3, 3>(
+                                   new IcpResidual{p, target.point(j), target.normal(j)}),
+                               new ceres::HuberLoss(c.icp_huber_m()), x);
+      ++pairs;
+    }
+    m.correspondences = pairs;
+    if (pairs < std::max(3, c.min_points() / 2)) return m;
+    const double before[3] = {x[0], x[1], x[2]};
+    ceres::Solver::Options options;
+    options.linear_solver_type = ceres::DENSE_QR;
+    options.max_num_iterations = 5;  // the correspondences change after each solve anyway
+    options.num_threads = 1;
+    ceres::Solver::Summary summary;
+    ceres::Solve(options, &problem, &summary);
+    const double step = std::hypot(x[1] - before[1], x[2] - before[2]) + std::abs(x[0] - before[0]);
+    // Converged at this gate: on to the next one (or done at the last).
+    if (step < 1e-6) {
+      if (it >= 2 * iterations / 3) break;
+      it = it < iterations / 3 ? iterations / 3 - 1 : 2 * iterations / 3 - 1;
+    }
+  }
+  m.theta = x[0];
+  m.t = Eigen::Vector2d(x[1], x[2]);
+  double ss = 0;
+  const double cap2 = c.icp_max_correspondence_m() * c.icp_max_correspondence_m();
+  for (const auto& p : source) {
+    size_t j = 0;
+    ss += std::min(target.Nearest(m.Apply(p), &j), cap2);
+  }
+  m.rms_m = std::sqrt(ss / static_cast<double>(source.size()));
+  m.ok =
+      std::isfinite(x[0]) && m.t.allFinite() &&
+      m.correspondences >= std::max<int>(c.min_points(), 0.3 * static_cast<double>(source.size()));
+  return m;
+}
+
+// ICP from every start on sets thinned and a target prepared once; the registration that
+// explains the points best (lowest rms_m) of those that succeed, or one that failed.
+PlanarMotion RegisterFromStarts(const LidarEstimatorConfig& c,
+                                const std::vector<Eigen::Vector2d>& source,
+                                const std::vector<Eigen::Vector2d>& target,
+                                const std::vector<PlanarMotion>& starts) {
+  // Registration reads at most one point per 10 cm cell of each set (the centroid): a near car
+  // has thousands of returns, and these keep its outline.
+  const std::vector<Eigen::Vector2d> src = Thin(source, 0.1);
+  std::vector<Eigen::Vector2d> tgt = Thin(target, 0.1);
+  PlanarMotion best;
+  if (static_cast<int>(src.size()) < c.min_points() ||
+      static_cast<int>(tgt.size()) < c.min_points()) {
+    if (starts.size() == 1) {
+      best = starts.front();
+      best.ok = false;
+      best.correspondences = 0;
+    }
+    return best;
+  }
+  const IcpTarget prepared(std::move(tgt));
+  for (size_t i = 0; i < starts.size(); ++i) {
+    const PlanarMotion tried = RegisterPrepared(c, src, prepared, starts[i]);
+    if (i == 0 || (tried.ok && (!best.ok || tried.rms_m < best.rms_m))) best = tried;
+  }
+  return best;
+}
+
 }  // namespace
 
-// RegisterIcp on sets already thinned.
-PlanarMotion RegisterThinned(const LidarEstimatorConfig& c,
-                             const std::vector<Eigen::Vector2d>& source,
-                             const std::vector<Eigen::Vector2d>& target,
-                             const PlanarMotion& initial);
+double SearchRadius(const LidarEstimatorConfig& c, const TrackFrame& noisy) {
+  const double range = (CentreOf(noisy) - noisy.ego_xy).norm();
+  return std::max(noisy.box.l, noisy.box.w) / 2 + c.margin_m() + c.margin_per_m() * range;
+}
 
 absl::Status ResolveLidarEstimatorConfig(LidarEstimatorConfig* c) {
   FillScalarDefaults(c);
@@ -392,106 +522,7 @@ BoxFit FitRectangle(const LidarEstimatorConfig& c, const EstimatorConfig& estima
 
 PlanarMotion RegisterIcp(const LidarEstimatorConfig& c, const std::vector<Eigen::Vector2d>& source,
                          const std::vector<Eigen::Vector2d>& target, const PlanarMotion& initial) {
-  // Registration reads at most one point per 10 cm cell of each set (the centroid): a near car
-  // has thousands of returns, and these keep its outline.
-  const std::vector<Eigen::Vector2d> src = Thin(source, 0.1), tgt = Thin(target, 0.1);
-  return RegisterThinned(c, src, tgt, initial);
-}
-
-PlanarMotion RegisterThinned(const LidarEstimatorConfig& c,
-                             const std::vector<Eigen::Vector2d>& source,
-                             const std::vector<Eigen::Vector2d>& target,
-                             const PlanarMotion& initial) {
-  PlanarMotion m = initial;
-  m.ok = false;
-  m.correspondences = 0;
-  if (static_cast<int>(source.size()) < c.min_points() ||
-      static_cast<int>(target.size()) < c.min_points()) {
-    return m;
-  }
-  const PointSet2 cloud{&target};
-  KdTree2 tree(2, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
-  tree.buildIndex();
-  // Target normals from each point's neighbours: point-to-line where the surface is a line,
-  // which lets the source slide along a car's side instead of locking onto the wrong points.
-  const size_t k = std::min<size_t>(8, target.size());
-  std::vector<Eigen::Vector2d> normal(target.size(), Eigen::Vector2d::Zero());
-  std::vector<size_t> idx(k);
-  std::vector<double> d2(k);
-  for (size_t i = 0; i < target.size(); ++i) {
-    nanoflann::KNNResultSet<double> result(k);
-    result.init(idx.data(), d2.data());
-    tree.findNeighbors(result, target[i].data(), nanoflann::SearchParams(10));
-    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-    for (size_t j = 0; j < k; ++j) mean += target[idx[j]] / static_cast<double>(k);
-    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-    for (size_t j = 0; j < k; ++j) {
-      const Eigen::Vector2d d = target[idx[j]] - mean;
-      cov += d * d.transpose();
-    }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
-    if (eig.eigenvalues()(1) > 0 && eig.eigenvalues()(0) < 0.05 * eig.eigenvalues()(1)) {
-      normal[i] = eig.eigenvectors().col(0);
-    }
-  }
-  double x[3] = {initial.theta, initial.t.x(), initial.t.y()};
-  const int iterations = std::max(1, c.icp_iterations());
-  for (int it = 0; it < iterations; ++it) {
-    // Wide gates first, from a guess that may be off by metres, then the configured one.
-    const double gate = c.icp_max_correspondence_m() * (it < iterations / 3       ? 4.0
-                                                        : it < 2 * iterations / 3 ? 2.0
-                                                                                  : 1.0);
-    const Eigen::Matrix2d R = Rot(x[0]);
-    const Eigen::Vector2d t(x[1], x[2]);
-    ceres::Problem problem;
-    int pairs = 0;
-    for (const auto& p : source) {
-      const Eigen::Vector2d q = R * p + t;
-      size_t j = 0;
-      double dist2 = 0;
-      nanoflann::KNNResultSet<double> result(1);
-      result.init(&j, &dist2);
-      tree.findNeighbors(result, q.data(), nanoflann::SearchParams(10));
-      if (dist2 > gate * gate) continue;
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<IcpResidual, 3, 3>(
-                                   new IcpResidual{p, target[j], normal[j]}),
-                               new ceres::HuberLoss(c.icp_huber_m()), x);
-      ++pairs;
-    }
-    m.correspondences = pairs;
-    if (pairs < std::max(3, c.min_points() / 2)) return m;
-    const double before[3] = {x[0], x[1], x[2]};
-    ceres::Solver::Options options;
-    options.linear_solver_type = ceres::DENSE_QR;
-    options.max_num_iterations = 5;  // the correspondences change after each solve anyway
-    options.num_threads = 1;
-    ceres::Solver::Summary summary;
-    ceres::Solve(options, &problem, &summary);
-    const double step = std::hypot(x[1] - before[1], x[2] - before[2]) + std::abs(x[0] - before[0]);
-    // Converged at this gate: on to the next one (or done at the last).
-    if (step < 1e-6) {
-      if (it >= 2 * iterations / 3) break;
-      it = it < iterations / 3 ? iterations / 3 - 1 : 2 * iterations / 3 - 1;
-    }
-  }
-  m.theta = x[0];
-  m.t = Eigen::Vector2d(x[1], x[2]);
-  double ss = 0;
-  const double cap2 = c.icp_max_correspondence_m() * c.icp_max_correspondence_m();
-  for (const auto& p : source) {
-    const Eigen::Vector2d q = m.Apply(p);
-    size_t j = 0;
-    double dist2 = 0;
-    nanoflann::KNNResultSet<double> result(1);
-    result.init(&j, &dist2);
-    tree.findNeighbors(result, q.data(), nanoflann::SearchParams(10));
-    ss += std::min(dist2, cap2);
-  }
-  m.rms_m = std::sqrt(ss / static_cast<double>(source.size()));
-  m.ok =
-      std::isfinite(x[0]) && m.t.allFinite() &&
-      m.correspondences >= std::max<int>(c.min_points(), 0.3 * static_cast<double>(source.size()));
-  return m;
+  return RegisterFromStarts(c, source, target, {initial});
 }
 
 LidarEstimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
@@ -549,14 +580,14 @@ LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const Estimato
     if (fits[k].flags == kLidarOk && fits[k + 1].flags == kLidarOk) {
       moves.push_back(fits[k + 1].centre - fits[k].centre);
     }
-    PlanarMotion m;
+    std::vector<PlanarMotion> starts;
     for (const Eigen::Vector2d& move : moves) {
       PlanarMotion init;
       init.theta = theta;
       init.t = m0 + move - Rot(theta) * m0;
-      const PlanarMotion tried = RegisterIcp(c, clusters[k], clusters[k + 1], init);
-      if (tried.ok && (!m.ok || tried.rms_m < m.rms_m)) m = tried;
+      starts.push_back(init);
     }
+    const PlanarMotion m = RegisterFromStarts(c, clusters[k], clusters[k + 1], starts);
     const double dt = std::max(estimators.min_dt_s(), SecondsBetween(noisy[k], noisy[k + 1]));
     if (!m.ok) {
       out.flags |= kRegistrationFailed;
@@ -617,14 +648,10 @@ LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorCo
       static_cast<int>(early.size()) < c.min_points()) {
     return fallback(kTooFewPoints);
   }
-  PlanarMotion m;
-  for (const Eigen::Vector2d& v0 :
-       {v_init, RefitKalmanEstimate(c, estimators, noisy, points).velocity}) {
-    PlanarMotion init;
-    init.t = v0 * dt;
-    const PlanarMotion tried = RegisterIcp(c, early, late, init);
-    if (tried.ok && (!m.ok || tried.rms_m < m.rms_m)) m = tried;
-  }
+  std::vector<PlanarMotion> starts(2);
+  starts[0].t = v_init * dt;
+  starts[1].t = RefitKalmanEstimate(c, estimators, noisy, points).velocity * dt;
+  const PlanarMotion m = RegisterFromStarts(c, early, late, starts);
   if (!m.ok || !(dt > 0)) return fallback(kRegistrationFailed);
   const BoxFit fit = FitRectangle(c, estimators, f, late);
   out.flags |= fit.flags & (kTooFewPoints | kOversized | kOneSide);

@@ -31,6 +31,12 @@ struct TargetPoints {
   std::vector<double> time_lag_s;
 };
 
+// The keyframe sweep's points: time lags below this (sweeps are 50 ms apart).
+inline constexpr double kKeyframeSweepLagS = 0.025;
+
+// The search region around a noisy box: max(l, w) / 2 + margin_m + margin_per_m * range.
+double SearchRadius(const LidarEstimatorConfig& config, const TrackFrame& noisy);
+
 // Why an estimate is not a plain fit; a bit set.
 enum LidarFlag : uint32_t {
   kLidarOk = 0,

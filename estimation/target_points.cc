@@ -93,9 +93,7 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscen
     const geometry::RigidTransform k_from_final = final_from_k.inverse();
     const TrackFrame& f = noisy[k];
     const Eigen::Vector3d centre_k = k_from_final * Eigen::Vector3d(f.box.x, f.box.y, f.box.z);
-    const double range = std::hypot(f.box.x - f.ego_xy.x(), f.box.y - f.ego_xy.y());
-    const double radius =
-        std::max(f.box.l, f.box.w) / 2 + config_.margin_m() + config_.margin_per_m() * range + 1.0;
+    const double radius = SearchRadius(config_, f) + 1.0;
     const double r2 = radius * radius;
     // Earlier sweeps saw the target up to half a second back along its path.
     const double r2_earlier = (radius + kEarlierSweepMarginM) * (radius + kEarlierSweepMarginM);
@@ -107,7 +105,7 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscen
         earliest_lag - 0.05f * static_cast<float>(config_.flow_sweeps() - 1) - 0.025f;
     for (size_t i = 0; i < pc.size(); ++i) {
       const double dx = pc.x(i) - centre_k.x(), dy = pc.y(i) - centre_k.y();
-      const bool keyframe_sweep = pc.time_lag_s.empty() || pc.time_lag_s[i] < 0.025f;
+      const bool keyframe_sweep = pc.time_lag_s.empty() || pc.time_lag_s[i] < kKeyframeSweepLagS;
       if (!keyframe_sweep && pc.time_lag_s[i] < flow_from_lag) continue;
       if (dx * dx + dy * dy > (keyframe_sweep ? r2 : r2_earlier)) continue;
       out[k].xyz.push_back(final_from_k * Eigen::Vector3d(pc.x(i), pc.y(i), pc.z(i)));

@@ -267,7 +267,9 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   if (model_.prior() == ModelConfig::LIDAR_REFIT_KALMAN) {
     kf->prior_xyz.clear();
     for (size_t p = 0; p < cloud->size(); ++p) {
-      if (!cloud->time_lag_s.empty() && cloud->time_lag_s[p] >= 0.025f) continue;
+      if (!cloud->time_lag_s.empty() && cloud->time_lag_s[p] >= estimation::kKeyframeSweepLagS) {
+        continue;
+      }
       kf->prior_xyz.insert(kf->prior_xyz.end(), {cloud->x(p), cloud->y(p), cloud->z(p)});
     }
   }
@@ -387,9 +389,8 @@ absl::StatusOr<Eigen::Vector2d> WindowDataset::Prior(size_t i,
     const estimation::BoxState& box = noisy[k].box;
     const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
     const double cx = c * box.x - sn * box.y + f.tx_m, cy = sn * box.x + c * box.y + f.ty_m;
-    const double range = std::hypot(box.x - noisy[k].ego_xy.x(), box.y - noisy[k].ego_xy.y());
-    const double radius = std::max(box.l, box.w) / 2 + input_.lidar().margin_m() +
-                          input_.lidar().margin_per_m() * range + 1.0;
+    // The gathering radius of estimation::TargetPointSource, so that both see the same points.
+    const double radius = estimation::SearchRadius(input_.lidar(), noisy[k]) + 1.0;
     const std::vector<float>& xyz = kf->prior_xyz;
     for (size_t p = 0; p + 2 < xyz.size(); p += 3) {
       const double dx = xyz[p] - cx, dy = xyz[p + 1] - cy;
