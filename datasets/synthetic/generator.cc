@@ -43,10 +43,61 @@ RigidTransform LidarCalibration() {
                                       geometry::QuaternionFromYaw(-M_PI / 2));
 }
 
+// When the sweeps and keyframes of a scene fall, in microseconds from its first sweep: the
+// lidar's period jitters and now and then a sweep is lost; keyframes are the sweeps nearest to
+// a 2 Hz trigger that jitters itself.
+struct Timeline {
+  std::vector<int64_t> sweep_us;
+  std::vector<int> keyframes;  // indices into sweep_us
+};
+
+Timeline MakeTimeline(const SyntheticConfig& config, int scene) {
+  Rng rng(SplitMix64(SplitMix64(config.seed() ^ 0x7157ULL) + static_cast<uint64_t>(scene)));
+  const TimingConfig& c = config.timing();
+  const int S = config.sweeps_per_keyframe();
+  Timeline out;
+  out.sweep_us.push_back(0);
+  out.keyframes.push_back(0);
+  for (int k = 1; k < config.keyframes_per_scene(); ++k) {
+    const double trigger_us = 1e6 * (k * S * 0.05 + rng.Normal(0, c.keyframe_jitter_s()));
+    while (static_cast<double>(out.sweep_us.back()) < trigger_us + kSweepUs) {
+      int64_t period = kSweepUs + std::llround(rng.Normal(0, c.sweep_period_jitter_us()));
+      if (rng.Bernoulli(c.sweep_drop_probability())) period += kSweepUs;  // a lost sweep
+      out.sweep_us.push_back(out.sweep_us.back() + std::max<int64_t>(period, kSweepUs / 2));
+    }
+    int best = out.keyframes.back() + 1;
+    for (int j = best; j < static_cast<int>(out.sweep_us.size()); ++j) {
+      if (std::abs(static_cast<double>(out.sweep_us[j]) - trigger_us) <
+          std::abs(static_cast<double>(out.sweep_us[best]) - trigger_us)) {
+        best = j;
+      }
+    }
+    out.keyframes.push_back(best);
+  }
+  out.sweep_us.resize(out.keyframes.back() + 1);
+  return out;
+}
+
+// An annotator's box: the true box with jitter in the centre and yaw, and the instance's size.
+geometry::Box3d LabelBox(const geometry::Box3d& truth, const Eigen::Vector3d& size_factor,
+                         const LabelConfig& c, Rng& rng) {
+  geometry::Box3d box = truth;
+  box.center_m.x() += rng.Normal(0, c.center_jitter_m());
+  box.center_m.y() += rng.Normal(0, c.center_jitter_m());
+  box.center_m.z() += rng.Normal(0, c.height_jitter_m());
+  for (int i = 0; i < 3; ++i) box.size_wlh_m[i] *= size_factor[i];
+  box.rotation = geometry::QuaternionFromYaw(
+      geometry::WrapToPi(truth.yaw_rad() + rng.Normal(0, c.yaw_jitter_deg() * M_PI / 180)));
+  return box;
+}
+
 // What a worker computes for one scene.
 struct SceneSim {
   absl::Status status;
   World world;
+  Timeline timeline;
+  // [keyframe][vehicle]: the annotator's box.
+  std::vector<std::vector<geometry::Box3d>> labels;
   // [keyframe][vehicle]: lidar returns at that keyframe's sweep and visibility level.
   std::vector<std::vector<int32_t>> points;
   std::vector<std::vector<int32_t>> visibility;
@@ -92,18 +143,39 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
   SceneSim sim;
   sim.world = MakeWorld(config, scene);
   const World& w = sim.world;
-  const int K = config.keyframes_per_scene(), S = config.sweeps_per_keyframe();
+  const int K = config.keyframes_per_scene();
   const size_t V = w.vehicles.size();
+  sim.timeline = MakeTimeline(config, scene);
   sim.points.assign(K, std::vector<int32_t>(V, 0));
   sim.visibility.assign(K, std::vector<int32_t>(V, 0));
+  // Labels first, from their own stream, so that the lidar's draws do not move them.
+  {
+    Rng label_rng(
+        SplitMix64(SplitMix64(config.seed() ^ 0x1abe15ULL) + static_cast<uint64_t>(scene)));
+    std::vector<Eigen::Vector3d> size_factor(V);
+    for (size_t v = 0; v < V; ++v) {
+      for (int i = 0; i < 3; ++i) {
+        size_factor[v][i] = std::exp(label_rng.Normal(0, config.labels().size_jitter()));
+      }
+    }
+    sim.labels.assign(K, std::vector<geometry::Box3d>(V));
+    for (int k = 0; k < K; ++k) {
+      const double t = 1e-6 * static_cast<double>(sim.timeline.sweep_us[sim.timeline.keyframes[k]]);
+      for (size_t v = 0; v < V; ++v) {
+        sim.labels[k][v] = LabelBox(w.vehicles[v].BoxAt(t), size_factor[v], config.labels(),
+                                    label_rng);
+      }
+    }
+  }
   Raycaster caster(w);
   Rng rng(SplitMix64(SplitMix64(config.seed() ^ 0x11da5ULL) + static_cast<uint64_t>(scene)));
   const RigidTransform T_ego_from_lidar = LidarCalibration();
   const int64_t t0 = SceneStartUs(scene);
   const double range = config.annotation_range_m();
-  for (int sweep = 0; sweep <= (K - 1) * S; ++sweep) {
-    const bool keyframe = sweep % S == 0;
-    const int64_t ts = t0 + sweep * kSweepUs;
+  int k = 0;  // the next keyframe
+  for (size_t sweep = 0; sweep < sim.timeline.sweep_us.size(); ++sweep) {
+    const bool keyframe = sim.timeline.keyframes[k] == static_cast<int>(sweep);
+    const int64_t ts = t0 + sim.timeline.sweep_us[sweep];
     const double t = 1e-6 * static_cast<double>(ts - t0);
     if (config.write_points()) {
       LidarSweep lidar = SimulateSweep(w, config.lidar(), T_ego_from_lidar, t, &caster, &rng);
@@ -118,14 +190,12 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
         // num_lidar_pts as the devkit counts it: every point inside the annotation box.
         const RigidTransform T_global_from_lidar = w.ego.PoseAt(t) * T_ego_from_lidar;
         for (size_t v = 0; v < V; ++v) {
-          sim.points[sweep / S][v] =
-              PointsInBox(lidar.points, w.vehicles[v].BoxAt(t), T_global_from_lidar);
+          sim.points[k][v] = PointsInBox(lidar.points, sim.labels[k][v], T_global_from_lidar);
         }
       }
     }
     if (!keyframe) continue;
-    // Visibility from the sensor, with every vehicle where the annotation puts it.
-    const int k = sweep / S;
+    // Visibility from the sensor, with every vehicle where it truly is.
     const RigidTransform ego = w.ego.PoseAt(t);
     std::vector<OrientedBox> shapes;
     std::vector<geometry::Box3d> boxes(V);
@@ -145,6 +215,7 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
             std::lround(6000.0 * sim.visibility[k][v] / 4.0 / std::max(9.0, d * d)));
       }
     }
+    ++k;
   }
   sim.rays = caster.rays_cast();
   sim.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -160,8 +231,8 @@ std::string Describe(const World& w) {
     absl::StrAppend(&out, first ? "" : ", ", n, " ", name);
     first = false;
   }
-  absl::StrAppend(&out, "), ", w.structures.size(), " structures, ", w.roads.size() - 1,
-                  " crossings");
+  absl::StrAppend(&out, "), ", w.pedestrians.size(), " pedestrians, ", w.structures.size(),
+                  " structures, ", w.roads.size() - 1, " crossings");
   return out;
 }
 
@@ -238,8 +309,7 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
     test->set_name("test");
   }
   const auto start = std::chrono::steady_clock::now();
-  const int K = config.keyframes_per_scene(), S = config.sweeps_per_keyframe();
-  const int64_t keyframe_us = S * kSweepUs;
+  const int K = config.keyframes_per_scene();
   for (int s = 0; s < N; ++s) {
     SceneSim sim;
     {
@@ -282,15 +352,17 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
           width, height);
     };
     std::vector<int32_t> instance_of(w.vehicles.size(), nuscenes::kNone);
+    const Timeline& timeline = sim.timeline;
     for (int k = 0; k < K; ++k) {
-      const int64_t t_key = t0 + k * keyframe_us;
+      const int key_sweep = timeline.keyframes[k];
+      const int64_t t_key = t0 + timeline.sweep_us[key_sweep];
       const int32_t sample = b.AddSample(scene, t_key);
-      for (int j = 1; k > 0 && j < S; ++j) {
-        const int64_t ts = t_key - keyframe_us + j * kSweepUs;
+      for (int j = k > 0 ? timeline.keyframes[k - 1] + 1 : key_sweep; j < key_sweep; ++j) {
+        const int64_t ts = t0 + timeline.sweep_us[j];
         b.AddSampleData(sample, rig.lidar, ts, ego_at(ts), false, LidarFile(w, ts, false));
       }
       b.AddSampleData(sample, rig.lidar, t_key, ego_at(t_key), true, LidarFile(w, t_key, true));
-      const int64_t t_prev = k > 0 ? t_key - keyframe_us : -1;
+      const int64_t t_prev = k > 0 ? t0 + timeline.sweep_us[timeline.keyframes[k - 1]] : -1;
       for (int c = 0; c < 6; ++c) {
         add_frames(sample, rig.cameras[c], nuscenes::kCameraChannels[c], t_prev, t_key, true);
       }
@@ -302,8 +374,8 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
       const RigidTransform ego = w.ego.PoseAt(t);
       for (size_t v = 0; v < w.vehicles.size(); ++v) {
         const Vehicle& vehicle = w.vehicles[v];
-        const geometry::Box3d box = vehicle.BoxAt(t);
-        if (PlanarDistance(box, ego) > config.annotation_range_m()) continue;
+        const geometry::Box3d& box = sim.labels[k][v];
+        if (PlanarDistance(vehicle.BoxAt(t), ego) > config.annotation_range_m()) continue;
         const int32_t points = sim.points[k][v];
         if (config.write_points() && points == 0) continue;
         if (instance_of[v] == nuscenes::kNone) {

@@ -54,26 +54,102 @@ void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& 
                   std::vector<OrientedBox>* out) {
   const double w = box.size_wlh_m[0], l = box.size_wlh_m[1], h = box.size_wlh_m[2];
   const double yaw = box.yaw_rad();
-  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0);
-  const Eigen::Vector3d base(box.center_m.x(), box.center_m.y(), 0);
-  if (vehicle.kind == VehicleKind::kTruck) {
-    // Cab at the front, a taller cargo box behind it.
-    const double cab_l = 2.0;
-    out->push_back(MakeBox(base + (0.5 * l - 0.5 * cab_l) * fwd + Eigen::Vector3d(0, 0, 0.45 * h),
-                           {cab_l, w, 0.9 * h - 0.3}, yaw, index, vehicle.intensity));
-    out->push_back(MakeBox(base - 0.5 * cab_l * fwd + Eigen::Vector3d(0, 0, 0.5 * h + 0.15),
-                           {l - cab_l, w, h - 0.3}, yaw, index, vehicle.intensity));
-    return;
+  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0), left(-std::sin(yaw), std::cos(yaw), 0);
+  const Eigen::Vector3d base(box.center_m.x(), box.center_m.y(), box.center_m.z() - 0.5 * h);
+  const double paint = vehicle.intensity;
+  // A part: `along` and `across` from the box centre, from z0 to z1 above the ground.
+  auto part = [&](double along, double across, double z0, double z1, double length, double width,
+                  double intensity) {
+    out->push_back(MakeBox(base + along * fwd + across * left + Eigen::Vector3d(0, 0, 0.5 * (z0 + z1)),
+                           {length, width, z1 - z0}, yaw, index, intensity));
+  };
+  constexpr double kTyre = 3, kGlass = 4, kLamp = 140;
+  auto wheels = [&](double front, double rear, double diameter) {
+    for (double along : {front, rear}) {
+      for (double side : {-1.0, 1.0}) {
+        part(along, side * (0.5 * w - 0.13), 0, diameter, diameter, 0.24, kTyre);
+      }
+    }
+  };
+  auto lamps_and_mirrors = [&](double z_lamp, double mirror_along, double mirror_z) {
+    for (double side : {-1.0, 1.0}) {
+      part(-0.5 * l + 0.02, side * (0.5 * w - 0.2), z_lamp, z_lamp + 0.12, 0.04, 0.3, kLamp);
+      part(0.5 * l - 0.02, side * (0.5 * w - 0.22), z_lamp, z_lamp + 0.1, 0.04, 0.3, kLamp);
+      // Mirrors stand out of the box, as on a real car.
+      part(mirror_along, side * (0.5 * w + 0.06), mirror_z, mirror_z + 0.14, 0.12, 0.2, paint);
+    }
+  };
+  const double clearance = vehicle.profile == Profile::kSedan ? 0.18 : 0.26;
+  const double wheel = vehicle.profile == Profile::kSedan ? 0.62 : 0.74;
+  switch (vehicle.profile) {
+    case Profile::kTruck: {
+      const double cab_l = 2.0;
+      part(0.5 * l - 0.5 * cab_l, 0, 0.4, 0.9 * h, cab_l, w, paint);
+      part(0.5 * l - 0.5 * cab_l + 0.05, 0, 0.62 * h, 0.86 * h, cab_l - 0.2, w + 0.01, kGlass);
+      part(-0.5 * cab_l - 0.1, 0, 0.6, h, l - cab_l - 0.2, w, paint * 1.2);
+      wheels(0.5 * l - 0.7, -0.5 * l + 1.0, 1.0);
+      part(-0.5 * l + 2.2, 0, 0, 1.0, 1.0, w - 0.5, kTyre);  // second rear axle, between
+      lamps_and_mirrors(0.8, 0.5 * l - cab_l + 0.1, 0.55 * h);
+      return;
+    }
+    case Profile::kVan: {
+      const double hood = 0.16 * l;
+      part(0.5 * l - 0.5 * hood, 0, clearance, 0.5 * h, hood, w, paint);
+      part(-0.5 * hood, 0, clearance, h, l - hood, w, paint);
+      part(0.5 * l - hood - 0.02, 0, 0.55 * h, 0.9 * h, 0.06, w - 0.1, kGlass);  // windscreen
+      wheels(0.5 * l - 0.75, -0.5 * l + 0.8, wheel);
+      lamps_and_mirrors(0.45 * h, 0.5 * l - hood - 0.1, 0.55 * h);
+      return;
+    }
+    case Profile::kPickup: {
+      const double hood = 0.22 * l, cab = 0.3 * l, bed = l - hood - cab;
+      const double belt = 0.55 * h;
+      part(0.5 * l - 0.5 * hood, 0, clearance, belt, hood, w, paint);
+      part(0.5 * l - hood - 0.5 * cab, 0, clearance, belt, cab, w, paint);
+      part(0.5 * l - hood - 0.5 * cab, 0, belt, h, cab * 0.9, 0.92 * w, kGlass * 2);
+      // The bed: a floor, two side walls and a tailgate; open on top.
+      const double bed_centre = -0.5 * l + 0.5 * bed;
+      part(bed_centre, 0, clearance, clearance + 0.25, bed, w, paint);
+      for (double side : {-1.0, 1.0}) {
+        part(bed_centre, side * (0.5 * w - 0.04), clearance, belt + 0.05, bed, 0.08, paint);
+      }
+      part(-0.5 * l + 0.04, 0, clearance, belt + 0.05, 0.08, w, paint);
+      wheels(0.5 * l - 0.8, -0.5 * l + 1.0, wheel);
+      lamps_and_mirrors(0.5 * h, 0.5 * l - hood - 0.1, belt);
+      return;
+    }
+    case Profile::kSuv:
+    case Profile::kSedan: {
+      // The body to the belt line, a narrower, shorter glasshouse above it.
+      const double belt = (vehicle.profile == Profile::kSuv ? 0.58 : 0.55) * h;
+      const double cabin = vehicle.profile == Profile::kSuv ? 0.68 : 0.55;
+      const double shift = vehicle.profile == Profile::kSuv ? -0.1 : -0.06;
+      part(0, 0, clearance, belt, l, w, paint);
+      part(shift * l, 0, belt, h - 0.05, cabin * l, 0.86 * w, kGlass);
+      part(shift * l, 0, h - 0.05, h, cabin * l * 0.8, 0.82 * w, paint * 0.9);  // roof
+      wheels(0.5 * l - 0.85, -0.5 * l + 0.8, wheel);
+      lamps_and_mirrors(belt - 0.2, (shift + 0.5 * cabin) * l, belt);
+      return;
+    }
   }
-  // A car: the body up to the belt line (with some ground clearance), a narrower, shorter cabin.
-  const double belt = 0.55 * h;
-  out->push_back(MakeBox(base + Eigen::Vector3d(0, 0, 0.5 * (0.18 + belt)), {l, w, belt - 0.18},
-                         yaw, index, vehicle.intensity));
-  out->push_back(MakeBox(base - 0.06 * l * fwd + Eigen::Vector3d(0, 0, 0.5 * (belt + h)),
-                         {0.55 * l, 0.88 * w, h - belt}, yaw, index, vehicle.intensity * 0.7));
 }
 
-Raycaster::Raycaster(const World& world, double cell_m) : cell_m_(cell_m) {
+void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<OrientedBox>* out) {
+  const Eigen::Matrix3d& R = T_global_from_ego.rotation();
+  const double yaw = std::atan2(R(1, 0), R(0, 0));
+  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0);
+  const Eigen::Vector3d base = T_global_from_ego.translation() + Ego::kCentreAhead * fwd;
+  // The body, then the roof (sensor rack below the LIDAR_TOP's 1.84 m).
+  out->push_back(MakeBox(base + Eigen::Vector3d(0, 0, 0.6), {Ego::kLength, Ego::kWidth, 0.7},
+                         yaw, RayHit::kEgo, 30));
+  const Eigen::Vector3d roof = T_global_from_ego.translation() + 0.8 * fwd;
+  out->push_back(MakeBox(roof + Eigen::Vector3d(0, 0, 1.2), {1.2, 1.4, 0.5}, yaw, RayHit::kEgo,
+                         25));
+}
+
+Raycaster::Raycaster(const World& world, double cell_m)
+    : terrain_(world.terrain), cell_m_(cell_m) {
+  flat_ = terrain_.amplitude[0] == 0 && terrain_.amplitude[1] == 0;
   Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
   for (const Path& road : world.roads) {
     for (const Eigen::Vector2d& p : road.points()) {
@@ -121,19 +197,42 @@ void Raycaster::SetDynamic(std::vector<OrientedBox> boxes) {
   }
 }
 
+double Raycaster::GroundDistance(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                                 double max_range_m) const {
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  if (flat_) {
+    if (d.z() >= -1e-12) return kNone;
+    const double t = -o.z() / d.z();
+    return t > 0 && t <= max_range_m ? t : kNone;
+  }
+  // Newton on f(t) = height of the ray above the ground, from where it would meet the level
+  // of the ground below the origin; slopes are gentle, so a few steps converge.
+  const double h0 = terrain_.Height(o.x(), o.y());
+  if (d.z() >= -1e-3) return kNone;  // level and rising rays: no ground within range
+  double t = (o.z() - h0) / -d.z();
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d p = o + t * d;
+    const double f = p.z() - terrain_.Height(p.x(), p.y());
+    const Eigen::Vector2d g = terrain_.Gradient(p.x(), p.y());
+    const double df = d.z() - g.x() * d.x() - g.y() * d.y();
+    if (df >= -1e-6) return kNone;
+    t -= f / df;
+    if (!(t > 0) || t > 2 * max_range_m) return kNone;
+  }
+  return t <= max_range_m ? t : kNone;
+}
+
 RayHit Raycaster::Cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
                        double max_range_m) const {
   ++rays_;
   RayHit hit;
   double t_end = max_range_m;
-  if (d.z() < -1e-12) {
-    const double t_ground = -o.z() / d.z();
-    if (t_ground > 0 && t_ground <= t_end) {
-      t_end = t_ground;
-      hit.object = RayHit::kGround;
-      hit.range_m = t_ground;
-      hit.intensity = 6.0f;
-    }
+  const double t_ground = GroundDistance(o, d, max_range_m);
+  if (t_ground <= t_end) {
+    t_end = t_ground;
+    hit.object = RayHit::kGround;
+    hit.range_m = t_ground;
+    hit.intensity = 9.0f;
   }
   double best = t_end;
   auto test_cell = [&](int cx, int cy) {
@@ -203,6 +302,8 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
   sweep.points.reserve(static_cast<size_t>(beams) * steps * 5);
   sweep.points_per_vehicle.assign(world.vehicles.size(), 0);
   std::vector<OrientedBox> shapes;
+  // Each beam's previous firing (range, or a negative value for none): for mixed returns.
+  std::vector<double> previous_range(beams, -1.0);
   for (int chunk = 0; chunk < chunks; ++chunk) {
     const int col0 = chunk * steps / chunks, col1 = (chunk + 1) * steps / chunks;
     const double t_mid = end_s - kSweepS + kSweepS * (0.5 * (col0 + col1)) / steps;
@@ -211,6 +312,13 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
       VehicleShape(world.vehicles[v], static_cast<int32_t>(v), world.vehicles[v].BoxAt(t_mid),
                    &shapes);
     }
+    for (const Pedestrian& p : world.pedestrians) {
+      const geometry::Box3d box = p.BoxAt(t_mid);
+      shapes.push_back(MakeBox(box.center_m,
+                               {box.size_wlh_m[1], box.size_wlh_m[0], box.size_wlh_m[2]},
+                               box.yaw_rad(), RayHit::kPedestrian, 25));
+    }
+    if (config.ego_body()) EgoShape(world.ego.PoseAt(t_mid), &shapes);
     caster->SetDynamic(shapes);
     for (int col = col0; col < col1; ++col) {
       const double t = end_s - kSweepS + kSweepS * (col + 0.5) / steps;
@@ -223,20 +331,47 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
       for (int b = 0; b < beams; ++b) {
         const Eigen::Vector3d dir = R * Eigen::Vector3d(cos_e[b] * ca, cos_e[b] * sa, sin_e[b]);
         const RayHit hit = caster->Cast(origin, dir, max_range);
-        if (hit.object == RayHit::kNothing) continue;
-        const double drop = config.dropout_near() + (config.dropout_far() - config.dropout_near()) *
-                                                        hit.range_m / max_range;
-        if (rng->Uniform() < drop) continue;
-        const double range = hit.range_m + rng->Normal(0, config.range_noise_std_m());
+        auto no_return = [&] {
+          previous_range[b] = -1.0;
+          if (config.write_no_returns()) {
+            sweep.points.insert(sweep.points.end(), {0.0f, 0.0f, 0.0f, 0.0f,
+                                                     static_cast<float>(b)});
+          }
+        };
+        if (hit.object == RayHit::kNothing) {
+          no_return();
+          continue;
+        }
+        // Dropouts: more at range, and on dark surfaces (tyres, glass, black paint).
+        const double reflectivity = 0.01 * hit.intensity;
+        const double u_range = hit.range_m / max_range;
+        const double drop =
+            config.dropout_near() + (config.dropout_far() - config.dropout_near()) * u_range * u_range +
+            config.dropout_dark() * std::max(0.0, 1.0 - reflectivity / 0.08);
+        if (rng->Uniform() < drop) {
+          no_return();
+          continue;
+        }
+        double range = hit.range_m;
+        int32_t object = hit.object;
+        // A footprint across an edge returns somewhere between the two surfaces.
+        const double before = previous_range[b];
+        previous_range[b] = hit.range_m;
+        if (before > 0 && std::abs(before - range) > 0.5 &&
+            rng->Uniform() < config.mixed_return_probability()) {
+          range += rng->Uniform(0.1, 0.9) * (before - range);
+          object = RayHit::kNothing;
+        }
+        range += rng->Normal(0, config.range_noise_std_m());
         const Eigen::Vector3d p = R_out * (origin + range * dir) + t_out;
-        const double falloff = 1.0 - 0.5 * hit.range_m / max_range;
+        const double falloff = 1.0 - 0.4 * u_range;
         const double intensity =
-            std::clamp(std::round(hit.intensity * falloff * rng->Uniform(0.7, 1.3)), 0.0, 255.0);
+            std::clamp(std::round(hit.intensity * falloff * std::exp(rng->Normal(0, 0.45))), 0.0, 255.0);
         sweep.points.insert(
             sweep.points.end(),
             {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()),
              static_cast<float>(intensity), static_cast<float>(b)});
-        if (hit.object >= 0) ++sweep.points_per_vehicle[hit.object];
+        if (object >= 0) ++sweep.points_per_vehicle[object];
       }
     }
   }

@@ -31,14 +31,18 @@ struct OrientedBox {
 
 struct RayHit {
   static constexpr int32_t kNothing = -3, kGround = -2, kStatic = -1;
+  static constexpr int32_t kPedestrian = -4, kEgo = -5;
   double range_m = 0;
   int32_t object = kNothing;
   float intensity = 0;
 };
 
-// The solid shape of a vehicle at a pose, as boxes.
+// The solid shape of a vehicle at a pose, as boxes: its profile's body, glass, wheels, lamps
+// and mirrors (which stand out of the box, so that a car's points are not its box).
 void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& box,
                   std::vector<OrientedBox>* out);
+// The ego's own body, which the lowest beams hit.
+void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<OrientedBox>* out);
 
 class Raycaster {
  public:
@@ -52,6 +56,11 @@ class Raycaster {
  private:
   void Bin(const OrientedBox& box, int32_t id, std::vector<std::vector<int32_t>>* cells,
            std::vector<int32_t>* touched);
+  // Distance along the ray to the terrain, or infinity.
+  double GroundDistance(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
+                        double max_range_m) const;
+  Terrain terrain_;
+  bool flat_ = true;
   Eigen::Vector2d min_;
   double cell_m_;
   int nx_, ny_;

@@ -1,5 +1,7 @@
 #include "datasets/synthetic/presets.h"
 
+#include <cmath>
+
 #include "absl/strings/str_cat.h"
 #include "tools/base/textproto.h"
 
@@ -45,6 +47,10 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
   // Make the remaining defaults explicit, so that the config written beside the data says all.
   FillScalarDefaults(&c);
   FillScalarDefaults(c.mutable_lidar());
+  FillScalarDefaults(c.mutable_traffic());
+  FillScalarDefaults(c.mutable_surroundings());
+  FillScalarDefaults(c.mutable_timing());
+  FillScalarDefaults(c.mutable_labels());
   return c;
 }
 
@@ -76,7 +82,50 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
   if (c.num_threads() < 1) return bad("num_threads", "must be at least 1");
   const LidarConfig& l = c.lidar();
   if (l.beams() < 1 || l.azimuth_steps() < 1) return bad("lidar", "beams and azimuth_steps >= 1");
-  if (!(l.max_range_m() > 0)) return bad("lidar.max_range_m", "must be positive");
+  if (!(l.max_range_m() > 0 && std::isfinite(l.max_range_m()))) {
+    return bad("lidar.max_range_m", "must be positive and finite");
+  }
+  // Every other number of the world's sub-configs: finite, and in its domain.
+  auto in = [&](const char* field, double v, double lo, double hi) -> absl::Status {
+    if (std::isfinite(v) && v >= lo && v <= hi) return absl::OkStatus();
+    return bad(field, absl::StrCat(v, " is outside [", lo, ", ", hi, "]"));
+  };
+  const TrafficConfig& t = c.traffic();
+  const SurroundingsConfig& s = c.surroundings();
+  const TimingConfig& m = c.timing();
+  const LabelConfig& b = c.labels();
+  for (const absl::Status& st : {
+           in("lidar.range_noise_std_m", l.range_noise_std_m(), 0, 1),
+           in("lidar.dropout_near", l.dropout_near(), 0, 1),
+           in("lidar.dropout_far", l.dropout_far(), 0, 1),
+           in("lidar.dropout_dark", l.dropout_dark(), 0, 1),
+           in("lidar.mixed_return_probability", l.mixed_return_probability(), 0, 1),
+           in("traffic.min_time_headway_s", t.min_time_headway_s(), 0.1, 10),
+           in("traffic.max_time_headway_s", t.max_time_headway_s(), t.min_time_headway_s(), 10),
+           in("traffic.standstill_gap_m", t.standstill_gap_m(), 0, 20),
+           in("traffic.comfort_decel_mps2", t.comfort_decel_mps2(), 0.1, 10),
+           in("traffic.max_decel_mps2", t.max_decel_mps2(), t.comfort_decel_mps2(), 15),
+           in("traffic.max_jerk_mps3", t.max_jerk_mps3(), 0.1, 100),
+           in("traffic.max_brake_jerk_mps3", t.max_brake_jerk_mps3(), 0.1, 100),
+           in("traffic.max_lateral_accel_mps2", t.max_lateral_accel_mps2(), 0.1, 10),
+           in("traffic.desired_speed_wander", t.desired_speed_wander(), 0, 0.5),
+           in("traffic.pedestrians_per_100m", t.pedestrians_per_100m(), 0, 50),
+           in("surroundings.vegetation_per_100m", s.vegetation_per_100m(), 0, 50),
+           in("surroundings.fence_probability", s.fence_probability(), 0, 1),
+           in("surroundings.parked_gap_min_m", s.parked_gap_min_m(), 0.1, 10),
+           in("surroundings.parked_gap_max_m", s.parked_gap_max_m(), s.parked_gap_min_m(), 10),
+           in("surroundings.max_slope", s.max_slope(), 0, 0.1),
+           in("surroundings.kerb_height_m", s.kerb_height_m(), 0, 0.3),
+           in("timing.sweep_period_jitter_us", m.sweep_period_jitter_us(), 0, 5000),
+           in("timing.sweep_drop_probability", m.sweep_drop_probability(), 0, 0.2),
+           in("timing.keyframe_jitter_s", m.keyframe_jitter_s(), 0, 0.1),
+           in("labels.center_jitter_m", b.center_jitter_m(), 0, 1),
+           in("labels.height_jitter_m", b.height_jitter_m(), 0, 1),
+           in("labels.yaw_jitter_deg", b.yaw_jitter_deg(), 0, 30),
+           in("labels.size_jitter", b.size_jitter(), 0, 0.3),
+       }) {
+    if (!st.ok()) return st;
+  }
   return absl::OkStatus();
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_format.h"
 #include "tools/base/splitmix.h"
@@ -12,6 +13,13 @@ namespace {
 constexpr double kLaneWidth = 3.5;
 constexpr double kMainHalfWidth = 2 * kLaneWidth;  // two lanes each way
 constexpr double kParkedOffset = kMainHalfWidth + 1.6;
+// Across the main road, from its centre line (m): the kerb behind the parking lane, the
+// sidewalk, the poles on it, the fences and walls behind it, and where buildings may start.
+constexpr double kKerbLine = kMainHalfWidth + 2.7;
+constexpr double kSidewalkWidth = 3.0;
+constexpr double kPoleLine = kKerbLine + 0.4;
+constexpr double kFenceLine = kKerbLine + kSidewalkWidth + 0.3;
+constexpr double kBuildingLine = kFenceLine + 1.0;
 constexpr double kRoadBehindEgo = 250.0;  // main road length behind the ego's start
 constexpr double kSampleStep = 1.0;       // polyline spacing, m
 
@@ -162,7 +170,50 @@ const char* BehaviourName(Behaviour b) {
   return "?";
 }
 
+const char* ProfileName(Profile p) {
+  switch (p) {
+    case Profile::kSedan:
+      return "sedan";
+    case Profile::kSuv:
+      return "suv";
+    case Profile::kVan:
+      return "van";
+    case Profile::kPickup:
+      return "pickup";
+    case Profile::kTruck:
+      return "truck";
+  }
+  return "?";
+}
+
+double Terrain::Height(double x, double y) const {
+  double h = 0;
+  for (int i = 0; i < 2; ++i) h += amplitude[i] * std::sin(kx[i] * x + ky[i] * y + phase[i]);
+  return h;
+}
+
+Eigen::Vector2d Terrain::Gradient(double x, double y) const {
+  Eigen::Vector2d g(0, 0);
+  for (int i = 0; i < 2; ++i) {
+    const double c = amplitude[i] * std::cos(kx[i] * x + ky[i] * y + phase[i]);
+    g += c * Eigen::Vector2d(kx[i], ky[i]);
+  }
+  return g;
+}
+
+double Trace::At(const std::vector<double>& x, double t) {
+  const int n = static_cast<int>(x.size());
+  if (n == 1) return x[0];
+  const double k = t / kStep;
+  const int i = std::clamp(static_cast<int>(std::floor(k)), 0, n - 2);
+  return x[i] + (k - i) * (x[i + 1] - x[i]);  // the end segments extrapolate
+}
+
 Eigen::Vector2d Vehicle::PositionAt(double t) const {
+  if (!trace.empty()) {
+    const double s = Trace::At(trace.s, t);
+    return path.PointAt(s) + Trace::At(trace.lateral, t) * LeftNormal(path.TangentAt(s));
+  }
   const double s = start_s + motion.DistanceAt(t);
   double lateral = lateral_from_m;
   if (t > lane_change_start_s) {
@@ -178,7 +229,8 @@ Eigen::Vector2d Vehicle::VelocityAt(double t) const {
 }
 
 double Vehicle::YawAt(double t) const {
-  const Eigen::Vector2d tangent = path.TangentAt(start_s + motion.DistanceAt(t));
+  const double s = trace.empty() ? start_s + motion.DistanceAt(t) : Trace::At(trace.s, t);
+  const Eigen::Vector2d tangent = path.TangentAt(s);
   double yaw = std::atan2(tangent.y(), tangent.x()) + yaw_offset_rad;
   if (!parked()) {
     const Eigen::Vector2d v = VelocityAt(t);
@@ -190,18 +242,71 @@ double Vehicle::YawAt(double t) const {
 geometry::Box3d Vehicle::BoxAt(double t) const {
   const Eigen::Vector2d p = PositionAt(t);
   geometry::Box3d box;
-  box.center_m = {p.x(), p.y(), 0.5 * size_wlh_m.z()};
+  box.center_m = {p.x(), p.y(), terrain.Height(p.x(), p.y()) + 0.5 * size_wlh_m.z()};
   box.size_wlh_m = {size_wlh_m.x(), size_wlh_m.y(), size_wlh_m.z()};
   box.rotation = geometry::QuaternionFromYaw(YawAt(t));
   return box;
 }
 
+double Ego::DistanceAt(double t) const {
+  return trace.empty() ? start_s + motion.DistanceAt(t) : Trace::At(trace.s, t);
+}
+
 geometry::RigidTransform Ego::PoseAt(double t) const {
-  const double s = start_s + motion.DistanceAt(t);
+  const double s = DistanceAt(t);
   const Eigen::Vector2d p = path.PointAt(s);
   const Eigen::Vector2d tangent = path.TangentAt(s);
-  return geometry::RigidTransform::FromNuScenes(
-      {p.x(), p.y(), 0.0}, geometry::QuaternionFromYaw(std::atan2(tangent.y(), tangent.x())));
+  const double yaw = std::atan2(tangent.y(), tangent.x());
+  const Eigen::Vector2d g = terrain.Gradient(p.x(), p.y());
+  if (g.squaredNorm() == 0) {
+    return geometry::RigidTransform::FromNuScenes({p.x(), p.y(), 0.0},
+                                                  geometry::QuaternionFromYaw(yaw));
+  }
+  // The body's axes: x along the ground in the heading, z the ground's normal.
+  const Eigen::Vector3d up = Eigen::Vector3d(-g.x(), -g.y(), 1.0).normalized();
+  const Eigen::Vector3d heading(std::cos(yaw), std::sin(yaw), 0);
+  const Eigen::Vector3d x_axis = (heading - heading.dot(up) * up).normalized();
+  Eigen::Matrix3d R;
+  R.col(0) = x_axis;
+  R.col(1) = up.cross(x_axis);
+  R.col(2) = up;
+  const Eigen::Quaterniond q(R);
+  return geometry::RigidTransform::FromNuScenes({p.x(), p.y(), terrain.Height(p.x(), p.y())},
+                                                {q.w(), q.x(), q.y(), q.z()});
+}
+
+geometry::Box3d Pedestrian::BoxAt(double t) const {
+  const double s = start_s + speed_mps * t +
+                   sway_mps * sway_period_s / (2 * M_PI) *
+                       (std::sin(2 * M_PI * t / sway_period_s + phase) - std::sin(phase));
+  const Eigen::Vector2d p = path.PointAt(s);
+  const Eigen::Vector2d tangent = path.TangentAt(s);
+  geometry::Box3d box;
+  box.center_m = {p.x(), p.y(),
+                  terrain.Height(p.x(), p.y()) + ground_offset_m + 0.5 * size_wlh_m.z()};
+  box.size_wlh_m = {size_wlh_m.x(), size_wlh_m.y(), size_wlh_m.z()};
+  box.rotation = geometry::QuaternionFromYaw(std::atan2(tangent.y(), tangent.x()));
+  return box;
+}
+
+bool FootprintsOverlap(const geometry::Box3d& a, const geometry::Box3d& b) {
+  // Separating axis test over the four edge normals.
+  const double ya = a.yaw_rad(), yb = b.yaw_rad();
+  const Eigen::Vector2d axes[4] = {{std::cos(ya), std::sin(ya)},
+                                   {-std::sin(ya), std::cos(ya)},
+                                   {std::cos(yb), std::sin(yb)},
+                                   {-std::sin(yb), std::cos(yb)}};
+  const Eigen::Vector2d d = (b.center_m - a.center_m).head<2>();
+  for (const Eigen::Vector2d& n : axes) {
+    auto extent = [&](const geometry::Box3d& box, const Eigen::Vector2d& ax,
+                      const Eigen::Vector2d& ay) {
+      return 0.5 * box.size_wlh_m[1] * std::abs(n.dot(ax)) +
+             0.5 * box.size_wlh_m[0] * std::abs(n.dot(ay));
+    };
+    const double ra = extent(a, axes[0], axes[1]), rb = extent(b, axes[2], axes[3]);
+    if (std::abs(d.dot(n)) > ra + rb) return false;
+  }
+  return true;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -285,14 +390,320 @@ Path TurnPath(const Path& main, double main_s, const Eigen::Vector2d& cross_dir,
 
 double CruiseSpeed(Rng& rng) { return 3.0 + 27.0 * std::pow(rng.Uniform(), 1.6); }
 
-Eigen::Vector3d CarSize(Rng& rng, VehicleKind kind) {
-  if (kind == VehicleKind::kTruck) {
-    return {std::clamp(rng.Normal(2.5, 0.1), 2.2, 2.8), std::clamp(rng.Normal(7.5, 1.2), 5.5, 11.0),
-            std::clamp(rng.Normal(3.2, 0.3), 2.5, 3.9)};
+Eigen::Vector3d VehicleSize(Rng& rng, Profile profile) {
+  auto draw = [&](double mean, double std, double lo, double hi) {
+    return std::clamp(rng.Normal(mean, std), lo, hi);
+  };
+  switch (profile) {
+    case Profile::kTruck:
+      return {draw(2.5, 0.1, 2.2, 2.8), draw(7.5, 1.2, 5.5, 11.0), draw(3.2, 0.3, 2.5, 3.9)};
+    case Profile::kSuv:
+      return {draw(1.92, 0.07, 1.75, 2.1), draw(4.6, 0.25, 4.0, 5.2), draw(1.72, 0.06, 1.58, 1.9)};
+    case Profile::kVan:
+      return {draw(1.98, 0.06, 1.8, 2.15), draw(5.0, 0.35, 4.3, 5.9), draw(2.1, 0.15, 1.8, 2.6)};
+    case Profile::kPickup:
+      return {draw(2.0, 0.06, 1.85, 2.15), draw(5.3, 0.3, 4.8, 6.0), draw(1.85, 0.06, 1.7, 2.0)};
+    case Profile::kSedan:
+      break;
   }
-  return {std::clamp(rng.Normal(1.95, 0.1), 1.6, 2.3), std::clamp(rng.Normal(4.6, 0.35), 3.5, 5.6),
-          std::clamp(rng.Normal(1.73, 0.12), 1.4, 2.2)};
+  return {draw(1.82, 0.07, 1.65, 2.0), draw(4.5, 0.25, 3.8, 5.1), draw(1.46, 0.05, 1.35, 1.6)};
 }
+
+Profile CarProfile(Rng& rng) {
+  const double u = rng.Uniform();
+  return u < 0.4 ? Profile::kSedan : u < 0.7 ? Profile::kSuv : u < 0.82 ? Profile::kVan
+                                                                        : Profile::kPickup;
+}
+
+Terrain MakeTerrain(Rng& rng, double max_slope) {
+  Terrain t;
+  for (int i = 0; i < 2; ++i) {
+    const double wavelength = rng.Uniform(150, 400), dir = rng.Uniform(-M_PI, M_PI);
+    const double k = 2 * M_PI / wavelength;
+    t.kx[i] = k * std::cos(dir);
+    t.ky[i] = k * std::sin(dir);
+    t.amplitude[i] = 0.5 * max_slope / k;  // slope amplitude * k: the two add up to max_slope
+    t.phase[i] = rng.Uniform(0, 2 * M_PI);
+  }
+  return t;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Car-following traffic: the intelligent driver model (Treiber et al.) with a jerk limit, a
+// wish speed that wanders and drops for curves, and a guard that keeps footprints apart.
+
+struct Agent {
+  int vehicle = -1;  // index into World::vehicles; -1 is the ego
+  const Path* path = nullptr;
+  std::vector<double> curvature;  // per path point
+  double s = 0, v = 0, a = 0, lateral = 0;
+  double lat_from = 0, lat_to = 0, lc_start = 1e9, lc_duration = 4, lc_u = 0;
+  std::vector<Motion::Target> wish;
+  size_t next_wish = 0;
+  double wish_speed = 0, wander = 0;
+  double headway_s = 1.4, accel = 1.5, decel = 2.5;
+  double length = 4.6, width = 1.95, centre_ahead = 0, yaw_offset = 0;
+  bool parked = false;
+  double gap = std::numeric_limits<double>::infinity(), leader_speed = 0;
+  geometry::Box3d footprint;
+};
+
+std::vector<double> Curvature(const Path& path) {
+  const auto& p = path.points();
+  std::vector<double> k(p.size(), 0.0);
+  for (size_t i = 1; i + 1 < p.size(); ++i) {
+    const Eigen::Vector2d a = p[i] - p[i - 1], b = p[i + 1] - p[i];
+    const double angle = std::atan2(a.x() * b.y() - a.y() * b.x(), a.dot(b));
+    k[i] = std::abs(angle) / std::max(1e-6, 0.5 * (a.norm() + b.norm()));
+  }
+  return k;
+}
+
+geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
+  const Eigen::Vector2d tangent = g.path->TangentAt(s);
+  const Eigen::Vector2d p = g.path->PointAt(s) + lateral * LeftNormal(tangent) +
+                            g.centre_ahead * tangent;
+  double yaw = std::atan2(tangent.y(), tangent.x()) + g.yaw_offset;
+  if (!g.parked) yaw += std::atan2(lateral_rate, std::max(g.v, 0.5));
+  geometry::Box3d box;
+  box.center_m = {p.x(), p.y(), 0};
+  box.size_wlh_m = {g.width, g.length, 1};
+  box.rotation = geometry::QuaternionFromYaw(yaw);
+  return box;
+}
+
+double LateralAt(const Agent& g, double u) {
+  return g.lat_from + (g.lat_to - g.lat_from) * 0.5 * (1 - std::cos(M_PI * u));
+}
+
+// The nearest agent ahead in `g`'s corridor: gap (bumper to bumper) and its speed along it.
+void FindLeader(std::vector<Agent>& agents, size_t i) {
+  Agent& g = agents[i];
+  g.gap = std::numeric_limits<double>::infinity();
+  g.leader_speed = 0;
+  const double lookahead = std::clamp(4.0 * g.v + 15.0, 30.0, 90.0);
+  constexpr double kStep = 2.0;
+  const int steps = static_cast<int>(lookahead / kStep);
+  std::vector<Eigen::Vector2d> q(steps + 1), t(steps + 1);
+  for (int k = 0; k <= steps; ++k) {
+    const double s = g.s + k * kStep;
+    t[k] = g.path->TangentAt(s);
+    q[k] = g.path->PointAt(s) + g.lateral * LeftNormal(t[k]) + g.centre_ahead * t[k];
+  }
+  const Eigen::Vector2d here = g.footprint.center_m.head<2>();
+  for (size_t j = 0; j < agents.size(); ++j) {
+    if (j == i) continue;
+    const Agent& o = agents[j];
+    const Eigen::Vector2d p = o.footprint.center_m.head<2>();
+    if ((p - here).squaredNorm() > (lookahead + 10) * (lookahead + 10)) continue;
+    int best = 0;
+    double best_d2 = 1e30;
+    for (int k = 0; k <= steps; ++k) {
+      const double d2 = (p - q[k]).squaredNorm();
+      if (d2 < best_d2) {
+        best_d2 = d2;
+        best = k;
+      }
+    }
+    const Eigen::Vector2d rel = p - q[best];
+    const double along = rel.dot(t[best]), across = rel.dot(LeftNormal(t[best]));
+    const double dyaw = o.footprint.yaw_rad() - std::atan2(t[best].y(), t[best].x());
+    const double c = std::abs(std::cos(dyaw)), sn = std::abs(std::sin(dyaw));
+    const double ext_across = 0.5 * o.length * sn + 0.5 * o.width * c;
+    const double ext_along = 0.5 * o.length * c + 0.5 * o.width * sn;
+    if (std::abs(across) > 0.5 * g.width + ext_across + 0.3) continue;
+    const double ahead = best * kStep + along;
+    if (ahead <= 0) continue;  // behind or beside
+    const double gap = ahead - 0.5 * g.length - ext_along;
+    if (gap < g.gap) {
+      g.gap = gap;
+      const double yaw = o.footprint.yaw_rad();
+      g.leader_speed = (o.parked ? 0.0 : o.v) * (std::cos(yaw) * t[best].x() +
+                                                 std::sin(yaw) * t[best].y());
+    }
+  }
+}
+
+// What a driver wishes: the speed at t = 0, later targets, and how hard it brakes for them.
+struct Plan {
+  double v0 = 0;
+  std::vector<Motion::Target> targets;
+  double decel = 2.5;
+};
+
+// Runs every moving vehicle and the ego together from t = 0 to `duration_s` and writes their
+// traces. Returns the number of emergency stops (steps at which the guard held a vehicle).
+int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector<Plan>& plans,
+                    const Plan& ego_plan, Rng& rng, World* w) {
+  std::vector<Agent> agents;
+  auto add = [&](int vehicle, const Path* path, double s, const Plan& plan, double lat_from,
+                 double lat_to, double lc_start, double lc_duration, double length, double width,
+                 double centre_ahead, double yaw_offset, bool parked) {
+    Agent g;
+    g.vehicle = vehicle;
+    g.path = path;
+    g.s = s;
+    g.v = g.wish_speed = plan.v0;
+    g.lateral = g.lat_from = lat_from;
+    g.lat_to = lat_to;
+    g.lc_start = lc_start;
+    g.lc_duration = lc_duration;
+    g.wish = plan.targets;
+    std::sort(g.wish.begin(), g.wish.end(),
+              [](const Motion::Target& a, const Motion::Target& b) { return a.from_s < b.from_s; });
+    g.headway_s = rng.Uniform(c.min_time_headway_s(), c.max_time_headway_s());
+    g.accel = rng.Uniform(1.0, 2.5);
+    g.decel = std::max(plan.decel, 0.5);
+    g.length = length;
+    g.width = width;
+    g.centre_ahead = centre_ahead;
+    g.yaw_offset = yaw_offset;
+    g.parked = parked;
+    if (!parked) g.curvature = Curvature(*path);
+    g.footprint = Footprint(g, g.s, g.lateral, 0);
+    agents.push_back(std::move(g));
+  };
+  for (size_t i = 0; i < w->vehicles.size(); ++i) {
+    const Vehicle& v = w->vehicles[i];
+    add(static_cast<int>(i), &v.path, v.start_s, plans[i], v.lateral_from_m, v.lateral_to_m,
+        v.lane_change_start_s, v.lane_change_duration_s, v.size_wlh_m.y(), v.size_wlh_m.x(), 0,
+        v.yaw_offset_rad, v.parked());
+  }
+  add(-1, &w->ego.path, w->ego.start_s, ego_plan, 0, 0, 1e9, 4, Ego::kLength, Ego::kWidth,
+      Ego::kCentreAhead, 0, false);
+
+  // Nobody starts faster than the gap ahead allows.
+  for (size_t i = 0; i < agents.size(); ++i) {
+    if (agents[i].parked) continue;
+    FindLeader(agents, i);
+    Agent& g = agents[i];
+    if (std::isfinite(g.gap)) {
+      g.v = std::min(g.v, std::max(0.0, (g.gap - c.standstill_gap_m()) / g.headway_s));
+    }
+  }
+  constexpr double dt = Trace::kStep;
+  const int n = static_cast<int>(std::ceil((duration_s + 3.0) / dt)) + 1;
+  for (Agent& g : agents) {
+    if (g.parked) continue;
+    std::vector<double>& s = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.s : w->ego.trace.s;
+    std::vector<double>& lat =
+        g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.lateral : w->ego.trace.lateral;
+    s.reserve(n);
+    lat.reserve(n);
+  }
+  const double wander_tau = 6.0;
+  const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / wander_tau);
+  int stops = 0;
+  for (int step = 0; step < n; ++step) {
+    const double t = step * dt;
+    for (Agent& g : agents) {
+      if (g.parked) continue;
+      Trace& trace = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace;
+      trace.s.push_back(g.s);
+      trace.lateral.push_back(g.lateral);
+    }
+    if (step % 5 == 0) {
+      for (size_t i = 0; i < agents.size(); ++i) {
+        if (!agents[i].parked) FindLeader(agents, i);
+      }
+    }
+    for (size_t i = 0; i < agents.size(); ++i) {
+      Agent& g = agents[i];
+      if (g.parked) continue;
+      while (g.next_wish < g.wish.size() && g.wish[g.next_wish].from_s <= t) {
+        g.wish_speed = g.wish[g.next_wish++].speed_mps;
+      }
+      g.wander += -g.wander / wander_tau * dt + wander_kick * rng.Normal();
+      double v_des = g.wish_speed * std::clamp(1 + g.wander, 0.5, 1.5);
+      // Slow for the sharpest curve within the next 3 s (at least 15 m).
+      const double ds = g.path->length() / std::max<size_t>(1, g.curvature.size() - 1);
+      const int k0 = std::clamp(static_cast<int>(g.s / ds), 0,
+                                static_cast<int>(g.curvature.size()) - 1);
+      const int k1 = std::clamp(static_cast<int>((g.s + std::max(15.0, 3 * g.v)) / ds), k0,
+                                static_cast<int>(g.curvature.size()) - 1);
+      double kappa = 0;
+      for (int k = k0; k <= k1; ++k) kappa = std::max(kappa, g.curvature[k]);
+      if (kappa > 1e-4) v_des = std::min(v_des, std::sqrt(c.max_lateral_accel_mps2() / kappa));
+      // The model: free-road term, then the interaction with the leader.
+      double a_free;
+      if (g.v <= v_des) {
+        a_free = v_des > 0.05 ? g.accel * (1 - std::pow(g.v / v_des, 4)) : 0.0;
+      } else {
+        a_free = -g.decel * std::min(1.0, (g.v - v_des) / 2.0);
+      }
+      double a_cmd = a_free;
+      if (std::isfinite(g.gap)) {
+        const double s_star =
+            c.standstill_gap_m() +
+            std::max(0.0, g.v * g.headway_s +
+                              g.v * (g.v - g.leader_speed) / (2 * std::sqrt(g.accel * g.decel)));
+        a_cmd -= g.accel * std::pow(s_star / std::max(g.gap, 0.1), 2);
+        g.gap -= (g.v - g.leader_speed) * dt;
+      }
+      a_cmd = std::clamp(a_cmd, -c.max_decel_mps2(), g.accel);
+      const double da = a_cmd - g.a;
+      g.a += da > 0 ? std::min(da, c.max_jerk_mps3() * dt)
+                    : std::max(da, -c.max_brake_jerk_mps3() * dt);
+      double v_new = g.v + g.a * dt;
+      if (v_new < 0) {
+        v_new = 0;
+        g.a = std::max(g.a, 0.0);
+      }
+      const double s_new = g.s + 0.5 * (g.v + v_new) * dt;
+      double lat_new = g.lateral, u_new = g.lc_u;
+      if (t >= g.lc_start && g.lc_u < 1 && g.v > 0.5) {
+        u_new = std::min(1.0, g.lc_u + dt / g.lc_duration);
+        lat_new = LateralAt(g, u_new);
+      }
+      const geometry::Box3d proposed = Footprint(g, s_new, lat_new, (lat_new - g.lateral) / dt);
+      // Checked with a margin, so that the yaw the annotations take from the trace cannot
+      // close the last centimetres.
+      geometry::Box3d inflated = proposed;
+      inflated.size_wlh_m[0] += 0.15;
+      inflated.size_wlh_m[1] += 0.15;
+      bool clear = true;
+      for (size_t j = 0; j < agents.size() && clear; ++j) {
+        if (j == i) continue;
+        const Agent& o = agents[j];
+        const double reach = 0.5 * (g.length + o.length) + 0.5 * (g.width + o.width);
+        if ((o.footprint.center_m - proposed.center_m).head<2>().squaredNorm() > reach * reach) {
+          continue;
+        }
+        clear = !FootprintsOverlap(inflated, o.footprint);
+      }
+      if (!clear) {
+        // The guard: a vehicle that would touch another stops where it is.
+        g.v = g.a = 0;
+        ++stops;
+        continue;
+      }
+      g.s = s_new;
+      g.v = v_new;
+      g.lateral = lat_new;
+      g.lc_u = u_new;
+      g.footprint = proposed;
+    }
+  }
+  return stops;
+}
+
+// A footprint of a vehicle (or the ego) at t = 0, grown by `margin_m` on every side.
+geometry::Box3d StartFootprint(const Path& path, double s, double lateral, double yaw_offset,
+                               double length, double width, double centre_ahead,
+                               double margin_m) {
+  const Eigen::Vector2d tangent = path.TangentAt(s);
+  const Eigen::Vector2d p =
+      path.PointAt(s) + lateral * LeftNormal(tangent) + centre_ahead * tangent;
+  geometry::Box3d box;
+  box.center_m = {p.x(), p.y(), 0};
+  box.size_wlh_m = {width + 2 * margin_m, length + 2 * margin_m, 1};
+  box.rotation = geometry::QuaternionFromYaw(std::atan2(tangent.y(), tangent.x()) + yaw_offset);
+  return box;
+}
+
+// Parked rows, bushes, trees, fences, buildings, walls, poles and the raised sidewalks.
+void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w);
+void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w);
 
 }  // namespace
 
@@ -302,6 +713,7 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
   w.scene_name = absl::StrFormat("synthetic-%s-%04d", config.preset(), scene_index + 1);
   w.duration_s = 0.05 * config.sweeps_per_keyframe() * (config.keyframes_per_scene() - 1);
   const double D = w.duration_s;
+  const TrafficConfig& traffic = config.traffic();
 
   std::vector<double> mids;
   const double ego_v0 = rng.Uniform(config.min_ego_speed_mps(), config.max_ego_speed_mps());
@@ -314,52 +726,80 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
     w.roads.push_back(StraightPath(main.PointAt(s) - 90 * n, n, 180));
     crossings.push_back({s, static_cast<int>(w.roads.size()) - 1});
   }
+  w.terrain = MakeTerrain(rng, config.surroundings().max_slope());
 
   // The ego, in the right lane; it sometimes stops for a while.
   w.ego.path = main.Offset(-0.5 * kLaneWidth);
   w.ego.start_s = kRoadBehindEgo;
-  std::vector<Motion::Target> ego_targets;
+  w.ego.terrain = w.terrain;
+  Plan ego_plan{ego_v0, {}, 2.5};
   if (rng.Bernoulli(0.3) && D > 6) {
     const double t_stop = rng.Uniform(2, D - 4);
-    ego_targets.push_back({t_stop, rng.Uniform(0, 2)});
-    ego_targets.push_back({t_stop + rng.Uniform(2, 4), ego_v0});
+    ego_plan.targets.push_back({t_stop, rng.Uniform(0, 2)});
+    ego_plan.targets.push_back({t_stop + rng.Uniform(2, 4), ego_v0});
   }
-  w.ego.motion = Motion(ego_v0, ego_targets, 1.5, 2.5, D);
+  w.ego.motion = Motion(ego_v0, ego_plan.targets, 1.5, 2.5, D);
 
-  // Other vehicles. Starts in a lane are kept 14 m apart so that vehicles rarely overlap.
-  std::vector<std::pair<double, double>> lane_starts{{-0.5 * kLaneWidth, kRoadBehindEgo}};
-  auto free_start = [&](double lane, double s) {
-    for (auto [l, s0] : lane_starts) {
-      if (l == lane && std::abs(s0 - s) < 14) return false;
+  // Every start is clear of every other by a metre (the ego included), so that the traffic
+  // starts without contact.
+  std::vector<geometry::Box3d> starts{StartFootprint(w.ego.path, w.ego.start_s, 0, 0,
+                                                     Ego::kLength, Ego::kWidth,
+                                                     Ego::kCentreAhead, 0.5)};
+  auto free_start = [&](const Path& path, double s, double lateral, double yaw_offset,
+                        const Eigen::Vector3d& size_wlh) {
+    const geometry::Box3d box =
+        StartFootprint(path, s, lateral, yaw_offset, size_wlh.y(), size_wlh.x(), 0, 0.5);
+    for (const geometry::Box3d& other : starts) {
+      if (FootprintsOverlap(box, other)) return false;
     }
+    starts.push_back(box);
     return true;
   };
+  std::vector<Plan> plans;
+  auto keep = [&](Vehicle v, Plan plan) {
+    v.terrain = w.terrain;
+    v.motion = Motion(plan.v0, plan.targets, 2.0, plan.decel, D);
+    w.vehicles.push_back(std::move(v));
+    plans.push_back(std::move(plan));
+  };
+
+  // Parked rows at the kerb, bumper to bumper.
   const int num_vehicles = rng.UniformInt(config.min_cars(), config.max_cars());
-  for (int i = 0; i < num_vehicles; ++i) {
-    Vehicle v;
-    v.intensity = rng.Uniform(8, 70);
-    if (rng.Bernoulli(config.parked_fraction())) {
+  int parked_left = static_cast<int>(std::lround(config.parked_fraction() * num_vehicles));
+  const SurroundingsConfig& around = config.surroundings();
+  for (int row = 0; parked_left > 0 && row < 12; ++row) {
+    const double side = rng.Bernoulli(0.5) ? 1 : -1;
+    double s = kRoadBehindEgo + rng.Uniform(-60, 40 * D * 0.4 + 80);
+    const int in_row = std::min(parked_left, rng.UniformInt(2, 6));
+    const bool reversed_row = rng.Bernoulli(0.3);
+    for (int k = 0; k < in_row; ++k) {
+      Vehicle v;
       v.behaviour = Behaviour::kParked;
-      const double side = rng.Bernoulli(0.5) ? 1 : -1;
-      double s = 0;
-      bool free = false;
-      for (int tries = 0; tries < 20 && !free; ++tries) {
-        s = kRoadBehindEgo + rng.Uniform(-60, 40 * D * 0.4 + 80);
-        free = free_start(side * kParkedOffset, s);
-      }
-      if (!free) continue;  // the kerb is full
-      lane_starts.push_back({side * kParkedOffset, s});
+      v.profile = CarProfile(rng);
+      v.size_wlh_m = VehicleSize(rng, v.profile);
+      v.intensity = rng.Uniform(5, 60);
       v.path = main;
-      v.start_s = s;
-      v.lateral_from_m = v.lateral_to_m = side * kParkedOffset;
-      v.yaw_offset_rad = rng.Normal(0, 0.04) + (rng.Bernoulli(0.3) ? M_PI : 0.0);
-      v.motion = Motion(0, {}, 1, 1, D);
-      v.size_wlh_m = CarSize(rng, VehicleKind::kCar);
-      w.vehicles.push_back(std::move(v));
-      continue;
+      v.start_s = s + 0.5 * v.size_wlh_m.y();
+      v.lateral_from_m = v.lateral_to_m = side * kParkedOffset + rng.Normal(0, 0.1);
+      v.yaw_offset_rad = rng.Normal(0, 0.03) + (reversed_row ? M_PI : 0.0);
+      s += v.size_wlh_m.y() +
+           rng.Uniform(around.parked_gap_min_m(), around.parked_gap_max_m());
+      if (!free_start(v.path, v.start_s, v.lateral_from_m, v.yaw_offset_rad, v.size_wlh_m)) {
+        continue;
+      }
+      --parked_left;
+      keep(std::move(v), Plan{0, {}, 1});
     }
+  }
+
+  for (int i = 0; i < num_vehicles - static_cast<int>(std::lround(config.parked_fraction() *
+                                                                  num_vehicles));
+       ++i) {
+    Vehicle v;
+    v.intensity = rng.Uniform(5, 70);
     v.kind = rng.Bernoulli(config.truck_fraction()) ? VehicleKind::kTruck : VehicleKind::kCar;
-    v.size_wlh_m = CarSize(rng, v.kind);
+    v.profile = v.kind == VehicleKind::kTruck ? Profile::kTruck : CarProfile(rng);
+    v.size_wlh_m = VehicleSize(rng, v.profile);
     const double u = rng.Uniform();
     if (u < 0.14 && !crossings.empty()) {
       const Crossing& c = crossings[rng.UniformInt(0, static_cast<int>(crossings.size()) - 1)];
@@ -378,8 +818,8 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
         v.path = TurnPath(main, c.main_s, dir, forward, (forward ? -1 : 1) * 0.5 * kLaneWidth);
         v.start_s = 80 - speed * t_pass;
       }
-      v.motion = Motion(speed, {}, 2, 3, D);
-      w.vehicles.push_back(std::move(v));
+      if (!free_start(v.path, v.start_s, 0, 0, v.size_wlh_m)) continue;
+      keep(std::move(v), Plan{speed, {}, 3});
       continue;
     }
     if (u < 0.32) {
@@ -389,10 +829,10 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
       v.lateral_from_m = v.lateral_to_m = -lane;
       v.start_s = main.length() - (kRoadBehindEgo + rng.Uniform(10, 40 * D + 40));
       const double speed = CruiseSpeed(rng);
-      std::vector<Motion::Target> targets;
-      if (rng.Bernoulli(0.3)) targets.push_back({rng.Uniform(0, D), rng.Uniform(0, speed)});
-      v.motion = Motion(speed, targets, 2, 3, D);
-      w.vehicles.push_back(std::move(v));
+      Plan plan{speed, {}, 3};
+      if (rng.Bernoulli(0.3)) plan.targets.push_back({rng.Uniform(0, D), rng.Uniform(0, speed)});
+      if (!free_start(v.path, v.start_s, v.lateral_from_m, 0, v.size_wlh_m)) continue;
+      keep(std::move(v), std::move(plan));
       continue;
     }
     // Same direction as the ego.
@@ -401,95 +841,221 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
     bool free = false;
     for (int tries = 0; tries < 20 && !free; ++tries) {
       s = kRoadBehindEgo + rng.Uniform(-70, 120);
-      free = free_start(lane, s);
+      free = free_start(main, s, lane, 0, v.size_wlh_m);
     }
     if (!free) continue;  // the lane is full
-    lane_starts.push_back({lane, s});
     v.path = main;
     v.start_s = s;
     v.lateral_from_m = v.lateral_to_m = lane;
     const double b = (u - 0.32) / 0.68;
+    Plan plan;
     if (b < 0.3) {
       v.behaviour = Behaviour::kCruise;
-      v.motion = Motion(CruiseSpeed(rng), {}, 2, 3, D);
+      plan = {CruiseSpeed(rng), {}, 3};
     } else if (b < 0.48) {
       v.behaviour = Behaviour::kAccelerate;
-      v.motion = Motion(rng.Uniform(0, 8), {{rng.Uniform(0, D * 0.5), rng.Uniform(12, 26)}},
-                        rng.Uniform(1.2, 3.0), 3, D);
+      plan = {rng.Uniform(0, 8), {{rng.Uniform(0, D * 0.5), rng.Uniform(12, 26)}}, 3};
     } else if (b < 0.66) {
       v.behaviour = Behaviour::kBrake;
-      v.motion = Motion(rng.Uniform(10, 25), {{rng.Uniform(0.5, D * 0.6), rng.Uniform(0, 4)}}, 2,
-                        rng.Uniform(1.5, 4.0), D);
+      plan = {rng.Uniform(10, 25), {{rng.Uniform(0.5, D * 0.6), rng.Uniform(0, 4)}},
+              rng.Uniform(1.5, 4.0)};
     } else if (b < 0.82) {
       v.behaviour = Behaviour::kStopAndGo;
-      std::vector<Motion::Target> targets;
       const double go = rng.Uniform(4, 10);
       bool moving = rng.Bernoulli(0.5);
       for (double t = rng.Uniform(0, 2); t < D; t += rng.Uniform(2.5, 5)) {
         moving = !moving;
-        targets.push_back({t, moving ? go : 0.0});
+        plan.targets.push_back({t, moving ? go : 0.0});
       }
-      v.motion = Motion(moving ? 0.0 : go, targets, 2.0, 3.0, D);
+      plan.v0 = moving ? 0.0 : go;
+      plan.decel = 3;
     } else {
       v.behaviour = Behaviour::kLaneChange;
       v.lateral_to_m = lane < -kLaneWidth ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
       v.lane_change_start_s = rng.Uniform(0, std::max(0.5, D - 3));
       v.lane_change_duration_s = rng.Uniform(3, 5);
-      v.motion = Motion(rng.Uniform(6, 20), {}, 2, 3, D);
+      plan = {rng.Uniform(6, 20), {}, 3};
     }
-    w.vehicles.push_back(std::move(v));
+    keep(std::move(v), std::move(plan));
   }
 
-  // Static structures beside the main road: every point of the footprint's outline stays clear
-  // of every road.
+  AddSurroundings(config, rng, &w);
+  AddPedestrians(config, rng, &w);
+  if (traffic.car_following()) {
+    w.emergency_stops = SimulateTraffic(traffic, D, plans, ego_plan, rng, &w);
+  }
+  return w;
+}
+
+namespace {
+
+void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
+  const Path& main = w->roads[0];
+  const SurroundingsConfig& c = config.surroundings();
+  // Every point of a footprint's outline stays clear of every road.
   auto clear_of_roads = [&](const Structure& st) {
-    const Eigen::Vector2d c = st.center_m.head<2>();
+    const Eigen::Vector2d centre = st.center_m.head<2>();
     const Eigen::Vector2d ax(std::cos(st.yaw_rad), std::sin(st.yaw_rad));
     const Eigen::Vector2d ay = LeftNormal(ax);
     const double hx = 0.5 * st.size_m.x(), hy = 0.5 * st.size_m.y();
     std::vector<Eigen::Vector2d> outline;
     for (double u = -hx; u <= hx + 1e-9; u += std::max(0.1, std::min(2.0, hx))) {
-      outline.push_back(c + u * ax + hy * ay);
-      outline.push_back(c + u * ax - hy * ay);
+      outline.push_back(centre + u * ax + hy * ay);
+      outline.push_back(centre + u * ax - hy * ay);
     }
-    for (size_t r = 0; r < w.roads.size(); ++r) {
+    for (size_t r = 0; r < w->roads.size(); ++r) {
       const double clearance = (r == 0 ? kMainHalfWidth : kLaneWidth) + 1.5;
       for (const Eigen::Vector2d& q : outline) {
-        if (w.roads[r].DistanceTo(q) < clearance) return false;
+        if (w->roads[r].DistanceTo(q) < clearance) return false;
       }
     }
     return true;
   };
+  auto near_crossing = [&](const Eigen::Vector2d& q, double within_m) {
+    for (size_t r = 1; r < w->roads.size(); ++r) {
+      if (w->roads[r].DistanceTo(q) < within_m) return true;
+    }
+    return false;
+  };
+  auto place = [&](Structure st, const Eigen::Vector2d& xy, double base_m = 0) {
+    st.center_m << xy, w->terrain.Height(xy.x(), xy.y()) + base_m + 0.5 * st.size_m.z();
+    return st;
+  };
+  auto add_if_clear = [&](const Structure& st) {
+    if (clear_of_roads(st)) w->structures.push_back(st);
+  };
+  const double kerb = c.kerb_height_m();
   for (double s = 20; s < main.length() - 20; s += rng.Uniform(8, 22)) {
     const Eigen::Vector2d p = main.PointAt(s);
     const Eigen::Vector2d t = main.TangentAt(s);
+    const Eigen::Vector2d n = LeftNormal(t);
     const double yaw = std::atan2(t.y(), t.x());
     for (double side : {-1.0, 1.0}) {
       const double kind = rng.Uniform();
       Structure st;
       st.yaw_rad = yaw;
-      st.intensity = rng.Uniform(10, 60);
-      if (kind < 0.5) {
+      st.intensity = rng.Uniform(8, 70);
+      if (kind < 0.6) {
         st.type = Structure::kBuilding;
         st.size_m = {rng.Uniform(8, 24), rng.Uniform(8, 18), rng.Uniform(4, 20)};
-        const double offset = kMainHalfWidth + 4 + 0.5 * st.size_m.y() + rng.Uniform(0, 6);
-        st.center_m << p + side * offset * LeftNormal(t), 0.5 * st.size_m.z();
-      } else if (kind < 0.62) {
+        const double offset = kBuildingLine + 0.5 * st.size_m.y() + rng.Uniform(0, 6);
+        add_if_clear(place(st, p + side * offset * n));
+      } else if (kind < 0.7) {
         st.type = Structure::kWall;
         st.size_m = {rng.Uniform(6, 18), 0.3, rng.Uniform(1.2, 3.0)};
-        st.center_m << p + side * (kMainHalfWidth + 3.5) * LeftNormal(t), 0.5 * st.size_m.z();
-      } else if (kind < 0.85) {
+        add_if_clear(place(st, p + side * kFenceLine * n));
+      } else if (kind < 0.88) {
         st.type = Structure::kPole;
         st.size_m = {0.3, 0.3, rng.Uniform(4, 8)};
-        st.intensity = rng.Uniform(40, 90);
-        st.center_m << p + side * (kMainHalfWidth + 2.2) * LeftNormal(t), 0.5 * st.size_m.z();
-      } else {
-        continue;
+        st.intensity = rng.Uniform(40, 150);
+        add_if_clear(place(st, p + side * kPoleLine * n, kerb));
       }
-      if (clear_of_roads(st)) w.structures.push_back(st);
     }
   }
-  return w;
+  // Fences: posts every 2.5 m and two rails, along stretches of 30 m.
+  for (double s0 = 20; s0 < main.length() - 50; s0 += 30) {
+    for (double side : {-1.0, 1.0}) {
+      if (!rng.Bernoulli(c.fence_probability())) continue;
+      const double height = rng.Uniform(1.0, 1.6);
+      const double intensity = rng.Uniform(15, 60);
+      for (double s = s0; s < s0 + 30; s += 2.5) {
+        const Eigen::Vector2d t = main.TangentAt(s + 1.25);
+        const Eigen::Vector2d n = LeftNormal(t);
+        const double yaw = std::atan2(t.y(), t.x());
+        Structure post;
+        post.type = Structure::kFence;
+        post.yaw_rad = yaw;
+        post.intensity = intensity;
+        post.size_m = {0.08, 0.08, height};
+        add_if_clear(place(post, main.PointAt(s) + side * kFenceLine * n));
+        for (double z : {0.35 * height, 0.9 * height}) {
+          Structure rail = post;
+          rail.size_m = {2.5, 0.05, 0.06};
+          add_if_clear(place(rail, main.PointAt(s + 1.25) + side * kFenceLine * n, z - 0.03));
+        }
+      }
+    }
+  }
+  // Vegetation between the sidewalk and the buildings: bushes, and trees with a trunk and a
+  // crown, as clusters of small boxes that the beams see through in places.
+  const double spacing = c.vegetation_per_100m() > 0 ? 100.0 / c.vegetation_per_100m() : 0;
+  for (double s = 15; spacing > 0 && s < main.length() - 15; s += rng.Uniform(0.5, 1.5) * spacing) {
+    for (double side : {-1.0, 1.0}) {
+      if (!rng.Bernoulli(0.5)) continue;
+      const Eigen::Vector2d t = main.TangentAt(s);
+      const Eigen::Vector2d centre =
+          main.PointAt(s) + side * rng.Uniform(kFenceLine + 0.6, kBuildingLine + 4.0) *
+                                LeftNormal(t);
+      const bool tree = rng.Bernoulli(0.4);
+      const double intensity = rng.Uniform(8, 25);
+      auto leaf = [&](double radius, double z_lo, double z_hi, double size_lo, double size_hi) {
+        Structure st;
+        st.type = Structure::kVegetation;
+        st.intensity = intensity * rng.Uniform(0.7, 1.3);
+        st.yaw_rad = rng.Uniform(-M_PI, M_PI);
+        const double a = rng.Uniform(-M_PI, M_PI), r = radius * std::sqrt(rng.Uniform());
+        st.size_m = {rng.Uniform(size_lo, size_hi), rng.Uniform(size_lo, size_hi),
+                     rng.Uniform(size_lo, size_hi)};
+        const Eigen::Vector2d xy = centre + r * Eigen::Vector2d(std::cos(a), std::sin(a));
+        add_if_clear(place(st, xy, rng.Uniform(z_lo, z_hi)));
+      };
+      if (tree) {
+        Structure trunk;
+        trunk.type = Structure::kVegetation;
+        trunk.intensity = intensity;
+        trunk.size_m = {0.3, 0.3, rng.Uniform(2.2, 3.2)};
+        add_if_clear(place(trunk, centre));
+        const double crown = trunk.size_m.z();
+        for (int k = rng.UniformInt(6, 10); k > 0; --k) leaf(1.8, crown - 0.3, crown + 2.0, 0.5, 1.2);
+      } else {
+        for (int k = rng.UniformInt(5, 9); k > 0; --k) leaf(1.2, 0.0, 0.6, 0.3, 0.9);
+      }
+    }
+  }
+  // Raised sidewalks behind the kerbs, in 2 m slabs that follow the terrain, open at crossings.
+  if (kerb > 0) {
+    for (double s = 1; s < main.length() - 1; s += 2) {
+      const Eigen::Vector2d t = main.TangentAt(s);
+      for (double side : {-1.0, 1.0}) {
+        const Eigen::Vector2d xy =
+            main.PointAt(s) + side * (kKerbLine + 0.5 * kSidewalkWidth) * LeftNormal(t);
+        if (near_crossing(xy, kLaneWidth + 6)) continue;
+        Structure slab;
+        slab.type = Structure::kKerb;
+        slab.intensity = 20;
+        slab.yaw_rad = std::atan2(t.y(), t.x());
+        slab.size_m = {2.02, kSidewalkWidth, kerb};
+        w->structures.push_back(place(slab, xy));
+      }
+    }
+  }
 }
+
+void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w) {
+  const Path& main = w->roads[0];
+  const double D = w->duration_s;
+  const double lo = kRoadBehindEgo - 60, hi = kRoadBehindEgo + 40 * D * 0.6 + 100;
+  const int count =
+      static_cast<int>(std::lround(config.traffic().pedestrians_per_100m() * (hi - lo) / 100));
+  for (int i = 0; i < count; ++i) {
+    Pedestrian p;
+    const double side = rng.Bernoulli(0.5) ? 1 : -1;
+    const Path walk = main.Offset(side * (kKerbLine + rng.Uniform(0.6, kSidewalkWidth - 0.6)));
+    const bool forward = rng.Bernoulli(0.5);
+    p.path = forward ? walk : walk.Reversed();
+    const double s = rng.Uniform(lo, hi);
+    p.start_s = forward ? s : p.path.length() - s;
+    p.speed_mps = rng.Bernoulli(0.15) ? 0.0 : rng.Uniform(0.8, 1.7);
+    p.sway_mps = p.speed_mps > 0 ? rng.Uniform(0.05, 0.3) : 0.0;
+    p.sway_period_s = rng.Uniform(4, 10);
+    p.phase = rng.Uniform(0, 2 * M_PI);
+    p.size_wlh_m = {rng.Uniform(0.5, 0.7), rng.Uniform(0.4, 0.6), rng.Uniform(1.5, 1.9)};
+    p.terrain = w->terrain;
+    p.ground_offset_m = config.surroundings().kerb_height_m();
+    w->pedestrians.push_back(std::move(p));
+  }
+}
+
+}  // namespace
 
 }  // namespace bevel::synthetic

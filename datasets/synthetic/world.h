@@ -1,7 +1,9 @@
-// One synthetic scene's world: roads (a curving main road with crossings), the ego's drive,
-// 10-40 other vehicles with varied motion, and static structures that occlude. Everything is a
-// deterministic function of (seed, scene index); positions are global, metres, on flat ground
-// (z = 0), and times are seconds from the scene's first sweep.
+// One synthetic scene's world: roads (a curving main road with crossings) on rolling terrain, the
+// ego's drive, 10-40 other vehicles of five shapes that follow each other (the intelligent driver
+// model, with jerk limits and slowing for curves), parked rows, pedestrians, and what stands
+// beside the road: buildings, walls, poles, fences, vegetation and raised sidewalks. Everything
+// is a deterministic function of (seed, scene index); positions are global, metres, and times
+// are seconds from the scene's first sweep.
 //
 //   World world = MakeWorld(config, /*scene_index=*/3);
 //   geometry::RigidTransform T_global_from_ego = world.ego.PoseAt(t_s);
@@ -34,6 +36,23 @@ class Rng {
 
  private:
   uint64_t state_;
+};
+
+// The ground's height: two long sinusoids whose slopes add up to at most the configured one
+// (all zero: flat at z = 0).
+struct Terrain {
+  double amplitude[2] = {0, 0}, kx[2] = {0, 0}, ky[2] = {0, 0}, phase[2] = {0, 0};
+  double Height(double x, double y) const;
+  Eigen::Vector2d Gradient(double x, double y) const;
+};
+
+// Positions along a path on a 10 ms grid from t = 0 (the traffic simulation's output);
+// extrapolated along the end slopes.
+struct Trace {
+  static constexpr double kStep = 0.01;
+  std::vector<double> s, lateral;
+  bool empty() const { return s.empty(); }
+  static double At(const std::vector<double>& x, double t_s);
 };
 
 // A dense polyline with arc length; extrapolated along its end tangents.
@@ -77,6 +96,9 @@ class Motion {
 };
 
 enum class VehicleKind { kCar, kTruck };
+// What the LiDAR sees of a vehicle; every profile but kTruck is a vehicle.car.
+enum class Profile { kSedan, kSuv, kVan, kPickup, kTruck };
+const char* ProfileName(Profile p);
 enum class Behaviour {
   kCruise,
   kAccelerate,
@@ -92,6 +114,7 @@ const char* BehaviourName(Behaviour b);
 
 struct Vehicle {
   VehicleKind kind = VehicleKind::kCar;
+  Profile profile = Profile::kSedan;
   Behaviour behaviour = Behaviour::kCruise;
   Eigen::Vector3d size_wlh_m{1.95, 4.6, 1.73};
   Path path;
@@ -103,6 +126,10 @@ struct Vehicle {
   double lane_change_start_s = 1e9, lane_change_duration_s = 4.0;
   double yaw_offset_rad = 0;  // parked cars stand a little askew
   double intensity = 30;      // paint reflectivity, 0..255
+  // When set (car-following traffic), the arc length and lateral offset over time; `motion`,
+  // `start_s` and the lane change then only describe what the driver wished.
+  Trace trace;
+  Terrain terrain;  // where the wheels stand
 
   Eigen::Vector2d PositionAt(double t_s) const;
   double YawAt(double t_s) const;
@@ -116,15 +143,32 @@ struct Ego {
   Path path;
   Motion motion;
   double start_s = 0;
+  Trace trace;  // as Vehicle::trace
+  Terrain terrain;
+  // The body around the ego frame's origin (the rear axle): nuScenes' Renault Zoe.
+  static constexpr double kLength = 4.08, kWidth = 1.73, kHeight = 1.56, kCentreAhead = 1.3;
+  double DistanceAt(double t_s) const;
+  // On terrain the pose pitches and rolls with the ground.
   geometry::RigidTransform PoseAt(double t_s) const;
 };
 
+// Someone walking along a sidewalk: an obstacle for the LiDAR, not annotated.
+struct Pedestrian {
+  Path path;
+  double start_s = 0, speed_mps = 1.3;
+  double sway_mps = 0.2, sway_period_s = 7, phase = 0;  // speeds vary a little
+  Eigen::Vector3d size_wlh_m{0.6, 0.5, 1.75};
+  Terrain terrain;
+  double ground_offset_m = 0;  // the sidewalk's kerb height
+  geometry::Box3d BoxAt(double t_s) const;
+};
+
 struct Structure {
-  enum Type { kBuilding, kWall, kPole } type = kBuilding;
+  enum Type { kBuilding, kWall, kPole, kFence, kVegetation, kKerb } type = kBuilding;
   Eigen::Vector3d center_m;  // z is half the height
   Eigen::Vector3d size_m;    // along its own x, y, z
   double yaw_rad = 0;
-  double intensity = 30;
+  double intensity = 30;  // reflectivity * 100
 };
 
 struct World {
@@ -134,7 +178,14 @@ struct World {
   Ego ego;
   std::vector<Vehicle> vehicles;
   std::vector<Structure> structures;
+  std::vector<Pedestrian> pedestrians;
+  Terrain terrain;
+  // Steps at which the car-following guard had to stop a vehicle dead to avoid an overlap.
+  int emergency_stops = 0;
 };
+
+// Whether two footprints (oriented rectangles in the plane) overlap.
+bool FootprintsOverlap(const geometry::Box3d& a, const geometry::Box3d& b);
 
 // The world of scene `scene_index` (0-based) of a config.
 World MakeWorld(const SyntheticConfig& config, int scene_index);
