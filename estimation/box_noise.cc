@@ -23,6 +23,10 @@ absl::Status ResolveNoiseConfig(NoiseConfig* c) {
           absl::StrCat("NoiseConfig.", f->name(), ": ", v, " must be finite and >= 0"));
     }
   }
+  if (c->occlusion_points() < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "NoiseConfig.occlusion_points: ", c->occlusion_points(), " must be at least 1"));
+  }
   if (c->temporal_correlation() >= 1) {
     return absl::InvalidArgumentError(absl::StrCat(
         "NoiseConfig.temporal_correlation: ", c->temporal_correlation(), " must be < 1"));
@@ -62,7 +66,7 @@ BoxNoise::Offsets BoxNoise::DrawOffsets(double d, NoiseRng& rng) const {
 }
 
 BoxState BoxNoise::PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_xy, const Offsets& o,
-                               NoiseRng& rng) const {
+                               double growth, NoiseRng& rng) const {
   const double s = config_.scale();
   const Eigen::Vector2d rel(box.x - ego_xy.x(), box.y - ego_xy.y());
   const double range = rel.norm();
@@ -95,7 +99,7 @@ BoxState BoxNoise::PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_x
   } else if (u < p_flip + p_side + config_.yaw_uniform_prob()) {
     dyaw = -M_PI + 2 * M_PI * rng.Uniform() - box.yaw;  // uniform absolute yaw
   } else {
-    dyaw = rng.Laplace(0, s * (config_.yaw_base_rad() + config_.yaw_per_m() * d));
+    dyaw = rng.Laplace(0, growth * s * (config_.yaw_base_rad() + config_.yaw_per_m() * d));
   }
   out.yaw = geometry::WrapToPi(box.yaw + dyaw);
   return out;
@@ -104,7 +108,7 @@ BoxState BoxNoise::PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_x
 BoxState BoxNoise::Perturb(const BoxState& box, const Eigen::Vector2d& ego_xy,
                            NoiseRng& rng) const {
   const double d = std::max(std::hypot(box.x - ego_xy.x(), box.y - ego_xy.y()), 1.0);
-  return PerturbWith(box, ego_xy, DrawOffsets(d, rng), rng);
+  return PerturbWith(box, ego_xy, DrawOffsets(d, rng), 1.0, rng);
 }
 
 Track BoxNoise::Apply(const Track& truth, int64_t window_id) const {
@@ -130,7 +134,17 @@ Track BoxNoise::Apply(const Track& truth, int64_t window_id) const {
       o.height = loc + rho * (previous.height - loc) + keep * (o.height - loc);
     }
     previous = o;
-    out[k].box = PerturbWith(b, truth[k].ego_xy, o, rng);
+    // Occluded targets: the same draws, grown.
+    double growth = 1.0;
+    if (config_.occlusion_gain() > 0 && truth[k].num_lidar_pts >= 0) {
+      growth += config_.occlusion_gain() *
+                (1.0 - std::min(1.0, truth[k].num_lidar_pts / config_.occlusion_points()));
+    }
+    const double loc = config_.height_loc_m() * config_.scale();
+    const Offsets grown = growth == 1.0 ? o
+                                        : Offsets{growth * o.depth, growth * o.lateral,
+                                                  loc + growth * (o.height - loc)};
+    out[k].box = PerturbWith(b, truth[k].ego_xy, grown, growth, rng);
   }
   return out;
 }

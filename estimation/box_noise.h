@@ -43,8 +43,9 @@ class BoxNoise {
     double depth, lateral, height;
   };
   Offsets DrawOffsets(double d, NoiseRng& rng) const;
+  // `growth` scales the yaw error (the offsets come grown).
   BoxState PerturbWith(const BoxState& box, const Eigen::Vector2d& ego_xy, const Offsets& o,
-                       NoiseRng& rng) const;
+                       double growth, NoiseRng& rng) const;
   NoiseConfig config_;
 };
 

@@ -47,6 +47,7 @@ absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
     frame.ego_xy = nuscenes::VectorToEgo(origin - final_origin, **final_ego).head<2>();
     frame.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
                  box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+    frame.num_lidar_pts = nusc.sample_annotations()[a].num_lidar_pts;
     track.push_back(frame);
   }
   return track;

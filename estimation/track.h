@@ -24,6 +24,9 @@ struct TrackFrame {
   int64_t timestamp_us = 0;
   Eigen::Vector2d ego_xy = Eigen::Vector2d::Zero();  // this frame's ego origin
   BoxState box;
+  // The annotation's num_lidar_pts (-1: unknown). Only the box-noise simulation reads it, to
+  // make errors grow as a target is occluded; no estimator or model input does.
+  int32_t num_lidar_pts = -1;
 };
 
 using Track = std::vector<TrackFrame>;

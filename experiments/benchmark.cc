@@ -246,11 +246,48 @@ absl::Status Run() {
     }
   }
 
+  // The second noise mode: every method again, on the same windows, under the other boxes.
+  std::string second_md;
+  if (config.has_second_noise()) {
+    progress(absl::StrCat("every method again under the second box-noise mode, on ", test));
+    ex::ExperimentConfig second = config;
+    *second.mutable_noise() = config.second_noise();
+    BEVEL_ASSIGN_OR_RETURN(auto second_results,
+                           ex::EvaluateBaselines(*nusc, index, second, test));
+    for (uint64_t seed : seeds) {
+      ex::ExperimentConfig seed_config = second;
+      seed_config.mutable_train()->set_seed(seed);
+      seed_config.clear_train_seeds();
+      BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(
+          *nusc, index, seed_config, absl::StrCat(out, "/seed_", seed, "/checkpoint.pt"), test,
+          ModelName(seed), &second_results));
+    }
+    const std::string dir = absl::StrCat(out, "/second_noise");
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+    const bevel::estimation::Report second_report =
+        ex::EvaluateMethods(second_results, methods, second);
+    BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+        second_report, second_results, second,
+        absl::StrCat("bevel benchmark, second box-noise mode: ", config.data().version(), " ",
+                     test),
+        dir, "", absl::StrCat("## The noise\n\n```\n", bevel::ToTextProto(config.second_noise()),
+                              "```\n")));
+    second_md = absl::StrCat("\nUnder the second box-noise mode (detector-like), against ",
+                             second_report.reference, ":");
+    for (const bevel::estimation::PairedDifference& d : second_report.paired) {
+      if (d.method.rfind(ex::kModelName, 0) != 0) continue;
+      absl::StrAppendFormat(&second_md, " %s %+.3f m/s [%+.3f, %+.3f] (%s);", d.method,
+                            d.mean_mps, d.ci.lo, d.ci.hi, d.Verdict());
+    }
+    second_md += " see second_noise/report.md.\n";
+  }
+
   progress(absl::StrFormat("detector transfer on %s with the model of seed %d", test, seeds[0]));
   const std::string transfer_dir = absl::StrCat(out, "/transfer");
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(transfer_dir));
-  const bevel::nuscenes::Results detections =
-      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector());
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results detections,
+      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(transfer_dir, "/detections.json"),
                                                    bevel::nuscenes::ResultsToJson(detections)));
   ex::ExperimentConfig transfer_config = config;
@@ -275,7 +312,7 @@ absl::Status Run() {
                       config.eval_split()) +
           seed_json + ", " + ex::TransferJson(transfer) +
           absl::StrFormat(", \"seconds\": %.0f", elapsed()),
-      absl::StrCat("## About this run\n\n", header, "\n", seed_md, "\n",
+      absl::StrCat("## About this run\n\n", header, "\n", seed_md, second_md, "\n",
                    ex::TransferMarkdown(transfer),
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
                                    "half of the test instances, scored on the other half.\n",

@@ -64,8 +64,9 @@ absl::Status Run() {
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
   std::fprintf(stderr, "[6/6 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
-  const bevel::nuscenes::Results detections =
-      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector());
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results detections,
+      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/detections.json"),
                                                    bevel::nuscenes::ResultsToJson(detections)));
   BEVEL_ASSIGN_OR_RETURN(auto transfer,

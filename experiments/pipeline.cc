@@ -61,6 +61,9 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   FillScalarDefaults(&config);
   BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
+  if (config.has_second_noise()) {
+    BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_second_noise()));
+  }
   BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
   learning::InputConfig& input = *config.mutable_input();
   if (input.has_num_frames() && input.num_frames() != config.windows().num_frames()) {

@@ -82,7 +82,10 @@ cc_library(
         ":synthetic_proto",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:results",
         "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//tools/base:status_macros",
     ],
 )

@@ -41,3 +41,28 @@ cc_binary(
         "//third_party:benchmark_main",
     ],
 )
+
+cc_test(
+    name = "world_test",
+    size = "small",
+    srcs = ["world_test.cc"],
+    deps = [
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:world",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
+    name = "synthetic_detector_test",
+    size = "medium",
+    srcs = ["synthetic_detector_test.cc"],
+    deps = [
+        "//datasets/nuscenes:labels",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:synthetic_detector",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)

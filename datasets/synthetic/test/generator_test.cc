@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/labels.h"
@@ -83,8 +84,11 @@ TEST_F(TinyDatasetTest, TheReaderLoadsEveryTableAndPointFile) {
     EXPECT_GT(cloud.size(), 20000u);
     EXPECT_LT(cloud.size(), 45000u);
   }
-  EXPECT_EQ(lidar, 2 * 71);
-  EXPECT_EQ(n.sample_data().size(), 2u * (71 + 6 * 8));
+  // About 7 intervals of 10 sweeps plus the first per scene; keyframe jitter and lost sweeps
+  // move the count a little.
+  EXPECT_GE(lidar, 2 * 66);
+  EXPECT_LE(lidar, 2 * 76);
+  EXPECT_EQ(n.sample_data().size(), lidar + 2u * 6 * 8);
   EXPECT_EQ(n.ego_poses().size(), n.sample_data().size());
   // Scene names and the version cannot be taken for real nuScenes.
   EXPECT_EQ(nuscenes::OfficialSplitOf(n.scenes()[0].name), "");
@@ -122,16 +126,22 @@ TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
         EXPECT_TRUE(first == last || t2 - t1 > (first != a && last != a ? 3.0 : 1.5));
         continue;
       }
-      const Eigen::Vector2d chord = (v.PositionAt(t2) - v.PositionAt(t1)) / (t2 - t1);
-      EXPECT_NEAR(label.x(), chord.x(), 1e-6);
-      EXPECT_NEAR(label.y(), chord.y(), 1e-6);
-      EXPECT_NEAR(label.z(), 0.0, 1e-9);
+      // Labels carry an annotator's jitter: the chord of the labels is the true chord plus
+      // the difference of two jitters over the time between.
+      const Eigen::Vector3d true_chord =
+          (v.BoxAt(t2).center_m - v.BoxAt(t1).center_m) / (t2 - t1);
+      const LabelConfig& jitter = config.labels();
+      const double tol_xy = 5 * std::sqrt(2.0) * jitter.center_jitter_m() / (t2 - t1) + 1e-6;
+      const double tol_z = 5 * std::sqrt(2.0) * jitter.height_jitter_m() / (t2 - t1) + 1e-6;
+      EXPECT_NEAR(label.x(), true_chord.x(), tol_xy);
+      EXPECT_NEAR(label.y(), true_chord.y(), tol_xy);
+      EXPECT_NEAR(label.z(), true_chord.z(), tol_z);
       double a_max = 0;
       for (double s = t1; s < t2; s += 0.01) {
         a_max = std::max(a_max, (v.VelocityAt(s + 0.01) - v.VelocityAt(s)).norm() / 0.01);
       }
       const double err = (label.head<2>() - v.VelocityAt(t)).norm();
-      EXPECT_LE(err, a_max * std::max(t - t1, t2 - t) + 0.01)
+      EXPECT_LE(err, a_max * std::max(t - t1, t2 - t) + tol_xy * std::sqrt(2.0) + 0.01)
           << BehaviourName(v.behaviour) << " at t=" << t;
       errors.push_back(err);
       ++checked;
@@ -141,6 +151,98 @@ TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
   std::sort(errors.begin(), errors.end());
   std::printf("box_velocity vs true velocity: %d labels, median %.3f m/s, max %.3f m/s; %d NaN\n",
               checked, errors[errors.size() / 2], errors.back(), nan);
+}
+
+double Std(const std::vector<double>& x) {
+  double mean = 0, m2 = 0;
+  for (double v : x) mean += v / x.size();
+  for (double v : x) m2 += (v - mean) * (v - mean) / (x.size() - 1);
+  return std::sqrt(m2);
+}
+
+TEST_F(TinyDatasetTest, LabelJitterHasTheConfiguredSpread) {
+  // Each annotation is the simulated box plus an annotator's error: centre offsets and yaw
+  // differences have the configured standard deviations (about 200 draws each: the estimate is
+  // within 20 % with room to spare).
+  const nuscenes::NuScenes& n = *nusc_;
+  const SyntheticConfig config = Tiny();
+  std::vector<World> worlds;
+  for (int s = 0; s < config.num_scenes(); ++s) worlds.push_back(MakeWorld(config, s));
+  std::vector<double> dxy, dz, dyaw_deg;
+  for (size_t i = 0; i < n.instances().size(); ++i) {
+    const auto [scene, vehicle] = report_->instance_vehicle[i];
+    const Vehicle& v = worlds[scene].vehicles[vehicle];
+    const int64_t t0_us = n.samples()[n.SceneSamples(scene)[0]].timestamp_us;
+    for (int32_t a : n.InstanceAnnotations(static_cast<int32_t>(i))) {
+      const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
+      const double t = 1e-6 * static_cast<double>(n.samples()[ann.sample].timestamp_us - t0_us);
+      const geometry::Box3d truth = v.BoxAt(t);
+      dxy.push_back(ann.translation[0] - truth.center_m.x());
+      dxy.push_back(ann.translation[1] - truth.center_m.y());
+      dz.push_back(ann.translation[2] - truth.center_m.z());
+      dyaw_deg.push_back(geometry::WrapToPi(geometry::YawOf(ann.rotation) - truth.yaw_rad()) *
+                         180 / M_PI);
+    }
+  }
+  ASSERT_GT(dxy.size(), 150u);
+  const LabelConfig& c = config.labels();
+  EXPECT_NEAR(Std(dxy), c.center_jitter_m(), 0.2 * c.center_jitter_m());
+  // z also moves with the instance's height jitter (half the height's relative change).
+  EXPECT_GT(Std(dz), 0.8 * c.height_jitter_m());
+  EXPECT_LT(Std(dz), 1.2 * std::hypot(c.height_jitter_m(), 0.5 * 1.7 * c.size_jitter()));
+  EXPECT_NEAR(Std(dyaw_deg), c.yaw_jitter_deg(), 0.2 * c.yaw_jitter_deg());
+  std::printf("label jitter: centre %.3f m, height %.3f m, yaw %.2f deg (%zu annotations)\n",
+              Std(dxy), Std(dz), Std(dyaw_deg), dz.size());
+}
+
+TEST_F(TinyDatasetTest, TimestampsHaveTheConfiguredJitter) {
+  // LIDAR_TOP sweeps come every 50 ms with the configured jitter (a lost sweep leaves a 100 ms
+  // gap); keyframe intervals vary around 0.5 s, and so does the number of sweeps between them.
+  const nuscenes::NuScenes& n = *nusc_;
+  const TimingConfig& c = Tiny().timing();
+  std::vector<double> period_error_us, keyframe_gap_s;
+  std::set<int> sweeps_between;
+  for (int32_t scene = 0; scene < static_cast<int32_t>(n.scenes().size()); ++scene) {
+    std::vector<std::pair<int64_t, bool>> lidar;  // timestamp, keyframe
+    for (int32_t sample : n.SceneSamples(scene)) {
+      for (size_t i = 0; i < n.sample_data().size(); ++i) {
+        const nuscenes::SampleData& sd = n.sample_data()[i];
+        if (sd.sample == sample && n.SensorOf(sd).channel == "LIDAR_TOP") {
+          lidar.push_back({sd.timestamp_us, sd.is_key_frame});
+        }
+      }
+    }
+    std::sort(lidar.begin(), lidar.end());
+    int64_t last_key = -1;
+    int since_key = 0;
+    for (size_t i = 0; i < lidar.size(); ++i) {
+      if (i > 0) {
+        const int64_t dt = lidar[i].first - lidar[i - 1].first;
+        ASSERT_GT(dt, 25'000);
+        ASSERT_LT(dt, 160'000);
+        if (dt < 75'000) period_error_us.push_back(static_cast<double>(dt - 50'000));
+      }
+      if (lidar[i].second) {
+        if (last_key >= 0) {
+          keyframe_gap_s.push_back(1e-6 * static_cast<double>(lidar[i].first - last_key));
+          sweeps_between.insert(since_key);
+        }
+        last_key = lidar[i].first;
+        since_key = 0;
+      } else {
+        ++since_key;
+      }
+    }
+  }
+  ASSERT_GT(period_error_us.size(), 100u);
+  EXPECT_NEAR(Std(period_error_us), c.sweep_period_jitter_us(), 0.2 * c.sweep_period_jitter_us());
+  ASSERT_EQ(keyframe_gap_s.size(), 14u);
+  double mean_gap = 0;
+  for (double g : keyframe_gap_s) mean_gap += g / keyframe_gap_s.size();
+  EXPECT_NEAR(mean_gap, 0.5, 0.03);
+  EXPECT_GT(Std(keyframe_gap_s), 0.3 * c.keyframe_jitter_s());
+  EXPECT_LT(Std(keyframe_gap_s), 3.0 * c.keyframe_jitter_s() + 0.01);
+  EXPECT_GT(sweeps_between.size(), 1u) << "the number of sweeps between keyframes never varies";
 }
 
 TEST_F(TinyDatasetTest, NumLidarPointsCountsPointsInTheBox) {

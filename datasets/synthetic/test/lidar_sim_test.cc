@@ -39,6 +39,10 @@ LidarConfig ExactLidar() {
   c.set_range_noise_std_m(0);
   c.set_dropout_near(0);
   c.set_dropout_far(0);
+  c.set_dropout_dark(0);
+  c.set_mixed_return_probability(0);
+  c.set_write_no_returns(false);
+  c.set_ego_body(false);
   return c;
 }
 
@@ -98,23 +102,27 @@ TEST(LidarSimTest, CarShowsOnlyTheFacesThatLookAtTheSensor) {
   const Vehicle& car = w.vehicles[0];
   const geometry::Box3d box = car.BoxAt(0.5);
   const double hl = 0.5 * box.size_wlh_m[1], hw = 0.5 * box.size_wlh_m[0];
-  int on_car = 0, on_back = 0, on_top = 0;
+  int on_car = 0, on_back = 0, on_top = 0, on_mirrors = 0;
   for (const Eigen::Vector3d& p : GlobalPoints(sweep)) {
     const Eigen::Vector3d q = p - Eigen::Vector3d(12, 0, 0);  // car frame (yaw 0)
-    if (std::abs(q.x()) > hl + 1e-3 || std::abs(q.y()) > hw + 1e-3 || q.z() < 0.05) continue;
+    // The box, and the mirrors that stand 0.12 m out of it.
+    if (std::abs(q.x()) > hl + 1e-3 || std::abs(q.y()) > hw + 0.13 || q.z() < 0.05) continue;
     ++on_car;
-    // Never the front face (it faces away) nor the sides (the sensor is between them).
+    // Never the front face (it faces away); the sides only where a mirror stands out (the
+    // sensor is between the sides).
     EXPECT_LT(q.x(), hl - 1e-3) << q.transpose();
-    EXPECT_LT(std::abs(q.y()), hw - 1e-3) << q.transpose();
-    const bool back = q.x() < -hl + 1e-3 || std::abs(q.x() - (-0.06 * 4.6 - 0.275 * 4.6)) < 1e-3;
-    const bool top = std::abs(q.z() - 0.55 * 1.7) < 1e-3 || std::abs(q.z() - 1.7) < 1e-3;
-    on_back += back;
-    on_top += top && !back;
-    EXPECT_TRUE(back || top) << "a point on a face that looks away: " << q.transpose();
+    if (std::abs(q.y()) >= hw - 1e-3) {
+      ++on_mirrors;
+      EXPECT_GT(q.z(), 0.4) << "a side point below the mirrors: " << q.transpose();
+      continue;
+    }
+    on_back += q.x() < -hl + 1e-3;
+    on_top += q.z() > 0.5 * box.size_wlh_m[2] && q.x() > -hl + 0.05;
   }
   EXPECT_EQ(on_car, sweep.points_per_vehicle[0]);
   EXPECT_GT(on_back, 10);
-  EXPECT_GT(on_top, 0);  // roof and bonnet, seen at grazing angles from 1.84 m
+  EXPECT_GT(on_top, 0);  // roof, boot and bonnet, seen at grazing angles from 1.84 m
+  EXPECT_GT(on_mirrors, 0);  // a car's points are not its box
 }
 
 TEST(LidarSimTest, OccludedCarGetsNoPointsAndLowVisibility) {
@@ -139,24 +147,37 @@ TEST(LidarSimTest, SweepLooksLikeLidarTop) {
   World w = EmptyWorld();
   Raycaster caster(w);
   Rng rng(1);
-  const LidarSweep sweep = SimulateSweep(w, LidarConfig(), Lidar(), 0.5, &caster, &rng);
+  const LidarConfig config;  // the defaults: every firing written, the ego's body in the way
+  const LidarSweep sweep = SimulateSweep(w, config, Lidar(), 0.5, &caster, &rng);
   const size_t n = sweep.points.size() / 5;
-  ASSERT_GT(n, 10000u);
-  int rings[32] = {0};
+  ASSERT_EQ(n, 32u * config.azimuth_steps());
+  int rings[32] = {0}, ground[32] = {0}, body = 0;
   for (size_t i = 0; i < n; ++i) {
     const float* p = &sweep.points[5 * i];
-    // Empty world: every return is ground, 1.84 m below the sensor, within range noise.
-    EXPECT_NEAR(p[2], -1.84023, 0.1);
     EXPECT_GE(p[3], 0);
     EXPECT_LE(p[3], 255);
     EXPECT_EQ(p[3], std::round(p[3]));
     ASSERT_GE(p[4], 0);
     ASSERT_LT(p[4], 32);
     ++rings[static_cast<int>(p[4])];
+    const double range = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+    if (range == 0) continue;  // no return
+    if (std::abs(p[2] + 1.84023) > 0.2) {
+      // Empty world: what is not ground is the ego's roof and bonnet (and mixed returns at
+      // their edges, between them and the ground), all within 5.5 m.
+      ++body;
+      EXPECT_LT(range, 5.5);
+      continue;
+    }
+    ++ground[static_cast<int>(p[4])];
   }
-  // Downward beams hit the ground; upward beams (the top 8 of 32) see nothing here.
-  EXPECT_GT(rings[0], 1000);
-  EXPECT_EQ(rings[31], 0);
+  for (int b = 0; b < 32; ++b) EXPECT_EQ(rings[b], config.azimuth_steps()) << "ring " << b;
+  // The ego's body hides much of the lowest beam's ground, little of the middle ones', as in
+  // the real keyframe; upward beams (the top 8 of 32) see nothing here.
+  EXPECT_GT(body, 1000);
+  EXPECT_LT(ground[0], 0.5 * ground[12]);
+  EXPECT_GT(ground[12], 800);
+  EXPECT_EQ(ground[31], 0);
 }
 
 TEST(LidarSimTest, SensorMovesDuringTheSweep) {

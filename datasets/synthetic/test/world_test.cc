@@ -1,0 +1,121 @@
+#include "datasets/synthetic/world.h"
+
+#include <cmath>
+#include <cstdio>
+
+#include "datasets/synthetic/presets.h"
+#include "gtest/gtest.h"
+
+namespace bevel::synthetic {
+namespace {
+
+// The ego's footprint at t (its body is ahead of the rear axle, the frame's origin).
+geometry::Box3d EgoBox(const World& w, double t) {
+  const geometry::RigidTransform pose = w.ego.PoseAt(t);
+  const double yaw = geometry::YawOf(pose.rotation());
+  geometry::Box3d box;
+  box.center_m = pose.translation() + Ego::kCentreAhead *
+                                          Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0);
+  box.size_wlh_m = {Ego::kWidth, Ego::kLength, Ego::kHeight};
+  box.rotation = geometry::QuaternionFromYaw(yaw);
+  return box;
+}
+
+// Overlapping pairs of footprints (the vehicles' and the ego's) over all sweeps of a world.
+int Overlaps(const World& w) {
+  int overlaps = 0;
+  for (double t = 0; t <= w.duration_s + 0.6; t += 0.05) {
+    std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
+    for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
+    for (size_t i = 0; i < boxes.size(); ++i) {
+      for (size_t j = i + 1; j < boxes.size(); ++j) overlaps += FootprintsOverlap(boxes[i], boxes[j]);
+    }
+  }
+  return overlaps;
+}
+
+TEST(WorldTest, NoTwoVehiclesOverlapAtAnySweep) {
+  // The mini preset's ten worlds, every sweep, every pair (the ego included).
+  const SyntheticConfig config = *PresetConfig("mini", 1);
+  int stops = 0, steps = 0;
+  for (int scene = 0; scene < config.num_scenes(); ++scene) {
+    const World w = MakeWorld(config, scene);
+    EXPECT_EQ(Overlaps(w), 0) << w.scene_name;
+    stops += w.emergency_stops;
+    steps += static_cast<int>(w.vehicles.size() * (w.duration_s + 3) / Trace::kStep);
+  }
+  // The guard is a last resort: car-following itself keeps the gaps.
+  EXPECT_LT(stops, 0.002 * steps) << stops << " emergency stops in " << steps << " steps";
+  std::printf("%d emergency stops in %d vehicle steps\n", stops, steps);
+}
+
+TEST(WorldTest, WithoutCarFollowingVehiclesDriveThroughEachOther) {
+  // The check above can fail: blind to each other, the same worlds' vehicles do overlap.
+  SyntheticConfig config = *PresetConfig("mini", 1);
+  config.mutable_traffic()->set_car_following(false);
+  int overlaps = 0;
+  for (int scene = 0; scene < config.num_scenes(); ++scene) overlaps += Overlaps(MakeWorld(config, scene));
+  EXPECT_GT(overlaps, 0);
+}
+
+TEST(WorldTest, DriversBrakeAndAccelerateWithinHumanLimitsAndNobodyHoldsOneSpeed) {
+  const SyntheticConfig config = *PresetConfig("mini", 1);
+  const TrafficConfig& c = config.traffic();
+  int moving = 0, steady = 0, over_limit = 0, samples = 0;
+  double hardest_brake = 0;
+  for (int scene = 0; scene < config.num_scenes(); ++scene) {
+    const World w = MakeWorld(config, scene);
+    for (const Vehicle& v : w.vehicles) {
+      if (v.parked()) continue;
+      ASSERT_FALSE(v.trace.empty());
+      // Speeds along the path, 0.1 s apart.
+      std::vector<double> speed;
+      for (double t = 0; t + 0.1 <= w.duration_s; t += 0.1) {
+        speed.push_back((Trace::At(v.trace.s, t + 0.1) - Trace::At(v.trace.s, t)) / 0.1);
+      }
+      double lo = 1e9, hi = -1e9, mean = 0;
+      for (double s : speed) {
+        lo = std::min(lo, s);
+        hi = std::max(hi, s);
+        mean += s / speed.size();
+      }
+      if (mean < 0.5) continue;
+      ++moving;
+      steady += hi - lo < 0.05 * mean;  // within 5 % the whole scene
+      for (size_t k = 1; k < speed.size(); ++k) {
+        const double a = (speed[k] - speed[k - 1]) / 0.1;
+        ++samples;
+        over_limit += a < -c.max_decel_mps2() - 0.5 || a > 3.0;
+        hardest_brake = std::min(hardest_brake, a);
+      }
+    }
+  }
+  ASSERT_GT(moving, 50);
+  EXPECT_LT(steady, 0.1 * moving) << steady << " of " << moving << " hold one speed";
+  // Only the guard's rare emergency stops exceed what drivers do.
+  EXPECT_LT(over_limit, 0.001 * samples);
+  std::printf("%d moving vehicles, %d at one speed; hardest braking %.1f m/s^2\n", moving, steady,
+              hardest_brake);
+}
+
+TEST(WorldTest, TerrainSlopesAreBoundedAndTheEgoRidesOnThem) {
+  const SyntheticConfig config = *PresetConfig("mini", 1);
+  const World w = MakeWorld(config, 0);
+  double steepest = 0, highest = 0;
+  for (double t = 0; t <= w.duration_s; t += 0.5) {
+    const geometry::RigidTransform pose = w.ego.PoseAt(t);
+    const Eigen::Vector3d p = pose.translation();
+    EXPECT_NEAR(p.z(), w.terrain.Height(p.x(), p.y()), 1e-9);
+    steepest = std::max(steepest, w.terrain.Gradient(p.x(), p.y()).norm());
+    highest = std::max(highest, std::abs(p.z()));
+    // The body's up axis is the ground's normal.
+    const Eigen::Vector2d g = w.terrain.Gradient(p.x(), p.y());
+    EXPECT_NEAR(pose.rotation().col(2).dot(Eigen::Vector3d(-g.x(), -g.y(), 1).normalized()), 1,
+                1e-9);
+  }
+  EXPECT_LE(steepest, config.surroundings().max_slope() + 1e-9);
+  EXPECT_GT(highest, 0.05);  // not flat
+}
+
+}  // namespace
+}  // namespace bevel::synthetic
