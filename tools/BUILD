@@ -56,3 +56,14 @@ cc_binary(
         "//tools/base:status_macros",
     ],
 )
+
+cc_binary(
+    name = "keyframe_stats",
+    srcs = ["keyframe_stats.cc"],
+    deps = [
+        "//datasets/synthetic:keyframe_stats",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:status_macros",
+    ],
+)

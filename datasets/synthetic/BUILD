@@ -89,3 +89,15 @@ cc_library(
         "//tools/base:status_macros",
     ],
 )
+
+cc_library(
+    name = "keyframe_stats",
+    srcs = ["keyframe_stats.cc"],
+    hdrs = ["keyframe_stats.h"],
+    deps = [
+        "//datasets/nuscenes:point_cloud",
+        "//third_party:absl",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)

@@ -179,6 +179,33 @@ TEST(BoxNoiseTest, DeterministicPerWindowAndCorrelatedMode) {
   EXPECT_NEAR(sxy / sxx, 0.8, 0.03);
 }
 
+TEST(BoxNoiseTest, OcclusionGrowsTheErrorsOfTargetsWithFewPoints) {
+  // The same draws (same window), one frame with no lidar point and one with plenty: the
+  // lateral error (a target straight ahead: its y) grows by 1 + gain, and not at all from
+  // occlusion_points on; unknown counts (-1) are not grown.
+  Track ahead = MakeTrack([](double) { return Eigen::Vector2d(15, 0); }, 6);
+  NoiseConfig c = Noise();
+  c.set_occlusion_gain(1.5);
+  c.set_occlusion_points(60);
+  const BoxNoise plain(Noise()), grown(c);
+  for (int w = 0; w < 50; ++w) {
+    for (TrackFrame& f : ahead) f.num_lidar_pts = 0;
+    const Track hidden = grown.Apply(ahead, w);
+    const Track base = plain.Apply(ahead, w);
+    for (size_t k = 0; k < ahead.size(); ++k) {
+      EXPECT_NEAR(hidden[k].box.y, 2.5 * base[k].box.y, 1e-9 + 1e-9 * std::abs(base[k].box.y));
+    }
+    for (TrackFrame& f : ahead) f.num_lidar_pts = 120;
+    const Track seen = grown.Apply(ahead, w);
+    for (TrackFrame& f : ahead) f.num_lidar_pts = -1;
+    const Track unknown = grown.Apply(ahead, w);
+    for (size_t k = 0; k < ahead.size(); ++k) {
+      EXPECT_EQ(seen[k].box.y, base[k].box.y);
+      EXPECT_EQ(unknown[k].box.y, base[k].box.y);
+    }
+  }
+}
+
 TEST(EstimatorsTest, FiniteDifferenceIsExactOnConstantVelocity) {
   const Track t = MakeTrack([](double s) { return Eigen::Vector2d(5 + 7 * s, -3 + 2 * s); });
   const Eigen::Vector2d v = FiniteDifference(t);

@@ -66,3 +66,17 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "keyframe_stats_test",
+    size = "small",
+    srcs = ["keyframe_stats_test.cc"],
+    data = ["@shared//:fixtures"],
+    deps = [
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:keyframe_stats",
+        "//datasets/synthetic:presets",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)
