@@ -78,6 +78,10 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   EXPECT_EQ(bench.train_seeds_size(), 3);
   EXPECT_EQ(bench.data().synthetic_preset(), "bench");
   EXPECT_TRUE(bench.lidar_baselines());
+  // The detector-like second noise mode; training keeps the default.
+  EXPECT_EQ(bench.second_noise().temporal_correlation(), 0.8);
+  EXPECT_EQ(bench.second_noise().occlusion_gain(), 1.5);
+  EXPECT_EQ(bench.noise().occlusion_gain(), 0);
   EXPECT_EQ(ToTextProto(bench.model()), ToTextProto(demo.model()));
   EXPECT_EQ(ToTextProto(bench.input()), ToTextProto(demo.input()));
   ExperimentConfig twin = Load("bench_lidar_prior.textproto");

@@ -35,7 +35,12 @@ model {
 train { epochs: 2 batch_size: 8 accumulation_steps: 1 }
 # tiny has few val windows; this tests the mechanics
 eval_split: "train"
-transfer { thresholds_m: [5] finetune_epochs: 2 }
+# The synthetic detector misses and scores low the occluded targets; this tests the mechanics,
+# so it sees them all.
+transfer {
+  thresholds_m: [5] finetune_epochs: 2 min_score: 0.05
+  synthetic_detector { miss_probability: 0 occlusion_gain: 0 }
+}
 )txt",
                                                {{"DATAROOT", absl::StrCat(tmp, "/data")}});
   ASSERT_OK(WriteFileAtomically(path, text));
