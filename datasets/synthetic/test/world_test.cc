@@ -21,10 +21,11 @@ geometry::Box3d EgoBox(const World& w, double t) {
   return box;
 }
 
-// Overlapping pairs of footprints (the vehicles' and the ego's) over all sweeps of a world.
-int Overlaps(const World& w) {
+// Overlapping pairs of footprints (the vehicles' and the ego's) every 10 ms of a world, so at
+// every sweep whatever its timestamp's jitter.
+int Overlaps(const World& w, double step_s = 0.01) {
   int overlaps = 0;
-  for (double t = 0; t <= w.duration_s + 0.6; t += 0.05) {
+  for (double t = 0; t <= w.duration_s + 0.6; t += step_s) {
     std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
     for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
     for (size_t i = 0; i < boxes.size(); ++i) {
@@ -54,7 +55,9 @@ TEST(WorldTest, WithoutCarFollowingVehiclesDriveThroughEachOther) {
   SyntheticConfig config = *PresetConfig("mini", 1);
   config.mutable_traffic()->set_car_following(false);
   int overlaps = 0;
-  for (int scene = 0; scene < config.num_scenes(); ++scene) overlaps += Overlaps(MakeWorld(config, scene));
+  for (int scene = 0; scene < config.num_scenes(); ++scene) {
+    overlaps += Overlaps(MakeWorld(config, scene), 0.05);
+  }
   EXPECT_GT(overlaps, 0);
 }
 
