@@ -2,7 +2,8 @@
 # the learning code reuses.
 load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 
-package(default_visibility = ["//visibility:public"])
+# Visible to this layer and the layers above it only (//:BUILD names them).
+package(default_visibility = ["//:estimation_and_above"])
 
 bevel_cc_proto(
     name = "estimation_proto",

@@ -1,7 +1,8 @@
 # Experiment binaries: hermetic runs from text-proto configs, each writing a run directory.
 load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 
-package(default_visibility = ["//visibility:public"])
+# Visible to this layer and the layers above it only (//:BUILD names them).
+package(default_visibility = ["//:experiments_and_above"])
 
 exports_files(glob(["configs/*.textproto"]))
 
@@ -222,5 +223,44 @@ cc_binary(
         "//tools/base:cli",
         "//tools/base:file",
         "//tools/base:status_macros",
+    ],
+)
+
+# The model's and the keyframe stream's costs on the demo and paper configs (they read those
+# configs, so they live here). Not tests: tools/run_benchmarks.sh, or
+# bazel run -c opt //experiments:model_benchmark (or :keyframe_stream_benchmark).
+cc_binary(
+    name = "model_benchmark",
+    srcs = ["model_benchmark.cc"],
+    data = [":configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":experiment_proto",
+        "//learning:learning_config",
+        "//learning:model",
+        "//third_party:benchmark_main",
+        "//third_party:libtorch",
+        "//tools/base:parallel",
+        "//tools/base:textproto",
+    ],
+)
+
+cc_binary(
+    name = "keyframe_stream_benchmark",
+    srcs = ["keyframe_stream_benchmark.cc"],
+    data = [":configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":experiment_proto",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//learning:learning_config",
+        "//learning:window_dataset",
+        "//third_party:absl",
+        "//third_party:benchmark_main",
+        "//tools/base:file",
+        "//tools/base:textproto",
     ],
 )

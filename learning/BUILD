@@ -3,7 +3,8 @@
 # packages use the torch-free trainer.h, predictor.h and window_dataset.h.
 load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 
-package(default_visibility = ["//visibility:public"])
+# Visible to this layer and the layers above it only (//:BUILD names them).
+package(default_visibility = ["//:learning_and_above"])
 
 bevel_cc_proto(
     name = "learning_proto",
@@ -123,43 +124,5 @@ cc_library(
         "//third_party:eigen",
         "//third_party:libtorch",
         "//tools/base:parallel",
-    ],
-)
-
-# Not a test: tools/run_benchmarks.sh, or bazel run -c opt //learning:model_benchmark
-cc_binary(
-    name = "model_benchmark",
-    srcs = ["model_benchmark.cc"],
-    data = ["//experiments:configs"],
-    tags = ["benchmark"],
-    deps = [
-        ":learning_config",
-        ":model",
-        "//experiments:experiment_proto",
-        "//third_party:benchmark_main",
-        "//third_party:libtorch",
-        "//tools/base:parallel",
-        "//tools/base:textproto",
-    ],
-)
-
-# Not a test: bazel run -c opt //learning:keyframe_stream_benchmark
-cc_binary(
-    name = "keyframe_stream_benchmark",
-    srcs = ["keyframe_stream_benchmark.cc"],
-    data = ["//experiments:configs"],
-    tags = ["benchmark"],
-    deps = [
-        ":learning_config",
-        ":window_dataset",
-        "//datasets/nuscenes:nuscenes",
-        "//datasets/nuscenes:windows",
-        "//datasets/synthetic:generator",
-        "//datasets/synthetic:presets",
-        "//experiments:experiment_proto",
-        "//third_party:absl",
-        "//third_party:benchmark_main",
-        "//tools/base:file",
-        "//tools/base:textproto",
     ],
 )

@@ -2,7 +2,8 @@
 # labels, camera visibility, official splits and training windows.
 load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 
-package(default_visibility = ["//visibility:public"])
+# Visible to this layer and the layers above it only (//:BUILD names them).
+package(default_visibility = ["//:datasets_and_above"])
 
 SIMDJSON_COPTS = [
     "-mavx2",

@@ -2,7 +2,8 @@
 # and the generator that writes a complete dataroot (bevel's built-in dataset).
 load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 
-package(default_visibility = ["//visibility:public"])
+# Visible to this layer and the layers above it only (//:BUILD names them).
+package(default_visibility = ["//:datasets_and_above"])
 
 # Ray casting is the hot loop; keep it optimized in fastbuild tests too.
 HOT_COPTS = ["-O2"]

@@ -1,7 +1,8 @@
 # BEV tensors and target crops (SPEC.md sections 4 and 5), and their pictures.
 load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 
-package(default_visibility = ["//visibility:public"])
+# Visible to this layer and the layers above it only (//:BUILD names them).
+package(default_visibility = ["//:perception_and_above"])
 
 bevel_cc_proto(
     name = "bev_proto",

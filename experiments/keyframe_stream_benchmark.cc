@@ -1,7 +1,7 @@
 // What a streamed keyframe costs when it is not held (InputConfig.keyframe_memory_mib > 0):
 // reading and decoding its BEV from the cache and accumulating and tiling its crop sweeps, at
 // the paper's grid, on the synthetic tiny dataset (generated once into $TMPDIR).
-//   bazel run -c opt //learning:keyframe_stream_benchmark
+//   bazel run -c opt //experiments:keyframe_stream_benchmark
 #include <cstdio>
 #include <cstdlib>
 

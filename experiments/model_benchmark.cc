@@ -1,7 +1,7 @@
 // Speed of the TemporalVelocityPredictor on this machine's CPU, for the CPU (demo) and the
 // paper configurations: inference per window, training windows per second, and the saving
 // from encoding each keyframe's full BEV once when several targets share it.
-//   tools/run_benchmarks.sh, or bazel run -c opt //learning:model_benchmark
+//   tools/run_benchmarks.sh, or bazel run -c opt //experiments:model_benchmark
 #include <torch/torch.h>
 
 #include "benchmark/benchmark.h"
