@@ -531,6 +531,74 @@ struct Plan {
   double decel = 2.5;
 };
 
+constexpr double kWanderTau = 6.0;  // s, the wish speed's time constant
+
+// The speed `g` wishes at `t`: its plan's target, wandering, and no faster than the sharpest
+// curve within the next 3 s (at least 15 m) allows. Draws once from `rng`.
+double WishSpeed(const TrafficConfig& c, double t, double wander_kick, Rng& rng, Agent* agent) {
+  Agent& g = *agent;
+  while (g.next_wish < g.wish.size() && g.wish[g.next_wish].from_s <= t) {
+    g.wish_speed = g.wish[g.next_wish++].speed_mps;
+  }
+  g.wander += -g.wander / kWanderTau * Trace::kStep + wander_kick * rng.Normal();
+  double v_des = g.wish_speed * std::clamp(1 + g.wander, 0.5, 1.5);
+  const double ds = g.path->length() / std::max<size_t>(1, g.curvature.size() - 1);
+  const int last = static_cast<int>(g.curvature.size()) - 1;
+  const int k0 = std::clamp(static_cast<int>(g.s / ds), 0, last);
+  const int k1 = std::clamp(static_cast<int>((g.s + std::max(15.0, 3 * g.v)) / ds), k0, last);
+  double kappa = 0;
+  for (int k = k0; k <= k1; ++k) kappa = std::max(kappa, g.curvature[k]);
+  if (kappa > 1e-4) v_des = std::min(v_des, std::sqrt(c.max_lateral_accel_mps2() / kappa));
+  return v_des;
+}
+
+// The intelligent driver model's acceleration: the free-road term, then the interaction with
+// the leader (whose gap it also carries forward by one step).
+double IdmAcceleration(const TrafficConfig& c, double v_des, Agent* agent) {
+  Agent& g = *agent;
+  double a;
+  if (g.v <= v_des) {
+    a = v_des > 0.05 ? g.accel * (1 - std::pow(g.v / v_des, 4)) : 0.0;
+  } else {
+    a = -g.decel * std::min(1.0, (g.v - v_des) / 2.0);
+  }
+  if (std::isfinite(g.gap)) {
+    const double s_star =
+        c.standstill_gap_m() +
+        std::max(0.0, g.v * g.headway_s +
+                          g.v * (g.v - g.leader_speed) / (2 * std::sqrt(g.accel * g.decel)));
+    a -= g.accel * std::pow(s_star / std::max(g.gap, 0.1), 2);
+    g.gap -= (g.v - g.leader_speed) * Trace::kStep;
+  }
+  return std::clamp(a, -c.max_decel_mps2(), g.accel);
+}
+
+// Drivers change their acceleration at a limited rate; braking builds faster than it eases.
+double JerkLimited(const TrafficConfig& c, double a, double wanted, double dt) {
+  const double da = wanted - a;
+  return a + (da > 0 ? std::min(da, c.max_jerk_mps3() * dt)
+                     : std::max(da, -c.max_brake_jerk_mps3() * dt));
+}
+
+// Whether agent `i` may move to `proposed`: checked with a margin, so that the yaw the
+// annotations take from the trace cannot close the last centimetres.
+bool Clear(const std::vector<Agent>& agents, size_t i, const geometry::Box3d& proposed) {
+  const Agent& g = agents[i];
+  geometry::Box3d inflated = proposed;
+  inflated.size_wlh_m[0] += 0.15;
+  inflated.size_wlh_m[1] += 0.15;
+  for (size_t j = 0; j < agents.size(); ++j) {
+    if (j == i) continue;
+    const Agent& o = agents[j];
+    const double reach = 0.5 * (g.length + o.length) + 0.5 * (g.width + o.width);
+    if ((o.footprint.center_m - proposed.center_m).head<2>().squaredNorm() > reach * reach) {
+      continue;
+    }
+    if (FootprintsOverlap(inflated, o.footprint)) return false;
+  }
+  return true;
+}
+
 // Runs every moving vehicle and the ego together from t = 0 to `duration_s` and writes their
 // traces. Returns the number of emergency stops (steps at which the guard held a vehicle).
 int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector<Plan>& plans,
@@ -591,8 +659,7 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
     s.reserve(n);
     lat.reserve(n);
   }
-  const double wander_tau = 6.0;
-  const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / wander_tau);
+  const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / kWanderTau);
   int stops = 0;
   for (int step = 0; step < n; ++step) {
     const double t = step * dt;
@@ -610,40 +677,8 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
     for (size_t i = 0; i < agents.size(); ++i) {
       Agent& g = agents[i];
       if (g.parked) continue;
-      while (g.next_wish < g.wish.size() && g.wish[g.next_wish].from_s <= t) {
-        g.wish_speed = g.wish[g.next_wish++].speed_mps;
-      }
-      g.wander += -g.wander / wander_tau * dt + wander_kick * rng.Normal();
-      double v_des = g.wish_speed * std::clamp(1 + g.wander, 0.5, 1.5);
-      // Slow for the sharpest curve within the next 3 s (at least 15 m).
-      const double ds = g.path->length() / std::max<size_t>(1, g.curvature.size() - 1);
-      const int k0 = std::clamp(static_cast<int>(g.s / ds), 0,
-                                static_cast<int>(g.curvature.size()) - 1);
-      const int k1 = std::clamp(static_cast<int>((g.s + std::max(15.0, 3 * g.v)) / ds), k0,
-                                static_cast<int>(g.curvature.size()) - 1);
-      double kappa = 0;
-      for (int k = k0; k <= k1; ++k) kappa = std::max(kappa, g.curvature[k]);
-      if (kappa > 1e-4) v_des = std::min(v_des, std::sqrt(c.max_lateral_accel_mps2() / kappa));
-      // The model: free-road term, then the interaction with the leader.
-      double a_free;
-      if (g.v <= v_des) {
-        a_free = v_des > 0.05 ? g.accel * (1 - std::pow(g.v / v_des, 4)) : 0.0;
-      } else {
-        a_free = -g.decel * std::min(1.0, (g.v - v_des) / 2.0);
-      }
-      double a_cmd = a_free;
-      if (std::isfinite(g.gap)) {
-        const double s_star =
-            c.standstill_gap_m() +
-            std::max(0.0, g.v * g.headway_s +
-                              g.v * (g.v - g.leader_speed) / (2 * std::sqrt(g.accel * g.decel)));
-        a_cmd -= g.accel * std::pow(s_star / std::max(g.gap, 0.1), 2);
-        g.gap -= (g.v - g.leader_speed) * dt;
-      }
-      a_cmd = std::clamp(a_cmd, -c.max_decel_mps2(), g.accel);
-      const double da = a_cmd - g.a;
-      g.a += da > 0 ? std::min(da, c.max_jerk_mps3() * dt)
-                    : std::max(da, -c.max_brake_jerk_mps3() * dt);
+      const double v_des = WishSpeed(c, t, wander_kick, rng, &g);
+      g.a = JerkLimited(c, g.a, IdmAcceleration(c, v_des, &g), dt);
       double v_new = g.v + g.a * dt;
       if (v_new < 0) {
         v_new = 0;
@@ -656,21 +691,7 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
         lat_new = LateralAt(g, u_new);
       }
       const geometry::Box3d proposed = Footprint(g, s_new, lat_new, (lat_new - g.lateral) / dt);
-      // Checked with a margin, so that the yaw the annotations take from the trace cannot
-      // close the last centimetres.
-      geometry::Box3d inflated = proposed;
-      inflated.size_wlh_m[0] += 0.15;
-      inflated.size_wlh_m[1] += 0.15;
-      bool clear = true;
-      for (size_t j = 0; j < agents.size() && clear; ++j) {
-        if (j == i) continue;
-        const Agent& o = agents[j];
-        const double reach = 0.5 * (g.length + o.length) + 0.5 * (g.width + o.width);
-        if ((o.footprint.center_m - proposed.center_m).head<2>().squaredNorm() > reach * reach) {
-          continue;
-        }
-        clear = !FootprintsOverlap(inflated, o.footprint);
-      }
+      const bool clear = Clear(agents, i, proposed);
       if (!clear) {
         // The guard: a vehicle that would touch another stops where it is.
         g.v = g.a = 0;
@@ -705,186 +726,246 @@ geometry::Box3d StartFootprint(const Path& path, double s, double lateral, doubl
 void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w);
 void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w);
 
-}  // namespace
+// The wish speeds of the same-direction behaviours: one factory each. Each draws from `rng` in
+// a fixed order (the world of a seed depends on it).
+Plan CruisePlan(Rng& rng) { return {CruiseSpeed(rng), {}, 3}; }
 
-World MakeWorld(const SyntheticConfig& config, int scene_index) {
-  Rng rng(SplitMix64(SplitMix64(config.seed()) ^ static_cast<uint64_t>(scene_index)));
-  World w;
-  w.scene_name = absl::StrFormat("synthetic-%s-%04d", config.preset(), scene_index + 1);
-  w.duration_s = 0.05 * config.sweeps_per_keyframe() * (config.keyframes_per_scene() - 1);
-  const double D = w.duration_s;
-  const TrafficConfig& traffic = config.traffic();
+Plan AcceleratePlan(Rng& rng, double D) {
+  return {rng.Uniform(0, 8), {{rng.Uniform(0, D * 0.5), rng.Uniform(12, 26)}}, 3};
+}
 
-  std::vector<double> mids;
-  const double ego_v0 = rng.Uniform(config.min_ego_speed_mps(), config.max_ego_speed_mps());
-  const Path main = MakeMainRoad(rng, kRoadBehindEgo + 40 * D + 300, &mids);
-  w.roads.push_back(main);
-  std::vector<Crossing> crossings;
-  for (double s : mids) {
-    if (!rng.Bernoulli(0.75)) continue;
-    const Eigen::Vector2d n = LeftNormal(main.TangentAt(s));
-    w.roads.push_back(StraightPath(main.PointAt(s) - 90 * n, n, 180));
-    crossings.push_back({s, static_cast<int>(w.roads.size()) - 1});
+Plan BrakePlan(Rng& rng, double D) {
+  return {rng.Uniform(10, 25), {{rng.Uniform(0.5, D * 0.6), rng.Uniform(0, 4)}},
+          rng.Uniform(1.5, 4.0)};
+}
+
+Plan StopAndGoPlan(Rng& rng, double D) {
+  Plan plan;
+  const double go = rng.Uniform(4, 10);
+  bool moving = rng.Bernoulli(0.5);
+  for (double t = rng.Uniform(0, 2); t < D; t += rng.Uniform(2.5, 5)) {
+    moving = !moving;
+    plan.targets.push_back({t, moving ? go : 0.0});
   }
-  w.terrain = MakeTerrain(rng, config.surroundings().max_slope());
+  plan.v0 = moving ? 0.0 : go;
+  plan.decel = 3;
+  return plan;
+}
+
+// A lane change to the other same-direction lane, somewhere in the scene.
+Plan LaneChangePlan(Rng& rng, double D, double lane, Vehicle* v) {
+  v->lateral_to_m = lane < -kLaneWidth ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
+  v->lane_change_start_s = rng.Uniform(0, std::max(0.5, D - 3));
+  v->lane_change_duration_s = rng.Uniform(3, 5);
+  return {rng.Uniform(6, 20), {}, 3};
+}
+
+// Builds one world: roads, the ego, then the vehicles, each kind by its own factory, every
+// start kept clear of the others; then the surroundings and the traffic simulation.
+class WorldBuilder {
+ public:
+  WorldBuilder(const SyntheticConfig& config, int scene_index)
+      : config_(config),
+        rng_(SplitMix64(SplitMix64(config.seed()) ^ static_cast<uint64_t>(scene_index))) {
+    w_.scene_name = absl::StrFormat("synthetic-%s-%04d", config.preset(), scene_index + 1);
+    w_.duration_s = 0.05 * config.sweeps_per_keyframe() * (config.keyframes_per_scene() - 1);
+    D_ = w_.duration_s;
+  }
+
+  World Build() {
+    const double ego_v0 = rng_.Uniform(config_.min_ego_speed_mps(), config_.max_ego_speed_mps());
+    AddRoads();
+    AddEgo(ego_v0);
+    const int num_vehicles = rng_.UniformInt(config_.min_cars(), config_.max_cars());
+    const int parked = static_cast<int>(std::lround(config_.parked_fraction() * num_vehicles));
+    AddParkedRows(parked);
+    for (int i = 0; i < num_vehicles - parked; ++i) AddMovingVehicle();
+    AddSurroundings(config_, rng_, &w_);
+    AddPedestrians(config_, rng_, &w_);
+    if (config_.traffic().car_following()) {
+      w_.emergency_stops = SimulateTraffic(config_.traffic(), D_, plans_, ego_plan_, rng_, &w_);
+    }
+    return std::move(w_);
+  }
+
+ private:
+  void AddRoads() {
+    std::vector<double> mids;
+    main_ = MakeMainRoad(rng_, kRoadBehindEgo + 40 * D_ + 300, &mids);
+    w_.roads.push_back(main_);
+    for (double s : mids) {
+      if (!rng_.Bernoulli(0.75)) continue;
+      const Eigen::Vector2d n = LeftNormal(main_.TangentAt(s));
+      w_.roads.push_back(StraightPath(main_.PointAt(s) - 90 * n, n, 180));
+      crossings_.push_back({s, static_cast<int>(w_.roads.size()) - 1});
+    }
+    w_.terrain = MakeTerrain(rng_, config_.surroundings().max_slope());
+  }
 
   // The ego, in the right lane; it sometimes stops for a while.
-  w.ego.path = main.Offset(-0.5 * kLaneWidth);
-  w.ego.start_s = kRoadBehindEgo;
-  w.ego.terrain = w.terrain;
-  Plan ego_plan{ego_v0, {}, 2.5};
-  if (rng.Bernoulli(0.3) && D > 6) {
-    const double t_stop = rng.Uniform(2, D - 4);
-    ego_plan.targets.push_back({t_stop, rng.Uniform(0, 2)});
-    ego_plan.targets.push_back({t_stop + rng.Uniform(2, 4), ego_v0});
+  void AddEgo(double v0) {
+    w_.ego.path = main_.Offset(-0.5 * kLaneWidth);
+    w_.ego.start_s = kRoadBehindEgo;
+    w_.ego.terrain = w_.terrain;
+    ego_plan_ = Plan{v0, {}, 2.5};
+    if (rng_.Bernoulli(0.3) && D_ > 6) {
+      const double t_stop = rng_.Uniform(2, D_ - 4);
+      ego_plan_.targets.push_back({t_stop, rng_.Uniform(0, 2)});
+      ego_plan_.targets.push_back({t_stop + rng_.Uniform(2, 4), v0});
+    }
+    w_.ego.motion = Motion(v0, ego_plan_.targets, 1.5, 2.5, D_);
+    starts_.push_back(StartFootprint(w_.ego.path, w_.ego.start_s, 0, 0, Ego::kLength,
+                                     Ego::kWidth, Ego::kCentreAhead, 0.5));
   }
-  w.ego.motion = Motion(ego_v0, ego_plan.targets, 1.5, 2.5, D);
 
   // Every start is clear of every other by a metre (the ego included), so that the traffic
-  // starts without contact.
-  std::vector<geometry::Box3d> starts{StartFootprint(w.ego.path, w.ego.start_s, 0, 0,
-                                                     Ego::kLength, Ego::kWidth,
-                                                     Ego::kCentreAhead, 0.5)};
-  auto free_start = [&](const Path& path, double s, double lateral, double yaw_offset,
-                        const Eigen::Vector3d& size_wlh) {
+  // starts without contact; a clear start is taken.
+  bool TakeStart(const Path& path, double s, double lateral, double yaw_offset,
+                 const Eigen::Vector3d& size_wlh) {
     const geometry::Box3d box =
         StartFootprint(path, s, lateral, yaw_offset, size_wlh.y(), size_wlh.x(), 0, 0.5);
-    for (const geometry::Box3d& other : starts) {
+    for (const geometry::Box3d& other : starts_) {
       if (FootprintsOverlap(box, other)) return false;
     }
-    starts.push_back(box);
+    starts_.push_back(box);
     return true;
-  };
-  std::vector<Plan> plans;
-  auto keep = [&](Vehicle v, Plan plan) {
-    v.terrain = w.terrain;
-    v.motion = Motion(plan.v0, plan.targets, 2.0, plan.decel, D);
-    w.vehicles.push_back(std::move(v));
-    plans.push_back(std::move(plan));
-  };
+  }
+
+  void Keep(Vehicle v, Plan plan) {
+    v.terrain = w_.terrain;
+    v.motion = Motion(plan.v0, plan.targets, 2.0, plan.decel, D_);
+    w_.vehicles.push_back(std::move(v));
+    plans_.push_back(std::move(plan));
+  }
 
   // Parked rows at the kerb, bumper to bumper.
-  const int num_vehicles = rng.UniformInt(config.min_cars(), config.max_cars());
-  int parked_left = static_cast<int>(std::lround(config.parked_fraction() * num_vehicles));
-  const SurroundingsConfig& around = config.surroundings();
-  for (int row = 0; parked_left > 0 && row < 12; ++row) {
-    const double side = rng.Bernoulli(0.5) ? 1 : -1;
-    double s = kRoadBehindEgo + rng.Uniform(-60, 40 * D * 0.4 + 80);
-    const int in_row = std::min(parked_left, rng.UniformInt(2, 6));
-    const bool reversed_row = rng.Bernoulli(0.3);
-    for (int k = 0; k < in_row; ++k) {
-      Vehicle v;
-      v.behaviour = Behaviour::kParked;
-      v.profile = CarProfile(rng);
-      v.size_wlh_m = VehicleSize(rng, v.profile);
-      v.intensity = rng.Uniform(5, 60);
-      v.path = main;
-      v.start_s = s + 0.5 * v.size_wlh_m.y();
-      v.lateral_from_m = v.lateral_to_m = side * kParkedOffset + rng.Normal(0, 0.1);
-      v.yaw_offset_rad = rng.Normal(0, 0.03) + (reversed_row ? M_PI : 0.0);
-      s += v.size_wlh_m.y() +
-           rng.Uniform(around.parked_gap_min_m(), around.parked_gap_max_m());
-      if (!free_start(v.path, v.start_s, v.lateral_from_m, v.yaw_offset_rad, v.size_wlh_m)) {
-        continue;
+  void AddParkedRows(int parked_left) {
+    const SurroundingsConfig& around = config_.surroundings();
+    for (int row = 0; parked_left > 0 && row < 12; ++row) {
+      const double side = rng_.Bernoulli(0.5) ? 1 : -1;
+      double s = kRoadBehindEgo + rng_.Uniform(-60, 40 * D_ * 0.4 + 80);
+      const int in_row = std::min(parked_left, rng_.UniformInt(2, 6));
+      const bool reversed_row = rng_.Bernoulli(0.3);
+      for (int k = 0; k < in_row; ++k) {
+        Vehicle v;
+        v.behaviour = Behaviour::kParked;
+        v.profile = CarProfile(rng_);
+        v.size_wlh_m = VehicleSize(rng_, v.profile);
+        v.intensity = rng_.Uniform(5, 60);
+        v.path = main_;
+        v.start_s = s + 0.5 * v.size_wlh_m.y();
+        v.lateral_from_m = v.lateral_to_m = side * kParkedOffset + rng_.Normal(0, 0.1);
+        v.yaw_offset_rad = rng_.Normal(0, 0.03) + (reversed_row ? M_PI : 0.0);
+        s += v.size_wlh_m.y() +
+             rng_.Uniform(around.parked_gap_min_m(), around.parked_gap_max_m());
+        if (!TakeStart(v.path, v.start_s, v.lateral_from_m, v.yaw_offset_rad, v.size_wlh_m)) {
+          continue;
+        }
+        --parked_left;
+        Keep(std::move(v), Plan{0, {}, 1});
       }
-      --parked_left;
-      keep(std::move(v), Plan{0, {}, 1});
     }
   }
 
-  for (int i = 0; i < num_vehicles - static_cast<int>(std::lround(config.parked_fraction() *
-                                                                  num_vehicles));
-       ++i) {
+  void AddMovingVehicle() {
     Vehicle v;
-    v.intensity = rng.Uniform(5, 70);
-    v.kind = rng.Bernoulli(config.truck_fraction()) ? VehicleKind::kTruck : VehicleKind::kCar;
-    v.profile = v.kind == VehicleKind::kTruck ? Profile::kTruck : CarProfile(rng);
-    v.size_wlh_m = VehicleSize(rng, v.profile);
-    const double u = rng.Uniform();
-    if (u < 0.14 && !crossings.empty()) {
-      const Crossing& c = crossings[rng.UniformInt(0, static_cast<int>(crossings.size()) - 1)];
-      const Eigen::Vector2d n = LeftNormal(main.TangentAt(c.main_s));
-      const Eigen::Vector2d dir = rng.Bernoulli(0.5) ? n : Eigen::Vector2d(-n);
-      const double speed = rng.Uniform(5, 12);
-      const double t_pass = rng.Uniform(0, D);
-      if (rng.Bernoulli(0.5)) {
-        v.behaviour = Behaviour::kCrossing;
-        const Eigen::Vector2d centre = main.PointAt(c.main_s);
-        v.path = StraightPath(centre - 90 * dir, dir, 180).Offset(-0.5 * kLaneWidth);
-        v.start_s = 90 - speed * t_pass;
-      } else {
-        v.behaviour = Behaviour::kTurn;
-        const bool forward = rng.Bernoulli(0.5);
-        v.path = TurnPath(main, c.main_s, dir, forward, (forward ? -1 : 1) * 0.5 * kLaneWidth);
-        v.start_s = 80 - speed * t_pass;
-      }
-      if (!free_start(v.path, v.start_s, 0, 0, v.size_wlh_m)) continue;
-      keep(std::move(v), Plan{speed, {}, 3});
-      continue;
+    v.intensity = rng_.Uniform(5, 70);
+    v.kind = rng_.Bernoulli(config_.truck_fraction()) ? VehicleKind::kTruck : VehicleKind::kCar;
+    v.profile = v.kind == VehicleKind::kTruck ? Profile::kTruck : CarProfile(rng_);
+    v.size_wlh_m = VehicleSize(rng_, v.profile);
+    const double u = rng_.Uniform();
+    if (u < 0.14 && !crossings_.empty()) {
+      AddCrossingOrTurning(std::move(v));
+    } else if (u < 0.32) {
+      AddOncoming(std::move(v));
+    } else {
+      AddSameDirection(std::move(v), (u - 0.32) / 0.68);
     }
-    if (u < 0.32) {
-      v.behaviour = Behaviour::kOncoming;
-      const double lane = rng.Bernoulli(0.6) ? 0.5 * kLaneWidth : 1.5 * kLaneWidth;
-      v.path = main.Reversed();
-      v.lateral_from_m = v.lateral_to_m = -lane;
-      v.start_s = main.length() - (kRoadBehindEgo + rng.Uniform(10, 40 * D + 40));
-      const double speed = CruiseSpeed(rng);
-      Plan plan{speed, {}, 3};
-      if (rng.Bernoulli(0.3)) plan.targets.push_back({rng.Uniform(0, D), rng.Uniform(0, speed)});
-      if (!free_start(v.path, v.start_s, v.lateral_from_m, 0, v.size_wlh_m)) continue;
-      keep(std::move(v), std::move(plan));
-      continue;
+  }
+
+  // Along a crossing road, straight over the main road or turning onto it.
+  void AddCrossingOrTurning(Vehicle v) {
+    const Crossing& c = crossings_[rng_.UniformInt(0, static_cast<int>(crossings_.size()) - 1)];
+    const Eigen::Vector2d n = LeftNormal(main_.TangentAt(c.main_s));
+    const Eigen::Vector2d dir = rng_.Bernoulli(0.5) ? n : Eigen::Vector2d(-n);
+    const double speed = rng_.Uniform(5, 12);
+    const double t_pass = rng_.Uniform(0, D_);
+    if (rng_.Bernoulli(0.5)) {
+      v.behaviour = Behaviour::kCrossing;
+      const Eigen::Vector2d centre = main_.PointAt(c.main_s);
+      v.path = StraightPath(centre - 90 * dir, dir, 180).Offset(-0.5 * kLaneWidth);
+      v.start_s = 90 - speed * t_pass;
+    } else {
+      v.behaviour = Behaviour::kTurn;
+      const bool forward = rng_.Bernoulli(0.5);
+      v.path = TurnPath(main_, c.main_s, dir, forward, (forward ? -1 : 1) * 0.5 * kLaneWidth);
+      v.start_s = 80 - speed * t_pass;
     }
-    // Same direction as the ego.
-    const double lane = rng.Bernoulli(0.5) ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
+    if (!TakeStart(v.path, v.start_s, 0, 0, v.size_wlh_m)) return;
+    Keep(std::move(v), Plan{speed, {}, 3});
+  }
+
+  void AddOncoming(Vehicle v) {
+    v.behaviour = Behaviour::kOncoming;
+    const double lane = rng_.Bernoulli(0.6) ? 0.5 * kLaneWidth : 1.5 * kLaneWidth;
+    v.path = main_.Reversed();
+    v.lateral_from_m = v.lateral_to_m = -lane;
+    v.start_s = main_.length() - (kRoadBehindEgo + rng_.Uniform(10, 40 * D_ + 40));
+    const double speed = CruiseSpeed(rng_);
+    Plan plan{speed, {}, 3};
+    if (rng_.Bernoulli(0.3)) plan.targets.push_back({rng_.Uniform(0, D_), rng_.Uniform(0, speed)});
+    if (!TakeStart(v.path, v.start_s, v.lateral_from_m, 0, v.size_wlh_m)) return;
+    Keep(std::move(v), std::move(plan));
+  }
+
+  // Same direction as the ego; `b` in [0, 1) picks the behaviour.
+  void AddSameDirection(Vehicle v, double b) {
+    const double lane = rng_.Bernoulli(0.5) ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
     double s = 0;
     bool free = false;
     for (int tries = 0; tries < 20 && !free; ++tries) {
-      s = kRoadBehindEgo + rng.Uniform(-70, 120);
-      free = free_start(main, s, lane, 0, v.size_wlh_m);
+      s = kRoadBehindEgo + rng_.Uniform(-70, 120);
+      free = TakeStart(main_, s, lane, 0, v.size_wlh_m);
     }
-    if (!free) continue;  // the lane is full
-    v.path = main;
+    if (!free) return;  // the lane is full
+    v.path = main_;
     v.start_s = s;
     v.lateral_from_m = v.lateral_to_m = lane;
-    const double b = (u - 0.32) / 0.68;
     Plan plan;
     if (b < 0.3) {
       v.behaviour = Behaviour::kCruise;
-      plan = {CruiseSpeed(rng), {}, 3};
+      plan = CruisePlan(rng_);
     } else if (b < 0.48) {
       v.behaviour = Behaviour::kAccelerate;
-      plan = {rng.Uniform(0, 8), {{rng.Uniform(0, D * 0.5), rng.Uniform(12, 26)}}, 3};
+      plan = AcceleratePlan(rng_, D_);
     } else if (b < 0.66) {
       v.behaviour = Behaviour::kBrake;
-      plan = {rng.Uniform(10, 25), {{rng.Uniform(0.5, D * 0.6), rng.Uniform(0, 4)}},
-              rng.Uniform(1.5, 4.0)};
+      plan = BrakePlan(rng_, D_);
     } else if (b < 0.82) {
       v.behaviour = Behaviour::kStopAndGo;
-      const double go = rng.Uniform(4, 10);
-      bool moving = rng.Bernoulli(0.5);
-      for (double t = rng.Uniform(0, 2); t < D; t += rng.Uniform(2.5, 5)) {
-        moving = !moving;
-        plan.targets.push_back({t, moving ? go : 0.0});
-      }
-      plan.v0 = moving ? 0.0 : go;
-      plan.decel = 3;
+      plan = StopAndGoPlan(rng_, D_);
     } else {
       v.behaviour = Behaviour::kLaneChange;
-      v.lateral_to_m = lane < -kLaneWidth ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
-      v.lane_change_start_s = rng.Uniform(0, std::max(0.5, D - 3));
-      v.lane_change_duration_s = rng.Uniform(3, 5);
-      plan = {rng.Uniform(6, 20), {}, 3};
+      plan = LaneChangePlan(rng_, D_, lane, &v);
     }
-    keep(std::move(v), std::move(plan));
+    Keep(std::move(v), std::move(plan));
   }
 
-  AddSurroundings(config, rng, &w);
-  AddPedestrians(config, rng, &w);
-  if (traffic.car_following()) {
-    w.emergency_stops = SimulateTraffic(traffic, D, plans, ego_plan, rng, &w);
-  }
-  return w;
+  const SyntheticConfig& config_;
+  Rng rng_;
+  World w_;
+  double D_ = 0;
+  Path main_;
+  std::vector<Crossing> crossings_;
+  std::vector<geometry::Box3d> starts_;
+  std::vector<Plan> plans_;
+  Plan ego_plan_;
+};
+
+}  // namespace
+
+World MakeWorld(const SyntheticConfig& config, int scene_index) {
+  return WorldBuilder(config, scene_index).Build();
 }
 
 namespace {
