@@ -7,12 +7,8 @@
 
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstdio>
-#include <map>
-#include <mutex>
 #include <random>
-#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -78,7 +74,8 @@ class AutocastScope {
   bool on_, cuda_;
 };
 
-// Builds the batches of an epoch ahead of the model, in order, on `threads` threads.
+// Builds the batches of an epoch ahead of the model, in order, on `threads` threads (one
+// rasterizer each; none: on the training thread).
 class Prefetcher {
  public:
   Prefetcher(const WindowDataset& data, std::vector<std::vector<size_t>> batches,
@@ -89,31 +86,11 @@ class Prefetcher {
     for (int t = 0; t < std::max(1, threads); ++t) {
       rasterizers_.push_back(std::make_unique<bev::BevRasterizer>(grid));
     }
-    for (int t = 0; t < threads; ++t) workers_.emplace_back([this, t] { Work(t); });
-  }
-  ~Prefetcher() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stop_ = true;
-    }
-    cv_.notify_all();
-    for (std::thread& t : workers_) t.join();
+    map_ = std::make_unique<OrderedParallelMap<std::vector<Sample>>>(
+        batches_.size(), threads, kDepth, [this](size_t b, int worker) { return Build(b, worker); });
   }
 
-  std::vector<Sample> Next() {
-    const size_t b = consumed_;
-    if (workers_.empty()) {
-      ++consumed_;
-      return Build(b, 0);
-    }
-    std::unique_lock<std::mutex> lock(mutex_);
-    cv_.wait(lock, [&] { return ready_.count(b) > 0; });
-    std::vector<Sample> out = std::move(ready_[b]);
-    ready_.erase(b);
-    ++consumed_;
-    cv_.notify_all();
-    return out;
-  }
+  std::vector<Sample> Next() { return map_->Next(); }
 
  private:
   static constexpr size_t kDepth = 4;
@@ -129,36 +106,13 @@ class Prefetcher {
     return out;
   }
 
-  void Work(int worker) {
-    while (true) {
-      size_t b;
-      {
-        std::unique_lock<std::mutex> lock(mutex_);
-        cv_.wait(lock,
-                 [&] { return stop_ || (next_ < batches_.size() && next_ < consumed_ + kDepth); });
-        if (stop_) return;
-        b = next_++;
-      }
-      std::vector<Sample> batch = Build(b, worker);
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        ready_[b] = std::move(batch);
-      }
-      cv_.notify_all();
-    }
-  }
-
   const WindowDataset& data_;
   std::vector<std::vector<size_t>> batches_;
   const estimation::BoxNoise& noise_;
   const std::vector<estimation::Track>* tracks_;
   std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers_;
-  std::vector<std::thread> workers_;
-  std::mutex mutex_;
-  std::condition_variable cv_;
-  std::map<size_t, std::vector<Sample>> ready_;
-  size_t next_ = 0, consumed_ = 0;
-  bool stop_ = false;
+  // Last: its workers stop before the members they use go.
+  std::unique_ptr<OrderedParallelMap<std::vector<Sample>>> map_;
 };
 
 torch::Tensor Loss(const torch::Tensor& out, const torch::Tensor& target, double delta) {

@@ -70,6 +70,7 @@ cc_library(
         "//datasets/nuscenes:windows_proto",
         "//third_party:absl",
         "//tools/base:file",
+        "//tools/base:parallel",
         "//tools/base:status_macros",
         "//tools/base:textproto",
     ],

@@ -1,13 +1,8 @@
 #include "datasets/synthetic/generator.h"
 
-#include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <map>
-#include <mutex>
-#include <optional>
-#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -19,6 +14,7 @@
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/world.h"
 #include "tools/base/file.h"
+#include "tools/base/parallel.h"
 #include "tools/base/splitmix.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
@@ -238,180 +234,178 @@ std::string Describe(const World& w) {
 
 }  // namespace
 
-absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
-                                                 const std::string& out_dir,
-                                                 const ProgressFn& progress) {
-  BEVEL_RETURN_IF_ERROR(ValidateConfig(config));
-  const std::string version = VersionName(config);
-  BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/", version)));
-  if (config.write_points()) {
-    BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/samples/LIDAR_TOP")));
-    BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/sweeps/LIDAR_TOP")));
+namespace {
+
+// Turns simulated scenes, in scene order, into the tables.
+class TableAssembler {
+ public:
+  TableAssembler(const SyntheticConfig& config, const std::string& out_dir)
+      : config_(config), b_(SplitMix64(config.seed())) {
+    b_.AddStandardTaxonomy();
+    rig_ = b_.AddNuScenesRig();
+    if (config.radars()) AddRadars();
+    report_.dataroot = out_dir;
+    report_.version = VersionName(config);
+    for (const char* name : {"train", "val"}) split_file_.add_splits()->set_name(name);
+    if (config.num_test_scenes() > 0) split_file_.add_splits()->set_name("test");
   }
 
-  // Workers simulate scenes; this thread assembles them in order as they finish.
-  const int N = config.num_scenes();
-  std::vector<std::optional<SceneSim>> sims(N);
-  std::mutex mu;
-  std::condition_variable done;
-  std::atomic<int> next{0};
-  std::atomic<bool> stop{false};
-  std::vector<std::thread> workers;
-  for (int i = 0; i < std::min(config.num_threads(), N); ++i) {
-    workers.emplace_back([&] {
-      for (int s = next++; s < N && !stop; s = next++) {
-        SceneSim sim = SimulateScene(config, s, out_dir);
-        std::lock_guard<std::mutex> lock(mu);
-        sims[s] = std::move(sim);
-        done.notify_all();
-      }
-    });
-  }
-  struct Joiner {
-    std::vector<std::thread>& threads;
-    std::atomic<bool>& stop;
-    ~Joiner() {
-      stop = true;
-      for (auto& t : threads) t.join();
+  void AddScene(int s, const SceneSim& sim) {
+    const World& w = sim.world;
+    const int N = config_.num_scenes(), T = config_.num_test_scenes();
+    const int split = s >= N - T ? 2 : s >= N - T - config_.num_val_scenes() ? 1 : 0;
+    split_file_.mutable_splits(split)->add_scenes(w.scene_name);
+    const int32_t log = b_.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
+    logs_.push_back(log);
+    const int32_t scene = b_.AddScene(w.scene_name, Describe(w), log);
+    std::vector<int32_t> instance_of(w.vehicles.size(), nuscenes::kNone);
+    for (int k = 0; k < config_.keyframes_per_scene(); ++k) {
+      AddKeyframe(s, sim, scene, k, &instance_of);
     }
-  } joiner{workers, stop};
+    report_.lidar_points += sim.lidar_points;
+    report_.rays += sim.rays;
+  }
 
-  DatasetBuilder b(SplitMix64(config.seed()));
-  b.AddStandardTaxonomy();
-  const DatasetBuilder::Rig rig = b.AddNuScenesRig();
-  std::vector<int32_t> radars;
-  if (config.radars()) {
+  absl::StatusOr<GenerationReport> Write() {
+    const std::string& out_dir = report_.dataroot;
+    const std::string& version = report_.version;
+    b_.AddMap("semantic_prior", "maps/synthetic.png", logs_);
+    BEVEL_RETURN_IF_ERROR(b_.Write(out_dir, version));
+    BEVEL_RETURN_IF_ERROR(
+        WriteTextProto(absl::StrCat(out_dir, "/", version, "/splits.textproto"), split_file_));
+    BEVEL_RETURN_IF_ERROR(
+        WriteTextProto(absl::StrCat(out_dir, "/", version, "/synthetic.textproto"), config_));
+    report_.samples = static_cast<int64_t>(b_.tables().sample.size());
+    report_.sample_data = static_cast<int64_t>(b_.tables().sample_data.size());
+    report_.annotations = static_cast<int64_t>(b_.tables().sample_annotation.size());
+    return report_;
+  }
+
+ private:
+  void AddRadars() {
     static constexpr double kRadarMount[5][4] = {{3.41, 0.0, 0.5, 0},
                                                  {2.42, 0.8, 0.5, 90},
                                                  {2.42, -0.8, 0.5, -90},
                                                  {-0.56, 0.6, 0.5, 180},
                                                  {-0.56, -0.6, 0.5, 180}};
     for (int r = 0; r < 5; ++r) {
-      const int32_t sensor = b.AddSensor(kRadarChannels[r], "radar");
-      radars.push_back(b.AddCalibratedSensor(
+      const int32_t sensor = b_.AddSensor(kRadarChannels[r], "radar");
+      radars_.push_back(b_.AddCalibratedSensor(
           sensor, RigidTransform::FromNuScenes(
                       {kRadarMount[r][0], kRadarMount[r][1], kRadarMount[r][2]},
                       geometry::QuaternionFromYaw(kRadarMount[r][3] * M_PI / 180))));
     }
   }
-  GenerationReport report;
-  report.dataroot = out_dir;
-  report.version = version;
-  std::vector<int32_t> logs;
-  nuscenes::SceneSplit split_file;
-  auto* train = split_file.add_splits();
-  train->set_name("train");
-  auto* val = split_file.add_splits();
-  val->set_name("val");
-  nuscenes::SplitScenes* test = nullptr;
-  if (config.num_test_scenes() > 0) {
-    test = split_file.add_splits();
-    test->set_name("test");
-  }
-  const auto start = std::chrono::steady_clock::now();
-  const int K = config.keyframes_per_scene();
-  for (int s = 0; s < N; ++s) {
-    SceneSim sim;
-    {
-      std::unique_lock<std::mutex> lock(mu);
-      done.wait(lock, [&] { return sims[s].has_value(); });
-      sim = std::move(*sims[s]);
-      sims[s].reset();
-    }
-    if (!sim.status.ok()) {
-      return Annotate(sim.status, absl::StrCat("synthetic scene ", s + 1));
-    }
+
+  // One keyframe: its sample, the LIDAR_TOP sweeps since the previous keyframe, the cameras'
+  // (and radars') frames, and the annotations of the vehicles the sensor sees within range.
+  void AddKeyframe(int s, const SceneSim& sim, int32_t scene, int k,
+                   std::vector<int32_t>* instance_of) {
     const World& w = sim.world;
-    const int T = config.num_test_scenes();
-    (s >= N - T                             ? test
-     : s >= N - T - config.num_val_scenes() ? val
-                                            : train)
-        ->add_scenes(w.scene_name);
-    const int32_t log = b.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
-    logs.push_back(log);
-    const int32_t scene = b.AddScene(w.scene_name, Describe(w), log);
+    const Timeline& timeline = sim.timeline;
     const int64_t t0 = SceneStartUs(s);
     auto ego_at = [&](int64_t ts) { return w.ego.PoseAt(1e-6 * static_cast<double>(ts - t0)); };
-    // Camera and radar frames between keyframes, when asked for (about 12 Hz).
-    auto add_frames = [&](int32_t sample, int32_t calibrated, const std::string& channel,
-                          int64_t t_prev, int64_t t_key, bool image) {
-      const char* ext = image ? ".jpg" : ".pcd";
-      const int32_t width = image ? rig.image_width : 0, height = image ? rig.image_height : 0;
-      if (config.camera_sweeps() && t_prev >= 0) {
-        for (int j = 1; j < 6; ++j) {
-          const int64_t ts = t_prev + j * (t_key - t_prev) / 6;
-          b.AddSampleData(
-              sample, calibrated, ts, ego_at(ts), false,
-              absl::StrCat("sweeps/", channel, "/", w.scene_name, "__", channel, "__", ts, ext),
-              width, height);
-        }
+    const int key_sweep = timeline.keyframes[k];
+    const int64_t t_key = t0 + timeline.sweep_us[key_sweep];
+    const int32_t sample = b_.AddSample(scene, t_key);
+    for (int j = k > 0 ? timeline.keyframes[k - 1] + 1 : key_sweep; j < key_sweep; ++j) {
+      const int64_t ts = t0 + timeline.sweep_us[j];
+      b_.AddSampleData(sample, rig_.lidar, ts, ego_at(ts), false, LidarFile(w, ts, false));
+    }
+    b_.AddSampleData(sample, rig_.lidar, t_key, ego_at(t_key), true, LidarFile(w, t_key, true));
+    const int64_t t_prev = k > 0 ? t0 + timeline.sweep_us[timeline.keyframes[k - 1]] : -1;
+    for (int c = 0; c < 6; ++c) {
+      AddFrames(w, ego_at, sample, rig_.cameras[c], nuscenes::kCameraChannels[c], t_prev, t_key,
+                true);
+    }
+    for (size_t r = 0; r < radars_.size(); ++r) {
+      AddFrames(w, ego_at, sample, radars_[r], kRadarChannels[r], t_prev, t_key, false);
+    }
+    const double t = 1e-6 * static_cast<double>(t_key - t0);
+    const RigidTransform ego = w.ego.PoseAt(t);
+    for (size_t v = 0; v < w.vehicles.size(); ++v) {
+      const Vehicle& vehicle = w.vehicles[v];
+      if (PlanarDistance(vehicle.BoxAt(t), ego) > config_.annotation_range_m()) continue;
+      const int32_t points = sim.points[k][v];
+      if (config_.write_points() && points == 0) continue;
+      if ((*instance_of)[v] == nuscenes::kNone) {
+        (*instance_of)[v] =
+            b_.AddInstance(vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car");
+        report_.instance_vehicle.push_back({s, static_cast<int32_t>(v)});
       }
-      b.AddSampleData(
-          sample, calibrated, t_key, ego_at(t_key), true,
-          absl::StrCat("samples/", channel, "/", w.scene_name, "__", channel, "__", t_key, ext),
-          width, height);
-    };
-    std::vector<int32_t> instance_of(w.vehicles.size(), nuscenes::kNone);
-    const Timeline& timeline = sim.timeline;
-    for (int k = 0; k < K; ++k) {
-      const int key_sweep = timeline.keyframes[k];
-      const int64_t t_key = t0 + timeline.sweep_us[key_sweep];
-      const int32_t sample = b.AddSample(scene, t_key);
-      for (int j = k > 0 ? timeline.keyframes[k - 1] + 1 : key_sweep; j < key_sweep; ++j) {
-        const int64_t ts = t0 + timeline.sweep_us[j];
-        b.AddSampleData(sample, rig.lidar, ts, ego_at(ts), false, LidarFile(w, ts, false));
-      }
-      b.AddSampleData(sample, rig.lidar, t_key, ego_at(t_key), true, LidarFile(w, t_key, true));
-      const int64_t t_prev = k > 0 ? t0 + timeline.sweep_us[timeline.keyframes[k - 1]] : -1;
-      for (int c = 0; c < 6; ++c) {
-        add_frames(sample, rig.cameras[c], nuscenes::kCameraChannels[c], t_prev, t_key, true);
-      }
-      for (size_t r = 0; r < radars.size(); ++r) {
-        add_frames(sample, radars[r], kRadarChannels[r], t_prev, t_key, false);
-      }
-      // Annotations: vehicles within range that the sensor sees.
-      const double t = 1e-6 * static_cast<double>(t_key - t0);
-      const RigidTransform ego = w.ego.PoseAt(t);
-      for (size_t v = 0; v < w.vehicles.size(); ++v) {
-        const Vehicle& vehicle = w.vehicles[v];
-        const geometry::Box3d& box = sim.labels[k][v];
-        if (PlanarDistance(vehicle.BoxAt(t), ego) > config.annotation_range_m()) continue;
-        const int32_t points = sim.points[k][v];
-        if (config.write_points() && points == 0) continue;
-        if (instance_of[v] == nuscenes::kNone) {
-          instance_of[v] =
-              b.AddInstance(vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car");
-          report.instance_vehicle.push_back({s, static_cast<int32_t>(v)});
-        }
-        const char* attribute = vehicle.parked()                     ? "vehicle.parked"
-                                : vehicle.VelocityAt(t).norm() > 0.5 ? "vehicle.moving"
-                                                                     : "vehicle.stopped";
-        b.AddAnnotation(instance_of[v], sample, box, std::max(1, sim.visibility[k][v]), {attribute},
-                        points);
+      const char* attribute = vehicle.parked()                     ? "vehicle.parked"
+                              : vehicle.VelocityAt(t).norm() > 0.5 ? "vehicle.moving"
+                                                                   : "vehicle.stopped";
+      b_.AddAnnotation((*instance_of)[v], sample, sim.labels[k][v],
+                       std::max(1, sim.visibility[k][v]), {attribute}, points);
+    }
+  }
+
+  // A camera's or radar's keyframe record, and the frames between keyframes when asked for
+  // (about 12 Hz).
+  template <typename EgoAt>
+  void AddFrames(const World& w, const EgoAt& ego_at, int32_t sample, int32_t calibrated,
+                 const std::string& channel, int64_t t_prev, int64_t t_key, bool image) {
+    const char* ext = image ? ".jpg" : ".pcd";
+    const int32_t width = image ? rig_.image_width : 0, height = image ? rig_.image_height : 0;
+    if (config_.camera_sweeps() && t_prev >= 0) {
+      for (int j = 1; j < 6; ++j) {
+        const int64_t ts = t_prev + j * (t_key - t_prev) / 6;
+        b_.AddSampleData(
+            sample, calibrated, ts, ego_at(ts), false,
+            absl::StrCat("sweeps/", channel, "/", w.scene_name, "__", channel, "__", ts, ext),
+            width, height);
       }
     }
-    report.lidar_points += sim.lidar_points;
-    report.rays += sim.rays;
+    b_.AddSampleData(
+        sample, calibrated, t_key, ego_at(t_key), true,
+        absl::StrCat("samples/", channel, "/", w.scene_name, "__", channel, "__", t_key, ext),
+        width, height);
+  }
+
+  const SyntheticConfig& config_;
+  DatasetBuilder b_;
+  DatasetBuilder::Rig rig_;
+  std::vector<int32_t> radars_;
+  std::vector<int32_t> logs_;
+  nuscenes::SceneSplit split_file_;
+  GenerationReport report_;
+};
+
+}  // namespace
+
+absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
+                                                 const std::string& out_dir,
+                                                 const ProgressFn& progress) {
+  BEVEL_RETURN_IF_ERROR(ValidateConfig(config));
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/", VersionName(config))));
+  if (config.write_points()) {
+    BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/samples/LIDAR_TOP")));
+    BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/sweeps/LIDAR_TOP")));
+  }
+  // Workers simulate scenes a few ahead; this thread assembles them in scene order.
+  const int N = config.num_scenes();
+  OrderedParallelMap<SceneSim> scenes(
+      N, config.num_threads(), 2 * static_cast<size_t>(config.num_threads()),
+      [&](size_t s, int) { return SimulateScene(config, static_cast<int>(s), out_dir); });
+  TableAssembler tables(config, out_dir);
+  const auto start = std::chrono::steady_clock::now();
+  for (int s = 0; s < N; ++s) {
+    const SceneSim sim = scenes.Next();
+    if (!sim.status.ok()) return Annotate(sim.status, absl::StrCat("synthetic scene ", s + 1));
+    tables.AddScene(s, sim);
     if (progress) {
       const double elapsed =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       progress(s + 1, N,
                absl::StrFormat("%s: %d vehicles, %.1f M lidar points, %.1f s; %.0f s elapsed, "
                                "about %.0f s left",
-                               w.scene_name, w.vehicles.size(), 1e-6 * sim.lidar_points,
-                               sim.seconds, elapsed, elapsed / (s + 1) * (N - s - 1)));
+                               sim.world.scene_name, sim.world.vehicles.size(),
+                               1e-6 * sim.lidar_points, sim.seconds, elapsed,
+                               elapsed / (s + 1) * (N - s - 1)));
     }
   }
-  b.AddMap("semantic_prior", "maps/synthetic.png", logs);
-  BEVEL_RETURN_IF_ERROR(b.Write(out_dir, version));
-  BEVEL_RETURN_IF_ERROR(
-      WriteTextProto(absl::StrCat(out_dir, "/", version, "/splits.textproto"), split_file));
-  BEVEL_RETURN_IF_ERROR(
-      WriteTextProto(absl::StrCat(out_dir, "/", version, "/synthetic.textproto"), config));
-  report.samples = static_cast<int64_t>(b.tables().sample.size());
-  report.sample_data = static_cast<int64_t>(b.tables().sample_data.size());
-  report.annotations = static_cast<int64_t>(b.tables().sample_annotation.size());
-  return report;
+  return tables.Write();
 }
 
 absl::StatusOr<std::string> EnsureDataset(const std::string& preset, uint64_t seed,
