@@ -65,3 +65,13 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "parallel_test",
+    size = "small",
+    srcs = ["parallel_test.cc"],
+    deps = [
+        "//third_party:gtest_main",
+        "//tools/base:parallel",
+    ],
+)
