@@ -83,7 +83,7 @@ cc_library(
 
 cc_binary(
     name = "demo",
-    srcs = ["demo.cc"],
+    srcs = ["demo_main.cc"],
     data = ["configs/demo.textproto"],
     deps = [
         ":pipeline",
@@ -102,7 +102,7 @@ cc_binary(
 
 cc_binary(
     name = "benchmark",
-    srcs = ["benchmark.cc"],
+    srcs = ["benchmark_main.cc"],
     data = [
         "configs/bench.textproto",
         "configs/bench_lidar_prior.textproto",
@@ -127,7 +127,7 @@ cc_binary(
 
 cc_binary(
     name = "baselines",
-    srcs = ["baselines.cc"],
+    srcs = ["baselines_main.cc"],
     data = ["configs/demo.textproto"],
     deps = [
         ":pipeline",
@@ -142,7 +142,7 @@ cc_binary(
 
 cc_binary(
     name = "train",
-    srcs = ["train.cc"],
+    srcs = ["train_main.cc"],
     data = glob(["configs/*.textproto"]),
     deps = [
         "//third_party:absl",
@@ -157,7 +157,7 @@ cc_binary(
 
 cc_binary(
     name = "evaluate",
-    srcs = ["evaluate.cc"],
+    srcs = ["evaluate_main.cc"],
     data = glob(["configs/*.textproto"]),
     deps = [
         "//learning:predictor",
@@ -173,7 +173,7 @@ cc_binary(
 
 cc_binary(
     name = "prepare",
-    srcs = ["prepare.cc"],
+    srcs = ["prepare_main.cc"],
     data = glob(["configs/*.textproto"]),
     deps = [
         "//datasets/nuscenes:windows",
@@ -212,7 +212,7 @@ cc_library(
 
 cc_binary(
     name = "transfer",
-    srcs = ["transfer.cc"],
+    srcs = ["transfer_main.cc"],
     data = glob(["configs/*.textproto"]),
     deps = [
         ":pipeline",

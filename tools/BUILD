@@ -1,7 +1,7 @@
 # Command-line tools around the libraries: dataset generation, export and inspection.
 cc_binary(
     name = "make_synthetic_nuscenes",
-    srcs = ["make_synthetic_nuscenes.cc"],
+    srcs = ["make_synthetic_nuscenes_main.cc"],
     deps = [
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
@@ -14,7 +14,7 @@ cc_binary(
 
 cc_binary(
     name = "nuscenes_export",
-    srcs = ["nuscenes_export.cc"],
+    srcs = ["nuscenes_export_main.cc"],
     deps = [
         "//datasets/nuscenes:export",
         "//datasets/nuscenes:nuscenes",
@@ -26,7 +26,7 @@ cc_binary(
 
 cc_binary(
     name = "render_bev",
-    srcs = ["render_bev.cc"],
+    srcs = ["render_bev_main.cc"],
     deps = [
         "//estimation:box_noise",
         "//datasets/nuscenes:labels",
@@ -47,7 +47,7 @@ cc_binary(
 
 cc_binary(
     name = "results_check",
-    srcs = ["results_check.cc"],
+    srcs = ["results_check_main.cc"],
     deps = [
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
@@ -59,7 +59,7 @@ cc_binary(
 
 cc_binary(
     name = "keyframe_stats",
-    srcs = ["keyframe_stats.cc"],
+    srcs = ["keyframe_stats_main.cc"],
     deps = [
         "//datasets/synthetic:keyframe_stats",
         "//third_party:absl",
