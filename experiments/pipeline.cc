@@ -50,15 +50,41 @@ const std::string& FinalSplit(const ExperimentConfig& config) {
   return config.test_split().empty() ? config.eval_split() : config.test_split();
 }
 
+namespace {
+
+// The config at `path` over its base chain (at most 4 deep).
+absl::Status LoadOverlays(const std::string& path, int depth, ExperimentConfig* config) {
+  ExperimentConfig overlay;
+  BEVEL_RETURN_IF_ERROR(LoadTextProto(path, &overlay));
+  if (!overlay.has_base()) {
+    *config = std::move(overlay);
+    return absl::OkStatus();
+  }
+  if (depth >= 4) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": base: more than 4 configs deep (a cycle?)"));
+  }
+  const std::string folder = path.substr(0, path.find_last_of('/') + 1);
+  const std::string base_path = absl::StrCat(folder, overlay.base());
+  const absl::Status status = LoadOverlays(base_path, depth + 1, config);
+  if (!status.ok()) return Annotate(status, absl::StrCat(path, ": base \"", overlay.base(), "\""));
+  overlay.clear_base();
+  Overlay(overlay, config);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path) {
   ExperimentConfig config;
   BEVEL_RETURN_IF_ERROR(
-      LoadTextProto(path.empty() ? default_path : ResolveUserPath(path), &config));
+      LoadOverlays(path.empty() ? default_path : ResolveUserPath(path), 0, &config));
   DataConfig& data = *config.mutable_data();
   FillScalarDefaults(&data);
   data.set_dataroot(ResolveUserPath(data.dataroot()));
   FillScalarDefaults(&config);
+  config.clear_base();  // resolved: the base's values are in
   BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
   if (config.has_second_noise()) {

@@ -1,6 +1,9 @@
 // Every checked-in experiment config parses strictly and resolves; the paper's and the
 // ablations' say what they claim.
+#include <functional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "experiments/pipeline.h"
@@ -15,6 +18,7 @@ namespace bevel::experiments {
 namespace {
 
 using ::bevel::testing::StatusIs;
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 ExperimentConfig Load(const std::string& name) {
@@ -90,6 +94,56 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   twin.mutable_input()->clear_lidar();
   twin.set_name(bench.name());
   EXPECT_EQ(ToTextProto(twin), ToTextProto(bench));
+}
+
+// The ablations are overlays of demo.textproto: resolved, each is the resolved demo with exactly
+// its intended change (and the derived values that change brings), nothing else.
+TEST(ConfigsTest, AblationOverlaysDifferFromTheDemoExactlyAsIntended) {
+  const ExperimentConfig demo = Load("demo.textproto");
+  const std::vector<std::pair<std::string, std::function<void(ExperimentConfig*)>>> cases = {
+      {"ablation_no_crop", [&](ExperimentConfig* c) { c->mutable_model()->set_use_crop(true); }},
+      {"ablation_no_bev", [&](ExperimentConfig* c) { c->mutable_model()->set_use_bev(true); }},
+      {"ablation_direct", [&](ExperimentConfig* c) { c->mutable_model()->set_residual(true); }},
+      {"ablation_kalman_prior",
+       [&](ExperimentConfig* c) { c->mutable_model()->set_prior(demo.model().prior()); }},
+      {"ablation_lidar_prior",
+       [&](ExperimentConfig* c) {
+         c->mutable_model()->set_prior(demo.model().prior());
+         c->mutable_input()->clear_lidar();  // derived from the prior
+       }},
+  };
+  for (const auto& [name, undo] : cases) {
+    ExperimentConfig c = Load(name + ".textproto");
+    EXPECT_EQ(c.name(), name);
+    EXPECT_FALSE(c.has_base());  // resolved: everything explicit
+    c.set_name(demo.name());
+    EXPECT_NE(ToTextProto(c), ToTextProto(demo)) << name << " changes nothing";
+    undo(&c);
+    EXPECT_EQ(ToTextProto(c), ToTextProto(demo)) << name << " changes more than intended";
+  }
+}
+
+TEST(ConfigsTest, OverlaysReplaceRepeatedFieldsAndNameTheirBase) {
+  const std::string dir = std::getenv("TEST_TMPDIR");
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/base.textproto"),
+                                "name: \"b\"\nmodel { bev_stage_channels: [8, 16, 32] }\n"));
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/over.textproto"),
+                                "base: \"base.textproto\"\nmodel { bev_stage_channels: [4] }\n"));
+  ASSERT_OK_AND_ASSIGN(ExperimentConfig c,
+                       LoadExperimentConfig(absl::StrCat(dir, "/over.textproto"), ""));
+  EXPECT_EQ(c.name(), "b");
+  ASSERT_EQ(c.model().bev_stage_channels_size(), 1);
+  EXPECT_EQ(c.model().bev_stage_channels(0), 4);
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/lost.textproto"),
+                                "base: \"nowhere.textproto\"\n"));
+  EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/lost.textproto"), "").status(),
+              StatusIs(absl::StatusCode::kNotFound,
+                       AllOf(HasSubstr("lost.textproto: base \"nowhere.textproto\""),
+                             HasSubstr("nowhere.textproto"))));
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/loop.textproto"),
+                                "base: \"loop.textproto\"\n"));
+  EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/loop.textproto"), "").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("a cycle?")));
 }
 
 TEST(ConfigsTest, UnknownFieldIsAnErrorNamingFileAndField) {

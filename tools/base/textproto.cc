@@ -1,5 +1,8 @@
 #include "tools/base/textproto.h"
 
+#include <memory>
+#include <vector>
+
 #include <vector>
 
 #include "absl/strings/ascii.h"
@@ -48,6 +51,27 @@ class ErrorCollector : public google::protobuf::io::ErrorCollector {
 };
 
 }  // namespace
+
+void Overlay(const google::protobuf::Message& overlay, google::protobuf::Message* base) {
+  using google::protobuf::FieldDescriptor;
+  const auto* r = overlay.GetReflection();
+  std::vector<const FieldDescriptor*> fields;
+  r->ListFields(overlay, &fields);
+  for (const FieldDescriptor* f : fields) {
+    if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE && !f->is_repeated()) {
+      Overlay(r->GetMessage(overlay, f), base->GetReflection()->MutableMessage(base, f));
+      continue;
+    }
+    // The field alone, merged over a cleared field: repeated ones are replaced.
+    base->GetReflection()->ClearField(base, f);
+    std::unique_ptr<google::protobuf::Message> only(overlay.New());
+    only->CopyFrom(overlay);
+    for (const FieldDescriptor* g : fields) {
+      if (g != f) only->GetReflection()->ClearField(only.get(), g);
+    }
+    base->MergeFrom(*only);
+  }
+}
 
 void FillScalarDefaults(google::protobuf::Message* m) {
   const auto* d = m->GetDescriptor();

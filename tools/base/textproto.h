@@ -23,6 +23,11 @@ absl::Status ParseTextProto(absl::string_view text, absl::string_view source_nam
 // declared default, so that printing it shows every value. Nested messages are left alone.
 void FillScalarDefaults(google::protobuf::Message* message);
 
+// Sets every field that `overlay` sets onto `base`: nested messages field by field, repeated
+// fields replaced whole (not appended, as MergeFrom would), scalars overwritten. What a config
+// overlay means: "this config is that one, except for ...".
+void Overlay(const google::protobuf::Message& overlay, google::protobuf::Message* base);
+
 // Reads and parses the file at `path`. Missing file: kNotFound; parse error: kInvalidArgument
 // with "path:line:column: message".
 absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message);
