@@ -98,7 +98,20 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
         config.windows().num_frames(), "); set windows.num_frames only"));
   }
   input.set_num_frames(config.windows().num_frames());
+  // Derived values: a user value that contradicts one is an error, never overwritten.
+  if (input.has_reference_channel() &&
+      input.reference_channel() != config.windows().reference_channel()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": input.reference_channel (", input.reference_channel(),
+        ") differs from windows.reference_channel (", config.windows().reference_channel(),
+        "); set windows.reference_channel only"));
+  }
   input.set_reference_channel(config.windows().reference_channel());
+  if (input.has_estimators() &&
+      input.estimators().SerializeAsString() != config.estimators().SerializeAsString()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": input.estimators differs from estimators; set estimators only"));
+  }
   *input.mutable_estimators() = config.estimators();
   BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(config.mutable_lidar()));
   if (input.has_lidar()) {

@@ -146,6 +146,28 @@ TEST(ConfigsTest, OverlaysReplaceRepeatedFieldsAndNameTheirBase) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("a cycle?")));
 }
 
+TEST(ConfigsTest, AUserValueThatContradictsADerivedOneIsAnError) {
+  const std::string dir = std::getenv("TEST_TMPDIR");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"input { num_frames: 6 }", "input.num_frames"},
+      {"input { reference_channel: \"CAM_FRONT\" }", "input.reference_channel"},
+      {"input { estimators { sigma_a_mps2: 3 } }", "input.estimators"},
+      {"input { lidar { margin_m: 2 } }", "input.lidar"},
+  };
+  for (const auto& [text, field] : cases) {
+    const std::string path = absl::StrCat(dir, "/derived.textproto");
+    ASSERT_OK(WriteFileAtomically(path, text));
+    EXPECT_THAT(LoadExperimentConfig(path, "").status(),
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         AllOf(HasSubstr("derived.textproto"), HasSubstr(field))))
+        << text;
+  }
+  // The same value as the derived one is fine.
+  const std::string path = absl::StrCat(dir, "/same.textproto");
+  ASSERT_OK(WriteFileAtomically(path, "input { reference_channel: \"LIDAR_TOP\" }"));
+  EXPECT_OK(LoadExperimentConfig(path, "").status());
+}
+
 TEST(ConfigsTest, UnknownFieldIsAnErrorNamingFileAndField) {
   const std::string path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/bad.textproto");
   ASSERT_OK(WriteFileAtomically(path, "name: \"x\"\nmodel { bev_embed_dimm: 3 }\n"));
