@@ -160,32 +160,31 @@ std::string DescribeDevice(const TrainConfig& config) {
                       torch::get_num_threads(), " intra-op threads");
 }
 
-absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDataset& train,
-                                     const WindowDataset* val) {
-  CheckpointMeta meta = setup.meta;
-  const TrainConfig& tc = setup.meta.train();
-  const ModelConfig& mc = setup.meta.model();
+namespace {
+
+absl::Status CheckSetup(const TrainSetup& setup, const WindowDataset& train,
+                        const WindowDataset* val) {
   if (train.size() == 0) return absl::InvalidArgumentError("Train: no training windows");
   if ((setup.train_tracks != nullptr && setup.train_tracks->size() != train.size()) ||
       (setup.val_tracks != nullptr &&
        (val == nullptr || setup.val_tracks->size() != val->size()))) {
     return absl::InvalidArgumentError("Train: fixed tracks do not match the datasets' windows");
   }
-  const torch::Device device = ResolveDevice(tc);
-  if (device.is_cuda() && !torch::cuda::is_available()) {
-    return absl::FailedPreconditionError(
-        "TrainConfig.device is \"cuda\" but this LibTorch build sees no CUDA device");
-  }
-  const bool bf16 = UseBf16(tc, device);
-  torch::set_num_threads(HardwareThreads());
+  return absl::OkStatus();
+}
 
+// The model to train: the checkpoint's when resuming (its configs must match; `meta` becomes
+// its meta), else a fresh one, from pretrained weights when asked; frozen parts frozen.
+absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
+                                                       const WindowDataset& train,
+                                                       CheckpointMeta* meta) {
+  const TrainConfig& tc = setup.meta.train();
+  const ModelConfig& mc = setup.meta.model();
   torch::manual_seed(tc.seed());
   TemporalVelocityPredictor model(mc, train.num_frames(), train.channels());
-  std::vector<std::string> freeze(tc.freeze().begin(), tc.freeze().end());
   if (setup.resume && FileExists(setup.checkpoint_path)) {
     CheckpointMeta saved;
-    auto loaded = LoadCheckpoint(setup.checkpoint_path, &saved);
-    if (!loaded.ok()) return loaded.status();
+    BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(setup.checkpoint_path, &saved));
     using google::protobuf::util::MessageDifferencer;
     if (!MessageDifferencer::Equals(saved.model(), mc) ||
         !MessageDifferencer::Equals(saved.input(), setup.meta.input()) ||
@@ -194,141 +193,213 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
           setup.checkpoint_path,
           ": cannot resume: its model, input or train config differs from this run's"));
     }
-    model = *std::move(loaded);
-    meta = saved;
+    *meta = saved;
   } else {
     if (!setup.init_checkpoint.empty()) {
       CheckpointMeta pretrained;
-      auto loaded = LoadCheckpoint(setup.init_checkpoint, &pretrained);
-      if (!loaded.ok()) return loaded.status();
+      BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(setup.init_checkpoint, &pretrained));
       if (!google::protobuf::util::MessageDifferencer::Equals(pretrained.model(), mc)) {
         return absl::FailedPreconditionError(absl::StrCat(
             setup.init_checkpoint, ": its model config differs from the one to train"));
       }
-      model = *std::move(loaded);
     }
-    meta.set_epochs_done(0);
-    meta.set_optimizer_steps(0);
-    meta.clear_history();
+    meta->set_epochs_done(0);
+    meta->set_optimizer_steps(0);
+    meta->clear_history();
   }
   try {
-    model->Freeze(freeze);
+    model->Freeze(std::vector<std::string>(tc.freeze().begin(), tc.freeze().end()));
   } catch (const std::invalid_argument& e) {
     return absl::InvalidArgumentError(absl::StrCat("TrainConfig.freeze: ", e.what()));
   }
-  model->to(device);
-  std::vector<torch::Tensor> trainable;
-  for (torch::Tensor& p : model->parameters()) {
-    if (p.requires_grad()) trainable.push_back(p);
+  return model;
+}
+
+// One training run's state between epochs: the model, its optimizer over the trainable
+// parameters, the schedule, and where the progress line stands.
+class TrainingRun {
+ public:
+  TrainingRun(const TrainSetup& setup, const WindowDataset& train, const WindowDataset* val,
+              TemporalVelocityPredictor model, torch::Device device, CheckpointMeta* meta)
+      : setup_(setup),
+        tc_(setup.meta.train()),
+        mc_(setup.meta.model()),
+        train_(train),
+        val_(val),
+        model_(std::move(model)),
+        device_(device),
+        bf16_(UseBf16(tc_, device)),
+        meta_(*meta),
+        optimizer_(Trainable(), torch::optim::AdamWOptions(tc_.learning_rate())
+                                    .weight_decay(tc_.weight_decay())) {
+    const size_t n = train.size();
+    batches_per_epoch_ = (n + tc_.batch_size() - 1) / tc_.batch_size();
+    const size_t steps_per_epoch =
+        (batches_per_epoch_ + tc_.accumulation_steps() - 1) / tc_.accumulation_steps();
+    total_steps_ = static_cast<double>(steps_per_epoch) * tc_.epochs();
   }
-  torch::optim::AdamW optimizer(
-      trainable, torch::optim::AdamWOptions(tc.learning_rate()).weight_decay(tc.weight_decay()));
-  if (meta.epochs_done() > 0) {
-    absl::Status s = LoadOptimizerState(setup.checkpoint_path, &optimizer);
-    if (!s.ok()) return s;
+
+  absl::Status LoadOptimizer() {
+    return meta_.epochs_done() > 0 ? LoadOptimizerState(setup_.checkpoint_path, &optimizer_)
+                                   : absl::OkStatus();
   }
 
-  const size_t n = train.size();
-  const size_t batches_per_epoch = (n + tc.batch_size() - 1) / tc.batch_size();
-  const size_t steps_per_epoch =
-      (batches_per_epoch + tc.accumulation_steps() - 1) / tc.accumulation_steps();
-  const double total_steps = static_cast<double>(steps_per_epoch) * tc.epochs();
-  auto lr_at = [&](int64_t step) {
-    const double progress = std::min(1.0, step / total_steps);
-    return tc.min_learning_rate() +
-           0.5 * (tc.learning_rate() - tc.min_learning_rate()) * (1.0 + std::cos(M_PI * progress));
-  };
-
-  const bool validate = val != nullptr && tc.validate() && val->size() > 0;
-
-  const bool tty = isatty(fileno(stderr));
-  const Clock::time_point run_start = Clock::now();
-  const int first_epoch = meta.epochs_done();
-  size_t samples_this_run = 0;
-  for (int epoch = first_epoch; epoch < tc.epochs(); ++epoch) {
+  // Trains one epoch and records it in the meta's history.
+  absl::Status RunEpoch(int epoch) {
     const Clock::time_point epoch_start = Clock::now();
-    // Everything random in an epoch is a function of (seed, epoch): resuming is exact.
-    torch::manual_seed(EpochNoiseSeed(tc.seed(), 1000 + epoch) >> 1);
-    std::vector<size_t> order(n);
-    for (size_t i = 0; i < n; ++i) order[i] = i;
-    std::mt19937_64 shuffle_rng(EpochNoiseSeed(tc.seed(), epoch));
-    for (size_t i = n - 1; i > 0; --i) {
-      std::swap(order[i], order[shuffle_rng() % (i + 1)]);
+    std::vector<std::vector<size_t>> batches = EpochBatches(epoch);
+    estimation::NoiseConfig noise_config = setup_.train_noise;
+    if (tc_.resample_noise()) {
+      noise_config.set_seed(EpochNoiseSeed(setup_.train_noise.seed(), epoch));
     }
-    std::vector<std::vector<size_t>> batches(batches_per_epoch);
-    for (size_t i = 0; i < n; ++i) batches[i / tc.batch_size()].push_back(order[i]);
-    estimation::NoiseConfig noise_config = setup.train_noise;
-    if (tc.resample_noise()) noise_config.set_seed(EpochNoiseSeed(setup.train_noise.seed(), epoch));
     const estimation::BoxNoise noise(noise_config);
-    Prefetcher prefetch(train, batches, noise, setup.train_tracks, tc.data_threads());
-
-    model->SetTraining(true);
-    optimizer.zero_grad();
+    Prefetcher prefetch(train_, batches, noise, setup_.train_tracks, tc_.data_threads());
+    model_->SetTraining(true);
+    optimizer_.zero_grad();
     double loss_sum = 0;
     size_t seen = 0;
     Clock::time_point last_print = Clock::now();
-    for (size_t b = 0; b < batches_per_epoch; ++b) {
-      const size_t group_begin = b - b % tc.accumulation_steps();
+    for (size_t b = 0; b < batches_per_epoch_; ++b) {
+      const size_t group_begin = b - b % tc_.accumulation_steps();
       const size_t group_size =
-          std::min<size_t>(tc.accumulation_steps(), batches_per_epoch - group_begin);
-      BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(train, mc, prefetch.Next()));
+          std::min<size_t>(tc_.accumulation_steps(), batches_per_epoch_ - group_begin);
+      BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(train_, mc_, prefetch.Next()));
       torch::Tensor loss;
       {
-        AutocastScope autocast(bf16, device);
-        torch::Tensor out = model->forward(batch.inputs.to(device));
-        loss = Loss(out, batch.targets.to(device), tc.huber_delta());
+        AutocastScope autocast(bf16_, device_);
+        torch::Tensor out = model_->forward(batch.inputs.to(device_));
+        loss = Loss(out, batch.targets.to(device_), tc_.huber_delta());
       }
       (loss / static_cast<double>(group_size)).backward();
       const size_t bs = batch.targets.size(0);
       loss_sum += loss.item<double>() * bs;
       seen += bs;
-      samples_this_run += bs;
-      if (b + 1 == group_begin + group_size) {
-        torch::nn::utils::clip_grad_norm_(trainable, tc.grad_clip_norm());
-        const double lr = lr_at(meta.optimizer_steps());
-        for (auto& group : optimizer.param_groups()) {
-          static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-        }
-        optimizer.step();
-        optimizer.zero_grad();
-        meta.set_optimizer_steps(meta.optimizer_steps() + 1);
-      }
-      if (setup.show_progress &&
+      samples_this_run_ += bs;
+      if (b + 1 == group_begin + group_size) Step();
+      if (setup_.show_progress &&
           (std::chrono::duration<double>(Clock::now() - last_print).count() > 2.0 ||
-           b + 1 == batches_per_epoch)) {
+           b + 1 == batches_per_epoch_)) {
         last_print = Clock::now();
-        const double rate = samples_this_run / std::max(1e-9, SecondsSince(run_start));
-        const double left =
-            (static_cast<double>(tc.epochs() - epoch) * n - seen) / std::max(1e-9, rate);
-        std::fprintf(stderr,
-                     "%sepoch %d/%d  batch %zu/%zu  step %lld  loss %.4f  %.0f samples/s  ETA %s%s",
-                     tty ? "\r" : "  ", epoch + 1, tc.epochs(), b + 1, batches_per_epoch,
-                     static_cast<long long>(meta.optimizer_steps()), loss_sum / seen, rate,
-                     FormatDuration(left).c_str(), tty ? "   " : "\n");
+        PrintProgress(epoch, b, seen, loss_sum / seen);
       }
     }
-    EpochRecord* record = meta.add_history();
+    EpochRecord* record = meta_.add_history();
     record->set_epoch(epoch + 1);
     record->set_train_loss(loss_sum / seen);
     double val_loss = std::nan("");
-    if (validate) {
-      BEVEL_ASSIGN_OR_RETURN(
-          val_loss, ValidationLoss(model, *val, setup, mc, device, bf16, tc.huber_delta()));
+    if (val_ != nullptr && tc_.validate() && val_->size() > 0) {
+      BEVEL_ASSIGN_OR_RETURN(val_loss, ValidationLoss(model_, *val_, setup_, mc_, device_, bf16_,
+                                                      tc_.huber_delta()));
     }
     record->set_val_loss(val_loss);
-    record->set_learning_rate(lr_at(meta.optimizer_steps()));
+    record->set_learning_rate(LearningRateAt(meta_.optimizer_steps()));
     record->set_seconds(SecondsSince(epoch_start));
     record->set_samples_per_second(seen / record->seconds());
-    meta.set_epochs_done(epoch + 1);
-    if (setup.show_progress) {
+    meta_.set_epochs_done(epoch + 1);
+    if (setup_.show_progress) {
       std::fprintf(stderr, "%sepoch %d/%d  train loss %.4f  val loss %.4f  %.1f s\n",
-                   tty ? "\r" : "  ", epoch + 1, tc.epochs(), record->train_loss(),
+                   tty_ ? "\r" : "  ", epoch + 1, tc_.epochs(), record->train_loss(),
                    record->val_loss(), record->seconds());
     }
-    if (!setup.checkpoint_path.empty()) {
-      absl::Status s = SaveCheckpoint(setup.checkpoint_path, meta, model, &optimizer);
-      if (!s.ok()) return s;
+    return absl::OkStatus();
+  }
+
+  // A checkpoint after every epoch (atomic), when the setup names a path.
+  absl::Status Checkpoint() {
+    if (setup_.checkpoint_path.empty()) return absl::OkStatus();
+    return SaveCheckpoint(setup_.checkpoint_path, meta_, model_, &optimizer_);
+  }
+
+ private:
+  std::vector<torch::Tensor> Trainable() {
+    model_->to(device_);
+    std::vector<torch::Tensor> trainable;
+    for (torch::Tensor& p : model_->parameters()) {
+      if (p.requires_grad()) trainable.push_back(p);
     }
+    trainable_ = trainable;
+    return trainable;
+  }
+
+  // Everything random in an epoch is a function of (seed, epoch): resuming is exact.
+  std::vector<std::vector<size_t>> EpochBatches(int epoch) const {
+    torch::manual_seed(EpochNoiseSeed(tc_.seed(), 1000 + epoch) >> 1);
+    const size_t n = train_.size();
+    std::vector<size_t> order(n);
+    for (size_t i = 0; i < n; ++i) order[i] = i;
+    std::mt19937_64 shuffle_rng(EpochNoiseSeed(tc_.seed(), epoch));
+    for (size_t i = n - 1; i > 0; --i) std::swap(order[i], order[shuffle_rng() % (i + 1)]);
+    std::vector<std::vector<size_t>> batches(batches_per_epoch_);
+    for (size_t i = 0; i < n; ++i) batches[i / tc_.batch_size()].push_back(order[i]);
+    return batches;
+  }
+
+  // Cosine decay from learning_rate to min_learning_rate over the run's steps.
+  double LearningRateAt(int64_t step) const {
+    const double progress = std::min(1.0, step / total_steps_);
+    return tc_.min_learning_rate() + 0.5 * (tc_.learning_rate() - tc_.min_learning_rate()) *
+                                         (1.0 + std::cos(M_PI * progress));
+  }
+
+  void Step() {
+    torch::nn::utils::clip_grad_norm_(trainable_, tc_.grad_clip_norm());
+    const double lr = LearningRateAt(meta_.optimizer_steps());
+    for (auto& group : optimizer_.param_groups()) {
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    }
+    optimizer_.step();
+    optimizer_.zero_grad();
+    meta_.set_optimizer_steps(meta_.optimizer_steps() + 1);
+  }
+
+  void PrintProgress(int epoch, size_t batch, size_t seen, double loss) const {
+    const double rate = samples_this_run_ / std::max(1e-9, SecondsSince(run_start_));
+    const double left =
+        (static_cast<double>(tc_.epochs() - epoch) * train_.size() - seen) / std::max(1e-9, rate);
+    std::fprintf(stderr,
+                 "%sepoch %d/%d  batch %zu/%zu  step %lld  loss %.4f  %.0f samples/s  ETA %s%s",
+                 tty_ ? "\r" : "  ", epoch + 1, tc_.epochs(), batch + 1, batches_per_epoch_,
+                 static_cast<long long>(meta_.optimizer_steps()), loss, rate,
+                 FormatDuration(left).c_str(), tty_ ? "   " : "\n");
+  }
+
+  const TrainSetup& setup_;
+  const TrainConfig& tc_;
+  const ModelConfig& mc_;
+  const WindowDataset& train_;
+  const WindowDataset* val_;
+  TemporalVelocityPredictor model_;
+  const torch::Device device_;
+  const bool bf16_;
+  CheckpointMeta& meta_;
+  std::vector<torch::Tensor> trainable_;
+  torch::optim::AdamW optimizer_;
+  size_t batches_per_epoch_ = 0;
+  double total_steps_ = 0;
+  const bool tty_ = isatty(fileno(stderr));
+  const Clock::time_point run_start_ = Clock::now();
+  size_t samples_this_run_ = 0;
+};
+
+}  // namespace
+
+absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDataset& train,
+                                     const WindowDataset* val) {
+  BEVEL_RETURN_IF_ERROR(CheckSetup(setup, train, val));
+  const TrainConfig& tc = setup.meta.train();
+  const torch::Device device = ResolveDevice(tc);
+  if (device.is_cuda() && !torch::cuda::is_available()) {
+    return absl::FailedPreconditionError(
+        "TrainConfig.device is \"cuda\" but this LibTorch build sees no CUDA device");
+  }
+  torch::set_num_threads(HardwareThreads());
+  CheckpointMeta meta = setup.meta;
+  BEVEL_ASSIGN_OR_RETURN(TemporalVelocityPredictor model, PrepareModel(setup, train, &meta));
+  TrainingRun run(setup, train, val, std::move(model), device, &meta);
+  BEVEL_RETURN_IF_ERROR(run.LoadOptimizer());
+  for (int epoch = meta.epochs_done(); epoch < tc.epochs(); ++epoch) {
+    BEVEL_RETURN_IF_ERROR(run.RunEpoch(epoch));
+    BEVEL_RETURN_IF_ERROR(run.Checkpoint());
     if (setup.stop_after_epochs > 0 && meta.epochs_done() >= setup.stop_after_epochs) break;
   }
   return meta;
