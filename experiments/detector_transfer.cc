@@ -35,6 +35,72 @@ bool HeldOut(const std::string& instance_token, const TransferConfig& config) {
 
 }  // namespace
 
+namespace {
+
+// Matched windows of one half of the instances.
+struct Half {
+  std::vector<const nuscenes::Window*> windows;
+  std::vector<estimation::Track> tracks;
+  std::vector<const estimation::DetectorWindow*> matched;
+};
+
+// Fine-tuning and held-out halves, split by instance.
+std::pair<Half, Half> SplitByInstance(const std::vector<estimation::DetectorWindow>& matched,
+                                      const TransferConfig& tc) {
+  Half tune, held;
+  for (const auto& dw : matched) {
+    Half& half = HeldOut(dw.window->instance_token(), tc) ? held : tune;
+    half.windows.push_back(dw.window);
+    half.tracks.push_back(dw.boxes);
+    half.matched.push_back(&dw);
+  }
+  return {std::move(tune), std::move(held)};
+}
+
+// The pretrained model fine-tuned on the detector's boxes of `tune` (BEV and crop encoders
+// frozen), validated on `held`; saved to `path`.
+absl::StatusOr<std::unique_ptr<learning::Predictor>> FineTune(
+    const learning::Predictor& pretrained, const std::string& checkpoint,
+    const ExperimentConfig& config, const learning::WindowDataset& tune, const Half& tune_half,
+    const learning::WindowDataset& held, const Half& held_half, const std::string& path) {
+  const TransferConfig& tc = config.transfer();
+  learning::TrainSetup setup;
+  setup.meta = pretrained.meta();
+  learning::TrainConfig& train = *setup.meta.mutable_train();
+  train.set_epochs(tc.finetune_epochs());
+  train.set_learning_rate(tc.finetune_learning_rate());
+  train.clear_freeze();
+  train.add_freeze("bev_encoder");
+  train.add_freeze("crop_encoder");
+  setup.meta.set_run_config(ToTextProto(config));
+  setup.init_checkpoint = checkpoint;
+  setup.train_tracks = &tune_half.tracks;
+  setup.val_tracks = &held_half.tracks;
+  setup.show_progress = false;
+  setup.checkpoint_path = path;
+  BEVEL_RETURN_IF_ERROR(learning::Train(setup, tune, &held).status());
+  return learning::Predictor::Load(path);
+}
+
+// Every window's final box gets the model's velocity, in the global frame.
+absl::Status Refine(const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+                    const learning::Predictor& model, const learning::WindowDataset& data,
+                    const Half& half, nuscenes::Results* refined) {
+  BEVEL_ASSIGN_OR_RETURN(const auto v, model.PredictTracks(data, half.tracks));
+  for (size_t i = 0; i < half.matched.size(); ++i) {
+    const auto& [sample, box] = half.matched[i]->matched.back();
+    const int32_t s = nusc.FindSample(*nuscenes::Token::Parse(sample));
+    const int32_t sd = nusc.SampleDataOf(s, config.windows().reference_channel());
+    const geometry::RigidTransform global_from_ego =
+        nuscenes::GlobalFromEgo(nusc, nusc.sample_data()[sd]);
+    const Eigen::Vector3d vg = global_from_ego.rotation() * Eigen::Vector3d(v[i].x(), v[i].y(), 0.0);
+    refined->boxes[sample][box].velocity = {vg.x(), vg.y()};
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& nusc,
                                                      const nuscenes::WindowIndex& index,
                                                      const ExperimentConfig& config,
@@ -60,91 +126,52 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
     row.target_frames = summary.target_frames;
     row.matched_frames = summary.matched_frames;
     row.complete_windows = summary.complete_windows;
-    // Split by instance.
-    std::vector<const nuscenes::Window*> tune_w, held_w;
-    std::vector<estimation::Track> tune_tracks, held_tracks;
-    std::vector<const estimation::DetectorWindow*> held_dw, tune_dw;
-    for (const auto& dw : matched) {
-      if (HeldOut(dw.window->instance_token(), tc)) {
-        held_w.push_back(dw.window);
-        held_tracks.push_back(dw.boxes);
-        held_dw.push_back(&dw);
-      } else {
-        tune_w.push_back(dw.window);
-        tune_tracks.push_back(dw.boxes);
-        tune_dw.push_back(&dw);
-      }
-    }
+    const auto [tune_half, held_half] = SplitByInstance(matched, tc);
     std::fprintf(stderr,
                  "  transfer at %.0f m: %lld of %lld target frames matched, %lld complete "
                  "windows (%zu to fine-tune on, %zu held out)\n",
                  match.threshold_m, static_cast<long long>(row.matched_frames),
                  static_cast<long long>(row.target_frames),
-                 static_cast<long long>(row.complete_windows), tune_w.size(), held_w.size());
-    row.windows = static_cast<int64_t>(held_w.size());
-    if (held_w.empty() || tune_w.empty()) {
+                 static_cast<long long>(row.complete_windows), tune_half.windows.size(),
+                 held_half.windows.size());
+    row.windows = static_cast<int64_t>(held_half.windows.size());
+    if (held_half.windows.empty() || tune_half.windows.empty()) {
       row.pretrained_mps = row.finetuned_mps = row.detector_mps = row.fd_mps = row.kalman_rts_mps =
           std::nan("");
       rows.push_back(row);
       continue;
     }
-    BEVEL_ASSIGN_OR_RETURN(auto held, predictor->BuildDataset(nusc, held_w, Threads(config)));
-    BEVEL_ASSIGN_OR_RETURN(auto tune, predictor->BuildDataset(nusc, tune_w, Threads(config)));
+    BEVEL_ASSIGN_OR_RETURN(auto held,
+                           predictor->BuildDataset(nusc, held_half.windows, Threads(config)));
+    BEVEL_ASSIGN_OR_RETURN(auto tune,
+                           predictor->BuildDataset(nusc, tune_half.windows, Threads(config)));
+    // The held-out half scored with every velocity at hand.
     std::vector<Eigen::Vector2d> labels, detector, fd, kalman;
-    for (size_t i = 0; i < held_w.size(); ++i) {
+    for (size_t i = 0; i < held_half.windows.size(); ++i) {
       labels.push_back(held->window(i).label);
-      detector.push_back(held_dw[i]->detector_velocity);
-      fd.push_back(estimation::FiniteDifference(held_tracks[i]));
+      detector.push_back(held_half.matched[i]->detector_velocity);
+      fd.push_back(estimation::FiniteDifference(held_half.tracks[i]));
       kalman.push_back(
-          estimation::KalmanRtsStates(config.estimators(), held_tracks[i]).back().tail<2>());
+          estimation::KalmanRtsStates(config.estimators(), held_half.tracks[i]).back().tail<2>());
     }
-    BEVEL_ASSIGN_OR_RETURN(const auto pretrained, predictor->PredictTracks(*held, held_tracks));
+    BEVEL_ASSIGN_OR_RETURN(const auto pretrained,
+                           predictor->PredictTracks(*held, held_half.tracks));
     row.pretrained_mps = MeanError(pretrained, labels);
     row.detector_mps = MeanError(detector, labels);
     row.fd_mps = MeanError(fd, labels);
     row.kalman_rts_mps = MeanError(kalman, labels);
-
-    learning::TrainSetup setup;
-    setup.meta = predictor->meta();
-    learning::TrainConfig& train = *setup.meta.mutable_train();
-    train.set_epochs(tc.finetune_epochs());
-    train.set_learning_rate(tc.finetune_learning_rate());
-    train.clear_freeze();
-    train.add_freeze("bev_encoder");
-    train.add_freeze("crop_encoder");
-    setup.meta.set_run_config(ToTextProto(config));
-    setup.init_checkpoint = checkpoint;
-    setup.train_tracks = &tune_tracks;
-    setup.val_tracks = &held_tracks;
-    setup.show_progress = false;
-    setup.checkpoint_path =
-        absl::StrCat(out_dir, "/transfer_", absl::StrFormat("%g", match.threshold_m), "m.pt");
-    BEVEL_RETURN_IF_ERROR(learning::Train(setup, *tune, held.get()).status());
-    BEVEL_ASSIGN_OR_RETURN(auto tuned, learning::Predictor::Load(setup.checkpoint_path));
-    BEVEL_ASSIGN_OR_RETURN(const auto finetuned, tuned->PredictTracks(*held, held_tracks));
+    BEVEL_ASSIGN_OR_RETURN(
+        auto tuned,
+        FineTune(*predictor, checkpoint, config, *tune, tune_half, *held, held_half,
+                 absl::StrCat(out_dir, "/transfer_", absl::StrFormat("%g", match.threshold_m),
+                              "m.pt")));
+    BEVEL_ASSIGN_OR_RETURN(const auto finetuned, tuned->PredictTracks(*held, held_half.tracks));
     row.finetuned_mps = MeanError(finetuned, labels);
     rows.push_back(row);
-
     if (t == 0) {
-      // The refined results file: every window's final box gets the fine-tuned velocity.
-      auto refine = [&](const learning::WindowDataset& data,
-                        const std::vector<estimation::Track>& tracks,
-                        const std::vector<const estimation::DetectorWindow*>& dws) -> absl::Status {
-        BEVEL_ASSIGN_OR_RETURN(const auto v, tuned->PredictTracks(data, tracks));
-        for (size_t i = 0; i < dws.size(); ++i) {
-          const auto& [sample, box] = dws[i]->matched.back();
-          const int32_t s = nusc.FindSample(*nuscenes::Token::Parse(sample));
-          const int32_t sd = nusc.SampleDataOf(s, config.windows().reference_channel());
-          const geometry::RigidTransform global_from_ego =
-              nuscenes::GlobalFromEgo(nusc, nusc.sample_data()[sd]);
-          const Eigen::Vector3d vg =
-              global_from_ego.rotation() * Eigen::Vector3d(v[i].x(), v[i].y(), 0.0);
-          refined.boxes[sample][box].velocity = {vg.x(), vg.y()};
-        }
-        return absl::OkStatus();
-      };
-      BEVEL_RETURN_IF_ERROR(refine(*held, held_tracks, held_dw));
-      BEVEL_RETURN_IF_ERROR(refine(*tune, tune_tracks, tune_dw));
+      // The refined results file: the first threshold's fine-tuned velocities.
+      BEVEL_RETURN_IF_ERROR(Refine(nusc, config, *tuned, *held, held_half, &refined));
+      BEVEL_RETURN_IF_ERROR(Refine(nusc, config, *tuned, *tune, tune_half, &refined));
     }
   }
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/refined_results.json"),
