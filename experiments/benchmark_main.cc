@@ -252,8 +252,7 @@ absl::Status Run() {
     progress(absl::StrCat("every method again under the second box-noise mode, on ", test));
     ex::ExperimentConfig second = config;
     *second.mutable_noise() = config.second_noise();
-    BEVEL_ASSIGN_OR_RETURN(auto second_results,
-                           ex::EvaluateBaselines(*nusc, index, second, test));
+    BEVEL_ASSIGN_OR_RETURN(auto second_results, ex::EvaluateBaselines(*nusc, index, second, test));
     for (uint64_t seed : seeds) {
       ex::ExperimentConfig seed_config = second;
       seed_config.mutable_train()->set_seed(seed);
@@ -270,14 +269,14 @@ absl::Status Run() {
         second_report, second_results, second,
         absl::StrCat("bevel benchmark, second box-noise mode: ", config.data().version(), " ",
                      test),
-        dir, "", absl::StrCat("## The noise\n\n```\n", bevel::ToTextProto(config.second_noise()),
-                              "```\n")));
+        dir, "",
+        absl::StrCat("## The noise\n\n```\n", bevel::ToTextProto(config.second_noise()), "```\n")));
     second_md = absl::StrCat("\nUnder the second box-noise mode (detector-like), against ",
                              second_report.reference, ":");
     for (const bevel::estimation::PairedDifference& d : second_report.paired) {
       if (d.method.rfind(ex::kModelName, 0) != 0) continue;
-      absl::StrAppendFormat(&second_md, " %s %+.3f m/s [%+.3f, %+.3f] (%s);", d.method,
-                            d.mean_mps, d.ci.lo, d.ci.hi, d.Verdict());
+      absl::StrAppendFormat(&second_md, " %s %+.3f m/s [%+.3f, %+.3f] (%s);", d.method, d.mean_mps,
+                            d.ci.lo, d.ci.hi, d.Verdict());
     }
     second_md += " see second_noise/report.md.\n";
   }

@@ -93,7 +93,8 @@ absl::Status Refine(const nuscenes::NuScenes& nusc, const ExperimentConfig& conf
     const int32_t sd = nusc.SampleDataOf(s, config.windows().reference_channel());
     const geometry::RigidTransform global_from_ego =
         nuscenes::GlobalFromEgo(nusc, nusc.sample_data()[sd]);
-    const Eigen::Vector3d vg = global_from_ego.rotation() * Eigen::Vector3d(v[i].x(), v[i].y(), 0.0);
+    const Eigen::Vector3d vg =
+        global_from_ego.rotation() * Eigen::Vector3d(v[i].x(), v[i].y(), 0.0);
     refined->boxes[sample][box].velocity = {vg.x(), vg.y()};
   }
   return absl::OkStatus();
@@ -161,10 +162,9 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
     row.fd_mps = MeanError(fd, labels);
     row.kalman_rts_mps = MeanError(kalman, labels);
     BEVEL_ASSIGN_OR_RETURN(
-        auto tuned,
-        FineTune(*predictor, checkpoint, config, *tune, tune_half, *held, held_half,
-                 absl::StrCat(out_dir, "/transfer_", absl::StrFormat("%g", match.threshold_m),
-                              "m.pt")));
+        auto tuned, FineTune(*predictor, checkpoint, config, *tune, tune_half, *held, held_half,
+                             absl::StrCat(out_dir, "/transfer_",
+                                          absl::StrFormat("%g", match.threshold_m), "m.pt")));
     BEVEL_ASSIGN_OR_RETURN(const auto finetuned, tuned->PredictTracks(*held, held_half.tracks));
     row.finetuned_mps = MeanError(finetuned, labels);
     rows.push_back(row);

@@ -109,8 +109,8 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   input.set_reference_channel(config.windows().reference_channel());
   if (input.has_estimators() &&
       input.estimators().SerializeAsString() != config.estimators().SerializeAsString()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": input.estimators differs from estimators; set estimators only"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": input.estimators differs from estimators; set estimators only"));
   }
   *input.mutable_estimators() = config.estimators();
   BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(config.mutable_lidar()));

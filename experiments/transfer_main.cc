@@ -32,8 +32,8 @@ absl::Status Run() {
   auto& [config, nusc, index] = run;
   bevel::nuscenes::Results results;
   if (absl::GetFlag(FLAGS_results).empty()) {
-    BEVEL_ASSIGN_OR_RETURN(
-        results, bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
+    BEVEL_ASSIGN_OR_RETURN(results, bevel::synthetic::SyntheticDetections(
+                                        *nusc, config.transfer().synthetic_detector()));
     BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/detections.json"),
                                                      bevel::nuscenes::ResultsToJson(results)));
   } else {

@@ -87,7 +87,8 @@ class Prefetcher {
       rasterizers_.push_back(std::make_unique<bev::BevRasterizer>(grid));
     }
     map_ = std::make_unique<OrderedParallelMap<std::vector<Sample>>>(
-        batches_.size(), threads, kDepth, [this](size_t b, int worker) { return Build(b, worker); });
+        batches_.size(), threads, kDepth,
+        [this](size_t b, int worker) { return Build(b, worker); });
   }
 
   std::vector<Sample> Next() { return map_->Next(); }
@@ -230,8 +231,9 @@ class TrainingRun {
         device_(device),
         bf16_(UseBf16(tc_, device)),
         meta_(*meta),
-        optimizer_(Trainable(), torch::optim::AdamWOptions(tc_.learning_rate())
-                                    .weight_decay(tc_.weight_decay())) {
+        optimizer_(
+            Trainable(),
+            torch::optim::AdamWOptions(tc_.learning_rate()).weight_decay(tc_.weight_decay())) {
     const size_t n = train.size();
     batches_per_epoch_ = (n + tc_.batch_size() - 1) / tc_.batch_size();
     const size_t steps_per_epoch =
@@ -288,8 +290,8 @@ class TrainingRun {
     record->set_train_loss(loss_sum / seen);
     double val_loss = std::nan("");
     if (val_ != nullptr && tc_.validate() && val_->size() > 0) {
-      BEVEL_ASSIGN_OR_RETURN(val_loss, ValidationLoss(model_, *val_, setup_, mc_, device_, bf16_,
-                                                      tc_.huber_delta()));
+      BEVEL_ASSIGN_OR_RETURN(
+          val_loss, ValidationLoss(model_, *val_, setup_, mc_, device_, bf16_, tc_.huber_delta()));
     }
     record->set_val_loss(val_loss);
     record->set_learning_rate(LearningRateAt(meta_.optimizer_steps()));

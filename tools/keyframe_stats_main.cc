@@ -44,8 +44,8 @@ absl::Status Run() {
     }
     if (error) return absl::NotFoundError(absl::StrCat(dir, ": ", error.message()));
     if (files.empty()) {
-      return absl::NotFoundError(absl::StrCat(dir, ": no .pcd.bin starting with '",
-                                              absl::GetFlag(FLAGS_prefix), "'"));
+      return absl::NotFoundError(
+          absl::StrCat(dir, ": no .pcd.bin starting with '", absl::GetFlag(FLAGS_prefix), "'"));
     }
     std::sort(files.begin(), files.end());
     std::vector<bevel::synthetic::KeyframeStats> all;
@@ -54,8 +54,8 @@ absl::Status Run() {
       all.push_back(std::move(s));
       if ((i + 1) % 50 == 0) std::fprintf(stderr, "%zu of %zu keyframes\n", i + 1, files.size());
     }
-    columns.push_back({absl::StrCat("mean of ", files.size(), " keyframes"),
-                       bevel::synthetic::MeanStats(all)});
+    columns.push_back(
+        {absl::StrCat("mean of ", files.size(), " keyframes"), bevel::synthetic::MeanStats(all)});
     columns.push_back({"one keyframe (the middle file)", all[all.size() / 2]});
   }
   if (columns.empty()) return absl::InvalidArgumentError("give --real, --keyframes or both");

@@ -9,6 +9,11 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "absl/container/node_hash_map.h"
 #include "absl/strings/str_cat.h"
 
 namespace bevel::nuscenes {
@@ -20,14 +25,8 @@ constexpr std::array<uint8_t, 256> kHex = [] {
   for (auto& v : t) v = 0xff;
   for (int c = '0'; c <= '9'; ++c) t[c] = static_cast<uint8_t>(c - '0');
   for (int c = 'a'; c <= 'f'; ++c) t[c] = static_cast<uint8_t>(c - 'a' + 10);
-  for (int c = 'A'; c <= 'F'; ++c) t[c] = static_cast<uint8_t>(c - 'A' + 10);
   return t;
 }();
-
-int HexValue(char c) {
-  const uint8_t v = kHex[static_cast<unsigned char>(c)];
-  return v == 0xff ? -1 : v;
-}
 
 // 16 hex digits to 64 bits, or false. Trainval holds about 15 M tokens, so this is worth
 // doing 16 characters at a time.
@@ -36,7 +35,8 @@ bool DecodeHex16(const char* p, uint64_t* out) {
   const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
   // Letters to lower case; digits already have the 0x20 bit. Bytes >= 0x80 compare negative,
   // so they are neither digits nor letters.
-  const __m128i lower = _mm_or_si128(v, _mm_set1_epi8(0x20));
+  // Lower case only: an upper-case token is another string, kept as text.
+  const __m128i lower = v;
   const __m128i digit = _mm_and_si128(_mm_cmpgt_epi8(v, _mm_set1_epi8('0' - 1)),
                                       _mm_cmplt_epi8(v, _mm_set1_epi8('9' + 1)));
   const __m128i letter = _mm_and_si128(_mm_cmpgt_epi8(lower, _mm_set1_epi8('a' - 1)),
@@ -66,7 +66,37 @@ bool DecodeHex16(const char* p, uint64_t* out) {
 #endif
 }
 
+// Text tokens, interned: id -> text and text -> id, for the life of the process.
+class TextPool {
+ public:
+  static TextPool& Get() {
+    static TextPool* pool = new TextPool;  // never destroyed: tokens outlive static order
+    return *pool;
+  }
+  uint64_t Intern(absl::string_view text) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto [it, fresh] = ids_.try_emplace(std::string(text), texts_.size());
+    if (fresh) texts_.push_back(&it->first);
+    return it->second;
+  }
+  std::string Text(uint64_t id) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return *texts_[id];
+  }
+  bool Less(uint64_t a, uint64_t b) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return *texts_[a] < *texts_[b];
+  }
+
+ private:
+  std::mutex mutex_;
+  absl::node_hash_map<std::string, uint64_t> ids_;  // nodes: the keys' addresses stay
+  std::vector<const std::string*> texts_;
+};
+
 }  // namespace
+
+bool Token::TextLess(uint64_t a, uint64_t b) { return TextPool::Get().Less(a, b); }
 
 bool Token::ParseHex32(const char* digits, Token* out) {
   uint64_t hi = 0, lo = 0;
@@ -86,19 +116,11 @@ absl::StatusOr<Token> Token::Parse(absl::string_view text) {
     token.hi_ = text.size();
     return token;
   }
-  if (text.size() != 32) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("token '", text, "' has ", text.size(), " characters, not 32"));
-  }
   Token token;
-  if (ParseHex32(text.data(), &token)) return token;
-  for (int i = 0; i < 32; ++i) {
-    if (HexValue(text[i]) < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("token '", text, "' has a non-hex character at ", i));
-    }
-  }
-  return absl::InternalError(absl::StrCat("token '", text, "': hex digits not decoded"));
+  if (text.size() == 32 && ParseHex32(text.data(), &token)) return token;
+  token.kind_ = Kind::kText;
+  token.hi_ = TextPool::Get().Intern(text);
+  return token;
 }
 
 Token Token::FromStringOrDie(absl::string_view text) {
@@ -112,6 +134,7 @@ Token Token::FromStringOrDie(absl::string_view text) {
 
 std::string Token::ToString() const {
   if (kind_ == Kind::kNull) return "";
+  if (kind_ == Kind::kText) return TextPool::Get().Text(hi_);
   if (kind_ == Kind::kDecimal) {
     std::string digits = std::to_string(lo_);
     return std::string(hi_ - std::min<uint64_t>(hi_, digits.size()), '0') + digits;

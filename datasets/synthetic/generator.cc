@@ -158,8 +158,8 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
     for (int k = 0; k < K; ++k) {
       const double t = 1e-6 * static_cast<double>(sim.timeline.sweep_us[sim.timeline.keyframes[k]]);
       for (size_t v = 0; v < V; ++v) {
-        sim.labels[k][v] = LabelBox(w.vehicles[v].BoxAt(t), size_factor[v], config.labels(),
-                                    label_rng);
+        sim.labels[k][v] =
+            LabelBox(w.vehicles[v].BoxAt(t), size_factor[v], config.labels(), label_rng);
       }
     }
   }
@@ -397,12 +397,12 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
     if (progress) {
       const double elapsed =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      progress(s + 1, N,
-               absl::StrFormat("%s: %d vehicles, %.1f M lidar points, %.1f s; %.0f s elapsed, "
-                               "about %.0f s left",
-                               sim.world.scene_name, sim.world.vehicles.size(),
-                               1e-6 * sim.lidar_points, sim.seconds, elapsed,
-                               elapsed / (s + 1) * (N - s - 1)));
+      progress(
+          s + 1, N,
+          absl::StrFormat("%s: %d vehicles, %.1f M lidar points, %.1f s; %.0f s elapsed, "
+                          "about %.0f s left",
+                          sim.world.scene_name, sim.world.vehicles.size(), 1e-6 * sim.lidar_points,
+                          sim.seconds, elapsed, elapsed / (s + 1) * (N - s - 1)));
     }
   }
   return tables.Write();

@@ -29,8 +29,8 @@ absl::StatusOr<KeyframeStats> ComputeKeyframeStats(const std::string& path) {
   BEVEL_ASSIGN_OR_RETURN(const std::string bytes, ReadFileToString(path));
   constexpr size_t kColumns = nuscenes::kPcdBinColumns;
   if (bytes.size() % (kColumns * sizeof(float)) != 0) {
-    return absl::DataLossError(absl::StrCat(path, ": ", bytes.size(),
-                                            " bytes is not a whole number of 20-byte points"));
+    return absl::DataLossError(
+        absl::StrCat(path, ": ", bytes.size(), " bytes is not a whole number of 20-byte points"));
   }
   std::vector<float> p(bytes.size() / sizeof(float));
   std::copy(bytes.begin(), bytes.end(), reinterpret_cast<char*>(p.data()));
@@ -80,8 +80,10 @@ absl::StatusOr<KeyframeStats> ComputeKeyframeStats(const std::string& path) {
   s.range_p10_m = Quantile(ranges, 0.1);
   s.range_p50_m = Quantile(ranges, 0.5);
   s.range_p90_m = Quantile(ranges, 0.9);
-  s.fraction_within_10m = std::count_if(ranges.begin(), ranges.end(), [](double r) { return r < 10; }) / n;
-  s.fraction_beyond_40m = std::count_if(ranges.begin(), ranges.end(), [](double r) { return r > 40; }) / n;
+  s.fraction_within_10m =
+      std::count_if(ranges.begin(), ranges.end(), [](double r) { return r < 10; }) / n;
+  s.fraction_beyond_40m =
+      std::count_if(ranges.begin(), ranges.end(), [](double r) { return r > 40; }) / n;
   std::vector<int64_t> rings = s.points_per_ring;
   std::sort(rings.begin(), rings.end());
   s.ring_min = rings.front();
@@ -144,7 +146,8 @@ std::string KeyframeStatsTable(const std::vector<std::pair<std::string, Keyframe
   };
   row("points in the file", [](const KeyframeStats& s) { return absl::StrCat(s.points_in_file); });
   row("points beyond 1 m", [](const KeyframeStats& s) { return absl::StrCat(s.points); });
-  row("ground fraction", [](const KeyframeStats& s) { return absl::StrFormat("%.3f", s.ground_fraction); });
+  row("ground fraction",
+      [](const KeyframeStats& s) { return absl::StrFormat("%.3f", s.ground_fraction); });
   row("range p10 / p50 / p90 (m)", [](const KeyframeStats& s) {
     return absl::StrFormat("%.1f / %.1f / %.1f", s.range_p10_m, s.range_p50_m, s.range_p90_m);
   });
@@ -162,7 +165,8 @@ std::string KeyframeStatsTable(const std::vector<std::pair<std::string, Keyframe
     return absl::StrFormat("%d, %d, %d", s.points_per_ring[24], s.points_per_ring[28],
                            s.points_per_ring[31]);
   });
-  row("intensity mean", [](const KeyframeStats& s) { return absl::StrFormat("%.1f", s.intensity_mean); });
+  row("intensity mean",
+      [](const KeyframeStats& s) { return absl::StrFormat("%.1f", s.intensity_mean); });
   row("intensity p10 / p50 / p90 / p99", [](const KeyframeStats& s) {
     return absl::StrFormat("%.0f / %.0f / %.0f / %.0f", s.intensity_p10, s.intensity_p50,
                            s.intensity_p90, s.intensity_p99);

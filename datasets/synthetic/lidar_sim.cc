@@ -54,14 +54,16 @@ void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& 
                   std::vector<OrientedBox>* out) {
   const double w = box.size_wlh_m[0], l = box.size_wlh_m[1], h = box.size_wlh_m[2];
   const double yaw = box.yaw_rad();
-  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0), left(-std::sin(yaw), std::cos(yaw), 0);
+  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0),
+      left(-std::sin(yaw), std::cos(yaw), 0);
   const Eigen::Vector3d base(box.center_m.x(), box.center_m.y(), box.center_m.z() - 0.5 * h);
   const double paint = vehicle.intensity;
   // A part: `along` and `across` from the box centre, from z0 to z1 above the ground.
   auto part = [&](double along, double across, double z0, double z1, double length, double width,
                   double intensity) {
-    out->push_back(MakeBox(base + along * fwd + across * left + Eigen::Vector3d(0, 0, 0.5 * (z0 + z1)),
-                           {length, width, z1 - z0}, yaw, index, intensity));
+    out->push_back(
+        MakeBox(base + along * fwd + across * left + Eigen::Vector3d(0, 0, 0.5 * (z0 + z1)),
+                {length, width, z1 - z0}, yaw, index, intensity));
   };
   constexpr double kTyre = 3, kGlass = 4, kLamp = 140;
   auto wheels = [&](double front, double rear, double diameter) {
@@ -140,15 +142,14 @@ void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<Ori
   const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0);
   const Eigen::Vector3d base = T_global_from_ego.translation() + Ego::kCentreAhead * fwd;
   // The body, then the roof (sensor rack below the LIDAR_TOP's 1.84 m).
-  out->push_back(MakeBox(base + Eigen::Vector3d(0, 0, 0.6), {Ego::kLength, Ego::kWidth, 0.7},
-                         yaw, RayHit::kEgo, 30));
+  out->push_back(MakeBox(base + Eigen::Vector3d(0, 0, 0.6), {Ego::kLength, Ego::kWidth, 0.7}, yaw,
+                         RayHit::kEgo, 30));
   const Eigen::Vector3d roof = T_global_from_ego.translation() + 0.8 * fwd;
-  out->push_back(MakeBox(roof + Eigen::Vector3d(0, 0, 1.2), {1.2, 1.4, 0.5}, yaw, RayHit::kEgo,
-                         25));
+  out->push_back(
+      MakeBox(roof + Eigen::Vector3d(0, 0, 1.2), {1.2, 1.4, 0.5}, yaw, RayHit::kEgo, 25));
 }
 
-Raycaster::Raycaster(const World& world, double cell_m)
-    : terrain_(world.terrain), cell_m_(cell_m) {
+Raycaster::Raycaster(const World& world, double cell_m) : terrain_(world.terrain), cell_m_(cell_m) {
   flat_ = terrain_.amplitude[0] == 0 && terrain_.amplitude[1] == 0;
   Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
   for (const Path& road : world.roads) {
@@ -334,8 +335,8 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
         auto no_return = [&] {
           previous_range[b] = -1.0;
           if (config.write_no_returns()) {
-            sweep.points.insert(sweep.points.end(), {0.0f, 0.0f, 0.0f, 0.0f,
-                                                     static_cast<float>(b)});
+            sweep.points.insert(sweep.points.end(),
+                                {0.0f, 0.0f, 0.0f, 0.0f, static_cast<float>(b)});
           }
         };
         if (hit.object == RayHit::kNothing) {
@@ -345,9 +346,9 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
         // Dropouts: more at range, and on dark surfaces (tyres, glass, black paint).
         const double reflectivity = 0.01 * hit.intensity;
         const double u_range = hit.range_m / max_range;
-        const double drop =
-            config.dropout_near() + (config.dropout_far() - config.dropout_near()) * u_range * u_range +
-            config.dropout_dark() * std::max(0.0, 1.0 - reflectivity / 0.08);
+        const double drop = config.dropout_near() +
+                            (config.dropout_far() - config.dropout_near()) * u_range * u_range +
+                            config.dropout_dark() * std::max(0.0, 1.0 - reflectivity / 0.08);
         if (rng->Uniform() < drop) {
           no_return();
           continue;
@@ -365,8 +366,8 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
         range += rng->Normal(0, config.range_noise_std_m());
         const Eigen::Vector3d p = R_out * (origin + range * dir) + t_out;
         const double falloff = 1.0 - 0.4 * u_range;
-        const double intensity =
-            std::clamp(std::round(hit.intensity * falloff * std::exp(rng->Normal(0, 0.45))), 0.0, 255.0);
+        const double intensity = std::clamp(
+            std::round(hit.intensity * falloff * std::exp(rng->Normal(0, 0.45))), 0.0, 255.0);
         sweep.points.insert(
             sweep.points.end(),
             {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()),

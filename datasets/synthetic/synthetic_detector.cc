@@ -156,7 +156,8 @@ absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& 
       // False positives on clutter: returns off the ground that no annotation explains.
       const int on_clutter = rng.Poisson(config.clutter_false_positives_per_sample());
       if (on_clutter > 0) {
-        BEVEL_ASSIGN_OR_RETURN(nuscenes::PointCloud cloud, nuscenes::ReadPcdBin(nusc.PathOf(lidar)));
+        BEVEL_ASSIGN_OR_RETURN(nuscenes::PointCloud cloud,
+                               nuscenes::ReadPcdBin(nusc.PathOf(lidar)));
         const geometry::RigidTransform T_global_from_lidar =
             geometry::RigidTransform::FromNuScenes(ego.translation, ego.rotation) *
             geometry::RigidTransform::FromNuScenes(

@@ -411,8 +411,10 @@ Eigen::Vector3d VehicleSize(Rng& rng, Profile profile) {
 
 Profile CarProfile(Rng& rng) {
   const double u = rng.Uniform();
-  return u < 0.4 ? Profile::kSedan : u < 0.7 ? Profile::kSuv : u < 0.82 ? Profile::kVan
-                                                                        : Profile::kPickup;
+  return u < 0.4    ? Profile::kSedan
+         : u < 0.7  ? Profile::kSuv
+         : u < 0.82 ? Profile::kVan
+                    : Profile::kPickup;
 }
 
 Terrain MakeTerrain(Rng& rng, double max_slope) {
@@ -461,8 +463,8 @@ std::vector<double> Curvature(const Path& path) {
 
 geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
   const Eigen::Vector2d tangent = g.path->TangentAt(s);
-  const Eigen::Vector2d p = g.path->PointAt(s) + lateral * LeftNormal(tangent) +
-                            g.centre_ahead * tangent;
+  const Eigen::Vector2d p =
+      g.path->PointAt(s) + lateral * LeftNormal(tangent) + g.centre_ahead * tangent;
   double yaw = std::atan2(tangent.y(), tangent.x()) + g.yaw_offset;
   if (!g.parked) yaw += std::atan2(lateral_rate, std::max(g.v, 0.5));
   geometry::Box3d box;
@@ -518,8 +520,8 @@ void FindLeader(std::vector<Agent>& agents, size_t i) {
     if (gap < g.gap) {
       g.gap = gap;
       const double yaw = o.footprint.yaw_rad();
-      g.leader_speed = (o.parked ? 0.0 : o.v) * (std::cos(yaw) * t[best].x() +
-                                                 std::sin(yaw) * t[best].y());
+      g.leader_speed =
+          (o.parked ? 0.0 : o.v) * (std::cos(yaw) * t[best].x() + std::sin(yaw) * t[best].y());
     }
   }
 }
@@ -563,10 +565,9 @@ double IdmAcceleration(const TrafficConfig& c, double v_des, Agent* agent) {
     a = -g.decel * std::min(1.0, (g.v - v_des) / 2.0);
   }
   if (std::isfinite(g.gap)) {
-    const double s_star =
-        c.standstill_gap_m() +
-        std::max(0.0, g.v * g.headway_s +
-                          g.v * (g.v - g.leader_speed) / (2 * std::sqrt(g.accel * g.decel)));
+    const double s_star = c.standstill_gap_m() +
+                          std::max(0.0, g.v * g.headway_s + g.v * (g.v - g.leader_speed) /
+                                                                (2 * std::sqrt(g.accel * g.decel)));
     a -= g.accel * std::pow(s_star / std::max(g.gap, 0.1), 2);
     g.gap -= (g.v - g.leader_speed) * Trace::kStep;
   }
@@ -710,8 +711,7 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
 
 // A footprint of a vehicle (or the ego) at t = 0, grown by `margin_m` on every side.
 geometry::Box3d StartFootprint(const Path& path, double s, double lateral, double yaw_offset,
-                               double length, double width, double centre_ahead,
-                               double margin_m) {
+                               double length, double width, double centre_ahead, double margin_m) {
   const Eigen::Vector2d tangent = path.TangentAt(s);
   const Eigen::Vector2d p =
       path.PointAt(s) + lateral * LeftNormal(tangent) + centre_ahead * tangent;
@@ -735,8 +735,8 @@ Plan AcceleratePlan(Rng& rng, double D) {
 }
 
 Plan BrakePlan(Rng& rng, double D) {
-  return {rng.Uniform(10, 25), {{rng.Uniform(0.5, D * 0.6), rng.Uniform(0, 4)}},
-          rng.Uniform(1.5, 4.0)};
+  return {
+      rng.Uniform(10, 25), {{rng.Uniform(0.5, D * 0.6), rng.Uniform(0, 4)}}, rng.Uniform(1.5, 4.0)};
 }
 
 Plan StopAndGoPlan(Rng& rng, double D) {
@@ -814,8 +814,8 @@ class WorldBuilder {
       ego_plan_.targets.push_back({t_stop + rng_.Uniform(2, 4), v0});
     }
     w_.ego.motion = Motion(v0, ego_plan_.targets, 1.5, 2.5, D_);
-    starts_.push_back(StartFootprint(w_.ego.path, w_.ego.start_s, 0, 0, Ego::kLength,
-                                     Ego::kWidth, Ego::kCentreAhead, 0.5));
+    starts_.push_back(StartFootprint(w_.ego.path, w_.ego.start_s, 0, 0, Ego::kLength, Ego::kWidth,
+                                     Ego::kCentreAhead, 0.5));
   }
 
   // Every start is clear of every other by a metre (the ego included), so that the traffic
@@ -856,8 +856,7 @@ class WorldBuilder {
         v.start_s = s + 0.5 * v.size_wlh_m.y();
         v.lateral_from_m = v.lateral_to_m = side * kParkedOffset + rng_.Normal(0, 0.1);
         v.yaw_offset_rad = rng_.Normal(0, 0.03) + (reversed_row ? M_PI : 0.0);
-        s += v.size_wlh_m.y() +
-             rng_.Uniform(around.parked_gap_min_m(), around.parked_gap_max_m());
+        s += v.size_wlh_m.y() + rng_.Uniform(around.parked_gap_min_m(), around.parked_gap_max_m());
         if (!TakeStart(v.path, v.start_s, v.lateral_from_m, v.yaw_offset_rad, v.size_wlh_m)) {
           continue;
         }
@@ -1065,8 +1064,8 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
       if (!rng.Bernoulli(0.5)) continue;
       const Eigen::Vector2d t = main.TangentAt(s);
       const Eigen::Vector2d centre =
-          main.PointAt(s) + side * rng.Uniform(kFenceLine + 0.6, kBuildingLine + 4.0) *
-                                LeftNormal(t);
+          main.PointAt(s) +
+          side * rng.Uniform(kFenceLine + 0.6, kBuildingLine + 4.0) * LeftNormal(t);
       const bool tree = rng.Bernoulli(0.4);
       const double intensity = rng.Uniform(8, 25);
       auto leaf = [&](double radius, double z_lo, double z_hi, double size_lo, double size_hi) {
@@ -1087,7 +1086,8 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
         trunk.size_m = {0.3, 0.3, rng.Uniform(2.2, 3.2)};
         add_if_clear(place(trunk, centre));
         const double crown = trunk.size_m.z();
-        for (int k = rng.UniformInt(6, 10); k > 0; --k) leaf(1.8, crown - 0.3, crown + 2.0, 0.5, 1.2);
+        for (int k = rng.UniformInt(6, 10); k > 0; --k)
+          leaf(1.8, crown - 0.3, crown + 2.0, 0.5, 1.2);
       } else {
         for (int k = rng.UniformInt(5, 9); k > 0; --k) leaf(1.2, 0.0, 0.6, 0.3, 0.9);
       }

@@ -166,7 +166,7 @@ struct Pedestrian {
 struct Structure {
   enum Type { kBuilding, kWall, kPole, kFence, kVegetation, kKerb } type = kBuilding;
   Eigen::Vector3d center_m = Eigen::Vector3d::Zero();  // z is half the height
-  Eigen::Vector3d size_m = Eigen::Vector3d::Zero();  // along its own x, y, z
+  Eigen::Vector3d size_m = Eigen::Vector3d::Zero();    // along its own x, y, z
   double yaw_rad = 0;
   double intensity = 30;  // reflectivity * 100
 };

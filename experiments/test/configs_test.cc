@@ -134,14 +134,14 @@ TEST(ConfigsTest, OverlaysReplaceRepeatedFieldsAndNameTheirBase) {
   EXPECT_EQ(c.name(), "b");
   ASSERT_EQ(c.model().bev_stage_channels_size(), 1);
   EXPECT_EQ(c.model().bev_stage_channels(0), 4);
-  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/lost.textproto"),
-                                "base: \"nowhere.textproto\"\n"));
+  ASSERT_OK(
+      WriteFileAtomically(absl::StrCat(dir, "/lost.textproto"), "base: \"nowhere.textproto\"\n"));
   EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/lost.textproto"), "").status(),
               StatusIs(absl::StatusCode::kNotFound,
                        AllOf(HasSubstr("lost.textproto: base \"nowhere.textproto\""),
                              HasSubstr("nowhere.textproto"))));
-  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/loop.textproto"),
-                                "base: \"loop.textproto\"\n"));
+  ASSERT_OK(
+      WriteFileAtomically(absl::StrCat(dir, "/loop.textproto"), "base: \"loop.textproto\"\n"));
   EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/loop.textproto"), "").status(),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("a cycle?")));
 }

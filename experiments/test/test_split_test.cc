@@ -66,9 +66,8 @@ TEST(TestSplitTest, TrainingNeverOpensATestKeyframe) {
     }
   }
   // About (K - 1) S + 1 sweeps; keyframe jitter and lost sweeps move the count a little.
-  const int expected =
-      synth.keyframes_per_scene() +
-      (synth.keyframes_per_scene() - 1) * (synth.sweeps_per_keyframe() - 1);
+  const int expected = synth.keyframes_per_scene() +
+                       (synth.keyframes_per_scene() - 1) * (synth.sweeps_per_keyframe() - 1);
   ASSERT_GT(removed, expected - synth.keyframes_per_scene());
   ASSERT_LT(removed, expected + synth.keyframes_per_scene());
 

@@ -50,8 +50,9 @@ transfer {
   ASSERT_OK(TrainModel(*nusc, index, config, tmp, false).status());
   const std::string checkpoint = absl::StrCat(tmp, "/checkpoint.pt");
 
-  ASSERT_OK_AND_ASSIGN(const nuscenes::Results detections,
-                       synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
+  ASSERT_OK_AND_ASSIGN(
+      const nuscenes::Results detections,
+      synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
   EXPECT_TRUE(nuscenes::ValidateResults(detections, nusc.get()).empty());
   ASSERT_OK_AND_ASSIGN(auto rows, RunTransfer(*nusc, index, config, checkpoint, detections, tmp));
   ASSERT_EQ(rows.size(), 1u);

@@ -3,6 +3,7 @@
 #include <cctype>
 #include <cstdlib>
 #include <string>
+#include <vector>
 
 #include "absl/container/flat_hash_set.h"
 #include "gtest/gtest.h"
@@ -19,8 +20,10 @@ TEST(TokenTest, HexRoundTripAndNull) {
   EXPECT_EQ(t.ToString(), "ca9a282c9e77460f8360f564131a8af5");
   EXPECT_EQ(t.hi(), 0xca9a282c9e77460full);
   EXPECT_EQ(t.lo(), 0x8360f564131a8af5ull);
+  // The devkit compares tokens as strings: an upper-case token is another token, kept as text.
   ASSERT_OK_AND_ASSIGN(Token upper, Token::Parse("CA9A282C9E77460F8360F564131A8AF5"));
-  EXPECT_EQ(upper, t);
+  EXPECT_NE(upper, t);
+  EXPECT_EQ(upper.ToString(), "CA9A282C9E77460F8360F564131A8AF5");
   ASSERT_OK_AND_ASSIGN(Token null, Token::Parse(""));
   EXPECT_TRUE(null.is_null());
   EXPECT_EQ(null.ToString(), "");
@@ -37,11 +40,36 @@ TEST(TokenTest, VisibilityStyleDecimalTokens) {
   EXPECT_NE(hex_four, four);
 }
 
-TEST(TokenTest, MalformedTokensAreErrors) {
-  EXPECT_THAT(Token::Parse("ca9a282c"),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("8 characters")));
-  EXPECT_THAT(Token::Parse("za9a282c9e77460f8360f564131a8af5"),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("non-hex")));
+TEST(TokenTest, EveryOtherStringIsATokenKeptExactly) {
+  // Lyft Level 5's 64 hex digits, a converter's UUID, a name, a short hex string, a 32-character
+  // string with one non-hex character: each parses, prints back as it was, equals itself parsed
+  // again and differs from the others.
+  const std::vector<std::string> texts = {
+      "2f6ef7a2e5bb4b7c9e6c1a9b0c7d3e8f5a4b3c2d1e0f9a8b7c6d5e4f3a2b1c0d",
+      "123e4567-e89b-12d3-a456-426614174000",
+      "scene_0001/LIDAR_TOP/sample 7",
+      "ca9a282c",
+      "za9a282c9e77460f8360f564131a8af5",
+      "ünïcødé token",
+  };
+  std::vector<Token> tokens;
+  for (const std::string& text : texts) {
+    ASSERT_OK_AND_ASSIGN(Token t, Token::Parse(text));
+    EXPECT_FALSE(t.is_null());
+    EXPECT_EQ(t.ToString(), text);
+    ASSERT_OK_AND_ASSIGN(Token again, Token::Parse(text));
+    EXPECT_EQ(again, t);
+    for (const Token& other : tokens) EXPECT_NE(other, t) << text;
+    tokens.push_back(t);
+  }
+  // Text tokens order by their text, whatever order they were first met in.
+  ASSERT_OK_AND_ASSIGN(Token b, Token::Parse("zz-b"));
+  ASSERT_OK_AND_ASSIGN(Token a, Token::Parse("zz-a"));
+  EXPECT_TRUE(a < b);
+  EXPECT_FALSE(b < a);
+  // Hashes tell them apart.
+  absl::flat_hash_set<Token> set(tokens.begin(), tokens.end());
+  EXPECT_EQ(set.size(), tokens.size());
 }
 
 TEST(TokenTest, HashesDistinguishTokens) {
@@ -53,17 +81,22 @@ TEST(TokenTest, HashesDistinguishTokens) {
 }
 
 TEST(TokenTest, Hex32FastPathAgreesWithStrtoullForEveryByte) {
-  // Every byte value at every position: only hex digits pass, and the value is strtoull's.
-  const std::string base = "0123456789abcdefABCDEF0123456789";
+  // Every byte value at every position: only lower-case hex digits pass, and the value is
+  // strtoull's.
+  const std::string base = "0123456789abcdef0123456789abcdef";
   for (int position = 0; position < 32; ++position) {
     for (int byte = 0; byte < 256; ++byte) {
       std::string text = base;
       text[position] = static_cast<char>(byte);
       Token token;
       const bool ok = Token::ParseHex32(text.data(), &token);
-      ASSERT_EQ(ok, std::isxdigit(byte) != 0) << position << " " << byte;
+      // Lower-case hex digits only; 'A'..'F' make another string.
+      ASSERT_EQ(ok, std::isdigit(byte) != 0 || (byte >= 'a' && byte <= 'f'))
+          << position << " " << byte;
       if (!ok) {
-        EXPECT_FALSE(Token::Parse(text).ok());
+        // Another string: a text token, exactly as it was.
+        ASSERT_OK_AND_ASSIGN(Token text_token, Token::Parse(text));
+        EXPECT_EQ(text_token.ToString(), text);
         continue;
       }
       const uint64_t hi = std::strtoull(text.substr(0, 16).c_str(), nullptr, 16);

@@ -128,8 +128,7 @@ TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
       }
       // Labels carry an annotator's jitter: the chord of the labels is the true chord plus
       // the difference of two jitters over the time between.
-      const Eigen::Vector3d true_chord =
-          (v.BoxAt(t2).center_m - v.BoxAt(t1).center_m) / (t2 - t1);
+      const Eigen::Vector3d true_chord = (v.BoxAt(t2).center_m - v.BoxAt(t1).center_m) / (t2 - t1);
       const LabelConfig& jitter = config.labels();
       const double tol_xy = 5 * std::sqrt(2.0) * jitter.center_jitter_m() / (t2 - t1) + 1e-6;
       const double tol_z = 5 * std::sqrt(2.0) * jitter.height_jitter_m() / (t2 - t1) + 1e-6;
@@ -180,8 +179,8 @@ TEST_F(TinyDatasetTest, LabelJitterHasTheConfiguredSpread) {
       dxy.push_back(ann.translation[0] - truth.center_m.x());
       dxy.push_back(ann.translation[1] - truth.center_m.y());
       dz.push_back(ann.translation[2] - truth.center_m.z());
-      dyaw_deg.push_back(geometry::WrapToPi(geometry::YawOf(ann.rotation) - truth.yaw_rad()) *
-                         180 / M_PI);
+      dyaw_deg.push_back(geometry::WrapToPi(geometry::YawOf(ann.rotation) - truth.yaw_rad()) * 180 /
+                         M_PI);
     }
   }
   ASSERT_GT(dxy.size(), 150u);

@@ -121,7 +121,7 @@ TEST(LidarSimTest, CarShowsOnlyTheFacesThatLookAtTheSensor) {
   }
   EXPECT_EQ(on_car, sweep.points_per_vehicle[0]);
   EXPECT_GT(on_back, 10);
-  EXPECT_GT(on_top, 0);  // roof, boot and bonnet, seen at grazing angles from 1.84 m
+  EXPECT_GT(on_top, 0);      // roof, boot and bonnet, seen at grazing angles from 1.84 m
   EXPECT_GT(on_mirrors, 0);  // a car's points are not its box
 }
 

@@ -14,8 +14,8 @@ geometry::Box3d EgoBox(const World& w, double t) {
   const geometry::RigidTransform pose = w.ego.PoseAt(t);
   const double yaw = geometry::YawOf(pose.rotation());
   geometry::Box3d box;
-  box.center_m = pose.translation() + Ego::kCentreAhead *
-                                          Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0);
+  box.center_m =
+      pose.translation() + Ego::kCentreAhead * Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0);
   box.size_wlh_m = {Ego::kWidth, Ego::kLength, Ego::kHeight};
   box.rotation = geometry::QuaternionFromYaw(yaw);
   return box;
@@ -29,7 +29,8 @@ int Overlaps(const World& w, double step_s = 0.01) {
     std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
     for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
     for (size_t i = 0; i < boxes.size(); ++i) {
-      for (size_t j = i + 1; j < boxes.size(); ++j) overlaps += FootprintsOverlap(boxes[i], boxes[j]);
+      for (size_t j = i + 1; j < boxes.size(); ++j)
+        overlaps += FootprintsOverlap(boxes[i], boxes[j]);
     }
   }
   return overlaps;
