@@ -5,6 +5,10 @@ load("//third_party/protobuf:proto.bzl", "bevel_cc_proto")
 # Visible to this layer and the layers above it only (//:BUILD names them).
 package(default_visibility = ["//:estimation_and_above"])
 
+# The estimators' inner loops are Eigen-heavy (Eigen at -O0 is tens of times slower): keep them
+# optimized in fastbuild runs and tests too.
+HOT_COPTS = ["-O2"]
+
 bevel_cc_proto(
     name = "estimation_proto",
     src = "estimation.proto",
@@ -39,6 +43,7 @@ cc_library(
 
 cc_library(
     name = "estimators",
+    copts = HOT_COPTS,
     srcs = ["estimators.cc"],
     hdrs = ["estimators.h"],
     deps = [
@@ -52,6 +57,7 @@ cc_library(
 
 cc_library(
     name = "lidar_estimators",
+    copts = HOT_COPTS,
     srcs = ["lidar_estimators.cc"],
     hdrs = ["lidar_estimators.h"],
     deps = [
@@ -68,6 +74,7 @@ cc_library(
 
 cc_library(
     name = "target_points",
+    copts = HOT_COPTS,
     srcs = ["target_points.cc"],
     hdrs = ["target_points.h"],
     deps = [
