@@ -94,6 +94,13 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   twin.mutable_input()->clear_lidar();
   twin.set_name(bench.name());
   EXPECT_EQ(ToTextProto(twin), ToTextProto(bench));
+  // The one-seed benchmark: the same but for its seeds.
+  ExperimentConfig one = Load("bench_one_seed.textproto");
+  ASSERT_EQ(one.train_seeds_size(), 1);
+  EXPECT_EQ(one.train_seeds(0), 1u);
+  *one.mutable_train_seeds() = bench.train_seeds();
+  one.set_name(bench.name());
+  EXPECT_EQ(ToTextProto(one), ToTextProto(bench));
 }
 
 // The ablations are overlays of demo.textproto: resolved, each is the resolved demo with exactly
