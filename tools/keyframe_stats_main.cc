@@ -2,8 +2,10 @@
 // datasets/synthetic/keyframe_stats.h): typically the real keyframe in shared/fixtures against
 // the keyframes of a synthetic dataroot.
 //
-//   bazel run //tools:keyframe_stats -- --real=../shared/fixtures/nuscenes-real/<file>.pcd.bin \
+//   bazel run //tools:keyframe_stats --
+//       --real=../shared/fixtures/nuscenes-real/<file>.pcd.bin
 //       --keyframes=data/synthetic/samples/LIDAR_TOP --prefix=synthetic-mini-
+// (one command line).
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
