@@ -172,7 +172,7 @@ absl::Status Run() {
 
   std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
   if (seeds.empty()) seeds.push_back(config.train().seed());
-  const int stages = 4 + static_cast<int>(seeds.size());
+  const int stages = 4 + static_cast<int>(seeds.size()) + (config.has_second_noise() ? 1 : 0);
   int stage = 0;
   std::vector<double> seed_seconds;
   auto progress = [&](const std::string& what) {
