@@ -461,17 +461,28 @@ std::vector<double> Curvature(const Path& path) {
   return k;
 }
 
-geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
-  const Eigen::Vector2d tangent = g.path->TangentAt(s);
+// The footprint of a vehicle (or the ego, whose body is `centre_ahead` of its origin) at arc
+// length `s` and `lateral` offset on `path`, turned by `extra_yaw` beyond the path's heading
+// and `yaw_offset`, grown by `margin_m` on every side.
+geometry::Box3d PathFootprint(const Path& path, double s, double lateral, double yaw_offset,
+                              double extra_yaw, double length, double width, double centre_ahead,
+                              double margin_m) {
+  const Eigen::Vector2d tangent = path.TangentAt(s);
   const Eigen::Vector2d p =
-      g.path->PointAt(s) + lateral * LeftNormal(tangent) + g.centre_ahead * tangent;
-  double yaw = std::atan2(tangent.y(), tangent.x()) + g.yaw_offset;
-  if (!g.parked) yaw += std::atan2(lateral_rate, std::max(g.v, 0.5));
+      path.PointAt(s) + lateral * LeftNormal(tangent) + centre_ahead * tangent;
   geometry::Box3d box;
   box.center_m = {p.x(), p.y(), 0};
-  box.size_wlh_m = {g.width, g.length, 1};
-  box.rotation = geometry::QuaternionFromYaw(yaw);
+  box.size_wlh_m = {width + 2 * margin_m, length + 2 * margin_m, 1};
+  box.rotation =
+      geometry::QuaternionFromYaw(std::atan2(tangent.y(), tangent.x()) + yaw_offset + extra_yaw);
   return box;
+}
+
+// An agent's footprint as it moves: a lane change turns it by its lateral rate.
+geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
+  const double extra_yaw = g.parked ? 0.0 : std::atan2(lateral_rate, std::max(g.v, 0.5));
+  return PathFootprint(*g.path, s, lateral, g.yaw_offset, extra_yaw, g.length, g.width,
+                       g.centre_ahead, 0);
 }
 
 double LateralAt(const Agent& g, double u) {
@@ -709,19 +720,6 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
   return stops;
 }
 
-// A footprint of a vehicle (or the ego) at t = 0, grown by `margin_m` on every side.
-geometry::Box3d StartFootprint(const Path& path, double s, double lateral, double yaw_offset,
-                               double length, double width, double centre_ahead, double margin_m) {
-  const Eigen::Vector2d tangent = path.TangentAt(s);
-  const Eigen::Vector2d p =
-      path.PointAt(s) + lateral * LeftNormal(tangent) + centre_ahead * tangent;
-  geometry::Box3d box;
-  box.center_m = {p.x(), p.y(), 0};
-  box.size_wlh_m = {width + 2 * margin_m, length + 2 * margin_m, 1};
-  box.rotation = geometry::QuaternionFromYaw(std::atan2(tangent.y(), tangent.x()) + yaw_offset);
-  return box;
-}
-
 // Parked rows, bushes, trees, fences, buildings, walls, poles and the raised sidewalks.
 void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w);
 void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w);
@@ -814,8 +812,8 @@ class WorldBuilder {
       ego_plan_.targets.push_back({t_stop + rng_.Uniform(2, 4), v0});
     }
     w_.ego.motion = Motion(v0, ego_plan_.targets, 1.5, 2.5, D_);
-    starts_.push_back(StartFootprint(w_.ego.path, w_.ego.start_s, 0, 0, Ego::kLength, Ego::kWidth,
-                                     Ego::kCentreAhead, 0.5));
+    starts_.push_back(PathFootprint(w_.ego.path, w_.ego.start_s, 0, 0, 0, Ego::kLength, Ego::kWidth,
+                                    Ego::kCentreAhead, 0.5));
   }
 
   // Every start is clear of every other by a metre (the ego included), so that the traffic
@@ -823,7 +821,7 @@ class WorldBuilder {
   bool TakeStart(const Path& path, double s, double lateral, double yaw_offset,
                  const Eigen::Vector3d& size_wlh) {
     const geometry::Box3d box =
-        StartFootprint(path, s, lateral, yaw_offset, size_wlh.y(), size_wlh.x(), 0, 0.5);
+        PathFootprint(path, s, lateral, yaw_offset, 0, size_wlh.y(), size_wlh.x(), 0, 0.5);
     for (const geometry::Box3d& other : starts_) {
       if (FootprintsOverlap(box, other)) return false;
     }
