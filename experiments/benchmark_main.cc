@@ -41,6 +41,17 @@ using Clock = std::chrono::steady_clock;
 
 std::string ModelName(uint64_t seed) { return absl::StrCat(ex::kModelName, "_seed", seed); }
 
+// One seed's model: its config (that seed alone) and its run directory under the benchmark's.
+ex::ExperimentConfig SeedConfig(const ex::ExperimentConfig& config, uint64_t seed) {
+  ex::ExperimentConfig c = config;
+  c.mutable_train()->set_seed(seed);
+  c.clear_train_seeds();
+  return c;
+}
+std::string SeedDir(const std::string& out, uint64_t seed) {
+  return absl::StrCat(out, "/seed_", seed);
+}
+
 struct SeedRow {
   uint64_t seed = 0;
   const bevel::estimation::MethodReport* method = nullptr;
@@ -208,10 +219,8 @@ absl::Status Run() {
     progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
                              seeds.size(), config.train_split(), config.eval_split()));
     const Clock::time_point seed_start = Clock::now();
-    ex::ExperimentConfig seed_config = config;
-    seed_config.mutable_train()->set_seed(seed);
-    seed_config.clear_train_seeds();
-    const std::string dir = absl::StrCat(out, "/seed_", seed);
+    const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
+    const std::string dir = SeedDir(out, seed);
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
     BEVEL_RETURN_IF_ERROR(
         bevel::WriteTextProto(absl::StrCat(dir, "/config.textproto"), seed_config));
@@ -254,12 +263,10 @@ absl::Status Run() {
     *second.mutable_noise() = config.second_noise();
     BEVEL_ASSIGN_OR_RETURN(auto second_results, ex::EvaluateBaselines(*nusc, index, second, test));
     for (uint64_t seed : seeds) {
-      ex::ExperimentConfig seed_config = second;
-      seed_config.mutable_train()->set_seed(seed);
-      seed_config.clear_train_seeds();
-      BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(
-          *nusc, index, seed_config, absl::StrCat(out, "/seed_", seed, "/checkpoint.pt"), test,
-          ModelName(seed), &second_results));
+      BEVEL_RETURN_IF_ERROR(
+          ex::AddModelEstimates(*nusc, index, SeedConfig(second, seed),
+                                absl::StrCat(SeedDir(out, seed), "/checkpoint.pt"), test,
+                                ModelName(seed), &second_results));
     }
     const std::string dir = absl::StrCat(out, "/second_noise");
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
@@ -293,7 +300,7 @@ absl::Status Run() {
   transfer_config.mutable_train()->set_seed(seeds[0]);
   BEVEL_ASSIGN_OR_RETURN(auto transfer,
                          ex::RunTransfer(*nusc, index, transfer_config,
-                                         absl::StrCat(out, "/seed_", seeds[0], "/checkpoint.pt"),
+                                         absl::StrCat(SeedDir(out, seeds[0]), "/checkpoint.pt"),
                                          detections, transfer_dir));
 
   progress("reports and figures");
