@@ -9,7 +9,7 @@ PACKAGES=(
   libeigen3-dev libabsl-dev libprotobuf-dev protobuf-compiler
   libceres-dev libgoogle-glog-dev libgflags-dev
   libtorch-dev libgtest-dev libgmock-dev libbenchmark-dev
-  libsimdjson-dev libpng-dev libcairo2-dev fonts-dejavu-core libnanoflann-dev
+  libsimdjson-dev nlohmann-json3-dev libpng-dev libcairo2-dev fonts-dejavu-core libnanoflann-dev
 )
 
 missing=()

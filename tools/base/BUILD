@@ -39,6 +39,17 @@ cc_library(
 )
 
 cc_library(
+    name = "json",
+    srcs = ["json.cc"],
+    hdrs = ["json.h"],
+    deps = [
+        ":file",
+        "//third_party:absl",
+        "//third_party:nlohmann_json",
+    ],
+)
+
+cc_library(
     name = "cli",
     srcs = ["cli.cc"],
     hdrs = ["cli.h"],

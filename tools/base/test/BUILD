@@ -75,3 +75,15 @@ cc_test(
         "//tools/base:parallel",
     ],
 )
+
+cc_test(
+    name = "json_test",
+    srcs = ["json_test.cc"],
+    deps = [
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//third_party:simdjson",
+        "//tools/base:json",
+        "//tools/base:file",
+    ],
+)
