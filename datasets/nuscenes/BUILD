@@ -45,7 +45,10 @@ cc_library(
 
 cc_library(
     name = "tables",
-    hdrs = ["tables.h"],
+    hdrs = [
+        "schema.h",
+        "tables.h",
+    ],
     deps = [
         ":token",
         "//perception/geometry:rigid_transform",
@@ -97,6 +100,7 @@ cc_library(
         ":tables",
         "//third_party:absl",
         "//tools/base:file",
+        "//tools/base:json",
         "//tools/base:status_macros",
     ],
 )
@@ -223,5 +227,7 @@ cc_library(
         "//third_party:absl",
         "//third_party:simdjson",
         "//tools/base:file",
+        "//tools/base:json",
+        "//tools/base:status_macros",
     ],
 )

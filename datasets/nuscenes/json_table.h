@@ -81,14 +81,14 @@ class RecordReader {
 };
 
 // Calls `on_field(key, value, reader, record)` for every field of every record of the JSON
-// array in `path`, appending records to `out`. `fields` lists the schema's fields, the first
-// `num_required` of which every record must have; each may appear once. `on_field` receives the
-// index into `fields`, or -1 for a field the schema does not name, which it should ignore:
-// other datasets in the nuScenes schema add fields. `on_field` must be safe to call from
-// `num_threads` threads at once (records are independent).
+// array in `path`, appending records to `out`. `fields` lists the schema's fields; every record
+// must have those whose bit is set in `required` (bit i for fields[i]); each may appear once.
+// `on_field` receives the index into `fields`, or -1 for a field the schema does not name, which it
+// should ignore: other datasets in the nuScenes schema add fields. `on_field` must be safe to call
+// from `num_threads` threads at once (records are independent).
 template <typename Record, size_t NumFields, typename OnField>
 absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
-                       size_t num_required, std::vector<Record>* out, OnField on_field,
+                       uint32_t required, std::vector<Record>* out, OnField on_field,
                        int num_threads, int64_t chunk_bytes);
 
 absl::Status JsonError(const std::string& path, simdjson::error_code error,
@@ -155,7 +155,7 @@ struct RangeSink {
 
 template <typename Record, size_t NumFields, typename OnField, typename Sink>
 absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json,
-                          const std::array<const char*, NumFields>& fields, size_t num_required,
+                          const std::array<const char*, NumFields>& fields, uint32_t required,
                           size_t first_index, Sink& sink, OnField& on_field,
                           simdjson::ondemand::parser& parser) {
   static_assert(NumFields <= 32, "required fields are tracked in a 32-bit mask");
@@ -165,7 +165,6 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
   if (auto error = doc.get_array().get(records)) {
     return JsonError(path, error, "the top level, which must be an array of records");
   }
-  const uint32_t required = num_required == 32 ? ~0u : ((1u << num_required) - 1);
   std::array<std::string_view, NumFields> names;
   for (size_t i = 0; i < NumFields; ++i) names[i] = fields[i];
   size_t index = first_index;
@@ -216,8 +215,8 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
       BEVEL_RETURN_IF_ERROR(on_field(i, value, reader, record));
     }
     if ((seen & required) != required) {
-      for (size_t i = 0; i < num_required; ++i) {
-        if (!(seen & (1u << i))) return reader.Error(fields[i], "is missing");
+      for (size_t i = 0; i < NumFields; ++i) {
+        if ((required & ~seen) & (1u << i)) return reader.Error(fields[i], "is missing");
       }
     }
     ++index;
@@ -235,7 +234,7 @@ absl::Status ParseRecords(const std::string& path, simdjson::padded_string& json
 // parsed again whole and in order, so that the error names the true record index.
 template <typename Record, size_t NumFields, typename OnField>
 absl::Status ReadTable(const std::string& path, const std::array<const char*, NumFields>& fields,
-                       size_t num_required, std::vector<Record>* out, OnField on_field,
+                       uint32_t required, std::vector<Record>* out, OnField on_field,
                        int num_threads, int64_t chunk_bytes) {
   auto parse_whole = [&]() -> absl::Status {
     out->clear();
@@ -243,7 +242,7 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
     BEVEL_RETURN_IF_ERROR(LoadPadded(path, &json));
     simdjson::ondemand::parser parser;
     VectorSink<Record> sink{out};
-    return ParseRecords<Record>(path, json, fields, num_required, 0, sink, on_field, parser);
+    return ParseRecords<Record>(path, json, fields, required, 0, sink, on_field, parser);
   };
   absl::StatusOr<std::vector<Chunk>> chunks = SplitRecords(path, std::max<int64_t>(1, chunk_bytes));
   if (!chunks.ok()) return chunks.status();
@@ -279,7 +278,7 @@ absl::Status ReadTable(const std::string& path, const std::array<const char*, Nu
     if (!status[c].ok()) return;
     Record* begin = out->data() + offsets[c];
     RangeSink<Record> sink{begin, out->data() + offsets[c + 1]};
-    status[c] = ParseRecords<Record>(path, json, fields, num_required, 0, sink, on_field, parser);
+    status[c] = ParseRecords<Record>(path, json, fields, required, 0, sink, on_field, parser);
     if (status[c].ok() && sink.next != sink.end) {
       status[c] = absl::DataLossError("fewer records than counted");
     }

@@ -4,13 +4,14 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
-#include <functional>
 #include <mutex>
+#include <type_traits>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/json_table.h"
+#include "datasets/nuscenes/schema.h"
 #include "datasets/nuscenes/token_index.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
@@ -21,44 +22,6 @@ namespace bevel::nuscenes {
 using internal::ReadTable;
 using internal::RecordReader;
 using simdjson::ondemand::value;
-
-// Parses each table into the NuScenes object, then resolves tokens and builds the indices.
-class NuScenesLoader {
- public:
-  NuScenesLoader(NuScenes* nusc, const LoadOptions& options) : nusc_(*nusc), options_(options) {}
-
-  absl::Status Run();
-
- private:
-  std::string TablePath(const char* table) const {
-    return absl::StrCat(nusc_.dataroot_, "/", nusc_.version_, "/", table, ".json");
-  }
-
-  absl::Status ReadCategories();
-  absl::Status ReadAttributes();
-  absl::Status ReadVisibilities();
-  absl::Status ReadInstances();
-  absl::Status ReadSensors();
-  absl::Status ReadCalibratedSensors();
-  absl::Status ReadEgoPoses();
-  absl::Status ReadLogs();
-  absl::Status ReadScenes();
-  absl::Status ReadSamples();
-  absl::Status ReadSampleData();
-  absl::Status ReadSampleAnnotations();
-  absl::Status ReadAttributesAndAnnotations() {
-    BEVEL_RETURN_IF_ERROR(ReadAttributes());
-    return ReadSampleAnnotations();
-  }
-  absl::Status ReadMaps();
-  absl::Status ResolveAndIndex();
-  absl::Status Validate();
-
-  NuScenes& nusc_;
-  LoadOptions options_;
-  // Threads that parse the chunks of one table (see internal::ReadTable).
-  int chunk_threads_ = 1;
-};
 
 namespace {
 
@@ -188,20 +151,23 @@ class LinkBatch {
   size_t size_ = 0;
 };
 
-// Resolves prev and next of records [begin, end) of a table whose records form one chain per
-// group (a sensor's sample_data, an instance's annotations), mostly in time order: the group's
-// record before (after) one is usually the one its prev (next) names. `others(i)` first
-// resolves record i's other links, which give its group, `group_of(record)`.
-template <typename Record, typename Others, typename GroupOf>
+// Resolves the prev and next links (`prev`, `next`) of records [begin, end) of a table whose
+// records form one chain per group (a sensor's sample_data, an instance's annotations, a
+// scene's samples), mostly in time order: the group's record before (after) one is usually the
+// one its prev (next) names. `others(i)` first resolves record i's other links, among them the
+// one that gives its group (`prev.group`).
+template <typename Record, typename Others>
 absl::Status ResolveChains(std::vector<Record>& records, const LinkBatch::Into<Record>& into,
                            size_t begin, size_t end, size_t num_groups, LinkBatch& links,
-                           Others others, GroupOf group_of) {
+                           Others others, const schema::Field<Record>& prev,
+                           const schema::Field<Record>& next) {
   std::vector<int32_t> neighbour(num_groups, kNone);
   auto forward = [&](size_t i) -> absl::Status {
     BEVEL_RETURN_IF_ERROR(others(i));
     Record& r = records[i];
-    int32_t& before = neighbour[group_of(r)];
-    BEVEL_RETURN_IF_ERROR(links.Add(into, i, r.token, r.prev_token, true, "prev", &r.prev, before));
+    int32_t& before = neighbour[r.*prev.group];
+    BEVEL_RETURN_IF_ERROR(
+        links.Add(into, i, r.token, r.*prev.token, true, prev.name, &(r.*prev.index), before));
     before = static_cast<int32_t>(i);
     return absl::OkStatus();
   };
@@ -212,8 +178,9 @@ absl::Status ResolveChains(std::vector<Record>& records, const LinkBatch::Into<R
   std::fill(neighbour.begin(), neighbour.end(), kNone);
   for (size_t i = end; i-- > begin;) {
     Record& r = records[i];
-    int32_t& after = neighbour[group_of(r)];
-    if (absl::Status s = links.Add(into, i, r.token, r.next_token, true, "next", &r.next, after);
+    int32_t& after = neighbour[r.*next.group];
+    if (absl::Status s =
+            links.Add(into, i, r.token, r.*next.token, true, next.name, &(r.*next.index), after);
         !s.ok()) {
       return links.FlushBefore(std::move(s));
     }
@@ -234,412 +201,270 @@ absl::Status ParallelBlocks(size_t n, int threads, Fn fn) {
   return absl::OkStatus();
 }
 
+// What a field's reader needs beyond its record.
+struct ReadContext {
+  internal::StringArena* strings = nullptr;  // sample_data's filenames
+  // Annotations' attribute tokens are resolved as they are read.
+  const TokenIndex* attribute_index = nullptr;
+  const std::vector<Attribute>* attributes = nullptr;
+};
+
+// [] for non-cameras, else 3 rows of 3.
+absl::Status ReadIntrinsic(value v, RecordReader& r, CalibratedSensor& c) {
+  simdjson::ondemand::array rows;
+  if (v.get_array().get(rows)) return r.Error("camera_intrinsic", "is not an array");
+  int row = 0;
+  for (auto element : rows) {
+    value row_value;
+    if (element.get(row_value)) return r.Error("camera_intrinsic", "is malformed");
+    if (row >= 3) return r.Error("camera_intrinsic", "has more than 3 rows");
+    std::array<double, 3> values;
+    BEVEL_RETURN_IF_ERROR(r.ReadArray(row_value, "camera_intrinsic", &values));
+    for (int col = 0; col < 3; ++col) c.camera_intrinsic(row, col) = values[col];
+    ++row;
+  }
+  if (row != 0 && row != 3) {
+    return r.Error("camera_intrinsic", absl::StrCat("has ", row, " rows, not 3"));
+  }
+  c.has_camera_intrinsic = row == 3;
+  return absl::OkStatus();
+}
+
+absl::Status ReadAttributeTokens(value v, RecordReader& r, const ReadContext& ctx,
+                                 SampleAnnotation& a) {
+  // Chunks are parsed on several threads: one scratch list each.
+  thread_local std::vector<Token> scratch;
+  BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
+  for (const Token& t : scratch) {
+    const int32_t attribute = ctx.attribute_index->Find(*ctx.attributes, t);
+    if (attribute == TokenIndex::kAbsent) {
+      return r.Error("attribute_tokens", absl::StrCat("names ", t.ToString(),
+                                                      ", which is no record of attribute.json"));
+    }
+    a.attributes.push_back(attribute);
+  }
+  return absl::OkStatus();
+}
+
+// Reads one field of a record, as its descriptor says.
+template <typename R>
+absl::Status ReadField(const schema::Field<R>& f, value v, RecordReader& r, R& record,
+                       const ReadContext& ctx) {
+  using schema::Kind;
+  switch (f.kind) {
+    case Kind::kOwnToken:
+      BEVEL_RETURN_IF_ERROR(r.ReadToken(v, f.name, &(record.*f.token)));
+      r.set_token(record.*f.token);
+      return absl::OkStatus();
+    case Kind::kToken:
+      return r.ReadToken(v, f.name, &(record.*f.token));
+    case Kind::kString:
+      return r.ReadString(v, f.name, &(record.*f.text));
+    case Kind::kFilename:
+      return r.ReadStringView(v, f.name, ctx.strings, &(record.*f.view));
+    case Kind::kOptionalInt32:
+      if (v.is_null()) return absl::OkStatus();
+      return r.ReadInt32(v, f.name, &(record.*f.i32));
+    case Kind::kInt32:
+      return r.ReadInt32(v, f.name, &(record.*f.i32));
+    case Kind::kInt64:
+      return r.ReadInt64(v, f.name, &(record.*f.i64));
+    case Kind::kBool:
+      return r.ReadBool(v, f.name, &(record.*f.flag));
+    case Kind::kVec3:
+      return r.ReadArray(v, f.name, &(record.*f.vec3));
+    case Kind::kQuaternion:
+      return r.ReadArray(v, f.name, &(record.*f.quaternion));
+    case Kind::kTokenList:
+      return r.ReadTokens(v, f.name, &(record.*f.tokens));
+    case Kind::kAttributeList:
+      if constexpr (std::is_same_v<R, SampleAnnotation>) {
+        return ReadAttributeTokens(v, r, ctx, record);
+      }
+      break;
+    case Kind::kIntrinsic:
+      if constexpr (std::is_same_v<R, CalibratedSensor>) return ReadIntrinsic(v, r, record);
+      break;
+    case Kind::kFileformat:  // derived from the filename when written; nothing to keep
+      return absl::OkStatus();
+  }
+  return absl::InternalError(absl::StrCat("schema: field '", f.name, "' has no reader"));
+}
+
 }  // namespace
 
-absl::Status NuScenesLoader::ReadCategories() {
-  static constexpr std::array<const char*, 2> kFields = {"token", "name"};
+// Parses each table into the NuScenes object, then resolves tokens and builds the indices,
+// every step driven by the schema (schema.h).
+class NuScenesLoader {
+ public:
+  NuScenesLoader(NuScenes* nusc, const LoadOptions& options) : nusc_(*nusc), options_(options) {
+    for (int k = 0; k < schema::kNumTables; ++k) index_[k] = &own_index_[k];
+    // The indices the NuScenes object keeps for its Find* lookups.
+    index_[static_cast<int>(schema::TableId::kSample)] = &nusc->sample_index_;
+    index_[static_cast<int>(schema::TableId::kSampleData)] = &nusc->sample_data_index_;
+    index_[static_cast<int>(schema::TableId::kSampleAnnotation)] = &nusc->annotation_index_;
+    index_[static_cast<int>(schema::TableId::kInstance)] = &nusc->instance_index_;
+    index_[static_cast<int>(schema::TableId::kScene)] = &nusc->scene_index_;
+  }
+
+  absl::Status Run();
+
+ private:
+  std::string TablePath(const char* table) const {
+    return absl::StrCat(nusc_.dataroot_, "/", nusc_.version_, "/", table, ".json");
+  }
+  std::string TablePath(schema::TableId id) const { return TablePath(schema::TableName(id)); }
+
+  // Table `id` (with the attribute table before sample_annotation).
+  absl::Status ReadOne(schema::TableId id);
+  template <typename R>
+  absl::Status Read(const ReadContext& ctx);
+  // Builds table id's token index once (on `threads` threads when it is big).
+  absl::Status IndexOf(schema::TableId id, int threads);
+  // Every link of table R, in file order.
+  template <typename R>
+  absl::Status ResolveLinks(int threads);
+  // Link `f` of records[i], in the block starting at `begin`.
+  template <typename R>
+  absl::Status ResolveLink(const schema::Field<R>& f, std::vector<R>& records, size_t i,
+                           size_t begin, const std::string& path, LinkBatch& links);
+  absl::Status ResolveAndIndex();
+  absl::Status Validate();
+
+  NuScenes& nusc_;
+  LoadOptions options_;
+  // Threads that parse the chunks of one table (see internal::ReadTable).
+  int chunk_threads_ = 1;
+  std::array<TokenIndex*, schema::kNumTables> index_;
+  std::array<TokenIndex, schema::kNumTables> own_index_;
+  std::array<std::once_flag, schema::kNumTables> index_once_;
+  std::array<absl::Status, schema::kNumTables> index_status_;
+};
+
+template <typename R>
+absl::Status NuScenesLoader::Read(const ReadContext& ctx) {
+  using S = schema::Schema<R>;
+  static constexpr auto kNames = schema::FieldNames<R>();
   return ReadTable(
-      TablePath("category"), kFields, 2, &nusc_.tables_.category,
-      [](int f, value v, RecordReader& r, Category& c) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &c.token));
-            r.set_token(c.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadString(v, "name", &c.name);
-        }
-        return absl::OkStatus();
+      TablePath(S::kId), kNames, schema::RequiredMask<R>(), &(nusc_.tables_.*S::kTable),
+      [&ctx](int f, value v, RecordReader& r, R& record) -> absl::Status {
+        // A field the schema does not name: other datasets in the nuScenes schema add some.
+        if (f < 0) return absl::OkStatus();
+        return ReadField(S::kFields[f], v, r, record, ctx);
       },
       chunk_threads_, options_.chunk_bytes);
 }
 
-absl::Status NuScenesLoader::ReadAttributes() {
-  static constexpr std::array<const char*, 2> kFields = {"token", "name"};
-  return ReadTable(
-      TablePath("attribute"), kFields, 2, &nusc_.tables_.attribute,
-      [](int f, value v, RecordReader& r, Attribute& a) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
-            r.set_token(a.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadString(v, "name", &a.name);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
+absl::Status NuScenesLoader::ReadOne(schema::TableId id) {
+  ReadContext ctx;
+  Tables& t = nusc_.tables_;
+  if (id == schema::TableId::kSampleData) {
+    auto arena = std::make_shared<internal::StringArena>();
+    nusc_.string_storage_.push_back(arena);
+    ctx.strings = arena.get();
+  }
+  if (id == schema::TableId::kSampleAnnotation) {
+    // The attribute table first: annotations resolve their attribute tokens as they are read.
+    BEVEL_RETURN_IF_ERROR(Read<Attribute>(ctx));
+    BEVEL_RETURN_IF_ERROR(IndexOf(schema::TableId::kAttribute, 1));
+    ctx.attribute_index = index_[static_cast<int>(schema::TableId::kAttribute)];
+    ctx.attributes = &t.attribute;
+  }
+  return schema::VisitTable(t, id, [&](auto& records, auto) -> absl::Status {
+    return Read<typename std::decay_t<decltype(records)>::value_type>(ctx);
+  });
 }
 
-absl::Status NuScenesLoader::ReadVisibilities() {
-  static constexpr std::array<const char*, 2> kFields = {"token", "level"};
-  return ReadTable(
-      TablePath("visibility"), kFields, 2, &nusc_.tables_.visibility,
-      [](int f, value v, RecordReader& r, Visibility& vis) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &vis.token));
-            r.set_token(vis.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadString(v, "level", &vis.level);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
+absl::Status NuScenesLoader::IndexOf(schema::TableId id, int threads) {
+  const int k = static_cast<int>(id);
+  std::call_once(index_once_[k], [&] {
+    index_status_[k] = schema::VisitTable(nusc_.tables_, id, [&](auto& records, auto) {
+      return index_[k]->Build(TablePath(id), records, records.size() >= (1 << 16) ? threads : 1);
+    });
+  });
+  return index_status_[k];
 }
 
-absl::Status NuScenesLoader::ReadInstances() {
-  static constexpr std::array<const char*, 5> kFields = {
-      "token", "category_token", "nbr_annotations", "first_annotation_token",
-      "last_annotation_token"};
-  return ReadTable(
-      TablePath("instance"), kFields, 5, &nusc_.tables_.instance,
-      [](int f, value v, RecordReader& r, Instance& i) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &i.token));
-            r.set_token(i.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "category_token", &i.category_token);
-          case 2:
-            return r.ReadInt32(v, "nbr_annotations", &i.nbr_annotations);
-          case 3:
-            return r.ReadToken(v, "first_annotation_token", &i.first_annotation_token);
-          case 4:
-            return r.ReadToken(v, "last_annotation_token", &i.last_annotation_token);
+template <typename R>
+absl::Status NuScenesLoader::ResolveLink(const schema::Field<R>& f, std::vector<R>& records,
+                                         size_t i, size_t begin, const std::string& path,
+                                         LinkBatch& links) {
+  R& r = records[i];
+  const Token& token = r.*f.token;
+  int32_t* out = &(r.*f.index);
+  const int k = static_cast<int>(f.target);
+  return schema::VisitTable(nusc_.tables_, f.target, [&](auto& target, auto) -> absl::Status {
+    using Target = typename std::decay_t<decltype(target)>::value_type;
+    switch (f.hint) {
+      case schema::Hint::kPrevious:
+        return Resolve(*index_[k], target, token, f.nullable, path, i, r.token, f.name,
+                       schema::TableName(f.target), out,
+                       i > begin ? records[i - 1].*f.index : kNone);
+      case schema::Hint::kOwnIndex:
+        // Same token and the same index: found without an index, and unique because this
+        // table's tokens are.
+        if (token == r.token && i < target.size() && target[i].token == token) {
+          *out = static_cast<int32_t>(i);
+          return absl::OkStatus();
         }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
+        BEVEL_RETURN_IF_ERROR(IndexOf(f.target, 1));
+        return links.Add(LinkBatch::Into<Target>{*index_[k], target, schema::TableName(f.target)},
+                         i, r.token, token, f.nullable, f.name, out, kNone);
+      case schema::Hint::kNone:
+      case schema::Hint::kChain:
+        break;
+    }
+    return Resolve(*index_[k], target, token, f.nullable, path, i, r.token, f.name,
+                   schema::TableName(f.target), out);
+  });
 }
 
-absl::Status NuScenesLoader::ReadSensors() {
-  static constexpr std::array<const char*, 3> kFields = {"token", "channel", "modality"};
-  return ReadTable(
-      TablePath("sensor"), kFields, 3, &nusc_.tables_.sensor,
-      [](int f, value v, RecordReader& r, Sensor& s) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-            r.set_token(s.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadString(v, "channel", &s.channel);
-          case 2:
-            return r.ReadString(v, "modality", &s.modality);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadCalibratedSensors() {
-  static constexpr std::array<const char*, 5> kFields = {"token", "sensor_token", "translation",
-                                                         "rotation", "camera_intrinsic"};
-  return ReadTable(
-      TablePath("calibrated_sensor"), kFields, 5, &nusc_.tables_.calibrated_sensor,
-      [](int f, value v, RecordReader& r, CalibratedSensor& c) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &c.token));
-            r.set_token(c.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "sensor_token", &c.sensor_token);
-          case 2:
-            return r.ReadArray(v, "translation", &c.translation);
-          case 3:
-            return r.ReadArray(v, "rotation", &c.rotation);
-          case 4: {
-            // [] for non-cameras, else 3 rows of 3.
-            simdjson::ondemand::array rows;
-            if (v.get_array().get(rows)) return r.Error("camera_intrinsic", "is not an array");
-            int row = 0;
-            for (auto element : rows) {
-              value row_value;
-              if (element.get(row_value)) return r.Error("camera_intrinsic", "is malformed");
-              if (row >= 3) return r.Error("camera_intrinsic", "has more than 3 rows");
-              std::array<double, 3> values;
-              BEVEL_RETURN_IF_ERROR(r.ReadArray(row_value, "camera_intrinsic", &values));
-              for (int col = 0; col < 3; ++col) c.camera_intrinsic(row, col) = values[col];
-              ++row;
-            }
-            if (row != 0 && row != 3) {
-              return r.Error("camera_intrinsic", absl::StrCat("has ", row, " rows, not 3"));
-            }
-            c.has_camera_intrinsic = row == 3;
-            return absl::OkStatus();
-          }
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadEgoPoses() {
-  static constexpr std::array<const char*, 4> kFields = {"token", "timestamp", "rotation",
-                                                         "translation"};
-  return ReadTable(
-      TablePath("ego_pose"), kFields, 4, &nusc_.tables_.ego_pose,
-      [](int f, value v, RecordReader& r, EgoPose& e) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &e.token));
-            r.set_token(e.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadInt64(v, "timestamp", &e.timestamp_us);
-          case 2:
-            return r.ReadArray(v, "rotation", &e.rotation);
-          case 3:
-            return r.ReadArray(v, "translation", &e.translation);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadLogs() {
-  static constexpr std::array<const char*, 5> kFields = {"token", "logfile", "vehicle",
-                                                         "date_captured", "location"};
-  return ReadTable(
-      TablePath("log"), kFields, 5, &nusc_.tables_.log,
-      [](int f, value v, RecordReader& r, Log& l) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &l.token));
-            r.set_token(l.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadString(v, "logfile", &l.logfile);
-          case 2:
-            return r.ReadString(v, "vehicle", &l.vehicle);
-          case 3:
-            return r.ReadString(v, "date_captured", &l.date_captured);
-          case 4:
-            return r.ReadString(v, "location", &l.location);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadScenes() {
-  static constexpr std::array<const char*, 7> kFields = {
-      "token", "log_token",  "nbr_samples", "first_sample_token", "last_sample_token",
-      "name",  "description"};
-  return ReadTable(
-      TablePath("scene"), kFields, 6, &nusc_.tables_.scene,
-      [](int f, value v, RecordReader& r, Scene& s) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-            r.set_token(s.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "log_token", &s.log_token);
-          case 2:
-            return r.ReadInt32(v, "nbr_samples", &s.nbr_samples);
-          case 3:
-            return r.ReadToken(v, "first_sample_token", &s.first_sample_token);
-          case 4:
-            return r.ReadToken(v, "last_sample_token", &s.last_sample_token);
-          case 5:
-            return r.ReadString(v, "name", &s.name);
-          case 6:
-            return r.ReadString(v, "description", &s.description);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadSamples() {
-  static constexpr std::array<const char*, 5> kFields = {"token", "timestamp", "prev", "next",
-                                                         "scene_token"};
-  return ReadTable(
-      TablePath("sample"), kFields, 5, &nusc_.tables_.sample,
-      [](int f, value v, RecordReader& r, Sample& s) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-            r.set_token(s.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadInt64(v, "timestamp", &s.timestamp_us);
-          case 2:
-            return r.ReadToken(v, "prev", &s.prev_token);
-          case 3:
-            return r.ReadToken(v, "next", &s.next_token);
-          case 4:
-            return r.ReadToken(v, "scene_token", &s.scene_token);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadSampleData() {
-  static constexpr std::array<const char*, 11> kFields = {
-      "token",     "sample_token", "ego_pose_token", "calibrated_sensor_token",
-      "timestamp", "is_key_frame", "filename",       "prev",
-      "next",      "width",        "height"};
-  auto arena = std::make_shared<internal::StringArena>();
-  nusc_.string_storage_.push_back(arena);
-  internal::StringArena* strings = arena.get();
-  return ReadTable(
-      TablePath("sample_data"), kFields, 9, &nusc_.tables_.sample_data,
-      [strings](int f, value v, RecordReader& r, SampleData& s) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &s.token));
-            r.set_token(s.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "sample_token", &s.sample_token);
-          case 2:
-            return r.ReadToken(v, "ego_pose_token", &s.ego_pose_token);
-          case 3:
-            return r.ReadToken(v, "calibrated_sensor_token", &s.calibrated_sensor_token);
-          case 4:
-            return r.ReadInt64(v, "timestamp", &s.timestamp_us);
-          case 5:
-            return r.ReadBool(v, "is_key_frame", &s.is_key_frame);
-          case 6:
-            return r.ReadStringView(v, "filename", strings, &s.filename);
-          case 7:
-            return r.ReadToken(v, "prev", &s.prev_token);
-          case 8:
-            return r.ReadToken(v, "next", &s.next_token);
-          case 9:
-            if (v.is_null()) return absl::OkStatus();
-            return r.ReadInt32(v, "width", &s.width);
-          case 10:
-            if (v.is_null()) return absl::OkStatus();
-            return r.ReadInt32(v, "height", &s.height);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadSampleAnnotations() {
-  static constexpr std::array<const char*, 12> kFields = {"token",
-                                                          "sample_token",
-                                                          "instance_token",
-                                                          "visibility_token",
-                                                          "attribute_tokens",
-                                                          "translation",
-                                                          "size",
-                                                          "rotation",
-                                                          "prev",
-                                                          "next",
-                                                          "num_lidar_pts",
-                                                          "num_radar_pts"};
-  // Attribute tokens are resolved on the fly: the attribute table is read first.
-  TokenIndex attribute_index;
-  BEVEL_RETURN_IF_ERROR(attribute_index.Build(TablePath("attribute"), nusc_.tables_.attribute, 1));
-  return ReadTable(
-      TablePath("sample_annotation"), kFields, 12, &nusc_.tables_.sample_annotation,
-      [&](int f, value v, RecordReader& r, SampleAnnotation& a) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &a.token));
-            r.set_token(a.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadToken(v, "sample_token", &a.sample_token);
-          case 2:
-            return r.ReadToken(v, "instance_token", &a.instance_token);
-          case 3:
-            return r.ReadToken(v, "visibility_token", &a.visibility_token);
-          case 4: {
-            // Chunks are parsed on several threads: one scratch list each.
-            thread_local std::vector<Token> scratch;
-            BEVEL_RETURN_IF_ERROR(r.ReadTokens(v, "attribute_tokens", &scratch));
-            for (const Token& t : scratch) {
-              const int32_t attribute = attribute_index.Find(nusc_.tables_.attribute, t);
-              if (attribute == TokenIndex::kAbsent) {
-                return r.Error(
-                    "attribute_tokens",
-                    absl::StrCat("names ", t.ToString(), ", which is no record of attribute.json"));
-              }
-              a.attributes.push_back(attribute);
-            }
-            return absl::OkStatus();
-          }
-          case 5:
-            return r.ReadArray(v, "translation", &a.translation);
-          case 6:
-            return r.ReadArray(v, "size", &a.size_wlh);
-          case 7:
-            return r.ReadArray(v, "rotation", &a.rotation);
-          case 8:
-            return r.ReadToken(v, "prev", &a.prev_token);
-          case 9:
-            return r.ReadToken(v, "next", &a.next_token);
-          case 10:
-            return r.ReadInt32(v, "num_lidar_pts", &a.num_lidar_pts);
-          case 11:
-            return r.ReadInt32(v, "num_radar_pts", &a.num_radar_pts);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
-}
-
-absl::Status NuScenesLoader::ReadMaps() {
-  static constexpr std::array<const char*, 4> kFields = {"token", "log_tokens", "category",
-                                                         "filename"};
-  return ReadTable(
-      TablePath("map"), kFields, 4, &nusc_.tables_.map,
-      [](int f, value v, RecordReader& r, Map& m) -> absl::Status {
-        switch (f) {
-          case 0:
-            BEVEL_RETURN_IF_ERROR(r.ReadToken(v, "token", &m.token));
-            r.set_token(m.token);
-            return absl::OkStatus();
-          case 1:
-            return r.ReadTokens(v, "log_tokens", &m.log_tokens);
-          case 2:
-            return r.ReadString(v, "category", &m.category);
-          case 3:
-            return r.ReadString(v, "filename", &m.filename);
-        }
-        return absl::OkStatus();
-      },
-      chunk_threads_, options_.chunk_bytes);
+template <typename R>
+absl::Status NuScenesLoader::ResolveLinks(int threads) {
+  using S = schema::Schema<R>;
+  static constexpr int kPrev = schema::ChainField<R>("prev");
+  static constexpr int kNext = schema::ChainField<R>("next");
+  std::vector<R>& records = nusc_.tables_.*S::kTable;
+  const std::string path = TablePath(S::kId);
+  return ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
+    LinkBatch links(path);
+    auto others = [&](size_t i) -> absl::Status {
+      for (const schema::Field<R>& f : S::kFields) {
+        if (!f.is_link() || f.hint == schema::Hint::kChain) continue;
+        BEVEL_RETURN_IF_ERROR(ResolveLink(f, records, i, begin, path, links));
+      }
+      return absl::OkStatus();
+    };
+    if constexpr (kPrev < 0) {
+      for (size_t i = begin; i < end; ++i) {
+        if (absl::Status s = others(i); !s.ok()) return links.FlushBefore(std::move(s));
+      }
+      return links.Flush();
+    } else {
+      constexpr const schema::Field<R>& prev = S::kFields[kPrev];
+      constexpr const schema::Field<R>& next = S::kFields[kNext];
+      const LinkBatch::Into<R> into{*index_[static_cast<int>(S::kId)], records,
+                                    schema::TableName(S::kId)};
+      const size_t groups = schema::VisitTable(nusc_.tables_, prev.group_table,
+                                               [](auto& group, auto) { return group.size(); });
+      return ResolveChains(records, into, begin, end, groups, links, others, prev, next);
+    }
+  });
 }
 
 absl::Status NuScenesLoader::Run() {
   using Clock = std::chrono::steady_clock;
-  struct Task {
-    const char* table;
-    absl::Status (NuScenesLoader::*read)();
-  };
+  using schema::TableId;
   // Biggest first, so that the big three spread over the threads. sample_annotation resolves
   // attribute tokens as it reads, so one task reads both.
-  std::vector<Task> tasks = {
-      {"sample_data", &NuScenesLoader::ReadSampleData},
-      {"sample_annotation", &NuScenesLoader::ReadAttributesAndAnnotations},
-      {"ego_pose", &NuScenesLoader::ReadEgoPoses},
-      {"category", &NuScenesLoader::ReadCategories},
-      {"visibility", &NuScenesLoader::ReadVisibilities},
-      {"instance", &NuScenesLoader::ReadInstances},
-      {"sensor", &NuScenesLoader::ReadSensors},
-      {"calibrated_sensor", &NuScenesLoader::ReadCalibratedSensors},
-      {"log", &NuScenesLoader::ReadLogs},
-      {"scene", &NuScenesLoader::ReadScenes},
-      {"sample", &NuScenesLoader::ReadSamples},
-      {"map", &NuScenesLoader::ReadMaps},
+  const std::vector<TableId> tasks = {
+      TableId::kSampleData, TableId::kSampleAnnotation, TableId::kEgoPose,
+      TableId::kCategory,   TableId::kVisibility,       TableId::kInstance,
+      TableId::kSensor,     TableId::kCalibratedSensor, TableId::kLog,
+      TableId::kScene,      TableId::kSample,           TableId::kMap,
   };
   // Fail fast, before any parsing, on a missing table.
-  for (const char* table :
-       {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
-        "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
+  for (const char* table : schema::kTableNames) {
     const std::string path = TablePath(table);
     if (!FileExists(path)) {
       return absl::NotFoundError(
@@ -650,7 +475,7 @@ absl::Status NuScenesLoader::Run() {
   std::vector<double> seconds(tasks.size());
   auto run_task = [&](size_t i) {
     const auto start = Clock::now();
-    status[i] = (this->*tasks[i].read)();
+    status[i] = ReadOne(tasks[i]);
     seconds[i] = std::chrono::duration<double>(Clock::now() - start).count();
   };
   // The big three (the first tasks) one after another, each parsed in chunks on every thread;
@@ -664,7 +489,8 @@ absl::Status NuScenesLoader::Run() {
   for (size_t i = 0; i < tasks.size(); ++i) {
     BEVEL_RETURN_IF_ERROR(status[i]);
     if (options_.verbose) {
-      std::fprintf(stderr, "nuscenes: read %-18s in %6.2f s\n", tasks[i].table, seconds[i]);
+      std::fprintf(stderr, "nuscenes: read %-18s in %6.2f s\n", schema::TableName(tasks[i]),
+                   seconds[i]);
     }
   }
   const auto index_start = Clock::now();
@@ -679,141 +505,45 @@ absl::Status NuScenesLoader::Run() {
 
 absl::Status NuScenesLoader::ResolveAndIndex() {
   NuScenes& n = nusc_;
-  Tables& t = n.tables_;
   const int threads = std::max(1, options_.num_threads);
-  // The two big indices on every thread; the small ones are cheap.
-  BEVEL_RETURN_IF_ERROR(
-      n.sample_data_index_.Build(TablePath("sample_data"), t.sample_data, threads));
-  BEVEL_RETURN_IF_ERROR(
-      n.annotation_index_.Build(TablePath("sample_annotation"), t.sample_annotation, threads));
-  TokenIndex category, visibility, sensor, calibrated, log;
-  BEVEL_RETURN_IF_ERROR(category.Build(TablePath("category"), t.category, 1));
-  BEVEL_RETURN_IF_ERROR(visibility.Build(TablePath("visibility"), t.visibility, 1));
-  BEVEL_RETURN_IF_ERROR(sensor.Build(TablePath("sensor"), t.sensor, 1));
-  BEVEL_RETURN_IF_ERROR(calibrated.Build(TablePath("calibrated_sensor"), t.calibrated_sensor, 1));
-  BEVEL_RETURN_IF_ERROR(log.Build(TablePath("log"), t.log, 1));
-  BEVEL_RETURN_IF_ERROR(n.sample_index_.Build(TablePath("sample"), t.sample, 1));
-  BEVEL_RETURN_IF_ERROR(n.instance_index_.Build(TablePath("instance"), t.instance, threads));
-  BEVEL_RETURN_IF_ERROR(n.scene_index_.Build(TablePath("scene"), t.scene, 1));
-
-  {
-    const std::string path = TablePath("instance");
-    for (size_t i = 0; i < t.instance.size(); ++i) {
-      Instance& r = t.instance[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(category, t.category, r.category_token, false, path, i, r.token,
-                                    "category_token", "category", &r.category));
-      BEVEL_RETURN_IF_ERROR(
-          Resolve(n.annotation_index_, t.sample_annotation, r.first_annotation_token, false, path,
-                  i, r.token, "first_annotation_token", "sample_annotation", &r.first_annotation));
-      BEVEL_RETURN_IF_ERROR(
-          Resolve(n.annotation_index_, t.sample_annotation, r.last_annotation_token, false, path, i,
-                  r.token, "last_annotation_token", "sample_annotation", &r.last_annotation));
+  // The tables links name. One named only by kOwnIndex links is indexed when a link misses.
+  std::array<bool, schema::kNumTables> named{};
+  std::array<int, schema::kNumTables> own_index_source;
+  own_index_source.fill(-1);
+  schema::ForEachTable(n.tables_, [&](auto&, auto s) {
+    using S = decltype(s);
+    for (const auto& f : S::kFields) {
+      if (!f.is_link()) continue;
+      const int k = static_cast<int>(f.target);
+      if (f.hint == schema::Hint::kOwnIndex) {
+        own_index_source[k] = static_cast<int>(S::kId);
+      } else {
+        named[k] = true;
+      }
     }
+  });
+  for (int k = 0; k < schema::kNumTables; ++k) {
+    if (named[k]) BEVEL_RETURN_IF_ERROR(IndexOf(static_cast<schema::TableId>(k), threads));
   }
-  {
-    const std::string path = TablePath("calibrated_sensor");
-    for (size_t i = 0; i < t.calibrated_sensor.size(); ++i) {
-      CalibratedSensor& r = t.calibrated_sensor[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(sensor, t.sensor, r.sensor_token, false, path, i, r.token,
-                                    "sensor_token", "sensor", &r.sensor));
+  absl::Status links = absl::OkStatus();
+  schema::ForEachTable(n.tables_, [&](auto& records, auto) {
+    using R = typename std::decay_t<decltype(records)>::value_type;
+    if constexpr (schema::HasLinks<R>()) {
+      if (links.ok()) links = ResolveLinks<R>(threads);
     }
-  }
-  {
-    const std::string path = TablePath("scene");
-    for (size_t i = 0; i < t.scene.size(); ++i) {
-      Scene& r = t.scene[i];
-      BEVEL_RETURN_IF_ERROR(
-          Resolve(log, t.log, r.log_token, false, path, i, r.token, "log_token", "log", &r.log));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.first_sample_token, false, path, i,
-                                    r.token, "first_sample_token", "sample", &r.first_sample));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.last_sample_token, false, path, i,
-                                    r.token, "last_sample_token", "sample", &r.last_sample));
-    }
-  }
-  {
-    const std::string path = TablePath("sample");
-    for (size_t i = 0; i < t.sample.size(); ++i) {
-      Sample& r = t.sample[i];
-      BEVEL_RETURN_IF_ERROR(Resolve(n.scene_index_, t.scene, r.scene_token, false, path, i, r.token,
-                                    "scene_token", "scene", &r.scene));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.prev_token, true, path, i, r.token,
-                                    "prev", "sample", &r.prev,
-                                    i > 0 ? static_cast<int32_t>(i - 1) : kNone));
-      BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.next_token, true, path, i, r.token,
-                                    "next", "sample", &r.next,
-                                    i + 1 < t.sample.size() ? static_cast<int32_t>(i + 1) : kNone));
-    }
-  }
-  {
-    // nuScenes gives each sample_data its own ego_pose under the same token, and ego_pose.json
-    // usually lists them in the same order: then record i's pose is ego_pose[i], and the tokens
-    // are unique because sample_data's are. Only otherwise is an ego_pose index built (which
-    // also checks its tokens for repeats).
-    const std::string path = TablePath("sample_data");
-    const std::string ego_path = TablePath("ego_pose");
-    auto& records = t.sample_data;
-    TokenIndex ego_pose;
-    std::once_flag ego_pose_once;
-    absl::Status ego_pose_status;
-    auto ego_pose_index = [&]() -> absl::Status {
-      std::call_once(ego_pose_once,
-                     [&] { ego_pose_status = ego_pose.Build(ego_path, t.ego_pose, 1); });
-      return ego_pose_status;
+  });
+  BEVEL_RETURN_IF_ERROR(links);
+  // A table that only its own-index links name, and that has records beyond those of the table
+  // naming it: the extras could repeat a token, which building its index checks.
+  for (int k = 0; k < schema::kNumTables; ++k) {
+    if (named[k] || own_index_source[k] < 0) continue;
+    auto size_of = [&](int id) {
+      return schema::VisitTable(n.tables_, static_cast<schema::TableId>(id),
+                                [](auto& records, auto) { return records.size(); });
     };
-    const bool same_size = t.ego_pose.size() == records.size();
-    const size_t num_calibrated = t.calibrated_sensor.size();
-    BEVEL_RETURN_IF_ERROR(
-        ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
-          LinkBatch links(path);
-          const LinkBatch::Into<SampleData> into_sample_data{n.sample_data_index_, records,
-                                                             "sample_data"};
-          const LinkBatch::Into<EgoPose> into_ego_pose{ego_pose, t.ego_pose, "ego_pose"};
-          auto others = [&](size_t i) -> absl::Status {
-            SampleData& r = records[i];
-            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
-                                          r.token, "sample_token", "sample", &r.sample,
-                                          i > begin ? records[i - 1].sample : kNone));
-            if (same_size && r.ego_pose_token == r.token && t.ego_pose[i].token == r.token) {
-              r.ego_pose = static_cast<int32_t>(i);
-            } else {
-              BEVEL_RETURN_IF_ERROR(ego_pose_index());
-              BEVEL_RETURN_IF_ERROR(links.Add(into_ego_pose, i, r.token, r.ego_pose_token, false,
-                                              "ego_pose_token", &r.ego_pose, kNone));
-            }
-            return Resolve(calibrated, t.calibrated_sensor, r.calibrated_sensor_token, false, path,
-                           i, r.token, "calibrated_sensor_token", "calibrated_sensor",
-                           &r.calibrated_sensor,
-                           i > begin ? records[i - 1].calibrated_sensor : kNone);
-          };
-          return ResolveChains(records, into_sample_data, begin, end, num_calibrated, links, others,
-                               [](const SampleData& r) { return r.calibrated_sensor; });
-        }));
-    // Extra ego_pose records beyond sample_data's could repeat a token: index them to check.
-    if (!same_size) BEVEL_RETURN_IF_ERROR(ego_pose_index());
-  }
-  {
-    const std::string path = TablePath("sample_annotation");
-    auto& records = t.sample_annotation;
-    const size_t num_instances = t.instance.size();
-    BEVEL_RETURN_IF_ERROR(
-        ParallelBlocks(records.size(), threads, [&](size_t begin, size_t end) -> absl::Status {
-          LinkBatch links(path);
-          const LinkBatch::Into<SampleAnnotation> into_annotation{n.annotation_index_, records,
-                                                                  "sample_annotation"};
-          auto others = [&](size_t i) -> absl::Status {
-            SampleAnnotation& r = records[i];
-            BEVEL_RETURN_IF_ERROR(Resolve(n.sample_index_, t.sample, r.sample_token, false, path, i,
-                                          r.token, "sample_token", "sample", &r.sample,
-                                          i > begin ? records[i - 1].sample : kNone));
-            BEVEL_RETURN_IF_ERROR(Resolve(n.instance_index_, t.instance, r.instance_token, false,
-                                          path, i, r.token, "instance_token", "instance",
-                                          &r.instance));
-            return Resolve(visibility, t.visibility, r.visibility_token, true, path, i, r.token,
-                           "visibility_token", "visibility", &r.visibility);
-          };
-          return ResolveChains(records, into_annotation, begin, end, num_instances, links, others,
-                               [](const SampleAnnotation& r) { return r.instance; });
-        }));
+    if (size_of(k) != size_of(own_index_source[k])) {
+      BEVEL_RETURN_IF_ERROR(IndexOf(static_cast<schema::TableId>(k), 1));
+    }
   }
 
   // Reverse indices, as the devkit's __make_reverse_index__ builds them.

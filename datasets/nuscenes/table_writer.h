@@ -1,12 +1,14 @@
 // Writes the 13 nuScenes tables as JSON files the official devkit loads: the synthetic world's
-// output and the tests' hand-made datasets. Numbers are written in their shortest exact form,
-// so a written dataroot reads back bit-identical.
+// output and the tests' hand-made datasets. Driven by schema.h and written through
+// tools/base/json.h: numbers in a form that reads back bit-identical, and a non-finite number is
+// an error naming the table, the record and the field, never a file the devkit cannot read.
 #ifndef BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_
 #define BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_
 
 #include <string>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "datasets/nuscenes/tables.h"
 
 namespace bevel::nuscenes {
@@ -17,7 +19,7 @@ absl::Status WriteTables(const std::string& dataroot, const std::string& version
                          const Tables& tables);
 
 // One table as JSON text (exposed for tests that corrupt it).
-std::string TableJson(const Tables& tables, const std::string& table);
+absl::StatusOr<std::string> TableJson(const Tables& tables, const std::string& table);
 
 }  // namespace bevel::nuscenes
 

@@ -25,17 +25,20 @@ using geometry::QuaternionWxyz;
 struct Category {
   Token token;
   std::string name;
+  std::string description;
 };
 
 struct Attribute {
   Token token;
   std::string name;
+  std::string description;
 };
 
 struct Visibility {
   Token token;
   // "1".."4": 0-40 %, 40-60 %, 60-80 %, 80-100 % of the object visible in the cameras.
   std::string level;
+  std::string description;
 };
 
 struct Instance {
@@ -154,8 +157,9 @@ struct Map {
   std::string filename;
 };
 
-// All 13 tables, in file order. To write them (table_writer.h) only the tokens are needed,
-// except for SampleAnnotation::attributes, which index `attribute`. The loader fills indices.
+// All 13 tables, in file order (schema.h describes their fields). To write them (table_writer.h)
+// only the tokens are needed, except for SampleAnnotation::attributes, which index `attribute`. The
+// loader fills indices.
 struct Tables {
   std::vector<Category> category;
   std::vector<Attribute> attribute;

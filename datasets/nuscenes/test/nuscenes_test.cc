@@ -1,6 +1,7 @@
 #include "datasets/nuscenes/nuscenes.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <random>
@@ -89,7 +90,7 @@ TEST_F(NuScenesTest, OneThreadAndTwoThreadsAgree) {
   ASSERT_OK_AND_ASSIGN(auto one, Load(1));
   ASSERT_OK_AND_ASSIGN(auto two, Load(2));
   for (const char* table : {"sample_data", "sample_annotation", "ego_pose", "instance"}) {
-    EXPECT_EQ(TableJson(one->tables(), table), TableJson(two->tables(), table)) << table;
+    EXPECT_EQ(*TableJson(one->tables(), table), *TableJson(two->tables(), table)) << table;
   }
 }
 
@@ -98,7 +99,7 @@ TEST_F(NuScenesTest, WrittenTablesReadBackIdentically) {
   for (const char* table :
        {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
         "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
-    EXPECT_EQ(TableJson(nusc->tables(), table), *ReadFileToString(TablePath(table))) << table;
+    EXPECT_EQ(*TableJson(nusc->tables(), table), *ReadFileToString(TablePath(table))) << table;
   }
 }
 
@@ -111,14 +112,14 @@ TEST_F(NuScenesTest, ChunkedParsingReadsTheSameTables) {
   for (const char* table :
        {"category", "attribute", "visibility", "instance", "sensor", "calibrated_sensor",
         "ego_pose", "log", "scene", "sample", "sample_data", "sample_annotation", "map"}) {
-    EXPECT_EQ(TableJson(chunked->tables(), table), *ReadFileToString(TablePath(table))) << table;
+    EXPECT_EQ(*TableJson(chunked->tables(), table), *ReadFileToString(TablePath(table))) << table;
   }
   // A bad record deep in a chunked table still names its true index: break record 20.
   std::string text = *ReadFileToString(TablePath("sample_data"));
   size_t at = 0;
-  for (int k = 0; k <= 20; ++k) at = text.find("\"timestamp\": ", at + 1);
+  for (int k = 0; k <= 20; ++k) at = text.find("\"timestamp\":", at + 1);
   ASSERT_NE(at, std::string::npos);
-  text.insert(at + 13, "\"x\", \"was\": ");
+  text.insert(at + 12, "\"x\", \"was\": ");
   ASSERT_OK(WriteFileAtomically(TablePath("sample_data"), text));
   EXPECT_THAT(NuScenes::Load(dir_, kVersion, options),
               StatusIs(absl::StatusCode::kInvalidArgument,
@@ -373,7 +374,7 @@ TEST_F(NuScenesTest, TrailingContentIsMalformed) {
 }
 
 TEST_F(NuScenesTest, MissingFieldNamesRecordAndField) {
-  Corrupt("ego_pose", "\"timestamp\": ", "\"time\": ");
+  Corrupt("ego_pose", "\"timestamp\":", "\"time\":");
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
                                AllOf(HasSubstr("ego_pose.json"), HasSubstr("record 0"),
                                      HasSubstr("field 'timestamp' is missing"))));
@@ -381,7 +382,7 @@ TEST_F(NuScenesTest, MissingFieldNamesRecordAndField) {
 
 TEST_F(NuScenesTest, WrongTypeNamesRecordTokenAndField) {
   const std::string token = data_.builder.tables().sample_annotation[0].token.ToString();
-  Corrupt("sample_annotation", "\"num_lidar_pts\": 50", "\"num_lidar_pts\": \"fifty\"");
+  Corrupt("sample_annotation", "\"num_lidar_pts\":50", "\"num_lidar_pts\": \"fifty\"");
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
                                AllOf(HasSubstr("sample_annotation.json"), HasSubstr("record 0"),
                                      HasSubstr(token), HasSubstr("num_lidar_pts"),
@@ -389,7 +390,7 @@ TEST_F(NuScenesTest, WrongTypeNamesRecordTokenAndField) {
 }
 
 TEST_F(NuScenesTest, WrongArrayLengthNamesTheField) {
-  Corrupt("calibrated_sensor", "\"rotation\": [", "\"rotation\": [0.5, ");
+  Corrupt("calibrated_sensor", "\"rotation\":[", "\"rotation\": [0.5, ");
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
                                AllOf(HasSubstr("calibrated_sensor.json"), HasSubstr("rotation"),
                                      HasSubstr("5 elements, not 4"))));
@@ -397,7 +398,7 @@ TEST_F(NuScenesTest, WrongArrayLengthNamesTheField) {
 
 TEST_F(NuScenesTest, DanglingTokenNamesFieldAndTargetTable) {
   const std::string sample_token = data_.builder.tables().sample[3].token.ToString();
-  Corrupt("sample_annotation", "\"sample_token\": \"" + sample_token,
+  Corrupt("sample_annotation", "\"sample_token\":\"" + sample_token,
           "\"sample_token\": \"" + std::string(32, 'f'));
   EXPECT_THAT(Load(),
               StatusIs(absl::StatusCode::kInvalidArgument,
@@ -414,10 +415,32 @@ TEST_F(NuScenesTest, MalformedTokenNamesTheField) {
 
 TEST_F(NuScenesTest, DuplicateTokenIsAnError) {
   const Tables& t = data_.builder.tables();
-  Corrupt("sample", t.sample[1].token.ToString() + "\", \"timestamp",
-          t.sample[0].token.ToString() + "\", \"timestamp");
+  Corrupt("sample", t.sample[1].token.ToString() + "\",\"timestamp",
+          t.sample[0].token.ToString() + "\",\"timestamp");
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
                                AllOf(HasSubstr("sample.json"), HasSubstr("repeats record 0"))));
+}
+
+TEST_F(NuScenesTest, SchemaFieldsRoundTripThroughTheWriter) {
+  // An optional field of the schema (category.description) is read and written back as it was,
+  // escapes included.
+  Corrupt("category", "\"description\":\"\"", "\"description\":\"a \\\"quoted\\\"\\ttext\"");
+  ASSERT_OK_AND_ASSIGN(auto nusc, Load());
+  EXPECT_EQ(nusc->categories()[0].description, "a \"quoted\"\ttext");
+  ASSERT_OK_AND_ASSIGN(const std::string json, TableJson(nusc->tables(), "category"));
+  EXPECT_EQ(json, *ReadFileToString(TablePath("category")));
+}
+
+TEST_F(NuScenesTest, WriterRefusesNonFiniteNumbersNamingTheField) {
+  Tables tables = data_.builder.tables();
+  tables.sample_annotation[2].translation[1] = std::nan("");
+  EXPECT_THAT(TableJson(tables, "sample_annotation"),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("sample_annotation.json: record 2 (token " +
+                                       tables.sample_annotation[2].token.ToString()),
+                             HasSubstr("/translation/1"))));
+  EXPECT_THAT(TableJson(tables, "no_such_table"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("no_such_table")));
 }
 
 TEST_F(NuScenesTest, MapTableMustCoverLogsAndFilesMustExist) {
@@ -434,13 +457,13 @@ TEST_F(NuScenesTest, EmptyMapTableIsRefused) {
 
 TEST_F(NuScenesTest, LogWithoutMapIsRefused) {
   const std::string log = data_.builder.tables().log[0].token.ToString();
-  Corrupt("map", "\"log_tokens\": [\"" + log + "\"]", "\"log_tokens\": []");
+  Corrupt("map", "\"log_tokens\":[\"" + log + "\"]", "\"log_tokens\": []");
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
                                AllOf(HasSubstr("log.json"), HasSubstr(log))));
 }
 
 TEST_F(NuScenesTest, CameraNeedsIntrinsicAndImageSize) {
-  Corrupt("sample_data", "\"width\": 1600", "\"width\": 0");
+  Corrupt("sample_data", "\"width\":1600", "\"width\": 0");
   EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument,
                                AllOf(HasSubstr("sample_data.json"), HasSubstr("'width'"),
                                      HasSubstr("CAM_"))));
@@ -448,7 +471,7 @@ TEST_F(NuScenesTest, CameraNeedsIntrinsicAndImageSize) {
 
 TEST_F(NuScenesTest, CameraWithoutIntrinsicIsRefused) {
   std::string text = *ReadFileToString(TablePath("calibrated_sensor"));
-  const size_t at = text.find("\"camera_intrinsic\": [[");
+  const size_t at = text.find("\"camera_intrinsic\":[[");
   ASSERT_NE(at, std::string::npos);
   const size_t end = text.find("]]", at);
   text.replace(at, end + 2 - at, "\"camera_intrinsic\": []");
