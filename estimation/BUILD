@@ -108,6 +108,24 @@ cc_library(
         ":track",
         "//third_party:absl",
         "//third_party:eigen",
+        "//tools/base:json",
+    ],
+)
+
+cc_library(
+    name = "window_tracks",
+    srcs = ["window_tracks.cc"],
+    hdrs = ["window_tracks.h"],
+    deps = [
+        ":box_noise",
+        ":estimation_proto",
+        ":track",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows_proto",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:parallel",
+        "//tools/base:status_macros",
     ],
 )
 
@@ -117,6 +135,7 @@ cc_library(
     hdrs = ["detector_matching.h"],
     deps = [
         ":track",
+        ":window_tracks",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",

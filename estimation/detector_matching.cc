@@ -25,10 +25,12 @@ int NearestMatch(const std::vector<nuscenes::ResultBox>& boxes,
   return best;
 }
 
-absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(
-    const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
-    const nuscenes::Results& results, const MatchConfig& config,
-    const std::string& reference_channel, MatchSummary* summary) {
+absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(const nuscenes::NuScenes& nusc,
+                                                         const std::vector<WindowTracks>& windows,
+                                                         const nuscenes::Results& results,
+                                                         const MatchConfig& config,
+                                                         const std::string& reference_channel,
+                                                         MatchSummary* summary) {
   static const std::vector<nuscenes::ResultBox> kNoBoxes;
   // Per annotation, the match (or -1), computed once.
   std::map<std::string, int> match_of;
@@ -52,10 +54,12 @@ absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(
 
   std::vector<DetectorWindow> out;
   *summary = MatchSummary();
-  for (const nuscenes::Window* w : windows) {
+  for (size_t i = 0; i < windows.size(); ++i) {
+    const nuscenes::Window* w = windows[i].window;
     ++summary->windows;
     DetectorWindow dw;
     dw.window = w;
+    dw.resolved = i;
     bool complete = true;
     for (const nuscenes::WindowFrame& f : w->frames()) {
       auto m = match(f);
@@ -64,15 +68,13 @@ absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(
       dw.matched.emplace_back(f.sample_token(), *m);
     }
     if (!complete) continue;
-    // The ground-truth track gives each frame's timestamp and ego origin; the boxes are
+    // The run's ground-truth track gives each frame's timestamp and ego origin; the boxes are
     // replaced by the detections, moved by the same final ego pose.
-    auto truth = GroundTruthTrack(nusc, *w, reference_channel);
-    if (!truth.ok()) return truth.status();
     auto final_token = nuscenes::Token::Parse(w->frames(w->frames_size() - 1).sample_token());
     if (!final_token.ok()) return final_token.status();
     const int32_t final_sd = nusc.SampleDataOf(nusc.FindSample(*final_token), reference_channel);
     const nuscenes::EgoPose& final_ego = nusc.ego_poses()[nusc.sample_data()[final_sd].ego_pose];
-    dw.boxes = *truth;
+    dw.boxes = windows[i].truth;
     for (int k = 0; k < w->frames_size(); ++k) {
       const nuscenes::ResultBox& r = results.boxes.at(dw.matched[k].first)[dw.matched[k].second];
       geometry::Box3d global;

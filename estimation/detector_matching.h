@@ -17,6 +17,7 @@
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/track.h"
+#include "estimation/window_tracks.h"
 
 namespace bevel::estimation {
 
@@ -33,7 +34,8 @@ int NearestMatch(const std::vector<nuscenes::ResultBox>& boxes,
 
 struct DetectorWindow {
   const nuscenes::Window* window = nullptr;
-  Track boxes;  // the matched detections, in the final keyframe's ego frame
+  size_t resolved = 0;  // its index in the WindowTracks matched
+  Track boxes;          // the matched detections, in the final keyframe's ego frame
   // The detector's own velocity of the final frame's box, rotated into the final ego frame.
   Eigen::Vector2d detector_velocity = Eigen::Vector2d::Zero();
   // Which result box each frame matched: (sample token, index into its list).
@@ -47,11 +49,14 @@ struct MatchSummary {
   int64_t complete_windows = 0;
 };
 
-// Matches the windows of `windows`; returns the complete ones.
-absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(
-    const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
-    const nuscenes::Results& results, const MatchConfig& config,
-    const std::string& reference_channel, MatchSummary* summary);
+// Matches the run's resolved windows (their truth tracks give the frames' timestamps and ego
+// origins); returns the complete ones.
+absl::StatusOr<std::vector<DetectorWindow>> MatchWindows(const nuscenes::NuScenes& nusc,
+                                                         const std::vector<WindowTracks>& windows,
+                                                         const nuscenes::Results& results,
+                                                         const MatchConfig& config,
+                                                         const std::string& reference_channel,
+                                                         MatchSummary* summary);
 
 }  // namespace bevel::estimation
 

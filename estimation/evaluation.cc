@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "tools/base/json.h"
 
 namespace bevel::estimation {
 namespace {
@@ -28,13 +29,6 @@ constexpr Bin kSpeedBins[] = {{0, 5, "0-5 m/s"},
                               {15, 20, "15-20 m/s"},
                               {20, 1e9, "20+ m/s"}};
 
-std::string Num(double v) {
-  if (!std::isfinite(v)) return "null";
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
-  return std::string(buf, r.ptr);
-}
-
 std::string Csv(double v) {
   if (std::isnan(v)) return "nan";
   char buf[32];
@@ -42,11 +36,18 @@ std::string Csv(double v) {
   return std::string(buf, r.ptr);
 }
 
-std::string StatsJson(const ErrorStats& s) {
-  return absl::StrCat("\"windows\": ", s.windows, ", \"mean_mps\": ", Num(s.mean),
-                      ", \"median_mps\": ", Num(s.median), ", \"p90_mps\": ", Num(s.p90),
-                      ", \"p95_mps\": ", Num(s.p95));
+// The statistics of an empty bin are undefined and written as null on purpose; elsewhere a
+// non-finite statistic is a bug that DumpJson refuses.
+Json StatsJson(const ErrorStats& s, bool may_be_empty) {
+  auto num = [&](double v) { return may_be_empty && s.windows == 0 ? FiniteOrNull(v) : Json(v); };
+  return {{"windows", s.windows},
+          {"mean_mps", num(s.mean)},
+          {"median_mps", num(s.median)},
+          {"p90_mps", num(s.p90)},
+          {"p95_mps", num(s.p95)}};
 }
+
+Json IntervalJson(const Interval& i) { return Json::array({i.lo, i.hi}); }
 
 }  // namespace
 
@@ -234,42 +235,44 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
   return md;
 }
 
-std::string ReportJson(const Report& report, const std::string& extra) {
-  const std::vector<MethodReport>& reports = report.methods;
-  auto pair = [](const Interval& i) { return absl::StrCat("[", Num(i.lo), ", ", Num(i.hi), "]"); };
-  std::string j = absl::StrCat(
-      "{\n  \"bootstrap\": {\"over\": \"instances\", \"resamples\": ", report.bootstrap.resamples,
-      ", \"confidence\": ", Num(report.bootstrap.confidence), ", \"seed\": ", report.bootstrap.seed,
-      "},\n  \"methods\": [");
-  for (size_t i = 0; i < reports.size(); ++i) {
-    const MethodReport& r = reports[i];
-    absl::StrAppend(&j, i ? "," : "", "\n    {\"name\": \"", r.name, "\", ", StatsJson(r.all),
-                    ", \"instances\": ", r.instances, ", \"mean_ci_mps\": ", pair(r.ci.mean),
-                    ", \"median_ci_mps\": ", pair(r.ci.median),
-                    ", \"p90_ci_mps\": ", pair(r.ci.p90));
-    auto list = [&](const char* key, const std::vector<Breakdown>& bins) {
-      absl::StrAppend(&j, ",\n     \"", key, "\": [");
-      for (size_t b = 0; b < bins.size(); ++b) {
-        absl::StrAppend(&j, b ? ", " : "", "{\"range\": \"", bins[b].label, "\", ",
-                        StatsJson(bins[b].stats), "}");
+Json ReportJson(const Report& report) {
+  Json methods = Json::array();
+  for (const MethodReport& r : report.methods) {
+    Json m = {{"name", r.name}};
+    m.update(StatsJson(r.all, /*may_be_empty=*/false));
+    m["instances"] = r.instances;
+    m["mean_ci_mps"] = IntervalJson(r.ci.mean);
+    m["median_ci_mps"] = IntervalJson(r.ci.median);
+    m["p90_ci_mps"] = IntervalJson(r.ci.p90);
+    auto bins = [](const std::vector<Breakdown>& breakdown) {
+      Json out = Json::array();
+      for (const Breakdown& b : breakdown) {
+        Json bin = {{"range", b.label}};
+        bin.update(StatsJson(b.stats, /*may_be_empty=*/true));
+        out.push_back(std::move(bin));
       }
-      absl::StrAppend(&j, "]");
+      return out;
     };
-    list("by_distance", r.by_distance);
-    list("by_speed", r.by_speed);
-    absl::StrAppend(&j, "}");
+    m["by_distance"] = bins(r.by_distance);
+    m["by_speed"] = bins(r.by_speed);
+    methods.push_back(std::move(m));
   }
-  absl::StrAppend(&j, "\n  ],\n  \"reference\": ",
-                  report.reference.empty() ? "null" : absl::StrCat("\"", report.reference, "\""),
-                  ",\n  \"paired_differences\": [");
-  for (size_t i = 0; i < report.paired.size(); ++i) {
-    const PairedDifference& d = report.paired[i];
-    absl::StrAppend(&j, i ? "," : "", "\n    {\"method\": \"", d.method, "\", \"reference\": \"",
-                    d.reference, "\", \"mean_mps\": ", Num(d.mean_mps),
-                    ", \"ci_mps\": ", pair(d.ci), ", \"verdict\": \"", d.Verdict(), "\"}");
+  Json paired = Json::array();
+  for (const PairedDifference& d : report.paired) {
+    paired.push_back({{"method", d.method},
+                      {"reference", d.reference},
+                      {"mean_mps", d.mean_mps},
+                      {"ci_mps", IntervalJson(d.ci)},
+                      {"verdict", d.Verdict()}});
   }
-  absl::StrAppend(&j, "\n  ]", extra.empty() ? "" : ",\n  ", extra, "\n}\n");
-  return j;
+  return {{"bootstrap",
+           {{"over", "instances"},
+            {"resamples", report.bootstrap.resamples},
+            {"confidence", report.bootstrap.confidence},
+            {"seed", report.bootstrap.seed}}},
+          {"methods", std::move(methods)},
+          {"reference", report.reference.empty() ? Json(nullptr) : Json(report.reference)},
+          {"paired_differences", std::move(paired)}};
 }
 
 std::string WindowsCsv(const std::vector<WindowResult>& results,

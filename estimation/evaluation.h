@@ -13,6 +13,7 @@
 #include "Eigen/Core"
 #include "estimation/bootstrap.h"
 #include "estimation/track.h"
+#include "tools/base/json.h"
 
 namespace bevel::estimation {
 
@@ -84,12 +85,12 @@ Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std:
 // them appended.
 std::string ReportMarkdown(const Report& report, const std::string& title,
                            const std::string& config_text);
-// {"bootstrap": {...}, "methods": [{"name", "windows", "instances", "mean_mps", "mean_ci_mps",
-//   "median_mps", "median_ci_mps", "p90_mps", "p90_ci_mps", "p95_mps", "by_distance": [...],
+// {"bootstrap": {...}, "methods": [{"name", "windows", "mean_mps", "median_mps", "p90_mps",
+//   "p95_mps", "instances", "mean_ci_mps", "median_ci_mps", "p90_ci_mps", "by_distance": [...],
 //   "by_speed": [...]}], "reference": ..., "paired_differences": [{"method", "reference",
-//   "mean_mps", "ci_mps", "verdict"}], ...extra}; `extra` is spliced in verbatim as further
-// top-level members (may be empty).
-std::string ReportJson(const Report& report, const std::string& extra = "");
+//   "mean_mps", "ci_mps", "verdict"}]}; callers add their own top-level members. An empty
+// bin's statistics are null; any other non-finite number makes DumpJson fail.
+Json ReportJson(const Report& report);
 
 // One row per (window, frame): ids, the frame's ego origin, truth and noisy boxes; labels and
 // estimates on the final frame's row only. Columns <method>_vx,<method>_vy in `methods` order.

@@ -37,8 +37,10 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::experiments::LoadData(config.data()));
   BEVEL_ASSIGN_OR_RETURN(auto index, bevel::experiments::PrepareWindows(*nusc, &config, out));
   const std::string& split = bevel::experiments::FinalSplit(config);
+  BEVEL_ASSIGN_OR_RETURN(auto windows,
+                         bevel::experiments::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results,
-                         bevel::experiments::EvaluateBaselines(*nusc, index, config, split));
+                         bevel::experiments::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
     return absl::FailedPreconditionError(
         absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));

@@ -25,6 +25,7 @@
 #include "learning/predictor.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
+#include "tools/base/json.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
@@ -66,8 +67,9 @@ double SampleStd(const std::vector<double>& v) {
   return std::sqrt(ss / (v.size() - 1));
 }
 
-// The seeds' table and spread, as Markdown and as JSON members.
-std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report& report,
+// The seeds' table and spread, as Markdown and as report.json members ("seeds", and
+// "seed_spread" when any seed was evaluated).
+std::pair<std::string, bevel::Json> SeedSection(const bevel::estimation::Report& report,
                                                 const std::vector<uint64_t>& seeds) {
   std::vector<SeedRow> rows;
   for (uint64_t s : seeds) {
@@ -87,7 +89,7 @@ std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report&
       "| Seed | Mean | Median | P90 | Paired difference to %s | Verdict |\n"
       "|---|---|---|---|---|---|\n",
       report.reference, report.reference);
-  std::string json = "\"seeds\": [";
+  bevel::Json seed_list = bevel::Json::array();
   std::vector<double> means, diffs;
   int better = 0;
   for (size_t i = 0; i < rows.size(); ++i) {
@@ -101,14 +103,14 @@ std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report&
                           r.seed, r.method->all.mean, r.method->ci.mean.lo, r.method->ci.mean.hi,
                           r.method->all.median, r.method->all.p90, r.paired->mean_mps,
                           r.paired->ci.lo, r.paired->ci.hi, r.paired->Verdict());
-    absl::StrAppendFormat(&json,
-                          "%s{\"seed\": %d, \"method\": \"%s\", \"mean_mps\": %.6f, "
-                          "\"paired_mean_mps\": %.6f, \"paired_ci_mps\": [%.6f, %.6f], "
-                          "\"verdict\": \"%s\"}",
-                          i ? ", " : "", r.seed, r.method->name, r.method->all.mean,
-                          r.paired->mean_mps, r.paired->ci.lo, r.paired->ci.hi,
-                          r.paired->Verdict());
+    seed_list.push_back({{"seed", r.seed},
+                         {"method", r.method->name},
+                         {"mean_mps", r.method->all.mean},
+                         {"paired_mean_mps", r.paired->mean_mps},
+                         {"paired_ci_mps", {r.paired->ci.lo, r.paired->ci.hi}},
+                         {"verdict", r.paired->Verdict()}});
   }
+  bevel::Json json = {{"seeds", std::move(seed_list)}};
   double mean_of_means = 0;
   for (double m : means) mean_of_means += m / std::max<size_t>(1, means.size());
   const auto [lo, hi] = std::minmax_element(means.begin(), means.end());
@@ -121,14 +123,13 @@ std::pair<std::string, std::string> SeedSection(const bevel::estimation::Report&
         means.size(), mean_of_means, SampleStd(means), *lo, *hi, better, means.size(),
         report.reference,
         better == static_cast<int>(means.size()) ? "" : "; the others' contain 0 or lie above it");
-    absl::StrAppendFormat(&json,
-                          "], \"seed_spread\": {\"seeds\": %d, \"mean_of_means_mps\": %.6f, "
-                          "\"std_mps\": %.6f, \"min_mps\": %.6f, \"max_mps\": %.6f, "
-                          "\"paired_std_mps\": %.6f, \"seeds_better\": %d}",
-                          means.size(), mean_of_means, SampleStd(means), *lo, *hi, SampleStd(diffs),
-                          better);
-  } else {
-    json += "]";
+    json["seed_spread"] = {{"seeds", means.size()},
+                           {"mean_of_means_mps", mean_of_means},
+                           {"std_mps", SampleStd(means)},
+                           {"min_mps", *lo},
+                           {"max_mps", *hi},
+                           {"paired_std_mps", SampleStd(diffs)},
+                           {"seeds_better", better}};
   }
   return {md, json};
 }
@@ -207,13 +208,18 @@ absl::Status Run() {
   const std::string& test = config.test_split();
 
   progress(absl::StrCat("baselines on ", test));
-  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, index, config, test));
+  // Resolved once: every method, both noise modes and transfer get these windows' tracks.
+  BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, test));
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
     return absl::FailedPreconditionError(
         absl::StrCat("no windows in split '", test, "' (see ", out, "/windows_summary.txt)"));
   }
 
   std::vector<std::string> methods = ex::BaselineNames(config);
+  // Each seed's checkpoint with its dataset of the test windows (normalized with that seed's
+  // statistics), built once for both noise modes and transfer.
+  std::vector<ex::ModelOnWindows> models;
   for (size_t i = 0; i < seeds.size(); ++i) {
     const uint64_t seed = seeds[i];
     progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
@@ -247,8 +253,11 @@ absl::Status Run() {
       BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
     }
     // Only now, with training over, are the test keyframes read.
-    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(*nusc, index, seed_config, checkpoint, test,
-                                                ModelName(seed), &results));
+    BEVEL_ASSIGN_OR_RETURN(
+        ex::ModelOnWindows model,
+        ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(seed_config)));
+    models.push_back(std::move(model));
+    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(models.back(), windows, ModelName(seed), &results));
     methods.push_back(ModelName(seed));
     if (!trained) {
       seed_seconds.push_back(std::chrono::duration<double>(Clock::now() - seed_start).count());
@@ -261,12 +270,12 @@ absl::Status Run() {
     progress(absl::StrCat("every method again under the second box-noise mode, on ", test));
     ex::ExperimentConfig second = config;
     *second.mutable_noise() = config.second_noise();
-    BEVEL_ASSIGN_OR_RETURN(auto second_results, ex::EvaluateBaselines(*nusc, index, second, test));
-    for (uint64_t seed : seeds) {
+    const auto second_windows = bevel::estimation::RedrawInputs(windows, config.second_noise());
+    BEVEL_ASSIGN_OR_RETURN(auto second_results,
+                           ex::EvaluateBaselines(*nusc, second_windows, second));
+    for (size_t i = 0; i < seeds.size(); ++i) {
       BEVEL_RETURN_IF_ERROR(
-          ex::AddModelEstimates(*nusc, index, SeedConfig(second, seed),
-                                absl::StrCat(SeedDir(out, seed), "/checkpoint.pt"), test,
-                                ModelName(seed), &second_results));
+          ex::AddModelEstimates(models[i], second_windows, ModelName(seeds[i]), &second_results));
     }
     const std::string dir = absl::StrCat(out, "/second_noise");
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
@@ -294,14 +303,12 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(transfer_dir, "/detections.json"),
-                                                   bevel::nuscenes::ResultsToJson(detections)));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::nuscenes::WriteResults(absl::StrCat(transfer_dir, "/detections.json"), detections));
   ex::ExperimentConfig transfer_config = config;
   transfer_config.mutable_train()->set_seed(seeds[0]);
-  BEVEL_ASSIGN_OR_RETURN(auto transfer,
-                         ex::RunTransfer(*nusc, index, transfer_config,
-                                         absl::StrCat(SeedDir(out, seeds[0]), "/checkpoint.pt"),
-                                         detections, transfer_dir));
+  BEVEL_ASSIGN_OR_RETURN(auto transfer, ex::RunTransfer(*nusc, transfer_config, models[0], windows,
+                                                        detections, transfer_dir));
 
   progress("reports and figures");
   const bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
@@ -311,13 +318,13 @@ absl::Status Run() {
       "evaluation (training validated on \"%s\"). The model is trained with %d seeds.\n",
       test, report.methods.front().all.windows, report.methods.front().instances,
       config.eval_split(), seeds.size());
+  bevel::Json extra = {{"test_split", test}, {"validation_split", config.eval_split()}};
+  extra.update(seed_json);
+  extra["transfer"] = ex::TransferJson(transfer);
+  extra["seconds"] = std::lround(elapsed());
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       report, results, config,
-      absl::StrCat("bevel benchmark: ", config.data().version(), " ", test), out,
-      absl::StrFormat("\"test_split\": \"%s\", \"validation_split\": \"%s\", ", test,
-                      config.eval_split()) +
-          seed_json + ", " + ex::TransferJson(transfer) +
-          absl::StrFormat(", \"seconds\": %.0f", elapsed()),
+      absl::StrCat("bevel benchmark: ", config.data().version(), " ", test), out, extra,
       absl::StrCat("## About this run\n\n", header, "\n", seed_md, second_md, "\n",
                    ex::TransferMarkdown(transfer),
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "

@@ -9,7 +9,6 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/synthetic_detector.h"
@@ -18,6 +17,7 @@
 #include "experiments/training.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
+#include "tools/base/json.h"
 #include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
@@ -49,7 +49,9 @@ absl::Status Run() {
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& split = ex::FinalSplit(config);
   std::fprintf(stderr, "[3/6 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
-  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, index, config, split));
+  // Resolved once: the baselines, the model and transfer all get these windows' tracks.
+  BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
     return absl::FailedPreconditionError(
         absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));
@@ -59,30 +61,32 @@ absl::Status Run() {
                          ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
   std::fprintf(stderr, "[5/6 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(out, "/checkpoint.pt");
-  BEVEL_RETURN_IF_ERROR(
-      ex::AddModelEstimates(*nusc, index, config, checkpoint, split, ex::kModelName, &results));
+  BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
+                         ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
+  BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
   std::fprintf(stderr, "[6/6 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/detections.json"),
-                                                   bevel::nuscenes::ResultsToJson(detections)));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::nuscenes::WriteResults(absl::StrCat(out, "/detections.json"), detections));
   BEVEL_ASSIGN_OR_RETURN(auto transfer,
-                         ex::RunTransfer(*nusc, index, config, checkpoint, detections, out));
+                         ex::RunTransfer(*nusc, config, model, windows, detections, out));
   const auto& last = meta.history(meta.history_size() - 1);
+  const bevel::Json extra = {{"training",
+                              {{"epochs", meta.epochs_done()},
+                               {"optimizer_steps", meta.optimizer_steps()},
+                               {"final_train_loss", last.train_loss()},
+                               // NaN when training ran without a validation split.
+                               {"final_val_loss", bevel::FiniteOrNull(last.val_loss())}}},
+                             {"transfer", ex::TransferJson(transfer)}};
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("bevel demo: ", config.data().version(), " ", split,
                    split == config.eval_split() ? " (also the per-epoch validation split)" : ""),
-      out,
-      absl::StrFormat("\"training\": {\"epochs\": %d, \"optimizer_steps\": %d, "
-                      "\"final_train_loss\": %.6f, \"final_val_loss\": %.6f}",
-                      meta.epochs_done(), meta.optimizer_steps(), last.train_loss(),
-                      last.val_loss()) +
-          ", " + ex::TransferJson(transfer),
-      ex::TransferMarkdown(transfer)));
+      out, extra, ex::TransferMarkdown(transfer)));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf(

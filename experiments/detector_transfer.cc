@@ -1,5 +1,6 @@
 #include "experiments/detector_transfer.h"
 
+#include <cmath>
 #include <cstdio>
 #include <functional>
 
@@ -10,9 +11,11 @@
 #include "estimation/estimators.h"
 #include "estimation/evaluation.h"
 #include "experiments/pipeline.h"
+#include "experiments/training.h"
 #include "learning/predictor.h"
 #include "learning/trainer.h"
 #include "tools/base/file.h"
+#include "tools/base/json.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
@@ -39,7 +42,7 @@ namespace {
 
 // Matched windows of one half of the instances.
 struct Half {
-  std::vector<const nuscenes::Window*> windows;
+  std::vector<size_t> rows;  // into the run's evaluation windows (and the model's dataset)
   std::vector<estimation::Track> tracks;
   std::vector<const estimation::DetectorWindow*> matched;
 };
@@ -50,7 +53,7 @@ std::pair<Half, Half> SplitByInstance(const std::vector<estimation::DetectorWind
   Half tune, held;
   for (const auto& dw : matched) {
     Half& half = HeldOut(dw.window->instance_token(), tc) ? held : tune;
-    half.windows.push_back(dw.window);
+    half.rows.push_back(dw.resolved);
     half.tracks.push_back(dw.boxes);
     half.matched.push_back(&dw);
   }
@@ -102,15 +105,13 @@ absl::Status Refine(const nuscenes::NuScenes& nusc, const ExperimentConfig& conf
 
 }  // namespace
 
-absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& nusc,
-                                                     const nuscenes::WindowIndex& index,
-                                                     const ExperimentConfig& config,
-                                                     const std::string& checkpoint,
-                                                     const nuscenes::Results& results,
-                                                     const std::string& out_dir) {
+absl::StatusOr<std::vector<TransferRow>> RunTransfer(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const ModelOnWindows& model,
+    const std::vector<estimation::WindowTracks>& windows, const nuscenes::Results& results,
+    const std::string& out_dir) {
   const TransferConfig& tc = config.transfer();  // resolved by LoadExperimentConfig
-  BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
-  const auto eval_windows = WindowsOf(index, FinalSplit(config));
+  const learning::Predictor* predictor = model.predictor.get();
+  const std::string& checkpoint = model.checkpoint;
   std::vector<TransferRow> rows;
   nuscenes::Results refined = results;
   for (int t = 0; t < tc.thresholds_m_size(); ++t) {
@@ -120,7 +121,7 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
     match.threshold_m = tc.thresholds_m(t);
     estimation::MatchSummary summary;
     BEVEL_ASSIGN_OR_RETURN(
-        auto matched, estimation::MatchWindows(nusc, eval_windows, results, match,
+        auto matched, estimation::MatchWindows(nusc, windows, results, match,
                                                config.windows().reference_channel(), &summary));
     TransferRow row;
     row.threshold_m = match.threshold_m;
@@ -133,22 +134,22 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
                  "windows (%zu to fine-tune on, %zu held out)\n",
                  match.threshold_m, static_cast<long long>(row.matched_frames),
                  static_cast<long long>(row.target_frames),
-                 static_cast<long long>(row.complete_windows), tune_half.windows.size(),
-                 held_half.windows.size());
-    row.windows = static_cast<int64_t>(held_half.windows.size());
-    if (held_half.windows.empty() || tune_half.windows.empty()) {
+                 static_cast<long long>(row.complete_windows), tune_half.rows.size(),
+                 held_half.rows.size());
+    if (held_half.rows.empty() || tune_half.rows.empty()) {
+      // Nothing is scored without both halves: windows stays 0, the errors NaN.
       row.pretrained_mps = row.finetuned_mps = row.detector_mps = row.fd_mps = row.kalman_rts_mps =
           std::nan("");
       rows.push_back(row);
       continue;
     }
-    BEVEL_ASSIGN_OR_RETURN(auto held,
-                           predictor->BuildDataset(nusc, held_half.windows, Threads(config)));
-    BEVEL_ASSIGN_OR_RETURN(auto tune,
-                           predictor->BuildDataset(nusc, tune_half.windows, Threads(config)));
+    row.windows = static_cast<int64_t>(held_half.rows.size());
+    // Both halves are views of the run's one evaluation dataset: no keyframe is rasterized again.
+    BEVEL_ASSIGN_OR_RETURN(auto held, model.data->Subset(held_half.rows));
+    BEVEL_ASSIGN_OR_RETURN(auto tune, model.data->Subset(tune_half.rows));
     // The held-out half scored with every velocity at hand.
     std::vector<Eigen::Vector2d> labels, detector, fd, kalman;
-    for (size_t i = 0; i < held_half.windows.size(); ++i) {
+    for (size_t i = 0; i < held_half.rows.size(); ++i) {
       labels.push_back(held->window(i).label);
       detector.push_back(held_half.matched[i]->detector_velocity);
       fd.push_back(estimation::FiniteDifference(held_half.tracks[i]));
@@ -174,8 +175,8 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(const nuscenes::NuScenes& n
       BEVEL_RETURN_IF_ERROR(Refine(nusc, config, *tuned, *tune, tune_half, &refined));
     }
   }
-  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/refined_results.json"),
-                                            nuscenes::ResultsToJson(refined)));
+  BEVEL_RETURN_IF_ERROR(
+      nuscenes::WriteResults(absl::StrCat(out_dir, "/refined_results.json"), refined));
   return rows;
 }
 
@@ -196,21 +197,22 @@ std::string TransferMarkdown(const std::vector<TransferRow>& rows) {
   return out;
 }
 
-std::string TransferJson(const std::vector<TransferRow>& rows) {
-  auto num = [](double v) { return std::isfinite(v) ? absl::StrFormat("%.6f", v) : "null"; };
-  std::string out = "\"transfer\": [";
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const auto& r = rows[i];
-    absl::StrAppend(&out, i ? ", " : "",
-                    absl::StrFormat("{\"threshold_m\": %g, \"target_frames\": %d, "
-                                    "\"matched_frames\": %d, \"windows\": %d, ",
-                                    r.threshold_m, r.target_frames, r.matched_frames, r.windows),
-                    "\"pretrained_mps\": ", num(r.pretrained_mps),
-                    ", \"finetuned_mps\": ", num(r.finetuned_mps),
-                    ", \"detector_mps\": ", num(r.detector_mps), ", \"fd_mps\": ", num(r.fd_mps),
-                    ", \"kalman_rts_mps\": ", num(r.kalman_rts_mps), "}");
+Json TransferJson(const std::vector<TransferRow>& rows) {
+  Json out = Json::array();
+  for (const TransferRow& r : rows) {
+    // No windows scored at this threshold: the errors are undefined, null on purpose.
+    auto error = [&](double v) { return r.windows == 0 ? FiniteOrNull(v) : Json(v); };
+    out.push_back({{"threshold_m", r.threshold_m},
+                   {"target_frames", r.target_frames},
+                   {"matched_frames", r.matched_frames},
+                   {"windows", r.windows},
+                   {"pretrained_mps", error(r.pretrained_mps)},
+                   {"finetuned_mps", error(r.finetuned_mps)},
+                   {"detector_mps", error(r.detector_mps)},
+                   {"fd_mps", error(r.fd_mps)},
+                   {"kalman_rts_mps", error(r.kalman_rts_mps)}});
   }
-  return out + "]";
+  return out;
 }
 
 }  // namespace bevel::experiments

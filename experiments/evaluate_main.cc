@@ -37,12 +37,14 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(config_path, "", out));
   auto& [config, nusc, index] = run;
   const std::string& split = ex::FinalSplit(config);
-  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, index, config, split));
+  BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
     return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split, "'"));
   }
-  BEVEL_RETURN_IF_ERROR(
-      ex::AddModelEstimates(*nusc, index, config, checkpoint, split, ex::kModelName, &results));
+  BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
+                         ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
+  BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(

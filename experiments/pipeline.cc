@@ -16,9 +16,11 @@
 #include "estimation/lidar_estimators.h"
 #include "estimation/target_points.h"
 #include "estimation/track.h"
+#include "estimation/window_tracks.h"
 #include "learning/learning_config.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
+#include "tools/base/json.h"
 #include "tools/base/parallel.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
@@ -238,40 +240,41 @@ absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::str
   return run;
 }
 
-absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
+absl::StatusOr<std::vector<estimation::WindowTracks>> ResolveSplit(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& split) {
-  const std::vector<const nuscenes::Window*> windows = WindowsOf(index, split);
+  return estimation::ResolveWindows(nusc, WindowsOf(index, split),
+                                    config.windows().reference_channel(), config.noise(),
+                                    Threads(config));
+}
+
+absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
+    const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
+    const ExperimentConfig& config) {
   std::vector<estimation::WindowResult> results(windows.size());
   std::vector<absl::Status> status(windows.size());
-  const estimation::BoxNoise noise(config.noise());
   const auto baselines = estimation::MakeBaselines(config.estimators());
   const estimation::TargetPointSource points(nusc, config.lidar(),
                                              config.windows().reference_channel());
   ParallelFor(windows.size(), Threads(config), [&](size_t i) {
-    const nuscenes::Window& w = *windows[i];
-    auto truth = estimation::GroundTruthTrack(nusc, w, config.windows().reference_channel());
-    if (!truth.ok()) {
-      status[i] = truth.status();
-      return;
-    }
+    const estimation::WindowTracks& w = windows[i];
     estimation::WindowResult& r = results[i];
-    r.window_id = w.id();
-    r.instance_token = w.instance_token();
-    for (const auto& f : w.frames()) r.sample_tokens.push_back(f.sample_token());
-    r.truth = *std::move(truth);
-    r.noisy = noise.Apply(r.truth, w.id());  // ground truth never goes further than this
-    r.label = Eigen::Vector2d(w.label_vx_mps(), w.label_vy_mps());
-    for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(r.noisy);
+    r.window_id = w.window->id();
+    r.instance_token = w.window->instance_token();
+    for (const auto& f : w.window->frames()) r.sample_tokens.push_back(f.sample_token());
+    r.truth = w.truth;  // for scoring and figures
+    r.noisy = w.input;
+    r.label = w.label;
+    for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(w.input);
     if (!config.lidar_baselines()) return;
-    auto target = points.Gather(w, r.noisy);  // selected by the noisy boxes alone
+    auto target = points.Gather(*w.window, w.input);  // selected by the input boxes alone
     if (!target.ok()) {
       status[i] = target.status();
       return;
     }
     for (const std::string& name : estimation::LidarEstimatorNames()) {
       const estimation::LidarEstimate e = estimation::LidarEstimateByName(
-          name, config.lidar(), config.estimators(), r.noisy, *target);
+          name, config.lidar(), config.estimators(), w.input, *target);
       r.estimates[name] = e.velocity;
       if (e.flags != estimation::kLidarOk) r.flags[name] = e.flags;
     }
@@ -321,8 +324,19 @@ estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& 
 absl::Status WriteReports(const estimation::Report& report,
                           const std::vector<estimation::WindowResult>& results,
                           const ExperimentConfig& config, const std::string& title,
-                          const std::string& out_dir, const std::string& json_extra,
+                          const std::string& out_dir, const Json& json_extra,
                           const std::string& markdown_extra) {
+  Json json = estimation::ReportJson(report);
+  if (!json_extra.is_null() && !json_extra.is_object()) {
+    return absl::InvalidArgumentError("report.json's extra members must be a JSON object");
+  }
+  for (const auto& [key, value] : json_extra.items()) {
+    // Overwriting a statistic would leave report.json disagreeing with report.md.
+    if (json.contains(key)) {
+      return absl::InvalidArgumentError(absl::StrCat("report.json already has \"", key, "\""));
+    }
+    json[key] = value;
+  }
   std::vector<std::string> methods;
   for (const auto& m : report.methods) methods.push_back(m.name);
   std::string md = estimation::ReportMarkdown(report, title, ToTextProto(config));
@@ -332,9 +346,9 @@ absl::Status WriteReports(const estimation::Report& report,
     md.insert(config_at == std::string::npos ? md.size() : config_at + 1,
               absl::StrCat(flags, markdown_extra, markdown_extra.empty() ? "" : "\n"));
   }
+  // report.json first: a non-finite statistic fails the write before report.md shows it.
+  BEVEL_RETURN_IF_ERROR(WriteJsonAtomically(absl::StrCat(out_dir, "/report.json"), json));
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.md"), md));
-  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/report.json"),
-                                            estimation::ReportJson(report, json_extra)));
   return WriteFileAtomically(absl::StrCat(out_dir, "/windows.csv"),
                              estimation::WindowsCsv(results, methods));
 }

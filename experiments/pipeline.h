@@ -10,7 +10,9 @@
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/evaluation.h"
+#include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
+#include "tools/base/json.h"
 
 namespace bevel::experiments {
 
@@ -58,12 +60,18 @@ struct OpenedRun {
 absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::string& default_path,
                                   const std::string& out_dir);
 
-// The windows of `split` with their ground truth and noisy tracks and every baseline's
-// estimate (BaselineNames), on worker threads. The point-based estimators read each window's
-// keyframes' sweeps; errors name the window and the file.
-absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
+// The windows of `split` resolved once for the whole run: truth and input tracks (config.noise)
+// that every method of the run is then given.
+absl::StatusOr<std::vector<estimation::WindowTracks>> ResolveSplit(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& split);
+
+// Every baseline's estimate (BaselineNames) from each window's input track, on worker threads,
+// one result per window in their order. The point-based estimators read each window's
+// keyframes' sweeps; errors name the window and the file.
+absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
+    const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
+    const ExperimentConfig& config);
 
 // fd, kalman_rts, ceres_cv, ceres_ctrv, then the point-based estimators when
 // config.lidar_baselines.
@@ -76,10 +84,12 @@ estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& 
                                    const ExperimentConfig& config);
 
 // report.md, report.json and windows.csv for `report`'s methods, with the resolved config.
+// `json_extra`'s members are added to report.json's top level (a key ReportJson writes is an
+// error); `markdown_extra` goes before report.md's config section.
 absl::Status WriteReports(const estimation::Report& report,
                           const std::vector<estimation::WindowResult>& results,
                           const ExperimentConfig& config, const std::string& title,
-                          const std::string& out_dir, const std::string& json_extra = "",
+                          const std::string& out_dir, const Json& json_extra = Json::object(),
                           const std::string& markdown_extra = "");
 
 }  // namespace bevel::experiments

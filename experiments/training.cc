@@ -2,7 +2,6 @@
 
 #include <chrono>
 #include <cstdio>
-#include <map>
 
 #include "absl/strings/str_cat.h"
 #include "experiments/figures.h"
@@ -73,26 +72,40 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
   return learning::Train(setup, *train, val.get());
 }
 
-absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
-                               const ExperimentConfig& config, const std::string& checkpoint,
-                               const std::string& split, const std::string& method,
+absl::StatusOr<ModelOnWindows> LoadModelOnWindows(
+    const nuscenes::NuScenes& nusc, const std::string& checkpoint,
+    const std::vector<estimation::WindowTracks>& windows, int threads) {
+  ModelOnWindows model;
+  model.checkpoint = checkpoint;
+  BEVEL_ASSIGN_OR_RETURN(model.predictor, learning::Predictor::Load(checkpoint));
+  BEVEL_ASSIGN_OR_RETURN(model.data, model.predictor->BuildDataset(nusc, windows, threads,
+                                                                   KeyframeProgress("evaluation")));
+  return model;
+}
+
+absl::Status AddModelEstimates(const ModelOnWindows& model,
+                               const std::vector<estimation::WindowTracks>& windows,
+                               const std::string& method,
                                std::vector<estimation::WindowResult>* results) {
-  BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
-  const auto windows = WindowsOf(index, split);
-  BEVEL_ASSIGN_OR_RETURN(auto data, predictor->BuildDataset(nusc, windows, Threads(config),
-                                                            KeyframeProgress("evaluation")));
-  BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector2d> v,
-                         predictor->Predict(*data, config.noise()));
-  std::map<int64_t, size_t> row_of;
-  for (size_t i = 0; i < results->size(); ++i) row_of[(*results)[i].window_id] = i;
-  for (size_t i = 0; i < data->size(); ++i) {
-    auto it = row_of.find(data->window(i).window.id());
-    if (it == row_of.end()) {
-      return absl::InternalError(
-          absl::StrCat("window ", data->window(i).window.id(), " has no baseline result"));
-    }
-    (*results)[it->second].estimates[method] = v[i];
+  if (windows.size() != model.data->size() || results->size() != windows.size()) {
+    return absl::InternalError(absl::StrCat("AddModelEstimates: ", windows.size(), " windows, ",
+                                            model.data->size(), " in the model's dataset, ",
+                                            results->size(), " results"));
   }
+  std::vector<estimation::Track> inputs;
+  inputs.reserve(windows.size());
+  for (size_t i = 0; i < windows.size(); ++i) {
+    if (windows[i].window->id() != model.data->window(i).window.id() ||
+        (*results)[i].window_id != windows[i].window->id()) {
+      return absl::InternalError(absl::StrCat("AddModelEstimates: row ", i, " is window ",
+                                              windows[i].window->id(), " here and ",
+                                              model.data->window(i).window.id(), " there"));
+    }
+    inputs.push_back(windows[i].input);
+  }
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector2d> v,
+                         model.predictor->PredictTracks(*model.data, inputs));
+  for (size_t i = 0; i < windows.size(); ++i) (*results)[i].estimates[method] = v[i];
   return absl::OkStatus();
 }
 

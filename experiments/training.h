@@ -4,6 +4,7 @@
 #ifndef BEVEL_EXPERIMENTS_TRAINING_H_
 #define BEVEL_EXPERIMENTS_TRAINING_H_
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -11,8 +12,11 @@
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/evaluation.h"
+#include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
 #include "learning/learning.pb.h"
+#include "learning/predictor.h"
+#include "learning/window_dataset.h"
 
 namespace bevel::experiments {
 
@@ -25,11 +29,23 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
                                                     const ExperimentConfig& config,
                                                     const std::string& run_dir, bool resume);
 
-// Adds the checkpoint's estimate on the windows of `split`, named `method`, to every result
-// (the results of EvaluateBaselines on that split: same windows, same noisy boxes).
-absl::Status AddModelEstimates(const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
-                               const ExperimentConfig& config, const std::string& checkpoint,
-                               const std::string& split, const std::string& method,
+// A checkpoint with its dataset of the run's evaluation windows, built once and used for every
+// model estimate of the run: both box-noise modes and detector transfer.
+struct ModelOnWindows {
+  std::string checkpoint;
+  std::unique_ptr<learning::Predictor> predictor;
+  std::unique_ptr<learning::WindowDataset> data;  // index-aligned with the windows
+};
+absl::StatusOr<ModelOnWindows> LoadModelOnWindows(
+    const nuscenes::NuScenes& nusc, const std::string& checkpoint,
+    const std::vector<estimation::WindowTracks>& windows, int threads);
+
+// Adds the model's estimate from each window's input track, named `method`, to `results` (the
+// results of EvaluateBaselines on the same windows). `windows` may be `model`'s windows with
+// their inputs drawn again (estimation::RedrawInputs).
+absl::Status AddModelEstimates(const ModelOnWindows& model,
+                               const std::vector<estimation::WindowTracks>& windows,
+                               const std::string& method,
                                std::vector<estimation::WindowResult>* results);
 
 // The figures of a run: loss per epoch, velocity curves of representative instances and the

@@ -13,6 +13,7 @@
 #include "experiments/pipeline.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
+#include "tools/base/json.h"
 #include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
@@ -34,8 +35,8 @@ absl::Status Run() {
   if (absl::GetFlag(FLAGS_results).empty()) {
     BEVEL_ASSIGN_OR_RETURN(results, bevel::synthetic::SyntheticDetections(
                                         *nusc, config.transfer().synthetic_detector()));
-    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/detections.json"),
-                                                     bevel::nuscenes::ResultsToJson(results)));
+    BEVEL_RETURN_IF_ERROR(
+        bevel::nuscenes::WriteResults(absl::StrCat(out, "/detections.json"), results));
   } else {
     BEVEL_ASSIGN_OR_RETURN(results, bevel::nuscenes::ReadResults(
                                         bevel::ResolveUserPath(absl::GetFlag(FLAGS_results))));
@@ -43,14 +44,17 @@ absl::Status Run() {
   for (const std::string& problem : bevel::nuscenes::ValidateResults(results, nusc.get())) {
     std::fprintf(stderr, "results: %s\n", problem.c_str());
   }
+  BEVEL_ASSIGN_OR_RETURN(auto windows,
+                         ex::ResolveSplit(*nusc, index, config, ex::FinalSplit(config)));
   BEVEL_ASSIGN_OR_RETURN(
-      auto rows,
-      ex::RunTransfer(*nusc, index, config, bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)),
-                      results, out));
+      const ex::ModelOnWindows model,
+      ex::LoadModelOnWindows(*nusc, bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)),
+                             windows, ex::Threads(config)));
+  BEVEL_ASSIGN_OR_RETURN(auto rows, ex::RunTransfer(*nusc, config, model, windows, results, out));
   const std::string md = ex::TransferMarkdown(rows);
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/report.md"), md));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
-      absl::StrCat(out, "/report.json"), absl::StrCat("{", ex::TransferJson(rows), "}\n")));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(
+      absl::StrCat(out, "/report.json"), bevel::Json{{"transfer", ex::TransferJson(rows)}}));
   std::printf("%s\nwrote %s: report.md, report.json, refined_results.json\n", md.c_str(),
               out.c_str());
   return absl::OkStatus();

@@ -45,6 +45,7 @@ cc_library(
         "//estimation:estimators",
         "//estimation:lidar_estimators",
         "//estimation:track",
+        "//estimation:window_tracks",
         "//perception/bev:bev_cache",
         "//perception/bev:bev_rasterizer",
         "//third_party:absl",

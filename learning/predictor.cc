@@ -32,8 +32,19 @@ const CheckpointMeta& Predictor::meta() const { return impl_->meta; }
 absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::BuildDataset(
     const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
     int num_threads, const ProgressFn& progress) const {
-  auto data = WindowDataset::Build(nusc, windows, impl_->meta.input(), impl_->meta.model(),
-                                   num_threads, progress);
+  return Normalized(WindowDataset::Build(nusc, windows, impl_->meta.input(), impl_->meta.model(),
+                                         num_threads, progress));
+}
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::BuildDataset(
+    const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
+    int num_threads, const ProgressFn& progress) const {
+  return Normalized(WindowDataset::Build(nusc, windows, impl_->meta.input(), impl_->meta.model(),
+                                         num_threads, progress));
+}
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::Normalized(
+    absl::StatusOr<std::unique_ptr<WindowDataset>> data) const {
   if (!data.ok()) return data.status();
   absl::Status s = (*data)->SetNormalization(impl_->meta.normalization());
   if (!s.ok()) return s;

@@ -29,6 +29,10 @@ class Predictor {
   absl::StatusOr<std::unique_ptr<WindowDataset>> BuildDataset(
       const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
       int num_threads, const ProgressFn& progress = nullptr) const;
+  // The same over a run's resolved windows (their truth tracks as they are).
+  absl::StatusOr<std::unique_ptr<WindowDataset>> BuildDataset(
+      const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
+      int num_threads, const ProgressFn& progress = nullptr) const;
   // The velocity of every window, final ego frame, m/s, under the noise drawn for its id.
   absl::StatusOr<std::vector<Eigen::Vector2d>> Predict(const WindowDataset& data,
                                                        const estimation::NoiseConfig& noise,
@@ -41,6 +45,8 @@ class Predictor {
  private:
   struct Impl;
   explicit Predictor(std::unique_ptr<Impl> impl);
+  absl::StatusOr<std::unique_ptr<WindowDataset>> Normalized(
+      absl::StatusOr<std::unique_ptr<WindowDataset>> data) const;
   absl::StatusOr<std::vector<Eigen::Vector2d>> Run(
       const WindowDataset& data,
       const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,

@@ -136,12 +136,38 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
     const InputConfig& input, const ModelConfig& model, int num_threads,
     const ProgressFn& progress) {
+  return Build(
+      nusc, windows,
+      [&](size_t i) {
+        return estimation::GroundTruthTrack(nusc, *windows[i], input.reference_channel());
+      },
+      input, model, num_threads, progress);
+}
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
+    const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
+    const InputConfig& input, const ModelConfig& model, int num_threads,
+    const ProgressFn& progress) {
+  std::vector<const nuscenes::Window*> pointers;
+  for (const estimation::WindowTracks& w : windows) pointers.push_back(w.window);
+  return Build(
+      nusc, pointers,
+      [&](size_t i) -> absl::StatusOr<estimation::Track> { return windows[i].truth; }, input, model,
+      num_threads, progress);
+}
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
+    const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+    const std::function<absl::StatusOr<estimation::Track>(size_t)>& truth_of,
+    const InputConfig& input, const ModelConfig& model, int num_threads,
+    const ProgressFn& progress) {
   std::unique_ptr<WindowDataset> data(new WindowDataset(input, model));
   const std::string& channel = input.reference_channel();
   std::map<int32_t, int32_t> keyframe_of_sample;
   std::vector<geometry::RigidTransform> global_from_ego;
 
-  for (const nuscenes::Window* w : windows) {
+  for (size_t i = 0; i < windows.size(); ++i) {
+    const nuscenes::Window* w = windows[i];
     if (w->frames_size() != input.num_frames()) {
       return absl::InvalidArgumentError(absl::StrCat("window ", w->id(), " has ", w->frames_size(),
                                                      " frames; InputConfig.num_frames is ",
@@ -149,7 +175,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     }
     DatasetWindow dw;
     dw.window = *w;
-    auto truth = estimation::GroundTruthTrack(nusc, *w, channel);
+    auto truth = truth_of(i);
     if (!truth.ok()) return truth.status();
     dw.truth = *std::move(truth);
     dw.label = Eigen::Vector2d(w->label_vx_mps(), w->label_vy_mps());
@@ -164,11 +190,11 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
                                                 " has no ", channel, " sample_data"));
       }
       auto [it, inserted] =
-          keyframe_of_sample.emplace(sample, static_cast<int32_t>(data->keyframes_.size()));
+          keyframe_of_sample.emplace(sample, static_cast<int32_t>(data->keyframes_->size()));
       if (inserted) {
         Keyframe kf;
         kf.sample = sample;
-        data->keyframes_.push_back(std::move(kf));
+        data->keyframes_->push_back(std::move(kf));
         global_from_ego.push_back(nuscenes::GlobalFromEgo(nusc, nusc.sample_data()[sd]));
       }
       DatasetFrame frame;
@@ -197,7 +223,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
   // The cache key: a hash of the BEV config, so that another grid never reads these files.
   data->bev_key_ = absl::StrCat(
       absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16));
-  const size_t total = data->keyframes_.size();
+  const size_t total = data->keyframes_->size();
   std::vector<absl::Status> status(total);
   std::atomic<size_t> done{0};
   std::mutex progress_mutex;
@@ -205,7 +231,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     Keyframe kf;
     status[i] = data->LoadKeyframe(static_cast<int32_t>(i), &kf);
     if (!status[i].ok()) return;
-    if (!data->streamed()) data->keyframes_[i] = std::move(kf);
+    if (!data->streamed()) (*data->keyframes_)[i] = std::move(kf);
     const size_t d = ++done;
     if (progress && (d % 16 == 0 || d == total)) {
       std::lock_guard<std::mutex> lock(progress_mutex);
@@ -220,7 +246,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
 
 absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   const nuscenes::NuScenes& nusc = *nusc_;
-  kf->sample = keyframes_[k].sample;
+  kf->sample = (*keyframes_)[k].sample;
   // Scratch is cheap next to reading ten sweeps.
   bev::BevRasterizer rasterizer(input_.bev());
   nuscenes::SweepOptions options;
@@ -288,13 +314,12 @@ size_t WindowDataset::keyframe_bytes_held() const {
 }
 
 absl::StatusOr<std::shared_ptr<const Keyframe>> WindowDataset::GetKeyframe(int32_t k) const {
-  if (k < 0 || static_cast<size_t>(k) >= keyframes_.size()) {
+  if (k < 0 || static_cast<size_t>(k) >= keyframes_->size()) {
     return absl::OutOfRangeError(
-        absl::StrCat("keyframe ", k, " of a dataset of ", keyframes_.size()));
+        absl::StrCat("keyframe ", k, " of a dataset of ", keyframes_->size()));
   }
   // In memory: a pointer that owns nothing.
-  if (!streamed())
-    return std::shared_ptr<const Keyframe>(std::shared_ptr<const Keyframe>(), &keyframes_[k]);
+  if (!streamed()) return std::shared_ptr<const Keyframe>(keyframes_, &(*keyframes_)[k]);
   {
     std::lock_guard<std::mutex> lock(cache_mutex_);
     auto it = cache_.find(k);
@@ -416,8 +441,8 @@ absl::StatusOr<Normalization> WindowDataset::ComputeNormalization(
   bev::BevImage image;
   image.channels = channels_;
   image.rows = image.cols = bev_cells_;
-  for (size_t begin = 0; begin < keyframes_.size(); begin += kBlock) {
-    const size_t n = std::min(kBlock, keyframes_.size() - begin);
+  for (size_t begin = 0; begin < keyframes_->size(); begin += kBlock) {
+    const size_t n = std::min(kBlock, keyframes_->size() - begin);
     std::vector<absl::StatusOr<std::shared_ptr<const Keyframe>>> block(n);
     ParallelFor(n, threads,
                 [&](size_t j) { block[j] = GetKeyframe(static_cast<int32_t>(begin + j)); });
@@ -480,7 +505,7 @@ absl::Status WindowDataset::SetNormalization(const Normalization& n) {
   bev::BevImage image;
   image.channels = channels_;
   image.rows = image.cols = bev_cells_;
-  for (Keyframe& kf : keyframes_) {
+  for (Keyframe& kf : *keyframes_) {
     if (streamed()) break;  // normalized as they are loaded
     image.data = std::move(kf.bev);
     absl::Status s = bev::Normalize(n.bev(), &image);
@@ -495,6 +520,28 @@ absl::Status WindowDataset::SetNormalization(const Normalization& n) {
   recency_.clear();
   cache_bytes_ = 0;
   return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Subset(
+    const std::vector<size_t>& indices) const {
+  // The keyframes are shared as they are: normalizing them again would change this dataset's.
+  if (!normalized_) {
+    return absl::FailedPreconditionError("Subset: the dataset is not normalized yet");
+  }
+  std::unique_ptr<WindowDataset> out(new WindowDataset(input_, model_));
+  out->nusc_ = nusc_;
+  out->bev_key_ = bev_key_;
+  out->keyframes_ = keyframes_;
+  for (size_t i : indices) {
+    if (i >= windows_.size()) {
+      return absl::OutOfRangeError(
+          absl::StrCat("Subset: window ", i, " of a dataset of ", windows_.size()));
+    }
+    out->windows_.push_back(windows_[i]);
+  }
+  out->normalization_ = normalization_;
+  out->normalized_ = true;
+  return out;
 }
 
 Sample WindowDataset::MakeSample(size_t i, const estimation::BoxNoise& noise,

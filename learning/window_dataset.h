@@ -29,6 +29,7 @@
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/box_noise.h"
 #include "estimation/track.h"
+#include "estimation/window_tracks.h"
 #include "learning/learning.pb.h"
 #include "perception/bev/bev_rasterizer.h"
 
@@ -94,12 +95,21 @@ class WindowDataset {
       const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
       const InputConfig& input, const ModelConfig& model, int num_threads,
       const ProgressFn& progress = nullptr);
+  // The same over a run's resolved windows, whose truth tracks it takes as they are.
+  static absl::StatusOr<std::unique_ptr<WindowDataset>> Build(
+      const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
+      const InputConfig& input, const ModelConfig& model, int num_threads,
+      const ProgressFn& progress = nullptr);
+
+  // The windows at `indices` (into this dataset), sharing its keyframes: no BEV is built again.
+  // The dataset must be normalized; the subset is too.
+  absl::StatusOr<std::unique_ptr<WindowDataset>> Subset(const std::vector<size_t>& indices) const;
 
   size_t size() const { return windows_.size(); }
   const DatasetWindow& window(size_t i) const { return windows_[i]; }
   // Every keyframe; when streamed (InputConfig.keyframe_memory_mib > 0) only `sample` is set
   // here, and GetKeyframe has the rest.
-  const std::vector<Keyframe>& keyframes() const { return keyframes_; }
+  const std::vector<Keyframe>& keyframes() const { return *keyframes_; }
   bool streamed() const { return input_.keyframe_memory_mib() > 0; }
   // Keyframe k whole (its BEV normalized once SetNormalization ran): the one in memory, or
   // loaded now or kept from before when streamed. Thread-safe. The nuScenes object Build read
@@ -135,6 +145,11 @@ class WindowDataset {
 
  private:
   WindowDataset(const InputConfig& input, const ModelConfig& model);
+  static absl::StatusOr<std::unique_ptr<WindowDataset>> Build(
+      const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+      const std::function<absl::StatusOr<estimation::Track>(size_t)>& truth_of,
+      const InputConfig& input, const ModelConfig& model, int num_threads,
+      const ProgressFn& progress);
   // The prior of a noisy track (ModelConfig.prior); the LiDAR prior reads the frames' keyframe
   // sweeps, so it can fail when keyframes are streamed.
   absl::StatusOr<Eigen::Vector2d> Prior(size_t i, const estimation::Track& noisy) const;
@@ -151,7 +166,8 @@ class WindowDataset {
   std::string bev_key_;  // the BEV cache's key for this BEV config
   int channels_ = 0, bev_cells_ = 0, crop_cells_ = 0;
   double crop_half_diagonal_m_ = 0;
-  std::vector<Keyframe> keyframes_;
+  // Shared with subsets (Subset), which take them as they are.
+  std::shared_ptr<std::vector<Keyframe>> keyframes_ = std::make_shared<std::vector<Keyframe>>();
   std::vector<DatasetWindow> windows_;
   bool normalized_ = false;
   Normalization normalization_;

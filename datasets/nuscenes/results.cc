@@ -4,9 +4,11 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "simdjson.h"
 #include "tools/base/file.h"
+#include "tools/base/json.h"
+#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
 namespace {
@@ -74,22 +76,13 @@ absl::Status ReadNumber(const object& box, const char* field, const BoxError& er
   return absl::OkStatus();
 }
 
-std::string Quote(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out + "\"";
-}
-
-std::string Number(double v) { return absl::StrFormat("%.17g", v); }
-
-template <size_t N>
-std::string Array(const std::array<double, N>& a) {
-  std::string out = "[";
-  for (size_t i = 0; i < N; ++i) absl::StrAppend(&out, i ? ", " : "", Number(a[i]));
-  return out + "]";
+// ReadResults' "results[\"S\"][3].velocity" form of a non-finite number's place in a box, from
+// its JSON pointer (e.g. /velocity/1).
+std::string BoxField(const std::string& sample, size_t index, const std::string& pointer) {
+  std::vector<std::string> tokens = absl::StrSplit(pointer.substr(1), '/');
+  std::string out = absl::StrCat("results[\"", sample, "\"][", index, "].", tokens[0]);
+  for (size_t i = 1; i < tokens.size(); ++i) absl::StrAppend(&out, "[", tokens[i], "]");
+  return out;
 }
 
 }  // namespace
@@ -226,32 +219,54 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
   return problems;
 }
 
-std::string ResultsToJson(const Results& results) {
-  std::string out = absl::StrCat("{\"meta\": ", results.meta_json, ", \"results\": {");
-  bool first_sample = true;
-  for (const std::string& sample : results.samples) {
-    absl::StrAppend(&out, first_sample ? "" : ", ", "\n", Quote(sample), ": [");
-    first_sample = false;
-    bool first = true;
-    for (const ResultBox& b : results.boxes.at(sample)) {
-      absl::StrAppend(&out, first ? "" : ", ", "{\"sample_token\": ", Quote(b.sample_token),
-                      ", \"translation\": ", Array(b.translation),
-                      ", \"size\": ", Array(b.size_wlh), ", \"rotation\": ", Array(b.rotation),
-                      ", \"velocity\": ", Array(b.velocity));
-      if (results.tracking) {
-        absl::StrAppend(&out, ", \"tracking_id\": ", Quote(b.tracking_id),
-                        ", \"tracking_name\": ", Quote(b.name),
-                        ", \"tracking_score\": ", Number(b.score));
-      } else {
-        absl::StrAppend(&out, ", \"detection_name\": ", Quote(b.name),
-                        ", \"detection_score\": ", Number(b.score));
-      }
-      absl::StrAppend(&out, ", \"attribute_name\": ", Quote(b.attribute_name), "}");
-      first = false;
-    }
-    out += "]";
+absl::StatusOr<std::string> ResultsToJson(const Results& results) {
+  Json root = Json::object();
+  // Parsed back so that a malformed meta fails here rather than in the reader; keys keep their
+  // order.
+  Json meta = Json::parse(results.meta_json, nullptr, /*allow_exceptions=*/false);
+  if (!meta.is_object()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("meta_json is not a JSON object: \"", results.meta_json, "\""));
   }
-  return out + "\n}}\n";
+  root["meta"] = std::move(meta);
+  Json& samples = root["results"] = Json::object();
+  for (const std::string& sample : results.samples) {
+    const std::vector<ResultBox>& boxes = results.boxes.at(sample);
+    Json list = Json::array();
+    for (size_t i = 0; i < boxes.size(); ++i) {
+      const ResultBox& b = boxes[i];
+      Json box = {{"sample_token", b.sample_token},
+                  {"translation", b.translation},
+                  {"size", b.size_wlh},
+                  {"rotation", b.rotation},
+                  {"velocity", b.velocity}};
+      if (results.tracking) {
+        box["tracking_id"] = b.tracking_id;
+        box["tracking_name"] = b.name;
+        box["tracking_score"] = b.score;
+      } else {
+        box["detection_name"] = b.name;
+        box["detection_score"] = b.score;
+      }
+      box["attribute_name"] = b.attribute_name;
+      // Checked box by box so that the error names the sample and the box, as ReadResults'.
+      const std::string bad = FirstNonFinite(box);
+      if (!bad.empty()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(BoxField(sample, i, bad), " is not finite; JSON has no NaN or inf"));
+      }
+      list.push_back(std::move(box));
+    }
+    samples[sample] = std::move(list);
+  }
+  // Compact, as the devkit writes them: submission files hold up to 500 boxes a sample.
+  return DumpJson(root, -1);
+}
+
+absl::Status WriteResults(const std::string& path, const Results& results) {
+  absl::StatusOr<std::string> text = ResultsToJson(results);
+  if (!text.ok()) return Annotate(text.status(), path);
+  return WriteFileAtomically(path, *text);
 }
 
 }  // namespace bevel::nuscenes

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
 
@@ -34,7 +35,7 @@ struct ResultBox {
 
 struct Results {
   bool tracking = false;
-  std::string meta_json;  // the "meta" object as it was, re-emitted verbatim
+  std::string meta_json;  // the "meta" object's JSON text; written back with its keys in order
   // Sample tokens in file order, and their boxes.
   std::vector<std::string> samples;
   std::map<std::string, std::vector<ResultBox>> boxes;
@@ -56,8 +57,13 @@ std::vector<std::string> ValidateResults(
     const Results& results, const NuScenes* nusc,
     const std::vector<std::string>* expected_samples = nullptr);
 
-// The file back as JSON, every number with full precision; ReadResults(WriteResults(r)) == r.
-std::string ResultsToJson(const Results& results);
+// The file back as compact JSON, every number exact: ReadResults of it gives `results` back.
+// A non-finite number is an error naming its sample token, box index and field; so is a
+// meta_json that is not a JSON object.
+absl::StatusOr<std::string> ResultsToJson(const Results& results);
+
+// ResultsToJson written atomically to `path`; errors name the path.
+absl::Status WriteResults(const std::string& path, const Results& results);
 
 }  // namespace bevel::nuscenes
 

@@ -88,6 +88,7 @@ cc_library(
         "//datasets/nuscenes:results",
         "//perception/geometry:rigid_transform",
         "//third_party:absl",
+        "//tools/base:json",
         "//tools/base:status_macros",
     ],
 )

@@ -7,6 +7,7 @@
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "perception/geometry/rigid_transform.h"
+#include "tools/base/json.h"
 #include "tools/base/status_macros.h"
 
 namespace bevel::synthetic {
@@ -82,9 +83,12 @@ Eigen::Vector2d CentreAt(const nuscenes::NuScenes& nusc, int32_t a, double t) {
 absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& nusc,
                                                       const SyntheticDetectorConfig& config) {
   nuscenes::Results out;
-  out.meta_json =
-      "{\"use_camera\":false,\"use_lidar\":true,\"use_radar\":false,\"use_map\":false,"
-      "\"use_external\":false}";
+  const Json meta = {{"use_camera", false},
+                     {"use_lidar", true},
+                     {"use_radar", false},
+                     {"use_map", false},
+                     {"use_external", false}};
+  BEVEL_ASSIGN_OR_RETURN(out.meta_json, DumpJson(meta, -1));
   Rng rng(config.seed());
   std::map<int32_t, TrackState> tracks;
   const double span = config.velocity_span_s();

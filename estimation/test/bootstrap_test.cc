@@ -151,9 +151,11 @@ TEST(BootstrapTest, PairedDifferenceInEvaluate) {
   EXPECT_NE(md.find("| b | +0.300 | [+0.300, +0.300] | worse than a (the interval excludes 0) |"),
             std::string::npos)
       << md;
-  const std::string json = ReportJson(report);
-  EXPECT_NE(json.find("\"verdict\": \"better\""), std::string::npos) << json;
-  EXPECT_NE(json.find("\"instances\": 50"), std::string::npos);
+  const Json json = ReportJson(report);
+  EXPECT_EQ(json["paired_differences"][1]["method"], "model");
+  EXPECT_EQ(json["paired_differences"][1]["verdict"], "better");
+  EXPECT_EQ(json["paired_differences"][1]["ci_mps"][1], report.paired[1].ci.hi);
+  EXPECT_EQ(json["methods"][0]["instances"], 50);
 }
 
 }  // namespace

@@ -323,8 +323,15 @@ TEST(EvaluationTest, ReportsAndCsv) {
   EXPECT_EQ(reports[0].by_distance[0].stats.windows, 1);  // 9.5 m away
   EXPECT_EQ(reports[0].by_distance[2].stats.windows, 1);  // 29.5 m away
   EXPECT_EQ(report.reference, "kalman_rts");
-  const std::string json = ReportJson(report);
-  EXPECT_THAT(json, ::testing::HasSubstr("\"name\": \"fd\", \"windows\": 2, \"mean_mps\": 1.5"));
+  const Json json = ReportJson(report);
+  EXPECT_EQ(json["methods"][0]["name"], "fd");
+  EXPECT_EQ(json["methods"][0]["windows"], 2);
+  EXPECT_EQ(json["methods"][0]["mean_mps"], 1.5);
+  EXPECT_EQ(json["reference"], "kalman_rts");
+  // An empty bin (10-20 m) is null on purpose; the report still dumps.
+  EXPECT_EQ(json["methods"][0]["by_distance"][1]["windows"], 0);
+  EXPECT_TRUE(json["methods"][0]["by_distance"][1]["mean_mps"].is_null());
+  EXPECT_TRUE(DumpJson(json).ok());
   const std::string md = ReportMarkdown(report, "t", "x: 1\n");
   EXPECT_THAT(md, ::testing::HasSubstr("| kalman_rts | 2 | 2 | 0.500 [0.500, 0.500] m/s"));
   EXPECT_THAT(md, ::testing::HasSubstr("-66.7 %"));

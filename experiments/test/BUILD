@@ -18,6 +18,11 @@ cc_test(
     srcs = ["transfer_test.cc"],
     deps = [
         "//datasets/synthetic:synthetic_detector",
+        "//estimation:box_noise",
+        "//estimation:detector_matching",
+        "//estimation:estimators",
+        "//learning:predictor",
+        "//perception/bev:bev_rasterizer",
         "//experiments:pipeline",
         "//experiments:training",
         "//experiments:detector_transfer",
@@ -45,5 +50,23 @@ cc_test(
         "//tools/base:file",
         "//tools/base:status_matchers",
         "//tools/base:textproto",
+    ],
+)
+
+cc_test(
+    name = "json_outputs_test",
+    size = "small",
+    srcs = ["json_outputs_test.cc"],
+    deps = [
+        "//datasets/nuscenes:results",
+        "//estimation:evaluation",
+        "//experiments:detector_transfer",
+        "//experiments:pipeline",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//third_party:simdjson",
+        "//tools/base:file",
+        "//tools/base:json",
+        "//tools/base:status_matchers",
     ],
 )

@@ -84,24 +84,28 @@ TEST(TestSplitTest, TrainingNeverOpensATestKeyframe) {
   ASSERT_OK(TrainModel(*nusc, index, config, tmp, false).status());
   // The final evaluation reads the test keyframes: the point-based baselines fail without
   // them, naming the test scene's file; the box-only ones do not need them.
-  const auto with_points = EvaluateBaselines(*nusc, index, config, "test");
+  ASSERT_OK_AND_ASSIGN(auto test_windows, ResolveSplit(*nusc, index, config, "test"));
+  const auto with_points = EvaluateBaselines(*nusc, test_windows, config);
   EXPECT_FALSE(with_points.ok());
   EXPECT_TRUE(absl::StrContains(with_points.status().message(), test_scene))
       << with_points.status();
   config.set_lidar_baselines(false);
-  ASSERT_OK_AND_ASSIGN(auto results, EvaluateBaselines(*nusc, index, config, "test"));
+  ASSERT_OK_AND_ASSIGN(auto results, EvaluateBaselines(*nusc, test_windows, config));
   ASSERT_FALSE(results.empty());
   // So does the model's: without them it fails, naming one.
-  const absl::Status evaluated = AddModelEstimates(
-      *nusc, index, config, absl::StrCat(tmp, "/checkpoint.pt"), "test", kModelName, &results);
+  const auto evaluated =
+      LoadModelOnWindows(*nusc, absl::StrCat(tmp, "/checkpoint.pt"), test_windows, Threads(config));
   EXPECT_FALSE(evaluated.ok());
-  EXPECT_TRUE(absl::StrContains(evaluated.message(), test_scene)) << evaluated;
+  EXPECT_TRUE(absl::StrContains(evaluated.status().message(), test_scene)) << evaluated.status();
   // ...while on val it works.
   config.set_lidar_baselines(true);
-  ASSERT_OK_AND_ASSIGN(auto val_results, EvaluateBaselines(*nusc, index, config, "val"));
+  ASSERT_OK_AND_ASSIGN(auto val_windows, ResolveSplit(*nusc, index, config, "val"));
+  ASSERT_OK_AND_ASSIGN(auto val_results, EvaluateBaselines(*nusc, val_windows, config));
   EXPECT_TRUE(val_results.front().estimates.count("lidar_icp"));
-  EXPECT_OK(AddModelEstimates(*nusc, index, config, absl::StrCat(tmp, "/checkpoint.pt"), "val",
-                              kModelName, &val_results));
+  ASSERT_OK_AND_ASSIGN(
+      const ModelOnWindows model,
+      LoadModelOnWindows(*nusc, absl::StrCat(tmp, "/checkpoint.pt"), val_windows, Threads(config)));
+  EXPECT_OK(AddModelEstimates(model, val_windows, kModelName, &val_results));
 }
 
 TEST(TestSplitTest, ConfigsThatWouldTouchTheTestSplitAreRefused) {

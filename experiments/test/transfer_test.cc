@@ -7,16 +7,91 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
 #include "datasets/synthetic/synthetic_detector.h"
+#include "estimation/box_noise.h"
+#include "estimation/detector_matching.h"
+#include "estimation/estimators.h"
 #include "experiments/pipeline.h"
 #include "experiments/training.h"
 #include "gtest/gtest.h"
 #include "learning/checkpoint.h"
+#include "learning/predictor.h"
+#include "perception/bev/bev_rasterizer.h"
 #include "tools/base/file.h"
 #include "tools/base/status_matchers.h"
 #include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {
+
+// A track's every field, as bytes: equal strings mean byte-identical boxes.
+std::string TrackBytes(const estimation::Track& track) {
+  std::string out;
+  auto put = [&out](const auto& v) { out.append(reinterpret_cast<const char*>(&v), sizeof(v)); };
+  for (const estimation::TrackFrame& f : track) {
+    put(f.timestamp_us);
+    put(f.ego_xy.x());
+    put(f.ego_xy.y());
+    for (double v : {f.box.x, f.box.y, f.box.z, f.box.l, f.box.w, f.box.h, f.box.yaw}) put(v);
+    put(f.num_lidar_pts);
+  }
+  return out;
+}
+
+// The baselines, the model (through PredictTracks, and through its own noise path, which
+// training and validation use) and transfer's matching all see the run's resolved windows.
+void ExpectSameInputsForEveryMethod(const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+                                    const std::vector<estimation::WindowTracks>& windows,
+                                    const ModelOnWindows& model) {
+  ASSERT_FALSE(windows.empty());
+  ASSERT_OK_AND_ASSIGN(auto results, EvaluateBaselines(nusc, windows, config));
+  ASSERT_OK(AddModelEstimates(model, windows, kModelName, &results));
+  ASSERT_OK_AND_ASSIGN(const auto own_noise, model.predictor->Predict(*model.data, config.noise()));
+  bev::BevRasterizer crops(model.data->crop_grid());
+  const estimation::BoxNoise noise(config.noise());
+  for (size_t i = 0; i < windows.size(); ++i) {
+    const std::string input = TrackBytes(windows[i].input);
+    EXPECT_EQ(TrackBytes(results[i].noisy), input) << i;
+    EXPECT_EQ(results[i].estimates.at("fd"), estimation::FiniteDifference(windows[i].input)) << i;
+    const learning::Sample given = model.data->MakeSampleFromTrack(i, windows[i].input, &crops);
+    EXPECT_EQ(TrackBytes(given.noisy), input) << i;
+    const learning::Sample drawn = model.data->MakeSample(i, noise, &crops);
+    EXPECT_EQ(TrackBytes(drawn.noisy), input) << i;
+    EXPECT_EQ(results[i].estimates.at(kModelName), own_noise[i]) << i;
+    EXPECT_NE(input, TrackBytes(windows[i].truth)) << i;  // the input is not the truth
+  }
+  // Matching for transfer starts from the same truth tracks: a perfect detector (the truth
+  // boxes themselves) reproduces them.
+  nuscenes::Results perfect;
+  perfect.meta_json = "{}";
+  for (const auto& a : nusc.sample_annotations()) {
+    const std::string sample = nusc.samples()[a.sample].token.ToString();
+    if (!perfect.boxes.count(sample)) perfect.samples.push_back(sample);
+    nuscenes::ResultBox box;
+    box.sample_token = sample;
+    box.translation = a.translation;
+    box.size_wlh = a.size_wlh;
+    box.rotation = a.rotation;
+    box.name = "car";
+    box.score = 1;
+    perfect.boxes[sample].push_back(box);
+  }
+  estimation::MatchConfig match;
+  match.threshold_m = 0.01;
+  estimation::MatchSummary summary;
+  ASSERT_OK_AND_ASSIGN(auto matched,
+                       estimation::MatchWindows(nusc, windows, perfect, match,
+                                                config.windows().reference_channel(), &summary));
+  ASSERT_FALSE(matched.empty());
+  for (const auto& dw : matched) {
+    const estimation::Track& truth = windows[dw.resolved].truth;
+    ASSERT_EQ(dw.boxes.size(), truth.size());
+    for (size_t k = 0; k < truth.size(); ++k) {
+      EXPECT_EQ(dw.boxes[k].timestamp_us, truth[k].timestamp_us);
+      EXPECT_NEAR(dw.boxes[k].box.x, truth[k].box.x, 1e-9);
+      EXPECT_NEAR(dw.boxes[k].box.y, truth[k].box.y, 1e-9);
+    }
+  }
+}
 
 TEST(TransferTest, FineTunesWithFrozenEncodersAndRefinesOnlyVelocities) {
   const std::string tmp = std::getenv("TEST_TMPDIR");
@@ -54,12 +129,23 @@ transfer {
       const nuscenes::Results detections,
       synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
   EXPECT_TRUE(nuscenes::ValidateResults(detections, nusc.get()).empty());
-  ASSERT_OK_AND_ASSIGN(auto rows, RunTransfer(*nusc, index, config, checkpoint, detections, tmp));
+  // The run's windows, resolved once and handed to every method.
+  ASSERT_OK_AND_ASSIGN(auto windows, ResolveSplit(*nusc, index, config, FinalSplit(config)));
+  ASSERT_OK_AND_ASSIGN(const ModelOnWindows model,
+                       LoadModelOnWindows(*nusc, checkpoint, windows, 2));
+  ExpectSameInputsForEveryMethod(*nusc, config, windows, model);
+  ASSERT_OK_AND_ASSIGN(auto rows, RunTransfer(*nusc, config, model, windows, detections, tmp));
   ASSERT_EQ(rows.size(), 1u);
   EXPECT_GT(rows[0].target_frames, 0);
   EXPECT_LE(rows[0].matched_frames, rows[0].target_frames);
   EXPECT_GT(rows[0].complete_windows, 0);
-  EXPECT_NE(TransferJson(rows).find("\"kalman_rts_mps\""), std::string::npos);
+  const Json json = TransferJson(rows);
+  ASSERT_EQ(json.size(), 1u);
+  EXPECT_EQ(json[0]["threshold_m"], 5.0);
+  EXPECT_EQ(json[0]["windows"], rows[0].windows);
+  if (rows[0].windows > 0) {
+    EXPECT_EQ(json[0]["kalman_rts_mps"], rows[0].kalman_rts_mps);
+  }
 
   // Frozen encoders bit-identical to the pretrained ones; the rest moved.
   learning::CheckpointMeta a, b;

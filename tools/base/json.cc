@@ -57,15 +57,16 @@ absl::StatusOr<std::string> DumpJson(const Json& value, int indent) {
     return absl::InvalidArgumentError(
         absl::StrCat("JSON value at ", bad, " is not a finite number; JSON has no NaN or inf"));
   }
-  std::string text = value.dump(indent, ' ', /*ensure_ascii=*/false,
-                                Json::error_handler_t::replace);
+  std::string text =
+      value.dump(indent, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
   if (indent >= 0) text += '\n';
   return text;
 }
 
 absl::Status WriteJsonAtomically(const std::string& path, const Json& value, int indent) {
   absl::StatusOr<std::string> text = DumpJson(value, indent);
-  if (!text.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", text.status().message()));
+  if (!text.ok())
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", text.status().message()));
   return WriteFileAtomically(path, *text);
 }
 

@@ -44,12 +44,18 @@ TEST(ResultsTest, ReadsBoxesAndRoundTrips) {
   EXPECT_EQ(b.score, 0.8);
   EXPECT_TRUE(ValidateResults(r, nullptr).empty());
 
-  ASSERT_OK_AND_ASSIGN(Results again, ReadResults(Write("again.json", ResultsToJson(r))));
+  const std::string again_path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/again.json");
+  ASSERT_OK(WriteResults(again_path, r));
+  ASSERT_OK_AND_ASSIGN(Results again, ReadResults(again_path));
   EXPECT_EQ(again.meta_json, r.meta_json);
+  EXPECT_EQ(again.samples, r.samples);
   const ResultBox& c = again.boxes.at("S")[0];
   EXPECT_EQ(c.translation, b.translation);
   EXPECT_EQ(c.rotation, b.rotation);
+  EXPECT_EQ(c.size_wlh, b.size_wlh);
   EXPECT_EQ(c.velocity, b.velocity);
+  EXPECT_EQ(c.name, b.name);
+  EXPECT_EQ(c.score, b.score);
   EXPECT_EQ(c.attribute_name, b.attribute_name);
 }
 
@@ -60,6 +66,13 @@ TEST(ResultsTest, TrackingFiles) {
   ASSERT_OK_AND_ASSIGN(Results r, ReadResults(Write("track.json", File(box))));
   EXPECT_TRUE(r.tracking);
   EXPECT_EQ(r.boxes.at("S")[0].tracking_id, "7");
+
+  const std::string again_path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/track_again.json");
+  ASSERT_OK(WriteResults(again_path, r));
+  ASSERT_OK_AND_ASSIGN(Results again, ReadResults(again_path));
+  EXPECT_TRUE(again.tracking);
+  EXPECT_EQ(again.boxes.at("S")[0].tracking_id, "7");
+  EXPECT_EQ(again.boxes.at("S")[0].score, 0.8);
 }
 
 TEST(ResultsTest, StructuralErrorsNameSampleBoxAndField) {

@@ -20,7 +20,8 @@ simdjson::dom::element Parse(simdjson::dom::parser& parser, const std::string& t
 }
 
 TEST(Json, NumbersRoundTripExactlyThroughSimdjson) {
-  const double values[] = {0.1, -1e-300, 1.0 / 3.0, 12345678.901234567, 5e-324, 1.7976931348623157e308};
+  const double values[] = {
+      0.1, -1e-300, 1.0 / 3.0, 12345678.901234567, 5e-324, 1.7976931348623157e308};
   Json j = Json::array();
   for (double v : values) j.push_back(v);
   j.push_back(int64_t{1533151603547590});  // a nuScenes timestamp, exact as an integer
@@ -57,7 +58,9 @@ TEST(Json, ControlCharactersQuotesAndBadUtf8StayValidJson) {
   simdjson::dom::parser parser;
   std::string_view s = Parse(parser, *text)["s"].get_string().value();
   EXPECT_EQ(s.substr(0, 9), std::string_view("a\"b\\c\nd\x01\x1f", 9));
-  EXPECT_EQ(s.substr(9), "\xEF\xBF\xBD\xEF\xBF\xBD" "e");  // each bad byte is U+FFFD
+  EXPECT_EQ(s.substr(9),
+            "\xEF\xBF\xBD\xEF\xBF\xBD"
+            "e");  // each bad byte is U+FFFD
 }
 
 TEST(Json, NonFiniteNumbersAreErrorsNamingTheirPointer) {
