@@ -63,9 +63,9 @@ cc_library(
 )
 
 cc_library(
-    name = "training",
-    srcs = ["training.cc"],
-    hdrs = ["training.h"],
+    name = "model_steps",
+    srcs = ["model_steps.cc"],
+    hdrs = ["model_steps.h"],
     deps = [
         "//estimation:window_tracks",
         ":experiment_proto",
@@ -90,7 +90,7 @@ cc_binary(
     data = ["configs/demo.textproto"],
     deps = [
         ":pipeline",
-        ":training",
+        ":model_steps",
         ":detector_transfer",
         "//datasets/nuscenes:results",
         "//datasets/synthetic:synthetic_detector",
@@ -115,7 +115,7 @@ cc_binary(
         ":detector_transfer",
         ":figures",
         ":pipeline",
-        ":training",
+        ":model_steps",
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:synthetic_detector",
@@ -156,7 +156,7 @@ cc_binary(
         "//tools/base:status_macros",
         "//tools/base:textproto",
         ":pipeline",
-        ":training",
+        ":model_steps",
     ],
 )
 
@@ -172,7 +172,7 @@ cc_binary(
         "//tools/base:status_macros",
         "//tools/base:textproto",
         ":pipeline",
-        ":training",
+        ":model_steps",
     ],
 )
 
@@ -189,7 +189,7 @@ cc_binary(
         "//tools/base:status_macros",
         "//tools/base:textproto",
         ":pipeline",
-        ":training",
+        ":model_steps",
     ],
 )
 
@@ -198,7 +198,7 @@ cc_library(
     srcs = ["detector_transfer.cc"],
     hdrs = ["detector_transfer.h"],
     deps = [
-        ":training",
+        ":model_steps",
         "//estimation:window_tracks",
         ":experiment_proto",
         ":pipeline",

@@ -15,7 +15,7 @@
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
-#include "experiments/training.h"
+#include "experiments/model_steps.h"
 #include "tools/base/json.h"
 
 namespace bevel::experiments {

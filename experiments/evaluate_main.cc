@@ -6,8 +6,8 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
-#include "experiments/training.h"
 #include "learning/predictor.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"

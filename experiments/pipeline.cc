@@ -224,6 +224,19 @@ absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& d
 absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& nusc,
                                                      ExperimentConfig* config,
                                                      const std::string& out_dir) {
+  // A run directory prepared before for the same data and windows: its index is the one used.
+  const std::string prepared = absl::StrCat(out_dir, "/windows.pb");
+  if (FileExists(prepared)) {
+    BEVEL_ASSIGN_OR_RETURN(nuscenes::WindowIndex index, nuscenes::ReadWindowIndex(prepared));
+    if (index.dataroot() == nusc.dataroot() && index.version() == nusc.version() &&
+        index.config().SerializeAsString() == config->windows().SerializeAsString()) {
+      std::fprintf(stderr, "windows: read %s (%d windows)\n", prepared.c_str(),
+                   index.windows_size());
+      return index;
+    }
+    std::fprintf(stderr, "windows: %s was built for other data or windows; building again\n",
+                 prepared.c_str());
+  }
   BEVEL_ASSIGN_OR_RETURN(nuscenes::WindowIndex index,
                          nuscenes::BuildWindows(nusc, config->windows()));
   BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));

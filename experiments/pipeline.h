@@ -44,7 +44,8 @@ absl::Status PrintReport(const std::string& out_dir);
 // config names a preset), then loads the tables.
 absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& data);
 
-// Windows of the config's splits, written with their summary into `out_dir`.
+// Windows of the config's splits: read from <out_dir>/windows.pb when a step before wrote it
+// for the same data and window config, else built and written there with their summary.
 absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& nusc,
                                                      ExperimentConfig* config,
                                                      const std::string& out_dir);

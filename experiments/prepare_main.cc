@@ -1,5 +1,6 @@
 // Prepares an experiment: data (generated when synthetic and absent), the window index with
-// its summary, and the training split's normalization statistics.
+// its summary, and the training split's normalization statistics; `train --out=<the same DIR>`
+// reads the index and the statistics from there.
 //   bazel run //experiments:prepare -- --config=FILE --out=DIR
 #include <cstdio>
 #include <string>
@@ -7,6 +8,7 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/windows.h"
+#include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "learning/window_dataset.h"
 #include "tools/base/cli.h"
@@ -32,10 +34,9 @@ absl::Status Run() {
                       config.model(), ex::Threads(config), [](size_t done, size_t total) {
                         std::fprintf(stderr, "  %zu/%zu keyframes rasterized\n", done, total);
                       }));
-  BEVEL_ASSIGN_OR_RETURN(const auto normalization,
-                         train->ComputeNormalization(config.noise(), ex::Threads(config)));
-  BEVEL_RETURN_IF_ERROR(
-      bevel::WriteTextProto(absl::StrCat(out, "/normalization.textproto"), normalization));
+  // The statistics train reads from this directory (the same training noise draw it would use).
+  BEVEL_ASSIGN_OR_RETURN(const auto normalization, ex::TrainingNormalization(*train, config));
+  BEVEL_RETURN_IF_ERROR(ex::WriteNormalization(out, normalization, config));
   std::printf(
       "wrote %s: config.textproto, windows.pb, windows_summary.txt, "
       "normalization.textproto (%zu training keyframes, %zu windows)\n",

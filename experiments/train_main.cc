@@ -5,8 +5,8 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
-#include "experiments/training.h"
 #include "tools/base/cli.h"
 #include "tools/base/status_macros.h"
 

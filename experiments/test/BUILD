@@ -24,7 +24,7 @@ cc_test(
         "//learning:predictor",
         "//perception/bev:bev_rasterizer",
         "//experiments:pipeline",
-        "//experiments:training",
+        "//experiments:model_steps",
         "//experiments:detector_transfer",
         "//learning:checkpoint",
         "//third_party:gtest_main",
@@ -44,7 +44,7 @@ cc_test(
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//experiments:pipeline",
-        "//experiments:training",
+        "//experiments:model_steps",
         "//third_party:absl",
         "//third_party:gtest_main",
         "//tools/base:file",
@@ -67,6 +67,23 @@ cc_test(
         "//third_party:simdjson",
         "//tools/base:file",
         "//tools/base:json",
+        "//tools/base:status_matchers",
+    ],
+)
+
+cc_test(
+    name = "steps_test",
+    size = "medium",
+    srcs = ["steps_test.cc"],
+    deps = [
+        "//datasets/nuscenes:windows",
+        "//experiments:model_steps",
+        "//experiments:pipeline",
+        "//learning:window_dataset",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//third_party:protobuf",
+        "//tools/base:file",
         "//tools/base:status_matchers",
     ],
 )

@@ -1,7 +1,9 @@
-#include "experiments/training.h"
+#include "experiments/model_steps.h"
 
 #include <chrono>
 #include <cstdio>
+#include <functional>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "experiments/figures.h"
@@ -24,6 +26,57 @@ learning::ProgressFn KeyframeProgress(const std::string& what) {
 
 }  // namespace
 
+estimation::NoiseConfig TrainingNoise(const ExperimentConfig& config) {
+  estimation::NoiseConfig noise = config.noise();
+  noise.set_seed(learning::EpochNoiseSeed(config.noise().seed() ^ config.train().seed(), -1));
+  return noise;
+}
+
+absl::StatusOr<learning::Normalization> TrainingNormalization(const learning::WindowDataset& train,
+                                                              const ExperimentConfig& config) {
+  return train.ComputeNormalization(TrainingNoise(config), Threads(config));
+}
+
+std::string NormalizationDigest(const ExperimentConfig& config) {
+  // Everything the statistics depend on: the data, the windows, the model's inputs and prior,
+  // and the training noise draw.
+  ExperimentConfig part;
+  *part.mutable_data() = config.data();
+  *part.mutable_windows() = config.windows();
+  *part.mutable_input() = config.input();
+  *part.mutable_model() = config.model();
+  *part.mutable_noise() = TrainingNoise(config);
+  part.set_train_split(config.train_split());
+  return absl::StrCat(absl::Hex(std::hash<std::string>()(ToTextProto(part)), absl::kZeroPad16));
+}
+
+absl::Status WriteNormalization(const std::string& run_dir,
+                                const learning::Normalization& normalization,
+                                const ExperimentConfig& config) {
+  return WriteFileAtomically(
+      absl::StrCat(run_dir, "/", kNormalizationFile),
+      absl::StrCat(kDigestPrefix, NormalizationDigest(config), "\n", ToTextProto(normalization)));
+}
+
+absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization(
+    const std::string& run_dir, const ExperimentConfig& config) {
+  const std::string path = absl::StrCat(run_dir, "/", kNormalizationFile);
+  if (!FileExists(path)) return std::nullopt;
+  BEVEL_ASSIGN_OR_RETURN(const std::string text, ReadFileToString(path));
+  const std::string expected = absl::StrCat(kDigestPrefix, NormalizationDigest(config));
+  if (text.compare(0, expected.size(), expected) != 0 || text.size() <= expected.size() ||
+      text[expected.size()] != '\n') {
+    return absl::FailedPreconditionError(absl::StrCat(
+        path,
+        ": made from another data, window, input, model, noise or training-seed config than "
+        "this run's (its first line is not \"",
+        expected, "\"); run prepare again or use another --out"));
+  }
+  learning::Normalization normalization;
+  BEVEL_RETURN_IF_ERROR(ParseTextProto(text, path, &normalization));
+  return normalization;
+}
+
 absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nusc,
                                                     const nuscenes::WindowIndex& index,
                                                     const ExperimentConfig& config,
@@ -44,15 +97,21 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
   BEVEL_ASSIGN_OR_RETURN(
       auto val, learning::WindowDataset::Build(nusc, val_windows, config.input(), config.model(),
                                                Threads(config), KeyframeProgress("val")));
-  // Statistics from the training split only, under a training noise draw.
-  estimation::NoiseConfig train_noise = config.noise();
-  train_noise.set_seed(learning::EpochNoiseSeed(config.noise().seed() ^ config.train().seed(), -1));
-  BEVEL_ASSIGN_OR_RETURN(const learning::Normalization normalization,
-                         train->ComputeNormalization(train_noise, Threads(config)));
+  // Statistics from the training split only: the ones prepare wrote into the run directory,
+  // or computed now and written there.
+  BEVEL_ASSIGN_OR_RETURN(std::optional<learning::Normalization> prepared,
+                         ReadPreparedNormalization(run_dir, config));
+  learning::Normalization normalization;
+  if (prepared.has_value()) {
+    normalization = *std::move(prepared);
+    std::fprintf(stderr, "  normalization: read %s/%s\n", run_dir.c_str(), kNormalizationFile);
+  } else {
+    BEVEL_ASSIGN_OR_RETURN(normalization, TrainingNormalization(*train, config));
+    BEVEL_RETURN_IF_ERROR(WriteNormalization(run_dir, normalization, config));
+  }
+  const estimation::NoiseConfig train_noise = TrainingNoise(config);
   BEVEL_RETURN_IF_ERROR(train->SetNormalization(normalization));
   BEVEL_RETURN_IF_ERROR(val->SetNormalization(normalization));
-  BEVEL_RETURN_IF_ERROR(
-      WriteTextProto(absl::StrCat(run_dir, "/normalization.textproto"), normalization));
   std::fprintf(stderr,
                "  datasets: %zu train windows, %zu val windows, %zu + %zu keyframes, %.1f s\n",
                train->size(), val->size(), train->keyframes().size(), val->keyframes().size(),

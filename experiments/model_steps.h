@@ -1,10 +1,11 @@
 // The model's steps of an experiment: build the train and validation datasets, compute the
 // training split's normalization, train with checkpoints, and score the model from its
 // checkpoint on the evaluation windows next to the baselines.
-#ifndef BEVEL_EXPERIMENTS_TRAINING_H_
-#define BEVEL_EXPERIMENTS_TRAINING_H_
+#ifndef BEVEL_EXPERIMENTS_MODEL_STEPS_H_
+#define BEVEL_EXPERIMENTS_MODEL_STEPS_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,8 +23,27 @@ namespace bevel::experiments {
 
 inline constexpr char kModelName[] = "residual_model";
 
+// The run directory's normalization statistics of the training split, as prepare writes them
+// and train reads them. The file's first line is a comment holding NormalizationDigest.
+inline constexpr char kNormalizationFile[] = "normalization.textproto";
+inline constexpr char kDigestPrefix[] = "# made from config digest ";
+// The training noise draw the statistics are computed under (the evaluation draw stays unseen).
+estimation::NoiseConfig TrainingNoise(const ExperimentConfig& config);
+absl::StatusOr<learning::Normalization> TrainingNormalization(const learning::WindowDataset& train,
+                                                              const ExperimentConfig& config);
+// A hash of every config value the statistics depend on.
+std::string NormalizationDigest(const ExperimentConfig& config);
+absl::Status WriteNormalization(const std::string& run_dir,
+                                const learning::Normalization& normalization,
+                                const ExperimentConfig& config);
+// nullopt when the run directory holds none; an error when it holds one made from another
+// config.
+absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization(
+    const std::string& run_dir, const ExperimentConfig& config);
+
 // Trains on config.train_split, validating on config.eval_split (never config.test_split),
-// writing <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`).
+// with the normalization prepare wrote into `run_dir` (computed and written there when there
+// is none), writing <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`).
 absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nusc,
                                                     const nuscenes::WindowIndex& index,
                                                     const ExperimentConfig& config,
@@ -56,4 +76,4 @@ absl::Status WriteFigures(const std::vector<estimation::WindowResult>& results,
 
 }  // namespace bevel::experiments
 
-#endif  // BEVEL_EXPERIMENTS_TRAINING_H_
+#endif  // BEVEL_EXPERIMENTS_MODEL_STEPS_H_
