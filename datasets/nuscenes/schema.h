@@ -93,22 +93,27 @@ struct Field {
   constexpr bool is_link() const { return kind == Kind::kToken; }
 };
 
+// A field of `kind` whose value is `member`, kept in the descriptor's `slot`.
+template <typename R, typename M>
+constexpr Field<R> Of(const char* name, Kind kind, M R::*Field<R>::*slot, M R::*member,
+                      bool required = true) {
+  Field<R> f;
+  f.name = name;
+  f.kind = kind;
+  f.required = required;
+  f.*slot = member;
+  return f;
+}
+
 // Field makers, so that each schema line reads as what it is.
 template <typename R>
 constexpr Field<R> OwnToken(Token R::*m) {
-  Field<R> f;
-  f.name = "token";
-  f.kind = Kind::kOwnToken;
-  f.token = m;
-  return f;
+  return Of("token", Kind::kOwnToken, &Field<R>::token, m);
 }
 template <typename R>
 constexpr Field<R> Link(const char* name, Token R::*m, TableId target, int32_t R::*index,
                         Hint hint = Hint::kNone, bool nullable = false) {
-  Field<R> f;
-  f.name = name;
-  f.kind = Kind::kToken;
-  f.token = m;
+  Field<R> f = Of(name, Kind::kToken, &Field<R>::token, m);
   f.target = target;
   f.index = index;
   f.hint = hint;
@@ -126,70 +131,15 @@ constexpr Field<R> ChainLink(const char* name, Token R::*m, TableId own, int32_t
 }
 template <typename R>
 constexpr Field<R> Text(const char* name, std::string R::*m, bool required = true) {
-  Field<R> f;
-  f.name = name;
-  f.kind = Kind::kString;
-  f.text = m;
-  f.required = required;
-  return f;
+  return Of(name, Kind::kString, &Field<R>::text, m, required);
 }
-template <typename R>
-constexpr Field<R> Filename(absl::string_view R::*m) {
-  Field<R> f;
-  f.name = "filename";
-  f.kind = Kind::kFilename;
-  f.view = m;
-  return f;
-}
+// kInt32, or kOptionalInt32 (not required).
 template <typename R>
 constexpr Field<R> Int32(const char* name, int32_t R::*m, Kind kind = Kind::kInt32) {
-  Field<R> f;
-  f.name = name;
-  f.kind = kind;
-  f.i32 = m;
-  f.required = kind == Kind::kInt32;
-  return f;
+  return Of(name, kind, &Field<R>::i32, m, kind == Kind::kInt32);
 }
-template <typename R>
-constexpr Field<R> Timestamp(int64_t R::*m) {
-  Field<R> f;
-  f.name = "timestamp";
-  f.kind = Kind::kInt64;
-  f.i64 = m;
-  return f;
-}
-template <typename R>
-constexpr Field<R> Flag(const char* name, bool R::*m) {
-  Field<R> f;
-  f.name = name;
-  f.kind = Kind::kBool;
-  f.flag = m;
-  return f;
-}
-template <typename R>
-constexpr Field<R> Vector3(const char* name, Vec3 R::*m) {
-  Field<R> f;
-  f.name = name;
-  f.kind = Kind::kVec3;
-  f.vec3 = m;
-  return f;
-}
-template <typename R>
-constexpr Field<R> Rotation(QuaternionWxyz R::*m) {
-  Field<R> f;
-  f.name = "rotation";
-  f.kind = Kind::kQuaternion;
-  f.quaternion = m;
-  return f;
-}
-template <typename R>
-constexpr Field<R> TokenList(const char* name, std::vector<Token> R::*m) {
-  Field<R> f;
-  f.name = name;
-  f.kind = Kind::kTokenList;
-  f.tokens = m;
-  return f;
-}
+// A field bevel derives or keeps outside the record's members (attribute_tokens,
+// camera_intrinsic, fileformat): the reader and the writer handle its kind.
 template <typename R>
 constexpr Field<R> Special(const char* name, Kind kind, bool required = true) {
   Field<R> f;
@@ -260,7 +210,10 @@ struct Schema<CalibratedSensor> {
       OwnToken(&CalibratedSensor::token),
       Link("sensor_token", &CalibratedSensor::sensor_token, TableId::kSensor,
            &CalibratedSensor::sensor),
-      Vector3("translation", &CalibratedSensor::translation), Rotation(&CalibratedSensor::rotation),
+      Of("translation", Kind::kVec3, &Field<CalibratedSensor>::vec3,
+         &CalibratedSensor::translation),
+      Of("rotation", Kind::kQuaternion, &Field<CalibratedSensor>::quaternion,
+         &CalibratedSensor::rotation),
       Special<CalibratedSensor>("camera_intrinsic", Kind::kIntrinsic)};
 };
 
@@ -269,8 +222,10 @@ struct Schema<EgoPose> {
   static constexpr TableId kId = TableId::kEgoPose;
   static constexpr auto kTable = &Tables::ego_pose;
   static constexpr std::array<Field<EgoPose>, 4> kFields = {
-      OwnToken(&EgoPose::token), Timestamp(&EgoPose::timestamp_us), Rotation(&EgoPose::rotation),
-      Vector3("translation", &EgoPose::translation)};
+      OwnToken(&EgoPose::token),
+      Of("timestamp", Kind::kInt64, &Field<EgoPose>::i64, &EgoPose::timestamp_us),
+      Of("rotation", Kind::kQuaternion, &Field<EgoPose>::quaternion, &EgoPose::rotation),
+      Of("translation", Kind::kVec3, &Field<EgoPose>::vec3, &EgoPose::translation)};
 };
 
 template <>
@@ -302,7 +257,8 @@ struct Schema<Sample> {
   static constexpr TableId kId = TableId::kSample;
   static constexpr auto kTable = &Tables::sample;
   static constexpr std::array<Field<Sample>, 5> kFields = {
-      OwnToken(&Sample::token), Timestamp(&Sample::timestamp_us),
+      OwnToken(&Sample::token),
+      Of("timestamp", Kind::kInt64, &Field<Sample>::i64, &Sample::timestamp_us),
       ChainLink("prev", &Sample::prev_token, kId, &Sample::prev, &Sample::scene, TableId::kScene),
       ChainLink("next", &Sample::next_token, kId, &Sample::next, &Sample::scene, TableId::kScene),
       Link("scene_token", &Sample::scene_token, TableId::kScene, &Sample::scene)};
@@ -320,12 +276,12 @@ struct Schema<SampleData> {
            Hint::kOwnIndex),
       Link("calibrated_sensor_token", &SampleData::calibrated_sensor_token,
            TableId::kCalibratedSensor, &SampleData::calibrated_sensor, Hint::kPrevious),
-      Timestamp(&SampleData::timestamp_us),
+      Of("timestamp", Kind::kInt64, &Field<SampleData>::i64, &SampleData::timestamp_us),
       Special<SampleData>("fileformat", Kind::kFileformat, false),
-      Flag("is_key_frame", &SampleData::is_key_frame),
+      Of("is_key_frame", Kind::kBool, &Field<SampleData>::flag, &SampleData::is_key_frame),
       Int32("height", &SampleData::height, Kind::kOptionalInt32),
       Int32("width", &SampleData::width, Kind::kOptionalInt32),
-      Filename(&SampleData::filename),
+      Of("filename", Kind::kFilename, &Field<SampleData>::view, &SampleData::filename),
       ChainLink("prev", &SampleData::prev_token, kId, &SampleData::prev,
                 &SampleData::calibrated_sensor, TableId::kCalibratedSensor),
       ChainLink("next", &SampleData::next_token, kId, &SampleData::next,
@@ -345,9 +301,11 @@ struct Schema<SampleAnnotation> {
       Link("visibility_token", &SampleAnnotation::visibility_token, TableId::kVisibility,
            &SampleAnnotation::visibility, Hint::kNone, /*nullable=*/true),
       Special<SampleAnnotation>("attribute_tokens", Kind::kAttributeList),
-      Vector3("translation", &SampleAnnotation::translation),
-      Vector3("size", &SampleAnnotation::size_wlh),
-      Rotation(&SampleAnnotation::rotation),
+      Of("translation", Kind::kVec3, &Field<SampleAnnotation>::vec3,
+         &SampleAnnotation::translation),
+      Of("size", Kind::kVec3, &Field<SampleAnnotation>::vec3, &SampleAnnotation::size_wlh),
+      Of("rotation", Kind::kQuaternion, &Field<SampleAnnotation>::quaternion,
+         &SampleAnnotation::rotation),
       ChainLink("prev", &SampleAnnotation::prev_token, kId, &SampleAnnotation::prev,
                 &SampleAnnotation::instance, TableId::kInstance),
       ChainLink("next", &SampleAnnotation::next_token, kId, &SampleAnnotation::next,
@@ -362,7 +320,7 @@ struct Schema<Map> {
   static constexpr auto kTable = &Tables::map;
   static constexpr std::array<Field<Map>, 4> kFields = {
       Text("category", &Map::category), OwnToken(&Map::token), Text("filename", &Map::filename),
-      TokenList("log_tokens", &Map::log_tokens)};
+      Of("log_tokens", Kind::kTokenList, &Field<Map>::tokens, &Map::log_tokens)};
 };
 
 constexpr bool SameName(const char* a, const char* b) {

@@ -431,6 +431,35 @@ TEST_F(NuScenesTest, SchemaFieldsRoundTripThroughTheWriter) {
   EXPECT_EQ(json, *ReadFileToString(TablePath("category")));
 }
 
+TEST_F(NuScenesTest, TokensOfOtherFormsLoadAndResolve) {
+  // Lyft Level 5's 64 hex digits for a sample, a converter's UUID for a scene and a name for
+  // an instance, replaced wherever the tables name them.
+  const Tables& t = data_.builder.tables();
+  const std::string sample = t.sample[1].token.ToString(), scene = t.scene[0].token.ToString(),
+                    instance = t.instance[0].token.ToString();
+  const std::string lyft(64, 'a'), uuid = "123e4567-e89b-12d3-a456-426614174000", name = "Car_0007";
+  for (const char* table : {"scene", "sample", "sample_data", "sample_annotation", "instance"}) {
+    std::string text = *ReadFileToString(TablePath(table));
+    text = absl::StrReplaceAll(text, {{"\"" + sample + "\"", "\"" + lyft + "\""},
+                                      {"\"" + scene + "\"", "\"" + uuid + "\""},
+                                      {"\"" + instance + "\"", "\"" + name + "\""}});
+    ASSERT_OK(WriteFileAtomically(TablePath(table), text));
+  }
+  ASSERT_OK_AND_ASSIGN(auto nusc, Load());
+  ASSERT_OK_AND_ASSIGN(const Token lyft_token, Token::Parse(lyft));
+  ASSERT_OK_AND_ASSIGN(const Token uuid_token, Token::Parse(uuid));
+  ASSERT_OK_AND_ASSIGN(const Token name_token, Token::Parse(name));
+  const int32_t s = nusc->FindSample(lyft_token);
+  ASSERT_EQ(s, 1);
+  EXPECT_EQ(nusc->samples()[s].token.ToString(), lyft);  // printed back exactly
+  EXPECT_EQ(nusc->samples()[s].scene, nusc->FindScene(uuid_token));
+  EXPECT_EQ(nusc->samples()[0].next, 1);  // links through the new token resolve
+  EXPECT_EQ(nusc->FindInstance(name_token), 0);
+  EXPECT_EQ(nusc->InstanceAnnotations(0).size(), t.instance[0].nbr_annotations + 0u);
+  ASSERT_OK_AND_ASSIGN(const std::string written, TableJson(nusc->tables(), "sample"));
+  EXPECT_NE(written.find("\"" + lyft + "\""), std::string::npos);
+}
+
 TEST_F(NuScenesTest, WriterRefusesNonFiniteNumbersNamingTheField) {
   Tables tables = data_.builder.tables();
   tables.sample_annotation[2].translation[1] = std::nan("");
