@@ -60,9 +60,9 @@ TEST(StepsTest, TrainReadsWhatPrepareWrote) {
   // The normalization: absent at first, then exactly what was written.
   ASSERT_OK_AND_ASSIGN(auto none, ReadPreparedNormalization(run, config));
   EXPECT_FALSE(none.has_value());
-  ASSERT_OK_AND_ASSIGN(auto train, learning::WindowDataset::Build(
-                                       *nusc, WindowsOf(built, config.train_split()),
-                                       config.input(), config.model(), 2));
+  ASSERT_OK_AND_ASSIGN(auto train,
+                       learning::WindowDataset::Build(*nusc, WindowsOf(built, config.train_split()),
+                                                      config.input(), config.model(), 2));
   ASSERT_OK_AND_ASSIGN(const learning::Normalization written,
                        TrainingNormalization(*train, config));
   ASSERT_OK(WriteNormalization(run, written, config));
