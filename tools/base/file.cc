@@ -1,6 +1,10 @@
 #include "tools/base/file.h"
 
+#include <dirent.h>
 #include <fcntl.h>
+#include <signal.h>
+#include <stdio.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -10,6 +14,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 
 namespace bevel {
@@ -110,5 +115,149 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
   }
   return absl::OkStatus();
 }
+
+absl::Status RemoveTree(const std::string& path) {
+  std::error_code error;
+  std::filesystem::remove_all(path, error);
+  if (error) return absl::InternalError(absl::StrCat(path, ": cannot remove: ", error.message()));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target) {
+  std::string path = target;
+  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  const std::string staged = absl::StrCat(path, ".partial.", ::getpid());
+  absl::Status s = RemoveTree(staged);
+  if (!s.ok()) return s;
+  s = MakeDirectories(staged);
+  if (!s.ok()) return s;
+  return staged;
+}
+
+absl::Status ReplaceDirectory(const std::string& staged, const std::string& target) {
+  if (!FileExists(target)) {
+    if (::rename(staged.c_str(), target.c_str()) != 0) {
+      return ErrnoStatus(errno, absl::StrCat("rename ", staged, " into place as"), target);
+    }
+    return absl::OkStatus();
+  }
+  // An atomic swap: the staged tree takes target's name and the old tree staged's.
+  if (::renameat2(AT_FDCWD, staged.c_str(), AT_FDCWD, target.c_str(), RENAME_EXCHANGE) != 0) {
+    return ErrnoStatus(errno, absl::StrCat("swap ", staged, " into place as"), target);
+  }
+  return RemoveTree(staged);
+}
+
+namespace {
+
+// The pid after `marker` at the end of `name` (".partial.123"), or -1.
+int PidAfter(const std::string& name, const std::string& marker) {
+  const size_t at = name.rfind(marker);
+  if (at == std::string::npos) return -1;
+  const std::string digits = name.substr(at + marker.size());
+  if (digits.empty() || digits.size() > 9 ||
+      digits.find_first_not_of("0123456789") != std::string::npos) {
+    return -1;
+  }
+  return std::stoi(digits);
+}
+
+}  // namespace
+
+bool ProcessAlive(int pid) { return pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM); }
+
+absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir) {
+  int removed = 0;
+  auto remove_if_stale = [&](const std::string& path, int pid) -> absl::Status {
+    if (pid < 0 || ProcessAlive(pid)) return absl::OkStatus();
+    std::fprintf(stderr, "removing %s, left by a process (%d) that is gone\n", path.c_str(), pid);
+    ++removed;
+    return RemoveTree(path);
+  };
+  std::string path = dir;
+  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  const std::filesystem::path self(path);
+  const std::string parent = self.has_parent_path() ? self.parent_path().string() : ".";
+  const std::string stem = self.filename().string() + ".partial.";
+  std::error_code error;
+  for (const auto& entry : std::filesystem::directory_iterator(parent, error)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(stem, 0) == 0) {
+      absl::Status s = remove_if_stale(entry.path().string(), PidAfter(name, ".partial."));
+      if (!s.ok()) return s;
+    }
+  }
+  if (!FileExists(path)) return removed;
+  for (const auto& entry : std::filesystem::directory_iterator(path, error)) {
+    const std::string name = entry.path().filename().string();
+    if (name.find(".tmp.") != std::string::npos) {
+      absl::Status s = remove_if_stale(entry.path().string(), PidAfter(name, ".tmp."));
+      if (!s.ok()) return s;
+    }
+  }
+  if (error) return absl::InternalError(absl::StrCat(path, ": cannot list: ", error.message()));
+  return removed;
+}
+
+absl::StatusOr<DirectoryLock> DirectoryLock::Acquire(const std::string& dir) {
+  std::string path = dir;
+  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  const std::string lock = absl::StrCat(path, ".lock");
+  const std::filesystem::path lock_path(lock);
+  if (lock_path.has_parent_path()) {
+    absl::Status made = MakeDirectories(lock_path.parent_path().string());
+    if (!made.ok()) return made;
+  }
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) return ErrnoStatus(errno, "open", lock);
+  // flock: the kernel releases it when the holder dies, so a dead holder's lock is free again
+  // (its file, with its pid, stays; the file is never removed, which would let two processes
+  // lock two different files of one name).
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int error = errno;
+    absl::StatusOr<std::string> holder = ReadFileToString(lock);
+    ::close(fd);
+    if (error != EWOULDBLOCK) return ErrnoStatus(error, "lock", lock);
+    return absl::FailedPreconditionError(absl::StrCat(
+        path, ": in use by process ", holder.ok() ? absl::StripAsciiWhitespace(*holder) : "?", " (",
+        lock, "); wait for it to finish or choose another directory"));
+  }
+  absl::StatusOr<std::string> previous = ReadFileToString(lock);
+  if (previous.ok() && !previous->empty()) {
+    std::fprintf(stderr, "%s: taking over the lock of process %s, which is gone\n", lock.c_str(),
+                 std::string(absl::StripAsciiWhitespace(*previous)).c_str());
+  }
+  const std::string pid = absl::StrCat(::getpid(), "\n");
+  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) < 0) {
+    const int error = errno;
+    ::close(fd);
+    return ErrnoStatus(error, "write", lock);
+  }
+  return DirectoryLock(lock, fd);
+}
+
+DirectoryLock::DirectoryLock(DirectoryLock&& other) noexcept
+    : path_(std::exchange(other.path_, std::string())), fd_(std::exchange(other.fd_, -1)) {}
+
+DirectoryLock& DirectoryLock::operator=(DirectoryLock&& other) noexcept {
+  if (this != &other) {
+    Release();
+    path_ = std::exchange(other.path_, std::string());
+    fd_ = std::exchange(other.fd_, -1);
+  }
+  return *this;
+}
+
+void DirectoryLock::Release() {
+  if (fd_ < 0) return;
+  // Emptied, so that the next holder does not report a takeover.
+  if (::ftruncate(fd_, 0) != 0) {
+    // The lock is released by close below either way.
+  }
+  ::close(fd_);
+  fd_ = -1;
+}
+
+DirectoryLock::~DirectoryLock() { Release(); }
 
 }  // namespace bevel

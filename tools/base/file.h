@@ -3,6 +3,7 @@
 #define BEVEL_TOOLS_BASE_FILE_H_
 
 #include <string>
+#include <utility>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -22,6 +23,45 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
 absl::Status MakeDirectories(const std::string& path);
 
 bool FileExists(const std::string& path);
+
+// rm -rf; a path that does not exist is not an error.
+absl::Status RemoveTree(const std::string& path);
+
+// Where a step stages a directory it then puts in place whole: a sibling of `target` named
+// <target>.partial.<pid>, empty (anything left there is removed first).
+absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target);
+
+// Puts the directory `staged` in place of `target` in one step (an existing `target` is
+// swapped out atomically, then removed), so that readers see the old directory or the new
+// one, never a mix. Both must be on one filesystem (siblings are).
+absl::Status ReplaceDirectory(const std::string& staged, const std::string& target);
+
+// Removes what a killed process of this kind left beside or inside `dir`: siblings
+// <dir>.partial.<pid> and files <name>.tmp.<pid> directly in `dir` whose process is gone.
+// Returns how many it removed; a live process's are left alone.
+absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir);
+
+// An exclusive claim on a directory for one process: an flock on the file <dir>.lock, which
+// holds the holder's pid. A live holder's lock is an error naming its pid; a dead holder's is
+// free (the kernel released it) and taken over with a warning. Released when the object goes.
+class DirectoryLock {
+ public:
+  static absl::StatusOr<DirectoryLock> Acquire(const std::string& dir);
+  DirectoryLock(DirectoryLock&& other) noexcept;
+  DirectoryLock& operator=(DirectoryLock&& other) noexcept;
+  DirectoryLock(const DirectoryLock&) = delete;
+  DirectoryLock& operator=(const DirectoryLock&) = delete;
+  ~DirectoryLock();
+
+ private:
+  DirectoryLock(std::string path, int fd) : path_(std::move(path)), fd_(fd) {}
+  void Release();
+  std::string path_;
+  int fd_ = -1;
+};
+
+// Whether process `pid` is alive (on this machine).
+bool ProcessAlive(int pid);
 
 }  // namespace bevel
 

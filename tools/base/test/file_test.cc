@@ -1,9 +1,13 @@
 #include "tools/base/file.h"
 
+#include <signal.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <string>
+#include <thread>
 
 #include "gtest/gtest.h"
 #include "tools/base/status_matchers.h"
@@ -38,6 +42,87 @@ TEST(FileTest, WriteIntoUnwritablePlaceFails) {
   const std::string blocker = TempDir() + "/blocker";
   ASSERT_OK(WriteFileAtomically(blocker, "a file, not a directory"));
   EXPECT_FALSE(WriteFileAtomically(blocker + "/x.txt", "nope").ok());
+}
+
+// A pid that belonged to a process that has exited.
+int DeadPid() {
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  return child;
+}
+
+TEST(FileTest, ReplaceDirectoryPutsAStagedTreeInPlaceWhole) {
+  const std::string target = TempDir() + "/run";
+  ASSERT_OK_AND_ASSIGN(std::string staged, MakeStagingDirectory(target));
+  EXPECT_EQ(staged, target + ".partial." + std::to_string(::getpid()));
+  ASSERT_OK(WriteFileAtomically(staged + "/a.txt", "one"));
+  ASSERT_OK(ReplaceDirectory(staged, target));  // no target yet: a rename
+  EXPECT_THAT(ReadFileToString(target + "/a.txt"), IsOkAndHolds(std::string("one")));
+  EXPECT_FALSE(FileExists(staged));
+  // Over an existing tree: swapped whole, nothing of the old one left.
+  ASSERT_OK_AND_ASSIGN(staged, MakeStagingDirectory(target));
+  ASSERT_OK(WriteFileAtomically(staged + "/b.txt", "two"));
+  ASSERT_OK(ReplaceDirectory(staged, target));
+  EXPECT_FALSE(FileExists(target + "/a.txt"));
+  EXPECT_THAT(ReadFileToString(target + "/b.txt"), IsOkAndHolds(std::string("two")));
+  EXPECT_FALSE(FileExists(staged));
+  ASSERT_OK(RemoveTree(target));
+  EXPECT_FALSE(FileExists(target));
+  EXPECT_OK(RemoveTree(target));  // already gone: not an error
+}
+
+TEST(FileTest, StaleTemporariesOfDeadProcessesAreRemovedLiveOnesKept) {
+  const std::string dir = TempDir() + "/out";
+  ASSERT_OK(MakeDirectories(dir));
+  const int dead = DeadPid();
+  const std::string stale_dir = dir + ".partial." + std::to_string(dead);
+  const std::string stale_file = dir + "/x.bin.tmp." + std::to_string(dead);
+  const std::string live_file = dir + "/y.bin.tmp." + std::to_string(::getpid());
+  ASSERT_OK(WriteFileAtomically(stale_dir + "/half.json", "["));
+  ASSERT_OK(WriteFileAtomically(stale_file, "torn"));
+  ASSERT_OK(WriteFileAtomically(live_file, "being written"));
+  ASSERT_OK(WriteFileAtomically(dir + "/keep.tmp.txt", "not a temporary"));
+  EXPECT_THAT(RemoveStaleTemporaries(dir), IsOkAndHolds(2));
+  EXPECT_FALSE(FileExists(stale_dir));
+  EXPECT_FALSE(FileExists(stale_file));
+  EXPECT_TRUE(FileExists(live_file));
+  EXPECT_TRUE(FileExists(dir + "/keep.tmp.txt"));
+}
+
+TEST(FileTest, DirectoryLockRefusesALiveHolderAndTakesOverADeadOne) {
+  const std::string dir = TempDir() + "/locked";
+  {
+    ASSERT_OK_AND_ASSIGN(DirectoryLock lock, DirectoryLock::Acquire(dir));
+    EXPECT_THAT(DirectoryLock::Acquire(dir),
+                StatusIs(absl::StatusCode::kFailedPrecondition,
+                         HasSubstr("in use by process " + std::to_string(::getpid()))));
+  }
+  // Released: free again.
+  { ASSERT_OK(DirectoryLock::Acquire(dir).status()); }
+  // A holder killed with SIGKILL leaves its lock file, which is free to take.
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t child = ::fork();
+  if (child == 0) {
+    auto lock = DirectoryLock::Acquire(dir);
+    const char byte = lock.ok() ? 'y' : 'n';
+    if (::write(ready[1], &byte, 1) != 1) ::_exit(2);
+    ::pause();
+    ::_exit(0);
+  }
+  char byte = 0;
+  ASSERT_EQ(::read(ready[0], &byte, 1), 1);
+  ASSERT_EQ(byte, 'y');
+  EXPECT_THAT(DirectoryLock::Acquire(dir),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       HasSubstr("in use by process " + std::to_string(child))));
+  ::kill(child, SIGKILL);
+  ::waitpid(child, nullptr, 0);
+  EXPECT_OK(DirectoryLock::Acquire(dir).status());
+  ::close(ready[0]);
+  ::close(ready[1]);
 }
 
 }  // namespace
