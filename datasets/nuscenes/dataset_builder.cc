@@ -309,9 +309,14 @@ absl::Status DatasetBuilder::Write(const std::string& dataroot, const std::strin
     image.height = 1;
     image.format = PNG_FORMAT_GRAY;
     const unsigned char pixel = 128;
-    if (png_image_write_to_file(&image, path.c_str(), 0, &pixel, 0, nullptr) == 0) {
-      return absl::InternalError(absl::StrCat(path, ": cannot write map file: ", image.message));
+    // Encoded in memory and written atomically: a killed write leaves no torn map file.
+    std::string png(256, '\0');
+    png_alloc_size_t bytes = png.size();
+    if (png_image_write_to_memory(&image, png.data(), &bytes, 0, &pixel, 0, nullptr) == 0) {
+      return absl::InternalError(absl::StrCat(path, ": cannot encode map file: ", image.message));
     }
+    png.resize(bytes);
+    BEVEL_RETURN_IF_ERROR(WriteFileAtomically(path, png));
   }
   return absl::OkStatus();
 }

@@ -270,11 +270,15 @@ class TableAssembler {
     const std::string& out_dir = report_.dataroot;
     const std::string& version = report_.version;
     b_.AddMap("semantic_prior", "maps/synthetic.png", logs_);
-    BEVEL_RETURN_IF_ERROR(b_.Write(out_dir, version));
-    BEVEL_RETURN_IF_ERROR(
-        WriteTextProto(absl::StrCat(out_dir, "/", version, "/splits.textproto"), split_file_));
-    BEVEL_RETURN_IF_ERROR(
-        WriteTextProto(absl::StrCat(out_dir, "/", version, "/synthetic.textproto"), config_));
+    // The tables go into a staging sibling of the version folder, which takes its place only
+    // when all of them are written: a version folder, once there, is whole.
+    const std::string target = absl::StrCat(out_dir, "/", version);
+    BEVEL_ASSIGN_OR_RETURN(const std::string staged, MakeStagingDirectory(target));
+    const std::string staged_version = staged.substr(out_dir.size() + 1);
+    BEVEL_RETURN_IF_ERROR(b_.Write(out_dir, staged_version));
+    BEVEL_RETURN_IF_ERROR(WriteTextProto(absl::StrCat(staged, "/splits.textproto"), split_file_));
+    BEVEL_RETURN_IF_ERROR(WriteTextProto(absl::StrCat(staged, "/synthetic.textproto"), config_));
+    BEVEL_RETURN_IF_ERROR(ReplaceDirectory(staged, target));
     report_.samples = static_cast<int64_t>(b_.tables().sample.size());
     report_.sample_data = static_cast<int64_t>(b_.tables().sample_data.size());
     report_.annotations = static_cast<int64_t>(b_.tables().sample_annotation.size());
@@ -378,7 +382,14 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
                                                  const std::string& out_dir,
                                                  const ProgressFn& progress) {
   BEVEL_RETURN_IF_ERROR(ValidateConfig(config));
-  BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/", VersionName(config))));
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));
+  // What a killed generation left: its staging folder and torn temporaries. The point files it
+  // finished are whole and are written again with the same bytes.
+  for (const char* dir : {"", "/samples/LIDAR_TOP", "/sweeps/LIDAR_TOP", "/maps"}) {
+    const std::string path =
+        *dir == '\0' ? absl::StrCat(out_dir, "/", VersionName(config)) : out_dir + dir;
+    BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(path).status());
+  }
   if (config.write_points()) {
     BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/samples/LIDAR_TOP")));
     BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/sweeps/LIDAR_TOP")));

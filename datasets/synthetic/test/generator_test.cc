@@ -1,11 +1,17 @@
 #include "datasets/synthetic/generator.h"
 
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <set>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/labels.h"
@@ -305,6 +311,40 @@ TEST(GeneratorTest, SameSeedGivesByteIdenticalFilesWhateverTheThreads) {
   ASSERT_OK(GenerateDataset(other, TmpDir("other_seed")).status());
   EXPECT_NE(Files(TmpDir("other_seed")).at("v1.0-synthetic-tiny/sample_annotation.json"),
             a.at("v1.0-synthetic-tiny/sample_annotation.json"));
+}
+
+TEST(GeneratorTest, AKilledGenerationRerunGivesTheUninterruptedDataroot) {
+  const std::string killed = TmpDir("killed"), whole = TmpDir("uninterrupted");
+  ASSERT_OK(GenerateDataset(Tiny(2), whole).status());
+  // Kill -9 a generation once it has written some sweeps, before its tables.
+  const pid_t child = ::fork();
+  if (child == 0) {
+    ::_exit(GenerateDataset(Tiny(2), killed).ok() ? 0 : 1);
+  }
+  const std::string sweeps = killed + "/sweeps/LIDAR_TOP";
+  for (int i = 0; i < 2000; ++i) {
+    std::error_code error;
+    if (std::filesystem::exists(sweeps, error) &&
+        std::distance(std::filesystem::directory_iterator(sweeps, error),
+                      std::filesystem::directory_iterator()) > 20) {
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the generation finished before it was killed";
+  // Killed: no version folder (the tables were staged), so nothing looks complete.
+  EXPECT_FALSE(FileExists(killed + "/v1.0-synthetic-tiny"));
+  // The rerun removes what the dead process left and writes the same dataroot.
+  ASSERT_OK(GenerateDataset(Tiny(2), killed).status());
+  const auto a = Files(whole), b = Files(killed);
+  EXPECT_EQ(a.size(), b.size());
+  for (const auto& [path, bytes] : b) {
+    ASSERT_TRUE(a.count(path)) << path << " was left behind by the killed generation";
+    EXPECT_TRUE(bytes == a.at(path)) << path << " differs";
+  }
 }
 
 TEST(GeneratorTest, MiniPresetHasWindowsInBothSplits) {
