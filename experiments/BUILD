@@ -41,6 +41,7 @@ cc_library(
         "//estimation:track",
         "//learning:learning_config",
         "//third_party:absl",
+        "//third_party:protobuf",
         "//tools/base:cli",
         "//tools/base:parallel",
         "//tools/base:file",

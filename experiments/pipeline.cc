@@ -6,6 +6,7 @@
 #include <map>
 #include <thread>
 
+#include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "datasets/nuscenes/windows.h"
@@ -17,6 +18,7 @@
 #include "estimation/target_points.h"
 #include "estimation/track.h"
 #include "estimation/window_tracks.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "learning/learning_config.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
@@ -24,6 +26,10 @@
 #include "tools/base/parallel.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
+
+ABSL_FLAG(bool, overwrite, false,
+          "Replace a run directory that holds the outputs of another config (without it, that "
+          "is an error).");
 
 namespace bevel::experiments {
 
@@ -173,8 +179,40 @@ absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
                                           const std::string& default_path,
                                           const std::string& out_dir) {
   BEVEL_ASSIGN_OR_RETURN(ExperimentConfig config, LoadExperimentConfig(config_path, default_path));
+  // One process at a time per run directory, for as long as this process runs (the kernel
+  // frees the lock when it exits, however it exits).
+  static std::vector<DirectoryLock>* held = new std::vector<DirectoryLock>();
+  std::string lock_path = out_dir;
+  while (lock_path.size() > 1 && lock_path.back() == '/') lock_path.pop_back();
+  lock_path += ".lock";
+  if (std::none_of(held->begin(), held->end(),
+                   [&](const DirectoryLock& l) { return l.path() == lock_path; })) {
+    BEVEL_ASSIGN_OR_RETURN(DirectoryLock lock, DirectoryLock::Acquire(out_dir));
+    held->push_back(std::move(lock));
+  }
+  BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(out_dir).status());
+  const std::string path = absl::StrCat(out_dir, "/config.textproto");
+  if (FileExists(path)) {
+    // A run directory holds one config's outputs: another config is an error, not a mix.
+    ExperimentConfig before;
+    BEVEL_RETURN_IF_ERROR(LoadTextProto(path, &before));
+    std::string difference;
+    google::protobuf::util::MessageDifferencer differ;
+    differ.ReportDifferencesToString(&difference);
+    if (!differ.Compare(before, config)) {
+      if (!absl::GetFlag(FLAGS_overwrite)) {
+        return absl::FailedPreconditionError(
+            absl::StrCat(out_dir, " holds the outputs of another config (", path,
+                         " differs: ", difference.substr(0, difference.find('\n')),
+                         "); choose another --out, or pass --overwrite to replace that run"));
+      }
+      std::fprintf(stderr, "%s: --overwrite: removing the run made with another config\n",
+                   out_dir.c_str());
+      BEVEL_RETURN_IF_ERROR(RemoveTree(out_dir));
+    }
+  }
   BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));
-  BEVEL_RETURN_IF_ERROR(WriteTextProto(absl::StrCat(out_dir, "/config.textproto"), config));
+  if (!FileExists(path)) BEVEL_RETURN_IF_ERROR(WriteTextProto(path, config));
   return config;
 }
 

@@ -32,7 +32,10 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
 // Fills TransferConfig's defaults (thresholds 2, 5, 10 m) and checks ranges.
 absl::Status ResolveTransferConfig(TransferConfig* config);
 
-// LoadExperimentConfig, then the run directory with the resolved config.textproto in it.
+// LoadExperimentConfig, then the run directory, held by this process (a DirectoryLock: another
+// live process's is an error), with the resolved config.textproto in it. A directory that holds
+// another config's outputs is an error naming the first difference, unless --overwrite, which
+// removes that run first.
 absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
                                           const std::string& default_path,
                                           const std::string& out_dir);

@@ -3,6 +3,8 @@
 // refusing ones made from another config.
 #include <cstdlib>
 
+#include "absl/flags/declare.h"
+#include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
 #include "datasets/nuscenes/windows.h"
@@ -14,10 +16,13 @@
 #include "tools/base/file.h"
 #include "tools/base/status_matchers.h"
 
+ABSL_DECLARE_FLAG(bool, overwrite);
+
 namespace bevel::experiments {
 namespace {
 
 using ::bevel::testing::StatusIs;
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 constexpr char kConfig[] = R"txt(
@@ -89,6 +94,34 @@ TEST(StepsTest, TrainReadsWhatPrepareWrote) {
   later.mutable_train()->set_epochs(config.train().epochs() + 3);
   later.set_bootstrap_resamples(config.bootstrap_resamples() + 100);
   EXPECT_OK(ReadPreparedNormalization(run, later).status());
+}
+
+TEST(StepsTest, ARunDirectoryHoldsOneConfig) {
+  const std::string tmp = std::getenv("TEST_TMPDIR");
+  const std::string path = absl::StrCat(tmp, "/guard.textproto");
+  const std::string text = absl::StrReplaceAll(kConfig, {{"DATAROOT", absl::StrCat(tmp, "/data")}});
+  ASSERT_OK(WriteFileAtomically(path, text));
+  const std::string run = absl::StrCat(tmp, "/guarded");
+  ASSERT_OK(StartRun(path, "", run).status());
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(run, "/checkpoint.pt"), "from the first config"));
+  ASSERT_OK(StartRun(path, "", run).status());  // the same config again: fine
+  // Another config into the same directory: refused, naming the difference; nothing changed.
+  ASSERT_OK(WriteFileAtomically(path, text + "seed: 99\n"));
+  EXPECT_THAT(StartRun(path, "", run),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       AllOf(HasSubstr(run), HasSubstr("seed"), HasSubstr("--overwrite"))));
+  EXPECT_TRUE(FileExists(absl::StrCat(run, "/checkpoint.pt")));
+  // --overwrite replaces that run.
+  absl::SetFlag(&FLAGS_overwrite, true);
+  ASSERT_OK_AND_ASSIGN(const ExperimentConfig second, StartRun(path, "", run));
+  absl::SetFlag(&FLAGS_overwrite, false);
+  EXPECT_EQ(second.seed(), 99u);
+  EXPECT_FALSE(FileExists(absl::StrCat(run, "/checkpoint.pt")));
+  // Another live process holds the directory: refused, naming it.
+  const std::string other = absl::StrCat(tmp, "/held");
+  ASSERT_OK_AND_ASSIGN(DirectoryLock lock, DirectoryLock::Acquire(other));
+  EXPECT_THAT(StartRun(path, "", other),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("in use by process")));
 }
 
 }  // namespace

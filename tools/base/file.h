@@ -52,6 +52,7 @@ class DirectoryLock {
   DirectoryLock(const DirectoryLock&) = delete;
   DirectoryLock& operator=(const DirectoryLock&) = delete;
   ~DirectoryLock();
+  const std::string& path() const { return path_; }  // the lock file
 
  private:
   DirectoryLock(std::string path, int fd) : path_(std::move(path)), fd_(fd) {}
