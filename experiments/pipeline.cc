@@ -86,8 +86,9 @@ absl::Status LoadOverlays(const std::string& path, int depth, ExperimentConfig* 
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path) {
   ExperimentConfig config;
-  BEVEL_RETURN_IF_ERROR(
-      LoadOverlays(path.empty() ? default_path : ResolveUserPath(path), 0, &config));
+  const std::string source = path.empty() ? default_path : ResolveUserPath(path);
+  BEVEL_RETURN_IF_ERROR(LoadOverlays(source, 0, &config));
+  BEVEL_RETURN_IF_ERROR(CheckFinite(config, source));
   DataConfig& data = *config.mutable_data();
   FillScalarDefaults(&data);
   data.set_dataroot(ResolveUserPath(data.dataroot()));

@@ -1,5 +1,6 @@
 #include "learning/checkpoint.h"
 
+#include <cstdio>
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
@@ -32,6 +33,28 @@ absl::StatusOr<CheckpointMeta> MetaOf(const std::string& path,
   return meta;
 }
 
+// FNV-1a over the meta text and every parameter and buffer (name, then raw bytes): a corrupted
+// tensor in a checkpoint is an error at load, not a model that quietly predicts NaN.
+std::string ContentChecksum(const std::string& meta_text, TemporalVelocityPredictor& model) {
+  uint64_t h = 1469598103934665603ull;
+  auto mix = [&h](const void* data, size_t bytes) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  };
+  mix(meta_text.data(), meta_text.size());
+  auto tensors = [&](const auto& named) {
+    for (const auto& item : named) {
+      mix(item.key().data(), item.key().size());
+      const torch::Tensor t = item.value().detach().to(torch::kCPU).contiguous();
+      mix(t.data_ptr(), t.numel() * t.element_size());
+    }
+  };
+  torch::NoGradGuard no_grad;
+  tensors(model->named_parameters());
+  tensors(model->named_buffers());
+  return absl::StrCat(absl::Hex(h, absl::kZeroPad16));
+}
+
 }  // namespace
 
 absl::Status SaveCheckpoint(const std::string& path, const CheckpointMeta& meta,
@@ -39,7 +62,9 @@ absl::Status SaveCheckpoint(const std::string& path, const CheckpointMeta& meta,
   std::ostringstream bytes;
   try {
     torch::serialize::OutputArchive archive;
-    archive.write("meta", c10::IValue(ToTextProto(meta)));
+    const std::string meta_text = ToTextProto(meta);
+    archive.write("meta", c10::IValue(meta_text));
+    archive.write("checksum", c10::IValue(ContentChecksum(meta_text, model)));
     torch::serialize::OutputArchive weights;
     model->save(weights);
     archive.write("model", weights);
@@ -77,6 +102,22 @@ absl::StatusOr<TemporalVelocityPredictor> LoadCheckpoint(const std::string& path
     torch::serialize::InputArchive weights;
     archive.read("model", weights);
     model->load(weights);
+    c10::IValue stored;
+    if (!archive.try_read("checksum", stored) || !stored.isString()) {
+      std::fprintf(stderr, "%s: written before checkpoints carried a checksum; not verified\n",
+                   path.c_str());
+      return model;
+    }
+    c10::IValue meta_text;
+    archive.read("meta", meta_text);
+    const std::string computed = ContentChecksum(meta_text.toStringRef(), model);
+    if (computed != stored.toStringRef()) {
+      return absl::DataLossError(absl::StrCat(path,
+                                              ": corrupted: the checksum of its meta and "
+                                              "weights is ",
+                                              computed, ", the checkpoint says ",
+                                              stored.toStringRef()));
+    }
     return model;
   } catch (const c10::Error& e) {
     return absl::DataLossError(absl::StrCat(path,

@@ -1,5 +1,6 @@
 #include "learning/learning_config.h"
 
+#include <cmath>
 #include <string>
 
 #include "absl/strings/str_cat.h"
@@ -13,8 +14,8 @@ namespace bevel::learning {
 namespace {
 
 absl::Status Positive(const char* field, double value) {
-  if (!(value > 0)) {
-    return absl::InvalidArgumentError(absl::StrCat(field, " must be > 0, got ", value));
+  if (!(value > 0) || !std::isfinite(value)) {
+    return absl::InvalidArgumentError(absl::StrCat(field, " must be finite and > 0, got ", value));
   }
   return absl::OkStatus();
 }
@@ -87,6 +88,8 @@ absl::Status ResolveTrainConfig(TrainConfig* c) {
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.batch_size", c->batch_size()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.accumulation_steps", c->accumulation_steps()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.learning_rate", c->learning_rate()));
+  // AdamW's step is about learning_rate per parameter: beyond 1 no run converges.
+  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.learning_rate", c->learning_rate(), 0, 1));
   BEVEL_RETURN_IF_ERROR(
       InRange("TrainConfig.min_learning_rate", c->min_learning_rate(), 0, c->learning_rate()));
   BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.weight_decay", c->weight_decay(), 0, 1));

@@ -274,10 +274,17 @@ class TrainingRun {
       }
       (loss / static_cast<double>(group_size)).backward();
       const size_t bs = batch.targets.size(0);
-      loss_sum += loss.item<double>() * bs;
+      const double batch_loss = loss.item<double>();
+      if (!std::isfinite(batch_loss)) {
+        return absl::FailedPreconditionError(absl::StrFormat(
+            "training stopped: epoch %d, batch %d of %d (optimizer step %d): the loss is %g; "
+            "check the inputs, the normalization and TrainConfig.learning_rate",
+            epoch + 1, b + 1, batches_per_epoch_, meta_.optimizer_steps(), batch_loss));
+      }
+      loss_sum += batch_loss * bs;
       seen += bs;
       samples_this_run_ += bs;
-      if (b + 1 == group_begin + group_size) Step();
+      if (b + 1 == group_begin + group_size) BEVEL_RETURN_IF_ERROR(Step(epoch, b));
       if (setup_.show_progress &&
           (std::chrono::duration<double>(Clock::now() - last_print).count() > 2.0 ||
            b + 1 == batches_per_epoch_)) {
@@ -343,8 +350,15 @@ class TrainingRun {
                                          (1.0 + std::cos(M_PI * progress));
   }
 
-  void Step() {
-    torch::nn::utils::clip_grad_norm_(trainable_, tc_.grad_clip_norm());
+  // One optimizer step; refused (nothing is updated) when the gradient is not finite.
+  absl::Status Step(int epoch, size_t batch) {
+    const double norm = torch::nn::utils::clip_grad_norm_(trainable_, tc_.grad_clip_norm());
+    if (!std::isfinite(norm)) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "training stopped: epoch %d, batch %d of %d (optimizer step %d): the gradient norm is "
+          "%g",
+          epoch + 1, batch + 1, batches_per_epoch_, meta_.optimizer_steps() + 1, norm));
+    }
     const double lr = LearningRateAt(meta_.optimizer_steps());
     for (auto& group : optimizer_.param_groups()) {
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
@@ -352,6 +366,7 @@ class TrainingRun {
     optimizer_.step();
     optimizer_.zero_grad();
     meta_.set_optimizer_steps(meta_.optimizer_steps() + 1);
+    return absl::OkStatus();
   }
 
   void PrintProgress(int epoch, size_t batch, size_t seen, double loss) const {

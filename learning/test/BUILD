@@ -3,6 +3,7 @@ cc_test(
     size = "large",
     srcs = ["learning_test.cc"],
     deps = [
+        "//tools/base:file",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:generator",

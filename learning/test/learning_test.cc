@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 
 #include <torch/torch.h>
@@ -27,6 +28,7 @@
 #include "learning/predictor.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
+#include "tools/base/file.h"
 #include "tools/base/status_matchers.h"
 #include "tools/base/textproto.h"
 
@@ -34,6 +36,7 @@ namespace bevel::learning {
 namespace {
 
 using ::bevel::testing::StatusIs;
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 std::string TmpPath(const std::string& name) {
@@ -155,6 +158,32 @@ TEST(ConfigTest, ErrorsNameTheField) {
   lr.set_learning_rate(-1);
   EXPECT_THAT(ResolveTrainConfig(&lr),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("learning_rate")));
+  // Infinity and NaN are outside every domain, not "> 0".
+  for (double bad : {std::numeric_limits<double>::infinity(), std::nan(""), 50.0}) {
+    TrainConfig t;
+    t.set_learning_rate(bad);
+    EXPECT_THAT(ResolveTrainConfig(&t), StatusIs(absl::StatusCode::kInvalidArgument,
+                                                 HasSubstr("TrainConfig.learning_rate")))
+        << bad;
+    TrainConfig clip;
+    clip.set_grad_clip_norm(bad == 50.0 ? -1 : bad);
+    EXPECT_THAT(ResolveTrainConfig(&clip), StatusIs(absl::StatusCode::kInvalidArgument,
+                                                    HasSubstr("TrainConfig.grad_clip_norm")))
+        << bad;
+  }
+  // A grid that would not fit is an error naming the fields and the memory, before any
+  // allocation.
+  InputConfig huge = SmallInput();
+  huge.mutable_bev()->set_extent_m(1e5);
+  huge.mutable_bev()->set_cell_size_m(0.01);
+  EXPECT_THAT(ResolveInputConfig(&huge),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("BevConfig.extent_m / cell_size_m"), HasSubstr("MiB"),
+                             HasSubstr("max_bev_mib"))));
+  InputConfig crop = SmallInput();
+  crop.mutable_crop()->set_size_cells(100000);
+  EXPECT_THAT(ResolveInputConfig(&crop),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("CropConfig.size_cells")));
 }
 
 TEST(BoxFeaturesTest, KnownValues) {
@@ -522,6 +551,22 @@ TEST_F(TinyTest, CheckpointRoundTripGivesBitIdenticalPredictions) {
   }
 }
 
+TEST_F(TinyTest, ANonFiniteLossStopsTrainingNamingTheStep) {
+  const ModelConfig model = SmallModel();
+  Data d = MakeData(model);
+  TrainSetup setup = Setup(d, model, 1, TmpPath("nan.pt"));
+  // Fixed input boxes with one NaN coordinate: the loss of its batch is NaN.
+  std::vector<estimation::Track> tracks;
+  for (size_t i = 0; i < d.train->size(); ++i) tracks.push_back(d.train->window(i).truth);
+  for (auto& track : tracks) track[1].box.h = std::nan("");  // a box feature only
+  setup.train_tracks = &tracks;
+  setup.show_progress = false;
+  EXPECT_THAT(Train(setup, *d.train, nullptr).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       AllOf(HasSubstr("epoch 1, batch 1"), HasSubstr("loss is nan"))));
+  EXPECT_FALSE(FileExists(TmpPath("nan.pt")));  // no checkpoint of a broken run
+}
+
 TEST_F(TinyTest, FrozenSubmodulesDoNotChange) {
   const ModelConfig model = SmallModel();
   Data d = MakeData(model);
@@ -556,6 +601,35 @@ TEST_F(TinyTest, BadCheckpointsAreErrorsNamingTheFile) {
   std::ofstream(TmpPath("garbage.pt")) << "not a checkpoint";
   EXPECT_THAT(Predictor::Load(TmpPath("garbage.pt")).status(),
               StatusIs(absl::StatusCode::kDataLoss, HasSubstr("garbage.pt")));
+
+  // A few bytes changed inside one tensor's data: the file still reads as an archive, and the
+  // checksum catches it.
+  const ModelConfig model = SmallModel();
+  torch::manual_seed(3);
+  TemporalVelocityPredictor net(model, 4, 22);
+  CheckpointMeta meta;
+  *meta.mutable_model() = model;
+  meta.mutable_input()->set_num_frames(4);
+  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  const std::string good = TmpPath("good.pt"), bad = TmpPath("corrupted.pt");
+  ASSERT_OK(SaveCheckpoint(good, meta, net, nullptr));
+  CheckpointMeta read;
+  ASSERT_OK(LoadCheckpoint(good, &read).status());
+  std::string bytes = *ReadFileToString(good);
+  // The largest parameter's first 64 bytes, found in the file (tensors are stored uncompressed).
+  torch::Tensor largest;
+  for (const auto& p : net->named_parameters()) {
+    if (!largest.defined() || p.value().numel() > largest.numel()) largest = p.value();
+  }
+  const torch::Tensor data = largest.detach().contiguous();
+  const std::string pattern(static_cast<const char*>(data.data_ptr()), 64);
+  const size_t at = bytes.find(pattern);
+  ASSERT_NE(at, std::string::npos);
+  for (size_t i = 8; i < 24; ++i) bytes[at + i] = static_cast<char>(~bytes[at + i]);
+  ASSERT_OK(WriteFileAtomically(bad, bytes));
+  EXPECT_THAT(LoadCheckpoint(bad, &read).status(),
+              StatusIs(absl::StatusCode::kDataLoss,
+                       AllOf(HasSubstr("corrupted.pt"), HasSubstr("checksum"))));
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace bevel::bev {
 namespace {
@@ -25,9 +26,26 @@ absl::Status ResolveBevConfig(BevConfig* c) {
   c->set_bin_size_m(c->bin_size_m());
   c->set_num_height_bins(c->num_height_bins());
   c->set_nsweeps(c->nsweeps());
-  if (!(c->cell_size_m() > 0)) return Bad("BevConfig", "cell_size_m", c->cell_size_m());
-  if (!(c->extent_m() >= c->cell_size_m())) return Bad("BevConfig", "extent_m", c->extent_m());
+  c->set_max_bev_mib(c->max_bev_mib());
+  if (!(c->cell_size_m() > 0) || !std::isfinite(c->cell_size_m())) {
+    return Bad("BevConfig", "cell_size_m", c->cell_size_m());
+  }
+  if (!(c->extent_m() >= c->cell_size_m()) || !std::isfinite(c->extent_m())) {
+    return Bad("BevConfig", "extent_m", c->extent_m());
+  }
+  if (!std::isfinite(c->min_z_m())) return Bad("BevConfig", "min_z_m", c->min_z_m());
+  if (!std::isfinite(c->max_z_m())) return Bad("BevConfig", "max_z_m", c->max_z_m());
+  if (!std::isfinite(c->bin_min_z_m())) return Bad("BevConfig", "bin_min_z_m", c->bin_min_z_m());
+  if (c->max_bev_mib() < 1) return Bad("BevConfig", "max_bev_mib", c->max_bev_mib());
   const double cells = c->extent_m() / c->cell_size_m();
+  // Checked before anything is allocated: the grid's memory for one keyframe.
+  const double bev_mib = 4.0 * NumChannels(*c) * cells * cells / (1 << 20);
+  if (bev_mib > c->max_bev_mib() || cells > (1 << 15)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "BevConfig.extent_m / cell_size_m: %g m / %g m is %.0f x %.0f cells of %d channels, "
+        "%.0f MiB per keyframe's BEV; the limit is BevConfig.max_bev_mib = %d MiB",
+        c->extent_m(), c->cell_size_m(), cells, cells, NumChannels(*c), bev_mib, c->max_bev_mib()));
+  }
   if (std::abs(cells - std::round(cells)) > 1e-6) {
     return absl::InvalidArgumentError(absl::StrCat("BevConfig.extent_m: ", c->extent_m(),
                                                    " is not a whole number of ", c->cell_size_m(),
@@ -46,8 +64,15 @@ absl::Status ResolveCropConfig(CropConfig* c) {
   c->set_size_cells(c->size_cells());
   c->set_cell_size_m(c->cell_size_m());
   c->set_nsweeps(c->nsweeps());
-  if (c->size_cells() < 1) return Bad("CropConfig", "size_cells", c->size_cells());
-  if (!(c->cell_size_m() > 0)) return Bad("CropConfig", "cell_size_m", c->cell_size_m());
+  // 1024 cells a side is 16 times the default crop, and 0.1 GiB per crop and frame already.
+  if (c->size_cells() < 1 || c->size_cells() > 1024) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "CropConfig.size_cells: %d must be in [1, 1024] (%.0f MiB per crop of 27 channels)",
+        c->size_cells(), 4.0 * 27 * c->size_cells() * c->size_cells() / (1 << 20)));
+  }
+  if (!(c->cell_size_m() > 0) || !std::isfinite(c->cell_size_m())) {
+    return Bad("CropConfig", "cell_size_m", c->cell_size_m());
+  }
   if (c->nsweeps() < 1) return Bad("CropConfig", "nsweeps", c->nsweeps());
   return absl::OkStatus();
 }

@@ -1,8 +1,7 @@
 #include "tools/base/textproto.h"
 
+#include <cmath>
 #include <memory>
-#include <vector>
-
 #include <vector>
 
 #include "absl/strings/ascii.h"
@@ -129,6 +128,58 @@ absl::Status ParseTextProto(absl::string_view text, absl::string_view source_nam
                                                    " (parsing ", message->GetTypeName(), ")"));
   }
   return absl::OkStatus();
+}
+
+namespace {
+
+// The path (a.b[2].c) of the first float or double field of `m` that is NaN or infinite.
+bool FindNonFinite(const google::protobuf::Message& m, std::string* path) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Reflection* r = m.GetReflection();
+  std::vector<const FieldDescriptor*> fields;
+  r->ListFields(m, &fields);
+  for (const FieldDescriptor* f : fields) {
+    const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
+    for (int i = 0; i < n; ++i) {
+      const std::string here =
+          f->is_repeated() ? absl::StrCat(f->name(), "[", i, "]") : std::string(f->name());
+      double v = 0;
+      switch (f->cpp_type()) {
+        case FieldDescriptor::CPPTYPE_DOUBLE:
+          v = f->is_repeated() ? r->GetRepeatedDouble(m, f, i) : r->GetDouble(m, f);
+          break;
+        case FieldDescriptor::CPPTYPE_FLOAT:
+          v = f->is_repeated() ? r->GetRepeatedFloat(m, f, i) : r->GetFloat(m, f);
+          break;
+        case FieldDescriptor::CPPTYPE_MESSAGE: {
+          const google::protobuf::Message& sub =
+              f->is_repeated() ? r->GetRepeatedMessage(m, f, i) : r->GetMessage(m, f);
+          std::string inner;
+          if (FindNonFinite(sub, &inner)) {
+            *path = absl::StrCat(here, ".", inner);
+            return true;
+          }
+          continue;
+        }
+        default:
+          continue;
+      }
+      if (!std::isfinite(v)) {
+        *path = absl::StrCat(here, " = ", v);
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+absl::Status CheckFinite(const google::protobuf::Message& message, absl::string_view source_name) {
+  std::string path;
+  if (!FindNonFinite(message, &path)) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(source_name, ": ", message.GetTypeName(), ".",
+                                                 path, ": every number must be finite"));
 }
 
 absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message) {

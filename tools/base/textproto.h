@@ -32,6 +32,10 @@ void Overlay(const google::protobuf::Message& overlay, google::protobuf::Message
 // with "path:line:column: message".
 absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message);
 
+// An error naming the first float or double field (nested and repeated ones included) that is
+// NaN or infinite: the text format reads "inf" and "nan", which no config value may be.
+absl::Status CheckFinite(const google::protobuf::Message& message, absl::string_view source_name);
+
 // The text form of `message` with a header that names its schema, as checked-in configs have.
 std::string ToTextProto(const google::protobuf::Message& message);
 

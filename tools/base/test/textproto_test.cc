@@ -68,5 +68,18 @@ TEST(TextprotoTest, WrittenConfigNamesSchemaAndReadsBack) {
   EXPECT_EQ(back.SerializeAsString(), config.SerializeAsString());
 }
 
+TEST(TextProtoTest, CheckFiniteNamesTheFirstNonFiniteField) {
+  test::TestConfig config;
+  ASSERT_OK(ParseTextProto("inner { cell_size_m: inf }", "c.textproto", &config));
+  EXPECT_THAT(CheckFinite(config, "c.textproto"),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("c.textproto"), HasSubstr("inner.cell_size_m = inf"))));
+  ASSERT_OK(ParseTextProto("inner { cell_size_m: nan }", "d.textproto", &config));
+  EXPECT_THAT(CheckFinite(config, "d.textproto"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("inner.cell_size_m = nan")));
+  ASSERT_OK(ParseTextProto("inner { cell_size_m: 0.5 }", "e.textproto", &config));
+  EXPECT_OK(CheckFinite(config, "e.textproto"));
+}
+
 }  // namespace
 }  // namespace bevel
