@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <filesystem>
 
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/labels.h"
@@ -35,12 +36,12 @@ std::vector<int32_t> FirstKeyframes(const NuScenes& nusc, int n) {
   return samples;
 }
 
-absl::StatusOr<ExportSummary> ExportForPython(const NuScenes& nusc, const ExportOptions& options,
-                                              const std::string& out_dir,
-                                              const std::function<void(int, int)>& progress) {
-  if (options.nsweeps < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("nsweeps: ", options.nsweeps, " < 1"));
-  }
+namespace {
+
+// Writes every file into `out_dir`, which the caller puts in place.
+absl::StatusOr<ExportSummary> WriteExport(const NuScenes& nusc, const ExportOptions& options,
+                                          const std::string& out_dir,
+                                          const std::function<void(int, int)>& progress) {
   BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(out_dir, "/multisweep")));
   ExportSummary summary;
 
@@ -90,6 +91,37 @@ absl::StatusOr<ExportSummary> ExportForPython(const NuScenes& nusc, const Export
     if (progress) progress(static_cast<int>(i + 1), static_cast<int>(samples.size()));
   }
   BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(out_dir, "/visibility.csv"), visibility));
+  return summary;
+}
+
+}  // namespace
+
+absl::StatusOr<ExportSummary> ExportForPython(const NuScenes& nusc, const ExportOptions& options,
+                                              const std::string& out_dir,
+                                              const std::function<void(int, int)>& progress) {
+  if (options.nsweeps < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("nsweeps: ", options.nsweeps, " < 1"));
+  }
+  // The directory is replaced whole: refuse one that holds anything but an earlier export.
+  if (FileExists(out_dir) && !FileExists(absl::StrCat(out_dir, "/velocities.csv"))) {
+    std::error_code error;
+    if (!std::filesystem::is_empty(out_dir, error)) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(out_dir,
+                       " exists and is not an earlier export (no velocities.csv); "
+                       "choose a new or empty directory"));
+    }
+  }
+  BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(out_dir).status());
+  // All or nothing: written into a staging sibling that replaces out_dir only when complete.
+  BEVEL_ASSIGN_OR_RETURN(const std::string staged, MakeStagingDirectory(out_dir));
+  absl::StatusOr<ExportSummary> summary = WriteExport(nusc, options, staged, progress);
+  if (summary.ok()) {
+    absl::Status placed = ReplaceDirectory(staged, out_dir);
+    if (placed.ok()) return summary;
+    summary = placed;
+  }
+  RemoveTree(staged).IgnoreError();
   return summary;
 }
 

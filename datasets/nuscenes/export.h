@@ -35,7 +35,9 @@ struct ExportSummary {
 // Keyframes ordered by (scene name, timestamp); the first `n` (all when n exceeds them).
 std::vector<int32_t> FirstKeyframes(const NuScenes& nusc, int n);
 
-// Writes the files above into `out_dir` (created if needed), each atomically.
+// Writes the files above into `out_dir`, all or nothing: into a staging sibling that replaces
+// `out_dir` whole when every file is written. A failed or killed export leaves `out_dir` as it
+// was. `out_dir` must be new, empty or an earlier export.
 absl::StatusOr<ExportSummary> ExportForPython(
     const NuScenes& nusc, const ExportOptions& options, const std::string& out_dir,
     const std::function<void(int done, int total)>& progress = nullptr);

@@ -470,6 +470,7 @@ absl::Status NuScenesLoader::Run() {
       return absl::NotFoundError(
           absl::StrCat(path, ": table ", table, " is missing (a v1.0 dataroot has all 13)"));
     }
+    BEVEL_RETURN_IF_ERROR(CheckRegularFile(path));
   }
   std::vector<absl::Status> status(tasks.size());
   std::vector<double> seconds(tasks.size());

@@ -1,6 +1,7 @@
 #include "datasets/nuscenes/point_cloud.h"
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
@@ -22,6 +23,10 @@ absl::StatusOr<PointCloud> ReadPcdBin(const std::string& path) {
                      " bytes): truncated or not a nuScenes .pcd.bin"));
   }
   const std::size_t count = bytes.size() / kPointBytes;
+  if (count == 0) {
+    // The devkit reads it as a sweep with no points; say so rather than pass it silently.
+    std::fprintf(stderr, "warning: %s: 0 bytes, read as a sweep with no points\n", path.c_str());
+  }
   PointCloud cloud;
   cloud.xyzi.resize(count * PointCloud::kStride);
   const char* src = bytes.data();

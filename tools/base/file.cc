@@ -35,7 +35,23 @@ absl::Status ErrnoStatus(int error, absl::string_view what, absl::string_view pa
 
 }  // namespace
 
+absl::Status CheckRegularFile(const std::string& path) {
+  struct stat st;
+  if (::stat(path.c_str(), &st) != 0) return ErrnoStatus(errno, "stat", path);
+  if (S_ISREG(st.st_mode)) return absl::OkStatus();
+  const char* kind = S_ISFIFO(st.st_mode)   ? "a FIFO"
+                     : S_ISDIR(st.st_mode)  ? "a directory"
+                     : S_ISSOCK(st.st_mode) ? "a socket"
+                     : S_ISCHR(st.st_mode)  ? "a character device"
+                                            : "not a plain file";
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ": is ", kind, ", not a regular file; bevel reads files whole"));
+}
+
 absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
+  // Before open: opening a FIFO for reading would wait for a writer forever.
+  absl::Status regular = CheckRegularFile(path);
+  if (!regular.ok()) return regular;
   int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return ErrnoStatus(errno, "open", path);
   struct stat st;

@@ -11,7 +11,12 @@
 
 namespace bevel {
 
-// The whole file. kNotFound if it does not exist, kPermissionDenied or kInternal otherwise.
+// OK for a regular file (following links); kNotFound when absent; kInvalidArgument naming
+// what it is instead (a FIFO, which a read would wait on forever, a directory, a device).
+absl::Status CheckRegularFile(const std::string& path);
+
+// The whole file. kNotFound if it does not exist, kInvalidArgument if it is not a regular
+// file, kPermissionDenied or kInternal otherwise.
 absl::StatusOr<std::string> ReadFileToString(const std::string& path);
 
 // Writes `contents` to a temporary file beside `path`, flushes it to disk and renames it over

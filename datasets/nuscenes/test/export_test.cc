@@ -1,7 +1,12 @@
 #include "datasets/nuscenes/export.h"
 
+#include <unistd.h>
+
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <map>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -18,6 +23,8 @@
 namespace bevel::nuscenes {
 namespace {
 
+using ::bevel::testing::StatusIs;
+using ::testing::HasSubstr;
 using testing::kVersion;
 using testing::SmallDataset;
 
@@ -110,6 +117,44 @@ TEST(ExportTest, WritesWhatTheDevkitWouldCompute) {
     visible += visibility[r][2] == "1";
   }
   EXPECT_GT(visible, 0);  // the car ahead is in CAM_FRONT
+}
+
+std::map<std::string, std::string> Snapshot(const std::string& root) {
+  std::map<std::string, std::string> out;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) out[entry.path().string()] = *ReadFileToString(entry.path());
+  }
+  return out;
+}
+
+TEST(ExportTest, AFailedExportLeavesThePreviousOneExactly) {
+  SmallDataset data(6, 2, 5.0);
+  data.AddCar({115, 202, 0.8}, {8, 1});
+  const std::string root = data.Write(TestDir() + "/failing");
+  ASSERT_OK_AND_ASSIGN(auto nusc, NuScenes::Load(root, kVersion));
+  const std::string out = TestDir() + "/failing_export";
+  ExportOptions options;
+  options.samples = 4;
+  ASSERT_OK(ExportForPython(*nusc, options, out).status());
+  const auto before = Snapshot(out);
+  ASSERT_GT(before.size(), 4u);
+  // A keyframe's point file goes missing: the export fails naming it, after velocities.csv
+  // would have been written, and the earlier export is exactly as it was.
+  const int32_t sample = FirstKeyframes(*nusc, 1)[0];
+  const int32_t sd = nusc->SampleDataOf(sample, "LIDAR_TOP");
+  const std::string missing = nusc->PathOf(nusc->sample_data()[sd]);
+  ASSERT_EQ(std::remove(missing.c_str()), 0);
+  const auto failed = ExportForPython(*nusc, options, out);
+  ASSERT_FALSE(failed.ok());
+  EXPECT_NE(failed.status().message().find(missing), std::string::npos) << failed.status();
+  EXPECT_EQ(Snapshot(out), before);
+  EXPECT_FALSE(FileExists(out + ".partial." + std::to_string(::getpid())));
+  // A directory that is not an export is never replaced.
+  const std::string other = TestDir() + "/not_an_export";
+  ASSERT_OK(WriteFileAtomically(other + "/notes.txt", "mine"));
+  EXPECT_THAT(ExportForPython(*nusc, options, other).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("not an earlier export")));
+  EXPECT_TRUE(FileExists(other + "/notes.txt"));
 }
 
 TEST(ExportTest, KeyframesOrderedBySceneNameThenTime) {

@@ -17,6 +17,7 @@ namespace {
 
 using ::bevel::testing::IsOkAndHolds;
 using ::bevel::testing::StatusIs;
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 std::string TempDir() { return std::getenv("TEST_TMPDIR"); }
@@ -123,6 +124,17 @@ TEST(FileTest, DirectoryLockRefusesALiveHolderAndTakesOverADeadOne) {
   EXPECT_OK(DirectoryLock::Acquire(dir).status());
   ::close(ready[0]);
   ::close(ready[1]);
+}
+
+TEST(FileTest, AFifoIsRefusedInsteadOfWaitedOn) {
+  const std::string fifo = TempDir() + "/table.json";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+  EXPECT_THAT(ReadFileToString(fifo), StatusIs(absl::StatusCode::kInvalidArgument,
+                                               AllOf(HasSubstr(fifo), HasSubstr("a FIFO"))));
+  EXPECT_THAT(CheckRegularFile(TempDir()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("a directory")));
+  EXPECT_THAT(CheckRegularFile(TempDir() + "/absent"),
+              StatusIs(absl::StatusCode::kNotFound, HasSubstr("absent")));
 }
 
 }  // namespace
