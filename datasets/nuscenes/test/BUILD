@@ -1,6 +1,10 @@
 cc_library(
     name = "small_dataset",
     testonly = True,
+    visibility = [
+        "//datasets:__subpackages__",
+        "//tests/catalogue:__pkg__",
+    ],
     srcs = ["small_dataset.cc"],
     hdrs = ["small_dataset.h"],
     deps = [

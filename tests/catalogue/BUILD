@@ -1,0 +1,26 @@
+# The catalogue of bad inputs and faults (issue 16): one test case per bad input, with its
+# expected error and a check that nothing was left behind. It may use every layer.
+cc_test(
+    name = "bad_inputs_test",
+    size = "large",
+    srcs = ["bad_inputs_test.cc"],
+    deps = [
+        "//datasets/nuscenes:export",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:results",
+        "//datasets/nuscenes/test:small_dataset",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//experiments:pipeline",
+        "//learning:checkpoint",
+        "//learning:learning_config",
+        "//learning:model",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//third_party:libtorch",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:status_matchers",
+    ],
+)

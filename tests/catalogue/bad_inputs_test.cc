@@ -1,0 +1,565 @@
+// The catalogue of bad inputs and faults: each case is one bad input or fault as a user would
+// meet it, with the error it must give (the status code, and the file, record and field its
+// message names) and a check that it left nothing behind (the case's directory is exactly as it
+// was, or holds exactly the previous outputs). The documented warnings, where the devkit accepts
+// an input, are cases too: they must succeed and say so.
+#include <signal.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_replace.h"
+#include "datasets/nuscenes/export.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/results.h"
+#include "datasets/nuscenes/test/small_dataset.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "experiments/pipeline.h"
+#include "gtest/gtest.h"
+#include "learning/checkpoint.h"
+#include "learning/learning_config.h"
+#include "learning/model.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/status_matchers.h"
+
+namespace bevel {
+namespace {
+
+namespace fs = std::filesystem;
+using nuscenes::testing::kVersion;
+using nuscenes::testing::SmallDataset;
+
+std::string Tmp() { return std::getenv("TEST_TMPDIR"); }
+
+// Every regular file under `root` with its bytes.
+std::map<std::string, std::string> Snapshot(const std::string& root) {
+  std::map<std::string, std::string> out;
+  std::error_code error;
+  if (!fs::exists(root, error)) return out;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) {
+      out[fs::relative(entry.path(), root).string()] = *ReadFileToString(entry.path().string());
+    }
+  }
+  return out;
+}
+
+struct Case {
+  std::string category;
+  std::string name;
+  // The step under test, run in the case's directory `dir`.
+  std::function<absl::Status(const std::string& dir)> run;
+  absl::StatusCode code;           // kOk: a documented warning, or an accepted input
+  std::vector<std::string> named;  // what the message must name (file, record, field)
+  // Makes the bad input in `dir` before the step; the step must then leave `dir` exactly as
+  // this made it. Without it the step's own checks say what must be left.
+  std::function<void(const std::string& dir)> prepare = nullptr;
+};
+
+// A copy of the small dataroot for one case.
+std::string Dataroot(const std::string& dir) {
+  static const std::string* source = [] {
+    SmallDataset data(6, 2, 5.0);
+    data.AddCar({115, 202, 0.8}, {8, 1});
+    data.AddCar({120, 195, 0.8}, {3, 0}, {2});
+    return new std::string(data.Write(Tmp() + "/source_dataroot"));
+  }();
+  fs::copy(*source, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+  return dir;
+}
+std::string Table(const std::string& dir, const std::string& table) {
+  return absl::StrCat(dir, "/", kVersion, "/", table, ".json");
+}
+// Replaces the first `from` in a table with `to` (which must be there).
+void Corrupt(const std::string& dir, const std::string& table, const std::string& from,
+             const std::string& to) {
+  std::string text = *ReadFileToString(Table(dir, table));
+  const size_t at = text.find(from);
+  ASSERT_NE(at, std::string::npos) << from << " not in " << table;
+  text.replace(at, from.size(), to);
+  ASSERT_OK(WriteFileAtomically(Table(dir, table), text));
+}
+absl::Status Load(const std::string& dir) {
+  return nuscenes::NuScenes::Load(dir, kVersion).status();
+}
+// The first token of a table, as written.
+std::string FirstToken(const std::string& dir, const std::string& table, const std::string& key) {
+  const std::string text = *ReadFileToString(Table(dir, table));
+  const size_t at = text.find("\"" + key + "\":\"") + key.size() + 4;
+  return text.substr(at, text.find('"', at) - at);
+}
+
+// Tables: one case per way a nuScenes table can be wrong.
+std::vector<Case> TableCases() {
+  auto table = [](std::string name, std::function<void(const std::string&)> corrupt,
+                  absl::StatusCode code, std::vector<std::string> named) {
+    return Case{
+        "tables", std::move(name), Load, code, std::move(named), [corrupt](const std::string& dir) {
+          Dataroot(dir);
+          corrupt(dir);
+        }};
+  };
+  using C = absl::StatusCode;
+  return {
+      table("a missing table", [](auto& d) { fs::remove(Table(d, "category")); }, C::kNotFound,
+            {"category.json", "missing"}),
+      table("a table that is a FIFO",
+            [](auto& d) {
+              fs::remove(Table(d, "log"));
+              ::mkfifo(Table(d, "log").c_str(), 0644);
+            },
+            C::kInvalidArgument, {"log.json", "FIFO"}),
+      table("a truncated table",
+            [](auto& d) {
+              const std::string t = *ReadFileToString(Table(d, "sample"));
+              ASSERT_OK(WriteFileAtomically(Table(d, "sample"), t.substr(0, t.size() / 2)));
+            },
+            C::kInvalidArgument, {"sample.json"}),
+      table("a table that is not an array",
+            [](auto& d) { ASSERT_OK(WriteFileAtomically(Table(d, "sensor"), "{\"token\": 1}")); },
+            C::kInvalidArgument, {"sensor.json", "array"}),
+      table("a record without a required field",
+            [](auto& d) { Corrupt(d, "ego_pose", "\"timestamp\":", "\"time\":"); },
+            C::kInvalidArgument, {"ego_pose.json", "record 0", "'timestamp'", "missing"}),
+      table(
+          "a field given twice",
+          [](auto& d) { Corrupt(d, "sample", "\"timestamp\":", "\"timestamp\":1,\"timestamp\":"); },
+          C::kInvalidArgument, {"sample.json", "record 0", "'timestamp'", "twice"}),
+      table("a number where a count is",
+            [](auto& d) {
+              Corrupt(d, "sample_annotation",
+                      "\"num_lidar_pts\":", "\"num_lidar_pts\":\"x\",\"a\":");
+            },
+            C::kInvalidArgument, {"sample_annotation.json", "record 0", "'num_lidar_pts'"}),
+      table(
+          "a rotation of five numbers",
+          [](auto& d) { Corrupt(d, "calibrated_sensor", "\"rotation\":[", "\"rotation\":[0.5,"); },
+          C::kInvalidArgument, {"calibrated_sensor.json", "record 0", "'rotation'"}),
+      table("a number out of a double's range",
+            [](auto& d) { Corrupt(d, "ego_pose", "\"translation\":[", "\"translation\":[1e400,"); },
+            C::kInvalidArgument, {"ego_pose.json"}),
+      table("a link to no record",
+            [](auto& d) {
+              Corrupt(d, "sample_annotation",
+                      "\"sample_token\":\"" + FirstToken(d, "sample_annotation", "sample_token"),
+                      "\"sample_token\":\"" + std::string(32, 'f'));
+            },
+            C::kInvalidArgument,
+            {"sample_annotation.json", "record 0", "'sample_token'",
+             "names no record of sample.json"}),
+      table("an empty required link",
+            [](auto& d) {
+              Corrupt(d, "instance",
+                      "\"category_token\":\"" + FirstToken(d, "instance", "category_token"),
+                      "\"category_token\":\"");
+            },
+            C::kInvalidArgument, {"instance.json", "record 0", "'category_token'", "empty"}),
+      table("a repeated token",
+            [](auto& d) {
+              const std::string sample = FirstToken(d, "sample", "token");
+              std::string s = *ReadFileToString(Table(d, "sample"));
+              const size_t second = s.find("\"token\":\"", s.find("\"token\":\"") + 1) + 9;
+              s.replace(second, 32, sample);
+              ASSERT_OK(WriteFileAtomically(Table(d, "sample"), s));
+            },
+            C::kInvalidArgument, {"sample.json", "repeats record 0"}),
+      table("an empty map table",
+            [](auto& d) { ASSERT_OK(WriteFileAtomically(Table(d, "map"), "[]")); },
+            C::kInvalidArgument, {"map.json", "empty"}),
+      table("a map file that is missing", [](auto& d) { fs::remove_all(d + "/maps"); },
+            C::kNotFound, {"map.json", "record 0", "'filename'"}),
+      table("a camera without intrinsics",
+            [](auto& d) {
+              std::string t = *ReadFileToString(Table(d, "calibrated_sensor"));
+              const size_t at = t.find("\"camera_intrinsic\":[[");
+              t.replace(at, t.find("]]", at) + 2 - at, "\"camera_intrinsic\":[]");
+              ASSERT_OK(WriteFileAtomically(Table(d, "calibrated_sensor"), t));
+            },
+            C::kInvalidArgument, {"calibrated_sensor.json", "'camera_intrinsic'"}),
+      table("a camera image without a width",
+            [](auto& d) { Corrupt(d, "sample_data", "\"width\":1600", "\"width\":0"); },
+            C::kInvalidArgument, {"sample_data.json", "'width'"}),
+  };
+}
+
+// Point files: read through the loader's sweep accumulation path (ReadPcdBin).
+std::vector<Case> PointCases() {
+  auto point = [](std::string name, std::string bytes, absl::StatusCode code,
+                  std::vector<std::string> named, bool directory = false) {
+    return Case{"point files",
+                std::move(name),
+                [](const std::string& dir) {
+                  return nuscenes::ReadPcdBin(dir + "/sweep.pcd.bin").status();
+                },
+                code,
+                std::move(named),
+                [bytes, directory](const std::string& dir) {
+                  const std::string path = dir + "/sweep.pcd.bin";
+                  ASSERT_OK(directory ? MakeDirectories(path) : WriteFileAtomically(path, bytes));
+                }};
+  };
+  auto floats = [](std::vector<float> v) {
+    return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float));
+  };
+  using C = absl::StatusCode;
+  return {
+      point("a truncated point file", std::string(47, '\0'), C::kDataLoss,
+            {"sweep.pcd.bin", "47 bytes", "20-byte points"}),
+      point("a NaN coordinate", floats({1, 2, 3, 4, 0, 1, std::nanf(""), 3, 4, 0}),
+            C::kInvalidArgument, {"sweep.pcd.bin", "point 1", "column y"}),
+      point("an infinite intensity", floats({1, 2, 3, INFINITY, 0}), C::kInvalidArgument,
+            {"sweep.pcd.bin", "point 0", "column intensity"}),
+      point("a point file that is a directory", "", C::kInvalidArgument,
+            {"sweep.pcd.bin", "directory"}, /*directory=*/true),
+      point("an empty point file (the devkit reads no points: a warning)", "", C::kOk, {}),
+      Case{"point files",
+           "a missing point file",
+           [](const std::string& dir) {
+             return nuscenes::ReadPcdBin(dir + "/absent.pcd.bin").status();
+           },
+           C::kNotFound,
+           {"absent.pcd.bin"}},
+  };
+}
+
+const char kBox[] =
+    R"({"sample_token": "S", "translation": [1.5, -2, 0.9], "size": [1.9, 4.6, 1.7],
+        "rotation": [1, 0, 0, 0], "velocity": [3.25, -0.5], "detection_name": "car",
+        "detection_score": 0.8, "attribute_name": "vehicle.moving"})";
+const char kMeta[] =
+    R"({"use_camera": false, "use_lidar": true, "use_radar": false, "use_map": false,
+        "use_external": false})";
+
+// Reads and validates a results file as results_check does: structural errors are the read's
+// status, semantic problems an InvalidArgument listing them.
+absl::Status CheckResults(const std::string& path) {
+  std::vector<std::string> warnings;
+  BEVEL_ASSIGN_OR_RETURN(nuscenes::Results results, nuscenes::ReadResults(path, &warnings));
+  const std::vector<std::string> problems =
+      nuscenes::ValidateResults(results, nullptr, nullptr, &warnings);
+  if (!problems.empty()) return absl::InvalidArgumentError(absl::StrJoin(problems, "; "));
+  for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  return absl::OkStatus();
+}
+
+std::vector<Case> ResultsCases() {
+  auto results = [](std::string name, std::string from, std::string to, absl::StatusCode code,
+                    std::vector<std::string> named) {
+    return Case{"results files",
+                std::move(name),
+                [](const std::string& dir) { return CheckResults(dir + "/detections.json"); },
+                code,
+                std::move(named),
+                [from, to](const std::string& dir) {
+                  std::string box = kBox;
+                  const size_t at = box.find(from);
+                  ASSERT_NE(at, std::string::npos) << from;
+                  box.replace(at, from.size(), to);
+                  ASSERT_OK(WriteFileAtomically(
+                      dir + "/detections.json",
+                      absl::StrCat(R"({"meta": )", kMeta, R"(, "results": {"S": [)", kBox, ", ",
+                                   box, "]}}")));
+                }};
+  };
+  using C = absl::StatusCode;
+  return {
+      results("an unknown class", "\"detection_name\": \"car\"", "\"detection_name\": \"cat\"",
+              C::kInvalidArgument, {"detections.json", "S", "1", "detection_name"}),
+      results("an unknown attribute", "\"vehicle.moving\"", "\"vehicle.flying\"",
+              C::kInvalidArgument, {"detections.json", "S", "1", "attribute_name"}),
+      results("a zero rotation", "[1, 0, 0, 0]", "[0, 0, 0, 0]", C::kInvalidArgument,
+              {"detections.json", "S", "1", "rotation"}),
+      results("a size of zero", "[1.9, 4.6, 1.7]", "[1.9, 0, 1.7]", C::kInvalidArgument,
+              {"detections.json", "S", "1", "size"}),
+      results("a negative size", "[1.9, 4.6, 1.7]", "[-1.9, 4.6, 1.7]", C::kInvalidArgument,
+              {"detections.json", "S", "1", "size"}),
+      results("a velocity beyond a double", "[3.25, -0.5]", "[1e400, -0.5]", C::kInvalidArgument,
+              {"detections.json", "S", "1", "velocity"}),
+      results("an infinite velocity", "[3.25, -0.5]", "[Infinity, -0.5]", C::kInvalidArgument,
+              {"detections.json", "S", "1", "velocity"}),
+      results("a string where a score is", "\"detection_score\": 0.8",
+              "\"detection_score\": \"high\"", C::kInvalidArgument,
+              {"detections.json", "S", "1", "detection_score"}),
+      results("a NaN velocity (the devkit's no-velocity: a warning)", "[3.25, -0.5]", "[NaN, NaN]",
+              C::kOk, {}),
+      Case{"results files",
+           "malformed JSON",
+           [](const std::string& dir) { return CheckResults(dir + "/r.json"); },
+           C::kInvalidArgument,
+           {"r.json"},
+           [](const std::string& dir) {
+             ASSERT_OK(WriteFileAtomically(dir + "/r.json", "{\"meta\": {}, \"res"));
+           }},
+      Case{"results files",
+           "no results section",
+           [](const std::string& dir) { return CheckResults(dir + "/r.json"); },
+           C::kInvalidArgument,
+           {"r.json", "results"},
+           [](const std::string& dir) {
+             ASSERT_OK(
+                 WriteFileAtomically(dir + "/r.json", absl::StrCat("{\"meta\": ", kMeta, "}")));
+           }},
+  };
+}
+
+// Configs: each through the experiment loader and its one resolve step.
+std::vector<Case> ConfigCases() {
+  auto config = [](std::string name, std::string text, absl::StatusCode code,
+                   std::vector<std::string> named) {
+    return Case{
+        "configs",
+        std::move(name),
+        [](const std::string& dir) {
+          return experiments::LoadExperimentConfig(dir + "/c.textproto", "").status();
+        },
+        code,
+        std::move(named),
+        [text](const std::string& dir) {
+          ASSERT_OK(WriteFileAtomically(dir + "/c.textproto",
+                                        absl::StrReplaceAll(text, {{"DATAROOT", dir + "/data"}})));
+        }};
+  };
+  using C = absl::StatusCode;
+  const std::string data = "data { dataroot: \"DATAROOT\" version: \"v1.0-synthetic-tiny\" }\n";
+  return {
+      config("an unknown field", data + "trian { epochs: 2 }", C::kInvalidArgument,
+             {"c.textproto", "2:", "trian"}),
+      config("an infinite learning rate", data + "train { learning_rate: inf }",
+             C::kInvalidArgument, {"c.textproto", "learning_rate"}),
+      config("a NaN noise level", data + "noise { depth_log_std: nan }", C::kInvalidArgument,
+             {"c.textproto", "noise.depth_log_std"}),
+      config("a learning rate beyond 1", data + "train { learning_rate: 50 }", C::kInvalidArgument,
+             {"TrainConfig.learning_rate"}),
+      config("a grid of a billion cells",
+             data + "input { bev { extent_m: 100000 cell_size_m: 0.01 } }", C::kInvalidArgument,
+             {"BevConfig.extent_m / cell_size_m", "MiB", "max_bev_mib"}),
+      config("a crop of 100000 cells", data + "input { crop { size_cells: 100000 } }",
+             C::kInvalidArgument, {"CropConfig.size_cells"}),
+      config("a test split that is also the training split",
+             data + "windows { build_splits: [\"train\", \"val\"] } test_split: \"train\"",
+             C::kInvalidArgument, {"c.textproto", "test_split"}),
+      config("input.num_frames against windows.num_frames",
+             data + "windows { num_frames: 4 } input { num_frames: 5 }", C::kInvalidArgument,
+             {"c.textproto", "input.num_frames", "windows.num_frames"}),
+      config("too few bootstrap resamples", data + "bootstrap_resamples: 10", C::kInvalidArgument,
+             {"c.textproto", "bootstrap_resamples"}),
+      config("a base that names itself", "base: \"c.textproto\"\n" + data, C::kInvalidArgument,
+             {"c.textproto", "base"}),
+  };
+}
+
+// Checkpoints.
+std::vector<Case> CheckpointCases() {
+  using C = absl::StatusCode;
+  return {
+      Case{"checkpoints",
+           "a missing checkpoint",
+           [](const std::string& dir) {
+             learning::CheckpointMeta meta;
+             return learning::LoadCheckpoint(dir + "/none.pt", &meta).status();
+           },
+           C::kNotFound,
+           {"none.pt"}},
+      Case{"checkpoints",
+           "a file that is not a checkpoint",
+           [](const std::string& dir) {
+             learning::CheckpointMeta meta;
+             return learning::LoadCheckpoint(dir + "/junk.pt", &meta).status();
+           },
+           C::kDataLoss,
+           {"junk.pt"},
+           [](const std::string& dir) {
+             ASSERT_OK(WriteFileAtomically(dir + "/junk.pt", "not a checkpoint"));
+           }},
+      Case{"checkpoints",
+           "a truncated checkpoint",
+           [](const std::string& dir) -> absl::Status {
+             learning::ModelConfig model;
+             BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
+             learning::TemporalVelocityPredictor net(model, 4, 22);
+             learning::CheckpointMeta meta;
+             *meta.mutable_model() = model;
+             meta.mutable_input()->set_num_frames(4);
+             BEVEL_RETURN_IF_ERROR(learning::SaveCheckpoint(dir + "/cut.pt", meta, net, nullptr));
+             const std::string bytes = *ReadFileToString(dir + "/cut.pt");
+             BEVEL_RETURN_IF_ERROR(
+                 WriteFileAtomically(dir + "/cut.pt", bytes.substr(0, bytes.size() / 2)));
+             return learning::LoadCheckpoint(dir + "/cut.pt", &meta).status();
+           },
+           C::kDataLoss,
+           {"cut.pt"}},
+  };
+}
+
+// Faults: a killed process, a failed step over earlier outputs, two runs on one directory.
+std::vector<Case> FaultCases() {
+  using C = absl::StatusCode;
+  return {
+      Case{"faults",
+           "kill -9 during generation, then a rerun",
+           [](const std::string& dir) -> absl::Status {
+             synthetic::SyntheticConfig config = *synthetic::PresetConfig("tiny", 7);
+             const pid_t child = ::fork();
+             if (child == 0) ::_exit(synthetic::GenerateDataset(config, dir).ok() ? 0 : 1);
+             // Killed once it has written a few sweeps, before its tables.
+             const std::string sweeps = dir + "/sweeps/LIDAR_TOP";
+             for (int i = 0; i < 4000; ++i) {
+               std::error_code error;
+               if (fs::exists(sweeps, error) && std::distance(fs::directory_iterator(sweeps, error),
+                                                              fs::directory_iterator()) > 5) {
+                 break;
+               }
+               std::this_thread::sleep_for(std::chrono::milliseconds(2));
+             }
+             ::kill(child, SIGKILL);
+             ::waitpid(child, nullptr, 0);
+             if (FileExists(dir + "/v1.0-synthetic-tiny")) {
+               return absl::InternalError("a killed generation left a version folder");
+             }
+             BEVEL_RETURN_IF_ERROR(synthetic::GenerateDataset(config, dir).status());
+             return nuscenes::NuScenes::Load(dir, "v1.0-synthetic-tiny").status();
+           },
+           C::kOk,
+           {}},
+      Case{"faults",
+           "kill -9 during a checkpoint write (a torn .tmp), then a run",
+           [](const std::string& dir) -> absl::Status {
+             const std::string run = dir + "/run";
+             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(run + "/checkpoint.pt", "the last one"));
+             const pid_t child = ::fork();
+             if (child == 0) ::_exit(0);
+             ::waitpid(child, nullptr, 0);
+             const std::string torn = absl::StrCat(run, "/checkpoint.pt.tmp.", child);
+             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(torn, "half"));
+             BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(run).status());
+             if (FileExists(torn)) return absl::InternalError("the torn write is still there");
+             if (*ReadFileToString(run + "/checkpoint.pt") != "the last one") {
+               return absl::InternalError("the checkpoint changed");
+             }
+             return absl::OkStatus();
+           },
+           C::kOk,
+           {}},
+      Case{"faults",
+           "an export whose keyframe file went missing",
+           [](const std::string& dir) -> absl::Status {
+             Dataroot(dir + "/root");
+             BEVEL_ASSIGN_OR_RETURN(auto nusc, nuscenes::NuScenes::Load(dir + "/root", kVersion));
+             nuscenes::ExportOptions options;
+             options.samples = 3;
+             BEVEL_RETURN_IF_ERROR(
+                 nuscenes::ExportForPython(*nusc, options, dir + "/export").status());
+             const auto before = Snapshot(dir + "/export");
+             const int32_t s = nuscenes::FirstKeyframes(*nusc, 1)[0];
+             fs::remove(nusc->PathOf(nusc->sample_data()[nusc->SampleDataOf(s, "LIDAR_TOP")]));
+             const absl::Status failed =
+                 nuscenes::ExportForPython(*nusc, options, dir + "/export").status();
+             if (Snapshot(dir + "/export") != before) {
+               return absl::InternalError("the earlier export changed");
+             }
+             return failed;
+           },
+           C::kNotFound,
+           {".pcd.bin"}},
+      Case{"faults",
+           "two processes on one run directory",
+           [](const std::string& dir) -> absl::Status {
+             // Another process holds the run directory, as a second `train` would find it.
+             int ready[2];
+             if (::pipe(ready) != 0) return absl::InternalError("pipe");
+             const pid_t child = ::fork();
+             if (child == 0) {
+               auto lock = DirectoryLock::Acquire(dir + "/run");
+               const char byte = lock.ok() ? 'y' : 'n';
+               if (::write(ready[1], &byte, 1) != 1) ::_exit(2);
+               ::pause();
+               ::_exit(0);
+             }
+             char byte = 0;
+             const bool held = ::read(ready[0], &byte, 1) == 1 && byte == 'y';
+             const std::string config = dir + "/c.textproto";
+             absl::Status status = WriteFileAtomically(
+                 config, absl::StrCat("data { dataroot: \"", dir,
+                                      "/data\" version: \"v1.0-synthetic-tiny\" }\n"));
+             if (status.ok()) status = experiments::StartRun(config, "", dir + "/run").status();
+             ::kill(child, SIGKILL);
+             ::waitpid(child, nullptr, 0);
+             ::close(ready[0]);
+             ::close(ready[1]);
+             if (!held) return absl::InternalError("the other process did not get the lock");
+             return status;
+           },
+           C::kFailedPrecondition,
+           {"/run", "in use by process"}},
+      Case{"faults",
+           "a run directory made with another config",
+           [](const std::string& dir) -> absl::Status {
+             const std::string a = dir + "/a.textproto", b = dir + "/b.textproto";
+             const std::string base = absl::StrCat("data { dataroot: \"", dir,
+                                                   "/data\" version: \"v1.0-synthetic-tiny\" }\n");
+             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(a, base));
+             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(b, base + "seed: 5\n"));
+             BEVEL_RETURN_IF_ERROR(experiments::StartRun(a, "", dir + "/run").status());
+             const auto before = Snapshot(dir + "/run");
+             const absl::Status mixed = experiments::StartRun(b, "", dir + "/run").status();
+             if (Snapshot(dir + "/run") != before) return absl::InternalError("the run changed");
+             return mixed;
+           },
+           C::kFailedPrecondition,
+           {"/run", "seed", "--overwrite"}},
+  };
+}
+
+TEST(BadInputsCatalogue, EveryCaseGivesItsErrorAndLeavesNothingBehind) {
+  std::vector<Case> cases;
+  for (auto make :
+       {TableCases, PointCases, ResultsCases, ConfigCases, CheckpointCases, FaultCases}) {
+    for (Case& c : make()) cases.push_back(std::move(c));
+  }
+  std::map<std::string, int> per_category;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const Case& c = cases[i];
+    SCOPED_TRACE(absl::StrCat(c.category, ": ", c.name));
+    const std::string dir = absl::StrCat(Tmp(), "/case", i);
+    ASSERT_OK(MakeDirectories(dir));
+    if (c.prepare) c.prepare(dir);
+    const auto prepared = Snapshot(dir);
+    const absl::Status status = c.run(dir);
+    if (c.prepare) {
+      EXPECT_TRUE(Snapshot(dir) == prepared) << "the step changed its directory";
+    }
+    EXPECT_EQ(status.code(), c.code) << status;
+    for (const std::string& n : c.named) {
+      EXPECT_NE(status.message().find(n), absl::string_view::npos)
+          << "the message does not name \"" << n << "\": " << status;
+    }
+    // Nothing left behind: no staging folder, lock or temporary beside or inside the directory.
+    for (const auto& [path, bytes] : Snapshot(dir)) {
+      EXPECT_EQ(path.find(".partial."), std::string::npos) << path;
+      EXPECT_EQ(path.find(".tmp."), std::string::npos) << path;
+    }
+    ++per_category[c.category];
+  }
+  std::string counts;
+  for (const auto& [category, n] : per_category) absl::StrAppend(&counts, category, " ", n, "; ");
+  std::printf("catalogue: %zu cases (%s)\n", cases.size(), counts.c_str());
+  EXPECT_GE(cases.size(), 40u);
+}
+
+}  // namespace
+}  // namespace bevel
