@@ -378,6 +378,17 @@ absl::Status WriteReports(const estimation::Report& report,
                           const ExperimentConfig& config, const std::string& title,
                           const std::string& out_dir, const Json& json_extra,
                           const std::string& markdown_extra) {
+  // Every estimate is finite, or nothing is written: a NaN would print as "nan m/s" in
+  // report.md and windows.csv and pass as a number.
+  for (const estimation::WindowResult& r : results) {
+    for (const auto& [method, v] : r.estimates) {
+      if (!v.allFinite()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(out_dir, ": window ", r.window_id, ", method ", method, ": the estimate (",
+                         v.x(), ", ", v.y(), ") is not finite; no report was written"));
+      }
+    }
+  }
   Json json = estimation::ReportJson(report);
   if (!json_extra.is_null() && !json_extra.is_object()) {
     return absl::InvalidArgumentError("report.json's extra members must be a JSON object");

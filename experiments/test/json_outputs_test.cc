@@ -22,6 +22,7 @@
 namespace bevel::experiments {
 namespace {
 
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
@@ -156,6 +157,16 @@ TEST(JsonOutputsTest, NonFiniteReportStatisticIsAnErrorNotNan) {
   EXPECT_THAT(DumpJson(estimation::ReportJson(report)).status(),
               bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
                                        HasSubstr("/methods/0/by_speed/0/p90_mps")));
+  // A window's NaN estimate: no report, windows.csv included, naming the window and method.
+  auto broken = results;
+  broken[1].estimates["fd"] = Eigen::Vector2d(kNan, 0);
+  const std::string nan_dir = TmpDir("nan_estimate");
+  EXPECT_THAT(
+      WriteReports(estimation::Evaluate(results, {"fd"}), broken, ExperimentConfig(), "t", nan_dir),
+      bevel::testing::StatusIs(
+          absl::StatusCode::kInvalidArgument,
+          AllOf(HasSubstr(absl::StrCat("window ", broken[1].window_id)), HasSubstr("method fd"))));
+  EXPECT_FALSE(FileExists(absl::StrCat(nan_dir, "/windows.csv")));
 }
 
 nuscenes::Results MakeResults() {
