@@ -10,6 +10,7 @@ PACKAGES=(
   libceres-dev libgoogle-glog-dev libgflags-dev
   libtorch-dev libgtest-dev libgmock-dev libbenchmark-dev
   libsimdjson-dev nlohmann-json3-dev libpng-dev libcairo2-dev fonts-dejavu-core libnanoflann-dev
+  clang-14 libclang-rt-14-dev llvm-14
 )
 
 missing=()

@@ -1,0 +1,90 @@
+# libFuzzer targets: each *_fuzzer feeds its input to one reader of bevel's inputs (nuScenes
+# tables, point files, results files, experiment configs) through LLVMFuzzerTestOneInput.
+# Tagged `manual` (so `bazel build //...` and `bazel test //...` skip them) and `fuzz`. Build and
+# run them with tools/run_fuzzers.sh (bazel build --config=fuzz: clang-14, libFuzzer, ASan and
+# UBSan); seed corpora are in corpus/<fuzzer>/, and the reproducer of a finding in bevel's code
+# goes to findings/<fuzzer>-<n>.
+# Built without --config=fuzz, a fuzzer runs the files named on its command line once each
+# (replay_main.cc), e.g. under --config=asan to reproduce a finding with GCC.
+
+cc_library(
+    name = "fuzz_support",
+    srcs = ["fuzz_support.cc"],
+    hdrs = ["fuzz_support.h"],
+    deps = [
+        "//datasets/nuscenes",
+        "//datasets/nuscenes:dataset_builder",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:tables",
+        "//perception/geometry:box",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//tools/base:file",
+    ],
+)
+
+# main() for builds without libFuzzer; empty under --config=fuzz (BEVEL_FUZZ).
+cc_library(
+    name = "replay_main",
+    srcs = ["replay_main.cc"],
+)
+
+FUZZ_TAGS = [
+    "fuzz",
+    "manual",
+]
+
+cc_binary(
+    name = "table_fuzzer",
+    srcs = ["table_fuzzer.cc"],
+    tags = FUZZ_TAGS,
+    deps = [
+        ":fuzz_support",
+        ":replay_main",
+        "//datasets/nuscenes",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:tables",
+        "//third_party:absl",
+    ],
+)
+
+cc_binary(
+    name = "point_cloud_fuzzer",
+    srcs = ["point_cloud_fuzzer.cc"],
+    tags = FUZZ_TAGS,
+    deps = [
+        ":fuzz_support",
+        ":replay_main",
+        "//datasets/nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:sweeps",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_binary(
+    name = "results_fuzzer",
+    srcs = ["results_fuzzer.cc"],
+    tags = FUZZ_TAGS,
+    deps = [
+        ":fuzz_support",
+        ":replay_main",
+        "//datasets/nuscenes",
+        "//datasets/nuscenes:results",
+        "//third_party:absl",
+        "//tools/base:json",
+    ],
+)
+
+cc_binary(
+    name = "config_fuzzer",
+    srcs = ["config_fuzzer.cc"],
+    tags = FUZZ_TAGS,
+    deps = [
+        ":fuzz_support",
+        ":replay_main",
+        "//experiments:pipeline",
+    ],
+)
