@@ -180,17 +180,8 @@ absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
                                           const std::string& default_path,
                                           const std::string& out_dir) {
   BEVEL_ASSIGN_OR_RETURN(ExperimentConfig config, LoadExperimentConfig(config_path, default_path));
-  // One process at a time per run directory, for as long as this process runs (the kernel
-  // frees the lock when it exits, however it exits).
-  static std::vector<DirectoryLock>* held = new std::vector<DirectoryLock>();
-  std::string lock_path = out_dir;
-  while (lock_path.size() > 1 && lock_path.back() == '/') lock_path.pop_back();
-  lock_path += ".lock";
-  if (std::none_of(held->begin(), held->end(),
-                   [&](const DirectoryLock& l) { return l.path() == lock_path; })) {
-    BEVEL_ASSIGN_OR_RETURN(DirectoryLock lock, DirectoryLock::Acquire(out_dir));
-    held->push_back(std::move(lock));
-  }
+  // One process at a time per run directory, for as long as this process runs.
+  BEVEL_RETURN_IF_ERROR(HoldDirectoryForProcess(out_dir));
   BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(out_dir).status());
   const std::string path = absl::StrCat(out_dir, "/config.textproto");
   if (FileExists(path)) {

@@ -12,7 +12,9 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <sstream>
+#include <vector>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
@@ -132,6 +134,16 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
   return absl::OkStatus();
 }
 
+namespace {
+
+// "runs/demo/" and "runs/demo" name one directory; their siblings and locks are named alike.
+std::string WithoutTrailingSlashes(std::string path) {
+  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  return path;
+}
+
+}  // namespace
+
 absl::Status RemoveTree(const std::string& path) {
   std::error_code error;
   std::filesystem::remove_all(path, error);
@@ -140,8 +152,7 @@ absl::Status RemoveTree(const std::string& path) {
 }
 
 absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target) {
-  std::string path = target;
-  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  const std::string path = WithoutTrailingSlashes(target);
   const std::string staged = absl::StrCat(path, ".partial.", ::getpid());
   absl::Status s = RemoveTree(staged);
   if (!s.ok()) return s;
@@ -190,8 +201,7 @@ absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir) {
     ++removed;
     return RemoveTree(path);
   };
-  std::string path = dir;
-  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  const std::string path = WithoutTrailingSlashes(dir);
   const std::filesystem::path self(path);
   const std::string parent = self.has_parent_path() ? self.parent_path().string() : ".";
   const std::string stem = self.filename().string() + ".partial.";
@@ -216,8 +226,7 @@ absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir) {
 }
 
 absl::StatusOr<DirectoryLock> DirectoryLock::Acquire(const std::string& dir) {
-  std::string path = dir;
-  while (path.size() > 1 && path.back() == '/') path.pop_back();
+  const std::string path = WithoutTrailingSlashes(dir);
   const std::string lock = absl::StrCat(path, ".lock");
   const std::filesystem::path lock_path(lock);
   if (lock_path.has_parent_path()) {
@@ -275,5 +284,19 @@ void DirectoryLock::Release() {
 }
 
 DirectoryLock::~DirectoryLock() { Release(); }
+
+absl::Status HoldDirectoryForProcess(const std::string& dir) {
+  static std::mutex mu;
+  static std::vector<DirectoryLock>* held = new std::vector<DirectoryLock>();
+  const std::string lock = WithoutTrailingSlashes(dir) + ".lock";
+  std::lock_guard<std::mutex> guard(mu);
+  for (const DirectoryLock& l : *held) {
+    if (l.path() == lock) return absl::OkStatus();  // this process holds it already
+  }
+  absl::StatusOr<DirectoryLock> acquired = DirectoryLock::Acquire(dir);
+  if (!acquired.ok()) return acquired.status();
+  held->push_back(*std::move(acquired));
+  return absl::OkStatus();
+}
 
 }  // namespace bevel

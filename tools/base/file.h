@@ -66,6 +66,10 @@ class DirectoryLock {
   int fd_ = -1;
 };
 
+// A DirectoryLock on `dir` held until this process exits (the kernel then frees it, however the
+// process ends). Holding it again from the same process is a no-op, not a conflict.
+absl::Status HoldDirectoryForProcess(const std::string& dir);
+
 // Whether process `pid` is alive (on this machine).
 bool ProcessAlive(int pid);
 

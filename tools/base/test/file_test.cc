@@ -137,5 +137,14 @@ TEST(FileTest, AFifoIsRefusedInsteadOfWaitedOn) {
               StatusIs(absl::StatusCode::kNotFound, HasSubstr("absent")));
 }
 
+TEST(FileTest, AProcessHoldsADirectoryUntilItExits) {
+  const std::string dir = TempDir() + "/held_for_process";
+  ASSERT_OK(HoldDirectoryForProcess(dir));
+  ASSERT_OK(HoldDirectoryForProcess(dir + "/"));  // the same directory, held already
+  EXPECT_THAT(DirectoryLock::Acquire(dir),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       HasSubstr("in use by process " + std::to_string(::getpid()))));
+}
+
 }  // namespace
 }  // namespace bevel
