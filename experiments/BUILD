@@ -199,6 +199,7 @@ cc_library(
     srcs = ["detector_transfer.cc"],
     hdrs = ["detector_transfer.h"],
     deps = [
+        "//tools/base:fnv",
         ":model_steps",
         "//estimation:window_tracks",
         ":experiment_proto",

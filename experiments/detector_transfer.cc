@@ -15,6 +15,7 @@
 #include "learning/predictor.h"
 #include "learning/trainer.h"
 #include "tools/base/file.h"
+#include "tools/base/fnv.h"
 #include "tools/base/json.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
@@ -31,9 +32,9 @@ double MeanError(const std::vector<Eigen::Vector2d>& estimates,
 
 bool HeldOut(const std::string& instance_token, const TransferConfig& config) {
   // FNV-1a of the token and the seed: a split by instance that does not depend on order.
-  uint64_t h = 1469598103934665603ull ^ config.split_seed();
-  for (char c : instance_token) h = (h ^ static_cast<unsigned char>(c)) * 1099511628211ull;
-  return (h >> 11) * 0x1.0p-53 < config.holdout_fraction();
+  Fnv1a64 hash(config.split_seed());
+  hash.Mix(instance_token.data(), instance_token.size());
+  return (hash.value() >> 11) * 0x1.0p-53 < config.holdout_fraction();
 }
 
 }  // namespace

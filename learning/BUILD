@@ -83,6 +83,7 @@ cc_library(
     srcs = ["checkpoint.cc"],
     hdrs = ["checkpoint.h"],
     deps = [
+        "//tools/base:fnv",
         ":learning_proto",
         ":model",
         "//third_party:absl",

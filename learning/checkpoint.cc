@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "tools/base/file.h"
+#include "tools/base/fnv.h"
 #include "tools/base/textproto.h"
 
 namespace bevel::learning {
@@ -36,23 +37,19 @@ absl::StatusOr<CheckpointMeta> MetaOf(const std::string& path,
 // FNV-1a over the meta text and every parameter and buffer (name, then raw bytes): a corrupted
 // tensor in a checkpoint is an error at load, not a model that quietly predicts NaN.
 std::string ContentChecksum(const std::string& meta_text, TemporalVelocityPredictor& model) {
-  uint64_t h = 1469598103934665603ull;
-  auto mix = [&h](const void* data, size_t bytes) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ull;
-  };
-  mix(meta_text.data(), meta_text.size());
+  Fnv1a64 hash;
+  hash.Mix(meta_text.data(), meta_text.size());
   auto tensors = [&](const auto& named) {
     for (const auto& item : named) {
-      mix(item.key().data(), item.key().size());
+      hash.Mix(item.key().data(), item.key().size());
       const torch::Tensor t = item.value().detach().to(torch::kCPU).contiguous();
-      mix(t.data_ptr(), t.numel() * t.element_size());
+      hash.Mix(t.data_ptr(), t.numel() * t.element_size());
     }
   };
   torch::NoGradGuard no_grad;
   tensors(model->named_parameters());
   tensors(model->named_buffers());
-  return absl::StrCat(absl::Hex(h, absl::kZeroPad16));
+  return absl::StrCat(absl::Hex(hash.value(), absl::kZeroPad16));
 }
 
 }  // namespace

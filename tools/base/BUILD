@@ -74,6 +74,11 @@ cc_library(
 )
 
 cc_library(
+    name = "fnv",
+    hdrs = ["fnv.h"],
+)
+
+cc_library(
     name = "splitmix",
     hdrs = ["splitmix.h"],
 )
