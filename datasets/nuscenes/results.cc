@@ -208,19 +208,22 @@ class Scanner {
       if (pos_ == text_.size() || text_[pos_] != ':') return Fail(pos_, "expected ':' after a key");
       ++pos_;
       BEVEL_RETURN_IF_ERROR(Value(depth + 1));
-      SkipSpace();
-      if (pos_ < text_.size() && text_[pos_] == ',') {
-        ++pos_;
-        path_.pop_back();
-        continue;
-      }
-      if (pos_ < text_.size() && text_[pos_] == '}') {
-        ++pos_;
-        path_.pop_back();
-        return absl::OkStatus();
-      }
-      return Fail(pos_, "expected ',' or '}' after a value");
+      bool closed = false;
+      BEVEL_RETURN_IF_ERROR(CommaOrClose('}', &closed));
+      path_.pop_back();
+      if (closed) return absl::OkStatus();
     }
+  }
+
+  // After a member or an element: ',' (another follows) or `close`, which ends the container.
+  absl::Status CommaOrClose(char close, bool* closed) {
+    SkipSpace();
+    if (pos_ < text_.size() && (text_[pos_] == ',' || text_[pos_] == close)) {
+      *closed = text_[pos_++] == close;
+      return absl::OkStatus();
+    }
+    return Fail(pos_, close == '}' ? "expected ',' or '}' after a value"
+                                   : "expected ',' or ']' after a value");
   }
 
   absl::Status Array(int depth) {
@@ -233,18 +236,10 @@ class Scanner {
     for (size_t index = 0;; ++index) {
       path_.push_back({absl::string_view(), index, false});
       BEVEL_RETURN_IF_ERROR(Value(depth + 1));
-      SkipSpace();
-      if (pos_ < text_.size() && text_[pos_] == ',') {
-        ++pos_;
-        path_.pop_back();
-        continue;
-      }
-      if (pos_ < text_.size() && text_[pos_] == ']') {
-        ++pos_;
-        path_.pop_back();
-        return absl::OkStatus();
-      }
-      return Fail(pos_, "expected ',' or ']' after a value");
+      bool closed = false;
+      BEVEL_RETURN_IF_ERROR(CommaOrClose(']', &closed));
+      path_.pop_back();
+      if (closed) return absl::OkStatus();
     }
   }
 
