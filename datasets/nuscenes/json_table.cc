@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstddef>
 #include <cstdlib>
 #include <new>
 
@@ -28,20 +29,32 @@ struct ArenaCursor {
   uint64_t arena = 0;
   char* next = nullptr;
   char* end = nullptr;
+  size_t block_bytes = 0;  // of the thread's next block in this arena
 };
+// A thread's first block in an arena is small and each next one twice as large, so that loading
+// a small table does not allocate (and, under sanitizers, poison) 32 MiB.
+constexpr size_t kFirstBlockBytes = size_t{64} << 10;
 thread_local ArenaCursor arena_cursor;
 }  // namespace
 
 StringArena::StringArena() : id_(next_arena_id++) {}
 
+namespace {
+// Large blocks are aligned so that huge pages cover all of them; small ones need no more than
+// malloc's alignment (a 2 MiB alignment would cost a mapping per block).
+std::align_val_t BlockAlignment(size_t bytes) {
+  return std::align_val_t(bytes >= kHugePage ? kHugePage : alignof(std::max_align_t));
+}
+}  // namespace
+
 StringArena::~StringArena() {
-  for (auto& [block, bytes] : blocks_) ::operator delete(block, std::align_val_t(kHugePage));
+  for (auto& [block, bytes] : blocks_) ::operator delete(block, BlockAlignment(bytes));
 }
 
 char* StringArena::NewBlock(size_t bytes) {
-  // Uninitialized and aligned, so that huge pages cover all of it.
-  char* block = static_cast<char*>(::operator new(bytes, std::align_val_t(kHugePage)));
-  AdviseHugePages(block, bytes);
+  // Uninitialized: the strings are copied in.
+  char* block = static_cast<char*>(::operator new(bytes, BlockAlignment(bytes)));
+  if (bytes >= kHugePage) AdviseHugePages(block, bytes);
   std::lock_guard<std::mutex> lock(mu_);
   blocks_.emplace_back(block, bytes);
   return block;
@@ -57,10 +70,12 @@ absl::string_view StringArena::Store(absl::string_view s) {
     std::copy(s.begin(), s.end(), own);
     return absl::string_view(own, s.size());
   }
-  if (cursor.arena != id_ || static_cast<size_t>(cursor.end - cursor.next) < s.size()) {
-    cursor.next = NewBlock(kBlockBytes);
-    cursor.end = cursor.next + kBlockBytes;
-    cursor.arena = id_;
+  if (cursor.arena != id_) cursor = ArenaCursor{id_, nullptr, nullptr, kFirstBlockBytes};
+  if (static_cast<size_t>(cursor.end - cursor.next) < s.size()) {
+    const size_t bytes = std::max(cursor.block_bytes, s.size());
+    cursor.next = NewBlock(bytes);
+    cursor.end = cursor.next + bytes;
+    cursor.block_bytes = std::min(kBlockBytes, 2 * cursor.block_bytes);
   }
   char* dst = cursor.next;
   std::copy(s.begin(), s.end(), dst);
@@ -175,14 +190,15 @@ absl::StatusOr<std::vector<Chunk>> SplitRecords(const std::string& path, int64_t
   const int64_t size = file.size();
   std::vector<Chunk> chunks;
   // The array's brackets: first and last non-space bytes.
-  constexpr int64_t kWindow = 1 << 16;
-  std::string window(kWindow, '\0');
-  const int64_t head = std::min(size, kWindow);
+  // No larger than the file: a small table does not allocate 64 KiB.
+  const int64_t window_bytes = std::min<int64_t>(size, 1 << 16);
+  std::string window(static_cast<size_t>(window_bytes), '\0');
+  const int64_t head = std::min(size, window_bytes);
   BEVEL_RETURN_IF_ERROR(file.ReadAt(path, 0, head, window.data()));
   int64_t open = 0;
   while (open < head && IsSpace(window[open])) ++open;
   if (open >= head || window[open] != '[') return chunks;  // not an array: parse whole
-  const int64_t tail = std::min(size, kWindow);
+  const int64_t tail = std::min(size, window_bytes);
   BEVEL_RETURN_IF_ERROR(file.ReadAt(path, size - tail, tail, window.data()));
   int64_t close = tail - 1;
   while (close >= 0 && IsSpace(window[close])) --close;
@@ -195,7 +211,7 @@ absl::StatusOr<std::vector<Chunk>> SplitRecords(const std::string& path, int64_t
     // The first record boundary at or after begin + target_bytes.
     int64_t at = begin + target_bytes, comma = -1;
     while (comma < 0 && at < close) {
-      const int64_t n = std::min(kWindow, close - at);
+      const int64_t n = std::min(window_bytes, close - at);
       BEVEL_RETURN_IF_ERROR(file.ReadAt(path, at, n, window.data()));
       for (int64_t i = 0; i < n && comma < 0; ++i) {
         if (window[i] != '}') continue;

@@ -25,8 +25,8 @@
 namespace bevel::nuscenes::internal {
 
 // Append-only storage for many short strings (sample_data filenames): each thread fills its
-// own 32 MiB blocks (huge pages where allowed), so that neither a lock nor 4 KiB page faults
-// slow the parse threads down.
+// own blocks, growing to 32 MiB (huge pages where allowed), so that neither a lock nor 4 KiB page
+// faults slow the parse threads down.
 class StringArena {
  public:
   StringArena();
