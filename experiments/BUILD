@@ -137,6 +137,7 @@ cc_binary(
     data = ["configs/demo.textproto"],
     deps = [
         ":pipeline",
+        "//datasets/nuscenes:windows",
         "//estimation:evaluation",
         "//third_party:absl",
         "//tools/base:cli",

@@ -5,6 +5,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/windows.h"
 #include "experiments/pipeline.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
@@ -21,34 +22,38 @@ ABSL_FLAG(std::string, out, "runs/baselines", "Run directory.");
 namespace {
 
 absl::Status Run() {
-  BEVEL_ASSIGN_OR_RETURN(bevel::experiments::ExperimentConfig config,
-                         bevel::experiments::LoadExperimentConfig(
-                             absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
-  if (!absl::GetFlag(FLAGS_dataroot).empty()) {
-    config.mutable_data()->set_dataroot(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)));
-    config.mutable_data()->set_synthetic_preset("");
-  }
-  if (!absl::GetFlag(FLAGS_version).empty()) {
-    config.mutable_data()->set_version(absl::GetFlag(FLAGS_version));
-  }
+  // --dataroot and --version are part of the run's config, recorded and compared as such.
+  auto data_flags = [](bevel::experiments::ExperimentConfig* config) {
+    if (!absl::GetFlag(FLAGS_dataroot).empty()) {
+      config->mutable_data()->set_dataroot(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)));
+      config->mutable_data()->set_synthetic_preset("");
+    }
+    if (!absl::GetFlag(FLAGS_version).empty()) {
+      config->mutable_data()->set_version(absl::GetFlag(FLAGS_version));
+    }
+  };
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteTextProto(absl::StrCat(out, "/config.textproto"), config));
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::experiments::LoadData(config.data()));
-  BEVEL_ASSIGN_OR_RETURN(auto index, bevel::experiments::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(
+      bevel::experiments::OpenedRun run,
+      bevel::experiments::OpenRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto",
+                                  out, data_flags));
+  auto& [config, nusc, index, staged] = run;
+  const std::string& dir = staged.path();  // committed to `out` when the step has succeeded
   const std::string& split = bevel::experiments::FinalSplit(config);
   BEVEL_ASSIGN_OR_RETURN(auto windows,
                          bevel::experiments::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results,
                          bevel::experiments::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split,
+                                                      "'; the windows built:\n",
+                                                      bevel::nuscenes::WindowSummaryText(index)));
   }
   BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
       bevel::experiments::EvaluateMethods(results, bevel::experiments::BaselineNames(config),
                                           config),
-      results, config, absl::StrCat("Baselines on ", config.data().version(), " ", split), out));
+      results, config, absl::StrCat("Baselines on ", config.data().version(), " ", split), dir));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(bevel::experiments::PrintReport(out));
   std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto\n", out.c_str());
   return absl::OkStatus();

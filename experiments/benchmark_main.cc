@@ -163,6 +163,9 @@ absl::Status Run() {
   // Resuming keeps the trained models, which is sound only when everything they depend on is
   // the same; evaluation settings (baselines, bootstrap, transfer) may change, as every method
   // is evaluated again anyway.
+  // One benchmark per directory at a time; what a killed one was writing is removed.
+  BEVEL_RETURN_IF_ERROR(bevel::HoldDirectoryForProcess(out));
+  BEVEL_RETURN_IF_ERROR(bevel::RemoveStaleTemporaries(out).status());
   const std::string config_path = absl::StrCat(out, "/config.textproto");
   const std::string config_text = bevel::ToTextProto(config);
   if (bevel::FileExists(config_path)) {

@@ -38,14 +38,16 @@ absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(
-      ex::ExperimentConfig config,
+      ex::StartedRun run,
       ex::StartRun(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto", out));
+  ex::ExperimentConfig& config = run.config;
+  const std::string& dir = run.dir.path();  // committed to `out` when the demo has succeeded
 
   std::fprintf(stderr, "[1/6 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
   std::fprintf(stderr, "[2/6 %5.0fs] windows\n", elapsed());
-  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, dir));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& split = ex::FinalSplit(config);
   std::fprintf(stderr, "[3/6 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
@@ -53,14 +55,15 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("no windows in split '", split, "' (see ", out, "/windows_summary.txt)"));
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split,
+                                                      "'; the windows built:\n",
+                                                      bevel::nuscenes::WindowSummaryText(index)));
   }
   std::fprintf(stderr, "[4/6 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
-                         ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
+                         ex::TrainModel(*nusc, index, config, dir, absl::GetFlag(FLAGS_resume)));
   std::fprintf(stderr, "[5/6 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
-  const std::string checkpoint = absl::StrCat(out, "/checkpoint.pt");
+  const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
   BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
                          ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
@@ -71,9 +74,9 @@ absl::Status Run() {
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
   BEVEL_RETURN_IF_ERROR(
-      bevel::nuscenes::WriteResults(absl::StrCat(out, "/detections.json"), detections));
+      bevel::nuscenes::WriteResults(absl::StrCat(dir, "/detections.json"), detections));
   BEVEL_ASSIGN_OR_RETURN(auto transfer,
-                         ex::RunTransfer(*nusc, config, model, windows, detections, out));
+                         ex::RunTransfer(*nusc, config, model, windows, detections, dir));
   const auto& last = meta.history(meta.history_size() - 1);
   const bevel::Json extra = {{"training",
                               {{"epochs", meta.epochs_done()},
@@ -86,8 +89,9 @@ absl::Status Run() {
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("bevel demo: ", config.data().version(), " ", split,
                    split == config.eval_split() ? " (also the per-epoch validation split)" : ""),
-      out, extra, ex::TransferMarkdown(transfer)));
-  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
+      dir, extra, ex::TransferMarkdown(transfer)));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
+  BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "

@@ -1,8 +1,12 @@
 // Scores a checkpoint and the baselines on the held-out windows, with the same noisy boxes.
 // With no --config, the experiment config stored in the checkpoint is used.
 //   bazel run //experiments:evaluate -- --checkpoint=runs/demo/checkpoint.pt --out=DIR
+#include <unistd.h>
+
 #include <cstdio>
+#include <cstdlib>
 #include <string>
+#include <utility>
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
@@ -28,14 +32,34 @@ absl::Status Run() {
   if (checkpoint.empty()) return absl::InvalidArgumentError("--checkpoint is required");
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(auto predictor, bevel::learning::Predictor::Load(checkpoint));
+  const auto& meta = predictor->meta();
   std::string config_path = absl::GetFlag(FLAGS_config);
+  std::string stored_config;  // a file outside the run directory, removed once read
   if (config_path.empty()) {
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
-    config_path = absl::StrCat(out, "/checkpoint_config.textproto");
-    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, predictor->meta().run_config()));
+    const char* tmp = std::getenv("TMPDIR");
+    stored_config = absl::StrCat(tmp != nullptr && tmp[0] != '\0' ? tmp : "/tmp",
+                                 "/bevel-checkpoint-config.", ::getpid(), ".textproto");
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(stored_config, meta.run_config()));
+    config_path = stored_config;
   }
-  BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(config_path, "", out));
-  auto& [config, nusc, index] = run;
+  // The model and input config that run are the checkpoint's, whatever --config says: the run
+  // directory records those.
+  auto checkpoint_model = [&](ex::ExperimentConfig* c) {
+    if (bevel::ToTextProto(c->model()) != bevel::ToTextProto(meta.model()) ||
+        bevel::ToTextProto(c->input()) != bevel::ToTextProto(meta.input())) {
+      std::fprintf(stderr,
+                   "%s: its model and input config differ from %s's; evaluating (and "
+                   "recording) the checkpoint's\n",
+                   checkpoint.c_str(), config_path.c_str());
+    }
+    *c->mutable_model() = meta.model();
+    *c->mutable_input() = meta.input();
+  };
+  absl::StatusOr<ex::OpenedRun> opened = ex::OpenRun(config_path, "", out, checkpoint_model);
+  if (!stored_config.empty()) std::remove(stored_config.c_str());
+  BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, std::move(opened));
+  auto& [config, nusc, index, staged] = run;
+  const std::string& dir = staged.path();  // committed to `out` when the step has succeeded
   const std::string& split = ex::FinalSplit(config);
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
@@ -50,9 +74,9 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(), " ", split),
-      out));
-  const auto& meta = predictor->meta();
-  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, out));
+      dir));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf("wrote %s: report.md, report.json, windows.csv, figures/\n", out.c_str());
   return absl::OkStatus();

@@ -176,14 +176,16 @@ absl::Status ResolveTransferConfig(TransferConfig* c) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
-                                          const std::string& default_path,
-                                          const std::string& out_dir) {
+absl::StatusOr<StartedRun> StartRun(const std::string& config_path, const std::string& default_path,
+                                    const std::string& out_dir,
+                                    const std::function<void(ExperimentConfig*)>& adjust) {
   BEVEL_ASSIGN_OR_RETURN(ExperimentConfig config, LoadExperimentConfig(config_path, default_path));
+  if (adjust) adjust(&config);
   // One process at a time per run directory, for as long as this process runs.
   BEVEL_RETURN_IF_ERROR(HoldDirectoryForProcess(out_dir));
   BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(out_dir).status());
   const std::string path = absl::StrCat(out_dir, "/config.textproto");
+  bool replace = false;
   if (FileExists(path)) {
     // A run directory holds one config's outputs: another config is an error, not a mix.
     ExperimentConfig before;
@@ -198,14 +200,19 @@ absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
                          " differs: ", difference.substr(0, difference.find('\n')),
                          "); choose another --out, or pass --overwrite to replace that run"));
       }
-      std::fprintf(stderr, "%s: --overwrite: removing the run made with another config\n",
+      std::fprintf(stderr,
+                   "%s: --overwrite: the run made with another config is replaced when this "
+                   "one succeeds\n",
                    out_dir.c_str());
-      BEVEL_RETURN_IF_ERROR(RemoveTree(out_dir));
+      replace = true;
     }
   }
-  BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));
-  if (!FileExists(path)) BEVEL_RETURN_IF_ERROR(WriteTextProto(path, config));
-  return config;
+  // The step works in a staged copy: its outputs appear together when it commits, and a step
+  // that fails or is killed leaves the run directory as it was.
+  BEVEL_ASSIGN_OR_RETURN(StagedDirectory dir, StagedDirectory::Begin(out_dir, replace));
+  const std::string staged_config = absl::StrCat(dir.path(), "/config.textproto");
+  if (!FileExists(staged_config)) BEVEL_RETURN_IF_ERROR(WriteTextProto(staged_config, config));
+  return StartedRun{std::move(config), std::move(dir)};
 }
 
 absl::Status PrintReport(const std::string& out_dir) {
@@ -275,11 +282,12 @@ absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& n
 }
 
 absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::string& default_path,
-                                  const std::string& out_dir) {
-  OpenedRun run;
-  BEVEL_ASSIGN_OR_RETURN(run.config, StartRun(config_path, default_path, out_dir));
+                                  const std::string& out_dir,
+                                  const std::function<void(ExperimentConfig*)>& adjust) {
+  BEVEL_ASSIGN_OR_RETURN(StartedRun started, StartRun(config_path, default_path, out_dir, adjust));
+  OpenedRun run{std::move(started.config), nullptr, {}, std::move(started.dir)};
   BEVEL_ASSIGN_OR_RETURN(run.nusc, LoadData(run.config.data()));
-  BEVEL_ASSIGN_OR_RETURN(run.index, PrepareWindows(*run.nusc, &run.config, out_dir));
+  BEVEL_ASSIGN_OR_RETURN(run.index, PrepareWindows(*run.nusc, &run.config, run.dir.path()));
   return run;
 }
 

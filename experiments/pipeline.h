@@ -3,6 +3,7 @@
 #ifndef BEVEL_EXPERIMENTS_PIPELINE_H_
 #define BEVEL_EXPERIMENTS_PIPELINE_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -12,6 +13,7 @@
 #include "estimation/evaluation.h"
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
+#include "tools/base/file.h"
 #include "tools/base/json.h"
 
 namespace bevel::experiments {
@@ -32,13 +34,23 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
 // Fills TransferConfig's defaults (thresholds 2, 5, 10 m) and checks ranges.
 absl::Status ResolveTransferConfig(TransferConfig* config);
 
-// LoadExperimentConfig, then the run directory, held by this process (a DirectoryLock: another
-// live process's is an error), with the resolved config.textproto in it. A directory that holds
-// another config's outputs is an error naming the first difference, unless --overwrite, which
-// removes that run first.
-absl::StatusOr<ExperimentConfig> StartRun(const std::string& config_path,
-                                          const std::string& default_path,
-                                          const std::string& out_dir);
+// A step's run directory: the resolved config, and the staged copy of the run directory the
+// step reads and writes in (dir.path(): hard links to the run's files, so earlier steps'
+// outputs are there). The step's outputs appear in the run directory together when it calls
+// dir.Commit(); a step that fails or is killed leaves the run directory exactly as it was.
+struct StartedRun {
+  ExperimentConfig config;
+  StagedDirectory dir;
+};
+
+// LoadExperimentConfig (then `adjust`, for what a step sets itself), then the run directory:
+// held by this process (a DirectoryLock: another live process's is an error), stale staging
+// copies of killed steps removed, and staged with the resolved config.textproto. A directory
+// that holds another config's outputs is an error naming the first difference, unless
+// --overwrite, which stages an empty directory that replaces that run when the step commits.
+absl::StatusOr<StartedRun> StartRun(const std::string& config_path, const std::string& default_path,
+                                    const std::string& out_dir,
+                                    const std::function<void(ExperimentConfig*)>& adjust = nullptr);
 
 // Prints report.md of a run directory up to its config section.
 absl::Status PrintReport(const std::string& out_dir);
@@ -53,16 +65,18 @@ absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& n
                                                      ExperimentConfig* config,
                                                      const std::string& out_dir);
 
-// What the experiment binaries start from: the run directory with its resolved config, the
-// loaded data and the windows.
+// What the experiment binaries start from: the run's resolved config, the loaded data, the
+// windows, and the staged run directory the step writes in and commits.
 struct OpenedRun {
   ExperimentConfig config;
   std::unique_ptr<nuscenes::NuScenes> nusc;
   nuscenes::WindowIndex index;
+  StagedDirectory dir;
 };
-// StartRun, LoadData and PrepareWindows, in that order.
+// StartRun, LoadData and PrepareWindows (into the staged directory), in that order.
 absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::string& default_path,
-                                  const std::string& out_dir);
+                                  const std::string& out_dir,
+                                  const std::function<void(ExperimentConfig*)>& adjust = nullptr);
 
 // The windows of `split` resolved once for the whole run: truth and input tracks (config.noise)
 // that every method of the run is then given.

@@ -26,7 +26,8 @@ absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
                                                         "experiments/configs/demo.textproto", out));
-  auto& [config, nusc, index] = run;
+  auto& [config, nusc, index, staged] = run;
+  const std::string& dir = staged.path();  // committed to `out` when the step has succeeded
   std::printf("%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   BEVEL_ASSIGN_OR_RETURN(
       auto train, bevel::learning::WindowDataset::Build(
@@ -36,7 +37,8 @@ absl::Status Run() {
                       }));
   // The statistics train reads from this directory (the same training noise draw it would use).
   BEVEL_ASSIGN_OR_RETURN(const auto normalization, ex::TrainingNormalization(*train, config));
-  BEVEL_RETURN_IF_ERROR(ex::WriteNormalization(out, normalization, config));
+  BEVEL_RETURN_IF_ERROR(ex::WriteNormalization(dir, normalization, config));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   std::printf(
       "wrote %s: config.textproto, windows.pb, windows_summary.txt, "
       "normalization.textproto (%zu training keyframes, %zu windows)\n",

@@ -22,10 +22,11 @@ absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
                                                         "experiments/configs/demo.textproto", out));
-  auto& [config, nusc, index] = run;
-  BEVEL_ASSIGN_OR_RETURN(auto meta,
-                         ex::TrainModel(*nusc, index, config, out, absl::GetFlag(FLAGS_resume)));
-  BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, out));
+  const std::string& dir = run.dir.path();  // committed to `out` when training has succeeded
+  BEVEL_ASSIGN_OR_RETURN(auto meta, ex::TrainModel(*run.nusc, run.index, run.config, dir,
+                                                   absl::GetFlag(FLAGS_resume)));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, dir));
+  BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   std::printf(
       "trained %d epochs (%lld optimizer steps); wrote %s/checkpoint.pt and "
       "figures/loss.png\n",

@@ -30,13 +30,14 @@ absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
                                                         "experiments/configs/demo.textproto", out));
-  auto& [config, nusc, index] = run;
+  auto& [config, nusc, index, staged] = run;
+  const std::string& dir = staged.path();  // committed to `out` when the step has succeeded
   bevel::nuscenes::Results results;
   if (absl::GetFlag(FLAGS_results).empty()) {
     BEVEL_ASSIGN_OR_RETURN(results, bevel::synthetic::SyntheticDetections(
                                         *nusc, config.transfer().synthetic_detector()));
     BEVEL_RETURN_IF_ERROR(
-        bevel::nuscenes::WriteResults(absl::StrCat(out, "/detections.json"), results));
+        bevel::nuscenes::WriteResults(absl::StrCat(dir, "/detections.json"), results));
   } else {
     BEVEL_ASSIGN_OR_RETURN(results, bevel::nuscenes::ReadResults(
                                         bevel::ResolveUserPath(absl::GetFlag(FLAGS_results))));
@@ -50,11 +51,12 @@ absl::Status Run() {
       const ex::ModelOnWindows model,
       ex::LoadModelOnWindows(*nusc, bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)),
                              windows, ex::Threads(config)));
-  BEVEL_ASSIGN_OR_RETURN(auto rows, ex::RunTransfer(*nusc, config, model, windows, results, out));
+  BEVEL_ASSIGN_OR_RETURN(auto rows, ex::RunTransfer(*nusc, config, model, windows, results, dir));
   const std::string md = ex::TransferMarkdown(rows);
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(out, "/report.md"), md));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(dir, "/report.md"), md));
   BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(
-      absl::StrCat(out, "/report.json"), bevel::Json{{"transfer", ex::TransferJson(rows)}}));
+      absl::StrCat(dir, "/report.json"), bevel::Json{{"transfer", ex::TransferJson(rows)}}));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   std::printf("%s\nwrote %s: report.md, report.json, refined_results.json\n", md.c_str(),
               out.c_str());
   return absl::OkStatus();

@@ -278,7 +278,7 @@ absl::Status RecordReader::ReadToken(simdjson::ondemand::value value, absl::stri
 absl::Status RecordReader::ReadString(simdjson::ondemand::value value, absl::string_view field,
                                       std::string* out) {
   std::string_view text;
-  if (value.is_null()) {
+  if (IsNull(value)) {
     out->clear();
     return absl::OkStatus();
   }

@@ -96,6 +96,13 @@ absl::Status JsonError(const std::string& path, simdjson::error_code error,
 
 absl::Status LoadPadded(const std::string& path, simdjson::padded_string* json);
 
+// True only for a JSON null. simdjson's is_null() is an error for a value that merely starts
+// with 'n' (`nope`), and converting that error to bool throws.
+inline bool IsNull(simdjson::ondemand::value& value) {
+  bool null = false;
+  return !value.is_null().get(null) && null;
+}
+
 // True when nothing but whitespace follows the top-level array.
 inline bool parser_at_end(simdjson::ondemand::document& doc) {
   const char* location = nullptr;

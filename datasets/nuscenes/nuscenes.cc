@@ -263,7 +263,7 @@ absl::Status ReadField(const schema::Field<R>& f, value v, RecordReader& r, R& r
     case Kind::kFilename:
       return r.ReadStringView(v, f.name, ctx.strings, &(record.*f.view));
     case Kind::kOptionalInt32:
-      if (v.is_null()) return absl::OkStatus();
+      if (internal::IsNull(v)) return absl::OkStatus();
       return r.ReadInt32(v, f.name, &(record.*f.i32));
     case Kind::kInt32:
       return r.ReadInt32(v, f.name, &(record.*f.i32));

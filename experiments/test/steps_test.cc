@@ -102,8 +102,18 @@ TEST(StepsTest, ARunDirectoryHoldsOneConfig) {
   const std::string text = absl::StrReplaceAll(kConfig, {{"DATAROOT", absl::StrCat(tmp, "/data")}});
   ASSERT_OK(WriteFileAtomically(path, text));
   const std::string run = absl::StrCat(tmp, "/guarded");
-  ASSERT_OK(StartRun(path, "", run).status());
-  ASSERT_OK(WriteFileAtomically(absl::StrCat(run, "/checkpoint.pt"), "from the first config"));
+  {
+    // A step that stops before committing leaves no run directory.
+    ASSERT_OK(StartRun(path, "", run).status());
+    EXPECT_FALSE(FileExists(run));
+  }
+  {
+    ASSERT_OK_AND_ASSIGN(StartedRun first, StartRun(path, "", run));
+    ASSERT_OK(WriteFileAtomically(absl::StrCat(first.dir.path(), "/checkpoint.pt"),
+                                  "from the first config"));
+    ASSERT_OK(first.dir.Commit());
+  }
+  EXPECT_TRUE(FileExists(absl::StrCat(run, "/config.textproto")));
   ASSERT_OK(StartRun(path, "", run).status());  // the same config again: fine
   // Another config into the same directory: refused, naming the difference; nothing changed.
   ASSERT_OK(WriteFileAtomically(path, text + "seed: 99\n"));
@@ -111,11 +121,14 @@ TEST(StepsTest, ARunDirectoryHoldsOneConfig) {
               StatusIs(absl::StatusCode::kFailedPrecondition,
                        AllOf(HasSubstr(run), HasSubstr("seed"), HasSubstr("--overwrite"))));
   EXPECT_TRUE(FileExists(absl::StrCat(run, "/checkpoint.pt")));
-  // --overwrite replaces that run.
+  // --overwrite replaces that run, but only when the new step commits.
   absl::SetFlag(&FLAGS_overwrite, true);
-  ASSERT_OK_AND_ASSIGN(const ExperimentConfig second, StartRun(path, "", run));
+  ASSERT_OK_AND_ASSIGN(StartedRun second, StartRun(path, "", run));
   absl::SetFlag(&FLAGS_overwrite, false);
-  EXPECT_EQ(second.seed(), 99u);
+  EXPECT_EQ(second.config.seed(), 99u);
+  EXPECT_TRUE(FileExists(absl::StrCat(run, "/checkpoint.pt")));
+  EXPECT_FALSE(FileExists(absl::StrCat(second.dir.path(), "/checkpoint.pt")));
+  ASSERT_OK(second.dir.Commit());
   EXPECT_FALSE(FileExists(absl::StrCat(run, "/checkpoint.pt")));
   // Another live process holds the directory: refused, naming it.
   const std::string other = absl::StrCat(tmp, "/held");

@@ -1,5 +1,21 @@
 # The catalogue of bad inputs and faults (issue 16): one test case per bad input, with its
 # expected error and a check that nothing was left behind. It may use every layer.
+cc_library(
+    name = "catalogue",
+    testonly = True,
+    srcs = ["catalogue.cc"],
+    hdrs = ["catalogue.h"],
+    deps = [
+        "//datasets/nuscenes/test:small_dataset",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//third_party:absl",
+        "//third_party:gtest",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+    ],
+)
+
 cc_test(
     name = "bad_inputs_test",
     size = "large",
@@ -12,6 +28,8 @@ cc_test(
         "//datasets/nuscenes/test:small_dataset",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
+        "//estimation:evaluation",
+        "//estimation:track",
         "//experiments:pipeline",
         "//learning:checkpoint",
         "//learning:learning_config",
@@ -22,5 +40,6 @@ cc_test(
         "//tools/base:file",
         "//tools/base:status_macros",
         "//tools/base:status_matchers",
+        ":catalogue",
     ],
 )

@@ -28,60 +28,24 @@
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "estimation/evaluation.h"
+#include "estimation/track.h"
 #include "experiments/pipeline.h"
 #include "gtest/gtest.h"
 #include "learning/checkpoint.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
+#include "tests/catalogue/catalogue.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/status_matchers.h"
 
-namespace bevel {
+namespace bevel::catalogue {
 namespace {
 
 namespace fs = std::filesystem;
 using nuscenes::testing::kVersion;
-using nuscenes::testing::SmallDataset;
 
-std::string Tmp() { return std::getenv("TEST_TMPDIR"); }
-
-// Every regular file under `root` with its bytes.
-std::map<std::string, std::string> Snapshot(const std::string& root) {
-  std::map<std::string, std::string> out;
-  std::error_code error;
-  if (!fs::exists(root, error)) return out;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file()) {
-      out[fs::relative(entry.path(), root).string()] = *ReadFileToString(entry.path().string());
-    }
-  }
-  return out;
-}
-
-struct Case {
-  std::string category;
-  std::string name;
-  // The step under test, run in the case's directory `dir`.
-  std::function<absl::Status(const std::string& dir)> run;
-  absl::StatusCode code;           // kOk: a documented warning, or an accepted input
-  std::vector<std::string> named;  // what the message must name (file, record, field)
-  // Makes the bad input in `dir` before the step; the step must then leave `dir` exactly as
-  // this made it. Without it the step's own checks say what must be left.
-  std::function<void(const std::string& dir)> prepare = nullptr;
-};
-
-// A copy of the small dataroot for one case.
-std::string Dataroot(const std::string& dir) {
-  static const std::string* source = [] {
-    SmallDataset data(6, 2, 5.0);
-    data.AddCar({115, 202, 0.8}, {8, 1});
-    data.AddCar({120, 195, 0.8}, {3, 0}, {2});
-    return new std::string(data.Write(Tmp() + "/source_dataroot"));
-  }();
-  fs::copy(*source, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
-  return dir;
-}
 std::string Table(const std::string& dir, const std::string& table) {
   return absl::StrCat(dir, "/", kVersion, "/", table, ".json");
 }
@@ -110,7 +74,7 @@ std::vector<Case> TableCases() {
                   absl::StatusCode code, std::vector<std::string> named) {
     return Case{
         "tables", std::move(name), Load, code, std::move(named), [corrupt](const std::string& dir) {
-          Dataroot(dir);
+          SmallDataroot(dir);
           corrupt(dir);
         }};
   };
@@ -140,6 +104,9 @@ std::vector<Case> TableCases() {
           "a field given twice",
           [](auto& d) { Corrupt(d, "sample", "\"timestamp\":", "\"timestamp\":1,\"timestamp\":"); },
           C::kInvalidArgument, {"sample.json", "record 0", "'timestamp'", "twice"}),
+      table("a value that only starts like null",
+            [](auto& d) { Corrupt(d, "log", "\"vehicle\":\"", "\"vehicle\":n\""); },
+            C::kInvalidArgument, {"log.json", "record 0", "'vehicle'", "not a string"}),
       table("a number where a count is",
             [](auto& d) {
               Corrupt(d, "sample_annotation",
@@ -406,6 +373,73 @@ std::vector<Case> CheckpointCases() {
   };
 }
 
+// `n` windows of a made-up evaluation (fd off by 1 + i/10 m/s, kalman_rts by 0.25 m/s).
+std::vector<estimation::WindowResult> MadeUpResults(int n) {
+  std::vector<estimation::WindowResult> results(n);
+  for (int i = 0; i < n; ++i) {
+    estimation::WindowResult& r = results[i];
+    r.window_id = i;
+    r.instance_token = absl::StrCat("inst", i / 2);
+    r.sample_tokens = {"a", "b", "c", "d"};
+    for (int k = 0; k < 4; ++k) {
+      estimation::TrackFrame f;
+      f.timestamp_us = 1'000'000 + 500'000 * k;
+      f.box = {5.0 + (i % 40) + 1.5 * k, 0, 0.8, 4.6, 1.95, 1.73, 0};
+      r.truth.push_back(f);
+    }
+    r.noisy = r.truth;
+    r.label = {3, 0};
+    r.estimates["fd"] = {3 + 1.0 + 0.1 * (i % 10), 0};
+    r.estimates["kalman_rts"] = {3, 0.25};
+  }
+  return results;
+}
+
+// The reports of `results` written into a started run's staged directory.
+absl::Status WriteMadeUpReports(const experiments::StartedRun& run,
+                                const std::vector<estimation::WindowResult>& results) {
+  estimation::EvaluateOptions options;
+  options.bootstrap.resamples = 50;
+  const estimation::Report report = estimation::Evaluate(results, {"fd", "kalman_rts"}, options);
+  return experiments::WriteReports(report, results, run.config, "made up", run.dir.path());
+}
+
+// A config of the run directory cases (no step here reads its data).
+absl::StatusOr<std::string> RunConfig(const std::string& dir) {
+  const std::string path = dir + "/c.textproto";
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(
+      path,
+      absl::StrCat("data { dataroot: \"", dir, "/data\" version: \"v1.0-synthetic-tiny\" }\n")));
+  return path;
+}
+
+// Forks `work` and SIGKILLs it once `ready` holds (polled every 0.2 ms, for at most 60 s).
+// An error when the child ended on its own first: the fault did not happen.
+absl::Status KillWhen(const std::function<void()>& work, const std::function<bool(pid_t)>& ready) {
+  const pid_t child = ::fork();
+  if (child == 0) {
+    work();
+    ::_exit(0);
+  }
+  bool seen = false;
+  for (int i = 0; i < 300000 && !seen; ++i) {
+    seen = ready(child);
+    if (!seen) {
+      int status = 0;
+      if (::waitpid(child, &status, WNOHANG) == child) {
+        return absl::InternalError("the child finished before the fault could be injected");
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+  }
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  if (!seen) return absl::DeadlineExceededError("the moment to kill never came");
+  if (!WIFSIGNALED(status)) return absl::InternalError("the child was not killed");
+  return absl::OkStatus();
+}
+
 // Faults: a killed process, a failed step over earlier outputs, two runs on one directory.
 std::vector<Case> FaultCases() {
   using C = absl::StatusCode;
@@ -458,7 +492,7 @@ std::vector<Case> FaultCases() {
       Case{"faults",
            "an export whose keyframe file went missing",
            [](const std::string& dir) -> absl::Status {
-             Dataroot(dir + "/root");
+             SmallDataroot(dir + "/root");
              BEVEL_ASSIGN_OR_RETURN(auto nusc, nuscenes::NuScenes::Load(dir + "/root", kVersion));
              nuscenes::ExportOptions options;
              options.samples = 3;
@@ -514,7 +548,10 @@ std::vector<Case> FaultCases() {
                                                    "/data\" version: \"v1.0-synthetic-tiny\" }\n");
              BEVEL_RETURN_IF_ERROR(WriteFileAtomically(a, base));
              BEVEL_RETURN_IF_ERROR(WriteFileAtomically(b, base + "seed: 5\n"));
-             BEVEL_RETURN_IF_ERROR(experiments::StartRun(a, "", dir + "/run").status());
+             {
+               BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(a, "", dir + "/run"));
+               BEVEL_RETURN_IF_ERROR(first.dir.Commit());
+             }
              const auto before = Snapshot(dir + "/run");
              const absl::Status mixed = experiments::StartRun(b, "", dir + "/run").status();
              if (Snapshot(dir + "/run") != before) return absl::InternalError("the run changed");
@@ -522,6 +559,96 @@ std::vector<Case> FaultCases() {
            },
            C::kFailedPrecondition,
            {"/run", "seed", "--overwrite"}},
+      Case{"faults",
+           "kill -9 during a report write, then a rerun",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_ASSIGN_OR_RETURN(const std::string config, RunConfig(dir));
+             const std::string run = dir + "/run";
+             {
+               BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(config, "", run));
+               BEVEL_RETURN_IF_ERROR(WriteMadeUpReports(first, MadeUpResults(6)));
+               BEVEL_RETURN_IF_ERROR(first.dir.Commit());
+             }
+             const auto before = Snapshot(run);
+             // The step writes the reports of 20000 windows until it is killed between
+             // report.json and the files after it.
+             BEVEL_RETURN_IF_ERROR(KillWhen(
+                 [&] {
+                   auto again = experiments::StartRun(config, "", run);
+                   const auto results = MadeUpResults(20000);
+                   while (again.ok() && WriteMadeUpReports(*again, results).ok()) {
+                   }
+                 },
+                 [&](pid_t child) {
+                   // Written anew: no longer the hard link to the committed report.json.
+                   struct stat staged, committed;
+                   return ::stat(absl::StrCat(run, ".partial.", child, "/report.json").c_str(),
+                                 &staged) == 0 &&
+                          ::stat((run + "/report.json").c_str(), &committed) == 0 &&
+                          staged.st_ino != committed.st_ino;
+                 }));
+             if (Snapshot(run) != before) return absl::InternalError("the run changed");
+             // The next step removes what the killed one left, and finds the earlier reports.
+             BEVEL_ASSIGN_OR_RETURN(auto rerun, experiments::StartRun(config, "", run));
+             if (*ReadFileToString(rerun.dir.path() + "/report.md") != before.at("report.md")) {
+               return absl::InternalError("the rerun does not see the earlier report");
+             }
+             return absl::OkStatus();
+           },
+           C::kOk,
+           {}},
+      Case{"faults",
+           "a NaN estimate: no report written over the earlier one",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_ASSIGN_OR_RETURN(const std::string config, RunConfig(dir));
+             const std::string run = dir + "/run";
+             {
+               BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(config, "", run));
+               BEVEL_RETURN_IF_ERROR(WriteMadeUpReports(first, MadeUpResults(6)));
+               BEVEL_RETURN_IF_ERROR(first.dir.Commit());
+             }
+             const auto before = Snapshot(run);
+             absl::Status failed;
+             {
+               BEVEL_ASSIGN_OR_RETURN(auto second, experiments::StartRun(config, "", run));
+               auto results = MadeUpResults(6);
+               results[3].estimates["fd"].y() = std::nan("");
+               failed = WriteMadeUpReports(second, results);
+             }  // not committed
+             if (Snapshot(run) != before) return absl::InternalError("the run changed");
+             return failed;
+           },
+           C::kInvalidArgument,
+           {"/run", "window 3", "method fd", "not finite"}},
+      Case{"faults",
+           "kill -9 during an export, then a rerun",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_ASSIGN_OR_RETURN(
+                 auto nusc, nuscenes::NuScenes::Load(TinySynthetic(), "v1.0-synthetic-tiny"));
+             const std::string out = dir + "/export";
+             nuscenes::ExportOptions few;
+             few.samples = 2;
+             BEVEL_RETURN_IF_ERROR(nuscenes::ExportForPython(*nusc, few, out).status());
+             const auto before = Snapshot(out);
+             nuscenes::ExportOptions all;
+             all.samples = 1000;
+             // Killed once it has written some of its files.
+             BEVEL_RETURN_IF_ERROR(
+                 KillWhen([&] { (void)nuscenes::ExportForPython(*nusc, all, out); },
+                          [&](pid_t child) {
+                            return Snapshot(absl::StrCat(out, ".partial.", child)).size() >= 3;
+                          }));
+             if (Snapshot(out) != before) return absl::InternalError("the earlier export changed");
+             // The rerun removes the killed export's staging folder and puts a whole one in place.
+             BEVEL_ASSIGN_OR_RETURN(auto summary, nuscenes::ExportForPython(*nusc, all, out));
+             if (summary.samples != 16) {
+               return absl::InternalError(absl::StrCat("the rerun exported ", summary.samples,
+                                                       " samples, not the tiny preset's 16"));
+             }
+             return absl::OkStatus();
+           },
+           C::kOk,
+           {}},
   };
 }
 
@@ -531,35 +658,9 @@ TEST(BadInputsCatalogue, EveryCaseGivesItsErrorAndLeavesNothingBehind) {
        {TableCases, PointCases, ResultsCases, ConfigCases, CheckpointCases, FaultCases}) {
     for (Case& c : make()) cases.push_back(std::move(c));
   }
-  std::map<std::string, int> per_category;
-  for (size_t i = 0; i < cases.size(); ++i) {
-    const Case& c = cases[i];
-    SCOPED_TRACE(absl::StrCat(c.category, ": ", c.name));
-    const std::string dir = absl::StrCat(Tmp(), "/case", i);
-    ASSERT_OK(MakeDirectories(dir));
-    if (c.prepare) c.prepare(dir);
-    const auto prepared = Snapshot(dir);
-    const absl::Status status = c.run(dir);
-    if (c.prepare) {
-      EXPECT_TRUE(Snapshot(dir) == prepared) << "the step changed its directory";
-    }
-    EXPECT_EQ(status.code(), c.code) << status;
-    for (const std::string& n : c.named) {
-      EXPECT_NE(status.message().find(n), absl::string_view::npos)
-          << "the message does not name \"" << n << "\": " << status;
-    }
-    // Nothing left behind: no staging folder, lock or temporary beside or inside the directory.
-    for (const auto& [path, bytes] : Snapshot(dir)) {
-      EXPECT_EQ(path.find(".partial."), std::string::npos) << path;
-      EXPECT_EQ(path.find(".tmp."), std::string::npos) << path;
-    }
-    ++per_category[c.category];
-  }
-  std::string counts;
-  for (const auto& [category, n] : per_category) absl::StrAppend(&counts, category, " ", n, "; ");
-  std::printf("catalogue: %zu cases (%s)\n", cases.size(), counts.c_str());
+  RunCases(cases, "case");
   EXPECT_GE(cases.size(), 40u);
 }
 
 }  // namespace
-}  // namespace bevel
+}  // namespace bevel::catalogue

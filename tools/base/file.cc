@@ -14,6 +14,7 @@
 #include <fstream>
 #include <mutex>
 #include <sstream>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/ascii.h"
@@ -173,6 +174,71 @@ absl::Status ReplaceDirectory(const std::string& staged, const std::string& targ
     return ErrnoStatus(errno, absl::StrCat("swap ", staged, " into place as"), target);
   }
   return RemoveTree(staged);
+}
+
+absl::StatusOr<StagedDirectory> StagedDirectory::Begin(const std::string& dir, bool empty) {
+  const std::string target = WithoutTrailingSlashes(dir);
+  absl::StatusOr<std::string> staged = MakeStagingDirectory(target);
+  if (!staged.ok()) return staged.status();
+  StagedDirectory out(target, *staged);  // removes the staging copy on any error below
+  if (empty || !FileExists(target)) return out;
+  namespace fs = std::filesystem;
+  std::error_code error;
+  const fs::path root(target);
+  for (fs::recursive_directory_iterator it(root, error), end; !error && it != end;
+       it.increment(error)) {
+    const fs::path to = fs::path(*staged) / fs::relative(it->path(), root);
+    const fs::file_status status = it->symlink_status(error);
+    if (error) break;
+    if (fs::is_symlink(status)) {
+      fs::copy_symlink(it->path(), to, error);
+    } else if (fs::is_directory(status)) {
+      fs::create_directory(to, error);
+    } else if (fs::is_regular_file(status)) {
+      fs::create_hard_link(it->path(), to, error);
+    } else {
+      return absl::FailedPreconditionError(absl::StrCat(
+          it->path().string(), ": not a regular file, directory or link; cannot stage ", target));
+    }
+    if (error) {
+      return absl::InternalError(absl::StrCat("staging ", target, ": cannot link ",
+                                              it->path().string(), ": ", error.message()));
+    }
+  }
+  if (error) {
+    return absl::InternalError(absl::StrCat("staging ", target, ": ", error.message()));
+  }
+  return out;
+}
+
+StagedDirectory::StagedDirectory(StagedDirectory&& other) noexcept
+    : target_(std::move(other.target_)), staged_(std::exchange(other.staged_, "")) {}
+
+StagedDirectory& StagedDirectory::operator=(StagedDirectory&& other) noexcept {
+  if (this != &other) {
+    Discard();
+    target_ = std::move(other.target_);
+    staged_ = std::exchange(other.staged_, "");
+  }
+  return *this;
+}
+
+StagedDirectory::~StagedDirectory() { Discard(); }
+
+void StagedDirectory::Discard() {
+  if (staged_.empty()) return;
+  std::error_code ignored;  // best effort: a leftover is stale once this process is gone
+  std::filesystem::remove_all(staged_, ignored);
+  staged_.clear();
+}
+
+absl::Status StagedDirectory::Commit() {
+  if (staged_.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat(target_, ": committed already"));
+  }
+  absl::Status s = ReplaceDirectory(staged_, target_);
+  if (s.ok()) staged_.clear();
+  return s;
 }
 
 namespace {

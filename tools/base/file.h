@@ -41,6 +41,35 @@ absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target);
 // one, never a mix. Both must be on one filesystem (siblings are).
 absl::Status ReplaceDirectory(const std::string& staged, const std::string& target);
 
+// A directory that one step updates all or nothing. Begin() makes the staging sibling
+// <dir>.partial.<pid> holding hard links to every file of `dir` (no copies: every writer here
+// replaces a file by renaming a new one over it and never writes into one, so a committed file
+// is never changed through its link); the step reads and writes in path(); Commit() swaps it in
+// place of `dir` (ReplaceDirectory). Until then `dir` is exactly as it was, whatever happens to
+// the step: an error or an exception removes the staging copy (the destructor), a kill leaves
+// it for RemoveStaleTemporaries. Begin(dir, /*empty=*/true) stages an empty directory, which
+// replaces `dir` whole on Commit.
+class StagedDirectory {
+ public:
+  static absl::StatusOr<StagedDirectory> Begin(const std::string& dir, bool empty = false);
+  StagedDirectory(StagedDirectory&& other) noexcept;
+  StagedDirectory& operator=(StagedDirectory&& other) noexcept;
+  StagedDirectory(const StagedDirectory&) = delete;
+  StagedDirectory& operator=(const StagedDirectory&) = delete;
+  ~StagedDirectory();
+
+  const std::string& path() const { return staged_; }    // where the step writes
+  const std::string& target() const { return target_; }  // what Commit replaces
+  absl::Status Commit();
+
+ private:
+  StagedDirectory(std::string target, std::string staged)
+      : target_(std::move(target)), staged_(std::move(staged)) {}
+  void Discard();
+  std::string target_;
+  std::string staged_;  // empty once committed or moved from
+};
+
 // Removes what a killed process of this kind left beside or inside `dir`: siblings
 // <dir>.partial.<pid> and files <name>.tmp.<pid> directly in `dir` whose process is gone.
 // Returns how many it removed; a live process's are left alone.

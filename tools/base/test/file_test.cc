@@ -74,6 +74,65 @@ TEST(FileTest, ReplaceDirectoryPutsAStagedTreeInPlaceWhole) {
   EXPECT_OK(RemoveTree(target));  // already gone: not an error
 }
 
+TEST(FileTest, AStagedDirectoryChangesNothingUntilCommitted) {
+  const std::string run = TempDir() + "/staged_run";
+  ASSERT_OK(WriteFileAtomically(run + "/config.textproto", "seed: 1"));
+  ASSERT_OK(WriteFileAtomically(run + "/figures/loss.png", "png"));
+  ASSERT_OK(WriteFileAtomically(run + "/report.md", "old report"));
+  {
+    ASSERT_OK_AND_ASSIGN(StagedDirectory staged, StagedDirectory::Begin(run));
+    EXPECT_EQ(staged.path(), run + ".partial." + std::to_string(::getpid()));
+    // The step sees the earlier outputs, and its writes do not reach the run through the links.
+    EXPECT_THAT(ReadFileToString(staged.path() + "/figures/loss.png"),
+                IsOkAndHolds(std::string("png")));
+    ASSERT_OK(WriteFileAtomically(staged.path() + "/report.md", "new report"));
+    ASSERT_OK(WriteFileAtomically(staged.path() + "/windows.csv", "a,b"));
+    EXPECT_THAT(ReadFileToString(run + "/report.md"), IsOkAndHolds(std::string("old report")));
+    EXPECT_FALSE(FileExists(run + "/windows.csv"));
+  }  // a step that fails: never committed
+  EXPECT_FALSE(FileExists(run + ".partial." + std::to_string(::getpid())));
+  EXPECT_THAT(ReadFileToString(run + "/report.md"), IsOkAndHolds(std::string("old report")));
+  EXPECT_FALSE(FileExists(run + "/windows.csv"));
+
+  ASSERT_OK_AND_ASSIGN(StagedDirectory staged, StagedDirectory::Begin(run));
+  ASSERT_OK(WriteFileAtomically(staged.path() + "/report.md", "new report"));
+  ASSERT_OK(staged.Commit());
+  EXPECT_THAT(ReadFileToString(run + "/report.md"), IsOkAndHolds(std::string("new report")));
+  EXPECT_THAT(ReadFileToString(run + "/config.textproto"), IsOkAndHolds(std::string("seed: 1")));
+  EXPECT_THAT(ReadFileToString(run + "/figures/loss.png"), IsOkAndHolds(std::string("png")));
+  EXPECT_FALSE(FileExists(staged.path()));
+  EXPECT_THAT(staged.Commit(),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("already")));
+
+  // Empty: the committed directory is exactly what the step wrote.
+  ASSERT_OK_AND_ASSIGN(StagedDirectory fresh, StagedDirectory::Begin(run, /*empty=*/true));
+  ASSERT_OK(WriteFileAtomically(fresh.path() + "/config.textproto", "seed: 2"));
+  ASSERT_OK(fresh.Commit());
+  EXPECT_FALSE(FileExists(run + "/report.md"));
+  EXPECT_THAT(ReadFileToString(run + "/config.textproto"), IsOkAndHolds(std::string("seed: 2")));
+}
+
+TEST(FileTest, AKilledStepLeavesTheDirectoryAsItWasAndItsStagingIsRemovedLater) {
+  const std::string run = TempDir() + "/killed_run";
+  ASSERT_OK(WriteFileAtomically(run + "/report.md", "old report"));
+  const pid_t child = ::fork();
+  if (child == 0) {
+    auto staged = StagedDirectory::Begin(run);
+    if (!staged.ok() || !WriteFileAtomically(staged->path() + "/report.md", "half").ok()) {
+      ::_exit(1);
+    }
+    ::kill(::getpid(), SIGKILL);  // no destructor runs
+  }
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  const std::string left = run + ".partial." + std::to_string(child);
+  EXPECT_TRUE(FileExists(left + "/report.md"));
+  EXPECT_THAT(ReadFileToString(run + "/report.md"), IsOkAndHolds(std::string("old report")));
+  EXPECT_THAT(RemoveStaleTemporaries(run), IsOkAndHolds(1));
+  EXPECT_FALSE(FileExists(left));
+}
+
 TEST(FileTest, StaleTemporariesOfDeadProcessesAreRemovedLiveOnesKept) {
   const std::string dir = TempDir() + "/out";
   ASSERT_OK(MakeDirectories(dir));

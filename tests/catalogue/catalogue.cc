@@ -1,0 +1,88 @@
+#include "tests/catalogue/catalogue.h"
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/test/small_dataset.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "gtest/gtest.h"
+#include "tools/base/file.h"
+#include "tools/base/status_matchers.h"
+
+namespace bevel::catalogue {
+
+namespace fs = std::filesystem;
+
+std::string Tmp() { return std::getenv("TEST_TMPDIR"); }
+
+std::map<std::string, std::string> Snapshot(const std::string& root) {
+  std::map<std::string, std::string> out;
+  std::error_code error;
+  if (!fs::exists(root, error)) return out;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) {
+      out[fs::relative(entry.path(), root).string()] = *ReadFileToString(entry.path().string());
+    }
+  }
+  return out;
+}
+
+std::map<std::string, int> RunCases(const std::vector<Case>& cases, const std::string& prefix) {
+  std::map<std::string, int> per_category;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const Case& c = cases[i];
+    SCOPED_TRACE(absl::StrCat(c.category, ": ", c.name));
+    const std::string dir = absl::StrCat(Tmp(), "/", prefix, i);
+    EXPECT_OK(MakeDirectories(dir));
+    if (c.prepare) c.prepare(dir);
+    const auto prepared = Snapshot(dir);
+    const absl::Status status = c.run(dir);
+    if (c.prepare) {
+      EXPECT_TRUE(Snapshot(dir) == prepared) << "the step changed its directory";
+    }
+    EXPECT_EQ(status.code(), c.code) << status;
+    for (const std::string& n : c.named) {
+      EXPECT_NE(status.message().find(n), absl::string_view::npos)
+          << "the message does not name \"" << n << "\": " << status;
+    }
+    // Nothing left behind: no staging folder or temporary beside or inside the directory.
+    for (const auto& [path, bytes] : Snapshot(dir)) {
+      EXPECT_EQ(path.find(".partial."), std::string::npos) << path;
+      EXPECT_EQ(path.find(".tmp."), std::string::npos) << path;
+    }
+    ++per_category[c.category];
+  }
+  std::string counts;
+  for (const auto& [category, n] : per_category) absl::StrAppend(&counts, category, " ", n, "; ");
+  std::printf("catalogue: %zu cases (%s)\n", cases.size(), counts.c_str());
+  return per_category;
+}
+
+std::string SmallDataroot(const std::string& dir) {
+  static const std::string* source = [] {
+    nuscenes::testing::SmallDataset data(6, 2, 5.0);
+    data.AddCar({115, 202, 0.8}, {8, 1});
+    data.AddCar({120, 195, 0.8}, {3, 0}, {2});
+    return new std::string(data.Write(Tmp() + "/source_dataroot"));
+  }();
+  fs::copy(*source, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+  return dir;
+}
+
+const std::string& TinySynthetic() {
+  static const std::string* root = [] {
+    const std::string dir = Tmp() + "/tiny_synthetic";
+    absl::StatusOr<synthetic::SyntheticConfig> config = synthetic::PresetConfig("tiny", 7);
+    if (!config.ok() || !synthetic::GenerateDataset(*config, dir).ok()) {
+      std::fprintf(stderr, "catalogue: cannot generate the tiny synthetic dataset\n");
+      std::abort();
+    }
+    return new std::string(dir);
+  }();
+  return *root;
+}
+
+}  // namespace bevel::catalogue

@@ -1,0 +1,47 @@
+// What the catalogue tests share: a case (one bad input or fault, the error it must give and
+// what it must leave), the runner that checks each in a directory of its own, and the inputs
+// the cases start from.
+#ifndef BEVEL_TESTS_CATALOGUE_CATALOGUE_H_
+#define BEVEL_TESTS_CATALOGUE_CATALOGUE_H_
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+
+namespace bevel::catalogue {
+
+// $TEST_TMPDIR.
+std::string Tmp();
+
+// Every regular file under `root` with its bytes (empty when `root` does not exist).
+std::map<std::string, std::string> Snapshot(const std::string& root);
+
+struct Case {
+  std::string category;
+  std::string name;
+  // The step under test, run in the case's directory `dir`.
+  std::function<absl::Status(const std::string& dir)> run;
+  absl::StatusCode code;           // kOk: a documented warning, or an accepted input
+  std::vector<std::string> named;  // what the message must name (file, record, field)
+  // Makes the bad input in `dir` before the step; the step must then leave `dir` exactly as
+  // this made it. Without it the step's own checks say what must be left.
+  std::function<void(const std::string& dir)> prepare = nullptr;
+};
+
+// Runs each case in <TEST_TMPDIR>/<prefix><i>: its status code, the names its message must
+// hold, its directory unchanged (cases with `prepare`), and no staging folder or temporary
+// left. Prints and returns the number of cases per category.
+std::map<std::string, int> RunCases(const std::vector<Case>& cases, const std::string& prefix);
+
+// A copy of a small valid dataroot (datasets/nuscenes/test:small_dataset) into `dir`.
+std::string SmallDataroot(const std::string& dir);
+
+// The synthetic "tiny" preset (seed 7), generated once per test process; its dataroot.
+const std::string& TinySynthetic();
+
+}  // namespace bevel::catalogue
+
+#endif  // BEVEL_TESTS_CATALOGUE_CATALOGUE_H_
