@@ -378,10 +378,11 @@ class TableAssembler {
 
 }  // namespace
 
-absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
-                                                 const std::string& out_dir,
-                                                 const ProgressFn& progress) {
-  BEVEL_RETURN_IF_ERROR(ValidateConfig(config));
+namespace {
+
+absl::StatusOr<GenerationReport> GenerateInto(const SyntheticConfig& config,
+                                              const std::string& out_dir,
+                                              const ProgressFn& progress) {
   BEVEL_RETURN_IF_ERROR(MakeDirectories(out_dir));
   // What a killed generation left: its staging folder and torn temporaries. The point files it
   // finished are whole and are written again with the same bytes.
@@ -417,6 +418,25 @@ absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
     }
   }
   return tables.Write();
+}
+
+}  // namespace
+
+absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
+                                                 const std::string& out_dir,
+                                                 const ProgressFn& progress) {
+  BEVEL_RETURN_IF_ERROR(ValidateConfig(config));
+  // A new dataroot is generated whole into a staging sibling, put in place at the end: a failed
+  // or killed generation leaves no dataroot (a killed one's staging is removed by the next).
+  // Into an existing dataroot (other versions beside it) only the version folder is staged;
+  // the point files it finished are whole, and a rerun writes them again with the same bytes.
+  BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(out_dir).status());
+  if (FileExists(out_dir)) return GenerateInto(config, out_dir, progress);
+  BEVEL_ASSIGN_OR_RETURN(StagedDirectory staged, StagedDirectory::Begin(out_dir, /*empty=*/true));
+  BEVEL_ASSIGN_OR_RETURN(GenerationReport report, GenerateInto(config, staged.path(), progress));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
+  report.dataroot = out_dir;
+  return report;
 }
 
 absl::StatusOr<std::string> EnsureDataset(const std::string& preset, uint64_t seed,

@@ -42,6 +42,9 @@ struct GenerationReport {
 // Called after each scene with (scenes done, scenes in all, a one-line status).
 using ProgressFn = std::function<void(int, int, const std::string&)>;
 
+// Writes the dataset into the dataroot `out_dir`. A new dataroot appears whole or not at all;
+// into an existing one, the version folder does. A rerun after a failed or killed generation
+// gives the same bytes as an uninterrupted one.
 absl::StatusOr<GenerationReport> GenerateDataset(const SyntheticConfig& config,
                                                  const std::string& out_dir,
                                                  const ProgressFn& progress = nullptr);

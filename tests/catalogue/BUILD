@@ -43,3 +43,35 @@ cc_test(
         ":catalogue",
     ],
 )
+
+# A full disk and a read-only output, on small tmpfs mounts: needs root (or CAP_SYS_ADMIN), so
+# `bazel test //...` skips it and .ci/run runs it.
+cc_test(
+    name = "filesystem_faults_test",
+    size = "medium",
+    srcs = ["filesystem_faults_test.cc"],
+    tags = [
+        "exclusive",
+        "manual",
+    ],
+    deps = [
+        "//datasets/nuscenes:export",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes/test:small_dataset",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//estimation:evaluation",
+        "//experiments:pipeline",
+        "//learning:checkpoint",
+        "//learning:learning_config",
+        "//learning:model",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//third_party:libtorch",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+        ":catalogue",
+    ],
+)

@@ -448,20 +448,16 @@ std::vector<Case> FaultCases() {
            "kill -9 during generation, then a rerun",
            [](const std::string& dir) -> absl::Status {
              synthetic::SyntheticConfig config = *synthetic::PresetConfig("tiny", 7);
-             const pid_t child = ::fork();
-             if (child == 0) ::_exit(synthetic::GenerateDataset(config, dir).ok() ? 0 : 1);
              // Killed once it has written a few sweeps, before its tables.
-             const std::string sweeps = dir + "/sweeps/LIDAR_TOP";
-             for (int i = 0; i < 4000; ++i) {
-               std::error_code error;
-               if (fs::exists(sweeps, error) && std::distance(fs::directory_iterator(sweeps, error),
-                                                              fs::directory_iterator()) > 5) {
-                 break;
-               }
-               std::this_thread::sleep_for(std::chrono::milliseconds(2));
-             }
-             ::kill(child, SIGKILL);
-             ::waitpid(child, nullptr, 0);
+             BEVEL_RETURN_IF_ERROR(KillWhen([&] { (void)synthetic::GenerateDataset(config, dir); },
+                                            [&](pid_t) {
+                                              std::error_code error;
+                                              const std::string sweeps = dir + "/sweeps/LIDAR_TOP";
+                                              return fs::exists(sweeps, error) &&
+                                                     std::distance(
+                                                         fs::directory_iterator(sweeps, error),
+                                                         fs::directory_iterator()) > 5;
+                                            }));
              if (FileExists(dir + "/v1.0-synthetic-tiny")) {
                return absl::InternalError("a killed generation left a version folder");
              }

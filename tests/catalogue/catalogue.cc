@@ -23,7 +23,8 @@ std::map<std::string, std::string> Snapshot(const std::string& root) {
   std::error_code error;
   if (!fs::exists(root, error)) return out;
   for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file()) {
+    // A lock file holds its last holder's pid: not an output.
+    if (entry.is_regular_file() && entry.path().extension() != ".lock") {
       out[fs::relative(entry.path(), root).string()] = *ReadFileToString(entry.path().string());
     }
   }
@@ -53,6 +54,7 @@ std::map<std::string, int> RunCases(const std::vector<Case>& cases, const std::s
       EXPECT_EQ(path.find(".partial."), std::string::npos) << path;
       EXPECT_EQ(path.find(".tmp."), std::string::npos) << path;
     }
+    std::printf("[%s] %s: %s\n", c.category.c_str(), c.name.c_str(), status.ToString().c_str());
     ++per_category[c.category];
   }
   std::string counts;

@@ -16,7 +16,8 @@ namespace bevel::catalogue {
 // $TEST_TMPDIR.
 std::string Tmp();
 
-// Every regular file under `root` with its bytes (empty when `root` does not exist).
+// Every regular file under `root` with its bytes (empty when `root` does not exist), but for
+// lock files (<dir>.lock), which hold their last holder's pid and are not outputs.
 std::map<std::string, std::string> Snapshot(const std::string& root);
 
 struct Case {

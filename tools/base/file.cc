@@ -30,7 +30,11 @@ absl::Status ErrnoStatus(int error, absl::string_view what, absl::string_view pa
       return absl::NotFoundError(message);
     case EACCES:
     case EPERM:
+    case EROFS:
       return absl::PermissionDeniedError(message);
+    case ENOSPC:
+    case EDQUOT:
+      return absl::ResourceExhaustedError(message);
     default:
       return absl::InternalError(message);
   }
@@ -90,9 +94,7 @@ absl::Status MakeDirectories(const std::string& path) {
   if (path.empty()) return absl::OkStatus();
   std::error_code error;
   std::filesystem::create_directories(path, error);
-  if (error) {
-    return absl::InternalError(absl::StrCat(path, ": cannot create directory: ", error.message()));
-  }
+  if (error) return ErrnoStatus(error.value(), "create directory", path);
   return absl::OkStatus();
 }
 

@@ -321,7 +321,8 @@ TEST(GeneratorTest, AKilledGenerationRerunGivesTheUninterruptedDataroot) {
   if (child == 0) {
     ::_exit(GenerateDataset(Tiny(2), killed).ok() ? 0 : 1);
   }
-  const std::string sweeps = killed + "/sweeps/LIDAR_TOP";
+  // A new dataroot is generated in a staging sibling.
+  const std::string sweeps = absl::StrCat(killed, ".partial.", child, "/sweeps/LIDAR_TOP");
   for (int i = 0; i < 2000; ++i) {
     std::error_code error;
     if (std::filesystem::exists(sweeps, error) &&
@@ -335,8 +336,9 @@ TEST(GeneratorTest, AKilledGenerationRerunGivesTheUninterruptedDataroot) {
   int status = 0;
   ::waitpid(child, &status, 0);
   ASSERT_TRUE(WIFSIGNALED(status)) << "the generation finished before it was killed";
-  // Killed: no version folder (the tables were staged), so nothing looks complete.
-  EXPECT_FALSE(FileExists(killed + "/v1.0-synthetic-tiny"));
+  // Killed: no dataroot at all, so nothing looks complete.
+  EXPECT_FALSE(FileExists(killed));
+  EXPECT_TRUE(FileExists(absl::StrCat(killed, ".partial.", child)));
   // The rerun removes what the dead process left and writes the same dataroot.
   ASSERT_OK(GenerateDataset(Tiny(2), killed).status());
   const auto a = Files(whole), b = Files(killed);
@@ -345,6 +347,7 @@ TEST(GeneratorTest, AKilledGenerationRerunGivesTheUninterruptedDataroot) {
     ASSERT_TRUE(a.count(path)) << path << " was left behind by the killed generation";
     EXPECT_TRUE(bytes == a.at(path)) << path << " differs";
   }
+  EXPECT_FALSE(FileExists(absl::StrCat(killed, ".partial.", child)));
 }
 
 TEST(GeneratorTest, MiniPresetHasWindowsInBothSplits) {
