@@ -77,10 +77,10 @@ absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization
   return normalization;
 }
 
-absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nusc,
-                                                    const nuscenes::WindowIndex& index,
-                                                    const ExperimentConfig& config,
-                                                    const std::string& run_dir, bool resume) {
+absl::StatusOr<learning::CheckpointMeta> TrainModel(
+    const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
+    const ExperimentConfig& config, const std::string& run_dir, bool resume,
+    const std::function<absl::Status()>& after_checkpoint) {
   const auto train_windows = WindowsOf(index, config.train_split());
   if (!config.test_split().empty() && config.eval_split() == config.test_split()) {
     return absl::InvalidArgumentError("training would validate on the test split");
@@ -127,6 +127,7 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nu
   setup.val_noise = config.noise();
   setup.checkpoint_path = absl::StrCat(run_dir, "/checkpoint.pt");
   setup.resume = resume;
+  setup.after_checkpoint = after_checkpoint;
   std::fprintf(stderr, "  training on %s\n", learning::DescribeDevice(config.train()).c_str());
   return learning::Train(setup, *train, val.get());
 }

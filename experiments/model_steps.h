@@ -4,6 +4,7 @@
 #ifndef BEVEL_EXPERIMENTS_MODEL_STEPS_H_
 #define BEVEL_EXPERIMENTS_MODEL_STEPS_H_
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -43,11 +44,12 @@ absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization
 
 // Trains on config.train_split, validating on config.eval_split (never config.test_split),
 // with the normalization prepare wrote into `run_dir` (computed and written there when there
-// is none), writing <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`).
-absl::StatusOr<learning::CheckpointMeta> TrainModel(const nuscenes::NuScenes& nusc,
-                                                    const nuscenes::WindowIndex& index,
-                                                    const ExperimentConfig& config,
-                                                    const std::string& run_dir, bool resume);
+// is none), writing <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`)
+// and calling `after_checkpoint` then.
+absl::StatusOr<learning::CheckpointMeta> TrainModel(
+    const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
+    const ExperimentConfig& config, const std::string& run_dir, bool resume,
+    const std::function<absl::Status()>& after_checkpoint = nullptr);
 
 // A checkpoint with its dataset of the run's evaluation windows, built once and used for every
 // model estimate of the run: both box-noise modes and detector transfer.

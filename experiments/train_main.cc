@@ -23,8 +23,10 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
                                                         "experiments/configs/demo.textproto", out));
   const std::string& dir = run.dir.path();  // committed to `out` when training has succeeded
-  BEVEL_ASSIGN_OR_RETURN(auto meta, ex::TrainModel(*run.nusc, run.index, run.config, dir,
-                                                   absl::GetFlag(FLAGS_resume)));
+  // Each epoch's checkpoint is committed: a killed run resumes (--resume) from the last one.
+  BEVEL_ASSIGN_OR_RETURN(
+      auto meta, ex::TrainModel(*run.nusc, run.index, run.config, dir, absl::GetFlag(FLAGS_resume),
+                                [&run] { return run.dir.CommitAndContinue(); }));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   std::printf(

@@ -316,7 +316,8 @@ class TrainingRun {
   // A checkpoint after every epoch (atomic), when the setup names a path.
   absl::Status Checkpoint() {
     if (setup_.checkpoint_path.empty()) return absl::OkStatus();
-    return SaveCheckpoint(setup_.checkpoint_path, meta_, model_, &optimizer_);
+    BEVEL_RETURN_IF_ERROR(SaveCheckpoint(setup_.checkpoint_path, meta_, model_, &optimizer_));
+    return setup_.after_checkpoint ? setup_.after_checkpoint() : absl::OkStatus();
   }
 
  private:

@@ -9,6 +9,7 @@
 #ifndef BEVEL_LEARNING_TRAINER_H_
 #define BEVEL_LEARNING_TRAINER_H_
 
+#include <functional>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -27,6 +28,8 @@ struct TrainSetup {
   // Validation noise: the evaluation draw, fixed.
   estimation::NoiseConfig val_noise;
   std::string checkpoint_path;
+  // Called after each checkpoint is written (a run step commits its directory there).
+  std::function<absl::Status()> after_checkpoint;
   // Continue from checkpoint_path when it exists (its configs must match).
   bool resume = false;
   // Start from these weights (a pretrained checkpoint with the same model config) instead of

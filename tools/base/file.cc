@@ -234,6 +234,15 @@ void StagedDirectory::Discard() {
   staged_.clear();
 }
 
+absl::Status StagedDirectory::CommitAndContinue() {
+  absl::Status s = Commit();
+  if (!s.ok()) return s;
+  absl::StatusOr<StagedDirectory> next = Begin(target_);
+  if (!next.ok()) return next.status();
+  *this = std::move(*next);
+  return absl::OkStatus();
+}
+
 absl::Status StagedDirectory::Commit() {
   if (staged_.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(target_, ": committed already"));

@@ -61,6 +61,10 @@ class StagedDirectory {
   const std::string& path() const { return staged_; }    // where the step writes
   const std::string& target() const { return target_; }  // what Commit replaces
   absl::Status Commit();
+  // Commit, then go on staging at the same path: for a long step whose intermediate states
+  // are each whole (training's checkpoint after every epoch), so that a kill loses only the
+  // state since the last one.
+  absl::Status CommitAndContinue();
 
  private:
   StagedDirectory(std::string target, std::string staged)

@@ -112,6 +112,22 @@ TEST(FileTest, AStagedDirectoryChangesNothingUntilCommitted) {
   EXPECT_THAT(ReadFileToString(run + "/config.textproto"), IsOkAndHolds(std::string("seed: 2")));
 }
 
+TEST(FileTest, CommitAndContinueKeepsEachCommittedStateAndStagesOnAtTheSamePath) {
+  const std::string run = TempDir() + "/epochs";
+  {
+    ASSERT_OK_AND_ASSIGN(StagedDirectory staged, StagedDirectory::Begin(run));
+    const std::string path = staged.path();
+    ASSERT_OK(WriteFileAtomically(path + "/checkpoint.pt", "epoch 1"));
+    ASSERT_OK(staged.CommitAndContinue());
+    EXPECT_EQ(staged.path(), path);
+    EXPECT_THAT(ReadFileToString(run + "/checkpoint.pt"), IsOkAndHolds(std::string("epoch 1")));
+    EXPECT_THAT(ReadFileToString(path + "/checkpoint.pt"), IsOkAndHolds(std::string("epoch 1")));
+    ASSERT_OK(WriteFileAtomically(path + "/checkpoint.pt", "epoch 2, then a failure"));
+  }
+  EXPECT_THAT(ReadFileToString(run + "/checkpoint.pt"), IsOkAndHolds(std::string("epoch 1")));
+  EXPECT_FALSE(FileExists(run + ".partial." + std::to_string(::getpid())));
+}
+
 TEST(FileTest, AKilledStepLeavesTheDirectoryAsItWasAndItsStagingIsRemovedLater) {
   const std::string run = TempDir() + "/killed_run";
   ASSERT_OK(WriteFileAtomically(run + "/report.md", "old report"));
