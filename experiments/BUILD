@@ -40,6 +40,7 @@ cc_library(
         "//estimation:target_points",
         "//estimation:track",
         "//learning:learning_config",
+        "//perception/bev:bev_rasterizer",
         "//third_party:absl",
         "//third_party:protobuf",
         "//tools/base:cli",

@@ -8,6 +8,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
@@ -20,6 +21,7 @@
 #include "estimation/window_tracks.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "learning/learning_config.h"
+#include "perception/bev/bev_rasterizer.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
 #include "tools/base/json.h"
@@ -140,6 +142,31 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": bootstrap_resamples (", config.bootstrap_resamples(), ") must be at least 100"));
+  }
+  // The bootstrap keeps a mean per resample, method and statistic; past a million resamples
+  // the intervals no longer change, but the memory keeps growing.
+  constexpr int64_t kMaxResamples = 1'000'000;
+  if (config.bootstrap_resamples() > kMaxResamples) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s: bootstrap_resamples (%d) would hold %.0f MiB per method and statistic; at most %d",
+        path, config.bootstrap_resamples(), 8.0 * config.bootstrap_resamples() / (1 << 20),
+        kMaxResamples));
+  }
+  // Each worker thread rasterizes one keyframe's BEV at a time: together their grids stay
+  // within BevConfig.max_bev_mib.
+  constexpr int kMaxThreads = 1024;
+  if (config.threads() < 0 || config.threads() > kMaxThreads) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": threads (", config.threads(),
+                                                   ") must be in 0..", kMaxThreads,
+                                                   " (0: every core)"));
+  }
+  const double bevs_mib = Threads(config) * bev::BevMib(input.bev());
+  if (bevs_mib > input.bev().max_bev_mib()) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s: threads: %d threads rasterizing at once hold %d x %.0f MiB = %.0f MiB of BEV grids; "
+        "the limit is input.bev.max_bev_mib = %d MiB (use fewer threads or raise the limit)",
+        path, Threads(config), Threads(config), bev::BevMib(input.bev()), bevs_mib,
+        input.bev().max_bev_mib()));
   }
   if (!config.test_split().empty()) {
     if (config.test_split() == config.train_split() || config.test_split() == config.eval_split()) {

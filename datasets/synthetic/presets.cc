@@ -79,7 +79,8 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
   if (!(c.min_ego_speed_mps() >= 0 && c.max_ego_speed_mps() >= c.min_ego_speed_mps())) {
     return bad("min_ego_speed_mps", "need 0 <= min_ego_speed_mps <= max_ego_speed_mps");
   }
-  if (c.num_threads() < 1) return bad("num_threads", "must be at least 1");
+  // Each thread simulates a scene ahead of the writer and holds its sweeps.
+  if (c.num_threads() < 1 || c.num_threads() > 256) return bad("num_threads", "must be in 1..256");
   const LidarConfig& l = c.lidar();
   if (l.beams() < 1 || l.azimuth_steps() < 1) return bad("lidar", "beams and azimuth_steps >= 1");
   if (!(l.max_range_m() > 0 && std::isfinite(l.max_range_m()))) {

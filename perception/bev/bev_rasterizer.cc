@@ -17,6 +17,11 @@ absl::Status Bad(const char* message, const char* field, double value) {
 
 }  // namespace
 
+double BevMib(const BevConfig& c) {
+  const double cells = c.extent_m() / c.cell_size_m();
+  return 4.0 * NumChannels(c) * cells * cells / (1 << 20);
+}
+
 absl::Status ResolveBevConfig(BevConfig* c) {
   c->set_extent_m(c->extent_m());
   c->set_cell_size_m(c->cell_size_m());
@@ -39,7 +44,7 @@ absl::Status ResolveBevConfig(BevConfig* c) {
   if (c->max_bev_mib() < 1) return Bad("BevConfig", "max_bev_mib", c->max_bev_mib());
   const double cells = c->extent_m() / c->cell_size_m();
   // Checked before anything is allocated: the grid's memory for one keyframe.
-  const double bev_mib = 4.0 * NumChannels(*c) * cells * cells / (1 << 20);
+  const double bev_mib = BevMib(*c);
   if (bev_mib > c->max_bev_mib() || cells > (1 << 15)) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "BevConfig.extent_m / cell_size_m: %g m / %g m is %.0f x %.0f cells of %d channels, "

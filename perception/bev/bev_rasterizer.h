@@ -40,6 +40,9 @@ absl::Status ResolveCropConfig(CropConfig* config);
 
 int NumChannels(const BevConfig& config);
 
+// The memory of one keyframe's BEV grid (float channels), MiB.
+double BevMib(const BevConfig& config);
+
 // Rasterizes points into a square grid. Reuses its scratch memory between calls (so one
 // rasterizer per thread).
 class BevRasterizer {
