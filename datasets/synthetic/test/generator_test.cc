@@ -204,7 +204,8 @@ TEST_F(TinyDatasetTest, TimestampsHaveTheConfiguredJitter) {
   // LIDAR_TOP sweeps come every 50 ms with the configured jitter (a lost sweep leaves a 100 ms
   // gap); keyframe intervals vary around 0.5 s, and so does the number of sweeps between them.
   const nuscenes::NuScenes& n = *nusc_;
-  const TimingConfig& c = Tiny().timing();
+  const SyntheticConfig tiny = Tiny();
+  const TimingConfig& c = tiny.timing();
   std::vector<double> period_error_us, keyframe_gap_s;
   std::set<int> sweeps_between;
   for (int32_t scene = 0; scene < static_cast<int32_t>(n.scenes().size()); ++scene) {
