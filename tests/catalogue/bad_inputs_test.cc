@@ -361,13 +361,8 @@ std::vector<Case> CheckpointCases() {
       Case{"checkpoints",
            "a truncated checkpoint",
            [](const std::string& dir) -> absl::Status {
-             learning::ModelConfig model;
-             BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
-             learning::TemporalVelocityPredictor net(model, 4, 22);
+             BEVEL_RETURN_IF_ERROR(SaveTestCheckpoint(dir + "/cut.pt"));
              learning::CheckpointMeta meta;
-             *meta.mutable_model() = model;
-             meta.mutable_input()->set_num_frames(4);
-             BEVEL_RETURN_IF_ERROR(learning::SaveCheckpoint(dir + "/cut.pt", meta, net, nullptr));
              const std::string bytes = *ReadFileToString(dir + "/cut.pt");
              BEVEL_RETURN_IF_ERROR(
                  WriteFileAtomically(dir + "/cut.pt", bytes.substr(0, bytes.size() / 2)));
@@ -375,6 +370,18 @@ std::vector<Case> CheckpointCases() {
            },
            C::kDataLoss,
            {"cut.pt"}},
+      Case{"checkpoints",
+           "a checkpoint with 16 bytes flipped in its middle",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_RETURN_IF_ERROR(SaveTestCheckpoint(dir + "/flipped.pt"));
+             std::string bytes = *ReadFileToString(dir + "/flipped.pt");
+             for (size_t i = bytes.size() / 2; i < bytes.size() / 2 + 16; ++i) bytes[i] = ~bytes[i];
+             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(dir + "/flipped.pt", bytes));
+             learning::CheckpointMeta meta;
+             return learning::LoadCheckpoint(dir + "/flipped.pt", &meta).status();
+           },
+           C::kDataLoss,
+           {"flipped.pt", "corrupted"}},
   };
 }
 
@@ -472,21 +479,34 @@ std::vector<Case> FaultCases() {
            C::kOk,
            {}},
       Case{"faults",
-           "kill -9 during a checkpoint write (a torn .tmp), then a run",
+           "kill -9 during a checkpoint write, then a run",
            [](const std::string& dir) -> absl::Status {
-             const std::string run = dir + "/run";
-             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(run + "/checkpoint.pt", "the last one"));
-             const pid_t child = ::fork();
-             if (child == 0) ::_exit(0);
-             ::waitpid(child, nullptr, 0);
-             const std::string torn = absl::StrCat(run, "/checkpoint.pt.tmp.", child);
-             BEVEL_RETURN_IF_ERROR(WriteFileAtomically(torn, "half"));
+             const std::string run = dir + "/run", path = run + "/checkpoint.pt";
+             BEVEL_RETURN_IF_ERROR(SaveTestCheckpoint(path));
+             const std::string before = *ReadFileToString(path);
+             // Killed while its temporary is half written: the checkpoint is rewritten until then.
+             std::string torn;
+             BEVEL_RETURN_IF_ERROR(KillWhen(
+                 [&] {
+                   while (SaveTestCheckpoint(path, 1).ok()) {
+                   }
+                 },
+                 [&](pid_t child) {
+                   torn = absl::StrCat(path, ".tmp.", child);
+                   struct stat st;
+                   return ::stat(torn.c_str(), &st) == 0 && st.st_size > 0;
+                 }));
+             // (Almost always torn: a kill right after the rename leaves a whole checkpoint.)
+             if (*ReadFileToString(path) != before) {
+               // A write of the child may have completed before the kill: it is whole too.
+               learning::CheckpointMeta loaded;
+               BEVEL_RETURN_IF_ERROR(learning::LoadCheckpoint(path, &loaded).status());
+             }
+             // The next step removes the torn temporary; the checkpoint loads (checksum verified).
              BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(run).status());
              if (FileExists(torn)) return absl::InternalError("the torn write is still there");
-             if (*ReadFileToString(run + "/checkpoint.pt") != "the last one") {
-               return absl::InternalError("the checkpoint changed");
-             }
-             return absl::OkStatus();
+             learning::CheckpointMeta loaded;
+             return learning::LoadCheckpoint(path, &loaded).status();
            },
            C::kOk,
            {}},

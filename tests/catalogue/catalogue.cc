@@ -9,7 +9,11 @@
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
 #include "gtest/gtest.h"
+#include "learning/checkpoint.h"
+#include "learning/learning_config.h"
+#include "learning/model.h"
 #include "tools/base/file.h"
+#include "tools/base/status_macros.h"
 #include "tools/base/status_matchers.h"
 
 namespace bevel::catalogue {
@@ -72,6 +76,22 @@ std::string SmallDataroot(const std::string& dir) {
   }();
   fs::copy(*source, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
   return dir;
+}
+
+absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done) {
+  constexpr int kFrames = 4, kChannels = 22;
+  learning::ModelConfig model;
+  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
+  learning::TemporalVelocityPredictor net(model, kFrames, kChannels);
+  learning::CheckpointMeta meta;
+  *meta.mutable_model() = model;
+  meta.mutable_input()->set_num_frames(kFrames);
+  for (int c = 0; c < kChannels; ++c) {
+    meta.mutable_normalization()->mutable_bev()->add_mean(0);
+    meta.mutable_normalization()->mutable_bev()->add_std(1);
+  }
+  meta.set_epochs_done(epochs_done);
+  return learning::SaveCheckpoint(path, meta, net, nullptr);
 }
 
 const std::string& TinySynthetic() {

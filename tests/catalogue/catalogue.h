@@ -40,6 +40,10 @@ std::map<std::string, int> RunCases(const std::vector<Case>& cases, const std::s
 // A copy of a small valid dataroot (datasets/nuscenes/test:small_dataset) into `dir`.
 std::string SmallDataroot(const std::string& dir);
 
+// Saves a checkpoint of the default model (4 frames, 22 BEV channels, `epochs_done`) that
+// LoadCheckpoint reads back.
+absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done = 0);
+
 // The synthetic "tiny" preset (seed 7), generated once per test process; its dataroot.
 const std::string& TinySynthetic();
 

@@ -21,9 +21,6 @@
 #include "estimation/evaluation.h"
 #include "experiments/pipeline.h"
 #include "gtest/gtest.h"
-#include "learning/checkpoint.h"
-#include "learning/learning_config.h"
-#include "learning/model.h"
 #include "tests/catalogue/catalogue.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
@@ -106,16 +103,6 @@ absl::Status ReportStep(const std::string& config, const std::string& run_dir) {
   return run.dir.Commit();
 }
 
-absl::Status SaveSmallCheckpoint(const std::string& path) {
-  learning::ModelConfig model;
-  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
-  learning::TemporalVelocityPredictor net(model, 4, 22);
-  learning::CheckpointMeta meta;
-  *meta.mutable_model() = model;
-  meta.mutable_input()->set_num_frames(4);
-  return learning::SaveCheckpoint(path, meta, net, nullptr);
-}
-
 absl::Status Export(const std::string& dir, int samples, const std::string& out) {
   BEVEL_ASSIGN_OR_RETURN(auto nusc,
                          nuscenes::NuScenes::Load(dir + "/root", nuscenes::testing::kVersion));
@@ -144,12 +131,12 @@ std::vector<Case> FilesystemCases() {
            }},
       Case{"faults",
            "a full disk during a checkpoint write",
-           [](const std::string& dir) { return SaveSmallCheckpoint(dir + "/fs/checkpoint.pt"); },
+           [](const std::string& dir) { return SaveTestCheckpoint(dir + "/fs/checkpoint.pt"); },
            C::kResourceExhausted,
            {"/fs/checkpoint.pt", "No space left on device"},
            [](const std::string& dir) {
              const std::string fs = MountSmallFilesystem(dir);
-             ASSERT_OK(SaveSmallCheckpoint(fs + "/checkpoint.pt"));
+             ASSERT_OK(SaveTestCheckpoint(fs + "/checkpoint.pt"));
              Fill(fs);
            }},
       Case{"faults",
@@ -181,12 +168,12 @@ std::vector<Case> FilesystemCases() {
            }},
       Case{"faults",
            "a read-only checkpoint folder",
-           [](const std::string& dir) { return SaveSmallCheckpoint(dir + "/fs/checkpoint.pt"); },
+           [](const std::string& dir) { return SaveTestCheckpoint(dir + "/fs/checkpoint.pt"); },
            C::kPermissionDenied,
            {"/fs/checkpoint.pt", "Read-only file system"},
            [](const std::string& dir) {
              const std::string fs = MountSmallFilesystem(dir);
-             ASSERT_OK(SaveSmallCheckpoint(fs + "/checkpoint.pt"));
+             ASSERT_OK(SaveTestCheckpoint(fs + "/checkpoint.pt"));
              RemountReadOnly(fs);
            }},
       Case{"faults",
