@@ -93,7 +93,9 @@ TEST(JsonOutputsTest, ReportJsonRoundTripsThroughSimdjson) {
   const simdjson::dom::element root = Load(parser, absl::StrCat(dir, "/report.json"));
   // Keys in the order written, the extra members last.
   std::vector<std::string> keys;
-  for (auto field : root.get_object().value()) keys.emplace_back(field.key);
+  // A named object: a range-for over the temporary result's value() would outlive it.
+  const simdjson::dom::object top = root.get_object().value();
+  for (auto field : top) keys.emplace_back(field.key);
   EXPECT_EQ(keys, (std::vector<std::string>{"bootstrap", "methods", "reference",
                                             "paired_differences", "test_split", "transfer"}));
   EXPECT_EQ(root["bootstrap"]["seed"].get_uint64().value(), 7u);
@@ -204,7 +206,8 @@ TEST(JsonOutputsTest, ResultsRoundTripThroughSimdjsonAndReadResults) {
   simdjson::dom::parser parser;
   const simdjson::dom::element root = Load(parser, path);
   std::vector<std::string> meta_keys;
-  for (auto field : root["meta"].get_object().value()) meta_keys.emplace_back(field.key);
+  const simdjson::dom::object meta = root["meta"].get_object().value();
+  for (auto field : meta) meta_keys.emplace_back(field.key);
   EXPECT_EQ(meta_keys, (std::vector<std::string>{"use_lidar", "description", "use_camera"}));
   EXPECT_EQ(root["meta"]["description"].get_string().value(), "say \"hi\"\n\x01");
   const simdjson::dom::element box = root["results"]["tok_a"].at(0).value();
