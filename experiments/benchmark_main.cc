@@ -182,8 +182,13 @@ absl::Status Run() {
                      ? ""
                      : " (evaluation settings changed: every method is evaluated again)");
   }
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(out));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, config_text));
+  // The benchmark works in a staged copy of its directory, committed after every epoch's
+  // checkpoint and every finished seed (what a kill then loses is the work since), and at the
+  // end: a killed or failed run never leaves a half-written report.
+  BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out));
+  const std::string& run = staged.path();
+  BEVEL_RETURN_IF_ERROR(
+      bevel::WriteFileAtomically(absl::StrCat(run, "/config.textproto"), config_text));
 
   std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
   if (seeds.empty()) seeds.push_back(config.train().seed());
@@ -206,7 +211,7 @@ absl::Status Run() {
 
   progress(absl::StrCat("data: ", config.data().dataroot(), "/", config.data().version()));
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, out));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, run));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& test = config.test_split();
 
@@ -215,8 +220,9 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, test));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("no windows in split '", test, "' (see ", out, "/windows_summary.txt)"));
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", test,
+                                                      "'; the windows built:\n",
+                                                      bevel::nuscenes::WindowSummaryText(index)));
   }
 
   std::vector<std::string> methods = ex::BaselineNames(config);
@@ -229,7 +235,7 @@ absl::Status Run() {
                              seeds.size(), config.train_split(), config.eval_split()));
     const Clock::time_point seed_start = Clock::now();
     const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
-    const std::string dir = SeedDir(out, seed);
+    const std::string dir = SeedDir(run, seed);
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
     BEVEL_RETURN_IF_ERROR(
         bevel::WriteTextProto(absl::StrCat(dir, "/config.textproto"), seed_config));
@@ -251,9 +257,11 @@ absl::Status Run() {
       std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
     } else {
       BEVEL_ASSIGN_OR_RETURN(
-          auto meta, ex::TrainModel(*nusc, index, seed_config, dir, bevel::FileExists(checkpoint)));
+          auto meta, ex::TrainModel(*nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
+                                    [&staged] { return staged.CommitAndContinue(); }));
       BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
       BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
+      BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
     }
     // Only now, with training over, are the test keyframes read.
     BEVEL_ASSIGN_OR_RETURN(
@@ -280,7 +288,7 @@ absl::Status Run() {
       BEVEL_RETURN_IF_ERROR(
           ex::AddModelEstimates(models[i], second_windows, ModelName(seeds[i]), &second_results));
     }
-    const std::string dir = absl::StrCat(out, "/second_noise");
+    const std::string dir = absl::StrCat(run, "/second_noise");
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
     const bevel::estimation::Report second_report =
         ex::EvaluateMethods(second_results, methods, second);
@@ -301,7 +309,7 @@ absl::Status Run() {
   }
 
   progress(absl::StrFormat("detector transfer on %s with the model of seed %d", test, seeds[0]));
-  const std::string transfer_dir = absl::StrCat(out, "/transfer");
+  const std::string transfer_dir = absl::StrCat(run, "/transfer");
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(transfer_dir));
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
@@ -327,7 +335,7 @@ absl::Status Run() {
   extra["seconds"] = std::lround(elapsed());
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       report, results, config,
-      absl::StrCat("bevel benchmark: ", config.data().version(), " ", test), out, extra,
+      absl::StrCat("bevel benchmark: ", config.data().version(), " ", test), run, extra,
       absl::StrCat("## About this run\n\n", header, "\n", seed_md, second_md, "\n",
                    ex::TransferMarkdown(transfer),
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
@@ -335,9 +343,10 @@ absl::Status Run() {
                                    seeds[0]))));
   std::vector<std::string> shown = ex::BaselineNames(config);
   shown.push_back(ModelName(seeds[0]));
-  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, out));
+  BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, run));
   BEVEL_RETURN_IF_ERROR(
-      ex::PlotPairedDifferences(report, absl::StrCat(out, "/figures/paired_differences.png")));
+      ex::PlotPairedDifferences(report, absl::StrCat(run, "/figures/paired_differences.png")));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
