@@ -653,12 +653,15 @@ std::vector<Case> FaultCases() {
              const auto before = Snapshot(out);
              nuscenes::ExportOptions all;
              all.samples = 1000;
-             // Killed once it has written some of its files.
-             BEVEL_RETURN_IF_ERROR(
-                 KillWhen([&] { (void)nuscenes::ExportForPython(*nusc, all, out); },
-                          [&](pid_t child) {
-                            return Snapshot(absl::StrCat(out, ".partial.", child)).size() >= 3;
-                          }));
+             // Killed once it has written its first file.
+             BEVEL_RETURN_IF_ERROR(KillWhen(
+                 [&] { (void)nuscenes::ExportForPython(*nusc, all, out); },
+                 [&](pid_t child) {
+                   // Listed, not read: the files are being written and renamed.
+                   std::error_code error;
+                   const fs::directory_iterator it(absl::StrCat(out, ".partial.", child), error);
+                   return !error && it != fs::directory_iterator();
+                 }));
              if (Snapshot(out) != before) return absl::InternalError("the earlier export changed");
              // The rerun removes the killed export's staging folder and puts a whole one in place.
              BEVEL_ASSIGN_OR_RETURN(auto summary, nuscenes::ExportForPython(*nusc, all, out));
