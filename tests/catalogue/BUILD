@@ -9,6 +9,8 @@ cc_library(
         "//datasets/nuscenes/test:small_dataset",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
+        "//estimation:evaluation",
+        "//estimation:track",
         "//learning:checkpoint",
         "//learning:learning_config",
         "//learning:model",

@@ -385,28 +385,6 @@ std::vector<Case> CheckpointCases() {
   };
 }
 
-// `n` windows of a made-up evaluation (fd off by 1 + i/10 m/s, kalman_rts by 0.25 m/s).
-std::vector<estimation::WindowResult> MadeUpResults(int n) {
-  std::vector<estimation::WindowResult> results(n);
-  for (int i = 0; i < n; ++i) {
-    estimation::WindowResult& r = results[i];
-    r.window_id = i;
-    r.instance_token = absl::StrCat("inst", i / 2);
-    r.sample_tokens = {"a", "b", "c", "d"};
-    for (int k = 0; k < 4; ++k) {
-      estimation::TrackFrame f;
-      f.timestamp_us = 1'000'000 + 500'000 * k;
-      f.box = {5.0 + (i % 40) + 1.5 * k, 0, 0.8, 4.6, 1.95, 1.73, 0};
-      r.truth.push_back(f);
-    }
-    r.noisy = r.truth;
-    r.label = {3, 0};
-    r.estimates["fd"] = {3 + 1.0 + 0.1 * (i % 10), 0};
-    r.estimates["kalman_rts"] = {3, 0.25};
-  }
-  return results;
-}
-
 // The reports of `results` written into a started run's staged directory.
 absl::Status WriteMadeUpReports(const experiments::StartedRun& run,
                                 const std::vector<estimation::WindowResult>& results) {
@@ -423,6 +401,16 @@ absl::StatusOr<std::string> RunConfig(const std::string& dir) {
       path,
       absl::StrCat("data { dataroot: \"", dir, "/data\" version: \"v1.0-synthetic-tiny\" }\n")));
   return path;
+}
+
+// A run of RunConfig(dir) in `run` whose step committed a report of 6 windows; the config's
+// path.
+absl::StatusOr<std::string> RunWithAReport(const std::string& dir, const std::string& run) {
+  BEVEL_ASSIGN_OR_RETURN(const std::string config, RunConfig(dir));
+  BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(config, "", run));
+  BEVEL_RETURN_IF_ERROR(WriteMadeUpReports(first, MadeUpResults(6)));
+  BEVEL_RETURN_IF_ERROR(first.dir.Commit());
+  return config;
 }
 
 // Forks `work` and SIGKILLs it once `ready` holds (polled every 0.2 ms, for at most 60 s).
@@ -583,13 +571,8 @@ std::vector<Case> FaultCases() {
       Case{"faults",
            "kill -9 during a report write, then a rerun",
            [](const std::string& dir) -> absl::Status {
-             BEVEL_ASSIGN_OR_RETURN(const std::string config, RunConfig(dir));
              const std::string run = dir + "/run";
-             {
-               BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(config, "", run));
-               BEVEL_RETURN_IF_ERROR(WriteMadeUpReports(first, MadeUpResults(6)));
-               BEVEL_RETURN_IF_ERROR(first.dir.Commit());
-             }
+             BEVEL_ASSIGN_OR_RETURN(const std::string config, RunWithAReport(dir, run));
              const auto before = Snapshot(run);
              // The step writes the reports of 20000 windows until it is killed between
              // report.json and the files after it.
@@ -621,13 +604,8 @@ std::vector<Case> FaultCases() {
       Case{"faults",
            "a NaN estimate: no report written over the earlier one",
            [](const std::string& dir) -> absl::Status {
-             BEVEL_ASSIGN_OR_RETURN(const std::string config, RunConfig(dir));
              const std::string run = dir + "/run";
-             {
-               BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(config, "", run));
-               BEVEL_RETURN_IF_ERROR(WriteMadeUpReports(first, MadeUpResults(6)));
-               BEVEL_RETURN_IF_ERROR(first.dir.Commit());
-             }
+             BEVEL_ASSIGN_OR_RETURN(const std::string config, RunWithAReport(dir, run));
              const auto before = Snapshot(run);
              absl::Status failed;
              {

@@ -8,6 +8,7 @@
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "estimation/track.h"
 #include "gtest/gtest.h"
 #include "learning/checkpoint.h"
 #include "learning/learning_config.h"
@@ -76,6 +77,27 @@ std::string SmallDataroot(const std::string& dir) {
   }();
   fs::copy(*source, dir, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
   return dir;
+}
+
+std::vector<estimation::WindowResult> MadeUpResults(int n) {
+  std::vector<estimation::WindowResult> results(n);
+  for (int i = 0; i < n; ++i) {
+    estimation::WindowResult& r = results[i];
+    r.window_id = i;
+    r.instance_token = absl::StrCat("inst", i / 2);
+    r.sample_tokens = {"a", "b", "c", "d"};
+    for (int k = 0; k < 4; ++k) {
+      estimation::TrackFrame f;
+      f.timestamp_us = 1'000'000 + 500'000 * k;
+      f.box = {5.0 + (i % 40) + 1.5 * k, 0, 0.8, 4.6, 1.95, 1.73, 0};
+      r.truth.push_back(f);
+    }
+    r.noisy = r.truth;
+    r.label = {3, 0};
+    r.estimates["fd"] = {3 + 1.0 + 0.1 * (i % 10), 0};
+    r.estimates["kalman_rts"] = {3, 0.25};
+  }
+  return results;
 }
 
 absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done) {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "estimation/evaluation.h"
 
 namespace bevel::catalogue {
 
@@ -39,6 +40,10 @@ std::map<std::string, int> RunCases(const std::vector<Case>& cases, const std::s
 
 // A copy of a small valid dataroot (datasets/nuscenes/test:small_dataset) into `dir`.
 std::string SmallDataroot(const std::string& dir);
+
+// `n` windows of a made-up evaluation (fd off by 1 + (i % 10)/10 m/s, kalman_rts by 0.25 m/s),
+// for the steps that write reports.
+std::vector<estimation::WindowResult> MadeUpResults(int n);
 
 // Saves a checkpoint of the default model (4 frames, 22 BEV channels, `epochs_done`) that
 // LoadCheckpoint reads back.

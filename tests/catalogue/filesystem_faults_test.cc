@@ -81,21 +81,7 @@ absl::StatusOr<std::string> EarlierRun(const std::string& dir, const std::string
 // A report of 2000 made-up windows written by a step of the run.
 absl::Status ReportStep(const std::string& config, const std::string& run_dir) {
   BEVEL_ASSIGN_OR_RETURN(auto run, experiments::StartRun(config, "", run_dir));
-  std::vector<estimation::WindowResult> results(2000);
-  for (size_t i = 0; i < results.size(); ++i) {
-    estimation::WindowResult& r = results[i];
-    r.window_id = static_cast<int64_t>(i);
-    r.instance_token = absl::StrCat("inst", i / 4);
-    for (int k = 0; k < 4; ++k) {
-      estimation::TrackFrame f;
-      f.timestamp_us = 500'000 * k;
-      f.box = {5.0 + 1.5 * k, 0, 0.8, 4.6, 1.95, 1.73, 0};
-      r.truth.push_back(f);
-    }
-    r.noisy = r.truth;
-    r.label = {3, 0};
-    r.estimates["fd"] = {3.5, 0.1 * (i % 7)};
-  }
+  const std::vector<estimation::WindowResult> results = MadeUpResults(2000);
   estimation::EvaluateOptions options;
   options.bootstrap.resamples = 50;
   BEVEL_RETURN_IF_ERROR(experiments::WriteReports(estimation::Evaluate(results, {"fd"}, options),
