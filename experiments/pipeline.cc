@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "absl/flags/flag.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -85,10 +86,12 @@ absl::Status LoadOverlays(const std::string& path, int depth, ExperimentConfig* 
 
 }  // namespace
 
-absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
-                                                      const std::string& default_path) {
+namespace {
+
+// Loads and resolves; `source` is the file the user named.
+absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
+                                                const std::string& path) {
   ExperimentConfig config;
-  const std::string source = path.empty() ? default_path : ResolveUserPath(path);
   BEVEL_RETURN_IF_ERROR(LoadOverlays(source, 0, &config));
   BEVEL_RETURN_IF_ERROR(CheckFinite(config, source));
   DataConfig& data = *config.mutable_data();
@@ -179,6 +182,21 @@ absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
       return absl::InvalidArgumentError(absl::StrCat(path, ": test_split \"", config.test_split(),
                                                      "\" is not in windows.build_splits"));
     }
+  }
+  return config;
+}
+
+}  // namespace
+
+absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
+                                                      const std::string& default_path) {
+  const std::string source = path.empty() ? default_path : ResolveUserPath(path);
+  absl::StatusOr<ExperimentConfig> config = LoadAndResolve(source, path);
+  // Every error names the file, also those of the resolve steps that only know the field.
+  if (!config.ok() && !absl::StartsWith(config.status().message(), source) &&
+      !absl::StartsWith(config.status().message(), path)) {
+    return absl::Status(config.status().code(),
+                        absl::StrCat(source, ": ", config.status().message()));
   }
   return config;
 }
