@@ -39,6 +39,8 @@ cc_library(
     deps = [
         ":learning_proto",
         "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//perception/geometry:rigid_transform",
         "//datasets/nuscenes:sweeps",
         "//datasets/nuscenes:windows_proto",
         "//estimation:box_noise",

@@ -124,9 +124,6 @@ void Keyframe::GatherNear(double x, double y, double radius_m, std::vector<float
 
 WindowDataset::WindowDataset(const InputConfig& input, const ModelConfig& model)
     : input_(input), model_(model) {
-  // Half the crop's diagonal, plus a cell of slack: every point a crop can hold is this near.
-  crop_half_diagonal_m_ =
-      (0.5 * std::sqrt(2.0) * input.crop().size_cells() + 1) * input.crop().cell_size_m();
   channels_ = bev::NumChannels(input.bev());
   bev_cells_ = static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
   crop_cells_ = input.crop().size_cells();
@@ -201,15 +198,9 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
       frame.keyframe = it->second;
       dw.frames.push_back(frame);
     }
-    // Planar transform from the final keyframe's ego frame to each frame's.
-    const geometry::RigidTransform& final_pose = global_from_ego[dw.frames.back().keyframe];
-    for (DatasetFrame& frame : dw.frames) {
-      const geometry::RigidTransform k_from_final =
-          global_from_ego[frame.keyframe].inverse() * final_pose;
-      frame.theta_rad = k_from_final.yaw();
-      frame.tx_m = k_from_final.translation().x();
-      frame.ty_m = k_from_final.translation().y();
-    }
+    std::vector<geometry::RigidTransform> poses;
+    for (const DatasetFrame& frame : dw.frames) poses.push_back(global_from_ego[frame.keyframe]);
+    SetFrameTransforms(poses, &dw.frames);
     data->windows_.push_back(std::move(dw));
   }
 
@@ -290,17 +281,34 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   options.nsweeps = input_.crop().nsweeps();
   auto cloud = nuscenes::AccumulateSweeps(nusc, kf->sample, options);
   if (!cloud.ok()) return cloud.status();
-  if (model_.prior() == ModelConfig::LIDAR_REFIT_KALMAN) {
-    kf->prior_xyz.clear();
-    for (size_t p = 0; p < cloud->size(); ++p) {
-      if (!cloud->time_lag_s.empty() && cloud->time_lag_s[p] >= estimation::kKeyframeSweepLagS) {
+  SetKeyframePoints(model_, *std::move(cloud), kf);
+  return absl::OkStatus();
+}
+
+void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from_ego,
+                        std::vector<DatasetFrame>* frames) {
+  // Planar transform from the final keyframe's ego frame to each frame's.
+  const geometry::RigidTransform& final_pose = global_from_ego.back();
+  for (size_t k = 0; k < frames->size(); ++k) {
+    const geometry::RigidTransform k_from_final = global_from_ego[k].inverse() * final_pose;
+    DatasetFrame& frame = (*frames)[k];
+    frame.theta_rad = k_from_final.yaw();
+    frame.tx_m = k_from_final.translation().x();
+    frame.ty_m = k_from_final.translation().y();
+  }
+}
+
+void SetKeyframePoints(const ModelConfig& model, nuscenes::PointCloud cloud, Keyframe* kf) {
+  kf->prior_xyz.clear();
+  if (model.prior() == ModelConfig::LIDAR_REFIT_KALMAN) {
+    for (size_t p = 0; p < cloud.size(); ++p) {
+      if (!cloud.time_lag_s.empty() && cloud.time_lag_s[p] >= estimation::kKeyframeSweepLagS) {
         continue;
       }
-      kf->prior_xyz.insert(kf->prior_xyz.end(), {cloud->x(p), cloud->y(p), cloud->z(p)});
+      kf->prior_xyz.insert(kf->prior_xyz.end(), {cloud.x(p), cloud.y(p), cloud.z(p)});
     }
   }
-  TileCropPoints(std::move(cloud->xyzi), kf);
-  return absl::OkStatus();
+  TileCropPoints(std::move(cloud.xyzi), kf);
 }
 
 size_t WindowDataset::keyframes_held() const {
@@ -353,70 +361,27 @@ absl::StatusOr<std::shared_ptr<const Keyframe>> WindowDataset::GetKeyframe(int32
   return std::shared_ptr<const Keyframe>(std::move(loaded));
 }
 
-void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
-                         bev::BevRasterizer* crop_rasterizer, Sample* s) const {
-  const DatasetWindow& w = windows_[i];
-  const int t_count = num_frames();
-  s->index = i;
-  s->noisy = noisy;
-  s->label = w.label;
-  s->keyframes.resize(t_count);
-  const size_t crop_size = static_cast<size_t>(channels_) * crop_cells_ * crop_cells_;
-  s->crops.assign(model_.use_crop() ? crop_size * t_count : 0, 0.0f);
-  bev::BevImage crop;
-  for (int k = 0; k < t_count; ++k) {
-    const DatasetFrame& f = w.frames[k];
-    s->keyframes[k] = f.keyframe;
-    if (!model_.use_crop()) continue;
-    // The noisy box, moved into its own keyframe's ego frame, centres the crop.
-    const estimation::BoxState& box = noisy[k].box;
-    const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
-    const double cx = c * box.x - sn * box.y + f.tx_m;
-    const double cy = sn * box.x + c * box.y + f.ty_m;
-    // Only the points near the crop: the rasterizer would drop the others anyway, and the
-    // result does not depend on their order (counts, extrema, exact double sums).
-    thread_local std::vector<float> near;
-    near.clear();
-    absl::StatusOr<std::shared_ptr<const Keyframe>> kf = GetKeyframe(f.keyframe);
-    if (!kf.ok()) {
-      s->status = kf.status();
-      return;
-    }
-    (*kf)->GatherNear(cx, cy, crop_half_diagonal_m_, &near);
-    crop_rasterizer->RasterizeCrop(near.data(), near.size() / 4, 4, cx, cy, box.yaw + f.theta_rad,
-                                   &crop);
-    std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
-  }
-  s->boxes = BoxFeatures(noisy, input_.estimators().min_dt_s());
-  absl::StatusOr<Eigen::Vector2d> prior = Prior(i, noisy);
-  if (!prior.ok()) {
-    s->status = prior.status();
-    return;
-  }
-  s->prior = *prior;
-  const Eigen::Vector2d target = model_.residual() ? Eigen::Vector2d(w.label - s->prior) : w.label;
-  s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
-}
+namespace {
 
-absl::StatusOr<Eigen::Vector2d> WindowDataset::Prior(size_t i,
-                                                     const estimation::Track& noisy) const {
-  if (model_.prior() == ModelConfig::KALMAN_RTS) {
-    return Eigen::Vector2d(
-        estimation::KalmanRtsStates(input_.estimators(), noisy).back().tail<2>());
+// The prior of a noisy track (ModelConfig.prior); the LiDAR prior reads the frames' keyframe
+// sweeps.
+Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
+                        const std::vector<const Keyframe*>& keyframes,
+                        const std::vector<DatasetFrame>& frames, const estimation::Track& noisy) {
+  if (model.prior() == ModelConfig::KALMAN_RTS) {
+    return Eigen::Vector2d(estimation::KalmanRtsStates(input.estimators(), noisy).back().tail<2>());
   }
-  if (model_.prior() != ModelConfig::LIDAR_REFIT_KALMAN) return estimation::FiniteDifference(noisy);
+  if (model.prior() != ModelConfig::LIDAR_REFIT_KALMAN) return estimation::FiniteDifference(noisy);
   // Each frame's keyframe-sweep points near its noisy box, moved into the final ego frame.
-  const DatasetWindow& w = windows_[i];
   std::vector<estimation::TargetPoints> points(noisy.size());
   for (size_t k = 0; k < noisy.size(); ++k) {
-    const DatasetFrame& f = w.frames[k];
-    BEVEL_ASSIGN_OR_RETURN(std::shared_ptr<const Keyframe> kf, GetKeyframe(f.keyframe));
+    const DatasetFrame& f = frames[k];
     const estimation::BoxState& box = noisy[k].box;
     const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
     const double cx = c * box.x - sn * box.y + f.tx_m, cy = sn * box.x + c * box.y + f.ty_m;
     // The gathering radius of estimation::TargetPointSource, so that both see the same points.
-    const double radius = estimation::SearchRadius(input_.lidar(), noisy[k]) + 1.0;
-    const std::vector<float>& xyz = kf->prior_xyz;
+    const double radius = estimation::SearchRadius(input.lidar(), noisy[k]) + 1.0;
+    const std::vector<float>& xyz = keyframes[k]->prior_xyz;
     for (size_t p = 0; p + 2 < xyz.size(); p += 3) {
       const double dx = xyz[p] - cx, dy = xyz[p + 1] - cy;
       if (dx * dx + dy * dy > radius * radius) continue;
@@ -426,8 +391,97 @@ absl::StatusOr<Eigen::Vector2d> WindowDataset::Prior(size_t i,
       points[k].time_lag_s.push_back(0.0);
     }
   }
-  return estimation::RefitKalmanEstimate(input_.lidar(), input_.estimators(), noisy, points)
+  return estimation::RefitKalmanEstimate(input.lidar(), input.estimators(), noisy, points)
       .velocity;
+}
+
+}  // namespace
+
+void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
+                      const std::vector<const Keyframe*>& keyframes,
+                      const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
+                      bev::BevRasterizer* crop_rasterizer, Sample* s) {
+  const int t_count = static_cast<int>(frames.size());
+  const int channels = bev::NumChannels(input.bev());
+  const int crop_cells = input.crop().size_cells();
+  // Half the crop's diagonal, plus a cell of slack: every point a crop can hold is this near.
+  const double crop_half_diagonal_m =
+      (0.5 * std::sqrt(2.0) * input.crop().size_cells() + 1) * input.crop().cell_size_m();
+  s->noisy = noisy;
+  s->keyframes.resize(t_count);
+  const size_t crop_size = static_cast<size_t>(channels) * crop_cells * crop_cells;
+  s->crops.assign(model.use_crop() ? crop_size * t_count : 0, 0.0f);
+  bev::BevImage crop;
+  for (int k = 0; k < t_count && model.use_crop(); ++k) {
+    const DatasetFrame& f = frames[k];
+    // The noisy box, moved into its own keyframe's ego frame, centres the crop.
+    const estimation::BoxState& box = noisy[k].box;
+    const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
+    const double cx = c * box.x - sn * box.y + f.tx_m;
+    const double cy = sn * box.x + c * box.y + f.ty_m;
+    // Only the points near the crop: the rasterizer would drop the others anyway, and the
+    // result does not depend on their order (counts, extrema, exact double sums).
+    thread_local std::vector<float> near;
+    near.clear();
+    keyframes[k]->GatherNear(cx, cy, crop_half_diagonal_m, &near);
+    crop_rasterizer->RasterizeCrop(near.data(), near.size() / 4, 4, cx, cy, box.yaw + f.theta_rad,
+                                   &crop);
+    std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
+  }
+  for (int k = 0; k < t_count; ++k) s->keyframes[k] = frames[k].keyframe;
+  s->boxes = BoxFeatures(noisy, input.estimators().min_dt_s());
+  s->prior = PriorOf(input, model, keyframes, frames, noisy);
+}
+
+void NormalizeInputs(const Normalization& normalization, const ModelConfig& model, int channels,
+                     int crop_cells, Sample* s) {
+  const int t_count = static_cast<int>(s->boxes.size() / 10);
+  if (model.use_crop()) {
+    bev::BevImage crop;
+    crop.channels = channels;
+    crop.rows = crop.cols = crop_cells;
+    const size_t crop_size = static_cast<size_t>(channels) * crop_cells * crop_cells;
+    for (int k = 0; k < t_count; ++k) {
+      crop.data.assign(s->crops.begin() + k * crop_size, s->crops.begin() + (k + 1) * crop_size);
+      bev::Normalize(normalization.crop(), &crop).IgnoreError();  // sizes checked when set
+      std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
+    }
+  }
+  for (int k = 0; k < t_count; ++k) {
+    for (int d = 0; d < 10; ++d) {
+      float& v = s->boxes[k * 10 + d];
+      v = static_cast<float>((v - normalization.box_mean(d)) / normalization.box_std(d));
+    }
+  }
+}
+
+Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,
+                               const float output[2], const Eigen::Vector2d& prior) {
+  Eigen::Vector2d v(output[0] * normalization.target_std(0) + normalization.target_mean(0),
+                    output[1] * normalization.target_std(1) + normalization.target_mean(1));
+  return model.residual() ? Eigen::Vector2d(v + prior) : v;
+}
+
+void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
+                         bev::BevRasterizer* crop_rasterizer, Sample* s) const {
+  const DatasetWindow& w = windows_[i];
+  s->index = i;
+  s->label = w.label;
+  // The frames' keyframes, held (streamed ones stay loaded) while the sample is filled.
+  std::vector<std::shared_ptr<const Keyframe>> held;
+  std::vector<const Keyframe*> keyframes;
+  for (const DatasetFrame& f : w.frames) {
+    absl::StatusOr<std::shared_ptr<const Keyframe>> kf = GetKeyframe(f.keyframe);
+    if (!kf.ok()) {
+      s->status = kf.status();
+      return;
+    }
+    keyframes.push_back(kf->get());
+    held.push_back(*std::move(kf));
+  }
+  FillWindowInputs(input_, model_, keyframes, w.frames, noisy, crop_rasterizer, s);
+  const Eigen::Vector2d target = model_.residual() ? Eigen::Vector2d(w.label - s->prior) : w.label;
+  s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
 }
 
 absl::StatusOr<Normalization> WindowDataset::ComputeNormalization(
@@ -555,23 +609,7 @@ Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& box
   Sample s;
   Fill(i, boxes, crop_rasterizer, &s);
   if (!normalized_ || !s.status.ok()) return s;  // an incomplete sample is only its status
-  if (model_.use_crop()) {
-    bev::BevImage crop;
-    crop.channels = channels_;
-    crop.rows = crop.cols = crop_cells_;
-    const size_t crop_size = static_cast<size_t>(channels_) * crop_cells_ * crop_cells_;
-    for (int k = 0; k < num_frames(); ++k) {
-      crop.data.assign(s.crops.begin() + k * crop_size, s.crops.begin() + (k + 1) * crop_size);
-      bev::Normalize(normalization_.crop(), &crop).IgnoreError();  // sizes checked above
-      std::copy(crop.data.begin(), crop.data.end(), s.crops.begin() + k * crop_size);
-    }
-  }
-  for (int k = 0; k < num_frames(); ++k) {
-    for (int d = 0; d < 10; ++d) {
-      float& v = s.boxes[k * 10 + d];
-      v = static_cast<float>((v - normalization_.box_mean(d)) / normalization_.box_std(d));
-    }
-  }
+  NormalizeInputs(normalization_, model_, channels_, crop_cells_, &s);
   for (int d = 0; d < 2; ++d) {
     s.target[d] = static_cast<float>((s.target[d] - normalization_.target_mean(d)) /
                                      normalization_.target_std(d));
@@ -580,9 +618,7 @@ Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& box
 }
 
 Eigen::Vector2d WindowDataset::Decode(const float output[2], const Sample& sample) const {
-  Eigen::Vector2d v(output[0] * normalization_.target_std(0) + normalization_.target_mean(0),
-                    output[1] * normalization_.target_std(1) + normalization_.target_mean(1));
-  return model_.residual() ? Eigen::Vector2d(v + sample.prior) : v;
+  return DecodeVelocity(normalization_, model_, output, sample.prior);
 }
 
 }  // namespace bevel::learning

@@ -32,6 +32,8 @@
 #include "estimation/window_tracks.h"
 #include "learning/learning.pb.h"
 #include "perception/bev/bev_rasterizer.h"
+#include "perception/geometry/rigid_transform.h"
+#include "datasets/nuscenes/point_cloud.h"
 
 namespace bevel::learning {
 
@@ -150,9 +152,6 @@ class WindowDataset {
       const std::function<absl::StatusOr<estimation::Track>(size_t)>& truth_of,
       const InputConfig& input, const ModelConfig& model, int num_threads,
       const ProgressFn& progress);
-  // The prior of a noisy track (ModelConfig.prior); the LiDAR prior reads the frames' keyframe
-  // sweeps, so it can fail when keyframes are streamed.
-  absl::StatusOr<Eigen::Vector2d> Prior(size_t i, const estimation::Track& noisy) const;
   // Unnormalized crops, box features, prior and target of a noisy track.
   void Fill(size_t i, const estimation::Track& noisy, bev::BevRasterizer* crop_rasterizer,
             Sample* sample) const;
@@ -165,7 +164,6 @@ class WindowDataset {
   const nuscenes::NuScenes* nusc_ = nullptr;
   std::string bev_key_;  // the BEV cache's key for this BEV config
   int channels_ = 0, bev_cells_ = 0, crop_cells_ = 0;
-  double crop_half_diagonal_m_ = 0;
   // Shared with subsets (Subset), which take them as they are.
   std::shared_ptr<std::vector<Keyframe>> keyframes_ = std::make_shared<std::vector<Keyframe>>();
   std::vector<DatasetWindow> windows_;
@@ -186,6 +184,32 @@ class WindowDataset {
 // The 10 box features of SPEC.md section 6, T x 10 row-major: x, y, z, l, w, h, yaw, dt,
 // vx, vy, with v_k the difference to the previous frame (forward difference at k = 0).
 std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s);
+
+// One window's unnormalized crops, box features and prior from its frames' keyframes
+// (keyframes[k] is frames[k]'s), under the noisy boxes `noisy` (final keyframe's ego frame).
+// WindowDataset and the online refiner (learning/refiner) both build samples with it, so
+// that they give the same inputs.
+void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
+                      const std::vector<const Keyframe*>& keyframes,
+                      const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
+                      bev::BevRasterizer* crop_rasterizer, Sample* s);
+
+// Normalizes a filled sample's crops and box features (not its target) in place.
+void NormalizeInputs(const Normalization& normalization, const ModelConfig& model,
+                     int channels, int crop_cells, Sample* s);
+
+// The model's normalized output as a velocity (final ego frame, m/s) given the sample's prior.
+Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,
+                               const float output[2], const Eigen::Vector2d& prior);
+
+// The planar transform of every frame from the final frame's ego frame (p_k = R p + t), given
+// each frame's T_global_from_ego.
+void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from_ego,
+                        std::vector<DatasetFrame>* frames);
+
+// A keyframe's crop points (tiled) and, for the LiDAR prior, its keyframe-sweep points, from the
+// crop sweeps accumulated in its ego frame.
+void SetKeyframePoints(const ModelConfig& model, nuscenes::PointCloud crop_cloud, Keyframe* kf);
 
 // A seed for (base, epoch) draws that differ from the evaluation draw.
 uint64_t EpochNoiseSeed(uint64_t base_seed, int epoch);

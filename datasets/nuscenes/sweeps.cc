@@ -19,6 +19,12 @@ RigidTransform GlobalFromEgo(const NuScenes& nusc, const SampleData& sd) {
   return RigidTransform::FromNuScenes(pose.translation, pose.rotation);
 }
 
+Eigen::Matrix4d RefEgoFromSweep(const Eigen::Matrix4d& car_from_global,
+                                const Eigen::Matrix4d& global_from_car,
+                                const Eigen::Matrix4d& car_from_sweep) {
+  return Eigen::Matrix4d(car_from_global * global_from_car) * car_from_sweep;
+}
+
 void AccumulateLoaded(const std::vector<const PointCloud*>& sweeps,
                       const std::vector<Eigen::Matrix4d>& T_ref_from_sweep,
                       const std::vector<double>& time_lag_s, double min_distance_m,
@@ -86,9 +92,8 @@ absl::StatusOr<PointCloud> AccumulateSweeps(const NuScenes& nusc, int32_t sample
     clouds.push_back(std::move(cloud));
     const Eigen::Matrix4d global_from_car = GlobalFromEgo(nusc, sd).ToMatrix();
     const Eigen::Matrix4d car_from_current = EgoFromSensor(nusc, sd).ToMatrix();
-    // The devkit's reduce(np.dot, [...]) multiplies left to right.
     const Eigen::Matrix4d car_from_sweep =
-        Eigen::Matrix4d(car_from_global * global_from_car) * car_from_current;
+        RefEgoFromSweep(car_from_global, global_from_car, car_from_current);
     transforms.push_back(
         options.frame == SweepFrame::kReferenceSensor
             ? Eigen::Matrix4d(Eigen::Matrix4d(ref_from_car * car_from_global) * global_from_car) *

@@ -45,6 +45,14 @@ void AccumulateLoaded(const std::vector<const PointCloud*>& sweeps,
                       const std::vector<double>& time_lag_s, double min_distance_m,
                       PointCloud* out);
 
+// A sweep's sensor frame to the reference ego frame, car_from_global (the reference ego pose's
+// inverse) * global_from_car (the sweep's ego pose) * car_from_sweep (its calibration),
+// multiplied left to right as the devkit's reduce(np.dot, [...]) does. The online refiner
+// (learning/refiner) uses it too, so that its BEVs equal the offline ones bit for bit.
+Eigen::Matrix4d RefEgoFromSweep(const Eigen::Matrix4d& car_from_global,
+                                const Eigen::Matrix4d& global_from_car,
+                                const Eigen::Matrix4d& car_from_sweep);
+
 // Transforms of a sample_data: its sensor in its ego frame, and its ego in the global frame.
 geometry::RigidTransform EgoFromSensor(const NuScenes& nusc, const SampleData& sd);
 geometry::RigidTransform GlobalFromEgo(const NuScenes& nusc, const SampleData& sd);

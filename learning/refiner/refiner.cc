@@ -1,0 +1,575 @@
+#include "bevel/refiner.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <deque>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/sweeps.h"
+#include "learning/checkpoint.h"
+#include "learning/model.h"
+#include "learning/window_dataset.h"
+#include "perception/bev/bev_cache.h"
+#include "perception/bev/bev_rasterizer.h"
+#include "perception/geometry/box.h"
+#include "perception/geometry/rigid_transform.h"
+#include "tools/base/parallel.h"
+#include "tools/base/status_macros.h"
+
+namespace bevel::refiner {
+namespace {
+
+using geometry::RigidTransform;
+
+// How far a quaternion's norm may be from 1 (nuscenes::kUnitQuaternionTolerance).
+constexpr double kUnitTolerance = 1e-3;
+
+bool Finite(const double* v, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(v[i])) return false;
+  }
+  return true;
+}
+
+absl::Status CheckPose(const Pose& pose, const std::string& what) {
+  if (!Finite(pose.translation_m.data(), 3)) {
+    return absl::InvalidArgumentError(absl::StrCat(what, ": translation_m is not finite"));
+  }
+  if (!Finite(pose.rotation_wxyz.data(), 4)) {
+    return absl::InvalidArgumentError(absl::StrCat(what, ": rotation_wxyz is not finite"));
+  }
+  double norm = 0;
+  for (double q : pose.rotation_wxyz) norm += q * q;
+  norm = std::sqrt(norm);
+  if (std::abs(norm - 1.0) > kUnitTolerance) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(what, ": rotation_wxyz has norm ", norm, ", not a unit quaternion"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckTrack(const Track& t, size_t index) {
+  const std::string where = absl::StrCat("track ", index, " (id '", t.track_id, "')");
+  if (t.track_id.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("track ", index, ": track_id is empty"));
+  }
+  if (!Finite(t.box.center_m.data(), 3)) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": box.center_m is not finite"));
+  }
+  for (double s : t.box.size_wlh_m) {
+    if (!(s > 0) || !std::isfinite(s)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where, ": box.size_wlh_m must be finite and > 0"));
+    }
+  }
+  Pose rotation;
+  rotation.rotation_wxyz = t.box.rotation_wxyz;
+  BEVEL_RETURN_IF_ERROR(CheckPose(rotation, absl::StrCat(where, ": box")));
+  if (t.velocity_mps && !Finite(t.velocity_mps->data(), 2)) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": velocity_mps is not finite"));
+  }
+  if (!std::isfinite(t.score)) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": score is not finite"));
+  }
+  return absl::OkStatus();
+}
+
+nuscenes::EgoPose EgoPoseOf(const Pose& p) {
+  nuscenes::EgoPose out;
+  out.translation = p.translation_m;
+  out.rotation = p.rotation_wxyz;
+  return out;
+}
+
+struct Sweep {
+  nuscenes::PointCloud points;  // LiDAR frame
+  Pose T_global_from_ego;
+  RigidTransform global_from_ego;
+  int64_t timestamp_us = 0;
+};
+
+struct KeyframeState {
+  int64_t timestamp_us = 0;
+  Pose T_global_from_ego;
+  RigidTransform global_from_ego;
+  // Crop points and the LiDAR prior's points (no BEV: only its embedding is kept).
+  std::shared_ptr<const learning::Keyframe> points;
+  torch::Tensor bev_embedding;  // bev_embed_dim, or undefined without a BEV branch
+  // Without shared keyframes: the sweeps it stacks, newest first, to rebuild it per window.
+  std::vector<std::shared_ptr<const Sweep>> sweeps;
+};
+
+// One track's boxes at consecutive keyframes, oldest first (at most T).
+struct History {
+  std::deque<Box> boxes;
+  int64_t last_timestamp_us = 0;
+};
+
+}  // namespace
+
+const char* OutcomeName(Outcome outcome) {
+  switch (outcome) {
+    case Outcome::kRefined:
+      return "refined";
+    case Outcome::kShortHistory:
+      return "short_history";
+    case Outcome::kKeyframeGap:
+      return "keyframe_gap";
+    case Outcome::kOutOfRange:
+      return "out_of_range";
+    case Outcome::kNonFinite:
+      return "non_finite";
+  }
+  return "unknown";
+}
+
+const char* VelocitySourceName(VelocitySource source) {
+  switch (source) {
+    case VelocitySource::kModel:
+      return "model";
+    case VelocitySource::kTracker:
+      return "tracker";
+    case VelocitySource::kFiniteDifference:
+      return "finite_difference";
+    case VelocitySource::kNone:
+      return "none";
+  }
+  return "unknown";
+}
+
+struct Refiner::Impl {
+  Options options;
+  learning::CheckpointMeta meta;
+  learning::TemporalVelocityPredictor model{nullptr};
+  RigidTransform ego_from_lidar;
+  int num_frames = 0, channels = 0, crop_cells = 0, bev_cells = 0, max_sweeps = 0;
+  double half_extent_m = 0;
+
+  std::deque<std::shared_ptr<const Sweep>> sweeps;  // newest last
+  std::deque<KeyframeState> keyframes;              // newest last, at most T
+  std::unordered_map<std::string, History> tracks;
+
+  // Accumulates `n` sweeps ending at sweeps[newest] (newest first, as the devkit follows prev
+  // links) into the newest one's ego frame, as nuscenes::AccumulateSweeps does.
+  nuscenes::PointCloud Accumulate(const std::vector<std::shared_ptr<const Sweep>>& newest_first,
+                                  int n) const {
+    const Sweep& ref = *newest_first.front();
+    const Eigen::Matrix4d car_from_global = ref.global_from_ego.inverse().ToMatrix();
+    const Eigen::Matrix4d car_from_current = ego_from_lidar.ToMatrix();
+    const double ref_time_s = 1e-6 * static_cast<double>(ref.timestamp_us);
+    std::vector<const nuscenes::PointCloud*> clouds;
+    std::vector<Eigen::Matrix4d> transforms;
+    std::vector<double> lags;
+    for (int k = 0; k < n && k < static_cast<int>(newest_first.size()); ++k) {
+      const Sweep& s = *newest_first[k];
+      clouds.push_back(&s.points);
+      transforms.push_back(
+          nuscenes::RefEgoFromSweep(car_from_global, s.global_from_ego.ToMatrix(), car_from_current));
+      lags.push_back(ref_time_s - 1e-6 * static_cast<double>(s.timestamp_us));
+    }
+    nuscenes::PointCloud out;
+    nuscenes::AccumulateLoaded(clouds, transforms, lags, options.min_distance_m, &out);
+    return out;
+  }
+
+  // The keyframe's crop points and (with a BEV branch) its normalized BEV's embedding.
+  absl::Status BuildKeyframe(const std::vector<std::shared_ptr<const Sweep>>& newest_first,
+                             KeyframeState* kf) {
+    const learning::InputConfig& input = meta.input();
+    auto points = std::make_shared<learning::Keyframe>();
+    learning::SetKeyframePoints(meta.model(), Accumulate(newest_first, input.crop().nsweeps()),
+                                points.get());
+    kf->points = std::move(points);
+    if (!meta.model().use_bev()) return absl::OkStatus();
+    const nuscenes::PointCloud cloud = Accumulate(newest_first, input.bev().nsweeps());
+    bev::BevRasterizer rasterizer(input.bev());
+    bev::BevImage image;
+    rasterizer.Rasterize(cloud.xyzi.data(), cloud.size(), nuscenes::PointCloud::kStride, &image);
+    if (!input.bev_cache_dir().empty()) {
+      // The model trained on BEVs read back from its half-precision cache: the same rounding.
+      BEVEL_RETURN_IF_ERROR(bev::DecodeSparseHalf(bev::EncodeSparseHalf(image), "", &image));
+    }
+    BEVEL_RETURN_IF_ERROR(bev::Normalize(meta.normalization().bev(), &image));
+    torch::NoGradGuard no_grad;
+    const torch::Tensor bev =
+        torch::from_blob(image.data.data(), {1, channels, bev_cells, bev_cells}, torch::kFloat32);
+    kf->bev_embedding = model->EncodeBev(bev).reshape({-1}).contiguous();
+    return absl::OkStatus();
+  }
+
+  size_t SweepBytes() const {
+    size_t n = 0;
+    std::unordered_set<const Sweep*> seen;
+    auto add = [&](const std::shared_ptr<const Sweep>& s) {
+      if (seen.insert(s.get()).second) n += s->points.xyzi.size() * sizeof(float) + sizeof(Sweep);
+    };
+    for (const auto& s : sweeps) add(s);
+    for (const KeyframeState& kf : keyframes) {
+      for (const auto& s : kf.sweeps) add(s);
+    }
+    return n;
+  }
+};
+
+Refiner::Refiner(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Refiner::~Refiner() = default;
+
+absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& checkpoint_path,
+                                                         const Options& options) {
+  if (options.num_threads < 1 || options.num_threads > 256) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Options.num_threads = ", options.num_threads, "; it must be in [1, 256]"));
+  }
+  if (options.batch_size < 1 || options.batch_size > 4096) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Options.batch_size = ", options.batch_size, "; it must be in [1, 4096]"));
+  }
+  if (!(options.max_keyframe_gap_s > 0) || !std::isfinite(options.max_keyframe_gap_s)) {
+    return absl::InvalidArgumentError("Options.max_keyframe_gap_s must be finite and > 0");
+  }
+  if (!(options.min_distance_m >= 0) || !std::isfinite(options.min_distance_m)) {
+    return absl::InvalidArgumentError("Options.min_distance_m must be finite and >= 0");
+  }
+  if (options.max_points_per_sweep < 1 || options.max_points_per_sweep > (int64_t{1} << 26)) {
+    return absl::InvalidArgumentError(absl::StrCat("Options.max_points_per_sweep = ",
+                                                   options.max_points_per_sweep,
+                                                   "; it must be in [1, 2^26]"));
+  }
+  if (options.max_tracks < 1 || options.max_tracks > 100000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Options.max_tracks = ", options.max_tracks, "; it must be in [1, 100000]"));
+  }
+  BEVEL_RETURN_IF_ERROR(CheckPose(options.T_ego_from_lidar, "Options.T_ego_from_lidar"));
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  BEVEL_ASSIGN_OR_RETURN(impl->model, learning::LoadCheckpoint(checkpoint_path, &impl->meta));
+  impl->model->SetTraining(false);
+  if (options.set_torch_threads) torch::set_num_threads(options.num_threads);
+  const learning::InputConfig& input = impl->meta.input();
+  impl->ego_from_lidar = RigidTransform::FromNuScenes(options.T_ego_from_lidar.translation_m,
+                                                      options.T_ego_from_lidar.rotation_wxyz);
+  impl->num_frames = input.num_frames();
+  impl->channels = bev::NumChannels(input.bev());
+  impl->crop_cells = input.crop().size_cells();
+  impl->bev_cells = static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
+  impl->half_extent_m = 0.5 * input.bev().extent_m();
+  impl->max_sweeps = std::max(input.bev().nsweeps(), input.crop().nsweeps());
+  if (!impl->meta.has_normalization() || impl->meta.normalization().box_mean_size() != 10) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(checkpoint_path, ": the checkpoint has no normalization (not trained?)"));
+  }
+  return std::unique_ptr<Refiner>(new Refiner(std::move(impl)));
+}
+
+int Refiner::num_frames() const { return impl_->num_frames; }
+int Refiner::nsweeps() const { return impl_->max_sweeps; }
+
+void Refiner::Reset() {
+  impl_->sweeps.clear();
+  impl_->keyframes.clear();
+  impl_->tracks.clear();
+}
+
+MemoryUse Refiner::BytesHeld() const {
+  MemoryUse m;
+  m.sweep_bytes = impl_->SweepBytes();
+  for (const KeyframeState& kf : impl_->keyframes) {
+    const learning::Keyframe& p = *kf.points;
+    m.keyframe_bytes += (p.crop_points.size() + p.prior_xyz.size() + p.tile_begin.size()) * 4 +
+                        (kf.bev_embedding.defined() ? kf.bev_embedding.numel() * 4 : 0) +
+                        sizeof(KeyframeState);
+  }
+  for (const auto& [id, h] : impl_->tracks) {
+    m.track_bytes += id.size() + sizeof(History) + h.boxes.size() * sizeof(Box);
+  }
+  return m;
+}
+
+absl::Status Refiner::AddSweep(const float* points_xyzi, size_t num_points,
+                               const Pose& T_global_from_ego, int64_t timestamp_us) {
+  Impl& im = *impl_;
+  const std::string where = absl::StrCat("AddSweep(timestamp_us ", timestamp_us, ")");
+  if (num_points > static_cast<size_t>(im.options.max_points_per_sweep)) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": ", num_points,
+                                                   " points; Options.max_points_per_sweep is ",
+                                                   im.options.max_points_per_sweep));
+  }
+  if (num_points > 0 && points_xyzi == nullptr) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": points_xyzi is null"));
+  }
+  if (!im.sweeps.empty() && timestamp_us <= im.sweeps.back()->timestamp_us) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": not after the previous sweep's ", im.sweeps.back()->timestamp_us,
+                     " (call Reset() to start a new sequence)"));
+  }
+  BEVEL_RETURN_IF_ERROR(CheckPose(T_global_from_ego, absl::StrCat(where, ": T_global_from_ego")));
+  static constexpr const char* kFields[] = {"x", "y", "z", "intensity"};
+  for (size_t i = 0; i < 4 * num_points; ++i) {
+    if (!std::isfinite(points_xyzi[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where, ": point ", i / 4, " field ", kFields[i % 4], " is not finite"));
+    }
+  }
+  auto sweep = std::make_shared<Sweep>();
+  sweep->points.xyzi.assign(points_xyzi, points_xyzi + 4 * num_points);
+  sweep->T_global_from_ego = T_global_from_ego;
+  sweep->global_from_ego = RigidTransform::FromNuScenes(T_global_from_ego.translation_m,
+                                                        T_global_from_ego.rotation_wxyz);
+  sweep->timestamp_us = timestamp_us;
+  im.sweeps.push_back(std::move(sweep));
+  while (static_cast<int>(im.sweeps.size()) > im.max_sweeps) im.sweeps.pop_front();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_us,
+                                                    const std::vector<Track>& tracks) {
+  Impl& im = *impl_;
+  const learning::InputConfig& input = im.meta.input();
+  const learning::ModelConfig& model_config = im.meta.model();
+  const std::string where = absl::StrCat("Refine(timestamp_us ", keyframe_timestamp_us, ")");
+  if (im.sweeps.empty() || im.sweeps.back()->timestamp_us != keyframe_timestamp_us) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        where, ": the latest sweep is not at this timestamp (",
+        im.sweeps.empty() ? "no sweep yet" : absl::StrCat(im.sweeps.back()->timestamp_us),
+        "); AddSweep the keyframe's sweep first"));
+  }
+  if (!im.keyframes.empty() && keyframe_timestamp_us <= im.keyframes.back().timestamp_us) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": not after the previous keyframe's ",
+                                                   im.keyframes.back().timestamp_us));
+  }
+  if (tracks.size() > static_cast<size_t>(im.options.max_tracks)) {
+    return absl::InvalidArgumentError(absl::StrCat(where, ": ", tracks.size(),
+                                                   " tracks; Options.max_tracks is ",
+                                                   im.options.max_tracks));
+  }
+  std::unordered_set<std::string> ids;
+  for (size_t i = 0; i < tracks.size(); ++i) {
+    if (absl::Status s = CheckTrack(tracks[i], i); !s.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(where, ": ", s.message()));
+    }
+    if (!ids.insert(tracks[i].track_id).second) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where, ": track ", i, ": track_id '", tracks[i].track_id, "' is repeated"));
+    }
+  }
+
+  // The keyframe: built once, shared by every track's window now and later.
+  KeyframeState kf;
+  kf.timestamp_us = keyframe_timestamp_us;
+  kf.T_global_from_ego = im.sweeps.back()->T_global_from_ego;
+  kf.global_from_ego = im.sweeps.back()->global_from_ego;
+  const std::vector<std::shared_ptr<const Sweep>> newest_first(im.sweeps.rbegin(),
+                                                               im.sweeps.rend());
+  if (im.options.share_keyframes) {
+    BEVEL_RETURN_IF_ERROR(im.BuildKeyframe(newest_first, &kf));
+  } else {
+    kf.sweeps = newest_first;
+    kf.points = std::make_shared<learning::Keyframe>();
+  }
+  const int64_t previous_us = im.keyframes.empty() ? -1 : im.keyframes.back().timestamp_us;
+  im.keyframes.push_back(std::move(kf));
+  while (static_cast<int>(im.keyframes.size()) > im.num_frames) im.keyframes.pop_front();
+  const int t_count = im.num_frames;
+
+  // Histories: a track continues when it was given at the previous keyframe; the others go.
+  std::unordered_map<std::string, History> next_tracks;
+  for (const Track& t : tracks) {
+    History h;
+    auto it = im.tracks.find(t.track_id);
+    if (it != im.tracks.end() && it->second.last_timestamp_us == previous_us) {
+      h = std::move(it->second);
+    }
+    h.boxes.push_back(t.box);
+    while (static_cast<int>(h.boxes.size()) > t_count) h.boxes.pop_front();
+    h.last_timestamp_us = keyframe_timestamp_us;
+    next_tracks.emplace(t.track_id, std::move(h));
+  }
+  im.tracks = std::move(next_tracks);
+
+  // The window's keyframe gaps (a gap before the oldest of its T keyframes does not matter).
+  bool window_gap = false;
+  for (size_t k = 1; k < im.keyframes.size(); ++k) {
+    if (1e-6 * static_cast<double>(im.keyframes[k].timestamp_us -
+                                   im.keyframes[k - 1].timestamp_us) >
+        im.options.max_keyframe_gap_s) {
+      window_gap = true;
+    }
+  }
+
+  std::vector<Result> results(tracks.size());
+  const KeyframeState& final_kf = im.keyframes.back();
+  const nuscenes::EgoPose final_ego = EgoPoseOf(final_kf.T_global_from_ego);
+  const Eigen::Vector3d final_origin(final_kf.T_global_from_ego.translation_m.data());
+  std::vector<size_t> refine;              // indices into tracks
+  std::vector<estimation::Track> windows;  // their boxes in the final ego frame
+  for (size_t i = 0; i < tracks.size(); ++i) {
+    const Track& t = tracks[i];
+    const History& h = im.tracks.at(t.track_id);
+    Result& r = results[i];
+    r.track_id = t.track_id;
+    r.history_frames = static_cast<int>(h.boxes.size());
+    // The fallback, overwritten when refined.
+    if (t.velocity_mps) {
+      r.source = VelocitySource::kTracker;
+      r.velocity_mps = *t.velocity_mps;
+      r.has_velocity = true;
+    } else if (h.boxes.size() >= 2) {
+      const Box& a = h.boxes[h.boxes.size() - 2];
+      const Box& b = h.boxes.back();
+      const double dt = 1e-6 * static_cast<double>(
+                                   im.keyframes.back().timestamp_us -
+                                   im.keyframes[im.keyframes.size() - 2].timestamp_us);
+      r.source = VelocitySource::kFiniteDifference;
+      r.velocity_mps = {(b.center_m[0] - a.center_m[0]) / dt, (b.center_m[1] - a.center_m[1]) / dt};
+      r.has_velocity = true;
+    } else {
+      r.source = VelocitySource::kNone;
+      r.velocity_mps = {std::nan(""), std::nan("")};
+      r.has_velocity = false;
+    }
+    const geometry::Box3d final_box = nuscenes::BoxToEgo(
+        geometry::Box3d{Eigen::Vector3d(t.box.center_m.data()), t.box.size_wlh_m,
+                        t.box.rotation_wxyz},
+        final_ego);
+    if (r.history_frames < t_count) {
+      r.outcome = Outcome::kShortHistory;
+      r.reason = absl::StrCat("seen at ", r.history_frames, " consecutive keyframes; the model needs ",
+                              t_count);
+      continue;
+    }
+    if (window_gap) {
+      r.outcome = Outcome::kKeyframeGap;
+      r.reason = absl::StrCat("the window's keyframes are more than ",
+                              im.options.max_keyframe_gap_s, " s apart");
+      continue;
+    }
+    if (std::abs(final_box.center_m.x()) > im.half_extent_m ||
+        std::abs(final_box.center_m.y()) > im.half_extent_m) {
+      r.outcome = Outcome::kOutOfRange;
+      r.reason = absl::StrCat("the box is outside the model's BEV grid (", im.half_extent_m,
+                              " m each way)");
+      continue;
+    }
+    estimation::Track window;
+    for (int k = 0; k < t_count; ++k) {
+      const KeyframeState& kk = im.keyframes[k];
+      const Box& b = h.boxes[k];
+      const geometry::Box3d box = nuscenes::BoxToEgo(
+          geometry::Box3d{Eigen::Vector3d(b.center_m.data()), b.size_wlh_m, b.rotation_wxyz},
+          final_ego);
+      estimation::TrackFrame f;
+      f.timestamp_us = kk.timestamp_us;
+      const Eigen::Vector3d origin(kk.T_global_from_ego.translation_m.data());
+      f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
+      f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
+               box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+      window.push_back(f);
+    }
+    refine.push_back(i);
+    windows.push_back(std::move(window));
+  }
+  if (refine.empty()) return results;
+
+  // The frames' transforms from the final ego frame, shared by every window now.
+  std::vector<learning::DatasetFrame> frames(t_count);
+  std::vector<RigidTransform> poses;
+  for (int k = 0; k < t_count; ++k) {
+    frames[k].keyframe = k;
+    poses.push_back(im.keyframes[k].global_from_ego);
+  }
+  learning::SetFrameTransforms(poses, &frames);
+
+  torch::NoGradGuard no_grad;
+  const bev::BevConfig crop_grid = bev::CropGridConfig(input.bev(), input.crop());
+  const int threads = im.options.num_threads;
+  std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;
+  for (int w = 0; w < threads; ++w) rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
+  const int64_t crop_size = static_cast<int64_t>(im.channels) * im.crop_cells * im.crop_cells;
+  const int64_t embed = model_config.use_bev() ? model_config.bev_embed_dim() : 0;
+
+  for (size_t begin = 0; begin < refine.size(); begin += im.options.batch_size) {
+    const size_t n = std::min<size_t>(im.options.batch_size, refine.size() - begin);
+    std::vector<learning::Sample> samples(n);
+    // Without shared keyframes, every window's keyframes are built again for it.
+    std::vector<std::vector<KeyframeState>> rebuilt(im.options.share_keyframes ? 0 : n);
+    std::vector<absl::Status> status(n);
+    ParallelForWorkers(n, threads, [&](size_t j, int worker) {
+      std::vector<const learning::Keyframe*> keyframes;
+      if (im.options.share_keyframes) {
+        for (int k = 0; k < t_count; ++k) keyframes.push_back(im.keyframes[k].points.get());
+      } else {
+        rebuilt[j].resize(t_count);
+        for (int k = 0; k < t_count; ++k) {
+          status[j] = im.BuildKeyframe(im.keyframes[k].sweeps, &rebuilt[j][k]);
+          if (!status[j].ok()) return;
+          keyframes.push_back(rebuilt[j][k].points.get());
+        }
+      }
+      learning::FillWindowInputs(input, model_config, keyframes, frames, windows[begin + j],
+                                 rasterizers[worker].get(), &samples[j]);
+      learning::NormalizeInputs(im.meta.normalization(), model_config, im.channels, im.crop_cells,
+                                &samples[j]);
+    });
+    for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+    learning::ModelInputs inputs;
+    const int64_t batch = static_cast<int64_t>(n);
+    torch::Tensor bev_embeddings;
+    if (model_config.use_bev()) {
+      bev_embeddings = torch::empty({batch, t_count, embed}, torch::kFloat32);
+      float* dst = bev_embeddings.data_ptr<float>();
+      for (int64_t b = 0; b < batch; ++b) {
+        for (int k = 0; k < t_count; ++k) {
+          const torch::Tensor& e = im.options.share_keyframes ? im.keyframes[k].bev_embedding
+                                                              : rebuilt[b][k].bev_embedding;
+          std::memcpy(dst + (b * t_count + k) * embed, e.data_ptr<float>(), embed * sizeof(float));
+        }
+      }
+    }
+    if (model_config.use_crop()) {
+      inputs.crops = torch::empty({batch, t_count, im.channels, im.crop_cells, im.crop_cells},
+                                  torch::kFloat32);
+      float* dst = inputs.crops.data_ptr<float>();
+      for (int64_t b = 0; b < batch; ++b) {
+        std::memcpy(dst + b * t_count * crop_size, samples[b].crops.data(),
+                    t_count * crop_size * sizeof(float));
+      }
+    }
+    inputs.boxes = torch::empty({batch, t_count, learning::kBoxFeatures}, torch::kFloat32);
+    float* boxes = inputs.boxes.data_ptr<float>();
+    for (int64_t b = 0; b < batch; ++b) {
+      std::memcpy(boxes + b * t_count * learning::kBoxFeatures, samples[b].boxes.data(),
+                  t_count * learning::kBoxFeatures * sizeof(float));
+    }
+    const torch::Tensor y = im.model->ForwardFromBevEmbeddings(bev_embeddings, inputs).contiguous();
+    const float* values = y.data_ptr<float>();
+    const Eigen::Matrix3d& R = final_kf.global_from_ego.rotation();
+    for (size_t j = 0; j < n; ++j) {
+      Result& r = results[refine[begin + j]];
+      const Eigen::Vector2d v_ego = learning::DecodeVelocity(im.meta.normalization(), model_config,
+                                                             values + 2 * j, samples[j].prior);
+      const Eigen::Vector3d v = R * Eigen::Vector3d(v_ego.x(), v_ego.y(), 0.0);
+      const Eigen::Vector3d p = R * Eigen::Vector3d(samples[j].prior.x(), samples[j].prior.y(), 0.0);
+      if (!v.allFinite() || !p.allFinite()) {
+        r.outcome = Outcome::kNonFinite;
+        r.reason = "the model or its prior gave a non-finite velocity";
+        continue;
+      }
+      r.outcome = Outcome::kRefined;
+      r.source = VelocitySource::kModel;
+      r.has_velocity = true;
+      r.velocity_mps = {v.x(), v.y()};
+      r.prior_mps = std::array<double, 2>{p.x(), p.y()};
+      r.reason.clear();
+    }
+  }
+  return results;
+}
+
+}  // namespace bevel::refiner

@@ -1,0 +1,28 @@
+package(default_visibility = ["//:learning_and_above"])
+
+cc_library(
+    name = "refiner_testing",
+    testonly = 1,
+    srcs = ["refiner_testing.cc"],
+    hdrs = ["refiner_testing.h"],
+    deps = [
+        "//learning:checkpoint",
+        "//learning:learning_config",
+        "//learning:learning_proto",
+        "//learning:model",
+        "//perception/bev:bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:libtorch",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_binary(
+    name = "make_test_checkpoint",
+    testonly = 1,
+    srcs = ["make_test_checkpoint_main.cc"],
+    deps = [
+        ":refiner_testing",
+        "//third_party:protobuf",
+    ],
+)
