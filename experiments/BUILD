@@ -277,3 +277,19 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+cc_library(
+    name = "track_replay",
+    srcs = ["track_replay.cc"],
+    hdrs = ["track_replay.h"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:results",
+        "//learning/refiner",
+        "//learning/refiner:refiner_headers",
+        "//third_party:absl",
+        "//tools/base:json",
+        "//tools/base:status_macros",
+    ],
+)

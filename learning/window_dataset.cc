@@ -391,8 +391,7 @@ Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
       points[k].time_lag_s.push_back(0.0);
     }
   }
-  return estimation::RefitKalmanEstimate(input.lidar(), input.estimators(), noisy, points)
-      .velocity;
+  return estimation::RefitKalmanEstimate(input.lidar(), input.estimators(), noisy, points).velocity;
 }
 
 }  // namespace

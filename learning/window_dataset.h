@@ -26,6 +26,7 @@
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/box_noise.h"
 #include "estimation/track.h"
@@ -33,7 +34,6 @@
 #include "learning/learning.pb.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "perception/geometry/rigid_transform.h"
-#include "datasets/nuscenes/point_cloud.h"
 
 namespace bevel::learning {
 
@@ -195,8 +195,8 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       bev::BevRasterizer* crop_rasterizer, Sample* s);
 
 // Normalizes a filled sample's crops and box features (not its target) in place.
-void NormalizeInputs(const Normalization& normalization, const ModelConfig& model,
-                     int channels, int crop_cells, Sample* s);
+void NormalizeInputs(const Normalization& normalization, const ModelConfig& model, int channels,
+                     int crop_cells, Sample* s);
 
 // The model's normalized output as a velocity (final ego frame, m/s) given the sample's prior.
 Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,

@@ -10,6 +10,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "datasets/nuscenes/json_table.h"
 #include "datasets/nuscenes/schema.h"
 #include "datasets/nuscenes/token_index.h"
@@ -455,22 +456,45 @@ absl::Status NuScenesLoader::ResolveLinks(int threads) {
 absl::Status NuScenesLoader::Run() {
   using Clock = std::chrono::steady_clock;
   using schema::TableId;
-  // Biggest first, so that the big three spread over the threads. sample_annotation resolves
-  // attribute tokens as it reads, so one task reads both.
-  const std::vector<TableId> tasks = {
-      TableId::kSampleData, TableId::kSampleAnnotation, TableId::kEgoPose,
-      TableId::kCategory,   TableId::kVisibility,       TableId::kInstance,
-      TableId::kSensor,     TableId::kCalibratedSensor, TableId::kLog,
-      TableId::kScene,      TableId::kSample,           TableId::kMap,
+  auto is_annotation = [](TableId id) {
+    return id == TableId::kSampleAnnotation || id == TableId::kInstance;
   };
-  // Fail fast, before any parsing, on a missing table.
-  for (const char* table : schema::kTableNames) {
-    const std::string path = TablePath(table);
-    if (!FileExists(path)) {
-      return absl::NotFoundError(
-          absl::StrCat(path, ": table ", table, " is missing (a v1.0 dataroot has all 13)"));
-    }
-    BEVEL_RETURN_IF_ERROR(CheckRegularFile(path));
+  // Without options_.annotations the ground truth's two tables are neither required nor read.
+  auto wanted = [&](TableId id) { return options_.annotations || !is_annotation(id); };
+  // Biggest first, so that the big tables spread over the threads. sample_annotation resolves
+  // attribute tokens as it reads, so one task reads both; without it the attribute table is a
+  // small task of its own.
+  std::vector<TableId> tasks;
+  for (TableId id : {TableId::kSampleData, TableId::kSampleAnnotation, TableId::kEgoPose}) {
+    if (wanted(id)) tasks.push_back(id);
+  }
+  const size_t num_big = tasks.size();
+  for (TableId id : {TableId::kCategory, TableId::kVisibility, TableId::kInstance, TableId::kSensor,
+                     TableId::kCalibratedSensor, TableId::kLog, TableId::kScene, TableId::kSample,
+                     TableId::kMap}) {
+    if (wanted(id)) tasks.push_back(id);
+  }
+  if (!wanted(TableId::kSampleAnnotation)) tasks.push_back(TableId::kAttribute);
+  // Fail fast, before any parsing, on a missing table, naming every one that is missing.
+  std::vector<std::string> missing;
+  bool only_annotations_missing = true;
+  for (int k = 0; k < schema::kNumTables; ++k) {
+    const TableId id = static_cast<TableId>(k);
+    if (!wanted(id) || FileExists(TablePath(id))) continue;
+    missing.push_back(
+        absl::StrCat(TablePath(id), ": table ", schema::TableName(id), " is missing"));
+    only_annotations_missing &= is_annotation(id);
+  }
+  if (!missing.empty()) {
+    return absl::NotFoundError(absl::StrCat(
+        absl::StrJoin(missing, "; "), " (a v1.0 dataroot has all 13",
+        only_annotations_missing ? "; LoadOptions::annotations = false loads one without "
+                                   "sample_annotation and instance)"
+                                 : ")"));
+  }
+  for (int k = 0; k < schema::kNumTables; ++k) {
+    const TableId id = static_cast<TableId>(k);
+    if (wanted(id)) BEVEL_RETURN_IF_ERROR(CheckRegularFile(TablePath(id)));
   }
   std::vector<absl::Status> status(tasks.size());
   std::vector<double> seconds(tasks.size());
@@ -479,14 +503,13 @@ absl::Status NuScenesLoader::Run() {
     status[i] = ReadOne(tasks[i]);
     seconds[i] = std::chrono::duration<double>(Clock::now() - start).count();
   };
-  // The big three (the first tasks) one after another, each parsed in chunks on every thread;
+  // The big tables (the first tasks) one after another, each parsed in chunks on every thread;
   // memory then holds one table's chunks at a time. The small tables after them, one each.
-  constexpr size_t kBig = 3;
   chunk_threads_ = std::max(1, options_.num_threads);
-  for (size_t i = 0; i < kBig; ++i) run_task(i);
+  for (size_t i = 0; i < num_big; ++i) run_task(i);
   chunk_threads_ = 1;
-  ParallelFor(tasks.size() - kBig, std::max(1, options_.num_threads),
-              [&](size_t i) { run_task(kBig + i); });
+  ParallelFor(tasks.size() - num_big, std::max(1, options_.num_threads),
+              [&](size_t i) { run_task(num_big + i); });
   for (size_t i = 0; i < tasks.size(); ++i) {
     BEVEL_RETURN_IF_ERROR(status[i]);
     if (options_.verbose) {
@@ -639,6 +662,7 @@ absl::StatusOr<std::unique_ptr<NuScenes>> NuScenes::Load(const std::string& data
   std::unique_ptr<NuScenes> nusc(new NuScenes());
   nusc->dataroot_ = dataroot;
   nusc->version_ = version;
+  nusc->annotations_loaded_ = options.annotations;
   const std::string version_dir = absl::StrCat(dataroot, "/", version);
   if (!FileExists(version_dir)) {
     return absl::NotFoundError(absl::StrCat(version_dir, ": no such folder (dataroot ", dataroot,

@@ -11,6 +11,12 @@
 // every token resolving, a non-empty map table covering every log with its files on disk, and
 // camera records with image sizes and intrinsics. Any failure is a Status that names the file,
 // the record and the field.
+//
+// With LoadOptions::annotations = false (for tools that must run with no ground truth, on a
+// dataroot whose sample_annotation.json was deleted) the loader neither requires nor reads
+// sample_annotation.json and instance.json: both tables stay empty, and every index works on
+// them (SampleAnnotations(s) is empty, FindInstance finds nothing). The taxonomy tables
+// (category, attribute, visibility) are still required and read, as is everything else.
 #ifndef BEVEL_DATASETS_NUSCENES_NUSCENES_H_
 #define BEVEL_DATASETS_NUSCENES_NUSCENES_H_
 
@@ -36,6 +42,11 @@ struct LoadOptions {
   // Big tables are parsed in chunks of about this many bytes (tests make it small). 4 MiB
   // keeps a chunk and simdjson's index of it in cache; 16 MiB loads trainval 1.5x slower.
   int64_t chunk_bytes = int64_t{4} << 20;
+  // Read the ground truth: sample_annotation.json and instance.json. When false, neither file
+  // is required nor opened (one that is there, even a malformed one, is ignored), and
+  // sample_annotations() and instances() are empty; attribute.json is still required and read,
+  // like the other taxonomy tables. For tools that must provably run with no ground truth.
+  bool annotations = true;
 };
 
 class NuScenes {
@@ -46,6 +57,8 @@ class NuScenes {
 
   const std::string& dataroot() const { return dataroot_; }
   const std::string& version() const { return version_; }
+  // Whether sample_annotation and instance were read (LoadOptions::annotations).
+  bool annotations_loaded() const { return annotations_loaded_; }
 
   // All tables, each in file order.
   const Tables& tables() const { return tables_; }
@@ -106,6 +119,7 @@ class NuScenes {
 
   std::string dataroot_;
   std::string version_;
+  bool annotations_loaded_ = true;
   Tables tables_;
   // Owns the bytes SampleData::filename points to.
   std::vector<std::shared_ptr<void>> string_storage_;

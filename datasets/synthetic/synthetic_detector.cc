@@ -3,7 +3,11 @@
 #include <cmath>
 #include <map>
 #include <random>
+#include <string>
+#include <utility>
+#include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "perception/geometry/rigid_transform.h"
@@ -78,17 +82,24 @@ Eigen::Vector2d CentreAt(const nuscenes::NuScenes& nusc, int32_t a, double t) {
   return pa + (t - ta) / (tb - ta) * (pb - pa);
 }
 
-}  // namespace
+// One box of the detector, and the annotation it came from (kNone for a false positive).
+struct Detection {
+  nuscenes::ResultBox box;
+  int32_t annotation = nuscenes::kNone;
+};
 
-absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& nusc,
-                                                      const SyntheticDetectorConfig& config) {
-  nuscenes::Results out;
-  const Json meta = {{"use_camera", false},
-                     {"use_lidar", true},
-                     {"use_radar", false},
-                     {"use_map", false},
-                     {"use_external", false}};
-  BEVEL_ASSIGN_OR_RETURN(out.meta_json, DumpJson(meta, -1));
+// A keyframe's detections, in the order the results file lists them.
+struct KeyframeDetections {
+  std::string sample_token;
+  std::vector<Detection> detections;
+};
+
+// The detector itself: every keyframe of every scene, scenes in order and each scene's
+// keyframes in time order. Both results files are made from its output.
+absl::StatusOr<std::vector<KeyframeDetections>> Detect(const nuscenes::NuScenes& nusc,
+                                                       const SyntheticDetectorConfig& config) {
+  BEVEL_RETURN_IF_ERROR(ValidateDetectorConfig(config));
+  std::vector<KeyframeDetections> out;
   Rng rng(config.seed());
   std::map<int32_t, TrackState> tracks;
   const double span = config.velocity_span_s();
@@ -96,8 +107,8 @@ absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& 
   for (int32_t scene = 0; scene < static_cast<int32_t>(nusc.scenes().size()); ++scene) {
     for (int32_t sample : nusc.SceneSamples(scene)) {
       const std::string token = nusc.samples()[sample].token.ToString();
-      out.samples.push_back(token);
-      std::vector<nuscenes::ResultBox>& boxes = out.boxes[token];
+      out.push_back({token, {}});
+      std::vector<Detection>& detections = out.back().detections;
       const int32_t sd = nusc.SampleDataOf(sample, "LIDAR_TOP");
       const nuscenes::SampleData& lidar = nusc.sample_data()[sd];
       const auto& ego = nusc.ego_poses()[lidar.ego_pose];
@@ -143,7 +154,7 @@ absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& 
         b.score = std::clamp(0.15 + 0.7 * quality * (1.0 - 0.5 * occlusion) + 0.06 * score_noise,
                              0.01, 0.99);
         b.attribute_name = v.norm() > 0.5 ? "vehicle.moving" : "vehicle.parked";
-        boxes.push_back(b);
+        detections.push_back({std::move(b), a});
       }
       auto false_positive = [&](const Eigen::Vector3d& centre, double score) {
         nuscenes::ResultBox b;
@@ -155,7 +166,7 @@ absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& 
         b.name = rng.Uniform() < 0.8 ? "car" : "truck";
         b.score = score;
         b.attribute_name = "vehicle.parked";
-        boxes.push_back(b);
+        detections.push_back({std::move(b), nuscenes::kNone});
       };
       // False positives on clutter: returns off the ground that no annotation explains.
       const int on_clutter = rng.Poisson(config.clutter_false_positives_per_sample());
@@ -194,6 +205,94 @@ absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& 
                         ego.translation[1] + r * std::sin(phi), ego.translation[2] + 0.9},
                        0.4 * std::pow(rng.Uniform(), 2.0));
       }
+    }
+  }
+  return out;
+}
+
+// The meta object of both files: a lidar-only method.
+absl::StatusOr<std::string> MetaJson() {
+  const Json meta = {{"use_camera", false},
+                     {"use_lidar", true},
+                     {"use_radar", false},
+                     {"use_map", false},
+                     {"use_external", false}};
+  return DumpJson(meta, -1);
+}
+
+// The identity switches' own stream: a seed apart from the detector's, so that the boxes are
+// the same whatever id_switch_probability is.
+constexpr uint64_t kSwitchStream = 0x5DEECE66D2545F49ULL;
+
+}  // namespace
+
+absl::Status ValidateDetectorConfig(const SyntheticDetectorConfig& c) {
+  auto in = [](const char* field, double v, double lo, double hi) -> absl::Status {
+    if (std::isfinite(v) && v >= lo && v <= hi) return absl::OkStatus();
+    return absl::InvalidArgumentError(absl::StrCat("SyntheticDetectorConfig.", field, ": ", v,
+                                                   " is outside [", lo, ", ", hi, "]"));
+  };
+  // A Poisson draw stops at 50 false positives a sample; the span divides a displacement.
+  for (const absl::Status& st : {
+           in("position_std_m", c.position_std_m(), 0, 10),
+           in("position_std_per_m", c.position_std_per_m(), 0, 1),
+           in("correlation", c.correlation(), 0, 1),
+           in("yaw_std_rad", c.yaw_std_rad(), 0, M_PI),
+           in("size_std", c.size_std(), 0, 1),
+           in("miss_probability", c.miss_probability(), 0, 1),
+           in("false_positives_per_sample", c.false_positives_per_sample(), 0, 50),
+           in("occlusion_gain", c.occlusion_gain(), 0, 100),
+           in("occlusion_points", c.occlusion_points(), 0, 1e6),
+           in("velocity_span_s", c.velocity_span_s(), 0.01, 5),
+           in("clutter_false_positives_per_sample", c.clutter_false_positives_per_sample(), 0, 50),
+           in("class_confusion_probability", c.class_confusion_probability(), 0, 1),
+           in("id_switch_probability", c.id_switch_probability(), 0, 1),
+       }) {
+    if (!st.ok()) return st;
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& nusc,
+                                                      const SyntheticDetectorConfig& config) {
+  BEVEL_ASSIGN_OR_RETURN(std::vector<KeyframeDetections> keyframes, Detect(nusc, config));
+  nuscenes::Results out;
+  BEVEL_ASSIGN_OR_RETURN(out.meta_json, MetaJson());
+  for (KeyframeDetections& k : keyframes) {
+    out.samples.push_back(k.sample_token);
+    std::vector<nuscenes::ResultBox>& boxes = out.boxes[k.sample_token];
+    for (Detection& d : k.detections) boxes.push_back(std::move(d.box));
+  }
+  return out;
+}
+
+absl::StatusOr<nuscenes::Results> SyntheticTracks(const nuscenes::NuScenes& nusc,
+                                                  const SyntheticDetectorConfig& config) {
+  BEVEL_ASSIGN_OR_RETURN(std::vector<KeyframeDetections> keyframes, Detect(nusc, config));
+  nuscenes::Results out;
+  out.tracking = true;
+  BEVEL_ASSIGN_OR_RETURN(out.meta_json, MetaJson());
+  Rng switches(config.seed() ^ kSwitchStream);
+  int64_t next_id = 0;
+  auto fresh_id = [&next_id] { return absl::StrCat(next_id++); };
+  // Instance -> its current track id.
+  std::map<int32_t, std::string> track_of;
+  for (KeyframeDetections& k : keyframes) {
+    out.samples.push_back(k.sample_token);
+    std::vector<nuscenes::ResultBox>& boxes = out.boxes[k.sample_token];
+    for (Detection& d : k.detections) {
+      nuscenes::ResultBox& b = boxes.emplace_back(std::move(d.box));
+      b.attribute_name.clear();  // a TrackingBox has no attribute
+      if (d.annotation == nuscenes::kNone) {
+        b.tracking_id = fresh_id();
+        continue;
+      }
+      const int32_t instance = nusc.sample_annotations()[d.annotation].instance;
+      auto [it, first] = track_of.try_emplace(instance);
+      // One draw per detection after the first, whatever the probability: a smaller
+      // probability switches at a subset of the keyframes a larger one switches at.
+      if (first || switches.Uniform() < config.id_switch_probability()) it->second = fresh_id();
+      b.tracking_id = it->second;
     }
   }
   return out;

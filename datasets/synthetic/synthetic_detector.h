@@ -6,9 +6,14 @@
 // velocity_span_s earlier), not from the label. Deterministic from the config's seed.
 //
 //   BEVEL_ASSIGN_OR_RETURN(nuscenes::Results results, SyntheticDetections(nusc, config));
+//   BEVEL_ASSIGN_OR_RETURN(nuscenes::Results tracks, SyntheticTracks(nusc, config));
+//
+// SyntheticTracks is the same detector as a tracker's output: the same boxes, each with the
+// track id of the annotated target it came from.
 #ifndef BEVEL_DATASETS_SYNTHETIC_SYNTHETIC_DETECTOR_H_
 #define BEVEL_DATASETS_SYNTHETIC_SYNTHETIC_DETECTOR_H_
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
@@ -16,9 +21,26 @@
 
 namespace bevel::synthetic {
 
-// Fails when a keyframe's point file cannot be read (the clutter false positives need it).
+// Every number of the config finite and in its domain; the error names the field. Both
+// functions below check it first.
+absl::Status ValidateDetectorConfig(const SyntheticDetectorConfig& config);
+
+// Fails when a keyframe's point file cannot be read (the clutter false positives need it), or
+// when the config is out of range.
 absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& nusc,
                                                       const SyntheticDetectorConfig& config);
+
+// A nuScenes tracking results file (Results::tracking) made from exactly the boxes that
+// SyntheticDetections(nusc, config) makes, in the same order and with the same centre, size,
+// rotation and velocity; name is the tracking_name ("car" or "truck", as detected), score the
+// tracking_score, and attribute_name is empty. Track ids (decimal strings): each annotated
+// instance gets one of its own when first detected; at each later keyframe where it is
+// detected, with probability config.id_switch_probability(), it switches to a fresh id from
+// that keyframe on; every false positive has a fresh id of its own. An id is never reused.
+// The switches come from a random stream of their own (seeded from config.seed()), so that the
+// boxes do not depend on id_switch_probability. Fails as SyntheticDetections does.
+absl::StatusOr<nuscenes::Results> SyntheticTracks(const nuscenes::NuScenes& nusc,
+                                                  const SyntheticDetectorConfig& config);
 
 }  // namespace bevel::synthetic
 

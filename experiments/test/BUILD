@@ -87,3 +87,24 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "refiner_equivalence_test",
+    size = "large",
+    srcs = ["refiner_equivalence_test.cc"],
+    deps = [
+        "//datasets/nuscenes:labels",
+        "//datasets/synthetic:synthetic_detector",
+        "//estimation:detector_matching",
+        "//experiments:pipeline",
+        "//experiments:track_replay",
+        "//learning:predictor",
+        "//learning/refiner",
+        "//learning/refiner:refiner_headers",
+        "//learning/refiner/test:refiner_testing",
+        "//perception/geometry:rigid_transform",
+        "//third_party:gtest_main",
+        "//tools/base:file",
+        "//tools/base:status_matchers",
+    ],
+)

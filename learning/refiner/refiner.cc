@@ -170,8 +170,8 @@ struct Refiner::Impl {
     for (int k = 0; k < n && k < static_cast<int>(newest_first.size()); ++k) {
       const Sweep& s = *newest_first[k];
       clouds.push_back(&s.points);
-      transforms.push_back(
-          nuscenes::RefEgoFromSweep(car_from_global, s.global_from_ego.ToMatrix(), car_from_current));
+      transforms.push_back(nuscenes::RefEgoFromSweep(car_from_global, s.global_from_ego.ToMatrix(),
+                                                     car_from_current));
       lags.push_back(ref_time_s - 1e-6 * static_cast<double>(s.timestamp_us));
     }
     nuscenes::PointCloud out;
@@ -238,9 +238,9 @@ absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& chec
     return absl::InvalidArgumentError("Options.min_distance_m must be finite and >= 0");
   }
   if (options.max_points_per_sweep < 1 || options.max_points_per_sweep > (int64_t{1} << 26)) {
-    return absl::InvalidArgumentError(absl::StrCat("Options.max_points_per_sweep = ",
-                                                   options.max_points_per_sweep,
-                                                   "; it must be in [1, 2^26]"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("Options.max_points_per_sweep = ", options.max_points_per_sweep,
+                     "; it must be in [1, 2^26]"));
   }
   if (options.max_tracks < 1 || options.max_tracks > 100000) {
     return absl::InvalidArgumentError(
@@ -258,7 +258,8 @@ absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& chec
   impl->num_frames = input.num_frames();
   impl->channels = bev::NumChannels(input.bev());
   impl->crop_cells = input.crop().size_cells();
-  impl->bev_cells = static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
+  impl->bev_cells =
+      static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
   impl->half_extent_m = 0.5 * input.bev().extent_m();
   impl->max_sweeps = std::max(input.bev().nsweeps(), input.crop().nsweeps());
   if (!impl->meta.has_normalization() || impl->meta.normalization().box_mean_size() != 10) {
@@ -266,6 +267,15 @@ absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& chec
         absl::StrCat(checkpoint_path, ": the checkpoint has no normalization (not trained?)"));
   }
   return std::unique_ptr<Refiner>(new Refiner(std::move(impl)));
+}
+
+absl::Status Refiner::Reset(const Pose& T_ego_from_lidar) {
+  BEVEL_RETURN_IF_ERROR(CheckPose(T_ego_from_lidar, "Reset: T_ego_from_lidar"));
+  Reset();
+  impl_->options.T_ego_from_lidar = T_ego_from_lidar;
+  impl_->ego_from_lidar =
+      RigidTransform::FromNuScenes(T_ego_from_lidar.translation_m, T_ego_from_lidar.rotation_wxyz);
+  return absl::OkStatus();
 }
 
 int Refiner::num_frames() const { return impl_->num_frames; }
@@ -305,9 +315,9 @@ absl::Status Refiner::AddSweep(const float* points_xyzi, size_t num_points,
     return absl::InvalidArgumentError(absl::StrCat(where, ": points_xyzi is null"));
   }
   if (!im.sweeps.empty() && timestamp_us <= im.sweeps.back()->timestamp_us) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(where, ": not after the previous sweep's ", im.sweeps.back()->timestamp_us,
-                     " (call Reset() to start a new sequence)"));
+    return absl::InvalidArgumentError(absl::StrCat(where, ": not after the previous sweep's ",
+                                                   im.sweeps.back()->timestamp_us,
+                                                   " (call Reset() to start a new sequence)"));
   }
   BEVEL_RETURN_IF_ERROR(CheckPose(T_global_from_ego, absl::StrCat(where, ": T_global_from_ego")));
   static constexpr const char* kFields[] = {"x", "y", "z", "intensity"};
@@ -345,9 +355,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
                                                    im.keyframes.back().timestamp_us));
   }
   if (tracks.size() > static_cast<size_t>(im.options.max_tracks)) {
-    return absl::InvalidArgumentError(absl::StrCat(where, ": ", tracks.size(),
-                                                   " tracks; Options.max_tracks is ",
-                                                   im.options.max_tracks));
+    return absl::InvalidArgumentError(absl::StrCat(
+        where, ": ", tracks.size(), " tracks; Options.max_tracks is ", im.options.max_tracks));
   }
   std::unordered_set<std::string> ids;
   for (size_t i = 0; i < tracks.size(); ++i) {
@@ -396,8 +405,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   // The window's keyframe gaps (a gap before the oldest of its T keyframes does not matter).
   bool window_gap = false;
   for (size_t k = 1; k < im.keyframes.size(); ++k) {
-    if (1e-6 * static_cast<double>(im.keyframes[k].timestamp_us -
-                                   im.keyframes[k - 1].timestamp_us) >
+    if (1e-6 *
+            static_cast<double>(im.keyframes[k].timestamp_us - im.keyframes[k - 1].timestamp_us) >
         im.options.max_keyframe_gap_s) {
       window_gap = true;
     }
@@ -423,9 +432,9 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
     } else if (h.boxes.size() >= 2) {
       const Box& a = h.boxes[h.boxes.size() - 2];
       const Box& b = h.boxes.back();
-      const double dt = 1e-6 * static_cast<double>(
-                                   im.keyframes.back().timestamp_us -
-                                   im.keyframes[im.keyframes.size() - 2].timestamp_us);
+      const double dt =
+          1e-6 * static_cast<double>(im.keyframes.back().timestamp_us -
+                                     im.keyframes[im.keyframes.size() - 2].timestamp_us);
       r.source = VelocitySource::kFiniteDifference;
       r.velocity_mps = {(b.center_m[0] - a.center_m[0]) / dt, (b.center_m[1] - a.center_m[1]) / dt};
       r.has_velocity = true;
@@ -434,14 +443,14 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       r.velocity_mps = {std::nan(""), std::nan("")};
       r.has_velocity = false;
     }
-    const geometry::Box3d final_box = nuscenes::BoxToEgo(
-        geometry::Box3d{Eigen::Vector3d(t.box.center_m.data()), t.box.size_wlh_m,
-                        t.box.rotation_wxyz},
-        final_ego);
+    const geometry::Box3d final_box =
+        nuscenes::BoxToEgo(geometry::Box3d{Eigen::Vector3d(t.box.center_m.data()), t.box.size_wlh_m,
+                                           t.box.rotation_wxyz},
+                           final_ego);
     if (r.history_frames < t_count) {
       r.outcome = Outcome::kShortHistory;
-      r.reason = absl::StrCat("seen at ", r.history_frames, " consecutive keyframes; the model needs ",
-                              t_count);
+      r.reason = absl::StrCat("seen at ", r.history_frames,
+                              " consecutive keyframes; the model needs ", t_count);
       continue;
     }
     if (window_gap) {
@@ -490,7 +499,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   const bev::BevConfig crop_grid = bev::CropGridConfig(input.bev(), input.crop());
   const int threads = im.options.num_threads;
   std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;
-  for (int w = 0; w < threads; ++w) rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
+  for (int w = 0; w < threads; ++w)
+    rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
   const int64_t crop_size = static_cast<int64_t>(im.channels) * im.crop_cells * im.crop_cells;
   const int64_t embed = model_config.use_bev() ? model_config.bev_embed_dim() : 0;
 
@@ -555,7 +565,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       const Eigen::Vector2d v_ego = learning::DecodeVelocity(im.meta.normalization(), model_config,
                                                              values + 2 * j, samples[j].prior);
       const Eigen::Vector3d v = R * Eigen::Vector3d(v_ego.x(), v_ego.y(), 0.0);
-      const Eigen::Vector3d p = R * Eigen::Vector3d(samples[j].prior.x(), samples[j].prior.y(), 0.0);
+      const Eigen::Vector3d p =
+          R * Eigen::Vector3d(samples[j].prior.x(), samples[j].prior.y(), 0.0);
       if (!v.allFinite() || !p.allFinite()) {
         r.outcome = Outcome::kNonFinite;
         r.reason = "the model or its prior gave a non-finite velocity";

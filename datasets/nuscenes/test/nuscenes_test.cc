@@ -350,6 +350,138 @@ TEST_F(NuScenesTest, MissingTableNamesIt) {
                                AllOf(HasSubstr("visibility.json"), HasSubstr("missing"))));
 }
 
+TEST_F(NuScenesTest, SeveralMissingTablesAreAllNamed) {
+  ASSERT_EQ(std::remove(TablePath("log").c_str()), 0);
+  ASSERT_EQ(std::remove(TablePath("visibility").c_str()), 0);
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kNotFound,
+                               AllOf(HasSubstr("visibility.json: table visibility is missing"),
+                                     HasSubstr("log.json: table log is missing"),
+                                     ::testing::Not(HasSubstr("annotations = false")))));
+}
+
+// A dataroot with no ground truth: sample_annotation.json and instance.json deleted.
+class NoAnnotationsTest : public NuScenesTest {
+ protected:
+  void SetUp() override {
+    NuScenesTest::SetUp();
+    ASSERT_OK_AND_ASSIGN(full_, Load());
+    ASSERT_EQ(std::remove(TablePath("sample_annotation").c_str()), 0);
+    ASSERT_EQ(std::remove(TablePath("instance").c_str()), 0);
+  }
+  absl::StatusOr<std::unique_ptr<NuScenes>> LoadWithout(int threads = 2,
+                                                        int64_t chunk_bytes = int64_t{4} << 20) {
+    LoadOptions options;
+    options.num_threads = threads;
+    options.chunk_bytes = chunk_bytes;
+    options.annotations = false;
+    return NuScenes::Load(dir_, kVersion, options);
+  }
+  std::unique_ptr<NuScenes> full_;
+};
+
+TEST_F(NoAnnotationsTest, LoadsEverythingButTheGroundTruth) {
+  // The full load had ground truth at every sample, so that empty spans below mean something.
+  ASSERT_EQ(full_->sample_annotations().size(), 9u);
+  ASSERT_EQ(full_->instances().size(), 2u);
+  EXPECT_TRUE(full_->annotations_loaded());
+  // One thread, two, and tiny chunks on two: the same tables each time.
+  for (const auto& [threads, chunk_bytes] : std::vector<std::pair<int, int64_t>>{
+           {1, int64_t{4} << 20}, {2, int64_t{4} << 20}, {2, 300}}) {
+    SCOPED_TRACE(absl::StrCat(threads, " threads, chunks of ", chunk_bytes, " bytes"));
+    ASSERT_OK_AND_ASSIGN(auto nusc, LoadWithout(threads, chunk_bytes));
+    EXPECT_FALSE(nusc->annotations_loaded());
+    EXPECT_TRUE(nusc->sample_annotations().empty());
+    EXPECT_TRUE(nusc->instances().empty());
+    for (const char* table : {"category", "attribute", "visibility", "sensor", "calibrated_sensor",
+                              "ego_pose", "log", "scene", "sample", "sample_data", "map"}) {
+      EXPECT_EQ(*TableJson(nusc->tables(), table), *TableJson(full_->tables(), table)) << table;
+    }
+    EXPECT_EQ(*TableJson(nusc->tables(), "sample_annotation"), *TableJson({}, "sample_annotation"));
+    EXPECT_EQ(*TableJson(nusc->tables(), "instance"), *TableJson({}, "instance"));
+    // Resolved links and the values behind them, record by record.
+    ASSERT_EQ(nusc->sample_data().size(), full_->sample_data().size());
+    for (size_t i = 0; i < full_->sample_data().size(); ++i) {
+      const SampleData& a = nusc->sample_data()[i];
+      const SampleData& b = full_->sample_data()[i];
+      EXPECT_EQ(a.token, b.token);
+      EXPECT_EQ(a.sample, b.sample);
+      EXPECT_EQ(a.ego_pose, b.ego_pose);
+      EXPECT_EQ(a.calibrated_sensor, b.calibrated_sensor);
+      EXPECT_EQ(a.prev, b.prev);
+      EXPECT_EQ(a.next, b.next);
+      EXPECT_EQ(a.timestamp_us, b.timestamp_us);
+      EXPECT_EQ(a.filename, b.filename);
+      EXPECT_EQ(nusc->PathOf(a), full_->PathOf(b));
+      EXPECT_EQ(nusc->SensorOf(a).channel, full_->SensorOf(b).channel);
+      EXPECT_EQ(nusc->FindSampleData(b.token), static_cast<int32_t>(i));
+    }
+    ASSERT_EQ(nusc->ego_poses().size(), full_->ego_poses().size());
+    for (size_t i = 0; i < full_->ego_poses().size(); ++i) {
+      EXPECT_EQ(nusc->ego_poses()[i].translation, full_->ego_poses()[i].translation);
+      EXPECT_EQ(nusc->ego_poses()[i].rotation, full_->ego_poses()[i].rotation);
+      EXPECT_EQ(nusc->ego_poses()[i].timestamp_us, full_->ego_poses()[i].timestamp_us);
+    }
+    ASSERT_EQ(nusc->samples().size(), full_->samples().size());
+    EXPECT_EQ(nusc->SceneSamples(0), full_->SceneSamples(0));
+    EXPECT_EQ(nusc->FindSceneByName("scene-0061"), 0);
+    for (size_t s = 0; s < full_->samples().size(); ++s) {
+      const int32_t sample = static_cast<int32_t>(s);
+      EXPECT_EQ(nusc->samples()[s].timestamp_us, full_->samples()[s].timestamp_us);
+      EXPECT_EQ(nusc->samples()[s].prev, full_->samples()[s].prev);
+      EXPECT_EQ(nusc->samples()[s].next, full_->samples()[s].next);
+      EXPECT_EQ(nusc->FindSample(full_->samples()[s].token), sample);
+      for (const char* channel : {"LIDAR_TOP", "CAM_FRONT", "CAM_BACK_LEFT", "RADAR_FRONT"}) {
+        EXPECT_EQ(nusc->SampleDataOf(sample, channel), full_->SampleDataOf(sample, channel))
+            << channel;
+      }
+      EXPECT_FALSE(full_->SampleAnnotations(sample).empty());
+      EXPECT_TRUE(nusc->SampleAnnotations(sample).empty());
+    }
+    // The ground truth's tokens name nothing.
+    for (const SampleAnnotation& a : full_->sample_annotations()) {
+      EXPECT_EQ(nusc->FindSampleAnnotation(a.token), kNone);
+    }
+    for (const Instance& i : full_->instances()) EXPECT_EQ(nusc->FindInstance(i.token), kNone);
+  }
+}
+
+TEST_F(NoAnnotationsTest, WithAnnotationsTheSameDatarootIsNotFound) {
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kNotFound,
+                               AllOf(HasSubstr("sample_annotation.json: table sample_annotation "
+                                               "is missing"),
+                                     HasSubstr("instance.json: table instance is missing"),
+                                     HasSubstr("LoadOptions::annotations = false"))));
+}
+
+TEST_F(NoAnnotationsTest, GroundTruthFilesThatAreThereAreNotRead) {
+  // Malformed ground truth: a load that reads it fails, one without annotations never opens it.
+  ASSERT_OK(WriteFileAtomically(TablePath("sample_annotation"), "not json"));
+  ASSERT_OK(WriteFileAtomically(TablePath("instance"), "[{\"token\": 7}]"));
+  EXPECT_THAT(Load(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("sample_annotation")));
+  ASSERT_OK_AND_ASSIGN(auto nusc, LoadWithout());
+  EXPECT_TRUE(nusc->sample_annotations().empty());
+  EXPECT_TRUE(nusc->instances().empty());
+  EXPECT_EQ(*TableJson(nusc->tables(), "sample_data"), *TableJson(full_->tables(), "sample_data"));
+}
+
+TEST_F(NoAnnotationsTest, OtherTablesAreStillRequiredAndChecked) {
+  // The attribute table (read with sample_annotation in a full load) is still required.
+  ASSERT_EQ(std::remove(TablePath("attribute").c_str()), 0);
+  EXPECT_THAT(LoadWithout(), StatusIs(absl::StatusCode::kNotFound,
+                                      AllOf(HasSubstr("attribute.json: table attribute is missing"),
+                                            ::testing::Not(HasSubstr("sample_annotation")))));
+}
+
+TEST_F(NoAnnotationsTest, LinksOfTheRemainingTablesAreStillResolved) {
+  const std::string sample_token = data_.builder.tables().sample[3].token.ToString();
+  Corrupt("sample_data", "\"sample_token\":\"" + sample_token,
+          "\"sample_token\": \"" + std::string(32, 'f'));
+  EXPECT_THAT(LoadWithout(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("sample_data.json"), HasSubstr("field 'sample_token'"),
+                             HasSubstr("names no record of sample.json"))));
+}
+
 TEST_F(NuScenesTest, MissingVersionFolder) {
   EXPECT_THAT(NuScenes::Load(dir_, "v1.0-nope"),
               StatusIs(absl::StatusCode::kNotFound, HasSubstr("v1.0-nope")));

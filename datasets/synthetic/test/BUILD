@@ -59,6 +59,7 @@ cc_test(
     srcs = ["synthetic_detector_test.cc"],
     deps = [
         "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:results",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//datasets/synthetic:synthetic_detector",

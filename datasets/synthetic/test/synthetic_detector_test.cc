@@ -2,9 +2,15 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <limits>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
 #include "gtest/gtest.h"
@@ -12,6 +18,17 @@
 
 namespace bevel::synthetic {
 namespace {
+
+// Only the annotated targets' boxes (no false positive, no confusion).
+SyntheticDetectorConfig TargetsOnly() {
+  SyntheticDetectorConfig c;
+  c.set_false_positives_per_sample(0);
+  c.set_clutter_false_positives_per_sample(0);
+  c.set_class_confusion_probability(0);
+  c.set_position_std_per_m(0);
+  c.set_occlusion_gain(0);
+  return c;
+}
 
 class DetectorTest : public ::testing::Test {
  protected:
@@ -22,19 +39,28 @@ class DetectorTest : public ::testing::Test {
     ASSERT_OK(nusc.status());
     nusc_ = nusc->release();
   }
-  // Only the annotated targets' boxes (no false positive, no confusion).
-  static SyntheticDetectorConfig TargetsOnly() {
-    SyntheticDetectorConfig c;
-    c.set_false_positives_per_sample(0);
-    c.set_clutter_false_positives_per_sample(0);
-    c.set_class_confusion_probability(0);
-    c.set_position_std_per_m(0);
-    c.set_occlusion_gain(0);
-    return c;
-  }
   static nuscenes::NuScenes* nusc_;
 };
 nuscenes::NuScenes* DetectorTest::nusc_ = nullptr;
+
+// The tracking output, on scenes longer and busier than tiny's, so that instances live long
+// enough for their ids' switches to be counted (over 200 consecutive detections).
+class TracksTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const std::string dir = absl::StrCat(std::getenv("TEST_TMPDIR"), "/tracks");
+    SyntheticConfig config = *PresetConfig("tiny", 5);
+    config.set_keyframes_per_scene(20);
+    config.set_min_cars(20);
+    config.set_max_cars(24);
+    ASSERT_OK(GenerateDataset(config, dir).status());
+    auto nusc = nuscenes::NuScenes::Load(dir, "v1.0-synthetic-tiny");
+    ASSERT_OK(nusc.status());
+    nusc_ = nusc->release();
+  }
+  static nuscenes::NuScenes* nusc_;
+};
+nuscenes::NuScenes* TracksTest::nusc_ = nullptr;
 
 TEST_F(DetectorTest, VelocityComesFromItsOwnBoxesNotFromAParameter) {
   // No field of the config sets the velocity's error.
@@ -151,6 +177,247 @@ TEST_F(DetectorTest, FalsePositivesOnClutterAndConfusedClasses) {
   // About a fifth of the cars are called trucks.
   EXPECT_GT(trucks_named, 0.1 * truck_annotations);
   EXPECT_LT(trucks_named, 0.3 * truck_annotations);
+}
+
+// The car or truck annotation of `sample` whose centre is nearest the box's (kNone if none),
+// and the distance to it.
+std::pair<int32_t, double> NearestAnnotation(const nuscenes::NuScenes& nusc, int32_t sample,
+                                             const nuscenes::ResultBox& box) {
+  std::pair<int32_t, double> best = {nuscenes::kNone, std::numeric_limits<double>::infinity()};
+  for (int32_t a : nusc.SampleAnnotations(sample)) {
+    const auto& ann = nusc.sample_annotations()[a];
+    const std::string& category = nusc.CategoryNameOf(ann);
+    if (category != "vehicle.car" && category != "vehicle.truck") continue;
+    const double d = std::hypot(box.translation[0] - ann.translation[0],
+                                box.translation[1] - ann.translation[1]);
+    if (d < best.second) best = {a, d};
+  }
+  return best;
+}
+
+// Each annotated instance's track ids, one per detection in time order, found through the
+// annotation nearest each box (a detector with small, annotation-free offsets: TargetsOnly).
+std::map<int32_t, std::vector<std::string>> IdsOfInstances(const nuscenes::NuScenes& nusc,
+                                                           const nuscenes::Results& tracks) {
+  std::map<int32_t, std::vector<std::string>> out;
+  for (const std::string& token : tracks.samples) {
+    const int32_t sample = nusc.FindSample(*nuscenes::Token::Parse(token));
+    for (const nuscenes::ResultBox& box : tracks.boxes.at(token)) {
+      const auto [a, d] = NearestAnnotation(nusc, sample, box);
+      EXPECT_NE(a, nuscenes::kNone);
+      EXPECT_LT(d, 1.5) << "a box too far from every annotation to say whose it is";
+      if (a == nuscenes::kNone) continue;
+      out[nusc.sample_annotations()[a].instance].push_back(box.tracking_id);
+    }
+  }
+  return out;
+}
+
+void ExpectSameBoxes(const nuscenes::Results& detections, const nuscenes::Results& tracks) {
+  EXPECT_FALSE(detections.tracking);
+  EXPECT_TRUE(tracks.tracking);
+  EXPECT_EQ(tracks.meta_json, detections.meta_json);
+  ASSERT_EQ(tracks.samples, detections.samples);
+  for (const std::string& token : detections.samples) {
+    const auto& d = detections.boxes.at(token);
+    const auto& t = tracks.boxes.at(token);
+    ASSERT_EQ(t.size(), d.size()) << token;
+    for (size_t i = 0; i < d.size(); ++i) {
+      SCOPED_TRACE(absl::StrCat(token, " box ", i));
+      EXPECT_EQ(t[i].sample_token, d[i].sample_token);
+      EXPECT_EQ(t[i].translation, d[i].translation);
+      EXPECT_EQ(t[i].size_wlh, d[i].size_wlh);
+      EXPECT_EQ(t[i].rotation, d[i].rotation);
+      EXPECT_EQ(t[i].velocity, d[i].velocity);
+      EXPECT_EQ(t[i].name, d[i].name);
+      EXPECT_EQ(t[i].score, d[i].score);
+      EXPECT_EQ(t[i].attribute_name, "");
+      EXPECT_FALSE(d[i].attribute_name.empty());
+      EXPECT_FALSE(t[i].tracking_id.empty());
+      EXPECT_TRUE(d[i].tracking_id.empty());
+    }
+  }
+}
+
+TEST_F(TracksTest, TracksAreTheDetectionsBoxes) {
+  // The switches draw from a stream of their own: whatever their probability, the boxes are
+  // SyntheticDetections' (a shared stream would move every draw after the first switch).
+  for (const SyntheticDetectorConfig& base : {SyntheticDetectorConfig(), TargetsOnly()}) {
+    ASSERT_OK_AND_ASSIGN(const nuscenes::Results detections, SyntheticDetections(*nusc_, base));
+    ASSERT_GT(detections.num_boxes(), 200u);
+    for (double p : {0.0, 0.02, 0.5, 1.0}) {
+      SCOPED_TRACE(absl::StrCat("id_switch_probability ", p));
+      SyntheticDetectorConfig c = base;
+      c.set_id_switch_probability(p);
+      ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, SyntheticTracks(*nusc_, c));
+      ExpectSameBoxes(detections, tracks);
+      // And the detections themselves do not see the probability.
+      ASSERT_OK_AND_ASSIGN(const nuscenes::Results again, SyntheticDetections(*nusc_, c));
+      ASSERT_OK_AND_ASSIGN(const std::string a, nuscenes::ResultsToJson(again));
+      ASSERT_OK_AND_ASSIGN(const std::string b, nuscenes::ResultsToJson(detections));
+      EXPECT_EQ(a, b);
+    }
+  }
+}
+
+TEST_F(TracksTest, TracksAreAValidTrackingFileThatRoundTrips) {
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks,
+                       SyntheticTracks(*nusc_, SyntheticDetectorConfig()));
+  std::vector<std::string> warnings;
+  EXPECT_THAT(nuscenes::ValidateResults(tracks, nusc_, nullptr, &warnings), ::testing::IsEmpty());
+  EXPECT_THAT(warnings, ::testing::IsEmpty());
+  for (const auto& [token, boxes] : tracks.boxes) {
+    for (const nuscenes::ResultBox& b : boxes) {
+      EXPECT_THAT(nuscenes::TrackingClasses(), ::testing::Contains(b.name));
+      EXPECT_TRUE(b.name == "car" || b.name == "truck") << b.name;
+    }
+  }
+  const std::string path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/tracks.json");
+  ASSERT_OK(nuscenes::WriteResults(path, tracks));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results read, nuscenes::ReadResults(path, &warnings));
+  EXPECT_THAT(warnings, ::testing::IsEmpty());
+  EXPECT_TRUE(read.tracking);
+  EXPECT_EQ(read.meta_json, tracks.meta_json);
+  ASSERT_EQ(read.samples, tracks.samples);
+  for (const std::string& token : tracks.samples) {
+    const auto& w = tracks.boxes.at(token);
+    const auto& r = read.boxes.at(token);
+    ASSERT_EQ(r.size(), w.size()) << token;
+    for (size_t i = 0; i < w.size(); ++i) {
+      SCOPED_TRACE(absl::StrCat(token, " box ", i));
+      EXPECT_EQ(r[i].sample_token, w[i].sample_token);
+      EXPECT_EQ(r[i].translation, w[i].translation);
+      EXPECT_EQ(r[i].size_wlh, w[i].size_wlh);
+      EXPECT_EQ(r[i].rotation, w[i].rotation);
+      EXPECT_EQ(r[i].velocity, w[i].velocity);
+      EXPECT_EQ(r[i].name, w[i].name);
+      EXPECT_EQ(r[i].score, w[i].score);
+      EXPECT_EQ(r[i].attribute_name, w[i].attribute_name);
+      EXPECT_EQ(r[i].tracking_id, w[i].tracking_id);
+    }
+  }
+  EXPECT_THAT(nuscenes::ValidateResults(read, nusc_), ::testing::IsEmpty());
+}
+
+TEST_F(TracksTest, WithoutSwitchesEachInstanceKeepsOneIdForLife) {
+  SyntheticDetectorConfig c = TargetsOnly();
+  c.set_id_switch_probability(0);
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, SyntheticTracks(*nusc_, c));
+  const auto ids = IdsOfInstances(*nusc_, tracks);
+  std::map<std::string, std::set<int32_t>> instances_of_id;
+  int long_lived = 0;
+  for (const auto& [instance, list] : ids) {
+    EXPECT_EQ(std::set<std::string>(list.begin(), list.end()).size(), 1u)
+        << "instance " << instance << " changed id";
+    long_lived += list.size() >= 4;
+    for (const std::string& id : list) instances_of_id[id].insert(instance);
+  }
+  EXPECT_GT(ids.size(), 15u);
+  EXPECT_GT(long_lived, 15);
+  // Different instances, different ids.
+  EXPECT_EQ(instances_of_id.size(), ids.size());
+  for (const auto& [id, instances] : instances_of_id) {
+    EXPECT_EQ(instances.size(), 1u) << "id " << id << " is shared";
+  }
+}
+
+TEST_F(TracksTest, SwitchRateIsTheSwitchProbability) {
+  for (double p : {0.0, 0.1, 0.5, 1.0}) {
+    SCOPED_TRACE(absl::StrCat("id_switch_probability ", p));
+    SyntheticDetectorConfig c = TargetsOnly();
+    c.set_id_switch_probability(p);
+    ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, SyntheticTracks(*nusc_, c));
+    // Consecutive detections of one instance, and how many of them changed id.
+    int transitions = 0, switches = 0;
+    std::map<std::string, int32_t> instance_of_id;
+    for (const auto& [instance, list] : IdsOfInstances(*nusc_, tracks)) {
+      for (size_t k = 0; k < list.size(); ++k) {
+        // An id belongs to one instance, and an instance that left an id never returns to it:
+        // a switch is always to a fresh id.
+        const bool new_id = k == 0 || list[k] != list[k - 1];
+        if (new_id) {
+          EXPECT_TRUE(instance_of_id.emplace(list[k], instance).second)
+              << "id " << list[k] << " used again";
+        }
+        if (k > 0) {
+          ++transitions;
+          switches += new_id;
+        }
+      }
+    }
+    ASSERT_GT(transitions, 200);
+    // Within 4 standard deviations of the binomial (exact at 0 and 1).
+    const double bound = 4 * std::sqrt(p * (1 - p) / transitions);
+    EXPECT_NEAR(static_cast<double>(switches) / transitions, p, bound)
+        << switches << " switches in " << transitions << " transitions";
+    std::printf("id_switch_probability %.2f: %d switches in %d transitions\n", p, switches,
+                transitions);
+  }
+}
+
+TEST_F(TracksTest, EveryFalsePositiveHasAnIdOfItsOwn) {
+  // Every target missed: what is left is false positives, on clutter and near the ego.
+  SyntheticDetectorConfig only_false = SyntheticDetectorConfig();
+  only_false.set_miss_probability(1);
+  only_false.set_id_switch_probability(0);
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, SyntheticTracks(*nusc_, only_false));
+  std::set<std::string> ids;
+  for (const auto& [token, boxes] : tracks.boxes) {
+    for (const nuscenes::ResultBox& b : boxes) ids.insert(b.tracking_id);
+  }
+  EXPECT_GT(tracks.num_boxes(), 80u);  // about 3.5 a keyframe over 40
+  EXPECT_EQ(ids.size(), tracks.num_boxes());
+  // With targets and false positives together: no id twice in a keyframe, none in two scenes.
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results mixed,
+                       SyntheticTracks(*nusc_, SyntheticDetectorConfig()));
+  std::map<std::string, std::set<int32_t>> scenes_of_id;
+  for (const std::string& token : mixed.samples) {
+    const int32_t sample = nusc_->FindSample(*nuscenes::Token::Parse(token));
+    std::set<std::string> here;
+    for (const nuscenes::ResultBox& b : mixed.boxes.at(token)) {
+      EXPECT_TRUE(here.insert(b.tracking_id).second) << "id " << b.tracking_id << " twice";
+      scenes_of_id[b.tracking_id].insert(nusc_->samples()[sample].scene);
+    }
+  }
+  for (const auto& [id, scenes] : scenes_of_id) EXPECT_EQ(scenes.size(), 1u) << "id " << id;
+}
+
+TEST_F(TracksTest, TracksAreDeterministicFromTheSeed) {
+  SyntheticDetectorConfig c;
+  c.set_id_switch_probability(0.3);
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results a, SyntheticTracks(*nusc_, c));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results b, SyntheticTracks(*nusc_, c));
+  EXPECT_EQ(*nuscenes::ResultsToJson(a), *nuscenes::ResultsToJson(b));
+  c.set_seed(c.seed() + 1);
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results other, SyntheticTracks(*nusc_, c));
+  EXPECT_NE(*nuscenes::ResultsToJson(a), *nuscenes::ResultsToJson(other));
+}
+
+TEST_F(TracksTest, ConfigOutOfRangeNamesTheField) {
+  EXPECT_OK(ValidateDetectorConfig(SyntheticDetectorConfig()));
+  EXPECT_EQ(SyntheticDetectorConfig().id_switch_probability(), 0.02);
+  for (double bad : {-0.1, 1.5, std::nan("")}) {
+    SyntheticDetectorConfig c;
+    c.set_id_switch_probability(bad);
+    const auto field = ::testing::HasSubstr("SyntheticDetectorConfig.id_switch_probability");
+    EXPECT_THAT(ValidateDetectorConfig(c),
+                bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument, field));
+    EXPECT_THAT(SyntheticTracks(*nusc_, c),
+                bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument, field));
+    EXPECT_THAT(SyntheticDetections(*nusc_, c),
+                bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument, field));
+  }
+  // The detector's other numbers too.
+  SyntheticDetectorConfig c;
+  c.set_miss_probability(2);
+  EXPECT_THAT(ValidateDetectorConfig(c),
+              bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
+                                       ::testing::HasSubstr("miss_probability")));
+  c = SyntheticDetectorConfig();
+  c.set_velocity_span_s(0);
+  EXPECT_THAT(ValidateDetectorConfig(c),
+              bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
+                                       ::testing::HasSubstr("velocity_span_s")));
 }
 
 }  // namespace

@@ -78,7 +78,8 @@ int main(int argc, char** argv) {
                   bevel::refiner::OutcomeName(r.outcome),
                   bevel::refiner::VelocitySourceName(r.source));
       if (r.has_velocity) std::printf(" (%.3f, %.3f) m/s", r.velocity_mps[0], r.velocity_mps[1]);
-      if (r.prior_mps) std::printf(", prior (%.3f, %.3f) m/s", (*r.prior_mps)[0], (*r.prior_mps)[1]);
+      if (r.prior_mps)
+        std::printf(", prior (%.3f, %.3f) m/s", (*r.prior_mps)[0], (*r.prior_mps)[1]);
       if (!r.reason.empty()) std::printf(" [%s]", r.reason.c_str());
       std::printf("\n");
     }

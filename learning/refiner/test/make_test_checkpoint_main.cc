@@ -2,8 +2,8 @@
 //   make_test_checkpoint OUT_PATH
 #include <cstdio>
 
-#include "learning/refiner/test/refiner_testing.h"
 #include "google/protobuf/text_format.h"
+#include "learning/refiner/test/refiner_testing.h"
 
 int main(int argc, char** argv) {
   if (argc != 2) {
@@ -13,15 +13,15 @@ int main(int argc, char** argv) {
   bevel::learning::InputConfig input;
   bevel::learning::ModelConfig model;
   // The CPU-sized widths of the tests: a 25 x 25 BEV of 4 m cells, 16 x 16 crops of 1 m.
-  const bool ok = google::protobuf::TextFormat::ParseFromString(
-                      "bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 }",
-                      &input) &&
-                  google::protobuf::TextFormat::ParseFromString(
-                      "bev_stem_channels: 8 bev_stage_channels: [8, 16] bev_blocks_per_stage: 1 "
-                      "bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [8, 16] "
-                      "crop_pool_cells: 2 crop_embed_dim: 16 box_embed_dim: 16 "
-                      "transformer_ffn_dim: 32 head_hidden_dim: 32",
-                      &model);
+  const bool ok =
+      google::protobuf::TextFormat::ParseFromString(
+          "bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 }", &input) &&
+      google::protobuf::TextFormat::ParseFromString(
+          "bev_stem_channels: 8 bev_stage_channels: [8, 16] bev_blocks_per_stage: 1 "
+          "bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [8, 16] "
+          "crop_pool_cells: 2 crop_embed_dim: 16 box_embed_dim: 16 "
+          "transformer_ffn_dim: 32 head_hidden_dim: 32",
+          &model);
   if (!ok) return 1;
   const absl::Status s = bevel::refiner::testing::SaveRandomCheckpoint(argv[1], input, model, 1);
   if (!s.ok()) {

@@ -163,8 +163,10 @@ class Refiner {
   absl::StatusOr<std::vector<Result>> Refine(int64_t keyframe_timestamp_us,
                                              const std::vector<Track>& tracks);
 
-  // Forgets every sweep, keyframe and track: for a new log or scene.
+  // Forgets every sweep, keyframe and track: for a new scene.
   void Reset();
+  // The same, with the LiDAR's calibration of a new log (Options::T_ego_from_lidar).
+  absl::Status Reset(const Pose& T_ego_from_lidar);
 
   // The model's window T (keyframes), and the sweeps a keyframe's BEV stacks.
   int num_frames() const;

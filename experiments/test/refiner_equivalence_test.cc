@@ -1,0 +1,195 @@
+// The online refiner (learning/refiner) against the offline Predictor on the same windows and
+// the same input boxes: the synthetic detector's boxes matched to the windows, fed to the
+// refiner keyframe by keyframe as a tracker would feed them (one track per instance), and
+// given to Predictor::PredictTracks per window. The velocities agree to 1e-5 m/s for each
+// prior, with shared keyframes and with every window rebuilt from the sweeps.
+#include <cstdlib>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
+#include "bevel/refiner.h"
+#include "datasets/nuscenes/labels.h"
+#include "datasets/synthetic/synthetic_detector.h"
+#include "estimation/detector_matching.h"
+#include "experiments/pipeline.h"
+#include "experiments/track_replay.h"
+#include "gtest/gtest.h"
+#include "learning/predictor.h"
+#include "learning/refiner/test/refiner_testing.h"
+#include "tools/base/file.h"
+#include "tools/base/status_matchers.h"
+
+namespace bevel::experiments {
+namespace {
+
+// The demo's input and model sizes on the tiny synthetic dataset.
+constexpr char kConfig[] = R"txt(
+name: "refiner_equivalence_test"
+data { dataroot: "DATAROOT" version: "v1.0-synthetic-tiny" synthetic_preset: "tiny" }
+windows { split_file: "splits.textproto" }
+input {
+  bev { extent_m: 100 cell_size_m: 2.0 }
+  crop { size_cells: 32 cell_size_m: 0.5 }
+}
+model {
+  bev_stem_channels: 16 bev_stage_channels: [24, 32, 48, 64] bev_blocks_per_stage: 1
+  bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [16, 32, 64] crop_pool_cells: 4
+  crop_embed_dim: 64 box_embed_dim: 32 transformer_ffn_dim: 256 head_hidden_dim: 128
+}
+)txt";
+
+struct Scene {
+  ExperimentConfig config;
+  std::unique_ptr<nuscenes::NuScenes> nusc;
+  nuscenes::WindowIndex index;
+  std::vector<estimation::WindowTracks> windows;
+  nuscenes::Results detections;
+  std::vector<estimation::DetectorWindow> matched;
+};
+
+const Scene& TheScene() {
+  static Scene* scene_data = [] {
+    auto* s = new Scene;
+    const std::string tmp = std::getenv("TEST_TMPDIR");
+    const std::string path = absl::StrCat(tmp, "/config.textproto");
+    const std::string text = absl::StrReplaceAll(kConfig, {{"DATAROOT", tmp + "/data"}});
+    auto check = [](const absl::Status& status) {
+      if (!status.ok()) {
+        std::fprintf(stderr, "setup: %s\n", status.ToString().c_str());
+        std::abort();
+      }
+    };
+    check(WriteFileAtomically(path, text));
+    auto config = LoadExperimentConfig(path, "");
+    check(config.status());
+    s->config = *config;
+    auto nusc = LoadData(s->config.data());
+    check(nusc.status());
+    s->nusc = *std::move(nusc);
+    auto index = PrepareWindows(*s->nusc, &s->config, tmp);
+    check(index.status());
+    s->index = *std::move(index);
+    for (const char* split : {"train", "val"}) {
+      auto windows = ResolveSplit(*s->nusc, s->index, s->config, split);
+      check(windows.status());
+      s->windows.insert(s->windows.end(), windows->begin(), windows->end());
+    }
+    synthetic::SyntheticDetectorConfig detector;
+    detector.set_miss_probability(0);
+    detector.set_occlusion_gain(0);
+    auto detections = synthetic::SyntheticDetections(*s->nusc, detector);
+    check(detections.status());
+    s->detections = *std::move(detections);
+    estimation::MatchConfig match;
+    match.threshold_m = 5;
+    match.min_score = 0.05;
+    estimation::MatchSummary summary;
+    auto matched =
+        estimation::MatchWindows(*s->nusc, s->windows, s->detections, match, "LIDAR_TOP", &summary);
+    check(matched.status());
+    s->matched = *std::move(matched);
+    return s;
+  }();
+  return *scene_data;
+}
+
+// The refiner's velocities at each window's final keyframe (global, m/s), fed the matched
+// detections as tracks with the instance as track id.
+std::map<std::pair<int32_t, std::string>, refiner::Result> RunRefiner(
+    const Scene& s, const std::string& checkpoint, bool share_keyframes) {
+  const nuscenes::NuScenes& nusc = *s.nusc;
+  std::map<int32_t, std::map<std::string, nuscenes::ResultBox>> boxes;  // sample -> instance
+  for (const estimation::DetectorWindow& dw : s.matched) {
+    for (const auto& [token, box] : dw.matched) {
+      const int32_t sample = nusc.FindSample(*nuscenes::Token::Parse(token));
+      boxes[sample][dw.window->instance_token()] = s.detections.boxes.at(token)[box];
+    }
+  }
+  refiner::Options options;
+  options.num_threads = 2;
+  options.share_keyframes = share_keyframes;
+  auto refiner = refiner::Refiner::Create(checkpoint, options);
+  EXPECT_OK(refiner.status());
+  std::map<std::pair<int32_t, std::string>, refiner::Result> out;
+  const TracksAt tracks_at = [&](int32_t sample) -> absl::StatusOr<std::vector<refiner::Track>> {
+    std::vector<refiner::Track> tracks;
+    for (const auto& [instance, box] : boxes[sample]) {
+      refiner::Track t;
+      t.track_id = instance;
+      t.box.center_m = box.translation;
+      t.box.size_wlh_m = box.size_wlh;
+      t.box.rotation_wxyz = box.rotation;
+      tracks.push_back(t);
+    }
+    return tracks;
+  };
+  EXPECT_OK(ReplayScenes(nusc, "LIDAR_TOP", refiner->get(), tracks_at,
+                         [&](int32_t sample, const std::vector<refiner::Track>&,
+                             const std::vector<refiner::Result>& results) {
+                           for (const refiner::Result& r : results) {
+                             out[{sample, r.track_id}] = r;
+                           }
+                         }));
+  return out;
+}
+
+class RefinerEquivalenceTest : public ::testing::TestWithParam<learning::ModelConfig::Prior> {};
+
+TEST_P(RefinerEquivalenceTest, EqualsThePredictorOnTheSameBoxes) {
+  const Scene& s = TheScene();
+  ASSERT_GE(s.matched.size(), 15u);
+  const std::string checkpoint = absl::StrCat(std::getenv("TEST_TMPDIR"), "/checkpoint_",
+                                              learning::ModelConfig::Prior_Name(GetParam()), ".pt");
+  learning::ModelConfig model = s.config.model();
+  model.set_prior(GetParam());
+  ASSERT_OK(refiner::testing::SaveRandomCheckpoint(checkpoint, s.config.input(), model, 5));
+
+  // The Predictor, window by window, on the matched boxes.
+  std::vector<estimation::WindowTracks> windows;
+  std::vector<estimation::Track> tracks;
+  for (const estimation::DetectorWindow& dw : s.matched) {
+    windows.push_back(s.windows[dw.resolved]);
+    tracks.push_back(dw.boxes);
+  }
+  ASSERT_OK_AND_ASSIGN(auto predictor, learning::Predictor::Load(checkpoint));
+  ASSERT_OK_AND_ASSIGN(auto data, predictor->BuildDataset(*s.nusc, windows, 2));
+  ASSERT_OK_AND_ASSIGN(const std::vector<Eigen::Vector2d> offline,
+                       predictor->PredictTracks(*data, tracks));
+
+  for (bool share : {true, false}) {
+    const auto online = RunRefiner(s, checkpoint, share);
+    double max_diff = 0;
+    for (size_t i = 0; i < s.matched.size(); ++i) {
+      const nuscenes::Window& w = *s.matched[i].window;
+      const std::string& final_token = w.frames(w.frames_size() - 1).sample_token();
+      const int32_t sample = s.nusc->FindSample(*nuscenes::Token::Parse(final_token));
+      auto it = online.find({sample, w.instance_token()});
+      ASSERT_NE(it, online.end()) << "window " << w.id();
+      const refiner::Result& r = it->second;
+      ASSERT_EQ(r.outcome, refiner::Outcome::kRefined) << "window " << w.id() << ": " << r.reason;
+      ASSERT_TRUE(r.prior_mps.has_value());
+      // The Predictor's velocity is in the final ego frame: into the global frame.
+      const nuscenes::EgoPose& ego =
+          s.nusc->ego_poses()
+              [s.nusc->sample_data()[s.nusc->SampleDataOf(sample, "LIDAR_TOP")].ego_pose];
+      const Eigen::Matrix3d R = geometry::ToEigenQuaternion(ego.rotation).toRotationMatrix();
+      const Eigen::Vector3d v = R * Eigen::Vector3d(offline[i].x(), offline[i].y(), 0);
+      EXPECT_NEAR(r.velocity_mps[0], v.x(), 1e-5) << "window " << w.id() << " share " << share;
+      EXPECT_NEAR(r.velocity_mps[1], v.y(), 1e-5) << "window " << w.id() << " share " << share;
+      max_diff = std::max({max_diff, std::abs(r.velocity_mps[0] - v.x()),
+                           std::abs(r.velocity_mps[1] - v.y())});
+    }
+    std::printf("%s, share_keyframes %d: %zu windows, largest difference %.3g m/s\n",
+                learning::ModelConfig::Prior_Name(GetParam()).c_str(), share, s.matched.size(),
+                max_diff);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Priors, RefinerEquivalenceTest,
+                         ::testing::Values(learning::ModelConfig::FINITE_DIFFERENCE,
+                                           learning::ModelConfig::KALMAN_RTS,
+                                           learning::ModelConfig::LIDAR_REFIT_KALMAN));
+
+}  // namespace
+}  // namespace bevel::experiments

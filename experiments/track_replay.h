@@ -1,0 +1,71 @@
+// Tracking-file replay through the online refiner (learning/refiner): every scene's LiDAR
+// sweeps in time order, and at each keyframe the boxes a tracking results file gives for it,
+// as a tracker would hand them over live. It reads no annotation: the dataroot may be loaded
+// with nuscenes::LoadOptions::annotations = false.
+//
+//   ReplaySummary summary;
+//   BEVEL_ASSIGN_OR_RETURN(nuscenes::Results refined,
+//                          RefineTracking(nusc, tracking, "checkpoint.pt", options, &summary));
+#ifndef BEVEL_EXPERIMENTS_TRACK_REPLAY_H_
+#define BEVEL_EXPERIMENTS_TRACK_REPLAY_H_
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "bevel/refiner.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "tools/base/json.h"
+
+namespace bevel::experiments {
+
+// The refiner's input at a keyframe and what it returned, one result per track.
+using TracksAt = std::function<absl::StatusOr<std::vector<refiner::Track>>(int32_t sample)>;
+using OnResults = std::function<void(int32_t sample, const std::vector<refiner::Track>& tracks,
+                                     const std::vector<refiner::Result>& results)>;
+
+// Scene by scene (the refiner Reset with the scene's LiDAR calibration), every sweep of
+// `channel` in time order from the nsweeps() sweeps before the scene's first keyframe to its
+// last keyframe; at each keyframe the tracks of `tracks_at`. A sweep whose calibration differs
+// from its scene's first keyframe's is an error naming it. `progress` (optional) gets the
+// scenes done.
+absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& channel,
+                          refiner::Refiner* refiner, const TracksAt& tracks_at,
+                          const OnResults& on_results,
+                          const std::function<void(size_t done, size_t total)>& progress = nullptr);
+
+struct ReplayOptions {
+  std::string channel = "LIDAR_TOP";
+  // Tracking classes the model refines (it was trained on cars); other boxes pass unchanged.
+  std::vector<std::string> tracking_names = {"car"};
+  refiner::Options refiner;
+};
+
+struct ReplaySummary {
+  int64_t boxes = 0;        // in the file
+  int64_t other_class = 0;  // not of tracking_names: passed unchanged
+  // The boxes of tracking_names by refiner::OutcomeName, and by the velocity written for them
+  // ("model" where refined; else the file's own, "tracker").
+  std::map<std::string, int64_t> outcomes;
+  int64_t refined() const;
+  std::string ToText() const;
+  Json ToJson() const;
+};
+
+// The tracking file with the velocity of every box the refiner could refine replaced by the
+// refined one (global, m/s); every other field, and every other box, as it was. Fails on a
+// file that is not a tracking file, a tracking_id given twice in a sample (naming the file,
+// sample and box), or a refiner error.
+absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
+                                                 const nuscenes::Results& tracking,
+                                                 const std::string& checkpoint_path,
+                                                 const ReplayOptions& options,
+                                                 ReplaySummary* summary);
+
+}  // namespace bevel::experiments
+
+#endif  // BEVEL_EXPERIMENTS_TRACK_REPLAY_H_
