@@ -74,9 +74,9 @@ absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& cha
       on_results(sample, tracks, *results);
     }
     if (next_keyframe != keyframe_sd.size()) {
-      return absl::DataLossError(absl::StrCat(
-          "scene ", nusc.scenes()[scene].name, ": the ", channel,
-          " sweeps' next links do not reach its keyframe ", next_keyframe + 1));
+      return absl::DataLossError(
+          absl::StrCat("scene ", nusc.scenes()[scene].name, ": the ", channel,
+                       " sweeps' next links do not reach its keyframe ", next_keyframe + 1));
     }
     if (progress) progress(scene + 1, scenes);
   }
@@ -90,8 +90,9 @@ int64_t ReplaySummary::refined() const {
 
 std::string ReplaySummary::ToText() const {
   const int64_t considered = boxes - other_class;
-  std::string out = absl::StrCat(boxes, " boxes; ", other_class, " of other classes passed as they were; of the ",
-                                 considered, " others:\n");
+  std::string out =
+      absl::StrCat(boxes, " boxes: ", other_class, " of other classes written as they were, and ",
+                   considered, " replayed:\n");
   for (const auto& [name, n] : outcomes) {
     absl::StrAppend(&out, "  ", name, ": ", n,
                     considered > 0 ? absl::StrCat(" (", 100.0 * n / considered, " %)") : "", "\n");
@@ -137,9 +138,9 @@ absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
       const nuscenes::ResultBox& box = it->second[b];
       if (!refined_class(box.name)) continue;
       if (auto [first, inserted] = seen.emplace(box.tracking_id, static_cast<int>(b)); !inserted) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            file, ": sample ", it->first, " box ", b, ": tracking_id '", box.tracking_id,
-            "' is also box ", first->second, "'s"));
+        return absl::InvalidArgumentError(absl::StrCat(file, ": sample ", it->first, " box ", b,
+                                                       ": tracking_id '", box.tracking_id,
+                                                       "' is also box ", first->second, "'s"));
       }
       refiner::Track t;
       t.track_id = box.tracking_id;
@@ -164,7 +165,8 @@ absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
       if (r.outcome == refiner::Outcome::kRefined) boxes[box_of_track[t]].velocity = r.velocity_mps;
     }
   };
-  BEVEL_RETURN_IF_ERROR(ReplayScenes(nusc, options.channel, refiner.get(), tracks_at, on_results));
+  BEVEL_RETURN_IF_ERROR(
+      ReplayScenes(nusc, options.channel, refiner.get(), tracks_at, on_results, options.progress));
   int64_t counted = 0;
   for (const auto& [name, n] : summary->outcomes) counted += n;
   summary->other_class = summary->boxes - counted;

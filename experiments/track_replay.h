@@ -43,6 +43,8 @@ struct ReplayOptions {
   // Tracking classes the model refines (it was trained on cars); other boxes pass unchanged.
   std::vector<std::string> tracking_names = {"car"};
   refiner::Options refiner;
+  // Scenes done (optional).
+  std::function<void(size_t done, size_t total)> progress;
 };
 
 struct ReplaySummary {

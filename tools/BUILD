@@ -1,4 +1,7 @@
 # Command-line tools around the libraries: dataset generation, export and inspection.
+# The apps are the top layer; the cross-cutting tests in tests/ run them end to end.
+package(default_visibility = ["//tests:__subpackages__"])
+
 cc_binary(
     name = "make_synthetic_nuscenes",
     srcs = ["make_synthetic_nuscenes_main.cc"],
@@ -65,5 +68,34 @@ cc_binary(
         "//third_party:absl",
         "//tools/base:cli",
         "//tools/base:status_macros",
+    ],
+)
+
+cc_binary(
+    name = "refine_tracks",
+    srcs = ["refine_tracks_main.cc"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//experiments:track_replay",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:json",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_binary(
+    name = "synthetic_tracks",
+    srcs = ["synthetic_tracks_main.cc"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//datasets/synthetic:synthetic_detector",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
     ],
 )

@@ -39,9 +39,13 @@ absl::Status Run() {
   const bevel::nuscenes::Results& results = *read;
   std::unique_ptr<bevel::nuscenes::NuScenes> nusc;
   if (!absl::GetFlag(FLAGS_dataroot).empty()) {
+    // The samples are what a results file is checked against: no annotation is needed (a test
+    // split has none).
+    bevel::nuscenes::LoadOptions load;
+    load.annotations = false;
     BEVEL_ASSIGN_OR_RETURN(
         nusc, bevel::nuscenes::NuScenes::Load(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
-                                              absl::GetFlag(FLAGS_version)));
+                                              absl::GetFlag(FLAGS_version), load));
   }
   std::map<std::string, size_t> per_class;
   for (const auto& [sample, boxes] : results.boxes) {

@@ -96,8 +96,9 @@ const Scene& TheScene() {
 
 // The refiner's velocities at each window's final keyframe (global, m/s), fed the matched
 // detections as tracks with the instance as track id.
-std::map<std::pair<int32_t, std::string>, refiner::Result> RunRefiner(
-    const Scene& s, const std::string& checkpoint, bool share_keyframes) {
+std::map<std::pair<int32_t, std::string>, refiner::Result> RunRefiner(const Scene& s,
+                                                                      const std::string& checkpoint,
+                                                                      bool share_keyframes) {
   const nuscenes::NuScenes& nusc = *s.nusc;
   std::map<int32_t, std::map<std::string, nuscenes::ResultBox>> boxes;  // sample -> instance
   for (const estimation::DetectorWindow& dw : s.matched) {
@@ -171,14 +172,14 @@ TEST_P(RefinerEquivalenceTest, EqualsThePredictorOnTheSameBoxes) {
       ASSERT_TRUE(r.prior_mps.has_value());
       // The Predictor's velocity is in the final ego frame: into the global frame.
       const nuscenes::EgoPose& ego =
-          s.nusc->ego_poses()
-              [s.nusc->sample_data()[s.nusc->SampleDataOf(sample, "LIDAR_TOP")].ego_pose];
+          s.nusc->ego_poses()[s.nusc->sample_data()[s.nusc->SampleDataOf(sample, "LIDAR_TOP")]
+                                  .ego_pose];
       const Eigen::Matrix3d R = geometry::ToEigenQuaternion(ego.rotation).toRotationMatrix();
       const Eigen::Vector3d v = R * Eigen::Vector3d(offline[i].x(), offline[i].y(), 0);
       EXPECT_NEAR(r.velocity_mps[0], v.x(), 1e-5) << "window " << w.id() << " share " << share;
       EXPECT_NEAR(r.velocity_mps[1], v.y(), 1e-5) << "window " << w.id() << " share " << share;
-      max_diff = std::max({max_diff, std::abs(r.velocity_mps[0] - v.x()),
-                           std::abs(r.velocity_mps[1] - v.y())});
+      max_diff = std::max(
+          {max_diff, std::abs(r.velocity_mps[0] - v.x()), std::abs(r.velocity_mps[1] - v.y())});
     }
     std::printf("%s, share_keyframes %d: %zu windows, largest difference %.3g m/s\n",
                 learning::ModelConfig::Prior_Name(GetParam()).c_str(), share, s.matched.size(),

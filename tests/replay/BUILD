@@ -1,0 +1,20 @@
+# Tracking-file replay through the online refiner, end to end with the binaries a user runs.
+sh_test(
+    name = "refine_tracks_test",
+    size = "large",
+    srcs = ["refine_tracks_test.sh"],
+    args = [
+        "$(location //tools:make_synthetic_nuscenes)",
+        "$(location //tools:synthetic_tracks)",
+        "$(location //learning/refiner/test:make_test_checkpoint)",
+        "$(location //tools:refine_tracks)",
+        "$(location //tools:results_check)",
+    ],
+    data = [
+        "//learning/refiner/test:make_test_checkpoint",
+        "//tools:make_synthetic_nuscenes",
+        "//tools:refine_tracks",
+        "//tools:results_check",
+        "//tools:synthetic_tracks",
+    ],
+)

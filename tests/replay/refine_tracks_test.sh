@@ -1,0 +1,40 @@
+#!/bin/bash
+# refine_tracks end to end on a dataroot whose ground truth was deleted: the synthetic
+# tracker's file of the tiny dataset, a checkpoint, sample_annotation.json and instance.json
+# removed, then the replay; the output passes results_check, has every box of the input, and
+# the summary counts every car box as refined or as a fallback with its reason.
+set -euo pipefail
+make_synthetic="$1" synthetic_tracks="$2" make_checkpoint="$3" refine_tracks="$4" results_check="$5"
+tmp="${TEST_TMPDIR}"
+fail() { echo "FAIL: $*" >&2; exit 1; }
+
+"$make_synthetic" --preset=tiny --seed=7 --out="$tmp/data"
+"$synthetic_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --out="$tmp/tracks.json"
+"$make_checkpoint" "$tmp/checkpoint.pt"
+rm "$tmp/data/v1.0-synthetic-tiny/sample_annotation.json" "$tmp/data/v1.0-synthetic-tiny/instance.json"
+
+"$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --tracking="$tmp/tracks.json" \
+  --checkpoint="$tmp/checkpoint.pt" --out="$tmp/refined.json" | tee "$tmp/replay.txt"
+[ -f "$tmp/refined.summary.json" ] || fail "no summary"
+cat "$tmp/refined.summary.json"
+
+"$results_check" --results="$tmp/refined.json" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+  | tee "$tmp/check.txt"
+"$results_check" --results="$tmp/tracks.json" > "$tmp/check_input.txt"
+# The same samples and boxes per class as the input.
+diff <(grep -E '^(tracking results|  )' "$tmp/check.txt") \
+     <(grep -E '^(tracking results|  )' "$tmp/check_input.txt") || fail "boxes differ from the input's"
+grep -q '^0 errors' "$tmp/check.txt" || fail "results_check found errors"
+
+# Every car box has an outcome, and some were refined, some fell back for short history.
+boxes=$(grep -o '"boxes": [0-9]*' "$tmp/refined.summary.json" | grep -o '[0-9]*$')
+other=$(grep -o '"other_class": [0-9]*' "$tmp/refined.summary.json" | grep -o '[0-9]*$')
+refined=$(grep -o '"refined": [0-9]*' "$tmp/refined.summary.json" | head -1 | grep -o '[0-9]*$')
+short=$(grep -o '"short_history": [0-9]*' "$tmp/refined.summary.json" | grep -o '[0-9]*$')
+cars=$(grep -E '^  car ' "$tmp/check_input.txt" | awk '{ print $2 }')
+[ "$((boxes - other))" -eq "$cars" ] || fail "$((boxes - other)) boxes replayed, the file has $cars cars"
+[ "$refined" -gt 0 ] || fail "nothing refined"
+[ "$short" -gt 0 ] || fail "no short-history fallback (new tracks and id switches have one)"
+# Velocities changed where refined: the files differ.
+if cmp -s "$tmp/tracks.json" "$tmp/refined.json"; then fail "nothing changed"; fi
+echo PASS

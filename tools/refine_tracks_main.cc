@@ -1,0 +1,108 @@
+// Replays a nuScenes tracking results file through the online refiner (learning/refiner):
+// every scene's LiDAR sweeps in time order and, at each keyframe, the file's boxes as a
+// tracker's tracks; writes the same file with the velocity of every box the refiner could
+// refine replaced, and a summary of how many boxes were refined and why the others fell back.
+// It reads no annotation: sample_annotation.json and instance.json may be absent.
+//   bazel run //tools:refine_tracks -- --dataroot=D --version=V --tracking=FILE
+//       --checkpoint=runs/demo/checkpoint.pt --out=FILE
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "experiments/track_replay.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/json.h"
+#include "tools/base/status_macros.h"
+
+ABSL_FLAG(std::string, dataroot, "", "The dataroot (required).");
+ABSL_FLAG(std::string, version, "v1.0-trainval", "The version under --dataroot.");
+ABSL_FLAG(std::string, tracking, "", "The tracking results file to refine (required).");
+ABSL_FLAG(std::string, checkpoint, "", "A bevel checkpoint, e.g. runs/demo/checkpoint.pt.");
+ABSL_FLAG(std::string, out, "", "The refined tracking results file to write (required).");
+ABSL_FLAG(std::string, summary, "",
+          "Where the summary JSON goes; default: --out with .json replaced by .summary.json.");
+ABSL_FLAG(std::string, tracking_names, "car",
+          "Comma-separated tracking classes to refine (the model was trained on cars); the "
+          "others are written unchanged.");
+ABSL_FLAG(int32_t, threads, 2, "Threads for the crops (the output does not depend on it).");
+
+namespace {
+
+absl::Status Run() {
+  for (const char* flag : {"dataroot", "tracking", "checkpoint", "out"}) {
+    const std::string value = flag == std::string("dataroot")     ? absl::GetFlag(FLAGS_dataroot)
+                              : flag == std::string("tracking")   ? absl::GetFlag(FLAGS_tracking)
+                              : flag == std::string("checkpoint") ? absl::GetFlag(FLAGS_checkpoint)
+                                                                  : absl::GetFlag(FLAGS_out);
+    if (value.empty()) return absl::InvalidArgumentError(absl::StrCat("--", flag, " is required"));
+  }
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  std::string summary_path = bevel::ResolveUserPath(absl::GetFlag(FLAGS_summary));
+  if (summary_path.empty()) {
+    summary_path = absl::StrCat(
+        out.size() > 5 && out.substr(out.size() - 5) == ".json" ? out.substr(0, out.size() - 5)
+                                                                 : out,
+        ".summary.json");
+  }
+  bevel::nuscenes::LoadOptions load;
+  load.annotations = false;  // provably no ground truth
+  BEVEL_ASSIGN_OR_RETURN(
+      const auto nusc,
+      bevel::nuscenes::NuScenes::Load(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
+                                      absl::GetFlag(FLAGS_version), load));
+  std::vector<std::string> warnings;
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results tracking,
+      bevel::nuscenes::ReadResults(bevel::ResolveUserPath(absl::GetFlag(FLAGS_tracking)),
+                                   &warnings));
+  for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  const std::vector<std::string> problems = bevel::nuscenes::ValidateResults(tracking, nusc.get());
+  if (!problems.empty()) {
+    for (const std::string& p : problems) std::fprintf(stderr, "error: %s\n", p.c_str());
+    return absl::InvalidArgumentError(
+        absl::StrCat(tracking.source, ": ", problems.size(), " problems (listed above)"));
+  }
+  bevel::experiments::ReplayOptions options;
+  options.tracking_names = absl::StrSplit(absl::GetFlag(FLAGS_tracking_names), ',');
+  options.refiner.num_threads = absl::GetFlag(FLAGS_threads);
+  options.refiner.set_torch_threads = true;
+  std::fprintf(stderr, "refine_tracks: %zu boxes in %zu samples, %zu scenes; refining %s\n",
+               tracking.num_boxes(), tracking.samples.size(), nusc->scenes().size(),
+               absl::StrJoin(options.tracking_names, ", ").c_str());
+  options.progress = [](size_t done, size_t total) {
+    std::fprintf(stderr, "refine_tracks: scene %zu of %zu\n", done, total);
+  };
+  bevel::experiments::ReplaySummary summary;
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results refined,
+      bevel::experiments::RefineTracking(*nusc, tracking,
+                                         bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)),
+                                         options, &summary));
+  BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(out, refined));
+  bevel::Json json = summary.ToJson();
+  json["tracking"] = tracking.source;
+  json["out"] = out;
+  json["checkpoint"] = absl::GetFlag(FLAGS_checkpoint);
+  BEVEL_ASSIGN_OR_RETURN(const std::string text, bevel::DumpJson(json, 2));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(summary_path, text + "\n"));
+  std::printf("%s", summary.ToText().c_str());
+  std::printf("wrote %s and %s\n", out.c_str(), summary_path.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Refines the velocities of a nuScenes tracking results file with bevel's "
+                     "online refiner, reading no annotation.\n"
+                     "Usage: refine_tracks --dataroot=D --version=V --tracking=FILE "
+                     "--checkpoint=FILE --out=FILE");
+  return bevel::ExitWith(Run());
+}

@@ -1,0 +1,51 @@
+// Writes the synthetic detector's tracking results file for a dataroot (its own track ids, with
+// identity switches; datasets/synthetic/synthetic_detector.h), to try refine_tracks on.
+//   bazel run //tools:synthetic_tracks -- --dataroot=data/synthetic
+//       --version=v1.0-synthetic-mini --out=/tmp/tracks.json
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "datasets/synthetic/synthetic_detector.h"
+#include "tools/base/cli.h"
+#include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
+
+ABSL_FLAG(std::string, dataroot, "data/synthetic", "The dataroot.");
+ABSL_FLAG(std::string, version, "v1.0-synthetic-mini", "The version under --dataroot.");
+ABSL_FLAG(std::string, out, "", "The tracking results file to write (required).");
+ABSL_FLAG(std::string, config, "",
+          "Optional SyntheticDetectorConfig text proto (defaults: synthetic.proto).");
+
+namespace {
+
+absl::Status Run() {
+  if (absl::GetFlag(FLAGS_out).empty()) return absl::InvalidArgumentError("--out is required");
+  bevel::synthetic::SyntheticDetectorConfig config;
+  if (!absl::GetFlag(FLAGS_config).empty()) {
+    BEVEL_RETURN_IF_ERROR(
+        bevel::LoadTextProto(bevel::ResolveUserPath(absl::GetFlag(FLAGS_config)), &config));
+  }
+  BEVEL_ASSIGN_OR_RETURN(
+      const auto nusc,
+      bevel::nuscenes::NuScenes::Load(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
+                                      absl::GetFlag(FLAGS_version)));
+  BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracks,
+                         bevel::synthetic::SyntheticTracks(*nusc, config));
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(out, tracks));
+  std::printf("wrote %zu tracked boxes in %zu samples to %s\n", tracks.num_boxes(),
+              tracks.samples.size(), out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Writes the synthetic detector's tracking results file.\n"
+                     "Usage: synthetic_tracks --dataroot=D --version=V --out=FILE");
+  return bevel::ExitWith(Run());
+}
