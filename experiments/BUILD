@@ -91,6 +91,7 @@ cc_binary(
     srcs = ["demo_main.cc"],
     data = ["configs/demo.textproto"],
     deps = [
+        ":track_replay",
         ":pipeline",
         ":model_steps",
         ":detector_transfer",
@@ -283,6 +284,8 @@ cc_library(
     srcs = ["track_replay.cc"],
     hdrs = ["track_replay.h"],
     deps = [
+        "//datasets/nuscenes:labels",
+        "//estimation:bootstrap",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:results",
@@ -291,5 +294,23 @@ cc_library(
         "//third_party:absl",
         "//tools/base:json",
         "//tools/base:status_macros",
+    ],
+)
+
+# The online refiner's latency and memory (docs/benchmarks.md). Not a test:
+# bazel run -c opt //experiments:refiner_benchmark
+cc_binary(
+    name = "refiner_benchmark",
+    testonly = 1,
+    srcs = ["refiner_benchmark.cc"],
+    data = [":configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":experiment_proto",
+        "//learning/refiner",
+        "//learning/refiner:refiner_headers",
+        "//learning/refiner/test:refiner_testing",
+        "//third_party:benchmark_main",
+        "//tools/base:textproto",
     ],
 )

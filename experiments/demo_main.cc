@@ -5,6 +5,8 @@
 //   bazel run //experiments:demo [-- --out=runs/demo] [--config=FILE] [--resume]
 #include <chrono>
 #include <cstdio>
+#include <map>
+#include <set>
 #include <string>
 
 #include "absl/flags/flag.h"
@@ -15,6 +17,7 @@
 #include "experiments/detector_transfer.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
+#include "experiments/track_replay.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
 #include "tools/base/json.h"
@@ -43,14 +46,14 @@ absl::Status Run() {
   ex::ExperimentConfig& config = run.config;
   const std::string& dir = run.dir.path();  // committed to `out` when the demo has succeeded
 
-  std::fprintf(stderr, "[1/6 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
+  std::fprintf(stderr, "[1/7 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  std::fprintf(stderr, "[2/6 %5.0fs] windows\n", elapsed());
+  std::fprintf(stderr, "[2/7 %5.0fs] windows\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, dir));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& split = ex::FinalSplit(config);
-  std::fprintf(stderr, "[3/6 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
+  std::fprintf(stderr, "[3/7 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
   // Resolved once: the baselines, the model and transfer all get these windows' tracks.
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
@@ -59,17 +62,17 @@ absl::Status Run() {
                                                       "'; the windows built:\n",
                                                       bevel::nuscenes::WindowSummaryText(index)));
   }
-  std::fprintf(stderr, "[4/6 %5.0fs] training the residual model\n", elapsed());
+  std::fprintf(stderr, "[4/7 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, dir, absl::GetFlag(FLAGS_resume)));
-  std::fprintf(stderr, "[5/6 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
+  std::fprintf(stderr, "[5/7 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
   BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
                          ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
-  std::fprintf(stderr, "[6/6 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
+  std::fprintf(stderr, "[6/7 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
@@ -77,6 +80,39 @@ absl::Status Run() {
       bevel::nuscenes::WriteResults(absl::StrCat(dir, "/detections.json"), detections));
   BEVEL_ASSIGN_OR_RETURN(auto transfer,
                          ex::RunTransfer(*nusc, config, model, windows, detections, dir));
+  // The same detector as a tracker (its own ids, with identity switches), replayed through
+  // the online refiner frame by frame with no annotation, then scored on the held-out scenes.
+  std::fprintf(stderr, "[7/7 %5.0fs] tracking replay through the online refiner\n", elapsed());
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results tracks,
+      bevel::synthetic::SyntheticTracks(*nusc, config.transfer().synthetic_detector()));
+  BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(absl::StrCat(dir, "/tracks.json"), tracks));
+  ex::ReplayOptions replay;
+  replay.refiner.num_threads = ex::Threads(config);
+  ex::ReplaySummary summary;
+  std::map<std::string, std::vector<std::string>> outcomes;
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results refined_tracks,
+      ex::RefineTracking(*nusc, tracks, checkpoint, replay, &summary, &outcomes));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::nuscenes::WriteResults(absl::StrCat(dir, "/refined_tracks.json"), refined_tracks));
+  std::set<std::string> eval_scenes;
+  for (const auto& w : windows) eval_scenes.insert(w.window->scene_name());
+  BEVEL_ASSIGN_OR_RETURN(
+      const ex::TrackingScore tracking_score,
+      ex::ScoreRefinedTracks(*nusc, tracks, refined_tracks, outcomes, eval_scenes,
+                             config.windows().category(), 2.0,
+                             {config.bootstrap_resamples(), 0.95, config.seed()}));
+  const std::string tracking_markdown = absl::StrCat(
+      "\n## Tracking replay (online refiner)\n\nThe synthetic detector as a tracker (",
+      "`tracks.json`: its own track ids, identity switches at ",
+      config.transfer().synthetic_detector().id_switch_probability(),
+      " per keyframe), replayed scene by scene through the online refiner "
+      "(`learning/refiner`, as `bazel run //tools:refine_tracks` does, reading no "
+      "annotation); `refined_tracks.json` is the result.\n\n```\n",
+      summary.ToText(), "```\n\nScored on the ", split, " scenes (", eval_scenes.size(),
+      "), refined boxes matched to a ", config.windows().category(),
+      " annotation within 2 m:\n\n", tracking_score.Markdown());
   const auto& last = meta.history(meta.history_size() - 1);
   const bevel::Json extra = {{"training",
                               {{"epochs", meta.epochs_done()},
@@ -84,18 +120,21 @@ absl::Status Run() {
                                {"final_train_loss", last.train_loss()},
                                // NaN when training ran without a validation split.
                                {"final_val_loss", bevel::FiniteOrNull(last.val_loss())}}},
-                             {"transfer", ex::TransferJson(transfer)}};
+                             {"transfer", ex::TransferJson(transfer)},
+                             {"tracking_replay",
+                              {{"summary", summary.ToJson()}, {"score", tracking_score.ToJson()}}}};
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("bevel demo: ", config.data().version(), " ", split,
                    split == config.eval_split() ? " (also the per-epoch validation split)" : ""),
-      dir, extra, ex::TransferMarkdown(transfer)));
+      dir, extra, ex::TransferMarkdown(transfer) + tracking_markdown));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
-      "figures/, checkpoint.pt, detections.json, refined_results.json, config.textproto\n",
+      "figures/, checkpoint.pt, detections.json, refined_results.json, tracks.json, "
+      "refined_tracks.json, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

@@ -4,6 +4,8 @@
 #include <unordered_map>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "tools/base/status_macros.h"
 
@@ -107,11 +109,10 @@ Json ReplaySummary::ToJson() const {
   return j;
 }
 
-absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
-                                                 const nuscenes::Results& tracking,
-                                                 const std::string& checkpoint_path,
-                                                 const ReplayOptions& options,
-                                                 ReplaySummary* summary) {
+absl::StatusOr<nuscenes::Results> RefineTracking(
+    const nuscenes::NuScenes& nusc, const nuscenes::Results& tracking,
+    const std::string& checkpoint_path, const ReplayOptions& options, ReplaySummary* summary,
+    std::map<std::string, std::vector<std::string>>* box_outcomes) {
   const std::string file = tracking.source.empty() ? "the tracking results" : tracking.source;
   if (!tracking.tracking) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -158,10 +159,17 @@ absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
   };
   const OnResults on_results = [&](int32_t sample, const std::vector<refiner::Track>&,
                                    const std::vector<refiner::Result>& results) {
-    std::vector<nuscenes::ResultBox>& boxes = out.boxes[nusc.samples()[sample].token.ToString()];
+    const std::string token = nusc.samples()[sample].token.ToString();
+    std::vector<nuscenes::ResultBox>& boxes = out.boxes[token];
+    std::vector<std::string>* outcomes = nullptr;
+    if (box_outcomes != nullptr) {
+      outcomes = &(*box_outcomes)[token];
+      outcomes->assign(boxes.size(), "");
+    }
     for (size_t t = 0; t < results.size(); ++t) {
       const refiner::Result& r = results[t];
       ++summary->outcomes[refiner::OutcomeName(r.outcome)];
+      if (outcomes != nullptr) (*outcomes)[box_of_track[t]] = refiner::OutcomeName(r.outcome);
       if (r.outcome == refiner::Outcome::kRefined) boxes[box_of_track[t]].velocity = r.velocity_mps;
     }
   };
@@ -172,6 +180,100 @@ absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
   summary->other_class = summary->boxes - counted;
   out.source.clear();
   return out;
+}
+
+absl::StatusOr<TrackingScore> ScoreRefinedTracks(
+    const nuscenes::NuScenes& nusc, const nuscenes::Results& tracking,
+    const nuscenes::Results& refined,
+    const std::map<std::string, std::vector<std::string>>& box_outcomes,
+    const std::set<std::string>& scenes, const std::string& category, double match_m,
+    const estimation::BootstrapConfig& bootstrap) {
+  std::vector<double> tracker, refined_errors, difference;
+  std::vector<std::string> instance_of;
+  const std::string refined_name = refiner::OutcomeName(refiner::Outcome::kRefined);
+  for (size_t scene = 0; scene < nusc.scenes().size(); ++scene) {
+    if (!scenes.count(nusc.scenes()[scene].name)) continue;
+    for (int32_t sample : nusc.SceneSamples(static_cast<int32_t>(scene))) {
+      const std::string token = nusc.samples()[sample].token.ToString();
+      auto outcomes = box_outcomes.find(token);
+      if (outcomes == box_outcomes.end()) continue;
+      const std::vector<nuscenes::ResultBox>& before = tracking.boxes.at(token);
+      const std::vector<nuscenes::ResultBox>& after = refined.boxes.at(token);
+      for (size_t b = 0; b < before.size(); ++b) {
+        if (outcomes->second[b] != refined_name) continue;
+        int32_t best = nuscenes::kNone;
+        double best_m = match_m;
+        for (int32_t a : nusc.SampleAnnotations(sample)) {
+          const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
+          if (nusc.CategoryNameOf(ann) != category) continue;
+          const double d = std::hypot(ann.translation[0] - before[b].translation[0],
+                                      ann.translation[1] - before[b].translation[1]);
+          if (d <= best_m) {
+            best_m = d;
+            best = a;
+          }
+        }
+        if (best == nuscenes::kNone) continue;
+        const Eigen::Vector3d truth = nuscenes::BoxVelocity(nusc, best);
+        if (!truth.allFinite()) continue;
+        auto error = [&](const nuscenes::ResultBox& box) {
+          return std::hypot(box.velocity[0] - truth.x(), box.velocity[1] - truth.y());
+        };
+        if (!std::isfinite(error(before[b]))) continue;  // a file's NaN "no velocity"
+        tracker.push_back(error(before[b]));
+        refined_errors.push_back(error(after[b]));
+        difference.push_back(refined_errors.back() - tracker.back());
+        instance_of.push_back(
+            nusc.instances()[nusc.sample_annotations()[best].instance].token.ToString());
+      }
+    }
+  }
+  TrackingScore score;
+  score.boxes = static_cast<int64_t>(tracker.size());
+  if (tracker.empty()) return score;
+  const estimation::InstanceBootstrap boot(instance_of, bootstrap);
+  score.instances = boot.instances();
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x;
+    return s / static_cast<double>(v.size());
+  };
+  score.tracker_mps = mean(tracker);
+  score.refined_mps = mean(refined_errors);
+  score.tracker_ci = boot.MeanInterval(tracker);
+  score.refined_ci = boot.MeanInterval(refined_errors);
+  score.difference_ci = boot.MeanInterval(difference);
+  return score;
+}
+
+std::string TrackingScore::Markdown() const {
+  if (boxes == 0) return "No refined box matched an annotation.\n";
+  auto ci = [](const estimation::Interval& i) {
+    return absl::StrFormat("[%.3f, %.3f]", i.lo, i.hi);
+  };
+  std::string out = absl::StrFormat(
+      "| velocity of the same %d boxes (%d instances) | mean error (m/s) | 95 %% interval |\n"
+      "|---|---|---|\n"
+      "| the tracker's own | %.3f | %s |\n"
+      "| refined (online refiner) | %.3f | %s |\n"
+      "| refined - tracker | %.3f | %s |\n",
+      boxes, instances, tracker_mps, ci(tracker_ci), refined_mps, ci(refined_ci),
+      refined_mps - tracker_mps, ci(difference_ci));
+  const char* verdict = difference_ci.hi < 0   ? "the refined velocities are better"
+                        : difference_ci.lo > 0 ? "the tracker's own velocities are better"
+                                               : "neither is better at 95 %";
+  absl::StrAppend(&out, "\nOn these boxes ", verdict, " (interval of the paired difference).\n");
+  return out;
+}
+
+Json TrackingScore::ToJson() const {
+  return {{"boxes", boxes},
+          {"instances", instances},
+          {"tracker_mps", FiniteOrNull(tracker_mps)},
+          {"refined_mps", FiniteOrNull(refined_mps)},
+          {"tracker_ci", {FiniteOrNull(tracker_ci.lo), FiniteOrNull(tracker_ci.hi)}},
+          {"refined_ci", {FiniteOrNull(refined_ci.lo), FiniteOrNull(refined_ci.hi)}},
+          {"difference_ci", {FiniteOrNull(difference_ci.lo), FiniteOrNull(difference_ci.hi)}}};
 }
 
 }  // namespace bevel::experiments

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,7 @@
 #include "bevel/refiner.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
+#include "estimation/bootstrap.h"
 #include "tools/base/json.h"
 
 namespace bevel::experiments {
@@ -62,11 +64,31 @@ struct ReplaySummary {
 // refined one (global, m/s); every other field, and every other box, as it was. Fails on a
 // file that is not a tracking file, a tracking_id given twice in a sample (naming the file,
 // sample and box), or a refiner error.
-absl::StatusOr<nuscenes::Results> RefineTracking(const nuscenes::NuScenes& nusc,
-                                                 const nuscenes::Results& tracking,
-                                                 const std::string& checkpoint_path,
-                                                 const ReplayOptions& options,
-                                                 ReplaySummary* summary);
+// `box_outcomes` (optional) gets, per sample token, each box's refiner::OutcomeName ("" for
+// boxes of other classes).
+absl::StatusOr<nuscenes::Results> RefineTracking(
+    const nuscenes::NuScenes& nusc, const nuscenes::Results& tracking,
+    const std::string& checkpoint_path, const ReplayOptions& options, ReplaySummary* summary,
+    std::map<std::string, std::vector<std::string>>* box_outcomes = nullptr);
+
+// Scoring a replay against the ground truth (evaluation only: it reads annotations, which
+// the replay never does). The boxes the refiner refined in `scenes`, each matched to the
+// nearest annotation of `category` in its sample within match_m (planar centre distance),
+// with the annotation's box_velocity as truth; the tracker's own velocity and the refined one,
+// on the same boxes. Intervals: 95 % bootstrap over instances (the matched annotations').
+struct TrackingScore {
+  int64_t boxes = 0, instances = 0;
+  double tracker_mps = 0, refined_mps = 0;  // mean planar velocity error
+  estimation::Interval tracker_ci, refined_ci, difference_ci;  // difference: refined - tracker
+  std::string Markdown() const;
+  Json ToJson() const;
+};
+absl::StatusOr<TrackingScore> ScoreRefinedTracks(
+    const nuscenes::NuScenes& nusc, const nuscenes::Results& tracking,
+    const nuscenes::Results& refined,
+    const std::map<std::string, std::vector<std::string>>& box_outcomes,
+    const std::set<std::string>& scenes, const std::string& category, double match_m,
+    const estimation::BootstrapConfig& bootstrap);
 
 }  // namespace bevel::experiments
 
