@@ -111,18 +111,18 @@ absl::Status Run() {
       "(`learning/refiner`, as `bazel run //tools:refine_tracks` does, reading no "
       "annotation); `refined_tracks.json` is the result.\n\n```\n",
       summary.ToText(), "```\n\nScored on the ", split, " scenes (", eval_scenes.size(),
-      "), refined boxes matched to a ", config.windows().category(),
-      " annotation within 2 m:\n\n", tracking_score.Markdown());
+      "), refined boxes matched to a ", config.windows().category(), " annotation within 2 m:\n\n",
+      tracking_score.Markdown());
   const auto& last = meta.history(meta.history_size() - 1);
-  const bevel::Json extra = {{"training",
-                              {{"epochs", meta.epochs_done()},
-                               {"optimizer_steps", meta.optimizer_steps()},
-                               {"final_train_loss", last.train_loss()},
-                               // NaN when training ran without a validation split.
-                               {"final_val_loss", bevel::FiniteOrNull(last.val_loss())}}},
-                             {"transfer", ex::TransferJson(transfer)},
-                             {"tracking_replay",
-                              {{"summary", summary.ToJson()}, {"score", tracking_score.ToJson()}}}};
+  const bevel::Json extra = {
+      {"training",
+       {{"epochs", meta.epochs_done()},
+        {"optimizer_steps", meta.optimizer_steps()},
+        {"final_train_loss", last.train_loss()},
+        // NaN when training ran without a validation split.
+        {"final_val_loss", bevel::FiniteOrNull(last.val_loss())}}},
+      {"transfer", ex::TransferJson(transfer)},
+      {"tracking_replay", {{"summary", summary.ToJson()}, {"score", tracking_score.ToJson()}}}};
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("bevel demo: ", config.data().version(), " ", split,

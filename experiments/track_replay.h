@@ -78,7 +78,7 @@ absl::StatusOr<nuscenes::Results> RefineTracking(
 // on the same boxes. Intervals: 95 % bootstrap over instances (the matched annotations').
 struct TrackingScore {
   int64_t boxes = 0, instances = 0;
-  double tracker_mps = 0, refined_mps = 0;  // mean planar velocity error
+  double tracker_mps = 0, refined_mps = 0;                     // mean planar velocity error
   estimation::Interval tracker_ci, refined_ci, difference_ci;  // difference: refined - tracker
   std::string Markdown() const;
   Json ToJson() const;

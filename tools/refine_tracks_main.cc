@@ -45,22 +45,20 @@ absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   std::string summary_path = bevel::ResolveUserPath(absl::GetFlag(FLAGS_summary));
   if (summary_path.empty()) {
-    summary_path = absl::StrCat(
-        out.size() > 5 && out.substr(out.size() - 5) == ".json" ? out.substr(0, out.size() - 5)
-                                                                 : out,
-        ".summary.json");
+    summary_path = absl::StrCat(out.size() > 5 && out.substr(out.size() - 5) == ".json"
+                                    ? out.substr(0, out.size() - 5)
+                                    : out,
+                                ".summary.json");
   }
   bevel::nuscenes::LoadOptions load;
   load.annotations = false;  // provably no ground truth
-  BEVEL_ASSIGN_OR_RETURN(
-      const auto nusc,
-      bevel::nuscenes::NuScenes::Load(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
-                                      absl::GetFlag(FLAGS_version), load));
+  BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
+                                              bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
+                                              absl::GetFlag(FLAGS_version), load));
   std::vector<std::string> warnings;
-  BEVEL_ASSIGN_OR_RETURN(
-      const bevel::nuscenes::Results tracking,
-      bevel::nuscenes::ReadResults(bevel::ResolveUserPath(absl::GetFlag(FLAGS_tracking)),
-                                   &warnings));
+  BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
+                         bevel::nuscenes::ReadResults(
+                             bevel::ResolveUserPath(absl::GetFlag(FLAGS_tracking)), &warnings));
   for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   const std::vector<std::string> problems = bevel::nuscenes::ValidateResults(tracking, nusc.get());
   if (!problems.empty()) {

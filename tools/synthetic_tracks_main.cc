@@ -28,10 +28,9 @@ absl::Status Run() {
     BEVEL_RETURN_IF_ERROR(
         bevel::LoadTextProto(bevel::ResolveUserPath(absl::GetFlag(FLAGS_config)), &config));
   }
-  BEVEL_ASSIGN_OR_RETURN(
-      const auto nusc,
-      bevel::nuscenes::NuScenes::Load(bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
-                                      absl::GetFlag(FLAGS_version)));
+  BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
+                                              bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
+                                              absl::GetFlag(FLAGS_version)));
   BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracks,
                          bevel::synthetic::SyntheticTracks(*nusc, config));
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));

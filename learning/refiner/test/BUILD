@@ -26,3 +26,17 @@ cc_binary(
         "//third_party:protobuf",
     ],
 )
+
+cc_test(
+    name = "refiner_test",
+    size = "medium",
+    srcs = ["refiner_test.cc"],
+    deps = [
+        ":refiner_testing",
+        "//learning/refiner",
+        "//learning/refiner:refiner_headers",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)
