@@ -44,14 +44,16 @@ const std::string& CheckpointOf(const std::string& name) {
   return (*paths)[name] = path;
 }
 
-// The made-up world: the ego drives along +x at 8 m/s; N cars at fixed offsets drive at their
-// own velocities; every sweep has the same number of points, most of them near.
+// The made-up world: the ego drives along +x at 8 m/s; N cars keep up with it, each on its own
+// slow loop around its own spot within 40 m (so that every track stays on the BEV grid, and
+// refined, for as long as the benchmark runs); every sweep has the same number of points, most
+// of them near.
 class Stream {
  public:
   Stream(int num_tracks, uint64_t seed) : rng_(seed) {
     std::uniform_real_distribution<double> u(-1, 1);
     for (int i = 0; i < num_tracks; ++i) {
-      cars_.push_back({30 * u(rng_), 30 * u(rng_), 6 * u(rng_), 2 * u(rng_)});
+      cars_.push_back({30 * u(rng_), 30 * u(rng_), 3.14 * u(rng_), 0.2 + 0.1 * u(rng_)});
     }
     points_.resize(4 * kPointsPerSweep);
   }
@@ -80,7 +82,9 @@ class Stream {
       const Car& c = cars_[i];
       Track t;
       t.track_id = "car-" + std::to_string(i);
-      t.box.center_m = {8.0 * Seconds() + c.x + c.vx * Seconds(), c.y + c.vy * Seconds(), 0.8};
+      const double phase = c.phase + c.rate * Seconds();
+      t.box.center_m = {8.0 * Seconds() + c.x + 8 * std::cos(phase), c.y + 8 * std::sin(phase),
+                        0.8};
       t.box.size_wlh_m = {1.9, 4.5, 1.6};
       tracks.push_back(t);
     }
@@ -89,7 +93,7 @@ class Stream {
 
  private:
   struct Car {
-    double x, y, vx, vy;
+    double x, y, phase, rate;  // loop centre (m, from the ego), phase (rad), rate (rad/s)
   };
   double Seconds() const { return 1e-6 * static_cast<double>(sweep_ * kSweepUs); }
   int64_t TimestampUs() const { return 1'000'000 + sweep_ * kSweepUs; }
