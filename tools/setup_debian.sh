@@ -8,7 +8,7 @@ PACKAGES=(
   build-essential pkg-config clang-format
   libeigen3-dev libabsl-dev libprotobuf-dev protobuf-compiler
   libceres-dev libgoogle-glog-dev libgflags-dev
-  libtorch-dev libgtest-dev libgmock-dev libbenchmark-dev
+  libtorch-dev libgloo-dev libgtest-dev libgmock-dev libbenchmark-dev
   libsimdjson-dev nlohmann-json3-dev libpng-dev libcairo2-dev fonts-dejavu-core libnanoflann-dev
   clang-14 libclang-rt-14-dev llvm-14
 )

@@ -49,9 +49,9 @@ std::vector<float> Points(int sweep) {
   std::vector<float> xyzi;
   for (int i = 0; i < 2000; ++i) {
     const double a = 0.01 * i + 0.1 * sweep, r = 3 + (i % 40);
-    xyzi.insert(xyzi.end(), {static_cast<float>(r * std::cos(a)),
-                             static_cast<float>(r * std::sin(a)),
-                             static_cast<float>(-1.5 + 0.001 * i), 10.0f});
+    xyzi.insert(xyzi.end(),
+                {static_cast<float>(r * std::cos(a)), static_cast<float>(r * std::sin(a)),
+                 static_cast<float>(-1.5 + 0.001 * i), 10.0f});
   }
   return xyzi;
 }
@@ -189,7 +189,7 @@ TEST(RefinerTest, BadInputIsRefusedWithItsPlaceAndLeavesTheRefinerAsItWas) {
   EXPECT_THAT(r->AddSweep(p.data(), p.size() / 4, EgoAt(0), Us(0)),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not after the previous")));
   EXPECT_THAT(r->Refine(Us(1), {}), StatusIs(absl::StatusCode::kInvalidArgument,
-                                            HasSubstr("AddSweep the keyframe's sweep first")));
+                                             HasSubstr("AddSweep the keyframe's sweep first")));
   Track zero = CarAt("z", 0);
   zero.box.size_wlh_m[1] = 0;
   EXPECT_THAT(r->Refine(Us(0), {CarAt("a", 0), zero}),
