@@ -76,6 +76,7 @@ cc_library(
         "//datasets/nuscenes:nuscenes",
         "//estimation:evaluation",
         "//learning:learning_proto",
+        "//learning:distributed",
         "//learning:predictor",
         "//learning:trainer",
         "//learning:window_dataset",
@@ -154,6 +155,7 @@ cc_binary(
     srcs = ["train_main.cc"],
     data = glob(["configs/*.textproto"]),
     deps = [
+        "//learning:distributed",
         "//third_party:absl",
         "//tools/base:cli",
         "//tools/base:file",

@@ -80,7 +80,10 @@ absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization
 absl::StatusOr<learning::CheckpointMeta> TrainModel(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& run_dir, bool resume,
-    const std::function<absl::Status()>& after_checkpoint) {
+    const std::function<absl::Status()>& after_checkpoint,
+    const learning::DistributedEnv& distributed, const std::string& rank0_dir) {
+  const bool main_rank = distributed.is_main();
+  const std::string& shared_dir = main_rank || rank0_dir.empty() ? run_dir : rank0_dir;
   const auto train_windows = WindowsOf(index, config.train_split());
   if (!config.test_split().empty() && config.eval_split() == config.test_split()) {
     return absl::InvalidArgumentError("training would validate on the test split");
@@ -100,14 +103,14 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
   // Statistics from the training split only: the ones prepare wrote into the run directory,
   // or computed now and written there.
   BEVEL_ASSIGN_OR_RETURN(std::optional<learning::Normalization> prepared,
-                         ReadPreparedNormalization(run_dir, config));
+                         ReadPreparedNormalization(shared_dir, config));
   learning::Normalization normalization;
   if (prepared.has_value()) {
     normalization = *std::move(prepared);
-    std::fprintf(stderr, "  normalization: read %s/%s\n", run_dir.c_str(), kNormalizationFile);
+    std::fprintf(stderr, "  normalization: read %s/%s\n", shared_dir.c_str(), kNormalizationFile);
   } else {
     BEVEL_ASSIGN_OR_RETURN(normalization, TrainingNormalization(*train, config));
-    BEVEL_RETURN_IF_ERROR(WriteNormalization(run_dir, normalization, config));
+    if (main_rank) BEVEL_RETURN_IF_ERROR(WriteNormalization(run_dir, normalization, config));
   }
   const estimation::NoiseConfig train_noise = TrainingNoise(config);
   BEVEL_RETURN_IF_ERROR(train->SetNormalization(normalization));
@@ -125,10 +128,18 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
   setup.meta.set_run_config(ToTextProto(config));
   setup.train_noise = train_noise;
   setup.val_noise = config.noise();
-  setup.checkpoint_path = absl::StrCat(run_dir, "/checkpoint.pt");
+  setup.checkpoint_path = main_rank ? absl::StrCat(run_dir, "/checkpoint.pt") : "";
+  setup.resume_path = absl::StrCat(shared_dir, "/checkpoint.pt");
   setup.resume = resume;
-  setup.after_checkpoint = after_checkpoint;
-  std::fprintf(stderr, "  training on %s\n", learning::DescribeDevice(config.train()).c_str());
+  setup.after_checkpoint = main_rank ? after_checkpoint : nullptr;
+  setup.distributed = distributed;
+  std::fprintf(stderr, "  training on %s%s\n", learning::DescribeDevice(config.train()).c_str(),
+               distributed.enabled()
+                   ? absl::StrCat(", rank ", distributed.rank, " of ", distributed.world_size,
+                                  " (global batch ",
+                                  config.train().batch_size() * distributed.world_size, ")")
+                         .c_str()
+                   : "");
   return learning::Train(setup, *train, val.get());
 }
 

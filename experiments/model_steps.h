@@ -17,6 +17,7 @@
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
 #include "learning/learning.pb.h"
+#include "learning/distributed.h"
 #include "learning/predictor.h"
 #include "learning/window_dataset.h"
 
@@ -46,10 +47,16 @@ absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization
 // with the normalization prepare wrote into `run_dir` (computed and written there when there
 // is none), writing <run_dir>/checkpoint.pt after every epoch (resuming from it when `resume`)
 // and calling `after_checkpoint` then.
+//
+// Data-parallel (`distributed.world_size` > 1): rank 0 does all of the above; another rank
+// writes nothing, reads the normalization and (when resuming) the checkpoint from `rank0_dir`
+// (rank 0's committed run directory) and computes the normalization itself when there is none
+// there (the same numbers: it is deterministic).
 absl::StatusOr<learning::CheckpointMeta> TrainModel(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& run_dir, bool resume,
-    const std::function<absl::Status()>& after_checkpoint = nullptr);
+    const std::function<absl::Status()>& after_checkpoint = nullptr,
+    const learning::DistributedEnv& distributed = {}, const std::string& rank0_dir = "");
 
 // A checkpoint with its dataset of the run's evaluation windows, built once and used for every
 // model estimate of the run: both box-noise modes and detector transfer.

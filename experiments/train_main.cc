@@ -1,5 +1,12 @@
 // Trains the residual model of an experiment config and writes the checkpoint.
 //   bazel run //experiments:train -- --config=FILE --out=DIR [--resume]
+// Data-parallel: the same command in every process, with torchrun's RANK, WORLD_SIZE,
+// MASTER_ADDR, MASTER_PORT (and LOCAL_RANK, LOCAL_WORLD_SIZE) set, e.g. by
+//   tools/launch.sh 2 -- bazel-bin/experiments/train --config=FILE --out=DIR
+// Rank 0 owns DIR; rank r > 0 writes only its log, DIR.rank<r>.log (docs/distributed.md).
+#include <stdlib.h>
+#include <unistd.h>
+
 #include <cstdio>
 #include <string>
 
@@ -7,6 +14,8 @@
 #include "absl/strings/str_cat.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
+#include "learning/distributed.h"
+#include "tools/base/file.h"
 #include "tools/base/cli.h"
 #include "tools/base/status_macros.h"
 
@@ -17,16 +26,56 @@ ABSL_FLAG(bool, resume, false, "Continue from <out>/checkpoint.pt when it exists
 
 namespace {
 
+// A rank other than 0: the same config, data and windows as rank 0, nothing written but its
+// log; rank 0's committed run directory is where it resumes from.
+absl::Status RunWorker(const bevel::learning::DistributedEnv& env, const std::string& out) {
+  namespace ex = bevel::experiments;
+  const std::string log = absl::StrCat(out, ".rank", env.rank, ".log");
+  if (std::freopen(log.c_str(), "w", stderr) == nullptr) {
+    return absl::PermissionDeniedError(absl::StrCat(log, ": cannot write this rank's log"));
+  }
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
+  // Rank 0 generates a synthetic dataroot that is absent (whole, in one rename): wait for it.
+  const std::string version_dir =
+      absl::StrCat(config.data().dataroot(), "/", config.data().version());
+  for (double waited = 0; !bevel::FileExists(version_dir); waited += 1) {
+    if (waited > env.timeout_s) {
+      return absl::DeadlineExceededError(absl::StrCat(version_dir, " did not appear within ",
+                                                      env.timeout_s, " s (rank 0 makes it)"));
+    }
+    sleep(1);
+  }
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  // Its windows in a scratch directory of its own (rank 0 writes the run's).
+  char scratch_template[] = "/tmp/bevel-rank-XXXXXX";
+  const char* scratch = mkdtemp(scratch_template);
+  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
+  auto index = ex::PrepareWindows(*nusc, &config, scratch);
+  absl::StatusOr<bevel::learning::CheckpointMeta> meta =
+      index.ok() ? ex::TrainModel(*nusc, *index, config, scratch, absl::GetFlag(FLAGS_resume),
+                                  nullptr, env, out)
+                 : absl::StatusOr<bevel::learning::CheckpointMeta>(index.status());
+  bevel::RemoveTree(scratch).IgnoreError();
+  if (!meta.ok()) return meta.status();
+  std::fprintf(stderr, "rank %d: trained %d epochs\n", env.rank, meta->epochs_done());
+  return absl::OkStatus();
+}
+
 absl::Status Run() {
   namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(const bevel::learning::DistributedEnv env,
+                         bevel::learning::DistributedEnvFromEnvironment());
+  if (!env.is_main()) return RunWorker(env, out);
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
                                                         "experiments/configs/demo.textproto", out));
   const std::string& dir = run.dir.path();  // committed to `out` when training has succeeded
   // Each epoch's checkpoint is committed: a killed run resumes (--resume) from the last one.
   BEVEL_ASSIGN_OR_RETURN(
       auto meta, ex::TrainModel(*run.nusc, run.index, run.config, dir, absl::GetFlag(FLAGS_resume),
-                                [&run] { return run.dir.CommitAndContinue(); }));
+                                [&run] { return run.dir.CommitAndContinue(); }, env));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   std::printf(

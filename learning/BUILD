@@ -100,6 +100,8 @@ cc_library(
     srcs = ["trainer.cc"],
     hdrs = ["trainer.h"],
     deps = [
+        ":collectives",
+        ":distributed",
         ":batch",
         ":checkpoint",
         ":learning_proto",
@@ -128,5 +130,26 @@ cc_library(
         "//third_party:eigen",
         "//third_party:libtorch",
         "//tools/base:parallel",
+    ],
+)
+
+cc_library(
+    name = "distributed",
+    srcs = ["distributed.cc"],
+    hdrs = ["distributed.h"],
+    deps = ["//third_party:absl"],
+)
+
+# c10d (TCPStore, Gloo, NCCL with a CUDA LibTorch): LibTorch header, learning/ internal.
+cc_library(
+    name = "collectives",
+    srcs = ["collectives.cc"],
+    hdrs = ["collectives.h"],
+    # Debian's LibTorch is built with Gloo; its c10d header needs the build's define.
+    local_defines = ["USE_C10D_GLOO"],
+    deps = [
+        ":distributed",
+        "//third_party:absl",
+        "//third_party:libtorch",
     ],
 )

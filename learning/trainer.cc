@@ -15,6 +15,7 @@
 #include "google/protobuf/util/message_differencer.h"
 #include "learning/batch.h"
 #include "learning/checkpoint.h"
+#include "learning/collectives.h"
 #include "learning/model.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
@@ -176,6 +177,10 @@ absl::Status CheckSetup(const TrainSetup& setup, const WindowDataset& train,
 
 // The model to train: the checkpoint's when resuming (its configs must match; `meta` becomes
 // its meta), else a fresh one, from pretrained weights when asked; frozen parts frozen.
+std::string ResumePath(const TrainSetup& setup) {
+  return setup.resume_path.empty() ? setup.checkpoint_path : setup.resume_path;
+}
+
 absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
                                                        const WindowDataset& train,
                                                        CheckpointMeta* meta) {
@@ -183,16 +188,16 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
   const ModelConfig& mc = setup.meta.model();
   torch::manual_seed(tc.seed());
   TemporalVelocityPredictor model(mc, train.num_frames(), train.channels());
-  if (setup.resume && FileExists(setup.checkpoint_path)) {
+  const std::string resume_path = ResumePath(setup);
+  if (setup.resume && !resume_path.empty() && FileExists(resume_path)) {
     CheckpointMeta saved;
-    BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(setup.checkpoint_path, &saved));
+    BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(resume_path, &saved));
     using google::protobuf::util::MessageDifferencer;
     if (!MessageDifferencer::Equals(saved.model(), mc) ||
         !MessageDifferencer::Equals(saved.input(), setup.meta.input()) ||
         !MessageDifferencer::Equals(saved.train(), tc)) {
       return absl::FailedPreconditionError(absl::StrCat(
-          setup.checkpoint_path,
-          ": cannot resume: its model, input or train config differs from this run's"));
+          resume_path, ": cannot resume: its model, input or train config differs from this run's"));
     }
     *meta = saved;
   } else {
@@ -221,8 +226,12 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
 class TrainingRun {
  public:
   TrainingRun(const TrainSetup& setup, const WindowDataset& train, const WindowDataset* val,
-              TemporalVelocityPredictor model, torch::Device device, CheckpointMeta* meta)
+              TemporalVelocityPredictor model, torch::Device device, CheckpointMeta* meta,
+              Collectives* comm)
       : setup_(setup),
+        comm_(comm),
+        rank_(setup.distributed.rank),
+        world_(std::max(1, setup.distributed.world_size)),
         tc_(setup.meta.train()),
         mc_(setup.meta.model()),
         train_(train),
@@ -235,14 +244,15 @@ class TrainingRun {
             Trainable(),
             torch::optim::AdamWOptions(tc_.learning_rate()).weight_decay(tc_.weight_decay())) {
     const size_t n = train.size();
-    batches_per_epoch_ = (n + tc_.batch_size() - 1) / tc_.batch_size();
+    global_batch_ = static_cast<size_t>(tc_.batch_size()) * world_;
+    batches_per_epoch_ = (n + global_batch_ - 1) / global_batch_;
     const size_t steps_per_epoch =
         (batches_per_epoch_ + tc_.accumulation_steps() - 1) / tc_.accumulation_steps();
     total_steps_ = static_cast<double>(steps_per_epoch) * tc_.epochs();
   }
 
   absl::Status LoadOptimizer() {
-    return meta_.epochs_done() > 0 ? LoadOptimizerState(setup_.checkpoint_path, &optimizer_)
+    return meta_.epochs_done() > 0 ? LoadOptimizerState(ResumePath(setup_), &optimizer_)
                                    : absl::OkStatus();
   }
 
@@ -265,16 +275,24 @@ class TrainingRun {
       const size_t group_begin = b - b % tc_.accumulation_steps();
       const size_t group_size =
           std::min<size_t>(tc_.accumulation_steps(), batches_per_epoch_ - group_begin);
-      BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(train_, mc_, prefetch.Next()));
-      torch::Tensor loss;
-      {
-        AutocastScope autocast(bf16_, device_);
-        torch::Tensor out = model_->forward(batch.inputs.to(device_));
-        loss = Loss(out, batch.targets.to(device_), tc_.huber_delta());
+      const std::vector<Sample> samples = prefetch.Next();
+      // This rank's share of the global batch; a rank whose slice of the last batch is
+      // empty still takes part in the gradient all-reduce (with zeros).
+      const size_t bs = samples.size();
+      double batch_loss = 0;
+      if (bs > 0) {
+        BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(train_, mc_, samples));
+        torch::Tensor loss;
+        {
+          AutocastScope autocast(bf16_, device_);
+          torch::Tensor out = model_->forward(batch.inputs.to(device_));
+          loss = Loss(out, batch.targets.to(device_), tc_.huber_delta());
+        }
+        // Weighted so that the ranks' averaged gradient is the whole global batch's mean.
+        const double weight = static_cast<double>(bs * world_) / GlobalBatchSize(b);
+        (loss * (weight / static_cast<double>(group_size))).backward();
+        batch_loss = loss.item<double>();
       }
-      (loss / static_cast<double>(group_size)).backward();
-      const size_t bs = batch.targets.size(0);
-      const double batch_loss = loss.item<double>();
       if (!std::isfinite(batch_loss)) {
         return absl::FailedPreconditionError(absl::StrFormat(
             "training stopped: epoch %d, batch %d of %d (optimizer step %d): the loss is %g; "
@@ -285,18 +303,25 @@ class TrainingRun {
       seen += bs;
       samples_this_run_ += bs;
       if (b + 1 == group_begin + group_size) BEVEL_RETURN_IF_ERROR(Step(epoch, b));
-      if (setup_.show_progress &&
+      if (setup_.show_progress && rank_ == 0 &&
           (std::chrono::duration<double>(Clock::now() - last_print).count() > 2.0 ||
            b + 1 == batches_per_epoch_)) {
         last_print = Clock::now();
         PrintProgress(epoch, b, seen, loss_sum / seen);
       }
     }
+    if (comm_ != nullptr) {
+      BEVEL_ASSIGN_OR_RETURN(const std::vector<double> sums,
+                             comm_->Sum({loss_sum, static_cast<double>(seen)}));
+      loss_sum = sums[0];
+      seen = static_cast<size_t>(sums[1]);
+    }
     EpochRecord* record = meta_.add_history();
     record->set_epoch(epoch + 1);
     record->set_train_loss(loss_sum / seen);
     double val_loss = std::nan("");
-    if (val_ != nullptr && tc_.validate() && val_->size() > 0) {
+    // Rank 0 validates (the others go on and wait for it in the next all-reduce).
+    if (val_ != nullptr && tc_.validate() && val_->size() > 0 && rank_ == 0) {
       BEVEL_ASSIGN_OR_RETURN(
           val_loss, ValidationLoss(model_, *val_, setup_, mc_, device_, bf16_, tc_.huber_delta()));
     }
@@ -305,7 +330,7 @@ class TrainingRun {
     record->set_seconds(SecondsSince(epoch_start));
     record->set_samples_per_second(seen / record->seconds());
     meta_.set_epochs_done(epoch + 1);
-    if (setup_.show_progress) {
+    if (setup_.show_progress && rank_ == 0) {
       std::fprintf(stderr, "%sepoch %d/%d  train loss %.4f  val loss %.4f  %.1f s\n",
                    tty_ ? "\r" : "  ", epoch + 1, tc_.epochs(), record->train_loss(),
                    record->val_loss(), record->seconds());
@@ -331,7 +356,13 @@ class TrainingRun {
     return trainable;
   }
 
-  // Everything random in an epoch is a function of (seed, epoch): resuming is exact.
+  // Windows in global batch b (the last one may be short).
+  size_t GlobalBatchSize(size_t b) const {
+    return std::min(global_batch_, train_.size() - b * global_batch_);
+  }
+
+  // Everything random in an epoch is a function of (seed, epoch): resuming is exact. Every
+  // rank draws the same permutation and takes its slice of each global batch.
   std::vector<std::vector<size_t>> EpochBatches(int epoch) const {
     torch::manual_seed(EpochNoiseSeed(tc_.seed(), 1000 + epoch) >> 1);
     const size_t n = train_.size();
@@ -340,7 +371,11 @@ class TrainingRun {
     std::mt19937_64 shuffle_rng(EpochNoiseSeed(tc_.seed(), epoch));
     for (size_t i = n - 1; i > 0; --i) std::swap(order[i], order[shuffle_rng() % (i + 1)]);
     std::vector<std::vector<size_t>> batches(batches_per_epoch_);
-    for (size_t i = 0; i < n; ++i) batches[i / tc_.batch_size()].push_back(order[i]);
+    const size_t per_rank = tc_.batch_size();
+    for (size_t i = 0; i < n; ++i) {
+      const size_t b = i / global_batch_, slot = i % global_batch_;
+      if (slot / per_rank == static_cast<size_t>(rank_)) batches[b].push_back(order[i]);
+    }
     return batches;
   }
 
@@ -353,6 +388,7 @@ class TrainingRun {
 
   // One optimizer step; refused (nothing is updated) when the gradient is not finite.
   absl::Status Step(int epoch, size_t batch) {
+    if (comm_ != nullptr) BEVEL_RETURN_IF_ERROR(comm_->AverageGradients(trainable_));
     const double norm = torch::nn::utils::clip_grad_norm_(trainable_, tc_.grad_clip_norm());
     if (!std::isfinite(norm)) {
       return absl::FailedPreconditionError(absl::StrFormat(
@@ -382,6 +418,10 @@ class TrainingRun {
   }
 
   const TrainSetup& setup_;
+  Collectives* comm_;
+  const int rank_;
+  const size_t world_;
+  size_t global_batch_ = 0;
   const TrainConfig& tc_;
   const ModelConfig& mc_;
   const WindowDataset& train_;
@@ -410,10 +450,21 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     return absl::FailedPreconditionError(
         "TrainConfig.device is \"cuda\" but this LibTorch build sees no CUDA device");
   }
-  torch::set_num_threads(HardwareThreads());
+  // The ranks on this machine share its cores.
+  torch::set_num_threads(std::max(1, HardwareThreads() / setup.distributed.local_world_size));
+  std::unique_ptr<Collectives> comm;
+  if (setup.distributed.enabled()) {
+    BEVEL_ASSIGN_OR_RETURN(comm, Collectives::Connect(setup.distributed, device.is_cuda()));
+  }
   CheckpointMeta meta = setup.meta;
   BEVEL_ASSIGN_OR_RETURN(TemporalVelocityPredictor model, PrepareModel(setup, train, &meta));
-  TrainingRun run(setup, train, val, std::move(model), device, &meta);
+  if (comm != nullptr) {
+    // Every rank starts from rank 0's weights (and buffers: BatchNorm's running statistics).
+    std::vector<torch::Tensor> state = model->parameters();
+    for (const torch::Tensor& b : model->buffers()) state.push_back(b);
+    BEVEL_RETURN_IF_ERROR(comm->Broadcast(state));
+  }
+  TrainingRun run(setup, train, val, std::move(model), device, &meta, comm.get());
   BEVEL_RETURN_IF_ERROR(run.LoadOptimizer());
   for (int epoch = meta.epochs_done(); epoch < tc.epochs(); ++epoch) {
     BEVEL_RETURN_IF_ERROR(run.RunEpoch(epoch));

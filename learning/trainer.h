@@ -14,6 +14,7 @@
 
 #include "absl/status/statusor.h"
 #include "estimation/estimation.pb.h"
+#include "learning/distributed.h"
 #include "learning/learning.pb.h"
 #include "learning/window_dataset.h"
 
@@ -27,7 +28,16 @@ struct TrainSetup {
   estimation::NoiseConfig train_noise;
   // Validation noise: the evaluation draw, fixed.
   estimation::NoiseConfig val_noise;
+  // Where checkpoints go; empty: none are written (data-parallel ranks other than 0).
   std::string checkpoint_path;
+  // Read when resuming (default: checkpoint_path): every rank resumes from rank 0's checkpoint.
+  std::string resume_path;
+  // Data-parallel training (one process when world_size is 1): every rank trains on its slice
+  // of each global batch of batch_size x world_size windows (the same permutation on every
+  // rank, seeded by (seed, epoch)); rank 0's initial weights are broadcast; gradients are
+  // averaged over the ranks before each step, weighted so that a step equals one process's on
+  // the whole global batch. BatchNorm statistics are per rank (docs/distributed.md).
+  DistributedEnv distributed;
   // Called after each checkpoint is written (a run step commits its directory there).
   std::function<absl::Status()> after_checkpoint;
   // Continue from checkpoint_path when it exists (its configs must match).

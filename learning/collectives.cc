@@ -1,0 +1,223 @@
+#include "learning/collectives.h"
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <chrono>
+
+#include <torch/csrc/distributed/c10d/PrefixStore.hpp>
+#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+#ifdef BEVEL_WITH_NCCL
+#include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
+#endif
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+
+namespace bevel::learning {
+namespace {
+
+std::chrono::milliseconds Millis(double seconds) {
+  return std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
+}
+
+std::string HostName() {
+  char name[256] = {0};
+  if (gethostname(name, sizeof(name) - 1) != 0) return "unknown-host";
+  return name;
+}
+
+// Running (not exited, not a zombie waiting for its parent).
+bool ProcessAlive(int pid) {
+  if (kill(pid, 0) != 0) return errno != ESRCH;
+  std::FILE* f = std::fopen(absl::StrCat("/proc/", pid, "/stat").c_str(), "r");
+  if (f == nullptr) return true;  // no /proc: assume alive
+  char state = '?';
+  // pid (comm) state ...; comm may hold spaces, so read after the last ')'.
+  char line[512] = {0};
+  const size_t n = std::fread(line, 1, sizeof(line) - 1, f);
+  std::fclose(f);
+  const char* close = nullptr;
+  for (size_t i = 0; i < n; ++i) {
+    if (line[i] == ')') close = line + i;
+  }
+  if (close != nullptr && close[1] == ' ') state = close[2];
+  return state != 'Z' && state != 'X';
+}
+
+}  // namespace
+
+Collectives::~Collectives() = default;
+
+std::string Collectives::backend() const { return group_ ? group_->getBackendName() : "none"; }
+
+absl::StatusOr<std::unique_ptr<Collectives>> Collectives::Connect(const DistributedEnv& env,
+                                                                  bool cuda) {
+  std::unique_ptr<Collectives> c(new Collectives(env));
+  const auto timeout = Millis(env.timeout_s);
+  try {
+    c10d::TCPStoreOptions options;
+    options.port = static_cast<uint16_t>(env.master_port);
+    options.isServer = env.rank == 0;
+    options.numWorkers = env.world_size;
+    options.waitWorkers = true;
+    options.timeout = timeout;
+    c->store_ = c10::make_intrusive<c10d::TCPStore>(env.master_addr, options);
+    // Who is who, so that a failure can say which rank went away.
+    const std::string me = absl::StrCat(HostName(), " ", getpid());
+    c->store_->set(absl::StrCat("bevel/peer/", env.rank),
+                   std::vector<uint8_t>(me.begin(), me.end()));
+    for (int r = 0; r < env.world_size; ++r) {
+      const std::vector<uint8_t> v = c->store_->get(absl::StrCat("bevel/peer/", r));
+      const std::vector<std::string> parts =
+          absl::StrSplit(std::string(v.begin(), v.end()), ' ');
+      int pid = -1;
+      if (parts.size() != 2 || !absl::SimpleAtoi(parts[1], &pid)) pid = -1;
+      c->peers_.emplace_back(parts.empty() ? "" : parts[0], pid);
+    }
+    auto prefixed = c10::make_intrusive<c10d::PrefixStore>("bevel/group", c->store_);
+#ifdef BEVEL_WITH_NCCL
+    if (cuda) {
+      auto nccl_options = c10d::ProcessGroupNCCL::Options::create();
+      nccl_options->timeout = timeout;
+      c->group_ = c10::make_intrusive<c10d::ProcessGroupNCCL>(prefixed, env.rank, env.world_size,
+                                                              nccl_options);
+      return c;
+    }
+#endif
+    if (cuda) {
+      return absl::FailedPreconditionError(
+          "data-parallel training on CUDA needs a CUDA LibTorch (NCCL): build with "
+          "--repo_env=BEVEL_LIBTORCH=/path/to/libtorch (docs/distributed.md)");
+    }
+    auto gloo = c10d::ProcessGroupGloo::Options::create(timeout);
+    gloo->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname(
+        env.master_addr == "localhost" ? "127.0.0.1" : env.master_addr));
+    c->group_ =
+        c10::make_intrusive<c10d::ProcessGroupGloo>(prefixed, env.rank, env.world_size, gloo);
+  } catch (const std::exception& e) {
+    return absl::UnavailableError(absl::StrCat(
+        "rank ", env.rank, " of ", env.world_size, ": the rendezvous at ", env.master_addr, ":",
+        env.master_port, " failed within ", env.timeout_s, " s: ", e.what()));
+  }
+  return c;
+}
+
+absl::Status Collectives::Failure(const std::string& what, const std::exception& e) const {
+  std::vector<std::string> gone;
+  const std::string host = HostName();
+  // A peer's socket closes as it dies, a moment before its process is gone: look for up to 2 s.
+  for (int attempt = 0; attempt < 20 && gone.empty(); ++attempt) {
+    if (attempt > 0) usleep(100 * 1000);
+    for (int r = 0; r < static_cast<int>(peers_.size()); ++r) {
+      if (r == env_.rank || peers_[r].first != host || peers_[r].second <= 0) continue;
+      if (!ProcessAlive(peers_[r].second)) {
+        gone.push_back(absl::StrCat("rank ", r, " (pid ", peers_[r].second, ") has exited"));
+      }
+    }
+  }
+  std::string message = e.what();
+  if (const size_t newline = message.find('\n'); newline != std::string::npos) {
+    message.resize(newline);  // c10d appends a C++ backtrace
+  }
+  return absl::UnavailableError(absl::StrCat(
+      "rank ", env_.rank, " of ", env_.world_size, ": ", what, " failed (timeout ", env_.timeout_s,
+      " s): ", gone.empty() ? "a peer rank died or hangs" : absl::StrJoin(gone, ", "), ": ",
+      message));
+}
+
+absl::Status Collectives::Broadcast(const std::vector<torch::Tensor>& tensors) {
+  try {
+    torch::NoGradGuard no_grad;
+    for (const torch::Tensor& t : tensors) {
+      std::vector<at::Tensor> one = {t.detach()};
+      c10d::BroadcastOptions options;
+      options.rootRank = 0;
+      options.timeout = Millis(env_.timeout_s);
+      group_->broadcast(one, options)->wait(Millis(env_.timeout_s));
+    }
+  } catch (const std::exception& e) {
+    return Failure("broadcast of rank 0's weights", e);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Collectives::AverageGradients(const std::vector<torch::Tensor>& params,
+                                           size_t bucket_bytes) {
+  torch::NoGradGuard no_grad;
+  // Buckets of consecutive parameters of one dtype and device, flattened.
+  std::vector<std::vector<torch::Tensor>> buckets;
+  size_t bytes = bucket_bytes;
+  for (const torch::Tensor& p : params) {
+    torch::Tensor& grad = const_cast<torch::Tensor&>(p).mutable_grad();
+    if (!grad.defined()) grad = torch::zeros_like(p);
+    const size_t size = static_cast<size_t>(grad.numel()) * grad.element_size();
+    if (buckets.empty() || bytes + size > bucket_bytes ||
+        buckets.back().front().scalar_type() != grad.scalar_type() ||
+        buckets.back().front().device() != grad.device()) {
+      buckets.emplace_back();
+      bytes = 0;
+    }
+    buckets.back().push_back(grad);
+    bytes += size;
+  }
+  std::vector<torch::Tensor> flat;
+  std::vector<c10::intrusive_ptr<c10d::Work>> work;
+  try {
+    for (const auto& bucket : buckets) {
+      std::vector<torch::Tensor> parts;
+      for (const torch::Tensor& g : bucket) parts.push_back(g.reshape({-1}));
+      flat.push_back(torch::cat(parts));
+      std::vector<at::Tensor> one = {flat.back()};
+      c10d::AllreduceOptions options;
+      options.timeout = Millis(env_.timeout_s);
+      work.push_back(group_->allreduce(one, options));
+    }
+    for (auto& w : work) w->wait(Millis(env_.timeout_s));
+  } catch (const std::exception& e) {
+    return Failure("the gradient all-reduce", e);
+  }
+  for (size_t b = 0; b < buckets.size(); ++b) {
+    flat[b].div_(static_cast<double>(env_.world_size));
+    int64_t offset = 0;
+    for (const torch::Tensor& g : buckets[b]) {
+      const int64_t n = g.numel();
+      const_cast<torch::Tensor&>(g).copy_(flat[b].narrow(0, offset, n).view_as(g));
+      offset += n;
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<double>> Collectives::Sum(const std::vector<double>& values) {
+  torch::Tensor t = torch::tensor(values, torch::kFloat64);
+  try {
+    std::vector<at::Tensor> one = {t};
+    c10d::AllreduceOptions options;
+    options.timeout = Millis(env_.timeout_s);
+    group_->allreduce(one, options)->wait(Millis(env_.timeout_s));
+  } catch (const std::exception& e) {
+    return Failure("an all-reduce of the loss sums", e);
+  }
+  std::vector<double> out(values.size());
+  for (size_t i = 0; i < values.size(); ++i) out[i] = t[static_cast<int64_t>(i)].item<double>();
+  return out;
+}
+
+absl::Status Collectives::Barrier() {
+  try {
+    c10d::BarrierOptions options;
+    options.timeout = Millis(env_.timeout_s);
+    group_->barrier(options)->wait(Millis(env_.timeout_s));
+  } catch (const std::exception& e) {
+    return Failure("a barrier", e);
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace bevel::learning
