@@ -16,8 +16,8 @@
 #include "estimation/evaluation.h"
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
-#include "learning/learning.pb.h"
 #include "learning/distributed.h"
+#include "learning/learning.pb.h"
 #include "learning/predictor.h"
 #include "learning/window_dataset.h"
 

@@ -15,8 +15,8 @@
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "learning/distributed.h"
-#include "tools/base/file.h"
 #include "tools/base/cli.h"
+#include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
@@ -73,9 +73,10 @@ absl::Status Run() {
                                                         "experiments/configs/demo.textproto", out));
   const std::string& dir = run.dir.path();  // committed to `out` when training has succeeded
   // Each epoch's checkpoint is committed: a killed run resumes (--resume) from the last one.
-  BEVEL_ASSIGN_OR_RETURN(
-      auto meta, ex::TrainModel(*run.nusc, run.index, run.config, dir, absl::GetFlag(FLAGS_resume),
-                                [&run] { return run.dir.CommitAndContinue(); }, env));
+  BEVEL_ASSIGN_OR_RETURN(auto meta,
+                         ex::TrainModel(
+                             *run.nusc, run.index, run.config, dir, absl::GetFlag(FLAGS_resume),
+                             [&run] { return run.dir.CommitAndContinue(); }, env));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures({}, {}, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   std::printf(

@@ -4,8 +4,8 @@
 #include <unistd.h>
 
 #include <cerrno>
-#include <cstdio>
 #include <chrono>
+#include <cstdio>
 
 #include <torch/csrc/distributed/c10d/PrefixStore.hpp>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
@@ -74,8 +74,7 @@ absl::StatusOr<std::unique_ptr<Collectives>> Collectives::Connect(const Distribu
                    std::vector<uint8_t>(me.begin(), me.end()));
     for (int r = 0; r < env.world_size; ++r) {
       const std::vector<uint8_t> v = c->store_->get(absl::StrCat("bevel/peer/", r));
-      const std::vector<std::string> parts =
-          absl::StrSplit(std::string(v.begin(), v.end()), ' ');
+      const std::vector<std::string> parts = absl::StrSplit(std::string(v.begin(), v.end()), ' ');
       int pid = -1;
       if (parts.size() != 2 || !absl::SimpleAtoi(parts[1], &pid)) pid = -1;
       c->peers_.emplace_back(parts.empty() ? "" : parts[0], pid);

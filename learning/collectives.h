@@ -11,9 +11,9 @@
 #ifndef BEVEL_LEARNING_COLLECTIVES_H_
 #define BEVEL_LEARNING_COLLECTIVES_H_
 
+#include <torch/torch.h>
 #include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
 #include <torch/csrc/distributed/c10d/Store.hpp>
-#include <torch/torch.h>
 
 #include <memory>
 #include <string>

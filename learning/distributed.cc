@@ -44,18 +44,17 @@ absl::StatusOr<DistributedEnv> DistributedEnvFromEnvironment() {
         absl::StrCat("environment variable WORLD_SIZE=", env.world_size, " is not in [1, 4096]"));
   }
   if (env.rank < 0 || env.rank >= env.world_size) {
-    return absl::InvalidArgumentError(absl::StrCat("environment variable RANK=", env.rank,
-                                                   " is not in [0, WORLD_SIZE=", env.world_size,
-                                                   ")"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "environment variable RANK=", env.rank, " is not in [0, WORLD_SIZE=", env.world_size, ")"));
   }
   if (env.local_world_size < 1 || env.local_world_size > env.world_size) {
-    return absl::InvalidArgumentError(absl::StrCat("environment variable LOCAL_WORLD_SIZE=",
-                                                   env.local_world_size, " is not in [1, ",
-                                                   env.world_size, "]"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("environment variable LOCAL_WORLD_SIZE=", env.local_world_size,
+                     " is not in [1, ", env.world_size, "]"));
   }
   if (env.master_port < 1 || env.master_port > 65535) {
-    return absl::InvalidArgumentError(absl::StrCat("environment variable MASTER_PORT=",
-                                                   env.master_port, " is not in [1, 65535]"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "environment variable MASTER_PORT=", env.master_port, " is not in [1, 65535]"));
   }
   return env;
 }

@@ -197,7 +197,8 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
         !MessageDifferencer::Equals(saved.input(), setup.meta.input()) ||
         !MessageDifferencer::Equals(saved.train(), tc)) {
       return absl::FailedPreconditionError(absl::StrCat(
-          resume_path, ": cannot resume: its model, input or train config differs from this run's"));
+          resume_path,
+          ": cannot resume: its model, input or train config differs from this run's"));
     }
     *meta = saved;
   } else {

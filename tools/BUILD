@@ -2,6 +2,8 @@
 # The apps are the top layer; the cross-cutting tests in tests/ run them end to end.
 package(default_visibility = ["//tests:__subpackages__"])
 
+exports_files(["launch.sh"])
+
 cc_binary(
     name = "make_synthetic_nuscenes",
     srcs = ["make_synthetic_nuscenes_main.cc"],
