@@ -316,3 +316,23 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+# Data-parallel costs: the gradient all-reduce over Gloo and a training step, for 1 process or
+# several under tools/launch.sh (docs/distributed.md). Not a test.
+cc_binary(
+    name = "data_parallel_benchmark",
+    srcs = ["data_parallel_benchmark.cc"],
+    data = [":configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":experiment_proto",
+        "//learning:collectives",
+        "//learning:distributed",
+        "//learning:learning_config",
+        "//learning:model",
+        "//third_party:benchmark",
+        "//third_party:libtorch",
+        "//tools/base:parallel",
+        "//tools/base:textproto",
+    ],
+)

@@ -2,6 +2,8 @@
 // its summary, and the training split's normalization statistics; `train --out=<the same DIR>`
 // reads the index and the statistics from there.
 //   bazel run //experiments:prepare -- --config=FILE --out=DIR
+#include <stdlib.h>
+
 #include <cstdio>
 #include <string>
 
@@ -12,17 +14,54 @@
 #include "experiments/pipeline.h"
 #include "learning/window_dataset.h"
 #include "tools/base/cli.h"
+#include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/demo.textproto).");
 ABSL_FLAG(std::string, out, "runs/prepare", "Run directory.");
+ABSL_FLAG(int32_t, shard, 0, "With --num_shards > 1: this machine's shard, 0..num_shards-1.");
+ABSL_FLAG(int32_t, num_shards, 1,
+          "Sharded preparation: fill only this shard's part of the BEV cache "
+          "(input.bev_cache_dir, shared by the shards) and write nothing else; then run "
+          "prepare once without it, which reads the cache. Files are identical to an "
+          "unsharded run's.");
 
 namespace {
 
+// One shard of the training keyframes' BEV cache: no run directory, nothing else written.
+absl::Status RunShard(int shard, int num_shards) {
+  namespace ex = bevel::experiments;
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  char scratch_template[] = "/tmp/bevel-shard-XXXXXX";
+  const char* scratch = mkdtemp(scratch_template);
+  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
+  auto index = ex::PrepareWindows(*nusc, &config, scratch);
+  absl::StatusOr<std::pair<size_t, size_t>> counts =
+      index.ok()
+          ? bevel::learning::WindowDataset::FillBevCache(
+                *nusc, ex::WindowsOf(*index, config.train_split()), config.input(), config.model(),
+                shard, num_shards, ex::Threads(config),
+                [&](size_t done, size_t total) {
+                  std::fprintf(stderr, "  shard %d: %zu/%zu keyframes\n", shard, done, total);
+                })
+          : absl::StatusOr<std::pair<size_t, size_t>>(index.status());
+  bevel::RemoveTree(scratch).IgnoreError();
+  if (!counts.ok()) return counts.status();
+  std::printf("shard %d of %d: %zu of the %zu training keyframes' BEVs are in %s\n", shard,
+              num_shards, counts->first, counts->second, config.input().bev_cache_dir().c_str());
+  return absl::OkStatus();
+}
+
 absl::Status Run() {
   namespace ex = bevel::experiments;
+  if (absl::GetFlag(FLAGS_num_shards) > 1 || absl::GetFlag(FLAGS_shard) != 0) {
+    return RunShard(absl::GetFlag(FLAGS_shard), absl::GetFlag(FLAGS_num_shards));
+  }
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
                                                         "experiments/configs/demo.textproto", out));
@@ -51,6 +90,6 @@ absl::Status Run() {
 int main(int argc, char** argv) {
   bevel::InitProgram(argc, argv,
                      "Builds an experiment's windows and normalization statistics.\n"
-                     "Usage: prepare [--config=FILE] [--out=DIR]");
+                     "Usage: prepare [--config=FILE] [--out=DIR] [--shard=I --num_shards=N]");
   return bevel::ExitWith(Run());
 }

@@ -235,6 +235,60 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
   return data;
 }
 
+absl::StatusOr<std::pair<size_t, size_t>> WindowDataset::FillBevCache(
+    const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+    const InputConfig& input, const ModelConfig& model, int shard, int num_shards, int num_threads,
+    const ProgressFn& progress) {
+  if (input.bev_cache_dir().empty()) {
+    return absl::InvalidArgumentError(
+        "sharded preparation fills the BEV cache: InputConfig.bev_cache_dir must be set");
+  }
+  if (num_shards < 1 || shard < 0 || shard >= num_shards) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("shard ", shard, " of ", num_shards, ": it must be in [0, num_shards)"));
+  }
+  // The keyframes as Build numbers them: samples in the order the windows' frames name them.
+  std::unique_ptr<WindowDataset> data(new WindowDataset(input, model));
+  data->nusc_ = &nusc;
+  data->bev_key_ = absl::StrCat(
+      absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16));
+  std::map<int32_t, int32_t> seen;
+  for (const nuscenes::Window* w : windows) {
+    for (const nuscenes::WindowFrame& f : w->frames()) {
+      BEVEL_ASSIGN_OR_RETURN(const nuscenes::Token token, nuscenes::Token::Parse(f.sample_token()));
+      const int32_t sample = nusc.FindSample(token);
+      if (sample == nuscenes::kNone) {
+        return absl::NotFoundError(absl::StrCat("window ", w->id(), ": sample ", f.sample_token(),
+                                                " is not in the dataset"));
+      }
+      if (seen.emplace(sample, static_cast<int32_t>(data->keyframes_->size())).second) {
+        Keyframe kf;
+        kf.sample = sample;
+        data->keyframes_->push_back(std::move(kf));
+      }
+    }
+  }
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(input.bev_cache_dir()));
+  std::vector<int32_t> mine;
+  for (size_t k = shard; k < data->keyframes_->size(); k += num_shards) {
+    mine.push_back(static_cast<int32_t>(k));
+  }
+  std::vector<absl::Status> status(mine.size());
+  std::atomic<size_t> done{0};
+  std::mutex progress_mutex;
+  ParallelFor(mine.size(), std::max(1, num_threads), [&](size_t i) {
+    Keyframe kf;
+    status[i] = data->LoadKeyframe(mine[i], &kf);  // writes the cache file when it is missing
+    const size_t d = ++done;
+    if (progress && (d % 16 == 0 || d == mine.size())) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      progress(d, mine.size());
+    }
+  });
+  for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+  return std::make_pair(mine.size(), data->keyframes_->size());
+}
+
 absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   const nuscenes::NuScenes& nusc = *nusc_;
   kf->sample = (*keyframes_)[k].sample;

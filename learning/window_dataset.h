@@ -103,6 +103,15 @@ class WindowDataset {
       const InputConfig& input, const ModelConfig& model, int num_threads,
       const ProgressFn& progress = nullptr);
 
+  // Sharded preparation: writes the BEV cache (input.bev_cache_dir, which must be set) of the
+  // keyframes of `windows` whose number in Build's order is shard modulo num_shards, and keeps
+  // nothing. Shards write disjoint files; every file is the one Build would write. Returns how
+  // many keyframes the shard covers (cached before or written now), and of how many in all.
+  static absl::StatusOr<std::pair<size_t, size_t>> FillBevCache(
+      const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
+      const InputConfig& input, const ModelConfig& model, int shard, int num_shards,
+      int num_threads, const ProgressFn& progress = nullptr);
+
   // The windows at `indices` (into this dataset), sharing its keyframes: no BEV is built again.
   // The dataset must be normalized; the subset is too.
   absl::StatusOr<std::unique_ptr<WindowDataset>> Subset(const std::vector<size_t>& indices) const;

@@ -25,3 +25,14 @@ cc_test(
         "//tools/base:textproto",
     ],
 )
+
+cc_test(
+    name = "distributed_test",
+    size = "small",
+    srcs = ["distributed_test.cc"],
+    deps = [
+        "//learning:distributed",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)

@@ -30,3 +30,17 @@ sh_test(
     # Several processes and ports of its own; the others would only slow it down.
     tags = ["exclusive"],
 )
+
+sh_test(
+    name = "sharded_prepare_test",
+    size = "medium",
+    srcs = ["sharded_prepare_test.sh"],
+    args = [
+        "$(location //tools:make_synthetic_nuscenes)",
+        "$(location //experiments:prepare)",
+    ],
+    data = [
+        "//experiments:prepare",
+        "//tools:make_synthetic_nuscenes",
+    ],
+)

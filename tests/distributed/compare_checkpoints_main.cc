@@ -50,10 +50,11 @@ int main(int argc, char** argv) {
   };
   compare(named_a, named_b);
   compare(buffers_a, buffers_b);
-  std::printf("%d of %d tensors differ; largest difference %.3g (%s); epochs %d and %d, steps %lld "
-              "and %lld\n",
-              differing, total, worst, where.empty() ? "-" : where.c_str(), meta_a.epochs_done(),
-              meta_b.epochs_done(), static_cast<long long>(meta_a.optimizer_steps()),
-              static_cast<long long>(meta_b.optimizer_steps()));
+  std::printf(
+      "%d of %d tensors differ; largest difference %.3g (%s); epochs %d and %d, steps %lld "
+      "and %lld\n",
+      differing, total, worst, where.empty() ? "-" : where.c_str(), meta_a.epochs_done(),
+      meta_b.epochs_done(), static_cast<long long>(meta_a.optimizer_steps()),
+      static_cast<long long>(meta_b.optimizer_steps()));
   return worst <= tolerance ? 0 : 1;
 }

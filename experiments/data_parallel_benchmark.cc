@@ -1,0 +1,127 @@
+// Data-parallel costs on this machine: the gradient all-reduce of the paper model's 4.47 M
+// parameters (and the CPU model's) over c10d's Gloo, and one training step (forward, backward,
+// all-reduce, AdamW) of the CPU model on batch 16 per process. Run it as one process, or as
+// several with the launcher (every rank runs the same fixed iterations; rank 0 reports):
+//   bazel build -c opt //experiments:data_parallel_benchmark
+//   bazel-out/k8-opt/bin/experiments/data_parallel_benchmark
+//   tools/launch.sh 2 -- bazel-out/k8-opt/bin/experiments/data_parallel_benchmark
+#include <torch/torch.h>
+
+#include <cstdio>
+#include <memory>
+
+#include "benchmark/benchmark.h"
+#include "experiments/experiment.pb.h"
+#include "learning/collectives.h"
+#include "learning/distributed.h"
+#include "learning/learning_config.h"
+#include "learning/model.h"
+#include "tools/base/parallel.h"
+#include "tools/base/textproto.h"
+
+namespace bevel::learning {
+namespace {
+
+learning::Collectives* Comm() {
+  static Collectives* comm = [] {
+    auto env = DistributedEnvFromEnvironment();
+    if (!env.ok()) std::abort();
+    if (!env->enabled()) return static_cast<Collectives*>(nullptr);
+    auto c = Collectives::Connect(*env);
+    if (!c.ok()) {
+      std::fprintf(stderr, "%s\n", c.status().ToString().c_str());
+      std::abort();
+    }
+    return c->release();
+  }();
+  return comm;
+}
+
+struct Model {
+  ModelConfig config;
+  int bev_cells = 0, crop_cells = 0;
+};
+
+Model FromConfig(const std::string& name) {
+  experiments::ExperimentConfig config;
+  if (!LoadTextProto("experiments/configs/" + name, &config).ok() ||
+      !ResolveModelConfig(config.mutable_model()).ok() ||
+      !ResolveInputConfig(config.mutable_input()).ok()) {
+    std::abort();
+  }
+  const auto& bev = config.input().bev();
+  return {config.model(), static_cast<int>(std::lround(bev.extent_m() / bev.cell_size_m())),
+          config.input().crop().size_cells()};
+}
+
+// The all-reduce of a model's gradients (the trainer's AverageGradients, 25 MiB buckets).
+void BM_AllReduceGradients(benchmark::State& state, const std::string& config) {
+  const Model m = FromConfig(config);
+  torch::manual_seed(0);
+  TemporalVelocityPredictor model(m.config, 4, 22);
+  std::vector<torch::Tensor> params = model->parameters();
+  for (torch::Tensor& p : params) p.mutable_grad() = torch::randn_like(p);
+  for (auto _ : state) {
+    if (Comm() != nullptr && !Comm()->AverageGradients(params).ok()) std::abort();
+  }
+  state.counters["params"] = CountParameters(*model);
+  state.counters["world_size"] = Comm() == nullptr ? 1 : Comm()->env().world_size;
+}
+
+// One optimizer step on 16 random windows per process (the demo's batch).
+void BM_TrainStep(benchmark::State& state, const std::string& config) {
+  const int world = Comm() == nullptr ? 1 : Comm()->env().world_size;
+  torch::set_num_threads(std::max(1, HardwareThreads() / world));
+  const Model m = FromConfig(config);
+  torch::manual_seed(0);
+  TemporalVelocityPredictor model(m.config, 4, 22);
+  model->SetTraining(true);
+  std::vector<torch::Tensor> params = model->parameters();
+  torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(1e-3));
+  const int batch = 16;
+  ModelInputs in;
+  in.bev = torch::randn({batch * 4, 22, m.bev_cells, m.bev_cells});
+  in.bev_index = torch::arange(batch * 4, torch::kInt64).reshape({batch, 4});
+  in.crops = torch::randn({batch, 4, 22, m.crop_cells, m.crop_cells});
+  in.boxes = torch::randn({batch, 4, kBoxFeatures});
+  const torch::Tensor target = torch::randn({batch, 2});
+  for (auto _ : state) {
+    optimizer.zero_grad();
+    torch::nn::functional::huber_loss(model->forward(in), target).backward();
+    if (Comm() != nullptr && !Comm()->AverageGradients(params).ok()) std::abort();
+    optimizer.step();
+  }
+  // Windows per second over all processes, and optimizer steps per second.
+  state.counters["windows_per_s"] = benchmark::Counter(
+      static_cast<double>(batch * world * state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["steps_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["world_size"] = world;
+}
+
+// Fixed iterations: every rank must run the same collectives.
+BENCHMARK_CAPTURE(BM_AllReduceGradients, paper, std::string("paper.textproto"))
+    ->Iterations(20)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_AllReduceGradients, cpu, std::string("demo.textproto"))
+    ->Iterations(100)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_TrainStep, cpu, std::string("demo.textproto"))
+    ->Iterations(30)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+}  // namespace
+}  // namespace bevel::learning
+
+int main(int argc, char** argv) {
+  // Rank 0 reports; the others run the same iterations quietly.
+  const char* rank = std::getenv("RANK");
+  if (rank != nullptr && std::string(rank) != "0") std::freopen("/dev/null", "w", stdout);
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
