@@ -70,8 +70,9 @@ TEST_F(DistributedEnvTest, BadValuesNameTheVariable) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("MASTER_PORT=70000")));
   setenv("MASTER_PORT", "29500", 1);
   setenv("BEVEL_COLLECTIVE_TIMEOUT_S", "-1", 1);
-  EXPECT_THAT(DistributedEnvFromEnvironment().status(),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("BEVEL_COLLECTIVE_TIMEOUT_S")));
+  EXPECT_THAT(
+      DistributedEnvFromEnvironment().status(),
+      StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("BEVEL_COLLECTIVE_TIMEOUT_S")));
 }
 
 }  // namespace
