@@ -54,7 +54,7 @@ Model FromConfig(const std::string& name) {
           config.input().crop().size_cells()};
 }
 
-// The all-reduce of a model's gradients (the trainer's AverageGradients, 25 MiB buckets).
+// The all-reduce of a model's gradients alone (AverageGradients, 25 MiB buckets).
 void BM_AllReduceGradients(benchmark::State& state, const std::string& config) {
   const Model m = FromConfig(config);
   torch::manual_seed(0);
@@ -68,7 +68,8 @@ void BM_AllReduceGradients(benchmark::State& state, const std::string& config) {
   state.counters["world_size"] = Comm() == nullptr ? 1 : Comm()->env().world_size;
 }
 
-// One optimizer step on 16 random windows per process (the demo's batch).
+// One optimizer step on 16 random windows per process (the demo's batch), the gradients
+// averaged as the trainer does (GradientSync: 4 MiB buckets sent during backward).
 void BM_TrainStep(benchmark::State& state, const std::string& config) {
   const int world = Comm() == nullptr ? 1 : Comm()->env().world_size;
   torch::set_num_threads(std::max(1, HardwareThreads() / world));
@@ -85,11 +86,19 @@ void BM_TrainStep(benchmark::State& state, const std::string& config) {
   in.crops = torch::randn({batch, 4, 22, m.crop_cells, m.crop_cells});
   in.boxes = torch::randn({batch, 4, kBoxFeatures});
   const torch::Tensor target = torch::randn({batch, 2});
+  // As the trainer does: buckets sent while backward runs.
+  std::unique_ptr<GradientSync> sync;
+  if (Comm() != nullptr) sync = std::make_unique<GradientSync>(Comm(), params);
   for (auto _ : state) {
     optimizer.zero_grad();
+    if (sync != nullptr) sync->Arm();
     torch::nn::functional::huber_loss(model->forward(in), target).backward();
-    if (Comm() != nullptr && !Comm()->AverageGradients(params).ok()) std::abort();
+    if (sync != nullptr && !sync->Finish().ok()) std::abort();
     optimizer.step();
+  }
+  if (sync != nullptr) {
+    state.counters["buckets"] = sync->num_buckets();
+    state.counters["sent_in_backward"] = sync->overlapped_buckets();
   }
   // Windows per second over all processes, and optimizer steps per second.
   state.counters["windows_per_s"] = benchmark::Counter(
@@ -97,6 +106,35 @@ void BM_TrainStep(benchmark::State& state, const std::string& config) {
   state.counters["steps_per_s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["world_size"] = world;
+}
+
+// One training step of the paper model (batch 2 per process): how many of its gradient buckets
+// go out while backward is still running.
+void BM_PaperStepOverlap(benchmark::State& state) {
+  const Model m = FromConfig("paper.textproto");
+  torch::manual_seed(0);
+  TemporalVelocityPredictor model(m.config, 4, 22);
+  model->SetTraining(true);
+  std::vector<torch::Tensor> params = model->parameters();
+  const int batch = 2;
+  ModelInputs in;
+  in.bev = torch::randn({batch * 4, 22, m.bev_cells, m.bev_cells});
+  in.bev_index = torch::arange(batch * 4, torch::kInt64).reshape({batch, 4});
+  in.crops = torch::randn({batch, 4, 22, m.crop_cells, m.crop_cells});
+  in.boxes = torch::randn({batch, 4, kBoxFeatures});
+  const torch::Tensor target = torch::randn({batch, 2});
+  std::unique_ptr<GradientSync> sync;
+  if (Comm() != nullptr) sync = std::make_unique<GradientSync>(Comm(), params);
+  for (auto _ : state) {
+    model->zero_grad();
+    if (sync != nullptr) sync->Arm();
+    torch::nn::functional::huber_loss(model->forward(in), target).backward();
+    if (sync != nullptr && !sync->Finish().ok()) std::abort();
+  }
+  if (sync != nullptr) {
+    state.counters["buckets"] = sync->num_buckets();
+    state.counters["sent_in_backward"] = sync->overlapped_buckets();
+  }
 }
 
 // Fixed iterations: every rank must run the same collectives.
@@ -112,6 +150,7 @@ BENCHMARK_CAPTURE(BM_TrainStep, cpu, std::string("demo.textproto"))
     ->Iterations(30)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+BENCHMARK(BM_PaperStepOverlap)->Iterations(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace bevel::learning

@@ -108,6 +108,10 @@ absl::StatusOr<std::unique_ptr<Collectives>> Collectives::Connect(const Distribu
 }
 
 absl::Status Collectives::Failure(const std::string& what, const std::exception& e) const {
+  return Failure(what, std::string(e.what()));
+}
+
+absl::Status Collectives::Failure(const std::string& what, const std::string& what_c10d) const {
   std::vector<std::string> gone;
   const std::string host = HostName();
   // A peer's socket closes as it dies, a moment before its process is gone: look for up to 2 s.
@@ -120,7 +124,7 @@ absl::Status Collectives::Failure(const std::string& what, const std::exception&
       }
     }
   }
-  std::string message = e.what();
+  std::string message = what_c10d;
   if (const size_t newline = message.find('\n'); newline != std::string::npos) {
     message.resize(newline);  // c10d appends a C++ backtrace
   }
@@ -217,6 +221,129 @@ absl::Status Collectives::Barrier() {
     return Failure("a barrier", e);
   }
   return absl::OkStatus();
+}
+
+struct GradientSync::Hook : torch::autograd::FunctionPostHook {
+  Hook(GradientSync* sync, size_t param) : sync(sync), param(param) {}
+  torch::autograd::variable_list operator()(const torch::autograd::variable_list& outputs,
+                                            const torch::autograd::variable_list&) override {
+    sync->Ready(param);
+    return outputs;
+  }
+  GradientSync* sync;
+  size_t param;
+};
+
+GradientSync::GradientSync(Collectives* comm, std::vector<torch::Tensor> params,
+                           size_t bucket_bytes)
+    : comm_(comm), params_(std::move(params)) {
+  bucket_of_.resize(params_.size());
+  size_t bytes = bucket_bytes;
+  for (size_t k = params_.size(); k-- > 0;) {  // backward reaches the last parameters first
+    const size_t size = static_cast<size_t>(params_[k].numel()) * params_[k].element_size();
+    if (buckets_.empty() || bytes + size > bucket_bytes) {
+      buckets_.emplace_back();
+      bytes = 0;
+    }
+    buckets_.back().push_back(k);
+    bucket_of_[k] = buckets_.size() - 1;
+    bytes += size;
+  }
+  for (size_t k = 0; k < params_.size(); ++k) {
+    std::shared_ptr<torch::autograd::Node> accumulator =
+        torch::autograd::impl::grad_accumulator(params_[k]);
+    if (accumulator == nullptr) continue;  // no gradient: Finish counts it as zeros
+    const uintptr_t key = accumulator->add_post_hook(std::make_unique<Hook>(this, k));
+    hooks_.emplace_back(std::move(accumulator), key);
+  }
+  ready_.assign(params_.size(), false);
+  ready_count_.assign(buckets_.size(), 0);
+  flat_.resize(buckets_.size());
+  work_.resize(buckets_.size());
+}
+
+GradientSync::~GradientSync() {
+  for (auto& [node, key] : hooks_) node->del_post_hook(key);
+}
+
+void GradientSync::Arm() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  armed_ = true;
+  overlapped_ = 0;
+}
+
+void GradientSync::Ready(size_t param) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!armed_ || ready_[param]) return;
+  ready_[param] = true;
+  ++ready_count_[bucket_of_[param]];
+  LaunchInOrder(false);
+}
+
+void GradientSync::LaunchInOrder(bool all) {
+  torch::NoGradGuard no_grad;
+  while (next_ < buckets_.size() && error_.empty() &&
+         (all || ready_count_[next_] == buckets_[next_].size())) {
+    std::vector<torch::Tensor> parts;
+    for (size_t k : buckets_[next_]) {
+      const torch::Tensor& g = params_[k].grad();
+      parts.push_back(g.defined() ? g.reshape({-1})
+                                  : torch::zeros({params_[k].numel()}, params_[k].options()));
+    }
+    flat_[next_] = torch::cat(parts);
+    try {
+      std::vector<at::Tensor> one = {flat_[next_]};
+      c10d::AllreduceOptions options;
+      options.timeout = Millis(comm_->env().timeout_s);
+      work_[next_] = comm_->group_->allreduce(one, options);
+    } catch (const std::exception& e) {
+      error_ = e.what();
+    }
+    if (!all) ++overlapped_;
+    ++next_;
+  }
+}
+
+absl::Status GradientSync::Finish() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  LaunchInOrder(true);
+  absl::Status status = absl::OkStatus();
+  if (!error_.empty()) status = comm_->Failure("the gradient all-reduce", error_);
+  for (size_t b = 0; b < buckets_.size() && status.ok(); ++b) {
+    try {
+      work_[b]->wait(Millis(comm_->env().timeout_s));
+    } catch (const std::exception& e) {
+      status = comm_->Failure("the gradient all-reduce", e);
+    }
+  }
+  if (status.ok()) {
+    torch::NoGradGuard no_grad;
+    const double world = static_cast<double>(comm_->env().world_size);
+    for (size_t b = 0; b < buckets_.size(); ++b) {
+      flat_[b].div_(world);
+      int64_t offset = 0;
+      for (size_t k : buckets_[b]) {
+        torch::Tensor& grad = params_[k].mutable_grad();
+        const int64_t n = params_[k].numel();
+        const torch::Tensor average = flat_[b].narrow(0, offset, n).view_as(params_[k]);
+        if (grad.defined()) {
+          grad.copy_(average);
+        } else {
+          grad = average.clone();
+        }
+        offset += n;
+      }
+    }
+  }
+  // Ready for the next step.
+  armed_ = false;
+  std::fill(ready_.begin(), ready_.end(), false);
+  std::fill(ready_count_.begin(), ready_count_.end(), 0);
+  next_ = 0;
+  flat_.assign(buckets_.size(), torch::Tensor());
+  work_.assign(buckets_.size(), c10::intrusive_ptr<c10d::Work>());
+  error_.clear();
+  return status;
 }
 
 }  // namespace bevel::learning

@@ -244,6 +244,8 @@ class TrainingRun {
         optimizer_(
             Trainable(),
             torch::optim::AdamWOptions(tc_.learning_rate()).weight_decay(tc_.weight_decay())) {
+    // Data-parallel: gradients go out bucket by bucket while backward runs.
+    if (comm_ != nullptr) sync_ = std::make_unique<GradientSync>(comm_, trainable_);
     const size_t n = train.size();
     global_batch_ = static_cast<size_t>(tc_.batch_size()) * world_;
     batches_per_epoch_ = (n + global_batch_ - 1) / global_batch_;
@@ -281,6 +283,8 @@ class TrainingRun {
       // empty still takes part in the gradient all-reduce (with zeros).
       const size_t bs = samples.size();
       double batch_loss = 0;
+      // The last micro-batch before a step: its backward's gradients are final.
+      if (sync_ != nullptr && b + 1 == group_begin + group_size) sync_->Arm();
       if (bs > 0) {
         BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(train_, mc_, samples));
         torch::Tensor loss;
@@ -389,7 +393,14 @@ class TrainingRun {
 
   // One optimizer step; refused (nothing is updated) when the gradient is not finite.
   absl::Status Step(int epoch, size_t batch) {
-    if (comm_ != nullptr) BEVEL_RETURN_IF_ERROR(comm_->AverageGradients(trainable_));
+    if (sync_ != nullptr) {
+      BEVEL_RETURN_IF_ERROR(sync_->Finish());
+      if (meta_.optimizer_steps() == 0 && rank_ == 0 && setup_.show_progress) {
+        std::fprintf(stderr,
+                     "  data-parallel: %d gradient buckets, %d of them sent during backward\n",
+                     sync_->num_buckets(), sync_->overlapped_buckets());
+      }
+    }
     const double norm = torch::nn::utils::clip_grad_norm_(trainable_, tc_.grad_clip_norm());
     if (!std::isfinite(norm)) {
       return absl::FailedPreconditionError(absl::StrFormat(
@@ -433,6 +444,7 @@ class TrainingRun {
   CheckpointMeta& meta_;
   std::vector<torch::Tensor> trainable_;
   torch::optim::AdamW optimizer_;
+  std::unique_ptr<GradientSync> sync_;  // after the optimizer: it holds trainable_'s hooks
   size_t batches_per_epoch_ = 0;
   double total_steps_ = 0;
   const bool tty_ = isatty(fileno(stderr));
