@@ -75,7 +75,7 @@ class Collectives {
 //   BEVEL_RETURN_IF_ERROR(sync.Finish());  // then clip and step
 class GradientSync {
  public:
-  // 4 MiB buckets: the paper model's 17.9 MB of gradients in 5, the first of which goes out
+  // 4 MiB buckets: the paper model's 17.9 MB of gradients in 6, the first of which goes out
   // while backward still has most of the encoders to do.
   GradientSync(Collectives* comm, std::vector<torch::Tensor> params,
                size_t bucket_bytes = size_t{4} << 20);
