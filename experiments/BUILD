@@ -123,6 +123,7 @@ cc_binary(
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:synthetic_detector",
+        "//learning:distributed",
         "//learning:predictor",
         "//third_party:absl",
         "//tools/base:cli",

@@ -3,8 +3,13 @@
 // the synthetic `bench` dataset when absent, trains one model per seed (validating on val,
 // never opening a test keyframe), then evaluates every method, the detector transfer included,
 // on test. Run it again and it resumes: finished seeds are kept, an interrupted one continues
-// from its last epoch.
+// from its last epoch. Data-parallel training: the same command in every process with
+// torchrun's environment (tools/launch.sh N -- bazel-bin/experiments/benchmark ...); rank 0
+// does everything else.
 //   bazel run //experiments:benchmark [-- --config=FILE --out=runs/bench]
+#include <stdlib.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -22,6 +27,7 @@
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "google/protobuf/util/message_differencer.h"
+#include "learning/distributed.h"
 #include "learning/predictor.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
@@ -58,6 +64,66 @@ struct SeedRow {
   const bevel::estimation::MethodReport* method = nullptr;
   const bevel::estimation::PairedDifference* paired = nullptr;
 };
+
+// Whether a seed's checkpoint exists and has all its epochs; another config's is an error.
+absl::StatusOr<bool> SeedTrained(const std::string& checkpoint,
+                                 const ex::ExperimentConfig& seed_config) {
+  if (!bevel::FileExists(checkpoint)) return false;
+  BEVEL_ASSIGN_OR_RETURN(auto done, bevel::learning::Predictor::Load(checkpoint));
+  const auto& meta = done->meta();
+  using google::protobuf::util::MessageDifferencer;
+  if (!MessageDifferencer::Equals(meta.input(), seed_config.input()) ||
+      !MessageDifferencer::Equals(meta.model(), seed_config.model()) ||
+      !MessageDifferencer::Equals(meta.train(), seed_config.train())) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(checkpoint, " was trained with another input, model or training config"));
+  }
+  return meta.epochs_done() >= seed_config.train().epochs();
+}
+
+// A data-parallel rank other than 0: the same seeds' training as rank 0, in the same order,
+// reading rank 0's committed seed directories (to skip a finished seed and to resume) and
+// writing nothing but its log, <out>.rank<r>.log.
+absl::Status RunWorker(const bevel::learning::DistributedEnv& env, ex::ExperimentConfig config,
+                       const std::string& out) {
+  const std::string log = absl::StrCat(out, ".rank", env.rank, ".log");
+  if (std::freopen(log.c_str(), "w", stderr) == nullptr) {
+    return absl::PermissionDeniedError(absl::StrCat(log, ": cannot write this rank's log"));
+  }
+  const std::string version_dir =
+      absl::StrCat(config.data().dataroot(), "/", config.data().version());
+  for (double waited = 0; !bevel::FileExists(version_dir); waited += 1) {
+    if (waited > env.timeout_s) {
+      return absl::DeadlineExceededError(absl::StrCat(version_dir, " did not appear within ",
+                                                      env.timeout_s, " s (rank 0 makes it)"));
+    }
+    sleep(1);
+  }
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  char scratch_template[] = "/tmp/bevel-rank-XXXXXX";
+  const char* scratch = mkdtemp(scratch_template);
+  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
+  absl::Status status = [&]() -> absl::Status {
+    BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, scratch));
+    std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
+    if (seeds.empty()) seeds.push_back(config.train().seed());
+    for (uint64_t seed : seeds) {
+      const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
+      const std::string rank0_dir = SeedDir(out, seed);
+      const std::string checkpoint = absl::StrCat(rank0_dir, "/checkpoint.pt");
+      BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, seed_config));
+      if (trained) continue;
+      const std::string dir = SeedDir(scratch, seed);
+      BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+      BEVEL_RETURN_IF_ERROR(ex::TrainModel(*nusc, index, seed_config, dir,
+                                           bevel::FileExists(checkpoint), nullptr, env, rank0_dir)
+                                .status());
+    }
+    return absl::OkStatus();
+  }();
+  bevel::RemoveTree(scratch).IgnoreError();
+  return status;
+}
 
 double SampleStd(const std::vector<double>& v) {
   if (v.size() < 2) return 0;
@@ -160,6 +226,9 @@ absl::Status Run() {
   if (config.test_split().empty()) {
     return absl::InvalidArgumentError("the benchmark needs a config with a test_split");
   }
+  BEVEL_ASSIGN_OR_RETURN(const bevel::learning::DistributedEnv env,
+                         bevel::learning::DistributedEnvFromEnvironment());
+  if (!env.is_main()) return RunWorker(env, config, out);
   // Resuming keeps the trained models, which is sound only when everything they depend on is
   // the same; evaluation settings (baselines, bootstrap, transfer) may change, as every method
   // is evaluated again anyway.
@@ -215,6 +284,33 @@ absl::Status Run() {
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& test = config.test_split();
 
+  // Every seed's model first (data-parallel when the environment says so: every rank runs
+  // this loop), then the test split: training never reads a test keyframe.
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    const uint64_t seed = seeds[i];
+    progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
+                             seeds.size(), config.train_split(), config.eval_split()));
+    const Clock::time_point seed_start = Clock::now();
+    const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
+    const std::string dir = SeedDir(run, seed);
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+    BEVEL_RETURN_IF_ERROR(
+        bevel::WriteTextProto(absl::StrCat(dir, "/config.textproto"), seed_config));
+    const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
+    BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, seed_config));
+    if (trained) {
+      std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
+      continue;
+    }
+    BEVEL_ASSIGN_OR_RETURN(
+        auto meta, ex::TrainModel(*nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
+                                  [&staged] { return staged.CommitAndContinue(); }, env));
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
+    BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
+    BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
+    seed_seconds.push_back(std::chrono::duration<double>(Clock::now() - seed_start).count());
+  }
+
   progress(absl::StrCat("baselines on ", test));
   // Resolved once: every method, both noise modes and transfer get these windows' tracks.
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, test));
@@ -231,48 +327,13 @@ absl::Status Run() {
   std::vector<ex::ModelOnWindows> models;
   for (size_t i = 0; i < seeds.size(); ++i) {
     const uint64_t seed = seeds[i];
-    progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
-                             seeds.size(), config.train_split(), config.eval_split()));
-    const Clock::time_point seed_start = Clock::now();
-    const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
-    const std::string dir = SeedDir(run, seed);
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
-    BEVEL_RETURN_IF_ERROR(
-        bevel::WriteTextProto(absl::StrCat(dir, "/config.textproto"), seed_config));
-    const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
-    bool trained = false;
-    if (bevel::FileExists(checkpoint)) {
-      BEVEL_ASSIGN_OR_RETURN(auto done, bevel::learning::Predictor::Load(checkpoint));
-      const auto& meta = done->meta();
-      using google::protobuf::util::MessageDifferencer;
-      if (!MessageDifferencer::Equals(meta.input(), seed_config.input()) ||
-          !MessageDifferencer::Equals(meta.model(), seed_config.model()) ||
-          !MessageDifferencer::Equals(meta.train(), seed_config.train())) {
-        return absl::FailedPreconditionError(
-            absl::StrCat(checkpoint, " was trained with another input, model or training config"));
-      }
-      trained = meta.epochs_done() >= seed_config.train().epochs();
-    }
-    if (trained) {
-      std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
-    } else {
-      BEVEL_ASSIGN_OR_RETURN(
-          auto meta, ex::TrainModel(*nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
-                                    [&staged] { return staged.CommitAndContinue(); }));
-      BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
-      BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
-      BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
-    }
-    // Only now, with training over, are the test keyframes read.
-    BEVEL_ASSIGN_OR_RETURN(
-        ex::ModelOnWindows model,
-        ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(seed_config)));
+    const std::string checkpoint = absl::StrCat(SeedDir(run, seed), "/checkpoint.pt");
+    BEVEL_ASSIGN_OR_RETURN(ex::ModelOnWindows model,
+                           ex::LoadModelOnWindows(*nusc, checkpoint, windows,
+                                                  ex::Threads(SeedConfig(config, seed))));
     models.push_back(std::move(model));
     BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(models.back(), windows, ModelName(seed), &results));
     methods.push_back(ModelName(seed));
-    if (!trained) {
-      seed_seconds.push_back(std::chrono::duration<double>(Clock::now() - seed_start).count());
-    }
   }
 
   // The second noise mode: every method again, on the same windows, under the other boxes.
@@ -296,7 +357,7 @@ absl::Status Run() {
         second_report, second_results, second,
         absl::StrCat("bevel benchmark, second box-noise mode: ", config.data().version(), " ",
                      test),
-        dir, "",
+        dir, bevel::Json::object(),
         absl::StrCat("## The noise\n\n```\n", bevel::ToTextProto(config.second_noise()), "```\n")));
     second_md = absl::StrCat("\nUnder the second box-noise mode (detector-like), against ",
                              second_report.reference, ":");

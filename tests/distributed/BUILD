@@ -20,9 +20,13 @@ sh_test(
         "$(location //experiments:train)",
         "$(location :compare_checkpoints)",
         "$(location //tools:launch.sh)",
+        "$(location //experiments:benchmark)",
+        "$(location //experiments:configs/bench.textproto)",
     ],
     data = [
         ":compare_checkpoints",
+        "//experiments:benchmark",
+        "//experiments:configs/bench.textproto",
         "//experiments:train",
         "//tools:launch.sh",
         "//tools:make_synthetic_nuscenes",

@@ -10,8 +10,10 @@
 #  3. a killed rank: the other exits non-zero within the collective timeout, naming it; a
 #     stopped (hung) rank: the other exits within the timeout.
 #  4. the launcher: one rank failing stops the others and the launcher names it.
+#  5. the benchmark's training on 2 ranks (a 4-scene dataset with a test split, two seeds):
+#     it completes, rank 1 trained both seeds, and a rerun keeps the finished seeds.
 set -uo pipefail
-make_synthetic="$1" train="$2" compare="$3" launch="$4"
+make_synthetic="$1" train="$2" compare="$3" launch="$4" benchmark="$5" bench_config="$6"
 tmp="${TEST_TMPDIR}"
 fail() { echo "FAIL: $*" >&2; exit 1; }
 "$make_synthetic" --preset=tiny --seed=7 --out="$tmp/data" > /dev/null 2>&1 || fail "generation"
@@ -95,4 +97,31 @@ cat "$tmp/launch.err"
 [ "$rc" -eq 7 ] || fail "launcher exited $rc, not rank 1's 7"
 [ "$took" -le 15 ] || fail "the other ranks were not stopped ($took s)"
 grep -q "rank 1 (pid [0-9]*) exited with status 7" "$tmp/launch.err" || fail "the launcher does not name rank 1"
+
+echo "== 5. the benchmark's training"
+printf 'num_scenes: 4\nnum_val_scenes: 1\nnum_test_scenes: 1\n' > "$tmp/four.textproto"
+"$make_synthetic" --preset=tiny --seed=7 --config="$tmp/four.textproto" --out="$tmp/four" > /dev/null 2>&1 ||
+  fail "generation with a test split"
+cp "$bench_config" "$tmp/bench.textproto"
+cat > "$tmp/bench_small.textproto" <<CONFIG
+base: "bench.textproto"
+name: "data_parallel_test_benchmark"
+data { dataroot: "$tmp/four" version: "v1.0-synthetic-tiny" synthetic_preset: "" }
+train_seeds: [1, 2]
+input { bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 } }
+model {
+  bev_stem_channels: 8 bev_stage_channels: [8, 16] bev_blocks_per_stage: 1
+  bev_pool_cells: 2 bev_embed_dim: 16 crop_channels: [8, 16] crop_pool_cells: 2
+  crop_embed_dim: 16 box_embed_dim: 16 transformer_ffn_dim: 32 head_hidden_dim: 32
+}
+train { epochs: 2 batch_size: 4 }
+CONFIG
+MASTER_PORT=$((port + 30)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench.log" 2>&1 ||
+  { tail -20 "$tmp/bench.log"; cat "$tmp/bench.rank1.log"; fail "the benchmark on 2 ranks"; }
+for seed in 1 2; do [ -f "$tmp/bench/seed_$seed/checkpoint.pt" ] || fail "no checkpoint for seed $seed"; done
+[ "$(grep -c 'rank 1 of 2 (global batch 8)' "$tmp/bench.rank1.log")" -eq 2 ] || fail "rank 1 did not train both seeds"
+grep -q "residual_model_seed2" "$tmp/bench/report.md" || fail "seed 2 is not in the report"
+MASTER_PORT=$((port + 31)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench2.log" 2>&1 ||
+  fail "the benchmark's rerun"
+[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 2 ] || fail "the rerun trained again"
 echo PASS
