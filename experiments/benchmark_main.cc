@@ -302,9 +302,10 @@ absl::Status Run() {
       std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
       continue;
     }
-    BEVEL_ASSIGN_OR_RETURN(
-        auto meta, ex::TrainModel(*nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
-                                  [&staged] { return staged.CommitAndContinue(); }, env));
+    BEVEL_ASSIGN_OR_RETURN(auto meta,
+                           ex::TrainModel(
+                               *nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
+                               [&staged] { return staged.CommitAndContinue(); }, env));
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
     BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
     BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
@@ -328,9 +329,9 @@ absl::Status Run() {
   for (size_t i = 0; i < seeds.size(); ++i) {
     const uint64_t seed = seeds[i];
     const std::string checkpoint = absl::StrCat(SeedDir(run, seed), "/checkpoint.pt");
-    BEVEL_ASSIGN_OR_RETURN(ex::ModelOnWindows model,
-                           ex::LoadModelOnWindows(*nusc, checkpoint, windows,
-                                                  ex::Threads(SeedConfig(config, seed))));
+    BEVEL_ASSIGN_OR_RETURN(
+        ex::ModelOnWindows model,
+        ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(SeedConfig(config, seed))));
     models.push_back(std::move(model));
     BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(models.back(), windows, ModelName(seed), &results));
     methods.push_back(ModelName(seed));
