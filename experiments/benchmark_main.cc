@@ -7,9 +7,6 @@
 // torchrun's environment (tools/launch.sh N -- bazel-bin/experiments/benchmark ...); rank 0
 // does everything else.
 //   bazel run //experiments:benchmark [-- --config=FILE --out=runs/bench]
-#include <stdlib.h>
-#include <unistd.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -86,43 +83,22 @@ absl::StatusOr<bool> SeedTrained(const std::string& checkpoint,
 // writing nothing but its log, <out>.rank<r>.log.
 absl::Status RunWorker(const bevel::learning::DistributedEnv& env, ex::ExperimentConfig config,
                        const std::string& out) {
-  const std::string log = absl::StrCat(out, ".rank", env.rank, ".log");
-  if (std::freopen(log.c_str(), "w", stderr) == nullptr) {
-    return absl::PermissionDeniedError(absl::StrCat(log, ": cannot write this rank's log"));
+  BEVEL_RETURN_IF_ERROR(ex::LogToRankFile(out, env.rank));
+  BEVEL_ASSIGN_OR_RETURN(ex::DataAndWindows data, ex::LoadDataAndWindows(&config, env.timeout_s));
+  std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
+  if (seeds.empty()) seeds.push_back(config.train().seed());
+  for (uint64_t seed : seeds) {
+    const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
+    const std::string rank0_dir = SeedDir(out, seed);
+    const std::string checkpoint = absl::StrCat(rank0_dir, "/checkpoint.pt");
+    BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, seed_config));
+    if (trained) continue;
+    // No run directory of its own: it writes nothing (TrainModel's worker path).
+    BEVEL_RETURN_IF_ERROR(ex::TrainModel(*data.nusc, data.index, seed_config, "",
+                                         bevel::FileExists(checkpoint), nullptr, env, rank0_dir)
+                              .status());
   }
-  const std::string version_dir =
-      absl::StrCat(config.data().dataroot(), "/", config.data().version());
-  for (double waited = 0; !bevel::FileExists(version_dir); waited += 1) {
-    if (waited > env.timeout_s) {
-      return absl::DeadlineExceededError(absl::StrCat(version_dir, " did not appear within ",
-                                                      env.timeout_s, " s (rank 0 makes it)"));
-    }
-    sleep(1);
-  }
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  char scratch_template[] = "/tmp/bevel-rank-XXXXXX";
-  const char* scratch = mkdtemp(scratch_template);
-  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
-  absl::Status status = [&]() -> absl::Status {
-    BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, scratch));
-    std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
-    if (seeds.empty()) seeds.push_back(config.train().seed());
-    for (uint64_t seed : seeds) {
-      const ex::ExperimentConfig seed_config = SeedConfig(config, seed);
-      const std::string rank0_dir = SeedDir(out, seed);
-      const std::string checkpoint = absl::StrCat(rank0_dir, "/checkpoint.pt");
-      BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, seed_config));
-      if (trained) continue;
-      const std::string dir = SeedDir(scratch, seed);
-      BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
-      BEVEL_RETURN_IF_ERROR(ex::TrainModel(*nusc, index, seed_config, dir,
-                                           bevel::FileExists(checkpoint), nullptr, env, rank0_dir)
-                                .status());
-    }
-    return absl::OkStatus();
-  }();
-  bevel::RemoveTree(scratch).IgnoreError();
-  return status;
+  return absl::OkStatus();
 }
 
 double SampleStd(const std::vector<double>& v) {

@@ -54,6 +54,16 @@ Model FromConfig(const std::string& name) {
           config.input().crop().size_cells()};
 }
 
+// `batch` windows of 4 frames, each frame its own keyframe.
+ModelInputs RandomInputs(const Model& m, int batch) {
+  ModelInputs in;
+  in.bev = torch::randn({batch * 4, 22, m.bev_cells, m.bev_cells});
+  in.bev_index = torch::arange(batch * 4, torch::kInt64).reshape({batch, 4});
+  in.crops = torch::randn({batch, 4, 22, m.crop_cells, m.crop_cells});
+  in.boxes = torch::randn({batch, 4, kBoxFeatures});
+  return in;
+}
+
 // The all-reduce of a model's gradients alone (AverageGradients, 25 MiB buckets).
 void BM_AllReduceGradients(benchmark::State& state, const std::string& config) {
   const Model m = FromConfig(config);
@@ -80,11 +90,7 @@ void BM_TrainStep(benchmark::State& state, const std::string& config) {
   std::vector<torch::Tensor> params = model->parameters();
   torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(1e-3));
   const int batch = 16;
-  ModelInputs in;
-  in.bev = torch::randn({batch * 4, 22, m.bev_cells, m.bev_cells});
-  in.bev_index = torch::arange(batch * 4, torch::kInt64).reshape({batch, 4});
-  in.crops = torch::randn({batch, 4, 22, m.crop_cells, m.crop_cells});
-  in.boxes = torch::randn({batch, 4, kBoxFeatures});
+  const ModelInputs in = RandomInputs(m, batch);
   const torch::Tensor target = torch::randn({batch, 2});
   // As the trainer does: buckets sent while backward runs.
   std::unique_ptr<GradientSync> sync;
@@ -117,11 +123,7 @@ void BM_PaperStepOverlap(benchmark::State& state) {
   model->SetTraining(true);
   std::vector<torch::Tensor> params = model->parameters();
   const int batch = 2;
-  ModelInputs in;
-  in.bev = torch::randn({batch * 4, 22, m.bev_cells, m.bev_cells});
-  in.bev_index = torch::arange(batch * 4, torch::kInt64).reshape({batch, 4});
-  in.crops = torch::randn({batch, 4, 22, m.crop_cells, m.crop_cells});
-  in.boxes = torch::randn({batch, 4, kBoxFeatures});
+  const ModelInputs in = RandomInputs(m, batch);
   const torch::Tensor target = torch::randn({batch, 2});
   std::unique_ptr<GradientSync> sync;
   if (Comm() != nullptr) sync = std::make_unique<GradientSync>(Comm(), params);

@@ -51,7 +51,7 @@ absl::StatusOr<std::optional<learning::Normalization>> ReadPreparedNormalization
 // Data-parallel (`distributed.world_size` > 1): rank 0 does all of the above; another rank
 // writes nothing, reads the normalization and (when resuming) the checkpoint from `rank0_dir`
 // (rank 0's committed run directory) and computes the normalization itself when there is none
-// there (the same numbers: it is deterministic).
+// there (the same numbers: it is deterministic); `run_dir` is then unused.
 absl::StatusOr<learning::CheckpointMeta> TrainModel(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& run_dir, bool resume,

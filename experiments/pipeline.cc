@@ -1,5 +1,8 @@
 #include "experiments/pipeline.h"
 
+#include <stdlib.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cstdio>
@@ -301,6 +304,36 @@ absl::StatusOr<std::unique_ptr<nuscenes::NuScenes>> LoadData(const DataConfig& d
   }
   nuscenes::LoadOptions options;
   return nuscenes::NuScenes::Load(data.dataroot(), data.version(), options);
+}
+
+absl::StatusOr<DataAndWindows> LoadDataAndWindows(ExperimentConfig* config, double wait_s) {
+  const std::string version_dir =
+      absl::StrCat(config->data().dataroot(), "/", config->data().version());
+  for (double waited = 0; wait_s > 0 && !FileExists(version_dir); waited += 1) {
+    if (waited > wait_s) {
+      return absl::DeadlineExceededError(
+          absl::StrCat(version_dir, " did not appear within ", wait_s, " s (rank 0 makes it)"));
+    }
+    sleep(1);
+  }
+  DataAndWindows out;
+  BEVEL_ASSIGN_OR_RETURN(out.nusc, LoadData(config->data()));
+  char scratch_template[] = "/tmp/bevel-windows-XXXXXX";
+  const char* scratch = mkdtemp(scratch_template);
+  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
+  absl::StatusOr<nuscenes::WindowIndex> index = PrepareWindows(*out.nusc, config, scratch);
+  RemoveTree(scratch).IgnoreError();
+  if (!index.ok()) return index.status();
+  out.index = *std::move(index);
+  return out;
+}
+
+absl::Status LogToRankFile(const std::string& out, int rank) {
+  const std::string log = absl::StrCat(out, ".rank", rank, ".log");
+  if (std::freopen(log.c_str(), "w", stderr) == nullptr) {
+    return absl::PermissionDeniedError(absl::StrCat(log, ": cannot write this rank's log"));
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<nuscenes::WindowIndex> PrepareWindows(const nuscenes::NuScenes& nusc,

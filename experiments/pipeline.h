@@ -78,6 +78,20 @@ absl::StatusOr<OpenedRun> OpenRun(const std::string& config_path, const std::str
                                   const std::string& out_dir,
                                   const std::function<void(ExperimentConfig*)>& adjust = nullptr);
 
+// What a process that owns no run directory starts from (a data-parallel rank other than 0,
+// a preparation shard): the data and the config's windows, built in a scratch directory that
+// is removed again. With wait_s > 0 it first waits up to that long for the dataroot's version
+// folder, which rank 0 generates (whole, in one rename) when it is a synthetic one not there.
+struct DataAndWindows {
+  std::unique_ptr<nuscenes::NuScenes> nusc;
+  nuscenes::WindowIndex index;
+};
+absl::StatusOr<DataAndWindows> LoadDataAndWindows(ExperimentConfig* config, double wait_s);
+
+// Sends this process's stderr to <out>.rank<rank>.log: a data-parallel rank other than 0 logs
+// there, beside rank 0's run directory, never in it.
+absl::Status LogToRankFile(const std::string& out, int rank);
+
 // The windows of `split` resolved once for the whole run: truth and input tracks (config.noise)
 // that every method of the run is then given.
 absl::StatusOr<std::vector<estimation::WindowTracks>> ResolveSplit(

@@ -2,8 +2,6 @@
 // its summary, and the training split's normalization statistics; `train --out=<the same DIR>`
 // reads the index and the statistics from there.
 //   bazel run //experiments:prepare -- --config=FILE --out=DIR
-#include <stdlib.h>
-
 #include <cstdio>
 #include <string>
 
@@ -14,7 +12,6 @@
 #include "experiments/pipeline.h"
 #include "learning/window_dataset.h"
 #include "tools/base/cli.h"
-#include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
 
@@ -36,24 +33,16 @@ absl::Status RunShard(int shard, int num_shards) {
   BEVEL_ASSIGN_OR_RETURN(
       ex::ExperimentConfig config,
       ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  char scratch_template[] = "/tmp/bevel-shard-XXXXXX";
-  const char* scratch = mkdtemp(scratch_template);
-  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
-  auto index = ex::PrepareWindows(*nusc, &config, scratch);
-  absl::StatusOr<std::pair<size_t, size_t>> counts =
-      index.ok()
-          ? bevel::learning::WindowDataset::FillBevCache(
-                *nusc, ex::WindowsOf(*index, config.train_split()), config.input(), config.model(),
-                shard, num_shards, ex::Threads(config),
-                [&](size_t done, size_t total) {
-                  std::fprintf(stderr, "  shard %d: %zu/%zu keyframes\n", shard, done, total);
-                })
-          : absl::StatusOr<std::pair<size_t, size_t>>(index.status());
-  bevel::RemoveTree(scratch).IgnoreError();
-  if (!counts.ok()) return counts.status();
+  BEVEL_ASSIGN_OR_RETURN(ex::DataAndWindows data, ex::LoadDataAndWindows(&config, 0));
+  BEVEL_ASSIGN_OR_RETURN(
+      const auto counts,
+      bevel::learning::WindowDataset::FillBevCache(
+          *data.nusc, ex::WindowsOf(data.index, config.train_split()), config.input(),
+          config.model(), shard, num_shards, ex::Threads(config), [&](size_t done, size_t total) {
+            std::fprintf(stderr, "  shard %d: %zu/%zu keyframes\n", shard, done, total);
+          }));
   std::printf("shard %d of %d: %zu of the %zu training keyframes' BEVs are in %s\n", shard,
-              num_shards, counts->first, counts->second, config.input().bev_cache_dir().c_str());
+              num_shards, counts.first, counts.second, config.input().bev_cache_dir().c_str());
   return absl::OkStatus();
 }
 

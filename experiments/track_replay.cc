@@ -85,6 +85,19 @@ absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& cha
   return absl::OkStatus();
 }
 
+refiner::Track TrackOf(const nuscenes::ResultBox& box) {
+  refiner::Track t;
+  t.track_id = box.tracking_id;
+  t.box.center_m = box.translation;
+  t.box.size_wlh_m = box.size_wlh;
+  t.box.rotation_wxyz = box.rotation;
+  t.score = box.score;
+  if (std::isfinite(box.velocity[0]) && std::isfinite(box.velocity[1])) {
+    t.velocity_mps = box.velocity;
+  }
+  return t;
+}
+
 int64_t ReplaySummary::refined() const {
   auto it = outcomes.find(refiner::OutcomeName(refiner::Outcome::kRefined));
   return it == outcomes.end() ? 0 : it->second;
@@ -143,16 +156,7 @@ absl::StatusOr<nuscenes::Results> RefineTracking(
                                                        ": tracking_id '", box.tracking_id,
                                                        "' is also box ", first->second, "'s"));
       }
-      refiner::Track t;
-      t.track_id = box.tracking_id;
-      t.box.center_m = box.translation;
-      t.box.size_wlh_m = box.size_wlh;
-      t.box.rotation_wxyz = box.rotation;
-      t.score = box.score;
-      if (std::isfinite(box.velocity[0]) && std::isfinite(box.velocity[1])) {
-        t.velocity_mps = box.velocity;
-      }
-      tracks.push_back(std::move(t));
+      tracks.push_back(TrackOf(box));
       box_of_track.push_back(static_cast<int>(b));
     }
     return tracks;

@@ -40,6 +40,10 @@ absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& cha
                           const OnResults& on_results,
                           const std::function<void(size_t done, size_t total)>& progress = nullptr);
 
+// A results file's box as the refiner's track: its id, global box, score, and its velocity
+// where the file has a finite one.
+refiner::Track TrackOf(const nuscenes::ResultBox& box);
+
 struct ReplayOptions {
   std::string channel = "LIDAR_TOP";
   // Tracking classes the model refines (it was trained on cars); other boxes pass unchanged.

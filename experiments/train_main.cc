@@ -4,9 +4,6 @@
 // MASTER_ADDR, MASTER_PORT (and LOCAL_RANK, LOCAL_WORLD_SIZE) set, e.g. by
 //   tools/launch.sh 2 -- bazel-bin/experiments/train --config=FILE --out=DIR
 // Rank 0 owns DIR; rank r > 0 writes only its log, DIR.rank<r>.log (docs/distributed.md).
-#include <stdlib.h>
-#include <unistd.h>
-
 #include <cstdio>
 #include <string>
 
@@ -16,7 +13,6 @@
 #include "experiments/pipeline.h"
 #include "learning/distributed.h"
 #include "tools/base/cli.h"
-#include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
@@ -30,36 +26,16 @@ namespace {
 // log; rank 0's committed run directory is where it resumes from.
 absl::Status RunWorker(const bevel::learning::DistributedEnv& env, const std::string& out) {
   namespace ex = bevel::experiments;
-  const std::string log = absl::StrCat(out, ".rank", env.rank, ".log");
-  if (std::freopen(log.c_str(), "w", stderr) == nullptr) {
-    return absl::PermissionDeniedError(absl::StrCat(log, ": cannot write this rank's log"));
-  }
+  BEVEL_RETURN_IF_ERROR(ex::LogToRankFile(out, env.rank));
   BEVEL_ASSIGN_OR_RETURN(
       ex::ExperimentConfig config,
       ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/demo.textproto"));
-  // Rank 0 generates a synthetic dataroot that is absent (whole, in one rename): wait for it.
-  const std::string version_dir =
-      absl::StrCat(config.data().dataroot(), "/", config.data().version());
-  for (double waited = 0; !bevel::FileExists(version_dir); waited += 1) {
-    if (waited > env.timeout_s) {
-      return absl::DeadlineExceededError(absl::StrCat(version_dir, " did not appear within ",
-                                                      env.timeout_s, " s (rank 0 makes it)"));
-    }
-    sleep(1);
-  }
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  // Its windows in a scratch directory of its own (rank 0 writes the run's).
-  char scratch_template[] = "/tmp/bevel-rank-XXXXXX";
-  const char* scratch = mkdtemp(scratch_template);
-  if (scratch == nullptr) return absl::InternalError("cannot make a scratch directory in /tmp");
-  auto index = ex::PrepareWindows(*nusc, &config, scratch);
-  absl::StatusOr<bevel::learning::CheckpointMeta> meta =
-      index.ok() ? ex::TrainModel(*nusc, *index, config, scratch, absl::GetFlag(FLAGS_resume),
-                                  nullptr, env, out)
-                 : absl::StatusOr<bevel::learning::CheckpointMeta>(index.status());
-  bevel::RemoveTree(scratch).IgnoreError();
-  if (!meta.ok()) return meta.status();
-  std::fprintf(stderr, "rank %d: trained %d epochs\n", env.rank, meta->epochs_done());
+  BEVEL_ASSIGN_OR_RETURN(ex::DataAndWindows data, ex::LoadDataAndWindows(&config, env.timeout_s));
+  // No run directory of its own: it writes nothing (TrainModel's worker path).
+  BEVEL_ASSIGN_OR_RETURN(const bevel::learning::CheckpointMeta meta,
+                         ex::TrainModel(*data.nusc, data.index, config, "",
+                                        absl::GetFlag(FLAGS_resume), nullptr, env, out));
+  std::fprintf(stderr, "rank %d: trained %d epochs\n", env.rank, meta.epochs_done());
   return absl::OkStatus();
 }
 

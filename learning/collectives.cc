@@ -152,49 +152,9 @@ absl::Status Collectives::Broadcast(const std::vector<torch::Tensor>& tensors) {
 
 absl::Status Collectives::AverageGradients(const std::vector<torch::Tensor>& params,
                                            size_t bucket_bytes) {
-  torch::NoGradGuard no_grad;
-  // Buckets of consecutive parameters of one dtype and device, flattened.
-  std::vector<std::vector<torch::Tensor>> buckets;
-  size_t bytes = bucket_bytes;
-  for (const torch::Tensor& p : params) {
-    torch::Tensor& grad = const_cast<torch::Tensor&>(p).mutable_grad();
-    if (!grad.defined()) grad = torch::zeros_like(p);
-    const size_t size = static_cast<size_t>(grad.numel()) * grad.element_size();
-    if (buckets.empty() || bytes + size > bucket_bytes ||
-        buckets.back().front().scalar_type() != grad.scalar_type() ||
-        buckets.back().front().device() != grad.device()) {
-      buckets.emplace_back();
-      bytes = 0;
-    }
-    buckets.back().push_back(grad);
-    bytes += size;
-  }
-  std::vector<torch::Tensor> flat;
-  std::vector<c10::intrusive_ptr<c10d::Work>> work;
-  try {
-    for (const auto& bucket : buckets) {
-      std::vector<torch::Tensor> parts;
-      for (const torch::Tensor& g : bucket) parts.push_back(g.reshape({-1}));
-      flat.push_back(torch::cat(parts));
-      std::vector<at::Tensor> one = {flat.back()};
-      c10d::AllreduceOptions options;
-      options.timeout = Millis(env_.timeout_s);
-      work.push_back(group_->allreduce(one, options));
-    }
-    for (auto& w : work) w->wait(Millis(env_.timeout_s));
-  } catch (const std::exception& e) {
-    return Failure("the gradient all-reduce", e);
-  }
-  for (size_t b = 0; b < buckets.size(); ++b) {
-    flat[b].div_(static_cast<double>(env_.world_size));
-    int64_t offset = 0;
-    for (const torch::Tensor& g : buckets[b]) {
-      const int64_t n = g.numel();
-      const_cast<torch::Tensor&>(g).copy_(flat[b].narrow(0, offset, n).view_as(g));
-      offset += n;
-    }
-  }
-  return absl::OkStatus();
+  // GradientSync without Arm(): every bucket goes out in Finish().
+  GradientSync sync(this, params, bucket_bytes);
+  return sync.Finish();
 }
 
 absl::StatusOr<std::vector<double>> Collectives::Sum(const std::vector<double>& values) {

@@ -39,9 +39,9 @@ class Collectives {
 
   // Rank 0's values into every rank's tensors, in place (parameters and buffers at the start).
   absl::Status Broadcast(const std::vector<torch::Tensor>& tensors);
-  // The gradients of `params` summed over the ranks and divided by world_size, in place. The
-  // gradients are packed into buckets of about `bucket_bytes`, each one all-reduce; all
-  // buckets are in flight at once. A parameter without a gradient counts as zeros.
+  // The gradients of `params` summed over the ranks and divided by world_size, in place, after
+  // backward: GradientSync's buckets (about `bucket_bytes`), all sent at once. A parameter
+  // without a gradient counts as zeros.
   absl::Status AverageGradients(const std::vector<torch::Tensor>& params,
                                 size_t bucket_bytes = size_t{25} << 20);
   // Element-wise sums over the ranks (loss sums and sample counts).

@@ -116,11 +116,8 @@ std::map<std::pair<int32_t, std::string>, refiner::Result> RunRefiner(const Scen
   const TracksAt tracks_at = [&](int32_t sample) -> absl::StatusOr<std::vector<refiner::Track>> {
     std::vector<refiner::Track> tracks;
     for (const auto& [instance, box] : boxes[sample]) {
-      refiner::Track t;
-      t.track_id = instance;
-      t.box.center_m = box.translation;
-      t.box.size_wlh_m = box.size_wlh;
-      t.box.rotation_wxyz = box.rotation;
+      refiner::Track t = TrackOf(box);
+      t.track_id = instance;  // one track per instance, as a perfect tracker would give
       tracks.push_back(t);
     }
     return tracks;
