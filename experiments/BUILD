@@ -337,3 +337,18 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+cc_library(
+    name = "devkit_score",
+    srcs = ["devkit_score.cc"],
+    hdrs = ["devkit_score.h"],
+    deps = [
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//estimation:bootstrap",
+        "//third_party:absl",
+        "//tools/base:json",
+        "//tools/base:status_macros",
+    ],
+)

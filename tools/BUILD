@@ -101,3 +101,17 @@ cc_binary(
         "//tools/base:textproto",
     ],
 )
+
+cc_binary(
+    name = "nuscenes_eval",
+    srcs = ["nuscenes_eval_main.cc"],
+    deps = [
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)

@@ -231,3 +231,23 @@ cc_library(
         "//tools/base:status_macros",
     ],
 )
+
+cc_library(
+    name = "detection_eval",
+    srcs = ["detection_eval.cc"],
+    hdrs = ["detection_eval.h"],
+    deps = [
+        ":labels",
+        ":nuscenes",
+        ":results",
+        ":splits",
+        ":windows_proto",
+        "//perception/geometry:box",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:file",
+        "//tools/base:json",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)

@@ -136,3 +136,14 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "detection_eval_test",
+    size = "small",
+    srcs = ["detection_eval_test.cc"],
+    deps = TEST_DEPS + [
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:labels",
+        "//third_party:nlohmann_json",
+    ],
+)

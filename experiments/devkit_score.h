@@ -1,0 +1,58 @@
+// A tracker's file and the refiner's output for it, scored as users score them: the devkit's
+// detection metrics (datasets/nuscenes/detection_eval.h) before and after, the share of the
+// class's boxes the refiner refined, and a paired bootstrap over instances of the velocity
+// errors of the true positives matched at 2 m. The refined file holds the tracker's boxes with
+// only velocities changed, so both have the same matches; the pairs are those matches.
+//
+// Which boxes get refined is decided without annotations (the replay reads none); the
+// annotations enter here only to score.
+//
+//   BEVEL_ASSIGN_OR_RETURN(DevkitComparison c,
+//       CompareWithDevkit(nusc, tracks, refined, &outcomes, scenes, "car", bootstrap));
+//   std::cout << DevkitComparisonMarkdown({c});
+#ifndef BEVEL_EXPERIMENTS_DEVKIT_SCORE_H_
+#define BEVEL_EXPERIMENTS_DEVKIT_SCORE_H_
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "datasets/nuscenes/detection_eval.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "estimation/bootstrap.h"
+#include "tools/base/json.h"
+
+namespace bevel::experiments {
+
+struct DevkitComparison {
+  std::string label;       // the row's name, e.g. "camera grade, DETECTOR prior"
+  std::string class_name;  // the class compared, e.g. "car"
+  nuscenes::DetectionMetrics before, after;
+  // Boxes of class_name within its devkit range of the ego, and those the refiner refined.
+  int64_t class_boxes = 0, refined_boxes = 0;
+  // Matched true positives at the TP threshold with a finite velocity error on both sides.
+  int64_t pairs = 0, instances = 0;
+  double mean_difference_mps = 0;      // AVE-like mean of after - before over the pairs
+  estimation::Interval difference_ci;  // its 95 % interval, resampling instances
+  double RefinedShare() const;
+  Json ToJson() const;
+};
+
+// `outcomes` (per sample, per box, refiner::OutcomeName; may be null when nothing says) counts
+// the refined share. Both files are restricted to the samples of `scenes` first.
+absl::StatusOr<DevkitComparison> CompareWithDevkit(
+    const nuscenes::NuScenes& nusc, const nuscenes::Results& before, const nuscenes::Results& after,
+    const std::map<std::string, std::vector<std::string>>* outcomes,
+    const std::vector<std::string>& scenes, const std::string& class_name,
+    const estimation::BootstrapConfig& bootstrap);
+
+// One table: per row the class's AP at 2 m, its AVE before and after (and their ratio), mAVE
+// and NDS before and after, the refined share and the paired interval.
+std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows);
+
+}  // namespace bevel::experiments
+
+#endif  // BEVEL_EXPERIMENTS_DEVKIT_SCORE_H_

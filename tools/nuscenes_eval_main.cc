@@ -1,0 +1,136 @@
+// The nuScenes detection metrics of a detection or tracking results file, as the devkit's
+// DetectionEval computes them (datasets/nuscenes/detection_eval.h): AP, ATE, ASE, AOE, AVE, AAE
+// per class, their means and NDS. Writes DIR/metrics_summary.json (the devkit's keys and
+// layout), DIR/metrics_table.md and DIR/config.txt (what made them), all or nothing.
+//   bazel run //tools:nuscenes_eval -- --results=FILE --dataroot=D --version=V --split=NAME
+//       --out=DIR [--eval_config=detection_cvpr_2019]
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "datasets/nuscenes/detection_eval.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/status_macros.h"
+
+ABSL_FLAG(std::string, results, "", "Detection or tracking results file (required).");
+ABSL_FLAG(std::string, dataroot, "", "The nuScenes dataroot (required).");
+ABSL_FLAG(std::string, version, "v1.0-trainval", "The version under --dataroot.");
+ABSL_FLAG(std::string, split, "val",
+          "The split to score: a split of the dataroot's own <version>/splits.textproto, else "
+          "an official one (train, val, test, mini_train, mini_val). The results must hold "
+          "exactly its samples.");
+ABSL_FLAG(std::string, out, "", "Output directory (required); replaced whole on success.");
+ABSL_FLAG(bool, only_split_samples, false,
+          "Score only the results' samples of --split, dropping the others (the devkit refuses a "
+          "file with samples outside the split; this says how many it dropped).");
+ABSL_FLAG(std::string, eval_config, "detection_cvpr_2019", "The devkit's eval config name.");
+
+namespace {
+
+namespace nu = bevel::nuscenes;
+
+constexpr const char* kOutputs[] = {"metrics_summary.json", "metrics_table.md", "config.txt"};
+
+// The directory is replaced whole: refuse one that holds anything this tool did not write.
+absl::Status CheckReplaceable(const std::string& dir) {
+  if (!bevel::FileExists(dir)) return absl::OkStatus();
+  std::error_code error;
+  std::vector<std::string> names;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, error)) {
+    names.push_back(entry.path().filename().string());
+  }
+  if (error) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("--out=", dir, " cannot be listed: ", error.message()));
+  }
+  for (const std::string& name : names) {
+    bool ours = false;
+    for (const char* o : kOutputs) ours = ours || name == o;
+    if (!ours) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("--out=", dir, " holds ", name,
+                       ", which nuscenes_eval did not write; give a new or an earlier "
+                       "nuscenes_eval directory"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Run() {
+  for (const char* flag : {"results", "dataroot", "out"}) {
+    const std::string value = flag == std::string("results")    ? absl::GetFlag(FLAGS_results)
+                              : flag == std::string("dataroot") ? absl::GetFlag(FLAGS_dataroot)
+                                                                : absl::GetFlag(FLAGS_out);
+    if (value.empty()) return absl::InvalidArgumentError(absl::StrCat("--", flag, " is required"));
+  }
+  const std::string results_path = bevel::ResolveUserPath(absl::GetFlag(FLAGS_results));
+  const std::string dataroot = bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot));
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_RETURN_IF_ERROR(CheckReplaceable(out));
+  BEVEL_ASSIGN_OR_RETURN(const nu::DetectionEvalConfig config,
+                         nu::DetectionEvalConfigNamed(absl::GetFlag(FLAGS_eval_config)));
+  std::vector<std::string> warnings;
+  BEVEL_ASSIGN_OR_RETURN(nu::Results results, nu::ReadResults(results_path, &warnings));
+  std::fprintf(stderr, "nuscenes_eval: %s: %zu samples, %zu boxes (%s); loading %s/%s\n",
+               results_path.c_str(), results.samples.size(), results.num_boxes(),
+               results.tracking ? "tracking" : "detection", dataroot.c_str(),
+               absl::GetFlag(FLAGS_version).c_str());
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, nu::NuScenes::Load(dataroot, absl::GetFlag(FLAGS_version)));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
+                         nu::EvalSplitScenes(*nusc, absl::GetFlag(FLAGS_split)));
+  std::string dropped;
+  if (absl::GetFlag(FLAGS_only_split_samples)) {
+    BEVEL_ASSIGN_OR_RETURN(nu::Results kept, nu::ResultsOfScenes(*nusc, results, scenes));
+    dropped = absl::StrCat(" (--only_split_samples: ", results.samples.size() - kept.samples.size(),
+                           " samples outside the split dropped, ", kept.samples.size(), " kept)");
+    results = std::move(kept);
+  }
+  const std::vector<std::string> problems = nu::ValidateResults(results, nusc.get(), nullptr);
+  if (!problems.empty()) {
+    const size_t shown = std::min<size_t>(problems.size(), 5);
+    return absl::InvalidArgumentError(
+        absl::StrCat(problems.size(),
+                     " problems in the results (`bazel run //tools:results_check` lists "
+                     "them all):\n  ",
+                     absl::StrJoin(problems.begin(), problems.begin() + shown, "\n  ")));
+  }
+  for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  BEVEL_ASSIGN_OR_RETURN(const nu::DetectionMetrics metrics,
+                         nu::EvaluateDetections(*nusc, results, scenes, config));
+  BEVEL_ASSIGN_OR_RETURN(const std::string summary,
+                         nu::MetricsSummaryJson(metrics, config, results.meta_json));
+  const std::string table = absl::StrCat(
+      "# nuScenes detection metrics\n\n`", results_path, "` on ", dataroot, " ",
+      absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (", scenes.size(),
+      " scenes)", dropped, ", ", config.name, "\n\n", nu::MetricsMarkdown(metrics, config));
+  const std::string provenance = absl::StrCat(
+      "results: ", results_path, "\ndataroot: ", dataroot,
+      "\nversion: ", absl::GetFlag(FLAGS_version), "\nsplit: ", absl::GetFlag(FLAGS_split),
+      "\nonly_split_samples: ", absl::GetFlag(FLAGS_only_split_samples) ? "true" : "false",
+      "\nscenes: ", absl::StrJoin(scenes, " "), "\neval_config: ", config.name, "\n");
+  BEVEL_ASSIGN_OR_RETURN(const std::string staged, bevel::MakeStagingDirectory(out));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/metrics_summary.json", summary));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/metrics_table.md", table));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/config.txt", provenance));
+  BEVEL_RETURN_IF_ERROR(bevel::ReplaceDirectory(staged, out));
+  std::printf("%s\nwrote %s/metrics_summary.json, metrics_table.md, config.txt\n", table.c_str(),
+              out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Scores a nuScenes detection or tracking results file with the devkit's "
+                     "detection metrics.\nUsage: nuscenes_eval --results=FILE --dataroot=D "
+                     "--version=V --split=NAME --out=DIR [--eval_config=detection_cvpr_2019]");
+  return bevel::ExitWith(Run());
+}
