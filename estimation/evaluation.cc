@@ -171,8 +171,9 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
   }
   const int confidence = static_cast<int>(std::lround(100 * report.bootstrap.confidence));
   std::string md = absl::StrFormat(
-      "# %s\n\nVector error ||v_hat - v_gt|| in m/s on the same windows and the same noisy "
-      "boxes for every method. Lower is better. Brackets: %d %% intervals from a percentile "
+      "# %s\n\nWindows matched to annotations (the paper's protocol): vector error "
+      "||v_hat - v_gt|| in m/s on the same windows and the same noisy boxes for every method. "
+      "Lower is better. Brackets: %d %% intervals from a percentile "
       "bootstrap over instances (whole tracks resampled, not windows; %d resamples, seed %d).\n\n",
       title, confidence, report.bootstrap.resamples, report.bootstrap.seed);
   absl::StrAppend(&md,

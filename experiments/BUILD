@@ -33,6 +33,7 @@ cc_library(
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
+        "//datasets/synthetic:synthetic_detector",
         "//estimation:box_noise",
         "//estimation:estimators",
         "//estimation:evaluation",
@@ -96,6 +97,9 @@ cc_binary(
         ":pipeline",
         ":model_steps",
         ":detector_transfer",
+        ":devkit_score",
+        ":grade_replay",
+        "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:results",
         "//datasets/synthetic:synthetic_detector",
         "//datasets/nuscenes:windows",
@@ -117,6 +121,8 @@ cc_binary(
     ],
     deps = [
         ":detector_transfer",
+        ":grade_replay",
+        "//datasets/nuscenes:detection_eval",
         ":figures",
         ":pipeline",
         ":model_steps",
@@ -349,6 +355,25 @@ cc_library(
         "//estimation:bootstrap",
         "//third_party:absl",
         "//tools/base:json",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "grade_replay",
+    srcs = ["grade_replay.cc"],
+    hdrs = ["grade_replay.h"],
+    deps = [
+        ":devkit_score",
+        ":track_replay",
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//datasets/synthetic:synthetic_detector",
+        "//datasets/synthetic:synthetic_proto",
+        "//estimation:bootstrap",
+        "//third_party:absl",
+        "//tools/base:file",
         "//tools/base:status_macros",
     ],
 )

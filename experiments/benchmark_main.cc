@@ -16,11 +16,13 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/detector_transfer.h"
 #include "experiments/figures.h"
+#include "experiments/grade_replay.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "google/protobuf/util/message_differencer.h"
@@ -359,6 +361,32 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(auto transfer, ex::RunTransfer(*nusc, transfer_config, models[0], windows,
                                                         detections, transfer_dir));
 
+  // The users' metric: each detector grade's tracker through the online refiner (no annotation
+  // read), scored by the devkit's detection metrics on the test scenes.
+  progress(absl::StrFormat("each detector grade's tracker through the refiner on %s", test));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> test_scenes,
+                         bevel::nuscenes::EvalSplitScenes(*nusc, test));
+  ex::GradeReplayOptions grade_options;
+  grade_options.num_threads = ex::Threads(config);
+  grade_options.bootstrap = {config.bootstrap_resamples(), 0.95, config.seed()};
+  grade_options.out_dir = absl::StrCat(run, "/grades");
+  grade_options.progress = [&](const std::string& line) { progress(line); };
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(grade_options.out_dir));
+  BEVEL_ASSIGN_OR_RETURN(
+      const std::vector<ex::DevkitComparison> grade_rows,
+      ex::ReplayGrades(*nusc, {"lidar", "camera", ""}, config.transfer().synthetic_detector(),
+                       models[0].checkpoint, test_scenes, grade_options));
+  const std::string grades_md = absl::StrCat(
+      "\n## The devkit's detection metrics per detector grade (", test,
+      ", no annotation read)\n\nEach grade's tracking file replayed through the online "
+      "refiner with the model of seed ",
+      seeds[0],
+      " (its FD prior), scored before and after as the devkit scores it; grades/ "
+      "holds the files and their metrics_summary.json.\n\n",
+      ex::DevkitComparisonMarkdown(grade_rows));
+  bevel::Json grades_json = bevel::Json::array();
+  for (const ex::DevkitComparison& row : grade_rows) grades_json.push_back(row.ToJson());
+
   progress("reports and figures");
   const bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
   const auto [seed_md, seed_json] = SeedSection(report, seeds);
@@ -370,6 +398,7 @@ absl::Status Run() {
   bevel::Json extra = {{"test_split", test}, {"validation_split", config.eval_split()}};
   extra.update(seed_json);
   extra["transfer"] = ex::TransferJson(transfer);
+  extra["devkit_grades"] = grades_json;
   extra["seconds"] = std::lround(elapsed());
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       report, results, config,
@@ -378,7 +407,8 @@ absl::Status Run() {
                    ex::TransferMarkdown(transfer),
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
                                    "half of the test instances, scored on the other half.\n",
-                                   seeds[0]))));
+                                   seeds[0]),
+                   grades_md)));
   std::vector<std::string> shown = ex::BaselineNames(config);
   shown.push_back(ModelName(seeds[0]));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, run));
@@ -389,7 +419,7 @@ absl::Status Run() {
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
       "(paired_differences.png, error_distribution.png, velocity_curves.png), seed_<s>/, "
-      "transfer/, config.textproto\n",
+      "transfer/, grades/, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

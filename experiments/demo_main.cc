@@ -8,13 +8,18 @@
 #include <map>
 #include <set>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/detector_transfer.h"
+#include "experiments/devkit_score.h"
+#include "experiments/grade_replay.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/track_replay.h"
@@ -34,11 +39,69 @@ ABSL_FLAG(bool, resume, false,
 namespace {
 
 using Clock = std::chrono::steady_clock;
+namespace ex = bevel::experiments;
+namespace nu = bevel::nuscenes;
+
+absl::Status WriteMetrics(const ex::DevkitComparison& row, const nu::Results& before,
+                          const nu::Results& after, const std::string& before_name,
+                          const std::string& after_name, const std::string& dir) {
+  BEVEL_ASSIGN_OR_RETURN(const nu::DetectionEvalConfig eval,
+                         nu::DetectionEvalConfigNamed("detection_cvpr_2019"));
+  for (const auto& [metrics, results, name] : {std::tuple(&row.before, &before, before_name),
+                                               std::tuple(&row.after, &after, after_name)}) {
+    BEVEL_ASSIGN_OR_RETURN(const std::string text,
+                           nu::MetricsSummaryJson(*metrics, eval, results->meta_json));
+    BEVEL_RETURN_IF_ERROR(
+        bevel::WriteFileAtomically(absl::StrCat(dir, "/metrics_", name, ".json"), text));
+  }
+  return absl::OkStatus();
+}
+
+// The detection file against the transfer's refined file, the tracking file against the
+// online refiner's, and the camera grade's tracker replayed through the refiner, each scored by
+// the devkit's metrics on the scenes of `split`.
+absl::StatusOr<std::vector<ex::DevkitComparison>> ScoreAsUsersDo(
+    const nu::NuScenes& nusc, const ex::ExperimentConfig& config, const std::string& split,
+    const nu::Results& detections, const nu::Results& tracks, const nu::Results& refined_tracks,
+    const std::map<std::string, std::vector<std::string>>& outcomes, const std::string& checkpoint,
+    const std::string& dir) {
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes, nu::EvalSplitScenes(nusc, split));
+  const bevel::estimation::BootstrapConfig bootstrap{config.bootstrap_resamples(), 0.95,
+                                                     config.seed()};
+  BEVEL_ASSIGN_OR_RETURN(const nu::Results refined_results,
+                         nu::ReadResults(absl::StrCat(dir, "/refined_results.json")));
+  std::vector<ex::DevkitComparison> rows;
+  BEVEL_ASSIGN_OR_RETURN(
+      rows.emplace_back(),
+      ex::CompareWithDevkit(nusc, detections, refined_results, nullptr, scenes, "car", bootstrap));
+  rows.back().label = "`detections.json` -> `refined_results.json` (transfer, matched)";
+  BEVEL_RETURN_IF_ERROR(
+      WriteMetrics(rows.back(), detections, refined_results, "detections", "refined_results", dir));
+  BEVEL_ASSIGN_OR_RETURN(
+      rows.emplace_back(),
+      ex::CompareWithDevkit(nusc, tracks, refined_tracks, &outcomes, scenes, "car", bootstrap));
+  rows.back().label = "`tracks.json` -> `refined_tracks.json` (online refiner)";
+  BEVEL_RETURN_IF_ERROR(
+      WriteMetrics(rows.back(), tracks, refined_tracks, "tracks", "refined_tracks", dir));
+  ex::GradeReplayOptions options;
+  options.num_threads = ex::Threads(config);
+  options.bootstrap = bootstrap;
+  options.out_dir = absl::StrCat(dir, "/grades");
+  options.progress = [](const std::string& line) { std::fprintf(stderr, "  %s\n", line.c_str()); };
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(options.out_dir));
+  BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> graded,
+                         ex::ReplayGrades(nusc, {"camera"}, config.transfer().synthetic_detector(),
+                                          checkpoint, scenes, options));
+  for (ex::DevkitComparison& row : graded) {
+    row.label += " tracker (online refiner, FD prior)";
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
 
 absl::Status Run() {
   const Clock::time_point start = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
-  namespace ex = bevel::experiments;
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(
       ex::StartedRun run,
@@ -46,14 +109,14 @@ absl::Status Run() {
   ex::ExperimentConfig& config = run.config;
   const std::string& dir = run.dir.path();  // committed to `out` when the demo has succeeded
 
-  std::fprintf(stderr, "[1/7 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
+  std::fprintf(stderr, "[1/8 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  std::fprintf(stderr, "[2/7 %5.0fs] windows\n", elapsed());
+  std::fprintf(stderr, "[2/8 %5.0fs] windows\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, dir));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& split = ex::FinalSplit(config);
-  std::fprintf(stderr, "[3/7 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
+  std::fprintf(stderr, "[3/8 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
   // Resolved once: the baselines, the model and transfer all get these windows' tracks.
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
@@ -62,17 +125,17 @@ absl::Status Run() {
                                                       "'; the windows built:\n",
                                                       bevel::nuscenes::WindowSummaryText(index)));
   }
-  std::fprintf(stderr, "[4/7 %5.0fs] training the residual model\n", elapsed());
+  std::fprintf(stderr, "[4/8 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, dir, absl::GetFlag(FLAGS_resume)));
-  std::fprintf(stderr, "[5/7 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
+  std::fprintf(stderr, "[5/8 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
   BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
                          ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
-  std::fprintf(stderr, "[6/7 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
+  std::fprintf(stderr, "[6/8 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
@@ -82,7 +145,7 @@ absl::Status Run() {
                          ex::RunTransfer(*nusc, config, model, windows, detections, dir));
   // The same detector as a tracker (its own ids, with identity switches), replayed through
   // the online refiner frame by frame with no annotation, then scored on the held-out scenes.
-  std::fprintf(stderr, "[7/7 %5.0fs] tracking replay through the online refiner\n", elapsed());
+  std::fprintf(stderr, "[7/8 %5.0fs] tracking replay through the online refiner\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results tracks,
       bevel::synthetic::SyntheticTracks(*nusc, config.transfer().synthetic_detector()));
@@ -113,6 +176,23 @@ absl::Status Run() {
       summary.ToText(), "```\n\nScored on the ", split, " scenes (", eval_scenes.size(),
       "), refined boxes matched to a ", config.windows().category(), " annotation within 2 m:\n\n",
       tracking_score.Markdown());
+  // The users' metric: the devkit's detection metrics of the four files on the held-out scenes,
+  // and the camera grade's tracker replayed through the refiner the same way.
+  std::fprintf(stderr, "[8/8 %5.0fs] the devkit's detection metrics on %s\n", elapsed(),
+               split.c_str());
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> devkit,
+                         ScoreAsUsersDo(*nusc, config, split, detections, tracks, refined_tracks,
+                                        outcomes, checkpoint, dir));
+  const std::string devkit_markdown = absl::StrCat(
+      "\n## The devkit's detection metrics (car)\n\nAs `bazel run //tools:nuscenes_eval` scores "
+      "them, on the ",
+      split,
+      " scenes; `metrics_*.json` hold each file's metrics_summary.json. "
+      "The first row's refined boxes were chosen by matching to annotations (the detector "
+      "transfer diagnostic); the tracking rows read no annotation before scoring.\n\n",
+      ex::DevkitComparisonMarkdown(devkit));
+  bevel::Json devkit_json = bevel::Json::array();
+  for (const ex::DevkitComparison& row : devkit) devkit_json.push_back(row.ToJson());
   const auto& last = meta.history(meta.history_size() - 1);
   const bevel::Json extra = {
       {"training",
@@ -122,19 +202,21 @@ absl::Status Run() {
         // NaN when training ran without a validation split.
         {"final_val_loss", bevel::FiniteOrNull(last.val_loss())}}},
       {"transfer", ex::TransferJson(transfer)},
-      {"tracking_replay", {{"summary", summary.ToJson()}, {"score", tracking_score.ToJson()}}}};
+      {"tracking_replay", {{"summary", summary.ToJson()}, {"score", tracking_score.ToJson()}}},
+      {"devkit_metrics", devkit_json}};
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("bevel demo: ", config.data().version(), " ", split,
                    split == config.eval_split() ? " (also the per-epoch validation split)" : ""),
-      dir, extra, ex::TransferMarkdown(transfer) + tracking_markdown));
+      dir, extra, ex::TransferMarkdown(transfer) + tracking_markdown + devkit_markdown));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
+  std::printf("%s\n", devkit_markdown.c_str());
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
       "figures/, checkpoint.pt, detections.json, refined_results.json, tracks.json, "
-      "refined_tracks.json, config.textproto\n",
+      "refined_tracks.json, metrics_*.json, grades/, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

@@ -17,6 +17,7 @@
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
@@ -209,7 +210,7 @@ absl::Status ResolveTransferConfig(TransferConfig* c) {
     for (double t : {2.0, 5.0, 10.0}) c->add_thresholds_m(t);
   }
   FillScalarDefaults(c);
-  c->mutable_synthetic_detector()->set_seed(c->synthetic_detector().seed());
+  BEVEL_RETURN_IF_ERROR(synthetic::ResolveDetectorConfig(c->mutable_synthetic_detector()));
   for (double t : c->thresholds_m()) {
     if (!(t > 0)) {
       return absl::InvalidArgumentError(absl::StrCat("TransferConfig.thresholds_m: ", t, " <= 0"));

@@ -25,9 +25,11 @@ refiner::Pose PoseOf(const std::array<double, 3>& translation,
 absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& channel,
                           refiner::Refiner* refiner, const TracksAt& tracks_at,
                           const OnResults& on_results,
-                          const std::function<void(size_t, size_t)>& progress) {
+                          const std::function<void(size_t, size_t)>& progress,
+                          const std::function<bool(int32_t scene)>& include) {
   const size_t scenes = nusc.scenes().size();
   for (size_t scene = 0; scene < scenes; ++scene) {
+    if (include && !include(static_cast<int32_t>(scene))) continue;
     const std::vector<int32_t> samples = nusc.SceneSamples(static_cast<int32_t>(scene));
     if (samples.empty()) continue;
     std::vector<int32_t> keyframe_sd;
@@ -177,8 +179,11 @@ absl::StatusOr<nuscenes::Results> RefineTracking(
       if (r.outcome == refiner::Outcome::kRefined) boxes[box_of_track[t]].velocity = r.velocity_mps;
     }
   };
-  BEVEL_RETURN_IF_ERROR(
-      ReplayScenes(nusc, options.channel, refiner.get(), tracks_at, on_results, options.progress));
+  const auto include = [&](int32_t scene) {
+    return options.scenes.empty() || options.scenes.count(nusc.scenes()[scene].name) > 0;
+  };
+  BEVEL_RETURN_IF_ERROR(ReplayScenes(nusc, options.channel, refiner.get(), tracks_at, on_results,
+                                     options.progress, include));
   int64_t counted = 0;
   for (const auto& [name, n] : summary->outcomes) counted += n;
   summary->other_class = summary->boxes - counted;

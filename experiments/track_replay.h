@@ -34,11 +34,12 @@ using OnResults = std::function<void(int32_t sample, const std::vector<refiner::
 // `channel` in time order from the nsweeps() sweeps before the scene's first keyframe to its
 // last keyframe; at each keyframe the tracks of `tracks_at`. A sweep whose calibration differs
 // from its scene's first keyframe's is an error naming it. `progress` (optional) gets the
-// scenes done.
+// scenes done. `include` (optional) picks the scenes to replay; the others are skipped whole.
 absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& channel,
                           refiner::Refiner* refiner, const TracksAt& tracks_at,
                           const OnResults& on_results,
-                          const std::function<void(size_t done, size_t total)>& progress = nullptr);
+                          const std::function<void(size_t done, size_t total)>& progress = nullptr,
+                          const std::function<bool(int32_t scene)>& include = nullptr);
 
 // A results file's box as the refiner's track: its id, global box, score, and its velocity
 // where the file has a finite one.
@@ -49,6 +50,8 @@ struct ReplayOptions {
   // Tracking classes the model refines (it was trained on cars); other boxes pass unchanged.
   std::vector<std::string> tracking_names = {"car"};
   refiner::Options refiner;
+  // Scene names to replay; empty: every scene. The others are skipped (their sweeps unread).
+  std::set<std::string> scenes;
   // Scenes done (optional).
   std::function<void(size_t done, size_t total)> progress;
 };

@@ -18,6 +18,11 @@ ABSL_FLAG(std::string, version, "v1.0-synthetic-mini", "The version under --data
 ABSL_FLAG(std::string, out, "", "The tracking results file to write (required).");
 ABSL_FLAG(std::string, config, "",
           "Optional SyntheticDetectorConfig text proto (defaults: synthetic.proto).");
+ABSL_FLAG(std::string, grade, "",
+          "A detector grade (lidar, camera; SyntheticDetectorConfig.grade), under --config's "
+          "fields.");
+ABSL_FLAG(bool, detections, false,
+          "Write the detection results file (with attributes) instead of the tracking file.");
 
 namespace {
 
@@ -31,12 +36,17 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
                                               bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
                                               absl::GetFlag(FLAGS_version)));
+  if (!absl::GetFlag(FLAGS_grade).empty()) config.set_grade(absl::GetFlag(FLAGS_grade));
+  BEVEL_RETURN_IF_ERROR(bevel::synthetic::ResolveDetectorConfig(&config));
   BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracks,
-                         bevel::synthetic::SyntheticTracks(*nusc, config));
+                         absl::GetFlag(FLAGS_detections)
+                             ? bevel::synthetic::SyntheticDetections(*nusc, config)
+                             : bevel::synthetic::SyntheticTracks(*nusc, config));
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(out, tracks));
-  std::printf("wrote %zu tracked boxes in %zu samples to %s\n", tracks.num_boxes(),
-              tracks.samples.size(), out.c_str());
+  std::printf("wrote %zu %s boxes in %zu samples to %s\n", tracks.num_boxes(),
+              absl::GetFlag(FLAGS_detections) ? "detected" : "tracked", tracks.samples.size(),
+              out.c_str());
   return absl::OkStatus();
 }
 

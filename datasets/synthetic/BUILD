@@ -90,6 +90,7 @@ cc_library(
         "//third_party:absl",
         "//tools/base:json",
         "//tools/base:status_macros",
+        "//tools/base:textproto",
     ],
 )
 

@@ -13,6 +13,7 @@
 #include "perception/geometry/rigid_transform.h"
 #include "tools/base/json.h"
 #include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
 
 namespace bevel::synthetic {
 namespace {
@@ -82,6 +83,26 @@ Eigen::Vector2d CentreAt(const nuscenes::NuScenes& nusc, int32_t a, double t) {
   return pa + (t - ta) / (tb - ta) * (pb - pa);
 }
 
+// The least-squares slope of points (t, c) (m/s); for two points their difference over time.
+Eigen::Vector2d LineSlope(const std::vector<double>& t, const std::vector<Eigen::Vector2d>& c) {
+  if (t.size() == 2) return (c[1] - c[0]) / (t[1] - t[0]);
+  double t_mean = 0;
+  Eigen::Vector2d c_mean = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < t.size(); ++i) {
+    t_mean += t[i];
+    c_mean += c[i];
+  }
+  t_mean /= static_cast<double>(t.size());
+  c_mean /= static_cast<double>(t.size());
+  double stt = 0;
+  Eigen::Vector2d stc = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < t.size(); ++i) {
+    stt += (t[i] - t_mean) * (t[i] - t_mean);
+    stc += (t[i] - t_mean) * (c[i] - c_mean);
+  }
+  return stc / stt;
+}
+
 // One box of the detector, and the annotation it came from (kNone for a false positive).
 struct Detection {
   nuscenes::ResultBox box;
@@ -97,8 +118,9 @@ struct KeyframeDetections {
 // The detector itself: every keyframe of every scene, scenes in order and each scene's
 // keyframes in time order. Both results files are made from its output.
 absl::StatusOr<std::vector<KeyframeDetections>> Detect(const nuscenes::NuScenes& nusc,
-                                                       const SyntheticDetectorConfig& config) {
-  BEVEL_RETURN_IF_ERROR(ValidateDetectorConfig(config));
+                                                       const SyntheticDetectorConfig& given) {
+  SyntheticDetectorConfig config = given;
+  BEVEL_RETURN_IF_ERROR(ResolveDetectorConfig(&config));
   std::vector<KeyframeDetections> out;
   Rng rng(config.seed());
   std::map<int32_t, TrackState> tracks;
@@ -128,13 +150,21 @@ absl::StatusOr<std::vector<KeyframeDetections>> Detect(const nuscenes::NuScenes&
             1.0 - std::min(1.0, ann.num_lidar_pts / std::max(1.0, config.occlusion_points()));
         const double std = (config.position_std_m() + config.position_std_per_m() * range) *
                            (1.0 + config.occlusion_gain() * occlusion);
-        // Its box `span` ago (from the sweeps it stacks), then its box now.
-        track.Advance(t_now - span, config.correlation(), rng);
-        const Eigen::Vector2d before =
-            CentreAt(nusc, a, t_now - span) + std * Eigen::Vector2d(track.ox, track.oy);
+        // Its boxes over the last `span` (from the sweeps it stacks or the frames it keeps),
+        // oldest first; the last is its box now.
+        const int k_boxes = config.velocity_boxes();
+        std::vector<double> t_box(k_boxes);
+        std::vector<Eigen::Vector2d> c_box(k_boxes);
+        for (int k = 0; k + 1 < k_boxes; ++k) {
+          t_box[k] = t_now - span + span * k / (k_boxes - 1);
+          track.Advance(t_box[k], config.correlation(), rng);
+          c_box[k] = CentreAt(nusc, a, t_box[k]) + std * Eigen::Vector2d(track.ox, track.oy);
+        }
         track.Advance(t_now, config.correlation(), rng);
         const Eigen::Vector2d offset = std * Eigen::Vector2d(track.ox, track.oy);
         const Eigen::Vector2d now = CentreOf(ann) + offset;
+        t_box[k_boxes - 1] = t_now;
+        c_box[k_boxes - 1] = now;
         const double yaw_noise = config.yaw_std_rad() * (1.0 + occlusion) * rng.Normal();
         const double u_miss = rng.Uniform(), u_class = rng.Uniform(), score_noise = rng.Normal();
         if (u_miss < config.miss_probability() * (1.0 + 2.0 * occlusion)) continue;
@@ -145,7 +175,7 @@ absl::StatusOr<std::vector<KeyframeDetections>> Detect(const nuscenes::NuScenes&
                       ann.size_wlh[2] * track.size_factor};
         b.rotation = geometry::QuaternionFromYaw(
             geometry::WrapToPi(geometry::YawOf(ann.rotation) + yaw_noise));
-        const Eigen::Vector2d v = (now - before) / span;
+        const Eigen::Vector2d v = LineSlope(t_box, c_box);
         b.velocity = {v.x(), v.y()};
         const bool truck = category == "vehicle.truck";
         b.name = (u_class < config.class_confusion_probability()) != truck ? "truck" : "car";
@@ -247,10 +277,65 @@ absl::Status ValidateDetectorConfig(const SyntheticDetectorConfig& c) {
            in("clutter_false_positives_per_sample", c.clutter_false_positives_per_sample(), 0, 50),
            in("class_confusion_probability", c.class_confusion_probability(), 0, 1),
            in("id_switch_probability", c.id_switch_probability(), 0, 1),
+           in("velocity_boxes", c.velocity_boxes(), 2, 50),
        }) {
     if (!st.ok()) return st;
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<SyntheticDetectorConfig> DetectorGradePreset(const std::string& grade) {
+  SyntheticDetectorConfig c;
+  if (grade == "lidar") {
+    // A multi-sweep LiDAR detector: centimetre-level boxes near the ego, few misses, few and
+    // low-scored false positives, velocity from a line through its boxes over ten sweeps.
+    c.set_position_std_m(0.10);
+    c.set_position_std_per_m(0.003);
+    c.set_correlation(0.85);
+    c.set_yaw_std_rad(0.03);
+    c.set_size_std(0.03);
+    c.set_miss_probability(0.03);
+    c.set_false_positives_per_sample(0.5);
+    c.set_occlusion_gain(1.0);
+    c.set_velocity_span_s(0.45);
+    c.set_velocity_boxes(10);
+    c.set_clutter_false_positives_per_sample(0.5);
+    c.set_class_confusion_probability(0.01);
+    c.set_id_switch_probability(0.01);
+  } else if (grade == "camera") {
+    // A temporal camera detector: decimetre boxes that worsen with depth, more misses and false
+    // positives, velocity from a line through its last three keyframe boxes.
+    c.set_position_std_m(0.28);
+    c.set_position_std_per_m(0.010);
+    c.set_correlation(0.9);
+    c.set_yaw_std_rad(0.08);
+    c.set_size_std(0.08);
+    c.set_miss_probability(0.15);
+    c.set_false_positives_per_sample(2.0);
+    c.set_occlusion_gain(1.0);
+    c.set_velocity_span_s(1.0);
+    c.set_velocity_boxes(3);
+    c.set_clutter_false_positives_per_sample(2.0);
+    c.set_class_confusion_probability(0.05);
+    c.set_id_switch_probability(0.03);
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat("SyntheticDetectorConfig.grade: '", grade,
+                                                   "' is not a grade; the grades are \"\", "
+                                                   "\"lidar\" and \"camera\""));
+  }
+  c.set_grade(grade);
+  FillScalarDefaults(&c);
+  return c;
+}
+
+absl::Status ResolveDetectorConfig(SyntheticDetectorConfig* config) {
+  if (!config->grade().empty()) {
+    BEVEL_ASSIGN_OR_RETURN(SyntheticDetectorConfig preset, DetectorGradePreset(config->grade()));
+    Overlay(*config, &preset);
+    *config = preset;
+  }
+  FillScalarDefaults(config);
+  return ValidateDetectorConfig(*config);
 }
 
 absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& nusc,

@@ -25,6 +25,14 @@ namespace bevel::synthetic {
 // functions below check it first.
 absl::Status ValidateDetectorConfig(const SyntheticDetectorConfig& config);
 
+// The one resolve step: the grade's preset (SyntheticDetectorConfig.grade) under the fields the
+// config sets, every other field at its default, then validated. Idempotent. An unknown grade
+// is an error naming the known ones. Both functions below resolve their config first.
+absl::Status ResolveDetectorConfig(SyntheticDetectorConfig* config);
+
+// The preset of a grade ("lidar", "camera"), with every field set.
+absl::StatusOr<SyntheticDetectorConfig> DetectorGradePreset(const std::string& grade);
+
 // Fails when a keyframe's point file cannot be read (the clutter false positives need it), or
 // when the config is out of range.
 absl::StatusOr<nuscenes::Results> SyntheticDetections(const nuscenes::NuScenes& nusc,

@@ -102,6 +102,41 @@ TEST_F(DetectorTest, VelocityComesFromItsOwnBoxesNotFromAParameter) {
               expected);
 }
 
+TEST_F(DetectorTest, TheLidarGradesVelocityIsCloserThanTheDefaultsAndComesFromItsBoxes) {
+  // The grade's velocity against the zero-offset detector of the same grade: what its own boxes'
+  // offsets do over its span, fitted over velocity_boxes boxes.
+  auto rms_against_exact = [&](const std::string& grade) {
+    SyntheticDetectorConfig noisy = TargetsOnly();
+    noisy.set_grade(grade);
+    SyntheticDetectorConfig exact = noisy;
+    exact.set_position_std_m(0);
+    exact.set_position_std_per_m(0);
+    exact.set_yaw_std_rad(0);
+    const nuscenes::Results a = *SyntheticDetections(*nusc_, exact);
+    const nuscenes::Results b = *SyntheticDetections(*nusc_, noisy);
+    double sum = 0;
+    int n = 0;
+    for (const std::string& token : a.samples) {
+      const auto& ba = a.boxes.at(token);
+      const auto& bb = b.boxes.at(token);
+      EXPECT_EQ(ba.size(), bb.size());
+      for (size_t i = 0; i < std::min(ba.size(), bb.size()); ++i) {
+        for (int k = 0; k < 2; ++k) {
+          sum += std::pow(bb[i].velocity[k] - ba[i].velocity[k], 2);
+          ++n;
+        }
+      }
+    }
+    return std::sqrt(sum / std::max(n, 1));
+  };
+  const double lidar = rms_against_exact("lidar");
+  const double plain = rms_against_exact("");
+  std::printf("velocity error from the boxes, rms per axis: lidar grade %.3f, default %.3f m/s\n",
+              lidar, plain);
+  EXPECT_GT(lidar, 0.02);  // its own boxes' offsets move it: not the label
+  EXPECT_LT(lidar, 0.5 * plain);
+}
+
 TEST_F(DetectorTest, ScoresFollowTheBoxesQuality) {
   // Boxes farther from their annotation score lower: the rank correlation is clearly negative.
   ASSERT_OK_AND_ASSIGN(const nuscenes::Results r, SyntheticDetections(*nusc_, TargetsOnly()));
@@ -418,6 +453,47 @@ TEST_F(TracksTest, ConfigOutOfRangeNamesTheField) {
   EXPECT_THAT(ValidateDetectorConfig(c),
               bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
                                        ::testing::HasSubstr("velocity_span_s")));
+}
+
+}  // namespace
+}  // namespace bevel::synthetic
+
+namespace bevel::synthetic {
+namespace {
+
+TEST(DetectorGradeTest, GradePresetsTheFieldsTheConfigLeavesUnset) {
+  SyntheticDetectorConfig c;
+  c.set_grade("lidar");
+  c.set_miss_probability(0.5);
+  ASSERT_OK(ResolveDetectorConfig(&c));
+  EXPECT_EQ(c.miss_probability(), 0.5);  // set: it wins
+  ASSERT_OK_AND_ASSIGN(const SyntheticDetectorConfig lidar, DetectorGradePreset("lidar"));
+  EXPECT_EQ(c.position_std_m(), lidar.position_std_m());
+  EXPECT_EQ(c.velocity_boxes(), lidar.velocity_boxes());
+  EXPECT_GT(lidar.velocity_boxes(), 2);
+  EXPECT_TRUE(c.has_correlation());  // every field set once resolved
+  // Idempotent.
+  SyntheticDetectorConfig again = c;
+  ASSERT_OK(ResolveDetectorConfig(&again));
+  EXPECT_EQ(again.SerializeAsString(), c.SerializeAsString());
+  // The camera grade is the worse one.
+  ASSERT_OK_AND_ASSIGN(const SyntheticDetectorConfig camera, DetectorGradePreset("camera"));
+  EXPECT_GT(camera.position_std_m(), lidar.position_std_m());
+  EXPECT_GT(camera.miss_probability(), lidar.miss_probability());
+  // No grade: the fields as given, defaults filled.
+  SyntheticDetectorConfig plain;
+  ASSERT_OK(ResolveDetectorConfig(&plain));
+  EXPECT_EQ(plain.position_std_m(), SyntheticDetectorConfig().position_std_m());
+  SyntheticDetectorConfig bad;
+  bad.set_grade("radar");
+  EXPECT_THAT(ResolveDetectorConfig(&bad),
+              bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
+                                       ::testing::HasSubstr("SyntheticDetectorConfig.grade")));
+  bad = SyntheticDetectorConfig();
+  bad.set_velocity_boxes(1);
+  EXPECT_THAT(ResolveDetectorConfig(&bad),
+              bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
+                                       ::testing::HasSubstr("velocity_boxes")));
 }
 
 }  // namespace
