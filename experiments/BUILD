@@ -365,6 +365,8 @@ cc_library(
     hdrs = ["grade_replay.h"],
     deps = [
         ":devkit_score",
+        ":paper_grade",
+        "//estimation:estimation_proto",
         ":track_replay",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:nuscenes",
@@ -374,6 +376,24 @@ cc_library(
         "//estimation:bootstrap",
         "//third_party:absl",
         "//tools/base:file",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_library(
+    name = "paper_grade",
+    srcs = ["paper_grade.cc"],
+    hdrs = ["paper_grade.h"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//estimation:box_noise",
+        "//estimation:estimation_proto",
+        "//estimation:track",
+        "//perception/geometry:rigid_transform",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:json",
         "//tools/base:status_macros",
     ],
 )

@@ -8,6 +8,7 @@
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic_detector.h"
+#include "experiments/paper_grade.h"
 #include "experiments/track_replay.h"
 #include "tools/base/file.h"
 #include "tools/base/status_macros.h"
@@ -30,21 +31,28 @@ absl::Status WriteSummary(const nuscenes::DetectionMetrics& m, const nuscenes::R
 
 }  // namespace
 
+absl::StatusOr<nuscenes::Results> GradeTracks(const nuscenes::NuScenes& nusc,
+                                              const std::string& grade,
+                                              const synthetic::SyntheticDetectorConfig& detector) {
+  if (grade == "paper") return PaperGradeTracks(nusc, estimation::NoiseConfig(), detector.seed());
+  synthetic::SyntheticDetectorConfig config = detector;
+  if (!grade.empty()) {
+    // A resolved detector sets every field; the grade starts from its own preset.
+    config.Clear();
+    config.set_seed(detector.seed());
+    config.set_grade(grade);
+  }
+  BEVEL_RETURN_IF_ERROR(synthetic::ResolveDetectorConfig(&config));
+  return synthetic::SyntheticTracks(nusc, config);
+}
+
 absl::StatusOr<std::vector<DevkitComparison>> ReplayGrades(
     const nuscenes::NuScenes& nusc, const std::vector<std::string>& grades,
     const synthetic::SyntheticDetectorConfig& detector, const std::string& checkpoint_path,
     const std::vector<std::string>& scenes, const GradeReplayOptions& options) {
   std::vector<DevkitComparison> rows;
   for (const std::string& grade : grades) {
-    synthetic::SyntheticDetectorConfig config = detector;
-    if (!grade.empty()) {
-      // A resolved detector sets every field; the grade starts from its own preset.
-      config.Clear();
-      config.set_seed(detector.seed());
-      config.set_grade(grade);
-    }
-    BEVEL_RETURN_IF_ERROR(synthetic::ResolveDetectorConfig(&config));
-    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results all, synthetic::SyntheticTracks(nusc, config));
+    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results all, GradeTracks(nusc, grade, detector));
     BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results tracks,
                            nuscenes::ResultsOfScenes(nusc, all, scenes));
     ReplayOptions replay;

@@ -8,6 +8,7 @@
 #ifndef BEVEL_EXPERIMENTS_GRADE_REPLAY_H_
 #define BEVEL_EXPERIMENTS_GRADE_REPLAY_H_
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -29,8 +30,14 @@ struct GradeReplayOptions {
   std::function<void(const std::string& line)> progress;
 };
 
-// For each grade: `detector` with that grade (fields it sets still win, the grade's own seed
-// kept), its tracking file restricted to `scenes`, replayed through the refiner of
+// A grade's tracking file over the whole dataroot: "paper" (experiments/paper_grade.h, seeded
+// with the detector's seed), or the synthetic detector with that grade ("" is `detector` as
+// configured; another grade starts from its preset, keeping the detector's seed).
+absl::StatusOr<nuscenes::Results> GradeTracks(const nuscenes::NuScenes& nusc,
+                                              const std::string& grade,
+                                              const synthetic::SyntheticDetectorConfig& detector);
+
+// For each grade: GradeTracks restricted to `scenes`, replayed through the refiner of
 // `checkpoint_path` (cars only), then CompareWithDevkit on `scenes` for "car". The row's label
 // names the grade ("" is the detector as configured).
 absl::StatusOr<std::vector<DevkitComparison>> ReplayGrades(

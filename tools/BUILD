@@ -95,6 +95,7 @@ cc_binary(
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//datasets/synthetic:synthetic_detector",
+        "//experiments:grade_replay",
         "//third_party:absl",
         "//tools/base:cli",
         "//tools/base:status_macros",

@@ -9,6 +9,7 @@
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic_detector.h"
+#include "experiments/grade_replay.h"
 #include "tools/base/cli.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
@@ -19,8 +20,9 @@ ABSL_FLAG(std::string, out, "", "The tracking results file to write (required)."
 ABSL_FLAG(std::string, config, "",
           "Optional SyntheticDetectorConfig text proto (defaults: synthetic.proto).");
 ABSL_FLAG(std::string, grade, "",
-          "A detector grade (lidar, camera; SyntheticDetectorConfig.grade), under --config's "
-          "fields.");
+          "A detector grade: lidar, camera (SyntheticDetectorConfig.grade, under --config's "
+          "fields) or paper (SPEC section 7's noise on the annotations, FD velocity; "
+          "experiments/paper_grade.h).");
 ABSL_FLAG(bool, detections, false,
           "Write the detection results file (with attributes) instead of the tracking file.");
 
@@ -36,12 +38,17 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
                                               bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
                                               absl::GetFlag(FLAGS_version)));
-  if (!absl::GetFlag(FLAGS_grade).empty()) config.set_grade(absl::GetFlag(FLAGS_grade));
+  const std::string grade = absl::GetFlag(FLAGS_grade);
+  if (grade == "paper" && absl::GetFlag(FLAGS_detections)) {
+    return absl::InvalidArgumentError("--grade=paper writes a tracking file only");
+  }
+  if (!grade.empty() && grade != "paper") config.set_grade(grade);
   BEVEL_RETURN_IF_ERROR(bevel::synthetic::ResolveDetectorConfig(&config));
-  BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracks,
-                         absl::GetFlag(FLAGS_detections)
-                             ? bevel::synthetic::SyntheticDetections(*nusc, config)
-                             : bevel::synthetic::SyntheticTracks(*nusc, config));
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results tracks,
+      absl::GetFlag(FLAGS_detections)
+          ? bevel::synthetic::SyntheticDetections(*nusc, config)
+          : bevel::experiments::GradeTracks(*nusc, grade == "paper" ? grade : "", config));
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(out, tracks));
   std::printf("wrote %zu %s boxes in %zu samples to %s\n", tracks.num_boxes(),
