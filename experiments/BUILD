@@ -397,3 +397,18 @@ cc_library(
         "//tools/base:status_macros",
     ],
 )
+
+cc_binary(
+    name = "grades",
+    srcs = ["grades_main.cc"],
+    deps = [
+        ":grade_replay",
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:nuscenes",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:json",
+        "//tools/base:status_macros",
+    ],
+)

@@ -212,7 +212,6 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
-  std::printf("%s\n", devkit_markdown.c_str());
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
       "figures/, checkpoint.pt, detections.json, refined_results.json, tracks.json, "

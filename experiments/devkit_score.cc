@@ -136,15 +136,16 @@ std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows) 
     const nuscenes::ClassDetectionMetrics* a = r.after.Find(r.class_name);
     if (b == nullptr || a == nullptr) continue;
     const double ave_b = b->tp_errors[nuscenes::kVelErr], ave_a = a->tp_errors[nuscenes::kVelErr];
-    absl::StrAppend(&out, "| ", r.label, " | ", F3(b->ap.size() > 2 ? b->ap[2] : std::nan("")),
-                    " | ", F3(ave_b), " | ", F3(ave_a), " | ", F3(ave_a / ave_b), " | ",
-                    F3(r.before.tp_errors[nuscenes::kVelErr]), " / ",
-                    F3(r.after.tp_errors[nuscenes::kVelErr]), " | ", F3(r.before.nd_score), " / ",
-                    F3(r.after.nd_score), " | ",
-                    absl::StrFormat("%.1f %% (%d of %d)", 100 * r.RefinedShare(), r.refined_boxes,
-                                    r.class_boxes),
-                    " | ", F3(r.mean_difference_mps), " [", F3(r.difference_ci.lo), ", ",
-                    F3(r.difference_ci.hi), "] (", r.pairs, ", ", r.instances, ") |\n");
+    absl::StrAppend(
+        &out, "| ", r.label, " | ", F3(b->ap.size() > 2 ? b->ap[2] : std::nan("")), " | ",
+        F3(ave_b), " | ", F3(ave_a), " | ", F3(ave_a / ave_b), " | ",
+        F3(r.before.tp_errors[nuscenes::kVelErr]), " / ", F3(r.after.tp_errors[nuscenes::kVelErr]),
+        " | ", F3(r.before.nd_score), " / ", F3(r.after.nd_score), " | ",
+        r.class_boxes == 0 ? std::string("-")
+                           : absl::StrFormat("%.1f %% (%d of %d)", 100 * r.RefinedShare(),
+                                             r.refined_boxes, r.class_boxes),
+        " | ", F3(r.mean_difference_mps), " [", F3(r.difference_ci.lo), ", ",
+        F3(r.difference_ci.hi), "] (", r.pairs, ", ", r.instances, ") |\n");
   }
   absl::StrAppend(&out,
                   "\nThe devkit's detection metrics (`bazel run //tools:nuscenes_eval`) of the "

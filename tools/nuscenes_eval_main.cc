@@ -92,7 +92,9 @@ absl::Status Run() {
                            " samples outside the split dropped, ", kept.samples.size(), " kept)");
     results = std::move(kept);
   }
-  const std::vector<std::string> problems = nu::ValidateResults(results, nusc.get(), nullptr);
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> expected,
+                         nu::SampleTokensOfScenes(*nusc, scenes));
+  const std::vector<std::string> problems = nu::ValidateResults(results, nusc.get(), &expected);
   if (!problems.empty()) {
     const size_t shown = std::min<size_t>(problems.size(), 5);
     return absl::InvalidArgumentError(

@@ -550,6 +550,14 @@ absl::StatusOr<std::vector<std::string>> EvalSplitScenes(const NuScenes& nusc,
       "the official splits are train, val, test, mini_train and mini_val"));
 }
 
+absl::StatusOr<std::vector<std::string>> SampleTokensOfScenes(
+    const NuScenes& nusc, const std::vector<std::string>& scene_names) {
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<int32_t> samples, SplitSamples(nusc, scene_names));
+  std::vector<std::string> out;
+  for (int32_t s : samples) out.push_back(nusc.samples()[s].token.ToString());
+  return out;
+}
+
 absl::StatusOr<Results> ResultsOfScenes(const NuScenes& nusc, const Results& results,
                                         const std::vector<std::string>& scene_names) {
   BEVEL_ASSIGN_OR_RETURN(const std::vector<int32_t> samples, SplitSamples(nusc, scene_names));

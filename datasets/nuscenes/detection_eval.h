@@ -109,6 +109,10 @@ struct DetectionMetrics {
 absl::StatusOr<std::vector<std::string>> EvalSplitScenes(const NuScenes& nusc,
                                                          const std::string& split);
 
+// The sample tokens of the scenes, in sample table order; unknown scene names are an error.
+absl::StatusOr<std::vector<std::string>> SampleTokensOfScenes(
+    const NuScenes& nusc, const std::vector<std::string>& scene_names);
+
 // `results` with only the samples of `scene_names` (in the file's order), for a file that covers
 // more than the split (the devkit refuses one). Samples of those scenes the file lacks stay
 // missing; unknown scene names are an error.

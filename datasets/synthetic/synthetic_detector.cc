@@ -291,7 +291,7 @@ absl::StatusOr<SyntheticDetectorConfig> DetectorGradePreset(const std::string& g
     // low-scored false positives, velocity from a line through its boxes over ten sweeps.
     c.set_position_std_m(0.10);
     c.set_position_std_per_m(0.003);
-    c.set_correlation(0.85);
+    c.set_correlation(0.93);
     c.set_yaw_std_rad(0.03);
     c.set_size_std(0.03);
     c.set_miss_probability(0.03);
@@ -305,13 +305,13 @@ absl::StatusOr<SyntheticDetectorConfig> DetectorGradePreset(const std::string& g
   } else if (grade == "camera") {
     // A temporal camera detector: decimetre boxes that worsen with depth, more misses and false
     // positives, velocity from a line through its last three keyframe boxes.
-    c.set_position_std_m(0.28);
+    c.set_position_std_m(0.32);
     c.set_position_std_per_m(0.010);
-    c.set_correlation(0.9);
+    c.set_correlation(0.92);
     c.set_yaw_std_rad(0.08);
     c.set_size_std(0.08);
-    c.set_miss_probability(0.15);
-    c.set_false_positives_per_sample(2.0);
+    c.set_miss_probability(0.08);
+    c.set_false_positives_per_sample(1.5);
     c.set_occlusion_gain(1.0);
     c.set_velocity_span_s(1.0);
     c.set_velocity_boxes(3);

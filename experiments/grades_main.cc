@@ -1,0 +1,94 @@
+// Each detector grade's tracker (datasets/synthetic SyntheticDetectorConfig.grade, and the paper
+// grade) replayed through the online refiner of a checkpoint, no annotation read, then scored
+// before and after by the devkit's detection metrics with a paired bootstrap over instances
+// (experiments/grade_replay.h). Writes DIR/report.md, report.json, config.txt and each grade's
+// files and metrics_summary.json, all or nothing. The benchmark runs the same on its test split.
+//   bazel run //experiments:grades -- --dataroot=data/synthetic
+//       --version=v1.0-synthetic-bench --split=test --checkpoint=FILE --out=DIR
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "datasets/nuscenes/detection_eval.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "experiments/grade_replay.h"
+#include "tools/base/cli.h"
+#include "tools/base/file.h"
+#include "tools/base/json.h"
+#include "tools/base/status_macros.h"
+
+ABSL_FLAG(std::string, dataroot, "data/synthetic", "The dataroot.");
+ABSL_FLAG(std::string, version, "v1.0-synthetic-bench", "The version under --dataroot.");
+ABSL_FLAG(std::string, split, "test",
+          "The scenes scored (the dataroot's splits.textproto first, then the official ones).");
+ABSL_FLAG(std::string, checkpoint, "", "The model (required).");
+ABSL_FLAG(std::string, grades, "lidar,camera,paper,default",
+          "Comma-separated grades; 'default' is the detector with no grade.");
+ABSL_FLAG(uint64_t, seed, 11, "The detectors' seed (SyntheticDetectorConfig.seed).");
+ABSL_FLAG(int, threads, 2, "Threads for the refiner.");
+ABSL_FLAG(int, bootstrap_resamples, 2000, "Bootstrap resamples (seed 1).");
+ABSL_FLAG(std::string, out, "runs/grades", "Output directory; replaced whole on success.");
+
+namespace {
+
+namespace ex = bevel::experiments;
+
+absl::Status Run() {
+  if (absl::GetFlag(FLAGS_checkpoint).empty()) {
+    return absl::InvalidArgumentError("--checkpoint is required");
+  }
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  const std::string checkpoint = bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint));
+  std::vector<std::string> grades;
+  for (absl::string_view g : absl::StrSplit(absl::GetFlag(FLAGS_grades), ',')) {
+    grades.push_back(g == "default" ? "" : std::string(g));
+  }
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, bevel::nuscenes::NuScenes::Load(
+                                        bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
+                                        absl::GetFlag(FLAGS_version)));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
+                         bevel::nuscenes::EvalSplitScenes(*nusc, absl::GetFlag(FLAGS_split)));
+  BEVEL_ASSIGN_OR_RETURN(const std::string staged, bevel::MakeStagingDirectory(out));
+  ex::GradeReplayOptions options;
+  options.num_threads = absl::GetFlag(FLAGS_threads);
+  options.bootstrap = {absl::GetFlag(FLAGS_bootstrap_resamples), 0.95, 1};
+  options.out_dir = staged;
+  options.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+  bevel::synthetic::SyntheticDetectorConfig detector;
+  detector.set_seed(absl::GetFlag(FLAGS_seed));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> rows,
+                         ex::ReplayGrades(*nusc, grades, detector, checkpoint, scenes, options));
+  const std::string md =
+      absl::StrCat("# Detector grades through the online refiner\n\n`", checkpoint, "` on ",
+                   absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (",
+                   scenes.size(), " scenes), detector seed ", absl::GetFlag(FLAGS_seed), "\n\n",
+                   ex::DevkitComparisonMarkdown(rows));
+  bevel::Json json = bevel::Json::array();
+  for (const ex::DevkitComparison& row : rows) json.push_back(row.ToJson());
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/report.md", md));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(staged + "/report.json", json));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
+      staged + "/config.txt",
+      absl::StrCat("dataroot: ", absl::GetFlag(FLAGS_dataroot),
+                   "\nversion: ", absl::GetFlag(FLAGS_version),
+                   "\nsplit: ", absl::GetFlag(FLAGS_split), "\ncheckpoint: ", checkpoint,
+                   "\ngrades: ", absl::GetFlag(FLAGS_grades), "\nseed: ", absl::GetFlag(FLAGS_seed),
+                   "\nbootstrap_resamples: ", absl::GetFlag(FLAGS_bootstrap_resamples), "\n")));
+  BEVEL_RETURN_IF_ERROR(bevel::ReplaceDirectory(staged, out));
+  std::printf("%s\nwrote %s\n", md.c_str(), out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Replays each detector grade's tracker through the online refiner and scores "
+                     "it with the devkit's detection metrics.\nUsage: grades --checkpoint=FILE "
+                     "[--dataroot=D --version=V --split=NAME --out=DIR]");
+  return bevel::ExitWith(Run());
+}
