@@ -391,14 +391,18 @@ bool HasTpMetric(const std::string& class_name, int metric) {
 // The samples of the scenes, in sample table order (as load_gt takes them).
 absl::StatusOr<std::vector<int32_t>> SplitSamples(const NuScenes& nusc,
                                                   const std::vector<std::string>& scene_names) {
+  // As load_gt: a split's scenes that the dataroot lacks are skipped (v1.0-mini holds 10 of
+  // trainval's 850), but a split none of whose scenes is there is an error.
   absl::flat_hash_set<int32_t> scenes;
   for (const std::string& name : scene_names) {
     const int32_t scene = nusc.FindSceneByName(name);
-    if (scene == kNone) {
-      return absl::InvalidArgumentError(absl::StrCat("scene ", name, " of the split is not in ",
-                                                     nusc.dataroot(), "/", nusc.version()));
-    }
-    scenes.insert(scene);
+    if (scene != kNone) scenes.insert(scene);
+  }
+  if (scenes.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("none of the split's ", scene_names.size(), " scenes (",
+                     scene_names.empty() ? "" : scene_names.front(), ", ...) is in ",
+                     nusc.dataroot(), "/", nusc.version()));
   }
   std::vector<int32_t> out;
   for (size_t s = 0; s < nusc.samples().size(); ++s) {

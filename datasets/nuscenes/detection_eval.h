@@ -109,18 +109,19 @@ struct DetectionMetrics {
 absl::StatusOr<std::vector<std::string>> EvalSplitScenes(const NuScenes& nusc,
                                                          const std::string& split);
 
-// The sample tokens of the scenes, in sample table order; unknown scene names are an error.
+// The sample tokens of the scenes, in sample table order. Scenes the dataroot lacks are skipped,
+// as the devkit's load_gt skips them; none of them there is an error.
 absl::StatusOr<std::vector<std::string>> SampleTokensOfScenes(
     const NuScenes& nusc, const std::vector<std::string>& scene_names);
 
 // `results` with only the samples of `scene_names` (in the file's order), for a file that covers
 // more than the split (the devkit refuses one). Samples of those scenes the file lacks stay
-// missing; unknown scene names are an error.
+// missing. Scenes are found as SampleTokensOfScenes finds them.
 absl::StatusOr<Results> ResultsOfScenes(const NuScenes& nusc, const Results& results,
                                         const std::vector<std::string>& scene_names);
 
-// The metrics of `results` over the samples of `scene_names` (every one must be a scene of
-// `nusc`, which must hold annotations). As the devkit asserts, the results must hold exactly
+// The metrics of `results` over the samples of `scene_names` (found as SampleTokensOfScenes
+// finds them; `nusc` must hold annotations). As the devkit asserts, the results must hold exactly
 // the samples of those scenes: otherwise the error counts the missing and the extra ones and
 // names the first of each. The results must be valid (ValidateResults); a box of a class
 // outside the config is ignored. An annotation with more than one attribute is an error

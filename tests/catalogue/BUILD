@@ -28,6 +28,7 @@ cc_test(
     size = "large",
     srcs = ["bad_inputs_test.cc"],
     deps = [
+        "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:export",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",

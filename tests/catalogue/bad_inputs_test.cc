@@ -21,6 +21,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
+#include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/export.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
@@ -654,10 +655,81 @@ std::vector<Case> FaultCases() {
   };
 }
 
+// Scores `results_file` (a file in `dir`, written by the case) on split `split` of the small
+// dataroot in `dir`, as //tools:nuscenes_eval does.
+absl::Status Evaluate(const std::string& dir, const std::string& split,
+                      const std::string& eval_config = "detection_cvpr_2019") {
+  BEVEL_ASSIGN_OR_RETURN(const nuscenes::DetectionEvalConfig config,
+                         nuscenes::DetectionEvalConfigNamed(eval_config));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, nuscenes::NuScenes::Load(dir, kVersion));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
+                         nuscenes::EvalSplitScenes(*nusc, split));
+  BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results results,
+                         nuscenes::ReadResults(dir + "/results.json"));
+  return nuscenes::EvaluateDetections(*nusc, results, scenes, config).status();
+}
+
+// A results file for the small dataroot's samples, all but the last `drop` of them.
+void WriteResultsForSamples(const std::string& dir, int drop) {
+  auto nusc = nuscenes::NuScenes::Load(dir, kVersion);
+  ASSERT_OK(nusc.status());
+  std::string results;
+  const auto& samples = (*nusc)->samples();
+  for (size_t s = 0; s + drop < samples.size(); ++s) {
+    absl::StrAppend(&results, results.empty() ? "" : ", ", "\"", samples[s].token.ToString(),
+                    "\": []");
+  }
+  ASSERT_OK(
+      WriteFileAtomically(dir + "/results.json",
+                          absl::StrCat(R"({"meta": )", kMeta, R"(, "results": {)", results, "}}")));
+}
+
+// The detection metrics: what the devkit's DetectionEval refuses, refused with a Status.
+std::vector<Case> EvaluationCases() {
+  using C = absl::StatusCode;
+  auto eval = [](std::string name, std::string split, std::string eval_config, int drop,
+                 absl::StatusCode code, std::vector<std::string> named) {
+    return Case{
+        "detection metrics",
+        std::move(name),
+        [split, eval_config](const std::string& dir) { return Evaluate(dir, split, eval_config); },
+        code,
+        std::move(named),
+        [drop](const std::string& dir) {
+          SmallDataroot(dir);
+          WriteResultsForSamples(dir, drop);
+        }};
+  };
+  return {
+      eval("the split's samples, no box at all (AP 0, errors 1)", "mini_train",
+           "detection_cvpr_2019", 0, C::kOk, {}),
+      eval("a results file without one of the split's samples", "mini_train", "detection_cvpr_2019",
+           1, C::kInvalidArgument, {"results.json", "1 missing"}),
+      eval("a split none of whose scenes is in the dataroot", "mini_val", "detection_cvpr_2019", 0,
+           C::kInvalidArgument, {"none of the split's", kVersion}),
+      eval("an unknown split", "holdout", "detection_cvpr_2019", 0, C::kInvalidArgument,
+           {"holdout", "mini_val"}),
+      eval("an unknown eval config", "mini_train", "detection_2077", 0, C::kInvalidArgument,
+           {"detection_2077", "detection_cvpr_2019"}),
+      Case{"detection metrics",
+           "an annotation with two attributes",
+           [](const std::string& dir) { return Evaluate(dir, "mini_train"); },
+           C::kInvalidArgument,
+           {"sample_annotation.json", "attribute_tokens"},
+           [](const std::string& dir) {
+             SmallDataroot(dir);
+             const std::string attribute = FirstToken(dir, "attribute", "token");
+             Corrupt(dir, "sample_annotation", "\"attribute_tokens\":[",
+                     absl::StrCat("\"attribute_tokens\":[\"", attribute, "\","));
+             WriteResultsForSamples(dir, 0);
+           }},
+  };
+}
+
 TEST(BadInputsCatalogue, EveryCaseGivesItsErrorAndLeavesNothingBehind) {
   std::vector<Case> cases;
-  for (auto make :
-       {TableCases, PointCases, ResultsCases, ConfigCases, CheckpointCases, FaultCases}) {
+  for (auto make : {TableCases, PointCases, ResultsCases, EvaluationCases, ConfigCases,
+                    CheckpointCases, FaultCases}) {
     for (Case& c : make()) cases.push_back(std::move(c));
   }
   RunCases(cases, "case");
