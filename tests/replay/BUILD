@@ -18,3 +18,20 @@ sh_test(
         "//tools:synthetic_tracks",
     ],
 )
+
+# The detection metrics with the binaries a user runs.
+sh_test(
+    name = "nuscenes_eval_test",
+    size = "medium",
+    srcs = ["nuscenes_eval_test.sh"],
+    args = [
+        "$(location //tools:make_synthetic_nuscenes)",
+        "$(location //tools:synthetic_tracks)",
+        "$(location //tools:nuscenes_eval)",
+    ],
+    data = [
+        "//tools:make_synthetic_nuscenes",
+        "//tools:nuscenes_eval",
+        "//tools:synthetic_tracks",
+    ],
+)
