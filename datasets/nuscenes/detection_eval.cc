@@ -9,6 +9,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -547,7 +548,20 @@ absl::StatusOr<std::vector<std::string>> EvalSplitScenes(const NuScenes& nusc,
     }
   }
   absl::StatusOr<std::vector<std::string>> official = OfficialSplit(split);
-  if (official.ok()) return official;
+  if (official.ok()) {
+    // load_gt's check: an official split belongs to one version.
+    const std::string suffix = split == "test"                    ? "test"
+                               : absl::StartsWith(split, "mini_") ? "mini"
+                                                                  : "trainval";
+    if (!absl::EndsWith(nusc.version(), suffix)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "split '", split, "' is not compatible with version ", nusc.version(),
+          " (the devkit requires a version ending in '", suffix, "')",
+          own.empty() ? absl::StrCat("; ", path, " would give the dataroot's own splits")
+                      : absl::StrCat("; ", path, " has ", absl::StrJoin(own, ", "))));
+    }
+    return official;
+  }
   return absl::InvalidArgumentError(absl::StrCat(
       "unknown split '", split,
       "': ", own.empty() ? "" : absl::StrCat(path, " has ", absl::StrJoin(own, ", "), "; "),

@@ -105,7 +105,9 @@ struct DetectionMetrics {
 
 // Scene names of a split: the dataroot's own split file (<dataroot>/<version>/splits.textproto,
 // a bevel.nuscenes.SceneSplit) when it names the split, else the official split of that name
-// (train, val, test, mini_train, mini_val). Errors name the split file or list the splits known.
+// (train, val, test, mini_train, mini_val), which the version must match as the devkit's
+// load_gt asserts (train and val: *trainval, mini_*: *mini, test: *test). Errors name the
+// split file or list the splits known.
 absl::StatusOr<std::vector<std::string>> EvalSplitScenes(const NuScenes& nusc,
                                                          const std::string& split);
 

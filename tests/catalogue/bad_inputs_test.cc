@@ -687,41 +687,48 @@ void WriteResultsForSamples(const std::string& dir, int drop) {
 // The detection metrics: what the devkit's DetectionEval refuses, refused with a Status.
 std::vector<Case> EvaluationCases() {
   using C = absl::StatusCode;
-  auto eval = [](std::string name, std::string split, std::string eval_config, int drop,
-                 absl::StatusCode code, std::vector<std::string> named) {
+  // The dataroot's own split file: "own" holds its one scene, "elsewhere" none of its scenes.
+  auto prepare = [](const std::string& dir, int drop) {
+    SmallDataroot(dir);
+    ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/", kVersion, "/splits.textproto"),
+                                  "splits { name: 'own' scenes: 'scene-0061' }\n"
+                                  "splits { name: 'elsewhere' scenes: 'scene-9999' }\n"));
+    WriteResultsForSamples(dir, drop);
+  };
+  auto eval = [prepare](std::string name, std::string split, std::string eval_config, int drop,
+                        absl::StatusCode code, std::vector<std::string> named) {
     return Case{
         "detection metrics",
         std::move(name),
         [split, eval_config](const std::string& dir) { return Evaluate(dir, split, eval_config); },
         code,
         std::move(named),
-        [drop](const std::string& dir) {
-          SmallDataroot(dir);
-          WriteResultsForSamples(dir, drop);
-        }};
+        [prepare, drop](const std::string& dir) { prepare(dir, drop); }};
   };
   return {
-      eval("the split's samples, no box at all (AP 0, errors 1)", "mini_train",
-           "detection_cvpr_2019", 0, C::kOk, {}),
-      eval("a results file without one of the split's samples", "mini_train", "detection_cvpr_2019",
-           1, C::kInvalidArgument, {"results.json", "1 missing"}),
-      eval("a split none of whose scenes is in the dataroot", "mini_val", "detection_cvpr_2019", 0,
+      eval("the split's samples, no box at all (AP 0, errors 1)", "own", "detection_cvpr_2019", 0,
+           C::kOk, {}),
+      eval("a results file without one of the split's samples", "own", "detection_cvpr_2019", 1,
+           C::kInvalidArgument, {"results.json", "1 missing"}),
+      eval("a split none of whose scenes is in the dataroot", "elsewhere", "detection_cvpr_2019", 0,
            C::kInvalidArgument, {"none of the split's", kVersion}),
+      eval("an official split of another version (the devkit's assertion)", "val",
+           "detection_cvpr_2019", 0, C::kInvalidArgument,
+           {"'val'", kVersion, "trainval", "splits.textproto"}),
       eval("an unknown split", "holdout", "detection_cvpr_2019", 0, C::kInvalidArgument,
-           {"holdout", "mini_val"}),
-      eval("an unknown eval config", "mini_train", "detection_2077", 0, C::kInvalidArgument,
+           {"holdout", "own", "mini_val"}),
+      eval("an unknown eval config", "own", "detection_2077", 0, C::kInvalidArgument,
            {"detection_2077", "detection_cvpr_2019"}),
       Case{"detection metrics",
            "an annotation with two attributes",
-           [](const std::string& dir) { return Evaluate(dir, "mini_train"); },
+           [](const std::string& dir) { return Evaluate(dir, "own"); },
            C::kInvalidArgument,
            {"sample_annotation.json", "attribute_tokens"},
-           [](const std::string& dir) {
-             SmallDataroot(dir);
+           [prepare](const std::string& dir) {
+             prepare(dir, 0);
              const std::string attribute = FirstToken(dir, "attribute", "token");
              Corrupt(dir, "sample_annotation", "\"attribute_tokens\":[",
                      absl::StrCat("\"attribute_tokens\":[\"", attribute, "\","));
-             WriteResultsForSamples(dir, 0);
            }},
   };
 }

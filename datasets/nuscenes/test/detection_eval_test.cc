@@ -299,8 +299,9 @@ TEST_F(DetectionEvalTest, SummaryJsonHasTheDevkitsLayout) {
 TEST_F(DetectionEvalTest, TheDatarootsSplitFileWinsOverTheOfficialSplit) {
   data_.AddCar({110, 201, 0.8}, {8, 1});
   Load();
-  ASSERT_OK_AND_ASSIGN(std::vector<std::string> official, EvalSplitScenes(*nusc_, "mini_val"));
-  EXPECT_EQ(official.size(), 2u);
+  // The official mini_val needs a mini version, as the devkit asserts.
+  EXPECT_THAT(EvalSplitScenes(*nusc_, "mini_val").status().message(),
+              HasSubstr("not compatible with version v1.0-handmade"));
   ASSERT_OK(WriteFileAtomically(absl::StrCat(TestDir(), "/", kVersion, "/splits.textproto"),
                                 "splits { name: 'mini_val' scenes: 'scene-0061' }\n"));
   ASSERT_OK_AND_ASSIGN(std::vector<std::string> own, EvalSplitScenes(*nusc_, "mini_val"));
