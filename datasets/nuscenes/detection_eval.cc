@@ -220,9 +220,10 @@ absl::Status LoadGroundTruth(const NuScenes& nusc, int32_t sample, const ClassIn
     auto it = classes.index.find(DetectionNameOf(category));
     if (it == classes.index.end()) continue;
     if (ann.attributes.size() > 1) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "sample_annotation.json: record ", ann.token.ToString(), ": field ", "attribute_tokens: ",
-          ann.attributes.size(), " attributes; the devkit's evaluation allows at most one"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(nusc.dataroot(), "/", nusc.version(), "/sample_annotation.json: record ",
+                       ann.token.ToString(), ": field attribute_tokens: ", ann.attributes.size(),
+                       " attributes; the devkit's evaluation allows at most one"));
     }
     EvalBox b;
     b.class_index = it->second;
