@@ -372,10 +372,10 @@ absl::Status Run() {
   grade_options.out_dir = absl::StrCat(run, "/grades");
   grade_options.progress = [&](const std::string& line) { progress(line); };
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(grade_options.out_dir));
-  BEVEL_ASSIGN_OR_RETURN(
-      const std::vector<ex::DevkitComparison> grade_rows,
-      ex::ReplayGrades(*nusc, {"lidar", "camera", ""}, config.transfer().synthetic_detector(),
-                       models[0].checkpoint, test_scenes, grade_options));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> grade_rows,
+                         ex::ReplayGrades(*nusc, {"lidar", "camera", "paper", ""},
+                                          config.transfer().synthetic_detector(),
+                                          models[0].checkpoint, test_scenes, grade_options));
   const std::string grades_md = absl::StrCat(
       "\n## The devkit's detection metrics per detector grade (", test,
       ", no annotation read)\n\nEach grade's tracking file replayed through the online "

@@ -1,5 +1,6 @@
 #include "experiments/paper_grade.h"
 
+#include <cmath>
 #include <map>
 #include <string>
 
@@ -65,7 +66,9 @@ absl::StatusOr<nuscenes::Results> PaperGradeTracks(const nuscenes::NuScenes& nus
         }
         last[ann.instance] = {t_s, b.x, b.y};
         r.name = "car";
-        r.score = 0.5;
+        // Distinct scores that fall with the noisy box's range: with one score for all, the
+        // devkit's TP errors would be those of a single box (its interpolation by confidence).
+        r.score = 1.0 / (1.0 + std::hypot(b.x - ego[0], b.y - ego[1]) / 20.0);
         r.tracking_id = nusc.instances()[ann.instance].token.ToString();
         boxes.push_back(std::move(r));
       }

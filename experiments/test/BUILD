@@ -108,3 +108,21 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "grades_test",
+    size = "medium",
+    srcs = ["grades_test.cc"],
+    deps = [
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:results",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//experiments:devkit_score",
+        "//experiments:grade_replay",
+        "//experiments:paper_grade",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)

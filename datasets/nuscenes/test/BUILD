@@ -114,8 +114,11 @@ cc_binary(
     srcs = ["nuscenes_benchmark.cc"],
     tags = ["benchmark"],
     deps = [
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
+        "//datasets/nuscenes:results",
         "//datasets/nuscenes:sweeps",
         "//datasets/nuscenes:table_writer",
         "//datasets/synthetic:generator",

@@ -1,4 +1,4 @@
-// Loader and multi-sweep speed.
+// Loader, multi-sweep and detection-metrics speed.
 //   bazel run -c opt //datasets/nuscenes/test:nuscenes_benchmark
 // The load case reads trainval-scale tables: those of BEVEL_TRAINVAL_DATAROOT (with
 // BEVEL_TRAINVAL_VERSION, default v1.0-trainval) when set, else the synthetic
@@ -12,8 +12,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "benchmark/benchmark.h"
+#include "datasets/nuscenes/detection_eval.h"
+#include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "datasets/nuscenes/table_writer.h"
 #include "datasets/synthetic/generator.h"
@@ -121,6 +124,70 @@ BENCHMARK(BM_LoadShuffledTrainvalTables)
     ->Iterations(2)
     ->Unit(benchmark::kSecond)
     ->UseRealTime();
+
+// The detection metrics of a val-scale results file: the trainval-tables preset's val split
+// (as many samples as nuScenes' val), every annotation of a detection class detected with a
+// 0.3 m offset per axis and a noisy velocity, and two false positives per sample. Loading is
+// not timed.
+void BM_EvaluateValSplit(benchmark::State& state) {
+  const auto [root, version] = TrainvalTables();
+  auto nusc = NuScenes::Load(root, version);
+  if (!nusc.ok()) {
+    state.SkipWithError(nusc.status().ToString().c_str());
+    return;
+  }
+  auto scenes = EvalSplitScenes(**nusc, "val");
+  auto config = DetectionEvalConfigNamed("detection_cvpr_2019");
+  auto tokens = SampleTokensOfScenes(**nusc, scenes.ok() ? *scenes : std::vector<std::string>{});
+  if (!scenes.ok() || !config.ok() || !tokens.ok()) {
+    state.SkipWithError("no val split");
+    return;
+  }
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> noise(0.0, 0.3);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Results results;
+  results.meta_json =
+      R"({"use_camera":false,"use_lidar":true,"use_radar":false,"use_map":false,"use_external":false})";
+  for (const std::string& token : *tokens) {
+    results.samples.push_back(token);
+    std::vector<ResultBox>& boxes = results.boxes[token];
+    const int32_t sample = (*nusc)->FindSample(Token::FromStringOrDie(token));
+    for (int32_t a : (*nusc)->SampleAnnotations(sample)) {
+      const SampleAnnotation& ann = (*nusc)->sample_annotations()[a];
+      if ((*nusc)->CategoryNameOf(ann) != "vehicle.car") continue;
+      ResultBox b;
+      b.sample_token = token;
+      b.translation = {ann.translation[0] + noise(rng), ann.translation[1] + noise(rng),
+                       ann.translation[2]};
+      b.size_wlh = {ann.size_wlh[0], ann.size_wlh[1], ann.size_wlh[2]};
+      b.rotation = ann.rotation;
+      const Eigen::Vector3d v = BoxVelocity(**nusc, a);
+      b.velocity = {v.allFinite() ? v.x() + noise(rng) : 0, v.allFinite() ? v.y() + noise(rng) : 0};
+      b.name = "car";
+      b.score = uniform(rng);
+      b.attribute_name = "vehicle.moving";
+      boxes.push_back(b);
+    }
+    for (int i = 0; i < 2 && !boxes.empty(); ++i) {
+      ResultBox fp = boxes.front();
+      fp.translation[0] += 20 + 10 * uniform(rng);
+      fp.score = 0.5 * uniform(rng);
+      boxes.push_back(fp);
+    }
+  }
+  for (auto _ : state) {
+    auto metrics = EvaluateDetections(**nusc, results, *scenes, *config);
+    if (!metrics.ok()) {
+      state.SkipWithError(metrics.status().ToString().c_str());
+      return;
+    }
+    benchmark::DoNotOptimize(metrics->nd_score);
+  }
+  state.counters["samples"] = static_cast<double>(results.samples.size());
+  state.counters["boxes"] = static_cast<double>(results.num_boxes());
+}
+BENCHMARK(BM_EvaluateValSplit)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // 10 sweeps of 35 k points each into the keyframe's frame, one core.
 void BM_Accumulate10Sweeps(benchmark::State& state) {
