@@ -366,8 +366,11 @@ Curve Accumulate(const std::vector<SampleBoxes>& samples, int class_index,
   return c;
 }
 
+// Python's round(): halves to even (std::nearbyint in the default rounding mode).
+int PyRound(double v) { return static_cast<int>(std::nearbyint(v)); }
+
 double CalcAp(const Curve& c, double min_recall, double min_precision) {
-  const int first = static_cast<int>(std::lround(100 * min_recall)) + 1;
+  const int first = PyRound(100 * min_recall) + 1;
   std::vector<double> prec;
   for (int k = first; k < kNumRecalls; ++k)
     prec.push_back(std::max(0.0, c.precision[k] - min_precision));
@@ -376,7 +379,7 @@ double CalcAp(const Curve& c, double min_recall, double min_precision) {
 }
 
 double CalcTp(const Curve& c, double min_recall, int metric) {
-  const int first = static_cast<int>(std::lround(100 * min_recall)) + 1;
+  const int first = PyRound(100 * min_recall) + 1;
   const int last = c.MaxRecallIndex();
   if (last < first) return 1.0;
   return NumpyMean(c.errors[metric].data() + first, last - first + 1);
@@ -451,6 +454,7 @@ std::array<double, 3> EgoTranslation(const NuScenes& nusc, int32_t sample) {
 
 void LoadPredictions(const std::vector<ResultBox>& boxes, const ClassIndex& classes,
                      const std::array<double, 3>& ego_m, SampleBoxes* out) {
+  std::vector<int> num_pts;  // -1 where the file gives none, as the devkit reads it
   for (size_t i = 0; i < boxes.size(); ++i) {
     const ResultBox& r = boxes[i];
     auto it = classes.index.find(r.name);
@@ -465,8 +469,9 @@ void LoadPredictions(const std::vector<ResultBox>& boxes, const ClassIndex& clas
     b.attribute = r.attribute_name;  // empty for a tracking box
     b.box_index = static_cast<int>(i);
     out->pred.push_back(b);
+    num_pts.push_back(r.num_pts);
   }
-  FilterBoxes(classes.range_m, {}, ego_m, out->racks, classes.names, &out->pred);
+  FilterBoxes(classes.range_m, num_pts, ego_m, out->racks, classes.names, &out->pred);
 }
 
 void Summarize(const DetectionEvalConfig& config, DetectionMetrics* m) {

@@ -4,8 +4,9 @@
 //  - ground truth: the annotations of the split's samples whose category maps to a detection
 //    class, velocity box_velocity's (x, y), at most one attribute;
 //  - both sides filtered by the class's range (centre distance from the LIDAR_TOP ego pose, in
-//    x and y, strictly below), annotations with no lidar and no radar point removed, bicycles
-//    and motorcycles inside a bicycle rack removed;
+//    x and y, strictly below), annotations with no lidar and no radar point removed (and
+//    predictions whose optional num_pts is 0), bicycles and motorcycles inside a bicycle rack
+//    removed;
 //  - greedy matching by descending score (ties: the later box in file order first), each to
 //    the nearest untaken annotation of its class in its sample (ties: the first annotation),
 //    a match when the 2D centre distance is strictly below the threshold;
@@ -15,8 +16,10 @@
 //    to the maximum recall achieved, 1 when that is below 0.11; NaN for traffic_cone's AOE,
 //    AVE and AAE and barrier's AVE and AAE; a class without annotations has AP 0 and errors 1;
 //  - means over classes ignore NaN; NDS = (5 mAP + sum of max(0, 1 - mTP)) / 10.
-// Sums and means follow numpy's (pairwise) order, so the numbers match the devkit's to the
-// last bits but for the yaw (computed from the quaternion, not its rotation matrix).
+// Sums and means follow numpy's (pairwise) order and indices Python's round(), so the numbers
+// match the devkit's to rounding (the yaw comes from the quaternion, not its rotation matrix).
+// Not here: the devkit's train_detect and train_track splits, its metrics_details.json and
+// plots.
 //
 //   BEVEL_ASSIGN_OR_RETURN(auto config, DetectionEvalConfigNamed("detection_cvpr_2019"));
 //   BEVEL_ASSIGN_OR_RETURN(auto scenes, EvalSplitScenes(nusc, "val"));

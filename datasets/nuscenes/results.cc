@@ -688,6 +688,16 @@ absl::StatusOr<Results> ReadResults(const std::string& path, std::vector<std::st
         BEVEL_RETURN_IF_ERROR(read.Number("detection_score", &b.score));
         BEVEL_RETURN_IF_ERROR(read.String("attribute_name", &b.attribute_name));
       }
+      if (read.Has("num_pts")) {
+        double num_pts = 0;
+        BEVEL_RETURN_IF_ERROR(read.Number("num_pts", &num_pts));
+        if (!(std::abs(num_pts) < 2147483647.0)) {
+          return absl::InvalidArgumentError(absl::StrCat(path, ": results[\"", sample, "\"][",
+                                                         index, "]: num_pts ", num_pts,
+                                                         " is not an int"));
+        }
+        b.num_pts = static_cast<int>(std::trunc(num_pts));  // Python's int()
+      }
       boxes.push_back(std::move(b));
       ++index;
     }
@@ -848,6 +858,7 @@ absl::StatusOr<std::string> ResultsToJson(const Results& results) {
         box["detection_score"] = b.score;
       }
       box["attribute_name"] = b.attribute_name;
+      if (b.num_pts != -1) box["num_pts"] = b.num_pts;
       // Checked box by box so that the error names the sample and the box, as ReadResults'.
       const std::string bad = FirstNonFinite(box);
       if (!bad.empty()) {

@@ -39,6 +39,9 @@ struct ResultBox {
   double score = 0;                     // detection_score or tracking_score
   std::string attribute_name;
   std::string tracking_id;  // tracking files only
+  // The optional num_pts a box may carry (DetectionBox and TrackingBox read it); -1 when absent.
+  // The devkit's evaluation drops boxes with 0, predictions included.
+  int num_pts = -1;
 };
 
 struct Results {

@@ -311,3 +311,34 @@ TEST_F(DetectionEvalTest, TheDatarootsSplitFileWinsOverTheOfficialSplit) {
 
 }  // namespace
 }  // namespace bevel::nuscenes
+
+namespace bevel::nuscenes {
+namespace {
+
+TEST_F(DetectionEvalTest, PredictionsWithZeroPointsAreDroppedAsTheDevkitDoes) {
+  data_.AddCar({110, 201, 0.8}, {8, 1});
+  Load();
+  // num_pts 0 drops a prediction (filter_eval_boxes); a given positive count keeps it.
+  const DetectionMetrics m = Eval(Perfect([](int32_t a, ResultBox* b) {
+    b->num_pts = a % 2 == 0 ? 0 : 12;
+    return true;
+  }));
+  int zero = 0;
+  for (size_t a = 0; a < nusc_->sample_annotations().size(); ++a) zero += a % 2 == 0;
+  EXPECT_EQ(Car(m).num_gt, 6);
+  EXPECT_EQ(Car(m).num_predictions, 6 - zero);
+  // The field survives a write and a read.
+  Results r = Perfect([](int32_t, ResultBox* b) {
+    b->num_pts = 0;
+    return true;
+  });
+  const std::string path = absl::StrCat(TestDir(), "/num_pts.json");
+  ASSERT_OK(WriteResults(path, r));
+  ASSERT_OK_AND_ASSIGN(const Results back, ReadResults(path));
+  EXPECT_EQ(back.boxes.at(back.samples[0])[0].num_pts, 0);
+  const DetectionMetrics none = Eval(back);
+  EXPECT_EQ(Car(none).num_predictions, 0);
+}
+
+}  // namespace
+}  // namespace bevel::nuscenes
