@@ -113,6 +113,7 @@ cc_binary(
         "//third_party:absl",
         "//tools/base:cli",
         "//tools/base:file",
+        "//tools/base:plot",
         "//tools/base:status_macros",
     ],
 )

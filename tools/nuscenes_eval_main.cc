@@ -1,22 +1,27 @@
 // The nuScenes detection metrics of a detection or tracking results file, as the devkit's
 // DetectionEval computes them (datasets/nuscenes/detection_eval.h): AP, ATE, ASE, AOE, AVE, AAE
 // per class, their means and NDS. Writes DIR/metrics_summary.json (the devkit's keys and
-// layout), DIR/metrics_table.md and DIR/config.txt (what made them), all or nothing.
+// layout), DIR/metrics_table.md, DIR/<class>_curves.png (precision-recall and TP-error curves, as
+// the devkit plots them) and DIR/config.txt (what made them), all or nothing.
 //   bazel run //tools:nuscenes_eval -- --results=FILE --dataroot=D --version=V --split=NAME
 //       --out=DIR [--eval_config=detection_cvpr_2019]
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <string>
 #include <vector>
 
 #include "absl/flags/flag.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
+#include "tools/base/plot.h"
 #include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, results, "", "Detection or tracking results file (required).");
@@ -37,6 +42,54 @@ namespace {
 namespace nu = bevel::nuscenes;
 
 constexpr const char* kOutputs[] = {"metrics_summary.json", "metrics_table.md", "config.txt"};
+constexpr char kCurvesSuffix[] = "_curves.png";
+
+// The devkit's class plots, one PNG per class with annotations: precision against recall at
+// each threshold, and the five TP errors against recall at the TP threshold.
+absl::Status WriteCurves(const nu::DetectionMetrics& metrics, const nu::DetectionEvalConfig& config,
+                         const std::string& dir) {
+  for (const nu::ClassDetectionMetrics& c : metrics.classes) {
+    if (c.num_gt == 0) continue;
+    bevel::Figure fig(1300, 520, 2, 1);
+    fig.title =
+        absl::StrCat(c.name, ": ", c.num_gt, " annotations, ", c.num_predictions, " predictions");
+    bevel::Panel& pr = fig.panel(0);
+    pr.title = "precision - recall";
+    pr.x_label = "recall";
+    pr.y_label = "precision";
+    pr.x_min = pr.y_min = 0;
+    pr.x_max = pr.y_max = 1;
+    std::vector<double> recall(101);
+    for (int k = 0; k < 101; ++k) recall[k] = k / 100.0;
+    for (size_t t = 0; t < config.dist_ths_m.size(); ++t) {
+      bevel::Series series;
+      series.name = absl::StrFormat("%.1f m: AP %.3f", config.dist_ths_m[t], c.ap[t]);
+      series.x = recall;
+      series.y = c.precision_curves[t];
+      pr.series.push_back(std::move(series));
+    }
+    bevel::Panel& tp = fig.panel(1);
+    tp.title = absl::StrFormat("TP errors at %.1f m", config.dist_th_tp_m);
+    tp.x_label = "recall";
+    tp.y_label = "error (m, 1-IoU, rad, m/s, 1-acc)";
+    tp.x_min = 0;
+    tp.x_max = 1;
+    tp.y_min = 0;
+    const int first = static_cast<int>(std::nearbyint(100 * config.min_recall)) + 1;
+    for (int m = 0; m < nu::kNumTpMetrics; ++m) {
+      if (std::isnan(c.tp_errors[m]) || c.max_recall_index < first) continue;
+      bevel::Series series;
+      series.name = absl::StrFormat("%s %.3f", nu::kTpMetricShortNames[m], c.tp_errors[m]);
+      for (int k = first; k <= c.max_recall_index; ++k) {
+        series.x.push_back(recall[k]);
+        series.y.push_back(c.tp_error_curves[m][k]);
+      }
+      tp.series.push_back(std::move(series));
+    }
+    BEVEL_RETURN_IF_ERROR(fig.WritePng(absl::StrCat(dir, "/", c.name, kCurvesSuffix)));
+  }
+  return absl::OkStatus();
+}
 
 // The directory is replaced whole: refuse one that holds anything this tool did not write.
 absl::Status CheckReplaceable(const std::string& dir) {
@@ -51,7 +104,7 @@ absl::Status CheckReplaceable(const std::string& dir) {
         absl::StrCat("--out=", dir, " cannot be listed: ", error.message()));
   }
   for (const std::string& name : names) {
-    bool ours = false;
+    bool ours = absl::EndsWith(name, kCurvesSuffix);
     for (const char* o : kOutputs) ours = ours || name == o;
     if (!ours) {
       return absl::FailedPreconditionError(
@@ -121,9 +174,11 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/metrics_summary.json", summary));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/metrics_table.md", table));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/config.txt", provenance));
+  BEVEL_RETURN_IF_ERROR(WriteCurves(metrics, config, staged));
   BEVEL_RETURN_IF_ERROR(bevel::ReplaceDirectory(staged, out));
-  std::printf("%s\nwrote %s/metrics_summary.json, metrics_table.md, config.txt\n", table.c_str(),
-              out.c_str());
+  std::printf(
+      "%s\nwrote %s/metrics_summary.json, metrics_table.md, <class>_curves.png, config.txt\n",
+      table.c_str(), out.c_str());
   return absl::OkStatus();
 }
 

@@ -656,6 +656,7 @@ absl::StatusOr<DetectionMetrics> EvaluateDetections(const NuScenes& nusc, const 
       Curve curve =
           Accumulate(ordered, static_cast<int>(ci), c.name, th, tp_threshold ? &matches : nullptr);
       c.ap.push_back(CalcAp(curve, config.min_recall, config.min_precision));
+      c.precision_curves.push_back(curve.precision);
       if (tp_threshold) {
         tp_curve = std::move(curve);
         c.matches = std::move(matches);
@@ -665,6 +666,8 @@ absl::StatusOr<DetectionMetrics> EvaluateDetections(const NuScenes& nusc, const 
       tp_curve = Accumulate(ordered, static_cast<int>(ci), c.name, config.dist_th_tp_m, &c.matches);
     }
     c.mean_ap = NumpyMean(c.ap.data(), static_cast<int64_t>(c.ap.size()));
+    c.tp_error_curves = tp_curve.errors;
+    c.max_recall_index = tp_curve.MaxRecallIndex();
     for (int t = 0; t < kNumTpMetrics; ++t) {
       c.tp_errors[t] = HasTpMetric(c.name, t) ? CalcTp(tp_curve, config.min_recall, t) : kNan;
     }

@@ -92,6 +92,12 @@ struct ClassDetectionMetrics {
   std::array<double, kNumTpMetrics> tp_errors{};  // NaN where the devkit computes none
   // The true positives at dist_th_tp_m, in matching order.
   std::vector<DetectionMatch> matches;
+  // The devkit's DetectionMetricData, for plots: precision at recall 0, 0.01, ..., 1 per
+  // threshold, and each TP error at those recalls at dist_th_tp_m, meaningful from recall
+  // min_recall + 0.01 to recall max_recall_index / 100.
+  std::vector<std::vector<double>> precision_curves;
+  std::array<std::vector<double>, kNumTpMetrics> tp_error_curves;
+  int max_recall_index = 0;
 };
 
 struct DetectionMetrics {

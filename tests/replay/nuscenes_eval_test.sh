@@ -24,7 +24,7 @@ grep -q "not in the split\|missing\|is not" "$tmp/err.txt" || { cat "$tmp/err.tx
 
 "$nuscenes_eval" --results="$tmp/det.json" --dataroot="$tmp/data" --version=$v --split="$split" \
   --only_split_samples --out="$tmp/eval" | tee "$tmp/det.txt"
-for f in metrics_summary.json metrics_table.md config.txt; do
+for f in metrics_summary.json metrics_table.md config.txt car_curves.png; do
   [ -f "$tmp/eval/$f" ] || fail "no $f"
 done
 for key in label_aps mean_dist_aps mean_ap label_tp_errors tp_errors tp_scores nd_score eval_time cfg meta; do
