@@ -1,5 +1,7 @@
 #include "experiments/grade_replay.h"
 
+#include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -46,50 +48,95 @@ absl::StatusOr<nuscenes::Results> GradeTracks(const nuscenes::NuScenes& nusc,
   return synthetic::SyntheticTracks(nusc, config);
 }
 
+absl::StatusOr<GradeRun> ReplayGrade(const nuscenes::NuScenes& nusc, const std::string& grade,
+                                     const synthetic::SyntheticDetectorConfig& detector,
+                                     const std::string& checkpoint_path,
+                                     const std::vector<std::string>& scenes,
+                                     const GradeReplayOptions& options) {
+  GradeRun run;
+  BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results all, GradeTracks(nusc, grade, detector));
+  BEVEL_ASSIGN_OR_RETURN(run.tracks, nuscenes::ResultsOfScenes(nusc, all, scenes));
+  ReplayOptions replay;
+  replay.refiner.num_threads = options.num_threads;
+  replay.scenes.insert(scenes.begin(), scenes.end());
+  ReplaySummary summary;
+  BEVEL_ASSIGN_OR_RETURN(run.refined, RefineTracking(nusc, run.tracks, checkpoint_path, replay,
+                                                     &summary, &run.outcomes));
+  BEVEL_ASSIGN_OR_RETURN(run.row, CompareWithDevkit(nusc, run.tracks, run.refined, &run.outcomes,
+                                                    scenes, "car", options.bootstrap));
+  run.row.label = GradeLabel(grade);
+  if (!options.out_dir.empty()) {
+    const std::string name = grade.empty() ? "default" : grade;
+    const std::string& dir = options.out_dir;
+    BEVEL_RETURN_IF_ERROR(
+        nuscenes::WriteResults(absl::StrCat(dir, "/tracks_", name, ".json"), run.tracks));
+    BEVEL_RETURN_IF_ERROR(
+        nuscenes::WriteResults(absl::StrCat(dir, "/refined_tracks_", name, ".json"), run.refined));
+    BEVEL_RETURN_IF_ERROR(WriteSummary(run.row.before, run.tracks,
+                                       absl::StrCat(dir, "/metrics_", name, "_before.json")));
+    BEVEL_RETURN_IF_ERROR(WriteSummary(run.row.after, run.refined,
+                                       absl::StrCat(dir, "/metrics_", name, "_after.json")));
+  }
+  if (options.progress) {
+    const nuscenes::ClassDetectionMetrics* b = run.row.before.Find("car");
+    const nuscenes::ClassDetectionMetrics* a = run.row.after.Find("car");
+    options.progress(absl::StrFormat(
+        "%s: car AVE %.3f -> %.3f m/s, %.1f %% of %d car boxes refined", run.row.label,
+        b->tp_errors[nuscenes::kVelErr], a->tp_errors[nuscenes::kVelErr],
+        100 * run.row.RefinedShare(), run.row.class_boxes));
+  }
+  return run;
+}
+
 absl::StatusOr<std::vector<DevkitComparison>> ReplayGrades(
     const nuscenes::NuScenes& nusc, const std::vector<std::string>& grades,
     const synthetic::SyntheticDetectorConfig& detector, const std::string& checkpoint_path,
     const std::vector<std::string>& scenes, const GradeReplayOptions& options) {
   std::vector<DevkitComparison> rows;
   for (const std::string& grade : grades) {
-    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results all, GradeTracks(nusc, grade, detector));
-    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results tracks,
-                           nuscenes::ResultsOfScenes(nusc, all, scenes));
-    ReplayOptions replay;
-    replay.refiner.num_threads = options.num_threads;
-    replay.scenes.insert(scenes.begin(), scenes.end());
-    ReplaySummary summary;
-    std::map<std::string, std::vector<std::string>> outcomes;
-    BEVEL_ASSIGN_OR_RETURN(
-        const nuscenes::Results refined,
-        RefineTracking(nusc, tracks, checkpoint_path, replay, &summary, &outcomes));
-    BEVEL_ASSIGN_OR_RETURN(
-        DevkitComparison row,
-        CompareWithDevkit(nusc, tracks, refined, &outcomes, scenes, "car", options.bootstrap));
-    row.label = GradeLabel(grade);
-    if (!options.out_dir.empty()) {
-      const std::string name = grade.empty() ? "default" : grade;
-      const std::string& dir = options.out_dir;
-      BEVEL_RETURN_IF_ERROR(
-          nuscenes::WriteResults(absl::StrCat(dir, "/tracks_", name, ".json"), tracks));
-      BEVEL_RETURN_IF_ERROR(
-          nuscenes::WriteResults(absl::StrCat(dir, "/refined_tracks_", name, ".json"), refined));
-      BEVEL_RETURN_IF_ERROR(
-          WriteSummary(row.before, tracks, absl::StrCat(dir, "/metrics_", name, "_before.json")));
-      BEVEL_RETURN_IF_ERROR(
-          WriteSummary(row.after, refined, absl::StrCat(dir, "/metrics_", name, "_after.json")));
-    }
-    if (options.progress) {
-      const nuscenes::ClassDetectionMetrics* b = row.before.Find("car");
-      const nuscenes::ClassDetectionMetrics* a = row.after.Find("car");
-      options.progress(absl::StrFormat(
-          "%s: car AVE %.3f -> %.3f m/s, %.1f %% of %d car boxes refined", row.label,
-          b->tp_errors[nuscenes::kVelErr], a->tp_errors[nuscenes::kVelErr],
-          100 * row.RefinedShare(), row.class_boxes));
-    }
-    rows.push_back(std::move(row));
+    BEVEL_ASSIGN_OR_RETURN(GradeRun run,
+                           ReplayGrade(nusc, grade, detector, checkpoint_path, scenes, options));
+    rows.push_back(std::move(run.row));
   }
   return rows;
+}
+
+nuscenes::Results BlendWithTracker(const GradeRun& run, double tracker_weight) {
+  nuscenes::Results out = run.refined;
+  for (const std::string& token : out.samples) {
+    auto outcomes = run.outcomes.find(token);
+    if (outcomes == run.outcomes.end()) continue;
+    std::vector<nuscenes::ResultBox>& boxes = out.boxes[token];
+    const std::vector<nuscenes::ResultBox>& own = run.tracks.boxes.at(token);
+    for (size_t b = 0; b < boxes.size() && b < outcomes->second.size(); ++b) {
+      if (outcomes->second[b] != "refined") continue;
+      if (!std::isfinite(own[b].velocity[0]) || !std::isfinite(own[b].velocity[1])) continue;
+      for (int k = 0; k < 2; ++k) {
+        boxes[b].velocity[k] =
+            (1 - tracker_weight) * boxes[b].velocity[k] + tracker_weight * own[b].velocity[k];
+      }
+    }
+  }
+  return out;
+}
+
+absl::StatusOr<double> TuneTrackerWeight(const nuscenes::NuScenes& nusc, const GradeRun& run,
+                                         const std::vector<std::string>& scenes) {
+  BEVEL_ASSIGN_OR_RETURN(const nuscenes::DetectionEvalConfig config,
+                         nuscenes::DetectionEvalConfigNamed("detection_cvpr_2019"));
+  double best_weight = 0, best_ave = std::numeric_limits<double>::infinity();
+  for (int step = 0; step <= 20; ++step) {
+    const double w = step / 20.0;
+    BEVEL_ASSIGN_OR_RETURN(
+        const nuscenes::DetectionMetrics m,
+        nuscenes::EvaluateDetections(nusc, BlendWithTracker(run, w), scenes, config));
+    const double ave = m.Find("car")->tp_errors[nuscenes::kVelErr];
+    if (ave < best_ave) {
+      best_ave = ave;
+      best_weight = w;
+    }
+  }
+  return best_weight;
 }
 
 }  // namespace bevel::experiments

@@ -9,11 +9,13 @@
 #define BEVEL_EXPERIMENTS_GRADE_REPLAY_H_
 
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic.pb.h"
 #include "estimation/bootstrap.h"
 #include "experiments/devkit_score.h"
@@ -36,6 +38,29 @@ struct GradeReplayOptions {
 absl::StatusOr<nuscenes::Results> GradeTracks(const nuscenes::NuScenes& nusc,
                                               const std::string& grade,
                                               const synthetic::SyntheticDetectorConfig& detector);
+
+// One grade's replay: its tracking file on the scenes, the refiner's output, each box's
+// refiner::OutcomeName, and the devkit comparison of the two.
+struct GradeRun {
+  nuscenes::Results tracks, refined;
+  std::map<std::string, std::vector<std::string>> outcomes;
+  DevkitComparison row;
+};
+absl::StatusOr<GradeRun> ReplayGrade(const nuscenes::NuScenes& nusc, const std::string& grade,
+                                     const synthetic::SyntheticDetectorConfig& detector,
+                                     const std::string& checkpoint_path,
+                                     const std::vector<std::string>& scenes,
+                                     const GradeReplayOptions& options);
+
+// The refined file with every refined box's velocity blended with the tracker's own:
+// (1 - tracker_weight) * model + tracker_weight * tracker, where the tracker gives a finite
+// one. A fixed weight, chosen on other scenes: no annotation enters.
+nuscenes::Results BlendWithTracker(const GradeRun& run, double tracker_weight);
+
+// The weight in {0, 0.05, ..., 1} with the lowest devkit car AVE of BlendWithTracker on
+// `scenes` (the tuning split; reads its annotations, as any tuning on val does).
+absl::StatusOr<double> TuneTrackerWeight(const nuscenes::NuScenes& nusc, const GradeRun& run,
+                                         const std::vector<std::string>& scenes);
 
 // For each grade: GradeTracks restricted to `scenes`, replayed through the refiner of
 // `checkpoint_path` (cars only), then CompareWithDevkit on `scenes` for "car". The row's label

@@ -143,5 +143,43 @@ TEST_F(GradesTest, ComparisonPairsTheSameMatchesAndCountsTheRefinedShare) {
                                        ::testing::HasSubstr("match differently")));
 }
 
+TEST_F(GradesTest, BlendWithTrackerMixesOnlyRefinedBoxes) {
+  GradeRun run;
+  ASSERT_OK_AND_ASSIGN(run.tracks,
+                       GradeTracks(*nusc_, "paper", synthetic::SyntheticDetectorConfig()));
+  run.refined = run.tracks;
+  for (const std::string& token : run.refined.samples) {
+    std::vector<nuscenes::ResultBox>& list = run.refined.boxes[token];
+    for (size_t b = 0; b < list.size(); ++b) {
+      list[b].velocity = {list[b].velocity[0] + 2.0, list[b].velocity[1] - 4.0};
+      run.outcomes[token].push_back(b % 2 == 0 ? "refined" : "short_history");
+    }
+  }
+  const nuscenes::Results half = BlendWithTracker(run, 0.25);
+  const nuscenes::Results model = BlendWithTracker(run, 0.0);
+  const nuscenes::Results own = BlendWithTracker(run, 1.0);
+  int checked = 0;
+  for (const std::string& token : run.tracks.samples) {
+    const auto& t = run.tracks.boxes.at(token);
+    for (size_t b = 0; b < t.size(); ++b) {
+      const auto& r = run.refined.boxes.at(token)[b];
+      EXPECT_EQ(model.boxes.at(token)[b].velocity, r.velocity);
+      if (b % 2 == 0) {
+        EXPECT_NEAR(half.boxes.at(token)[b].velocity[0], t[b].velocity[0] + 1.5, 1e-9);
+        EXPECT_NEAR(half.boxes.at(token)[b].velocity[1], t[b].velocity[1] - 3.0, 1e-9);
+        EXPECT_NEAR(own.boxes.at(token)[b].velocity[0], t[b].velocity[0], 1e-9);
+        ++checked;
+      } else {
+        EXPECT_EQ(half.boxes.at(token)[b].velocity, r.velocity);  // not refined: as it was
+      }
+    }
+  }
+  EXPECT_GT(checked, 20);
+  // Tuned on these scenes, the weight leans to the tracker (the "model" is off by (2, -4) m/s).
+  ASSERT_OK_AND_ASSIGN(const double w, TuneTrackerWeight(*nusc_, run, AllScenes()));
+  EXPECT_GE(w, 0.5);
+  EXPECT_LE(w, 1.0);
+}
+
 }  // namespace
 }  // namespace bevel::experiments
