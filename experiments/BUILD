@@ -402,9 +402,7 @@ cc_binary(
     name = "grades",
     srcs = ["grades_main.cc"],
     deps = [
-        ":devkit_score",
         ":grade_replay",
-        "//datasets/nuscenes:results",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:nuscenes",
         "//third_party:absl",

@@ -371,6 +371,10 @@ absl::Status Run() {
   grade_options.bootstrap = {config.bootstrap_resamples(), 0.95, config.seed()};
   grade_options.out_dir = absl::StrCat(run, "/grades");
   grade_options.progress = [&](const std::string& line) { progress(line); };
+  // The blend with the tracker's own velocity is tuned on the validation scenes.
+  BEVEL_ASSIGN_OR_RETURN(grade_options.tune_scenes,
+                         bevel::nuscenes::EvalSplitScenes(*nusc, config.eval_split()));
+  grade_options.tune_label = config.eval_split();
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(grade_options.out_dir));
   BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> grade_rows,
                          ex::ReplayGrades(*nusc, {"lidar", "camera", "paper", ""},
@@ -381,8 +385,9 @@ absl::Status Run() {
       ", no annotation read)\n\nEach grade's tracking file replayed through the online "
       "refiner with the model of seed ",
       seeds[0],
-      " (its FD prior), scored before and after as the devkit scores it; grades/ "
-      "holds the files and their metrics_summary.json.\n\n",
+      " (its FD prior), scored before and after as the devkit scores it, and the refined "
+      "velocity blended with the tracker's own with a weight tuned on ",
+      config.eval_split(), "; grades/ holds the files and their metrics_summary.json.\n\n",
       ex::DevkitComparisonMarkdown(grade_rows));
   bevel::Json grades_json = bevel::Json::array();
   for (const ex::DevkitComparison& row : grade_rows) grades_json.push_back(row.ToJson());

@@ -96,7 +96,31 @@ absl::StatusOr<std::vector<DevkitComparison>> ReplayGrades(
   for (const std::string& grade : grades) {
     BEVEL_ASSIGN_OR_RETURN(GradeRun run,
                            ReplayGrade(nusc, grade, detector, checkpoint_path, scenes, options));
-    rows.push_back(std::move(run.row));
+    rows.push_back(run.row);
+    if (options.tune_scenes.empty()) continue;
+    GradeReplayOptions tune_options = options;
+    tune_options.out_dir.clear();
+    BEVEL_ASSIGN_OR_RETURN(
+        const GradeRun tune_run,
+        ReplayGrade(nusc, grade, detector, checkpoint_path, options.tune_scenes, tune_options));
+    BEVEL_ASSIGN_OR_RETURN(const double w, TuneTrackerWeight(nusc, tune_run, options.tune_scenes));
+    const nuscenes::Results blended = BlendWithTracker(run, w);
+    BEVEL_ASSIGN_OR_RETURN(DevkitComparison row,
+                           CompareWithDevkit(nusc, run.tracks, blended, &run.outcomes, scenes,
+                                             "car", options.bootstrap));
+    row.label = absl::StrCat(run.row.label, ", blended with the tracker's (weight ", w,
+                             ", tuned on ", options.tune_label, ")");
+    if (options.progress) {
+      options.progress(absl::StrFormat("%s: car AVE %.3f m/s", row.label,
+                                       row.after.Find("car")->tp_errors[nuscenes::kVelErr]));
+    }
+    if (!options.out_dir.empty()) {
+      BEVEL_RETURN_IF_ERROR(
+          nuscenes::WriteResults(absl::StrCat(options.out_dir, "/blended_tracks_",
+                                              grade.empty() ? "default" : grade, ".json"),
+                                 blended));
+    }
+    rows.push_back(std::move(row));
   }
   return rows;
 }

@@ -30,6 +30,10 @@ struct GradeReplayOptions {
   std::string out_dir;
   // A line per grade replayed (optional).
   std::function<void(const std::string& line)> progress;
+  // When set, ReplayGrades adds per grade a row for BlendWithTracker with its weight tuned on
+  // these scenes (TuneTrackerWeight), named `tune_label` (e.g. "val") in the row.
+  std::vector<std::string> tune_scenes;
+  std::string tune_label;
 };
 
 // A grade's tracking file over the whole dataroot: "paper" (experiments/paper_grade.h, seeded
@@ -64,7 +68,8 @@ absl::StatusOr<double> TuneTrackerWeight(const nuscenes::NuScenes& nusc, const G
 
 // For each grade: GradeTracks restricted to `scenes`, replayed through the refiner of
 // `checkpoint_path` (cars only), then CompareWithDevkit on `scenes` for "car". The row's label
-// names the grade ("" is the detector as configured).
+// names the grade ("" is the detector as configured). With options.tune_scenes, each grade's
+// row is followed by its blended row.
 absl::StatusOr<std::vector<DevkitComparison>> ReplayGrades(
     const nuscenes::NuScenes& nusc, const std::vector<std::string>& grades,
     const synthetic::SyntheticDetectorConfig& detector, const std::string& checkpoint_path,

@@ -15,8 +15,6 @@
 #include "absl/strings/str_split.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/nuscenes.h"
-#include "datasets/nuscenes/results.h"
-#include "experiments/devkit_score.h"
 #include "experiments/grade_replay.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
@@ -66,36 +64,13 @@ absl::Status Run() {
   options.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
   bevel::synthetic::SyntheticDetectorConfig detector;
   detector.set_seed(absl::GetFlag(FLAGS_seed));
-  std::vector<std::string> tune_scenes;
   if (!absl::GetFlag(FLAGS_tune_split).empty()) {
-    BEVEL_ASSIGN_OR_RETURN(
-        tune_scenes, bevel::nuscenes::EvalSplitScenes(*nusc, absl::GetFlag(FLAGS_tune_split)));
+    BEVEL_ASSIGN_OR_RETURN(options.tune_scenes, bevel::nuscenes::EvalSplitScenes(
+                                                    *nusc, absl::GetFlag(FLAGS_tune_split)));
+    options.tune_label = absl::GetFlag(FLAGS_tune_split);
   }
-  std::vector<ex::DevkitComparison> rows;
-  for (const std::string& grade : grades) {
-    BEVEL_ASSIGN_OR_RETURN(ex::GradeRun run,
-                           ex::ReplayGrade(*nusc, grade, detector, checkpoint, scenes, options));
-    rows.push_back(run.row);
-    if (tune_scenes.empty()) continue;
-    ex::GradeReplayOptions tune_options = options;
-    tune_options.out_dir.clear();
-    BEVEL_ASSIGN_OR_RETURN(
-        const ex::GradeRun tune_run,
-        ex::ReplayGrade(*nusc, grade, detector, checkpoint, tune_scenes, tune_options));
-    BEVEL_ASSIGN_OR_RETURN(const double w, ex::TuneTrackerWeight(*nusc, tune_run, tune_scenes));
-    const bevel::nuscenes::Results blended = ex::BlendWithTracker(run, w);
-    BEVEL_ASSIGN_OR_RETURN(ex::DevkitComparison row,
-                           ex::CompareWithDevkit(*nusc, run.tracks, blended, &run.outcomes, scenes,
-                                                 "car", options.bootstrap));
-    row.label = absl::StrCat(run.row.label, ", blended with the tracker's (weight ", w,
-                             " tuned on ", absl::GetFlag(FLAGS_tune_split), ")");
-    options.progress(absl::StrCat(row.label, ": car AVE ",
-                                  row.after.Find("car")->tp_errors[bevel::nuscenes::kVelErr]));
-    BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(
-        absl::StrCat(staged, "/blended_tracks_", grade.empty() ? "default" : grade, ".json"),
-        blended));
-    rows.push_back(std::move(row));
-  }
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> rows,
+                         ex::ReplayGrades(*nusc, grades, detector, checkpoint, scenes, options));
   const std::string md =
       absl::StrCat("# Detector grades through the online refiner\n\n`", checkpoint, "` on ",
                    absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (",
