@@ -49,10 +49,8 @@ absl::Status WriteMetrics(const ex::DevkitComparison& row, const nu::Results& be
                          nu::DetectionEvalConfigNamed("detection_cvpr_2019"));
   for (const auto& [metrics, results, name] : {std::tuple(&row.before, &before, before_name),
                                                std::tuple(&row.after, &after, after_name)}) {
-    BEVEL_ASSIGN_OR_RETURN(const std::string text,
-                           nu::MetricsSummaryJson(*metrics, eval, results->meta_json));
-    BEVEL_RETURN_IF_ERROR(
-        bevel::WriteFileAtomically(absl::StrCat(dir, "/metrics_", name, ".json"), text));
+    BEVEL_RETURN_IF_ERROR(nu::WriteMetricsSummary(absl::StrCat(dir, "/metrics_", name, ".json"),
+                                                  *metrics, eval, results->meta_json));
   }
   return absl::OkStatus();
 }

@@ -12,7 +12,6 @@
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/paper_grade.h"
 #include "experiments/track_replay.h"
-#include "tools/base/file.h"
 #include "tools/base/status_macros.h"
 
 namespace bevel::experiments {
@@ -20,15 +19,6 @@ namespace {
 
 std::string GradeLabel(const std::string& grade) {
   return grade.empty() ? "default detector" : absl::StrCat(grade, " grade");
-}
-
-absl::Status WriteSummary(const nuscenes::DetectionMetrics& m, const nuscenes::Results& results,
-                          const std::string& path) {
-  BEVEL_ASSIGN_OR_RETURN(const nuscenes::DetectionEvalConfig config,
-                         nuscenes::DetectionEvalConfigNamed("detection_cvpr_2019"));
-  BEVEL_ASSIGN_OR_RETURN(const std::string text,
-                         nuscenes::MetricsSummaryJson(m, config, results.meta_json));
-  return WriteFileAtomically(path, text);
 }
 
 }  // namespace
@@ -49,13 +39,12 @@ absl::StatusOr<nuscenes::Results> GradeTracks(const nuscenes::NuScenes& nusc,
 }
 
 absl::StatusOr<GradeRun> ReplayGrade(const nuscenes::NuScenes& nusc, const std::string& grade,
-                                     const synthetic::SyntheticDetectorConfig& detector,
+                                     const nuscenes::Results& all_tracks,
                                      const std::string& checkpoint_path,
                                      const std::vector<std::string>& scenes,
                                      const GradeReplayOptions& options) {
   GradeRun run;
-  BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results all, GradeTracks(nusc, grade, detector));
-  BEVEL_ASSIGN_OR_RETURN(run.tracks, nuscenes::ResultsOfScenes(nusc, all, scenes));
+  BEVEL_ASSIGN_OR_RETURN(run.tracks, nuscenes::ResultsOfScenes(nusc, all_tracks, scenes));
   ReplayOptions replay;
   replay.refiner.num_threads = options.num_threads;
   replay.scenes.insert(scenes.begin(), scenes.end());
@@ -72,10 +61,14 @@ absl::StatusOr<GradeRun> ReplayGrade(const nuscenes::NuScenes& nusc, const std::
         nuscenes::WriteResults(absl::StrCat(dir, "/tracks_", name, ".json"), run.tracks));
     BEVEL_RETURN_IF_ERROR(
         nuscenes::WriteResults(absl::StrCat(dir, "/refined_tracks_", name, ".json"), run.refined));
-    BEVEL_RETURN_IF_ERROR(WriteSummary(run.row.before, run.tracks,
-                                       absl::StrCat(dir, "/metrics_", name, "_before.json")));
-    BEVEL_RETURN_IF_ERROR(WriteSummary(run.row.after, run.refined,
-                                       absl::StrCat(dir, "/metrics_", name, "_after.json")));
+    BEVEL_ASSIGN_OR_RETURN(const nuscenes::DetectionEvalConfig eval,
+                           nuscenes::DetectionEvalConfigNamed("detection_cvpr_2019"));
+    BEVEL_RETURN_IF_ERROR(
+        nuscenes::WriteMetricsSummary(absl::StrCat(dir, "/metrics_", name, "_before.json"),
+                                      run.row.before, eval, run.tracks.meta_json));
+    BEVEL_RETURN_IF_ERROR(
+        nuscenes::WriteMetricsSummary(absl::StrCat(dir, "/metrics_", name, "_after.json"),
+                                      run.row.after, eval, run.refined.meta_json));
   }
   if (options.progress) {
     const nuscenes::ClassDetectionMetrics* b = run.row.before.Find("car");
@@ -94,15 +87,17 @@ absl::StatusOr<std::vector<DevkitComparison>> ReplayGrades(
     const std::vector<std::string>& scenes, const GradeReplayOptions& options) {
   std::vector<DevkitComparison> rows;
   for (const std::string& grade : grades) {
+    // Made once, for the scored scenes and the tuning ones.
+    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results all_tracks, GradeTracks(nusc, grade, detector));
     BEVEL_ASSIGN_OR_RETURN(GradeRun run,
-                           ReplayGrade(nusc, grade, detector, checkpoint_path, scenes, options));
+                           ReplayGrade(nusc, grade, all_tracks, checkpoint_path, scenes, options));
     rows.push_back(run.row);
     if (options.tune_scenes.empty()) continue;
     GradeReplayOptions tune_options = options;
     tune_options.out_dir.clear();
     BEVEL_ASSIGN_OR_RETURN(
         const GradeRun tune_run,
-        ReplayGrade(nusc, grade, detector, checkpoint_path, options.tune_scenes, tune_options));
+        ReplayGrade(nusc, grade, all_tracks, checkpoint_path, options.tune_scenes, tune_options));
     BEVEL_ASSIGN_OR_RETURN(const double w, TuneTrackerWeight(nusc, tune_run, options.tune_scenes));
     const nuscenes::Results blended = BlendWithTracker(run, w);
     BEVEL_ASSIGN_OR_RETURN(DevkitComparison row,

@@ -50,8 +50,10 @@ struct GradeRun {
   std::map<std::string, std::vector<std::string>> outcomes;
   DevkitComparison row;
 };
+// `all_tracks` is the grade's tracking file (GradeTracks); only the samples of `scenes` are
+// replayed and scored.
 absl::StatusOr<GradeRun> ReplayGrade(const nuscenes::NuScenes& nusc, const std::string& grade,
-                                     const synthetic::SyntheticDetectorConfig& detector,
+                                     const nuscenes::Results& all_tracks,
                                      const std::string& checkpoint_path,
                                      const std::vector<std::string>& scenes,
                                      const GradeReplayOptions& options);

@@ -56,11 +56,12 @@ absl::Status Run() {
                                         absl::GetFlag(FLAGS_version)));
   BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
                          bevel::nuscenes::EvalSplitScenes(*nusc, absl::GetFlag(FLAGS_split)));
-  BEVEL_ASSIGN_OR_RETURN(const std::string staged, bevel::MakeStagingDirectory(out));
+  // Staged whole: a failure removes the staging copy and leaves --out as it was.
+  BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out, true));
   ex::GradeReplayOptions options;
   options.num_threads = absl::GetFlag(FLAGS_threads);
   options.bootstrap = {absl::GetFlag(FLAGS_bootstrap_resamples), 0.95, 1};
-  options.out_dir = staged;
+  options.out_dir = staged.path();
   options.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
   bevel::synthetic::SyntheticDetectorConfig detector;
   detector.set_seed(absl::GetFlag(FLAGS_seed));
@@ -78,16 +79,16 @@ absl::Status Run() {
                    ex::DevkitComparisonMarkdown(rows));
   bevel::Json json = bevel::Json::array();
   for (const ex::DevkitComparison& row : rows) json.push_back(row.ToJson());
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/report.md", md));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(staged + "/report.json", json));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged.path() + "/report.md", md));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(staged.path() + "/report.json", json));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
-      staged + "/config.txt",
+      staged.path() + "/config.txt",
       absl::StrCat("dataroot: ", absl::GetFlag(FLAGS_dataroot),
                    "\nversion: ", absl::GetFlag(FLAGS_version),
                    "\nsplit: ", absl::GetFlag(FLAGS_split), "\ncheckpoint: ", checkpoint,
                    "\ngrades: ", absl::GetFlag(FLAGS_grades), "\nseed: ", absl::GetFlag(FLAGS_seed),
                    "\nbootstrap_resamples: ", absl::GetFlag(FLAGS_bootstrap_resamples), "\n")));
-  BEVEL_RETURN_IF_ERROR(bevel::ReplaceDirectory(staged, out));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   std::printf("%s\nwrote %s\n", md.c_str(), out.c_str());
   return absl::OkStatus();
 }

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -117,10 +118,9 @@ absl::Status CheckReplaceable(const std::string& dir) {
 }
 
 absl::Status Run() {
-  for (const char* flag : {"results", "dataroot", "out"}) {
-    const std::string value = flag == std::string("results")    ? absl::GetFlag(FLAGS_results)
-                              : flag == std::string("dataroot") ? absl::GetFlag(FLAGS_dataroot)
-                                                                : absl::GetFlag(FLAGS_out);
+  for (const auto& [flag, value] : {std::pair("results", absl::GetFlag(FLAGS_results)),
+                                    std::pair("dataroot", absl::GetFlag(FLAGS_dataroot)),
+                                    std::pair("out", absl::GetFlag(FLAGS_out))}) {
     if (value.empty()) return absl::InvalidArgumentError(absl::StrCat("--", flag, " is required"));
   }
   const std::string results_path = bevel::ResolveUserPath(absl::GetFlag(FLAGS_results));
@@ -159,8 +159,6 @@ absl::Status Run() {
   for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   BEVEL_ASSIGN_OR_RETURN(const nu::DetectionMetrics metrics,
                          nu::EvaluateDetections(*nusc, results, scenes, config));
-  BEVEL_ASSIGN_OR_RETURN(const std::string summary,
-                         nu::MetricsSummaryJson(metrics, config, results.meta_json));
   const std::string table = absl::StrCat(
       "# nuScenes detection metrics\n\n`", results_path, "` on ", dataroot, " ",
       absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (", scenes.size(),
@@ -170,12 +168,14 @@ absl::Status Run() {
       "\nversion: ", absl::GetFlag(FLAGS_version), "\nsplit: ", absl::GetFlag(FLAGS_split),
       "\nonly_split_samples: ", absl::GetFlag(FLAGS_only_split_samples) ? "true" : "false",
       "\nscenes: ", absl::StrJoin(scenes, " "), "\neval_config: ", config.name, "\n");
-  BEVEL_ASSIGN_OR_RETURN(const std::string staged, bevel::MakeStagingDirectory(out));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/metrics_summary.json", summary));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/metrics_table.md", table));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged + "/config.txt", provenance));
-  BEVEL_RETURN_IF_ERROR(WriteCurves(metrics, config, staged));
-  BEVEL_RETURN_IF_ERROR(bevel::ReplaceDirectory(staged, out));
+  // Staged whole: a failure removes the staging copy and leaves --out as it was.
+  BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out, true));
+  BEVEL_RETURN_IF_ERROR(nu::WriteMetricsSummary(staged.path() + "/metrics_summary.json", metrics,
+                                                config, results.meta_json));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged.path() + "/metrics_table.md", table));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged.path() + "/config.txt", provenance));
+  BEVEL_RETURN_IF_ERROR(WriteCurves(metrics, config, staged.path()));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
   std::printf(
       "%s\nwrote %s/metrics_summary.json, metrics_table.md, <class>_curves.png, config.txt\n",
       table.c_str(), out.c_str());

@@ -727,6 +727,12 @@ absl::StatusOr<std::string> MetricsSummaryJson(const DetectionMetrics& metrics,
   return DumpJson(summary, 2);
 }
 
+absl::Status WriteMetricsSummary(const std::string& path, const DetectionMetrics& metrics,
+                                 const DetectionEvalConfig& config, const std::string& meta_json) {
+  BEVEL_ASSIGN_OR_RETURN(const std::string text, MetricsSummaryJson(metrics, config, meta_json));
+  return WriteFileAtomically(path, text);
+}
+
 std::string MetricsMarkdown(const DetectionMetrics& metrics, const DetectionEvalConfig& config) {
   std::string out = "| class | GT | predictions |";
   std::string rule = "|---|---|---|";

@@ -149,6 +149,10 @@ absl::StatusOr<std::string> MetricsSummaryJson(const DetectionMetrics& metrics,
                                                const DetectionEvalConfig& config,
                                                const std::string& meta_json);
 
+// MetricsSummaryJson written atomically to `path`; errors name it.
+absl::Status WriteMetricsSummary(const std::string& path, const DetectionMetrics& metrics,
+                                 const DetectionEvalConfig& config, const std::string& meta_json);
+
 // A Markdown table per class (AP at each threshold, mAP and the five errors, with the counts),
 // then the summary (mAP, the five means, NDS), with "nan" where the devkit has NaN. For a
 // tracking file, a line beside NDS says that its AAE is 1 by construction.
