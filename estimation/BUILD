@@ -146,6 +146,24 @@ cc_library(
     ],
 )
 
+cc_library(
+    name = "tracker_windows",
+    srcs = ["tracker_windows.cc"],
+    hdrs = ["tracker_windows.h"],
+    deps = [
+        ":track",
+        ":window_tracks",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//datasets/nuscenes:windows_proto",
+        "//perception/geometry:box",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:status_macros",
+    ],
+)
+
 # Not a test: tools/run_benchmarks.sh, or bazel run -c opt //estimation:lidar_estimators_benchmark
 cc_binary(
     name = "lidar_estimators_benchmark",

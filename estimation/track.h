@@ -4,6 +4,7 @@
 #define BEVEL_ESTIMATION_TRACK_H_
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,10 @@ struct TrackFrame {
   // The annotation's num_lidar_pts (-1: unknown). Only the box-noise simulation reads it, to
   // make errors grow as a target is occluded; no estimator or model input does.
   int32_t num_lidar_pts = -1;
+  // The detector's or tracker's own velocity estimate at this frame (vx, vy in the final
+  // keyframe's ego frame, m/s); NaN where it gave none. Noise draws of annotations have none.
+  // Only ModelConfig.prior DETECTOR reads it.
+  Eigen::Vector2d velocity_mps = Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 using Track = std::vector<TrackFrame>;

@@ -26,6 +26,9 @@ struct WindowTracks {
   Track truth;  // scoring and the noise model only: never a method's input
   Track input;  // the noise model's draw for this window's id
   Eigen::Vector2d label = Eigen::Vector2d::Zero();  // final ego frame, m/s
+  // The input is a tracker's boxes (estimation/tracker_windows.h), not a noise draw: a model
+  // trains on them as they are, and `truth` is only a copy of them.
+  bool given_input = false;
 };
 
 // The truth and input tracks of `windows`, in their order, on `threads` threads. `noise`

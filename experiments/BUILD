@@ -73,7 +73,9 @@ cc_library(
         "//estimation:window_tracks",
         ":experiment_proto",
         ":figures",
+        ":grade_replay",
         ":pipeline",
+        ":tracker_training",
         "//datasets/nuscenes:nuscenes",
         "//estimation:evaluation",
         "//learning:learning_proto",
@@ -85,6 +87,22 @@ cc_library(
         "//tools/base:file",
         "//tools/base:status_macros",
         "//tools/base:textproto",
+    ],
+)
+
+cc_library(
+    name = "tracker_training",
+    srcs = ["tracker_training.cc"],
+    hdrs = ["tracker_training.h"],
+    deps = [
+        ":experiment_proto",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//datasets/nuscenes:windows",
+        "//estimation:tracker_windows",
+        "//learning:learning_config",
+        "//third_party:absl",
+        "//tools/base:status_macros",
     ],
 )
 

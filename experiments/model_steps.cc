@@ -7,7 +7,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "experiments/figures.h"
+#include "experiments/grade_replay.h"
 #include "experiments/pipeline.h"
+#include "experiments/tracker_training.h"
 #include "learning/predictor.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
@@ -22,6 +24,28 @@ learning::ProgressFn KeyframeProgress(const std::string& what) {
   return [what](size_t done, size_t total) {
     std::fprintf(stderr, "  %s: %zu/%zu keyframes rasterized\n", what.c_str(), done, total);
   };
+}
+
+// The windows of `split` as a dataset: the window index's (noise drawn on annotations), or
+// with tracker_training its grade's tracker windows.
+absl::StatusOr<std::unique_ptr<learning::WindowDataset>> BuildSplitDataset(
+    const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
+    const ExperimentConfig& config, const std::string& split) {
+  if (!config.has_tracker_training()) {
+    return learning::WindowDataset::Build(nusc, WindowsOf(index, split), config.input(),
+                                          config.model(), Threads(config), KeyframeProgress(split));
+  }
+  // The same tracking file for every split: GradeTracks is deterministic in its seed.
+  BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results tracking,
+                         GradeTracks(nusc, config.tracker_training().grade(),
+                                     config.transfer().synthetic_detector()));
+  BEVEL_ASSIGN_OR_RETURN(const estimation::TrackerWindows windows,
+                         TrackerTrainingWindows(nusc, config, tracking, split));
+  std::fprintf(stderr, "  tracker windows (grade \"%s\") %s\n",
+               config.tracker_training().grade().c_str(),
+               TrackerWindowSummaryText(split, windows.summary).c_str());
+  return learning::WindowDataset::Build(nusc, windows.tracks, config.input(), config.model(),
+                                        Threads(config), KeyframeProgress(split));
 }
 
 }  // namespace
@@ -47,6 +71,10 @@ std::string NormalizationDigest(const ExperimentConfig& config) {
   *part.mutable_model() = config.model();
   *part.mutable_noise() = TrainingNoise(config);
   part.set_train_split(config.train_split());
+  if (config.has_tracker_training()) {
+    *part.mutable_tracker_training() = config.tracker_training();
+    *part.mutable_transfer()->mutable_synthetic_detector() = config.transfer().synthetic_detector();
+  }
   return absl::StrCat(absl::Hex(std::hash<std::string>()(ToTextProto(part)), absl::kZeroPad16));
 }
 
@@ -84,22 +112,16 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
     const learning::DistributedEnv& distributed, const std::string& rank0_dir) {
   const bool main_rank = distributed.is_main();
   const std::string& shared_dir = main_rank || rank0_dir.empty() ? run_dir : rank0_dir;
-  const auto train_windows = WindowsOf(index, config.train_split());
   if (!config.test_split().empty() && config.eval_split() == config.test_split()) {
     return absl::InvalidArgumentError("training would validate on the test split");
   }
-  const auto val_windows = WindowsOf(index, config.eval_split());
-  if (train_windows.empty()) {
+  const auto t0 = std::chrono::steady_clock::now();
+  BEVEL_ASSIGN_OR_RETURN(auto train, BuildSplitDataset(nusc, index, config, config.train_split()));
+  BEVEL_ASSIGN_OR_RETURN(auto val, BuildSplitDataset(nusc, index, config, config.eval_split()));
+  if (train->size() == 0) {
     return absl::FailedPreconditionError(
         absl::StrCat("no windows in the training split \"", config.train_split(), "\""));
   }
-  const auto t0 = std::chrono::steady_clock::now();
-  BEVEL_ASSIGN_OR_RETURN(auto train, learning::WindowDataset::Build(
-                                         nusc, train_windows, config.input(), config.model(),
-                                         Threads(config), KeyframeProgress("train")));
-  BEVEL_ASSIGN_OR_RETURN(
-      auto val, learning::WindowDataset::Build(nusc, val_windows, config.input(), config.model(),
-                                               Threads(config), KeyframeProgress("val")));
   // Statistics from the training split only: the ones prepare wrote into the run directory,
   // or computed now and written there.
   BEVEL_ASSIGN_OR_RETURN(std::optional<learning::Normalization> prepared,

@@ -146,6 +146,18 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
+  if (config.has_tracker_training()) {
+    TrackerTrainingConfig& t = *config.mutable_tracker_training();
+    FillScalarDefaults(&t);
+    if (t.grade() != "" && t.grade() != "paper") {
+      BEVEL_RETURN_IF_ERROR(synthetic::DetectorGradePreset(t.grade()).status());
+    }
+    if (!(t.match_threshold_m() > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": tracker_training.match_threshold_m (", t.match_threshold_m(),
+          ") must be positive"));
+    }
+  }
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": bootstrap_resamples (", config.bootstrap_resamples(), ") must be at least 100"));

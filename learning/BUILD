@@ -37,6 +37,7 @@ cc_library(
     hdrs = ["window_dataset.h"],
     copts = ["-O2"],
     deps = [
+        ":learning_config",
         ":learning_proto",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",

@@ -6,6 +6,8 @@
 #include <memory>
 #include <unordered_map>
 
+#include "absl/strings/str_cat.h"
+
 namespace bevel::learning {
 
 namespace {
@@ -41,10 +43,28 @@ std::vector<Sample> MakeSamplesFromTracks(const WindowDataset& data,
   });
 }
 
+torch::Tensor PaddingMask(const std::vector<Sample>& samples, int64_t t_count) {
+  bool padded = false;
+  for (const Sample& s : samples) padded = padded || s.valid_frames < t_count;
+  if (!padded) return {};
+  const int64_t batch = static_cast<int64_t>(samples.size());
+  torch::Tensor mask = torch::zeros({batch, t_count}, torch::kBool);
+  bool* pad = mask.data_ptr<bool>();
+  for (int64_t b = 0; b < batch; ++b) {
+    for (int64_t k = 0; k < t_count - samples[b].valid_frames; ++k) pad[b * t_count + k] = true;
+  }
+  return mask;
+}
+
 absl::StatusOr<Batch> Collate(const WindowDataset& data, const ModelConfig& model,
                               const std::vector<Sample>& samples) {
   for (const Sample& s : samples) {
     if (!s.status.ok()) return s.status;
+    if (s.keyframes.size() != static_cast<size_t>(data.num_frames()) || s.valid_frames < 2) {
+      return absl::InternalError(absl::StrCat("Collate: window ", s.index, " has ",
+                                              s.keyframes.size(), " frames (", s.valid_frames,
+                                              " its own); the model takes ", data.num_frames()));
+    }
   }
   const int64_t batch = static_cast<int64_t>(samples.size());
   const int64_t t_count = data.num_frames();
@@ -87,6 +107,7 @@ absl::StatusOr<Batch> Collate(const WindowDataset& data, const ModelConfig& mode
   out.targets = torch::empty({batch, 2}, torch::kFloat32);
   float* boxes = out.inputs.boxes.data_ptr<float>();
   float* targets = out.targets.data_ptr<float>();
+  out.inputs.padding = PaddingMask(samples, t_count);
   for (int64_t b = 0; b < batch; ++b) {
     std::memcpy(boxes + b * t_count * kBoxFeatures, samples[b].boxes.data(),
                 t_count * kBoxFeatures * sizeof(float));

@@ -30,6 +30,10 @@ std::vector<Sample> MakeSamplesFromTracks(const WindowDataset& data,
                                           const std::vector<estimation::Track>& tracks,
                                           int threads);
 
+// ModelInputs.padding of `samples` (each padded to t_count frames); undefined when every one is
+// whole.
+torch::Tensor PaddingMask(const std::vector<Sample>& samples, int64_t t_count);
+
 // Fails on a sample whose status is not OK, or a keyframe that cannot be loaded (streamed
 // datasets only).
 absl::StatusOr<Batch> Collate(const WindowDataset& data, const ModelConfig& model,

@@ -74,12 +74,18 @@ absl::Status ResolveInputConfig(InputConfig* c) {
   c->set_num_frames(c->num_frames());
   c->set_reference_channel(c->reference_channel());
   BEVEL_RETURN_IF_ERROR(InRange("InputConfig.num_frames", c->num_frames(), 2, 8));
+  c->set_min_frames(MinFrames(*c));
+  BEVEL_RETURN_IF_ERROR(InRange("InputConfig.min_frames", c->min_frames(), 2, c->num_frames()));
   BEVEL_RETURN_IF_ERROR(bev::ResolveBevConfig(c->mutable_bev()));
   BEVEL_RETURN_IF_ERROR(bev::ResolveCropConfig(c->mutable_crop()));
   if (c->has_lidar()) {
     BEVEL_RETURN_IF_ERROR(estimation::ResolveLidarEstimatorConfig(c->mutable_lidar()));
   }
   return estimation::ResolveEstimatorConfig(c->mutable_estimators());
+}
+
+int MinFrames(const InputConfig& c) {
+  return c.min_frames() > 0 ? c.min_frames() : c.num_frames();
 }
 
 absl::Status ResolveTrainConfig(TrainConfig* c) {

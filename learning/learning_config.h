@@ -15,6 +15,9 @@ absl::Status ResolveTrainConfig(TrainConfig* config);
 // The width of the per-frame fusion, the Transformer's d_model.
 int FusionWidth(const ModelConfig& config);
 
+// InputConfig.min_frames, with unset or 0 read as num_frames.
+int MinFrames(const InputConfig& config);
+
 }  // namespace bevel::learning
 
 #endif  // BEVEL_LEARNING_LEARNING_CONFIG_H_

@@ -23,6 +23,7 @@ ModelInputs ModelInputs::to(const torch::Device& device) const {
   if (bev_index.defined()) out.bev_index = bev_index.to(device);
   if (crops.defined()) out.crops = crops.to(device);
   out.boxes = boxes.to(device);
+  if (padding.defined()) out.padding = padding.to(device);
   return out;
 }
 
@@ -98,10 +99,15 @@ TemporalEncoderImpl::TemporalEncoderImpl(const ModelConfig& config, int num_fram
                                             layer, config.transformer_layers())));
 }
 
-torch::Tensor TemporalEncoderImpl::forward(const torch::Tensor& frames) {
+torch::Tensor TemporalEncoderImpl::forward(const torch::Tensor& frames,
+                                           const torch::Tensor& padding) {
   // LibTorch's encoder takes (T, B, D).
   torch::Tensor x = (frames + positions_).transpose(0, 1);
-  return encoder_->forward(x).mean(0);
+  if (!padding.defined()) return encoder_->forward(x).mean(0);
+  const torch::Tensor y = encoder_->forward(x, /*src_mask=*/{}, /*src_key_padding_mask=*/padding);
+  // T x B x 1 weights of the window's own frames.
+  const torch::Tensor keep = padding.logical_not().transpose(0, 1).unsqueeze(2).to(y.dtype());
+  return (y * keep).sum(0) / keep.sum(0).clamp_min(1.0);
 }
 
 TemporalVelocityPredictorImpl::TemporalVelocityPredictorImpl(const ModelConfig& config,
@@ -148,7 +154,7 @@ torch::Tensor TemporalVelocityPredictorImpl::ForwardFromBevEmbeddings(
         crop_encoder_->forward(inputs.crops.flatten(0, 1)).reshape({batch, num_frames_, -1}));
   }
   parts.push_back(box_encoder_(inputs.boxes));
-  return head_->forward(temporal_->forward(torch::cat(parts, /*dim=*/2)));
+  return head_->forward(temporal_->forward(torch::cat(parts, /*dim=*/2), inputs.padding));
 }
 
 void TemporalVelocityPredictorImpl::Freeze(const std::vector<std::string>& names) {

@@ -30,6 +30,9 @@ struct ModelInputs {
   torch::Tensor bev_index;  // B x T, int64 rows of `bev`
   torch::Tensor crops;      // B x T x C x S x S (undefined without the crop branch)
   torch::Tensor boxes;      // B x T x 10
+  // B x T bool, true at the padding frames of windows shorter than T (Sample.valid_frames);
+  // undefined when every window is whole.
+  torch::Tensor padding;
   ModelInputs to(const torch::Device& device) const;
 };
 
@@ -71,7 +74,9 @@ TORCH_MODULE(CropEncoder);
 class TemporalEncoderImpl : public torch::nn::Module {
  public:
   TemporalEncoderImpl(const ModelConfig& config, int num_frames, int d_model);
-  torch::Tensor forward(const torch::Tensor& frames);  // B x T x D -> B x D (mean over T)
+  // B x T x D -> B x D: the mean over the frames that are not padding (`padding` B x T bool,
+  // true at padding; undefined: none), which no frame attends to either.
+  torch::Tensor forward(const torch::Tensor& frames, const torch::Tensor& padding = {});
 
  private:
   torch::Tensor positions_;  // 1 x T x D, learned

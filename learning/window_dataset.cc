@@ -10,6 +10,7 @@
 #include "datasets/nuscenes/sweeps.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
+#include "learning/learning_config.h"
 #include "perception/bev/bev_cache.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
@@ -138,7 +139,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
       [&](size_t i) {
         return estimation::GroundTruthTrack(nusc, *windows[i], input.reference_channel());
       },
-      input, model, num_threads, progress);
+      nullptr, input, model, num_threads, progress);
 }
 
 absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
@@ -149,13 +150,18 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
   for (const estimation::WindowTracks& w : windows) pointers.push_back(w.window);
   return Build(
       nusc, pointers,
-      [&](size_t i) -> absl::StatusOr<estimation::Track> { return windows[i].truth; }, input, model,
-      num_threads, progress);
+      [&](size_t i) -> absl::StatusOr<estimation::Track> { return windows[i].truth; },
+      [&](size_t i) -> std::optional<estimation::Track> {
+        if (!windows[i].given_input) return std::nullopt;
+        return windows[i].input;
+      },
+      input, model, num_threads, progress);
 }
 
 absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
     const std::function<absl::StatusOr<estimation::Track>(size_t)>& truth_of,
+    const std::function<std::optional<estimation::Track>(size_t)>& given_input_of,
     const InputConfig& input, const ModelConfig& model, int num_threads,
     const ProgressFn& progress) {
   std::unique_ptr<WindowDataset> data(new WindowDataset(input, model));
@@ -165,16 +171,22 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
 
   for (size_t i = 0; i < windows.size(); ++i) {
     const nuscenes::Window* w = windows[i];
-    if (w->frames_size() != input.num_frames()) {
-      return absl::InvalidArgumentError(absl::StrCat("window ", w->id(), " has ", w->frames_size(),
-                                                     " frames; InputConfig.num_frames is ",
-                                                     input.num_frames()));
+    if (w->frames_size() > input.num_frames() || w->frames_size() < MinFrames(input)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "window ", w->id(), " has ", w->frames_size(), " frames; InputConfig.num_frames is ",
+          input.num_frames(), " and min_frames ", MinFrames(input)));
     }
     DatasetWindow dw;
     dw.window = *w;
     auto truth = truth_of(i);
     if (!truth.ok()) return truth.status();
     dw.truth = *std::move(truth);
+    if (given_input_of) dw.given_input = given_input_of(i);
+    if (dw.given_input && dw.given_input->size() != static_cast<size_t>(w->frames_size())) {
+      return absl::InvalidArgumentError(absl::StrCat("window ", w->id(), ": its given input has ",
+                                                     dw.given_input->size(), " boxes for ",
+                                                     w->frames_size(), " frames"));
+    }
     dw.label = Eigen::Vector2d(w->label_vx_mps(), w->label_vy_mps());
     for (const nuscenes::WindowFrame& f : w->frames()) {
       auto token = nuscenes::Token::Parse(f.sample_token());
@@ -425,6 +437,9 @@ Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
   if (model.prior() == ModelConfig::KALMAN_RTS) {
     return Eigen::Vector2d(estimation::KalmanRtsStates(input.estimators(), noisy).back().tail<2>());
   }
+  if (model.prior() == ModelConfig::DETECTOR && noisy.back().velocity_mps.allFinite()) {
+    return noisy.back().velocity_mps;
+  }
   if (model.prior() != ModelConfig::LIDAR_REFIT_KALMAN) return estimation::FiniteDifference(noisy);
   // Each frame's keyframe-sweep points near its noisy box, moved into the final ego frame.
   std::vector<estimation::TargetPoints> points(noisy.size());
@@ -484,6 +499,23 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
   for (int k = 0; k < t_count; ++k) s->keyframes[k] = frames[k].keyframe;
   s->boxes = BoxFeatures(noisy, input.estimators().min_dt_s());
   s->prior = PriorOf(input, model, keyframes, frames, noisy);
+}
+
+void PadFrames(int num_frames, Sample* s) {
+  const int n = static_cast<int>(s->keyframes.size());
+  s->valid_frames = n;
+  const int pad = num_frames - n;
+  if (pad <= 0 || n == 0) return;
+  s->keyframes.insert(s->keyframes.begin(), pad, s->keyframes.front());
+  const std::vector<float> first_box(s->boxes.begin(), s->boxes.begin() + 10);
+  for (int k = 0; k < pad; ++k) s->boxes.insert(s->boxes.begin(), first_box.begin(), first_box.end());
+  if (!s->crops.empty()) {
+    const size_t crop_size = s->crops.size() / n;
+    const std::vector<float> first_crop(s->crops.begin(), s->crops.begin() + crop_size);
+    for (int k = 0; k < pad; ++k) {
+      s->crops.insert(s->crops.begin(), first_crop.begin(), first_crop.end());
+    }
+  }
 }
 
 void NormalizeInputs(const Normalization& normalization, const ModelConfig& model, int channels,
@@ -576,12 +608,11 @@ absl::StatusOr<Normalization> WindowDataset::ComputeNormalization(
     std::vector<Sample> samples(std::min(kBlock, windows_.size() - begin));
     ParallelForWorkers(samples.size(), threads, [&](size_t j, int worker) {
       const size_t i = begin + j;
-      Fill(i, noise.Apply(windows_[i].truth, windows_[i].window.id()), rasterizers[worker].get(),
-           &samples[j]);
+      Fill(i, InputOf(i, noise), rasterizers[worker].get(), &samples[j]);
     });
     for (const Sample& s : samples) {
       if (!s.status.ok()) return s.status;
-      for (int k = 0; k < num_frames(); ++k) {
+      for (size_t k = 0; k < s.keyframes.size(); ++k) {
         boxes.Add(&s.boxes[k * 10]);
         if (model_.use_crop()) {
           crop.data.assign(s.crops.begin() + k * crop_size, s.crops.begin() + (k + 1) * crop_size);
@@ -653,16 +684,27 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Subset(
 
 Sample WindowDataset::MakeSample(size_t i, const estimation::BoxNoise& noise,
                                  bev::BevRasterizer* crop_rasterizer) const {
-  return MakeSampleFromTrack(i, noise.Apply(windows_[i].truth, windows_[i].window.id()),
-                             crop_rasterizer);
+  return MakeSampleFromTrack(i, InputOf(i, noise), crop_rasterizer);
+}
+
+estimation::Track WindowDataset::InputOf(size_t i, const estimation::BoxNoise& noise) const {
+  const DatasetWindow& w = windows_[i];
+  return w.given_input ? *w.given_input : noise.Apply(w.truth, w.window.id());
 }
 
 Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& boxes,
                                           bev::BevRasterizer* crop_rasterizer) const {
   Sample s;
+  if (boxes.size() != windows_[i].frames.size()) {
+    s.status = absl::InvalidArgumentError(absl::StrCat("window ", windows_[i].window.id(), ": ",
+                                                       boxes.size(), " input boxes for ",
+                                                       windows_[i].frames.size(), " frames"));
+    return s;
+  }
   Fill(i, boxes, crop_rasterizer, &s);
   if (!normalized_ || !s.status.ok()) return s;  // an incomplete sample is only its status
   NormalizeInputs(normalization_, model_, channels_, crop_cells_, &s);
+  PadFrames(num_frames(), &s);
   for (int d = 0; d < 2; ++d) {
     s.target[d] = static_cast<float>((s.target[d] - normalization_.target_mean(d)) /
                                      normalization_.target_std(d));

@@ -19,6 +19,7 @@
 #include <list>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -68,6 +69,9 @@ struct DatasetFrame {
 struct DatasetWindow {
   nuscenes::Window window;
   estimation::Track truth;  // for the noise model and scoring only
+  // A tracker's boxes for this window (estimation::WindowTracks.given_input): every sample
+  // takes them as they are, under any noise. Absent: samples draw noise on `truth`.
+  std::optional<estimation::Track> given_input;
   std::vector<DatasetFrame> frames;
   Eigen::Vector2d label = Eigen::Vector2d::Zero();
 };
@@ -79,6 +83,10 @@ struct Sample {
   std::vector<int32_t> keyframes;  // T
   std::vector<float> crops;        // T x C x S x S
   std::vector<float> boxes;        // T x 10
+  // The window's own frames: the last valid_frames of the T. A window shorter than T (at
+  // least InputConfig.min_frames) is padded at the front by repeating its first frame's
+  // keyframe, crop and box features (PadFrames); the model masks the padding.
+  int valid_frames = 0;
   std::array<float, 2> target{};   // normalized
   Eigen::Vector2d prior = Eigen::Vector2d::Zero();
   Eigen::Vector2d label = Eigen::Vector2d::Zero();
@@ -146,7 +154,8 @@ class WindowDataset {
   // (bev::CropGridConfig of the input) per thread.
   Sample MakeSample(size_t i, const estimation::BoxNoise& noise,
                     bev::BevRasterizer* crop_rasterizer) const;
-  // Window i with the given input boxes (a detector's, say) instead of noisy ground truth.
+  // Window i with the given input boxes (a detector's, say) instead of noisy ground truth,
+  // one per frame of the window. Samples are padded to num_frames() (Sample.valid_frames).
   Sample MakeSampleFromTrack(size_t i, const estimation::Track& boxes,
                              bev::BevRasterizer* crop_rasterizer) const;
   // The model's normalized output as a velocity in the final ego frame, m/s.
@@ -159,8 +168,11 @@ class WindowDataset {
   static absl::StatusOr<std::unique_ptr<WindowDataset>> Build(
       const nuscenes::NuScenes& nusc, const std::vector<const nuscenes::Window*>& windows,
       const std::function<absl::StatusOr<estimation::Track>(size_t)>& truth_of,
+      const std::function<std::optional<estimation::Track>(size_t)>& given_input_of,
       const InputConfig& input, const ModelConfig& model, int num_threads,
       const ProgressFn& progress);
+  // Window i's input boxes: the given ones, or `noise` drawn on its truth for its id.
+  estimation::Track InputOf(size_t i, const estimation::BoxNoise& noise) const;
   // Unnormalized crops, box features, prior and target of a noisy track.
   void Fill(size_t i, const estimation::Track& noisy, bev::BevRasterizer* crop_rasterizer,
             Sample* sample) const;
@@ -195,13 +207,18 @@ class WindowDataset {
 std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s);
 
 // One window's unnormalized crops, box features and prior from its frames' keyframes
-// (keyframes[k] is frames[k]'s), under the noisy boxes `noisy` (final keyframe's ego frame).
+// (keyframes[k] is frames[k]'s), under the noisy boxes `noisy` (final keyframe's ego frame),
+// one per frame: as many frames as the window has, unpadded.
 // WindowDataset and the online refiner (learning/refiner) both build samples with it, so
 // that they give the same inputs.
 void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
                       bev::BevRasterizer* crop_rasterizer, Sample* s);
+
+// Pads a filled sample of n <= num_frames frames to num_frames at the front (see
+// Sample.valid_frames); a whole one only gets valid_frames set.
+void PadFrames(int num_frames, Sample* s);
 
 // Normalizes a filled sample's crops and box features (not its target) in place.
 void NormalizeInputs(const Normalization& normalization, const ModelConfig& model, int channels,

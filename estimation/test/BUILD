@@ -46,3 +46,20 @@ cc_test(
         "//tools/base:textproto",
     ],
 )
+
+cc_test(
+    name = "tracker_windows_test",
+    size = "small",
+    srcs = ["tracker_windows_test.cc"],
+    deps = [
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//estimation:track",
+        "//estimation:tracker_windows",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)

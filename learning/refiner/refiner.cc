@@ -13,7 +13,9 @@
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/sweeps.h"
+#include "learning/batch.h"
 #include "learning/checkpoint.h"
+#include "learning/learning_config.h"
 #include "learning/model.h"
 #include "learning/window_dataset.h"
 #include "perception/bev/bev_cache.h"
@@ -109,6 +111,9 @@ struct KeyframeState {
 // One track's boxes at consecutive keyframes, oldest first (at most T).
 struct History {
   std::deque<Box> boxes;
+  // The tracker's velocity with each box (global, m/s), NaN where it gave none: the DETECTOR
+  // prior's input.
+  std::deque<std::array<double, 2>> velocities;
   int64_t last_timestamp_us = 0;
 };
 
@@ -149,7 +154,7 @@ struct Refiner::Impl {
   learning::CheckpointMeta meta;
   learning::TemporalVelocityPredictor model{nullptr};
   RigidTransform ego_from_lidar;
-  int num_frames = 0, channels = 0, crop_cells = 0, bev_cells = 0, max_sweeps = 0;
+  int num_frames = 0, min_frames = 0, channels = 0, crop_cells = 0, bev_cells = 0, max_sweeps = 0;
   double half_extent_m = 0;
 
   std::deque<std::shared_ptr<const Sweep>> sweeps;  // newest last
@@ -256,6 +261,7 @@ absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& chec
   impl->ego_from_lidar = RigidTransform::FromNuScenes(options.T_ego_from_lidar.translation_m,
                                                       options.T_ego_from_lidar.rotation_wxyz);
   impl->num_frames = input.num_frames();
+  impl->min_frames = learning::MinFrames(input);
   impl->channels = bev::NumChannels(input.bev());
   impl->crop_cells = input.crop().size_cells();
   impl->bev_cells =
@@ -396,20 +402,27 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       h = std::move(it->second);
     }
     h.boxes.push_back(t.box);
-    while (static_cast<int>(h.boxes.size()) > t_count) h.boxes.pop_front();
+    h.velocities.push_back(t.velocity_mps.value_or(
+        std::array<double, 2>{std::nan(""), std::nan("")}));
+    while (static_cast<int>(h.boxes.size()) > t_count) {
+      h.boxes.pop_front();
+      h.velocities.pop_front();
+    }
     h.last_timestamp_us = keyframe_timestamp_us;
     next_tracks.emplace(t.track_id, std::move(h));
   }
   im.tracks = std::move(next_tracks);
 
-  // The window's keyframe gaps (a gap before the oldest of its T keyframes does not matter).
-  bool window_gap = false;
-  for (size_t k = 1; k < im.keyframes.size(); ++k) {
-    if (1e-6 *
-            static_cast<double>(im.keyframes[k].timestamp_us - im.keyframes[k - 1].timestamp_us) >
-        im.options.max_keyframe_gap_s) {
-      window_gap = true;
-    }
+  // gap_within[n]: a keyframe gap among the last n keyframes (a gap before the oldest of a
+  // window's keyframes does not matter).
+  const int kept = static_cast<int>(im.keyframes.size());
+  std::vector<bool> gap_within(kept + 1, false);
+  for (int n = 2; n <= kept; ++n) {
+    const KeyframeState& a = im.keyframes[kept - n];
+    const KeyframeState& b = im.keyframes[kept - n + 1];
+    gap_within[n] = gap_within[n - 1] ||
+                    1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us) >
+                        im.options.max_keyframe_gap_s;
   }
 
   std::vector<Result> results(tracks.size());
@@ -447,13 +460,14 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
         nuscenes::BoxToEgo(geometry::Box3d{Eigen::Vector3d(t.box.center_m.data()), t.box.size_wlh_m,
                                            t.box.rotation_wxyz},
                            final_ego);
-    if (r.history_frames < t_count) {
+    if (r.history_frames < im.min_frames) {
       r.outcome = Outcome::kShortHistory;
       r.reason = absl::StrCat("seen at ", r.history_frames,
-                              " consecutive keyframes; the model needs ", t_count);
+                              " consecutive keyframes; the model needs ", im.min_frames);
       continue;
     }
-    if (window_gap) {
+    const int frames_used = std::min(r.history_frames, t_count);
+    if (gap_within[frames_used]) {
       r.outcome = Outcome::kKeyframeGap;
       r.reason = absl::StrCat("the window's keyframes are more than ",
                               im.options.max_keyframe_gap_s, " s apart");
@@ -467,9 +481,10 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       continue;
     }
     estimation::Track window;
-    for (int k = 0; k < t_count; ++k) {
-      const KeyframeState& kk = im.keyframes[k];
-      const Box& b = h.boxes[k];
+    const int first_box = static_cast<int>(h.boxes.size()) - frames_used;
+    for (int j = 0; j < frames_used; ++j) {
+      const KeyframeState& kk = im.keyframes[kept - frames_used + j];
+      const Box& b = h.boxes[first_box + j];
       const geometry::Box3d box = nuscenes::BoxToEgo(
           geometry::Box3d{Eigen::Vector3d(b.center_m.data()), b.size_wlh_m, b.rotation_wxyz},
           final_ego);
@@ -479,6 +494,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
       f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
                box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+      const std::array<double, 2>& v = h.velocities[first_box + j];
+      f.velocity_mps = nuscenes::VectorToEgo(Eigen::Vector3d(v[0], v[1], 0.0), final_ego).head<2>();
       window.push_back(f);
     }
     refine.push_back(i);
@@ -486,14 +503,18 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   }
   if (refine.empty()) return results;
 
-  // The frames' transforms from the final ego frame, shared by every window now.
-  std::vector<learning::DatasetFrame> frames(t_count);
-  std::vector<RigidTransform> poses;
-  for (int k = 0; k < t_count; ++k) {
-    frames[k].keyframe = k;
-    poses.push_back(im.keyframes[k].global_from_ego);
+  // The frames' transforms from the final ego frame of the windows of each length, shared by
+  // every window now; a frame's keyframe is its index into im.keyframes.
+  std::vector<std::vector<learning::DatasetFrame>> frames_of_length(kept + 1);
+  for (int n = std::min(im.min_frames, kept); n <= kept; ++n) {
+    std::vector<RigidTransform> poses;
+    frames_of_length[n].resize(n);
+    for (int j = 0; j < n; ++j) {
+      frames_of_length[n][j].keyframe = kept - n + j;
+      poses.push_back(im.keyframes[kept - n + j].global_from_ego);
+    }
+    learning::SetFrameTransforms(poses, &frames_of_length[n]);
   }
-  learning::SetFrameTransforms(poses, &frames);
 
   torch::NoGradGuard no_grad;
   const bev::BevConfig crop_grid = bev::CropGridConfig(input.bev(), input.crop());
@@ -511,21 +532,24 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
     std::vector<std::vector<KeyframeState>> rebuilt(im.options.share_keyframes ? 0 : n);
     std::vector<absl::Status> status(n);
     ParallelForWorkers(n, threads, [&](size_t j, int worker) {
+      const std::vector<learning::DatasetFrame>& frames =
+          frames_of_length[windows[begin + j].size()];
       std::vector<const learning::Keyframe*> keyframes;
-      if (im.options.share_keyframes) {
-        for (int k = 0; k < t_count; ++k) keyframes.push_back(im.keyframes[k].points.get());
-      } else {
-        rebuilt[j].resize(t_count);
-        for (int k = 0; k < t_count; ++k) {
-          status[j] = im.BuildKeyframe(im.keyframes[k].sweeps, &rebuilt[j][k]);
-          if (!status[j].ok()) return;
-          keyframes.push_back(rebuilt[j][k].points.get());
+      if (!im.options.share_keyframes) rebuilt[j].resize(kept);
+      for (const learning::DatasetFrame& f : frames) {
+        if (im.options.share_keyframes) {
+          keyframes.push_back(im.keyframes[f.keyframe].points.get());
+          continue;
         }
+        status[j] = im.BuildKeyframe(im.keyframes[f.keyframe].sweeps, &rebuilt[j][f.keyframe]);
+        if (!status[j].ok()) return;
+        keyframes.push_back(rebuilt[j][f.keyframe].points.get());
       }
       learning::FillWindowInputs(input, model_config, keyframes, frames, windows[begin + j],
                                  rasterizers[worker].get(), &samples[j]);
       learning::NormalizeInputs(im.meta.normalization(), model_config, im.channels, im.crop_cells,
                                 &samples[j]);
+      learning::PadFrames(t_count, &samples[j]);
     });
     for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
     learning::ModelInputs inputs;
@@ -536,8 +560,9 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       float* dst = bev_embeddings.data_ptr<float>();
       for (int64_t b = 0; b < batch; ++b) {
         for (int k = 0; k < t_count; ++k) {
-          const torch::Tensor& e = im.options.share_keyframes ? im.keyframes[k].bev_embedding
-                                                              : rebuilt[b][k].bev_embedding;
+          const int32_t kf = samples[b].keyframes[k];
+          const torch::Tensor& e = im.options.share_keyframes ? im.keyframes[kf].bev_embedding
+                                                              : rebuilt[b][kf].bev_embedding;
           std::memcpy(dst + (b * t_count + k) * embed, e.data_ptr<float>(), embed * sizeof(float));
         }
       }
@@ -557,6 +582,7 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       std::memcpy(boxes + b * t_count * learning::kBoxFeatures, samples[b].boxes.data(),
                   t_count * learning::kBoxFeatures * sizeof(float));
     }
+    inputs.padding = learning::PaddingMask(samples, t_count);
     const torch::Tensor y = im.model->ForwardFromBevEmbeddings(bev_embeddings, inputs).contiguous();
     const float* values = y.data_ptr<float>();
     const Eigen::Matrix3d& R = final_kf.global_from_ego.rotation();

@@ -1,0 +1,237 @@
+// BuildTrackerWindows on the tiny synthetic dataset: a perfect tracker (the annotations as
+// tracks) gives the annotations' own tracks and labels; matching is strict at the threshold;
+// histories restart where the id changes; bad files are errors naming the box.
+#include "estimation/tracker_windows.h"
+
+#include <cstdlib>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/windows.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "estimation/track.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tools/base/status_matchers.h"
+
+namespace bevel::estimation {
+namespace {
+
+using ::bevel::testing::StatusIs;
+using ::testing::HasSubstr;
+
+class TrackerWindowsTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const std::string root = absl::StrCat(std::getenv("TEST_TMPDIR"), "/tiny");
+    auto config = synthetic::PresetConfig("tiny", 3);
+    ASSERT_OK(config.status());
+    ASSERT_OK(synthetic::GenerateDataset(*config, root).status());
+    auto nusc = nuscenes::NuScenes::Load(root, "v1.0-synthetic-tiny");
+    ASSERT_OK(nusc.status());
+    nusc_ = nusc->release();
+  }
+  static void TearDownTestSuite() { delete nusc_; }
+
+  // Every car annotation as a tracked box: its instance as the id, its box_velocity as the
+  // tracker's velocity (0 where undefined), scores falling in file order.
+  static nuscenes::Results PerfectTracks() {
+    nuscenes::Results r;
+    r.tracking = true;
+    r.source = "perfect.json";
+    for (size_t s = 0; s < nusc_->samples().size(); ++s) {
+      const std::string token = nusc_->samples()[s].token.ToString();
+      r.samples.push_back(token);
+      auto& boxes = r.boxes[token];
+      for (int32_t a : nusc_->SampleAnnotations(static_cast<int32_t>(s))) {
+        const nuscenes::SampleAnnotation& ann = nusc_->sample_annotations()[a];
+        if (nusc_->CategoryNameOf(ann) != "vehicle.car") continue;
+        nuscenes::ResultBox b;
+        b.sample_token = token;
+        b.translation = {ann.translation[0], ann.translation[1], ann.translation[2]};
+        b.size_wlh = {ann.size_wlh[0], ann.size_wlh[1], ann.size_wlh[2]};
+        b.rotation = ann.rotation;
+        const Eigen::Vector3d v = nuscenes::BoxVelocity(*nusc_, a);
+        b.velocity = {v.allFinite() ? v.x() : 0.0, v.allFinite() ? v.y() : 0.0};
+        b.name = "car";
+        b.score = 1.0 - 1e-3 * static_cast<double>(boxes.size());
+        b.tracking_id = ann.instance_token.ToString();
+        boxes.push_back(b);
+      }
+    }
+    return r;
+  }
+
+  static std::vector<std::string> AllScenes() {
+    std::vector<std::string> out;
+    for (const auto& s : nusc_->scenes()) out.push_back(s.name);
+    return out;
+  }
+
+  static nuscenes::NuScenes* nusc_;
+};
+nuscenes::NuScenes* TrackerWindowsTest::nusc_ = nullptr;
+
+TEST_F(TrackerWindowsTest, PerfectTrackerGivesTheAnnotationsOwnTracksAndLabels) {
+  auto built = BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all",
+                                   TrackerWindowConfig());
+  ASSERT_OK(built.status());
+  const TrackerWindowSummary& s = built->summary;
+  ASSERT_GT(s.windows, 50);
+  EXPECT_EQ(s.matched + 0, s.boxes - [&] {
+    int64_t empty = 0;  // annotations with no point: the devkit drops them, so no match
+    for (const auto& ann : nusc_->sample_annotations()) {
+      empty += nusc_->CategoryNameOf(ann) == "vehicle.car" && ann.num_lidar_pts + ann.num_radar_pts == 0;
+    }
+    return empty;
+  }());
+  EXPECT_EQ(s.windows, s.matched - s.short_history - s.nan_label);
+
+  // The window index's labels, by final annotation: an independent path (CheckAnnotation).
+  nuscenes::WindowConfig wc;
+  wc.set_split_file("splits.textproto");
+  wc.set_min_speed_mps(0.0);
+  ASSERT_OK(nuscenes::ResolveWindowConfig(&wc));
+  auto index = nuscenes::BuildWindows(*nusc_, wc);
+  ASSERT_OK(index.status());
+  std::map<std::string, const nuscenes::Window*> by_final;
+  for (const auto& w : index->windows()) {
+    by_final[w.frames(w.frames_size() - 1).annotation_token()] = &w;
+  }
+  int compared_labels = 0, whole = 0;
+  for (const WindowTracks& t : built->tracks) {
+    const nuscenes::Window& w = *t.window;
+    ASSERT_GE(w.frames_size(), 2);
+    ASSERT_LE(w.frames_size(), 4);
+    EXPECT_TRUE(t.given_input);
+    // The frames are consecutive keyframes.
+    for (int k = 1; k < w.frames_size(); ++k) {
+      auto prev = nuscenes::Token::Parse(w.frames(k).sample_token());
+      ASSERT_OK(prev.status());
+      const int32_t sample = nusc_->FindSample(*prev);
+      EXPECT_EQ(nusc_->samples()[sample].prev_token.ToString(), w.frames(k - 1).sample_token());
+    }
+    // The input is the annotations' track: GroundTruthTrack of the same frames.
+    nuscenes::Window with_annotations = w;
+    const int32_t instance =
+        nusc_->FindInstance(*nuscenes::Token::Parse(w.instance_token()));
+    for (int32_t a : nusc_->InstanceAnnotations(instance)) {
+      const auto& ann = nusc_->sample_annotations()[a];
+      for (auto& f : *with_annotations.mutable_frames()) {
+        if (f.sample_token() == ann.sample_token.ToString()) {
+          f.set_annotation_token(ann.token.ToString());
+        }
+      }
+    }
+    auto truth = GroundTruthTrack(*nusc_, with_annotations);
+    ASSERT_OK(truth.status());
+    ASSERT_EQ(truth->size(), t.input.size());
+    for (size_t k = 0; k < truth->size(); ++k) {
+      EXPECT_NEAR((*truth)[k].box.x, t.input[k].box.x, 1e-9);
+      EXPECT_NEAR((*truth)[k].box.y, t.input[k].box.y, 1e-9);
+      EXPECT_NEAR((*truth)[k].box.yaw, t.input[k].box.yaw, 1e-9);
+      EXPECT_NEAR(((*truth)[k].ego_xy - t.input[k].ego_xy).norm(), 0.0, 1e-9);
+    }
+    // The perfect tracker's velocity is the label, in the same final ego frame.
+    EXPECT_NEAR((t.input.back().velocity_mps - t.label).norm(), 0.0, 1e-9);
+    auto it = by_final.find(w.frames(w.frames_size() - 1).annotation_token());
+    if (it != by_final.end()) {
+      EXPECT_NEAR(it->second->label_vx_mps(), t.label.x(), 1e-9);
+      EXPECT_NEAR(it->second->label_vy_mps(), t.label.y(), 1e-9);
+      ++compared_labels;
+    }
+    whole += w.frames_size() == 4;
+  }
+  EXPECT_GT(compared_labels, 20);
+  EXPECT_GT(whole, 20);
+  EXPECT_LT(whole, s.windows);  // tracks' second and third keyframes give shorter windows
+}
+
+TEST_F(TrackerWindowsTest, MatchingIsStrictAtTheThresholdAndFalsePositivesGetNoWindow) {
+  nuscenes::Results tracks = PerfectTracks();
+  TrackerWindowConfig config;
+  auto base = BuildTrackerWindows(*nusc_, tracks, AllScenes(), "all", config);
+  ASSERT_OK(base.status());
+  // Every box 2 m off along x: no box is strictly within 2 m of its annotation any more
+  // (another annotation may still be near, so count matches rather than expect none).
+  nuscenes::Results shifted = tracks;
+  for (auto& [token, boxes] : shifted.boxes) {
+    for (auto& b : boxes) b.translation[0] += 2.0;
+  }
+  auto at_2 = BuildTrackerWindows(*nusc_, shifted, AllScenes(), "all", config);
+  ASSERT_OK(at_2.status());
+  EXPECT_LT(at_2->summary.matched, base->summary.matched / 10);
+  for (auto& [token, boxes] : shifted.boxes) {
+    for (auto& b : boxes) b.translation[0] -= 0.02;  // 1.98 m
+  }
+  auto at_198 = BuildTrackerWindows(*nusc_, shifted, AllScenes(), "all", config);
+  ASSERT_OK(at_198.status());
+  EXPECT_EQ(at_198->summary.matched, base->summary.matched);
+  EXPECT_EQ(at_198->summary.windows, base->summary.windows);
+  // A false positive far from everything: one more box, no more windows.
+  nuscenes::Results with_fp = tracks;
+  nuscenes::ResultBox fp = with_fp.boxes.begin()->second.front();
+  fp.translation[0] += 500;
+  fp.tracking_id = "false-positive";
+  with_fp.boxes.begin()->second.push_back(fp);
+  auto fp_built = BuildTrackerWindows(*nusc_, with_fp, AllScenes(), "all", config);
+  ASSERT_OK(fp_built.status());
+  EXPECT_EQ(fp_built->summary.boxes, base->summary.boxes + 1);
+  EXPECT_EQ(fp_built->summary.matched, base->summary.matched);
+}
+
+TEST_F(TrackerWindowsTest, ANewIdRestartsTheHistory) {
+  nuscenes::Results tracks = PerfectTracks();
+  // One instance's id changes at its 4th keyframe.
+  const std::string id = tracks.boxes.at(tracks.samples[0]).front().tracking_id;
+  int seen = 0;
+  for (const std::string& sample : tracks.samples) {
+    for (auto& b : tracks.boxes[sample]) {
+      if (b.tracking_id == id && ++seen >= 4) b.tracking_id = "switched";
+    }
+  }
+  auto built = BuildTrackerWindows(*nusc_, tracks, AllScenes(), "all", TrackerWindowConfig());
+  ASSERT_OK(built.status());
+  std::vector<int> frames;  // of the instance's windows, in time order
+  for (const WindowTracks& t : built->tracks) {
+    if (t.window->instance_token() == id) frames.push_back(t.window->frames_size());
+  }
+  // By hand: its n-th annotation has a history of n boxes, n - 3 from the 4th on; a window
+  // where that is at least 2 and the annotation has a point and a velocity.
+  std::vector<int> expected;
+  int n = 0;
+  for (int32_t a : nusc_->InstanceAnnotations(nusc_->FindInstance(*nuscenes::Token::Parse(id)))) {
+    ++n;
+    const auto& ann = nusc_->sample_annotations()[a];
+    const int history = n < 4 ? n : n - 3;
+    if (history < 2 || ann.num_lidar_pts + ann.num_radar_pts == 0 ||
+        !nuscenes::BoxVelocity(*nusc_, a).allFinite()) {
+      continue;
+    }
+    expected.push_back(std::min(history, 4));
+  }
+  ASSERT_GE(n, 6);
+  EXPECT_EQ(frames, expected);
+}
+
+TEST_F(TrackerWindowsTest, BadFilesAreErrorsNamingTheBox) {
+  nuscenes::Results tracks = PerfectTracks();
+  auto& boxes = tracks.boxes.at(tracks.samples[0]);
+  boxes.push_back(boxes.front());
+  EXPECT_THAT(BuildTrackerWindows(*nusc_, tracks, AllScenes(), "all", TrackerWindowConfig()),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr(absl::StrCat("perfect.json: sample ", tracks.samples[0]))));
+  nuscenes::Results detections = PerfectTracks();
+  detections.tracking = false;
+  EXPECT_THAT(
+      BuildTrackerWindows(*nusc_, detections, AllScenes(), "all", TrackerWindowConfig()),
+      StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not a tracking file")));
+  EXPECT_THAT(BuildTrackerWindows(*nusc_, PerfectTracks(), {"no-such-scene"}, "all",
+                                  TrackerWindowConfig()),
+              StatusIs(absl::StatusCode::kNotFound, HasSubstr("no-such-scene")));
+}
+
+}  // namespace
+}  // namespace bevel::estimation

@@ -1,0 +1,189 @@
+#include "estimation/tracker_windows.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "datasets/nuscenes/labels.h"
+#include "perception/geometry/box.h"
+#include "tools/base/status_macros.h"
+
+namespace bevel::estimation {
+namespace {
+
+// The tracked boxes of the class at one keyframe, by tracking id.
+using BoxesById = std::map<std::string, const nuscenes::ResultBox*>;
+
+absl::StatusOr<BoxesById> BoxesAt(const nuscenes::Results& tracking, const std::string& sample,
+                                  const std::string& tracking_name) {
+  BoxesById out;
+  auto it = tracking.boxes.find(sample);
+  if (it == tracking.boxes.end()) return out;
+  for (size_t i = 0; i < it->second.size(); ++i) {
+    const nuscenes::ResultBox& b = it->second[i];
+    if (b.name != tracking_name) continue;
+    if (!out.emplace(b.tracking_id, &b).second) {
+      return absl::InvalidArgumentError(absl::StrCat(tracking.source, ": sample ", sample, " box ",
+                                                     i, ": tracking_id \"", b.tracking_id,
+                                                     "\" given twice"));
+    }
+  }
+  return out;
+}
+
+// The devkit's matching at one keyframe: boxes by descending score (file order among equal
+// scores) each take the nearest annotation not yet taken, strictly within the threshold.
+// Returns the annotation of each box (by tracking id), kNone where none.
+std::map<std::string, int32_t> MatchAt(const nuscenes::NuScenes& nusc, int32_t sample,
+                                       const BoxesById& boxes, const TrackerWindowConfig& config) {
+  std::vector<int32_t> annotations;
+  for (int32_t a : nusc.SampleAnnotations(sample)) {
+    const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
+    // The devkit drops annotations no LiDAR or radar point falls in.
+    if (nusc.CategoryNameOf(ann) != config.category) continue;
+    if (ann.num_lidar_pts + ann.num_radar_pts == 0) continue;
+    annotations.push_back(a);
+  }
+  std::vector<const nuscenes::ResultBox*> order;
+  for (const auto& [id, b] : boxes) order.push_back(b);
+  std::stable_sort(order.begin(), order.end(), [](const auto* a, const auto* b) {
+    return a->score > b->score || (a->score == b->score && a < b);
+  });
+  std::vector<bool> taken(annotations.size(), false);
+  std::map<std::string, int32_t> out;
+  for (const nuscenes::ResultBox* b : order) {
+    int best = -1;
+    double best_d = std::numeric_limits<double>::infinity();
+    for (size_t j = 0; j < annotations.size(); ++j) {
+      if (taken[j]) continue;
+      const auto& t = nusc.sample_annotations()[annotations[j]].translation;
+      const double d = std::hypot(b->translation[0] - t[0], b->translation[1] - t[1]);
+      if (d < config.match_threshold_m && d < best_d) {
+        best = static_cast<int>(j);
+        best_d = d;
+      }
+    }
+    out[b->tracking_id] = best < 0 ? nuscenes::kNone : annotations[best];
+    if (best >= 0) taken[best] = true;
+  }
+  return out;
+}
+
+TrackFrame FrameOf(const nuscenes::ResultBox& r, int64_t timestamp_us,
+                   const nuscenes::EgoPose& ego, const nuscenes::EgoPose& final_ego) {
+  geometry::Box3d global;
+  global.center_m = {r.translation[0], r.translation[1], r.translation[2]};
+  global.size_wlh_m = r.size_wlh;
+  global.rotation = r.rotation;
+  const geometry::Box3d box = nuscenes::BoxToEgo(global, final_ego);
+  TrackFrame f;
+  f.timestamp_us = timestamp_us;
+  const Eigen::Vector3d origin(ego.translation[0], ego.translation[1], ego.translation[2]);
+  const Eigen::Vector3d final_origin(final_ego.translation[0], final_ego.translation[1],
+                                     final_ego.translation[2]);
+  f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
+  f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
+           box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+  f.velocity_mps =
+      nuscenes::VectorToEgo({r.velocity[0], r.velocity[1], 0.0}, final_ego).head<2>();
+  return f;
+}
+
+}  // namespace
+
+absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nusc,
+                                                   const nuscenes::Results& tracking,
+                                                   const std::vector<std::string>& scenes,
+                                                   const std::string& split,
+                                                   const TrackerWindowConfig& config) {
+  if (!tracking.tracking) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(tracking.source, ": not a tracking file (no tracking_id)"));
+  }
+  if (config.min_frames < 2 || config.min_frames > config.num_frames) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker windows: min_frames ",
+                                                   config.min_frames, " outside [2, num_frames ",
+                                                   config.num_frames, "]"));
+  }
+  TrackerWindows out;
+  int32_t next_id = config.first_id;
+  for (const std::string& name : scenes) {
+    const int32_t scene = nusc.FindSceneByName(name);
+    if (scene == nuscenes::kNone) {
+      return absl::NotFoundError(absl::StrCat("tracker windows: no scene \"", name, "\""));
+    }
+    const std::vector<int32_t> samples = nusc.SceneSamples(scene);
+    std::vector<BoxesById> boxes(samples.size());
+    std::vector<const nuscenes::EgoPose*> egos(samples.size());
+    for (size_t j = 0; j < samples.size(); ++j) {
+      const nuscenes::Sample& s = nusc.samples()[samples[j]];
+      BEVEL_ASSIGN_OR_RETURN(boxes[j],
+                             BoxesAt(tracking, s.token.ToString(), config.tracking_name));
+      const int32_t sd = nusc.SampleDataOf(samples[j], config.reference_channel);
+      if (sd == nuscenes::kNone) {
+        return absl::NotFoundError(absl::StrCat("scene ", name, ": sample ", s.token.ToString(),
+                                                " has no ", config.reference_channel));
+      }
+      egos[j] = &nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
+    }
+    for (size_t j = 0; j < samples.size(); ++j) {
+      const std::map<std::string, int32_t> match = MatchAt(nusc, samples[j], boxes[j], config);
+      for (const auto& [id, final_box] : boxes[j]) {
+        ++out.summary.boxes;
+        const int32_t a = match.at(id);
+        if (a == nuscenes::kNone) continue;
+        ++out.summary.matched;
+        // The track's boxes at the consecutive keyframes before, oldest first.
+        size_t first = j;
+        while (first > 0 && j - first + 1 < static_cast<size_t>(config.num_frames) &&
+               boxes[first - 1].count(id)) {
+          --first;
+        }
+        if (static_cast<int>(j - first + 1) < config.min_frames) {
+          ++out.summary.short_history;
+          continue;
+        }
+        const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
+        const Eigen::Vector3d v_global = nuscenes::BoxVelocity(nusc, a, config.max_time_diff_s);
+        if (!v_global.allFinite()) {
+          ++out.summary.nan_label;
+          continue;
+        }
+        const nuscenes::EgoPose& final_ego = *egos[j];
+        // The planar velocity, as the window index labels (and the devkit scores) it.
+        const Eigen::Vector2d label =
+            nuscenes::VectorToEgo({v_global.x(), v_global.y(), 0.0}, final_ego).head<2>();
+        nuscenes::Window w;
+        w.set_id(next_id++);
+        w.set_split(split);
+        w.set_scene_name(name);
+        w.set_instance_token(ann.instance_token.ToString());
+        w.set_label_vx_mps(label.x());
+        w.set_label_vy_mps(label.y());
+        Track input;
+        for (size_t k = first; k <= j; ++k) {
+          const nuscenes::Sample& s = nusc.samples()[samples[k]];
+          nuscenes::WindowFrame* f = w.add_frames();
+          f->set_sample_token(s.token.ToString());
+          f->set_timestamp_us(s.timestamp_us);
+          if (k == j) f->set_annotation_token(ann.token.ToString());
+          input.push_back(FrameOf(*boxes[k].at(id), s.timestamp_us, *egos[k], final_ego));
+        }
+        out.windows.push_back(std::move(w));
+        WindowTracks t;
+        t.window = &out.windows.back();
+        t.truth = input;
+        t.input = std::move(input);
+        t.label = label;
+        t.given_input = true;
+        out.tracks.push_back(std::move(t));
+      }
+    }
+  }
+  out.summary.windows = static_cast<int64_t>(out.tracks.size());
+  return out;
+}
+
+}  // namespace bevel::estimation

@@ -1,0 +1,64 @@
+// Windows from a tracker's output, for training and scoring where the model is used: at every
+// keyframe, each tracked box of the class with its own track's boxes at the keyframes before
+// (as many consecutive ones as the tracker gives, up to T), labelled by the annotation the final
+// box matches. The boxes, and the tracker's velocities, are the window's input as they are.
+//
+// Annotations enter only to label and to select what is trained on and scored (a box matching
+// none, a false positive, gets no window); the input never reads them.
+//
+//   BEVEL_ASSIGN_OR_RETURN(TrackerWindows w, BuildTrackerWindows(nusc, tracks, scenes, "train",
+//                                                                TrackerWindowConfig()));
+//   for (const WindowTracks& t : w.tracks) ...  // t.given_input: true
+#ifndef BEVEL_ESTIMATION_TRACKER_WINDOWS_H_
+#define BEVEL_ESTIMATION_TRACKER_WINDOWS_H_
+
+#include <cstdint>
+#include <deque>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "datasets/nuscenes/windows.pb.h"
+#include "estimation/window_tracks.h"
+
+namespace bevel::estimation {
+
+struct TrackerWindowConfig {
+  std::string tracking_name = "car";
+  std::string category = "vehicle.car";  // the annotations that label
+  int num_frames = 4;                    // T: a window's most frames
+  int min_frames = 2;                    // its fewest (the track's second keyframe on)
+  // The devkit's matching at its TP threshold: greedy by score, strictly nearer than this.
+  double match_threshold_m = 2.0;
+  double max_time_diff_s = 1.5;  // of the label's box_velocity
+  std::string reference_channel = "LIDAR_TOP";
+  int32_t first_id = 0;  // the first window's id; the others count up
+};
+
+struct TrackerWindowSummary {
+  int64_t boxes = 0;          // of the class, on the scenes
+  int64_t matched = 0;        // their final boxes matched to an annotation
+  int64_t short_history = 0;  // matched, but fewer than min_frames consecutive keyframes
+  int64_t nan_label = 0;      // matched, but the annotation's velocity is undefined
+  int64_t windows = 0;
+};
+
+struct TrackerWindows {
+  std::deque<nuscenes::Window> windows;  // owned here: tracks[i].window points into it
+  std::vector<WindowTracks> tracks;      // input = truth = the tracker's boxes; given_input
+  TrackerWindowSummary summary;
+};
+
+// The windows of `tracking` (a tracking results file) on the scenes named, in scene, keyframe
+// and tracking-id order, each window's split set to `split`. Errors name the scene or the box.
+absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nusc,
+                                                   const nuscenes::Results& tracking,
+                                                   const std::vector<std::string>& scenes,
+                                                   const std::string& split,
+                                                   const TrackerWindowConfig& config);
+
+}  // namespace bevel::estimation
+
+#endif  // BEVEL_ESTIMATION_TRACKER_WINDOWS_H_

@@ -1,0 +1,52 @@
+#include "experiments/tracker_training.h"
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "datasets/nuscenes/windows.h"
+#include "learning/learning_config.h"
+#include "tools/base/status_macros.h"
+
+namespace bevel::experiments {
+
+absl::StatusOr<std::vector<std::string>> ScenesOfSplit(const nuscenes::NuScenes& nusc,
+                                                       const ExperimentConfig& config,
+                                                       const std::string& split) {
+  BEVEL_ASSIGN_OR_RETURN(const auto split_of, nuscenes::SceneSplits(nusc, config.windows()));
+  std::vector<std::string> out;
+  for (const nuscenes::Scene& scene : nusc.scenes()) {
+    auto it = split_of.find(scene.name);
+    if (it != split_of.end() && it->second == split) out.push_back(scene.name);
+  }
+  if (out.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the dataroot has no scene of the split \"", split, "\""));
+  }
+  return out;
+}
+
+absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+    const nuscenes::Results& tracking, const std::string& split) {
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
+                         ScenesOfSplit(nusc, config, split));
+  estimation::TrackerWindowConfig c;
+  // The class of the window config's category: vehicle.car is the devkit's car.
+  c.category = config.windows().category();
+  c.tracking_name = c.category.substr(c.category.rfind('.') + 1);
+  c.num_frames = config.input().num_frames();
+  c.min_frames = learning::MinFrames(config.input());
+  c.match_threshold_m = config.tracker_training().match_threshold_m();
+  c.max_time_diff_s = config.windows().max_time_diff_s();
+  c.reference_channel = config.windows().reference_channel();
+  return estimation::BuildTrackerWindows(nusc, tracking, scenes, split, c);
+}
+
+std::string TrackerWindowSummaryText(const std::string& split,
+                                     const estimation::TrackerWindowSummary& s) {
+  return absl::StrFormat(
+      "%s: %d tracked boxes, %d matched to an annotation, %d of them with too short a history, "
+      "%d with no label velocity; %d windows",
+      split, s.boxes, s.matched, s.short_history, s.nan_label, s.windows);
+}
+
+}  // namespace bevel::experiments

@@ -1,0 +1,35 @@
+// The windows a model trains on when the config asks for tracker training
+// (ExperimentConfig.tracker_training): its grade's synthetic tracker over the dataroot
+// (GradeTracks), cut into windows on one split's scenes (estimation::BuildTrackerWindows).
+#ifndef BEVEL_EXPERIMENTS_TRACKER_TRAINING_H_
+#define BEVEL_EXPERIMENTS_TRACKER_TRAINING_H_
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "estimation/tracker_windows.h"
+#include "experiments/experiment.pb.h"
+
+namespace bevel::experiments {
+
+// The scene names of `split` under the config's window split (WindowConfig), in scene-table
+// order.
+absl::StatusOr<std::vector<std::string>> ScenesOfSplit(const nuscenes::NuScenes& nusc,
+                                                       const ExperimentConfig& config,
+                                                       const std::string& split);
+
+// tracking: GradeTracks of config.tracker_training's grade (made once, for several splits).
+absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+    const nuscenes::Results& tracking, const std::string& split);
+
+// A line for the log: boxes, matches, windows and what was dropped.
+std::string TrackerWindowSummaryText(const std::string& split,
+                                     const estimation::TrackerWindowSummary& s);
+
+}  // namespace bevel::experiments
+
+#endif  // BEVEL_EXPERIMENTS_TRACKER_TRAINING_H_
