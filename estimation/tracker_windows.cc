@@ -102,9 +102,9 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
     return absl::InvalidArgumentError(
         absl::StrCat(tracking.source, ": not a tracking file (no tracking_id)"));
   }
-  if (config.min_frames < 2 || config.min_frames > config.num_frames) {
+  if (config.min_frames < 1 || config.min_frames > config.num_frames) {
     return absl::InvalidArgumentError(absl::StrCat("tracker windows: min_frames ",
-                                                   config.min_frames, " outside [2, num_frames ",
+                                                   config.min_frames, " outside [1, num_frames ",
                                                    config.num_frames, "]"));
   }
   TrackerWindows out;
@@ -141,7 +141,10 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
                boxes[first - 1].count(id)) {
           --first;
         }
-        if (static_cast<int>(j - first + 1) < config.min_frames) {
+        const bool one_box_without_velocity =
+            j == first && !(std::isfinite(final_box->velocity[0]) &&
+                            std::isfinite(final_box->velocity[1]));
+        if (static_cast<int>(j - first + 1) < config.min_frames || one_box_without_velocity) {
           ++out.summary.short_history;
           continue;
         }
@@ -152,6 +155,16 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
           continue;
         }
         const nuscenes::EgoPose& final_ego = *egos[j];
+        Track input;
+        for (size_t k = first; k <= j; ++k) {
+          input.push_back(FrameOf(*boxes[k].at(id), nusc.samples()[samples[k]].timestamp_us,
+                                  *egos[k], final_ego));
+        }
+        if (std::abs(input.back().box.x) > config.max_abs_xy_m ||
+            std::abs(input.back().box.y) > config.max_abs_xy_m) {
+          ++out.summary.out_of_range;
+          continue;
+        }
         // The planar velocity, as the window index labels (and the devkit scores) it.
         const Eigen::Vector2d label =
             nuscenes::VectorToEgo({v_global.x(), v_global.y(), 0.0}, final_ego).head<2>();
@@ -162,14 +175,12 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
         w.set_instance_token(ann.instance_token.ToString());
         w.set_label_vx_mps(label.x());
         w.set_label_vy_mps(label.y());
-        Track input;
         for (size_t k = first; k <= j; ++k) {
           const nuscenes::Sample& s = nusc.samples()[samples[k]];
           nuscenes::WindowFrame* f = w.add_frames();
           f->set_sample_token(s.token.ToString());
           f->set_timestamp_us(s.timestamp_us);
           if (k == j) f->set_annotation_token(ann.token.ToString());
-          input.push_back(FrameOf(*boxes[k].at(id), s.timestamp_us, *egos[k], final_ego));
         }
         out.windows.push_back(std::move(w));
         WindowTracks t;
@@ -179,6 +190,7 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
         t.label = label;
         t.given_input = true;
         out.tracks.push_back(std::move(t));
+        out.track_ids.push_back(id);
       }
     }
   }

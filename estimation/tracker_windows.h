@@ -29,10 +29,15 @@ struct TrackerWindowConfig {
   std::string tracking_name = "car";
   std::string category = "vehicle.car";  // the annotations that label
   int num_frames = 4;                    // T: a window's most frames
-  int min_frames = 2;                    // its fewest (the track's second keyframe on)
+  // Its fewest: 2 from the track's second keyframe on; 1 from its first, where the tracker
+  // gives a velocity (the DETECTOR prior's one-box window).
+  int min_frames = 2;
   // The devkit's matching at its TP threshold: greedy by score, strictly nearer than this.
   double match_threshold_m = 2.0;
   double max_time_diff_s = 1.5;  // of the label's box_velocity
+  // A final box whose centre is farther than this along x or y of its ego frame gets no window
+  // (the refiner does not refine outside its BEV grid either; half the grid's extent).
+  double max_abs_xy_m = 1e9;
   std::string reference_channel = "LIDAR_TOP";
   int32_t first_id = 0;  // the first window's id; the others count up
 };
@@ -42,12 +47,14 @@ struct TrackerWindowSummary {
   int64_t matched = 0;        // their final boxes matched to an annotation
   int64_t short_history = 0;  // matched, but fewer than min_frames consecutive keyframes
   int64_t nan_label = 0;      // matched, but the annotation's velocity is undefined
+  int64_t out_of_range = 0;   // matched, but outside max_abs_xy_m
   int64_t windows = 0;
 };
 
 struct TrackerWindows {
   std::deque<nuscenes::Window> windows;  // owned here: tracks[i].window points into it
   std::vector<WindowTracks> tracks;      // input = truth = the tracker's boxes; given_input
+  std::vector<std::string> track_ids;    // each window's tracking_id
   TrackerWindowSummary summary;
 };
 

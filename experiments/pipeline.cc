@@ -144,6 +144,10 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
     input.set_bev_cache_dir(ResolveUserPath(input.bev_cache_dir()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
+  if (input.min_frames() == 1 && config.model().prior() != learning::ModelConfig::DETECTOR) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": input.min_frames 1 needs model.prior DETECTOR (one box has no finite difference)"));
+  }
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
   if (config.has_tracker_training()) {

@@ -38,15 +38,16 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
   c.match_threshold_m = config.tracker_training().match_threshold_m();
   c.max_time_diff_s = config.windows().max_time_diff_s();
   c.reference_channel = config.windows().reference_channel();
+  c.max_abs_xy_m = 0.5 * config.input().bev().extent_m();
   return estimation::BuildTrackerWindows(nusc, tracking, scenes, split, c);
 }
 
 std::string TrackerWindowSummaryText(const std::string& split,
                                      const estimation::TrackerWindowSummary& s) {
   return absl::StrFormat(
-      "%s: %d tracked boxes, %d matched to an annotation, %d of them with too short a history, "
-      "%d with no label velocity; %d windows",
-      split, s.boxes, s.matched, s.short_history, s.nan_label, s.windows);
+      "%s: %d tracked boxes, %d matched to an annotation, of them %d with too short a history, "
+      "%d with no label velocity, %d outside the BEV grid; %d windows",
+      split, s.boxes, s.matched, s.short_history, s.nan_label, s.out_of_range, s.windows);
 }
 
 }  // namespace bevel::experiments

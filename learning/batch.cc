@@ -60,7 +60,7 @@ absl::StatusOr<Batch> Collate(const WindowDataset& data, const ModelConfig& mode
                               const std::vector<Sample>& samples) {
   for (const Sample& s : samples) {
     if (!s.status.ok()) return s.status;
-    if (s.keyframes.size() != static_cast<size_t>(data.num_frames()) || s.valid_frames < 2) {
+    if (s.keyframes.size() != static_cast<size_t>(data.num_frames()) || s.valid_frames < 1) {
       return absl::InternalError(absl::StrCat("Collate: window ", s.index, " has ",
                                               s.keyframes.size(), " frames (", s.valid_frames,
                                               " its own); the model takes ", data.num_frames()));

@@ -75,7 +75,7 @@ absl::Status ResolveInputConfig(InputConfig* c) {
   c->set_reference_channel(c->reference_channel());
   BEVEL_RETURN_IF_ERROR(InRange("InputConfig.num_frames", c->num_frames(), 2, 8));
   c->set_min_frames(MinFrames(*c));
-  BEVEL_RETURN_IF_ERROR(InRange("InputConfig.min_frames", c->min_frames(), 2, c->num_frames()));
+  BEVEL_RETURN_IF_ERROR(InRange("InputConfig.min_frames", c->min_frames(), 1, c->num_frames()));
   BEVEL_RETURN_IF_ERROR(bev::ResolveBevConfig(c->mutable_bev()));
   BEVEL_RETURN_IF_ERROR(bev::ResolveCropConfig(c->mutable_crop()));
   if (c->has_lidar()) {

@@ -440,6 +440,7 @@ Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
   if (model.prior() == ModelConfig::DETECTOR && noisy.back().velocity_mps.allFinite()) {
     return noisy.back().velocity_mps;
   }
+  if (noisy.size() < 2) return Eigen::Vector2d::Constant(std::nan(""));  // refused before
   if (model.prior() != ModelConfig::LIDAR_REFIT_KALMAN) return estimation::FiniteDifference(noisy);
   // Each frame's keyframe-sweep points near its noisy box, moved into the final ego frame.
   std::vector<estimation::TargetPoints> points(noisy.size());
@@ -498,6 +499,15 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
   }
   for (int k = 0; k < t_count; ++k) s->keyframes[k] = frames[k].keyframe;
   s->boxes = BoxFeatures(noisy, input.estimators().min_dt_s());
+  if (model.prior() == ModelConfig::DETECTOR) {
+    // The model sees what it corrects: each frame's (vx, vy) is the tracker's own velocity
+    // there, where it gave one.
+    for (int k = 0; k < t_count; ++k) {
+      if (!noisy[k].velocity_mps.allFinite()) continue;
+      s->boxes[k * 10 + 8] = static_cast<float>(noisy[k].velocity_mps.x());
+      s->boxes[k * 10 + 9] = static_cast<float>(noisy[k].velocity_mps.y());
+    }
+  }
   s->prior = PriorOf(input, model, keyframes, frames, noisy);
 }
 

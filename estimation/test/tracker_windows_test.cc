@@ -87,7 +87,8 @@ TEST_F(TrackerWindowsTest, PerfectTrackerGivesTheAnnotationsOwnTracksAndLabels) 
     }
     return empty;
   }());
-  EXPECT_EQ(s.windows, s.matched - s.short_history - s.nan_label);
+  EXPECT_EQ(s.windows, s.matched - s.short_history - s.nan_label - s.out_of_range);
+  EXPECT_EQ(s.out_of_range, 0);  // no limit set
 
   // The window index's labels, by final annotation: an independent path (CheckAnnotation).
   nuscenes::WindowConfig wc;

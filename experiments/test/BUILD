@@ -96,6 +96,7 @@ cc_test(
         "//datasets/nuscenes:labels",
         "//datasets/synthetic:synthetic_detector",
         "//estimation:detector_matching",
+        "//estimation:tracker_windows",
         "//experiments:pipeline",
         "//experiments:track_replay",
         "//learning:predictor",

@@ -12,6 +12,7 @@
 #include "datasets/nuscenes/labels.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/detector_matching.h"
+#include "estimation/tracker_windows.h"
 #include "experiments/pipeline.h"
 #include "experiments/track_replay.h"
 #include "gtest/gtest.h"
@@ -188,6 +189,85 @@ INSTANTIATE_TEST_SUITE_P(Priors, RefinerEquivalenceTest,
                          ::testing::Values(learning::ModelConfig::FINITE_DIFFERENCE,
                                            learning::ModelConfig::KALMAN_RTS,
                                            learning::ModelConfig::LIDAR_REFIT_KALMAN));
+
+// A tracker's output as it is (the synthetic tracker: misses, false positives, id switches)
+// with the DETECTOR prior and windows from a track's first keyframe on: the refiner fed the
+// tracking file keyframe by keyframe against the Predictor on the tracker windows
+// (estimation/tracker_windows.h) of the same boxes, 1 to 4 frames each.
+TEST(RefinerEquivalenceTest, ShortWindowsWithTheDetectorPriorEqualThePredictor) {
+  const Scene& s = TheScene();
+  synthetic::SyntheticDetectorConfig detector;
+  detector.set_grade("camera");
+  ASSERT_OK(synthetic::ResolveDetectorConfig(&detector));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, synthetic::SyntheticTracks(*s.nusc, detector));
+  learning::InputConfig input = s.config.input();
+  input.set_min_frames(1);
+  learning::ModelConfig model = s.config.model();
+  model.set_prior(learning::ModelConfig::DETECTOR);
+  const std::string checkpoint = absl::StrCat(std::getenv("TEST_TMPDIR"), "/checkpoint_short.pt");
+  ASSERT_OK(refiner::testing::SaveRandomCheckpoint(checkpoint, input, model, 6));
+
+  std::vector<std::string> scenes;
+  for (const auto& scene : s.nusc->scenes()) scenes.push_back(scene.name);
+  estimation::TrackerWindowConfig tc;
+  tc.min_frames = 1;
+  tc.max_abs_xy_m = 0.5 * input.bev().extent_m();
+  ASSERT_OK_AND_ASSIGN(const estimation::TrackerWindows windows,
+                       estimation::BuildTrackerWindows(*s.nusc, tracks, scenes, "all", tc));
+  ASSERT_OK_AND_ASSIGN(auto predictor, learning::Predictor::Load(checkpoint));
+  ASSERT_OK_AND_ASSIGN(auto data, predictor->BuildDataset(*s.nusc, windows.tracks, 2));
+  std::vector<estimation::Track> inputs;
+  for (const auto& w : windows.tracks) inputs.push_back(w.input);
+  ASSERT_OK_AND_ASSIGN(const std::vector<Eigen::Vector2d> offline,
+                       predictor->PredictTracks(*data, inputs));
+
+  refiner::Options options;
+  options.num_threads = 2;
+  ASSERT_OK_AND_ASSIGN(auto refiner, refiner::Refiner::Create(checkpoint, options));
+  EXPECT_EQ(refiner->min_frames(), 1);
+  std::map<std::pair<int32_t, std::string>, refiner::Result> online;
+  const TracksAt tracks_at = [&](int32_t sample) -> absl::StatusOr<std::vector<refiner::Track>> {
+    std::vector<refiner::Track> out;
+    auto it = tracks.boxes.find(s.nusc->samples()[sample].token.ToString());
+    if (it == tracks.boxes.end()) return out;
+    for (const nuscenes::ResultBox& b : it->second) {
+      if (b.name == "car") out.push_back(TrackOf(b));
+    }
+    return out;
+  };
+  ASSERT_OK(ReplayScenes(*s.nusc, "LIDAR_TOP", refiner.get(), tracks_at,
+                         [&](int32_t sample, const std::vector<refiner::Track>&,
+                             const std::vector<refiner::Result>& results) {
+                           for (const refiner::Result& r : results) online[{sample, r.track_id}] = r;
+                         }));
+  std::map<int, int> by_frames;
+  double max_diff = 0;
+  for (size_t i = 0; i < windows.tracks.size(); ++i) {
+    const nuscenes::Window& w = *windows.tracks[i].window;
+    const std::string& final_token = w.frames(w.frames_size() - 1).sample_token();
+    const int32_t sample = s.nusc->FindSample(*nuscenes::Token::Parse(final_token));
+    auto it = online.find({sample, windows.track_ids[i]});
+    ASSERT_NE(it, online.end()) << "window " << w.id();
+    const refiner::Result& r = it->second;
+    ASSERT_EQ(r.outcome, refiner::Outcome::kRefined) << "window " << w.id() << ": " << r.reason;
+    EXPECT_EQ(r.history_frames >= 4 ? 4 : r.history_frames, w.frames_size());
+    const nuscenes::EgoPose& ego =
+        s.nusc->ego_poses()[s.nusc->sample_data()[s.nusc->SampleDataOf(sample, "LIDAR_TOP")]
+                                .ego_pose];
+    const Eigen::Matrix3d R = geometry::ToEigenQuaternion(ego.rotation).toRotationMatrix();
+    const Eigen::Vector3d v = R * Eigen::Vector3d(offline[i].x(), offline[i].y(), 0);
+    EXPECT_NEAR(r.velocity_mps[0], v.x(), 1e-5) << "window " << w.id();
+    EXPECT_NEAR(r.velocity_mps[1], v.y(), 1e-5) << "window " << w.id();
+    max_diff = std::max(
+        {max_diff, std::abs(r.velocity_mps[0] - v.x()), std::abs(r.velocity_mps[1] - v.y())});
+    ++by_frames[w.frames_size()];
+  }
+  for (int n = 1; n <= 4; ++n) EXPECT_GT(by_frames[n], 0) << n << " frames";
+  std::printf("DETECTOR, windows of 1-4 frames: %zu windows (%d/%d/%d/%d), largest difference "
+              "%.3g m/s\n",
+              windows.tracks.size(), by_frames[1], by_frames[2], by_frames[3], by_frames[4],
+              max_diff);
+}
 
 }  // namespace
 }  // namespace bevel::experiments

@@ -285,6 +285,7 @@ absl::Status Refiner::Reset(const Pose& T_ego_from_lidar) {
 }
 
 int Refiner::num_frames() const { return impl_->num_frames; }
+int Refiner::min_frames() const { return impl_->min_frames; }
 int Refiner::nsweeps() const { return impl_->max_sweeps; }
 
 void Refiner::Reset() {
@@ -464,6 +465,11 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       r.outcome = Outcome::kShortHistory;
       r.reason = absl::StrCat("seen at ", r.history_frames,
                               " consecutive keyframes; the model needs ", im.min_frames);
+      continue;
+    }
+    if (r.history_frames == 1 && !t.velocity_mps) {
+      r.outcome = Outcome::kShortHistory;
+      r.reason = "seen at 1 keyframe with no tracker velocity; the model needs one of the two";
       continue;
     }
     const int frames_used = std::min(r.history_frames, t_count);

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
+#include <numeric>
 #include <random>
 
 #include <torch/torch.h>
@@ -15,10 +17,12 @@
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
 #include "estimation/target_points.h"
+#include "estimation/tracker_windows.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learning/batch.h"
@@ -138,6 +142,36 @@ TEST(ModelTest, SharedKeyframesEncodedOnceGiveTheSameOutput) {
   copied.bev = shared.bev.index_select(0, shared.bev_index.reshape({-1}));
   copied.bev_index = torch::arange(16, torch::kInt64).reshape({4, 4});
   EXPECT_TRUE(torch::allclose(model->forward(shared), model->forward(copied), 1e-5, 1e-6));
+}
+
+// Padding frames (Sample.valid_frames) change nothing: not the other frames' attention, not the
+// mean; a frame of the window itself does.
+TEST(ModelTest, PaddingFramesAreMaskedOut) {
+  torch::manual_seed(2);
+  ModelConfig m = SmallModel();
+  TemporalVelocityPredictor model(m, 4, 22);
+  model->SetTraining(false);
+  torch::NoGradGuard no_grad;
+  ModelInputs in = RandomInputs(m, 3, 5, 25, 16);
+  in.padding = torch::zeros({3, 4}, torch::kBool);
+  in.padding.index_put_({0, torch::indexing::Slice(0, 2)}, true);  // window 0: 2 frames
+  in.padding.index_put_({1, torch::indexing::Slice(0, 3)}, true);  // window 1: 1 frame
+  const torch::Tensor out = model->forward(in);
+  ModelInputs changed = in;
+  changed.boxes = in.boxes.clone();
+  changed.crops = in.crops.clone();
+  changed.bev_index = in.bev_index.clone();
+  changed.boxes.index_put_({0, 0}, 7.0);
+  changed.crops.index_put_({1, 2}, -3.0);
+  changed.bev_index.index_put_({0, 1}, (in.bev_index[0][1].item<int64_t>() + 1) % 5);
+  EXPECT_TRUE(torch::allclose(out, model->forward(changed), 1e-5, 1e-6));
+  // The unpadded window 2 is as it is without any mask.
+  ModelInputs unmasked = in;
+  unmasked.padding = torch::Tensor();
+  EXPECT_TRUE(torch::allclose(out[2], model->forward(unmasked)[2], 1e-5, 1e-6));
+  // A window's own frame matters.
+  changed.boxes.index_put_({0, 3}, 7.0);
+  EXPECT_FALSE(torch::allclose(out[0], model->forward(changed)[0], 1e-3, 1e-4));
 }
 
 TEST(ModelTest, FreezeRejectsUnknownNames) {
@@ -484,6 +518,82 @@ TEST_F(TinyTest, ShortRunLowersValidationLossAndIsDeterministic) {
     EXPECT_EQ(a.history(e).train_loss(), b.history(e).train_loss()) << "epoch " << e + 1;
     EXPECT_EQ(a.history(e).val_loss(), b.history(e).val_loss()) << "epoch " << e + 1;
   }
+}
+
+// Windows from the synthetic tracker's output (estimation/tracker_windows.h) with the DETECTOR
+// prior: the tracker's boxes under any noise, its velocity as the prior and as the box
+// features' (vx, vy), windows of 1 to 4 frames padded at the front, and a model that trains
+// and predicts on them.
+TEST_F(TinyTest, TrackerWindowsTrainWithTheirOwnBoxesAndTheDetectorPrior) {
+  synthetic::SyntheticDetectorConfig detector;
+  detector.set_grade("lidar");
+  ASSERT_OK(synthetic::ResolveDetectorConfig(&detector));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, synthetic::SyntheticTracks(*nusc_, detector));
+  std::vector<std::string> scenes;
+  for (const auto& scene : nusc_->scenes()) scenes.push_back(scene.name);
+  estimation::TrackerWindowConfig tc;
+  tc.min_frames = 1;
+  ASSERT_OK_AND_ASSIGN(const estimation::TrackerWindows windows,
+                       estimation::BuildTrackerWindows(*nusc_, tracks, scenes, "train", tc));
+  ASSERT_GT(windows.tracks.size(), 40u);
+  ModelConfig model = SmallModel();
+  model.set_prior(ModelConfig::DETECTOR);
+  InputConfig input = SmallInput();
+  input.set_min_frames(1);
+  ASSERT_OK(ResolveInputConfig(&input));
+  ASSERT_OK_AND_ASSIGN(auto data, WindowDataset::Build(*nusc_, windows.tracks, input, model, 2));
+  ASSERT_OK_AND_ASSIGN(const Normalization norm, data->ComputeNormalization(Noise(), 2));
+  ASSERT_OK(data->SetNormalization(norm));
+
+  bev::BevRasterizer rasterizer(data->crop_grid());
+  estimation::NoiseConfig a = Noise(), b = Noise();
+  b.set_seed(a.seed() + 1);
+  std::map<int, int> by_frames;
+  for (size_t i = 0; i < data->size(); ++i) {
+    const estimation::WindowTracks& w = windows.tracks[i];
+    const Sample sa = data->MakeSample(i, estimation::BoxNoise(a), &rasterizer);
+    const Sample sb = data->MakeSample(i, estimation::BoxNoise(b), &rasterizer);
+    ASSERT_OK(sa.status);
+    EXPECT_EQ(sa.boxes, sb.boxes) << "window " << i;  // no noise on a tracker's boxes
+    EXPECT_EQ(sa.prior, w.input.back().velocity_mps);
+    const int n = static_cast<int>(w.input.size());
+    EXPECT_EQ(sa.valid_frames, n);
+    ASSERT_EQ(sa.keyframes.size(), 4u);
+    ASSERT_EQ(sa.boxes.size(), 40u);
+    for (int k = 0; k < 4 - n; ++k) {
+      EXPECT_EQ(sa.keyframes[k], sa.keyframes[4 - n]);
+      EXPECT_TRUE(std::equal(sa.boxes.begin() + 10 * k, sa.boxes.begin() + 10 * k + 10,
+                             sa.boxes.begin() + 10 * (4 - n)));
+    }
+    // The final (vx, vy) feature is the tracker's velocity, normalized.
+    const double vx = w.input.back().velocity_mps.x();
+    EXPECT_NEAR(sa.boxes[38], (vx - norm.box_mean(8)) / norm.box_std(8), 1e-4);
+    ++by_frames[n];
+  }
+  EXPECT_GT(by_frames[1], 0);
+  EXPECT_GT(by_frames[2], 0);
+  EXPECT_GT(by_frames[4], 0);
+
+  std::vector<size_t> all(data->size());
+  std::iota(all.begin(), all.end(), 0);
+  ASSERT_OK_AND_ASSIGN(const Batch batch,
+                       Collate(*data, model, MakeSamples(*data, all, estimation::BoxNoise(a), 2)));
+  ASSERT_TRUE(batch.inputs.padding.defined());
+  int64_t padded = 0;
+  for (const auto& [n, count] : by_frames) padded += static_cast<int64_t>(4 - n) * count;
+  EXPECT_EQ(batch.inputs.padding.sum().item<int64_t>(), padded);
+
+  Data d;
+  d.normalization = norm;
+  TrainSetup setup = Setup(d, model, 2, TmpPath("tracker.pt"));
+  *setup.meta.mutable_input() = input;
+  ASSERT_OK_AND_ASSIGN(const CheckpointMeta meta, Train(setup, *data, nullptr));
+  EXPECT_TRUE(std::isfinite(meta.history(1).train_loss()));
+  ASSERT_OK_AND_ASSIGN(auto predictor, Predictor::Load(TmpPath("tracker.pt")));
+  std::vector<estimation::Track> inputs;
+  for (const auto& w : windows.tracks) inputs.push_back(w.input);
+  ASSERT_OK_AND_ASSIGN(const std::vector<Eigen::Vector2d> v, predictor->PredictTracks(*data, inputs));
+  for (const Eigen::Vector2d& x : v) EXPECT_TRUE(x.allFinite());
 }
 
 TEST_F(TinyTest, ResumedRunEndsWithTheSameWeights) {

@@ -15,11 +15,13 @@
 // timestamp, "lidar" the sensor frame; metres, radians, seconds, m/s, microseconds. Poses are
 // stored as nuScenes stores them: p_parent = R(rotation_wxyz) p_child + translation_m.
 //
-// What it computes. For a track seen at the last `num_frames()` keyframes in a row (the
-// model's window T), the model of the checkpoint corrects a classical estimate (the prior the
-// checkpoint was trained with: finite difference, Kalman + RTS or the LiDAR box refit) from
-// the track's boxes, the keyframes' bird's-eye views and crops around the boxes, exactly as
-// bevel's offline evaluation does for a window of T consecutive keyframes. Each keyframe's BEV
+// What it computes. For a track seen at the last n keyframes in a row, min_frames() <= n, the
+// model of the checkpoint corrects an estimate (the prior the checkpoint was trained with:
+// finite difference, Kalman + RTS, the LiDAR box refit, or the tracker's own velocity_mps with
+// the DETECTOR prior) from the track's last min(n, num_frames()) boxes, the keyframes'
+// bird's-eye views and crops around the boxes, exactly as bevel's offline evaluation does for
+// such a window (a window shorter than num_frames() is padded and masked). Checkpoints from
+// before min_frames need all num_frames() keyframes. Each keyframe's BEV
 // is built from the `nsweeps()` sweeps ending at it and encoded once, then shared by every
 // track and every later window that contains it.
 //
@@ -79,7 +81,7 @@ struct Track {
 
 enum class Outcome {
   kRefined,       // the model's velocity
-  kShortHistory,  // the track has fewer than num_frames() consecutive keyframes yet
+  kShortHistory,  // fewer than min_frames() consecutive keyframes yet (or one, with no velocity)
   kKeyframeGap,   // two of the window's keyframes are more than max_keyframe_gap_s apart
   kOutOfRange,    // the box's centre lies outside the model's BEV grid at this keyframe
   kNonFinite,     // the model or its prior gave a non-finite velocity
@@ -170,6 +172,9 @@ class Refiner {
 
   // The model's window T (keyframes), and the sweeps a keyframe's BEV stacks.
   int num_frames() const;
+  // The fewest consecutive keyframes a track needs to be refined (the checkpoint's
+  // InputConfig.min_frames; num_frames() for checkpoints from before it).
+  int min_frames() const;
   int nsweeps() const;
   MemoryUse BytesHeld() const;
 
