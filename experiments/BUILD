@@ -117,6 +117,7 @@ cc_binary(
         ":detector_transfer",
         ":devkit_score",
         ":grade_replay",
+        ":tracker_training",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:results",
         "//datasets/synthetic:synthetic_detector",

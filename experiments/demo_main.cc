@@ -23,10 +23,12 @@
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/track_replay.h"
+#include "experiments/tracker_training.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
 #include "tools/base/json.h"
 #include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/demo.textproto, the "
@@ -41,6 +43,10 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace ex = bevel::experiments;
 namespace nu = bevel::nuscenes;
+
+// The second model's epochs: about the first's optimizer steps in half its epochs would cost
+// two minutes more; 20 keep the demo within its time.
+constexpr int kDetectorEpochs = 20;
 
 absl::Status WriteMetrics(const ex::DevkitComparison& row, const nu::Results& before,
                           const nu::Results& after, const std::string& before_name,
@@ -62,7 +68,7 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ScoreAsUsersDo(
     const nu::NuScenes& nusc, const ex::ExperimentConfig& config, const std::string& split,
     const nu::Results& detections, const nu::Results& tracks, const nu::Results& refined_tracks,
     const std::map<std::string, std::vector<std::string>>& outcomes, const std::string& checkpoint,
-    const std::string& dir) {
+    const std::string& detector_checkpoint, const std::string& dir) {
   BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes, nu::EvalSplitScenes(nusc, split));
   const bevel::estimation::BootstrapConfig bootstrap{config.bootstrap_resamples(), 0.95,
                                                      config.seed()};
@@ -94,6 +100,15 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ScoreAsUsersDo(
     row.label += " tracker (online refiner, FD prior)";
     rows.push_back(std::move(row));
   }
+  options.out_dir = absl::StrCat(dir, "/grades_detector");
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(options.out_dir));
+  BEVEL_ASSIGN_OR_RETURN(graded,
+                         ex::ReplayGrades(nusc, {"camera"}, config.transfer().synthetic_detector(),
+                                          detector_checkpoint, scenes, options));
+  for (ex::DevkitComparison& row : graded) {
+    row.label += " tracker (online refiner, DETECTOR prior, trained on its tracker's output)";
+    rows.push_back(std::move(row));
+  }
   return rows;
 }
 
@@ -107,14 +122,14 @@ absl::Status Run() {
   ex::ExperimentConfig& config = run.config;
   const std::string& dir = run.dir.path();  // committed to `out` when the demo has succeeded
 
-  std::fprintf(stderr, "[1/8 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
+  std::fprintf(stderr, "[1/9 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  std::fprintf(stderr, "[2/8 %5.0fs] windows\n", elapsed());
+  std::fprintf(stderr, "[2/9 %5.0fs] windows\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, dir));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& split = ex::FinalSplit(config);
-  std::fprintf(stderr, "[3/8 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
+  std::fprintf(stderr, "[3/9 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
   // Resolved once: the baselines, the model and transfer all get these windows' tracks.
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
@@ -123,17 +138,17 @@ absl::Status Run() {
                                                       "'; the windows built:\n",
                                                       bevel::nuscenes::WindowSummaryText(index)));
   }
-  std::fprintf(stderr, "[4/8 %5.0fs] training the residual model\n", elapsed());
+  std::fprintf(stderr, "[4/9 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, dir, absl::GetFlag(FLAGS_resume)));
-  std::fprintf(stderr, "[5/8 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
+  std::fprintf(stderr, "[5/9 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
   BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
                          ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
-  std::fprintf(stderr, "[6/8 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
+  std::fprintf(stderr, "[6/9 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
@@ -143,7 +158,7 @@ absl::Status Run() {
                          ex::RunTransfer(*nusc, config, model, windows, detections, dir));
   // The same detector as a tracker (its own ids, with identity switches), replayed through
   // the online refiner frame by frame with no annotation, then scored on the held-out scenes.
-  std::fprintf(stderr, "[7/8 %5.0fs] tracking replay through the online refiner\n", elapsed());
+  std::fprintf(stderr, "[7/9 %5.0fs] tracking replay through the online refiner\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results tracks,
       bevel::synthetic::SyntheticTracks(*nusc, config.transfer().synthetic_detector()));
@@ -176,11 +191,24 @@ absl::Status Run() {
       tracking_score.Markdown());
   // The users' metric: the devkit's detection metrics of the four files on the held-out scenes,
   // and the camera grade's tracker replayed through the refiner the same way.
-  std::fprintf(stderr, "[8/8 %5.0fs] the devkit's detection metrics on %s\n", elapsed(),
+  // Trained where it is used: a second model on the camera grade's tracker output of the
+  // training scenes, correcting that tracker's own velocity from a track's first keyframe on.
+  std::fprintf(stderr, "[8/9 %5.0fs] training on the camera grade's tracker output\n",
+               elapsed());
+  BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig detector_config,
+                         ex::TrackerTrainedConfig(config, "camera", kDetectorEpochs));
+  const std::string detector_dir = absl::StrCat(dir, "/detector_camera");
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(detector_dir));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(detector_dir, "/config.textproto"),
+                                                   bevel::ToTextProto(detector_config)));
+  BEVEL_RETURN_IF_ERROR(
+      ex::TrainModel(*nusc, index, detector_config, detector_dir, /*resume=*/false).status());
+  std::fprintf(stderr, "[9/9 %5.0fs] the devkit's detection metrics on %s\n", elapsed(),
                split.c_str());
-  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> devkit,
-                         ScoreAsUsersDo(*nusc, config, split, detections, tracks, refined_tracks,
-                                        outcomes, checkpoint, dir));
+  BEVEL_ASSIGN_OR_RETURN(
+      const std::vector<ex::DevkitComparison> devkit,
+      ScoreAsUsersDo(*nusc, config, split, detections, tracks, refined_tracks, outcomes,
+                     checkpoint, absl::StrCat(detector_dir, "/checkpoint.pt"), dir));
   const std::string devkit_markdown = absl::StrCat(
       "\n## The devkit's detection metrics (car)\n\nAs `bazel run //tools:nuscenes_eval` scores "
       "them, on the ",
@@ -213,7 +241,8 @@ absl::Status Run() {
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
       "figures/, checkpoint.pt, detections.json, refined_results.json, tracks.json, "
-      "refined_tracks.json, metrics_*.json, grades/, config.textproto\n",
+      "refined_tracks.json, metrics_*.json, grades/, detector_camera/, grades_detector/, "
+      "config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

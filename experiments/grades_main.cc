@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/flags/flag.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -56,6 +57,17 @@ absl::Status Run() {
                                         absl::GetFlag(FLAGS_version)));
   BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
                          bevel::nuscenes::EvalSplitScenes(*nusc, absl::GetFlag(FLAGS_split)));
+  // Replaced whole: never a directory with files of anyone else.
+  BEVEL_RETURN_IF_ERROR(bevel::CheckOnlyOwnFiles(
+      out,
+      [](const std::string& name) {
+        if (name == "report.md" || name == "report.json" || name == "config.txt") return true;
+        for (const char* prefix : {"tracks_", "refined_tracks_", "metrics_"}) {
+          if (absl::StartsWith(name, prefix) && absl::EndsWith(name, ".json")) return true;
+        }
+        return false;
+      },
+      "grades"));
   // Staged whole: a failure removes the staging copy and leaves --out as it was.
   BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out, true));
   ex::GradeReplayOptions options;

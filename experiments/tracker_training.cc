@@ -42,6 +42,18 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
   return estimation::BuildTrackerWindows(nusc, tracking, scenes, split, c);
 }
 
+absl::StatusOr<ExperimentConfig> TrackerTrainedConfig(const ExperimentConfig& config,
+                                                      const std::string& grade, int epochs) {
+  ExperimentConfig out = config;
+  out.set_name(absl::StrCat(config.name(), "_detector_", grade));
+  out.mutable_tracker_training()->set_grade(grade);
+  out.mutable_model()->set_prior(learning::ModelConfig::DETECTOR);
+  out.mutable_input()->set_min_frames(1);
+  out.mutable_train()->set_epochs(epochs);
+  BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(out.mutable_input()));
+  return out;
+}
+
 std::string TrackerWindowSummaryText(const std::string& split,
                                      const estimation::TrackerWindowSummary& s) {
   return absl::StrFormat(

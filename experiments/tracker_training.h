@@ -26,6 +26,13 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
     const nuscenes::Results& tracking, const std::string& split);
 
+// `config` trained where it is used: on `grade`'s tracker output (tracker_training), the model
+// correcting the tracker's velocity (prior DETECTOR) from a track's first keyframe on
+// (input.min_frames 1), for `epochs`. The demo's second model; bench_detector_*.textproto are
+// the same overlay of bench.textproto.
+absl::StatusOr<ExperimentConfig> TrackerTrainedConfig(const ExperimentConfig& config,
+                                                      const std::string& grade, int epochs);
+
 // A line for the log: boxes, matches, windows and what was dropped.
 std::string TrackerWindowSummaryText(const std::string& split,
                                      const estimation::TrackerWindowSummary& s);

@@ -94,27 +94,14 @@ absl::Status WriteCurves(const nu::DetectionMetrics& metrics, const nu::Detectio
 
 // The directory is replaced whole: refuse one that holds anything this tool did not write.
 absl::Status CheckReplaceable(const std::string& dir) {
-  if (!bevel::FileExists(dir)) return absl::OkStatus();
-  std::error_code error;
-  std::vector<std::string> names;
-  for (const auto& entry : std::filesystem::directory_iterator(dir, error)) {
-    names.push_back(entry.path().filename().string());
-  }
-  if (error) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("--out=", dir, " cannot be listed: ", error.message()));
-  }
-  for (const std::string& name : names) {
-    bool ours = absl::EndsWith(name, kCurvesSuffix);
-    for (const char* o : kOutputs) ours = ours || name == o;
-    if (!ours) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("--out=", dir, " holds ", name,
-                       ", which nuscenes_eval did not write; give a new or an earlier "
-                       "nuscenes_eval directory"));
-    }
-  }
-  return absl::OkStatus();
+  return bevel::CheckOnlyOwnFiles(
+      dir,
+      [](const std::string& name) {
+        bool ours = absl::EndsWith(name, kCurvesSuffix);
+        for (const char* o : kOutputs) ours = ours || name == o;
+        return ours;
+      },
+      "nuscenes_eval");
 }
 
 absl::Status Run() {

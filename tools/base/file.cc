@@ -8,6 +8,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -162,6 +163,32 @@ absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target) {
   s = MakeDirectories(staged);
   if (!s.ok()) return s;
   return staged;
+}
+
+absl::Status CheckOnlyOwnFiles(const std::string& dir,
+                               const std::function<bool(const std::string& name)>& ours,
+                               const std::string& tool) {
+  if (!FileExists(dir)) return absl::OkStatus();
+  std::error_code error;
+  std::vector<std::string> names;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, error)) {
+    names.push_back(entry.path().filename().string());
+  }
+  if (error) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("--out=", dir, " cannot be listed: ", error.message()));
+  }
+  std::sort(names.begin(), names.end());
+  for (const std::string& name : names) {
+    if (!ours(name)) {
+      return absl::FailedPreconditionError(absl::StrCat("--out=", dir, " holds ", name,
+                                                        ", which ", tool,
+                                                        " did not write; give a new or an "
+                                                        "earlier ",
+                                                        tool, " directory"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 absl::Status ReplaceDirectory(const std::string& staged, const std::string& target) {

@@ -2,6 +2,7 @@
 #ifndef BEVEL_TOOLS_BASE_FILE_H_
 #define BEVEL_TOOLS_BASE_FILE_H_
 
+#include <functional>
 #include <string>
 #include <utility>
 
@@ -40,6 +41,13 @@ absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target);
 // swapped out atomically, then removed), so that readers see the old directory or the new
 // one, never a mix. Both must be on one filesystem (siblings are).
 absl::Status ReplaceDirectory(const std::string& staged, const std::string& target);
+
+// For a tool that replaces its output directory whole: OK when `dir` does not exist or holds
+// only files `ours` accepts (by name); otherwise an error naming the first other file and
+// `tool`, so that a user's directory given by mistake is never replaced.
+absl::Status CheckOnlyOwnFiles(const std::string& dir,
+                               const std::function<bool(const std::string& name)>& ours,
+                               const std::string& tool);
 
 // A directory that one step updates all or nothing. Begin() makes the staging sibling
 // <dir>.partial.<pid> holding hard links to every file of `dir` (no copies: every writer here
