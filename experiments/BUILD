@@ -96,6 +96,8 @@ cc_library(
     hdrs = ["tracker_training.h"],
     deps = [
         ":experiment_proto",
+        ":grade_replay",
+        "//datasets/synthetic:synthetic_proto",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows",
@@ -103,6 +105,7 @@ cc_library(
         "//learning:learning_config",
         "//third_party:absl",
         "//tools/base:status_macros",
+        "//tools/base:textproto",
     ],
 )
 

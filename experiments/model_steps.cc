@@ -35,16 +35,14 @@ absl::StatusOr<std::unique_ptr<learning::WindowDataset>> BuildSplitDataset(
     return learning::WindowDataset::Build(nusc, WindowsOf(index, split), config.input(),
                                           config.model(), Threads(config), KeyframeProgress(split));
   }
-  // The same tracking file for every split: GradeTracks is deterministic in its seed.
-  BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results tracking,
-                         GradeTracks(nusc, config.tracker_training().grade(),
-                                     config.transfer().synthetic_detector()));
-  BEVEL_ASSIGN_OR_RETURN(const estimation::TrackerWindows windows,
-                         TrackerTrainingWindows(nusc, config, tracking, split));
-  std::fprintf(stderr, "  tracker windows (grade \"%s\") %s\n",
-               config.tracker_training().grade().c_str(),
-               TrackerWindowSummaryText(split, windows.summary).c_str());
-  return learning::WindowDataset::Build(nusc, windows.tracks, config.input(), config.model(),
+  const int draws = split == config.train_split() ? config.tracker_training().train_draws() : 1;
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<estimation::TrackerWindows> drawn,
+                         TrackerTrainingDraws(nusc, config, split, draws));
+  std::vector<estimation::WindowTracks> windows;  // pointing into `drawn`
+  for (const estimation::TrackerWindows& d : drawn) {
+    windows.insert(windows.end(), d.tracks.begin(), d.tracks.end());
+  }
+  return learning::WindowDataset::Build(nusc, windows, config.input(), config.model(),
                                         Threads(config), KeyframeProgress(split));
 }
 

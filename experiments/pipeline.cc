@@ -156,6 +156,10 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
     if (t.grade() != "" && t.grade() != "paper") {
       BEVEL_RETURN_IF_ERROR(synthetic::DetectorGradePreset(t.grade()).status());
     }
+    if (t.train_draws() < 1 || t.train_draws() > 100) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": tracker_training.train_draws (", t.train_draws(), ") must be in [1, 100]"));
+    }
     if (!(t.match_threshold_m() > 0)) {
       return absl::InvalidArgumentError(absl::StrCat(
           path, ": tracker_training.match_threshold_m (", t.match_threshold_m(),

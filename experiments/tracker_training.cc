@@ -1,10 +1,14 @@
 #include "experiments/tracker_training.h"
 
+#include <cstdio>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "datasets/nuscenes/windows.h"
+#include "experiments/grade_replay.h"
 #include "learning/learning_config.h"
 #include "tools/base/status_macros.h"
+#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 
@@ -26,7 +30,7 @@ absl::StatusOr<std::vector<std::string>> ScenesOfSplit(const nuscenes::NuScenes&
 
 absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
-    const nuscenes::Results& tracking, const std::string& split) {
+    const nuscenes::Results& tracking, const std::string& split, int32_t first_id) {
   BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
                          ScenesOfSplit(nusc, config, split));
   estimation::TrackerWindowConfig c;
@@ -39,7 +43,29 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
   c.max_time_diff_s = config.windows().max_time_diff_s();
   c.reference_channel = config.windows().reference_channel();
   c.max_abs_xy_m = 0.5 * config.input().bev().extent_m();
+  c.first_id = first_id;
   return estimation::BuildTrackerWindows(nusc, tracking, scenes, split, c);
+}
+
+absl::StatusOr<std::vector<estimation::TrackerWindows>> TrackerTrainingDraws(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
+    int draws) {
+  std::vector<estimation::TrackerWindows> out;
+  int32_t next_id = 0;
+  for (int d = 0; d < draws; ++d) {
+    synthetic::SyntheticDetectorConfig detector = config.transfer().synthetic_detector();
+    detector.set_seed(detector.seed() + static_cast<uint64_t>(d));
+    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results tracking,
+                           GradeTracks(nusc, config.tracker_training().grade(), detector));
+    BEVEL_ASSIGN_OR_RETURN(out.emplace_back(),
+                           TrackerTrainingWindows(nusc, config, tracking, split, next_id));
+    next_id += static_cast<int32_t>(out.back().tracks.size());
+    std::fprintf(stderr, "  tracker windows (grade \"%s\", seed %llu) %s\n",
+                 config.tracker_training().grade().c_str(),
+                 static_cast<unsigned long long>(detector.seed()),
+                 TrackerWindowSummaryText(split, out.back().summary).c_str());
+  }
+  return out;
 }
 
 absl::StatusOr<ExperimentConfig> TrackerTrainedConfig(const ExperimentConfig& config,
@@ -47,6 +73,7 @@ absl::StatusOr<ExperimentConfig> TrackerTrainedConfig(const ExperimentConfig& co
   ExperimentConfig out = config;
   out.set_name(absl::StrCat(config.name(), "_detector_", grade));
   out.mutable_tracker_training()->set_grade(grade);
+  FillScalarDefaults(out.mutable_tracker_training());  // resolved, as LoadExperimentConfig does
   out.mutable_model()->set_prior(learning::ModelConfig::DETECTOR);
   out.mutable_input()->set_min_frames(1);
   out.mutable_train()->set_epochs(epochs);

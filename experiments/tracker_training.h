@@ -21,10 +21,16 @@ absl::StatusOr<std::vector<std::string>> ScenesOfSplit(const nuscenes::NuScenes&
                                                        const ExperimentConfig& config,
                                                        const std::string& split);
 
-// tracking: GradeTracks of config.tracker_training's grade (made once, for several splits).
+// tracking: GradeTracks of config.tracker_training's grade. Window ids start at first_id.
 absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
-    const nuscenes::Results& tracking, const std::string& split);
+    const nuscenes::Results& tracking, const std::string& split, int32_t first_id = 0);
+
+// The windows of `split` from `draws` tracker draws (seeds transfer.synthetic_detector.seed
+// + 0, 1, ...), each draw's windows after the previous one's; a line per draw on stderr.
+absl::StatusOr<std::vector<estimation::TrackerWindows>> TrackerTrainingDraws(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
+    int draws);
 
 // `config` trained where it is used: on `grade`'s tracker output (tracker_training), the model
 // correcting the tracker's velocity (prior DETECTOR) from a track's first keyframe on

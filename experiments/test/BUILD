@@ -4,6 +4,7 @@ cc_test(
     data = ["//experiments:configs"],
     deps = [
         "//experiments:pipeline",
+        "//experiments:tracker_training",
         "//learning:learning_config",
         "//third_party:gtest_main",
         "//tools/base:file",

@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "experiments/pipeline.h"
+#include "experiments/tracker_training.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learning/learning_config.h"
@@ -101,6 +102,36 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   *one.mutable_train_seeds() = bench.train_seeds();
   one.set_name(bench.name());
   EXPECT_EQ(ToTextProto(one), ToTextProto(bench));
+  // Trained where it is used: the one-seed benchmark as TrackerTrainedConfig makes it (the
+  // demo's second model), with three tracker draws.
+  for (const std::string grade : {"lidar", "camera"}) {
+    ExperimentConfig c = Load(absl::StrCat("bench_detector_", grade, ".textproto"));
+    EXPECT_EQ(c.model().prior(), learning::ModelConfig::DETECTOR);
+    EXPECT_EQ(c.input().min_frames(), 1);
+    EXPECT_EQ(c.tracker_training().train_draws(), 3);
+    ASSERT_OK_AND_ASSIGN(ExperimentConfig expected,
+                         TrackerTrainedConfig(Load("bench_one_seed.textproto"), grade, 6));
+    expected.set_name(c.name());
+    expected.mutable_tracker_training()->set_train_draws(3);
+    EXPECT_EQ(ToTextProto(c), ToTextProto(expected)) << grade;
+  }
+}
+
+TEST(ConfigsTest, OneFrameWindowsNeedTheDetectorPrior) {
+  const std::string dir = std::getenv("TEST_TMPDIR");
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/one_frame.textproto"),
+                                "input { min_frames: 1 }\n"));
+  EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/one_frame.textproto"), "").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("input.min_frames 1 needs model.prior DETECTOR")));
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/draws.textproto"),
+                                "tracker_training { grade: \"lidar\" train_draws: 0 }\n"));
+  EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/draws.textproto"), "").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("train_draws (0)")));
+  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/grade.textproto"),
+                                "tracker_training { grade: \"radar\" }\n"));
+  EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/grade.textproto"), "").status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("radar")));
 }
 
 // The ablations are overlays of demo.textproto: resolved, each is the resolved demo with exactly
