@@ -52,6 +52,13 @@ struct TrackerWindowSummary {
 };
 
 struct TrackerWindows {
+  TrackerWindows() = default;
+  // Moved, never copied: a copy's tracks would point into the original's windows.
+  TrackerWindows(TrackerWindows&&) = default;
+  TrackerWindows& operator=(TrackerWindows&&) = default;
+  TrackerWindows(const TrackerWindows&) = delete;
+  TrackerWindows& operator=(const TrackerWindows&) = delete;
+
   std::deque<nuscenes::Window> windows;  // owned here: tracks[i].window points into it
   std::vector<WindowTracks> tracks;      // input = truth = the tracker's boxes; given_input
   std::vector<std::string> track_ids;    // each window's tracking_id

@@ -51,6 +51,7 @@ absl::StatusOr<std::vector<estimation::TrackerWindows>> TrackerTrainingDraws(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
     int draws) {
   std::vector<estimation::TrackerWindows> out;
+  out.reserve(static_cast<size_t>(draws));
   int32_t next_id = 0;
   for (int d = 0; d < draws; ++d) {
     synthetic::SyntheticDetectorConfig detector = config.transfer().synthetic_detector();
