@@ -2,6 +2,7 @@
 // ablations' say what they claim.
 #include <functional>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -104,15 +105,17 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   EXPECT_EQ(ToTextProto(one), ToTextProto(bench));
   // Trained where it is used: the one-seed benchmark as TrackerTrainedConfig makes it (the
   // demo's second model), with three tracker draws.
-  for (const std::string grade : {"lidar", "camera"}) {
+  // Draws and epochs chosen per grade on val (docs/benchmark.md).
+  for (const auto& [grade, draws, epochs] :
+       {std::tuple("lidar", 1, 8), std::tuple("camera", 3, 6)}) {
     ExperimentConfig c = Load(absl::StrCat("bench_detector_", grade, ".textproto"));
     EXPECT_EQ(c.model().prior(), learning::ModelConfig::DETECTOR);
     EXPECT_EQ(c.input().min_frames(), 1);
-    EXPECT_EQ(c.tracker_training().train_draws(), 3);
+    EXPECT_EQ(c.tracker_training().train_draws(), draws);
     ASSERT_OK_AND_ASSIGN(ExperimentConfig expected,
-                         TrackerTrainedConfig(Load("bench_one_seed.textproto"), grade, 6));
+                         TrackerTrainedConfig(Load("bench_one_seed.textproto"), grade, epochs));
     expected.set_name(c.name());
-    expected.mutable_tracker_training()->set_train_draws(3);
+    expected.mutable_tracker_training()->set_train_draws(draws);
     EXPECT_EQ(ToTextProto(c), ToTextProto(expected)) << grade;
   }
 }
