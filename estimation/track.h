@@ -31,7 +31,8 @@ struct TrackFrame {
   // The detector's or tracker's own velocity estimate at this frame (vx, vy in the final
   // keyframe's ego frame, m/s); NaN where it gave none. Noise draws of annotations have none.
   // Only ModelConfig.prior DETECTOR reads it.
-  Eigen::Vector2d velocity_mps = Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+  Eigen::Vector2d velocity_mps =
+      Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 using Track = std::vector<TrackFrame>;

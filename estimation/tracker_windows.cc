@@ -71,8 +71,8 @@ std::map<std::string, int32_t> MatchAt(const nuscenes::NuScenes& nusc, int32_t s
   return out;
 }
 
-TrackFrame FrameOf(const nuscenes::ResultBox& r, int64_t timestamp_us,
-                   const nuscenes::EgoPose& ego, const nuscenes::EgoPose& final_ego) {
+TrackFrame FrameOf(const nuscenes::ResultBox& r, int64_t timestamp_us, const nuscenes::EgoPose& ego,
+                   const nuscenes::EgoPose& final_ego) {
   geometry::Box3d global;
   global.center_m = {r.translation[0], r.translation[1], r.translation[2]};
   global.size_wlh_m = r.size_wlh;
@@ -86,8 +86,7 @@ TrackFrame FrameOf(const nuscenes::ResultBox& r, int64_t timestamp_us,
   f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
   f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
            box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
-  f.velocity_mps =
-      nuscenes::VectorToEgo({r.velocity[0], r.velocity[1], 0.0}, final_ego).head<2>();
+  f.velocity_mps = nuscenes::VectorToEgo({r.velocity[0], r.velocity[1], 0.0}, final_ego).head<2>();
   return f;
 }
 
@@ -119,8 +118,7 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
     std::vector<const nuscenes::EgoPose*> egos(samples.size());
     for (size_t j = 0; j < samples.size(); ++j) {
       const nuscenes::Sample& s = nusc.samples()[samples[j]];
-      BEVEL_ASSIGN_OR_RETURN(boxes[j],
-                             BoxesAt(tracking, s.token.ToString(), config.tracking_name));
+      BEVEL_ASSIGN_OR_RETURN(boxes[j], BoxesAt(tracking, s.token.ToString(), config.tracking_name));
       const int32_t sd = nusc.SampleDataOf(samples[j], config.reference_channel);
       if (sd == nuscenes::kNone) {
         return absl::NotFoundError(absl::StrCat("scene ", name, ": sample ", s.token.ToString(),
@@ -142,8 +140,8 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
           --first;
         }
         const bool one_box_without_velocity =
-            j == first && !(std::isfinite(final_box->velocity[0]) &&
-                            std::isfinite(final_box->velocity[1]));
+            j == first &&
+            !(std::isfinite(final_box->velocity[0]) && std::isfinite(final_box->velocity[1]));
         if (static_cast<int>(j - first + 1) < config.min_frames || one_box_without_velocity) {
           ++out.summary.short_history;
           continue;

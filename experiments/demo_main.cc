@@ -193,8 +193,7 @@ absl::Status Run() {
   // and the camera grade's tracker replayed through the refiner the same way.
   // Trained where it is used: a second model on the camera grade's tracker output of the
   // training scenes, correcting that tracker's own velocity from a track's first keyframe on.
-  std::fprintf(stderr, "[8/9 %5.0fs] training on the camera grade's tracker output\n",
-               elapsed());
+  std::fprintf(stderr, "[8/9 %5.0fs] training on the camera grade's tracker output\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig detector_config,
                          ex::TrackerTrainedConfig(config, "camera", kDetectorEpochs));
   const std::string detector_dir = absl::StrCat(dir, "/detector_camera");
@@ -207,8 +206,8 @@ absl::Status Run() {
                split.c_str());
   BEVEL_ASSIGN_OR_RETURN(
       const std::vector<ex::DevkitComparison> devkit,
-      ScoreAsUsersDo(*nusc, config, split, detections, tracks, refined_tracks, outcomes,
-                     checkpoint, absl::StrCat(detector_dir, "/checkpoint.pt"), dir));
+      ScoreAsUsersDo(*nusc, config, split, detections, tracks, refined_tracks, outcomes, checkpoint,
+                     absl::StrCat(detector_dir, "/checkpoint.pt"), dir));
   const std::string devkit_markdown = absl::StrCat(
       "\n## The devkit's detection metrics (car)\n\nAs `bazel run //tools:nuscenes_eval` scores "
       "them, on the ",

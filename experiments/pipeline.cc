@@ -146,7 +146,8 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
   if (input.min_frames() == 1 && config.model().prior() != learning::ModelConfig::DETECTOR) {
     return absl::InvalidArgumentError(absl::StrCat(
-        path, ": input.min_frames 1 needs model.prior DETECTOR (one box has no finite difference)"));
+        path,
+        ": input.min_frames 1 needs model.prior DETECTOR (one box has no finite difference)"));
   }
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
   BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
@@ -157,13 +158,12 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
       BEVEL_RETURN_IF_ERROR(synthetic::DetectorGradePreset(t.grade()).status());
     }
     if (t.train_draws() < 1 || t.train_draws() > 100) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ": tracker_training.train_draws (", t.train_draws(), ") must be in [1, 100]"));
+      return absl::InvalidArgumentError(absl::StrCat(path, ": tracker_training.train_draws (",
+                                                     t.train_draws(), ") must be in [1, 100]"));
     }
     if (!(t.match_threshold_m() > 0)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ": tracker_training.match_threshold_m (", t.match_threshold_m(),
-          ") must be positive"));
+      return absl::InvalidArgumentError(absl::StrCat(path, ": tracker_training.match_threshold_m (",
+                                                     t.match_threshold_m(), ") must be positive"));
     }
   }
   if (config.bootstrap_resamples() < 100) {

@@ -28,11 +28,12 @@ absl::StatusOr<std::vector<std::string>> ScenesOfSplit(const nuscenes::NuScenes&
   return out;
 }
 
-absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
-    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
-    const nuscenes::Results& tracking, const std::string& split, int32_t first_id) {
-  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes,
-                         ScenesOfSplit(nusc, config, split));
+absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes::NuScenes& nusc,
+                                                                  const ExperimentConfig& config,
+                                                                  const nuscenes::Results& tracking,
+                                                                  const std::string& split,
+                                                                  int32_t first_id) {
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes, ScenesOfSplit(nusc, config, split));
   estimation::TrackerWindowConfig c;
   // The class of the window config's category: vehicle.car is the devkit's car.
   c.category = config.windows().category();

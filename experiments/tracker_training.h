@@ -22,9 +22,11 @@ absl::StatusOr<std::vector<std::string>> ScenesOfSplit(const nuscenes::NuScenes&
                                                        const std::string& split);
 
 // tracking: GradeTracks of config.tracker_training's grade. Window ids start at first_id.
-absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(
-    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
-    const nuscenes::Results& tracking, const std::string& split, int32_t first_id = 0);
+absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes::NuScenes& nusc,
+                                                                  const ExperimentConfig& config,
+                                                                  const nuscenes::Results& tracking,
+                                                                  const std::string& split,
+                                                                  int32_t first_id = 0);
 
 // The windows of `split` from `draws` tracker draws (seeds transfer.synthetic_detector.seed
 // + 0, 1, ...), each draw's windows after the previous one's; a line per draw on stderr.

@@ -84,9 +84,7 @@ absl::Status ResolveInputConfig(InputConfig* c) {
   return estimation::ResolveEstimatorConfig(c->mutable_estimators());
 }
 
-int MinFrames(const InputConfig& c) {
-  return c.min_frames() > 0 ? c.min_frames() : c.num_frames();
-}
+int MinFrames(const InputConfig& c) { return c.min_frames() > 0 ? c.min_frames() : c.num_frames(); }
 
 absl::Status ResolveTrainConfig(TrainConfig* c) {
   FillScalarDefaults(c);

@@ -518,7 +518,8 @@ void PadFrames(int num_frames, Sample* s) {
   if (pad <= 0 || n == 0) return;
   s->keyframes.insert(s->keyframes.begin(), pad, s->keyframes.front());
   const std::vector<float> first_box(s->boxes.begin(), s->boxes.begin() + 10);
-  for (int k = 0; k < pad; ++k) s->boxes.insert(s->boxes.begin(), first_box.begin(), first_box.end());
+  for (int k = 0; k < pad; ++k)
+    s->boxes.insert(s->boxes.begin(), first_box.begin(), first_box.end());
   if (!s->crops.empty()) {
     const size_t crop_size = s->crops.size() / n;
     const std::vector<float> first_crop(s->crops.begin(), s->crops.begin() + crop_size);

@@ -87,7 +87,7 @@ struct Sample {
   // least InputConfig.min_frames) is padded at the front by repeating its first frame's
   // keyframe, crop and box features (PadFrames); the model masks the padding.
   int valid_frames = 0;
-  std::array<float, 2> target{};   // normalized
+  std::array<float, 2> target{};  // normalized
   Eigen::Vector2d prior = Eigen::Vector2d::Zero();
   Eigen::Vector2d label = Eigen::Vector2d::Zero();
   estimation::Track noisy;

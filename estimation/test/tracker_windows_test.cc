@@ -75,18 +75,20 @@ class TrackerWindowsTest : public ::testing::Test {
 nuscenes::NuScenes* TrackerWindowsTest::nusc_ = nullptr;
 
 TEST_F(TrackerWindowsTest, PerfectTrackerGivesTheAnnotationsOwnTracksAndLabels) {
-  auto built = BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all",
-                                   TrackerWindowConfig());
+  auto built =
+      BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all", TrackerWindowConfig());
   ASSERT_OK(built.status());
   const TrackerWindowSummary& s = built->summary;
   ASSERT_GT(s.windows, 50);
-  EXPECT_EQ(s.matched + 0, s.boxes - [&] {
-    int64_t empty = 0;  // annotations with no point: the devkit drops them, so no match
-    for (const auto& ann : nusc_->sample_annotations()) {
-      empty += nusc_->CategoryNameOf(ann) == "vehicle.car" && ann.num_lidar_pts + ann.num_radar_pts == 0;
-    }
-    return empty;
-  }());
+  EXPECT_EQ(
+      s.matched + 0, s.boxes - [&] {
+        int64_t empty = 0;  // annotations with no point: the devkit drops them, so no match
+        for (const auto& ann : nusc_->sample_annotations()) {
+          empty += nusc_->CategoryNameOf(ann) == "vehicle.car" &&
+                   ann.num_lidar_pts + ann.num_radar_pts == 0;
+        }
+        return empty;
+      }());
   EXPECT_EQ(s.windows, s.matched - s.short_history - s.nan_label - s.out_of_range);
   EXPECT_EQ(s.out_of_range, 0);  // no limit set
 
@@ -116,8 +118,7 @@ TEST_F(TrackerWindowsTest, PerfectTrackerGivesTheAnnotationsOwnTracksAndLabels) 
     }
     // The input is the annotations' track: GroundTruthTrack of the same frames.
     nuscenes::Window with_annotations = w;
-    const int32_t instance =
-        nusc_->FindInstance(*nuscenes::Token::Parse(w.instance_token()));
+    const int32_t instance = nusc_->FindInstance(*nuscenes::Token::Parse(w.instance_token()));
     for (int32_t a : nusc_->InstanceAnnotations(instance)) {
       const auto& ann = nusc_->sample_annotations()[a];
       for (auto& f : *with_annotations.mutable_frames()) {
@@ -226,12 +227,11 @@ TEST_F(TrackerWindowsTest, BadFilesAreErrorsNamingTheBox) {
                        HasSubstr(absl::StrCat("perfect.json: sample ", tracks.samples[0]))));
   nuscenes::Results detections = PerfectTracks();
   detections.tracking = false;
+  EXPECT_THAT(BuildTrackerWindows(*nusc_, detections, AllScenes(), "all", TrackerWindowConfig()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not a tracking file")));
   EXPECT_THAT(
-      BuildTrackerWindows(*nusc_, detections, AllScenes(), "all", TrackerWindowConfig()),
-      StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not a tracking file")));
-  EXPECT_THAT(BuildTrackerWindows(*nusc_, PerfectTracks(), {"no-such-scene"}, "all",
-                                  TrackerWindowConfig()),
-              StatusIs(absl::StatusCode::kNotFound, HasSubstr("no-such-scene")));
+      BuildTrackerWindows(*nusc_, PerfectTracks(), {"no-such-scene"}, "all", TrackerWindowConfig()),
+      StatusIs(absl::StatusCode::kNotFound, HasSubstr("no-such-scene")));
 }
 
 }  // namespace

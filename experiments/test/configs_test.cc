@@ -122,8 +122,8 @@ TEST(ConfigsTest, BenchmarkConfigs) {
 
 TEST(ConfigsTest, OneFrameWindowsNeedTheDetectorPrior) {
   const std::string dir = std::getenv("TEST_TMPDIR");
-  ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/one_frame.textproto"),
-                                "input { min_frames: 1 }\n"));
+  ASSERT_OK(
+      WriteFileAtomically(absl::StrCat(dir, "/one_frame.textproto"), "input { min_frames: 1 }\n"));
   EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/one_frame.textproto"), "").status(),
               StatusIs(absl::StatusCode::kInvalidArgument,
                        HasSubstr("input.min_frames 1 needs model.prior DETECTOR")));

@@ -199,7 +199,8 @@ TEST(RefinerEquivalenceTest, ShortWindowsWithTheDetectorPriorEqualThePredictor) 
   synthetic::SyntheticDetectorConfig detector;
   detector.set_grade("camera");
   ASSERT_OK(synthetic::ResolveDetectorConfig(&detector));
-  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, synthetic::SyntheticTracks(*s.nusc, detector));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks,
+                       synthetic::SyntheticTracks(*s.nusc, detector));
   learning::InputConfig input = s.config.input();
   input.set_min_frames(1);
   learning::ModelConfig model = s.config.model();
@@ -238,7 +239,8 @@ TEST(RefinerEquivalenceTest, ShortWindowsWithTheDetectorPriorEqualThePredictor) 
   ASSERT_OK(ReplayScenes(*s.nusc, "LIDAR_TOP", refiner.get(), tracks_at,
                          [&](int32_t sample, const std::vector<refiner::Track>&,
                              const std::vector<refiner::Result>& results) {
-                           for (const refiner::Result& r : results) online[{sample, r.track_id}] = r;
+                           for (const refiner::Result& r : results)
+                             online[{sample, r.track_id}] = r;
                          }));
   std::map<int, int> by_frames;
   double max_diff = 0;
@@ -263,10 +265,10 @@ TEST(RefinerEquivalenceTest, ShortWindowsWithTheDetectorPriorEqualThePredictor) 
     ++by_frames[w.frames_size()];
   }
   for (int n = 1; n <= 4; ++n) EXPECT_GT(by_frames[n], 0) << n << " frames";
-  std::printf("DETECTOR, windows of 1-4 frames: %zu windows (%d/%d/%d/%d), largest difference "
-              "%.3g m/s\n",
-              windows.tracks.size(), by_frames[1], by_frames[2], by_frames[3], by_frames[4],
-              max_diff);
+  std::printf(
+      "DETECTOR, windows of 1-4 frames: %zu windows (%d/%d/%d/%d), largest difference "
+      "%.3g m/s\n",
+      windows.tracks.size(), by_frames[1], by_frames[2], by_frames[3], by_frames[4], max_diff);
 }
 
 }  // namespace

@@ -403,8 +403,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
       h = std::move(it->second);
     }
     h.boxes.push_back(t.box);
-    h.velocities.push_back(t.velocity_mps.value_or(
-        std::array<double, 2>{std::nan(""), std::nan("")}));
+    h.velocities.push_back(
+        t.velocity_mps.value_or(std::array<double, 2>{std::nan(""), std::nan("")}));
     while (static_cast<int>(h.boxes.size()) > t_count) {
       h.boxes.pop_front();
       h.velocities.pop_front();
@@ -421,9 +421,9 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   for (int n = 2; n <= kept; ++n) {
     const KeyframeState& a = im.keyframes[kept - n];
     const KeyframeState& b = im.keyframes[kept - n + 1];
-    gap_within[n] = gap_within[n - 1] ||
-                    1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us) >
-                        im.options.max_keyframe_gap_s;
+    gap_within[n] =
+        gap_within[n - 1] ||
+        1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us) > im.options.max_keyframe_gap_s;
   }
 
   std::vector<Result> results(tracks.size());

@@ -528,7 +528,8 @@ TEST_F(TinyTest, TrackerWindowsTrainWithTheirOwnBoxesAndTheDetectorPrior) {
   synthetic::SyntheticDetectorConfig detector;
   detector.set_grade("lidar");
   ASSERT_OK(synthetic::ResolveDetectorConfig(&detector));
-  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks, synthetic::SyntheticTracks(*nusc_, detector));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::Results tracks,
+                       synthetic::SyntheticTracks(*nusc_, detector));
   std::vector<std::string> scenes;
   for (const auto& scene : nusc_->scenes()) scenes.push_back(scene.name);
   estimation::TrackerWindowConfig tc;
@@ -592,7 +593,8 @@ TEST_F(TinyTest, TrackerWindowsTrainWithTheirOwnBoxesAndTheDetectorPrior) {
   ASSERT_OK_AND_ASSIGN(auto predictor, Predictor::Load(TmpPath("tracker.pt")));
   std::vector<estimation::Track> inputs;
   for (const auto& w : windows.tracks) inputs.push_back(w.input);
-  ASSERT_OK_AND_ASSIGN(const std::vector<Eigen::Vector2d> v, predictor->PredictTracks(*data, inputs));
+  ASSERT_OK_AND_ASSIGN(const std::vector<Eigen::Vector2d> v,
+                       predictor->PredictTracks(*data, inputs));
   for (const Eigen::Vector2d& x : v) EXPECT_TRUE(x.allFinite());
 }
 

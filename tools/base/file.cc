@@ -181,8 +181,8 @@ absl::Status CheckOnlyOwnFiles(const std::string& dir,
   std::sort(names.begin(), names.end());
   for (const std::string& name : names) {
     if (!ours(name)) {
-      return absl::FailedPreconditionError(absl::StrCat("--out=", dir, " holds ", name,
-                                                        ", which ", tool,
+      return absl::FailedPreconditionError(absl::StrCat("--out=", dir, " holds ", name, ", which ",
+                                                        tool,
                                                         " did not write; give a new or an "
                                                         "earlier ",
                                                         tool, " directory"));
