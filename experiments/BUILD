@@ -291,6 +291,30 @@ cc_binary(
 )
 
 cc_binary(
+    name = "train_loop_benchmark",
+    srcs = ["train_loop_benchmark.cc"],
+    data = [":configs"],
+    tags = ["benchmark"],
+    deps = [
+        ":experiment_proto",
+        ":pipeline",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//estimation:box_noise",
+        "//learning:batch",
+        "//learning:model",
+        "//learning:trainer",
+        "//learning:window_dataset",
+        "//third_party:benchmark_main",
+        "//third_party:libtorch",
+        "//tools/base:file",
+        "//tools/base:parallel",
+    ],
+)
+
+cc_binary(
     name = "keyframe_stream_benchmark",
     srcs = ["keyframe_stream_benchmark.cc"],
     data = [":configs"],
