@@ -71,9 +71,9 @@ const Data& TheData() {
     auto index = nuscenes::BuildWindows(*d->nusc, d->config.windows());
     Check(index.status(), "windows");
     d->index = *std::move(index);
-    auto train = learning::WindowDataset::Build(*d->nusc, WindowsOf(d->index, "train"),
-                                                d->config.input(), d->config.model(),
-                                                HardwareThreads());
+    auto train =
+        learning::WindowDataset::Build(*d->nusc, WindowsOf(d->index, "train"), d->config.input(),
+                                       d->config.model(), HardwareThreads());
     Check(train.status(), "dataset");
     d->train = *std::move(train);
     auto normalization = d->train->ComputeNormalization(d->config.noise(), HardwareThreads());
@@ -158,9 +158,9 @@ void BM_TrainStepRealBatch(benchmark::State& state) {
   torch::optim::AdamW optimizer(model->parameters(), torch::optim::AdamWOptions(1e-3));
   for (auto _ : state) {
     optimizer.zero_grad();
-    torch::Tensor loss = torch::nn::functional::huber_loss(
-        model->forward(batch->inputs), batch->targets,
-        torch::nn::functional::HuberLossFuncOptions().delta(0.5));
+    torch::Tensor loss =
+        torch::nn::functional::huber_loss(model->forward(batch->inputs), batch->targets,
+                                          torch::nn::functional::HuberLossFuncOptions().delta(0.5));
     loss.backward();
     optimizer.step();
   }
