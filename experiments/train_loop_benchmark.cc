@@ -106,6 +106,7 @@ void BM_TrainLoop(benchmark::State& state) {
   train.set_batch_size(kBatch);
   train.set_accumulation_steps(1);
   train.set_validate(false);
+  train.set_data_threads(static_cast<int>(state.range(0)));
   *setup.meta.mutable_train() = train;
   *setup.meta.mutable_normalization() = d.normalization;
   setup.train_noise = d.config.noise();
@@ -169,7 +170,15 @@ void BM_TrainStepRealBatch(benchmark::State& state) {
 }
 
 // Wall-clock rates: the loop and MakeSamples use several threads.
-BENCHMARK(BM_TrainLoop)->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+// The argument is TrainConfig.data_threads (1, the default; 0: the trainer builds each batch
+// itself; 2).
+BENCHMARK(BM_TrainLoop)
+    ->Arg(1)
+    ->Arg(0)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(2)
+    ->UseRealTime();
 BENCHMARK(BM_MakeSamples)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Collate)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainStepRealBatch)->Unit(benchmark::kMillisecond)->UseRealTime();
