@@ -74,8 +74,9 @@ struct Track {
   std::string track_id;  // stable across keyframes while the tracker follows the object
   Box box;               // global frame
   double score = 1.0;    // the tracker's confidence, [0, 1]; reported back, not used
-  // The tracker's own velocity (global vx, vy, m/s), the fallback when the refiner cannot
-  // refine.
+  // The tracker's own velocity (global vx, vy, m/s): the fallback when the refiner cannot
+  // refine, and with a DETECTOR-prior checkpoint the velocity the model corrects (then give it
+  // at every keyframe: a track seen once is refined only with it).
   std::optional<std::array<double, 2>> velocity_mps;
 };
 
