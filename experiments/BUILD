@@ -73,7 +73,6 @@ cc_library(
         "//estimation:window_tracks",
         ":experiment_proto",
         ":figures",
-        ":grade_replay",
         ":pipeline",
         ":tracker_training",
         "//datasets/nuscenes:nuscenes",

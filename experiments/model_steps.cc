@@ -7,7 +7,6 @@
 
 #include "absl/strings/str_cat.h"
 #include "experiments/figures.h"
-#include "experiments/grade_replay.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
 #include "learning/predictor.h"
@@ -27,17 +26,18 @@ learning::ProgressFn KeyframeProgress(const std::string& what) {
 }
 
 // The windows of `split` as a dataset: the window index's (noise drawn on annotations), or
-// with tracker_training its grade's tracker windows.
+// with tracker_training its grade's tracker windows from `tracks` (TrackerTrainingTracks).
 absl::StatusOr<std::unique_ptr<learning::WindowDataset>> BuildSplitDataset(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
-    const ExperimentConfig& config, const std::string& split) {
+    const ExperimentConfig& config, const std::vector<nuscenes::Results>& tracks,
+    const std::string& split) {
   if (!config.has_tracker_training()) {
     return learning::WindowDataset::Build(nusc, WindowsOf(index, split), config.input(),
                                           config.model(), Threads(config), KeyframeProgress(split));
   }
   const int draws = split == config.train_split() ? config.tracker_training().train_draws() : 1;
   BEVEL_ASSIGN_OR_RETURN(const std::vector<estimation::TrackerWindows> drawn,
-                         TrackerTrainingDraws(nusc, config, split, draws));
+                         TrackerTrainingDraws(nusc, config, tracks, split, draws));
   std::vector<estimation::WindowTracks> windows;  // pointing into `drawn`
   for (const estimation::TrackerWindows& d : drawn) {
     windows.insert(windows.end(), d.tracks.begin(), d.tracks.end());
@@ -114,8 +114,16 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
     return absl::InvalidArgumentError("training would validate on the test split");
   }
   const auto t0 = std::chrono::steady_clock::now();
-  BEVEL_ASSIGN_OR_RETURN(auto train, BuildSplitDataset(nusc, index, config, config.train_split()));
-  BEVEL_ASSIGN_OR_RETURN(auto val, BuildSplitDataset(nusc, index, config, config.eval_split()));
+  // The tracker's draws, made once for both splits (validation reads the first).
+  std::vector<nuscenes::Results> tracks;
+  if (config.has_tracker_training()) {
+    BEVEL_ASSIGN_OR_RETURN(
+        tracks, TrackerTrainingTracks(nusc, config, config.tracker_training().train_draws()));
+  }
+  BEVEL_ASSIGN_OR_RETURN(auto train,
+                         BuildSplitDataset(nusc, index, config, tracks, config.train_split()));
+  BEVEL_ASSIGN_OR_RETURN(auto val,
+                         BuildSplitDataset(nusc, index, config, tracks, config.eval_split()));
   if (train->size() == 0) {
     return absl::FailedPreconditionError(
         absl::StrCat("no windows in the training split \"", config.train_split(), "\""));

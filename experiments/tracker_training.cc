@@ -48,23 +48,37 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes
   return estimation::BuildTrackerWindows(nusc, tracking, scenes, split, c);
 }
 
+absl::StatusOr<std::vector<nuscenes::Results>> TrackerTrainingTracks(const nuscenes::NuScenes& nusc,
+                                                                     const ExperimentConfig& config,
+                                                                     int draws) {
+  std::vector<nuscenes::Results> out;
+  for (int d = 0; d < draws; ++d) {
+    synthetic::SyntheticDetectorConfig detector = config.transfer().synthetic_detector();
+    detector.set_seed(detector.seed() + static_cast<uint64_t>(d));
+    BEVEL_ASSIGN_OR_RETURN(out.emplace_back(),
+                           GradeTracks(nusc, config.tracker_training().grade(), detector));
+  }
+  return out;
+}
+
 absl::StatusOr<std::vector<estimation::TrackerWindows>> TrackerTrainingDraws(
-    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
-    int draws) {
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+    const std::vector<nuscenes::Results>& tracks, const std::string& split, int draws) {
+  if (draws > static_cast<int>(tracks.size())) {
+    return absl::InternalError(absl::StrCat("TrackerTrainingDraws: ", draws, " draws of ",
+                                            tracks.size(), " tracking files"));
+  }
   std::vector<estimation::TrackerWindows> out;
   out.reserve(static_cast<size_t>(draws));
   int32_t next_id = 0;
   for (int d = 0; d < draws; ++d) {
-    synthetic::SyntheticDetectorConfig detector = config.transfer().synthetic_detector();
-    detector.set_seed(detector.seed() + static_cast<uint64_t>(d));
-    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Results tracking,
-                           GradeTracks(nusc, config.tracker_training().grade(), detector));
     BEVEL_ASSIGN_OR_RETURN(out.emplace_back(),
-                           TrackerTrainingWindows(nusc, config, tracking, split, next_id));
+                           TrackerTrainingWindows(nusc, config, tracks[d], split, next_id));
     next_id += static_cast<int32_t>(out.back().tracks.size());
     std::fprintf(stderr, "  tracker windows (grade \"%s\", seed %llu) %s\n",
                  config.tracker_training().grade().c_str(),
-                 static_cast<unsigned long long>(detector.seed()),
+                 static_cast<unsigned long long>(config.transfer().synthetic_detector().seed() +
+                                                 static_cast<uint64_t>(d)),
                  TrackerWindowSummaryText(split, out.back().summary).c_str());
   }
   return out;

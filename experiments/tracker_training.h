@@ -28,11 +28,17 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes
                                                                   const std::string& split,
                                                                   int32_t first_id = 0);
 
-// The windows of `split` from `draws` tracker draws (seeds transfer.synthetic_detector.seed
-// + 0, 1, ...), each draw's windows after the previous one's; a line per draw on stderr.
+// The grade's tracker over the dataroot `draws` times (seeds transfer.synthetic_detector.seed
+// + 0, 1, ...): made once, then cut into windows for every split.
+absl::StatusOr<std::vector<nuscenes::Results>> TrackerTrainingTracks(const nuscenes::NuScenes& nusc,
+                                                                     const ExperimentConfig& config,
+                                                                     int draws);
+
+// The windows of `split` from the first `draws` of `tracks` (TrackerTrainingTracks), each
+// draw's windows after the previous one's; a line per draw on stderr.
 absl::StatusOr<std::vector<estimation::TrackerWindows>> TrackerTrainingDraws(
-    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
-    int draws);
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+    const std::vector<nuscenes::Results>& tracks, const std::string& split, int draws);
 
 // `config` trained where it is used: on `grade`'s tracker output (tracker_training), the model
 // correcting the tracker's velocity (prior DETECTOR) from a track's first keyframe on
