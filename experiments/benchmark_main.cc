@@ -25,8 +25,10 @@
 #include "experiments/grade_replay.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
+#include "experiments/tracker_training.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "learning/distributed.h"
+#include "learning/learning_config.h"
 #include "learning/predictor.h"
 #include "tools/base/cli.h"
 #include "tools/base/file.h"
@@ -58,6 +60,21 @@ std::string SeedDir(const std::string& out, uint64_t seed) {
   return absl::StrCat(out, "/seed_", seed);
 }
 
+// A model trained where it is used (ExperimentConfig.grade_models): the first seed's config
+// trained on the grade's tracker output, in grade_<grade>/.
+std::string GradeDir(const std::string& out, const std::string& grade) {
+  return absl::StrCat(out, "/grade_", grade.empty() ? "detector" : grade);
+}
+absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentConfig& config,
+                                                         uint64_t seed,
+                                                         const ex::GradeModelConfig& grade) {
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig c,
+      ex::TrackerTrainedConfig(SeedConfig(config, seed), grade.grade(), grade.epochs()));
+  c.mutable_tracker_training()->set_train_draws(grade.train_draws());
+  return c;
+}
+
 struct SeedRow {
   uint64_t seed = 0;
   const bevel::estimation::MethodReport* method = nullptr;
@@ -70,8 +87,11 @@ absl::StatusOr<bool> SeedTrained(const std::string& checkpoint,
   if (!bevel::FileExists(checkpoint)) return false;
   BEVEL_ASSIGN_OR_RETURN(auto done, bevel::learning::Predictor::Load(checkpoint));
   const auto& meta = done->meta();
+  // Resolved as the config is: a checkpoint from before a field existed holds it unset.
+  bevel::learning::InputConfig input = meta.input();
+  BEVEL_RETURN_IF_ERROR(bevel::learning::ResolveInputConfig(&input));
   using google::protobuf::util::MessageDifferencer;
-  if (!MessageDifferencer::Equals(meta.input(), seed_config.input()) ||
+  if (!MessageDifferencer::Equals(input, seed_config.input()) ||
       !MessageDifferencer::Equals(meta.model(), seed_config.model()) ||
       !MessageDifferencer::Equals(meta.train(), seed_config.train())) {
     return absl::FailedPreconditionError(
@@ -191,7 +211,69 @@ std::string TrainingPart(const ex::ExperimentConfig& c) {
   t.set_eval_split(c.eval_split());
   t.set_test_split(c.test_split());
   *t.mutable_train_seeds() = c.train_seeds();
-  return bevel::ToTextProto(t);
+  return bevel::ToTextProto(t);  // grade_models: each checked against its own directory
+}
+
+// Trains each of config.grade_models (on this rank alone) unless its directory holds it done;
+// a directory trained with another config is refused.
+absl::Status TrainGradeModels(const bevel::nuscenes::NuScenes& nusc,
+                              const bevel::nuscenes::WindowIndex& index,
+                              const ex::ExperimentConfig& config, uint64_t seed,
+                              const std::string& run, bevel::StagedDirectory& staged,
+                              const std::function<void(const std::string&)>& progress) {
+  for (const ex::GradeModelConfig& grade : config.grade_models()) {
+    progress(absl::StrFormat(
+        "model trained on the %s grade's tracker output (DETECTOR prior, %d draws, %d epochs)",
+        grade.grade(), grade.train_draws(), grade.epochs()));
+    BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig grade_config,
+                           GradeTrainingConfig(config, seed, grade));
+    const std::string dir = GradeDir(run, grade.grade());
+    const std::string config_path = absl::StrCat(dir, "/config.textproto");
+    const std::string text = bevel::ToTextProto(grade_config);
+    if (bevel::FileExists(config_path)) {
+      BEVEL_ASSIGN_OR_RETURN(const std::string held, bevel::ReadFileToString(config_path));
+      if (held != text) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            config_path, " was trained with another config than grade_models' ", grade.grade(),
+            " entry gives now: resume with that config, or give another --out"));
+      }
+    }
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, text));
+    const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
+    BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, grade_config));
+    if (trained) {
+      std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
+      continue;
+    }
+    BEVEL_ASSIGN_OR_RETURN(
+        auto meta, ex::TrainModel(nusc, index, grade_config, dir, bevel::FileExists(checkpoint),
+                                  [&staged] { return staged.CommitAndContinue(); }));
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
+    BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
+    BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
+  }
+  return absl::OkStatus();
+}
+
+// Each grade's tracker through the refiner of the model trained on it, labelled as such.
+absl::StatusOr<std::vector<ex::DevkitComparison>> ReplayGradeModels(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, const std::vector<std::string>& scenes,
+    ex::GradeReplayOptions options) {
+  options.out_dir = absl::StrCat(run, "/grades_detector");
+  options.model_label = ", DETECTOR prior (trained on its tracker)";
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(options.out_dir));
+  std::vector<ex::DevkitComparison> rows;
+  for (const ex::GradeModelConfig& grade : config.grade_models()) {
+    BEVEL_ASSIGN_OR_RETURN(
+        std::vector<ex::DevkitComparison> graded,
+        ex::ReplayGrades(nusc, {grade.grade()}, config.transfer().synthetic_detector(),
+                         absl::StrCat(GradeDir(run, grade.grade()), "/checkpoint.pt"), scenes,
+                         options));
+    for (ex::DevkitComparison& row : graded) rows.push_back(std::move(row));
+  }
+  return rows;
 }
 
 absl::Status Run() {
@@ -239,7 +321,8 @@ absl::Status Run() {
 
   std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
   if (seeds.empty()) seeds.push_back(config.train().seed());
-  const int stages = 4 + static_cast<int>(seeds.size()) + (config.has_second_noise() ? 1 : 0);
+  const int stages = 5 + static_cast<int>(seeds.size()) + config.grade_models_size() +
+                     (config.has_second_noise() ? 1 : 0);
   int stage = 0;
   std::vector<double> seed_seconds;
   auto progress = [&](const std::string& what) {
@@ -289,6 +372,9 @@ absl::Status Run() {
     BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
     seed_seconds.push_back(std::chrono::duration<double>(Clock::now() - seed_start).count());
   }
+
+  // The models trained where they are used, on rank 0 alone (the other ranks are done).
+  BEVEL_RETURN_IF_ERROR(TrainGradeModels(*nusc, index, config, seeds[0], run, staged, progress));
 
   progress(absl::StrCat("baselines on ", test));
   // Resolved once: every method, both noise modes and transfer get these windows' tracks.
@@ -370,16 +456,22 @@ absl::Status Run() {
   grade_options.num_threads = ex::Threads(config);
   grade_options.bootstrap = {config.bootstrap_resamples(), 0.95, config.seed()};
   grade_options.out_dir = absl::StrCat(run, "/grades");
-  grade_options.progress = [&](const std::string& line) { progress(line); };
+  grade_options.progress = [](const std::string& line) {
+    std::fprintf(stderr, "  %s\n", line.c_str());
+  };
   // The blend with the tracker's own velocity is tuned on the validation scenes.
   BEVEL_ASSIGN_OR_RETURN(grade_options.tune_scenes,
                          bevel::nuscenes::EvalSplitScenes(*nusc, config.eval_split()));
   grade_options.tune_label = config.eval_split();
+  grade_options.model_label = ", FD prior";
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(grade_options.out_dir));
-  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> grade_rows,
+  BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> grade_rows,
                          ex::ReplayGrades(*nusc, {"lidar", "camera", "paper", ""},
                                           config.transfer().synthetic_detector(),
                                           models[0].checkpoint, test_scenes, grade_options));
+  BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> grade_model_rows,
+                         ReplayGradeModels(*nusc, config, run, test_scenes, grade_options));
+  for (ex::DevkitComparison& row : grade_model_rows) grade_rows.push_back(std::move(row));
   const std::string grades_md = absl::StrCat(
       "\n## The devkit's detection metrics per detector grade (", test,
       ", no annotation read)\n\nEach grade's tracking file replayed through the online "
@@ -387,7 +479,10 @@ absl::Status Run() {
       seeds[0],
       " (its FD prior), scored before and after as the devkit scores it, and the refined "
       "velocity blended with the tracker's own with a weight tuned on ",
-      config.eval_split(), "; grades/ holds the files and their metrics_summary.json.\n\n",
+      config.eval_split(),
+      "; grades/ holds the files and their metrics_summary.json. The DETECTOR-prior rows "
+      "replay a grade with the model trained on that grade's tracker output on ",
+      config.train_split(), " (grade_models; grade_<grade>/, grades_detector/).\n\n",
       ex::DevkitComparisonMarkdown(grade_rows));
   bevel::Json grades_json = bevel::Json::array();
   for (const ex::DevkitComparison& row : grade_rows) grades_json.push_back(row.ToJson());
@@ -424,7 +519,7 @@ absl::Status Run() {
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
       "(paired_differences.png, error_distribution.png, velocity_curves.png), seed_<s>/, "
-      "transfer/, grades/, config.textproto\n",
+      "grade_<grade>/, transfer/, grades/, grades_detector/, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

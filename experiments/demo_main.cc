@@ -93,22 +93,19 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ScoreAsUsersDo(
   options.out_dir = absl::StrCat(dir, "/grades");
   options.progress = [](const std::string& line) { std::fprintf(stderr, "  %s\n", line.c_str()); };
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(options.out_dir));
+  options.model_label = " tracker (online refiner, FD prior)";
   BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> graded,
                          ex::ReplayGrades(nusc, {"camera"}, config.transfer().synthetic_detector(),
                                           checkpoint, scenes, options));
-  for (ex::DevkitComparison& row : graded) {
-    row.label += " tracker (online refiner, FD prior)";
-    rows.push_back(std::move(row));
-  }
+  for (ex::DevkitComparison& row : graded) rows.push_back(std::move(row));
   options.out_dir = absl::StrCat(dir, "/grades_detector");
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(options.out_dir));
+  options.model_label =
+      " tracker (online refiner, DETECTOR prior, trained on its tracker's output)";
   BEVEL_ASSIGN_OR_RETURN(graded,
                          ex::ReplayGrades(nusc, {"camera"}, config.transfer().synthetic_detector(),
                                           detector_checkpoint, scenes, options));
-  for (ex::DevkitComparison& row : graded) {
-    row.label += " tracker (online refiner, DETECTOR prior, trained on its tracker's output)";
-    rows.push_back(std::move(row));
-  }
+  for (ex::DevkitComparison& row : graded) rows.push_back(std::move(row));
   return rows;
 }
 

@@ -53,7 +53,7 @@ absl::StatusOr<GradeRun> ReplayGrade(const nuscenes::NuScenes& nusc, const std::
                                                      &summary, &run.outcomes));
   BEVEL_ASSIGN_OR_RETURN(run.row, CompareWithDevkit(nusc, run.tracks, run.refined, &run.outcomes,
                                                     scenes, "car", options.bootstrap));
-  run.row.label = GradeLabel(grade);
+  run.row.label = absl::StrCat(GradeLabel(grade), options.model_label);
   if (!options.out_dir.empty()) {
     const std::string name = grade.empty() ? "default" : grade;
     const std::string& dir = options.out_dir;

@@ -34,6 +34,8 @@ struct GradeReplayOptions {
   // these scenes (TuneTrackerWeight), named `tune_label` (e.g. "val") in the row.
   std::vector<std::string> tune_scenes;
   std::string tune_label;
+  // Follows the grade in each row's label: which model refined it (e.g. ", FD prior").
+  std::string model_label;
 };
 
 // A grade's tracking file over the whole dataroot: "paper" (experiments/paper_grade.h, seeded

@@ -92,6 +92,23 @@ absl::Status LoadOverlays(const std::string& path, int depth, ExperimentConfig* 
 
 namespace {
 
+// A grade the synthetic tracker knows, and a sane number of its draws.
+absl::Status CheckGradeAndDraws(const std::string& path, const std::string& field,
+                                const std::string& grade, int draws) {
+  if (grade != "" && grade != "paper") {
+    const absl::Status known = synthetic::DetectorGradePreset(grade).status();
+    if (!known.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": ", field, ".grade: ", known.message()));
+    }
+  }
+  if (draws < 1 || draws > 100) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": ", field, ".train_draws (", draws, ") must be in [1, 100]"));
+  }
+  return absl::OkStatus();
+}
+
 // Loads and resolves; `source` is the file the user named.
 absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
                                                 const std::string& path) {
@@ -154,16 +171,26 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
   if (config.has_tracker_training()) {
     TrackerTrainingConfig& t = *config.mutable_tracker_training();
     FillScalarDefaults(&t);
-    if (t.grade() != "" && t.grade() != "paper") {
-      BEVEL_RETURN_IF_ERROR(synthetic::DetectorGradePreset(t.grade()).status());
-    }
-    if (t.train_draws() < 1 || t.train_draws() > 100) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": tracker_training.train_draws (",
-                                                     t.train_draws(), ") must be in [1, 100]"));
-    }
+    BEVEL_RETURN_IF_ERROR(CheckGradeAndDraws(path, "tracker_training", t.grade(), t.train_draws()));
     if (!(t.match_threshold_m() > 0)) {
       return absl::InvalidArgumentError(absl::StrCat(path, ": tracker_training.match_threshold_m (",
                                                      t.match_threshold_m(), ") must be positive"));
+    }
+  }
+  for (int i = 0; i < config.grade_models_size(); ++i) {
+    GradeModelConfig& g = *config.mutable_grade_models(i);
+    FillScalarDefaults(&g);
+    const std::string field = absl::StrCat("grade_models[", i, "]");
+    BEVEL_RETURN_IF_ERROR(CheckGradeAndDraws(path, field, g.grade(), g.train_draws()));
+    if (g.epochs() < 1 || g.epochs() > 10000) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": ", field, ".epochs (", g.epochs(), ") must be in [1, 10000]"));
+    }
+    for (int j = 0; j < i; ++j) {
+      if (config.grade_models(j).grade() == g.grade()) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": ", field, ".grade \"", g.grade(),
+                                                       "\" is also grade_models[", j, "]'s"));
+      }
     }
   }
   if (config.bootstrap_resamples() < 100) {

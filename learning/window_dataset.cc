@@ -108,7 +108,8 @@ void TileCropPoints(std::vector<float> xyzi, Keyframe* kf) {
   }
 }
 
-void Keyframe::GatherNear(double x, double y, double radius_m, std::vector<float>* out) const {
+void Keyframe::SpansNear(double x, double y, double radius_m,
+                         std::vector<bev::PointSpan>* out) const {
   if (tile_rows == 0) return;
   auto clamp_index = [](double v, int n) {
     return std::max(0, std::min(n - 1, static_cast<int>(std::floor(v))));
@@ -119,7 +120,7 @@ void Keyframe::GatherNear(double x, double y, double radius_m, std::vector<float
   const int c1 = clamp_index((y + radius_m - tile_origin_y) / kCropTileM, tile_cols);
   for (int r = r0; r <= r1; ++r) {
     const size_t begin = tile_begin[r * tile_cols + c0], end = tile_begin[r * tile_cols + c1 + 1];
-    out->insert(out->end(), crop_points.begin() + 4 * begin, crop_points.begin() + 4 * end);
+    if (end > begin) out->push_back({crop_points.data() + 4 * begin, end - begin});
   }
 }
 
@@ -469,7 +470,8 @@ Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
 void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
-                      bev::BevRasterizer* crop_rasterizer, Sample* s) {
+                      const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
+                      Sample* s) {
   const int t_count = static_cast<int>(frames.size());
   const int channels = bev::NumChannels(input.bev());
   const int crop_cells = input.crop().size_cells();
@@ -479,8 +481,7 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
   s->noisy = noisy;
   s->keyframes.resize(t_count);
   const size_t crop_size = static_cast<size_t>(channels) * crop_cells * crop_cells;
-  s->crops.assign(model.use_crop() ? crop_size * t_count : 0, 0.0f);
-  bev::BevImage crop;
+  s->crops.resize(model.use_crop() ? crop_size * t_count : 0);
   for (int k = 0; k < t_count && model.use_crop(); ++k) {
     const DatasetFrame& f = frames[k];
     // The noisy box, moved into its own keyframe's ego frame, centres the crop.
@@ -488,14 +489,16 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
     const double c = std::cos(f.theta_rad), sn = std::sin(f.theta_rad);
     const double cx = c * box.x - sn * box.y + f.tx_m;
     const double cy = sn * box.x + c * box.y + f.ty_m;
-    // Only the points near the crop: the rasterizer would drop the others anyway, and the
-    // result does not depend on their order (counts, extrema, exact double sums).
-    thread_local std::vector<float> near;
+    // Only the points near the crop, read where they lie: the rasterizer would drop the others
+    // anyway, and the result does not depend on their order (counts, extrema, exact sums).
+    thread_local std::vector<bev::PointSpan> near;
     near.clear();
-    keyframes[k]->GatherNear(cx, cy, crop_half_diagonal_m, &near);
-    crop_rasterizer->RasterizeCrop(near.data(), near.size() / 4, 4, cx, cy, box.yaw + f.theta_rad,
-                                   &crop);
-    std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
+    keyframes[k]->SpansNear(cx, cy, crop_half_diagonal_m, &near);
+    crop_rasterizer
+        ->RasterizeCrop(near, 4, cx, cy, box.yaw + f.theta_rad,
+                        normalization != nullptr ? &normalization->crop() : nullptr,
+                        s->crops.data() + k * crop_size)
+        .IgnoreError();  // the statistics' channels are checked when they are set
   }
   for (int k = 0; k < t_count; ++k) s->keyframes[k] = frames[k].keyframe;
   s->boxes = BoxFeatures(noisy, input.estimators().min_dt_s());
@@ -506,6 +509,14 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
       if (!noisy[k].velocity_mps.allFinite()) continue;
       s->boxes[k * 10 + 8] = static_cast<float>(noisy[k].velocity_mps.x());
       s->boxes[k * 10 + 9] = static_cast<float>(noisy[k].velocity_mps.y());
+    }
+  }
+  if (normalization != nullptr) {
+    for (int k = 0; k < t_count; ++k) {
+      for (int d = 0; d < 10; ++d) {
+        float& v = s->boxes[k * 10 + d];
+        v = static_cast<float>((v - normalization->box_mean(d)) / normalization->box_std(d));
+      }
     }
   }
   s->prior = PriorOf(input, model, keyframes, frames, noisy);
@@ -529,28 +540,6 @@ void PadFrames(int num_frames, Sample* s) {
   }
 }
 
-void NormalizeInputs(const Normalization& normalization, const ModelConfig& model, int channels,
-                     int crop_cells, Sample* s) {
-  const int t_count = static_cast<int>(s->boxes.size() / 10);
-  if (model.use_crop()) {
-    bev::BevImage crop;
-    crop.channels = channels;
-    crop.rows = crop.cols = crop_cells;
-    const size_t crop_size = static_cast<size_t>(channels) * crop_cells * crop_cells;
-    for (int k = 0; k < t_count; ++k) {
-      crop.data.assign(s->crops.begin() + k * crop_size, s->crops.begin() + (k + 1) * crop_size);
-      bev::Normalize(normalization.crop(), &crop).IgnoreError();  // sizes checked when set
-      std::copy(crop.data.begin(), crop.data.end(), s->crops.begin() + k * crop_size);
-    }
-  }
-  for (int k = 0; k < t_count; ++k) {
-    for (int d = 0; d < 10; ++d) {
-      float& v = s->boxes[k * 10 + d];
-      v = static_cast<float>((v - normalization.box_mean(d)) / normalization.box_std(d));
-    }
-  }
-}
-
 Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,
                                const float output[2], const Eigen::Vector2d& prior) {
   Eigen::Vector2d v(output[0] * normalization.target_std(0) + normalization.target_mean(0),
@@ -559,7 +548,8 @@ Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelCo
 }
 
 void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
-                         bev::BevRasterizer* crop_rasterizer, Sample* s) const {
+                         const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
+                         Sample* s) const {
   const DatasetWindow& w = windows_[i];
   s->index = i;
   s->label = w.label;
@@ -575,7 +565,7 @@ void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
     keyframes.push_back(kf->get());
     held.push_back(*std::move(kf));
   }
-  FillWindowInputs(input_, model_, keyframes, w.frames, noisy, crop_rasterizer, s);
+  FillWindowInputs(input_, model_, keyframes, w.frames, noisy, normalization, crop_rasterizer, s);
   const Eigen::Vector2d target = model_.residual() ? Eigen::Vector2d(w.label - s->prior) : w.label;
   s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
 }
@@ -619,7 +609,7 @@ absl::StatusOr<Normalization> WindowDataset::ComputeNormalization(
     std::vector<Sample> samples(std::min(kBlock, windows_.size() - begin));
     ParallelForWorkers(samples.size(), threads, [&](size_t j, int worker) {
       const size_t i = begin + j;
-      Fill(i, InputOf(i, noise), rasterizers[worker].get(), &samples[j]);
+      Fill(i, InputOf(i, noise), nullptr, rasterizers[worker].get(), &samples[j]);
     });
     for (const Sample& s : samples) {
       if (!s.status.ok()) return s.status;
@@ -712,9 +702,8 @@ Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& box
                                                        windows_[i].frames.size(), " frames"));
     return s;
   }
-  Fill(i, boxes, crop_rasterizer, &s);
+  Fill(i, boxes, normalized_ ? &normalization_ : nullptr, crop_rasterizer, &s);
   if (!normalized_ || !s.status.ok()) return s;  // an incomplete sample is only its status
-  NormalizeInputs(normalization_, model_, channels_, crop_cells_, &s);
   PadFrames(num_frames(), &s);
   for (int d = 0; d < 2; ++d) {
     s.target[d] = static_cast<float>((s.target[d] - normalization_.target_mean(d)) /

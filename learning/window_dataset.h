@@ -53,8 +53,8 @@ struct Keyframe {
   // The keyframe sweep's points (x, y, z, keyframe ego frame), for the LiDAR prior only.
   std::vector<float> prior_xyz;
   // Appends to `out` the points of the tiles that overlap the square of half side `radius_m`
-  // around (x, y), tile by tile.
-  void GatherNear(double x, double y, double radius_m, std::vector<float>* out) const;
+  // around (x, y), a run of crop_points per tile row (pointers into this keyframe).
+  void SpansNear(double x, double y, double radius_m, std::vector<bev::PointSpan>* out) const;
 };
 
 // Groups `xyzi` by tiles (see Keyframe) into `kf`.
@@ -173,9 +173,10 @@ class WindowDataset {
       const ProgressFn& progress);
   // Window i's input boxes: the given ones, or `noise` drawn on its truth for its id.
   estimation::Track InputOf(size_t i, const estimation::BoxNoise& noise) const;
-  // Unnormalized crops, box features, prior and target of a noisy track.
-  void Fill(size_t i, const estimation::Track& noisy, bev::BevRasterizer* crop_rasterizer,
-            Sample* sample) const;
+  // Crops, box features, prior and target of a noisy track; crops and box features
+  // normalized with `normalization` when given (FillWindowInputs), the target never.
+  void Fill(size_t i, const estimation::Track& noisy, const Normalization* normalization,
+            bev::BevRasterizer* crop_rasterizer, Sample* sample) const;
 
   // Keyframe k's BEV (normalized when streamed and normalized_) and crop points, from files.
   absl::Status LoadKeyframe(int32_t k, Keyframe* out) const;
@@ -206,23 +207,21 @@ class WindowDataset {
 // vx, vy, with v_k the difference to the previous frame (forward difference at k = 0).
 std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s);
 
-// One window's unnormalized crops, box features and prior from its frames' keyframes
-// (keyframes[k] is frames[k]'s), under the noisy boxes `noisy` (final keyframe's ego frame),
-// one per frame: as many frames as the window has, unpadded.
+// One window's crops, box features and prior from its frames' keyframes (keyframes[k] is
+// frames[k]'s), under the noisy boxes `noisy` (final keyframe's ego frame), one per frame: as
+// many frames as the window has, unpadded. With `normalization` the crops (normalized as they
+// are rasterized) and box features come out normalized, the target untouched; without, raw.
 // WindowDataset and the online refiner (learning/refiner) both build samples with it, so
 // that they give the same inputs.
 void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
-                      bev::BevRasterizer* crop_rasterizer, Sample* s);
+                      const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
+                      Sample* s);
 
 // Pads a filled sample of n <= num_frames frames to num_frames at the front (see
 // Sample.valid_frames); a whole one only gets valid_frames set.
 void PadFrames(int num_frames, Sample* s);
-
-// Normalizes a filled sample's crops and box features (not its target) in place.
-void NormalizeInputs(const Normalization& normalization, const ModelConfig& model, int channels,
-                     int crop_cells, Sample* s);
 
 // The model's normalized output as a velocity (final ego frame, m/s) given the sample's prior.
 Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,

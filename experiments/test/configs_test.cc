@@ -103,20 +103,25 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   *one.mutable_train_seeds() = bench.train_seeds();
   one.set_name(bench.name());
   EXPECT_EQ(ToTextProto(one), ToTextProto(bench));
-  // Trained where it is used: the one-seed benchmark as TrackerTrainedConfig makes it (the
-  // demo's second model), with three tracker draws.
-  // Draws and epochs chosen per grade on val (docs/benchmark.md).
-  for (const auto& [grade, draws, epochs] :
-       {std::tuple("lidar", 1, 8), std::tuple("camera", 3, 6)}) {
-    ExperimentConfig c = Load(absl::StrCat("bench_detector_", grade, ".textproto"));
+  // Trained where it is used: each of the benchmark's grade models is the one-seed benchmark
+  // as TrackerTrainedConfig makes it (the demo's second model) with its draws and epochs
+  // (chosen per grade on val, docs/benchmark.md), and bench_detector_<grade>.textproto trains
+  // the same model alone.
+  ASSERT_EQ(bench.grade_models_size(), 2);
+  EXPECT_EQ(bench.grade_models(0).grade(), "lidar");
+  EXPECT_EQ(bench.grade_models(1).grade(), "camera");
+  for (const GradeModelConfig& g : bench.grade_models()) {
+    ExperimentConfig c = Load(absl::StrCat("bench_detector_", g.grade(), ".textproto"));
     EXPECT_EQ(c.model().prior(), learning::ModelConfig::DETECTOR);
     EXPECT_EQ(c.input().min_frames(), 1);
-    EXPECT_EQ(c.tracker_training().train_draws(), draws);
-    ASSERT_OK_AND_ASSIGN(ExperimentConfig expected,
-                         TrackerTrainedConfig(Load("bench_one_seed.textproto"), grade, epochs));
+    EXPECT_EQ(c.tracker_training().train_draws(), g.train_draws());
+    EXPECT_EQ(c.train().epochs(), g.epochs());
+    ASSERT_OK_AND_ASSIGN(
+        ExperimentConfig expected,
+        TrackerTrainedConfig(Load("bench_one_seed.textproto"), g.grade(), g.epochs()));
     expected.set_name(c.name());
-    expected.mutable_tracker_training()->set_train_draws(draws);
-    EXPECT_EQ(ToTextProto(c), ToTextProto(expected)) << grade;
+    expected.mutable_tracker_training()->set_train_draws(g.train_draws());
+    EXPECT_EQ(ToTextProto(c), ToTextProto(expected)) << g.grade();
   }
 }
 
@@ -135,6 +140,19 @@ TEST(ConfigsTest, OneFrameWindowsNeedTheDetectorPrior) {
                                 "tracker_training { grade: \"radar\" }\n"));
   EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/grade.textproto"), "").status(),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("radar")));
+  // The benchmark's grade models: each field checked and named.
+  for (const auto& [text, message] :
+       {std::pair("grade_models { grade: \"radar\" }", "grade_models[0].grade"),
+        std::pair("grade_models { grade: \"lidar\" epochs: 0 }", "grade_models[0].epochs (0)"),
+        std::pair("grade_models { grade: \"camera\" } grade_models { train_draws: 101 }",
+                  "grade_models[1].train_draws (101)"),
+        std::pair("grade_models { grade: \"camera\" } grade_models { grade: \"camera\" }",
+                  "grade_models[1].grade \"camera\" is also grade_models[0]'s")}) {
+    ASSERT_OK(WriteFileAtomically(absl::StrCat(dir, "/grade_models.textproto"), text));
+    EXPECT_THAT(LoadExperimentConfig(absl::StrCat(dir, "/grade_models.textproto"), "").status(),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr(message)))
+        << text;
+  }
 }
 
 // The ablations are overlays of demo.textproto: resolved, each is the resolved demo with exactly

@@ -552,9 +552,7 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
         keyframes.push_back(rebuilt[j][f.keyframe].points.get());
       }
       learning::FillWindowInputs(input, model_config, keyframes, frames, windows[begin + j],
-                                 rasterizers[worker].get(), &samples[j]);
-      learning::NormalizeInputs(im.meta.normalization(), model_config, im.channels, im.crop_cells,
-                                &samples[j]);
+                                 &im.meta.normalization(), rasterizers[worker].get(), &samples[j]);
       learning::PadFrames(t_count, &samples[j]);
     });
     for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);

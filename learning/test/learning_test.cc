@@ -405,10 +405,13 @@ TEST(KeyframeTest, CropsFromNearbyTilesEqualCropsFromAllPoints) {
            {0, 0, 0}, {10.3, -7.9, 0.7}, {-55, 58, 2.5}, {31, 4, -1.2}, {70, 70, 0.3}}) {
     bev::BevImage all, near;
     rasterizer.RasterizeCrop(points.data(), points.size() / 4, 4, cx, cy, yaw, &all);
-    std::vector<float> subset;
-    kf.GatherNear(cx, cy, radius, &subset);
-    EXPECT_LT(subset.size(), points.size() / 4);
-    rasterizer.RasterizeCrop(subset.data(), subset.size() / 4, 4, cx, cy, yaw, &near);
+    std::vector<bev::PointSpan> spans;
+    kf.SpansNear(cx, cy, radius, &spans);
+    size_t subset = 0;
+    for (const bev::PointSpan& span : spans) subset += span.count;
+    EXPECT_LT(subset, points.size() / 4);
+    near.data.assign(all.data.size(), 0.0f);
+    ASSERT_OK(rasterizer.RasterizeCrop(spans, 4, cx, cy, yaw, nullptr, near.data.data()));
     EXPECT_EQ(all.data, near.data) << cx << ", " << cy;
   }
 }

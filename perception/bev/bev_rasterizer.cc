@@ -97,6 +97,7 @@ BevRasterizer::BevRasterizer(const BevConfig& config) : config_(config) {
   bins_ = config.num_height_bins();
   half_extent_ = 0.5 * config.extent_m();
   inv_cell_ = 1.0 / config.cell_size_m();
+  inv_bin_ = 1.0 / config.bin_size_m();
   slot_of_cell_.assign(static_cast<size_t>(size_) * size_, -1);
 }
 
@@ -107,14 +108,43 @@ void BevRasterizer::Begin() {
   bin_counts_.clear();
 }
 
+namespace {
+
+// floor(a / d) exactly as SPEC.md's division gives it, from a * inv_d (inv_d = 1 / d): the
+// product is within a few ulps (about 4e-16 relative) of the rounded quotient, so the two share
+// their floor unless the product lies within the margin of an integer, where the division
+// itself decides. The margin is a million times the error; NaN and infinities take the division.
+inline double FloorOfQuotient(double a, double d, double inv_d) {
+  const double q = a * inv_d;
+  const double f = std::floor(q);
+  const double margin = 1e-9 * (1.0 + std::abs(q));
+  if (q - f > margin && (f + 1.0) - q > margin) return f;
+  return std::floor(a / d);
+}
+
+// log1p(count) as a float, from a table for the counts a cell usually holds.
+inline float Log1pCount(uint32_t count) {
+  constexpr uint32_t kTable = 4096;
+  static const std::vector<float>* const table = [] {
+    auto* t = new std::vector<float>(kTable);
+    for (uint32_t n = 0; n < kTable; ++n) {
+      (*t)[n] = static_cast<float>(std::log1p(static_cast<double>(n)));
+    }
+    return t;
+  }();
+  return count < kTable ? (*table)[count]
+                        : static_cast<float>(std::log1p(static_cast<double>(count)));
+}
+
+}  // namespace
+
 inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
-  // SPEC.md: indices from the float32 values in double precision, by the formula's division
-  // (a multiply by the inverse would move points that sit on a cell edge).
-  const double row_f = std::floor((half_extent_ - u) / config_.cell_size_m());
-  const double col_f = std::floor((half_extent_ - v) / config_.cell_size_m());
-  if (!(row_f >= 0 && row_f < size_ && col_f >= 0 && col_f < size_)) return;
   const double zd = z;
   if (!(zd >= config_.min_z_m() && zd <= config_.max_z_m())) return;
+  // SPEC.md: indices from the float32 values in double precision, by the formula's division.
+  const double row_f = FloorOfQuotient(half_extent_ - u, config_.cell_size_m(), inv_cell_);
+  const double col_f = FloorOfQuotient(half_extent_ - v, config_.cell_size_m(), inv_cell_);
+  if (!(row_f >= 0 && row_f < size_ && col_f >= 0 && col_f < size_)) return;
   const int32_t cell = static_cast<int32_t>(row_f) * size_ + static_cast<int32_t>(col_f);
   int32_t slot = slot_of_cell_[cell];
   if (slot < 0) {
@@ -131,32 +161,37 @@ inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
   c.sum_intensity += intensity;
   c.max_z = std::max(c.max_z, z);
   c.min_z = std::min(c.min_z, z);
-  const double bin_f = std::floor((zd - config_.bin_min_z_m()) / config_.bin_size_m());
+  const double bin_f = FloorOfQuotient(zd - config_.bin_min_z_m(), config_.bin_size_m(), inv_bin_);
   const int bin = bin_f < 0 ? 0 : bin_f >= bins_ ? bins_ - 1 : static_cast<int>(bin_f);
   ++bin_counts_[static_cast<size_t>(slot) * bins_ + bin];
 }
 
-void BevRasterizer::Finish(BevImage* out) {
-  out->channels = kBaseChannels + bins_;
-  out->rows = out->cols = size_;
+void BevRasterizer::Finish(float* d, const double* mean, const double* std) {
+  const int channels = kBaseChannels + bins_;
   const size_t plane = static_cast<size_t>(size_) * size_;
-  out->data.assign(plane * out->channels, 0.0f);
-  float* d = out->data.data();
+  std::memset(d, 0, plane * channels * sizeof(float));
+  float values[kBaseChannels];
   for (size_t s = 0; s < touched_.size(); ++s) {
     const size_t cell = static_cast<size_t>(touched_[s]);
     const Cell& c = cells_[s];
-    d[cell] = static_cast<float>(std::log1p(static_cast<double>(c.count)));
-    d[plane + cell] = static_cast<float>(c.sum_z / c.count);
-    d[2 * plane + cell] = c.max_z;
-    d[3 * plane + cell] = c.min_z;
-    d[4 * plane + cell] = static_cast<float>(static_cast<double>(c.max_z) - c.min_z);
-    d[5 * plane + cell] = static_cast<float>(c.sum_intensity / c.count / 255.0);
+    values[0] = Log1pCount(c.count);
+    values[1] = static_cast<float>(c.sum_z / c.count);
+    values[2] = c.max_z;
+    values[3] = c.min_z;
+    values[4] = static_cast<float>(static_cast<double>(c.max_z) - c.min_z);
+    values[5] = static_cast<float>(c.sum_intensity / c.count / 255.0);
     const uint32_t* bins = &bin_counts_[s * bins_];
-    for (int b = 0; b < bins_; ++b) {
-      if (bins[b] != 0) {
-        d[(kBaseChannels + b) * plane + cell] =
-            static_cast<float>(std::log1p(static_cast<double>(bins[b])));
+    if (mean == nullptr) {
+      for (int k = 0; k < kBaseChannels; ++k) d[k * plane + cell] = values[k];
+      for (int b = 0; b < bins_; ++b) {
+        if (bins[b] != 0) d[(kBaseChannels + b) * plane + cell] = Log1pCount(bins[b]);
       }
+      continue;
+    }
+    // Normalize's arithmetic on the same floats (an empty bin's 0 included).
+    for (int k = 0; k < channels; ++k) {
+      const float v = k < kBaseChannels ? values[k] : Log1pCount(bins[k - kBaseChannels]);
+      d[k * plane + cell] = static_cast<float>((v - mean[k]) / std[k]);
     }
   }
 }
@@ -167,12 +202,14 @@ void BevRasterizer::Rasterize(const float* points, size_t count, size_t stride, 
     const float* p = points + i * stride;
     Add(p[0], p[1], p[2], p[3]);
   }
-  Finish(out);
+  out->channels = channels();
+  out->rows = out->cols = size_;
+  out->data.resize(out->plane() * out->channels);
+  Finish(out->data.data(), nullptr, nullptr);
 }
 
-void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride, double center_x,
-                                  double center_y, double yaw_rad, BevImage* out) {
-  Begin();
+void BevRasterizer::AddCropPoints(const PointSpan& span, size_t stride, double center_x,
+                                  double center_y, double yaw_rad) {
   const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
   // Anything farther than the crop's half diagonal cannot land in it.
   // A cheap float test first, with a margin for its rounding; the exact work is in double.
@@ -184,8 +221,8 @@ void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stri
   const float fcx = static_cast<float>(center_x), fcy = static_cast<float>(center_y);
   const float fc = static_cast<float>(c), fs = static_cast<float>(s);
   const float half = static_cast<float>(half_extent_ + 0.01);
-  for (size_t i = 0; i < count; ++i) {
-    const float* p = points + i * stride;
+  for (size_t i = 0; i < span.count; ++i) {
+    const float* p = span.points + i * stride;
     if (p[0] < x_lo || p[0] > x_hi || p[1] < y_lo || p[1] > y_hi) continue;
     // The rotated square in float, with a margin, before the exact double-precision work.
     const float fx = p[0] - fcx, fy = p[1] - fcy;
@@ -193,7 +230,40 @@ void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stri
     const double dx = p[0] - center_x, dy = p[1] - center_y;
     Add(c * dx + s * dy, -s * dx + c * dy, p[2], p[3]);
   }
-  Finish(out);
+}
+
+void BevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride, double center_x,
+                                  double center_y, double yaw_rad, BevImage* out) {
+  out->channels = channels();
+  out->rows = out->cols = size_;
+  out->data.resize(out->plane() * out->channels);
+  RasterizeCrop({PointSpan{points, count}}, stride, center_x, center_y, yaw_rad, nullptr,
+                out->data.data())
+      .IgnoreError();  // no stats, no error
+}
+
+absl::Status BevRasterizer::RasterizeCrop(const std::vector<PointSpan>& spans, size_t stride,
+                                          double center_x, double center_y, double yaw_rad,
+                                          const ChannelStats* stats, float* out) {
+  const int n = channels();
+  if (stats != nullptr && (stats->mean_size() != n || stats->std_size() != n)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("ChannelStats has ", stats->mean_size(), " channels, the crop ", n));
+  }
+  Begin();
+  for (const PointSpan& span : spans) AddCropPoints(span, stride, center_x, center_y, yaw_rad);
+  if (stats == nullptr) {
+    Finish(out, nullptr, nullptr);
+    return absl::OkStatus();
+  }
+  norm_mean_.resize(n);
+  norm_std_.resize(n);
+  for (int k = 0; k < n; ++k) {
+    norm_mean_[k] = stats->mean(k);
+    norm_std_[k] = stats->std(k) > 0 ? stats->std(k) : 1.0;  // as Normalize takes it
+  }
+  Finish(out, norm_mean_.data(), norm_std_.data());
+  return absl::OkStatus();
 }
 
 void ChannelStatsAccumulator::Add(const BevImage& image) {

@@ -43,12 +43,19 @@ int NumChannels(const BevConfig& config);
 // The memory of one keyframe's BEV grid (float channels), MiB.
 double BevMib(const BevConfig& config);
 
+// A run of points (stride floats each), e.g. one tile of a keyframe's points near a crop.
+struct PointSpan {
+  const float* points = nullptr;
+  size_t count = 0;
+};
+
 // Rasterizes points into a square grid. Reuses its scratch memory between calls (so one
 // rasterizer per thread).
 class BevRasterizer {
  public:
   explicit BevRasterizer(const BevConfig& config);  // `config` must be resolved
   int size_cells() const { return size_; }
+  int channels() const { return kBaseChannels + bins_; }
 
   // The full BEV: points in the grid's own frame.
   void Rasterize(const float* points, size_t count, size_t stride, BevImage* out);
@@ -58,6 +65,14 @@ class BevRasterizer {
   void RasterizeCrop(const float* points, size_t count, size_t stride, double center_x,
                      double center_y, double yaw_rad, BevImage* out);
 
+  // The same crop from several runs of points, written into `out` (channels() x size_cells()^2
+  // floats, C, H, W), with no copy of the points or of the image. With `stats` every occupied
+  // cell comes out normalized, the same floats as Normalize gives; an error when its channels
+  // differ.
+  absl::Status RasterizeCrop(const std::vector<PointSpan>& spans, size_t stride, double center_x,
+                             double center_y, double yaw_rad, const ChannelStats* stats,
+                             float* out);
+
  private:
   struct Cell {
     uint32_t count;
@@ -66,15 +81,20 @@ class BevRasterizer {
   };
   void Begin();
   void Add(double u, double v, float z, float intensity);
-  void Finish(BevImage* out);
+  void AddCropPoints(const PointSpan& span, size_t stride, double center_x, double center_y,
+                     double yaw_rad);
+  // Writes the plane-major image into `out` (zeroed first); when `mean` is given, each occupied
+  // cell's channel k as (v - mean[k]) / std[k].
+  void Finish(float* out, const double* mean, const double* std);
 
   BevConfig config_;
   int size_ = 0, bins_ = 0;
-  double half_extent_ = 0, inv_cell_ = 0;
+  double half_extent_ = 0, inv_cell_ = 0, inv_bin_ = 0;
   std::vector<int32_t> slot_of_cell_;  // -1: empty this frame
   std::vector<int32_t> touched_;       // cells in first-touch order
   std::vector<Cell> cells_;            // by slot
   std::vector<uint32_t> bin_counts_;   // by slot * bins
+  std::vector<double> norm_mean_, norm_std_;
 };
 
 // A rasterizer for crops from a CropConfig, sharing the BEV's channel definitions.

@@ -11,7 +11,8 @@
 #     stopped (hung) rank: the other exits within the timeout.
 #  4. the launcher: one rank failing stops the others and the launcher names it.
 #  5. the benchmark's training on 2 ranks (a 4-scene dataset with a test split, two seeds):
-#     it completes, rank 1 trained both seeds, and a rerun keeps the finished seeds.
+#     it completes, rank 1 trained both seeds, rank 0 then trained a grade model (DETECTOR prior)
+#     and replayed it, and a rerun keeps the finished seeds and the grade model.
 set -uo pipefail
 make_synthetic="$1" train="$2" compare="$3" launch="$4" benchmark="$5" bench_config="$6"
 tmp="${TEST_TMPDIR}"
@@ -115,13 +116,19 @@ model {
   crop_embed_dim: 16 box_embed_dim: 16 transformer_ffn_dim: 32 head_hidden_dim: 32
 }
 train { epochs: 2 batch_size: 4 }
+grade_models { grade: "camera" train_draws: 1 epochs: 1 }
 CONFIG
 MASTER_PORT=$((port + 30)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench.log" 2>&1 ||
   { tail -20 "$tmp/bench.log"; cat "$tmp/bench.rank1.log"; fail "the benchmark on 2 ranks"; }
 for seed in 1 2; do [ -f "$tmp/bench/seed_$seed/checkpoint.pt" ] || fail "no checkpoint for seed $seed"; done
 [ "$(grep -c 'rank 1 of 2 (global batch 8)' "$tmp/bench.rank1.log")" -eq 2 ] || fail "rank 1 did not train both seeds"
 grep -q "residual_model_seed2" "$tmp/bench/report.md" || fail "seed 2 is not in the report"
+# The grade model: trained on rank 0 alone after the seeds, replayed beside the FD-prior model.
+[ -f "$tmp/bench/grade_camera/checkpoint.pt" ] || fail "no checkpoint for the camera grade's model"
+grep -q "camera grade, DETECTOR prior (trained on its tracker)" "$tmp/bench/report.md" ||
+  fail "the camera grade's DETECTOR-prior replay is not in the report"
+grep -q "camera grade, FD prior" "$tmp/bench/report.md" || fail "the FD-prior replay is not labelled"
 MASTER_PORT=$((port + 31)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench2.log" 2>&1 ||
   fail "the benchmark's rerun"
-[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 2 ] || fail "the rerun trained again"
+[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 3 ] || fail "the rerun trained again"
 echo PASS

@@ -22,3 +22,33 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+# The rasterizer before its fast paths: the oracle of byte-identical output, and
+# bev_benchmark's baseline.
+cc_library(
+    name = "reference_rasterizer",
+    testonly = True,
+    srcs = ["reference_rasterizer.cc"],
+    hdrs = ["reference_rasterizer.h"],
+    copts = ["-O2"],
+    visibility = ["//perception/bev:__subpackages__"],
+    deps = [
+        "//perception/bev:bev_proto",
+        "//perception/bev:bev_rasterizer",
+    ],
+)
+
+cc_test(
+    name = "fast_paths_test",
+    size = "small",
+    srcs = ["fast_paths_test.cc"],
+    data = ["@shared//:fixtures"],
+    deps = [
+        ":reference_rasterizer",
+        "//datasets/nuscenes:point_cloud",
+        "//perception/bev:bev_rasterizer",
+        "//perception/geometry:rigid_transform",
+        "//third_party:gtest_main",
+        "//tools/base:status_matchers",
+    ],
+)
