@@ -89,11 +89,13 @@ absl::StatusOr<bool> SeedTrained(const std::string& checkpoint,
   const auto& meta = done->meta();
   // Resolved as the config is: a checkpoint from before a field existed holds it unset.
   bevel::learning::InputConfig input = meta.input();
+  bevel::learning::TrainConfig train = meta.train();
   BEVEL_RETURN_IF_ERROR(bevel::learning::ResolveInputConfig(&input));
+  BEVEL_RETURN_IF_ERROR(bevel::learning::ResolveTrainConfig(&train));
   using google::protobuf::util::MessageDifferencer;
   if (!MessageDifferencer::Equals(input, seed_config.input()) ||
       !MessageDifferencer::Equals(meta.model(), seed_config.model()) ||
-      !MessageDifferencer::Equals(meta.train(), seed_config.train())) {
+      !MessageDifferencer::Equals(train, seed_config.train())) {
     return absl::FailedPreconditionError(
         absl::StrCat(checkpoint, " was trained with another input, model or training config"));
   }

@@ -107,6 +107,7 @@ void BM_TrainLoop(benchmark::State& state) {
   train.set_accumulation_steps(1);
   train.set_validate(false);
   train.set_data_threads(static_cast<int>(state.range(0)));
+  train.set_intra_op_threads(static_cast<int>(state.range(1)));
   *setup.meta.mutable_train() = train;
   *setup.meta.mutable_normalization() = d.normalization;
   setup.train_noise = d.config.noise();
@@ -170,12 +171,14 @@ void BM_TrainStepRealBatch(benchmark::State& state) {
 }
 
 // Wall-clock rates: the loop and MakeSamples use several threads.
-// The argument is TrainConfig.data_threads (1, the default; 0: the trainer builds each batch
-// itself; 2).
+// The arguments are TrainConfig.data_threads (1, the default; 0: the trainer builds each batch
+// itself; 2) and intra_op_threads (0, the default: the cores less the data threads; 2: both
+// cores for the step, as before the default).
 BENCHMARK(BM_TrainLoop)
-    ->Arg(1)
-    ->Arg(0)
-    ->Arg(2)
+    ->Args({1, 0})
+    ->Args({1, 2})
+    ->Args({0, 0})
+    ->Args({2, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(2)
     ->UseRealTime();

@@ -105,6 +105,7 @@ cc_library(
         ":distributed",
         ":batch",
         ":checkpoint",
+        ":learning_config",
         ":learning_proto",
         ":model",
         ":window_dataset",

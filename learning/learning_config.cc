@@ -100,6 +100,7 @@ absl::Status ResolveTrainConfig(TrainConfig* c) {
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.grad_clip_norm", c->grad_clip_norm()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.huber_delta", c->huber_delta()));
   BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.data_threads", c->data_threads(), 0, 64));
+  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.intra_op_threads", c->intra_op_threads(), 0, 1024));
   if (c->device() != "auto" && c->device() != "cpu" && c->device() != "cuda") {
     return absl::InvalidArgumentError(absl::StrCat(
         "TrainConfig.device must be \"auto\", \"cpu\" or \"cuda\", got \"", c->device(), "\""));

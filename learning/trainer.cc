@@ -16,6 +16,7 @@
 #include "learning/batch.h"
 #include "learning/checkpoint.h"
 #include "learning/collectives.h"
+#include "learning/learning_config.h"
 #include "learning/model.h"
 #include "tools/base/file.h"
 #include "tools/base/parallel.h"
@@ -192,10 +193,15 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
   if (setup.resume && !resume_path.empty() && FileExists(resume_path)) {
     CheckpointMeta saved;
     BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(resume_path, &saved));
+    // Resolved as this run's are: a checkpoint from before a field existed holds it unset.
+    InputConfig saved_input = saved.input();
+    TrainConfig saved_train = saved.train();
+    BEVEL_RETURN_IF_ERROR(ResolveInputConfig(&saved_input));
+    BEVEL_RETURN_IF_ERROR(ResolveTrainConfig(&saved_train));
     using google::protobuf::util::MessageDifferencer;
     if (!MessageDifferencer::Equals(saved.model(), mc) ||
-        !MessageDifferencer::Equals(saved.input(), setup.meta.input()) ||
-        !MessageDifferencer::Equals(saved.train(), tc)) {
+        !MessageDifferencer::Equals(saved_input, setup.meta.input()) ||
+        !MessageDifferencer::Equals(saved_train, tc)) {
       return absl::FailedPreconditionError(absl::StrCat(
           resume_path,
           ": cannot resume: its model, input or train config differs from this run's"));
@@ -463,8 +469,10 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     return absl::FailedPreconditionError(
         "TrainConfig.device is \"cuda\" but this LibTorch build sees no CUDA device");
   }
-  // The ranks on this machine share its cores.
-  torch::set_num_threads(std::max(1, HardwareThreads() / setup.distributed.local_world_size));
+  // The ranks on this machine share its cores, and the data threads take theirs.
+  const int cores = std::max(1, HardwareThreads() / setup.distributed.local_world_size);
+  torch::set_num_threads(tc.intra_op_threads() > 0 ? tc.intra_op_threads()
+                                                   : std::max(1, cores - tc.data_threads()));
   std::unique_ptr<Collectives> comm;
   if (setup.distributed.enabled()) {
     BEVEL_ASSIGN_OR_RETURN(comm, Collectives::Connect(setup.distributed, device.is_cuda()));

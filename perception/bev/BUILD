@@ -24,10 +24,12 @@ cc_library(
 # Not a test: tools/run_benchmarks.sh, or bazel run -c opt //perception/bev:bev_benchmark
 cc_binary(
     name = "bev_benchmark",
+    testonly = True,  # its baseline is the tests' reference rasterizer
     srcs = ["bev_benchmark.cc"],
     tags = ["benchmark"],
     deps = [
         ":bev_rasterizer",
+        "//perception/bev/test:reference_rasterizer",
         "//datasets/synthetic:lidar_sim",
         "//datasets/synthetic:presets",
         "//datasets/synthetic:world",

@@ -8,6 +8,7 @@
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/world.h"
 #include "perception/bev/bev_rasterizer.h"
+#include "perception/bev/test/reference_rasterizer.h"
 
 namespace bevel::bev {
 namespace {
@@ -40,10 +41,13 @@ const std::vector<float>& Points(int sweeps) {
   return points;
 }
 
+// Rasterizer is BevRasterizer, or ReferenceBevRasterizer (the code before its fast paths,
+// measured beside it on the same machine and run; the same bytes out, fast_paths_test).
+template <typename Rasterizer>
 void BM_FullBev(benchmark::State& state) {
   BevConfig config;
   (void)ResolveBevConfig(&config);
-  BevRasterizer rasterizer(config);
+  Rasterizer rasterizer(config);
   const std::vector<float>& points = Points(10);
   const size_t n = points.size() / 5;
   BevImage image;
@@ -55,14 +59,18 @@ void BM_FullBev(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n));
   state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(image.data.size() * 4));
 }
-BENCHMARK(BM_FullBev)->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_FullBev, BevRasterizer)->Name("BM_FullBev")->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_FullBev, ReferenceBevRasterizer)
+    ->Name("BM_FullBevReference")
+    ->Unit(benchmark::kMillisecond);
 
+template <typename Rasterizer>
 void BM_Crop64(benchmark::State& state) {
   BevConfig bev;
   (void)ResolveBevConfig(&bev);
   CropConfig crop;
   (void)ResolveCropConfig(&crop);
-  BevRasterizer rasterizer(CropGridConfig(bev, crop));
+  Rasterizer rasterizer(CropGridConfig(bev, crop));
   const std::vector<float>& points = Points(3);
   const size_t n = points.size() / 5;
   BevImage image;
@@ -74,7 +82,10 @@ void BM_Crop64(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n));
   state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(image.data.size() * 4));
 }
-BENCHMARK(BM_Crop64)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_Crop64, BevRasterizer)->Name("BM_Crop64")->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_Crop64, ReferenceBevRasterizer)
+    ->Name("BM_Crop64Reference")
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace bevel::bev

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 
+#include "absl/base/attributes.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
@@ -98,6 +99,12 @@ BevRasterizer::BevRasterizer(const BevConfig& config) : config_(config) {
   half_extent_ = 0.5 * config.extent_m();
   inv_cell_ = 1.0 / config.cell_size_m();
   inv_bin_ = 1.0 / config.bin_size_m();
+  // The proto's fields, read once: Add reads them for every point.
+  cell_ = config.cell_size_m();
+  bin_size_ = config.bin_size_m();
+  min_z_ = config.min_z_m();
+  max_z_ = config.max_z_m();
+  bin_min_z_ = config.bin_min_z_m();
   slot_of_cell_.assign(static_cast<size_t>(size_) * size_, -1);
 }
 
@@ -105,21 +112,27 @@ void BevRasterizer::Begin() {
   for (int32_t cell : touched_) slot_of_cell_[cell] = -1;
   touched_.clear();
   cells_.clear();
-  bin_counts_.clear();
 }
 
 namespace {
 
-// floor(a / d) exactly as SPEC.md's division gives it, from a * inv_d (inv_d = 1 / d): the
-// product is within a few ulps (about 4e-16 relative) of the rounded quotient, so the two share
-// their floor unless the product lies within the margin of an integer, where the division
-// itself decides. The margin is a million times the error; NaN and infinities take the division.
-inline double FloorOfQuotient(double a, double d, double inv_d) {
+// floor(a / d) for a grid of n cells, exactly as SPEC.md's division gives it, or -1 when that
+// is outside [0, n): from a * inv_d (inv_d = 1 / d, d > 0), which is within a few ulps (about
+// 4e-16 relative) of the rounded quotient and has its sign, so the two share their floor unless
+// the product lies within the margin of an integer, where the division itself decides. The
+// margin is a million times the error; NaN and infinities fall outside.
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline int CellOfQuotient(double a, double d, double inv_d, int n) {
   const double q = a * inv_d;
-  const double f = std::floor(q);
-  const double margin = 1e-9 * (1.0 + std::abs(q));
-  if (q - f > margin && (f + 1.0) - q > margin) return f;
-  return std::floor(a / d);
+  if (!(q >= 0.0 && q < n + 1.0)) return -1;
+  const int i = static_cast<int>(q);  // q >= 0: truncation is the floor
+  const double frac = q - i;
+  const double margin = 1e-9 * (1.0 + q);
+  int cell = i;
+  if (!(frac > margin && 1.0 - frac > margin)) {
+    const double exact = std::floor(a / d);
+    cell = exact >= 0 && exact < n ? static_cast<int>(exact) : -1;
+  }
+  return cell < n ? cell : -1;
 }
 
 // log1p(count) as a float, from a table for the counts a cell usually holds.
@@ -138,14 +151,16 @@ inline float Log1pCount(uint32_t count) {
 
 }  // namespace
 
-inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
+ABSL_ATTRIBUTE_ALWAYS_INLINE inline void BevRasterizer::Add(double u, double v, float z,
+                                                            float intensity) {
   const double zd = z;
-  if (!(zd >= config_.min_z_m() && zd <= config_.max_z_m())) return;
+  if (!(zd >= min_z_ && zd <= max_z_)) return;
   // SPEC.md: indices from the float32 values in double precision, by the formula's division.
-  const double row_f = FloorOfQuotient(half_extent_ - u, config_.cell_size_m(), inv_cell_);
-  const double col_f = FloorOfQuotient(half_extent_ - v, config_.cell_size_m(), inv_cell_);
-  if (!(row_f >= 0 && row_f < size_ && col_f >= 0 && col_f < size_)) return;
-  const int32_t cell = static_cast<int32_t>(row_f) * size_ + static_cast<int32_t>(col_f);
+  const int row = CellOfQuotient(half_extent_ - u, cell_, inv_cell_, size_);
+  if (row < 0) return;
+  const int col = CellOfQuotient(half_extent_ - v, cell_, inv_cell_, size_);
+  if (col < 0) return;
+  const int32_t cell = row * size_ + col;
   int32_t slot = slot_of_cell_[cell];
   if (slot < 0) {
     slot = static_cast<int32_t>(cells_.size());
@@ -153,7 +168,10 @@ inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
     touched_.push_back(cell);
     cells_.push_back({0, -std::numeric_limits<float>::infinity(),
                       std::numeric_limits<float>::infinity(), 0.0, 0.0});
-    bin_counts_.resize(bin_counts_.size() + bins_, 0);
+    // Grown, never shrunk; a slot's bins are zeroed as it is taken, while they are in cache.
+    const size_t needed = cells_.size() * static_cast<size_t>(bins_);
+    if (bin_counts_.size() < needed) bin_counts_.resize(std::max(needed, 2 * bin_counts_.size()));
+    std::fill_n(bin_counts_.begin() + (needed - bins_), bins_, 0u);
   }
   Cell& c = cells_[slot];
   ++c.count;
@@ -161,8 +179,13 @@ inline void BevRasterizer::Add(double u, double v, float z, float intensity) {
   c.sum_intensity += intensity;
   c.max_z = std::max(c.max_z, z);
   c.min_z = std::min(c.min_z, z);
-  const double bin_f = FloorOfQuotient(zd - config_.bin_min_z_m(), config_.bin_size_m(), inv_bin_);
-  const int bin = bin_f < 0 ? 0 : bin_f >= bins_ ? bins_ - 1 : static_cast<int>(bin_f);
+  // Below the first bin: bin 0; at or above the last: the last (SPEC.md).
+  const double below = zd - bin_min_z_;
+  int bin = 0;
+  if (below > 0) {
+    bin = CellOfQuotient(below, bin_size_, inv_bin_, bins_);
+    if (bin < 0) bin = bins_ - 1;
+  }
   ++bin_counts_[static_cast<size_t>(slot) * bins_ + bin];
 }
 

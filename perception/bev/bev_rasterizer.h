@@ -90,6 +90,7 @@ class BevRasterizer {
   BevConfig config_;
   int size_ = 0, bins_ = 0;
   double half_extent_ = 0, inv_cell_ = 0, inv_bin_ = 0;
+  double cell_ = 0, bin_size_ = 0, min_z_ = 0, max_z_ = 0, bin_min_z_ = 0;
   std::vector<int32_t> slot_of_cell_;  // -1: empty this frame
   std::vector<int32_t> touched_;       // cells in first-touch order
   std::vector<Cell> cells_;            // by slot

@@ -49,10 +49,14 @@ std::vector<float> EdgePoints(const BevConfig& c, int n, uint32_t seed) {
     auto coordinate = [&]() -> float {
       const double edge = 0.5 * c.extent_m() - cell(rng) * c.cell_size_m();
       switch (kind(rng)) {
-        case 0: return static_cast<float>(edge);
-        case 1: return std::nextafter(static_cast<float>(edge), 1e9f);
-        case 2: return std::nextafter(static_cast<float>(edge), -1e9f);
-        default: return static_cast<float>(uniform(rng) * c.extent_m());
+        case 0:
+          return static_cast<float>(edge);
+        case 1:
+          return std::nextafter(static_cast<float>(edge), 1e9f);
+        case 2:
+          return std::nextafter(static_cast<float>(edge), -1e9f);
+        default:
+          return static_cast<float>(uniform(rng) * c.extent_m());
       }
     };
     const float x = coordinate(), y = coordinate();

@@ -75,7 +75,8 @@ void ReferenceBevRasterizer::Finish(BevImage* out) {
   }
 }
 
-void ReferenceBevRasterizer::Rasterize(const float* points, size_t count, size_t stride, BevImage* out) {
+void ReferenceBevRasterizer::Rasterize(const float* points, size_t count, size_t stride,
+                                       BevImage* out) {
   Begin();
   for (size_t i = 0; i < count; ++i) {
     const float* p = points + i * stride;
@@ -84,8 +85,9 @@ void ReferenceBevRasterizer::Rasterize(const float* points, size_t count, size_t
   Finish(out);
 }
 
-void ReferenceBevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride, double center_x,
-                                  double center_y, double yaw_rad, BevImage* out) {
+void ReferenceBevRasterizer::RasterizeCrop(const float* points, size_t count, size_t stride,
+                                           double center_x, double center_y, double yaw_rad,
+                                           BevImage* out) {
   Begin();
   const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
   // Anything farther than the crop's half diagonal cannot land in it.
