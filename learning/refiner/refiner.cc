@@ -184,9 +184,17 @@ struct Refiner::Impl {
     return out;
   }
 
+  // A full BEV's rasterizer and image, kept from keyframe to keyframe: a fresh 22 MB image
+  // (paper grid) a keyframe cost more in page faults than rasterizing it.
+  struct BevScratch {
+    std::unique_ptr<bev::BevRasterizer> rasterizer;
+    bev::BevImage image;
+  };
+  BevScratch bev_scratch;  // the shared keyframes'; a per-window rebuild brings its own
+
   // The keyframe's crop points and (with a BEV branch) its normalized BEV's embedding.
   absl::Status BuildKeyframe(const std::vector<std::shared_ptr<const Sweep>>& newest_first,
-                             KeyframeState* kf) {
+                             KeyframeState* kf, BevScratch* scratch) {
     const learning::InputConfig& input = meta.input();
     auto points = std::make_shared<learning::Keyframe>();
     learning::SetKeyframePoints(meta.model(), Accumulate(newest_first, input.crop().nsweeps()),
@@ -194,13 +202,13 @@ struct Refiner::Impl {
     kf->points = std::move(points);
     if (!meta.model().use_bev()) return absl::OkStatus();
     const nuscenes::PointCloud cloud = Accumulate(newest_first, input.bev().nsweeps());
-    bev::BevRasterizer rasterizer(input.bev());
-    bev::BevImage image;
-    rasterizer.Rasterize(cloud.xyzi.data(), cloud.size(), nuscenes::PointCloud::kStride, &image);
-    if (!input.bev_cache_dir().empty()) {
-      // The model trained on BEVs read back from its half-precision cache: the same rounding.
-      BEVEL_RETURN_IF_ERROR(bev::DecodeSparseHalf(bev::EncodeSparseHalf(image), "", &image));
-    }
+    if (!scratch->rasterizer)
+      scratch->rasterizer = std::make_unique<bev::BevRasterizer>(input.bev());
+    bev::BevImage& image = scratch->image;
+    scratch->rasterizer->Rasterize(cloud.xyzi.data(), cloud.size(), nuscenes::PointCloud::kStride,
+                                   &image);
+    // The model trained on BEVs read back from its half-precision cache: the same rounding.
+    if (!input.bev_cache_dir().empty()) bev::RoundTripSparseHalf(&image);
     BEVEL_RETURN_IF_ERROR(bev::Normalize(meta.normalization().bev(), &image));
     torch::NoGradGuard no_grad;
     const torch::Tensor bev =
@@ -384,7 +392,7 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   const std::vector<std::shared_ptr<const Sweep>> newest_first(im.sweeps.rbegin(),
                                                                im.sweeps.rend());
   if (im.options.share_keyframes) {
-    BEVEL_RETURN_IF_ERROR(im.BuildKeyframe(newest_first, &kf));
+    BEVEL_RETURN_IF_ERROR(im.BuildKeyframe(newest_first, &kf, &im.bev_scratch));
   } else {
     kf.sweeps = newest_first;
     kf.points = std::make_shared<learning::Keyframe>();
@@ -531,6 +539,7 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   const int64_t crop_size = static_cast<int64_t>(im.channels) * im.crop_cells * im.crop_cells;
   const int64_t embed = model_config.use_bev() ? model_config.bev_embed_dim() : 0;
 
+  std::vector<Impl::BevScratch> rebuild_scratch(im.options.share_keyframes ? 0 : threads);
   for (size_t begin = 0; begin < refine.size(); begin += im.options.batch_size) {
     const size_t n = std::min<size_t>(im.options.batch_size, refine.size() - begin);
     std::vector<learning::Sample> samples(n);
@@ -547,7 +556,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
           keyframes.push_back(im.keyframes[f.keyframe].points.get());
           continue;
         }
-        status[j] = im.BuildKeyframe(im.keyframes[f.keyframe].sweeps, &rebuilt[j][f.keyframe]);
+        status[j] = im.BuildKeyframe(im.keyframes[f.keyframe].sweeps, &rebuilt[j][f.keyframe],
+                                     &rebuild_scratch[worker]);
         if (!status[j].ok()) return;
         keyframes.push_back(rebuilt[j][f.keyframe].points.get());
       }

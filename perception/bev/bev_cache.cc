@@ -94,4 +94,17 @@ absl::Status DecodeSparseHalf(const std::string& bytes, const std::string& sourc
   return absl::OkStatus();
 }
 
+void RoundTripSparseHalf(BevImage* image) {
+  const size_t plane = image->plane();
+  float* data = image->data.data();
+  for (size_t i = 0; i < plane; ++i) {
+    bool occupied = false;
+    for (int c = 0; c < image->channels && !occupied; ++c) occupied = data[c * plane + i] != 0.0f;
+    for (int c = 0; c < image->channels; ++c) {
+      float& v = data[c * plane + i];
+      v = occupied ? static_cast<float>(Eigen::half(v)) : 0.0f;
+    }
+  }
+}
+
 }  // namespace bevel::bev

@@ -19,6 +19,10 @@ namespace bevel::bev {
 std::string EncodeSparseHalf(const BevImage& image);
 // Errors name `source` (a file name) and what is wrong.
 absl::Status DecodeSparseHalf(const std::string& bytes, const std::string& source, BevImage* out);
+// What DecodeSparseHalf(EncodeSparseHalf(*image)) gives, in place and without the bytes: the
+// values of an occupied cell rounded to half precision, every channel of an empty cell +0. For
+// callers that need a cached BEV's rounding on a BEV they built (the online refiner).
+void RoundTripSparseHalf(BevImage* image);
 
 }  // namespace bevel::bev
 

@@ -1,6 +1,7 @@
 #include "perception/bev/bev_cache.h"
 
 #include <cmath>
+#include <cstring>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -41,6 +42,32 @@ TEST(BevCacheTest, RoundTripIsExactUpToHalfPrecision) {
       EXPECT_NEAR(decoded.data[i], image.data[i], std::abs(image.data[i]) * 1.0 / 2048) << i;
     }
   }
+}
+
+// The in-place rounding is the file round trip bit for bit, on a raster and on the values where
+// the two could part: -0 in an empty and in an occupied cell, a value that underflows to a
+// half's zero in an occupied cell, one that overflows to infinity, and one halfway between halves.
+TEST(BevCacheTest, InPlaceRoundTripIsTheFileRoundTripBitForBit) {
+  BevImage image = Image();
+  const size_t plane = image.plane();
+  image.data[0 * plane + 1] = -0.0f;               // cell 1: empty but for a negative zero
+  image.data[0 * plane + 2] = -0.0f;               // cell 2: occupied, with a negative zero beside
+  image.data[1 * plane + 2] = 1e-9f;               // ... a value below a half's smallest subnormal
+  image.data[2 * plane + 2] = 1e6f;                // ... one above a half's largest finite value
+  image.data[3 * plane + 2] = 1.0f + 1.0f / 2048;  // ... and a tie between two halves
+  BevImage decoded;
+  ASSERT_OK(DecodeSparseHalf(EncodeSparseHalf(image), "mem", &decoded));
+  BevImage in_place = image;
+  RoundTripSparseHalf(&in_place);
+  ASSERT_EQ(in_place.data.size(), decoded.data.size());
+  EXPECT_EQ(
+      std::memcmp(in_place.data.data(), decoded.data.data(), decoded.data.size() * sizeof(float)),
+      0);
+  EXPECT_FALSE(std::signbit(in_place.data[0 * plane + 1]));  // the empty cell's -0 became +0
+  EXPECT_TRUE(std::signbit(in_place.data[0 * plane + 2]));   // an occupied cell keeps its sign
+  EXPECT_EQ(in_place.data[1 * plane + 2], 0.0f);
+  EXPECT_TRUE(std::isinf(in_place.data[2 * plane + 2]));
+  EXPECT_EQ(in_place.data[3 * plane + 2], 1.0f);  // ties go to even
 }
 
 TEST(BevCacheTest, CorruptFilesAreErrorsNamingTheFile) {
