@@ -103,11 +103,17 @@ class Stream {
   int64_t sweep_ = 0;
 };
 
-std::unique_ptr<Refiner> MakeRefiner(const std::string& config, int threads, bool share) {
+// How a call reuses earlier work: kept crop embeddings and shared keyframes (the default),
+// shared keyframes only (every window's T crops rasterized and encoded again), or nothing (every
+// window's keyframes rebuilt from the sweeps, as the paper's per-sample code does).
+enum class Reuse { kCropsAndKeyframes, kKeyframes, kNothing };
+
+std::unique_ptr<Refiner> MakeRefiner(const std::string& config, int threads, Reuse reuse) {
   Options options;
   options.num_threads = threads;
   options.set_torch_threads = true;
-  options.share_keyframes = share;
+  options.share_keyframes = reuse != Reuse::kNothing;
+  options.reuse_crop_embeddings = reuse == Reuse::kCropsAndKeyframes;
   auto refiner = Refiner::Create(CheckpointOf(config), options);
   if (!refiner.ok()) {
     std::fprintf(stderr, "refiner_benchmark: %s\n", refiner.status().ToString().c_str());
@@ -116,14 +122,15 @@ std::unique_ptr<Refiner> MakeRefiner(const std::string& config, int threads, boo
   return *std::move(refiner);
 }
 
-// One Refine call at a new keyframe, every track with a full window (refined).
-void BM_Refine(benchmark::State& state, const std::string& config, bool share) {
+// One Refine call at a new keyframe, every track with a full window (refined), in the steady
+// state: T keyframes come first, so every track was refined once before the timed calls.
+void BM_Refine(benchmark::State& state, const std::string& config, Reuse reuse) {
   const int num_tracks = static_cast<int>(state.range(0));
   const int threads = static_cast<int>(state.range(1));
-  std::unique_ptr<Refiner> refiner = MakeRefiner(config, threads, share);
+  std::unique_ptr<Refiner> refiner = MakeRefiner(config, threads, reuse);
   Stream stream(num_tracks, 7);
   int64_t keyframe_us = 0;
-  for (int k = 0; k < refiner->num_frames() - 1; ++k) {
+  for (int k = 0; k < refiner->num_frames(); ++k) {
     const std::vector<Track> tracks = stream.NextKeyframe(refiner.get(), &keyframe_us);
     if (!refiner->Refine(keyframe_us, tracks).ok()) std::abort();
   }
@@ -146,7 +153,7 @@ void BM_Refine(benchmark::State& state, const std::string& config, bool share) {
 void BM_MemoryAfter100Keyframes(benchmark::State& state, const std::string& config) {
   const int num_tracks = static_cast<int>(state.range(0));
   for (auto _ : state) {
-    std::unique_ptr<Refiner> refiner = MakeRefiner(config, 2, true);
+    std::unique_ptr<Refiner> refiner = MakeRefiner(config, 2, Reuse::kCropsAndKeyframes);
     Stream stream(num_tracks, 11);
     int64_t keyframe_us = 0;
     MemoryUse after10;
@@ -171,16 +178,24 @@ void Args(benchmark::internal::Benchmark* b) {
   b->ArgNames({"tracks", "threads"})->Unit(benchmark::kMillisecond)->UseRealTime();
 }
 
-BENCHMARK_CAPTURE(BM_Refine, cpu_shared, std::string("demo.textproto"), true)
+BENCHMARK_CAPTURE(BM_Refine, cpu_reuse_crops, std::string("demo.textproto"),
+                  Reuse::kCropsAndKeyframes)
     ->Apply(Args)
     ->MinTime(2.0);
-BENCHMARK_CAPTURE(BM_Refine, cpu_per_window, std::string("demo.textproto"), false)
+BENCHMARK_CAPTURE(BM_Refine, cpu_shared, std::string("demo.textproto"), Reuse::kKeyframes)
     ->Apply(Args)
     ->MinTime(2.0);
-BENCHMARK_CAPTURE(BM_Refine, paper_shared, std::string("paper.textproto"), true)
+BENCHMARK_CAPTURE(BM_Refine, cpu_per_window, std::string("demo.textproto"), Reuse::kNothing)
+    ->Apply(Args)
+    ->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Refine, paper_reuse_crops, std::string("paper.textproto"),
+                  Reuse::kCropsAndKeyframes)
     ->Apply(Args)
     ->Iterations(5);
-BENCHMARK_CAPTURE(BM_Refine, paper_per_window, std::string("paper.textproto"), false)
+BENCHMARK_CAPTURE(BM_Refine, paper_shared, std::string("paper.textproto"), Reuse::kKeyframes)
+    ->Apply(Args)
+    ->Iterations(5);
+BENCHMARK_CAPTURE(BM_Refine, paper_per_window, std::string("paper.textproto"), Reuse::kNothing)
     ->Apply(Args)
     ->Iterations(1);
 BENCHMARK_CAPTURE(BM_MemoryAfter100Keyframes, cpu, std::string("demo.textproto"))

@@ -147,12 +147,23 @@ torch::Tensor TemporalVelocityPredictorImpl::forward(const ModelInputs& inputs) 
 torch::Tensor TemporalVelocityPredictorImpl::ForwardFromBevEmbeddings(
     const torch::Tensor& bev_embeddings, const ModelInputs& inputs) {
   const int64_t batch = inputs.boxes.size(0);
+  torch::Tensor crop_embeddings;
+  if (config_.use_crop()) {
+    crop_embeddings = EncodeCrops(inputs.crops.flatten(0, 1)).reshape({batch, num_frames_, -1});
+  }
+  return ForwardFromEmbeddings(bev_embeddings, crop_embeddings, inputs);
+}
+
+torch::Tensor TemporalVelocityPredictorImpl::EncodeCrops(const torch::Tensor& crops) {
+  return crop_encoder_->forward(crops);
+}
+
+torch::Tensor TemporalVelocityPredictorImpl::ForwardFromEmbeddings(
+    const torch::Tensor& bev_embeddings, const torch::Tensor& crop_embeddings,
+    const ModelInputs& inputs) {
   std::vector<torch::Tensor> parts;
   if (config_.use_bev()) parts.push_back(bev_embeddings);
-  if (config_.use_crop()) {
-    parts.push_back(
-        crop_encoder_->forward(inputs.crops.flatten(0, 1)).reshape({batch, num_frames_, -1}));
-  }
+  if (config_.use_crop()) parts.push_back(crop_embeddings);
   parts.push_back(box_encoder_(inputs.boxes));
   return head_->forward(temporal_->forward(torch::cat(parts, /*dim=*/2), inputs.padding));
 }

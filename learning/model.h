@@ -94,6 +94,14 @@ class TemporalVelocityPredictorImpl : public torch::nn::Module {
   // forward() given each frame's BEV embedding (B x T x E) instead of the keyframes.
   torch::Tensor ForwardFromBevEmbeddings(const torch::Tensor& bev_embeddings,
                                          const ModelInputs& inputs);
+  // The crop embedding of N crops (N x C x S x S -> N x crop_embed_dim), for callers that keep
+  // a frame's embedding while the frame stays in a track's window.
+  torch::Tensor EncodeCrops(const torch::Tensor& crops);
+  // forward() given each frame's BEV and crop embeddings (B x T x E each; undefined for a
+  // branch the model lacks); inputs.crops is not read.
+  torch::Tensor ForwardFromEmbeddings(const torch::Tensor& bev_embeddings,
+                                      const torch::Tensor& crop_embeddings,
+                                      const ModelInputs& inputs);
 
   // Freezes named submodules (bev_encoder, crop_encoder, box_encoder, temporal, head): no
   // gradients, and their BatchNorm statistics stay fixed in train mode.

@@ -471,7 +471,7 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
                       const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
-                      Sample* s) {
+                      Sample* s, const std::vector<bool>* crop_frames) {
   const int t_count = static_cast<int>(frames.size());
   const int channels = bev::NumChannels(input.bev());
   const int crop_cells = input.crop().size_cells();
@@ -483,6 +483,10 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
   const size_t crop_size = static_cast<size_t>(channels) * crop_cells * crop_cells;
   s->crops.resize(model.use_crop() ? crop_size * t_count : 0);
   for (int k = 0; k < t_count && model.use_crop(); ++k) {
+    if (crop_frames != nullptr && !(*crop_frames)[k]) {
+      std::fill_n(s->crops.begin() + k * crop_size, crop_size, 0.0f);
+      continue;
+    }
     const DatasetFrame& f = frames[k];
     // The noisy box, moved into its own keyframe's ego frame, centres the crop.
     const estimation::BoxState& box = noisy[k].box;

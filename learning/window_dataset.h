@@ -212,12 +212,13 @@ std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s);
 // many frames as the window has, unpadded. With `normalization` the crops (normalized as they
 // are rasterized) and box features come out normalized, the target untouched; without, raw.
 // WindowDataset and the online refiner (learning/refiner) both build samples with it, so
-// that they give the same inputs.
+// that they give the same inputs. `crop_frames`, when given, says which frames' crops to
+// rasterize (the others are left 0): the refiner keeps the crops' embeddings of earlier frames.
 void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
                       const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
-                      Sample* s);
+                      Sample* s, const std::vector<bool>* crop_frames = nullptr);
 
 // Pads a filled sample of n <= num_frames frames to num_frames at the front (see
 // Sample.valid_frames); a whole one only gets valid_frames set.

@@ -2,7 +2,8 @@
 // the same input boxes: the synthetic detector's boxes matched to the windows, fed to the
 // refiner keyframe by keyframe as a tracker would feed them (one track per instance), and
 // given to Predictor::PredictTracks per window. The velocities agree to 1e-5 m/s for each
-// prior, with shared keyframes and with every window rebuilt from the sweeps.
+// prior with shared keyframes and with every window rebuilt from the sweeps, and to 1e-3 m/s
+// with kept crop embeddings (the default; measured 6e-5 to 7e-5 here).
 #include <cstdlib>
 #include <map>
 
@@ -23,6 +24,11 @@
 
 namespace bevel::experiments {
 namespace {
+
+// A kept crop was centred through the transforms of the call that made it: its points can fall
+// into the next cell over, and the velocity moves by far less than this (issue 26 allows
+// 0.01 m/s for reduced precision).
+constexpr double kReusedCropsTolerance = 1e-3;
 
 // The demo's input and model sizes on the tiny synthetic dataset.
 constexpr char kConfig[] = R"txt(
@@ -99,7 +105,8 @@ const Scene& TheScene() {
 // detections as tracks with the instance as track id.
 std::map<std::pair<int32_t, std::string>, refiner::Result> RunRefiner(const Scene& s,
                                                                       const std::string& checkpoint,
-                                                                      bool share_keyframes) {
+                                                                      bool share_keyframes,
+                                                                      bool reuse_crops) {
   const nuscenes::NuScenes& nusc = *s.nusc;
   std::map<int32_t, std::map<std::string, nuscenes::ResultBox>> boxes;  // sample -> instance
   for (const estimation::DetectorWindow& dw : s.matched) {
@@ -111,6 +118,7 @@ std::map<std::pair<int32_t, std::string>, refiner::Result> RunRefiner(const Scen
   refiner::Options options;
   options.num_threads = 2;
   options.share_keyframes = share_keyframes;
+  options.reuse_crop_embeddings = reuse_crops;
   auto refiner = refiner::Refiner::Create(checkpoint, options);
   EXPECT_OK(refiner.status());
   std::map<std::pair<int32_t, std::string>, refiner::Result> out;
@@ -156,8 +164,9 @@ TEST_P(RefinerEquivalenceTest, EqualsThePredictorOnTheSameBoxes) {
   ASSERT_OK_AND_ASSIGN(const std::vector<Eigen::Vector2d> offline,
                        predictor->PredictTracks(*data, tracks));
 
-  for (bool share : {true, false}) {
-    const auto online = RunRefiner(s, checkpoint, share);
+  // Kept crop embeddings (the default), shared keyframes alone, every window rebuilt.
+  for (const auto [share, reuse] : {std::pair{true, true}, {true, false}, {false, false}}) {
+    const auto online = RunRefiner(s, checkpoint, share, reuse);
     double max_diff = 0;
     for (size_t i = 0; i < s.matched.size(); ++i) {
       const nuscenes::Window& w = *s.matched[i].window;
@@ -174,14 +183,19 @@ TEST_P(RefinerEquivalenceTest, EqualsThePredictorOnTheSameBoxes) {
                                   .ego_pose];
       const Eigen::Matrix3d R = geometry::ToEigenQuaternion(ego.rotation).toRotationMatrix();
       const Eigen::Vector3d v = R * Eigen::Vector3d(offline[i].x(), offline[i].y(), 0);
-      EXPECT_NEAR(r.velocity_mps[0], v.x(), 1e-5) << "window " << w.id() << " share " << share;
-      EXPECT_NEAR(r.velocity_mps[1], v.y(), 1e-5) << "window " << w.id() << " share " << share;
+      const double tolerance = reuse ? kReusedCropsTolerance : 1e-5;
+      EXPECT_NEAR(r.velocity_mps[0], v.x(), tolerance)
+          << "window " << w.id() << " share " << share << " reuse " << reuse;
+      EXPECT_NEAR(r.velocity_mps[1], v.y(), tolerance)
+          << "window " << w.id() << " share " << share << " reuse " << reuse;
       max_diff = std::max(
           {max_diff, std::abs(r.velocity_mps[0] - v.x()), std::abs(r.velocity_mps[1] - v.y())});
     }
-    std::printf("%s, share_keyframes %d: %zu windows, largest difference %.3g m/s\n",
-                learning::ModelConfig::Prior_Name(GetParam()).c_str(), share, s.matched.size(),
-                max_diff);
+    std::printf(
+        "%s, share_keyframes %d, reuse_crop_embeddings %d: %zu windows, largest difference %.3g "
+        "m/s\n",
+        learning::ModelConfig::Prior_Name(GetParam()).c_str(), share, reuse, s.matched.size(),
+        max_diff);
   }
 }
 
@@ -258,8 +272,8 @@ TEST(RefinerEquivalenceTest, ShortWindowsWithTheDetectorPriorEqualThePredictor) 
                                 .ego_pose];
     const Eigen::Matrix3d R = geometry::ToEigenQuaternion(ego.rotation).toRotationMatrix();
     const Eigen::Vector3d v = R * Eigen::Vector3d(offline[i].x(), offline[i].y(), 0);
-    EXPECT_NEAR(r.velocity_mps[0], v.x(), 1e-5) << "window " << w.id();
-    EXPECT_NEAR(r.velocity_mps[1], v.y(), 1e-5) << "window " << w.id();
+    EXPECT_NEAR(r.velocity_mps[0], v.x(), kReusedCropsTolerance) << "window " << w.id();
+    EXPECT_NEAR(r.velocity_mps[1], v.y(), kReusedCropsTolerance) << "window " << w.id();
     max_diff = std::max(
         {max_diff, std::abs(r.velocity_mps[0] - v.x()), std::abs(r.velocity_mps[1] - v.y())});
     ++by_frames[w.frames_size()];

@@ -114,7 +114,18 @@ struct History {
   // The tracker's velocity with each box (global, m/s), NaN where it gave none: the DETECTOR
   // prior's input.
   std::deque<std::array<double, 2>> velocities;
+  // Each box's crop embedding (crop_embed_dim), once a window has encoded it; undefined
+  // before (Options::reuse_crop_embeddings).
+  std::deque<torch::Tensor> crop_embeddings;
   int64_t last_timestamp_us = 0;
+};
+
+// A refined window's frames in its track's history: frame k is history->boxes[first + k];
+// rasterize[k] when its crop embedding is not held yet.
+struct CropSlots {
+  History* history = nullptr;
+  int first = 0;
+  std::vector<bool> rasterize;
 };
 
 }  // namespace
@@ -217,6 +228,49 @@ struct Refiner::Impl {
     return absl::OkStatus();
   }
 
+  // B x T x crop_embed_dim for a batch of samples (padded to t_count frames at the front, as
+  // PadFrames does): the held embeddings, and the rasterized crops encoded in one call and
+  // kept in their tracks' histories.
+  torch::Tensor CropEmbeddings(const std::vector<learning::Sample>& samples, CropSlots* slots,
+                               int t_count, int64_t crop_size) {
+    const int64_t batch = static_cast<int64_t>(samples.size());
+    std::vector<std::pair<int64_t, int>> fresh;  // (sample, frame) of each crop to encode
+    for (int64_t b = 0; b < batch; ++b) {
+      for (size_t k = 0; k < slots[b].rasterize.size(); ++k) {
+        if (slots[b].rasterize[k]) fresh.emplace_back(b, static_cast<int>(k));
+      }
+    }
+    if (!fresh.empty()) {
+      torch::Tensor crops = torch::empty(
+          {static_cast<int64_t>(fresh.size()), channels, crop_cells, crop_cells}, torch::kFloat32);
+      float* dst = crops.data_ptr<float>();
+      for (size_t f = 0; f < fresh.size(); ++f) {
+        const auto [b, k] = fresh[f];
+        const int pad = t_count - static_cast<int>(slots[b].rasterize.size());
+        std::memcpy(dst + f * crop_size, samples[b].crops.data() + (pad + k) * crop_size,
+                    crop_size * sizeof(float));
+      }
+      const torch::Tensor encoded = model->EncodeCrops(crops);
+      for (size_t f = 0; f < fresh.size(); ++f) {
+        const auto [b, k] = fresh[f];
+        slots[b].history->crop_embeddings[slots[b].first + k] = encoded[f].clone();
+      }
+    }
+    const int64_t embed = meta.model().crop_embed_dim();
+    torch::Tensor out = torch::empty({batch, t_count, embed}, torch::kFloat32);
+    float* dst = out.data_ptr<float>();
+    for (int64_t b = 0; b < batch; ++b) {
+      const int n = static_cast<int>(slots[b].rasterize.size());
+      for (int k = 0; k < t_count; ++k) {
+        // A padding frame repeats the first frame (PadFrames); the model masks it anyway.
+        const int frame = std::max(0, k - (t_count - n));
+        const torch::Tensor& e = slots[b].history->crop_embeddings[slots[b].first + frame];
+        std::memcpy(dst + (b * t_count + k) * embed, e.data_ptr<float>(), embed * sizeof(float));
+      }
+    }
+    return out;
+  }
+
   size_t SweepBytes() const {
     size_t n = 0;
     std::unordered_set<const Sweep*> seen;
@@ -313,6 +367,9 @@ MemoryUse Refiner::BytesHeld() const {
   }
   for (const auto& [id, h] : impl_->tracks) {
     m.track_bytes += id.size() + sizeof(History) + h.boxes.size() * sizeof(Box);
+    for (const torch::Tensor& e : h.crop_embeddings) {
+      if (e.defined()) m.track_bytes += e.numel() * sizeof(float);
+    }
   }
   return m;
 }
@@ -413,9 +470,11 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
     h.boxes.push_back(t.box);
     h.velocities.push_back(
         t.velocity_mps.value_or(std::array<double, 2>{std::nan(""), std::nan("")}));
+    h.crop_embeddings.emplace_back();
     while (static_cast<int>(h.boxes.size()) > t_count) {
       h.boxes.pop_front();
       h.velocities.pop_front();
+      h.crop_embeddings.pop_front();
     }
     h.last_timestamp_us = keyframe_timestamp_us;
     next_tracks.emplace(t.track_id, std::move(h));
@@ -540,6 +599,23 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
   const int64_t embed = model_config.use_bev() ? model_config.bev_embed_dim() : 0;
 
   std::vector<Impl::BevScratch> rebuild_scratch(im.options.share_keyframes ? 0 : threads);
+  // With kept crop embeddings, a window rasterizes and encodes only the crops of the frames
+  // whose embedding its track does not hold yet: at most one a track per keyframe.
+  const bool reuse_crops =
+      model_config.use_crop() && im.options.share_keyframes && im.options.reuse_crop_embeddings;
+  std::vector<CropSlots> crop_slots(refine.size());
+  if (reuse_crops) {
+    for (size_t i = 0; i < refine.size(); ++i) {
+      History& h = im.tracks.at(tracks[refine[i]].track_id);
+      const int frames_used = static_cast<int>(windows[i].size());
+      crop_slots[i].first = static_cast<int>(h.boxes.size()) - frames_used;
+      crop_slots[i].history = &h;
+      crop_slots[i].rasterize.resize(frames_used);
+      for (int k = 0; k < frames_used; ++k) {
+        crop_slots[i].rasterize[k] = !h.crop_embeddings[crop_slots[i].first + k].defined();
+      }
+    }
+  }
   for (size_t begin = 0; begin < refine.size(); begin += im.options.batch_size) {
     const size_t n = std::min<size_t>(im.options.batch_size, refine.size() - begin);
     std::vector<learning::Sample> samples(n);
@@ -562,7 +638,8 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
         keyframes.push_back(rebuilt[j][f.keyframe].points.get());
       }
       learning::FillWindowInputs(input, model_config, keyframes, frames, windows[begin + j],
-                                 &im.meta.normalization(), rasterizers[worker].get(), &samples[j]);
+                                 &im.meta.normalization(), rasterizers[worker].get(), &samples[j],
+                                 reuse_crops ? &crop_slots[begin + j].rasterize : nullptr);
       learning::PadFrames(t_count, &samples[j]);
     });
     for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
@@ -581,7 +658,7 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
         }
       }
     }
-    if (model_config.use_crop()) {
+    if (model_config.use_crop() && !reuse_crops) {
       inputs.crops = torch::empty({batch, t_count, im.channels, im.crop_cells, im.crop_cells},
                                   torch::kFloat32);
       float* dst = inputs.crops.data_ptr<float>();
@@ -597,7 +674,13 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
                   t_count * learning::kBoxFeatures * sizeof(float));
     }
     inputs.padding = learning::PaddingMask(samples, t_count);
-    const torch::Tensor y = im.model->ForwardFromBevEmbeddings(bev_embeddings, inputs).contiguous();
+    const torch::Tensor y =
+        (reuse_crops
+             ? im.model->ForwardFromEmbeddings(
+                   bev_embeddings,
+                   im.CropEmbeddings(samples, &crop_slots[begin], t_count, crop_size), inputs)
+             : im.model->ForwardFromBevEmbeddings(bev_embeddings, inputs))
+            .contiguous();
     const float* values = y.data_ptr<float>();
     const Eigen::Matrix3d& R = final_kf.global_from_ego.rotation();
     for (size_t j = 0; j < n; ++j) {

@@ -30,7 +30,8 @@
 //  - keyframes: the last T, each its BEV embedding (bev_embed_dim floats) and its crop
 //    sweeps' points (crop nsweeps x P x 16 B, plus 12 B per keyframe-sweep point with the
 //    LiDAR prior);
-//  - tracks: T boxes per track given at the last keyframe; a track missing from a Refine call
+//  - tracks: T boxes per track given at the last keyframe, and with reuse_crop_embeddings up to
+//    T crop embeddings (crop_embed_dim floats each); a track missing from a Refine call
 //    is forgotten (its history starts again when it comes back).
 // Options bound P (max_points_per_sweep) and the tracks per call (max_tracks).
 //
@@ -131,6 +132,13 @@ struct Options {
   // false: every window's keyframes are rebuilt from the sweeps for every track, as the
   // paper's offline code does per sample. The same results, far slower; for comparison only.
   bool share_keyframes = true;
+  // true (with shared keyframes): a frame's crop embedding is computed once per track and kept
+  // while the frame is in the track's window, so a call rasterizes and encodes about one crop
+  // a track instead of T. A kept crop was centred from its box through the transforms of the
+  // call that made it, not of the current one: the velocities differ from recomputing every
+  // crop (false, as the offline Predictor does) in the last bits of the crops' geometry
+  // (docs/benchmarks.md gives the measured difference).
+  bool reuse_crop_embeddings = true;
 };
 
 // Bytes the refiner holds now, by kind (see the memory contract above).
