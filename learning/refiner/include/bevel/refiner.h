@@ -136,8 +136,9 @@ struct Options {
   // while the frame is in the track's window, so a call rasterizes and encodes about one crop
   // a track instead of T. A kept crop was centred from its box through the transforms of the
   // call that made it, not of the current one: the velocities differ from recomputing every
-  // crop (false, as the offline Predictor does) in the last bits of the crops' geometry
-  // (docs/benchmarks.md gives the measured difference).
+  // crop (false, as the offline Predictor does) where a point lands in the next cell over
+  // (measured: at most 7e-5 m/s with random weights, 0.064 m/s on one of the demo's 831
+  // refined boxes with its trained model, median 0.0006 of the 626 that moved; docs/demo.md).
   bool reuse_crop_embeddings = true;
 };
 
