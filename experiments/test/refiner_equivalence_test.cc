@@ -165,7 +165,7 @@ TEST_P(RefinerEquivalenceTest, EqualsThePredictorOnTheSameBoxes) {
                        predictor->PredictTracks(*data, tracks));
 
   // Kept crop embeddings (the default), shared keyframes alone, every window rebuilt.
-  for (const auto [share, reuse] : {std::pair{true, true}, {true, false}, {false, false}}) {
+  for (const auto& [share, reuse] : {std::pair{true, true}, {true, false}, {false, false}}) {
     const auto online = RunRefiner(s, checkpoint, share, reuse);
     double max_diff = 0;
     for (size_t i = 0; i < s.matched.size(); ++i) {

@@ -2,6 +2,7 @@
 // tiny dataset.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -13,6 +14,7 @@
 #include <torch/torch.h>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
@@ -354,6 +356,108 @@ TEST_F(TinyTest, DatasetHasWindowsSharedKeyframesAndNoGroundTruthInInputs) {
   const float target[2] = {sa.target[0], sa.target[1]};
   EXPECT_NEAR((d.train->Decode(target, sa) - sa.label).norm(), 0.0, 1e-4);
   EXPECT_NEAR((sa.prior - estimation::FiniteDifference(sa.noisy)).norm(), 0.0, 1e-12);
+}
+
+// `json` (a sample_annotation.json) with every record's translation moved by up to 0.4 m a
+// record, differently for each: the truth and every label velocity change, nothing else.
+std::string MoveAnnotations(const std::string& json) {
+  const std::string kKey = "\"translation\":[";
+  std::string out;
+  size_t at = 0;
+  for (int record = 0;; ++record) {
+    const size_t key = json.find(kKey, at);
+    if (key == std::string::npos) break;
+    const size_t begin = key + kKey.size(), end = json.find(']', begin);
+    out.append(json, at, begin - at);
+    double xyz[3];
+    EXPECT_EQ(std::sscanf(json.c_str() + begin, "%lf,%lf,%lf", &xyz[0], &xyz[1], &xyz[2]), 3);
+    xyz[0] += 0.4 * std::sin(1.3 * record);
+    xyz[1] += 0.4 * std::cos(2.1 * record);
+    absl::StrAppendFormat(&out, "%.17g,%.17g,%.17g", xyz[0], xyz[1], xyz[2]);
+    at = end;
+  }
+  out.append(json, at, std::string::npos);
+  return out;
+}
+
+// What would catch a leak of the ground truth into the inputs: the same sweep files and the same
+// input boxes, the annotations alone moved (truth and labels), and every input the model or a
+// prior sees stays the same bit for bit: the keyframes' BEVs, the crops, the box features and
+// the priors (finite difference, LiDAR refit, and the tracker's own velocity).
+TEST_F(TinyTest, InputsAreBitIdenticalWhenOnlyTheAnnotationsMove) {
+  namespace fs = std::filesystem;
+  const std::string original = TmpPath("tiny"), moved = TmpPath("tiny_moved");
+  fs::remove_all(moved);
+  // Hard links: the sweep files are the same files; the table written below replaces its link.
+  fs::copy(original, moved, fs::copy_options::recursive | fs::copy_options::create_hard_links);
+  const std::string table = moved + "/v1.0-synthetic-tiny/sample_annotation.json";
+  ASSERT_OK_AND_ASSIGN(const std::string json, ReadFileToString(table));
+  ASSERT_OK(WriteFileAtomically(table, MoveAnnotations(json)));
+  ASSERT_OK_AND_ASSIGN(auto moved_nusc, nuscenes::NuScenes::Load(moved, "v1.0-synthetic-tiny"));
+  nuscenes::WindowConfig wc;
+  wc.set_split_file("splits.textproto");
+  ASSERT_OK(nuscenes::ResolveWindowConfig(&wc));
+  ASSERT_OK_AND_ASSIGN(nuscenes::WindowIndex moved_index, nuscenes::BuildWindows(*moved_nusc, wc));
+  std::vector<const nuscenes::Window*> moved_train;
+  for (const auto& w : moved_index.windows()) {
+    if (w.split() == "train") moved_train.push_back(&w);
+  }
+
+  InputConfig input = SmallInput();
+  input.mutable_lidar();
+  ASSERT_OK(ResolveInputConfig(&input));
+  for (const ModelConfig::Prior prior :
+       {ModelConfig::FINITE_DIFFERENCE, ModelConfig::LIDAR_REFIT_KALMAN, ModelConfig::DETECTOR}) {
+    SCOPED_TRACE(ModelConfig::Prior_Name(prior));
+    ModelConfig model = SmallModel();
+    model.set_prior(prior);
+    ASSERT_OK_AND_ASSIGN(auto a, WindowDataset::Build(*nusc_, Split("train"), input, model, 2));
+    ASSERT_OK_AND_ASSIGN(auto b, WindowDataset::Build(*moved_nusc, moved_train, input, model, 2));
+
+    std::map<int32_t, const Keyframe*> bev_of_sample;
+    for (const Keyframe& k : b->keyframes()) bev_of_sample[k.sample] = &k;
+    int keyframes_compared = 0;
+    for (const Keyframe& k : a->keyframes()) {
+      auto it = bev_of_sample.find(k.sample);
+      if (it == bev_of_sample.end()) continue;
+      EXPECT_TRUE(k.bev == it->second->bev) << "keyframe of sample " << k.sample;
+      EXPECT_TRUE(k.crop_points == it->second->crop_points) << "keyframe of sample " << k.sample;
+      ++keyframes_compared;
+    }
+    EXPECT_GT(keyframes_compared, 4);
+
+    std::map<int32_t, size_t> moved_window;
+    for (size_t j = 0; j < b->size(); ++j) moved_window[b->window(j).window.id()] = j;
+    bev::BevRasterizer rasterizer(a->crop_grid());
+    const estimation::BoxNoise noise(Noise());
+    int windows_compared = 0, labels_moved = 0;
+    for (size_t i = 0; i < a->size(); ++i) {
+      auto it = moved_window.find(a->window(i).window.id());
+      if (it == moved_window.end()) continue;  // the moved truth left the speed or range filter
+      // One input track for both: the original truth's noisy boxes, with a made-up tracker
+      // velocity at each frame for the DETECTOR prior.
+      estimation::Track boxes = a->MakeSample(i, noise, &rasterizer).noisy;
+      for (size_t k = 0; k < boxes.size(); ++k)
+        boxes[k].velocity_mps = Eigen::Vector2d(1.0 + k, -0.5 * k);
+      const Sample sa = a->MakeSampleFromTrack(i, boxes, &rasterizer);
+      const Sample sb = b->MakeSampleFromTrack(it->second, boxes, &rasterizer);
+      ASSERT_OK(sa.status);
+      ASSERT_OK(sb.status);
+      const int32_t id = a->window(i).window.id();
+      EXPECT_TRUE(sa.crops == sb.crops) << id;
+      EXPECT_TRUE(sa.boxes == sb.boxes) << id;
+      EXPECT_TRUE(sa.prior.x() == sb.prior.x() && sa.prior.y() == sb.prior.y()) << id;
+      EXPECT_EQ(sa.keyframes.size(), sb.keyframes.size()) << id;
+      labels_moved += sa.label != sb.label;
+      ++windows_compared;
+    }
+    EXPECT_GT(windows_compared, 4);
+    // The test means something only if the truth did move under the same inputs.
+    EXPECT_GT(labels_moved, windows_compared / 2);
+    std::printf("%s: %d keyframes and %d windows compared, %d labels moved\n",
+                ModelConfig::Prior_Name(prior).c_str(), keyframes_compared, windows_compared,
+                labels_moved);
+  }
 }
 
 // The LiDAR prior is the lidar_refit_kalman baseline on the same noisy boxes: the dataset's

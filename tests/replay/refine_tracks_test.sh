@@ -1,8 +1,9 @@
 #!/bin/bash
 # refine_tracks end to end on a dataroot whose ground truth was deleted: the synthetic
 # tracker's file of the tiny dataset, a checkpoint, sample_annotation.json and instance.json
-# removed, then the replay; the output passes results_check, has every box of the input, and
-# the summary counts every car box as refined or as a fallback with its reason.
+# removed, then the replay; the output is byte for byte the replay's with the annotations in
+# place, passes results_check, has every box of the input, and the summary counts every car
+# box as refined or as a fallback with its reason.
 set -euo pipefail
 make_synthetic="$1" synthetic_tracks="$2" make_checkpoint="$3" refine_tracks="$4" results_check="$5"
 tmp="${TEST_TMPDIR}"
@@ -11,6 +12,10 @@ fail() { echo "FAIL: $*" >&2; exit 1; }
 "$make_synthetic" --preset=tiny --seed=7 --out="$tmp/data"
 "$synthetic_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --out="$tmp/tracks.json"
 "$make_checkpoint" "$tmp/checkpoint.pt"
+# With the ground truth still there first: the replay below, without it, must give the same bytes
+# (a leak of an annotation into the refiner would show as a difference).
+"$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --tracking="$tmp/tracks.json" \
+  --checkpoint="$tmp/checkpoint.pt" --out="$tmp/refined_with_annotations.json" > /dev/null
 rm "$tmp/data/v1.0-synthetic-tiny/sample_annotation.json" "$tmp/data/v1.0-synthetic-tiny/instance.json"
 
 "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --tracking="$tmp/tracks.json" \
@@ -35,6 +40,8 @@ cars=$(grep -E '^  car ' "$tmp/check_input.txt" | awk '{ print $2 }')
 [ "$((boxes - other))" -eq "$cars" ] || fail "$((boxes - other)) boxes replayed, the file has $cars cars"
 [ "$refined" -gt 0 ] || fail "nothing refined"
 [ "$short" -gt 0 ] || fail "no short-history fallback (new tracks and id switches have one)"
+cmp "$tmp/refined.json" "$tmp/refined_with_annotations.json" \
+  || fail "the replay differs with the annotations deleted"
 # Velocities changed where refined: the files differ.
 if cmp -s "$tmp/tracks.json" "$tmp/refined.json"; then fail "nothing changed"; fi
 echo PASS
