@@ -26,7 +26,6 @@
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
-#include "google/protobuf/util/message_differencer.h"
 #include "learning/distributed.h"
 #include "learning/learning_config.h"
 #include "learning/predictor.h"
@@ -87,15 +86,10 @@ absl::StatusOr<bool> SeedTrained(const std::string& checkpoint,
   if (!bevel::FileExists(checkpoint)) return false;
   BEVEL_ASSIGN_OR_RETURN(auto done, bevel::learning::Predictor::Load(checkpoint));
   const auto& meta = done->meta();
-  // Resolved as the config is: a checkpoint from before a field existed holds it unset.
-  bevel::learning::InputConfig input = meta.input();
-  bevel::learning::TrainConfig train = meta.train();
-  BEVEL_RETURN_IF_ERROR(bevel::learning::ResolveInputConfig(&input));
-  BEVEL_RETURN_IF_ERROR(bevel::learning::ResolveTrainConfig(&train));
-  using google::protobuf::util::MessageDifferencer;
-  if (!MessageDifferencer::Equals(input, seed_config.input()) ||
-      !MessageDifferencer::Equals(meta.model(), seed_config.model()) ||
-      !MessageDifferencer::Equals(train, seed_config.train())) {
+  BEVEL_ASSIGN_OR_RETURN(
+      const bool same, bevel::learning::SameConfigs(meta, seed_config.input(), seed_config.model(),
+                                                    seed_config.train()));
+  if (!same) {
     return absl::FailedPreconditionError(
         absl::StrCat(checkpoint, " was trained with another input, model or training config"));
   }

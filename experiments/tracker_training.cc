@@ -48,13 +48,22 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes
   return estimation::BuildTrackerWindows(nusc, tracking, scenes, split, c);
 }
 
+namespace {
+
+// The detector seed of tracker draw `d`.
+uint64_t DrawSeed(const ExperimentConfig& config, int d) {
+  return config.transfer().synthetic_detector().seed() + static_cast<uint64_t>(d);
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<nuscenes::Results>> TrackerTrainingTracks(const nuscenes::NuScenes& nusc,
                                                                      const ExperimentConfig& config,
                                                                      int draws) {
   std::vector<nuscenes::Results> out;
   for (int d = 0; d < draws; ++d) {
     synthetic::SyntheticDetectorConfig detector = config.transfer().synthetic_detector();
-    detector.set_seed(detector.seed() + static_cast<uint64_t>(d));
+    detector.set_seed(DrawSeed(config, d));
     BEVEL_ASSIGN_OR_RETURN(out.emplace_back(),
                            GradeTracks(nusc, config.tracker_training().grade(), detector));
   }
@@ -77,8 +86,7 @@ absl::StatusOr<std::vector<estimation::TrackerWindows>> TrackerTrainingDraws(
     next_id += static_cast<int32_t>(out.back().tracks.size());
     std::fprintf(stderr, "  tracker windows (grade \"%s\", seed %llu) %s\n",
                  config.tracker_training().grade().c_str(),
-                 static_cast<unsigned long long>(config.transfer().synthetic_detector().seed() +
-                                                 static_cast<uint64_t>(d)),
+                 static_cast<unsigned long long>(DrawSeed(config, d)),
                  TrackerWindowSummaryText(split, out.back().summary).c_str());
   }
   return out;

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "tools/base/status_macros.h"
 #include "tools/base/textproto.h"
@@ -114,6 +115,18 @@ absl::Status ResolveTrainConfig(TrainConfig* c) {
     }
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<bool> SameConfigs(const CheckpointMeta& saved, const InputConfig& input,
+                                 const ModelConfig& model, const TrainConfig& train) {
+  InputConfig saved_input = saved.input();
+  TrainConfig saved_train = saved.train();
+  BEVEL_RETURN_IF_ERROR(ResolveInputConfig(&saved_input));
+  BEVEL_RETURN_IF_ERROR(ResolveTrainConfig(&saved_train));
+  using google::protobuf::util::MessageDifferencer;
+  return MessageDifferencer::Equals(saved.model(), model) &&
+         MessageDifferencer::Equals(saved_input, input) &&
+         MessageDifferencer::Equals(saved_train, train);
 }
 
 }  // namespace bevel::learning

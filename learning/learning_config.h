@@ -4,6 +4,7 @@
 #define BEVEL_LEARNING_LEARNING_CONFIG_H_
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "learning/learning.pb.h"
 
 namespace bevel::learning {
@@ -17,6 +18,12 @@ int FusionWidth(const ModelConfig& config);
 
 // InputConfig.min_frames, with unset or 0 read as num_frames.
 int MinFrames(const InputConfig& config);
+
+// Whether a checkpoint was made with these (resolved) input, model and train configs. Its own
+// input and train configs are resolved first, so that one from before a field existed, which
+// holds it unset, still matches; an error when they do not resolve.
+absl::StatusOr<bool> SameConfigs(const CheckpointMeta& saved, const InputConfig& input,
+                                 const ModelConfig& model, const TrainConfig& train);
 
 }  // namespace bevel::learning
 

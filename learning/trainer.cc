@@ -193,15 +193,8 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
   if (setup.resume && !resume_path.empty() && FileExists(resume_path)) {
     CheckpointMeta saved;
     BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(resume_path, &saved));
-    // Resolved as this run's are: a checkpoint from before a field existed holds it unset.
-    InputConfig saved_input = saved.input();
-    TrainConfig saved_train = saved.train();
-    BEVEL_RETURN_IF_ERROR(ResolveInputConfig(&saved_input));
-    BEVEL_RETURN_IF_ERROR(ResolveTrainConfig(&saved_train));
-    using google::protobuf::util::MessageDifferencer;
-    if (!MessageDifferencer::Equals(saved.model(), mc) ||
-        !MessageDifferencer::Equals(saved_input, setup.meta.input()) ||
-        !MessageDifferencer::Equals(saved_train, tc)) {
+    BEVEL_ASSIGN_OR_RETURN(const bool same, SameConfigs(saved, setup.meta.input(), mc, tc));
+    if (!same) {
       return absl::FailedPreconditionError(absl::StrCat(
           resume_path,
           ": cannot resume: its model, input or train config differs from this run's"));

@@ -18,17 +18,22 @@ void Put(std::string* out, const T& value) {
   out->append(reinterpret_cast<const char*>(&value), sizeof(T));
 }
 
+// A cell is occupied when any channel is non-zero.
+bool Occupied(const float* data, size_t plane, int channels, size_t cell) {
+  for (int c = 0; c < channels; ++c) {
+    if (data[c * plane + cell] != 0.0f) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 std::string EncodeSparseHalf(const BevImage& image) {
   const size_t plane = image.plane();
   std::vector<uint32_t> cells;
   for (size_t i = 0; i < plane; ++i) {
-    for (int c = 0; c < image.channels; ++c) {
-      if (image.data[c * plane + i] != 0.0f) {
-        cells.push_back(static_cast<uint32_t>(i));
-        break;
-      }
+    if (Occupied(image.data.data(), plane, image.channels, i)) {
+      cells.push_back(static_cast<uint32_t>(i));
     }
   }
   std::string out(kMagic, 4);
@@ -98,8 +103,7 @@ void RoundTripSparseHalf(BevImage* image) {
   const size_t plane = image->plane();
   float* data = image->data.data();
   for (size_t i = 0; i < plane; ++i) {
-    bool occupied = false;
-    for (int c = 0; c < image->channels && !occupied; ++c) occupied = data[c * plane + i] != 0.0f;
+    const bool occupied = Occupied(data, plane, image->channels, i);
     for (int c = 0; c < image->channels; ++c) {
       float& v = data[c * plane + i];
       v = occupied ? static_cast<float>(Eigen::half(v)) : 0.0f;

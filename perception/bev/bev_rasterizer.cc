@@ -149,6 +149,9 @@ inline float Log1pCount(uint32_t count) {
                         : static_cast<float>(std::log1p(static_cast<double>(count)));
 }
 
+// Channel c's divisor: its standard deviation, or 1 for a constant channel.
+double StdOf(const ChannelStats& stats, int c) { return stats.std(c) > 0 ? stats.std(c) : 1.0; }
+
 }  // namespace
 
 ABSL_ATTRIBUTE_ALWAYS_INLINE inline void BevRasterizer::Add(double u, double v, float z,
@@ -283,7 +286,7 @@ absl::Status BevRasterizer::RasterizeCrop(const std::vector<PointSpan>& spans, s
   norm_std_.resize(n);
   for (int k = 0; k < n; ++k) {
     norm_mean_[k] = stats->mean(k);
-    norm_std_[k] = stats->std(k) > 0 ? stats->std(k) : 1.0;  // as Normalize takes it
+    norm_std_[k] = StdOf(*stats, k);
   }
   Finish(out, norm_mean_.data(), norm_std_.data());
   return absl::OkStatus();
@@ -323,9 +326,8 @@ absl::Status Normalize(const ChannelStats& stats, BevImage* image) {
   for (size_t cell = 0; cell < plane; ++cell) {
     if (image->data[cell] == 0.0f) continue;
     for (int c = 0; c < image->channels; ++c) {
-      const double std = stats.std(c) > 0 ? stats.std(c) : 1.0;
       float& v = image->data[c * plane + cell];
-      v = static_cast<float>((v - stats.mean(c)) / std);
+      v = static_cast<float>((v - stats.mean(c)) / StdOf(stats, c));
     }
   }
   return absl::OkStatus();
