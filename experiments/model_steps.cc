@@ -161,7 +161,8 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
   setup.resume = resume;
   setup.after_checkpoint = main_rank ? after_checkpoint : nullptr;
   setup.distributed = distributed;
-  std::fprintf(stderr, "  training on %s%s\n", learning::DescribeDevice(config.train()).c_str(),
+  std::fprintf(stderr, "  training on %s%s\n",
+               learning::DescribeDevice(config.train(), distributed.local_world_size).c_str(),
                distributed.enabled()
                    ? absl::StrCat(", rank ", distributed.rank, " of ", distributed.world_size,
                                   " (global batch ",

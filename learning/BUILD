@@ -59,11 +59,22 @@ cc_library(
     ],
 )
 
+# alwayslink: its static initializer caps LibTorch's kernels before main (cpu_kernels.h), in
+# every binary that links the model, whether or not it calls the library.
+cc_library(
+    name = "cpu_kernels",
+    srcs = ["cpu_kernels.cc"],
+    hdrs = ["cpu_kernels.h"],
+    alwayslink = 1,
+    deps = ["//third_party:absl"],
+)
+
 cc_library(
     name = "model",
     srcs = ["model.cc"],
     hdrs = ["model.h"],
     deps = [
+        ":cpu_kernels",
         ":learning_proto",
         "//third_party:libtorch",
     ],
@@ -105,6 +116,7 @@ cc_library(
         ":distributed",
         ":batch",
         ":checkpoint",
+        ":cpu_kernels",
         ":learning_config",
         ":learning_proto",
         ":model",

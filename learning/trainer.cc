@@ -16,6 +16,7 @@
 #include "learning/batch.h"
 #include "learning/checkpoint.h"
 #include "learning/collectives.h"
+#include "learning/cpu_kernels.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
 #include "tools/base/file.h"
@@ -156,11 +157,19 @@ absl::StatusOr<double> ValidationLoss(TemporalVelocityPredictor& model, const Wi
 
 }  // namespace
 
-std::string DescribeDevice(const TrainConfig& config) {
+int IntraOpThreads(const TrainConfig& config, int local_world_size) {
+  if (config.intra_op_threads() > 0) return config.intra_op_threads();
+  // The ranks on this machine share its cores, and the data threads take theirs.
+  const int cores = std::max(1, HardwareThreads() / std::max(1, local_world_size));
+  return std::max(1, cores - config.data_threads());
+}
+
+std::string DescribeDevice(const TrainConfig& config, int local_world_size) {
   const torch::Device device = ResolveDevice(config);
   return absl::StrCat(device.is_cuda() ? "cuda" : "cpu", ", ",
                       UseBf16(config, device) ? "bf16 autocast" : "float32", ", ",
-                      torch::get_num_threads(), " intra-op threads");
+                      IntraOpThreads(config, local_world_size), " intra-op threads, ",
+                      DescribeCpuKernels());
 }
 
 namespace {
@@ -462,16 +471,17 @@ absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDatase
     return absl::FailedPreconditionError(
         "TrainConfig.device is \"cuda\" but this LibTorch build sees no CUDA device");
   }
-  // The ranks on this machine share its cores, and the data threads take theirs.
-  const int cores = std::max(1, HardwareThreads() / setup.distributed.local_world_size);
-  torch::set_num_threads(tc.intra_op_threads() > 0 ? tc.intra_op_threads()
-                                                   : std::max(1, cores - tc.data_threads()));
+  torch::set_num_threads(IntraOpThreads(tc, setup.distributed.local_world_size));
   std::unique_ptr<Collectives> comm;
   if (setup.distributed.enabled()) {
     BEVEL_ASSIGN_OR_RETURN(comm, Collectives::Connect(setup.distributed, device.is_cuda()));
   }
   CheckpointMeta meta = setup.meta;
   BEVEL_ASSIGN_OR_RETURN(TemporalVelocityPredictor model, PrepareModel(setup, train, &meta));
+  // A resumed run keeps the first one's record; where the two differ, the numbers can too.
+  if (!meta.has_compute()) {
+    meta.set_compute(DescribeDevice(tc, setup.distributed.local_world_size));
+  }
   if (comm != nullptr) {
     // Every rank starts from rank 0's weights (and buffers: BatchNorm's running statistics).
     std::vector<torch::Tensor> state = model->parameters();

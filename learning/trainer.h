@@ -58,8 +58,13 @@ struct TrainSetup {
 absl::StatusOr<CheckpointMeta> Train(const TrainSetup& setup, const WindowDataset& train,
                                      const WindowDataset* val);
 
-// The device and precision a config asks for on this machine, in words.
-std::string DescribeDevice(const TrainConfig& config);
+// LibTorch's intra-op threads for a config on this machine: TrainConfig.intra_op_threads, or
+// the cores (shared by local_world_size ranks) less the data threads, at least 1.
+int IntraOpThreads(const TrainConfig& config, int local_world_size);
+
+// The device, precision, intra-op threads and CPU kernels (cpu_kernels.h) a config gets on
+// this machine, in words: what the numbers depend on besides the config.
+std::string DescribeDevice(const TrainConfig& config, int local_world_size);
 
 }  // namespace bevel::learning
 

@@ -38,3 +38,20 @@ cc_test(
         "//tools/base:status_matchers",
     ],
 )
+
+cc_test(
+    name = "cpu_kernels_test",
+    size = "small",
+    srcs = ["cpu_kernels_test.cc"],
+    deps = [
+        "//learning:cpu_kernels",
+        "//learning:learning_config",
+        "//learning:model",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+        "//third_party:libtorch",
+        "//tools/base:fnv",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+    ],
+)
