@@ -78,6 +78,20 @@ std::string PairedDifference::Verdict() const {
   return "not distinguishable";
 }
 
+bool PairedDifference::HoldsOverScenes() const {
+  const std::string verdict = Verdict();
+  return (verdict == "better" && scene_ci.hi < 0) || (verdict == "worse" && scene_ci.lo > 0);
+}
+
+namespace {
+
+// The scene of each window, or its instance where it names none.
+std::string SceneOf(const WindowResult& w) {
+  return w.scene_name.empty() ? absl::StrCat("instance ", w.instance_token) : w.scene_name;
+}
+
+}  // namespace
+
 Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std::string>& methods,
                 const EvaluateOptions& options) {
   Report out;
@@ -89,7 +103,7 @@ Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std:
     MethodReport r;
     r.name = m;
     std::vector<double>& all = errors[m];
-    std::vector<std::string> instance_of;
+    std::vector<std::string> instance_of, scene_of;
     std::vector<std::vector<double>> by_d(std::size(kDistanceBins)), by_s(std::size(kSpeedBins));
     for (const WindowResult& w : results) {
       const auto it = w.estimates.find(m);
@@ -97,6 +111,7 @@ Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std:
       const double err = (it->second - w.label).norm();
       all.push_back(err);
       instance_of.push_back(w.instance_token);
+      scene_of.push_back(SceneOf(w));
       rows[m].push_back(&w - results.data());
       for (size_t b = 0; b < std::size(kDistanceBins); ++b) {
         if (w.distance_m() >= kDistanceBins[b].lo && w.distance_m() < kDistanceBins[b].hi) {
@@ -113,6 +128,9 @@ Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std:
     const InstanceBootstrap boot(instance_of, options.bootstrap);
     r.instances = boot.instances();
     r.ci = boot.Intervals(all);
+    const InstanceBootstrap scene_boot(scene_of, options.bootstrap);
+    r.scenes = scene_boot.instances();
+    r.scene_mean_ci = scene_boot.MeanInterval(all);
     for (size_t b = 0; b < by_d.size(); ++b)
       r.by_distance.push_back({kDistanceBins[b].label, Stats(by_d[b])});
     for (size_t b = 0; b < by_s.size(); ++b)
@@ -139,21 +157,39 @@ Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std:
   for (const MethodReport& r : out.methods) {
     if (r.name == out.reference) continue;
     std::vector<double> diff;
-    std::vector<std::string> instance_of;
+    std::vector<std::string> instance_of, scene_of;
     for (size_t k = 0; k < rows[r.name].size(); ++k) {
       const auto it = ref_error.find(rows[r.name][k]);
       if (it == ref_error.end()) continue;
       diff.push_back(errors[r.name][k] - it->second);
       instance_of.push_back(results[it->first].instance_token);
+      scene_of.push_back(SceneOf(results[it->first]));
     }
     PairedDifference d;
     d.method = r.name;
     d.reference = out.reference;
     d.mean_mps = Stats(diff).mean;
     d.ci = InstanceBootstrap(instance_of, options.bootstrap).MeanInterval(diff);
+    const InstanceBootstrap scene_boot(scene_of, options.bootstrap);
+    d.scenes = scene_boot.instances();
+    d.scene_ci = scene_boot.MeanInterval(diff);
     out.paired.push_back(d);
   }
   return out;
+}
+
+std::string ShortVerdict(const PairedDifference& d) {
+  const std::string verdict = d.Verdict();
+  if (verdict == "not distinguishable" || d.HoldsOverScenes()) return verdict;
+  return absl::StrCat(verdict, ", not over scenes");
+}
+
+std::string PairedVerdictText(const PairedDifference& d) {
+  if (d.Verdict() == "not distinguishable") {
+    return "not distinguishable on this data (the interval contains 0)";
+  }
+  return absl::StrCat(d.Verdict(), " than ", d.reference, " (the interval excludes 0",
+                      d.HoldsOverScenes() ? ", over scenes too)" : "; over scenes it contains 0)");
 }
 
 std::string ReportMarkdown(const Report& report, const std::string& title,
@@ -174,12 +210,14 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
       "# %s\n\nWindows matched to annotations (the paper's protocol): vector error "
       "||v_hat - v_gt|| in m/s on the same windows and the same noisy boxes for every method. "
       "Lower is better. Brackets: %d %% intervals from a percentile "
-      "bootstrap over instances (whole tracks resampled, not windows; %d resamples, seed %d).\n\n",
+      "bootstrap over instances (whole tracks resampled, not windows; %d resamples, seed %d); "
+      "the mean's second interval resamples whole scenes, whose tracks share the ego, the "
+      "traffic and the keyframes.\n\n",
       title, confidence, report.bootstrap.resamples, report.bootstrap.seed);
   absl::StrAppend(&md,
-                  "| Method | Windows | Instances | Mean vector error | Median | P90 | P95 | vs FD "
-                  "| Notes |\n",
-                  "|---|---|---|---|---|---|---|---|---|\n");
+                  "| Method | Windows | Instances | Scenes | Mean vector error | Mean, over scenes "
+                  "| Median | P90 | P95 | vs FD | Notes |\n",
+                  "|---|---|---|---|---|---|---|---|---|---|---|\n");
   auto ci = [](double v, const Interval& i) {
     return absl::StrFormat("%.3f [%.3f, %.3f]", v, i.lo, i.hi);
   };
@@ -188,26 +226,26 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
     if (note == kNotes.end() && r.name.rfind("residual_model", 0) == 0) {
       note = kNotes.find("residual_model");
     }
-    absl::StrAppendFormat(&md, "| %s | %d | %d | %s m/s | %s | %s | %.3f | %+.1f %% | %s |\n",
-                          r.name, r.all.windows, r.instances, ci(r.all.mean, r.ci.mean),
-                          ci(r.all.median, r.ci.median), ci(r.all.p90, r.ci.p90), r.all.p95,
-                          100.0 * (r.all.mean / fd_mean - 1.0),
-                          note == kNotes.end() ? "" : note->second);
+    absl::StrAppendFormat(
+        &md, "| %s | %d | %d | %d | %s m/s | [%.3f, %.3f] | %s | %s | %.3f | %+.1f %% | %s |\n",
+        r.name, r.all.windows, r.instances, r.scenes, ci(r.all.mean, r.ci.mean), r.scene_mean_ci.lo,
+        r.scene_mean_ci.hi, ci(r.all.median, r.ci.median), ci(r.all.p90, r.ci.p90), r.all.p95,
+        100.0 * (r.all.mean / fd_mean - 1.0), note == kNotes.end() ? "" : note->second);
   }
   if (!report.reference.empty()) {
     absl::StrAppendFormat(
         &md,
         "\n## Paired difference to the best classical method (%s)\n\nMean over the same "
         "windows of (method's error - %s's error), m/s; negative is better. A method is "
-        "called better or worse only when the %d %% interval of this difference excludes 0.\n\n"
-        "| Method | Mean difference | %d %% interval | Verdict |\n|---|---|---|---|\n",
-        report.reference, report.reference, confidence, confidence);
+        "called better or worse only when the %d %% interval over instances excludes 0; the "
+        "verdict says whether the interval over scenes does too.\n\n"
+        "| Method | Mean difference | %d %% interval, instances | %d %% interval, scenes "
+        "| Verdict |\n|---|---|---|---|---|\n",
+        report.reference, report.reference, confidence, confidence, confidence);
     for (const PairedDifference& d : report.paired) {
-      absl::StrAppendFormat(
-          &md, "| %s | %+.3f | [%+.3f, %+.3f] | %s |\n", d.method, d.mean_mps, d.ci.lo, d.ci.hi,
-          d.Verdict() == "not distinguishable"
-              ? std::string("not distinguishable on this data (the interval contains 0)")
-              : absl::StrCat(d.Verdict(), " than ", d.reference, " (the interval excludes 0)"));
+      absl::StrAppendFormat(&md, "| %s | %+.3f | [%+.3f, %+.3f] | [%+.3f, %+.3f] (%d) | %s |\n",
+                            d.method, d.mean_mps, d.ci.lo, d.ci.hi, d.scene_ci.lo, d.scene_ci.hi,
+                            d.scenes, PairedVerdictText(d));
     }
   }
   auto breakdown = [&](const char* heading, auto member) {
@@ -242,7 +280,9 @@ Json ReportJson(const Report& report) {
     Json m = {{"name", r.name}};
     m.update(StatsJson(r.all, /*may_be_empty=*/false));
     m["instances"] = r.instances;
+    m["scenes"] = r.scenes;
     m["mean_ci_mps"] = IntervalJson(r.ci.mean);
+    m["mean_scene_ci_mps"] = IntervalJson(r.scene_mean_ci);
     m["median_ci_mps"] = IntervalJson(r.ci.median);
     m["p90_ci_mps"] = IntervalJson(r.ci.p90);
     auto bins = [](const std::vector<Breakdown>& breakdown) {
@@ -264,6 +304,9 @@ Json ReportJson(const Report& report) {
                       {"reference", d.reference},
                       {"mean_mps", d.mean_mps},
                       {"ci_mps", IntervalJson(d.ci)},
+                      {"scenes", d.scenes},
+                      {"scene_ci_mps", IntervalJson(d.scene_ci)},
+                      {"holds_over_scenes", d.HoldsOverScenes()},
                       {"verdict", d.Verdict()}});
   }
   return {{"bootstrap",

@@ -21,6 +21,9 @@ namespace bevel::estimation {
 struct WindowResult {
   int64_t window_id = 0;
   std::string instance_token;
+  // Tracks in one scene share the ego, the traffic and the keyframes: the second bootstrap
+  // resamples scenes. Empty: each instance its own scene.
+  std::string scene_name;
   std::vector<std::string> sample_tokens;
   Track truth, noisy;
   Eigen::Vector2d label = Eigen::Vector2d::Zero();  // final ego frame, m/s
@@ -46,19 +49,27 @@ struct MethodReport {
   std::string name;
   ErrorStats all;
   int64_t instances = 0;  // distinct instances among the windows
+  int64_t scenes = 0;     // distinct scenes among the windows
   // 95 % (BootstrapConfig.confidence) intervals, resampling instances.
   BootstrapIntervals ci;
+  // The mean's interval from the same bootstrap over scenes (every window of a drawn scene).
+  Interval scene_mean_ci;
   std::vector<Breakdown> by_distance, by_speed;
 };
 
 // mean(error of `method` - error of `reference`) over the same windows: negative means
-// `method` is better; `ci` from the same bootstrap over instances.
+// `method` is better; `ci` from the same bootstrap over instances, `scene_ci` over scenes.
 struct PairedDifference {
   std::string method, reference;
   double mean_mps = 0;
   Interval ci;
-  // "better" or "worse" when the interval excludes 0, else "not distinguishable".
+  Interval scene_ci;
+  int64_t scenes = 0;
+  // "better" or "worse" when the instance interval excludes 0, else "not distinguishable".
   std::string Verdict() const;
+  // Whether the scene interval excludes 0 on the verdict's side too (false when not
+  // distinguishable).
+  bool HoldsOverScenes() const;
 };
 
 struct Report {
@@ -80,15 +91,22 @@ struct EvaluateOptions {
 Report Evaluate(const std::vector<WindowResult>& results, const std::vector<std::string>& methods,
                 const EvaluateOptions& options = {});
 
+// "better than <reference> (the interval excludes 0, over scenes too)" and the like.
+std::string PairedVerdictText(const PairedDifference& d);
+// For tables: "better", "better, not over scenes", "worse", ..., "not distinguishable".
+std::string ShortVerdict(const PairedDifference& d);
+
 // The paper's table 2 (method, windows, instances, mean, median, P90 with their intervals, P95,
 // change vs fd), the paired differences and the breakdowns, with the config that produced
 // them appended.
 std::string ReportMarkdown(const Report& report, const std::string& title,
                            const std::string& config_text);
 // {"bootstrap": {...}, "methods": [{"name", "windows", "mean_mps", "median_mps", "p90_mps",
-//   "p95_mps", "instances", "mean_ci_mps", "median_ci_mps", "p90_ci_mps", "by_distance": [...],
-//   "by_speed": [...]}], "reference": ..., "paired_differences": [{"method", "reference",
-//   "mean_mps", "ci_mps", "verdict"}]}; callers add their own top-level members. An empty
+//   "p95_mps", "instances", "scenes", "mean_ci_mps", "mean_scene_ci_mps", "median_ci_mps",
+//   "p90_ci_mps", "by_distance": [...], "by_speed": [...]}], "reference": ...,
+//   "paired_differences": [{"method", "reference", "mean_mps", "ci_mps", "scenes",
+//   "scene_ci_mps", "holds_over_scenes", "verdict"}]}; callers add their own top-level members. An
+//   empty
 // bin's statistics are null; any other non-finite number makes DumpJson fail.
 Json ReportJson(const Report& report);
 

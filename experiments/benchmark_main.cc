@@ -146,8 +146,8 @@ std::pair<std::string, bevel::Json> SeedSection(const bevel::estimation::Report&
       "## The model, seed by seed\n\nEach seed trains its own model (TrainConfig.seed: "
       "initialization, shuffling, dropout and the training noise). Paired difference: mean of "
       "(model error - %s error) on the same test windows.\n\n"
-      "| Seed | Mean | Median | P90 | Paired difference to %s | Verdict |\n"
-      "|---|---|---|---|---|---|\n",
+      "| Seed | Mean | Median | P90 | Paired difference to %s | Over scenes | Verdict |\n"
+      "|---|---|---|---|---|---|---|\n",
       report.reference, report.reference);
   bevel::Json seed_list = bevel::Json::array();
   std::vector<double> means, diffs;
@@ -158,16 +158,20 @@ std::pair<std::string, bevel::Json> SeedSection(const bevel::estimation::Report&
     means.push_back(r.method->all.mean);
     diffs.push_back(r.paired->mean_mps);
     better += r.paired->Verdict() == "better";
-    absl::StrAppendFormat(&md,
-                          "| %d | %.3f [%.3f, %.3f] | %.3f | %.3f | %+.3f [%+.3f, %+.3f] | %s |\n",
-                          r.seed, r.method->all.mean, r.method->ci.mean.lo, r.method->ci.mean.hi,
-                          r.method->all.median, r.method->all.p90, r.paired->mean_mps,
-                          r.paired->ci.lo, r.paired->ci.hi, r.paired->Verdict());
+    absl::StrAppendFormat(
+        &md,
+        "| %d | %.3f [%.3f, %.3f] | %.3f | %.3f | %+.3f [%+.3f, %+.3f] | [%+.3f, %+.3f] | %s |\n",
+        r.seed, r.method->all.mean, r.method->ci.mean.lo, r.method->ci.mean.hi,
+        r.method->all.median, r.method->all.p90, r.paired->mean_mps, r.paired->ci.lo,
+        r.paired->ci.hi, r.paired->scene_ci.lo, r.paired->scene_ci.hi,
+        bevel::estimation::ShortVerdict(*r.paired));
     seed_list.push_back({{"seed", r.seed},
                          {"method", r.method->name},
                          {"mean_mps", r.method->all.mean},
                          {"paired_mean_mps", r.paired->mean_mps},
                          {"paired_ci_mps", {r.paired->ci.lo, r.paired->ci.hi}},
+                         {"paired_scene_ci_mps", {r.paired->scene_ci.lo, r.paired->scene_ci.hi}},
+                         {"holds_over_scenes", r.paired->HoldsOverScenes()},
                          {"verdict", r.paired->Verdict()}});
   }
   bevel::Json json = {{"seeds", std::move(seed_list)}};
@@ -424,8 +428,10 @@ absl::Status Run() {
                              second_report.reference, ":");
     for (const bevel::estimation::PairedDifference& d : second_report.paired) {
       if (d.method.rfind(ex::kModelName, 0) != 0) continue;
-      absl::StrAppendFormat(&second_md, " %s %+.3f m/s [%+.3f, %+.3f] (%s);", d.method, d.mean_mps,
-                            d.ci.lo, d.ci.hi, d.Verdict());
+      absl::StrAppendFormat(&second_md,
+                            " %s %+.3f m/s [%+.3f, %+.3f], over scenes [%+.3f, %+.3f] (%s);",
+                            d.method, d.mean_mps, d.ci.lo, d.ci.hi, d.scene_ci.lo, d.scene_ci.hi,
+                            bevel::estimation::ShortVerdict(d));
     }
     second_md += " see second_noise/report.md.\n";
   }

@@ -438,6 +438,7 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     estimation::WindowResult& r = results[i];
     r.window_id = w.window->id();
     r.instance_token = w.window->instance_token();
+    r.scene_name = w.window->scene_name();
     for (const auto& f : w.window->frames()) r.sample_tokens.push_back(f.sample_token());
     r.truth = w.truth;  // for scoring and figures
     r.noisy = w.input;

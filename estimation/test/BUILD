@@ -30,6 +30,7 @@ cc_test(
     deps = [
         "//estimation:bootstrap",
         "//estimation:evaluation",
+        "//third_party:absl",
         "//third_party:gtest_main",
     ],
 )

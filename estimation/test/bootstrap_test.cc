@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 
+#include "absl/strings/str_cat.h"
 #include "estimation/evaluation.h"
 #include "gtest/gtest.h"
 
@@ -148,7 +149,10 @@ TEST(BootstrapTest, PairedDifferenceInEvaluate) {
   EXPECT_EQ(report.paired[1].Verdict(), "better");
   EXPECT_LT(report.paired[1].ci.hi, 0);
   const std::string md = ReportMarkdown(report, "t", "");
-  EXPECT_NE(md.find("| b | +0.300 | [+0.300, +0.300] | worse than a (the interval excludes 0) |"),
+  // No scene names: each instance is its own scene, and both intervals agree.
+  EXPECT_EQ(report.paired[0].scenes, 50);
+  EXPECT_NE(md.find("| b | +0.300 | [+0.300, +0.300] | [+0.300, +0.300] (50) | worse than a (the "
+                    "interval excludes 0, over scenes too) |"),
             std::string::npos)
       << md;
   const Json json = ReportJson(report);
@@ -156,6 +160,58 @@ TEST(BootstrapTest, PairedDifferenceInEvaluate) {
   EXPECT_EQ(json["paired_differences"][1]["verdict"], "better");
   EXPECT_EQ(json["paired_differences"][1]["ci_mps"][1], report.paired[1].ci.hi);
   EXPECT_EQ(json["methods"][0]["instances"], 50);
+}
+
+// Scene A of twelve tracks and scene B of four: b is 1 m/s better than a on every window of A
+// and 0.5 m/s worse on every window of B. Over the 16 instances the mean difference, -0.625,
+// has an interval below 0; over the two scenes a resample is {A, A} (-1), {A, B} (-0.625) or
+// {B, B} (+0.5), a quarter of the draws each at the ends, so its 95 % interval is exactly
+// [-1, +0.5]: the verdict holds over instances and not over scenes.
+TEST(BootstrapTest, SceneIntervalResamplesWholeScenes) {
+  std::vector<WindowResult> results;
+  for (int scene = 0; scene < 2; ++scene) {
+    for (int track = 0; track < (scene == 0 ? 12 : 4); ++track) {
+      for (int k = 0; k < 3; ++k) {
+        WindowResult r;
+        r.window_id = static_cast<int64_t>(results.size());
+        r.scene_name = scene == 0 ? "A" : "B";
+        r.instance_token = absl::StrCat(r.scene_name, track);
+        r.label = {10, 0};
+        r.estimates["a"] = {12, 0};
+        r.estimates["b"] = {scene == 0 ? 11.0 : 12.5, 0};
+        results.push_back(r);
+      }
+    }
+  }
+  EvaluateOptions options;
+  options.classical = {"a"};
+  const Report report = Evaluate(results, {"a", "b"}, options);
+  ASSERT_EQ(report.paired.size(), 1u);
+  const PairedDifference& d = report.paired[0];
+  EXPECT_NEAR(d.mean_mps, -0.625, 1e-12);
+  EXPECT_EQ(d.scenes, 2);
+  EXPECT_LT(d.ci.hi, 0);
+  EXPECT_EQ(d.Verdict(), "better");
+  EXPECT_NEAR(d.scene_ci.lo, -1.0, 1e-12);
+  EXPECT_NEAR(d.scene_ci.hi, 0.5, 1e-12);
+  EXPECT_FALSE(d.HoldsOverScenes());
+  EXPECT_EQ(ShortVerdict(d), "better, not over scenes");
+  EXPECT_EQ(report.methods[1].scenes, 2);
+  EXPECT_EQ(report.methods[1].instances, 16);
+  // b's own mean error: 1 in scene A, 2.5 in scene B.
+  EXPECT_NEAR(report.methods[1].scene_mean_ci.lo, 1.0, 1e-12);
+  EXPECT_NEAR(report.methods[1].scene_mean_ci.hi, 2.5, 1e-12);
+  const std::string md = ReportMarkdown(report, "t", "");
+  EXPECT_NE(md.find("| b | -0.625 | [-"), std::string::npos) << md;
+  EXPECT_NE(md.find("[-1.000, +0.500] (2) | better than a (the interval excludes 0; over scenes "
+                    "it contains 0) |"),
+            std::string::npos)
+      << md;
+  const Json json = ReportJson(report);
+  EXPECT_EQ(json["paired_differences"][0]["scenes"], 2);
+  EXPECT_EQ(json["paired_differences"][0]["holds_over_scenes"], false);
+  EXPECT_EQ(json["paired_differences"][0]["scene_ci_mps"][1], d.scene_ci.hi);
+  EXPECT_EQ(json["methods"][1]["scenes"], 2);
 }
 
 }  // namespace

@@ -52,7 +52,8 @@ ModelConfig SmallModel() {
 torch::Tensor Wave(std::vector<int64_t> shape, double phase) {
   int64_t n = 1;
   for (int64_t d : shape) n *= d;
-  return torch::sin(torch::arange(n, torch::kFloat64) * 0.37 + phase).to(torch::kFloat32)
+  return torch::sin(torch::arange(n, torch::kFloat64) * 0.37 + phase)
+      .to(torch::kFloat32)
       .reshape(shape);
 }
 
