@@ -78,7 +78,7 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
                      ca->matches.size(), " true positives): they do not hold the same boxes"));
   }
   std::vector<double> difference;
-  std::vector<std::string> instance_of;
+  std::vector<std::string> instance_of, scene_of;
   for (size_t i = 0; i < cb->matches.size(); ++i) {
     const nuscenes::DetectionMatch& mb = cb->matches[i];
     const nuscenes::DetectionMatch& ma = ca->matches[i];
@@ -90,6 +90,8 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
     difference.push_back(ma.vel_err_mps - mb.vel_err_mps);
     instance_of.push_back(
         nusc.instances()[nusc.sample_annotations()[mb.annotation].instance].token.ToString());
+    scene_of.push_back(
+        nusc.samples()[nusc.sample_annotations()[mb.annotation].sample].scene_token.ToString());
   }
   out.pairs = static_cast<int64_t>(difference.size());
   if (difference.empty()) return out;
@@ -99,6 +101,9 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
   for (double d : difference) sum += d;
   out.mean_difference_mps = sum / static_cast<double>(difference.size());
   out.difference_ci = boot.MeanInterval(difference);
+  const estimation::InstanceBootstrap scene_boot(scene_of, bootstrap);
+  out.scenes = scene_boot.instances();
+  out.scene_ci = scene_boot.MeanInterval(difference);
   return out;
 }
 
@@ -121,16 +126,19 @@ Json DevkitComparison::ToJson() const {
           {"refined_share", FiniteOrNull(RefinedShare())},
           {"pairs", pairs},
           {"instances", instances},
+          {"scenes", scenes},
           {"mean_difference_mps", FiniteOrNull(mean_difference_mps)},
-          {"difference_ci", {FiniteOrNull(difference_ci.lo), FiniteOrNull(difference_ci.hi)}}};
+          {"difference_ci", {FiniteOrNull(difference_ci.lo), FiniteOrNull(difference_ci.hi)}},
+          {"difference_scene_ci", {FiniteOrNull(scene_ci.lo), FiniteOrNull(scene_ci.hi)}}};
 }
 
 std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows) {
   std::string out =
       "| file | AP@2m | AVE before (m/s) | AVE after (m/s) | after / before | mAVE before / after "
       "| "
-      "NDS before / after | refined share | paired AVE difference, 95 % CI (pairs, instances) |\n"
-      "|---|---|---|---|---|---|---|---|---|\n";
+      "NDS before / after | refined share | paired AVE difference, 95 % CI (pairs, instances) "
+      "| over scenes (scenes) |\n"
+      "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const DevkitComparison& r : rows) {
     const nuscenes::ClassDetectionMetrics* b = r.before.Find(r.class_name);
     const nuscenes::ClassDetectionMetrics* a = r.after.Find(r.class_name);
@@ -145,7 +153,8 @@ std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows) 
                            : absl::StrFormat("%.1f %% (%d of %d)", 100 * r.RefinedShare(),
                                              r.refined_boxes, r.class_boxes),
         " | ", F3(r.mean_difference_mps), " [", F3(r.difference_ci.lo), ", ",
-        F3(r.difference_ci.hi), "] (", r.pairs, ", ", r.instances, ") |\n");
+        F3(r.difference_ci.hi), "] (", r.pairs, ", ", r.instances, ") | [", F3(r.scene_ci.lo), ", ",
+        F3(r.scene_ci.hi), "] (", r.scenes, ") |\n");
   }
   absl::StrAppend(&out,
                   "\nThe devkit's detection metrics (`bazel run //tools:nuscenes_eval`) of the "
@@ -153,7 +162,8 @@ std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows) 
                   "from the data counts 1). No annotation is read before scoring: the replay "
                   "chose what to refine from the tracker's boxes alone. The paired difference is "
                   "the mean, over the true positives matched at 2 m, of the refined velocity "
-                  "error minus the tracker's, with a 95 % bootstrap interval over instances; "
+                  "error minus the tracker's, with a 95 % bootstrap interval over instances and "
+                  "one over scenes (whose tracks share the ego, the traffic and the keyframes); "
                   "below 0 is better.\n");
   return out;
 }

@@ -34,9 +34,10 @@ struct DevkitComparison {
   // Boxes of class_name within its devkit range of the ego, and those the refiner refined.
   int64_t class_boxes = 0, refined_boxes = 0;
   // Matched true positives at the TP threshold with a finite velocity error on both sides.
-  int64_t pairs = 0, instances = 0;
+  int64_t pairs = 0, instances = 0, scenes = 0;
   double mean_difference_mps = 0;      // AVE-like mean of after - before over the pairs
   estimation::Interval difference_ci;  // its 95 % interval, resampling instances
+  estimation::Interval scene_ci;       // the same, resampling scenes
   double RefinedShare() const;
   Json ToJson() const;
 };
@@ -50,7 +51,7 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
     const estimation::BootstrapConfig& bootstrap);
 
 // One table: per row the class's AP at 2 m, its AVE before and after (and their ratio), mAVE
-// and NDS before and after, the refined share and the paired interval.
+// and NDS before and after, the refined share and the paired intervals (instances, scenes).
 std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows);
 
 }  // namespace bevel::experiments

@@ -198,7 +198,7 @@ absl::StatusOr<TrackingScore> ScoreRefinedTracks(
     const std::set<std::string>& scenes, const std::string& category, double match_m,
     const estimation::BootstrapConfig& bootstrap) {
   std::vector<double> tracker, refined_errors, difference;
-  std::vector<std::string> instance_of;
+  std::vector<std::string> instance_of, scene_of;
   const std::string refined_name = refiner::OutcomeName(refiner::Outcome::kRefined);
   for (size_t scene = 0; scene < nusc.scenes().size(); ++scene) {
     if (!scenes.count(nusc.scenes()[scene].name)) continue;
@@ -234,6 +234,7 @@ absl::StatusOr<TrackingScore> ScoreRefinedTracks(
         difference.push_back(refined_errors.back() - tracker.back());
         instance_of.push_back(
             nusc.instances()[nusc.sample_annotations()[best].instance].token.ToString());
+        scene_of.push_back(nusc.scenes()[scene].name);
       }
     }
   }
@@ -252,6 +253,9 @@ absl::StatusOr<TrackingScore> ScoreRefinedTracks(
   score.tracker_ci = boot.MeanInterval(tracker);
   score.refined_ci = boot.MeanInterval(refined_errors);
   score.difference_ci = boot.MeanInterval(difference);
+  const estimation::InstanceBootstrap scene_boot(scene_of, bootstrap);
+  score.scenes = scene_boot.instances();
+  score.difference_scene_ci = scene_boot.MeanInterval(difference);
   return score;
 }
 
@@ -265,13 +269,19 @@ std::string TrackingScore::Markdown() const {
       "|---|---|---|\n"
       "| the tracker's own | %.3f | %s |\n"
       "| refined (online refiner) | %.3f | %s |\n"
-      "| refined - tracker | %.3f | %s |\n",
+      "| refined - tracker | %.3f | %s; over %d scenes %s |\n",
       boxes, instances, tracker_mps, ci(tracker_ci), refined_mps, ci(refined_ci),
-      refined_mps - tracker_mps, ci(difference_ci));
+      refined_mps - tracker_mps, ci(difference_ci), scenes, ci(difference_scene_ci));
   const char* verdict = difference_ci.hi < 0   ? "the refined velocities are better"
                         : difference_ci.lo > 0 ? "the tracker's own velocities are better"
                                                : "neither is better at 95 %";
-  absl::StrAppend(&out, "\nOn these boxes ", verdict, " (interval of the paired difference).\n");
+  const bool over_scenes = (difference_ci.hi < 0 && difference_scene_ci.hi < 0) ||
+                           (difference_ci.lo > 0 && difference_scene_ci.lo > 0);
+  absl::StrAppend(&out, "\nOn these boxes ", verdict, " (interval of the paired difference",
+                  difference_ci.hi < 0 || difference_ci.lo > 0
+                      ? (over_scenes ? ", over scenes too" : "; over scenes it contains 0")
+                      : "",
+                  ").\n");
   return out;
 }
 
@@ -282,7 +292,10 @@ Json TrackingScore::ToJson() const {
           {"refined_mps", FiniteOrNull(refined_mps)},
           {"tracker_ci", {FiniteOrNull(tracker_ci.lo), FiniteOrNull(tracker_ci.hi)}},
           {"refined_ci", {FiniteOrNull(refined_ci.lo), FiniteOrNull(refined_ci.hi)}},
-          {"difference_ci", {FiniteOrNull(difference_ci.lo), FiniteOrNull(difference_ci.hi)}}};
+          {"difference_ci", {FiniteOrNull(difference_ci.lo), FiniteOrNull(difference_ci.hi)}},
+          {"scenes", scenes},
+          {"difference_scene_ci",
+           {FiniteOrNull(difference_scene_ci.lo), FiniteOrNull(difference_scene_ci.hi)}}};
 }
 
 }  // namespace bevel::experiments

@@ -82,11 +82,13 @@ absl::StatusOr<nuscenes::Results> RefineTracking(
 // the replay never does). The boxes the refiner refined in `scenes`, each matched to the
 // nearest annotation of `category` in its sample within match_m (planar centre distance),
 // with the annotation's box_velocity as truth; the tracker's own velocity and the refined one,
-// on the same boxes. Intervals: 95 % bootstrap over instances (the matched annotations').
+// on the same boxes. Intervals: 95 % bootstrap over instances (the matched annotations'), and
+// the difference's also over scenes.
 struct TrackingScore {
-  int64_t boxes = 0, instances = 0;
+  int64_t boxes = 0, instances = 0, scenes = 0;
   double tracker_mps = 0, refined_mps = 0;                     // mean planar velocity error
   estimation::Interval tracker_ci, refined_ci, difference_ci;  // difference: refined - tracker
+  estimation::Interval difference_scene_ci;
   std::string Markdown() const;
   Json ToJson() const;
 };
