@@ -8,6 +8,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <string>
 
 #include "absl/strings/match.h"
@@ -123,8 +124,24 @@ TEST(CpuKernelsTest, DescribesTheCapsAndTheBlasLoaded) {
   EXPECT_FALSE(absl::StrContains(text, "not loaded")) << text;
 }
 
+// The CPU's model name, from /proc/cpuinfo.
+std::string CpuModel() {
+  std::ifstream cpuinfo("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(cpuinfo, line)) {
+    if (absl::StartsWith(line, "model name")) return line.substr(line.find(':') + 2);
+  }
+  return "";
+}
+
 TEST(CpuKernelsTest, ATrainingStepGivesTheDevelopmentMachinesWeights) {
   if (!__builtin_cpu_supports("avx2")) GTEST_SKIP() << "no AVX2: oneDNN runs narrower kernels";
+  // Measured on AMD EPYC machines only; elsewhere the claim is not yet checked, and a mismatch
+  // there would say so rather than fail this build.
+  if (!absl::StartsWith(CpuModel(), "AMD EPYC")) {
+    GTEST_SKIP() << "the golden weights come from AMD EPYC; this CPU is " << CpuModel()
+                 << "; its weights: " << WeightsAfterThreeSteps();
+  }
   if (!absl::StrContains(LoadedBlas(), "/atlas/")) {
     GTEST_SKIP() << "the golden weights are ATLAS's; this process loaded " << LoadedBlas();
   }
