@@ -333,7 +333,8 @@ TEST(EvaluationTest, ReportsAndCsv) {
   EXPECT_TRUE(json["methods"][0]["by_distance"][1]["mean_mps"].is_null());
   EXPECT_TRUE(DumpJson(json).ok());
   const std::string md = ReportMarkdown(report, "t", "x: 1\n");
-  EXPECT_THAT(md, ::testing::HasSubstr("| kalman_rts | 2 | 2 | 0.500 [0.500, 0.500] m/s"));
+  EXPECT_THAT(md, ::testing::HasSubstr(
+                      "| kalman_rts | 2 | 2 | 2 | 0.500 [0.500, 0.500] m/s | [0.500, 0.500] |"));
   EXPECT_THAT(md, ::testing::HasSubstr("-66.7 %"));
   const std::string csv = WindowsCsv(results, {"fd", "kalman_rts"});
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 8);

@@ -1,3 +1,17 @@
+cc_library(
+    name = "small_model",
+    testonly = 1,
+    srcs = ["small_model.cc"],
+    hdrs = ["small_model.h"],
+    deps = [
+        "//learning:learning_config",
+        "//learning:learning_proto",
+        "//third_party:gtest",
+        "//tools/base:status_matchers",
+        "//tools/base:textproto",
+    ],
+)
+
 cc_test(
     name = "learning_test",
     size = "large",
@@ -21,6 +35,7 @@ cc_test(
         "//learning:predictor",
         "//learning:trainer",
         "//learning:window_dataset",
+        ":small_model",
         "//third_party:gtest_main",
         "//third_party:libtorch",
         "//tools/base:status_matchers",
@@ -47,6 +62,7 @@ cc_test(
         "//learning:cpu_kernels",
         "//learning:learning_config",
         "//learning:model",
+        ":small_model",
         "//third_party:absl",
         "//third_party:gtest_main",
         "//third_party:libtorch",

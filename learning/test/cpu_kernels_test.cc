@@ -16,6 +16,7 @@
 #include "gtest/gtest.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
+#include "learning/test/small_model.h"
 #include "tools/base/fnv.h"
 #include "tools/base/status_matchers.h"
 #include "tools/base/textproto.h"
@@ -27,26 +28,6 @@ namespace {
 // FNV-1a over their bytes: measured on the development machine (AMD EPYC with AVX-512, ATLAS)
 // with the caps in place. Any x86-64 machine with AVX2 and ATLAS gives the same.
 constexpr char kDevelopmentMachineWeights[] = "dc7f4c42544c0f9f";
-
-ModelConfig SmallModel() {
-  ModelConfig m;
-  EXPECT_OK(ParseTextProto(R"pb(
-                             bev_stem_channels: 8
-                             bev_stage_channels: [ 8, 16 ]
-                             bev_blocks_per_stage: 1
-                             bev_pool_cells: 2
-                             bev_embed_dim: 16
-                             crop_channels: [ 8, 16 ]
-                             crop_pool_cells: 2
-                             crop_embed_dim: 16
-                             box_embed_dim: 16
-                             transformer_ffn_dim: 32
-                             head_hidden_dim: 32
-                           )pb",
-                           "small model", &m));
-  EXPECT_OK(ResolveModelConfig(&m));
-  return m;
-}
 
 // Inputs from a formula, not a random generator, so that only the kernels under test and the
 // model's seeded initialization decide the result.

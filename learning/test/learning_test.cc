@@ -32,6 +32,7 @@
 #include "learning/learning_config.h"
 #include "learning/model.h"
 #include "learning/predictor.h"
+#include "learning/test/small_model.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
 #include "tools/base/file.h"
@@ -47,27 +48,6 @@ using ::testing::HasSubstr;
 
 std::string TmpPath(const std::string& name) {
   return absl::StrCat(std::getenv("TEST_TMPDIR"), "/", name);
-}
-
-ModelConfig SmallModel() {
-  ModelConfig m;
-  ParseTextProto(R"pb(
-                   bev_stem_channels: 8
-                   bev_stage_channels: [ 8, 16 ]
-                   bev_blocks_per_stage: 1
-                   bev_pool_cells: 2
-                   bev_embed_dim: 16
-                   crop_channels: [ 8, 16 ]
-                   crop_pool_cells: 2
-                   crop_embed_dim: 16
-                   box_embed_dim: 16
-                   transformer_ffn_dim: 32
-                   head_hidden_dim: 32
-                 )pb",
-                 "small model", &m)
-      .IgnoreError();
-  EXPECT_OK(ResolveModelConfig(&m));
-  return m;
 }
 
 InputConfig SmallInput() {
