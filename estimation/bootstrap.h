@@ -18,6 +18,8 @@ namespace bevel::estimation {
 struct Interval {
   double lo = std::nan(""), hi = std::nan("");
   bool Contains(double v) const { return lo <= v && v <= hi; }
+  // -1 when the whole interval lies below 0, +1 above, 0 when it contains 0 or is NaN.
+  int SideOfZero() const { return hi < 0 ? -1 : lo > 0 ? 1 : 0; }
 };
 
 struct BootstrapConfig {

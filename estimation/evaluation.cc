@@ -73,14 +73,12 @@ ErrorStats Stats(std::vector<double> e) {
 }
 
 std::string PairedDifference::Verdict() const {
-  if (ci.hi < 0) return "better";
-  if (ci.lo > 0) return "worse";
-  return "not distinguishable";
+  const int side = ci.SideOfZero();
+  return side < 0 ? "better" : side > 0 ? "worse" : "not distinguishable";
 }
 
 bool PairedDifference::HoldsOverScenes() const {
-  const std::string verdict = Verdict();
-  return (verdict == "better" && scene_ci.hi < 0) || (verdict == "worse" && scene_ci.lo > 0);
+  return ci.SideOfZero() != 0 && scene_ci.SideOfZero() == ci.SideOfZero();
 }
 
 namespace {

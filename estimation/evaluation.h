@@ -105,9 +105,8 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
 //   "p95_mps", "instances", "scenes", "mean_ci_mps", "mean_scene_ci_mps", "median_ci_mps",
 //   "p90_ci_mps", "by_distance": [...], "by_speed": [...]}], "reference": ...,
 //   "paired_differences": [{"method", "reference", "mean_mps", "ci_mps", "scenes",
-//   "scene_ci_mps", "holds_over_scenes", "verdict"}]}; callers add their own top-level members. An
-//   empty
-// bin's statistics are null; any other non-finite number makes DumpJson fail.
+//   "scene_ci_mps", "holds_over_scenes", "verdict"}]}; callers add their own top-level members.
+// An empty bin's statistics are null; any other non-finite number makes DumpJson fail.
 Json ReportJson(const Report& report);
 
 // One row per (window, frame): ids, the frame's ego origin, truth and noisy boxes; labels and

@@ -272,16 +272,16 @@ std::string TrackingScore::Markdown() const {
       "| refined - tracker | %.3f | %s; over %d scenes %s |\n",
       boxes, instances, tracker_mps, ci(tracker_ci), refined_mps, ci(refined_ci),
       refined_mps - tracker_mps, ci(difference_ci), scenes, ci(difference_scene_ci));
-  const char* verdict = difference_ci.hi < 0   ? "the refined velocities are better"
-                        : difference_ci.lo > 0 ? "the tracker's own velocities are better"
-                                               : "neither is better at 95 %";
-  const bool over_scenes = (difference_ci.hi < 0 && difference_scene_ci.hi < 0) ||
-                           (difference_ci.lo > 0 && difference_scene_ci.lo > 0);
+  const int side = difference_ci.SideOfZero();
+  const char* verdict = side < 0   ? "the refined velocities are better"
+                        : side > 0 ? "the tracker's own velocities are better"
+                                   : "neither is better at 95 %";
+  const char* scenes_too = side == 0 ? ""
+                           : difference_scene_ci.SideOfZero() == side
+                               ? ", over scenes too"
+                               : "; over scenes it contains 0";
   absl::StrAppend(&out, "\nOn these boxes ", verdict, " (interval of the paired difference",
-                  difference_ci.hi < 0 || difference_ci.lo > 0
-                      ? (over_scenes ? ", over scenes too" : "; over scenes it contains 0")
-                      : "",
-                  ").\n");
+                  scenes_too, ").\n");
   return out;
 }
 
