@@ -73,6 +73,20 @@ cc_library(
 )
 
 cc_library(
+    name = "lidar_fusion",
+    copts = HOT_COPTS,
+    srcs = ["lidar_fusion.cc"],
+    hdrs = ["lidar_fusion.h"],
+    deps = [
+        ":estimation_proto",
+        ":estimators",
+        ":lidar_estimators",
+        ":track",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
     name = "target_points",
     copts = HOT_COPTS,
     srcs = ["target_points.cc"],
@@ -173,6 +187,7 @@ cc_binary(
         ":box_noise",
         ":estimators",
         ":lidar_estimators",
+        ":lidar_fusion",
         ":target_points",
         ":track",
         "//datasets/nuscenes:nuscenes",

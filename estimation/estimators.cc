@@ -19,13 +19,16 @@ absl::Status ResolveEstimatorConfig(EstimatorConfig* c) {
   c->set_min_dt_s(c->min_dt_s());
   c->set_robust_loss(c->robust_loss());
   c->set_robust_scale(c->robust_scale());
+  c->set_tuned_sigma_a_mps2(c->tuned_sigma_a_mps2());
   if (!(c->noise_scale() > 0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("EstimatorConfig.noise_scale: ", c->noise_scale(), " must be positive"));
   }
-  if (!(c->sigma_a_mps2() > 0) || !(c->initial_velocity_var() > 0) || !(c->min_dt_s() > 0)) {
+  if (!(c->sigma_a_mps2() > 0) || !(c->initial_velocity_var() > 0) || !(c->min_dt_s() > 0) ||
+      !(c->tuned_sigma_a_mps2() > 0)) {
     return absl::InvalidArgumentError(
-        "EstimatorConfig.sigma_a_mps2, initial_velocity_var and min_dt_s must be positive");
+        "EstimatorConfig.sigma_a_mps2, tuned_sigma_a_mps2, initial_velocity_var and min_dt_s "
+        "must be positive");
   }
   if (c->robust_loss() != "cauchy" && c->robust_loss() != "huber") {
     return absl::InvalidArgumentError(absl::StrCat("EstimatorConfig.robust_loss: '",
@@ -222,6 +225,9 @@ std::vector<std::unique_ptr<VelocityEstimator>> MakeBaselines(const EstimatorCon
   std::vector<std::unique_ptr<VelocityEstimator>> out;
   out.push_back(std::make_unique<Baseline>("fd", config, 0));
   out.push_back(std::make_unique<Baseline>("kalman_rts", config, 1));
+  EstimatorConfig tuned = config;
+  tuned.set_sigma_a_mps2(config.tuned_sigma_a_mps2());
+  out.push_back(std::make_unique<Baseline>("kalman_rts_tuned", tuned, 1));
   out.push_back(std::make_unique<Baseline>("ceres_cv", config, 2));
   out.push_back(std::make_unique<Baseline>("ceres_ctrv", config, 3));
   return out;

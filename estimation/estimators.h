@@ -22,7 +22,7 @@ absl::Status ResolveEstimatorConfig(EstimatorConfig* config);
 class VelocityEstimator {
  public:
   virtual ~VelocityEstimator() = default;
-  // The column name in reports: fd, kalman_rts, ceres_cv, ceres_ctrv.
+  // The column name in reports: fd, kalman_rts, kalman_rts_tuned, ceres_cv, ceres_ctrv.
   virtual std::string name() const = 0;
   // `track` has at least two frames in time order.
   virtual Eigen::Vector2d Estimate(const Track& track) const = 0;
@@ -49,7 +49,8 @@ enum class MotionModel { kConstantVelocity, kConstantTurnRate };
 Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& config, const Track& track,
                                    MotionModel model);
 
-// fd, kalman_rts, ceres_cv, ceres_ctrv, in that order.
+// fd, kalman_rts, kalman_rts_tuned (process noise tuned_sigma_a_mps2), ceres_cv, ceres_ctrv, in
+// that order.
 std::vector<std::unique_ptr<VelocityEstimator>> MakeBaselines(const EstimatorConfig& config);
 
 }  // namespace bevel::estimation

@@ -196,8 +196,14 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
   static const std::map<std::string, std::string> kNotes = {
       {"fd", "No training; uses the last two noisy box centres"},
       {"kalman_rts", "Constant-velocity Kalman filter + RTS smoother over the T frames"},
+      {"kalman_rts_tuned", "kalman_rts with its process noise tuned on val"},
       {"ceres_cv", "Robust constant-velocity trajectory fit (Ceres)"},
       {"ceres_ctrv", "Robust constant-turn-rate trajectory fit (Ceres)"},
+      {"lidar_refit_kalman", "Rectangle refit of every keyframe's points, then Kalman + RTS"},
+      {"lidar_icp", "ICP between consecutive keyframes' points, chained back"},
+      {"lidar_sweep_flow", "The final keyframe's earliest sweep registered to its latest"},
+      {"lidar_fused", "Sweep flow at every keyframe, gated and fused with one-size refits"},
+      {"lidar_fused_heading", "lidar_fused along the refitted heading"},
       {"residual_model", "BEV, crop and box features with a temporal Transformer, on its prior"}};
   double fd_mean = kNan;
   for (const MethodReport& r : reports) {

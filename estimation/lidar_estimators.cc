@@ -364,7 +364,10 @@ absl::Status ResolveLidarEstimatorConfig(LidarEstimatorConfig* c) {
                                 {"icp_max_correspondence_m", c->icp_max_correspondence_m()},
                                 {"icp_huber_m", c->icp_huber_m()},
                                 {"pair_velocity_std_mps", c->pair_velocity_std_mps()},
-                                {"acceleration_prior_mps2", c->acceleration_prior_mps2()}}) {
+                                {"acceleration_prior_mps2", c->acceleration_prior_mps2()},
+                                {"fused_sigma_a_mps2", c->fused_sigma_a_mps2()},
+                                {"fused_flow_std_mps", c->fused_flow_std_mps()},
+                                {"fused_gate_sigma", c->fused_gate_sigma()}}) {
     if (!(v > 0) || !std::isfinite(v)) return bad(name, absl::StrCat(v, " must be > 0"));
   }
   if (c->search_step_deg() > 45 || c->refine_step_deg() > c->search_step_deg()) {
@@ -480,6 +483,7 @@ BoxFit FitRectangle(const LidarEstimatorConfig& c, const EstimatorConfig& estima
   const double L = std::max(noisy.box.l, 0.1), W = std::max(noisy.box.w, 0.1);
   BoxFit fit;
   fit.points = n;
+  fit.extent_m = Eigen::Vector2d(amax - amin, bmax - bmin);
   if (amax - amin > c.max_extent_ratio() * std::max(L, W) ||
       bmax - bmin > c.max_extent_ratio() * std::max(L, W)) {
     return NoisyBoxFit(estimators, noisy, n, kOversized);
@@ -610,11 +614,10 @@ LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const Estimato
   return out;
 }
 
-LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                                const Track& noisy, const std::vector<TargetPoints>& points) {
-  LidarEstimate out;
-  const TrackFrame& f = noisy.back();
-  const TargetPoints& p = points.back();
+SweepFlow SweepFlowOfFrame(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                           const TrackFrame& f, const TargetPoints& p,
+                           const std::vector<Eigen::Vector2d>& velocity_starts) {
+  SweepFlow out;
   // The distinct sweep lags in ascending order: the keyframe sweep first, the earliest last.
   std::vector<double> lags(p.time_lag_s.begin(), p.time_lag_s.end());
   std::sort(lags.begin(), lags.end());
@@ -622,13 +625,8 @@ LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorCo
                          [](double a, double b) { return std::abs(a - b) < 1e-4; }),
              lags.end());
   const int k = c.flow_sweeps();
-  auto fallback = [&](uint32_t flags) {
-    const LidarEstimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
-    out.velocity = refit.velocity;
-    out.flags = flags | refit.flags | kFallback;
-    return out;
-  };
-  if (static_cast<int>(lags.size()) < 2 * k) return fallback(kTooFewPoints);
+  out.flags = kTooFewPoints;
+  if (static_cast<int>(lags.size()) < 2 * k) return out;
   const double late_max = lags[k - 1] + 1e-4, early_min = lags[lags.size() - k] - 1e-4;
   double lag_late = 0, lag_early = 0;
   for (int i = 0; i < k; ++i) {
@@ -637,41 +635,45 @@ LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorCo
   }
   const double dt = lag_early - lag_late;
   // The earliest sweeps see the target where it was: their search region moves back along the
-  // noisy boxes' velocity.
-  const Eigen::Vector2d v_init = NoisyKalmanVelocity(estimators, noisy);
+  // first start's velocity.
   TrackFrame f_early = f;
-  f_early.box.x -= v_init.x() * dt;
-  f_early.box.y -= v_init.y() * dt;
+  f_early.box.x -= velocity_starts.front().x() * dt;
+  f_early.box.y -= velocity_starts.front().y() * dt;
   const auto late = TargetCluster(c, f, p, -1.0, late_max);
   const auto early = TargetCluster(c, f_early, p, early_min, 1e9);
   if (static_cast<int>(late.size()) < c.min_points() ||
       static_cast<int>(early.size()) < c.min_points()) {
-    return fallback(kTooFewPoints);
+    return out;
   }
-  std::vector<PlanarMotion> starts(2);
-  starts[0].t = v_init * dt;
-  starts[1].t = RefitKalmanEstimate(c, estimators, noisy, points).velocity * dt;
+  std::vector<PlanarMotion> starts(velocity_starts.size());
+  for (size_t i = 0; i < starts.size(); ++i) starts[i].t = velocity_starts[i] * dt;
   const PlanarMotion m = RegisterFromStarts(c, early, late, starts);
-  if (!m.ok || !(dt > 0)) return fallback(kRegistrationFailed);
+  out.flags = kRegistrationFailed;
+  if (!m.ok || !(dt > 0)) return out;
   const BoxFit fit = FitRectangle(c, estimators, f, late);
-  out.flags |= fit.flags & (kTooFewPoints | kOversized | kOneSide);
+  out.flags = fit.flags & (kTooFewPoints | kOversized | kOneSide);
   const Eigen::Vector2d r = fit.centre;
   out.velocity = (r - Rot(-m.theta) * (r - m.t)) / dt;
+  out.mid_lag_s = 0.5 * (lag_early + lag_late);
+  out.rms_m = m.rms_m;
+  out.ok = out.velocity.allFinite();
   return out;
 }
 
-const std::vector<std::string>& LidarEstimatorNames() {
-  static const auto* names =
-      new std::vector<std::string>{"lidar_refit_kalman", "lidar_icp", "lidar_sweep_flow"};
-  return *names;
-}
-
-LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& c,
-                                  const EstimatorConfig& estimators, const Track& noisy,
-                                  const std::vector<TargetPoints>& points) {
-  if (name == "lidar_refit_kalman") return RefitKalmanEstimate(c, estimators, noisy, points);
-  if (name == "lidar_icp") return RegistrationEstimate(c, estimators, noisy, points);
-  return SweepFlowEstimate(c, estimators, noisy, points);
+LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                                const Track& noisy, const std::vector<TargetPoints>& points) {
+  const LidarEstimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
+  const SweepFlow flow = SweepFlowOfFrame(c, estimators, noisy.back(), points.back(),
+                                          {NoisyKalmanVelocity(estimators, noisy), refit.velocity});
+  LidarEstimate out;
+  if (!flow.ok) {
+    out.velocity = refit.velocity;
+    out.flags = flow.flags | refit.flags | kFallback;
+    return out;
+  }
+  out.velocity = flow.velocity;
+  out.flags = flow.flags;
+  return out;
 }
 
 }  // namespace bevel::estimation

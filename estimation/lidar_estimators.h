@@ -55,6 +55,8 @@ struct BoxFit {
   double yaw = 0;
   Eigen::Matrix2d covariance = Eigen::Matrix2d::Identity();
   int points = 0;  // target points after ground removal and clustering
+  // The cluster's extent along the fitted yaw and across it, m (0 when the noisy box is used).
+  Eigen::Vector2d extent_m = Eigen::Vector2d::Zero();
   uint32_t flags = kLidarOk;
 };
 
@@ -108,11 +110,21 @@ LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& config,
                                 const EstimatorConfig& estimators, const Track& noisy,
                                 const std::vector<TargetPoints>& points);
 
-// Report names, in report order, and the estimate of one of them.
-const std::vector<std::string>& LidarEstimatorNames();  // lidar_refit_kalman, lidar_icp, ...
-LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& config,
-                                  const EstimatorConfig& estimators, const Track& noisy,
-                                  const std::vector<TargetPoints>& points);
+// The motion within one keyframe's accumulated sweeps: its earliest flow_sweeps sweeps
+// registered to its latest ones, the velocity of the rectangle fitted to the latest ones.
+struct SweepFlow {
+  Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // m/s; valid when ok
+  // When that velocity holds: the keyframe's time minus this (the sweeps' mid-time), s.
+  double mid_lag_s = 0;
+  double rms_m = 0;  // the registration's residual
+  bool ok = false;
+  uint32_t flags = kLidarOk;  // why not ok, or the latest sweeps' fit's flags
+};
+// `frame`: the box whose region and size are used; `velocity_starts` (at least one): the
+// registration's starts, the first also moving the earliest sweeps' region back in time.
+SweepFlow SweepFlowOfFrame(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
+                           const TrackFrame& frame, const TargetPoints& points,
+                           const std::vector<Eigen::Vector2d>& velocity_starts);
 
 }  // namespace bevel::estimation
 

@@ -13,6 +13,7 @@
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
+#include "estimation/lidar_fusion.h"
 #include "estimation/target_points.h"
 #include "estimation/track.h"
 
@@ -100,6 +101,8 @@ BENCHMARK_CAPTURE(BM_Estimator, lidar_refit_kalman, std::string("lidar_refit_kal
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Estimator, lidar_icp, std::string("lidar_icp"))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Estimator, lidar_sweep_flow, std::string("lidar_sweep_flow"))
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Estimator, lidar_fused, std::string("lidar_fused"))
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

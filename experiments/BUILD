@@ -37,7 +37,7 @@ cc_library(
         "//estimation:box_noise",
         "//estimation:estimators",
         "//estimation:evaluation",
-        "//estimation:lidar_estimators",
+        "//estimation:lidar_fusion",
         "//estimation:target_points",
         "//estimation:track",
         "//learning:learning_config",
@@ -50,6 +50,41 @@ cc_library(
         "//tools/base:json",
         "//tools/base:status_macros",
         "//tools/base:textproto",
+    ],
+)
+
+cc_library(
+    name = "baseline_tuning",
+    srcs = ["baseline_tuning.cc"],
+    hdrs = ["baseline_tuning.h"],
+    deps = [
+        ":experiment_proto",
+        ":pipeline",
+        "//datasets/nuscenes:nuscenes",
+        "//estimation:estimators",
+        "//estimation:evaluation",
+        "//estimation:lidar_fusion",
+        "//estimation:target_points",
+        "//estimation:window_tracks",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:parallel",
+        "//tools/base:status_macros",
+    ],
+)
+
+cc_binary(
+    name = "tune_baselines",
+    srcs = ["tune_baselines_main.cc"],
+    data = glob(["configs/*.textproto"]),
+    deps = [
+        ":baseline_tuning",
+        ":pipeline",
+        "//third_party:absl",
+        "//tools/base:cli",
+        "//tools/base:file",
+        "//tools/base:json",
+        "//tools/base:status_macros",
     ],
 )
 

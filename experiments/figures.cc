@@ -17,7 +17,8 @@ std::string ColorOf(const std::string& method) {
       {"kalman_rts", "#1f77b4"},         {"ceres_cv", "#9467bd"},
       {"ceres_ctrv", "#8c564b"},         {"residual_model", "#d62728"},
       {"lidar_refit_kalman", "#2ca02c"}, {"lidar_icp", "#17becf"},
-      {"lidar_sweep_flow", "#bcbd22"}};
+      {"lidar_sweep_flow", "#bcbd22"},   {"kalman_rts_tuned", "#aec7e8"},
+      {"lidar_fused", "#98df8a"},        {"lidar_fused_heading", "#e377c2"}};
   // residual_model_seed<s>: the model's colour.
   auto it = colors.find(method.rfind("residual_model", 0) == 0 ? "residual_model" : method);
   return it == colors.end() ? "" : it->second;

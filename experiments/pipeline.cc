@@ -20,7 +20,7 @@
 #include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
-#include "estimation/lidar_estimators.h"
+#include "estimation/lidar_fusion.h"
 #include "estimation/target_points.h"
 #include "estimation/track.h"
 #include "estimation/window_tracks.h"
@@ -54,7 +54,8 @@ int Threads(const ExperimentConfig& config) {
 }
 
 std::vector<std::string> BaselineNames(const ExperimentConfig& config) {
-  std::vector<std::string> names = {"fd", "kalman_rts", "ceres_cv", "ceres_ctrv"};
+  std::vector<std::string> names = {"fd", "kalman_rts", "kalman_rts_tuned", "ceres_cv",
+                                    "ceres_ctrv"};
   if (config.lidar_baselines()) {
     for (const std::string& n : estimation::LidarEstimatorNames()) names.push_back(n);
   }
@@ -450,11 +451,12 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
       status[i] = target.status();
       return;
     }
-    for (const std::string& name : estimation::LidarEstimatorNames()) {
-      const estimation::LidarEstimate e = estimation::LidarEstimateByName(
-          name, config.lidar(), config.estimators(), w.input, *target);
-      r.estimates[name] = e.velocity;
-      if (e.flags != estimation::kLidarOk) r.flags[name] = e.flags;
+    const std::vector<estimation::LidarEstimate> lidar =
+        estimation::AllLidarEstimates(config.lidar(), config.estimators(), w.input, *target);
+    for (size_t m = 0; m < lidar.size(); ++m) {
+      const std::string& name = estimation::LidarEstimatorNames()[m];
+      r.estimates[name] = lidar[m].velocity;
+      if (lidar[m].flags != estimation::kLidarOk) r.flags[name] = lidar[m].flags;
     }
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);

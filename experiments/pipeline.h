@@ -105,7 +105,7 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
     const ExperimentConfig& config);
 
-// fd, kalman_rts, ceres_cv, ceres_ctrv, then the point-based estimators when
+// fd, kalman_rts, kalman_rts_tuned, ceres_cv, ceres_ctrv, then the point-based estimators when
 // config.lidar_baselines.
 std::vector<std::string> BaselineNames(const ExperimentConfig& config);
 

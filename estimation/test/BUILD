@@ -42,6 +42,7 @@ cc_test(
     deps = [
         "//estimation:estimators",
         "//estimation:lidar_estimators",
+        "//estimation:lidar_fusion",
         "//third_party:eigen",
         "//third_party:gtest_main",
         "//tools/base:textproto",

@@ -287,9 +287,19 @@ TEST(EstimatorsTest, CeresRecoversNoiseFreeConstantVelocityAndTurnRate) {
   // The constant-velocity fit cannot follow the turn.
   EXPECT_GT((CeresTrajectoryFit(c, turn, MotionModel::kConstantVelocity) - v).norm(), 0.1);
   const auto baselines = MakeBaselines(c);
-  ASSERT_EQ(baselines.size(), 4u);
+  ASSERT_EQ(baselines.size(), 5u);
   EXPECT_EQ(baselines[1]->name(), "kalman_rts");
-  EXPECT_NEAR((baselines[3]->Estimate(turn) - v).norm(), 0, 1e-9);
+  EXPECT_NEAR((baselines[4]->Estimate(turn) - v).norm(), 0, 1e-9);
+  // kalman_rts_tuned: Kalman + RTS with tuned_sigma_a_mps2; kalman_rts keeps sigma_a_mps2.
+  EstimatorConfig tuned = c;
+  tuned.set_tuned_sigma_a_mps2(3.0);
+  const auto tuned_baselines = MakeBaselines(tuned);
+  ASSERT_EQ(tuned_baselines[2]->name(), "kalman_rts_tuned");
+  EstimatorConfig three = c;
+  three.set_sigma_a_mps2(3.0);
+  EXPECT_EQ(tuned_baselines[2]->Estimate(turn), KalmanRtsStates(three, turn).back().tail<2>());
+  EXPECT_EQ(tuned_baselines[1]->Estimate(turn), KalmanRtsStates(c, turn).back().tail<2>());
+  EXPECT_GT((tuned_baselines[2]->Estimate(turn) - tuned_baselines[1]->Estimate(turn)).norm(), 1e-3);
 }
 
 TEST(EvaluationTest, StatsMatchNumpyPercentiles) {

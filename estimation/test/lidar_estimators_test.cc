@@ -1,11 +1,13 @@
 // The point-based estimators against targets moved and turned by known amounts, and their
-// degenerate cases (no points, one side seen, a wall beside the target).
+// degenerate cases (no points, one side seen, a wall beside the target); lidar_fused's one
+// size per track, its gate and its heading variant.
 #include "estimation/lidar_estimators.h"
 
 #include <cmath>
 #include <random>
 
 #include "estimation/estimators.h"
+#include "estimation/lidar_fusion.h"
 #include "gtest/gtest.h"
 #include "tools/base/textproto.h"
 
@@ -166,7 +168,12 @@ TEST(LidarEstimatorsTest, TooFewPointsFallBackWithAFlag) {
       EXPECT_TRUE(est.velocity.allFinite()) << name << " " << count;
       EXPECT_TRUE(est.flags & kFallback) << name << " " << count << ": " << FlagNames(est.flags);
       EXPECT_TRUE(est.flags & kTooFewPoints) << name << " " << count;
-      EXPECT_LT((est.velocity - kalman).norm(), 1e-9) << name << " " << count;
+      // The heading variant: along the noisy heading, the only one it has.
+      const double yaw = s.noisy.back().box.yaw;
+      const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw));
+      const Eigen::Vector2d expected =
+          name == "lidar_fused_heading" ? Eigen::Vector2d(kalman.dot(u) * u) : kalman;
+      EXPECT_LT((est.velocity - expected).norm(), 1e-9) << name << " " << count;
     }
   }
 }
@@ -225,6 +232,71 @@ TEST(LidarEstimatorsTest, WallBesideTheTarget) {
   }
 }
 
+TEST(LidarFusionTest, OneSizePerTrackFromThePoints) {
+  // Noisy sizes that differ per frame, their median 0.35 m short of the car, and widths 0.1 m
+  // too wide: the track's size is what the points show (the back and the right side, whole),
+  // and every frame's centre is refitted with it.
+  Scenario s = MovingCar(true);
+  const double lengths[4] = {4.0, 4.3, 4.0, 4.9};
+  for (int k = 0; k < 4; ++k) s.noisy[k].box.l = lengths[k];
+  const FusedParts parts = ComputeFusedParts(Config(), Estimators(), s.noisy, s.points);
+  EXPECT_NEAR(parts.length_m, kL, 0.06);
+  EXPECT_NEAR(parts.width_m, kW, 0.06);
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector2d truth = Eigen::Vector2d(20, 9) + s.velocity * 0.5 * (k - 3);
+    EXPECT_LT((parts.fits[k].centre - truth).norm(), 0.06) << k;
+    ASSERT_TRUE(parts.flows[k].ok) << k << ": " << FlagNames(parts.flows[k].flags);
+    EXPECT_LT((parts.flows[k].velocity - s.velocity).norm(), 0.15) << k;
+  }
+}
+
+TEST(LidarFusionTest, AFlowThatDisagreesIsGatedOut) {
+  // One keyframe's earliest sweep displaced by 1.2 m: its flow is off by about 2.7 m/s.
+  Scenario s = MovingCar(true);
+  TargetPoints& p = s.points[2];
+  for (size_t i = 0; i < p.xyz.size(); ++i) {
+    if (p.time_lag_s[i] > 0.4) p.xyz[i].x() += 1.2;
+  }
+  const FusedParts parts = ComputeFusedParts(Config(), Estimators(), s.noisy, s.points);
+  ASSERT_TRUE(parts.flows[2].ok);
+  ASSERT_GT((parts.flows[2].velocity - s.velocity).norm(), 1.5);
+  LidarEstimatorConfig gated = Config();
+  LidarEstimatorConfig open = Config();
+  open.set_fused_gate_sigma(1e6);
+  const double gated_error = (FuseParts(gated, parts, false).velocity - s.velocity).norm();
+  const double open_error = (FuseParts(open, parts, false).velocity - s.velocity).norm();
+  EXPECT_LT(gated_error, 0.1);
+  EXPECT_GT(open_error, 2 * gated_error);
+  // With every flow gated out it is Kalman + RTS on the refitted centres (up to the process
+  // noise split at the flows' times, where the filter predicts without a measurement).
+  LidarEstimatorConfig shut = Config();
+  shut.set_fused_gate_sigma(1e-9);
+  const LidarEstimate centres = FuseParts(shut, parts, false);
+  EXPECT_TRUE(centres.flags & kRegistrationFailed);
+  Track refit = s.noisy;
+  std::vector<Eigen::Matrix2d> R;
+  for (int k = 0; k < 4; ++k) {
+    refit[k].box.x = parts.fits[k].centre.x();
+    refit[k].box.y = parts.fits[k].centre.y();
+    R.push_back(parts.fits[k].covariance);
+  }
+  EstimatorConfig e = Estimators();
+  e.set_sigma_a_mps2(shut.fused_sigma_a_mps2());
+  EXPECT_LT((centres.velocity - KalmanRtsStates(e, refit, &R).back().tail<2>()).norm(), 1e-4);
+}
+
+TEST(LidarFusionTest, TheHeadingVariantMovesAlongTheRefittedHeading) {
+  const Scenario s = MovingCar(true);
+  const FusedParts parts = ComputeFusedParts(Config(), Estimators(), s.noisy, s.points);
+  const LidarEstimate free = FuseParts(Config(), parts, false);
+  const LidarEstimate along = FuseParts(Config(), parts, true);
+  const double yaw = parts.fits.back().yaw;
+  const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw));
+  EXPECT_LT(std::abs(along.velocity.x() * u.y() - along.velocity.y() * u.x()), 1e-9);
+  EXPECT_NEAR(along.velocity.dot(u), free.velocity.dot(u), 1e-9);
+  EXPECT_LT((along.velocity - s.velocity).norm(), 0.1);
+}
+
 TEST(LidarEstimatorsTest, ConfigErrorsNameTheField) {
   LidarEstimatorConfig c;
   c.set_flow_sweeps(6);
@@ -235,6 +307,9 @@ TEST(LidarEstimatorsTest, ConfigErrorsNameTheField) {
   c = LidarEstimatorConfig();
   c.set_min_points(1);
   EXPECT_NE(ResolveLidarEstimatorConfig(&c).message().find("min_points"), std::string::npos);
+  c = LidarEstimatorConfig();
+  c.set_fused_gate_sigma(0);
+  EXPECT_NE(ResolveLidarEstimatorConfig(&c).message().find("fused_gate_sigma"), std::string::npos);
 }
 
 }  // namespace

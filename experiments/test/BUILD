@@ -44,6 +44,8 @@ cc_test(
         "//datasets/nuscenes:windows_proto",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
+        "//estimation:evaluation",
+        "//experiments:baseline_tuning",
         "//experiments:pipeline",
         "//experiments:model_steps",
         "//third_party:absl",

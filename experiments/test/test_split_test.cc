@@ -1,6 +1,7 @@
 // The untouched test split: training (per-epoch validation and normalization included) never
 // opens a test keyframe. The test scene's LiDAR files are deleted before training, which must
 // still succeed; only the final evaluation on the test split needs them, and fails naming one.
+// Tuning the classical rivals on val does not need them either.
 #include <cstdlib>
 #include <filesystem>
 
@@ -10,6 +11,7 @@
 #include "datasets/nuscenes/windows.pb.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "experiments/baseline_tuning.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "gtest/gtest.h"
@@ -106,6 +108,37 @@ TEST(TestSplitTest, TrainingNeverOpensATestKeyframe) {
       const ModelOnWindows model,
       LoadModelOnWindows(*nusc, absl::StrCat(tmp, "/checkpoint.pt"), val_windows, Threads(config)));
   EXPECT_OK(AddModelEstimates(model, val_windows, kModelName, &val_results));
+
+  // The classical rivals are tuned on val without a test file, and what the tuning reports for
+  // its winners is what the evaluation gives once they are frozen into the config.
+  TuningGrid grid;
+  grid.fused_sigma_a_mps2 = {0.5, 2.0};
+  grid.fused_flow_std_mps = {0.2, 0.8};
+  grid.fused_gate_sigma = {2.0, 10.0};
+  grid.kalman_sigma_a_mps2 = {0.25, 1.0, 4.0};
+  ASSERT_OK_AND_ASSIGN(const BaselineTuning tuning,
+                       TuneBaselines(*nusc, val_windows, config, grid, "val"));
+  ASSERT_EQ(tuning.fused.size(), 8u);
+  ASSERT_EQ(tuning.kalman.size(), 3u);
+  for (const TuningRow& r : tuning.fused) {
+    EXPECT_GE(r.mean_mps, tuning.fused[tuning.best_fused].mean_mps);
+  }
+  for (const TuningRow& r : tuning.kalman) {
+    EXPECT_GE(r.mean_mps, tuning.kalman[tuning.best_kalman].mean_mps);
+  }
+  ExperimentConfig frozen = config;
+  ASSERT_OK(ParseTextProto(TunedConfigText(tuning), "tuned.textproto", &frozen));
+  EXPECT_EQ(frozen.lidar().fused_gate_sigma(), tuning.fused[tuning.best_fused].gate_sigma);
+  ASSERT_OK_AND_ASSIGN(auto tuned_results, EvaluateBaselines(*nusc, val_windows, frozen));
+  const estimation::Report tuned = EvaluateMethods(
+      tuned_results, {"kalman_rts_tuned", "lidar_fused", "lidar_fused_heading"}, frozen);
+  EXPECT_NEAR(tuned.methods[0].all.mean, tuning.kalman[tuning.best_kalman].mean_mps, 1e-12);
+  EXPECT_NEAR(tuned.methods[1].all.mean, tuning.fused[tuning.best_fused].mean_mps, 1e-12);
+  EXPECT_NEAR(tuned.methods[2].all.mean, tuning.fused[tuning.best_fused].heading_mean_mps, 1e-12);
+  // On the test windows it would need their files: it fails naming the test scene.
+  const auto on_test = TuneBaselines(*nusc, test_windows, config, grid, "test");
+  EXPECT_FALSE(on_test.ok());
+  EXPECT_TRUE(absl::StrContains(on_test.status().message(), test_scene)) << on_test.status();
 }
 
 TEST(TestSplitTest, ConfigsThatWouldTouchTheTestSplitAreRefused) {

@@ -1,0 +1,57 @@
+// The point-based estimator a practitioner would build (lidar_fused), and every point-based
+// estimator by name. lidar_fused refits each keyframe's box with one size for the whole track,
+// measures the motion within every keyframe's sweeps (SweepFlowOfFrame), and fuses both in
+// one Kalman filter: the refitted centres as position measurements, the sweep flows as
+// velocity measurements at their own times, each flow gated against the centres' smoothed
+// velocity by both uncertainties. The heading variant keeps the fused velocity's component
+// along the refitted heading. Inputs as in lidar_estimators.h: never ground truth.
+//
+//   const FusedParts parts = ComputeFusedParts(lidar, estimators, noisy, points);  // the ICPs
+//   LidarEstimate e = FuseParts(lidar, parts, /*along_heading=*/false);          // cheap
+#ifndef BEVEL_ESTIMATION_LIDAR_FUSION_H_
+#define BEVEL_ESTIMATION_LIDAR_FUSION_H_
+
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "estimation/estimation.pb.h"
+#include "estimation/lidar_estimators.h"
+#include "estimation/track.h"
+
+namespace bevel::estimation {
+
+// What lidar_fused measures in a window, before its knobs (fused_*) are applied: computed once
+// when those knobs are tuned.
+struct FusedParts {
+  std::vector<int64_t> timestamp_us;  // the keyframes'
+  std::vector<BoxFit> fits;           // per keyframe, with the track's one size
+  std::vector<SweepFlow> flows;       // per keyframe
+  double length_m = 0, width_m = 0;   // the track's size
+  double initial_velocity_var = 100;  // EstimatorConfig's, for the filter's start
+};
+
+FusedParts ComputeFusedParts(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
+                             const Track& noisy, const std::vector<TargetPoints>& points);
+
+// The fused velocity at the final keyframe from `parts` under config's fused_* knobs. Flags:
+// the fits' and flows' union; kFallback when neither a fit nor a flow came from the points;
+// kRegistrationFailed when every flow failed or was gated out.
+LidarEstimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts,
+                        bool along_heading);
+
+// Report names of every point-based estimator, in report order: lidar_refit_kalman,
+// lidar_icp, lidar_sweep_flow, lidar_fused, lidar_fused_heading; and the estimate of one.
+const std::vector<std::string>& LidarEstimatorNames();
+LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& config,
+                                  const EstimatorConfig& estimators, const Track& noisy,
+                                  const std::vector<TargetPoints>& points);
+// Every one of them, in LidarEstimatorNames' order (lidar_fused's parts computed once for both
+// of its variants).
+std::vector<LidarEstimate> AllLidarEstimates(const LidarEstimatorConfig& config,
+                                             const EstimatorConfig& estimators, const Track& noisy,
+                                             const std::vector<TargetPoints>& points);
+
+}  // namespace bevel::estimation
+
+#endif  // BEVEL_ESTIMATION_LIDAR_FUSION_H_
