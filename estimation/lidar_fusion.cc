@@ -61,7 +61,8 @@ FilterRun Forward(const std::vector<Event>& events, const std::vector<bool>& use
     }
     if (i == 0) {
       run.x_p[0] << start, 0, 0;
-      run.P_p[0] = Eigen::Vector4d(1e4, 1e4, initial_velocity_var, initial_velocity_var).asDiagonal();
+      run.P_p[0] =
+          Eigen::Vector4d(1e4, 1e4, initial_velocity_var, initial_velocity_var).asDiagonal();
     } else {
       const double dt = events[i].t_s - events[i - 1].t_s;
       Mat4& Fi = run.F[i];

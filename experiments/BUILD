@@ -143,6 +143,27 @@ cc_library(
     ],
 )
 
+cc_library(
+    name = "tracker_scoring",
+    srcs = ["tracker_scoring.cc"],
+    hdrs = ["tracker_scoring.h"],
+    deps = [
+        ":experiment_proto",
+        ":model_steps",
+        ":pipeline",
+        ":tracker_training",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//estimation:estimators",
+        "//estimation:evaluation",
+        "//estimation:tracker_windows",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//tools/base:status_macros",
+        "//tools/base:textproto",
+    ],
+)
+
 cc_binary(
     name = "demo",
     srcs = ["demo_main.cc"],

@@ -17,8 +17,8 @@ namespace {
 
 // Mean and median of ||estimate(i) - label_i|| over the windows.
 template <typename Estimate>
-estimation::ErrorStats ErrorsOf(const std::vector<estimation::WindowTracks>& windows,
-                                int threads, Estimate&& estimate) {
+estimation::ErrorStats ErrorsOf(const std::vector<estimation::WindowTracks>& windows, int threads,
+                                Estimate&& estimate) {
   std::vector<double> errors(windows.size());
   ParallelFor(windows.size(), threads,
               [&](size_t i) { errors[i] = (estimate(i) - windows[i].label).norm(); });
@@ -32,7 +32,8 @@ absl::StatusOr<BaselineTuning> TuneBaselines(
     const ExperimentConfig& config, const TuningGrid& grid, const std::string& split,
     const std::function<void(const std::string&)>& progress) {
   if (windows.empty()) {
-    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split, "' to tune on"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("no windows in split '", split, "' to tune on"));
   }
   auto say = [&](const std::string& line) {
     if (progress) progress(line);
@@ -57,6 +58,17 @@ absl::StatusOr<BaselineTuning> TuneBaselines(
             estimation::KalmanRtsStates(config.estimators(), windows[i].input).back().tail<2>());
       }).mean;
 
+  say(absl::StrFormat("every classical method at the config's knobs on %d %s windows",
+                      windows.size(), split));
+  BEVEL_ASSIGN_OR_RETURN(const auto results, EvaluateBaselines(nusc, windows, config));
+  for (const std::string& name : BaselineNames(config)) {
+    std::vector<double> errors;
+    for (const estimation::WindowResult& r : results) {
+      errors.push_back((r.estimates.at(name) - r.label).norm());
+    }
+    out.at_config.emplace_back(name, estimation::Stats(std::move(errors)));
+  }
+
   say(absl::StrFormat("lidar_fused's measurements on %d %s windows (the registrations)",
                       windows.size(), split));
   const estimation::TargetPointSource points(nusc, config.lidar(),
@@ -69,8 +81,8 @@ absl::StatusOr<BaselineTuning> TuneBaselines(
       status[i] = target.status();
       return;
     }
-    parts[i] =
-        estimation::ComputeFusedParts(config.lidar(), config.estimators(), windows[i].input, *target);
+    parts[i] = estimation::ComputeFusedParts(config.lidar(), config.estimators(), windows[i].input,
+                                             *target);
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
 
@@ -118,11 +130,17 @@ std::string TuningMarkdown(const BaselineTuning& t) {
       "| kalman_rts_tuned | sigma_a %g | %.3f | %.3f |\n"
       "| lidar_fused | sigma_a %g, flow std %g, gate %g | %.3f | %.3f |\n"
       "| lidar_fused_heading | the same | %.3f | |\n\n",
-      t.split, t.windows, t.split, t.spec_sigma_a_mps2, t.spec_kalman_mean_mps, k.sigma_a_mps2, k.mean_mps,
-      k.median_mps, f.sigma_a_mps2, f.flow_std_mps, f.gate_sigma, f.mean_mps, f.median_mps,
-      f.heading_mean_mps);
+      t.split, t.windows, t.split, t.spec_sigma_a_mps2, t.spec_kalman_mean_mps, k.sigma_a_mps2,
+      k.mean_mps, k.median_mps, f.sigma_a_mps2, f.flow_std_mps, f.gate_sigma, f.mean_mps,
+      f.median_mps, f.heading_mean_mps);
   absl::StrAppend(&md,
-                  "## kalman_rts_tuned: process noise\n\n| sigma_a (m/s^2) | Mean | Median |\n"
+                  "## Every classical method at the config's knobs\n\n| Method | Mean | Median "
+                  "|\n|---|---|---|\n");
+  for (const auto& [name, s] : t.at_config) {
+    absl::StrAppendFormat(&md, "| %s | %.3f | %.3f |\n", name, s.mean, s.median);
+  }
+  absl::StrAppend(&md,
+                  "\n## kalman_rts_tuned: process noise\n\n| sigma_a (m/s^2) | Mean | Median |\n"
                   "|---|---|---|\n");
   for (const TuningRow& r : t.kalman) {
     absl::StrAppendFormat(&md, "| %g | %.3f | %.3f |\n", r.sigma_a_mps2, r.mean_mps, r.median_mps);

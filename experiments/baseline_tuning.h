@@ -11,19 +11,21 @@
 
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
+#include "estimation/evaluation.h"
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
 
 namespace bevel::experiments {
 
 struct TuningGrid {
-  std::vector<double> fused_sigma_a_mps2 = {0.25, 0.5, 1.0, 2.0, 4.0};
-  std::vector<double> fused_flow_std_mps = {0.1, 0.2, 0.4, 0.8, 1.6};
-  std::vector<double> fused_gate_sigma = {2.0, 3.0, 5.0, 10.0};
+  std::vector<double> fused_sigma_a_mps2 = {0.25, 0.5, 1.0, 2.0};
+  std::vector<double> fused_flow_std_mps = {0.025, 0.05, 0.1, 0.2, 0.4, 0.8};
+  std::vector<double> fused_gate_sigma = {2.0, 2.5, 3.0, 4.0, 5.0, 10.0};
   std::vector<double> kalman_sigma_a_mps2 = {0.1, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0};
 };
 
@@ -37,11 +39,13 @@ struct TuningRow {
 struct BaselineTuning {
   std::string split;
   int windows = 0;
-  std::vector<TuningRow> fused;   // every (sigma_a, flow_std, gate), grid order
-  std::vector<TuningRow> kalman;  // every sigma_a
+  std::vector<TuningRow> fused;            // every (sigma_a, flow_std, gate), grid order
+  std::vector<TuningRow> kalman;           // every sigma_a
   size_t best_fused = 0, best_kalman = 0;  // lowest mean; ties: the earlier
   // kalman_rts at the config's sigma_a_mps2 (SPEC.md section 8's), for comparison.
   double spec_sigma_a_mps2 = 0, spec_kalman_mean_mps = 0;
+  // Every classical method at the config's knobs on the same windows (EvaluateBaselines).
+  std::vector<std::pair<std::string, estimation::ErrorStats>> at_config;
 };
 
 // `windows`: the tuning split's, resolved under config.noise (ResolveSplit). Their points are

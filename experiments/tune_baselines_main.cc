@@ -40,8 +40,9 @@ bevel::Json RowsJson(const std::vector<ex::TuningRow>& rows) {
 absl::Status Run() {
   const auto start = std::chrono::steady_clock::now();
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(ex::OpenedRun run, ex::OpenRun(absl::GetFlag(FLAGS_config),
-                                                        "experiments/configs/bench.textproto", out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::OpenedRun run,
+      ex::OpenRun(absl::GetFlag(FLAGS_config), "experiments/configs/bench.textproto", out));
   auto& [config, nusc, index, staged] = run;
   const std::string split = config.eval_split();
   std::fprintf(stderr, "tuning the classical rivals on %s (never %s)\n", split.c_str(),
@@ -49,23 +50,22 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(
       const ex::BaselineTuning tuning,
-      ex::TuneBaselines(*nusc, windows, config, ex::TuningGrid(), split,
-                        [&](const std::string& line) {
-                          const double s = std::chrono::duration<double>(
-                                               std::chrono::steady_clock::now() - start)
-                                               .count();
-                          std::fprintf(stderr, "[tune %6.0fs] %s\n", s, line.c_str());
-                        }));
+      ex::TuneBaselines(
+          *nusc, windows, config, ex::TuningGrid(), split, [&](const std::string& line) {
+            const double s =
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            std::fprintf(stderr, "[tune %6.0fs] %s\n", s, line.c_str());
+          }));
   const std::string& dir = staged.path();
-  const std::string command = absl::StrCat(
-      "bazel run //experiments:tune_baselines -- --config=",
-      absl::GetFlag(FLAGS_config).empty() ? "experiments/configs/bench.textproto"
-                                          : absl::GetFlag(FLAGS_config));
+  const std::string command =
+      absl::StrCat("bazel run //experiments:tune_baselines -- --config=",
+                   absl::GetFlag(FLAGS_config).empty() ? "experiments/configs/bench.textproto"
+                                                       : absl::GetFlag(FLAGS_config));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
       absl::StrCat(dir, "/tuning.md"),
       absl::StrCat(ex::TuningMarkdown(tuning), "\nMade by `", command, "`.\n")));
-  BEVEL_RETURN_IF_ERROR(
-      bevel::WriteFileAtomically(absl::StrCat(dir, "/tuned.textproto"), ex::TunedConfigText(tuning)));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(dir, "/tuned.textproto"),
+                                                   ex::TunedConfigText(tuning)));
   const bevel::Json json = {{"split", tuning.split},
                             {"windows", tuning.windows},
                             {"kalman_rts_tuned", RowsJson(tuning.kalman)},

@@ -1,0 +1,53 @@
+// Every method scored window by window on a tracker's output, where the refiner is used: the
+// windows are cut from a tracking file on one split's scenes (every tracked car matched to an
+// annotation, with T consecutive keyframes of its own track), the input is the tracker's boxes
+// as they are, and the label is the matched annotation's velocity. Scored: the classical
+// methods, the tracker's own velocity ("tracker") and each model given. Annotations label and
+// select what is scored; no method's input reads them.
+//
+// Two selections are scored: every such box ("all"), and the paper's filter applied at scoring
+// (the label's speed within the window config's speed bounds, the tracked box within its
+// distance bound; the camera visibility test is not applied).
+//
+//   BEVEL_ASSIGN_OR_RETURN(TrackerScoring s, ScoreOnTrackerOutput(nusc, config, tracking,
+//                                                                 "test", {{"m", "ckpt.pt"}}));
+#ifndef BEVEL_EXPERIMENTS_TRACKER_SCORING_H_
+#define BEVEL_EXPERIMENTS_TRACKER_SCORING_H_
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/results.h"
+#include "estimation/evaluation.h"
+#include "estimation/tracker_windows.h"
+#include "experiments/experiment.pb.h"
+
+namespace bevel::experiments {
+
+inline constexpr char kTrackerMethod[] = "tracker";  // the tracker's own velocity
+
+struct TrackerScoring {
+  estimation::TrackerWindows windows;
+  std::vector<estimation::WindowResult> results;  // every box, index-aligned with windows
+  std::vector<estimation::WindowResult> filtered;  // the paper's filter
+  std::vector<std::string> methods;                // report order
+  estimation::Report all_report, filtered_report;
+};
+
+// `models`: (method name, checkpoint) pairs, each model given the windows as they are (a
+// DETECTOR-prior model reads the tracker's velocity; an FD-prior one its boxes).
+absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+    const nuscenes::Results& tracking, const std::string& split,
+    const std::vector<std::pair<std::string, std::string>>& models);
+
+// Whether a scored window passes the paper's filter (see above).
+bool PassesPaperFilter(const nuscenes::WindowConfig& windows,
+                       const estimation::WindowResult& result);
+
+}  // namespace bevel::experiments
+
+#endif  // BEVEL_EXPERIMENTS_TRACKER_SCORING_H_
