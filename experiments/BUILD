@@ -204,6 +204,7 @@ cc_binary(
         ":figures",
         ":pipeline",
         ":model_steps",
+        ":tracker_scoring",
         ":tracker_training",
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows",

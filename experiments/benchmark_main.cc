@@ -25,6 +25,7 @@
 #include "experiments/grade_replay.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
+#include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
 #include "learning/distributed.h"
 #include "learning/learning_config.h"
@@ -63,6 +64,9 @@ std::string SeedDir(const std::string& out, uint64_t seed) {
 // trained on the grade's tracker output, in grade_<grade>/.
 std::string GradeDir(const std::string& out, const std::string& grade) {
   return absl::StrCat(out, "/grade_", grade.empty() ? "detector" : grade);
+}
+std::string GradeModelName(const std::string& grade) {
+  return absl::StrCat(ex::kModelName, "_tracker_", grade.empty() ? "detector" : grade);
 }
 absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentConfig& config,
                                                          uint64_t seed,
@@ -214,9 +218,58 @@ std::string TrainingPart(const ex::ExperimentConfig& c) {
   return bevel::ToTextProto(t);  // grade_models: each checked against its own directory
 }
 
-// Trains each of config.grade_models (on this rank alone) unless its directory holds it done;
-// a directory trained with another config is refused.
-absl::Status TrainGradeModels(const bevel::nuscenes::NuScenes& nusc,
+// Trains `model_config` into `dir` (on this rank alone) unless `dir` holds it done; a
+// directory trained with another config is refused.
+absl::Status TrainExtraModel(const bevel::nuscenes::NuScenes& nusc,
+                             const bevel::nuscenes::WindowIndex& index,
+                             const ex::ExperimentConfig& model_config, const std::string& dir,
+                             const std::string& entry, bevel::StagedDirectory& staged) {
+  const std::string config_path = absl::StrCat(dir, "/config.textproto");
+  const std::string text = bevel::ToTextProto(model_config);
+  if (bevel::FileExists(config_path)) {
+    BEVEL_ASSIGN_OR_RETURN(const std::string held, bevel::ReadFileToString(config_path));
+    if (held != text) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(config_path, " was trained with another config than ", entry,
+                       " gives now: resume with that config, or give another --out"));
+    }
+  }
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, text));
+  const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
+  BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, model_config));
+  if (trained) {
+    std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
+    return absl::OkStatus();
+  }
+  BEVEL_ASSIGN_OR_RETURN(
+      auto meta, ex::TrainModel(nusc, index, model_config, dir, bevel::FileExists(checkpoint),
+                                [&staged] { return staged.CommitAndContinue(); }));
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
+  BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
+  return staged.CommitAndContinue();
+}
+
+// An ablation: the first seed's config with the ablation's model, in ablation_<name>/.
+std::string AblationDir(const std::string& out, const std::string& name) {
+  return absl::StrCat(out, "/ablation_", name);
+}
+std::string AblationModelName(const std::string& name) {
+  return absl::StrCat(ex::kModelName, "_", name);
+}
+absl::StatusOr<ex::ExperimentConfig> AblationTrainingConfig(const ex::ExperimentConfig& config,
+                                                            uint64_t seed,
+                                                            const ex::AblationConfig& ablation) {
+  ex::ExperimentConfig c = SeedConfig(config, seed);
+  BEVEL_ASSIGN_OR_RETURN(*c.mutable_model(), ex::AblatedModel(config, ablation));
+  c.set_name(absl::StrCat(config.name(), "_", ablation.name()));
+  c.clear_ablations();
+  return c;
+}
+
+// Trains each of config.grade_models and config.ablations (on this rank alone) unless its
+// directory holds it done.
+absl::Status TrainExtraModels(const bevel::nuscenes::NuScenes& nusc,
                               const bevel::nuscenes::WindowIndex& index,
                               const ex::ExperimentConfig& config, uint64_t seed,
                               const std::string& run, bevel::StagedDirectory& staged,
@@ -227,33 +280,77 @@ absl::Status TrainGradeModels(const bevel::nuscenes::NuScenes& nusc,
         grade.grade(), grade.train_draws(), grade.epochs()));
     BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig grade_config,
                            GradeTrainingConfig(config, seed, grade));
-    const std::string dir = GradeDir(run, grade.grade());
-    const std::string config_path = absl::StrCat(dir, "/config.textproto");
-    const std::string text = bevel::ToTextProto(grade_config);
-    if (bevel::FileExists(config_path)) {
-      BEVEL_ASSIGN_OR_RETURN(const std::string held, bevel::ReadFileToString(config_path));
-      if (held != text) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            config_path, " was trained with another config than grade_models' ", grade.grade(),
-            " entry gives now: resume with that config, or give another --out"));
-      }
-    }
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
-    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(config_path, text));
-    const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
-    BEVEL_ASSIGN_OR_RETURN(const bool trained, SeedTrained(checkpoint, grade_config));
-    if (trained) {
-      std::fprintf(stderr, "  %s is complete; not training again\n", checkpoint.c_str());
-      continue;
-    }
-    BEVEL_ASSIGN_OR_RETURN(
-        auto meta, ex::TrainModel(nusc, index, grade_config, dir, bevel::FileExists(checkpoint),
-                                  [&staged] { return staged.CommitAndContinue(); }));
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
-    BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
-    BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
+    BEVEL_RETURN_IF_ERROR(TrainExtraModel(nusc, index, grade_config, GradeDir(run, grade.grade()),
+                                          absl::StrCat("grade_models' ", grade.grade(), " entry"),
+                                          staged));
+  }
+  for (const ex::AblationConfig& ablation : config.ablations()) {
+    progress(absl::StrFormat("ablation %s (%s), seed %d", ablation.name(),
+                             ablation.model().ShortDebugString(), seed));
+    BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig ablation_config,
+                           AblationTrainingConfig(config, seed, ablation));
+    BEVEL_RETURN_IF_ERROR(TrainExtraModel(nusc, index, ablation_config,
+                                          AblationDir(run, ablation.name()),
+                                          absl::StrCat("ablation ", ablation.name()), staged));
   }
   return absl::OkStatus();
+}
+
+// Each ablation's model on the test windows, named residual_model_<name>, and the section
+// that pairs each with the full model of the same seed.
+absl::StatusOr<std::pair<std::string, bevel::Json>> AddAblations(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, uint64_t seed,
+    const std::vector<bevel::estimation::WindowTracks>& windows,
+    std::vector<bevel::estimation::WindowResult>* results, std::vector<std::string>* methods) {
+  if (config.ablations().empty()) return std::make_pair(std::string(), bevel::Json::array());
+  std::vector<std::string> compared = {ModelName(seed)};
+  for (const ex::AblationConfig& ablation : config.ablations()) {
+    BEVEL_ASSIGN_OR_RETURN(
+        const ex::ModelOnWindows model,
+        ex::LoadModelOnWindows(nusc,
+                               absl::StrCat(AblationDir(run, ablation.name()), "/checkpoint.pt"),
+                               windows, ex::Threads(config)));
+    BEVEL_RETURN_IF_ERROR(
+        ex::AddModelEstimates(model, windows, AblationModelName(ablation.name()), results));
+    methods->push_back(AblationModelName(ablation.name()));
+    compared.push_back(AblationModelName(ablation.name()));
+  }
+  bevel::estimation::EvaluateOptions options;
+  options.classical = {ModelName(seed)};  // every ablation against the full model
+  options.bootstrap.seed = config.seed();
+  options.bootstrap.resamples = config.bootstrap_resamples();
+  const bevel::estimation::Report report = bevel::estimation::Evaluate(*results, compared, options);
+  std::string md = absl::StrFormat(
+      "\n## Ablations (seed %d)\n\nEach the full model with one change (ablations; "
+      "ablation_<name>/), trained with the same seed and data, on the same test windows. "
+      "Paired difference: mean of (ablation's error - %s's error); positive: the ablation is "
+      "worse, what it removed helped.\n\n| Ablation | Change | Mean | Paired difference to the "
+      "full model | Over scenes | Verdict |\n|---|---|---|---|---|---|\n",
+      seed, ModelName(seed));
+  bevel::Json json = bevel::Json::array();
+  for (const ex::AblationConfig& ablation : config.ablations()) {
+    const std::string name = AblationModelName(ablation.name());
+    for (const auto& d : report.paired) {
+      if (d.method != name) continue;
+      double mean = 0;
+      for (const auto& m : report.methods) {
+        if (m.name == name) mean = m.all.mean;
+      }
+      const std::string change = ablation.model().ShortDebugString();
+      absl::StrAppendFormat(&md,
+                            "| %s | `%s` | %.3f | %+.3f [%+.3f, %+.3f] | [%+.3f, %+.3f] | %s |\n",
+                            ablation.name(), change, mean, d.mean_mps, d.ci.lo, d.ci.hi,
+                            d.scene_ci.lo, d.scene_ci.hi, bevel::estimation::ShortVerdict(d));
+      json.push_back({{"ablation", ablation.name()},
+                      {"mean_mps", mean},
+                      {"paired_mean_mps", d.mean_mps},
+                      {"paired_ci_mps", {d.ci.lo, d.ci.hi}},
+                      {"paired_scene_ci_mps", {d.scene_ci.lo, d.scene_ci.hi}},
+                      {"verdict", d.Verdict()}});
+    }
+  }
+  return std::make_pair(md, json);
 }
 
 // Each grade's tracker through the refiner of the model trained on it, labelled as such.
@@ -274,6 +371,99 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ReplayGradeModels(
     for (ex::DevkitComparison& row : graded) rows.push_back(std::move(row));
   }
   return rows;
+}
+
+// Each grade model on the paper-protocol test windows, beside the FD-prior models: given a
+// tracker's velocity (a Kalman filter's up to each frame), as its DETECTOR prior wants.
+absl::Status AddGradeModels(const bevel::nuscenes::NuScenes& nusc,
+                            const ex::ExperimentConfig& config, const std::string& run,
+                            const std::vector<bevel::estimation::WindowTracks>& windows,
+                            std::vector<bevel::estimation::WindowResult>* results,
+                            std::vector<std::string>* methods) {
+  if (config.grade_models().empty()) return absl::OkStatus();
+  const auto with_velocity = ex::WithFilterVelocities(windows, config.estimators());
+  for (const ex::GradeModelConfig& grade : config.grade_models()) {
+    BEVEL_ASSIGN_OR_RETURN(
+        const ex::ModelOnWindows model,
+        ex::LoadModelOnWindows(nusc, absl::StrCat(GradeDir(run, grade.grade()), "/checkpoint.pt"),
+                               with_velocity, ex::Threads(config)));
+    BEVEL_RETURN_IF_ERROR(
+        ex::AddModelEstimates(model, with_velocity, GradeModelName(grade.grade()), results));
+    methods->push_back(GradeModelName(grade.grade()));
+  }
+  return absl::OkStatus();
+}
+
+// Every method on each grade's tracker output on the test scenes, window by window
+// (tracker_<grade>/: the paper's filter at scoring; all/: every box), and the 2 x 2 noise
+// table of the model trained on box noise and the one trained on that grade's tracker output.
+absl::StatusOr<std::pair<std::string, bevel::Json>> TrackerOutputSection(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, uint64_t seed, const bevel::estimation::Report& noise_report,
+    const std::function<void(const std::string&)>& progress) {
+  std::string md = absl::StrFormat(
+      "\n## Trained on one noise, tested on the other (seed %d)\n\nColumns: the paper-protocol "
+      "test windows (SPEC.md section 7's box noise on annotations, the paper's filter), and each "
+      "grade's synthetic tracker on the test scenes: every tracked car matched to an annotation "
+      "(the devkit's 2 m), with 4 consecutive keyframes of its own track, its boxes as they "
+      "are, labelled by the matched annotation; \"paper filter\" keeps those whose label speed "
+      "is in the windows' bounds and whose box is within their distance (the camera visibility "
+      "test is not applied). Each cell: the model's mean error; its paired difference to the "
+      "column's best classical method (the tracker's own velocity included on tracker output) "
+      "with the interval over instances and over scenes; the change in %%. On the "
+      "paper-protocol windows the tracker-trained model gets a Kalman filter's velocity up to "
+      "each frame as its tracker velocity.\n",
+      seed);
+  bevel::Json json = bevel::Json::array();
+  const std::string test = config.test_split();
+  for (const ex::GradeModelConfig& grade : config.grade_models()) {
+    progress(absl::StrFormat("every method on the %s grade's tracker output on %s", grade.grade(),
+                             test));
+    BEVEL_ASSIGN_OR_RETURN(
+        const bevel::nuscenes::Results tracking,
+        ex::GradeTracks(nusc, grade.grade(), config.transfer().synthetic_detector()));
+    BEVEL_ASSIGN_OR_RETURN(
+        const ex::TrackerScoring scoring,
+        ex::ScoreOnTrackerOutput(
+            nusc, config, tracking, test,
+            {{ModelName(seed), absl::StrCat(SeedDir(run, seed), "/checkpoint.pt")},
+             {GradeModelName(grade.grade()),
+              absl::StrCat(GradeDir(run, grade.grade()), "/checkpoint.pt")}}));
+    const std::string dir = absl::StrCat(run, "/tracker_", grade.grade());
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/all")));
+    const std::string summary = ex::TrackerWindowSummaryText(test, scoring.windows.summary);
+    if (!scoring.filtered.empty()) {
+      BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+          scoring.filtered_report, scoring.filtered, config,
+          absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
+                       " grade's tracker output, ", test, ", the paper's filter at scoring"),
+          dir, bevel::Json::object(), absl::StrCat("## The windows\n\n", summary, "\n")));
+    }
+    BEVEL_RETURN_IF_ERROR(
+        ex::WriteReports(scoring.all_report, scoring.results, config,
+                         absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
+                                      " grade's tracker output, ", test, ", every box"),
+                         absl::StrCat(dir, "/all"), bevel::Json::object(),
+                         absl::StrCat("## The windows\n\n", summary, "\n")));
+    absl::StrAppendFormat(
+        &md, "\nThe %s grade (%s; %d scored with the paper's filter; tracker_%s/):\n\n",
+        grade.grade(), summary, scoring.filtered.size(), grade.grade());
+    absl::StrAppend(
+        &md, ex::NoiseTableMarkdown(
+                 {{absl::StrFormat("box noise (FD prior, %s)", ModelName(seed)), ModelName(seed)},
+                  {absl::StrFormat("%s tracker output (DETECTOR prior, %s)", grade.grade(),
+                                   GradeModelName(grade.grade())),
+                   GradeModelName(grade.grade())}},
+                 {{"box noise, paper's windows", &noise_report},
+                  {absl::StrCat(grade.grade(), " tracker, paper filter"), &scoring.filtered_report},
+                  {absl::StrCat(grade.grade(), " tracker, every box"), &scoring.all_report}}));
+    json.push_back({{"grade", grade.grade()},
+                    {"windows", scoring.results.size()},
+                    {"filtered_windows", scoring.filtered.size()},
+                    {"filtered_reference", scoring.filtered_report.reference},
+                    {"all_reference", scoring.all_report.reference}});
+  }
+  return std::make_pair(md, json);
 }
 
 absl::Status Run() {
@@ -321,8 +511,8 @@ absl::Status Run() {
 
   std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
   if (seeds.empty()) seeds.push_back(config.train().seed());
-  const int stages = 5 + static_cast<int>(seeds.size()) + config.grade_models_size() +
-                     (config.has_second_noise() ? 1 : 0);
+  const int stages = 5 + static_cast<int>(seeds.size()) + 2 * config.grade_models_size() +
+                     config.ablations_size() + (config.has_second_noise() ? 1 : 0);
   int stage = 0;
   std::vector<double> seed_seconds;
   auto progress = [&](const std::string& what) {
@@ -374,7 +564,7 @@ absl::Status Run() {
   }
 
   // The models trained where they are used, on rank 0 alone (the other ranks are done).
-  BEVEL_RETURN_IF_ERROR(TrainGradeModels(*nusc, index, config, seeds[0], run, staged, progress));
+  BEVEL_RETURN_IF_ERROR(TrainExtraModels(*nusc, index, config, seeds[0], run, staged, progress));
 
   progress(absl::StrCat("baselines on ", test));
   // Resolved once: every method, both noise modes and transfer get these windows' tracks.
@@ -489,8 +679,13 @@ absl::Status Run() {
   bevel::Json grades_json = bevel::Json::array();
   for (const ex::DevkitComparison& row : grade_rows) grades_json.push_back(row.ToJson());
 
+  BEVEL_RETURN_IF_ERROR(AddGradeModels(*nusc, config, run, windows, &results, &methods));
+  BEVEL_ASSIGN_OR_RETURN(const auto ablation_section,
+                         AddAblations(*nusc, config, run, seeds[0], windows, &results, &methods));
   progress("reports and figures");
   const bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
+  BEVEL_ASSIGN_OR_RETURN(const auto tracker_section,
+                         TrackerOutputSection(*nusc, config, run, seeds[0], report, progress));
   const auto [seed_md, seed_json] = SeedSection(report, seeds);
   const std::string header = absl::StrFormat(
       "Test split \"%s\": %d windows of %d instances; it was read only by this final "
@@ -501,6 +696,8 @@ absl::Status Run() {
   extra.update(seed_json);
   extra["transfer"] = ex::TransferJson(transfer);
   extra["devkit_grades"] = grades_json;
+  extra["tracker_output"] = tracker_section.second;
+  extra["ablations"] = ablation_section.second;
   extra["seconds"] = std::lround(elapsed());
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       report, results, config,
@@ -510,7 +707,7 @@ absl::Status Run() {
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
                                    "half of the test instances, scored on the other half.\n",
                                    seeds[0]),
-                   grades_md)));
+                   grades_md, tracker_section.first, ablation_section.first)));
   std::vector<std::string> shown = ex::BaselineNames(config);
   shown.push_back(ModelName(seeds[0]));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, run));
@@ -521,7 +718,8 @@ absl::Status Run() {
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
       "(paired_differences.png, error_distribution.png, velocity_curves.png), seed_<s>/, "
-      "grade_<grade>/, transfer/, grades/, grades_detector/, config.textproto\n",
+      "grade_<grade>/, ablation_<name>/, tracker_<grade>/, transfer/, grades/, "
+      "grades_detector/, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

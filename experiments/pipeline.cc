@@ -91,6 +91,17 @@ absl::Status LoadOverlays(const std::string& path, int depth, ExperimentConfig* 
 
 }  // namespace
 
+absl::StatusOr<learning::ModelConfig> AblatedModel(const ExperimentConfig& config,
+                                                   const AblationConfig& ablation) {
+  learning::ModelConfig model = config.model();
+  Overlay(ablation.model(), &model);
+  const absl::Status resolved = learning::ResolveModelConfig(&model);
+  if (!resolved.ok()) {
+    return Annotate(resolved, absl::StrCat("ablation \"", ablation.name(), "\""));
+  }
+  return model;
+}
+
 namespace {
 
 // A grade the synthetic tracker knows, and a sane number of its draws.
@@ -193,6 +204,23 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
                                                        "\" is also grade_models[", j, "]'s"));
       }
     }
+  }
+  for (int i = 0; i < config.ablations_size(); ++i) {
+    const AblationConfig& a = config.ablations(i);
+    const std::string field = absl::StrCat(path, ": ablations[", i, "]");
+    if (a.name().empty() ||
+        a.name().find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") != std::string::npos) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".name \"", a.name(), "\": give one of [a-z0-9_]"));
+    }
+    for (int j = 0; j < i; ++j) {
+      if (config.ablations(j).name() == a.name()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(field, ".name \"", a.name(), "\" is also ablations[", j, "]'s"));
+      }
+    }
+    BEVEL_ASSIGN_OR_RETURN(const learning::ModelConfig model, AblatedModel(config, a));
+    (void)model;
   }
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(

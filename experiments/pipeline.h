@@ -31,6 +31,11 @@ const std::string& FinalSplit(const ExperimentConfig& config);
 absl::StatusOr<ExperimentConfig> LoadExperimentConfig(const std::string& path,
                                                       const std::string& default_path);
 
+// The config's model with an ablation's model fields set over it, resolved; errors name the
+// ablation.
+absl::StatusOr<learning::ModelConfig> AblatedModel(const ExperimentConfig& config,
+                                                   const AblationConfig& ablation);
+
 // Fills TransferConfig's defaults (thresholds 2, 5, 10 m) and checks ranges.
 absl::Status ResolveTransferConfig(TransferConfig* config);
 

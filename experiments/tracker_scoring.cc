@@ -1,6 +1,9 @@
 #include "experiments/tracker_scoring.h"
 
+#include <cstdio>
+
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "estimation/estimators.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
@@ -30,9 +33,8 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
   TrackerScoring out;
   BEVEL_ASSIGN_OR_RETURN(out.windows, TrackerTrainingWindows(nusc, c, tracking, split));
   if (out.windows.tracks.empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("no tracker windows to score: ",
-                     TrackerWindowSummaryText(split, out.windows.summary)));
+    return absl::FailedPreconditionError(absl::StrCat(
+        "no tracker windows to score: ", TrackerWindowSummaryText(split, out.windows.summary)));
   }
   BEVEL_ASSIGN_OR_RETURN(out.results, EvaluateBaselines(nusc, out.windows.tracks, config));
   int64_t no_velocity = 0;
@@ -66,13 +68,72 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
     if (PassesPaperFilter(config.windows(), r)) out.filtered.push_back(r);
   }
   out.all_report = estimation::Evaluate(out.results, out.methods, options);
-  if (out.filtered.empty()) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "none of the ", out.results.size(), " tracker windows on ", split,
-        " passes the paper's filter (speed, distance)"));
+  // A small dataset may have none: its report is then empty.
+  if (!out.filtered.empty()) {
+    out.filtered_report = estimation::Evaluate(out.filtered, out.methods, options);
   }
-  out.filtered_report = estimation::Evaluate(out.filtered, out.methods, options);
   return out;
+}
+
+std::vector<estimation::WindowTracks> WithFilterVelocities(
+    const std::vector<estimation::WindowTracks>& windows,
+    const estimation::EstimatorConfig& estimators) {
+  std::vector<estimation::WindowTracks> out = windows;
+  for (estimation::WindowTracks& w : out) {
+    for (size_t k = 1; k < w.input.size(); ++k) {
+      const estimation::Track so_far(w.input.begin(), w.input.begin() + k + 1);
+      w.input[k].velocity_mps = estimation::KalmanRtsStates(estimators, so_far).back().tail<2>();
+    }
+  }
+  return out;
+}
+
+std::string NoiseTableMarkdown(const std::vector<NoiseRow>& rows,
+                               const std::vector<NoiseColumn>& columns) {
+  std::string md = "| Trained on \\ tested on |";
+  std::string rule = "|---|";
+  for (const NoiseColumn& c : columns) {
+    absl::StrAppend(&md, " ", c.label, " |");
+    rule += "---|";
+  }
+  absl::StrAppend(&md, "\n", rule, "\n| best classical method |");
+  for (const NoiseColumn& c : columns) {
+    if (c.report->reference.empty()) {
+      md += " no windows |";
+      continue;
+    }
+    double mean = 0;
+    for (const auto& m : c.report->methods) {
+      if (m.name == c.report->reference) mean = m.all.mean;
+    }
+    absl::StrAppendFormat(&md, " %s %.3f |", c.report->reference, mean);
+  }
+  md += "\n";
+  for (const NoiseRow& r : rows) {
+    absl::StrAppend(&md, "| ", r.label, " |");
+    for (const NoiseColumn& c : columns) {
+      const estimation::MethodReport* m = nullptr;
+      const estimation::PairedDifference* d = nullptr;
+      double ref_mean = 0;
+      for (const auto& x : c.report->methods) {
+        if (x.name == r.method) m = &x;
+        if (x.name == c.report->reference) ref_mean = x.all.mean;
+      }
+      for (const auto& x : c.report->paired) {
+        if (x.method == r.method) d = &x;
+      }
+      if (m == nullptr || d == nullptr) {
+        md += " not scored |";
+        continue;
+      }
+      absl::StrAppendFormat(
+          &md, " %.3f; %+.3f [%+.3f, %+.3f], scenes [%+.3f, %+.3f], %+.0f %% (%s) |", m->all.mean,
+          d->mean_mps, d->ci.lo, d->ci.hi, d->scene_ci.lo, d->scene_ci.hi,
+          100 * d->mean_mps / ref_mean, estimation::ShortVerdict(*d));
+    }
+    md += "\n";
+  }
+  return md;
 }
 
 }  // namespace bevel::experiments

@@ -21,8 +21,10 @@
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
+#include "estimation/estimation.pb.h"
 #include "estimation/evaluation.h"
 #include "estimation/tracker_windows.h"
+#include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
 
 namespace bevel::experiments {
@@ -31,10 +33,10 @@ inline constexpr char kTrackerMethod[] = "tracker";  // the tracker's own veloci
 
 struct TrackerScoring {
   estimation::TrackerWindows windows;
-  std::vector<estimation::WindowResult> results;  // every box, index-aligned with windows
+  std::vector<estimation::WindowResult> results;   // every box, index-aligned with windows
   std::vector<estimation::WindowResult> filtered;  // the paper's filter
   std::vector<std::string> methods;                // report order
-  estimation::Report all_report, filtered_report;
+  estimation::Report all_report, filtered_report;  // the latter empty when `filtered` is
 };
 
 // `models`: (method name, checkpoint) pairs, each model given the windows as they are (a
@@ -47,6 +49,27 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
 // Whether a scored window passes the paper's filter (see above).
 bool PassesPaperFilter(const nuscenes::WindowConfig& windows,
                        const estimation::WindowResult& result);
+
+// Noise draws of annotations given a tracker's velocity, for a DETECTOR-prior model: at each
+// frame, kalman_rts on the frames up to it (what a tracker's filter knows then); none at the
+// first frame. Everything else is copied.
+std::vector<estimation::WindowTracks> WithFilterVelocities(
+    const std::vector<estimation::WindowTracks>& windows,
+    const estimation::EstimatorConfig& estimators);
+
+// The 2 x 2 noise table: each model (rows) on each kind of test windows (columns), its mean
+// error and its paired difference to that column's best classical method, with both
+// intervals and the relative change.
+struct NoiseColumn {
+  std::string label;
+  const estimation::Report* report = nullptr;
+};
+struct NoiseRow {
+  std::string label;
+  std::string method;
+};
+std::string NoiseTableMarkdown(const std::vector<NoiseRow>& rows,
+                               const std::vector<NoiseColumn>& columns);
 
 }  // namespace bevel::experiments
 

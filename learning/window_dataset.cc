@@ -469,16 +469,24 @@ Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
 
 void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
-                      const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
+                      const std::vector<DatasetFrame>& frames, const estimation::Track& given,
                       const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
                       Sample* s, const std::vector<bool>* crop_frames) {
+  // The no-yaw ablation (ModelConfig.use_yaw false): the model sees no heading, neither as a
+  // box feature nor as the crops' orientation (aligned with each keyframe's ego frame).
+  estimation::Track yawless;
+  if (!model.use_yaw()) {
+    yawless = given;
+    for (estimation::TrackFrame& f : yawless) f.box.yaw = 0;
+  }
+  const estimation::Track& noisy = model.use_yaw() ? given : yawless;
   const int t_count = static_cast<int>(frames.size());
   const int channels = bev::NumChannels(input.bev());
   const int crop_cells = input.crop().size_cells();
   // Half the crop's diagonal, plus a cell of slack: every point a crop can hold is this near.
   const double crop_half_diagonal_m =
       (0.5 * std::sqrt(2.0) * input.crop().size_cells() + 1) * input.crop().cell_size_m();
-  s->noisy = noisy;
+  s->noisy = given;
   s->keyframes.resize(t_count);
   const size_t crop_size = static_cast<size_t>(channels) * crop_cells * crop_cells;
   s->crops.resize(model.use_crop() ? crop_size * t_count : 0);

@@ -440,6 +440,36 @@ TEST_F(TinyTest, InputsAreBitIdenticalWhenOnlyTheAnnotationsMove) {
   }
 }
 
+// The no-yaw ablation sees no heading: the same boxes turned any way give the same inputs,
+// while the full model's inputs change.
+TEST_F(TinyTest, NoYawInputsDoNotDependOnTheHeading) {
+  const InputConfig input = SmallInput();
+  for (const bool use_yaw : {false, true}) {
+    SCOPED_TRACE(use_yaw ? "use_yaw" : "no yaw");
+    ModelConfig model = SmallModel();
+    model.set_use_yaw(use_yaw);
+    ASSERT_OK_AND_ASSIGN(auto data, WindowDataset::Build(*nusc_, Split("train"), input, model, 2));
+    bev::BevRasterizer rasterizer(data->crop_grid());
+    const estimation::BoxNoise noise(Noise());
+    int compared = 0, changed = 0;
+    for (size_t i = 0; i < data->size() && compared < 8; ++i) {
+      const estimation::Track boxes = data->MakeSample(i, noise, &rasterizer).noisy;
+      estimation::Track turned = boxes;
+      for (size_t k = 0; k < turned.size(); ++k) turned[k].box.yaw += 0.7 + 0.3 * k;
+      const Sample a = data->MakeSampleFromTrack(i, boxes, &rasterizer);
+      const Sample b = data->MakeSampleFromTrack(i, turned, &rasterizer);
+      ASSERT_OK(a.status);
+      ASSERT_OK(b.status);
+      const bool same = a.crops == b.crops && a.boxes == b.boxes && a.prior == b.prior;
+      if (!use_yaw) EXPECT_TRUE(same) << "window " << i;
+      changed += !same;
+      ++compared;
+    }
+    EXPECT_EQ(compared, 8);
+    if (use_yaw) EXPECT_EQ(changed, compared);
+  }
+}
+
 // The LiDAR prior is the lidar_refit_kalman baseline on the same noisy boxes: the dataset's
 // keyframe-sweep points (planar frame changes) against TargetPointSource's (3D ego poses).
 TEST_F(TinyTest, LidarPriorIsTheLidarRefitBaseline) {

@@ -10,7 +10,8 @@
 #  3. a killed rank: the other exits non-zero within the collective timeout, naming it; a
 #     stopped (hung) rank: the other exits within the timeout.
 #  4. the launcher: one rank failing stops the others and the launcher names it.
-#  5. the benchmark's training on 2 ranks (a 4-scene dataset with a test split, two seeds):
+#  5. the benchmark's training on 2 ranks (a 4-scene dataset with a test split, two seeds, a
+#     grade model and an ablation; the tracker-output scoring and the noise table):
 #     it completes, rank 1 trained both seeds, rank 0 then trained a grade model (DETECTOR prior)
 #     and replayed it, and a rerun keeps the finished seeds and the grade model.
 set -uo pipefail
@@ -117,6 +118,7 @@ model {
 }
 train { epochs: 2 batch_size: 4 }
 grade_models { grade: "camera" train_draws: 1 epochs: 1 }
+ablations { name: "no_yaw" model { use_yaw: false } }
 CONFIG
 MASTER_PORT=$((port + 30)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench.log" 2>&1 ||
   { tail -20 "$tmp/bench.log"; cat "$tmp/bench.rank1.log"; fail "the benchmark on 2 ranks"; }
@@ -128,7 +130,15 @@ grep -q "residual_model_seed2" "$tmp/bench/report.md" || fail "seed 2 is not in 
 grep -q "camera grade, DETECTOR prior (trained on its tracker)" "$tmp/bench/report.md" ||
   fail "the camera grade's DETECTOR-prior replay is not in the report"
 grep -q "camera grade, FD prior" "$tmp/bench/report.md" || fail "the FD-prior replay is not labelled"
+# The ablation, paired with the full model; every method on the tracker's output, and the
+# 2 x 2 noise table.
+[ -f "$tmp/bench/ablation_no_yaw/checkpoint.pt" ] || fail "no checkpoint for the no_yaw ablation"
+grep -q "^| no_yaw | .use_yaw: false. |" "$tmp/bench/report.md" || fail "the ablation is not in the report"
+[ -f "$tmp/bench/tracker_camera/all/report.md" ] || fail "no report on the camera tracker's output"
+grep -q "lidar_fused" "$tmp/bench/tracker_camera/all/report.md" || fail "lidar_fused is not scored on tracker output"
+grep -q "^| camera tracker output (DETECTOR prior, residual_model_tracker_camera) | [0-9]" "$tmp/bench/report.md" ||
+  fail "the noise table has no row for the tracker-trained model"
 MASTER_PORT=$((port + 31)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench2.log" 2>&1 ||
   fail "the benchmark's rerun"
-[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 3 ] || fail "the rerun trained again"
+[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 4 ] || fail "the rerun trained again"
 echo PASS
