@@ -461,12 +461,16 @@ TEST_F(TinyTest, NoYawInputsDoNotDependOnTheHeading) {
       ASSERT_OK(a.status);
       ASSERT_OK(b.status);
       const bool same = a.crops == b.crops && a.boxes == b.boxes && a.prior == b.prior;
-      if (!use_yaw) EXPECT_TRUE(same) << "window " << i;
+      if (!use_yaw) {
+        EXPECT_TRUE(same) << "window " << i;
+      }
       changed += !same;
       ++compared;
     }
     EXPECT_EQ(compared, 8);
-    if (use_yaw) EXPECT_EQ(changed, compared);
+    if (use_yaw) {
+      EXPECT_EQ(changed, compared);
+    }
   }
 }
 
