@@ -51,6 +51,17 @@ Eigen::Matrix2d MeasurementCovariance(const EstimatorConfig& c, const Eigen::Vec
   return R * Eigen::Vector2d(radial, lateral).asDiagonal() * R.transpose();
 }
 
+Eigen::Matrix4d ConstantVelocityProcessNoise(double sigma_a_mps2, double dt_s) {
+  const double q = sigma_a_mps2 * sigma_a_mps2, dt = dt_s;
+  Eigen::Matrix4d Q = Eigen::Matrix4d::Zero();
+  for (int a = 0; a < 2; ++a) {
+    Q(a, a) = q * dt * dt * dt * dt / 4;
+    Q(a, a + 2) = Q(a + 2, a) = q * dt * dt * dt / 2;
+    Q(a + 2, a + 2) = q * dt * dt;
+  }
+  return Q;
+}
+
 Eigen::Vector2d FiniteDifference(const Track& track) {
   const size_t n = track.size();
   const double dt = SecondsBetween(track[n - 2], track[n - 1]);
@@ -68,7 +79,6 @@ std::vector<Eigen::Vector4d> KalmanRtsStates(
   std::vector<Mat4> P_f(n), P_p(n), F(n);
   Eigen::Matrix<double, 2, 4> H = Eigen::Matrix<double, 2, 4>::Zero();
   H(0, 0) = H(1, 1) = 1;
-  const double q = c.sigma_a_mps2() * c.sigma_a_mps2();
   for (size_t k = 0; k < n; ++k) {
     const Eigen::Vector2d z(track[k].box.x, track[k].box.y);
     const Eigen::Matrix2d R = measurement_covariances != nullptr
@@ -83,12 +93,7 @@ std::vector<Eigen::Vector4d> KalmanRtsStates(
     const double dt = std::max(c.min_dt_s(), SecondsBetween(track[k - 1], track[k]));
     Mat4 Fk = Mat4::Identity();
     Fk(0, 2) = Fk(1, 3) = dt;
-    Mat4 Q = Mat4::Zero();
-    for (int a = 0; a < 2; ++a) {
-      Q(a, a) = q * dt * dt * dt * dt / 4;
-      Q(a, a + 2) = Q(a + 2, a) = q * dt * dt * dt / 2;
-      Q(a + 2, a + 2) = q * dt * dt;
-    }
+    const Mat4 Q = ConstantVelocityProcessNoise(c.sigma_a_mps2(), dt);
     F[k] = Fk;
     x_p[k] = Fk * x_f[k - 1];
     P_p[k] = Fk * P_f[k - 1] * Fk.transpose() + Q;

@@ -34,6 +34,10 @@ class VelocityEstimator {
 Eigen::Matrix2d MeasurementCovariance(const EstimatorConfig& config, const Eigen::Vector2d& z,
                                       const Eigen::Vector2d& ego_xy);
 
+// The process noise of the constant-velocity state (px, py, vx, vy) over dt_s under a white
+// acceleration of spread sigma_a_mps2, piecewise constant per step (SPEC.md section 8).
+Eigen::Matrix4d ConstantVelocityProcessNoise(double sigma_a_mps2, double dt_s);
+
 // v = (p_T - p_(T-1)) / dt of the last two centres.
 Eigen::Vector2d FiniteDifference(const Track& track);
 

@@ -50,7 +50,6 @@ FilterRun Forward(const std::vector<Event>& events, const std::vector<bool>& use
       break;
     }
   }
-  const double q = sigma_a * sigma_a;
   for (size_t i = 0; i < n; ++i) {
     if (i == 0 && !events[0].velocity) {
       run.x_f[0] = run.x_p[0] = Eigen::Vector4d(start.x(), start.y(), 0, 0);
@@ -67,12 +66,7 @@ FilterRun Forward(const std::vector<Event>& events, const std::vector<bool>& use
       const double dt = events[i].t_s - events[i - 1].t_s;
       Mat4& Fi = run.F[i];
       Fi(0, 2) = Fi(1, 3) = dt;
-      Mat4 Q = Mat4::Zero();
-      for (int a = 0; a < 2; ++a) {
-        Q(a, a) = q * dt * dt * dt * dt / 4;
-        Q(a, a + 2) = Q(a + 2, a) = q * dt * dt * dt / 2;
-        Q(a + 2, a + 2) = q * dt * dt;
-      }
+      const Mat4 Q = ConstantVelocityProcessNoise(sigma_a, dt);
       run.x_p[i] = Fi * run.x_f[i - 1];
       run.P_p[i] = Fi * run.P_f[i - 1] * Fi.transpose() + Q;
     }
