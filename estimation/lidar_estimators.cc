@@ -655,7 +655,6 @@ SweepFlow SweepFlowOfFrame(const LidarEstimatorConfig& c, const EstimatorConfig&
   const Eigen::Vector2d r = fit.centre;
   out.velocity = (r - Rot(-m.theta) * (r - m.t)) / dt;
   out.mid_lag_s = 0.5 * (lag_early + lag_late);
-  out.rms_m = m.rms_m;
   out.ok = out.velocity.allFinite();
   return out;
 }

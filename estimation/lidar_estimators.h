@@ -116,7 +116,6 @@ struct SweepFlow {
   Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // m/s; valid when ok
   // When that velocity holds: the keyframe's time minus this (the sweeps' mid-time), s.
   double mid_lag_s = 0;
-  double rms_m = 0;  // the registration's residual
   bool ok = false;
   uint32_t flags = kLidarOk;  // why not ok, or the latest sweeps' fit's flags
 };

@@ -26,7 +26,6 @@ struct Event {
   bool velocity = false;
   Eigen::Vector2d z = Eigen::Vector2d::Zero();
   Eigen::Matrix2d R = Eigen::Matrix2d::Identity();
-  int flow = -1;  // the keyframe whose flow this is
 };
 
 struct FilterRun {
@@ -105,10 +104,10 @@ std::vector<Event> Events(const LidarEstimatorConfig& c, const FusedParts& parts
     const double t = 1e-6 * static_cast<double>(parts.timestamp_us[k] - t_final);
     const SweepFlow& flow = parts.flows[k];
     if (flow.ok) {
-      events.push_back({t - flow.mid_lag_s, true, flow.velocity,
-                        flow_var * Eigen::Matrix2d::Identity(), static_cast<int>(k)});
+      events.push_back(
+          {t - flow.mid_lag_s, true, flow.velocity, flow_var * Eigen::Matrix2d::Identity()});
     }
-    events.push_back({t, false, parts.fits[k].centre, parts.fits[k].covariance, -1});
+    events.push_back({t, false, parts.fits[k].centre, parts.fits[k].covariance});
   }
   std::stable_sort(events.begin(), events.end(),
                    [](const Event& a, const Event& b) { return a.t_s < b.t_s; });

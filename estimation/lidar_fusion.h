@@ -35,7 +35,7 @@ FusedParts ComputeFusedParts(const LidarEstimatorConfig& config, const Estimator
                              const Track& noisy, const std::vector<TargetPoints>& points);
 
 // The fused velocity at the final keyframe from `parts` under config's fused_* knobs. Flags:
-// the fits' and flows' union; kFallback when neither a fit nor a flow came from the points;
+// the fits' union; kFallback when neither a fit nor a flow came from the points;
 // kRegistrationFailed when every flow failed or was gated out.
 LidarEstimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts,
                         bool along_heading);

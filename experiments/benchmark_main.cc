@@ -316,10 +316,8 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> AddAblations(
     methods->push_back(AblationModelName(ablation.name()));
     compared.push_back(AblationModelName(ablation.name()));
   }
-  bevel::estimation::EvaluateOptions options;
+  bevel::estimation::EvaluateOptions options = ex::EvaluationOptions(config);
   options.classical = {ModelName(seed)};  // every ablation against the full model
-  options.bootstrap.seed = config.seed();
-  options.bootstrap.resamples = config.bootstrap_resamples();
   const bevel::estimation::Report report = bevel::estimation::Evaluate(*results, compared, options);
   std::string md = absl::StrFormat(
       "\n## Ablations (seed %d)\n\nEach the full model with one change (ablations; "

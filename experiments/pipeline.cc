@@ -219,8 +219,7 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
             absl::StrCat(field, ".name \"", a.name(), "\" is also ablations[", j, "]'s"));
       }
     }
-    BEVEL_ASSIGN_OR_RETURN(const learning::ModelConfig model, AblatedModel(config, a));
-    (void)model;
+    BEVEL_RETURN_IF_ERROR(AblatedModel(config, a).status());
   }
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -522,11 +521,15 @@ std::string LidarFlagsMarkdown(const std::vector<estimation::WindowResult>& resu
 estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& results,
                                    const std::vector<std::string>& methods,
                                    const ExperimentConfig& config) {
+  return estimation::Evaluate(results, methods, EvaluationOptions(config));
+}
+
+estimation::EvaluateOptions EvaluationOptions(const ExperimentConfig& config) {
   estimation::EvaluateOptions options;
   options.classical = BaselineNames(config);
   options.bootstrap.seed = config.seed();
   options.bootstrap.resamples = config.bootstrap_resamples();
-  return estimation::Evaluate(results, methods, options);
+  return options;
 }
 
 absl::Status WriteReports(const estimation::Report& report,

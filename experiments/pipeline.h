@@ -114,6 +114,10 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
 // config.lidar_baselines.
 std::vector<std::string> BaselineNames(const ExperimentConfig& config);
 
+// The run's evaluation options: the bootstrap (config.seed, config.bootstrap_resamples) and
+// BaselineNames() as the classical methods; a report that pairs against others sets its own.
+estimation::EvaluateOptions EvaluationOptions(const ExperimentConfig& config);
+
 // Every method's statistics with intervals from the bootstrap over instances (config.seed,
 // config.bootstrap_resamples) and the paired differences to the best of BaselineNames().
 estimation::Report EvaluateMethods(const std::vector<estimation::WindowResult>& results,

@@ -53,10 +53,8 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
   }
   out.methods = BaselineNames(config);
   out.methods.push_back(kTrackerMethod);
-  estimation::EvaluateOptions options;
+  estimation::EvaluateOptions options = EvaluationOptions(config);
   options.classical = out.methods;  // the tracker's own velocity is a rival too
-  options.bootstrap.seed = config.seed();
-  options.bootstrap.resamples = config.bootstrap_resamples();
   for (const auto& [name, checkpoint] : models) {
     BEVEL_ASSIGN_OR_RETURN(
         const ModelOnWindows model,
