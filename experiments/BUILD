@@ -154,6 +154,7 @@ cc_library(
         ":tracker_training",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
+        "//datasets/nuscenes:windows",
         "//estimation:estimators",
         "//estimation:evaluation",
         "//estimation:tracker_windows",

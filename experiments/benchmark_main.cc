@@ -60,13 +60,17 @@ std::string SeedDir(const std::string& out, uint64_t seed) {
   return absl::StrCat(out, "/seed_", seed);
 }
 
-// A model trained where it is used (ExperimentConfig.grade_models): the first seed's config
-// trained on the grade's tracker output, in grade_<grade>/.
-std::string GradeDir(const std::string& out, const std::string& grade) {
-  return absl::StrCat(out, "/grade_", grade.empty() ? "detector" : grade);
+// A model trained where it is used (ExperimentConfig.grade_models): a seed's config trained
+// on the grade's tracker output, in grade_<grade>_seed<s>/.
+std::string GradeDir(const std::string& out, const std::string& grade, uint64_t seed) {
+  return absl::StrCat(out, "/grade_", grade.empty() ? "detector" : grade, "_seed", seed);
 }
-std::string GradeModelName(const std::string& grade) {
-  return absl::StrCat(ex::kModelName, "_tracker_", grade.empty() ? "detector" : grade);
+std::string GradeModelName(const std::string& grade, uint64_t seed) {
+  return absl::StrCat(ex::kModelName, "_tracker_", grade.empty() ? "detector" : grade, "_seed",
+                      seed);
+}
+std::string GradeCheckpoint(const std::string& out, const std::string& grade, uint64_t seed) {
+  return absl::StrCat(GradeDir(out, grade, seed), "/checkpoint.pt");
 }
 absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentConfig& config,
                                                          uint64_t seed,
@@ -267,23 +271,28 @@ absl::StatusOr<ex::ExperimentConfig> AblationTrainingConfig(const ex::Experiment
   return c;
 }
 
-// Trains each of config.grade_models and config.ablations (on this rank alone) unless its
-// directory holds it done.
+// Trains each of config.grade_models with every seed and config.ablations with the first (on
+// this rank alone) unless its directory holds it done.
 absl::Status TrainExtraModels(const bevel::nuscenes::NuScenes& nusc,
                               const bevel::nuscenes::WindowIndex& index,
-                              const ex::ExperimentConfig& config, uint64_t seed,
-                              const std::string& run, bevel::StagedDirectory& staged,
+                              const ex::ExperimentConfig& config,
+                              const std::vector<uint64_t>& seeds, const std::string& run,
+                              bevel::StagedDirectory& staged,
                               const std::function<void(const std::string&)>& progress) {
   for (const ex::GradeModelConfig& grade : config.grade_models()) {
-    progress(absl::StrFormat(
-        "model trained on the %s grade's tracker output (DETECTOR prior, %d draws, %d epochs)",
-        grade.grade(), grade.train_draws(), grade.epochs()));
-    BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig grade_config,
-                           GradeTrainingConfig(config, seed, grade));
-    BEVEL_RETURN_IF_ERROR(TrainExtraModel(nusc, index, grade_config, GradeDir(run, grade.grade()),
-                                          absl::StrCat("grade_models' ", grade.grade(), " entry"),
-                                          staged));
+    for (uint64_t seed : seeds) {
+      progress(absl::StrFormat(
+          "model trained on the %s grade's tracker output (DETECTOR prior, %d draws, %d "
+          "epochs), seed %d",
+          grade.grade(), grade.train_draws(), grade.epochs(), seed));
+      BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig grade_config,
+                             GradeTrainingConfig(config, seed, grade));
+      BEVEL_RETURN_IF_ERROR(TrainExtraModel(
+          nusc, index, grade_config, GradeDir(run, grade.grade(), seed),
+          absl::StrCat("grade_models' ", grade.grade(), " entry, seed ", seed), staged));
+    }
   }
+  const uint64_t seed = seeds.front();
   for (const ex::AblationConfig& ablation : config.ablations()) {
     progress(absl::StrFormat("ablation %s (%s), seed %d", ablation.name(),
                              ablation.model().ShortDebugString(), seed));
@@ -354,7 +363,7 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> AddAblations(
 // Each grade's tracker through the refiner of the model trained on it, labelled as such.
 absl::StatusOr<std::vector<ex::DevkitComparison>> ReplayGradeModels(
     const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
-    const std::string& run, const std::vector<std::string>& scenes,
+    const std::string& run, uint64_t seed, const std::vector<std::string>& scenes,
     ex::GradeReplayOptions options) {
   options.out_dir = absl::StrCat(run, "/grades_detector");
   options.model_label = ", DETECTOR prior (trained on its tracker)";
@@ -364,8 +373,7 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ReplayGradeModels(
     BEVEL_ASSIGN_OR_RETURN(
         std::vector<ex::DevkitComparison> graded,
         ex::ReplayGrades(nusc, {grade.grade()}, config.transfer().synthetic_detector(),
-                         absl::StrCat(GradeDir(run, grade.grade()), "/checkpoint.pt"), scenes,
-                         options));
+                         GradeCheckpoint(run, grade.grade(), seed), scenes, options));
     for (ex::DevkitComparison& row : graded) rows.push_back(std::move(row));
   }
   return rows;
@@ -375,43 +383,85 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ReplayGradeModels(
 // tracker's velocity (a Kalman filter's up to each frame), as its DETECTOR prior wants.
 absl::Status AddGradeModels(const bevel::nuscenes::NuScenes& nusc,
                             const ex::ExperimentConfig& config, const std::string& run,
+                            const std::vector<uint64_t>& seeds,
                             const std::vector<bevel::estimation::WindowTracks>& windows,
                             std::vector<bevel::estimation::WindowResult>* results,
                             std::vector<std::string>* methods) {
   if (config.grade_models().empty()) return absl::OkStatus();
   const auto with_velocity = ex::WithFilterVelocities(windows, config.estimators());
   for (const ex::GradeModelConfig& grade : config.grade_models()) {
-    BEVEL_ASSIGN_OR_RETURN(
-        const ex::ModelOnWindows model,
-        ex::LoadModelOnWindows(nusc, absl::StrCat(GradeDir(run, grade.grade()), "/checkpoint.pt"),
-                               with_velocity, ex::Threads(config)));
-    BEVEL_RETURN_IF_ERROR(
-        ex::AddModelEstimates(model, with_velocity, GradeModelName(grade.grade()), results));
-    methods->push_back(GradeModelName(grade.grade()));
+    for (uint64_t seed : seeds) {
+      BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
+                             ex::LoadModelOnWindows(nusc, GradeCheckpoint(run, grade.grade(), seed),
+                                                    with_velocity, ex::Threads(config)));
+      const std::string name = GradeModelName(grade.grade(), seed);
+      BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, with_velocity, name, results));
+      methods->push_back(name);
+    }
   }
   return absl::OkStatus();
 }
 
+// A method's row of `report` in report.json: its mean and its paired difference to the
+// report's reference, with both intervals and the relative change; null when not scored.
+bevel::Json PairedJson(const bevel::estimation::Report& report, const std::string& method) {
+  const bevel::estimation::MethodReport* m = nullptr;
+  double reference_mean = 0;
+  for (const auto& x : report.methods) {
+    if (x.name == method) m = &x;
+    if (x.name == report.reference) reference_mean = x.all.mean;
+  }
+  for (const auto& d : report.paired) {
+    if (d.method != method || m == nullptr) continue;
+    return {{"mean_mps", m->all.mean},
+            {"reference", report.reference},
+            {"paired_mean_mps", d.mean_mps},
+            {"paired_ci_mps", {d.ci.lo, d.ci.hi}},
+            {"paired_scene_ci_mps", {d.scene_ci.lo, d.scene_ci.hi}},
+            {"change_percent", 100 * d.mean_mps / reference_mean},
+            {"verdict", d.Verdict()}};
+  }
+  return nullptr;
+}
+
+// report.md and report.json of a scoring both ways: the paper's filter in `dir`, every window
+// in `dir`/all.
+absl::Status WriteBothWays(const ex::ScoredBothWays& scoring, const ex::ExperimentConfig& config,
+                           const std::string& title, const std::string& dir,
+                           const std::string& about) {
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/all")));
+  if (!scoring.filtered.empty()) {
+    BEVEL_RETURN_IF_ERROR(ex::WriteReports(scoring.filtered_report, scoring.filtered, config,
+                                           absl::StrCat(title, ", the paper's filter at scoring"),
+                                           dir, bevel::Json::object(), about));
+  }
+  return ex::WriteReports(scoring.all_report, scoring.results, config,
+                          absl::StrCat(title, ", every window"), absl::StrCat(dir, "/all"),
+                          bevel::Json::object(), about);
+}
+
 // Every method on each grade's tracker output on the test scenes, window by window
 // (tracker_<grade>/: the paper's filter at scoring; all/: every box), and the 2 x 2 noise
-// table of the model trained on box noise and the one trained on that grade's tracker output.
+// table, seed by seed, of the model trained on box noise and the one trained on that grade's
+// tracker output.
 absl::StatusOr<std::pair<std::string, bevel::Json>> TrackerOutputSection(
     const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
-    const std::string& run, uint64_t seed, const bevel::estimation::Report& noise_report,
+    const std::string& run, const std::vector<uint64_t>& seeds,
+    const bevel::estimation::Report& noise_report,
     const std::function<void(const std::string&)>& progress) {
-  std::string md = absl::StrFormat(
-      "\n## Trained on one noise, tested on the other (seed %d)\n\nColumns: the paper-protocol "
-      "test windows (SPEC.md section 7's box noise on annotations, the paper's filter), and each "
-      "grade's synthetic tracker on the test scenes: every tracked car matched to an annotation "
-      "(the devkit's 2 m), with 4 consecutive keyframes of its own track, its boxes as they "
-      "are, labelled by the matched annotation; \"paper filter\" keeps those whose label speed "
-      "is in the windows' bounds and whose box is within their distance (the camera visibility "
-      "test is not applied). Each cell: the model's mean error; its paired difference to the "
-      "column's best classical method (the tracker's own velocity included on tracker output) "
-      "with the interval over instances and over scenes; the change in %%. On the "
-      "paper-protocol windows the tracker-trained model gets a Kalman filter's velocity up to "
-      "each frame as its tracker velocity.\n",
-      seed);
+  std::string md =
+      "\n## Trained on one noise, tested on the other, seed by seed\n\nColumns: the "
+      "paper-protocol test windows (SPEC.md section 7's box noise on annotations, the paper's "
+      "filter), and each grade's synthetic tracker on the test scenes: every tracked car matched "
+      "to an annotation (the devkit's 2 m), with 4 consecutive keyframes of its own track, its "
+      "boxes as they are, labelled by the matched annotation; \"paper filter\" keeps those whose "
+      "label speed is in the windows' bounds and whose box is within their distance (the camera "
+      "visibility test is not applied). Rows: the model of each seed trained on box noise, and "
+      "the one of the same seed trained on the grade's tracker output. Each cell: the model's "
+      "mean error; its paired difference to the column's best classical method (the tracker's "
+      "own velocity included on tracker output) with the interval over instances and over "
+      "scenes; the change in %. On the paper-protocol windows the tracker-trained model gets a "
+      "Kalman filter's velocity up to each frame as its tracker velocity.\n";
   bevel::Json json = bevel::Json::array();
   const std::string test = config.test_split();
   for (const ex::GradeModelConfig& grade : config.grade_models()) {
@@ -420,47 +470,94 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> TrackerOutputSection(
     BEVEL_ASSIGN_OR_RETURN(
         const bevel::nuscenes::Results tracking,
         ex::GradeTracks(nusc, grade.grade(), config.transfer().synthetic_detector()));
-    BEVEL_ASSIGN_OR_RETURN(
-        const ex::TrackerScoring scoring,
-        ex::ScoreOnTrackerOutput(
-            nusc, config, tracking, test,
-            {{ModelName(seed), absl::StrCat(SeedDir(run, seed), "/checkpoint.pt")},
-             {GradeModelName(grade.grade()),
-              absl::StrCat(GradeDir(run, grade.grade()), "/checkpoint.pt")}}));
-    const std::string dir = absl::StrCat(run, "/tracker_", grade.grade());
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/all")));
-    const std::string summary = ex::TrackerWindowSummaryText(test, scoring.windows.summary);
-    if (!scoring.filtered.empty()) {
-      BEVEL_RETURN_IF_ERROR(ex::WriteReports(
-          scoring.filtered_report, scoring.filtered, config,
-          absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
-                       " grade's tracker output, ", test, ", the paper's filter at scoring"),
-          dir, bevel::Json::object(), absl::StrCat("## The windows\n\n", summary, "\n")));
+    std::vector<std::pair<std::string, std::string>> models;
+    std::vector<ex::NoiseRow> rows;
+    for (uint64_t seed : seeds) {
+      const std::string grade_name = GradeModelName(grade.grade(), seed);
+      models.push_back({ModelName(seed), absl::StrCat(SeedDir(run, seed), "/checkpoint.pt")});
+      models.push_back({grade_name, GradeCheckpoint(run, grade.grade(), seed)});
+      rows.push_back(
+          {absl::StrFormat("box noise (FD prior, %s)", ModelName(seed)), ModelName(seed)});
+      rows.push_back(
+          {absl::StrFormat("%s tracker output (DETECTOR prior, %s)", grade.grade(), grade_name),
+           grade_name});
     }
+    BEVEL_ASSIGN_OR_RETURN(const ex::TrackerScoring scoring,
+                           ex::ScoreOnTrackerOutput(nusc, config, tracking, test, models));
+    const std::string summary = ex::TrackerWindowSummaryText(test, scoring.windows.summary);
     BEVEL_RETURN_IF_ERROR(
-        ex::WriteReports(scoring.all_report, scoring.results, config,
-                         absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
-                                      " grade's tracker output, ", test, ", every box"),
-                         absl::StrCat(dir, "/all"), bevel::Json::object(),
-                         absl::StrCat("## The windows\n\n", summary, "\n")));
+        WriteBothWays(scoring, config,
+                      absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
+                                   " grade's tracker output, ", test),
+                      absl::StrCat(run, "/tracker_", grade.grade()),
+                      absl::StrCat("## The windows\n\n", summary, "\n")));
     absl::StrAppendFormat(
         &md, "\nThe %s grade (%s; %d scored with the paper's filter; tracker_%s/):\n\n",
         grade.grade(), summary, scoring.filtered.size(), grade.grade());
     absl::StrAppend(
         &md, ex::NoiseTableMarkdown(
-                 {{absl::StrFormat("box noise (FD prior, %s)", ModelName(seed)), ModelName(seed)},
-                  {absl::StrFormat("%s tracker output (DETECTOR prior, %s)", grade.grade(),
-                                   GradeModelName(grade.grade())),
-                   GradeModelName(grade.grade())}},
+                 rows,
                  {{"box noise, paper's windows", &noise_report},
                   {absl::StrCat(grade.grade(), " tracker, paper filter"), &scoring.filtered_report},
                   {absl::StrCat(grade.grade(), " tracker, every box"), &scoring.all_report}}));
+    bevel::Json per_model = bevel::Json::object();
+    for (const ex::NoiseRow& row : rows) {
+      per_model[row.method] = {{"paper_windows", PairedJson(noise_report, row.method)},
+                               {"paper_filter", PairedJson(scoring.filtered_report, row.method)},
+                               {"every_box", PairedJson(scoring.all_report, row.method)}};
+    }
     json.push_back({{"grade", grade.grade()},
                     {"windows", scoring.results.size()},
                     {"filtered_windows", scoring.filtered.size()},
                     {"filtered_reference", scoring.filtered_report.reference},
-                    {"all_reference", scoring.all_report.reference}});
+                    {"all_reference", scoring.all_report.reference},
+                    {"models", std::move(per_model)}});
   }
+  return std::make_pair(md, json);
+}
+
+// Every method on the paper-protocol test windows built again without the paper's filter
+// (paper_unfiltered/: the filter at scoring; all/: every window), each seed's model beside the
+// best classical method both ways.
+absl::StatusOr<std::pair<std::string, bevel::Json>> UnfilteredSection(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, const std::vector<uint64_t>& seeds,
+    const std::function<void(const std::string&)>& progress) {
+  const std::string test = config.test_split();
+  progress(absl::StrCat("every method on ", test, "'s paper-protocol windows without the filter"));
+  std::vector<std::pair<std::string, std::string>> models;
+  std::vector<ex::NoiseRow> rows;
+  for (uint64_t seed : seeds) {
+    models.push_back({ModelName(seed), absl::StrCat(SeedDir(run, seed), "/checkpoint.pt")});
+    rows.push_back({absl::StrFormat("box noise (FD prior, %s)", ModelName(seed)), ModelName(seed)});
+  }
+  BEVEL_ASSIGN_OR_RETURN(const ex::UnfilteredScoring scoring,
+                         ex::ScoreUnfilteredWindows(nusc, config, test, models));
+  const std::string about = absl::StrCat("## The windows\n\n```\n", scoring.summary, "```\n");
+  BEVEL_RETURN_IF_ERROR(
+      WriteBothWays(scoring, config,
+                    absl::StrCat("bevel benchmark: every method on ", test,
+                                 "'s paper-protocol windows built without the filter"),
+                    absl::StrCat(run, "/paper_unfiltered"), about));
+  std::string md = absl::StrFormat(
+      "\n## The paper's protocol without its filter (%s)\n\nThe same noise draws of "
+      "annotations, built again with no speed bound and no camera-visibility test (parked and "
+      "unseen cars too; the distance bound, the BEV grid, kept): %d windows; \"paper filter\" "
+      "applies the speed and distance bounds at scoring (%d windows; the visibility test is not "
+      "applied). paper_unfiltered/ (filter) and paper_unfiltered/all/ (every window) hold the "
+      "reports.\n\n",
+      test, scoring.results.size(), scoring.filtered.size());
+  absl::StrAppend(
+      &md, ex::NoiseTableMarkdown(rows, {{"paper filter at scoring", &scoring.filtered_report},
+                                         {"every window", &scoring.all_report}}));
+  bevel::Json per_model = bevel::Json::object();
+  for (const ex::NoiseRow& row : rows) {
+    per_model[row.method] = {{"paper_filter", PairedJson(scoring.filtered_report, row.method)},
+                             {"every_window", PairedJson(scoring.all_report, row.method)}};
+  }
+  bevel::Json json = {{"windows", scoring.results.size()},
+                      {"filtered_windows", scoring.filtered.size()},
+                      {"models", std::move(per_model)}};
   return std::make_pair(md, json);
 }
 
@@ -509,7 +606,8 @@ absl::Status Run() {
 
   std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
   if (seeds.empty()) seeds.push_back(config.train().seed());
-  const int stages = 5 + static_cast<int>(seeds.size()) + 2 * config.grade_models_size() +
+  const int stages = 6 + static_cast<int>(seeds.size()) +
+                     config.grade_models_size() * static_cast<int>(seeds.size() + 1) +
                      config.ablations_size() + (config.has_second_noise() ? 1 : 0);
   int stage = 0;
   std::vector<double> seed_seconds;
@@ -562,7 +660,7 @@ absl::Status Run() {
   }
 
   // The models trained where they are used, on rank 0 alone (the other ranks are done).
-  BEVEL_RETURN_IF_ERROR(TrainExtraModels(*nusc, index, config, seeds[0], run, staged, progress));
+  BEVEL_RETURN_IF_ERROR(TrainExtraModels(*nusc, index, config, seeds, run, staged, progress));
 
   progress(absl::StrCat("baselines on ", test));
   // Resolved once: every method, both noise modes and transfer get these windows' tracks.
@@ -659,8 +757,9 @@ absl::Status Run() {
                          ex::ReplayGrades(*nusc, {"lidar", "camera", "paper", ""},
                                           config.transfer().synthetic_detector(),
                                           models[0].checkpoint, test_scenes, grade_options));
-  BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> grade_model_rows,
-                         ReplayGradeModels(*nusc, config, run, test_scenes, grade_options));
+  BEVEL_ASSIGN_OR_RETURN(
+      std::vector<ex::DevkitComparison> grade_model_rows,
+      ReplayGradeModels(*nusc, config, run, seeds[0], test_scenes, grade_options));
   for (ex::DevkitComparison& row : grade_model_rows) grade_rows.push_back(std::move(row));
   const std::string grades_md = absl::StrCat(
       "\n## The devkit's detection metrics per detector grade (", test,
@@ -671,19 +770,22 @@ absl::Status Run() {
       "velocity blended with the tracker's own with a weight tuned on ",
       config.eval_split(),
       "; grades/ holds the files and their metrics_summary.json. The DETECTOR-prior rows "
-      "replay a grade with the model trained on that grade's tracker output on ",
-      config.train_split(), " (grade_models; grade_<grade>/, grades_detector/).\n\n",
+      "replay a grade with the model of seed ",
+      seeds[0], " trained on that grade's tracker output on ", config.train_split(),
+      " (grade_models; grade_<grade>_seed<s>/, grades_detector/).\n\n",
       ex::DevkitComparisonMarkdown(grade_rows));
   bevel::Json grades_json = bevel::Json::array();
   for (const ex::DevkitComparison& row : grade_rows) grades_json.push_back(row.ToJson());
 
-  BEVEL_RETURN_IF_ERROR(AddGradeModels(*nusc, config, run, windows, &results, &methods));
+  BEVEL_RETURN_IF_ERROR(AddGradeModels(*nusc, config, run, seeds, windows, &results, &methods));
   BEVEL_ASSIGN_OR_RETURN(const auto ablation_section,
                          AddAblations(*nusc, config, run, seeds[0], windows, &results, &methods));
   progress("reports and figures");
   const bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
   BEVEL_ASSIGN_OR_RETURN(const auto tracker_section,
-                         TrackerOutputSection(*nusc, config, run, seeds[0], report, progress));
+                         TrackerOutputSection(*nusc, config, run, seeds, report, progress));
+  BEVEL_ASSIGN_OR_RETURN(const auto unfiltered_section,
+                         UnfilteredSection(*nusc, config, run, seeds, progress));
   const auto [seed_md, seed_json] = SeedSection(report, seeds);
   const std::string header = absl::StrFormat(
       "Test split \"%s\": %d windows of %d instances; it was read only by this final "
@@ -696,6 +798,7 @@ absl::Status Run() {
   extra["devkit_grades"] = grades_json;
   extra["tracker_output"] = tracker_section.second;
   extra["ablations"] = ablation_section.second;
+  extra["paper_unfiltered"] = unfiltered_section.second;
   extra["seconds"] = std::lround(elapsed());
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       report, results, config,
@@ -705,7 +808,8 @@ absl::Status Run() {
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
                                    "half of the test instances, scored on the other half.\n",
                                    seeds[0]),
-                   grades_md, tracker_section.first, ablation_section.first)));
+                   grades_md, tracker_section.first, unfiltered_section.first,
+                   ablation_section.first)));
   std::vector<std::string> shown = ex::BaselineNames(config);
   shown.push_back(ModelName(seeds[0]));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, shown, nullptr, run));
@@ -716,7 +820,8 @@ absl::Status Run() {
   std::printf(
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
       "(paired_differences.png, error_distribution.png, velocity_curves.png), seed_<s>/, "
-      "grade_<grade>/, ablation_<name>/, tracker_<grade>/, transfer/, grades/, "
+      "grade_<grade>_seed<s>/, ablation_<name>/, tracker_<grade>/, paper_unfiltered/, "
+      "transfer/, grades/, "
       "grades_detector/, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();

@@ -1,9 +1,11 @@
 #include "experiments/tracker_scoring.h"
 
 #include <cstdio>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "datasets/nuscenes/windows.h"
 #include "estimation/estimators.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
@@ -20,6 +22,68 @@ bool PassesPaperFilter(const nuscenes::WindowConfig& windows,
   const double distance_m = (Eigen::Vector2d(last.box.x, last.box.y) - last.ego_xy).norm();
   return speed_mps >= windows.min_speed_mps() && speed_mps <= windows.max_speed_mps() &&
          distance_m <= windows.max_distance_m();
+}
+
+namespace {
+
+// Adds each model's estimates to `out->results` (the baselines' on `windows`), then scores
+// every window and the paper's filtered ones, `classical` the rivals.
+absl::Status ScoreBothWays(const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+                           const std::vector<estimation::WindowTracks>& windows,
+                           const std::vector<std::string>& classical,
+                           const std::vector<std::pair<std::string, std::string>>& models,
+                           ScoredBothWays* out) {
+  out->methods = classical;
+  estimation::EvaluateOptions options = EvaluationOptions(config);
+  options.classical = classical;
+  for (const auto& [name, checkpoint] : models) {
+    // One model's dataset at a time: each holds every window's tensors.
+    BEVEL_ASSIGN_OR_RETURN(const ModelOnWindows model,
+                           LoadModelOnWindows(nusc, checkpoint, windows, Threads(config)));
+    BEVEL_RETURN_IF_ERROR(AddModelEstimates(model, windows, name, &out->results));
+    out->methods.push_back(name);
+  }
+  for (const estimation::WindowResult& r : out->results) {
+    if (PassesPaperFilter(config.windows(), r)) out->filtered.push_back(r);
+  }
+  out->all_report = estimation::Evaluate(out->results, out->methods, options);
+  // A small dataset may have none: its report is then empty.
+  if (!out->filtered.empty()) {
+    out->filtered_report = estimation::Evaluate(out->filtered, out->methods, options);
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+nuscenes::WindowConfig UnfilteredWindowConfig(const nuscenes::WindowConfig& windows,
+                                              const std::string& split) {
+  nuscenes::WindowConfig c = windows;
+  c.set_min_speed_mps(0);
+  c.set_max_speed_mps(std::numeric_limits<double>::infinity());
+  c.set_min_visible_cameras(0);
+  c.clear_build_splits();
+  c.add_build_splits(split);
+  return c;
+}
+
+absl::StatusOr<UnfilteredScoring> ScoreUnfilteredWindows(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
+    const std::vector<std::pair<std::string, std::string>>& models) {
+  BEVEL_ASSIGN_OR_RETURN(
+      const nuscenes::WindowIndex index,
+      nuscenes::BuildWindows(nusc, UnfilteredWindowConfig(config.windows(), split)));
+  UnfilteredScoring out;
+  out.summary = nuscenes::WindowSummaryText(index);
+  if (index.windows().empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("no unfiltered windows to score on ", split, ":\n", out.summary));
+  }
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<estimation::WindowTracks> windows,
+                         ResolveSplit(nusc, index, config, split));
+  BEVEL_ASSIGN_OR_RETURN(out.results, EvaluateBaselines(nusc, windows, config));
+  BEVEL_RETURN_IF_ERROR(ScoreBothWays(nusc, config, windows, BaselineNames(config), models, &out));
+  return out;
 }
 
 absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
@@ -51,25 +115,9 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
     std::fprintf(stderr, "  %lld tracked boxes had no tracker velocity: scored with their FD\n",
                  static_cast<long long>(no_velocity));
   }
-  out.methods = BaselineNames(config);
-  out.methods.push_back(kTrackerMethod);
-  estimation::EvaluateOptions options = EvaluationOptions(config);
-  options.classical = out.methods;  // the tracker's own velocity is a rival too
-  for (const auto& [name, checkpoint] : models) {
-    BEVEL_ASSIGN_OR_RETURN(
-        const ModelOnWindows model,
-        LoadModelOnWindows(nusc, checkpoint, out.windows.tracks, Threads(config)));
-    BEVEL_RETURN_IF_ERROR(AddModelEstimates(model, out.windows.tracks, name, &out.results));
-    out.methods.push_back(name);
-  }
-  for (const estimation::WindowResult& r : out.results) {
-    if (PassesPaperFilter(config.windows(), r)) out.filtered.push_back(r);
-  }
-  out.all_report = estimation::Evaluate(out.results, out.methods, options);
-  // A small dataset may have none: its report is then empty.
-  if (!out.filtered.empty()) {
-    out.filtered_report = estimation::Evaluate(out.filtered, out.methods, options);
-  }
+  std::vector<std::string> classical = BaselineNames(config);
+  classical.push_back(kTrackerMethod);  // the tracker's own velocity is a rival too
+  BEVEL_RETURN_IF_ERROR(ScoreBothWays(nusc, config, out.windows.tracks, classical, models, &out));
   return out;
 }
 

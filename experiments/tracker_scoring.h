@@ -31,12 +31,15 @@ namespace bevel::experiments {
 
 inline constexpr char kTrackerMethod[] = "tracker";  // the tracker's own velocity
 
-struct TrackerScoring {
-  estimation::TrackerWindows windows;
-  std::vector<estimation::WindowResult> results;   // every box, index-aligned with windows
+// Scored both ways: every window, and those that pass the paper's filter.
+struct ScoredBothWays {
+  std::vector<estimation::WindowResult> results;   // every window, index-aligned with them
   std::vector<estimation::WindowResult> filtered;  // the paper's filter
   std::vector<std::string> methods;                // report order
   estimation::Report all_report, filtered_report;  // the latter empty when `filtered` is
+};
+struct TrackerScoring : ScoredBothWays {
+  estimation::TrackerWindows windows;
 };
 
 // `models`: (method name, checkpoint) pairs, each model given the windows as they are (a
@@ -45,6 +48,21 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
     const nuscenes::Results& tracking, const std::string& split,
     const std::vector<std::pair<std::string, std::string>>& models);
+
+// The paper-protocol windows (noise draws of annotations, config.noise) of `split` built again
+// without the paper's filter: parked and unseen cars too. Kept: T consecutive keyframes with a
+// label velocity, and the distance bound (the BEV grid). Scored: the classical methods and each
+// model, every window ("all") and the paper's filter at scoring, as above.
+struct UnfilteredScoring : ScoredBothWays {
+  std::string summary;  // the windows built, as WindowSummaryText gives it
+};
+absl::StatusOr<UnfilteredScoring> ScoreUnfilteredWindows(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const std::string& split,
+    const std::vector<std::pair<std::string, std::string>>& models);
+
+// `windows` with the speed and visibility filters off and `split` alone built.
+nuscenes::WindowConfig UnfilteredWindowConfig(const nuscenes::WindowConfig& windows,
+                                              const std::string& split);
 
 // Whether a scored window passes the paper's filter (see above).
 bool PassesPaperFilter(const nuscenes::WindowConfig& windows,

@@ -11,9 +11,10 @@
 #     stopped (hung) rank: the other exits within the timeout.
 #  4. the launcher: one rank failing stops the others and the launcher names it.
 #  5. the benchmark's training on 2 ranks (a 4-scene dataset with a test split, two seeds, a
-#     grade model and an ablation; the tracker-output scoring and the noise table):
+#     grade model and an ablation; the tracker-output scoring, the noise table and the
+#     unfiltered paper-protocol windows):
 #     it completes, rank 1 trained both seeds, rank 0 then trained a grade model (DETECTOR prior)
-#     and replayed it, and a rerun keeps the finished seeds and the grade model.
+#     per seed and replayed the first, and a rerun keeps the finished seeds and grade models.
 set -uo pipefail
 make_synthetic="$1" train="$2" compare="$3" launch="$4" benchmark="$5" bench_config="$6"
 tmp="${TEST_TMPDIR}"
@@ -125,8 +126,11 @@ MASTER_PORT=$((port + 30)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_smal
 for seed in 1 2; do [ -f "$tmp/bench/seed_$seed/checkpoint.pt" ] || fail "no checkpoint for seed $seed"; done
 [ "$(grep -c 'rank 1 of 2 (global batch 8)' "$tmp/bench.rank1.log")" -eq 2 ] || fail "rank 1 did not train both seeds"
 grep -q "residual_model_seed2" "$tmp/bench/report.md" || fail "seed 2 is not in the report"
-# The grade model: trained on rank 0 alone after the seeds, replayed beside the FD-prior model.
-[ -f "$tmp/bench/grade_camera/checkpoint.pt" ] || fail "no checkpoint for the camera grade's model"
+# The grade model of every seed: trained on rank 0 alone after the seeds, the first seed's
+# replayed beside the FD-prior model.
+for seed in 1 2; do
+  [ -f "$tmp/bench/grade_camera_seed$seed/checkpoint.pt" ] || fail "no camera grade model for seed $seed"
+done
 grep -q "camera grade, DETECTOR prior (trained on its tracker)" "$tmp/bench/report.md" ||
   fail "the camera grade's DETECTOR-prior replay is not in the report"
 grep -q "camera grade, FD prior" "$tmp/bench/report.md" || fail "the FD-prior replay is not labelled"
@@ -136,9 +140,16 @@ grep -q "camera grade, FD prior" "$tmp/bench/report.md" || fail "the FD-prior re
 grep -q "^| no_yaw | .use_yaw: false. |" "$tmp/bench/report.md" || fail "the ablation is not in the report"
 [ -f "$tmp/bench/tracker_camera/all/report.md" ] || fail "no report on the camera tracker's output"
 grep -q "lidar_fused" "$tmp/bench/tracker_camera/all/report.md" || fail "lidar_fused is not scored on tracker output"
-grep -q "^| camera tracker output (DETECTOR prior, residual_model_tracker_camera) | [0-9]" "$tmp/bench/report.md" ||
-  fail "the noise table has no row for the tracker-trained model"
+for seed in 1 2; do
+  grep -q "^| camera tracker output (DETECTOR prior, residual_model_tracker_camera_seed$seed) | [0-9]" "$tmp/bench/report.md" ||
+    fail "the noise table has no row for seed $seed's tracker-trained model"
+done
+# The paper-protocol test windows built again without the filter, scored both ways.
+[ -f "$tmp/bench/paper_unfiltered/all/report.md" ] || fail "no report on the unfiltered windows"
+grep -q "lidar_fused" "$tmp/bench/paper_unfiltered/all/report.md" || fail "lidar_fused is not scored unfiltered"
+grep -q "^| box noise (FD prior, residual_model_seed2) | [0-9]" "$tmp/bench/report.md" ||
+  fail "the unfiltered table has no row for seed 2"
 MASTER_PORT=$((port + 31)) "$launch" 2 -- "$benchmark" --config="$tmp/bench_small.textproto" --out="$tmp/bench" > "$tmp/bench2.log" 2>&1 ||
   fail "the benchmark's rerun"
-[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 4 ] || fail "the rerun trained again"
+[ "$(grep -c 'not training again' "$tmp/bench2.log")" -eq 5 ] || fail "the rerun trained again"
 echo PASS
