@@ -2,15 +2,16 @@
 exports_files([".clang-format"])
 
 # The layers, bottom to top; each admits only itself and the layers above it, so a dependency
-# that climbs fails the build (and so `bazel test //...`). The ground (tools/base,
-# perception/geometry, third_party) is public.
-#   ground -> datasets -> perception (bev) -> estimation -> learning -> experiments -> tools (apps)
+# that climbs fails the build (and so `bazel test //...`). The ground (base/, base/geometry/,
+# third_party/) is public. perception (the BEV) and estimation are siblings: neither may use
+# the other, and learning uses both.
+#   ground -> datasets -> {perception, estimation} -> learning -> experiments -> tools (apps)
 # tests/ holds cross-cutting tests and may use any layer.
 package_group(
     name = "datasets_and_above",
     packages = [
         "//datasets/...",
-        "//perception/bev/...",
+        "//perception/...",
         "//estimation/...",
         "//learning/...",
         "//experiments/...",
@@ -22,8 +23,7 @@ package_group(
 package_group(
     name = "perception_and_above",
     packages = [
-        "//perception/bev/...",
-        "//estimation/...",
+        "//perception/...",
         "//learning/...",
         "//experiments/...",
         "//tools",

@@ -34,10 +34,10 @@ cc_library(
     deps = [
         ":estimation_proto",
         ":track",
-        "//perception/geometry:rigid_transform",
+        "//base/geometry:rigid_transform",
+        "//base:textproto",
         "//third_party:absl",
         "//third_party:protobuf",
-        "//tools/base:textproto",
     ],
 )
 
@@ -64,11 +64,11 @@ cc_library(
         ":estimation_proto",
         ":estimators",
         ":track",
+        "//base:textproto",
         "//third_party:absl",
         "//third_party:ceres",
         "//third_party:eigen",
         "//third_party:nanoflann",
-        "//tools/base:textproto",
     ],
 )
 
@@ -95,12 +95,12 @@ cc_library(
         ":estimation_proto",
         ":lidar_estimators",
         ":track",
+        "//base/geometry:rigid_transform",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:sweeps",
         "//datasets/nuscenes:token",
         "//datasets/nuscenes:windows_proto",
-        "//perception/geometry:rigid_transform",
         "//third_party:absl",
         "//third_party:eigen",
     ],
@@ -110,7 +110,7 @@ cc_library(
     name = "bootstrap",
     srcs = ["bootstrap.cc"],
     hdrs = ["bootstrap.h"],
-    deps = ["//tools/base:splitmix"],
+    deps = ["//base:splitmix"],
 )
 
 cc_library(
@@ -120,9 +120,9 @@ cc_library(
     deps = [
         ":bootstrap",
         ":track",
+        "//base:json",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:json",
     ],
 )
 
@@ -134,12 +134,12 @@ cc_library(
         ":box_noise",
         ":estimation_proto",
         ":track",
+        "//base:parallel",
+        "//base:status_macros",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:windows_proto",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:parallel",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -150,11 +150,11 @@ cc_library(
     deps = [
         ":track",
         ":window_tracks",
+        "//base/geometry:box",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows_proto",
-        "//perception/geometry:box",
         "//third_party:absl",
         "//third_party:eigen",
     ],
@@ -167,14 +167,14 @@ cc_library(
     deps = [
         ":track",
         ":window_tracks",
+        "//base/geometry:box",
+        "//base:status_macros",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows_proto",
-        "//perception/geometry:box",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:status_macros",
     ],
 )
 

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <map>
 #include <random>
-#include "tools/base/splitmix.h"
+#include "base/splitmix.h"
 
 namespace bevel::estimation {
 namespace {

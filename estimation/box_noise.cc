@@ -4,8 +4,8 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/textproto.h"
+#include "base/geometry/rigid_transform.h"
+#include "base/textproto.h"
 
 namespace bevel::estimation {
 

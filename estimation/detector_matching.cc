@@ -3,8 +3,8 @@
 #include <map>
 
 #include "absl/strings/str_cat.h"
+#include "base/geometry/box.h"
 #include "datasets/nuscenes/labels.h"
-#include "perception/geometry/box.h"
 
 namespace bevel::estimation {
 

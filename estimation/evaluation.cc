@@ -7,7 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "tools/base/json.h"
+#include "base/json.h"
 
 namespace bevel::estimation {
 namespace {

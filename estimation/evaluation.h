@@ -11,9 +11,9 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "base/json.h"
 #include "estimation/bootstrap.h"
 #include "estimation/track.h"
-#include "tools/base/json.h"
 
 namespace bevel::estimation {
 

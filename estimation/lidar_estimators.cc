@@ -8,10 +8,10 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "base/textproto.h"
 #include "ceres/ceres.h"
 #include "estimation/estimators.h"
 #include "nanoflann.hpp"
-#include "tools/base/textproto.h"
 
 namespace bevel::estimation {
 namespace {

@@ -6,9 +6,9 @@
 #include <map>
 
 #include "absl/strings/str_cat.h"
+#include "base/geometry/box.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/labels.h"
-#include "perception/geometry/box.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::estimation {
 namespace {
@@ -90,6 +90,104 @@ TrackFrame FrameOf(const nuscenes::ResultBox& r, int64_t timestamp_us, const nus
   return f;
 }
 
+// A scene's tracked boxes and reference-channel ego poses at each of its keyframes.
+struct SceneKeyframes {
+  std::string name;
+  std::vector<int32_t> samples;
+  std::vector<BoxesById> boxes;
+  std::vector<const nuscenes::EgoPose*> egos;
+};
+
+absl::StatusOr<SceneKeyframes> SceneKeyframesOf(const nuscenes::NuScenes& nusc,
+                                                const nuscenes::Results& tracking,
+                                                const std::string& name,
+                                                const TrackerWindowConfig& config) {
+  const int32_t scene = nusc.FindSceneByName(name);
+  if (scene == nuscenes::kNone) {
+    return absl::NotFoundError(absl::StrCat("tracker windows: no scene \"", name, "\""));
+  }
+  SceneKeyframes out;
+  out.name = name;
+  out.samples = nusc.SceneSamples(scene);
+  out.boxes.resize(out.samples.size());
+  out.egos.resize(out.samples.size());
+  for (size_t j = 0; j < out.samples.size(); ++j) {
+    const nuscenes::Sample& s = nusc.samples()[out.samples[j]];
+    BEVEL_ASSIGN_OR_RETURN(out.boxes[j],
+                           BoxesAt(tracking, s.token.ToString(), config.tracking_name));
+    const int32_t sd = nusc.SampleDataOf(out.samples[j], config.reference_channel);
+    if (sd == nuscenes::kNone) {
+      return absl::NotFoundError(absl::StrCat("scene ", name, ": sample ", s.token.ToString(),
+                                              " has no ", config.reference_channel));
+    }
+    out.egos[j] = &nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
+  }
+  return out;
+}
+
+// The window of track `id`'s box at keyframe j, matched to annotation a: the track's boxes at
+// the consecutive keyframes before it, oldest first (at most num_frames). Counted in
+// out->summary where it cannot be one.
+void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size_t j,
+               const std::string& id, const nuscenes::ResultBox& final_box, int32_t a,
+               const std::string& split, const TrackerWindowConfig& config, int32_t* next_id,
+               TrackerWindows* out) {
+  size_t first = j;
+  while (first > 0 && j - first + 1 < static_cast<size_t>(config.num_frames) &&
+         scene.boxes[first - 1].count(id)) {
+    --first;
+  }
+  const bool one_box_without_velocity =
+      j == first && !(std::isfinite(final_box.velocity[0]) && std::isfinite(final_box.velocity[1]));
+  if (static_cast<int>(j - first + 1) < config.min_frames || one_box_without_velocity) {
+    ++out->summary.short_history;
+    return;
+  }
+  const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
+  const Eigen::Vector3d v_global = nuscenes::BoxVelocity(nusc, a, config.max_time_diff_s);
+  if (!v_global.allFinite()) {
+    ++out->summary.nan_label;
+    return;
+  }
+  const nuscenes::EgoPose& final_ego = *scene.egos[j];
+  Track input;
+  for (size_t k = first; k <= j; ++k) {
+    input.push_back(FrameOf(*scene.boxes[k].at(id), nusc.samples()[scene.samples[k]].timestamp_us,
+                            *scene.egos[k], final_ego));
+  }
+  if (std::abs(input.back().box.x) > config.max_abs_xy_m ||
+      std::abs(input.back().box.y) > config.max_abs_xy_m) {
+    ++out->summary.out_of_range;
+    return;
+  }
+  // The planar velocity, as the window index labels (and the devkit scores) it.
+  const Eigen::Vector2d label =
+      nuscenes::VectorToEgo({v_global.x(), v_global.y(), 0.0}, final_ego).head<2>();
+  nuscenes::Window w;
+  w.set_id((*next_id)++);
+  w.set_split(split);
+  w.set_scene_name(scene.name);
+  w.set_instance_token(ann.instance_token.ToString());
+  w.set_label_vx_mps(label.x());
+  w.set_label_vy_mps(label.y());
+  for (size_t k = first; k <= j; ++k) {
+    const nuscenes::Sample& s = nusc.samples()[scene.samples[k]];
+    nuscenes::WindowFrame* f = w.add_frames();
+    f->set_sample_token(s.token.ToString());
+    f->set_timestamp_us(s.timestamp_us);
+    if (k == j) f->set_annotation_token(ann.token.ToString());
+  }
+  out->windows.push_back(std::move(w));
+  WindowTracks t;
+  t.window = &out->windows.back();
+  t.truth = input;
+  t.input = std::move(input);
+  t.label = label;
+  t.given_input = true;
+  out->tracks.push_back(std::move(t));
+  out->track_ids.push_back(id);
+}
+
 }  // namespace
 
 absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nusc,
@@ -109,86 +207,17 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
   TrackerWindows out;
   int32_t next_id = config.first_id;
   for (const std::string& name : scenes) {
-    const int32_t scene = nusc.FindSceneByName(name);
-    if (scene == nuscenes::kNone) {
-      return absl::NotFoundError(absl::StrCat("tracker windows: no scene \"", name, "\""));
-    }
-    const std::vector<int32_t> samples = nusc.SceneSamples(scene);
-    std::vector<BoxesById> boxes(samples.size());
-    std::vector<const nuscenes::EgoPose*> egos(samples.size());
-    for (size_t j = 0; j < samples.size(); ++j) {
-      const nuscenes::Sample& s = nusc.samples()[samples[j]];
-      BEVEL_ASSIGN_OR_RETURN(boxes[j], BoxesAt(tracking, s.token.ToString(), config.tracking_name));
-      const int32_t sd = nusc.SampleDataOf(samples[j], config.reference_channel);
-      if (sd == nuscenes::kNone) {
-        return absl::NotFoundError(absl::StrCat("scene ", name, ": sample ", s.token.ToString(),
-                                                " has no ", config.reference_channel));
-      }
-      egos[j] = &nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
-    }
-    for (size_t j = 0; j < samples.size(); ++j) {
-      const std::map<std::string, int32_t> match = MatchAt(nusc, samples[j], boxes[j], config);
-      for (const auto& [id, final_box] : boxes[j]) {
+    BEVEL_ASSIGN_OR_RETURN(const SceneKeyframes scene,
+                           SceneKeyframesOf(nusc, tracking, name, config));
+    for (size_t j = 0; j < scene.samples.size(); ++j) {
+      const std::map<std::string, int32_t> match =
+          MatchAt(nusc, scene.samples[j], scene.boxes[j], config);
+      for (const auto& [id, final_box] : scene.boxes[j]) {
         ++out.summary.boxes;
         const int32_t a = match.at(id);
         if (a == nuscenes::kNone) continue;
         ++out.summary.matched;
-        // The track's boxes at the consecutive keyframes before, oldest first.
-        size_t first = j;
-        while (first > 0 && j - first + 1 < static_cast<size_t>(config.num_frames) &&
-               boxes[first - 1].count(id)) {
-          --first;
-        }
-        const bool one_box_without_velocity =
-            j == first &&
-            !(std::isfinite(final_box->velocity[0]) && std::isfinite(final_box->velocity[1]));
-        if (static_cast<int>(j - first + 1) < config.min_frames || one_box_without_velocity) {
-          ++out.summary.short_history;
-          continue;
-        }
-        const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
-        const Eigen::Vector3d v_global = nuscenes::BoxVelocity(nusc, a, config.max_time_diff_s);
-        if (!v_global.allFinite()) {
-          ++out.summary.nan_label;
-          continue;
-        }
-        const nuscenes::EgoPose& final_ego = *egos[j];
-        Track input;
-        for (size_t k = first; k <= j; ++k) {
-          input.push_back(FrameOf(*boxes[k].at(id), nusc.samples()[samples[k]].timestamp_us,
-                                  *egos[k], final_ego));
-        }
-        if (std::abs(input.back().box.x) > config.max_abs_xy_m ||
-            std::abs(input.back().box.y) > config.max_abs_xy_m) {
-          ++out.summary.out_of_range;
-          continue;
-        }
-        // The planar velocity, as the window index labels (and the devkit scores) it.
-        const Eigen::Vector2d label =
-            nuscenes::VectorToEgo({v_global.x(), v_global.y(), 0.0}, final_ego).head<2>();
-        nuscenes::Window w;
-        w.set_id(next_id++);
-        w.set_split(split);
-        w.set_scene_name(name);
-        w.set_instance_token(ann.instance_token.ToString());
-        w.set_label_vx_mps(label.x());
-        w.set_label_vy_mps(label.y());
-        for (size_t k = first; k <= j; ++k) {
-          const nuscenes::Sample& s = nusc.samples()[samples[k]];
-          nuscenes::WindowFrame* f = w.add_frames();
-          f->set_sample_token(s.token.ToString());
-          f->set_timestamp_us(s.timestamp_us);
-          if (k == j) f->set_annotation_token(ann.token.ToString());
-        }
-        out.windows.push_back(std::move(w));
-        WindowTracks t;
-        t.window = &out.windows.back();
-        t.truth = input;
-        t.input = std::move(input);
-        t.label = label;
-        t.given_input = true;
-        out.tracks.push_back(std::move(t));
-        out.track_ids.push_back(id);
+        AddWindow(nusc, scene, j, id, *final_box, a, split, config, &next_id, &out);
       }
     }
   }

@@ -1,9 +1,9 @@
 #include "estimation/window_tracks.h"
 
 #include "absl/strings/str_cat.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "estimation/box_noise.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::estimation {
 

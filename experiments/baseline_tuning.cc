@@ -4,13 +4,13 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "estimation/estimators.h"
 #include "estimation/evaluation.h"
 #include "estimation/lidar_fusion.h"
 #include "estimation/target_points.h"
 #include "experiments/pipeline.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::experiments {
 namespace {

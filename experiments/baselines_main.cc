@@ -5,12 +5,12 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
 #include "experiments/pipeline.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: "

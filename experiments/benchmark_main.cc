@@ -16,6 +16,11 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.h"
@@ -30,11 +35,6 @@
 #include "learning/distributed.h"
 #include "learning/learning_config.h"
 #include "learning/predictor.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/bench.textproto).");
@@ -81,6 +81,34 @@ absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentCon
   c.mutable_tracker_training()->set_train_draws(grade.train_draws());
   return c;
 }
+
+// Progress lines with the stage count and, once a seed has trained, the time left.
+class Progress {
+ public:
+  Progress(int stages, size_t seeds) : stages_(stages), seeds_(seeds), start_(Clock::now()) {}
+  double elapsed() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+  void SeedTrained(double seconds) { seed_seconds_.push_back(seconds); }
+  void operator()(const std::string& what) {
+    ++stage_;
+    std::string eta;
+    if (!seed_seconds_.empty()) {
+      double per_seed = 0;
+      for (double s : seed_seconds_) per_seed += s / seed_seconds_.size();
+      const int seeds_left = static_cast<int>(seeds_ - seed_seconds_.size());
+      // Evaluation and transfer: measured as about a third of one seed's training on 2 cores.
+      eta = absl::StrFormat(", about %.0f min left", (seeds_left + 0.35) * per_seed / 60);
+    }
+    std::fprintf(stderr, "[bench %d/%d %6.0fs%s] %s\n", stage_, stages_, elapsed(), eta.c_str(),
+                 what.c_str());
+  }
+
+ private:
+  int stage_ = 0;
+  const int stages_;
+  const size_t seeds_;
+  const Clock::time_point start_;
+  std::vector<double> seed_seconds_;
+};
 
 struct SeedRow {
   uint64_t seed = 0;
@@ -277,8 +305,7 @@ absl::Status TrainExtraModels(const bevel::nuscenes::NuScenes& nusc,
                               const bevel::nuscenes::WindowIndex& index,
                               const ex::ExperimentConfig& config,
                               const std::vector<uint64_t>& seeds, const std::string& run,
-                              bevel::StagedDirectory& staged,
-                              const std::function<void(const std::string&)>& progress) {
+                              bevel::StagedDirectory& staged, Progress& progress) {
   for (const ex::GradeModelConfig& grade : config.grade_models()) {
     for (uint64_t seed : seeds) {
       progress(absl::StrFormat(
@@ -447,8 +474,7 @@ absl::Status WriteBothWays(const ex::ScoredBothWays& scoring, const ex::Experime
 absl::StatusOr<std::pair<std::string, bevel::Json>> TrackerOutputSection(
     const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
     const std::string& run, const std::vector<uint64_t>& seeds,
-    const bevel::estimation::Report& noise_report,
-    const std::function<void(const std::string&)>& progress) {
+    const bevel::estimation::Report& noise_report, Progress& progress) {
   std::string md =
       "\n## Trained on one noise, tested on the other, seed by seed\n\nColumns: the "
       "paper-protocol test windows (SPEC.md section 7's box noise on annotations, the paper's "
@@ -521,8 +547,7 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> TrackerOutputSection(
 // best classical method both ways.
 absl::StatusOr<std::pair<std::string, bevel::Json>> UnfilteredSection(
     const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
-    const std::string& run, const std::vector<uint64_t>& seeds,
-    const std::function<void(const std::string&)>& progress) {
+    const std::string& run, const std::vector<uint64_t>& seeds, Progress& progress) {
   const std::string test = config.test_split();
   progress(absl::StrCat("every method on ", test, "'s paper-protocol windows without the filter"));
   std::vector<std::pair<std::string, std::string>> models;
@@ -561,22 +586,12 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> UnfilteredSection(
   return std::make_pair(md, json);
 }
 
-absl::Status Run() {
-  const Clock::time_point start = Clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
-  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
-  BEVEL_ASSIGN_OR_RETURN(
-      ex::ExperimentConfig config,
-      ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/bench.textproto"));
-  if (config.test_split().empty()) {
-    return absl::InvalidArgumentError("the benchmark needs a config with a test_split");
-  }
-  BEVEL_ASSIGN_OR_RETURN(const bevel::learning::DistributedEnv env,
-                         bevel::learning::DistributedEnvFromEnvironment());
-  if (!env.is_main()) return RunWorker(env, config, out);
-  // Resuming keeps the trained models, which is sound only when everything they depend on is
-  // the same; evaluation settings (baselines, bootstrap, transfer) may change, as every method
-  // is evaluated again anyway.
+// Holds `out` for this process and opens its staged copy, refusing a directory whose trained
+// models `config` would not reproduce. Resuming keeps the trained models, which is sound only
+// when everything they depend on is the same; evaluation settings (baselines, bootstrap,
+// transfer) may change, as every method is evaluated again anyway.
+absl::StatusOr<bevel::StagedDirectory> OpenBenchmarkDirectory(const std::string& out,
+                                                              const ex::ExperimentConfig& config) {
   // One benchmark per directory at a time; what a killed one was writing is removed.
   BEVEL_RETURN_IF_ERROR(bevel::HoldDirectoryForProcess(out));
   BEVEL_RETURN_IF_ERROR(bevel::RemoveStaleTemporaries(out).status());
@@ -600,39 +615,19 @@ absl::Status Run() {
   // checkpoint and every finished seed (what a kill then loses is the work since), and at the
   // end: a killed or failed run never leaves a half-written report.
   BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out));
-  const std::string& run = staged.path();
   BEVEL_RETURN_IF_ERROR(
-      bevel::WriteFileAtomically(absl::StrCat(run, "/config.textproto"), config_text));
+      bevel::WriteFileAtomically(absl::StrCat(staged.path(), "/config.textproto"), config_text));
+  return staged;
+}
 
-  std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
-  if (seeds.empty()) seeds.push_back(config.train().seed());
-  const int stages = 6 + static_cast<int>(seeds.size()) +
-                     config.grade_models_size() * static_cast<int>(seeds.size() + 1) +
-                     config.ablations_size() + (config.has_second_noise() ? 1 : 0);
-  int stage = 0;
-  std::vector<double> seed_seconds;
-  auto progress = [&](const std::string& what) {
-    ++stage;
-    std::string eta;
-    if (!seed_seconds.empty()) {
-      double per_seed = 0;
-      for (double s : seed_seconds) per_seed += s / seed_seconds.size();
-      const int seeds_left = static_cast<int>(seeds.size() - seed_seconds.size());
-      // Evaluation and transfer: measured as about a third of one seed's training on 2 cores.
-      eta = absl::StrFormat(", about %.0f min left", (seeds_left + 0.35) * per_seed / 60);
-    }
-    std::fprintf(stderr, "[bench %d/%d %6.0fs%s] %s\n", stage, stages, elapsed(), eta.c_str(),
-                 what.c_str());
-  };
-
-  progress(absl::StrCat("data: ", config.data().dataroot(), "/", config.data().version()));
-  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, run));
-  std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
-  const std::string& test = config.test_split();
-
-  // Every seed's model first (data-parallel when the environment says so: every rank runs
-  // this loop), then the test split: training never reads a test keyframe.
+// Every seed's model (data-parallel when the environment says so: every rank runs this loop);
+// a finished one is kept.
+absl::Status TrainSeeds(const bevel::nuscenes::NuScenes& nusc,
+                        const bevel::nuscenes::WindowIndex& index,
+                        const ex::ExperimentConfig& config, const std::vector<uint64_t>& seeds,
+                        const bevel::learning::DistributedEnv& env, bevel::StagedDirectory& staged,
+                        Progress& progress) {
+  const std::string& run = staged.path();
   for (size_t i = 0; i < seeds.size(); ++i) {
     const uint64_t seed = seeds[i];
     progress(absl::StrFormat("model, seed %d (%d of %d): train on %s, validate on %s", seed, i + 1,
@@ -651,15 +646,171 @@ absl::Status Run() {
     }
     BEVEL_ASSIGN_OR_RETURN(auto meta,
                            ex::TrainModel(
-                               *nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
+                               nusc, index, seed_config, dir, bevel::FileExists(checkpoint),
                                [&staged] { return staged.CommitAndContinue(); }, env));
     BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/figures")));
     BEVEL_RETURN_IF_ERROR(ex::PlotLossCurves(meta, absl::StrCat(dir, "/figures/loss.png")));
     BEVEL_RETURN_IF_ERROR(staged.CommitAndContinue());
-    seed_seconds.push_back(std::chrono::duration<double>(Clock::now() - seed_start).count());
+    progress.SeedTrained(std::chrono::duration<double>(Clock::now() - seed_start).count());
   }
+  return absl::OkStatus();
+}
 
-  // The models trained where they are used, on rank 0 alone (the other ranks are done).
+// Each seed's checkpoint with its dataset of the test windows (normalized with that seed's
+// statistics), built once for both noise modes and transfer; its estimates added as
+// residual_model_seed<s>.
+absl::StatusOr<std::vector<ex::ModelOnWindows>> AddSeedModels(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, const std::vector<uint64_t>& seeds,
+    const std::vector<bevel::estimation::WindowTracks>& windows,
+    std::vector<bevel::estimation::WindowResult>* results, std::vector<std::string>* methods) {
+  std::vector<ex::ModelOnWindows> models;
+  for (uint64_t seed : seeds) {
+    BEVEL_ASSIGN_OR_RETURN(
+        ex::ModelOnWindows model,
+        ex::LoadModelOnWindows(nusc, absl::StrCat(SeedDir(run, seed), "/checkpoint.pt"), windows,
+                               ex::Threads(SeedConfig(config, seed))));
+    models.push_back(std::move(model));
+    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(models.back(), windows, ModelName(seed), results));
+    methods->push_back(ModelName(seed));
+  }
+  return models;
+}
+
+// The second noise mode: every method again on the same test windows under the other boxes
+// (second_noise/), and its line for report.md; empty without a second_noise.
+absl::StatusOr<std::string> SecondNoiseSection(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, const std::vector<uint64_t>& seeds,
+    const std::vector<ex::ModelOnWindows>& models,
+    const std::vector<bevel::estimation::WindowTracks>& windows,
+    const std::vector<std::string>& methods, Progress& progress) {
+  if (!config.has_second_noise()) return std::string();
+  const std::string& test = config.test_split();
+  progress(absl::StrCat("every method again under the second box-noise mode, on ", test));
+  ex::ExperimentConfig second = config;
+  *second.mutable_noise() = config.second_noise();
+  const auto second_windows = bevel::estimation::RedrawInputs(windows, config.second_noise());
+  BEVEL_ASSIGN_OR_RETURN(auto second_results, ex::EvaluateBaselines(nusc, second_windows, second));
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    BEVEL_RETURN_IF_ERROR(
+        ex::AddModelEstimates(models[i], second_windows, ModelName(seeds[i]), &second_results));
+  }
+  const std::string dir = absl::StrCat(run, "/second_noise");
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+  const bevel::estimation::Report second_report =
+      ex::EvaluateMethods(second_results, methods, second);
+  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+      second_report, second_results, second,
+      absl::StrCat("bevel benchmark, second box-noise mode: ", config.data().version(), " ", test),
+      dir, bevel::Json::object(),
+      absl::StrCat("## The noise\n\n```\n", bevel::ToTextProto(config.second_noise()), "```\n")));
+  std::string md = absl::StrCat("\nUnder the second box-noise mode (detector-like), against ",
+                                second_report.reference, ":");
+  for (const bevel::estimation::PairedDifference& d : second_report.paired) {
+    if (d.method.rfind(ex::kModelName, 0) != 0) continue;
+    absl::StrAppendFormat(&md, " %s %+.3f m/s [%+.3f, %+.3f], over scenes [%+.3f, %+.3f] (%s);",
+                          d.method, d.mean_mps, d.ci.lo, d.ci.hi, d.scene_ci.lo, d.scene_ci.hi,
+                          bevel::estimation::ShortVerdict(d));
+  }
+  md += " see second_noise/report.md.\n";
+  return md;
+}
+
+// The detector transfer with the first seed's model (transfer/).
+absl::StatusOr<std::vector<ex::TransferRow>> TransferSection(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, uint64_t seed, const ex::ModelOnWindows& model,
+    const std::vector<bevel::estimation::WindowTracks>& windows, Progress& progress) {
+  progress(absl::StrFormat("detector transfer on %s with the model of seed %d", config.test_split(),
+                           seed));
+  const std::string transfer_dir = absl::StrCat(run, "/transfer");
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(transfer_dir));
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results detections,
+      bevel::synthetic::SyntheticDetections(nusc, config.transfer().synthetic_detector()));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::nuscenes::WriteResults(absl::StrCat(transfer_dir, "/detections.json"), detections));
+  ex::ExperimentConfig transfer_config = config;
+  transfer_config.mutable_train()->set_seed(seed);
+  return ex::RunTransfer(nusc, transfer_config, model, windows, detections, transfer_dir);
+}
+
+// The users' metric: each detector grade's tracker through the online refiner (no annotation
+// read), scored by the devkit's detection metrics on the test scenes (grades/,
+// grades_detector/), as report.md's section and report.json's rows.
+absl::StatusOr<std::pair<std::string, bevel::Json>> GradesSection(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::string& run, uint64_t seed, const std::string& checkpoint, Progress& progress) {
+  const std::string& test = config.test_split();
+  progress(absl::StrFormat("each detector grade's tracker through the refiner on %s", test));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> test_scenes,
+                         bevel::nuscenes::EvalSplitScenes(nusc, test));
+  ex::GradeReplayOptions options;
+  options.num_threads = ex::Threads(config);
+  options.bootstrap = {config.bootstrap_resamples(), 0.95, config.seed()};
+  options.out_dir = absl::StrCat(run, "/grades");
+  options.progress = [](const std::string& line) { std::fprintf(stderr, "  %s\n", line.c_str()); };
+  // The blend with the tracker's own velocity is tuned on the validation scenes.
+  BEVEL_ASSIGN_OR_RETURN(options.tune_scenes,
+                         bevel::nuscenes::EvalSplitScenes(nusc, config.eval_split()));
+  options.tune_label = config.eval_split();
+  options.model_label = ", FD prior";
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(options.out_dir));
+  BEVEL_ASSIGN_OR_RETURN(
+      std::vector<ex::DevkitComparison> rows,
+      ex::ReplayGrades(nusc, {"lidar", "camera", "paper", ""},
+                       config.transfer().synthetic_detector(), checkpoint, test_scenes, options));
+  BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> grade_model_rows,
+                         ReplayGradeModels(nusc, config, run, seed, test_scenes, options));
+  for (ex::DevkitComparison& row : grade_model_rows) rows.push_back(std::move(row));
+  const std::string md = absl::StrCat(
+      "\n## The devkit's detection metrics per detector grade (", test,
+      ", no annotation read)\n\nEach grade's tracking file replayed through the online "
+      "refiner with the model of seed ",
+      seed,
+      " (its FD prior), scored before and after as the devkit scores it, and the refined "
+      "velocity blended with the tracker's own with a weight tuned on ",
+      config.eval_split(),
+      "; grades/ holds the files and their metrics_summary.json. The DETECTOR-prior rows "
+      "replay a grade with the model of seed ",
+      seed, " trained on that grade's tracker output on ", config.train_split(),
+      " (grade_models; grade_<grade>_seed<s>/, grades_detector/).\n\n",
+      ex::DevkitComparisonMarkdown(rows));
+  bevel::Json json = bevel::Json::array();
+  for (const ex::DevkitComparison& row : rows) json.push_back(row.ToJson());
+  return std::make_pair(md, json);
+}
+
+absl::Status Run() {
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::ExperimentConfig config,
+      ex::LoadExperimentConfig(absl::GetFlag(FLAGS_config), "experiments/configs/bench.textproto"));
+  if (config.test_split().empty()) {
+    return absl::InvalidArgumentError("the benchmark needs a config with a test_split");
+  }
+  BEVEL_ASSIGN_OR_RETURN(const bevel::learning::DistributedEnv env,
+                         bevel::learning::DistributedEnvFromEnvironment());
+  if (!env.is_main()) return RunWorker(env, config, out);
+  BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, OpenBenchmarkDirectory(out, config));
+  const std::string& run = staged.path();
+  std::vector<uint64_t> seeds(config.train_seeds().begin(), config.train_seeds().end());
+  if (seeds.empty()) seeds.push_back(config.train().seed());
+  Progress progress(6 + static_cast<int>(seeds.size()) +
+                        config.grade_models_size() * static_cast<int>(seeds.size() + 1) +
+                        config.ablations_size() + (config.has_second_noise() ? 1 : 0),
+                    seeds.size());
+
+  progress(absl::StrCat("data: ", config.data().dataroot(), "/", config.data().version()));
+  BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
+  BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, run));
+  std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
+  const std::string& test = config.test_split();
+
+  // Every model first, then the test split: training never reads a test keyframe. The models
+  // trained where they are used, on rank 0 alone (the other ranks are done).
+  BEVEL_RETURN_IF_ERROR(TrainSeeds(*nusc, index, config, seeds, env, staged, progress));
   BEVEL_RETURN_IF_ERROR(TrainExtraModels(*nusc, index, config, seeds, run, staged, progress));
 
   progress(absl::StrCat("baselines on ", test));
@@ -671,111 +822,16 @@ absl::Status Run() {
                                                       "'; the windows built:\n",
                                                       bevel::nuscenes::WindowSummaryText(index)));
   }
-
   std::vector<std::string> methods = ex::BaselineNames(config);
-  // Each seed's checkpoint with its dataset of the test windows (normalized with that seed's
-  // statistics), built once for both noise modes and transfer.
-  std::vector<ex::ModelOnWindows> models;
-  for (size_t i = 0; i < seeds.size(); ++i) {
-    const uint64_t seed = seeds[i];
-    const std::string checkpoint = absl::StrCat(SeedDir(run, seed), "/checkpoint.pt");
-    BEVEL_ASSIGN_OR_RETURN(
-        ex::ModelOnWindows model,
-        ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(SeedConfig(config, seed))));
-    models.push_back(std::move(model));
-    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(models.back(), windows, ModelName(seed), &results));
-    methods.push_back(ModelName(seed));
-  }
-
-  // The second noise mode: every method again, on the same windows, under the other boxes.
-  std::string second_md;
-  if (config.has_second_noise()) {
-    progress(absl::StrCat("every method again under the second box-noise mode, on ", test));
-    ex::ExperimentConfig second = config;
-    *second.mutable_noise() = config.second_noise();
-    const auto second_windows = bevel::estimation::RedrawInputs(windows, config.second_noise());
-    BEVEL_ASSIGN_OR_RETURN(auto second_results,
-                           ex::EvaluateBaselines(*nusc, second_windows, second));
-    for (size_t i = 0; i < seeds.size(); ++i) {
-      BEVEL_RETURN_IF_ERROR(
-          ex::AddModelEstimates(models[i], second_windows, ModelName(seeds[i]), &second_results));
-    }
-    const std::string dir = absl::StrCat(run, "/second_noise");
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
-    const bevel::estimation::Report second_report =
-        ex::EvaluateMethods(second_results, methods, second);
-    BEVEL_RETURN_IF_ERROR(ex::WriteReports(
-        second_report, second_results, second,
-        absl::StrCat("bevel benchmark, second box-noise mode: ", config.data().version(), " ",
-                     test),
-        dir, bevel::Json::object(),
-        absl::StrCat("## The noise\n\n```\n", bevel::ToTextProto(config.second_noise()), "```\n")));
-    second_md = absl::StrCat("\nUnder the second box-noise mode (detector-like), against ",
-                             second_report.reference, ":");
-    for (const bevel::estimation::PairedDifference& d : second_report.paired) {
-      if (d.method.rfind(ex::kModelName, 0) != 0) continue;
-      absl::StrAppendFormat(&second_md,
-                            " %s %+.3f m/s [%+.3f, %+.3f], over scenes [%+.3f, %+.3f] (%s);",
-                            d.method, d.mean_mps, d.ci.lo, d.ci.hi, d.scene_ci.lo, d.scene_ci.hi,
-                            bevel::estimation::ShortVerdict(d));
-    }
-    second_md += " see second_noise/report.md.\n";
-  }
-
-  progress(absl::StrFormat("detector transfer on %s with the model of seed %d", test, seeds[0]));
-  const std::string transfer_dir = absl::StrCat(run, "/transfer");
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(transfer_dir));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::ModelOnWindows> models,
+                         AddSeedModels(*nusc, config, run, seeds, windows, &results, &methods));
   BEVEL_ASSIGN_OR_RETURN(
-      const bevel::nuscenes::Results detections,
-      bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
-  BEVEL_RETURN_IF_ERROR(
-      bevel::nuscenes::WriteResults(absl::StrCat(transfer_dir, "/detections.json"), detections));
-  ex::ExperimentConfig transfer_config = config;
-  transfer_config.mutable_train()->set_seed(seeds[0]);
-  BEVEL_ASSIGN_OR_RETURN(auto transfer, ex::RunTransfer(*nusc, transfer_config, models[0], windows,
-                                                        detections, transfer_dir));
-
-  // The users' metric: each detector grade's tracker through the online refiner (no annotation
-  // read), scored by the devkit's detection metrics on the test scenes.
-  progress(absl::StrFormat("each detector grade's tracker through the refiner on %s", test));
-  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> test_scenes,
-                         bevel::nuscenes::EvalSplitScenes(*nusc, test));
-  ex::GradeReplayOptions grade_options;
-  grade_options.num_threads = ex::Threads(config);
-  grade_options.bootstrap = {config.bootstrap_resamples(), 0.95, config.seed()};
-  grade_options.out_dir = absl::StrCat(run, "/grades");
-  grade_options.progress = [](const std::string& line) {
-    std::fprintf(stderr, "  %s\n", line.c_str());
-  };
-  // The blend with the tracker's own velocity is tuned on the validation scenes.
-  BEVEL_ASSIGN_OR_RETURN(grade_options.tune_scenes,
-                         bevel::nuscenes::EvalSplitScenes(*nusc, config.eval_split()));
-  grade_options.tune_label = config.eval_split();
-  grade_options.model_label = ", FD prior";
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(grade_options.out_dir));
-  BEVEL_ASSIGN_OR_RETURN(std::vector<ex::DevkitComparison> grade_rows,
-                         ex::ReplayGrades(*nusc, {"lidar", "camera", "paper", ""},
-                                          config.transfer().synthetic_detector(),
-                                          models[0].checkpoint, test_scenes, grade_options));
-  BEVEL_ASSIGN_OR_RETURN(
-      std::vector<ex::DevkitComparison> grade_model_rows,
-      ReplayGradeModels(*nusc, config, run, seeds[0], test_scenes, grade_options));
-  for (ex::DevkitComparison& row : grade_model_rows) grade_rows.push_back(std::move(row));
-  const std::string grades_md = absl::StrCat(
-      "\n## The devkit's detection metrics per detector grade (", test,
-      ", no annotation read)\n\nEach grade's tracking file replayed through the online "
-      "refiner with the model of seed ",
-      seeds[0],
-      " (its FD prior), scored before and after as the devkit scores it, and the refined "
-      "velocity blended with the tracker's own with a weight tuned on ",
-      config.eval_split(),
-      "; grades/ holds the files and their metrics_summary.json. The DETECTOR-prior rows "
-      "replay a grade with the model of seed ",
-      seeds[0], " trained on that grade's tracker output on ", config.train_split(),
-      " (grade_models; grade_<grade>_seed<s>/, grades_detector/).\n\n",
-      ex::DevkitComparisonMarkdown(grade_rows));
-  bevel::Json grades_json = bevel::Json::array();
-  for (const ex::DevkitComparison& row : grade_rows) grades_json.push_back(row.ToJson());
+      const std::string second_md,
+      SecondNoiseSection(*nusc, config, run, seeds, models, windows, methods, progress));
+  BEVEL_ASSIGN_OR_RETURN(const auto transfer, TransferSection(*nusc, config, run, seeds[0],
+                                                              models[0], windows, progress));
+  BEVEL_ASSIGN_OR_RETURN(const auto grades_section, GradesSection(*nusc, config, run, seeds[0],
+                                                                  models[0].checkpoint, progress));
 
   BEVEL_RETURN_IF_ERROR(AddGradeModels(*nusc, config, run, seeds, windows, &results, &methods));
   BEVEL_ASSIGN_OR_RETURN(const auto ablation_section,
@@ -795,11 +851,11 @@ absl::Status Run() {
   bevel::Json extra = {{"test_split", test}, {"validation_split", config.eval_split()}};
   extra.update(seed_json);
   extra["transfer"] = ex::TransferJson(transfer);
-  extra["devkit_grades"] = grades_json;
+  extra["devkit_grades"] = grades_section.second;
   extra["tracker_output"] = tracker_section.second;
   extra["ablations"] = ablation_section.second;
   extra["paper_unfiltered"] = unfiltered_section.second;
-  extra["seconds"] = std::lround(elapsed());
+  extra["seconds"] = std::lround(progress.elapsed());
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       report, results, config,
       absl::StrCat("bevel benchmark: ", config.data().version(), " ", test), run, extra,
@@ -808,7 +864,7 @@ absl::Status Run() {
                    absl::StrFormat("\nDetector transfer with the model of seed %d; fine-tuned on "
                                    "half of the test instances, scored on the other half.\n",
                                    seeds[0]),
-                   grades_md, tracker_section.first, unfiltered_section.first,
+                   grades_section.first, tracker_section.first, unfiltered_section.first,
                    ablation_section.first)));
   std::vector<std::string> shown = ex::BaselineNames(config);
   shown.push_back(ModelName(seeds[0]));
@@ -821,9 +877,8 @@ absl::Status Run() {
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, figures/ "
       "(paired_differences.png, error_distribution.png, velocity_curves.png), seed_<s>/, "
       "grade_<grade>_seed<s>/, ablation_<name>/, tracker_<grade>/, paper_unfiltered/, "
-      "transfer/, grades/, "
-      "grades_detector/, config.textproto\n",
-      elapsed(), out.c_str());
+      "transfer/, grades/, grades_detector/, config.textproto\n",
+      progress.elapsed(), out.c_str());
   return absl::OkStatus();
 }
 

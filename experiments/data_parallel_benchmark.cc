@@ -10,14 +10,15 @@
 #include <cstdio>
 #include <memory>
 
+#include "base/parallel.h"
+#include "base/textproto.h"
 #include "benchmark/benchmark.h"
 #include "experiments/experiment.pb.h"
 #include "learning/collectives.h"
 #include "learning/distributed.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
-#include "tools/base/parallel.h"
-#include "tools/base/textproto.h"
+#include "perception/bev/bev_rasterizer.h"
 
 namespace bevel::learning {
 namespace {
@@ -49,9 +50,7 @@ Model FromConfig(const std::string& name) {
       !ResolveInputConfig(config.mutable_input()).ok()) {
     std::abort();
   }
-  const auto& bev = config.input().bev();
-  return {config.model(), static_cast<int>(std::lround(bev.extent_m() / bev.cell_size_m())),
-          config.input().crop().size_cells()};
+  return {config.model(), bev::BevCells(config.input().bev()), config.input().crop().size_cells()};
 }
 
 // `batch` windows of 4 frames, each frame its own keyframe.

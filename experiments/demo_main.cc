@@ -13,6 +13,11 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.h"
@@ -24,11 +29,6 @@
 #include "experiments/pipeline.h"
 #include "experiments/track_replay.h"
 #include "experiments/tracker_training.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/demo.textproto, the "
@@ -109,6 +109,68 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ScoreAsUsersDo(
   return rows;
 }
 
+// The synthetic detector as a tracker, replayed through the online refiner, and its score.
+struct TrackingReplay {
+  bevel::nuscenes::Results tracks, refined_tracks;
+  std::map<std::string, std::vector<std::string>> outcomes;
+  ex::ReplaySummary summary;
+  ex::TrackingScore score;
+  std::string markdown;
+};
+absl::StatusOr<TrackingReplay> ReplayTracking(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::vector<bevel::estimation::WindowTracks>& windows, const std::string& checkpoint,
+    const std::string& dir) {
+  const std::string& split = ex::FinalSplit(config);
+  TrackingReplay out;
+  BEVEL_ASSIGN_OR_RETURN(
+      out.tracks, bevel::synthetic::SyntheticTracks(nusc, config.transfer().synthetic_detector()));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::nuscenes::WriteResults(absl::StrCat(dir, "/tracks.json"), out.tracks));
+  ex::ReplayOptions replay;
+  replay.refiner.num_threads = ex::Threads(config);
+  BEVEL_ASSIGN_OR_RETURN(
+      out.refined_tracks,
+      ex::RefineTracking(nusc, out.tracks, checkpoint, replay, &out.summary, &out.outcomes));
+  BEVEL_RETURN_IF_ERROR(
+      bevel::nuscenes::WriteResults(absl::StrCat(dir, "/refined_tracks.json"), out.refined_tracks));
+  std::set<std::string> eval_scenes;
+  for (const auto& w : windows) eval_scenes.insert(w.window->scene_name());
+  BEVEL_ASSIGN_OR_RETURN(
+      out.score, ex::ScoreRefinedTracks(nusc, out.tracks, out.refined_tracks, out.outcomes,
+                                        eval_scenes, config.windows().category(), 2.0,
+                                        {config.bootstrap_resamples(), 0.95, config.seed()}));
+  out.markdown = absl::StrCat(
+      "\n## Tracking replay (online refiner)\n\nThe synthetic detector as a tracker (",
+      "`tracks.json`: its own track ids, identity switches at ",
+      config.transfer().synthetic_detector().id_switch_probability(),
+      " per keyframe), replayed scene by scene through the online refiner "
+      "(`learning/refiner`, as `bazel run //tools:refine_tracks` does, reading no "
+      "annotation); `refined_tracks.json` is the result.\n\n```\n",
+      out.summary.ToText(), "```\n\nScored on the ", split, " scenes (", eval_scenes.size(),
+      "), refined boxes matched to a ", config.windows().category(), " annotation within 2 m:\n\n",
+      out.score.Markdown());
+  return out;
+}
+
+// Trained where it is used: a second model on the camera grade's tracker output of the
+// training scenes, correcting that tracker's own velocity from a track's first keyframe on
+// (detector_camera/). Returns its checkpoint.
+absl::StatusOr<std::string> TrainCameraTrackerModel(const bevel::nuscenes::NuScenes& nusc,
+                                                    const bevel::nuscenes::WindowIndex& index,
+                                                    const ex::ExperimentConfig& config,
+                                                    const std::string& dir) {
+  BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig detector_config,
+                         ex::TrackerTrainedConfig(config, "camera", kDetectorEpochs));
+  const std::string detector_dir = absl::StrCat(dir, "/detector_camera");
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(detector_dir));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(detector_dir, "/config.textproto"),
+                                                   bevel::ToTextProto(detector_config)));
+  BEVEL_RETURN_IF_ERROR(
+      ex::TrainModel(nusc, index, detector_config, detector_dir, /*resume=*/false).status());
+  return absl::StrCat(detector_dir, "/checkpoint.pt");
+}
+
 absl::Status Run() {
   const Clock::time_point start = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
@@ -156,55 +218,19 @@ absl::Status Run() {
   // The same detector as a tracker (its own ids, with identity switches), replayed through
   // the online refiner frame by frame with no annotation, then scored on the held-out scenes.
   std::fprintf(stderr, "[7/9 %5.0fs] tracking replay through the online refiner\n", elapsed());
-  BEVEL_ASSIGN_OR_RETURN(
-      const bevel::nuscenes::Results tracks,
-      bevel::synthetic::SyntheticTracks(*nusc, config.transfer().synthetic_detector()));
-  BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(absl::StrCat(dir, "/tracks.json"), tracks));
-  ex::ReplayOptions replay;
-  replay.refiner.num_threads = ex::Threads(config);
-  ex::ReplaySummary summary;
-  std::map<std::string, std::vector<std::string>> outcomes;
-  BEVEL_ASSIGN_OR_RETURN(
-      const bevel::nuscenes::Results refined_tracks,
-      ex::RefineTracking(*nusc, tracks, checkpoint, replay, &summary, &outcomes));
-  BEVEL_RETURN_IF_ERROR(
-      bevel::nuscenes::WriteResults(absl::StrCat(dir, "/refined_tracks.json"), refined_tracks));
-  std::set<std::string> eval_scenes;
-  for (const auto& w : windows) eval_scenes.insert(w.window->scene_name());
-  BEVEL_ASSIGN_OR_RETURN(
-      const ex::TrackingScore tracking_score,
-      ex::ScoreRefinedTracks(*nusc, tracks, refined_tracks, outcomes, eval_scenes,
-                             config.windows().category(), 2.0,
-                             {config.bootstrap_resamples(), 0.95, config.seed()}));
-  const std::string tracking_markdown = absl::StrCat(
-      "\n## Tracking replay (online refiner)\n\nThe synthetic detector as a tracker (",
-      "`tracks.json`: its own track ids, identity switches at ",
-      config.transfer().synthetic_detector().id_switch_probability(),
-      " per keyframe), replayed scene by scene through the online refiner "
-      "(`learning/refiner`, as `bazel run //tools:refine_tracks` does, reading no "
-      "annotation); `refined_tracks.json` is the result.\n\n```\n",
-      summary.ToText(), "```\n\nScored on the ", split, " scenes (", eval_scenes.size(),
-      "), refined boxes matched to a ", config.windows().category(), " annotation within 2 m:\n\n",
-      tracking_score.Markdown());
+  BEVEL_ASSIGN_OR_RETURN(const TrackingReplay replay,
+                         ReplayTracking(*nusc, config, windows, checkpoint, dir));
+  std::fprintf(stderr, "[8/9 %5.0fs] training on the camera grade's tracker output\n", elapsed());
+  BEVEL_ASSIGN_OR_RETURN(const std::string detector_checkpoint,
+                         TrainCameraTrackerModel(*nusc, index, config, dir));
   // The users' metric: the devkit's detection metrics of the four files on the held-out scenes,
   // and the camera grade's tracker replayed through the refiner the same way.
-  // Trained where it is used: a second model on the camera grade's tracker output of the
-  // training scenes, correcting that tracker's own velocity from a track's first keyframe on.
-  std::fprintf(stderr, "[8/9 %5.0fs] training on the camera grade's tracker output\n", elapsed());
-  BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig detector_config,
-                         ex::TrackerTrainedConfig(config, "camera", kDetectorEpochs));
-  const std::string detector_dir = absl::StrCat(dir, "/detector_camera");
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(detector_dir));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(detector_dir, "/config.textproto"),
-                                                   bevel::ToTextProto(detector_config)));
-  BEVEL_RETURN_IF_ERROR(
-      ex::TrainModel(*nusc, index, detector_config, detector_dir, /*resume=*/false).status());
   std::fprintf(stderr, "[9/9 %5.0fs] the devkit's detection metrics on %s\n", elapsed(),
                split.c_str());
   BEVEL_ASSIGN_OR_RETURN(
       const std::vector<ex::DevkitComparison> devkit,
-      ScoreAsUsersDo(*nusc, config, split, detections, tracks, refined_tracks, outcomes, checkpoint,
-                     absl::StrCat(detector_dir, "/checkpoint.pt"), dir));
+      ScoreAsUsersDo(*nusc, config, split, detections, replay.tracks, replay.refined_tracks,
+                     replay.outcomes, checkpoint, detector_checkpoint, dir));
   const std::string devkit_markdown = absl::StrCat(
       "\n## The devkit's detection metrics (car)\n\nAs `bazel run //tools:nuscenes_eval` scores "
       "them, on the ",
@@ -224,13 +250,13 @@ absl::Status Run() {
         // NaN when training ran without a validation split.
         {"final_val_loss", bevel::FiniteOrNull(last.val_loss())}}},
       {"transfer", ex::TransferJson(transfer)},
-      {"tracking_replay", {{"summary", summary.ToJson()}, {"score", tracking_score.ToJson()}}},
+      {"tracking_replay", {{"summary", replay.summary.ToJson()}, {"score", replay.score.ToJson()}}},
       {"devkit_metrics", devkit_json}};
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("bevel demo: ", config.data().version(), " ", split,
                    split == config.eval_split() ? " (also the per-epoch validation split)" : ""),
-      dir, extra, ex::TransferMarkdown(transfer) + tracking_markdown + devkit_markdown));
+      dir, extra, ex::TransferMarkdown(transfer) + replay.markdown + devkit_markdown));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
   BEVEL_RETURN_IF_ERROR(run.dir.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));

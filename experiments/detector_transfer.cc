@@ -6,6 +6,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/fnv.h"
+#include "base/json.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "estimation/detector_matching.h"
 #include "estimation/estimators.h"
@@ -14,11 +19,6 @@
 #include "experiments/pipeline.h"
 #include "learning/predictor.h"
 #include "learning/trainer.h"
-#include "tools/base/file.h"
-#include "tools/base/fnv.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {

@@ -10,13 +10,13 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "base/json.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
 #include "experiments/model_steps.h"
-#include "tools/base/json.h"
 
 namespace bevel::experiments {
 

@@ -10,13 +10,13 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "learning/predictor.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, checkpoint, "", "Checkpoint to evaluate (required).");
 ABSL_FLAG(std::string, config, "",

@@ -5,7 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "tools/base/plot.h"
+#include "base/plot.h"
 
 namespace bevel::experiments {
 namespace {

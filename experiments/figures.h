@@ -1,4 +1,4 @@
-// The report's figures (SPEC.md section 10), drawn with tools/base/plot.
+// The report's figures (SPEC.md section 10), drawn with base/plot.
 #ifndef BEVEL_EXPERIMENTS_FIGURES_H_
 #define BEVEL_EXPERIMENTS_FIGURES_H_
 

@@ -7,12 +7,12 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/paper_grade.h"
 #include "experiments/track_replay.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::experiments {
 namespace {

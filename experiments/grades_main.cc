@@ -14,13 +14,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "experiments/grade_replay.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, dataroot, "data/synthetic", "The dataroot.");
 ABSL_FLAG(std::string, version, "v1.0-synthetic-bench", "The version under --dataroot.");

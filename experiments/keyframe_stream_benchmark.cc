@@ -6,6 +6,8 @@
 #include <cstdlib>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/textproto.h"
 #include "benchmark/benchmark.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.h"
@@ -14,8 +16,6 @@
 #include "experiments/experiment.pb.h"
 #include "learning/learning_config.h"
 #include "learning/window_dataset.h"
-#include "tools/base/file.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::learning {
 namespace {

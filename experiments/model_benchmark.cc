@@ -4,12 +4,13 @@
 //   tools/run_benchmarks.sh, or bazel run -c opt //experiments:model_benchmark
 #include <torch/torch.h>
 
+#include "base/parallel.h"
+#include "base/textproto.h"
 #include "benchmark/benchmark.h"
 #include "experiments/experiment.pb.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
-#include "tools/base/parallel.h"
-#include "tools/base/textproto.h"
+#include "perception/bev/bev_rasterizer.h"
 
 namespace bevel::learning {
 namespace {
@@ -27,9 +28,7 @@ Setup FromConfig(const std::string& name) {
     std::fprintf(stderr, "cannot load %s\n", path.c_str());
     std::abort();
   }
-  const auto& bev = config.input().bev();
-  return {config.model(), static_cast<int>(std::lround(bev.extent_m() / bev.cell_size_m())),
-          config.input().crop().size_cells()};
+  return {config.model(), bev::BevCells(config.input().bev()), config.input().crop().size_cells()};
 }
 
 // `windows` targets whose 4 frames come from `keyframes` distinct keyframes in all.

@@ -6,15 +6,15 @@
 #include <optional>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "experiments/figures.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
 #include "learning/predictor.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {

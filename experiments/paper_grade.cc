@@ -5,11 +5,11 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "base/geometry/rigid_transform.h"
+#include "base/json.h"
+#include "base/status_macros.h"
 #include "estimation/box_noise.h"
 #include "estimation/track.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::experiments {
 

@@ -14,6 +14,12 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
@@ -27,12 +33,6 @@
 #include "google/protobuf/util/message_differencer.h"
 #include "learning/learning_config.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(bool, overwrite, false,
           "Replace a run directory that holds the outputs of another config (without it, that "
@@ -121,23 +121,10 @@ absl::Status CheckGradeAndDraws(const std::string& path, const std::string& fiel
   return absl::OkStatus();
 }
 
-// Loads and resolves; `source` is the file the user named.
-absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
-                                                const std::string& path) {
-  ExperimentConfig config;
-  BEVEL_RETURN_IF_ERROR(LoadOverlays(source, 0, &config));
-  BEVEL_RETURN_IF_ERROR(CheckFinite(config, source));
-  DataConfig& data = *config.mutable_data();
-  FillScalarDefaults(&data);
-  data.set_dataroot(ResolveUserPath(data.dataroot()));
-  FillScalarDefaults(&config);
-  config.clear_base();  // resolved: the base's values are in
-  BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
-  BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
-  if (config.has_second_noise()) {
-    BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_second_noise()));
-  }
-  BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
+// The input config's values derived from the rest (a user value that contradicts one is an
+// error, never overwritten), then resolved, and the model's.
+absl::Status ResolveInputAndModel(const std::string& path, ExperimentConfig* c) {
+  ExperimentConfig& config = *c;
   learning::InputConfig& input = *config.mutable_input();
   if (input.has_num_frames() && input.num_frames() != config.windows().num_frames()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -178,8 +165,12 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
         path,
         ": input.min_frames 1 needs model.prior DETECTOR (one box has no finite difference)"));
   }
-  BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
-  BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
+  return absl::OkStatus();
+}
+
+// tracker_training, grade_models and ablations: each resolved and checked.
+absl::Status ResolveExtraModels(const std::string& path, ExperimentConfig* c) {
+  ExperimentConfig& config = *c;
   if (config.has_tracker_training()) {
     TrackerTrainingConfig& t = *config.mutable_tracker_training();
     FillScalarDefaults(&t);
@@ -221,6 +212,12 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
     }
     BEVEL_RETURN_IF_ERROR(AblatedModel(config, a).status());
   }
+  return absl::OkStatus();
+}
+
+// What a run may hold at once: the bootstrap's means and the worker threads' BEV grids.
+absl::Status CheckRunLimits(const std::string& path, const ExperimentConfig& config) {
+  const learning::InputConfig& input = config.input();
   if (config.bootstrap_resamples() < 100) {
     return absl::InvalidArgumentError(absl::StrCat(
         path, ": bootstrap_resamples (", config.bootstrap_resamples(), ") must be at least 100"));
@@ -250,6 +247,11 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
         path, Threads(config), Threads(config), bev::BevMib(input.bev()), bevs_mib,
         input.bev().max_bev_mib()));
   }
+  return absl::OkStatus();
+}
+
+// The test split is untouched by training and validation, and built.
+absl::Status CheckTestSplit(const std::string& path, const ExperimentConfig& config) {
   if (!config.test_split().empty()) {
     if (config.test_split() == config.train_split() || config.test_split() == config.eval_split()) {
       return absl::InvalidArgumentError(
@@ -262,6 +264,32 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
                                                      "\" is not in windows.build_splits"));
     }
   }
+  return absl::OkStatus();
+}
+
+// Loads and resolves; `source` is the file the user named.
+absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
+                                                const std::string& path) {
+  ExperimentConfig config;
+  BEVEL_RETURN_IF_ERROR(LoadOverlays(source, 0, &config));
+  BEVEL_RETURN_IF_ERROR(CheckFinite(config, source));
+  DataConfig& data = *config.mutable_data();
+  FillScalarDefaults(&data);
+  data.set_dataroot(ResolveUserPath(data.dataroot()));
+  FillScalarDefaults(&config);
+  config.clear_base();  // resolved: the base's values are in
+  BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
+  BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));
+  if (config.has_second_noise()) {
+    BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_second_noise()));
+  }
+  BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
+  BEVEL_RETURN_IF_ERROR(ResolveInputAndModel(path, &config));
+  BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));
+  BEVEL_RETURN_IF_ERROR(ResolveTransferConfig(config.mutable_transfer()));
+  BEVEL_RETURN_IF_ERROR(ResolveExtraModels(path, &config));
+  BEVEL_RETURN_IF_ERROR(CheckRunLimits(path, config));
+  BEVEL_RETURN_IF_ERROR(CheckTestSplit(path, config));
   return config;
 }
 

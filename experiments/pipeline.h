@@ -8,13 +8,13 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "base/file.h"
+#include "base/json.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/evaluation.h"
 #include "estimation/window_tracks.h"
 #include "experiments/experiment.pb.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
 
 namespace bevel::experiments {
 

@@ -13,11 +13,11 @@
 #include <string>
 #include <vector>
 
+#include "base/textproto.h"
 #include "benchmark/benchmark.h"
 #include "bevel/refiner.h"
 #include "experiments/experiment.pb.h"
 #include "learning/refiner/test/refiner_testing.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::refiner {
 namespace {

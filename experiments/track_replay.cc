@@ -5,9 +5,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::experiments {
 namespace {

@@ -5,13 +5,13 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
 #include "estimation/estimators.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 

@@ -4,11 +4,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
 #include "experiments/grade_replay.h"
 #include "learning/learning_config.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 

@@ -14,6 +14,8 @@
 #include <torch/torch.h>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/parallel.h"
 #include "benchmark/benchmark.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.h"
@@ -26,8 +28,6 @@
 #include "learning/model.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
-#include "tools/base/file.h"
-#include "tools/base/parallel.h"
 
 namespace bevel::experiments {
 namespace {

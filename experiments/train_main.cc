@@ -9,11 +9,11 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "learning/distributed.h"
-#include "tools/base/cli.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/demo.textproto).");

@@ -7,14 +7,14 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/detector_transfer.h"
 #include "experiments/pipeline.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/demo.textproto).");

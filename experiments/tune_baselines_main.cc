@@ -9,12 +9,12 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
 #include "experiments/baseline_tuning.h"
 #include "experiments/pipeline.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto (default: experiments/configs/bench.textproto).");

@@ -21,13 +21,13 @@ cc_library(
     hdrs = ["learning_config.h"],
     deps = [
         ":learning_proto",
+        "//base:status_macros",
+        "//base:textproto",
         "//estimation:estimators",
         "//estimation:lidar_estimators",
         "//perception/bev:bev_rasterizer",
         "//third_party:absl",
         "//third_party:protobuf",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -39,9 +39,12 @@ cc_library(
     deps = [
         ":learning_config",
         ":learning_proto",
+        "//base/geometry:rigid_transform",
+        "//base:file",
+        "//base:parallel",
+        "//base:status_macros",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
-        "//perception/geometry:rigid_transform",
         "//datasets/nuscenes:sweeps",
         "//datasets/nuscenes:windows_proto",
         "//estimation:box_noise",
@@ -53,9 +56,6 @@ cc_library(
         "//perception/bev:bev_rasterizer",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:file",
-        "//tools/base:parallel",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -87,8 +87,8 @@ cc_library(
     deps = [
         ":model",
         ":window_dataset",
+        "//base:parallel",
         "//third_party:libtorch",
-        "//tools/base:parallel",
     ],
 )
 
@@ -97,13 +97,13 @@ cc_library(
     srcs = ["checkpoint.cc"],
     hdrs = ["checkpoint.h"],
     deps = [
-        "//tools/base:fnv",
         ":learning_proto",
         ":model",
+        "//base:file",
+        "//base:fnv",
+        "//base:textproto",
         "//third_party:absl",
         "//third_party:libtorch",
-        "//tools/base:file",
-        "//tools/base:textproto",
     ],
 )
 
@@ -112,21 +112,21 @@ cc_library(
     srcs = ["trainer.cc"],
     hdrs = ["trainer.h"],
     deps = [
-        ":collectives",
-        ":distributed",
         ":batch",
         ":checkpoint",
+        ":collectives",
         ":cpu_kernels",
+        ":distributed",
         ":learning_config",
         ":learning_proto",
         ":model",
         ":window_dataset",
+        "//base:file",
+        "//base:parallel",
         "//estimation:estimation_proto",
         "//third_party:absl",
         "//third_party:libtorch",
         "//third_party:protobuf",
-        "//tools/base:file",
-        "//tools/base:parallel",
     ],
 )
 
@@ -140,10 +140,10 @@ cc_library(
         ":learning_proto",
         ":model",
         ":window_dataset",
+        "//base:parallel",
         "//third_party:absl",
         "//third_party:eigen",
         "//third_party:libtorch",
-        "//tools/base:parallel",
     ],
 )
 

@@ -1,6 +1,6 @@
 #include "learning/batch.h"
 
-#include "tools/base/parallel.h"
+#include "base/parallel.h"
 
 #include <cstring>
 #include <memory>

@@ -4,9 +4,9 @@
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
-#include "tools/base/file.h"
-#include "tools/base/fnv.h"
-#include "tools/base/textproto.h"
+#include "base/file.h"
+#include "base/fnv.h"
+#include "base/textproto.h"
 
 namespace bevel::learning {
 namespace {

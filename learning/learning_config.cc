@@ -4,12 +4,12 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::learning {
 namespace {

@@ -2,11 +2,11 @@
 
 #include <torch/torch.h>
 
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "learning/batch.h"
 #include "learning/checkpoint.h"
 #include "learning/model.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::learning {
 

@@ -12,6 +12,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "learning/batch.h"
 #include "learning/checkpoint.h"
@@ -19,9 +22,6 @@
 #include "learning/cpu_kernels.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
-#include "tools/base/file.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::learning {
 namespace {

@@ -7,14 +7,14 @@
 #include <mutex>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
 #include "learning/learning_config.h"
 #include "perception/bev/bev_cache.h"
-#include "tools/base/file.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::learning {
 namespace {
@@ -127,7 +127,7 @@ void Keyframe::SpansNear(double x, double y, double radius_m,
 WindowDataset::WindowDataset(const InputConfig& input, const ModelConfig& model)
     : input_(input), model_(model) {
   channels_ = bev::NumChannels(input.bev());
-  bev_cells_ = static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
+  bev_cells_ = bev::BevCells(input.bev());
   crop_cells_ = input.crop().size_cells();
 }
 

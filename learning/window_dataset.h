@@ -26,6 +26,7 @@
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/windows.pb.h"
@@ -34,7 +35,6 @@
 #include "estimation/window_tracks.h"
 #include "learning/learning.pb.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::learning {
 

@@ -2,18 +2,21 @@
 # The apps are the top layer; the cross-cutting tests in tests/ run them end to end.
 package(default_visibility = ["//tests:__subpackages__"])
 
-exports_files(["launch.sh"])
+exports_files([
+    "check_layers.sh",
+    "launch.sh",
+])
 
 cc_binary(
     name = "make_synthetic_nuscenes",
     srcs = ["make_synthetic_nuscenes_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:status_macros",
+        "//base:textproto",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -21,11 +24,11 @@ cc_binary(
     name = "nuscenes_export",
     srcs = ["nuscenes_export_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:status_macros",
         "//datasets/nuscenes:export",
         "//datasets/nuscenes:nuscenes",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -33,20 +36,20 @@ cc_binary(
     name = "render_bev",
     srcs = ["render_bev_main.cc"],
     deps = [
-        "//estimation:box_noise",
+        "//base/geometry:rigid_transform",
+        "//base:cli",
+        "//base:file",
+        "//base:npy",
+        "//base:status_macros",
+        "//base:textproto",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:sweeps",
+        "//estimation:box_noise",
         "//perception/bev:bev_rasterizer",
         "//perception/bev:bev_render",
-        "//perception/geometry:rigid_transform",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:file",
-        "//tools/base:npy",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -54,11 +57,11 @@ cc_binary(
     name = "results_check",
     srcs = ["results_check_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:status_macros",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -66,10 +69,10 @@ cc_binary(
     name = "keyframe_stats",
     srcs = ["keyframe_stats_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:status_macros",
         "//datasets/synthetic:keyframe_stats",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -77,14 +80,14 @@ cc_binary(
     name = "refine_tracks",
     srcs = ["refine_tracks_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:file",
+        "//base:json",
+        "//base:status_macros",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//experiments:track_replay",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:file",
-        "//tools/base:json",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -92,14 +95,14 @@ cc_binary(
     name = "synthetic_tracks",
     srcs = ["synthetic_tracks_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:status_macros",
+        "//base:textproto",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//datasets/synthetic:synthetic_detector",
         "//experiments:grade_replay",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -107,13 +110,13 @@ cc_binary(
     name = "nuscenes_eval",
     srcs = ["nuscenes_eval_main.cc"],
     deps = [
+        "//base:cli",
+        "//base:file",
+        "//base:plot",
+        "//base:status_macros",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//third_party:absl",
-        "//tools/base:cli",
-        "//tools/base:file",
-        "//tools/base:plot",
-        "//tools/base:status_macros",
     ],
 )

@@ -15,9 +15,9 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
 #include "datasets/synthetic/keyframe_stats.h"
-#include "tools/base/cli.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, real, "", "A real LIDAR_TOP .pcd.bin (the first column).");
 ABSL_FLAG(std::string, keyframes, "",

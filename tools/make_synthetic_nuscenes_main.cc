@@ -4,11 +4,11 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
-#include "tools/base/cli.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, preset, "tiny",
           "tiny (tests, seconds), mini (the demo, 10 scenes of 20 s) "

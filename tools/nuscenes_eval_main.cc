@@ -17,13 +17,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/plot.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/plot.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, results, "", "Detection or tracking results file (required).");
 ABSL_FLAG(std::string, dataroot, "", "The nuScenes dataroot (required).");

@@ -4,10 +4,10 @@
 #include <string>
 
 #include "absl/flags/flag.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/export.h"
 #include "datasets/nuscenes/nuscenes.h"
-#include "tools/base/cli.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, dataroot, "", "nuScenes dataroot (the folder holding <version>/).");
 ABSL_FLAG(std::string, version, "v1.0-mini",

@@ -12,13 +12,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "base/cli.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
 #include "experiments/track_replay.h"
-#include "tools/base/cli.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, dataroot, "", "The dataroot (required).");
 ABSL_FLAG(std::string, version, "v1.0-trainval", "The version under --dataroot.");

@@ -10,10 +10,10 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
-#include "tools/base/cli.h"
-#include "tools/base/status_macros.h"
 
 ABSL_FLAG(std::string, results, "", "The results file (required).");
 ABSL_FLAG(std::string, dataroot, "", "A dataroot, to check the samples against.");

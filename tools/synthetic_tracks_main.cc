@@ -6,13 +6,13 @@
 #include <string>
 
 #include "absl/flags/flag.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "experiments/grade_replay.h"
-#include "tools/base/cli.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 ABSL_FLAG(std::string, dataroot, "data/synthetic", "The dataroot.");
 ABSL_FLAG(std::string, version, "v1.0-synthetic-mini", "The version under --dataroot.");

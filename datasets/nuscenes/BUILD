@@ -27,8 +27,8 @@ cc_library(
     hdrs = ["token_index.h"],
     deps = [
         ":token",
+        "//base:parallel",
         "//third_party:absl",
-        "//tools/base:parallel",
     ],
 )
 
@@ -37,9 +37,9 @@ cc_library(
     srcs = ["point_cloud.cc"],
     hdrs = ["point_cloud.h"],
     deps = [
+        "//base:file",
+        "//base:status_macros",
         "//third_party:absl",
-        "//tools/base:file",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -51,7 +51,7 @@ cc_library(
     ],
     deps = [
         ":token",
-        "//perception/geometry:rigid_transform",
+        "//base/geometry:rigid_transform",
         "//third_party:absl",
         "//third_party:eigen",
     ],
@@ -67,11 +67,11 @@ cc_library(
     visibility = ["//visibility:private"],
     deps = [
         ":token",
+        "//base:file",
+        "//base:parallel",
+        "//base:status_macros",
         "//third_party:absl",
         "//third_party:simdjson",
-        "//tools/base:file",
-        "//tools/base:status_macros",
-        "//tools/base:parallel",
     ],
 )
 
@@ -85,10 +85,10 @@ cc_library(
         ":tables",
         ":token",
         ":token_index",
+        "//base:file",
+        "//base:parallel",
+        "//base:status_macros",
         "//third_party:absl",
-        "//tools/base:file",
-        "//tools/base:status_macros",
-        "//tools/base:parallel",
     ],
 )
 
@@ -98,10 +98,10 @@ cc_library(
     hdrs = ["table_writer.h"],
     deps = [
         ":tables",
+        "//base:file",
+        "//base:json",
+        "//base:status_macros",
         "//third_party:absl",
-        "//tools/base:file",
-        "//tools/base:json",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -112,10 +112,10 @@ cc_library(
     deps = [
         ":nuscenes",
         ":point_cloud",
-        "//perception/geometry:rigid_transform",
+        "//base/geometry:rigid_transform",
+        "//base:status_macros",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -125,7 +125,7 @@ cc_library(
     hdrs = ["labels.h"],
     deps = [
         ":nuscenes",
-        "//perception/geometry:box",
+        "//base/geometry:box",
         "//third_party:eigen",
     ],
 )
@@ -177,11 +177,11 @@ cc_library(
         ":nuscenes",
         ":splits",
         ":windows_proto",
+        "//base:file",
+        "//base:status_macros",
+        "//base:textproto",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:file",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -190,16 +190,16 @@ cc_library(
     srcs = ["dataset_builder.cc"],
     hdrs = ["dataset_builder.h"],
     deps = [
-        "//tools/base:splitmix",
         ":labels",
         ":table_writer",
         ":tables",
-        "//perception/geometry:box",
-        "//perception/geometry:rigid_transform",
+        "//base/geometry:box",
+        "//base/geometry:rigid_transform",
+        "//base:file",
+        "//base:splitmix",
+        "//base:status_macros",
         "//third_party:absl",
         "//third_party:png",
-        "//tools/base:file",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -211,10 +211,21 @@ cc_library(
         ":labels",
         ":nuscenes",
         ":sweeps",
+        "//base:file",
+        "//base:npy",
+        "//base:status_macros",
         "//third_party:absl",
-        "//tools/base:file",
-        "//tools/base:npy",
-        "//tools/base:status_macros",
+    ],
+)
+
+# The scan that locates a results file's first bad token and patches what simdjson refuses.
+cc_library(
+    name = "json_scanner",
+    srcs = ["json_scanner.cc"],
+    hdrs = ["json_scanner.h"],
+    deps = [
+        "//base:status_macros",
+        "//third_party:absl",
     ],
 )
 
@@ -223,12 +234,13 @@ cc_library(
     srcs = ["results.cc"],
     hdrs = ["results.h"],
     deps = [
+        ":json_scanner",
         ":nuscenes",
+        "//base:file",
+        "//base:json",
+        "//base:status_macros",
         "//third_party:absl",
         "//third_party:simdjson",
-        "//tools/base:file",
-        "//tools/base:json",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -242,12 +254,12 @@ cc_library(
         ":results",
         ":splits",
         ":windows_proto",
-        "//perception/geometry:box",
+        "//base/geometry:box",
+        "//base:file",
+        "//base:json",
+        "//base:status_macros",
+        "//base:textproto",
         "//third_party:absl",
         "//third_party:eigen",
-        "//tools/base:file",
-        "//tools/base:json",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )

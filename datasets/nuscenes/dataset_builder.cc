@@ -5,11 +5,11 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/splitmix.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/table_writer.h"
-#include "tools/base/file.h"
-#include "tools/base/splitmix.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
 

@@ -24,9 +24,9 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
+#include "base/geometry/box.h"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/nuscenes/tables.h"
-#include "perception/geometry/box.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::nuscenes {
 

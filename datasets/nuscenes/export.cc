@@ -5,11 +5,11 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/npy.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/sweeps.h"
-#include "tools/base/file.h"
-#include "tools/base/npy.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
 namespace {

@@ -16,7 +16,7 @@
 #include <memory>
 #include <utility>
 
-#include "tools/base/file.h"
+#include "base/file.h"
 
 namespace bevel::nuscenes::internal {
 

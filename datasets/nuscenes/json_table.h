@@ -17,10 +17,10 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/token.h"
 #include "simdjson.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes::internal {
 

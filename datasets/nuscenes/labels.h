@@ -7,8 +7,8 @@
 #include <cstdint>
 
 #include "Eigen/Core"
+#include "base/geometry/box.h"
 #include "datasets/nuscenes/nuscenes.h"
-#include "perception/geometry/box.h"
 
 namespace bevel::nuscenes {
 

@@ -11,12 +11,12 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "base/file.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/json_table.h"
 #include "datasets/nuscenes/schema.h"
 #include "datasets/nuscenes/token_index.h"
-#include "tools/base/file.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
 

@@ -6,8 +6,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
+#include "base/file.h"
+#include "base/status_macros.h"
 
 namespace bevel::nuscenes {
 

@@ -4,22 +4,21 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <set>
-#include <system_error>
 #include <tuple>
 #include <utility>
 
-#include "absl/strings/charconv.h"
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
+#include "datasets/nuscenes/json_scanner.h"
 #include "simdjson.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
 namespace {
@@ -27,11 +26,8 @@ namespace {
 using simdjson::dom::element;
 using simdjson::dom::object;
 
-// A text for messages: at most `max` characters of `s`.
-std::string Clip(absl::string_view s, size_t max = 40) {
-  if (s.size() <= max) return std::string(s);
-  return absl::StrCat(s.substr(0, max), "...");
-}
+using json_scanner::Clip;
+using json_scanner::NanSite;
 
 // Warnings, at most kMaxWarningsOfAKind of a kind with their place, then a count of the rest.
 class WarningList {
@@ -58,343 +54,6 @@ class WarningList {
  private:
   std::vector<std::string>* out_;
   std::map<std::string, int> counts_;
-};
-
-// ---------------------------------------------------------------------------------------------
-// The scan of the text. simdjson's DOM parser refuses a whole document for one bad number and
-// says neither where nor which; it also refuses what the devkit's Python json module reads:
-// bare NaN (the devkit's "no velocity") and integers beyond 64 bits. So when the text has "NaN"
-// in it, or simdjson refuses it, this scan walks the JSON grammar once, keeping the path of
-// keys and indices down to the current token:
-//  - the first problem becomes an error naming that path (results["S"][3].velocity[1]) and the
-//    line and column: a number out of range of a double, Infinity, a NaN outside a velocity, a
-//    stray character, a bad string;
-//  - otherwise it gives a copy of the text in which every NaN velocity component is `null`
-//    (noting where: ReadBox maps exactly those nulls back to NaN; a null the file itself has
-//    stays an error) and every integer beyond 64 bits has ".0" appended (a double then, as
-//    Python's float() of it), for simdjson to parse.
-
-// A NaN velocity component: its sample's ordinal in "results", the box index, the component.
-using NanSite = std::tuple<size_t, size_t, size_t>;
-
-class Scanner {
- public:
-  explicit Scanner(absl::string_view text) : text_(text) {}
-
-  // The first problem, as "where: what (line L, column C)"; or OK, and then patched() and
-  // nan_sites() (in file order, so sorted) are set.
-  absl::Status Run() {
-    SkipSpace();
-    if (pos_ == text_.size()) return Fail(pos_, "the file is empty");
-    BEVEL_RETURN_IF_ERROR(Value(0));
-    SkipSpace();
-    if (pos_ != text_.size()) return Fail(pos_, "text after the end of the JSON value");
-    patched_.append(text_.data() + copied_, text_.size() - copied_);
-    return absl::OkStatus();
-  }
-  const std::string& patched() const { return patched_; }
-  std::vector<NanSite>& nan_sites() { return nan_sites_; }
-
- private:
-  static constexpr int kMaxDepth = 1024;  // simdjson's default
-
-  struct Step {
-    absl::string_view key;  // raw, between the quotes; empty for an array element
-    size_t index;           // the element's index, or the member's ordinal in its object
-    bool is_key;
-  };
-
-  static bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
-  static bool IsDigit(char c) { return c >= '0' && c <= '9'; }
-  static bool IsDelimiter(char c) {
-    return IsSpace(c) || c == ',' || c == ':' || c == '[' || c == ']' || c == '{' || c == '}' ||
-           c == '"';
-  }
-
-  void SkipSpace() {
-    while (pos_ < text_.size() && IsSpace(text_[pos_])) ++pos_;
-  }
-
-  // results["S"][3].velocity[1]: the path as ReadResults names fields.
-  std::string Path() const {
-    std::string out;
-    for (size_t i = 0; i < path_.size(); ++i) {
-      const Step& s = path_[i];
-      if (!s.is_key) {
-        absl::StrAppend(&out, "[", s.index, "]");
-      } else if (i == 0) {
-        absl::StrAppend(&out, s.key);
-      } else if (i == 1 && path_[0].key == "results") {
-        absl::StrAppend(&out, "[\"", s.key, "\"]");
-      } else {
-        absl::StrAppend(&out, ".", s.key);
-      }
-    }
-    return out;
-  }
-
-  absl::Status Fail(size_t at, absl::string_view what) const {
-    at = std::min(at, text_.size());
-    size_t line = 1, line_start = 0;
-    for (size_t i = 0; i < at; ++i) {
-      if (text_[i] == '\n') {
-        ++line;
-        line_start = i + 1;
-      }
-    }
-    const std::string where = Path();
-    return absl::InvalidArgumentError(absl::StrCat(where, where.empty() ? "" : ": ", what,
-                                                   " (line ", line, ", column ",
-                                                   at - line_start + 1, ")"));
-  }
-
-  // Replaces text_[begin, end) by `with` in the copy.
-  void Patch(size_t begin, size_t end, absl::string_view with) {
-    patched_.append(text_.data() + copied_, begin - copied_);
-    patched_.append(with.data(), with.size());
-    copied_ = end;
-  }
-
-  // Whether the path is results[S][i].velocity[c] in the file's first "results".
-  bool AtVelocityComponent() const {
-    return path_.size() == 5 && path_[0].is_key && path_[0].key == "results" &&
-           path_[0].index == first_results_ && path_[1].is_key && !path_[2].is_key &&
-           path_[3].is_key && path_[3].key == "velocity" && !path_[4].is_key;
-  }
-
-  absl::Status Value(int depth) {
-    if (depth > kMaxDepth) return Fail(pos_, absl::StrCat("nested deeper than ", kMaxDepth));
-    SkipSpace();
-    if (pos_ == text_.size()) return Fail(pos_, "the text ends where a value is expected");
-    const char c = text_[pos_];
-    switch (c) {
-      case '{':
-        return Object(depth);
-      case '[':
-        return Array(depth);
-      case '"': {
-        absl::string_view s;
-        return String(&s);
-      }
-      case 't':
-        return Literal("true");
-      case 'f':
-        return Literal("false");
-      case 'n':
-        return Literal("null");
-      default:
-        if (c == '-' || IsDigit(c)) return Number();
-        return Word();
-    }
-  }
-
-  absl::Status Object(int depth) {
-    ++pos_;  // '{'
-    SkipSpace();
-    if (pos_ < text_.size() && text_[pos_] == '}') {
-      ++pos_;
-      return absl::OkStatus();
-    }
-    for (size_t ordinal = 0;; ++ordinal) {
-      SkipSpace();
-      if (pos_ == text_.size() || text_[pos_] != '"') {
-        return Fail(pos_, "expected a \"key\" string");
-      }
-      absl::string_view key;
-      BEVEL_RETURN_IF_ERROR(String(&key));
-      if (depth == 0 && key == "results" && first_results_ == kNoResults) first_results_ = ordinal;
-      path_.push_back({key, ordinal, true});
-      SkipSpace();
-      if (pos_ == text_.size() || text_[pos_] != ':') return Fail(pos_, "expected ':' after a key");
-      ++pos_;
-      BEVEL_RETURN_IF_ERROR(Value(depth + 1));
-      bool closed = false;
-      BEVEL_RETURN_IF_ERROR(CommaOrClose('}', &closed));
-      path_.pop_back();
-      if (closed) return absl::OkStatus();
-    }
-  }
-
-  // After a member or an element: ',' (another follows) or `close`, which ends the container.
-  absl::Status CommaOrClose(char close, bool* closed) {
-    SkipSpace();
-    if (pos_ < text_.size() && (text_[pos_] == ',' || text_[pos_] == close)) {
-      *closed = text_[pos_++] == close;
-      return absl::OkStatus();
-    }
-    return Fail(pos_, close == '}' ? "expected ',' or '}' after a value"
-                                   : "expected ',' or ']' after a value");
-  }
-
-  absl::Status Array(int depth) {
-    ++pos_;  // '['
-    SkipSpace();
-    if (pos_ < text_.size() && text_[pos_] == ']') {
-      ++pos_;
-      return absl::OkStatus();
-    }
-    for (size_t index = 0;; ++index) {
-      path_.push_back({absl::string_view(), index, false});
-      BEVEL_RETURN_IF_ERROR(Value(depth + 1));
-      bool closed = false;
-      BEVEL_RETURN_IF_ERROR(CommaOrClose(']', &closed));
-      path_.pop_back();
-      if (closed) return absl::OkStatus();
-    }
-  }
-
-  // A string at pos_; `content` is what lies between the quotes, escapes as they are.
-  absl::Status String(absl::string_view* content) {
-    const size_t begin = pos_++;
-    while (pos_ < text_.size()) {
-      const unsigned char c = static_cast<unsigned char>(text_[pos_]);
-      if (c == '"') {
-        *content = text_.substr(begin + 1, pos_ - begin - 1);
-        ++pos_;
-        return absl::OkStatus();
-      }
-      if (c == '\\') {
-        if (pos_ + 1 >= text_.size()) break;
-        const char e = text_[pos_ + 1];
-        if (e == 'u') {
-          for (size_t i = pos_ + 2; i < pos_ + 6; ++i) {
-            if (i >= text_.size() || !std::isxdigit(static_cast<unsigned char>(text_[i]))) {
-              return Fail(pos_, "a \\u escape without four hex digits in a string");
-            }
-          }
-          pos_ += 6;
-        } else if (absl::string_view("\"\\/bfnrt").find(e) != absl::string_view::npos) {
-          pos_ += 2;
-        } else {
-          return Fail(pos_,
-                      absl::StrCat("a bad escape \\", absl::string_view(&e, 1), " in a string"));
-        }
-        continue;
-      }
-      if (c < 0x20) return Fail(pos_, "an unescaped control character in a string");
-      if (c < 0x80) {
-        ++pos_;
-        continue;
-      }
-      // UTF-8, as simdjson checks it: a lead byte and its continuation bytes, shortest form,
-      // no surrogates, at most U+10FFFF.
-      size_t n;
-      uint32_t cp;
-      if (c >= 0xC2 && c <= 0xDF) {
-        n = 2, cp = c & 0x1F;
-      } else if (c >= 0xE0 && c <= 0xEF) {
-        n = 3, cp = c & 0x0F;
-      } else if (c >= 0xF0 && c <= 0xF4) {
-        n = 4, cp = c & 0x07;
-      } else {
-        return Fail(pos_, "invalid UTF-8 in a string");
-      }
-      if (pos_ + n > text_.size()) return Fail(pos_, "invalid UTF-8 in a string");
-      for (size_t i = 1; i < n; ++i) {
-        const unsigned char d = static_cast<unsigned char>(text_[pos_ + i]);
-        if ((d & 0xC0) != 0x80) return Fail(pos_, "invalid UTF-8 in a string");
-        cp = (cp << 6) | (d & 0x3F);
-      }
-      if ((n == 3 && (cp < 0x800 || (cp >= 0xD800 && cp <= 0xDFFF))) ||
-          (n == 4 && (cp < 0x10000 || cp > 0x10FFFF))) {
-        return Fail(pos_, "invalid UTF-8 in a string");
-      }
-      pos_ += n;
-    }
-    return Fail(begin, "a string that is not closed");
-  }
-
-  absl::Status Literal(absl::string_view word) {
-    if (text_.substr(pos_, word.size()) == word &&
-        (pos_ + word.size() == text_.size() || IsDelimiter(text_[pos_ + word.size()]))) {
-      pos_ += word.size();
-      return absl::OkStatus();
-    }
-    return Word();
-  }
-
-  // A token that is no JSON value: NaN, Infinity or anything else.
-  absl::Status Word() {
-    const size_t begin = pos_;
-    size_t end = pos_;
-    while (end < text_.size() && !IsDelimiter(text_[end])) ++end;
-    const absl::string_view token = text_.substr(begin, end - begin);
-    if (token.empty()) {
-      return Fail(begin, absl::StrCat("expected a value, found '", text_.substr(begin, 1), "'"));
-    }
-    if (token == "NaN") {
-      if (!AtVelocityComponent()) {
-        return Fail(begin,
-                    "NaN is not JSON; the devkit reads a NaN only as a velocity component (no "
-                    "velocity), and so does bevel");
-      }
-      nan_sites_.emplace_back(path_[1].index, path_[2].index, path_[4].index);
-      Patch(begin, end, "null");
-      pos_ = end;
-      return absl::OkStatus();
-    }
-    if (token == "Infinity" || token == "-Infinity") {
-      return Fail(begin, absl::StrCat(token, " is not JSON, and not a finite number"));
-    }
-    return Fail(begin, absl::StrCat("unexpected '", Clip(token), "'"));
-  }
-
-  absl::Status Number() {
-    const size_t begin = pos_;
-    size_t p = pos_;
-    if (text_[p] == '-') ++p;
-    if (p < text_.size() && !IsDigit(text_[p])) return Word();  // -Infinity, -NaN, -x
-    bool integer = true, ok = true;
-    if (p < text_.size() && text_[p] == '0') {
-      ++p;
-    } else {
-      while (p < text_.size() && IsDigit(text_[p])) ++p;
-    }
-    if (p < text_.size() && text_[p] == '.') {
-      integer = false;
-      ++p;
-      const size_t digits = p;
-      while (p < text_.size() && IsDigit(text_[p])) ++p;
-      ok = ok && p > digits;
-    }
-    if (p < text_.size() && (text_[p] == 'e' || text_[p] == 'E')) {
-      integer = false;
-      ++p;
-      if (p < text_.size() && (text_[p] == '+' || text_[p] == '-')) ++p;
-      const size_t digits = p;
-      while (p < text_.size() && IsDigit(text_[p])) ++p;
-      ok = ok && p > digits;
-    }
-    if (!ok || (p < text_.size() && !IsDelimiter(text_[p]))) {
-      while (p < text_.size() && !IsDelimiter(text_[p])) ++p;
-      return Fail(begin,
-                  absl::StrCat(Clip(text_.substr(begin, p - begin)), " is not a JSON number"));
-    }
-    pos_ = p;
-    const absl::string_view token = text_.substr(begin, p - begin);
-    if (integer) {
-      int64_t i;
-      uint64_t u;
-      if (absl::SimpleAtoi(token, &i) || absl::SimpleAtoi(token, &u)) return absl::OkStatus();
-    }
-    double value;
-    const absl::from_chars_result r =
-        absl::from_chars(token.data(), token.data() + token.size(), value);
-    if (r.ec == std::errc::result_out_of_range && std::abs(value) > 1) {
-      return Fail(begin, absl::StrCat(Clip(token), " is out of range of a double"));
-    }
-    if (integer) Patch(p, p, ".0");  // beyond 64 bits: a double for simdjson
-    return absl::OkStatus();
-  }
-
-  static constexpr size_t kNoResults = static_cast<size_t>(-1);
-  const absl::string_view text_;
-  size_t pos_ = 0;
-  std::vector<Step> path_;
-  size_t first_results_ = kNoResults;  // the ordinal of the root's first "results" member
-  std::string patched_;
-  size_t copied_ = 0;  // text_[0, copied_) is in patched_
-  std::vector<NanSite> nan_sites_;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -598,41 +257,83 @@ const std::vector<std::string>& AttributesOfClass(const std::string& detection_n
   return *none;
 }
 
-absl::StatusOr<Results> ReadResults(const std::string& path, std::vector<std::string>* warnings) {
-  if (!FileExists(path)) return absl::NotFoundError(absl::StrCat(path, ": no such results file"));
-  simdjson::padded_string text;
-  if (auto error = simdjson::padded_string::load(path).get(text)) {
+namespace {
+
+// A results file parsed by simdjson: `root` points into `parser` and the text, kept here.
+struct ParsedJson {
+  simdjson::padded_string text, patched;
+  simdjson::dom::parser parser;
+  element root;
+  std::vector<NanSite> nan_sites;
+};
+
+absl::Status ParseResultsJson(const std::string& path, ParsedJson* out) {
+  if (auto error = simdjson::padded_string::load(path).get(out->text)) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": cannot read: ", simdjson::error_message(error)));
   }
-  simdjson::dom::parser parser;
-  element root;
-  // See Scanner: the scan runs only where simdjson alone cannot do.
-  const absl::string_view view(text.data(), text.size());
-  simdjson::padded_string patched;
-  std::vector<NanSite> nan_sites;
-  bool parsed = false;
-  if (view.find("NaN") == absl::string_view::npos) {
-    parsed = parser.parse(text).get(root) == simdjson::SUCCESS;
+  // See json_scanner.h: the scan runs only where simdjson alone cannot do.
+  const absl::string_view view(out->text.data(), out->text.size());
+  if (view.find("NaN") == absl::string_view::npos &&
+      out->parser.parse(out->text).get(out->root) == simdjson::SUCCESS) {
+    return absl::OkStatus();
   }
-  if (!parsed) {
-    Scanner scanner(view);
-    if (absl::Status s = scanner.Run(); !s.ok()) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
-    }
-    patched = simdjson::padded_string(scanner.patched());
-    nan_sites = std::move(scanner.nan_sites());
-    if (auto error = parser.parse(patched).get(root)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ": malformed JSON: ", simdjson::error_message(error), " (not located)"));
-    }
+  absl::StatusOr<json_scanner::Scanned> scanned = json_scanner::Scan(view);
+  if (!scanned.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", scanned.status().message()));
   }
+  out->patched = simdjson::padded_string(scanned->patched);
+  out->nan_sites = std::move(scanned->nan_sites);
+  if (auto error = out->parser.parse(out->patched).get(out->root)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": malformed JSON: ", simdjson::error_message(error), " (not located)"));
+  }
+  return absl::OkStatus();
+}
 
+// One box of a detection or tracking file, its fields as the devkit's EvalBox reads them.
+absl::StatusOr<ResultBox> ReadBox(const BoxReader& read, bool tracking) {
+  ResultBox b;
+  BEVEL_RETURN_IF_ERROR(read.String("sample_token", &b.sample_token));
+  BEVEL_RETURN_IF_ERROR(read.Numbers("translation", false, &b.translation));
+  BEVEL_RETURN_IF_ERROR(read.Numbers("size", false, &b.size_wlh));
+  BEVEL_RETURN_IF_ERROR(read.Numbers("rotation", false, &b.rotation));
+  BEVEL_RETURN_IF_ERROR(read.Numbers("velocity", true, &b.velocity));
+  if (tracking) {
+    BEVEL_RETURN_IF_ERROR(read.StringOrInteger("tracking_id", &b.tracking_id));
+    BEVEL_RETURN_IF_ERROR(read.String("tracking_name", &b.name));
+    BEVEL_RETURN_IF_ERROR(read.Number("tracking_score", &b.score));
+    // TrackingBox has no attribute; kept where a file has one.
+    if (read.Has("attribute_name")) {
+      BEVEL_RETURN_IF_ERROR(read.String("attribute_name", &b.attribute_name));
+    }
+  } else {
+    BEVEL_RETURN_IF_ERROR(read.String("detection_name", &b.name));
+    BEVEL_RETURN_IF_ERROR(read.Number("detection_score", &b.score));
+    BEVEL_RETURN_IF_ERROR(read.String("attribute_name", &b.attribute_name));
+  }
+  if (read.Has("num_pts")) {
+    double num_pts = 0;
+    BEVEL_RETURN_IF_ERROR(read.Number("num_pts", &num_pts));
+    if (!(std::abs(num_pts) < 2147483647.0)) {
+      return read.Error("num_pts", absl::StrCat(num_pts, " is not an int"));
+    }
+    b.num_pts = static_cast<int>(std::trunc(num_pts));  // Python's int()
+  }
+  return b;
+}
+
+}  // namespace
+
+absl::StatusOr<Results> ReadResults(const std::string& path, std::vector<std::string>* warnings) {
+  if (!FileExists(path)) return absl::NotFoundError(absl::StrCat(path, ": no such results file"));
+  ParsedJson json;
+  BEVEL_RETURN_IF_ERROR(ParseResultsJson(path, &json));
   WarningList warned(warnings);
   Results out;
   out.source = path;
   object top, meta, results;
-  if (root.get(top) != simdjson::SUCCESS) {
+  if (json.root.get(top) != simdjson::SUCCESS) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": the file is not a JSON object"));
   }
   if (top["meta"].get(meta) != simdjson::SUCCESS) {
@@ -664,40 +365,12 @@ absl::StatusOr<Results> ReadResults(const std::string& path, std::vector<std::st
         return absl::InvalidArgumentError(absl::StrCat(path, ": results[\"", sample, "\"][", index,
                                                        "]: ", Describe(e), " is not a box object"));
       }
-      const BoxReader read(path, sample, ordinal, index, box, nan_sites, &warned);
+      const BoxReader read(path, sample, ordinal, index, box, json.nan_sites, &warned);
       if (first_box) {
         out.tracking = read.Has("tracking_name");
         first_box = false;
       }
-      ResultBox b;
-      BEVEL_RETURN_IF_ERROR(read.String("sample_token", &b.sample_token));
-      BEVEL_RETURN_IF_ERROR(read.Numbers("translation", false, &b.translation));
-      BEVEL_RETURN_IF_ERROR(read.Numbers("size", false, &b.size_wlh));
-      BEVEL_RETURN_IF_ERROR(read.Numbers("rotation", false, &b.rotation));
-      BEVEL_RETURN_IF_ERROR(read.Numbers("velocity", true, &b.velocity));
-      if (out.tracking) {
-        BEVEL_RETURN_IF_ERROR(read.StringOrInteger("tracking_id", &b.tracking_id));
-        BEVEL_RETURN_IF_ERROR(read.String("tracking_name", &b.name));
-        BEVEL_RETURN_IF_ERROR(read.Number("tracking_score", &b.score));
-        // TrackingBox has no attribute; kept where a file has one.
-        if (read.Has("attribute_name")) {
-          BEVEL_RETURN_IF_ERROR(read.String("attribute_name", &b.attribute_name));
-        }
-      } else {
-        BEVEL_RETURN_IF_ERROR(read.String("detection_name", &b.name));
-        BEVEL_RETURN_IF_ERROR(read.Number("detection_score", &b.score));
-        BEVEL_RETURN_IF_ERROR(read.String("attribute_name", &b.attribute_name));
-      }
-      if (read.Has("num_pts")) {
-        double num_pts = 0;
-        BEVEL_RETURN_IF_ERROR(read.Number("num_pts", &num_pts));
-        if (!(std::abs(num_pts) < 2147483647.0)) {
-          return absl::InvalidArgumentError(absl::StrCat(path, ": results[\"", sample, "\"][",
-                                                         index, "]: num_pts ", num_pts,
-                                                         " is not an int"));
-        }
-        b.num_pts = static_cast<int>(std::trunc(num_pts));  // Python's int()
-      }
+      BEVEL_ASSIGN_OR_RETURN(ResultBox b, ReadBox(read, out.tracking));
       boxes.push_back(std::move(b));
       ++index;
     }
@@ -706,37 +379,135 @@ absl::StatusOr<Results> ReadResults(const std::string& path, std::vector<std::st
   return out;
 }
 
+namespace {
+
+// The five booleans of the format's meta.
+void CheckMeta(const std::string& file, const std::string& meta_json,
+               std::vector<std::string>* problems) {
+  const Json meta = Json::parse(meta_json, nullptr, /*allow_exceptions=*/false);
+  if (!meta.is_object()) {
+    problems->push_back(absl::StrCat(file, "meta: not a JSON object"));
+    return;
+  }
+  for (const char* key : {"use_camera", "use_lidar", "use_radar", "use_map", "use_external"}) {
+    const auto it = meta.find(key);
+    if (it == meta.end()) {
+      problems->push_back(absl::StrCat(file, "meta.", key,
+                                       ": missing; a meta has the booleans use_camera, "
+                                       "use_lidar, use_radar, use_map and use_external"));
+    } else if (!it->is_boolean()) {
+      problems->push_back(
+          absl::StrCat(file, "meta.", key, ": ", Clip(it->dump()), " is not a boolean"));
+    }
+  }
+}
+
+// What one file's boxes are checked against.
+struct BoxRules {
+  explicit BoxRules(bool tracking_file)
+      : tracking(tracking_file),
+        class_list(tracking ? TrackingClasses() : DetectionClasses()),
+        classes(class_list.begin(), class_list.end()),
+        attributes(AttributeNames().begin(), AttributeNames().end()),
+        name_field(tracking ? "tracking_name" : "detection_name"),
+        score_field(tracking ? "tracking_score" : "detection_score") {}
+  const bool tracking;
+  const std::vector<std::string>& class_list;
+  const std::set<std::string> classes, attributes;
+  const char* const name_field;
+  const char* const score_field;
+};
+
+// A detection box's attribute: a known one, and (a warning) one of its class.
+void CheckAttribute(const BoxRules& rules, const ResultBox& b,
+                    const std::function<std::string(absl::string_view)>& at,
+                    std::vector<std::string>* problems, WarningList* warned) {
+  if (!b.attribute_name.empty() && !rules.attributes.count(b.attribute_name)) {
+    problems->push_back(absl::StrCat(at("attribute_name"), "\"", Clip(b.attribute_name),
+                                     "\" is not \"\" nor one of the attributes ",
+                                     JoinQuoted(AttributeNames())));
+    return;
+  }
+  if (!rules.classes.count(b.name)) return;
+  const std::vector<std::string>& own = AttributesOfClass(b.name);
+  if (own.empty() && !b.attribute_name.empty()) {
+    warned->Add("attributes of classes without attributes", [&] {
+      return absl::StrCat(at("attribute_name"), "\"", b.attribute_name, "\" for a ", b.name,
+                          ", which has no attributes (the devkit ignores it)");
+    });
+  } else if (!own.empty() && std::find(own.begin(), own.end(), b.attribute_name) == own.end()) {
+    warned->Add("attributes not of their class", [&] {
+      return absl::StrCat(at("attribute_name"), "\"", b.attribute_name, "\" for a ", b.name,
+                          ", whose attributes are ", JoinQuoted(own),
+                          ": the devkit accepts it, and scores it a wrong attribute where "
+                          "the ground truth has one");
+    });
+  }
+}
+
+void CheckBox(const BoxRules& rules, const std::string& file, const std::string& sample, size_t i,
+              const ResultBox& b, std::vector<std::string>* problems, WarningList* warned) {
+  const std::function<std::string(absl::string_view)> at = [&](absl::string_view field) {
+    return absl::StrCat(file, "results[\"", sample, "\"][", i, "].", field, ": ");
+  };
+  if (!rules.classes.count(b.name)) {
+    problems->push_back(absl::StrCat(at(rules.name_field), "\"", Clip(b.name),
+                                     "\" is not one of the ", rules.class_list.size(), " ",
+                                     rules.tracking ? "tracking" : "detection",
+                                     " classes: ", JoinQuoted(rules.class_list)));
+  }
+  if (b.sample_token != sample) {
+    problems->push_back(
+        absl::StrCat(at("sample_token"), "\"", Clip(b.sample_token), "\" differs from its key"));
+  }
+  if (b.score < 0 || b.score > 1) {
+    problems->push_back(absl::StrCat(at(rules.score_field), b.score, " is outside [0, 1]"));
+  }
+  for (size_t k = 0; k < 3; ++k) {
+    if (!(b.size_wlh[k] > 0)) {
+      problems->push_back(
+          absl::StrCat(at(absl::StrCat("size[", k, "]")), b.size_wlh[k], " is not > 0"));
+    }
+  }
+  const double norm = std::sqrt(b.rotation[0] * b.rotation[0] + b.rotation[1] * b.rotation[1] +
+                                b.rotation[2] * b.rotation[2] + b.rotation[3] * b.rotation[3]);
+  if (norm == 0) {
+    problems->push_back(absl::StrCat(at("rotation"), "[0, 0, 0, 0] is no rotation"));
+  } else if (!(std::abs(norm - 1) <= kUnitQuaternionTolerance)) {
+    problems->push_back(absl::StrCat(at("rotation"), "[", absl::StrJoin(b.rotation, ", "),
+                                     "] has norm ", norm, "; a rotation is a unit quaternion",
+                                     " (w, x, y, z), its norm within ", kUnitQuaternionTolerance,
+                                     " of 1"));
+  }
+  if (!rules.tracking) CheckAttribute(rules, b, at, problems, warned);  // a TrackingBox has none
+}
+
+// Every expected sample is in the file (the first ten missing named).
+void CheckMissingSamples(const Results& results, const std::string& file,
+                         const std::vector<std::string>& expected,
+                         std::vector<std::string>* problems) {
+  size_t missing = 0;
+  for (const std::string& s : expected) {
+    if (!results.boxes.count(s)) {
+      if (missing < 10) problems->push_back(absl::StrCat(file, "sample ", s, " is missing"));
+      ++missing;
+    }
+  }
+  if (missing > 10) {
+    problems->push_back(absl::StrCat(file, "... ", missing, " samples missing in all"));
+  }
+}
+
+}  // namespace
+
 std::vector<std::string> ValidateResults(const Results& results, const NuScenes* nusc,
                                          const std::vector<std::string>* expected_samples,
                                          std::vector<std::string>* warnings) {
   std::vector<std::string> problems;
   WarningList warned(warnings);
   const std::string file = results.source.empty() ? "" : absl::StrCat(results.source, ": ");
-
-  // The five booleans of the format's meta.
-  const Json meta = Json::parse(results.meta_json, nullptr, /*allow_exceptions=*/false);
-  if (!meta.is_object()) {
-    problems.push_back(absl::StrCat(file, "meta: not a JSON object"));
-  } else {
-    for (const char* key : {"use_camera", "use_lidar", "use_radar", "use_map", "use_external"}) {
-      const auto it = meta.find(key);
-      if (it == meta.end()) {
-        problems.push_back(absl::StrCat(file, "meta.", key,
-                                        ": missing; a meta has the booleans use_camera, "
-                                        "use_lidar, use_radar, use_map and use_external"));
-      } else if (!it->is_boolean()) {
-        problems.push_back(
-            absl::StrCat(file, "meta.", key, ": ", Clip(it->dump()), " is not a boolean"));
-      }
-    }
-  }
-
-  const std::vector<std::string>& class_list =
-      results.tracking ? TrackingClasses() : DetectionClasses();
-  const std::set<std::string> classes(class_list.begin(), class_list.end());
-  const std::set<std::string> attributes(AttributeNames().begin(), AttributeNames().end());
-  const char* const name_field = results.tracking ? "tracking_name" : "detection_name";
-  const char* const score_field = results.tracking ? "tracking_score" : "detection_score";
+  CheckMeta(file, results.meta_json, &problems);
+  const BoxRules rules(results.tracking);
   for (const std::string& sample : results.samples) {
     const auto& boxes = results.boxes.at(sample);
     if (boxes.size() > kMaxBoxesPerSample) {
@@ -744,60 +515,7 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
                                       " boxes, at most ", kMaxBoxesPerSample, " are allowed"));
     }
     for (size_t i = 0; i < boxes.size(); ++i) {
-      const ResultBox& b = boxes[i];
-      auto at = [&](absl::string_view field) {
-        return absl::StrCat(file, "results[\"", sample, "\"][", i, "].", field, ": ");
-      };
-      if (!classes.count(b.name)) {
-        problems.push_back(absl::StrCat(
-            at(name_field), "\"", Clip(b.name), "\" is not one of the ", class_list.size(), " ",
-            results.tracking ? "tracking" : "detection", " classes: ", JoinQuoted(class_list)));
-      }
-      if (b.sample_token != sample) {
-        problems.push_back(absl::StrCat(at("sample_token"), "\"", Clip(b.sample_token),
-                                        "\" differs from its key"));
-      }
-      if (b.score < 0 || b.score > 1) {
-        problems.push_back(absl::StrCat(at(score_field), b.score, " is outside [0, 1]"));
-      }
-      for (size_t k = 0; k < 3; ++k) {
-        if (!(b.size_wlh[k] > 0)) {
-          problems.push_back(
-              absl::StrCat(at(absl::StrCat("size[", k, "]")), b.size_wlh[k], " is not > 0"));
-        }
-      }
-      const double norm = std::sqrt(b.rotation[0] * b.rotation[0] + b.rotation[1] * b.rotation[1] +
-                                    b.rotation[2] * b.rotation[2] + b.rotation[3] * b.rotation[3]);
-      if (norm == 0) {
-        problems.push_back(absl::StrCat(at("rotation"), "[0, 0, 0, 0] is no rotation"));
-      } else if (!(std::abs(norm - 1) <= kUnitQuaternionTolerance)) {
-        problems.push_back(absl::StrCat(at("rotation"), "[", absl::StrJoin(b.rotation, ", "),
-                                        "] has norm ", norm, "; a rotation is a unit quaternion",
-                                        " (w, x, y, z), its norm within ", kUnitQuaternionTolerance,
-                                        " of 1"));
-      }
-      if (results.tracking) continue;  // a TrackingBox has no attribute
-      if (!b.attribute_name.empty() && !attributes.count(b.attribute_name)) {
-        problems.push_back(absl::StrCat(at("attribute_name"), "\"", Clip(b.attribute_name),
-                                        "\" is not \"\" nor one of the attributes ",
-                                        JoinQuoted(AttributeNames())));
-      } else if (classes.count(b.name)) {
-        const std::vector<std::string>& own = AttributesOfClass(b.name);
-        if (own.empty() && !b.attribute_name.empty()) {
-          warned.Add("attributes of classes without attributes", [&] {
-            return absl::StrCat(at("attribute_name"), "\"", b.attribute_name, "\" for a ", b.name,
-                                ", which has no attributes (the devkit ignores it)");
-          });
-        } else if (!own.empty() &&
-                   std::find(own.begin(), own.end(), b.attribute_name) == own.end()) {
-          warned.Add("attributes not of their class", [&] {
-            return absl::StrCat(at("attribute_name"), "\"", b.attribute_name, "\" for a ", b.name,
-                                ", whose attributes are ", JoinQuoted(own),
-                                ": the devkit accepts it, and scores it a wrong attribute where "
-                                "the ground truth has one");
-          });
-        }
-      }
+      CheckBox(rules, file, sample, i, boxes[i], &problems, &warned);
     }
     if (nusc != nullptr) {
       auto token = Token::Parse(sample);
@@ -807,23 +525,12 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
       }
     }
   }
-  if (nusc != nullptr || expected_samples != nullptr) {
+  if (expected_samples != nullptr) {
+    CheckMissingSamples(results, file, *expected_samples, &problems);
+  } else if (nusc != nullptr) {
     std::vector<std::string> expected;
-    if (expected_samples != nullptr) {
-      expected = *expected_samples;
-    } else {
-      for (const Sample& s : nusc->samples()) expected.push_back(s.token.ToString());
-    }
-    size_t missing = 0;
-    for (const std::string& s : expected) {
-      if (!results.boxes.count(s)) {
-        if (missing < 10) problems.push_back(absl::StrCat(file, "sample ", s, " is missing"));
-        ++missing;
-      }
-    }
-    if (missing > 10) {
-      problems.push_back(absl::StrCat(file, "... ", missing, " samples missing in all"));
-    }
+    for (const Sample& s : nusc->samples()) expected.push_back(s.token.ToString());
+    CheckMissingSamples(results, file, expected, &problems);
   }
   return problems;
 }

@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "tools/base/status_macros.h"
+#include "base/status_macros.h"
 
 namespace bevel::nuscenes {
 

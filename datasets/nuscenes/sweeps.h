@@ -13,9 +13,9 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::nuscenes {
 

@@ -4,10 +4,10 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/schema.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::nuscenes {
 namespace {

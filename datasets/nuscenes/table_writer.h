@@ -1,6 +1,6 @@
 // Writes the 13 nuScenes tables as JSON files the official devkit loads: the synthetic world's
 // output and the tests' hand-made datasets. Driven by schema.h and written through
-// tools/base/json.h: numbers in a form that reads back bit-identical, and a non-finite number is
+// base/json.h: numbers in a form that reads back bit-identical, and a non-finite number is
 // an error naming the table, the record and the field, never a file the devkit cannot read.
 #ifndef BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_
 #define BEVEL_DATASETS_NUSCENES_TABLE_WRITER_H_

@@ -12,8 +12,8 @@
 
 #include "Eigen/Core"
 #include "absl/container/inlined_vector.h"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/nuscenes/token.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::nuscenes {
 

@@ -19,8 +19,8 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "base/parallel.h"
 #include "datasets/nuscenes/token.h"
-#include "tools/base/parallel.h"
 
 namespace bevel::nuscenes {
 

@@ -6,11 +6,11 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/splits.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::nuscenes {
 
@@ -118,6 +118,109 @@ KeepResult CheckAnnotation(const NuScenes& nusc, int32_t annotation, const Windo
   return KeepResult::kKept;
 }
 
+namespace {
+
+void CountOutcome(KeepResult result, WindowSummary* summary) {
+  switch (result) {
+    case KeepResult::kKept:
+      summary->set_kept(summary->kept() + 1);
+      break;
+    case KeepResult::kCategory:
+      summary->set_removed_by_category(summary->removed_by_category() + 1);
+      break;
+    case KeepResult::kNanLabel:
+      summary->set_removed_by_nan_label(summary->removed_by_nan_label() + 1);
+      break;
+    case KeepResult::kSpeed:
+      summary->set_removed_by_speed(summary->removed_by_speed() + 1);
+      break;
+    case KeepResult::kDistance:
+      summary->set_removed_by_distance(summary->removed_by_distance() + 1);
+      break;
+    case KeepResult::kVisibility:
+      summary->set_removed_by_visibility(summary->removed_by_visibility() + 1);
+      break;
+  }
+}
+
+// Checks every annotation of a scene (kept[a], labels[a]) and returns the scene's instances
+// in order of first appearance.
+std::vector<int32_t> CheckSceneAnnotations(const NuScenes& nusc, const WindowConfig& config,
+                                           int32_t scene, std::vector<char>* kept,
+                                           std::vector<Eigen::Vector2d>* labels,
+                                           WindowSummary* summary) {
+  std::vector<int32_t> instances;
+  absl::flat_hash_set<int32_t> seen_instances;
+  for (int32_t sample : nusc.SceneSamples(scene)) {
+    for (int32_t a : nusc.SampleAnnotations(sample)) {
+      summary->set_annotations(summary->annotations() + 1);
+      const KeepResult result = CheckAnnotation(nusc, a, config, &(*labels)[a]);
+      if (result == KeepResult::kKept) (*kept)[a] = 1;
+      CountOutcome(result, summary);
+      const int32_t instance = nusc.sample_annotations()[a].instance;
+      if (seen_instances.insert(instance).second) instances.push_back(instance);
+    }
+  }
+  return instances;
+}
+
+// The windows of one run of kept annotations at consecutive keyframes, every `stride`; returns
+// how many.
+int AddRunWindows(const NuScenes& nusc, const WindowConfig& config, const std::string& split,
+                  int32_t scene, int32_t instance, const std::vector<int32_t>& run,
+                  const std::vector<Eigen::Vector2d>& labels, WindowIndex* index) {
+  const int T = config.num_frames();
+  int added = 0;
+  for (int start = 0; start + T <= static_cast<int>(run.size()); start += config.stride()) {
+    Window& w = *index->add_windows();
+    w.set_id(index->windows_size() - 1);
+    w.set_split(split);
+    w.set_scene_name(nusc.scenes()[scene].name);
+    w.set_instance_token(nusc.instances()[instance].token.ToString());
+    for (int k = 0; k < T; ++k) {
+      const SampleAnnotation& ann = nusc.sample_annotations()[run[start + k]];
+      WindowFrame& f = *w.add_frames();
+      f.set_sample_token(ann.sample_token.ToString());
+      f.set_annotation_token(ann.token.ToString());
+      f.set_timestamp_us(nusc.samples()[ann.sample].timestamp_us);
+    }
+    const Eigen::Vector2d& label = labels[run[start + T - 1]];
+    w.set_label_vx_mps(label.x());
+    w.set_label_vy_mps(label.y());
+    ++added;
+  }
+  return added;
+}
+
+// An instance's windows in a scene: its runs of kept annotations at consecutive keyframes;
+// returns how many.
+int AddInstanceWindows(const NuScenes& nusc, const WindowConfig& config, const std::string& split,
+                       int32_t scene, int32_t instance, const std::vector<char>& kept,
+                       const std::vector<Eigen::Vector2d>& labels, WindowIndex* index) {
+  std::vector<int32_t> run;
+  int added = 0;
+  auto flush = [&] {
+    added += AddRunWindows(nusc, config, split, scene, instance, run, labels, index);
+    run.clear();
+  };
+  for (int32_t a : nusc.InstanceAnnotations(instance)) {
+    const SampleAnnotation& ann = nusc.sample_annotations()[a];
+    if (nusc.samples()[ann.sample].scene != scene || !kept[a]) {
+      flush();
+      continue;
+    }
+    if (!run.empty() &&
+        nusc.samples()[ann.sample].prev != nusc.sample_annotations()[run.back()].sample) {
+      flush();
+    }
+    run.push_back(a);
+  }
+  flush();
+  return added;
+}
+
+}  // namespace
+
 absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfig& config) {
   BEVEL_ASSIGN_OR_RETURN(auto scene_split, SceneSplits(nusc, config));
   const absl::flat_hash_set<std::string> build_splits(config.build_splits().begin(),
@@ -130,10 +233,10 @@ absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfi
   std::map<std::string, SplitSummary> per_split;
   for (const std::string& split : config.build_splits()) per_split[split].set_split(split);
 
-  const int T = config.num_frames();
   std::vector<char> kept(nusc.sample_annotations().size(), 0);
   std::vector<Eigen::Vector2d> labels(nusc.sample_annotations().size());
-  for (size_t scene = 0; scene < nusc.scenes().size(); ++scene) {
+  for (size_t s = 0; s < nusc.scenes().size(); ++s) {
+    const int32_t scene = static_cast<int32_t>(s);
     auto split_it = scene_split.find(nusc.scenes()[scene].name);
     if (split_it == scene_split.end()) {
       summary.set_scenes_outside_splits(summary.scenes_outside_splits() + 1);
@@ -142,78 +245,14 @@ absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfi
     if (!build_splits.contains(split_it->second)) continue;
     SplitSummary& split = per_split[split_it->second];
     split.set_scenes(split.scenes() + 1);
-    // Instances in order of first appearance.
-    std::vector<int32_t> instances;
-    absl::flat_hash_set<int32_t> seen_instances;
-    for (int32_t sample : nusc.SceneSamples(static_cast<int32_t>(scene))) {
-      for (int32_t a : nusc.SampleAnnotations(sample)) {
-        summary.set_annotations(summary.annotations() + 1);
-        switch (CheckAnnotation(nusc, a, config, &labels[a])) {
-          case KeepResult::kKept:
-            kept[a] = 1;
-            summary.set_kept(summary.kept() + 1);
-            break;
-          case KeepResult::kCategory:
-            summary.set_removed_by_category(summary.removed_by_category() + 1);
-            break;
-          case KeepResult::kNanLabel:
-            summary.set_removed_by_nan_label(summary.removed_by_nan_label() + 1);
-            break;
-          case KeepResult::kSpeed:
-            summary.set_removed_by_speed(summary.removed_by_speed() + 1);
-            break;
-          case KeepResult::kDistance:
-            summary.set_removed_by_distance(summary.removed_by_distance() + 1);
-            break;
-          case KeepResult::kVisibility:
-            summary.set_removed_by_visibility(summary.removed_by_visibility() + 1);
-            break;
-        }
-        const int32_t instance = nusc.sample_annotations()[a].instance;
-        if (seen_instances.insert(instance).second) instances.push_back(instance);
-      }
-    }
+    const std::vector<int32_t> instances =
+        CheckSceneAnnotations(nusc, config, scene, &kept, &labels, &summary);
     bool scene_has_windows = false;
     for (int32_t instance : instances) {
-      // Runs of kept annotations at consecutive keyframes of this scene.
-      std::vector<int32_t> run;
-      bool instance_has_windows = false;
-      auto flush = [&] {
-        for (int start = 0; start + T <= static_cast<int>(run.size()); start += config.stride()) {
-          Window& w = *index.add_windows();
-          w.set_id(index.windows_size() - 1);
-          w.set_split(split_it->second);
-          w.set_scene_name(nusc.scenes()[scene].name);
-          w.set_instance_token(nusc.instances()[instance].token.ToString());
-          for (int k = 0; k < T; ++k) {
-            const SampleAnnotation& ann = nusc.sample_annotations()[run[start + k]];
-            WindowFrame& f = *w.add_frames();
-            f.set_sample_token(ann.sample_token.ToString());
-            f.set_annotation_token(ann.token.ToString());
-            f.set_timestamp_us(nusc.samples()[ann.sample].timestamp_us);
-          }
-          const Eigen::Vector2d& label = labels[run[start + T - 1]];
-          w.set_label_vx_mps(label.x());
-          w.set_label_vy_mps(label.y());
-          split.set_windows(split.windows() + 1);
-          instance_has_windows = true;
-        }
-        run.clear();
-      };
-      for (int32_t a : nusc.InstanceAnnotations(instance)) {
-        const SampleAnnotation& ann = nusc.sample_annotations()[a];
-        if (nusc.samples()[ann.sample].scene != static_cast<int32_t>(scene) || !kept[a]) {
-          flush();
-          continue;
-        }
-        if (!run.empty() &&
-            nusc.samples()[ann.sample].prev != nusc.sample_annotations()[run.back()].sample) {
-          flush();
-        }
-        run.push_back(a);
-      }
-      flush();
-      if (instance_has_windows) {
+      const int added =
+          AddInstanceWindows(nusc, config, split_it->second, scene, instance, kept, labels, &index);
+      split.set_windows(split.windows() + added);
+      if (added > 0) {
         split.set_instances(split.instances() + 1);
         scene_has_windows = true;
       }

@@ -16,13 +16,18 @@ bevel_cc_proto(
 cc_library(
     name = "world",
     copts = HOT_COPTS,
-    srcs = ["world.cc"],
+    # traffic.h: the traffic simulation, private to this library.
+    srcs = [
+        "traffic.cc",
+        "traffic.h",
+        "world.cc",
+    ],
     hdrs = ["world.h"],
     deps = [
-        "//tools/base:splitmix",
         ":synthetic_proto",
-        "//perception/geometry:box",
-        "//perception/geometry:rigid_transform",
+        "//base/geometry:box",
+        "//base/geometry:rigid_transform",
+        "//base:splitmix",
         "//third_party:absl",
         "//third_party:eigen",
     ],
@@ -36,7 +41,7 @@ cc_library(
     deps = [
         ":synthetic_proto",
         ":world",
-        "//perception/geometry:rigid_transform",
+        "//base/geometry:rigid_transform",
         "//third_party:eigen",
     ],
 )
@@ -47,9 +52,9 @@ cc_library(
     hdrs = ["presets.h"],
     deps = [
         ":synthetic_proto",
+        "//base:textproto",
         "//third_party:absl",
         "//third_party:protobuf",
-        "//tools/base:textproto",
     ],
 )
 
@@ -59,20 +64,20 @@ cc_library(
     srcs = ["generator.cc"],
     hdrs = ["generator.h"],
     deps = [
-        "//tools/base:splitmix",
         ":lidar_sim",
         ":presets",
         ":synthetic_proto",
         ":world",
+        "//base:file",
+        "//base:parallel",
+        "//base:splitmix",
+        "//base:status_macros",
+        "//base:textproto",
         "//datasets/nuscenes:dataset_builder",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:windows_proto",
         "//third_party:absl",
-        "//tools/base:file",
-        "//tools/base:parallel",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -82,15 +87,15 @@ cc_library(
     hdrs = ["synthetic_detector.h"],
     deps = [
         ":synthetic_proto",
+        "//base/geometry:rigid_transform",
+        "//base:json",
+        "//base:status_macros",
+        "//base:textproto",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:results",
-        "//perception/geometry:rigid_transform",
         "//third_party:absl",
-        "//tools/base:json",
-        "//tools/base:status_macros",
-        "//tools/base:textproto",
     ],
 )
 
@@ -99,9 +104,9 @@ cc_library(
     srcs = ["keyframe_stats.cc"],
     hdrs = ["keyframe_stats.h"],
     deps = [
+        "//base:file",
+        "//base:status_macros",
         "//datasets/nuscenes:point_cloud",
         "//third_party:absl",
-        "//tools/base:file",
-        "//tools/base:status_macros",
     ],
 )

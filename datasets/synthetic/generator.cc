@@ -6,6 +6,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/parallel.h"
+#include "base/splitmix.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/dataset_builder.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
@@ -13,11 +18,6 @@
 #include "datasets/synthetic/lidar_sim.h"
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/world.h"
-#include "tools/base/file.h"
-#include "tools/base/parallel.h"
-#include "tools/base/splitmix.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::synthetic {
 namespace {

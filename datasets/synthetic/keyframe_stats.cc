@@ -6,9 +6,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/point_cloud.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::synthetic {
 namespace {

@@ -14,9 +14,9 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/synthetic/synthetic.pb.h"
 #include "datasets/synthetic/world.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::synthetic {
 

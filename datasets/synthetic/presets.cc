@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "tools/base/textproto.h"
+#include "base/textproto.h"
 
 namespace bevel::synthetic {
 

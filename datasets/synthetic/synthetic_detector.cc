@@ -2,18 +2,19 @@
 
 #include <cmath>
 #include <map>
+#include <optional>
 #include <random>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/geometry/rigid_transform.h"
+#include "base/json.h"
+#include "base/status_macros.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/json.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::synthetic {
 namespace {
@@ -115,6 +116,146 @@ struct KeyframeDetections {
   std::vector<Detection> detections;
 };
 
+// One annotated car or truck's detection at keyframe time `t_now` (none when it is missed),
+// its track's offsets advanced to then. Draws from `rng` in a fixed order.
+std::optional<Detection> DetectAnnotation(const nuscenes::NuScenes& nusc,
+                                          const SyntheticDetectorConfig& config, int32_t a,
+                                          const nuscenes::EgoPose& ego, double t_now,
+                                          const std::string& token, TrackState& track, Rng& rng) {
+  const auto& ann = nusc.sample_annotations()[a];
+  const std::string category = nusc.CategoryNameOf(ann);
+  if (!track.started) track.size_factor = std::exp(config.size_std() * rng.Normal());
+  const double range =
+      std::hypot(ann.translation[0] - ego.translation[0], ann.translation[1] - ego.translation[1]);
+  // Fewer points, larger errors.
+  const double occlusion =
+      1.0 - std::min(1.0, ann.num_lidar_pts / std::max(1.0, config.occlusion_points()));
+  const double std = (config.position_std_m() + config.position_std_per_m() * range) *
+                     (1.0 + config.occlusion_gain() * occlusion);
+  // Its boxes over the last `span` (from the sweeps it stacks or the frames it keeps), oldest
+  // first; the last is its box now.
+  const double span = config.velocity_span_s();
+  const int k_boxes = config.velocity_boxes();
+  std::vector<double> t_box(k_boxes);
+  std::vector<Eigen::Vector2d> c_box(k_boxes);
+  for (int k = 0; k + 1 < k_boxes; ++k) {
+    t_box[k] = t_now - span + span * k / (k_boxes - 1);
+    track.Advance(t_box[k], config.correlation(), rng);
+    c_box[k] = CentreAt(nusc, a, t_box[k]) + std * Eigen::Vector2d(track.ox, track.oy);
+  }
+  track.Advance(t_now, config.correlation(), rng);
+  const Eigen::Vector2d offset = std * Eigen::Vector2d(track.ox, track.oy);
+  const Eigen::Vector2d now = CentreOf(ann) + offset;
+  t_box[k_boxes - 1] = t_now;
+  c_box[k_boxes - 1] = now;
+  const double yaw_noise = config.yaw_std_rad() * (1.0 + occlusion) * rng.Normal();
+  const double u_miss = rng.Uniform(), u_class = rng.Uniform(), score_noise = rng.Normal();
+  if (u_miss < config.miss_probability() * (1.0 + 2.0 * occlusion)) return std::nullopt;
+  nuscenes::ResultBox b;
+  b.sample_token = token;
+  b.translation = {now.x(), now.y(), ann.translation[2]};
+  b.size_wlh = {ann.size_wlh[0] * track.size_factor, ann.size_wlh[1] * track.size_factor,
+                ann.size_wlh[2] * track.size_factor};
+  b.rotation =
+      geometry::QuaternionFromYaw(geometry::WrapToPi(geometry::YawOf(ann.rotation) + yaw_noise));
+  const Eigen::Vector2d v = LineSlope(t_box, c_box);
+  b.velocity = {v.x(), v.y()};
+  const bool truck = category == "vehicle.truck";
+  b.name = (u_class < config.class_confusion_probability()) != truck ? "truck" : "car";
+  // The score follows the box's quality: its offset against the car's size, and the points.
+  const double quality = std::exp(-0.5 * offset.squaredNorm() / (0.6 * 0.6));
+  b.score =
+      std::clamp(0.15 + 0.7 * quality * (1.0 - 0.5 * occlusion) + 0.06 * score_noise, 0.01, 0.99);
+  b.attribute_name = v.norm() > 0.5 ? "vehicle.moving" : "vehicle.parked";
+  return Detection{std::move(b), a};
+}
+
+// A false positive at `centre` (global) with `score`: a car-sized box, mostly a car.
+Detection FalsePositive(const std::string& token, const Eigen::Vector3d& centre, double score,
+                        Rng& rng) {
+  nuscenes::ResultBox b;
+  b.sample_token = token;
+  b.translation = {centre.x(), centre.y(), centre.z()};
+  b.size_wlh = {1.9 * std::exp(0.1 * rng.Normal()), 4.5 * std::exp(0.1 * rng.Normal()), 1.7};
+  b.rotation = geometry::QuaternionFromYaw(geometry::WrapToPi(2 * M_PI * rng.Uniform()));
+  b.velocity = {0.5 * rng.Normal(), 0.5 * rng.Normal()};  // what its jittering boxes give
+  b.name = rng.Uniform() < 0.8 ? "car" : "truck";
+  b.score = score;
+  b.attribute_name = "vehicle.parked";
+  return {std::move(b), nuscenes::kNone};
+}
+
+// Clutter: the keyframe's returns 0.6-2.3 m up within 50 m (global) that no annotated box
+// explains.
+absl::StatusOr<std::vector<Eigen::Vector3d>> ClutterPoints(
+    const nuscenes::NuScenes& nusc, const nuscenes::SampleData& lidar, const nuscenes::EgoPose& ego,
+    const std::vector<geometry::Box3d>& annotated) {
+  BEVEL_ASSIGN_OR_RETURN(nuscenes::PointCloud cloud, nuscenes::ReadPcdBin(nusc.PathOf(lidar)));
+  const geometry::RigidTransform T_global_from_lidar =
+      geometry::RigidTransform::FromNuScenes(ego.translation, ego.rotation) *
+      geometry::RigidTransform::FromNuScenes(
+          nusc.calibrated_sensors()[lidar.calibrated_sensor].translation,
+          nusc.calibrated_sensors()[lidar.calibrated_sensor].rotation);
+  std::vector<Eigen::Vector3d> clutter;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const Eigen::Vector3d p(cloud.x(i), cloud.y(i), cloud.z(i));
+    const double r = p.head<2>().norm();
+    if (r < 3 || r > 50 || p.z() < -1.2 || p.z() > 0.5) continue;  // 0.6-2.3 m up
+    const Eigen::Vector3d g = T_global_from_lidar * p;
+    bool explained = false;
+    for (const geometry::Box3d& box : annotated) {
+      if ((box.center_m - g).head<2>().norm() < 0.5 * box.size_wlh_m[1] + 1.0) {
+        explained = true;
+        break;
+      }
+    }
+    if (!explained) clutter.push_back(g);
+  }
+  return clutter;
+}
+
+// One keyframe's detections: its annotated cars and trucks, then the false positives.
+absl::Status DetectKeyframe(const nuscenes::NuScenes& nusc, const SyntheticDetectorConfig& config,
+                            int32_t sample, std::map<int32_t, TrackState>& tracks, Rng& rng,
+                            KeyframeDetections* out) {
+  const std::string& token = out->sample_token;
+  std::vector<Detection>& detections = out->detections;
+  const int32_t sd = nusc.SampleDataOf(sample, "LIDAR_TOP");
+  const nuscenes::SampleData& lidar = nusc.sample_data()[sd];
+  const auto& ego = nusc.ego_poses()[lidar.ego_pose];
+  const double t_now = 1e-6 * static_cast<double>(nusc.samples()[sample].timestamp_us);
+  std::vector<geometry::Box3d> annotated;
+  for (int32_t a : nusc.SampleAnnotations(sample)) {
+    const auto& ann = nusc.sample_annotations()[a];
+    const std::string category = nusc.CategoryNameOf(ann);
+    annotated.push_back(nuscenes::GlobalBox(ann));
+    if (category != "vehicle.car" && category != "vehicle.truck") continue;
+    std::optional<Detection> d =
+        DetectAnnotation(nusc, config, a, ego, t_now, token, tracks[ann.instance], rng);
+    if (d) detections.push_back(*std::move(d));
+  }
+  // False positives on clutter: returns off the ground that no annotation explains.
+  const int on_clutter = rng.Poisson(config.clutter_false_positives_per_sample());
+  if (on_clutter > 0) {
+    BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector3d> clutter,
+                           ClutterPoints(nusc, lidar, ego, annotated));
+    for (int i = 0; i < on_clutter && !clutter.empty(); ++i) {
+      const Eigen::Vector3d& p = clutter[static_cast<size_t>(rng.Uniform() * clutter.size())];
+      const double score = 0.05 + 0.45 * std::pow(rng.Uniform(), 1.5);
+      detections.push_back(FalsePositive(token, p, score, rng));
+    }
+  }
+  // And a few anywhere near the ego, mostly with low scores.
+  for (int i = rng.Poisson(config.false_positives_per_sample()); i > 0; --i) {
+    const double r = 50 * std::sqrt(rng.Uniform()), phi = 2 * M_PI * rng.Uniform();
+    const Eigen::Vector3d centre(ego.translation[0] + r * std::cos(phi),
+                                 ego.translation[1] + r * std::sin(phi), ego.translation[2] + 0.9);
+    const double score = 0.4 * std::pow(rng.Uniform(), 2.0);
+    detections.push_back(FalsePositive(token, centre, score, rng));
+  }
+  return absl::OkStatus();
+}
+
 // The detector itself: every keyframe of every scene, scenes in order and each scene's
 // keyframes in time order. Both results files are made from its output.
 absl::StatusOr<std::vector<KeyframeDetections>> Detect(const nuscenes::NuScenes& nusc,
@@ -124,117 +265,11 @@ absl::StatusOr<std::vector<KeyframeDetections>> Detect(const nuscenes::NuScenes&
   std::vector<KeyframeDetections> out;
   Rng rng(config.seed());
   std::map<int32_t, TrackState> tracks;
-  const double span = config.velocity_span_s();
   // Scenes in order, samples in time order: the offsets follow each track in time.
   for (int32_t scene = 0; scene < static_cast<int32_t>(nusc.scenes().size()); ++scene) {
     for (int32_t sample : nusc.SceneSamples(scene)) {
-      const std::string token = nusc.samples()[sample].token.ToString();
-      out.push_back({token, {}});
-      std::vector<Detection>& detections = out.back().detections;
-      const int32_t sd = nusc.SampleDataOf(sample, "LIDAR_TOP");
-      const nuscenes::SampleData& lidar = nusc.sample_data()[sd];
-      const auto& ego = nusc.ego_poses()[lidar.ego_pose];
-      const double t_now = 1e-6 * static_cast<double>(nusc.samples()[sample].timestamp_us);
-      std::vector<geometry::Box3d> annotated;
-      for (int32_t a : nusc.SampleAnnotations(sample)) {
-        const auto& ann = nusc.sample_annotations()[a];
-        const std::string category = nusc.CategoryNameOf(ann);
-        annotated.push_back(nuscenes::GlobalBox(ann));
-        if (category != "vehicle.car" && category != "vehicle.truck") continue;
-        TrackState& track = tracks[ann.instance];
-        if (!track.started) track.size_factor = std::exp(config.size_std() * rng.Normal());
-        const double range = std::hypot(ann.translation[0] - ego.translation[0],
-                                        ann.translation[1] - ego.translation[1]);
-        // Fewer points, larger errors.
-        const double occlusion =
-            1.0 - std::min(1.0, ann.num_lidar_pts / std::max(1.0, config.occlusion_points()));
-        const double std = (config.position_std_m() + config.position_std_per_m() * range) *
-                           (1.0 + config.occlusion_gain() * occlusion);
-        // Its boxes over the last `span` (from the sweeps it stacks or the frames it keeps),
-        // oldest first; the last is its box now.
-        const int k_boxes = config.velocity_boxes();
-        std::vector<double> t_box(k_boxes);
-        std::vector<Eigen::Vector2d> c_box(k_boxes);
-        for (int k = 0; k + 1 < k_boxes; ++k) {
-          t_box[k] = t_now - span + span * k / (k_boxes - 1);
-          track.Advance(t_box[k], config.correlation(), rng);
-          c_box[k] = CentreAt(nusc, a, t_box[k]) + std * Eigen::Vector2d(track.ox, track.oy);
-        }
-        track.Advance(t_now, config.correlation(), rng);
-        const Eigen::Vector2d offset = std * Eigen::Vector2d(track.ox, track.oy);
-        const Eigen::Vector2d now = CentreOf(ann) + offset;
-        t_box[k_boxes - 1] = t_now;
-        c_box[k_boxes - 1] = now;
-        const double yaw_noise = config.yaw_std_rad() * (1.0 + occlusion) * rng.Normal();
-        const double u_miss = rng.Uniform(), u_class = rng.Uniform(), score_noise = rng.Normal();
-        if (u_miss < config.miss_probability() * (1.0 + 2.0 * occlusion)) continue;
-        nuscenes::ResultBox b;
-        b.sample_token = token;
-        b.translation = {now.x(), now.y(), ann.translation[2]};
-        b.size_wlh = {ann.size_wlh[0] * track.size_factor, ann.size_wlh[1] * track.size_factor,
-                      ann.size_wlh[2] * track.size_factor};
-        b.rotation = geometry::QuaternionFromYaw(
-            geometry::WrapToPi(geometry::YawOf(ann.rotation) + yaw_noise));
-        const Eigen::Vector2d v = LineSlope(t_box, c_box);
-        b.velocity = {v.x(), v.y()};
-        const bool truck = category == "vehicle.truck";
-        b.name = (u_class < config.class_confusion_probability()) != truck ? "truck" : "car";
-        // The score follows the box's quality: its offset against the car's size, and the points.
-        const double quality = std::exp(-0.5 * offset.squaredNorm() / (0.6 * 0.6));
-        b.score = std::clamp(0.15 + 0.7 * quality * (1.0 - 0.5 * occlusion) + 0.06 * score_noise,
-                             0.01, 0.99);
-        b.attribute_name = v.norm() > 0.5 ? "vehicle.moving" : "vehicle.parked";
-        detections.push_back({std::move(b), a});
-      }
-      auto false_positive = [&](const Eigen::Vector3d& centre, double score) {
-        nuscenes::ResultBox b;
-        b.sample_token = token;
-        b.translation = {centre.x(), centre.y(), centre.z()};
-        b.size_wlh = {1.9 * std::exp(0.1 * rng.Normal()), 4.5 * std::exp(0.1 * rng.Normal()), 1.7};
-        b.rotation = geometry::QuaternionFromYaw(geometry::WrapToPi(2 * M_PI * rng.Uniform()));
-        b.velocity = {0.5 * rng.Normal(), 0.5 * rng.Normal()};  // what its jittering boxes give
-        b.name = rng.Uniform() < 0.8 ? "car" : "truck";
-        b.score = score;
-        b.attribute_name = "vehicle.parked";
-        detections.push_back({std::move(b), nuscenes::kNone});
-      };
-      // False positives on clutter: returns off the ground that no annotation explains.
-      const int on_clutter = rng.Poisson(config.clutter_false_positives_per_sample());
-      if (on_clutter > 0) {
-        BEVEL_ASSIGN_OR_RETURN(nuscenes::PointCloud cloud,
-                               nuscenes::ReadPcdBin(nusc.PathOf(lidar)));
-        const geometry::RigidTransform T_global_from_lidar =
-            geometry::RigidTransform::FromNuScenes(ego.translation, ego.rotation) *
-            geometry::RigidTransform::FromNuScenes(
-                nusc.calibrated_sensors()[lidar.calibrated_sensor].translation,
-                nusc.calibrated_sensors()[lidar.calibrated_sensor].rotation);
-        std::vector<Eigen::Vector3d> clutter;
-        for (size_t i = 0; i < cloud.size(); ++i) {
-          const Eigen::Vector3d p(cloud.x(i), cloud.y(i), cloud.z(i));
-          const double r = p.head<2>().norm();
-          if (r < 3 || r > 50 || p.z() < -1.2 || p.z() > 0.5) continue;  // 0.6-2.3 m up
-          const Eigen::Vector3d g = T_global_from_lidar * p;
-          bool explained = false;
-          for (const geometry::Box3d& box : annotated) {
-            if ((box.center_m - g).head<2>().norm() < 0.5 * box.size_wlh_m[1] + 1.0) {
-              explained = true;
-              break;
-            }
-          }
-          if (!explained) clutter.push_back(g);
-        }
-        for (int i = 0; i < on_clutter && !clutter.empty(); ++i) {
-          const Eigen::Vector3d& p = clutter[static_cast<size_t>(rng.Uniform() * clutter.size())];
-          false_positive(p, 0.05 + 0.45 * std::pow(rng.Uniform(), 1.5));
-        }
-      }
-      // And a few anywhere near the ego, mostly with low scores.
-      for (int i = rng.Poisson(config.false_positives_per_sample()); i > 0; --i) {
-        const double r = 50 * std::sqrt(rng.Uniform()), phi = 2 * M_PI * rng.Uniform();
-        false_positive({ego.translation[0] + r * std::cos(phi),
-                        ego.translation[1] + r * std::sin(phi), ego.translation[2] + 0.9},
-                       0.4 * std::pow(rng.Uniform(), 2.0));
-      }
+      out.push_back({nusc.samples()[sample].token.ToString(), {}});
+      BEVEL_RETURN_IF_ERROR(DetectKeyframe(nusc, config, sample, tracks, rng, &out.back()));
     }
   }
   return out;

@@ -5,7 +5,8 @@
 #include <limits>
 
 #include "absl/strings/str_format.h"
-#include "tools/base/splitmix.h"
+#include "base/splitmix.h"
+#include "datasets/synthetic/traffic.h"
 
 namespace bevel::synthetic {
 namespace {
@@ -22,8 +23,6 @@ constexpr double kFenceLine = kKerbLine + kSidewalkWidth + 0.3;
 constexpr double kBuildingLine = kFenceLine + 1.0;
 constexpr double kRoadBehindEgo = 250.0;  // main road length behind the ego's start
 constexpr double kSampleStep = 1.0;       // polyline spacing, m
-
-Eigen::Vector2d LeftNormal(const Eigen::Vector2d& t) { return {-t.y(), t.x()}; }
 
 }  // namespace
 
@@ -430,296 +429,6 @@ Terrain MakeTerrain(Rng& rng, double max_slope) {
   return t;
 }
 
-// ---------------------------------------------------------------------------------------------
-// Car-following traffic: the intelligent driver model (Treiber et al.) with a jerk limit, a
-// wish speed that wanders and drops for curves, and a guard that keeps footprints apart.
-
-struct Agent {
-  int vehicle = -1;  // index into World::vehicles; -1 is the ego
-  const Path* path = nullptr;
-  std::vector<double> curvature;  // per path point
-  double s = 0, v = 0, a = 0, lateral = 0;
-  double lat_from = 0, lat_to = 0, lc_start = 1e9, lc_duration = 4, lc_u = 0;
-  std::vector<Motion::Target> wish;
-  size_t next_wish = 0;
-  double wish_speed = 0, wander = 0;
-  double headway_s = 1.4, accel = 1.5, decel = 2.5;
-  double length = 4.6, width = 1.95, centre_ahead = 0, yaw_offset = 0;
-  bool parked = false;
-  double gap = std::numeric_limits<double>::infinity(), leader_speed = 0;
-  geometry::Box3d footprint;
-};
-
-std::vector<double> Curvature(const Path& path) {
-  const auto& p = path.points();
-  std::vector<double> k(p.size(), 0.0);
-  for (size_t i = 1; i + 1 < p.size(); ++i) {
-    const Eigen::Vector2d a = p[i] - p[i - 1], b = p[i + 1] - p[i];
-    const double angle = std::atan2(a.x() * b.y() - a.y() * b.x(), a.dot(b));
-    k[i] = std::abs(angle) / std::max(1e-6, 0.5 * (a.norm() + b.norm()));
-  }
-  return k;
-}
-
-// The footprint of a vehicle (or the ego, whose body is `centre_ahead` of its origin) at arc
-// length `s` and `lateral` offset on `path`, turned by `extra_yaw` beyond the path's heading
-// and `yaw_offset`, grown by `margin_m` on every side.
-geometry::Box3d PathFootprint(const Path& path, double s, double lateral, double yaw_offset,
-                              double extra_yaw, double length, double width, double centre_ahead,
-                              double margin_m) {
-  const Eigen::Vector2d tangent = path.TangentAt(s);
-  const Eigen::Vector2d p =
-      path.PointAt(s) + lateral * LeftNormal(tangent) + centre_ahead * tangent;
-  geometry::Box3d box;
-  box.center_m = {p.x(), p.y(), 0};
-  box.size_wlh_m = {width + 2 * margin_m, length + 2 * margin_m, 1};
-  box.rotation =
-      geometry::QuaternionFromYaw(std::atan2(tangent.y(), tangent.x()) + yaw_offset + extra_yaw);
-  return box;
-}
-
-// An agent's footprint as it moves: a lane change turns it by its lateral rate.
-geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
-  const double extra_yaw = g.parked ? 0.0 : std::atan2(lateral_rate, std::max(g.v, 0.5));
-  return PathFootprint(*g.path, s, lateral, g.yaw_offset, extra_yaw, g.length, g.width,
-                       g.centre_ahead, 0);
-}
-
-double LateralAt(const Agent& g, double u) {
-  return g.lat_from + (g.lat_to - g.lat_from) * 0.5 * (1 - std::cos(M_PI * u));
-}
-
-// The nearest agent ahead in `g`'s corridor: gap (bumper to bumper) and its speed along it.
-void FindLeader(std::vector<Agent>& agents, size_t i) {
-  Agent& g = agents[i];
-  g.gap = std::numeric_limits<double>::infinity();
-  g.leader_speed = 0;
-  const double lookahead = std::clamp(4.0 * g.v + 15.0, 30.0, 90.0);
-  constexpr double kStep = 2.0;
-  const int steps = static_cast<int>(lookahead / kStep);
-  std::vector<Eigen::Vector2d> q(steps + 1), t(steps + 1);
-  for (int k = 0; k <= steps; ++k) {
-    const double s = g.s + k * kStep;
-    t[k] = g.path->TangentAt(s);
-    q[k] = g.path->PointAt(s) + g.lateral * LeftNormal(t[k]) + g.centre_ahead * t[k];
-  }
-  const Eigen::Vector2d here = g.footprint.center_m.head<2>();
-  for (size_t j = 0; j < agents.size(); ++j) {
-    if (j == i) continue;
-    const Agent& o = agents[j];
-    const Eigen::Vector2d p = o.footprint.center_m.head<2>();
-    if ((p - here).squaredNorm() > (lookahead + 10) * (lookahead + 10)) continue;
-    int best = 0;
-    double best_d2 = 1e30;
-    for (int k = 0; k <= steps; ++k) {
-      const double d2 = (p - q[k]).squaredNorm();
-      if (d2 < best_d2) {
-        best_d2 = d2;
-        best = k;
-      }
-    }
-    const Eigen::Vector2d rel = p - q[best];
-    const double along = rel.dot(t[best]), across = rel.dot(LeftNormal(t[best]));
-    const double dyaw = o.footprint.yaw_rad() - std::atan2(t[best].y(), t[best].x());
-    const double c = std::abs(std::cos(dyaw)), sn = std::abs(std::sin(dyaw));
-    const double ext_across = 0.5 * o.length * sn + 0.5 * o.width * c;
-    const double ext_along = 0.5 * o.length * c + 0.5 * o.width * sn;
-    if (std::abs(across) > 0.5 * g.width + ext_across + 0.3) continue;
-    const double ahead = best * kStep + along;
-    if (ahead <= 0) continue;  // behind or beside
-    const double gap = ahead - 0.5 * g.length - ext_along;
-    if (gap < g.gap) {
-      g.gap = gap;
-      const double yaw = o.footprint.yaw_rad();
-      g.leader_speed =
-          (o.parked ? 0.0 : o.v) * (std::cos(yaw) * t[best].x() + std::sin(yaw) * t[best].y());
-    }
-  }
-}
-
-// What a driver wishes: the speed at t = 0, later targets, and how hard it brakes for them.
-struct Plan {
-  double v0 = 0;
-  std::vector<Motion::Target> targets;
-  double decel = 2.5;
-};
-
-constexpr double kWanderTau = 6.0;  // s, the wish speed's time constant
-
-// The speed `g` wishes at `t`: its plan's target, wandering, and no faster than the sharpest
-// curve within the next 3 s (at least 15 m) allows. Draws once from `rng`.
-double WishSpeed(const TrafficConfig& c, double t, double wander_kick, Rng& rng, Agent* agent) {
-  Agent& g = *agent;
-  while (g.next_wish < g.wish.size() && g.wish[g.next_wish].from_s <= t) {
-    g.wish_speed = g.wish[g.next_wish++].speed_mps;
-  }
-  g.wander += -g.wander / kWanderTau * Trace::kStep + wander_kick * rng.Normal();
-  double v_des = g.wish_speed * std::clamp(1 + g.wander, 0.5, 1.5);
-  const double ds = g.path->length() / std::max<size_t>(1, g.curvature.size() - 1);
-  const int last = static_cast<int>(g.curvature.size()) - 1;
-  const int k0 = std::clamp(static_cast<int>(g.s / ds), 0, last);
-  const int k1 = std::clamp(static_cast<int>((g.s + std::max(15.0, 3 * g.v)) / ds), k0, last);
-  double kappa = 0;
-  for (int k = k0; k <= k1; ++k) kappa = std::max(kappa, g.curvature[k]);
-  if (kappa > 1e-4) v_des = std::min(v_des, std::sqrt(c.max_lateral_accel_mps2() / kappa));
-  return v_des;
-}
-
-// The intelligent driver model's acceleration: the free-road term, then the interaction with
-// the leader (whose gap it also carries forward by one step).
-double IdmAcceleration(const TrafficConfig& c, double v_des, Agent* agent) {
-  Agent& g = *agent;
-  double a;
-  if (g.v <= v_des) {
-    a = v_des > 0.05 ? g.accel * (1 - std::pow(g.v / v_des, 4)) : 0.0;
-  } else {
-    a = -g.decel * std::min(1.0, (g.v - v_des) / 2.0);
-  }
-  if (std::isfinite(g.gap)) {
-    const double s_star = c.standstill_gap_m() +
-                          std::max(0.0, g.v * g.headway_s + g.v * (g.v - g.leader_speed) /
-                                                                (2 * std::sqrt(g.accel * g.decel)));
-    a -= g.accel * std::pow(s_star / std::max(g.gap, 0.1), 2);
-    g.gap -= (g.v - g.leader_speed) * Trace::kStep;
-  }
-  return std::clamp(a, -c.max_decel_mps2(), g.accel);
-}
-
-// Drivers change their acceleration at a limited rate; braking builds faster than it eases.
-double JerkLimited(const TrafficConfig& c, double a, double wanted, double dt) {
-  const double da = wanted - a;
-  return a + (da > 0 ? std::min(da, c.max_jerk_mps3() * dt)
-                     : std::max(da, -c.max_brake_jerk_mps3() * dt));
-}
-
-// Whether agent `i` may move to `proposed`: checked with a margin, so that the yaw the
-// annotations take from the trace cannot close the last centimetres.
-bool Clear(const std::vector<Agent>& agents, size_t i, const geometry::Box3d& proposed) {
-  const Agent& g = agents[i];
-  geometry::Box3d inflated = proposed;
-  inflated.size_wlh_m[0] += 0.15;
-  inflated.size_wlh_m[1] += 0.15;
-  for (size_t j = 0; j < agents.size(); ++j) {
-    if (j == i) continue;
-    const Agent& o = agents[j];
-    const double reach = 0.5 * (g.length + o.length) + 0.5 * (g.width + o.width);
-    if ((o.footprint.center_m - proposed.center_m).head<2>().squaredNorm() > reach * reach) {
-      continue;
-    }
-    if (FootprintsOverlap(inflated, o.footprint)) return false;
-  }
-  return true;
-}
-
-// Runs every moving vehicle and the ego together from t = 0 to `duration_s` and writes their
-// traces. Returns the number of emergency stops (steps at which the guard held a vehicle).
-int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector<Plan>& plans,
-                    const Plan& ego_plan, Rng& rng, World* w) {
-  std::vector<Agent> agents;
-  auto add = [&](int vehicle, const Path* path, double s, const Plan& plan, double lat_from,
-                 double lat_to, double lc_start, double lc_duration, double length, double width,
-                 double centre_ahead, double yaw_offset, bool parked) {
-    Agent g;
-    g.vehicle = vehicle;
-    g.path = path;
-    g.s = s;
-    g.v = g.wish_speed = plan.v0;
-    g.lateral = g.lat_from = lat_from;
-    g.lat_to = lat_to;
-    g.lc_start = lc_start;
-    g.lc_duration = lc_duration;
-    g.wish = plan.targets;
-    std::sort(g.wish.begin(), g.wish.end(),
-              [](const Motion::Target& a, const Motion::Target& b) { return a.from_s < b.from_s; });
-    g.headway_s = rng.Uniform(c.min_time_headway_s(), c.max_time_headway_s());
-    g.accel = rng.Uniform(1.0, 2.5);
-    g.decel = std::max(plan.decel, 0.5);
-    g.length = length;
-    g.width = width;
-    g.centre_ahead = centre_ahead;
-    g.yaw_offset = yaw_offset;
-    g.parked = parked;
-    if (!parked) g.curvature = Curvature(*path);
-    g.footprint = Footprint(g, g.s, g.lateral, 0);
-    agents.push_back(std::move(g));
-  };
-  for (size_t i = 0; i < w->vehicles.size(); ++i) {
-    const Vehicle& v = w->vehicles[i];
-    add(static_cast<int>(i), &v.path, v.start_s, plans[i], v.lateral_from_m, v.lateral_to_m,
-        v.lane_change_start_s, v.lane_change_duration_s, v.size_wlh_m.y(), v.size_wlh_m.x(), 0,
-        v.yaw_offset_rad, v.parked());
-  }
-  add(-1, &w->ego.path, w->ego.start_s, ego_plan, 0, 0, 1e9, 4, Ego::kLength, Ego::kWidth,
-      Ego::kCentreAhead, 0, false);
-
-  // Nobody starts faster than the gap ahead allows.
-  for (size_t i = 0; i < agents.size(); ++i) {
-    if (agents[i].parked) continue;
-    FindLeader(agents, i);
-    Agent& g = agents[i];
-    if (std::isfinite(g.gap)) {
-      g.v = std::min(g.v, std::max(0.0, (g.gap - c.standstill_gap_m()) / g.headway_s));
-    }
-  }
-  constexpr double dt = Trace::kStep;
-  const int n = static_cast<int>(std::ceil((duration_s + 3.0) / dt)) + 1;
-  for (Agent& g : agents) {
-    if (g.parked) continue;
-    std::vector<double>& s = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.s : w->ego.trace.s;
-    std::vector<double>& lat =
-        g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.lateral : w->ego.trace.lateral;
-    s.reserve(n);
-    lat.reserve(n);
-  }
-  const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / kWanderTau);
-  int stops = 0;
-  for (int step = 0; step < n; ++step) {
-    const double t = step * dt;
-    for (Agent& g : agents) {
-      if (g.parked) continue;
-      Trace& trace = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace;
-      trace.s.push_back(g.s);
-      trace.lateral.push_back(g.lateral);
-    }
-    if (step % 5 == 0) {
-      for (size_t i = 0; i < agents.size(); ++i) {
-        if (!agents[i].parked) FindLeader(agents, i);
-      }
-    }
-    for (size_t i = 0; i < agents.size(); ++i) {
-      Agent& g = agents[i];
-      if (g.parked) continue;
-      const double v_des = WishSpeed(c, t, wander_kick, rng, &g);
-      g.a = JerkLimited(c, g.a, IdmAcceleration(c, v_des, &g), dt);
-      double v_new = g.v + g.a * dt;
-      if (v_new < 0) {
-        v_new = 0;
-        g.a = std::max(g.a, 0.0);
-      }
-      const double s_new = g.s + 0.5 * (g.v + v_new) * dt;
-      double lat_new = g.lateral, u_new = g.lc_u;
-      if (t >= g.lc_start && g.lc_u < 1 && g.v > 0.5) {
-        u_new = std::min(1.0, g.lc_u + dt / g.lc_duration);
-        lat_new = LateralAt(g, u_new);
-      }
-      const geometry::Box3d proposed = Footprint(g, s_new, lat_new, (lat_new - g.lateral) / dt);
-      const bool clear = Clear(agents, i, proposed);
-      if (!clear) {
-        // The guard: a vehicle that would touch another stops where it is.
-        g.v = g.a = 0;
-        ++stops;
-        continue;
-      }
-      g.s = s_new;
-      g.v = v_new;
-      g.lateral = lat_new;
-      g.lc_u = u_new;
-      g.footprint = proposed;
-    }
-  }
-  return stops;
-}
-
 // Parked rows, bushes, trees, fences, buildings, walls, poles and the raised sidewalks.
 void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w);
 void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w);
@@ -967,11 +676,12 @@ World MakeWorld(const SyntheticConfig& config, int scene_index) {
 
 namespace {
 
-void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
-  const Path& main = w->roads[0];
-  const SurroundingsConfig& c = config.surroundings();
-  // Every point of a footprint's outline stays clear of every road.
-  auto clear_of_roads = [&](const Structure& st) {
+// Places structures beside the roads: on the terrain, and only where every point of a
+// footprint's outline stays clear of every road.
+class StructurePlacer {
+ public:
+  explicit StructurePlacer(World* w) : w_(*w) {}
+  bool ClearOfRoads(const Structure& st) const {
     const Eigen::Vector2d centre = st.center_m.head<2>();
     const Eigen::Vector2d ax(std::cos(st.yaw_rad), std::sin(st.yaw_rad));
     const Eigen::Vector2d ay = LeftNormal(ax);
@@ -981,28 +691,36 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
       outline.push_back(centre + u * ax + hy * ay);
       outline.push_back(centre + u * ax - hy * ay);
     }
-    for (size_t r = 0; r < w->roads.size(); ++r) {
+    for (size_t r = 0; r < w_.roads.size(); ++r) {
       const double clearance = (r == 0 ? kMainHalfWidth : kLaneWidth) + 1.5;
       for (const Eigen::Vector2d& q : outline) {
-        if (w->roads[r].DistanceTo(q) < clearance) return false;
+        if (w_.roads[r].DistanceTo(q) < clearance) return false;
       }
     }
     return true;
-  };
-  auto near_crossing = [&](const Eigen::Vector2d& q, double within_m) {
-    for (size_t r = 1; r < w->roads.size(); ++r) {
-      if (w->roads[r].DistanceTo(q) < within_m) return true;
+  }
+  bool NearCrossing(const Eigen::Vector2d& q, double within_m) const {
+    for (size_t r = 1; r < w_.roads.size(); ++r) {
+      if (w_.roads[r].DistanceTo(q) < within_m) return true;
     }
     return false;
-  };
-  auto place = [&](Structure st, const Eigen::Vector2d& xy, double base_m = 0) {
-    st.center_m << xy, w->terrain.Height(xy.x(), xy.y()) + base_m + 0.5 * st.size_m.z();
+  }
+  // `st` standing on the terrain at `xy`, `base_m` above it.
+  Structure Place(Structure st, const Eigen::Vector2d& xy, double base_m = 0) const {
+    st.center_m << xy, w_.terrain.Height(xy.x(), xy.y()) + base_m + 0.5 * st.size_m.z();
     return st;
-  };
-  auto add_if_clear = [&](const Structure& st) {
-    if (clear_of_roads(st)) w->structures.push_back(st);
-  };
-  const double kerb = c.kerb_height_m();
+  }
+  void AddIfClear(const Structure& st) {
+    if (ClearOfRoads(st)) w_.structures.push_back(st);
+  }
+  void Add(const Structure& st) { w_.structures.push_back(st); }
+
+ private:
+  World& w_;
+};
+
+// Buildings, walls and poles along both sides of the main road.
+void AddRoadsideStructures(const Path& main, double kerb, Rng& rng, StructurePlacer& placer) {
   for (double s = 20; s < main.length() - 20; s += rng.Uniform(8, 22)) {
     const Eigen::Vector2d p = main.PointAt(s);
     const Eigen::Vector2d t = main.TangentAt(s);
@@ -1017,20 +735,23 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
         st.type = Structure::kBuilding;
         st.size_m = {rng.Uniform(8, 24), rng.Uniform(8, 18), rng.Uniform(4, 20)};
         const double offset = kBuildingLine + 0.5 * st.size_m.y() + rng.Uniform(0, 6);
-        add_if_clear(place(st, p + side * offset * n));
+        placer.AddIfClear(placer.Place(st, p + side * offset * n));
       } else if (kind < 0.7) {
         st.type = Structure::kWall;
         st.size_m = {rng.Uniform(6, 18), 0.3, rng.Uniform(1.2, 3.0)};
-        add_if_clear(place(st, p + side * kFenceLine * n));
+        placer.AddIfClear(placer.Place(st, p + side * kFenceLine * n));
       } else if (kind < 0.88) {
         st.type = Structure::kPole;
         st.size_m = {0.3, 0.3, rng.Uniform(4, 8)};
         st.intensity = rng.Uniform(40, 150);
-        add_if_clear(place(st, p + side * kPoleLine * n, kerb));
+        placer.AddIfClear(placer.Place(st, p + side * kPoleLine * n, kerb));
       }
     }
   }
-  // Fences: posts every 2.5 m and two rails, along stretches of 30 m.
+}
+
+// Fences: posts every 2.5 m and two rails, along stretches of 30 m.
+void AddFences(const Path& main, const SurroundingsConfig& c, Rng& rng, StructurePlacer& placer) {
   for (double s0 = 20; s0 < main.length() - 50; s0 += 30) {
     for (double side : {-1.0, 1.0}) {
       if (!rng.Bernoulli(c.fence_probability())) continue;
@@ -1045,17 +766,22 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
         post.yaw_rad = yaw;
         post.intensity = intensity;
         post.size_m = {0.08, 0.08, height};
-        add_if_clear(place(post, main.PointAt(s) + side * kFenceLine * n));
+        placer.AddIfClear(placer.Place(post, main.PointAt(s) + side * kFenceLine * n));
         for (double z : {0.35 * height, 0.9 * height}) {
           Structure rail = post;
           rail.size_m = {2.5, 0.05, 0.06};
-          add_if_clear(place(rail, main.PointAt(s + 1.25) + side * kFenceLine * n, z - 0.03));
+          placer.AddIfClear(
+              placer.Place(rail, main.PointAt(s + 1.25) + side * kFenceLine * n, z - 0.03));
         }
       }
     }
   }
-  // Vegetation between the sidewalk and the buildings: bushes, and trees with a trunk and a
-  // crown, as clusters of small boxes that the beams see through in places.
+}
+
+// Vegetation between the sidewalk and the buildings: bushes, and trees with a trunk and a
+// crown, as clusters of small boxes that the beams see through in places.
+void AddVegetation(const Path& main, const SurroundingsConfig& c, Rng& rng,
+                   StructurePlacer& placer) {
   const double spacing = c.vegetation_per_100m() > 0 ? 100.0 / c.vegetation_per_100m() : 0;
   for (double s = 15; spacing > 0 && s < main.length() - 15; s += rng.Uniform(0.5, 1.5) * spacing) {
     for (double side : {-1.0, 1.0}) {
@@ -1075,14 +801,14 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
         st.size_m = {rng.Uniform(size_lo, size_hi), rng.Uniform(size_lo, size_hi),
                      rng.Uniform(size_lo, size_hi)};
         const Eigen::Vector2d xy = centre + r * Eigen::Vector2d(std::cos(a), std::sin(a));
-        add_if_clear(place(st, xy, rng.Uniform(z_lo, z_hi)));
+        placer.AddIfClear(placer.Place(st, xy, rng.Uniform(z_lo, z_hi)));
       };
       if (tree) {
         Structure trunk;
         trunk.type = Structure::kVegetation;
         trunk.intensity = intensity;
         trunk.size_m = {0.3, 0.3, rng.Uniform(2.2, 3.2)};
-        add_if_clear(place(trunk, centre));
+        placer.AddIfClear(placer.Place(trunk, centre));
         const double crown = trunk.size_m.z();
         for (int k = rng.UniformInt(6, 10); k > 0; --k)
           leaf(1.8, crown - 0.3, crown + 2.0, 0.5, 1.2);
@@ -1091,23 +817,36 @@ void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
       }
     }
   }
-  // Raised sidewalks behind the kerbs, in 2 m slabs that follow the terrain, open at crossings.
+}
+
+// Raised sidewalks behind the kerbs, in 2 m slabs that follow the terrain, open at crossings.
+void AddSidewalks(const Path& main, double kerb, StructurePlacer& placer) {
   if (kerb > 0) {
     for (double s = 1; s < main.length() - 1; s += 2) {
       const Eigen::Vector2d t = main.TangentAt(s);
       for (double side : {-1.0, 1.0}) {
         const Eigen::Vector2d xy =
             main.PointAt(s) + side * (kKerbLine + 0.5 * kSidewalkWidth) * LeftNormal(t);
-        if (near_crossing(xy, kLaneWidth + 6)) continue;
+        if (placer.NearCrossing(xy, kLaneWidth + 6)) continue;
         Structure slab;
         slab.type = Structure::kKerb;
         slab.intensity = 20;
         slab.yaw_rad = std::atan2(t.y(), t.x());
         slab.size_m = {2.02, kSidewalkWidth, kerb};
-        w->structures.push_back(place(slab, xy));
+        placer.Add(placer.Place(slab, xy));
       }
     }
   }
+}
+
+void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w) {
+  const Path& main = w->roads[0];
+  const SurroundingsConfig& c = config.surroundings();
+  StructurePlacer placer(w);
+  AddRoadsideStructures(main, c.kerb_height_m(), rng, placer);
+  AddFences(main, c, rng, placer);
+  AddVegetation(main, c, rng, placer);
+  AddSidewalks(main, c.kerb_height_m(), placer);
 }
 
 void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w) {

@@ -17,9 +17,9 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "base/geometry/box.h"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/synthetic/synthetic.pb.h"
-#include "perception/geometry/box.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::synthetic {
 

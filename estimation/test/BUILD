@@ -3,13 +3,13 @@ cc_test(
     size = "small",
     srcs = ["estimation_test.cc"],
     deps = [
+        "//base/geometry:rigid_transform",
+        "//base:status_matchers",
         "//estimation:box_noise",
         "//estimation:estimators",
         "//estimation:evaluation",
-        "//perception/geometry:rigid_transform",
         "//third_party:eigen",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -40,12 +40,12 @@ cc_test(
     size = "small",
     srcs = ["lidar_estimators_test.cc"],
     deps = [
+        "//base:textproto",
         "//estimation:estimators",
         "//estimation:lidar_estimators",
         "//estimation:lidar_fusion",
         "//third_party:eigen",
         "//third_party:gtest_main",
-        "//tools/base:textproto",
     ],
 )
 
@@ -54,6 +54,7 @@ cc_test(
     size = "small",
     srcs = ["tracker_windows_test.cc"],
     deps = [
+        "//base:status_matchers",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:windows",
@@ -62,6 +63,5 @@ cc_test(
         "//estimation:track",
         "//estimation:tracker_windows",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )

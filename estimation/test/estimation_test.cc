@@ -1,12 +1,12 @@
 #include <cmath>
 
 #include "Eigen/Dense"
+#include "base/status_matchers.h"
 #include "estimation/box_noise.h"
 #include "estimation/estimators.h"
 #include "estimation/evaluation.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::estimation {
 namespace {

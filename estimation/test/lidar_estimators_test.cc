@@ -6,10 +6,10 @@
 #include <cmath>
 #include <random>
 
+#include "base/textproto.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_fusion.h"
 #include "gtest/gtest.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::estimation {
 namespace {

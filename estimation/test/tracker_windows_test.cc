@@ -7,6 +7,7 @@
 #include <map>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
@@ -14,7 +15,6 @@
 #include "estimation/track.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::estimation {
 namespace {

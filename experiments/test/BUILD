@@ -3,13 +3,13 @@ cc_test(
     srcs = ["configs_test.cc"],
     data = ["//experiments:configs"],
     deps = [
+        "//base:file",
+        "//base:status_matchers",
+        "//base:textproto",
         "//experiments:pipeline",
         "//experiments:tracker_training",
         "//learning:learning_config",
         "//third_party:gtest_main",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )
 
@@ -18,21 +18,21 @@ cc_test(
     size = "large",
     srcs = ["transfer_test.cc"],
     deps = [
+        "//base:file",
+        "//base:status_matchers",
+        "//base:textproto",
         "//datasets/synthetic:synthetic_detector",
         "//estimation:box_noise",
         "//estimation:detector_matching",
         "//estimation:estimators",
+        "//experiments:detector_transfer",
+        "//experiments:model_steps",
+        "//experiments:pipeline",
+        "//learning:checkpoint",
         "//learning:predictor",
         "//perception/bev:bev_rasterizer",
-        "//experiments:pipeline",
-        "//experiments:model_steps",
-        "//experiments:detector_transfer",
-        "//learning:checkpoint",
         "//third_party:gtest_main",
         "//third_party:libtorch",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )
 
@@ -41,18 +41,18 @@ cc_test(
     size = "large",
     srcs = ["test_split_test.cc"],
     deps = [
+        "//base:file",
+        "//base:status_matchers",
+        "//base:textproto",
         "//datasets/nuscenes:windows_proto",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//estimation:evaluation",
         "//experiments:baseline_tuning",
-        "//experiments:pipeline",
         "//experiments:model_steps",
+        "//experiments:pipeline",
         "//third_party:absl",
         "//third_party:gtest_main",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )
 
@@ -61,6 +61,9 @@ cc_test(
     size = "small",
     srcs = ["json_outputs_test.cc"],
     deps = [
+        "//base:file",
+        "//base:json",
+        "//base:status_matchers",
         "//datasets/nuscenes:results",
         "//estimation:evaluation",
         "//experiments:detector_transfer",
@@ -68,9 +71,6 @@ cc_test(
         "//third_party:absl",
         "//third_party:gtest_main",
         "//third_party:simdjson",
-        "//tools/base:file",
-        "//tools/base:json",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -79,6 +79,8 @@ cc_test(
     size = "medium",
     srcs = ["steps_test.cc"],
     deps = [
+        "//base:file",
+        "//base:status_matchers",
         "//datasets/nuscenes:windows",
         "//experiments:model_steps",
         "//experiments:pipeline",
@@ -86,8 +88,6 @@ cc_test(
         "//third_party:absl",
         "//third_party:gtest_main",
         "//third_party:protobuf",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -96,20 +96,20 @@ cc_test(
     size = "large",
     srcs = ["refiner_equivalence_test.cc"],
     deps = [
+        "//base/geometry:rigid_transform",
+        "//base:file",
+        "//base:status_matchers",
         "//datasets/nuscenes:labels",
         "//datasets/synthetic:synthetic_detector",
         "//estimation:detector_matching",
         "//estimation:tracker_windows",
         "//experiments:pipeline",
         "//experiments:track_replay",
-        "//learning:predictor",
         "//learning/refiner",
-        "//learning/refiner:refiner_headers",
         "//learning/refiner/test:refiner_testing",
-        "//perception/geometry:rigid_transform",
+        "//learning/refiner:refiner_headers",
+        "//learning:predictor",
         "//third_party:gtest_main",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -118,6 +118,7 @@ cc_test(
     size = "medium",
     srcs = ["grades_test.cc"],
     deps = [
+        "//base:status_matchers",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:results",
@@ -127,6 +128,22 @@ cc_test(
         "//experiments:grade_replay",
         "//experiments:paper_grade",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
+    ],
+)
+
+cc_test(
+    name = "tracker_scoring_test",
+    size = "medium",
+    srcs = ["tracker_scoring_test.cc"],
+    deps = [
+        "//base:file",
+        "//base:status_matchers",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//estimation:evaluation",
+        "//experiments:pipeline",
+        "//experiments:tracker_scoring",
+        "//third_party:absl",
+        "//third_party:gtest_main",
     ],
 )

@@ -7,14 +7,14 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "learning/learning_config.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/results.h"
@@ -16,7 +17,6 @@
 #include "experiments/paper_grade.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::experiments {
 namespace {

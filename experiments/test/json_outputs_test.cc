@@ -1,5 +1,5 @@
 // Every JSON file the experiments write (report.json, results files, the transfer rows) goes
-// through //tools/base:json: read back here with simdjson, an independent parser, the values
+// through //base:json: read back here with simdjson, an independent parser, the values
 // must be the ones written, and a non-finite number must fail the write rather than print.
 #include <cmath>
 #include <cstdlib>
@@ -8,6 +8,9 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/json.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/results.h"
 #include "estimation/evaluation.h"
 #include "experiments/detector_transfer.h"
@@ -15,9 +18,6 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "simdjson.h"
-#include "tools/base/file.h"
-#include "tools/base/json.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::experiments {
 namespace {

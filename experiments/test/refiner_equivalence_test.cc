@@ -9,6 +9,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
 #include "bevel/refiner.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/synthetic/synthetic_detector.h"
@@ -19,8 +21,6 @@
 #include "gtest/gtest.h"
 #include "learning/predictor.h"
 #include "learning/refiner/test/refiner_testing.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::experiments {
 namespace {

@@ -7,14 +7,14 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/windows.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "learning/window_dataset.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
 
 ABSL_DECLARE_FLAG(bool, overwrite);
 

@@ -8,6 +8,9 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
@@ -15,9 +18,6 @@
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "gtest/gtest.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {

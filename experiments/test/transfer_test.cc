@@ -6,6 +6,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/box_noise.h"
 #include "estimation/detector_matching.h"
@@ -16,9 +19,6 @@
 #include "learning/checkpoint.h"
 #include "learning/predictor.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::experiments {
 namespace {

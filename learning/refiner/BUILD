@@ -20,6 +20,10 @@ cc_library(
     alwayslink = 1,
     deps = [
         ":refiner_headers",
+        "//base/geometry:box",
+        "//base/geometry:rigid_transform",
+        "//base:parallel",
+        "//base:status_macros",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:sweeps",
@@ -30,13 +34,9 @@ cc_library(
         "//learning:window_dataset",
         "//perception/bev:bev_cache",
         "//perception/bev:bev_rasterizer",
-        "//perception/geometry:box",
-        "//perception/geometry:rigid_transform",
         "//third_party:absl",
         "//third_party:eigen",
         "//third_party:libtorch",
-        "//tools/base:parallel",
-        "//tools/base:status_macros",
     ],
 )
 

@@ -6,10 +6,16 @@
 #include <cmath>
 #include <cstring>
 #include <deque>
+#include <memory>
+#include <optional>
 #include <unordered_map>
 #include <unordered_set>
 
 #include "absl/strings/str_cat.h"
+#include "base/geometry/box.h"
+#include "base/geometry/rigid_transform.h"
+#include "base/parallel.h"
+#include "base/status_macros.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/sweeps.h"
@@ -20,10 +26,6 @@
 #include "learning/window_dataset.h"
 #include "perception/bev/bev_cache.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "perception/geometry/box.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/parallel.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::refiner {
 namespace {
@@ -271,6 +273,40 @@ struct Refiner::Impl {
     return out;
   }
 
+  // Refine's stages (defined below it): the call's checks; the keyframe (returns the previous
+  // one's timestamp, -1 when none); the tracks' histories; the keyframe gaps; a track's
+  // fallback result, then its window (nullopt, with the outcome set, when it cannot be
+  // refined); and the batched inference.
+  absl::Status CheckRefine(const std::string& where, int64_t keyframe_timestamp_us,
+                           const std::vector<Track>& given) const;
+  absl::StatusOr<int64_t> PushKeyframe(int64_t keyframe_timestamp_us);
+  void UpdateHistories(const std::vector<Track>& given, int64_t previous_us,
+                       int64_t keyframe_timestamp_us);
+  std::vector<bool> GapsWithin() const;
+  void SetFallback(const Track& t, const History& h, Result* r) const;
+  std::optional<estimation::Track> WindowOf(const Track& t, const std::vector<bool>& gap_within,
+                                            Result* r) const;
+  // What every batch of one Refine call shares.
+  struct BatchContext {
+    std::vector<std::vector<learning::DatasetFrame>> frames_of_length;  // by window length
+    std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;       // crops', one a worker
+    std::vector<BevScratch> rebuild_scratch;  // without shared keyframes, one a worker
+    std::vector<CropSlots> crop_slots;        // a refined window each, with reuse_crops
+    bool reuse_crops = false;
+    int64_t crop_size = 0;  // floats in one frame's crop
+  };
+  BatchContext MakeBatchContext(const std::vector<Track>& given, const std::vector<size_t>& refine,
+                                const std::vector<estimation::Track>& windows);
+  struct Batch {
+    std::vector<learning::Sample> samples;
+    std::vector<std::vector<KeyframeState>> rebuilt;  // without shared keyframes
+  };
+  absl::StatusOr<Batch> BuildBatch(const std::vector<estimation::Track>& windows, size_t begin,
+                                   size_t n, BatchContext* ctx);
+  torch::Tensor ForwardBatch(const Batch& batch, size_t begin, BatchContext* ctx);
+  void StoreBatch(const torch::Tensor& y, const Batch& batch, const std::vector<size_t>& refine,
+                  size_t begin, std::vector<Result>* results) const;
+
   size_t SweepBytes() const {
     size_t n = 0;
     std::unordered_set<const Sweep*> seen;
@@ -326,8 +362,7 @@ absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& chec
   impl->min_frames = learning::MinFrames(input);
   impl->channels = bev::NumChannels(input.bev());
   impl->crop_cells = input.crop().size_cells();
-  impl->bev_cells =
-      static_cast<int>(std::lround(input.bev().extent_m() / input.bev().cell_size_m()));
+  impl->bev_cells = bev::BevCells(input.bev());
   impl->half_extent_m = 0.5 * input.bev().extent_m();
   impl->max_sweeps = std::max(input.bev().nsweeps(), input.crop().nsweeps());
   if (!impl->meta.has_normalization() || impl->meta.normalization().box_mean_size() != 10) {
@@ -410,68 +445,71 @@ absl::Status Refiner::AddSweep(const float* points_xyzi, size_t num_points,
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_us,
-                                                    const std::vector<Track>& tracks) {
-  Impl& im = *impl_;
-  const learning::InputConfig& input = im.meta.input();
-  const learning::ModelConfig& model_config = im.meta.model();
-  const std::string where = absl::StrCat("Refine(timestamp_us ", keyframe_timestamp_us, ")");
-  if (im.sweeps.empty() || im.sweeps.back()->timestamp_us != keyframe_timestamp_us) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        where, ": the latest sweep is not at this timestamp (",
-        im.sweeps.empty() ? "no sweep yet" : absl::StrCat(im.sweeps.back()->timestamp_us),
-        "); AddSweep the keyframe's sweep first"));
+// Refine's stages, in the order it runs them.
+
+absl::Status Refiner::Impl::CheckRefine(const std::string& where, int64_t keyframe_timestamp_us,
+                                        const std::vector<Track>& given) const {
+  if (sweeps.empty() || sweeps.back()->timestamp_us != keyframe_timestamp_us) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": the latest sweep is not at this timestamp (",
+                     sweeps.empty() ? "no sweep yet" : absl::StrCat(sweeps.back()->timestamp_us),
+                     "); AddSweep the keyframe's sweep first"));
   }
-  if (!im.keyframes.empty() && keyframe_timestamp_us <= im.keyframes.back().timestamp_us) {
-    return absl::InvalidArgumentError(absl::StrCat(where, ": not after the previous keyframe's ",
-                                                   im.keyframes.back().timestamp_us));
+  if (!keyframes.empty() && keyframe_timestamp_us <= keyframes.back().timestamp_us) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": not after the previous keyframe's ", keyframes.back().timestamp_us));
   }
-  if (tracks.size() > static_cast<size_t>(im.options.max_tracks)) {
+  if (given.size() > static_cast<size_t>(options.max_tracks)) {
     return absl::InvalidArgumentError(absl::StrCat(
-        where, ": ", tracks.size(), " tracks; Options.max_tracks is ", im.options.max_tracks));
+        where, ": ", given.size(), " tracks; Options.max_tracks is ", options.max_tracks));
   }
   std::unordered_set<std::string> ids;
-  for (size_t i = 0; i < tracks.size(); ++i) {
-    if (absl::Status s = CheckTrack(tracks[i], i); !s.ok()) {
+  for (size_t i = 0; i < given.size(); ++i) {
+    if (absl::Status s = CheckTrack(given[i], i); !s.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(where, ": ", s.message()));
     }
-    if (!ids.insert(tracks[i].track_id).second) {
+    if (!ids.insert(given[i].track_id).second) {
       return absl::InvalidArgumentError(
-          absl::StrCat(where, ": track ", i, ": track_id '", tracks[i].track_id, "' is repeated"));
+          absl::StrCat(where, ": track ", i, ": track_id '", given[i].track_id, "' is repeated"));
     }
   }
+  return absl::OkStatus();
+}
 
-  // The keyframe: built once, shared by every track's window now and later.
+absl::StatusOr<int64_t> Refiner::Impl::PushKeyframe(int64_t keyframe_timestamp_us) {
+  // Built once, shared by every track's window now and later.
   KeyframeState kf;
   kf.timestamp_us = keyframe_timestamp_us;
-  kf.T_global_from_ego = im.sweeps.back()->T_global_from_ego;
-  kf.global_from_ego = im.sweeps.back()->global_from_ego;
-  const std::vector<std::shared_ptr<const Sweep>> newest_first(im.sweeps.rbegin(),
-                                                               im.sweeps.rend());
-  if (im.options.share_keyframes) {
-    BEVEL_RETURN_IF_ERROR(im.BuildKeyframe(newest_first, &kf, &im.bev_scratch));
+  kf.T_global_from_ego = sweeps.back()->T_global_from_ego;
+  kf.global_from_ego = sweeps.back()->global_from_ego;
+  const std::vector<std::shared_ptr<const Sweep>> newest_first(sweeps.rbegin(), sweeps.rend());
+  if (options.share_keyframes) {
+    BEVEL_RETURN_IF_ERROR(BuildKeyframe(newest_first, &kf, &bev_scratch));
   } else {
     kf.sweeps = newest_first;
     kf.points = std::make_shared<learning::Keyframe>();
   }
-  const int64_t previous_us = im.keyframes.empty() ? -1 : im.keyframes.back().timestamp_us;
-  im.keyframes.push_back(std::move(kf));
-  while (static_cast<int>(im.keyframes.size()) > im.num_frames) im.keyframes.pop_front();
-  const int t_count = im.num_frames;
+  const int64_t previous_us = keyframes.empty() ? -1 : keyframes.back().timestamp_us;
+  keyframes.push_back(std::move(kf));
+  while (static_cast<int>(keyframes.size()) > num_frames) keyframes.pop_front();
+  return previous_us;
+}
 
-  // Histories: a track continues when it was given at the previous keyframe; the others go.
+void Refiner::Impl::UpdateHistories(const std::vector<Track>& given, int64_t previous_us,
+                                    int64_t keyframe_timestamp_us) {
+  // A track continues when it was given at the previous keyframe; the others go.
   std::unordered_map<std::string, History> next_tracks;
-  for (const Track& t : tracks) {
+  for (const Track& t : given) {
     History h;
-    auto it = im.tracks.find(t.track_id);
-    if (it != im.tracks.end() && it->second.last_timestamp_us == previous_us) {
+    auto it = tracks.find(t.track_id);
+    if (it != tracks.end() && it->second.last_timestamp_us == previous_us) {
       h = std::move(it->second);
     }
     h.boxes.push_back(t.box);
     h.velocities.push_back(
         t.velocity_mps.value_or(std::array<double, 2>{std::nan(""), std::nan("")}));
     h.crop_embeddings.emplace_back();
-    while (static_cast<int>(h.boxes.size()) > t_count) {
+    while (static_cast<int>(h.boxes.size()) > num_frames) {
       h.boxes.pop_front();
       h.velocities.pop_front();
       h.crop_embeddings.pop_front();
@@ -479,229 +517,283 @@ absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_u
     h.last_timestamp_us = keyframe_timestamp_us;
     next_tracks.emplace(t.track_id, std::move(h));
   }
-  im.tracks = std::move(next_tracks);
+  tracks = std::move(next_tracks);
+}
 
+std::vector<bool> Refiner::Impl::GapsWithin() const {
   // gap_within[n]: a keyframe gap among the last n keyframes (a gap before the oldest of a
   // window's keyframes does not matter).
-  const int kept = static_cast<int>(im.keyframes.size());
+  const int kept = static_cast<int>(keyframes.size());
   std::vector<bool> gap_within(kept + 1, false);
   for (int n = 2; n <= kept; ++n) {
-    const KeyframeState& a = im.keyframes[kept - n];
-    const KeyframeState& b = im.keyframes[kept - n + 1];
+    const KeyframeState& a = keyframes[kept - n];
+    const KeyframeState& b = keyframes[kept - n + 1];
     gap_within[n] =
         gap_within[n - 1] ||
-        1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us) > im.options.max_keyframe_gap_s;
+        1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us) > options.max_keyframe_gap_s;
   }
+  return gap_within;
+}
 
-  std::vector<Result> results(tracks.size());
-  const KeyframeState& final_kf = im.keyframes.back();
+void Refiner::Impl::SetFallback(const Track& t, const History& h, Result* r) const {
+  r->track_id = t.track_id;
+  r->history_frames = static_cast<int>(h.boxes.size());
+  if (t.velocity_mps) {
+    r->source = VelocitySource::kTracker;
+    r->velocity_mps = *t.velocity_mps;
+    r->has_velocity = true;
+  } else if (h.boxes.size() >= 2) {
+    const Box& a = h.boxes[h.boxes.size() - 2];
+    const Box& b = h.boxes.back();
+    const double dt = 1e-6 * static_cast<double>(keyframes.back().timestamp_us -
+                                                 keyframes[keyframes.size() - 2].timestamp_us);
+    r->source = VelocitySource::kFiniteDifference;
+    r->velocity_mps = {(b.center_m[0] - a.center_m[0]) / dt, (b.center_m[1] - a.center_m[1]) / dt};
+    r->has_velocity = true;
+  } else {
+    r->source = VelocitySource::kNone;
+    r->velocity_mps = {std::nan(""), std::nan("")};
+    r->has_velocity = false;
+  }
+}
+
+std::optional<estimation::Track> Refiner::Impl::WindowOf(const Track& t,
+                                                         const std::vector<bool>& gap_within,
+                                                         Result* r) const {
+  const History& h = tracks.at(t.track_id);
+  const KeyframeState& final_kf = keyframes.back();
   const nuscenes::EgoPose final_ego = EgoPoseOf(final_kf.T_global_from_ego);
+  const geometry::Box3d final_box =
+      nuscenes::BoxToEgo(geometry::Box3d{Eigen::Vector3d(t.box.center_m.data()), t.box.size_wlh_m,
+                                         t.box.rotation_wxyz},
+                         final_ego);
+  if (r->history_frames < min_frames) {
+    r->outcome = Outcome::kShortHistory;
+    r->reason = absl::StrCat("seen at ", r->history_frames,
+                             " consecutive keyframes; the model needs ", min_frames);
+    return std::nullopt;
+  }
+  if (r->history_frames == 1 && !t.velocity_mps) {
+    r->outcome = Outcome::kShortHistory;
+    r->reason = "seen at 1 keyframe with no tracker velocity; the model needs one of the two";
+    return std::nullopt;
+  }
+  const int frames_used = std::min(r->history_frames, num_frames);
+  if (gap_within[frames_used]) {
+    r->outcome = Outcome::kKeyframeGap;
+    r->reason = absl::StrCat("the window's keyframes are more than ", options.max_keyframe_gap_s,
+                             " s apart");
+    return std::nullopt;
+  }
+  if (std::abs(final_box.center_m.x()) > half_extent_m ||
+      std::abs(final_box.center_m.y()) > half_extent_m) {
+    r->outcome = Outcome::kOutOfRange;
+    r->reason =
+        absl::StrCat("the box is outside the model's BEV grid (", half_extent_m, " m each way)");
+    return std::nullopt;
+  }
+  // The boxes in the final ego frame.
   const Eigen::Vector3d final_origin(final_kf.T_global_from_ego.translation_m.data());
+  const int kept = static_cast<int>(keyframes.size());
+  estimation::Track window;
+  const int first_box = static_cast<int>(h.boxes.size()) - frames_used;
+  for (int j = 0; j < frames_used; ++j) {
+    const KeyframeState& kk = keyframes[kept - frames_used + j];
+    const Box& b = h.boxes[first_box + j];
+    const geometry::Box3d box = nuscenes::BoxToEgo(
+        geometry::Box3d{Eigen::Vector3d(b.center_m.data()), b.size_wlh_m, b.rotation_wxyz},
+        final_ego);
+    estimation::TrackFrame f;
+    f.timestamp_us = kk.timestamp_us;
+    const Eigen::Vector3d origin(kk.T_global_from_ego.translation_m.data());
+    f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
+    f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
+             box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
+    const std::array<double, 2>& v = h.velocities[first_box + j];
+    f.velocity_mps = nuscenes::VectorToEgo(Eigen::Vector3d(v[0], v[1], 0.0), final_ego).head<2>();
+    window.push_back(f);
+  }
+  return window;
+}
+
+Refiner::Impl::BatchContext Refiner::Impl::MakeBatchContext(
+    const std::vector<Track>& given, const std::vector<size_t>& refine,
+    const std::vector<estimation::Track>& windows) {
+  const learning::InputConfig& input = meta.input();
+  const learning::ModelConfig& model_config = meta.model();
+  BatchContext ctx;
+  // The frames' transforms from the final ego frame of the windows of each length, shared by
+  // every window now; a frame's keyframe is its index into keyframes.
+  const int kept = static_cast<int>(keyframes.size());
+  ctx.frames_of_length.resize(kept + 1);
+  for (int n = std::min(min_frames, kept); n <= kept; ++n) {
+    std::vector<RigidTransform> poses;
+    ctx.frames_of_length[n].resize(n);
+    for (int j = 0; j < n; ++j) {
+      ctx.frames_of_length[n][j].keyframe = kept - n + j;
+      poses.push_back(keyframes[kept - n + j].global_from_ego);
+    }
+    learning::SetFrameTransforms(poses, &ctx.frames_of_length[n]);
+  }
+  const bev::BevConfig crop_grid = bev::CropGridConfig(input.bev(), input.crop());
+  for (int w = 0; w < options.num_threads; ++w) {
+    ctx.rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
+  }
+  ctx.rebuild_scratch.resize(options.share_keyframes ? 0 : options.num_threads);
+  ctx.crop_size = static_cast<int64_t>(channels) * crop_cells * crop_cells;
+  // With kept crop embeddings, a window rasterizes and encodes only the crops of the frames
+  // whose embedding its track does not hold yet: at most one a track per keyframe.
+  ctx.reuse_crops =
+      model_config.use_crop() && options.share_keyframes && options.reuse_crop_embeddings;
+  ctx.crop_slots.resize(refine.size());
+  if (!ctx.reuse_crops) return ctx;
+  for (size_t i = 0; i < refine.size(); ++i) {
+    History& h = tracks.at(given[refine[i]].track_id);
+    CropSlots& slots = ctx.crop_slots[i];
+    const int frames_used = static_cast<int>(windows[i].size());
+    slots.first = static_cast<int>(h.boxes.size()) - frames_used;
+    slots.history = &h;
+    slots.rasterize.resize(frames_used);
+    for (int k = 0; k < frames_used; ++k) {
+      slots.rasterize[k] = !h.crop_embeddings[slots.first + k].defined();
+    }
+  }
+  return ctx;
+}
+
+absl::StatusOr<Refiner::Impl::Batch> Refiner::Impl::BuildBatch(
+    const std::vector<estimation::Track>& windows, size_t begin, size_t n, BatchContext* ctx) {
+  const learning::InputConfig& input = meta.input();
+  const int kept = static_cast<int>(keyframes.size());
+  Batch batch;
+  batch.samples.resize(n);
+  // Without shared keyframes, every window's keyframes are built again for it.
+  batch.rebuilt.resize(options.share_keyframes ? 0 : n);
+  std::vector<absl::Status> status(n);
+  ParallelForWorkers(n, options.num_threads, [&](size_t j, int worker) {
+    const std::vector<learning::DatasetFrame>& frames =
+        ctx->frames_of_length[windows[begin + j].size()];
+    std::vector<const learning::Keyframe*> points;
+    if (!options.share_keyframes) batch.rebuilt[j].resize(kept);
+    for (const learning::DatasetFrame& f : frames) {
+      if (options.share_keyframes) {
+        points.push_back(keyframes[f.keyframe].points.get());
+        continue;
+      }
+      status[j] = BuildKeyframe(keyframes[f.keyframe].sweeps, &batch.rebuilt[j][f.keyframe],
+                                &ctx->rebuild_scratch[worker]);
+      if (!status[j].ok()) return;
+      points.push_back(batch.rebuilt[j][f.keyframe].points.get());
+    }
+    learning::FillWindowInputs(input, meta.model(), points, frames, windows[begin + j],
+                               &meta.normalization(), ctx->rasterizers[worker].get(),
+                               &batch.samples[j],
+                               ctx->reuse_crops ? &ctx->crop_slots[begin + j].rasterize : nullptr);
+    learning::PadFrames(num_frames, &batch.samples[j]);
+  });
+  for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+  return batch;
+}
+
+torch::Tensor Refiner::Impl::ForwardBatch(const Batch& batch, size_t begin, BatchContext* ctx) {
+  const learning::ModelConfig& model_config = meta.model();
+  const std::vector<learning::Sample>& samples = batch.samples;
+  const int64_t n = static_cast<int64_t>(samples.size());
+  const int t_count = num_frames;
+  learning::ModelInputs inputs;
+  torch::Tensor bev_embeddings;
+  if (model_config.use_bev()) {
+    const int64_t embed = model_config.bev_embed_dim();
+    bev_embeddings = torch::empty({n, t_count, embed}, torch::kFloat32);
+    float* dst = bev_embeddings.data_ptr<float>();
+    for (int64_t b = 0; b < n; ++b) {
+      for (int k = 0; k < t_count; ++k) {
+        const int32_t kf = samples[b].keyframes[k];
+        const torch::Tensor& e = options.share_keyframes ? keyframes[kf].bev_embedding
+                                                         : batch.rebuilt[b][kf].bev_embedding;
+        std::memcpy(dst + (b * t_count + k) * embed, e.data_ptr<float>(), embed * sizeof(float));
+      }
+    }
+  }
+  const int64_t crop_size = ctx->crop_size;
+  if (model_config.use_crop() && !ctx->reuse_crops) {
+    inputs.crops = torch::empty({n, t_count, channels, crop_cells, crop_cells}, torch::kFloat32);
+    float* dst = inputs.crops.data_ptr<float>();
+    for (int64_t b = 0; b < n; ++b) {
+      std::memcpy(dst + b * t_count * crop_size, samples[b].crops.data(),
+                  t_count * crop_size * sizeof(float));
+    }
+  }
+  inputs.boxes = torch::empty({n, t_count, learning::kBoxFeatures}, torch::kFloat32);
+  float* boxes = inputs.boxes.data_ptr<float>();
+  for (int64_t b = 0; b < n; ++b) {
+    std::memcpy(boxes + b * t_count * learning::kBoxFeatures, samples[b].boxes.data(),
+                t_count * learning::kBoxFeatures * sizeof(float));
+  }
+  inputs.padding = learning::PaddingMask(samples, t_count);
+  return (ctx->reuse_crops
+              ? model->ForwardFromEmbeddings(
+                    bev_embeddings,
+                    CropEmbeddings(samples, &ctx->crop_slots[begin], t_count, crop_size), inputs)
+              : model->ForwardFromBevEmbeddings(bev_embeddings, inputs))
+      .contiguous();
+}
+
+void Refiner::Impl::StoreBatch(const torch::Tensor& y, const Batch& batch,
+                               const std::vector<size_t>& refine, size_t begin,
+                               std::vector<Result>* results) const {
+  const float* values = y.data_ptr<float>();
+  const Eigen::Matrix3d& R = keyframes.back().global_from_ego.rotation();
+  for (size_t j = 0; j < batch.samples.size(); ++j) {
+    const learning::Sample& sample = batch.samples[j];
+    Result& r = (*results)[refine[begin + j]];
+    const Eigen::Vector2d v_ego =
+        learning::DecodeVelocity(meta.normalization(), meta.model(), values + 2 * j, sample.prior);
+    const Eigen::Vector3d v = R * Eigen::Vector3d(v_ego.x(), v_ego.y(), 0.0);
+    const Eigen::Vector3d p = R * Eigen::Vector3d(sample.prior.x(), sample.prior.y(), 0.0);
+    if (!v.allFinite() || !p.allFinite()) {
+      r.outcome = Outcome::kNonFinite;
+      r.reason = "the model or its prior gave a non-finite velocity";
+      continue;
+    }
+    r.outcome = Outcome::kRefined;
+    r.source = VelocitySource::kModel;
+    r.has_velocity = true;
+    r.velocity_mps = {v.x(), v.y()};
+    r.prior_mps = std::array<double, 2>{p.x(), p.y()};
+    r.reason.clear();
+  }
+}
+
+absl::StatusOr<std::vector<Result>> Refiner::Refine(int64_t keyframe_timestamp_us,
+                                                    const std::vector<Track>& tracks) {
+  Impl& im = *impl_;
+  const std::string where = absl::StrCat("Refine(timestamp_us ", keyframe_timestamp_us, ")");
+  BEVEL_RETURN_IF_ERROR(im.CheckRefine(where, keyframe_timestamp_us, tracks));
+  BEVEL_ASSIGN_OR_RETURN(const int64_t previous_us, im.PushKeyframe(keyframe_timestamp_us));
+  im.UpdateHistories(tracks, previous_us, keyframe_timestamp_us);
+  const std::vector<bool> gap_within = im.GapsWithin();
+
+  // Every track's fallback; the windows of those that can be refined.
+  std::vector<Result> results(tracks.size());
   std::vector<size_t> refine;              // indices into tracks
   std::vector<estimation::Track> windows;  // their boxes in the final ego frame
   for (size_t i = 0; i < tracks.size(); ++i) {
-    const Track& t = tracks[i];
-    const History& h = im.tracks.at(t.track_id);
-    Result& r = results[i];
-    r.track_id = t.track_id;
-    r.history_frames = static_cast<int>(h.boxes.size());
-    // The fallback, overwritten when refined.
-    if (t.velocity_mps) {
-      r.source = VelocitySource::kTracker;
-      r.velocity_mps = *t.velocity_mps;
-      r.has_velocity = true;
-    } else if (h.boxes.size() >= 2) {
-      const Box& a = h.boxes[h.boxes.size() - 2];
-      const Box& b = h.boxes.back();
-      const double dt =
-          1e-6 * static_cast<double>(im.keyframes.back().timestamp_us -
-                                     im.keyframes[im.keyframes.size() - 2].timestamp_us);
-      r.source = VelocitySource::kFiniteDifference;
-      r.velocity_mps = {(b.center_m[0] - a.center_m[0]) / dt, (b.center_m[1] - a.center_m[1]) / dt};
-      r.has_velocity = true;
-    } else {
-      r.source = VelocitySource::kNone;
-      r.velocity_mps = {std::nan(""), std::nan("")};
-      r.has_velocity = false;
-    }
-    const geometry::Box3d final_box =
-        nuscenes::BoxToEgo(geometry::Box3d{Eigen::Vector3d(t.box.center_m.data()), t.box.size_wlh_m,
-                                           t.box.rotation_wxyz},
-                           final_ego);
-    if (r.history_frames < im.min_frames) {
-      r.outcome = Outcome::kShortHistory;
-      r.reason = absl::StrCat("seen at ", r.history_frames,
-                              " consecutive keyframes; the model needs ", im.min_frames);
-      continue;
-    }
-    if (r.history_frames == 1 && !t.velocity_mps) {
-      r.outcome = Outcome::kShortHistory;
-      r.reason = "seen at 1 keyframe with no tracker velocity; the model needs one of the two";
-      continue;
-    }
-    const int frames_used = std::min(r.history_frames, t_count);
-    if (gap_within[frames_used]) {
-      r.outcome = Outcome::kKeyframeGap;
-      r.reason = absl::StrCat("the window's keyframes are more than ",
-                              im.options.max_keyframe_gap_s, " s apart");
-      continue;
-    }
-    if (std::abs(final_box.center_m.x()) > im.half_extent_m ||
-        std::abs(final_box.center_m.y()) > im.half_extent_m) {
-      r.outcome = Outcome::kOutOfRange;
-      r.reason = absl::StrCat("the box is outside the model's BEV grid (", im.half_extent_m,
-                              " m each way)");
-      continue;
-    }
-    estimation::Track window;
-    const int first_box = static_cast<int>(h.boxes.size()) - frames_used;
-    for (int j = 0; j < frames_used; ++j) {
-      const KeyframeState& kk = im.keyframes[kept - frames_used + j];
-      const Box& b = h.boxes[first_box + j];
-      const geometry::Box3d box = nuscenes::BoxToEgo(
-          geometry::Box3d{Eigen::Vector3d(b.center_m.data()), b.size_wlh_m, b.rotation_wxyz},
-          final_ego);
-      estimation::TrackFrame f;
-      f.timestamp_us = kk.timestamp_us;
-      const Eigen::Vector3d origin(kk.T_global_from_ego.translation_m.data());
-      f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
-      f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
-               box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
-      const std::array<double, 2>& v = h.velocities[first_box + j];
-      f.velocity_mps = nuscenes::VectorToEgo(Eigen::Vector3d(v[0], v[1], 0.0), final_ego).head<2>();
-      window.push_back(f);
-    }
+    im.SetFallback(tracks[i], im.tracks.at(tracks[i].track_id), &results[i]);
+    std::optional<estimation::Track> window = im.WindowOf(tracks[i], gap_within, &results[i]);
+    if (!window) continue;
     refine.push_back(i);
-    windows.push_back(std::move(window));
+    windows.push_back(*std::move(window));
   }
   if (refine.empty()) return results;
 
-  // The frames' transforms from the final ego frame of the windows of each length, shared by
-  // every window now; a frame's keyframe is its index into im.keyframes.
-  std::vector<std::vector<learning::DatasetFrame>> frames_of_length(kept + 1);
-  for (int n = std::min(im.min_frames, kept); n <= kept; ++n) {
-    std::vector<RigidTransform> poses;
-    frames_of_length[n].resize(n);
-    for (int j = 0; j < n; ++j) {
-      frames_of_length[n][j].keyframe = kept - n + j;
-      poses.push_back(im.keyframes[kept - n + j].global_from_ego);
-    }
-    learning::SetFrameTransforms(poses, &frames_of_length[n]);
-  }
-
+  // Batched inference; each refined result overwrites its fallback.
   torch::NoGradGuard no_grad;
-  const bev::BevConfig crop_grid = bev::CropGridConfig(input.bev(), input.crop());
-  const int threads = im.options.num_threads;
-  std::vector<std::unique_ptr<bev::BevRasterizer>> rasterizers;
-  for (int w = 0; w < threads; ++w)
-    rasterizers.push_back(std::make_unique<bev::BevRasterizer>(crop_grid));
-  const int64_t crop_size = static_cast<int64_t>(im.channels) * im.crop_cells * im.crop_cells;
-  const int64_t embed = model_config.use_bev() ? model_config.bev_embed_dim() : 0;
-
-  std::vector<Impl::BevScratch> rebuild_scratch(im.options.share_keyframes ? 0 : threads);
-  // With kept crop embeddings, a window rasterizes and encodes only the crops of the frames
-  // whose embedding its track does not hold yet: at most one a track per keyframe.
-  const bool reuse_crops =
-      model_config.use_crop() && im.options.share_keyframes && im.options.reuse_crop_embeddings;
-  std::vector<CropSlots> crop_slots(refine.size());
-  if (reuse_crops) {
-    for (size_t i = 0; i < refine.size(); ++i) {
-      History& h = im.tracks.at(tracks[refine[i]].track_id);
-      const int frames_used = static_cast<int>(windows[i].size());
-      crop_slots[i].first = static_cast<int>(h.boxes.size()) - frames_used;
-      crop_slots[i].history = &h;
-      crop_slots[i].rasterize.resize(frames_used);
-      for (int k = 0; k < frames_used; ++k) {
-        crop_slots[i].rasterize[k] = !h.crop_embeddings[crop_slots[i].first + k].defined();
-      }
-    }
-  }
+  Impl::BatchContext ctx = im.MakeBatchContext(tracks, refine, windows);
   for (size_t begin = 0; begin < refine.size(); begin += im.options.batch_size) {
     const size_t n = std::min<size_t>(im.options.batch_size, refine.size() - begin);
-    std::vector<learning::Sample> samples(n);
-    // Without shared keyframes, every window's keyframes are built again for it.
-    std::vector<std::vector<KeyframeState>> rebuilt(im.options.share_keyframes ? 0 : n);
-    std::vector<absl::Status> status(n);
-    ParallelForWorkers(n, threads, [&](size_t j, int worker) {
-      const std::vector<learning::DatasetFrame>& frames =
-          frames_of_length[windows[begin + j].size()];
-      std::vector<const learning::Keyframe*> keyframes;
-      if (!im.options.share_keyframes) rebuilt[j].resize(kept);
-      for (const learning::DatasetFrame& f : frames) {
-        if (im.options.share_keyframes) {
-          keyframes.push_back(im.keyframes[f.keyframe].points.get());
-          continue;
-        }
-        status[j] = im.BuildKeyframe(im.keyframes[f.keyframe].sweeps, &rebuilt[j][f.keyframe],
-                                     &rebuild_scratch[worker]);
-        if (!status[j].ok()) return;
-        keyframes.push_back(rebuilt[j][f.keyframe].points.get());
-      }
-      learning::FillWindowInputs(input, model_config, keyframes, frames, windows[begin + j],
-                                 &im.meta.normalization(), rasterizers[worker].get(), &samples[j],
-                                 reuse_crops ? &crop_slots[begin + j].rasterize : nullptr);
-      learning::PadFrames(t_count, &samples[j]);
-    });
-    for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
-    learning::ModelInputs inputs;
-    const int64_t batch = static_cast<int64_t>(n);
-    torch::Tensor bev_embeddings;
-    if (model_config.use_bev()) {
-      bev_embeddings = torch::empty({batch, t_count, embed}, torch::kFloat32);
-      float* dst = bev_embeddings.data_ptr<float>();
-      for (int64_t b = 0; b < batch; ++b) {
-        for (int k = 0; k < t_count; ++k) {
-          const int32_t kf = samples[b].keyframes[k];
-          const torch::Tensor& e = im.options.share_keyframes ? im.keyframes[kf].bev_embedding
-                                                              : rebuilt[b][kf].bev_embedding;
-          std::memcpy(dst + (b * t_count + k) * embed, e.data_ptr<float>(), embed * sizeof(float));
-        }
-      }
-    }
-    if (model_config.use_crop() && !reuse_crops) {
-      inputs.crops = torch::empty({batch, t_count, im.channels, im.crop_cells, im.crop_cells},
-                                  torch::kFloat32);
-      float* dst = inputs.crops.data_ptr<float>();
-      for (int64_t b = 0; b < batch; ++b) {
-        std::memcpy(dst + b * t_count * crop_size, samples[b].crops.data(),
-                    t_count * crop_size * sizeof(float));
-      }
-    }
-    inputs.boxes = torch::empty({batch, t_count, learning::kBoxFeatures}, torch::kFloat32);
-    float* boxes = inputs.boxes.data_ptr<float>();
-    for (int64_t b = 0; b < batch; ++b) {
-      std::memcpy(boxes + b * t_count * learning::kBoxFeatures, samples[b].boxes.data(),
-                  t_count * learning::kBoxFeatures * sizeof(float));
-    }
-    inputs.padding = learning::PaddingMask(samples, t_count);
-    const torch::Tensor y =
-        (reuse_crops
-             ? im.model->ForwardFromEmbeddings(
-                   bev_embeddings,
-                   im.CropEmbeddings(samples, &crop_slots[begin], t_count, crop_size), inputs)
-             : im.model->ForwardFromBevEmbeddings(bev_embeddings, inputs))
-            .contiguous();
-    const float* values = y.data_ptr<float>();
-    const Eigen::Matrix3d& R = final_kf.global_from_ego.rotation();
-    for (size_t j = 0; j < n; ++j) {
-      Result& r = results[refine[begin + j]];
-      const Eigen::Vector2d v_ego = learning::DecodeVelocity(im.meta.normalization(), model_config,
-                                                             values + 2 * j, samples[j].prior);
-      const Eigen::Vector3d v = R * Eigen::Vector3d(v_ego.x(), v_ego.y(), 0.0);
-      const Eigen::Vector3d p =
-          R * Eigen::Vector3d(samples[j].prior.x(), samples[j].prior.y(), 0.0);
-      if (!v.allFinite() || !p.allFinite()) {
-        r.outcome = Outcome::kNonFinite;
-        r.reason = "the model or its prior gave a non-finite velocity";
-        continue;
-      }
-      r.outcome = Outcome::kRefined;
-      r.source = VelocitySource::kModel;
-      r.has_velocity = true;
-      r.velocity_mps = {v.x(), v.y()};
-      r.prior_mps = std::array<double, 2>{p.x(), p.y()};
-      r.reason.clear();
-    }
+    BEVEL_ASSIGN_OR_RETURN(const Impl::Batch batch, im.BuildBatch(windows, begin, n, &ctx));
+    im.StoreBatch(im.ForwardBatch(batch, begin, &ctx), batch, refine, begin, &results);
   }
   return results;
 }

@@ -4,11 +4,11 @@ cc_library(
     srcs = ["small_model.cc"],
     hdrs = ["small_model.h"],
     deps = [
+        "//base:status_matchers",
+        "//base:textproto",
         "//learning:learning_config",
         "//learning:learning_proto",
         "//third_party:gtest",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )
 
@@ -17,7 +17,10 @@ cc_test(
     size = "large",
     srcs = ["learning_test.cc"],
     deps = [
-        "//tools/base:file",
+        ":small_model",
+        "//base:file",
+        "//base:status_matchers",
+        "//base:textproto",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:windows",
         "//datasets/synthetic:generator",
@@ -35,11 +38,8 @@ cc_test(
         "//learning:predictor",
         "//learning:trainer",
         "//learning:window_dataset",
-        ":small_model",
         "//third_party:gtest_main",
         "//third_party:libtorch",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )
 
@@ -48,9 +48,9 @@ cc_test(
     size = "small",
     srcs = ["distributed_test.cc"],
     deps = [
+        "//base:status_matchers",
         "//learning:distributed",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -59,15 +59,15 @@ cc_test(
     size = "small",
     srcs = ["cpu_kernels_test.cc"],
     deps = [
+        ":small_model",
+        "//base:fnv",
+        "//base:status_matchers",
+        "//base:textproto",
         "//learning:cpu_kernels",
         "//learning:learning_config",
         "//learning:model",
-        ":small_model",
         "//third_party:absl",
         "//third_party:gtest_main",
         "//third_party:libtorch",
-        "//tools/base:fnv",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )

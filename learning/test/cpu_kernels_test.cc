@@ -13,13 +13,13 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "base/fnv.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "gtest/gtest.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
 #include "learning/test/small_model.h"
-#include "tools/base/fnv.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::learning {
 namespace {

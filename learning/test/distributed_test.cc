@@ -3,8 +3,8 @@
 
 #include <cstdlib>
 
+#include "base/status_matchers.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::learning {
 namespace {

@@ -15,6 +15,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
@@ -35,9 +38,6 @@
 #include "learning/test/small_model.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::learning {
 namespace {

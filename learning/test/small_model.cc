@@ -1,9 +1,9 @@
 #include "learning/test/small_model.h"
 
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "gtest/gtest.h"
 #include "learning/learning_config.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::learning {
 

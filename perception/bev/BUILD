@@ -29,11 +29,11 @@ cc_binary(
     tags = ["benchmark"],
     deps = [
         ":bev_rasterizer",
-        "//perception/bev/test:reference_rasterizer",
+        "//base/geometry:rigid_transform",
         "//datasets/synthetic:lidar_sim",
         "//datasets/synthetic:presets",
         "//datasets/synthetic:world",
-        "//perception/geometry:rigid_transform",
+        "//perception/bev/test:reference_rasterizer",
         "//third_party:benchmark_main",
     ],
 )
@@ -70,12 +70,12 @@ cc_binary(
     deps = [
         ":bev_cache",
         ":bev_rasterizer",
+        "//base:file",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:sweeps",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//third_party:absl",
         "//third_party:benchmark_main",
-        "//tools/base:file",
     ],
 )

@@ -9,6 +9,7 @@
 #include <cstdlib>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
 #include "benchmark/benchmark.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/sweeps.h"
@@ -16,7 +17,6 @@
 #include "datasets/synthetic/presets.h"
 #include "perception/bev/bev_cache.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "tools/base/file.h"
 
 namespace bevel::bev {
 namespace {

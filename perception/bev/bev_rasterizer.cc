@@ -16,10 +16,17 @@ absl::Status Bad(const char* message, const char* field, double value) {
   return absl::InvalidArgumentError(absl::StrCat(message, ".", field, ": ", value, " is invalid"));
 }
 
+// Not yet known to be whole: ResolveBevConfig checks it.
+double CellsPerSide(const BevConfig& c) { return c.extent_m() / c.cell_size_m(); }
+
 }  // namespace
 
+int BevCells(const BevConfig& config) {
+  return static_cast<int>(std::lround(CellsPerSide(config)));
+}
+
 double BevMib(const BevConfig& c) {
-  const double cells = c.extent_m() / c.cell_size_m();
+  const double cells = CellsPerSide(c);
   return 4.0 * NumChannels(c) * cells * cells / (1 << 20);
 }
 
@@ -43,7 +50,7 @@ absl::Status ResolveBevConfig(BevConfig* c) {
   if (!std::isfinite(c->max_z_m())) return Bad("BevConfig", "max_z_m", c->max_z_m());
   if (!std::isfinite(c->bin_min_z_m())) return Bad("BevConfig", "bin_min_z_m", c->bin_min_z_m());
   if (c->max_bev_mib() < 1) return Bad("BevConfig", "max_bev_mib", c->max_bev_mib());
-  const double cells = c->extent_m() / c->cell_size_m();
+  const double cells = CellsPerSide(*c);
   // Checked before anything is allocated: the grid's memory for one keyframe.
   const double bev_mib = BevMib(*c);
   if (bev_mib > c->max_bev_mib() || cells > (1 << 15)) {
@@ -94,7 +101,7 @@ BevConfig CropGridConfig(const BevConfig& bev, const CropConfig& crop) {
 }
 
 BevRasterizer::BevRasterizer(const BevConfig& config) : config_(config) {
-  size_ = static_cast<int>(std::lround(config.extent_m() / config.cell_size_m()));
+  size_ = BevCells(config);
   bins_ = config.num_height_bins();
   half_extent_ = 0.5 * config.extent_m();
   inv_cell_ = 1.0 / config.cell_size_m();

@@ -43,6 +43,10 @@ int NumChannels(const BevConfig& config);
 // The memory of one keyframe's BEV grid (float channels), MiB.
 double BevMib(const BevConfig& config);
 
+// The grid's cells per side, extent_m / cell_size_m, for a resolved config (ResolveBevConfig
+// checks that it is a whole number): the one home of that fact.
+int BevCells(const BevConfig& config);
+
 // A run of points (stride floats each), e.g. one tile of a keyframe's points near a crop.
 struct PointSpan {
   const float* points = nullptr;

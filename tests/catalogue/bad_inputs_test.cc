@@ -21,6 +21,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/export.h"
 #include "datasets/nuscenes/nuscenes.h"
@@ -37,9 +40,6 @@
 #include "learning/learning_config.h"
 #include "learning/model.h"
 #include "tests/catalogue/catalogue.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::catalogue {
 namespace {

@@ -5,6 +5,9 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
@@ -13,9 +16,6 @@
 #include "learning/checkpoint.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::catalogue {
 

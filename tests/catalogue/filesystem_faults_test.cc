@@ -13,6 +13,10 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/status_macros.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/export.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/test/small_dataset.h"
@@ -22,10 +26,6 @@
 #include "experiments/pipeline.h"
 #include "gtest/gtest.h"
 #include "tests/catalogue/catalogue.h"
-#include "tools/base/file.h"
-#include "tools/base/status_macros.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::catalogue {
 namespace {

@@ -12,15 +12,15 @@ cc_library(
     srcs = ["fuzz_support.cc"],
     hdrs = ["fuzz_support.h"],
     deps = [
+        "//base/geometry:box",
+        "//base/geometry:rigid_transform",
+        "//base:file",
         "//datasets/nuscenes",
         "//datasets/nuscenes:dataset_builder",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:tables",
-        "//perception/geometry:box",
-        "//perception/geometry:rigid_transform",
         "//third_party:absl",
-        "//tools/base:file",
     ],
 )
 
@@ -71,10 +71,10 @@ cc_binary(
     deps = [
         ":fuzz_support",
         ":replay_main",
+        "//base:json",
         "//datasets/nuscenes",
         "//datasets/nuscenes:results",
         "//third_party:absl",
-        "//tools/base:json",
     ],
 )
 

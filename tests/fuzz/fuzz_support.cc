@@ -11,12 +11,12 @@
 #include <unistd.h>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/geometry/box.h"
+#include "base/geometry/rigid_transform.h"
 #include "datasets/nuscenes/dataset_builder.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
-#include "perception/geometry/box.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/file.h"
 
 // --config=fuzz must really compile with clang: libFuzzer's -fsanitize=fuzzer is clang's.
 #if defined(BEVEL_FUZZ) && !defined(__clang__)

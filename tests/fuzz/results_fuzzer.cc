@@ -12,10 +12,10 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/json.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
 #include "tests/fuzz/fuzz_support.h"
-#include "tools/base/json.h"
 
 namespace bevel::fuzz {
 namespace {

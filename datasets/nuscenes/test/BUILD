@@ -8,11 +8,11 @@ cc_library(
     srcs = ["small_dataset.cc"],
     hdrs = ["small_dataset.h"],
     deps = [
+        "//base/geometry:box",
+        "//base/geometry:rigid_transform",
         "//datasets/nuscenes:dataset_builder",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:point_cloud",
-        "//perception/geometry:box",
-        "//perception/geometry:rigid_transform",
         "//third_party:absl",
     ],
 )
@@ -20,8 +20,8 @@ cc_library(
 TEST_DEPS = [
     ":small_dataset",
     "//third_party:gtest_main",
-    "//tools/base:file",
-    "//tools/base:status_matchers",
+    "//base:file",
+    "//base:status_matchers",
 ]
 
 cc_test(
@@ -84,7 +84,7 @@ cc_test(
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:splits",
         "//datasets/nuscenes:windows",
-        "//tools/base:textproto",
+        "//base:textproto",
     ],
 )
 
@@ -103,7 +103,7 @@ cc_test(
         "//datasets/nuscenes:export",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:sweeps",
-        "//tools/base:npy",
+        "//base:npy",
     ],
 )
 
@@ -114,6 +114,7 @@ cc_binary(
     srcs = ["nuscenes_benchmark.cc"],
     tags = ["benchmark"],
     deps = [
+        "//base:file",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
@@ -124,7 +125,6 @@ cc_binary(
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//third_party:benchmark_main",
-        "//tools/base:file",
     ],
 )
 
@@ -132,11 +132,11 @@ cc_test(
     name = "results_test",
     srcs = ["results_test.cc"],
     deps = [
+        "//base:file",
+        "//base:status_matchers",
         "//datasets/nuscenes:results",
         "//third_party:absl",
         "//third_party:gtest_main",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
     ],
 )
 

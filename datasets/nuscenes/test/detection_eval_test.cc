@@ -8,13 +8,13 @@
 #include <functional>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::nuscenes {
 namespace {

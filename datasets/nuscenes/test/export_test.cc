@@ -11,14 +11,14 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "base/file.h"
+#include "base/npy.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/file.h"
-#include "tools/base/npy.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::nuscenes {
 namespace {

@@ -11,6 +11,7 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
 #include "benchmark/benchmark.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/labels.h"
@@ -21,7 +22,6 @@
 #include "datasets/nuscenes/table_writer.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
-#include "tools/base/file.h"
 
 namespace bevel::nuscenes {
 namespace {

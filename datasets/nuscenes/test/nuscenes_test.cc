@@ -10,11 +10,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/table_writer.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gtest/gtest.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::nuscenes {
 namespace {

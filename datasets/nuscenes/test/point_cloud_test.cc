@@ -4,9 +4,9 @@
 #include <cstdlib>
 #include <limits>
 
+#include "base/file.h"
+#include "base/status_matchers.h"
 #include "gtest/gtest.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::nuscenes {
 namespace {

@@ -5,9 +5,9 @@
 #include <cstdlib>
 
 #include "absl/strings/str_cat.h"
+#include "base/geometry/box.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/point_cloud.h"
-#include "perception/geometry/box.h"
 
 namespace bevel::nuscenes::testing {
 

@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "base/geometry/rigid_transform.h"
 #include "datasets/nuscenes/dataset_builder.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::nuscenes::testing {
 

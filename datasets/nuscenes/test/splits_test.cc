@@ -1,9 +1,9 @@
 #include "datasets/nuscenes/splits.h"
 
 #include "absl/container/flat_hash_set.h"
+#include "base/status_matchers.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::nuscenes {
 namespace {

@@ -4,8 +4,8 @@
 #include <random>
 #include <vector>
 
+#include "base/status_matchers.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::nuscenes {
 namespace {

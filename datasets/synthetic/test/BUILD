@@ -13,6 +13,9 @@ cc_test(
     size = "medium",
     srcs = ["generator_test.cc"],
     deps = [
+        "//base:file",
+        "//base:status_matchers",
+        "//base:textproto",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
@@ -22,9 +25,6 @@ cc_test(
         "//datasets/synthetic:presets",
         "//datasets/synthetic:world",
         "//third_party:gtest_main",
-        "//tools/base:file",
-        "//tools/base:status_matchers",
-        "//tools/base:textproto",
     ],
 )
 
@@ -34,10 +34,10 @@ cc_binary(
     srcs = ["lidar_benchmark.cc"],
     tags = ["benchmark"],
     deps = [
+        "//base/geometry:rigid_transform",
         "//datasets/synthetic:lidar_sim",
         "//datasets/synthetic:presets",
         "//datasets/synthetic:world",
-        "//perception/geometry:rigid_transform",
         "//third_party:benchmark_main",
     ],
 )
@@ -58,13 +58,13 @@ cc_test(
     size = "medium",
     srcs = ["synthetic_detector_test.cc"],
     deps = [
+        "//base:status_matchers",
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:results",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//datasets/synthetic:synthetic_detector",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -74,10 +74,10 @@ cc_test(
     srcs = ["keyframe_stats_test.cc"],
     data = ["@shared//:fixtures"],
     deps = [
+        "//base:status_matchers",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:keyframe_stats",
         "//datasets/synthetic:presets",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )

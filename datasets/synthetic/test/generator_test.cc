@@ -14,6 +14,9 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
+#include "base/textproto.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
@@ -23,9 +26,6 @@
 #include "datasets/synthetic/world.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/file.h"
-#include "tools/base/status_matchers.h"
-#include "tools/base/textproto.h"
 
 namespace bevel::synthetic {
 namespace {

@@ -4,10 +4,10 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_matchers.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::synthetic {
 namespace {

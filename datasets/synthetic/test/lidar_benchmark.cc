@@ -3,11 +3,11 @@
 //   bazel run -c opt //datasets/synthetic/test:lidar_benchmark
 #include <cmath>
 
+#include "base/geometry/rigid_transform.h"
 #include "benchmark/benchmark.h"
 #include "datasets/synthetic/lidar_sim.h"
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/world.h"
-#include "perception/geometry/rigid_transform.h"
 
 namespace bevel::synthetic {
 namespace {

@@ -9,12 +9,12 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::synthetic {
 namespace {

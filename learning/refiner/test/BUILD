@@ -6,6 +6,7 @@ cc_library(
     srcs = ["refiner_testing.cc"],
     hdrs = ["refiner_testing.h"],
     deps = [
+        "//base:status_macros",
         "//learning:checkpoint",
         "//learning:learning_config",
         "//learning:learning_proto",
@@ -13,7 +14,6 @@ cc_library(
         "//perception/bev:bev_rasterizer",
         "//third_party:absl",
         "//third_party:libtorch",
-        "//tools/base:status_macros",
     ],
 )
 
@@ -33,10 +33,10 @@ cc_test(
     srcs = ["refiner_test.cc"],
     deps = [
         ":refiner_testing",
+        "//base:status_matchers",
         "//learning/refiner",
         "//learning/refiner:refiner_headers",
         "//third_party:absl",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )

@@ -9,9 +9,9 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_matchers.h"
 #include "gtest/gtest.h"
 #include "learning/refiner/test/refiner_testing.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::refiner {
 namespace {

@@ -2,11 +2,11 @@
 
 #include <torch/torch.h>
 
+#include "base/status_macros.h"
 #include "learning/checkpoint.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
 #include "perception/bev/bev_rasterizer.h"
-#include "tools/base/status_macros.h"
 
 namespace bevel::refiner::testing {
 

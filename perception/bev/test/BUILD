@@ -4,11 +4,11 @@ cc_test(
     srcs = ["bev_rasterizer_test.cc"],
     data = ["@shared//:fixtures"],
     deps = [
+        "//base/geometry:rigid_transform",
+        "//base:status_matchers",
         "//datasets/nuscenes:point_cloud",
         "//perception/bev:bev_rasterizer",
-        "//perception/geometry:rigid_transform",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -16,10 +16,10 @@ cc_test(
     name = "bev_cache_test",
     srcs = ["bev_cache_test.cc"],
     deps = [
+        "//base:status_matchers",
         "//perception/bev:bev_cache",
         "//perception/bev:bev_rasterizer",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )
 
@@ -45,10 +45,10 @@ cc_test(
     data = ["@shared//:fixtures"],
     deps = [
         ":reference_rasterizer",
+        "//base/geometry:rigid_transform",
+        "//base:status_matchers",
         "//datasets/nuscenes:point_cloud",
         "//perception/bev:bev_rasterizer",
-        "//perception/geometry:rigid_transform",
         "//third_party:gtest_main",
-        "//tools/base:status_matchers",
     ],
 )

@@ -3,9 +3,9 @@
 #include <cmath>
 #include <cstring>
 
+#include "base/status_matchers.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::bev {
 namespace {

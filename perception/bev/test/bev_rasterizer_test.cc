@@ -2,11 +2,11 @@
 
 #include <cmath>
 
+#include "base/geometry/rigid_transform.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::bev {
 namespace {

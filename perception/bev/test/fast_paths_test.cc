@@ -8,12 +8,12 @@
 #include <random>
 #include <vector>
 
+#include "base/geometry/rigid_transform.h"
+#include "base/status_matchers.h"
 #include "datasets/nuscenes/point_cloud.h"
 #include "gtest/gtest.h"
 #include "perception/bev/bev_rasterizer.h"
 #include "perception/bev/test/reference_rasterizer.h"
-#include "perception/geometry/rigid_transform.h"
-#include "tools/base/status_matchers.h"
 
 namespace bevel::bev {
 namespace {

@@ -1,0 +1,87 @@
+// The paper-protocol windows built again without the filter (ScoreUnfilteredWindows): every
+// window the paper's filter keeps is among them, parked cars are added, and the filter at
+// scoring keeps exactly the windows whose label speed and box distance pass it.
+#include <cstdlib>
+#include <set>
+#include <string>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
+#include "base/file.h"
+#include "base/status_matchers.h"
+#include "datasets/synthetic/generator.h"
+#include "datasets/synthetic/presets.h"
+#include "experiments/pipeline.h"
+#include "experiments/tracker_scoring.h"
+#include "gtest/gtest.h"
+
+namespace bevel::experiments {
+namespace {
+
+constexpr char kConfig[] = R"txt(
+name: "tracker_scoring_test"
+data { dataroot: "DATAROOT" version: "v1.0-synthetic-tiny" synthetic_preset: "" }
+windows { split_file: "splits.textproto" build_splits: ["train", "val", "test"] }
+input { bev { extent_m: 100 cell_size_m: 4 } crop { size_cells: 16 cell_size_m: 1 } }
+eval_split: "val"
+test_split: "test"
+lidar_baselines: false
+)txt";
+
+TEST(UnfilteredWindowsTest, HoldTheFilteredOnesAndParkedCars) {
+  const std::string tmp = std::getenv("TEST_TMPDIR");
+  const std::string dataroot = absl::StrCat(tmp, "/data");
+  ASSERT_OK_AND_ASSIGN(synthetic::SyntheticConfig synth, synthetic::PresetConfig("tiny", 5));
+  synth.set_num_scenes(3);
+  synth.set_num_val_scenes(1);
+  synth.set_num_test_scenes(1);
+  ASSERT_OK(synthetic::GenerateDataset(synth, dataroot).status());
+  const std::string path = absl::StrCat(tmp, "/config.textproto");
+  ASSERT_OK(WriteFileAtomically(path, absl::StrReplaceAll(kConfig, {{"DATAROOT", dataroot}})));
+  ASSERT_OK_AND_ASSIGN(ExperimentConfig config, LoadExperimentConfig(path, ""));
+  ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
+  ASSERT_OK_AND_ASSIGN(auto index, PrepareWindows(*nusc, &config, absl::StrCat(tmp, "/run")));
+
+  // The config built: speed and visibility off, the distance bound and the frames kept.
+  const nuscenes::WindowConfig unfiltered = UnfilteredWindowConfig(config.windows(), "test");
+  EXPECT_EQ(unfiltered.min_speed_mps(), 0);
+  EXPECT_GT(unfiltered.max_speed_mps(), 1e300);
+  EXPECT_EQ(unfiltered.min_visible_cameras(), 0);
+  EXPECT_EQ(unfiltered.max_distance_m(), config.windows().max_distance_m());
+  EXPECT_EQ(unfiltered.num_frames(), config.windows().num_frames());
+  ASSERT_EQ(unfiltered.build_splits_size(), 1);
+
+  ASSERT_OK_AND_ASSIGN(const UnfilteredScoring scoring,
+                       ScoreUnfilteredWindows(*nusc, config, "test", {}));
+  // Every filtered window, by (instance, final keyframe), is an unfiltered one.
+  std::set<std::pair<std::string, std::string>> all;
+  int parked = 0;
+  for (const estimation::WindowResult& r : scoring.results) {
+    all.insert({r.instance_token, r.sample_tokens.back()});
+    if (r.label.norm() < config.windows().min_speed_mps()) ++parked;
+  }
+  int filtered_windows = 0;
+  for (const nuscenes::Window* w : WindowsOf(index, "test")) {
+    ++filtered_windows;
+    EXPECT_TRUE(all.count({w->instance_token(), w->frames().rbegin()->sample_token()}))
+        << "window " << w->id() << " is not among the unfiltered windows";
+  }
+  ASSERT_GT(filtered_windows, 0);
+  EXPECT_GT(static_cast<int>(scoring.results.size()), filtered_windows);
+  EXPECT_GT(parked, 0) << "no window below the speed bound";
+  // The filter at scoring: exactly the windows that pass it, and every method scored.
+  int passing = 0;
+  for (const estimation::WindowResult& r : scoring.results) {
+    passing += PassesPaperFilter(config.windows(), r);
+  }
+  EXPECT_EQ(static_cast<int>(scoring.filtered.size()), passing);
+  EXPECT_LT(passing, static_cast<int>(scoring.results.size()));
+  EXPECT_EQ(scoring.methods, BaselineNames(config));
+  EXPECT_EQ(scoring.all_report.methods.size(), scoring.methods.size());
+  EXPECT_EQ(scoring.filtered_report.methods.front().all.windows, passing);
+  EXPECT_NE(scoring.summary.find("removed by speed"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace bevel::experiments
