@@ -53,7 +53,6 @@ std::vector<double> Curvature(const Path& path) {
   return k;
 }
 
-
 // An agent's footprint as it moves: a lane change turns it by its lateral rate.
 geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
   const double extra_yaw = g.parked ? 0.0 : std::atan2(lateral_rate, std::max(g.v, 0.5));
@@ -112,7 +111,6 @@ void FindLeader(std::vector<Agent>& agents, size_t i) {
     }
   }
 }
-
 
 constexpr double kWanderTau = 6.0;  // s, the wish speed's time constant
 
