@@ -535,49 +535,78 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
   return problems;
 }
 
+namespace {
+
+// A box as the devkit's EvalBox.serialize() writes it, keys in its order. A NaN velocity
+// component (the devkit's "no velocity", which its Python json module writes and reads as a
+// bare NaN) is written as NaN; any other non-finite number is an error naming the field.
+absl::StatusOr<std::string> BoxJson(const Results& results, const std::string& sample, size_t i) {
+  const ResultBox& b = results.boxes.at(sample)[i];
+  Json head = {{"sample_token", b.sample_token},
+               {"translation", b.translation},
+               {"size", b.size_wlh},
+               {"rotation", b.rotation}};
+  Json tail = Json::object();
+  if (results.tracking) {
+    tail["tracking_id"] = b.tracking_id;
+    tail["tracking_name"] = b.name;
+    tail["tracking_score"] = b.score;
+  } else {
+    tail["detection_name"] = b.name;
+    tail["detection_score"] = b.score;
+  }
+  tail["attribute_name"] = b.attribute_name;
+  if (b.num_pts != -1) tail["num_pts"] = b.num_pts;
+  // Checked box by box so that the error names the sample and the box, as ReadResults'.
+  for (const Json* part : {&head, &tail}) {
+    const std::string bad = FirstNonFinite(*part);
+    if (!bad.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(BoxField(sample, i, bad), " is not finite; JSON has no NaN or inf"));
+    }
+  }
+  std::string velocity = "[";
+  for (size_t k = 0; k < b.velocity.size(); ++k) {
+    const double v = b.velocity[k];
+    if (std::isinf(v)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          BoxField(sample, i, absl::StrCat("/velocity/", k)), " is not finite; only NaN is"));
+    }
+    absl::StrAppend(&velocity, k == 0 ? "" : ",", std::isnan(v) ? "NaN" : Json(v).dump());
+  }
+  velocity += "]";
+  BEVEL_ASSIGN_OR_RETURN(const std::string head_text, DumpJson(head, -1));
+  BEVEL_ASSIGN_OR_RETURN(const std::string tail_text, DumpJson(tail, -1));
+  // {"sample_token":..,"rotation":[..]} + "velocity" + {"tracking_id":..}, as one object.
+  return absl::StrCat(head_text.substr(0, head_text.size() - 1), ",\"velocity\":", velocity, ",",
+                      tail_text.substr(1));
+}
+
+}  // namespace
+
 absl::StatusOr<std::string> ResultsToJson(const Results& results) {
-  Json root = Json::object();
   // Parsed back so that a malformed meta fails here rather than in the reader; keys keep their
   // order.
-  Json meta = Json::parse(results.meta_json, nullptr, /*allow_exceptions=*/false);
+  const Json meta = Json::parse(results.meta_json, nullptr, /*allow_exceptions=*/false);
   if (!meta.is_object()) {
     return absl::InvalidArgumentError(
         absl::StrCat("meta_json is not a JSON object: \"", results.meta_json, "\""));
   }
-  root["meta"] = std::move(meta);
-  Json& samples = root["results"] = Json::object();
-  for (const std::string& sample : results.samples) {
-    const std::vector<ResultBox>& boxes = results.boxes.at(sample);
-    Json list = Json::array();
-    for (size_t i = 0; i < boxes.size(); ++i) {
-      const ResultBox& b = boxes[i];
-      Json box = {{"sample_token", b.sample_token},
-                  {"translation", b.translation},
-                  {"size", b.size_wlh},
-                  {"rotation", b.rotation},
-                  {"velocity", b.velocity}};
-      if (results.tracking) {
-        box["tracking_id"] = b.tracking_id;
-        box["tracking_name"] = b.name;
-        box["tracking_score"] = b.score;
-      } else {
-        box["detection_name"] = b.name;
-        box["detection_score"] = b.score;
-      }
-      box["attribute_name"] = b.attribute_name;
-      if (b.num_pts != -1) box["num_pts"] = b.num_pts;
-      // Checked box by box so that the error names the sample and the box, as ReadResults'.
-      const std::string bad = FirstNonFinite(box);
-      if (!bad.empty()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(BoxField(sample, i, bad), " is not finite; JSON has no NaN or inf"));
-      }
-      list.push_back(std::move(box));
-    }
-    samples[sample] = std::move(list);
-  }
   // Compact, as the devkit writes them: submission files hold up to 500 boxes a sample.
-  return DumpJson(root, -1);
+  BEVEL_ASSIGN_OR_RETURN(const std::string meta_text, DumpJson(meta, -1));
+  std::string out = absl::StrCat("{\"meta\":", meta_text, ",\"results\":{");
+  for (size_t s = 0; s < results.samples.size(); ++s) {
+    const std::string& sample = results.samples[s];
+    BEVEL_ASSIGN_OR_RETURN(const std::string key, DumpJson(Json(sample), -1));
+    absl::StrAppend(&out, s == 0 ? "" : ",", key, ":[");
+    for (size_t i = 0; i < results.boxes.at(sample).size(); ++i) {
+      BEVEL_ASSIGN_OR_RETURN(const std::string box, BoxJson(results, sample, i));
+      absl::StrAppend(&out, i == 0 ? "" : ",", box);
+    }
+    out += "]";
+  }
+  out += "}}";
+  return out;
 }
 
 absl::Status WriteResults(const std::string& path, const Results& results) {

@@ -98,8 +98,9 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
                                          std::vector<std::string>* warnings = nullptr);
 
 // The file back as compact JSON, every number exact: ReadResults of it gives `results` back.
-// A non-finite number (a NaN velocity included) is an error naming its sample token, box index
-// and field; so is a meta_json that is not a JSON object.
+// A NaN velocity component is written as a bare NaN, as the devkit's json module writes it (a
+// tracker's box with no velocity passes through); any other non-finite number is an error
+// naming its sample token, box index and field; so is a meta_json that is not a JSON object.
 absl::StatusOr<std::string> ResultsToJson(const Results& results);
 
 // ResultsToJson written atomically to `path`; errors name the path.

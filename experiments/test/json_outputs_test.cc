@@ -238,8 +238,11 @@ TEST(JsonOutputsTest, ResultsRoundTripThroughSimdjsonAndReadResults) {
 }
 
 TEST(JsonOutputsTest, NonFiniteResultsNameSampleBoxAndField) {
+  // A NaN velocity is the devkit's "no velocity" and is written; an infinite one is not.
   nuscenes::Results r = MakeResults();
   r.boxes["tok_b"][1].velocity[1] = kNan;
+  EXPECT_THAT(nuscenes::ResultsToJson(r), bevel::testing::IsOkAndHolds(HasSubstr(",NaN]")));
+  r.boxes["tok_b"][1].velocity[1] = std::numeric_limits<double>::infinity();
   EXPECT_THAT(nuscenes::ResultsToJson(r).status(),
               bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
                                        HasSubstr("results[\"tok_b\"][1].velocity[1]")));

@@ -3,8 +3,9 @@
 //   - ValidateResults of what it read: without a dataset, against the tiny dataset, and against
 //     an expected-sample list;
 //   - the round trip results.h promises: ResultsToJson of what ReadResults returned succeeds
-//     unless a velocity is NaN (which ReadResults admits and ResultsToJson refuses), and
-//     ReadResults of that text gives the same results back.
+//     (a NaN velocity, the devkit's "no velocity", is written as a bare NaN), and ReadResults
+//     of that text gives the same results back, NaN where there was NaN.
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -27,20 +28,19 @@ void Check(bool ok, const std::string& what) {
   if (!ok) Die(absl::StrCat("results round trip: ", what));
 }
 
-bool HasNanVelocity(const Results& r) {
-  for (const auto& [sample, boxes] : r.boxes) {
-    for (const ResultBox& b : boxes) {
-      if (std::isnan(b.velocity[0]) || std::isnan(b.velocity[1])) return true;
-    }
+// Equal, or both NaN (a velocity component).
+bool SameVelocity(const std::array<double, 2>& a, const std::array<double, 2>& b) {
+  for (size_t k = 0; k < 2; ++k) {
+    if (!(a[k] == b[k] || (std::isnan(a[k]) && std::isnan(b[k])))) return false;
   }
-  return false;
+  return true;
 }
 
 bool SameBox(const ResultBox& a, const ResultBox& b) {
   return a.sample_token == b.sample_token && a.translation == b.translation &&
-         a.size_wlh == b.size_wlh && a.rotation == b.rotation && a.velocity == b.velocity &&
-         a.name == b.name && a.score == b.score && a.attribute_name == b.attribute_name &&
-         a.tracking_id == b.tracking_id;
+         a.size_wlh == b.size_wlh && a.rotation == b.rotation &&
+         SameVelocity(a.velocity, b.velocity) && a.name == b.name && a.score == b.score &&
+         a.attribute_name == b.attribute_name && a.tracking_id == b.tracking_id;
 }
 
 void CheckSame(const Results& a, const Results& b) {
@@ -91,10 +91,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   bevel::nuscenes::ValidateResults(*results, nullptr, &expected, &warnings);
 
   absl::StatusOr<std::string> text = bevel::nuscenes::ResultsToJson(*results);
-  if (HasNanVelocity(*results)) {
-    Check(!text.ok(), "ResultsToJson wrote a NaN velocity");
-    return 0;
-  }
   Check(text.ok(),
         absl::StrCat("ResultsToJson of what ReadResults read: ", text.status().ToString()));
   WriteFileOrDie(state.again, *text);

@@ -44,4 +44,18 @@ cmp "$tmp/refined.json" "$tmp/refined_with_annotations.json" \
   || fail "the replay differs with the annotations deleted"
 # Velocities changed where refined: the files differ.
 if cmp -s "$tmp/tracks.json" "$tmp/refined.json"; then fail "nothing changed"; fi
+
+# A tracker that gives no velocity (NaN, as the devkit writes it) on boxes the refiner does not
+# refine (its trucks): they pass through as NaN, and the file is still written.
+sed -E 's/"velocity":\[[^]]*\],("tracking_id":"[^"]*","tracking_name":"truck")/"velocity":[NaN,NaN],\1/g' \
+  "$tmp/tracks.json" > "$tmp/tracks_nan.json"
+nan_in=$(grep -o '"velocity":\[NaN,NaN\]' "$tmp/tracks_nan.json" | wc -l)
+[ "$nan_in" -gt 0 ] || fail "the tiny dataset's tracks have no truck to blank"
+"$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --tracking="$tmp/tracks_nan.json" \
+  --checkpoint="$tmp/checkpoint.pt" --out="$tmp/refined_nan.json" > /dev/null ||
+  fail "refine_tracks refused a file with NaN velocities on boxes it does not refine"
+nan_out=$(grep -o '"velocity":\[NaN,NaN\]' "$tmp/refined_nan.json" | wc -l)
+[ "$nan_out" -eq "$nan_in" ] || fail "$nan_in NaN velocities in, $nan_out out"
+"$results_check" --results="$tmp/refined_nan.json" > "$tmp/check_nan.txt"
+grep -q '^0 errors' "$tmp/check_nan.txt" || fail "results_check found errors in the NaN file"
 echo PASS

@@ -133,6 +133,7 @@ cc_test(
     srcs = ["results_test.cc"],
     deps = [
         "//base:file",
+        "//base:json",
         "//base:status_matchers",
         "//datasets/nuscenes:results",
         "//third_party:absl",

@@ -2,10 +2,12 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
 #include "base/file.h"
+#include "base/json.h"
 #include "base/status_matchers.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -13,6 +15,7 @@
 namespace bevel::nuscenes {
 namespace {
 
+using ::bevel::testing::IsOkAndHolds;
 using ::bevel::testing::StatusIs;
 using ::testing::AllOf;
 using ::testing::ElementsAre;
@@ -81,6 +84,22 @@ TEST(ResultsTest, ReadsBoxesAndRoundTrips) {
   EXPECT_EQ(b.score, 0.8);
   EXPECT_THAT(ValidateResults(r, nullptr, nullptr, &warnings), IsEmpty());
   EXPECT_THAT(warnings, IsEmpty());
+
+  // The text: the devkit's layout, compact, keys in EvalBox.serialize()'s order; the same as
+  // nlohmann's dump of the whole tree.
+  const Json tree = {{"meta", Json::parse(r.meta_json)},
+                     {"results",
+                      {{"S",
+                        {{{"sample_token", b.sample_token},
+                          {"translation", b.translation},
+                          {"size", b.size_wlh},
+                          {"rotation", b.rotation},
+                          {"velocity", b.velocity},
+                          {"detection_name", b.name},
+                          {"detection_score", b.score},
+                          {"attribute_name", b.attribute_name}}}}}}};
+  ASSERT_OK_AND_ASSIGN(const std::string expected, DumpJson(tree, -1));
+  EXPECT_THAT(ResultsToJson(r), IsOkAndHolds(expected));
 
   const std::string again_path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/again.json");
   ASSERT_OK(WriteResults(again_path, r));
@@ -186,10 +205,28 @@ TEST(ResultsTest, NanVelocityIsReadWithAWarning) {
   EXPECT_THAT(warnings[1], HasSubstr("results[\"S\"][1].velocity[1]"));
   // A warning, not a problem.
   EXPECT_THAT(ValidateResults(r, nullptr), IsEmpty());
-  // The writer refuses it, naming where.
-  EXPECT_THAT(ResultsToJson(r).status(),
+  // The writer writes it as the devkit's json module does, a bare NaN, and it reads back.
+  ASSERT_OK_AND_ASSIGN(const std::string text, ResultsToJson(r));
+  EXPECT_THAT(text, HasSubstr("\"velocity\":[NaN,NaN],"));
+  const std::string again_path = Write("nan_again.json", text);
+  ASSERT_OK_AND_ASSIGN(Results again, ReadResults(again_path));
+  EXPECT_TRUE(std::isnan(again.boxes.at("S")[1].velocity[0]));
+  EXPECT_TRUE(std::isnan(again.boxes.at("S")[1].velocity[1]));
+  EXPECT_EQ(again.boxes.at("S")[0].velocity, r.boxes.at("S")[0].velocity);
+  EXPECT_EQ(again.boxes.at("S")[1].translation, b.translation);
+  ASSERT_OK_AND_ASSIGN(const std::string text_again, ResultsToJson(again));
+  EXPECT_EQ(text_again, text);
+  // An infinite velocity, or a NaN anywhere else, the writer refuses, naming where.
+  Results inf = r;
+  inf.boxes.at("S")[1].velocity[1] = std::numeric_limits<double>::infinity();
+  EXPECT_THAT(ResultsToJson(inf).status(),
               StatusIs(absl::StatusCode::kInvalidArgument,
-                       HasSubstr("results[\"S\"][1].velocity[0] is not finite")));
+                       HasSubstr("results[\"S\"][1].velocity[1] is not finite")));
+  Results nan_box = r;
+  nan_box.boxes.at("S")[1].translation[2] = std::nan("");
+  EXPECT_THAT(ResultsToJson(nan_box).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("results[\"S\"][1].translation[2] is not finite")));
   // Only a velocity may be NaN, as in the devkit.
   EXPECT_THAT(ReadError("nan_size.json", Box("1.7]", "NaN]")),
               StatusIs(absl::StatusCode::kInvalidArgument,
