@@ -42,12 +42,46 @@ cc_library(
 )
 
 cc_library(
+    name = "estimate",
+    hdrs = ["estimate.h"],
+    deps = ["//third_party:eigen"],
+)
+
+cc_library(
+    name = "estimator_registry",
+    srcs = ["estimator_registry.cc"],
+    hdrs = ["estimator_registry.h"],
+    deps = [
+        ":estimate",
+        ":estimation_proto",
+        ":track",
+        "//third_party:absl",
+    ],
+)
+
+# Every registered classical estimator: what a report, a figure or an experiment compares.
+# A new estimator is a cc_library with alwayslink = True (its registration is a static
+# initializer nothing else references) added here.
+cc_library(
+    name = "classical_estimators",
+    deps = [
+        ":estimator_registry",
+        ":estimators",
+        ":lidar_estimators",
+        ":lidar_fusion",
+    ],
+)
+
+cc_library(
     name = "estimators",
     copts = HOT_COPTS,
     srcs = ["estimators.cc"],
     hdrs = ["estimators.h"],
+    alwayslink = True,
     deps = [
+        ":estimate",
         ":estimation_proto",
+        ":estimator_registry",
         ":track",
         "//third_party:absl",
         "//third_party:ceres",
@@ -60,8 +94,11 @@ cc_library(
     copts = HOT_COPTS,
     srcs = ["lidar_estimators.cc"],
     hdrs = ["lidar_estimators.h"],
+    alwayslink = True,
     deps = [
+        ":estimate",
         ":estimation_proto",
+        ":estimator_registry",
         ":estimators",
         ":track",
         "//base:textproto",
@@ -77,8 +114,11 @@ cc_library(
     copts = HOT_COPTS,
     srcs = ["lidar_fusion.cc"],
     hdrs = ["lidar_fusion.h"],
+    alwayslink = True,
     deps = [
+        ":estimate",
         ":estimation_proto",
+        ":estimator_registry",
         ":estimators",
         ":lidar_estimators",
         ":track",
@@ -119,6 +159,7 @@ cc_library(
     hdrs = ["evaluation.h"],
     deps = [
         ":bootstrap",
+        ":estimator_registry",
         ":track",
         "//base:json",
         "//third_party:absl",
@@ -185,6 +226,8 @@ cc_binary(
     tags = ["benchmark"],
     deps = [
         ":box_noise",
+        ":classical_estimators",
+        ":estimator_registry",
         ":estimators",
         ":lidar_estimators",
         ":lidar_fusion",

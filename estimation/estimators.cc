@@ -6,6 +6,7 @@
 #include "Eigen/LU"
 #include "absl/strings/str_cat.h"
 #include "ceres/ceres.h"
+#include "estimation/estimator_registry.h"
 
 namespace bevel::estimation {
 
@@ -152,30 +153,6 @@ struct CtrvResidual {
   }
 };
 
-class Baseline : public VelocityEstimator {
- public:
-  Baseline(std::string name, EstimatorConfig config, int kind)
-      : name_(std::move(name)), config_(std::move(config)), kind_(kind) {}
-  std::string name() const override { return name_; }
-  Eigen::Vector2d Estimate(const Track& track) const override {
-    switch (kind_) {
-      case 0:
-        return FiniteDifference(track);
-      case 1:
-        return KalmanRtsStates(config_, track).back().tail<2>();
-      case 2:
-        return CeresTrajectoryFit(config_, track, MotionModel::kConstantVelocity);
-      default:
-        return CeresTrajectoryFit(config_, track, MotionModel::kConstantTurnRate);
-    }
-  }
-
- private:
-  std::string name_;
-  EstimatorConfig config_;
-  int kind_;
-};
-
 }  // namespace
 
 Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& c, const Track& track,
@@ -226,16 +203,40 @@ Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& c, const Track& track,
   return ctrv[3] * Eigen::Vector2d(std::cos(ctrv[2]), std::sin(ctrv[2]));
 }
 
-std::vector<std::unique_ptr<VelocityEstimator>> MakeBaselines(const EstimatorConfig& config) {
-  std::vector<std::unique_ptr<VelocityEstimator>> out;
-  out.push_back(std::make_unique<Baseline>("fd", config, 0));
-  out.push_back(std::make_unique<Baseline>("kalman_rts", config, 1));
-  EstimatorConfig tuned = config;
-  tuned.set_sigma_a_mps2(config.tuned_sigma_a_mps2());
-  out.push_back(std::make_unique<Baseline>("kalman_rts_tuned", tuned, 1));
-  out.push_back(std::make_unique<Baseline>("ceres_cv", config, 2));
-  out.push_back(std::make_unique<Baseline>("ceres_ctrv", config, 3));
-  return out;
-}
+namespace {
+
+std::vector<Estimate> One(const Eigen::Vector2d& velocity) { return {Estimate{velocity}}; }
+
+}  // namespace
+
+BEVEL_REGISTER_ESTIMATORS(fd, 10, false,
+                          {{"fd", "No training; uses the last two noisy box centres", "#ff7f0e"}},
+                          [](const EstimatorInput& in) { return One(FiniteDifference(in.noisy)); })
+BEVEL_REGISTER_ESTIMATORS(
+    kalman_rts, 20, false,
+    {{"kalman_rts", "Constant-velocity Kalman filter + RTS smoother over the T frames", "#1f77b4"}},
+    [](const EstimatorInput& in) {
+      return One(KalmanRtsStates(in.estimators, in.noisy).back().tail<2>());
+    })
+BEVEL_REGISTER_ESTIMATORS(kalman_rts_tuned, 30, false,
+                          {{"kalman_rts_tuned", "kalman_rts with its process noise tuned on val",
+                            "#aec7e8"}},
+                          [](const EstimatorInput& in) {
+                            EstimatorConfig tuned = in.estimators;
+                            tuned.set_sigma_a_mps2(in.estimators.tuned_sigma_a_mps2());
+                            return One(KalmanRtsStates(tuned, in.noisy).back().tail<2>());
+                          })
+BEVEL_REGISTER_ESTIMATORS(
+    ceres_cv, 40, false,
+    {{"ceres_cv", "Robust constant-velocity trajectory fit (Ceres)", "#9467bd"}},
+    [](const EstimatorInput& in) {
+      return One(CeresTrajectoryFit(in.estimators, in.noisy, MotionModel::kConstantVelocity));
+    })
+BEVEL_REGISTER_ESTIMATORS(
+    ceres_ctrv, 50, false,
+    {{"ceres_ctrv", "Robust constant-turn-rate trajectory fit (Ceres)", "#8c564b"}},
+    [](const EstimatorInput& in) {
+      return One(CeresTrajectoryFit(in.estimators, in.noisy, MotionModel::kConstantTurnRate));
+    })
 
 }  // namespace bevel::estimation

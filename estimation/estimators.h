@@ -1,12 +1,12 @@
-// The classical velocity estimators of SPEC.md section 8, behind one interface: a window's
-// (noisy) boxes and timestamps in, the planar velocity at the final frame out, in the final
-// keyframe's ego frame, m/s.
+// The classical box-only velocity estimators of SPEC.md section 8: a window's (noisy) boxes and
+// timestamps in, the planar velocity at the final frame out, in the final keyframe's ego frame,
+// m/s. Registered (estimation/estimator_registry.h) as fd, kalman_rts, kalman_rts_tuned (process
+// noise tuned_sigma_a_mps2), ceres_cv and ceres_ctrv, in that order.
 //
-//   for (const auto& e : MakeBaselines(config)) Eigen::Vector2d v = e->Estimate(noisy_track);
+//   Eigen::Vector2d v = KalmanRtsStates(config, noisy_track).back().tail<2>();
 #ifndef BEVEL_ESTIMATION_ESTIMATORS_H_
 #define BEVEL_ESTIMATION_ESTIMATORS_H_
 
-#include <memory>
 #include <string>
 #include <vector>
 
@@ -18,15 +18,6 @@
 namespace bevel::estimation {
 
 absl::Status ResolveEstimatorConfig(EstimatorConfig* config);
-
-class VelocityEstimator {
- public:
-  virtual ~VelocityEstimator() = default;
-  // The column name in reports: fd, kalman_rts, kalman_rts_tuned, ceres_cv, ceres_ctrv.
-  virtual std::string name() const = 0;
-  // `track` has at least two frames in time order.
-  virtual Eigen::Vector2d Estimate(const Track& track) const = 0;
-};
 
 // The measurement covariance of a box centre seen from `ego_xy` (SPEC.md section 8): radial
 // variance (radial_std_per_m * s * d)^2 and lateral variance factor * (lateral_std_per_m * s *
@@ -52,10 +43,6 @@ enum class MotionModel { kConstantVelocity, kConstantTurnRate };
 // Robust weighted least-squares fit of a motion model to the centres with Ceres.
 Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& config, const Track& track,
                                    MotionModel model);
-
-// fd, kalman_rts, kalman_rts_tuned (process noise tuned_sigma_a_mps2), ceres_cv, ceres_ctrv, in
-// that order.
-std::vector<std::unique_ptr<VelocityEstimator>> MakeBaselines(const EstimatorConfig& config);
 
 }  // namespace bevel::estimation
 

@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/json.h"
+#include "estimation/estimator_registry.h"
 
 namespace bevel::estimation {
 namespace {
@@ -190,21 +191,22 @@ std::string PairedVerdictText(const PairedDifference& d) {
                       d.HoldsOverScenes() ? ", over scenes too)" : "; over scenes it contains 0)");
 }
 
+namespace {
+
+// The report's note on a method: the registered estimator's description, or the model's.
+std::string MethodNote(const std::string& method) {
+  if (const EstimatorMethod* m = FindEstimator(method)) return m->description;
+  if (method.rfind("residual_model", 0) == 0) {
+    return "BEV, crop and box features with a temporal Transformer, on its prior";
+  }
+  return "";
+}
+
+}  // namespace
+
 std::string ReportMarkdown(const Report& report, const std::string& title,
                            const std::string& config_text) {
   const std::vector<MethodReport>& reports = report.methods;
-  static const std::map<std::string, std::string> kNotes = {
-      {"fd", "No training; uses the last two noisy box centres"},
-      {"kalman_rts", "Constant-velocity Kalman filter + RTS smoother over the T frames"},
-      {"kalman_rts_tuned", "kalman_rts with its process noise tuned on val"},
-      {"ceres_cv", "Robust constant-velocity trajectory fit (Ceres)"},
-      {"ceres_ctrv", "Robust constant-turn-rate trajectory fit (Ceres)"},
-      {"lidar_refit_kalman", "Rectangle refit of every keyframe's points, then Kalman + RTS"},
-      {"lidar_icp", "ICP between consecutive keyframes' points, chained back"},
-      {"lidar_sweep_flow", "The final keyframe's earliest sweep registered to its latest"},
-      {"lidar_fused", "Sweep flow at every keyframe, gated and fused with one-size refits"},
-      {"lidar_fused_heading", "lidar_fused along the refitted heading"},
-      {"residual_model", "BEV, crop and box features with a temporal Transformer, on its prior"}};
   double fd_mean = kNan;
   for (const MethodReport& r : reports) {
     if (r.name == "fd") fd_mean = r.all.mean;
@@ -226,15 +228,12 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
     return absl::StrFormat("%.3f [%.3f, %.3f]", v, i.lo, i.hi);
   };
   for (const MethodReport& r : reports) {
-    auto note = kNotes.find(r.name);
-    if (note == kNotes.end() && r.name.rfind("residual_model", 0) == 0) {
-      note = kNotes.find("residual_model");
-    }
+    const std::string note = MethodNote(r.name);
     absl::StrAppendFormat(
         &md, "| %s | %d | %d | %d | %s m/s | [%.3f, %.3f] | %s | %s | %.3f | %+.1f %% | %s |\n",
         r.name, r.all.windows, r.instances, r.scenes, ci(r.all.mean, r.ci.mean), r.scene_mean_ci.lo,
         r.scene_mean_ci.hi, ci(r.all.median, r.ci.median), ci(r.all.p90, r.ci.p90), r.all.p95,
-        100.0 * (r.all.mean / fd_mean - 1.0), note == kNotes.end() ? "" : note->second);
+        100.0 * (r.all.mean / fd_mean - 1.0), note);
   }
   if (!report.reference.empty()) {
     absl::StrAppendFormat(

@@ -10,6 +10,7 @@
 #include "absl/strings/str_join.h"
 #include "base/textproto.h"
 #include "ceres/ceres.h"
+#include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
 #include "nanoflann.hpp"
 
@@ -529,9 +530,9 @@ PlanarMotion RegisterIcp(const LidarEstimatorConfig& c, const std::vector<Eigen:
   return RegisterFromStarts(c, source, target, {initial});
 }
 
-LidarEstimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                                  const Track& noisy, const std::vector<TargetPoints>& points) {
-  LidarEstimate out;
+Estimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                             const Track& noisy, const std::vector<TargetPoints>& points) {
+  Estimate out;
   Track refit = noisy;
   std::vector<Eigen::Matrix2d> R(noisy.size());
   int fitted = 0;
@@ -553,14 +554,14 @@ LidarEstimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const Estimator
   return out;
 }
 
-LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                                   const Track& noisy, const std::vector<TargetPoints>& points) {
+Estimate RegistrationEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                              const Track& noisy, const std::vector<TargetPoints>& points) {
   const size_t n = noisy.size();
   std::vector<std::vector<Eigen::Vector2d>> clusters(n);
   for (size_t k = 0; k < n; ++k) {
     clusters[k] = TargetCluster(c, noisy[k], points[k], -1.0, kKeyframeSweepLagS);
   }
-  LidarEstimate out;
+  Estimate out;
   std::vector<BoxFit> fits(n);
   for (size_t k = 0; k < n; ++k) fits[k] = FitRectangle(c, estimators, noisy[k], clusters[k]);
   const Eigen::Vector2d v_kalman = NoisyKalmanVelocity(estimators, noisy);
@@ -605,7 +606,7 @@ LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& c, const Estimato
     r = r_prev;
   }
   if (v.empty()) {
-    const LidarEstimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
+    const Estimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
     out.velocity = refit.velocity;
     out.flags |= refit.flags | kFallback;
     return out;
@@ -659,12 +660,12 @@ SweepFlow SweepFlowOfFrame(const LidarEstimatorConfig& c, const EstimatorConfig&
   return out;
 }
 
-LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                                const Track& noisy, const std::vector<TargetPoints>& points) {
-  const LidarEstimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
+Estimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
+                           const Track& noisy, const std::vector<TargetPoints>& points) {
+  const Estimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
   const SweepFlow flow = SweepFlowOfFrame(c, estimators, noisy.back(), points.back(),
                                           {NoisyKalmanVelocity(estimators, noisy), refit.velocity});
-  LidarEstimate out;
+  Estimate out;
   if (!flow.ok) {
     out.velocity = refit.velocity;
     out.flags = flow.flags | refit.flags | kFallback;
@@ -674,5 +675,29 @@ LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorCo
   out.flags = flow.flags;
   return out;
 }
+
+BEVEL_REGISTER_ESTIMATORS(lidar_refit_kalman, 110, true,
+                          {{"lidar_refit_kalman",
+                            "Rectangle refit of every keyframe's points, then Kalman + RTS",
+                            "#2ca02c"}},
+                          [](const EstimatorInput& in) {
+                            return std::vector<Estimate>{
+                                RefitKalmanEstimate(in.lidar, in.estimators, in.noisy, in.points)};
+                          })
+BEVEL_REGISTER_ESTIMATORS(lidar_icp, 120, true,
+                          {{"lidar_icp", "ICP between consecutive keyframes' points, chained back",
+                            "#17becf"}},
+                          [](const EstimatorInput& in) {
+                            return std::vector<Estimate>{
+                                RegistrationEstimate(in.lidar, in.estimators, in.noisy, in.points)};
+                          })
+BEVEL_REGISTER_ESTIMATORS(lidar_sweep_flow, 130, true,
+                          {{"lidar_sweep_flow",
+                            "The final keyframe's earliest sweep registered to its latest",
+                            "#bcbd22"}},
+                          [](const EstimatorInput& in) {
+                            return std::vector<Estimate>{
+                                SweepFlowEstimate(in.lidar, in.estimators, in.noisy, in.points)};
+                          })
 
 }  // namespace bevel::estimation

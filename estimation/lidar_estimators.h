@@ -3,10 +3,11 @@
 // Kalman + RTS, keyframe-to-keyframe registration (ICP in Ceres), and the motion within one
 // keyframe's accumulated sweeps. Inputs are the points near each noisy box, the ego origins and
 // the noisy boxes; never ground truth. Every estimate is finite: a frame or window the points
-// cannot support falls back to the noisy boxes and says so in its flags.
+// cannot support falls back to the noisy boxes and says so in its flags. Registered
+// (estimation/estimator_registry.h) as lidar_refit_kalman, lidar_icp and lidar_sweep_flow.
 //
 //   TargetPoints pts = ...;  // per frame, final ego frame (estimation/target_points.h)
-//   LidarEstimate e = RefitKalmanEstimate(config, estimators, noisy, points);
+//   Estimate e = RefitKalmanEstimate(config, estimators, noisy, points);
 #ifndef BEVEL_ESTIMATION_LIDAR_ESTIMATORS_H_
 #define BEVEL_ESTIMATION_LIDAR_ESTIMATORS_H_
 
@@ -16,6 +17,7 @@
 
 #include "Eigen/Core"
 #include "absl/status/status.h"
+#include "estimation/estimate.h"
 #include "estimation/estimation.pb.h"
 #include "estimation/track.h"
 
@@ -24,28 +26,12 @@ namespace bevel::estimation {
 // Makes every default explicit and checks ranges; errors name the field.
 absl::Status ResolveLidarEstimatorConfig(LidarEstimatorConfig* config);
 
-// The LiDAR returns around one frame's noisy box, in the final keyframe's ego frame.
-struct TargetPoints {
-  std::vector<Eigen::Vector3d> xyz;
-  // Per point: the keyframe's time minus its sweep's time, s (0 for the keyframe sweep).
-  std::vector<double> time_lag_s;
-};
-
 // The keyframe sweep's points: time lags below this (sweeps are 50 ms apart).
 inline constexpr double kKeyframeSweepLagS = 0.025;
 
 // The search region around a noisy box: max(l, w) / 2 + margin_m + margin_per_m * range.
 double SearchRadius(const LidarEstimatorConfig& config, const TrackFrame& noisy);
 
-// Why an estimate is not a plain fit; a bit set.
-enum LidarFlag : uint32_t {
-  kLidarOk = 0,
-  kTooFewPoints = 1u << 0,        // fewer than min_points target points: the noisy box is used
-  kOneSide = 1u << 1,             // points on one side only: yaw and one extent from that side
-  kOversized = 1u << 2,           // the cluster is longer than a vehicle: the noisy box is used
-  kRegistrationFailed = 1u << 3,  // ICP found too few correspondences: the pair is skipped
-  kFallback = 1u << 4,            // the window's velocity did not come from the points
-};
 // "ok", or the flags' names joined by '+'.
 std::string FlagNames(uint32_t flags);
 
@@ -88,27 +74,19 @@ PlanarMotion RegisterIcp(const LidarEstimatorConfig& config,
                          const std::vector<Eigen::Vector2d>& source,
                          const std::vector<Eigen::Vector2d>& target, const PlanarMotion& initial);
 
-struct LidarEstimate {
-  Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // final ego frame, m/s
-  uint32_t flags = kLidarOk;                           // the union over the frames used
-};
-
 // Box refit at every frame, then Kalman + RTS with the fits' covariances.
-LidarEstimate RefitKalmanEstimate(const LidarEstimatorConfig& config,
-                                  const EstimatorConfig& estimators, const Track& noisy,
-                                  const std::vector<TargetPoints>& points);
+Estimate RefitKalmanEstimate(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
+                             const Track& noisy, const std::vector<TargetPoints>& points);
 // Registration of consecutive keyframes' target points, initialised from the noisy boxes'
 // motion (and, as further starts, the refitted boxes' motion and the noisy boxes' Kalman
 // velocity; the start whose result explains the points best wins), chained back from the final
 // frame's refitted centre; the velocity at the final frame from a robust fit over the pairs'
 // velocities, linear in time with a prior on the acceleration.
-LidarEstimate RegistrationEstimate(const LidarEstimatorConfig& config,
-                                   const EstimatorConfig& estimators, const Track& noisy,
-                                   const std::vector<TargetPoints>& points);
+Estimate RegistrationEstimate(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
+                              const Track& noisy, const std::vector<TargetPoints>& points);
 // The final keyframe alone: its earliest sweeps registered to its latest ones.
-LidarEstimate SweepFlowEstimate(const LidarEstimatorConfig& config,
-                                const EstimatorConfig& estimators, const Track& noisy,
-                                const std::vector<TargetPoints>& points);
+Estimate SweepFlowEstimate(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
+                           const Track& noisy, const std::vector<TargetPoints>& points);
 
 // The motion within one keyframe's accumulated sweeps: its earliest flow_sweeps sweeps
 // registered to its latest ones, the velocity of the rectangle fitted to the latest ones.

@@ -11,6 +11,7 @@
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/generator.h"
 #include "estimation/box_noise.h"
+#include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
 #include "estimation/lidar_fusion.h"
@@ -91,7 +92,7 @@ void BM_Estimator(benchmark::State& state, const std::string& name) {
   for (auto _ : state) {
     const size_t w = i++ % d.noisy.size();
     benchmark::DoNotOptimize(
-        LidarEstimateByName(name, d.lidar, d.estimators, d.noisy[w], d.points[w]));
+        EstimateByName(name, {d.estimators, d.lidar, d.noisy[w], d.points[w]}));
   }
   state.counters["windows"] = static_cast<double>(d.noisy.size());
 }

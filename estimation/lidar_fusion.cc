@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "Eigen/LU"
+#include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
 
 namespace bevel::estimation {
@@ -176,9 +177,8 @@ FusedParts ComputeFusedParts(const LidarEstimatorConfig& c, const EstimatorConfi
   return parts;
 }
 
-LidarEstimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts,
-                        bool along_heading) {
-  LidarEstimate out;
+Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool along_heading) {
+  Estimate out;
   bool any_fit = false;
   for (const BoxFit& fit : parts.fits) {
     out.flags |= fit.flags;
@@ -218,30 +218,15 @@ LidarEstimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts,
   return out;
 }
 
-const std::vector<std::string>& LidarEstimatorNames() {
-  static const auto* names = new std::vector<std::string>{
-      "lidar_refit_kalman", "lidar_icp", "lidar_sweep_flow", "lidar_fused", "lidar_fused_heading"};
-  return *names;
-}
-
-LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& c,
-                                  const EstimatorConfig& estimators, const Track& noisy,
-                                  const std::vector<TargetPoints>& points) {
-  if (name == "lidar_refit_kalman") return RefitKalmanEstimate(c, estimators, noisy, points);
-  if (name == "lidar_icp") return RegistrationEstimate(c, estimators, noisy, points);
-  if (name == "lidar_sweep_flow") return SweepFlowEstimate(c, estimators, noisy, points);
-  const FusedParts parts = ComputeFusedParts(c, estimators, noisy, points);
-  return FuseParts(c, parts, name == "lidar_fused_heading");
-}
-
-std::vector<LidarEstimate> AllLidarEstimates(const LidarEstimatorConfig& c,
-                                             const EstimatorConfig& estimators, const Track& noisy,
-                                             const std::vector<TargetPoints>& points) {
-  const FusedParts parts = ComputeFusedParts(c, estimators, noisy, points);
-  return {RefitKalmanEstimate(c, estimators, noisy, points),
-          RegistrationEstimate(c, estimators, noisy, points),
-          SweepFlowEstimate(c, estimators, noisy, points), FuseParts(c, parts, false),
-          FuseParts(c, parts, true)};
-}
+BEVEL_REGISTER_ESTIMATORS(
+    lidar_fused, 140, true,
+    {{"lidar_fused", "Sweep flow at every keyframe, gated and fused with one-size refits",
+      "#98df8a"},
+     {"lidar_fused_heading", "lidar_fused along the refitted heading", "#e377c2"}},
+    [](const EstimatorInput& in) {
+      const FusedParts parts = ComputeFusedParts(in.lidar, in.estimators, in.noisy, in.points);
+      return std::vector<Estimate>{FuseParts(in.lidar, parts, false),
+                                   FuseParts(in.lidar, parts, true)};
+    })
 
 }  // namespace bevel::estimation

@@ -4,14 +4,14 @@
 // one Kalman filter: the refitted centres as position measurements, the sweep flows as
 // velocity measurements at their own times, each flow gated against the centres' smoothed
 // velocity by both uncertainties. The heading variant keeps the fused velocity's component
-// along the refitted heading. Inputs as in lidar_estimators.h: never ground truth.
+// along the refitted heading. Inputs as in lidar_estimators.h: never ground truth. Registered
+// (estimation/estimator_registry.h) as lidar_fused and lidar_fused_heading.
 //
 //   const FusedParts parts = ComputeFusedParts(lidar, estimators, noisy, points);  // the ICPs
-//   LidarEstimate e = FuseParts(lidar, parts, /*along_heading=*/false);          // cheap
+//   Estimate e = FuseParts(lidar, parts, /*along_heading=*/false);          // cheap
 #ifndef BEVEL_ESTIMATION_LIDAR_FUSION_H_
 #define BEVEL_ESTIMATION_LIDAR_FUSION_H_
 
-#include <string>
 #include <vector>
 
 #include "Eigen/Core"
@@ -37,20 +37,7 @@ FusedParts ComputeFusedParts(const LidarEstimatorConfig& config, const Estimator
 // The fused velocity at the final keyframe from `parts` under config's fused_* knobs. Flags:
 // the fits' union; kFallback when neither a fit nor a flow came from the points;
 // kRegistrationFailed when every flow failed or was gated out.
-LidarEstimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts,
-                        bool along_heading);
-
-// Report names of every point-based estimator, in report order: lidar_refit_kalman,
-// lidar_icp, lidar_sweep_flow, lidar_fused, lidar_fused_heading; and the estimate of one.
-const std::vector<std::string>& LidarEstimatorNames();
-LidarEstimate LidarEstimateByName(const std::string& name, const LidarEstimatorConfig& config,
-                                  const EstimatorConfig& estimators, const Track& noisy,
-                                  const std::vector<TargetPoints>& points);
-// Every one of them, in LidarEstimatorNames' order (lidar_fused's parts computed once for both
-// of its variants).
-std::vector<LidarEstimate> AllLidarEstimates(const LidarEstimatorConfig& config,
-                                             const EstimatorConfig& estimators, const Track& noisy,
-                                             const std::vector<TargetPoints>& points);
+Estimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts, bool along_heading);
 
 }  // namespace bevel::estimation
 

@@ -6,22 +6,18 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/plot.h"
+#include "estimation/estimator_registry.h"
 
 namespace bevel::experiments {
 namespace {
 
-// One colour per method across every figure.
+// One colour per method across every figure: the registered estimator's, or the model's.
 std::string ColorOf(const std::string& method) {
-  static const std::map<std::string, std::string> colors = {
-      {"ground truth", "#000000"},       {"fd", "#ff7f0e"},
-      {"kalman_rts", "#1f77b4"},         {"ceres_cv", "#9467bd"},
-      {"ceres_ctrv", "#8c564b"},         {"residual_model", "#d62728"},
-      {"lidar_refit_kalman", "#2ca02c"}, {"lidar_icp", "#17becf"},
-      {"lidar_sweep_flow", "#bcbd22"},   {"kalman_rts_tuned", "#aec7e8"},
-      {"lidar_fused", "#98df8a"},        {"lidar_fused_heading", "#e377c2"}};
-  // residual_model_seed<s>: the model's colour.
-  auto it = colors.find(method.rfind("residual_model", 0) == 0 ? "residual_model" : method);
-  return it == colors.end() ? "" : it->second;
+  if (method == "ground truth") return "#000000";
+  // residual_model_seed<s> too.
+  if (method.rfind("residual_model", 0) == 0) return "#d62728";
+  const estimation::EstimatorMethod* m = estimation::FindEstimator(method);
+  return m == nullptr ? "" : m->color;
 }
 
 }  // namespace

@@ -25,8 +25,9 @@
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/box_noise.h"
+#include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
-#include "estimation/lidar_fusion.h"
+#include "estimation/lidar_estimators.h"
 #include "estimation/target_points.h"
 #include "estimation/track.h"
 #include "estimation/window_tracks.h"
@@ -54,12 +55,7 @@ int Threads(const ExperimentConfig& config) {
 }
 
 std::vector<std::string> BaselineNames(const ExperimentConfig& config) {
-  std::vector<std::string> names = {"fd", "kalman_rts", "kalman_rts_tuned", "ceres_cv",
-                                    "ceres_ctrv"};
-  if (config.lidar_baselines()) {
-    for (const std::string& n : estimation::LidarEstimatorNames()) names.push_back(n);
-  }
-  return names;
+  return estimation::EstimatorNames(config.lidar_baselines());
 }
 
 const std::string& FinalSplit(const ExperimentConfig& config) {
@@ -486,7 +482,6 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const ExperimentConfig& config) {
   std::vector<estimation::WindowResult> results(windows.size());
   std::vector<absl::Status> status(windows.size());
-  const auto baselines = estimation::MakeBaselines(config.estimators());
   const estimation::TargetPointSource points(nusc, config.lidar(),
                                              config.windows().reference_channel());
   ParallelFor(windows.size(), Threads(config), [&](size_t i) {
@@ -499,19 +494,19 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     r.truth = w.truth;  // for scoring and figures
     r.noisy = w.input;
     r.label = w.label;
-    for (const auto& e : baselines) r.estimates[e->name()] = e->Estimate(w.input);
-    if (!config.lidar_baselines()) return;
-    auto target = points.Gather(*w.window, w.input);  // selected by the input boxes alone
-    if (!target.ok()) {
-      status[i] = target.status();
-      return;
+    std::vector<estimation::TargetPoints> target;
+    if (config.lidar_baselines()) {
+      auto gathered = points.Gather(*w.window, w.input);  // selected by the input boxes alone
+      if (!gathered.ok()) {
+        status[i] = gathered.status();
+        return;
+      }
+      target = *std::move(gathered);
     }
-    const std::vector<estimation::LidarEstimate> lidar =
-        estimation::AllLidarEstimates(config.lidar(), config.estimators(), w.input, *target);
-    for (size_t m = 0; m < lidar.size(); ++m) {
-      const std::string& name = estimation::LidarEstimatorNames()[m];
-      r.estimates[name] = lidar[m].velocity;
-      if (lidar[m].flags != estimation::kLidarOk) r.flags[name] = lidar[m].flags;
+    const estimation::EstimatorInput input{config.estimators(), config.lidar(), w.input, target};
+    for (const auto& [name, e] : estimation::EstimateAll(input, config.lidar_baselines())) {
+      r.estimates[name] = e.velocity;
+      if (e.flags != estimation::kLidarOk) r.flags[name] = e.flags;
     }
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);

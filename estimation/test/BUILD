@@ -6,6 +6,8 @@ cc_test(
         "//base/geometry:rigid_transform",
         "//base:status_matchers",
         "//estimation:box_noise",
+        "//estimation:classical_estimators",
+        "//estimation:estimator_registry",
         "//estimation:estimators",
         "//estimation:evaluation",
         "//third_party:eigen",
@@ -41,6 +43,8 @@ cc_test(
     srcs = ["lidar_estimators_test.cc"],
     deps = [
         "//base:textproto",
+        "//estimation:classical_estimators",
+        "//estimation:estimator_registry",
         "//estimation:estimators",
         "//estimation:lidar_estimators",
         "//estimation:lidar_fusion",
@@ -62,6 +66,21 @@ cc_test(
         "//datasets/synthetic:presets",
         "//estimation:track",
         "//estimation:tracker_windows",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
+    name = "estimator_registry_test",
+    size = "small",
+    srcs = ["estimator_registry_test.cc"],
+    deps = [
+        "//estimation:classical_estimators",
+        "//estimation:estimator_registry",
+        "//estimation:estimators",
+        "//estimation:lidar_estimators",
+        "//estimation:lidar_fusion",
+        "//third_party:eigen",
         "//third_party:gtest_main",
     ],
 )

@@ -3,6 +3,7 @@
 #include "Eigen/Dense"
 #include "base/status_matchers.h"
 #include "estimation/box_noise.h"
+#include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
 #include "estimation/evaluation.h"
 #include "gmock/gmock.h"
@@ -286,20 +287,24 @@ TEST(EstimatorsTest, CeresRecoversNoiseFreeConstantVelocityAndTurnRate) {
   EXPECT_NEAR(v.y(), 10 * std::sin(w * tf), 1e-5);
   // The constant-velocity fit cannot follow the turn.
   EXPECT_GT((CeresTrajectoryFit(c, turn, MotionModel::kConstantVelocity) - v).norm(), 0.1);
-  const auto baselines = MakeBaselines(c);
-  ASSERT_EQ(baselines.size(), 5u);
-  EXPECT_EQ(baselines[1]->name(), "kalman_rts");
-  EXPECT_NEAR((baselines[4]->Estimate(turn) - v).norm(), 0, 1e-9);
+  const LidarEstimatorConfig lidar;
+  const std::vector<TargetPoints> no_points;
+  const EstimatorInput input{c, lidar, turn, no_points};
+  const auto ctrv = EstimateByName("ceres_ctrv", input);
+  ASSERT_TRUE(ctrv.ok()) << ctrv.status();
+  EXPECT_NEAR((ctrv->velocity - v).norm(), 0, 1e-9);
   // kalman_rts_tuned: Kalman + RTS with tuned_sigma_a_mps2; kalman_rts keeps sigma_a_mps2.
   EstimatorConfig tuned = c;
   tuned.set_tuned_sigma_a_mps2(3.0);
-  const auto tuned_baselines = MakeBaselines(tuned);
-  ASSERT_EQ(tuned_baselines[2]->name(), "kalman_rts_tuned");
+  const auto tuned_estimate = EstimateByName("kalman_rts_tuned", {tuned, lidar, turn, no_points});
+  ASSERT_TRUE(tuned_estimate.ok()) << tuned_estimate.status();
   EstimatorConfig three = c;
   three.set_sigma_a_mps2(3.0);
-  EXPECT_EQ(tuned_baselines[2]->Estimate(turn), KalmanRtsStates(three, turn).back().tail<2>());
-  EXPECT_EQ(tuned_baselines[1]->Estimate(turn), KalmanRtsStates(c, turn).back().tail<2>());
-  EXPECT_GT((tuned_baselines[2]->Estimate(turn) - tuned_baselines[1]->Estimate(turn)).norm(), 1e-3);
+  EXPECT_EQ(tuned_estimate->velocity, KalmanRtsStates(three, turn).back().tail<2>());
+  const auto untuned = EstimateByName("kalman_rts", {tuned, lidar, turn, no_points});
+  ASSERT_TRUE(untuned.ok()) << untuned.status();
+  EXPECT_EQ(untuned->velocity, KalmanRtsStates(c, turn).back().tail<2>());
+  EXPECT_GT((tuned_estimate->velocity - untuned->velocity).norm(), 1e-3);
 }
 
 TEST(EvaluationTest, StatsMatchNumpyPercentiles) {

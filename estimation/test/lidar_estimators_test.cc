@@ -7,6 +7,7 @@
 #include <random>
 
 #include "base/textproto.h"
+#include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_fusion.h"
 #include "gtest/gtest.h"
@@ -16,6 +17,26 @@ namespace {
 
 constexpr double kDeg = M_PI / 180;
 constexpr double kL = 4.5, kW = 1.9;
+
+// The registered point-based estimators: lidar_refit_kalman, lidar_icp, lidar_sweep_flow,
+// lidar_fused, lidar_fused_heading.
+std::vector<std::string> PointBasedNames() {
+  std::vector<std::string> names;
+  for (const EstimatorFamily* f : RegisteredEstimators(/*with_points=*/true)) {
+    for (const EstimatorMethod& m : f->methods) {
+      if (f->needs_points) names.push_back(m.name);
+    }
+  }
+  return names;
+}
+
+Estimate ByName(const std::string& name, const LidarEstimatorConfig& lidar,
+                const EstimatorConfig& estimators, const Track& noisy,
+                const std::vector<TargetPoints>& points) {
+  auto e = EstimateByName(name, {estimators, lidar, noisy, points});
+  EXPECT_TRUE(e.ok()) << e.status();
+  return e.ok() ? *e : Estimate{Eigen::Vector2d::Constant(std::nan(""))};
+}
 
 LidarEstimatorConfig Config() {
   LidarEstimatorConfig c;
@@ -143,8 +164,8 @@ TEST(LidarEstimatorsTest, VelocitiesOfACarAtConstantVelocity) {
   const auto c = Config();
   const auto e = Estimators();
   const double box_only = (KalmanRtsStates(e, s.noisy).back().tail<2>() - s.velocity).norm();
-  for (const std::string& name : LidarEstimatorNames()) {
-    const LidarEstimate est = LidarEstimateByName(name, c, e, s.noisy, s.points);
+  for (const std::string& name : PointBasedNames()) {
+    const Estimate est = ByName(name, c, e, s.noisy, s.points);
     EXPECT_EQ(est.flags, kLidarOk) << name << ": " << FlagNames(est.flags);
     EXPECT_LT((est.velocity - s.velocity).norm(), 0.1) << name;
     EXPECT_LT((est.velocity - s.velocity).norm(), box_only) << name;
@@ -163,8 +184,8 @@ TEST(LidarEstimatorsTest, TooFewPointsFallBackWithAFlag) {
         few[k].time_lag_s.push_back(0.05 * i);
       }
     }
-    for (const std::string& name : LidarEstimatorNames()) {
-      const LidarEstimate est = LidarEstimateByName(name, Config(), e, s.noisy, few);
+    for (const std::string& name : PointBasedNames()) {
+      const Estimate est = ByName(name, Config(), e, s.noisy, few);
       EXPECT_TRUE(est.velocity.allFinite()) << name << " " << count;
       EXPECT_TRUE(est.flags & kFallback) << name << " " << count << ": " << FlagNames(est.flags);
       EXPECT_TRUE(est.flags & kTooFewPoints) << name << " " << count;
@@ -226,8 +247,8 @@ TEST(LidarEstimatorsTest, WallBesideTheTarget) {
       p.time_lag_s.push_back(0);
     }
   }
-  for (const std::string& name : LidarEstimatorNames()) {
-    const LidarEstimate est = LidarEstimateByName(name, Config(), Estimators(), s.noisy, s.points);
+  for (const std::string& name : PointBasedNames()) {
+    const Estimate est = ByName(name, Config(), Estimators(), s.noisy, s.points);
     EXPECT_TRUE(est.velocity.allFinite()) << name;
   }
 }
@@ -271,7 +292,7 @@ TEST(LidarFusionTest, AFlowThatDisagreesIsGatedOut) {
   // noise split at the flows' times, where the filter predicts without a measurement).
   LidarEstimatorConfig shut = Config();
   shut.set_fused_gate_sigma(1e-9);
-  const LidarEstimate centres = FuseParts(shut, parts, false);
+  const Estimate centres = FuseParts(shut, parts, false);
   EXPECT_TRUE(centres.flags & kRegistrationFailed);
   Track refit = s.noisy;
   std::vector<Eigen::Matrix2d> R;
@@ -288,8 +309,8 @@ TEST(LidarFusionTest, AFlowThatDisagreesIsGatedOut) {
 TEST(LidarFusionTest, TheHeadingVariantMovesAlongTheRefittedHeading) {
   const Scenario s = MovingCar(true);
   const FusedParts parts = ComputeFusedParts(Config(), Estimators(), s.noisy, s.points);
-  const LidarEstimate free = FuseParts(Config(), parts, false);
-  const LidarEstimate along = FuseParts(Config(), parts, true);
+  const Estimate free = FuseParts(Config(), parts, false);
+  const Estimate along = FuseParts(Config(), parts, true);
   const double yaw = parts.fits.back().yaw;
   const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw));
   EXPECT_LT(std::abs(along.velocity.x() * u.y() - along.velocity.y() * u.x()), 1e-9);
