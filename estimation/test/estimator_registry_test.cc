@@ -2,7 +2,9 @@
 // function it names, and registration mistakes refused at start-up.
 #include "estimation/estimator_registry.h"
 
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 
 #include "estimation/estimators.h"
@@ -61,14 +63,33 @@ Window MovingCar() {
   return w;
 }
 
+// `names` holds `expected` in that order (other registered estimators may sit between).
+bool InOrder(const std::vector<std::string>& names, const std::vector<std::string>& expected) {
+  size_t next = 0;
+  for (const std::string& n : names) {
+    if (next < expected.size() && n == expected[next]) ++next;
+  }
+  return next == expected.size();
+}
+
 TEST(EstimatorRegistryTest, ReportOrderBoxOnlyThenPointBased) {
-  EXPECT_EQ(
-      EstimatorNames(/*with_points=*/false),
-      (std::vector<std::string>{"fd", "kalman_rts", "kalman_rts_tuned", "ceres_cv", "ceres_ctrv"}));
-  EXPECT_EQ(EstimatorNames(/*with_points=*/true),
-            (std::vector<std::string>{"fd", "kalman_rts", "kalman_rts_tuned", "ceres_cv",
-                                      "ceres_ctrv", "lidar_refit_kalman", "lidar_icp",
-                                      "lidar_sweep_flow", "lidar_fused", "lidar_fused_heading"}));
+  const std::vector<std::string> box_only = EstimatorNames(/*with_points=*/false);
+  const std::vector<std::string> all = EstimatorNames(/*with_points=*/true);
+  EXPECT_TRUE(
+      InOrder(box_only, {"fd", "kalman_rts", "kalman_rts_tuned", "ceres_cv", "ceres_ctrv"}));
+  EXPECT_TRUE(InOrder(
+      all, {"fd", "kalman_rts", "kalman_rts_tuned", "ceres_cv", "ceres_ctrv", "lidar_refit_kalman",
+            "lidar_icp", "lidar_sweep_flow", "lidar_fused", "lidar_fused_heading"}));
+  EXPECT_FALSE(InOrder({"kalman_rts", "fd"}, {"fd", "kalman_rts"}));  // the check can fail
+  // Without points: exactly the families that need none, in the same order.
+  std::vector<std::string> expected_box_only;
+  for (const EstimatorFamily* f : RegisteredEstimators(true)) {
+    for (const EstimatorMethod& m : f->methods) {
+      if (!f->needs_points) expected_box_only.push_back(m.name);
+    }
+  }
+  EXPECT_EQ(box_only, expected_box_only);
+  EXPECT_EQ(std::find(box_only.begin(), box_only.end(), "lidar_fused"), box_only.end());
   // Every method has its note and a colour of its own.
   std::set<std::string> colors;
   for (const std::string& name : EstimatorNames(true)) {
@@ -101,15 +122,19 @@ TEST(EstimatorRegistryTest, EveryMethodIsTheFunctionItNames) {
       {"lidar_fused", FuseParts(l, parts, false)},
       {"lidar_fused_heading", FuseParts(l, parts, true)}};
   const auto all = EstimateAll(input, /*with_points=*/true);
-  ASSERT_EQ(all.size(), direct.size());
+  ASSERT_EQ(all.size(), EstimatorNames(true).size());
+  int checked = 0;
   for (const auto& [name, estimate] : all) {
-    const Estimate& expected = direct.at(name);
-    EXPECT_EQ(estimate.velocity, expected.velocity) << name;
-    EXPECT_EQ(estimate.flags, expected.flags) << name;
+    const auto expected = direct.find(name);
+    if (expected == direct.end()) continue;  // registered elsewhere, with its own tests
+    ++checked;
+    EXPECT_EQ(estimate.velocity, expected->second.velocity) << name;
+    EXPECT_EQ(estimate.flags, expected->second.flags) << name;
     const auto one = EstimateByName(name, input);
     ASSERT_TRUE(one.ok()) << one.status();
-    EXPECT_EQ(one->velocity, expected.velocity) << name;
+    EXPECT_EQ(one->velocity, expected->second.velocity) << name;
   }
+  EXPECT_EQ(checked, static_cast<int>(direct.size()));
   // The two Kalmans differ here, so the tuned one is not the untuned one by mistake.
   EXPECT_GT((direct.at("kalman_rts").velocity - direct.at("kalman_rts_tuned").velocity).norm(),
             1e-6);
@@ -120,9 +145,10 @@ TEST(EstimatorRegistryTest, EveryMethodIsTheFunctionItNames) {
   // Without points only the box-only ones run, and they need none.
   const std::vector<TargetPoints> none;
   const auto box_only = EstimateAll({e, l, w.noisy, none}, /*with_points=*/false);
-  ASSERT_EQ(box_only.size(), 5u);
+  ASSERT_EQ(box_only.size(), EstimatorNames(false).size());
   for (const auto& [name, estimate] : box_only) {
-    EXPECT_EQ(estimate.velocity, direct.at(name).velocity) << name;
+    const auto expected = direct.find(name);
+    if (expected != direct.end()) EXPECT_EQ(estimate.velocity, expected->second.velocity) << name;
   }
 }
 
