@@ -263,6 +263,24 @@ absl::Status CheckTestSplit(const std::string& path, const ExperimentConfig& con
   return absl::OkStatus();
 }
 
+// The noise scale the Kalman filters' and the Ceres fits' covariances assume is the one the
+// boxes are drawn with (noise.scale, resolved): derived, so that an overlay that changes one
+// cannot leave the other behind. (second_noise is a scoring mode; the estimators are not
+// re-specified for it.)
+absl::Status TieNoiseScale(const std::string& path, ExperimentConfig* config) {
+  estimation::EstimatorConfig& estimators = *config->mutable_estimators();
+  const double scale = config->noise().scale();
+  if (estimators.has_noise_scale() && estimators.noise_scale() != scale) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": estimators.noise_scale (", estimators.noise_scale(), ") contradicts noise.scale (",
+        scale,
+        "): the estimators would assume another box noise than the boxes get; set noise.scale "
+        "only"));
+  }
+  estimators.set_noise_scale(scale);
+  return absl::OkStatus();
+}
+
 // Loads and resolves; `source` is the file the user named.
 absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
                                                 const std::string& path) {
@@ -279,6 +297,7 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
   if (config.has_second_noise()) {
     BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_second_noise()));
   }
+  BEVEL_RETURN_IF_ERROR(TieNoiseScale(path, &config));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveEstimatorConfig(config.mutable_estimators()));
   BEVEL_RETURN_IF_ERROR(ResolveInputAndModel(path, &config));
   BEVEL_RETURN_IF_ERROR(learning::ResolveTrainConfig(config.mutable_train()));

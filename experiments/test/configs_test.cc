@@ -212,6 +212,8 @@ TEST(ConfigsTest, AUserValueThatContradictsADerivedOneIsAnError) {
       {"input { reference_channel: \"CAM_FRONT\" }", "input.reference_channel"},
       {"input { estimators { sigma_a_mps2: 3 } }", "input.estimators"},
       {"input { lidar { margin_m: 2 } }", "input.lidar"},
+      {"noise { scale: 0.8 } estimators { noise_scale: 0.5 }", "estimators.noise_scale (0.5)"},
+      {"estimators { noise_scale: 0.7 }", "contradicts noise.scale (0.5)"},
   };
   for (const auto& [text, field] : cases) {
     const std::string path = absl::StrCat(dir, "/derived.textproto");
@@ -225,6 +227,11 @@ TEST(ConfigsTest, AUserValueThatContradictsADerivedOneIsAnError) {
   const std::string path = absl::StrCat(dir, "/same.textproto");
   ASSERT_OK(WriteFileAtomically(path, "input { reference_channel: \"LIDAR_TOP\" }"));
   EXPECT_OK(LoadExperimentConfig(path, "").status());
+  // The estimators' noise scale follows the box noise's.
+  ASSERT_OK(WriteFileAtomically(path, "noise { scale: 0.8 }"));
+  ASSERT_OK_AND_ASSIGN(const ExperimentConfig scaled, LoadExperimentConfig(path, ""));
+  EXPECT_EQ(scaled.estimators().noise_scale(), 0.8);
+  EXPECT_EQ(scaled.input().estimators().noise_scale(), 0.8);
 }
 
 TEST(ConfigsTest, UnknownFieldIsAnErrorNamingFileAndField) {
