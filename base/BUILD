@@ -9,6 +9,16 @@ cc_library(
 )
 
 cc_library(
+    name = "test_dir",
+    testonly = True,
+    hdrs = ["test_dir.h"],
+    deps = [
+        "//third_party:absl",
+        "//third_party:gtest",
+    ],
+)
+
+cc_library(
     name = "status_matchers",
     testonly = True,
     hdrs = ["status_matchers.h"],

@@ -22,6 +22,7 @@ TEST_DEPS = [
     "//third_party:gtest_main",
     "//base:file",
     "//base:status_matchers",
+    "//base:test_dir",
 ]
 
 cc_test(

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "base/file.h"
 #include "base/status_matchers.h"
+#include "base/test_dir.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gmock/gmock.h"
@@ -25,11 +26,6 @@ using testing::SmallDataset;
 
 constexpr char kMeta[] =
     R"({"use_camera":false,"use_lidar":true,"use_radar":false,"use_map":false,"use_external":false})";
-
-std::string TestDir() {
-  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/",
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
-}
 
 std::string ClassOf(const std::string& category) {
   if (category == "vehicle.car") return "car";

@@ -14,6 +14,7 @@
 #include "base/file.h"
 #include "base/npy.h"
 #include "base/status_matchers.h"
+#include "base/test_dir.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "datasets/nuscenes/test/small_dataset.h"
@@ -27,11 +28,6 @@ using ::bevel::testing::StatusIs;
 using ::testing::HasSubstr;
 using testing::kVersion;
 using testing::SmallDataset;
-
-std::string TestDir() {
-  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/",
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
-}
 
 std::vector<std::vector<std::string>> Csv(const std::string& path) {
   std::vector<std::vector<std::string>> rows;

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "base/status_matchers.h"
+#include "base/test_dir.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gtest/gtest.h"
 
@@ -13,11 +14,6 @@ namespace {
 
 using testing::kVersion;
 using testing::SmallDataset;
-
-std::string TestDir() {
-  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/",
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
-}
 
 class BoxVelocityTest : public ::testing::Test {
  protected:

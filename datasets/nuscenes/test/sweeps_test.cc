@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "base/file.h"
 #include "base/status_matchers.h"
+#include "base/test_dir.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gtest/gtest.h"
 
@@ -17,11 +18,6 @@ using ::testing::AllOf;
 using ::testing::HasSubstr;
 using testing::kVersion;
 using testing::SmallDataset;
-
-std::string TestDir() {
-  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/",
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
-}
 
 // The lidar's calibration in SmallDataset: yaw -90 degrees, so the ego's +x is the sensor's +y.
 Eigen::Vector3d SensorFromEgoVector(const Eigen::Vector3d& v_ego) {

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "base/file.h"
 #include "base/status_matchers.h"
+#include "base/test_dir.h"
 #include "base/textproto.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gmock/gmock.h"
@@ -18,11 +19,6 @@ using ::bevel::testing::StatusIs;
 using ::testing::HasSubstr;
 using testing::kVersion;
 using testing::SmallDataset;
-
-std::string TestDir() {
-  return absl::StrCat(std::getenv("TEST_TMPDIR"), "/",
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
-}
 
 WindowConfig ResolvedConfig(const std::string& text = "") {
   WindowConfig config;
