@@ -104,14 +104,18 @@ bool FileExists(const std::string& path) {
   return ::stat(path.c_str(), &st) == 0;
 }
 
-absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents) {
+namespace {
+
+// Writes `contents` to <path>.tmp.<pid> (never through a link planted there) and flushes it;
+// returns that name. Nothing is left on an error.
+absl::StatusOr<std::string> WriteTemporary(const std::string& path, absl::string_view contents) {
   std::filesystem::path target(path);
   if (target.has_parent_path()) {
     absl::Status made = MakeDirectories(target.parent_path().string());
     if (!made.ok()) return made;
   }
   std::string temp = absl::StrCat(path, ".tmp.", ::getpid());
-  int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd < 0) return ErrnoStatus(errno, "create", temp);
   size_t done = 0;
   while (done < contents.size()) {
@@ -130,10 +134,62 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
     ::unlink(temp.c_str());
     return ErrnoStatus(error, "flush", temp);
   }
-  if (::rename(temp.c_str(), path.c_str()) != 0) {
-    int error = errno;
-    ::unlink(temp.c_str());
-    return ErrnoStatus(error, "rename into place", path);
+  return temp;
+}
+
+}  // namespace
+
+absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents) {
+  return WriteFilesAtomically({{path, std::string(contents)}});
+}
+
+absl::Status WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files) {
+  std::vector<std::pair<std::string, std::string>> named;
+  for (size_t i = 0; i < files.size(); ++i)
+    named.emplace_back(absl::StrCat("file ", i + 1), files[i].first);
+  absl::Status distinct = CheckDistinctPaths(named);
+  if (!distinct.ok()) return distinct;
+  std::vector<std::string> temps;
+  auto discard = [&temps] {
+    for (const std::string& t : temps) ::unlink(t.c_str());
+  };
+  for (const auto& [path, contents] : files) {
+    absl::StatusOr<std::string> temp = WriteTemporary(path, contents);
+    if (!temp.ok()) {
+      discard();
+      return temp.status();
+    }
+    temps.push_back(*std::move(temp));
+  }
+  // Every file is whole on disk before the first is put in place: what can fail from here on is
+  // a rename, which needs no space.
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (::rename(temps[i].c_str(), files[i].first.c_str()) != 0) {
+      int error = errno;
+      temps.erase(temps.begin(), temps.begin() + static_cast<std::ptrdiff_t>(i));
+      discard();
+      return ErrnoStatus(error, "rename into place", files[i].first);
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckDistinctPaths(const std::vector<std::pair<std::string, std::string>>& named) {
+  std::vector<std::string> canonical;
+  for (const auto& [name, path] : named) {
+    std::error_code error;
+    const std::filesystem::path c = std::filesystem::weakly_canonical(path, error);
+    canonical.push_back(error ? std::filesystem::path(path).lexically_normal().string()
+                              : c.string());
+  }
+  for (size_t i = 0; i < named.size(); ++i) {
+    for (size_t j = 0; j < i; ++j) {
+      if (canonical[i] == canonical[j]) {
+        return absl::InvalidArgumentError(absl::StrCat(named[j].first, " and ", named[i].first,
+                                                       " name one file (", named[i].second,
+                                                       "); give each its own"));
+      }
+    }
   }
   return absl::OkStatus();
 }
@@ -216,7 +272,8 @@ absl::StatusOr<StagedDirectory> StagedDirectory::Begin(const std::string& dir, b
   const fs::path root(target);
   for (fs::recursive_directory_iterator it(root, error), end; !error && it != end;
        it.increment(error)) {
-    const fs::path to = fs::path(*staged) / fs::relative(it->path(), root);
+    // Lexically: fs::relative would follow a link inside the directory to where it points.
+    const fs::path to = fs::path(*staged) / it->path().lexically_relative(root);
     const fs::file_status status = it->symlink_status(error);
     if (error) break;
     if (fs::is_symlink(status)) {
@@ -337,8 +394,22 @@ absl::StatusOr<DirectoryLock> DirectoryLock::Acquire(const std::string& dir) {
     absl::Status made = MakeDirectories(lock_path.parent_path().string());
     if (!made.ok()) return made;
   }
-  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // Never through a link: a lock file that is one would truncate whatever it points to.
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
+  if (fd < 0 && errno == ELOOP) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        lock,
+        " is a symbolic link, not a lock file bevel made; remove it, or choose another "
+        "directory than ",
+        path));
+  }
   if (fd < 0) return ErrnoStatus(errno, "open", lock);
+  struct stat st;
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return absl::FailedPreconditionError(
+        absl::StrCat(lock, " is not a regular file; choose another directory than ", path));
+  }
   // flock: the kernel releases it when the holder dies, so a dead holder's lock is free again
   // (its file, with its pid, stays; the file is never removed, which would let two processes
   // lock two different files of one name).
@@ -401,6 +472,51 @@ absl::Status HoldDirectoryForProcess(const std::string& dir) {
   if (!acquired.ok()) return acquired.status();
   held->push_back(*std::move(acquired));
   return absl::OkStatus();
+}
+
+absl::Status ClaimRunDirectory(const std::string& dir) {
+  const std::string path = WithoutTrailingSlashes(dir);
+  struct stat st;
+  if (::lstat(path.c_str(), &st) == 0) {
+    if (S_ISLNK(st.st_mode)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          path, " is a symbolic link; give the directory it points to as the run directory"));
+    }
+    if (!S_ISDIR(st.st_mode)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          path,
+          " exists and is not a directory; a run directory (--out) is a new or an earlier "
+          "run's directory"));
+    }
+    const bool ours = FileExists(absl::StrCat(path, "/", kRunMarker)) ||
+                      FileExists(absl::StrCat(path, "/config.textproto"));
+    if (!ours) {
+      std::error_code error;
+      std::vector<std::string> names;
+      for (const auto& entry : std::filesystem::directory_iterator(path, error)) {
+        names.push_back(entry.path().filename().string());
+      }
+      if (error)
+        return absl::FailedPreconditionError(
+            absl::StrCat(path, ": cannot list: ", error.message()));
+      if (!names.empty()) {
+        std::sort(names.begin(), names.end());
+        return absl::FailedPreconditionError(absl::StrCat(
+            path, " is not a run directory: it holds what bevel did not make (", names.size(),
+            names.size() == 1 ? " entry: " : " entries, the first: ", names.front(),
+            "); give a new or an empty directory"));
+      }
+    }
+  }
+  absl::Status held = HoldDirectoryForProcess(path);
+  if (!held.ok()) return held;
+  return RemoveStaleTemporaries(path).status();
+}
+
+absl::Status MarkRunDirectory(const std::string& staged) {
+  const std::string marker = absl::StrCat(WithoutTrailingSlashes(staged), "/", kRunMarker);
+  if (FileExists(marker)) return absl::OkStatus();
+  return WriteFileAtomically(marker, "a bevel run directory\n");
 }
 
 }  // namespace bevel

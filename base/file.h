@@ -5,6 +5,7 @@
 #include <functional>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -24,6 +25,16 @@ absl::StatusOr<std::string> ReadFileToString(const std::string& path);
 // `path`, so that readers see the old file or the new one, never a torn one. Creates missing
 // parent directories.
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents);
+
+// Several files (path, contents) put in place together: every one is written and flushed to a
+// temporary before the first is renamed into place, so that a failure to write any of them
+// (a full disk, a missing folder) changes none. Two entries on one path are refused.
+absl::Status WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files);
+
+// OK when no two (name, path) entries name one file, links and ".." resolved as far as the
+// paths exist; otherwise InvalidArgument naming both entries: for the outputs and inputs of one
+// command (--out, --summary, --tracking).
+absl::Status CheckDistinctPaths(const std::vector<std::pair<std::string, std::string>>& named);
 
 // mkdir -p.
 absl::Status MakeDirectories(const std::string& path);
@@ -106,6 +117,20 @@ class DirectoryLock {
   std::string path_;
   int fd_ = -1;
 };
+
+// The file bevel writes into every run directory it makes, so that it never adopts (and, with
+// --overwrite, never replaces) a directory of the user's.
+inline constexpr char kRunMarker[] = ".bevel-run";
+
+// Claims `dir` as a command's run directory (--out), before anything is made beside it:
+// refuses a path that exists and is not a directory, and a non-empty directory that bevel did
+// not make (no kRunMarker; a config.textproto there marks a run made before the marker
+// existed), naming its first entry. Then holds it for this process (HoldDirectoryForProcess)
+// and removes what killed steps left (RemoveStaleTemporaries).
+absl::Status ClaimRunDirectory(const std::string& dir);
+
+// Writes kRunMarker into the staged run directory `staged` unless it is there.
+absl::Status MarkRunDirectory(const std::string& staged);
 
 // A DirectoryLock on `dir` held until this process exits (the kernel then frees it, however the
 // process ends). Holding it again from the same process is a no-op, not a conflict.

@@ -593,8 +593,7 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> UnfilteredSection(
 absl::StatusOr<bevel::StagedDirectory> OpenBenchmarkDirectory(const std::string& out,
                                                               const ex::ExperimentConfig& config) {
   // One benchmark per directory at a time; what a killed one was writing is removed.
-  BEVEL_RETURN_IF_ERROR(bevel::HoldDirectoryForProcess(out));
-  BEVEL_RETURN_IF_ERROR(bevel::RemoveStaleTemporaries(out).status());
+  BEVEL_RETURN_IF_ERROR(bevel::ClaimRunDirectory(out));
   const std::string config_path = absl::StrCat(out, "/config.textproto");
   const std::string config_text = bevel::ToTextProto(config);
   if (bevel::FileExists(config_path)) {
@@ -617,6 +616,7 @@ absl::StatusOr<bevel::StagedDirectory> OpenBenchmarkDirectory(const std::string&
   BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out));
   BEVEL_RETURN_IF_ERROR(
       bevel::WriteFileAtomically(absl::StrCat(staged.path(), "/config.textproto"), config_text));
+  BEVEL_RETURN_IF_ERROR(bevel::MarkRunDirectory(staged.path()));
   return staged;
 }
 

@@ -348,9 +348,9 @@ absl::StatusOr<StartedRun> StartRun(const std::string& config_path, const std::s
                                     const std::function<void(ExperimentConfig*)>& adjust) {
   BEVEL_ASSIGN_OR_RETURN(ExperimentConfig config, LoadExperimentConfig(config_path, default_path));
   if (adjust) adjust(&config);
-  // One process at a time per run directory, for as long as this process runs.
-  BEVEL_RETURN_IF_ERROR(HoldDirectoryForProcess(out_dir));
-  BEVEL_RETURN_IF_ERROR(RemoveStaleTemporaries(out_dir).status());
+  // One process at a time per run directory, for as long as this process runs; never a
+  // directory of the user's.
+  BEVEL_RETURN_IF_ERROR(ClaimRunDirectory(out_dir));
   const std::string path = absl::StrCat(out_dir, "/config.textproto");
   bool replace = false;
   if (FileExists(path)) {
@@ -379,6 +379,7 @@ absl::StatusOr<StartedRun> StartRun(const std::string& config_path, const std::s
   BEVEL_ASSIGN_OR_RETURN(StagedDirectory dir, StagedDirectory::Begin(out_dir, replace));
   const std::string staged_config = absl::StrCat(dir.path(), "/config.textproto");
   if (!FileExists(staged_config)) BEVEL_RETURN_IF_ERROR(WriteTextProto(staged_config, config));
+  BEVEL_RETURN_IF_ERROR(MarkRunDirectory(dir.path()));
   return StartedRun{std::move(config), std::move(dir)};
 }
 

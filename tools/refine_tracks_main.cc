@@ -50,6 +50,9 @@ absl::Status Run() {
                                     : out,
                                 ".summary.json");
   }
+  const std::string tracking_path = bevel::ResolveUserPath(absl::GetFlag(FLAGS_tracking));
+  BEVEL_RETURN_IF_ERROR(bevel::CheckDistinctPaths(
+      {{"--tracking", tracking_path}, {"--out", out}, {"--summary", summary_path}}));
   bevel::nuscenes::LoadOptions load;
   load.annotations = false;  // provably no ground truth
   BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
@@ -57,8 +60,7 @@ absl::Status Run() {
                                               absl::GetFlag(FLAGS_version), load));
   std::vector<std::string> warnings;
   BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
-                         bevel::nuscenes::ReadResults(
-                             bevel::ResolveUserPath(absl::GetFlag(FLAGS_tracking)), &warnings));
+                         bevel::nuscenes::ReadResults(tracking_path, &warnings));
   for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   const std::vector<std::string> problems = bevel::nuscenes::ValidateResults(tracking, nusc.get());
   if (!problems.empty()) {
@@ -82,13 +84,19 @@ absl::Status Run() {
       bevel::experiments::RefineTracking(*nusc, tracking,
                                          bevel::ResolveUserPath(absl::GetFlag(FLAGS_checkpoint)),
                                          options, &summary));
-  BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(out, refined));
+  const absl::StatusOr<std::string> refined_text = bevel::nuscenes::ResultsToJson(refined);
+  if (!refined_text.ok()) {
+    return absl::Status(refined_text.status().code(),
+                        absl::StrCat(out, ": ", refined_text.status().message()));
+  }
   bevel::Json json = summary.ToJson();
   json["tracking"] = tracking.source;
   json["out"] = out;
   json["checkpoint"] = absl::GetFlag(FLAGS_checkpoint);
   BEVEL_ASSIGN_OR_RETURN(const std::string text, bevel::DumpJson(json, 2));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(summary_path, text + "\n"));
+  // Both or neither: a failure to write either leaves the earlier pair as it was.
+  BEVEL_RETURN_IF_ERROR(
+      bevel::WriteFilesAtomically({{out, *refined_text}, {summary_path, text + "\n"}}));
   std::printf("%s", summary.ToText().c_str());
   std::printf("wrote %s and %s\n", out.c_str(), summary_path.c_str());
   return absl::OkStatus();

@@ -201,6 +201,91 @@ TEST(FileTest, DirectoryLockRefusesALiveHolderAndTakesOverADeadOne) {
   ::close(ready[1]);
 }
 
+TEST(FileTest, ALockFileThatIsALinkIsRefusedAndWhatItPointsToKept) {
+  const std::string dir = TempDir() + "/linked_lock";
+  const std::string users = TempDir() + "/users_notes.txt";
+  ASSERT_OK(WriteFileAtomically(users, "my notes\n"));
+  ASSERT_EQ(::symlink(users.c_str(), (dir + ".lock").c_str()), 0);
+  EXPECT_THAT(DirectoryLock::Acquire(dir),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       AllOf(HasSubstr(dir + ".lock"), HasSubstr("symbolic link"))));
+  EXPECT_THAT(ReadFileToString(users), IsOkAndHolds("my notes\n"));
+  // A dangling link would be created through: refused too, and nothing is made.
+  const std::string dangling = TempDir() + "/dangling_lock";
+  ASSERT_EQ(::symlink((TempDir() + "/nowhere").c_str(), (dangling + ".lock").c_str()), 0);
+  EXPECT_THAT(DirectoryLock::Acquire(dangling).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("dangling_lock.lock")));
+  EXPECT_FALSE(FileExists(TempDir() + "/nowhere"));
+}
+
+TEST(FileTest, ALinkInsideAStagedDirectoryStaysALink) {
+  const std::string dir = TempDir() + "/with_link";
+  const std::string shared = TempDir() + "/shared_checkpoint.pt";
+  ASSERT_OK(WriteFileAtomically(shared, "weights"));
+  ASSERT_OK(WriteFileAtomically(dir + "/report.md", "old"));
+  ASSERT_EQ(::symlink(shared.c_str(), (dir + "/checkpoint.pt").c_str()), 0);
+  ASSERT_OK_AND_ASSIGN(StagedDirectory staged, StagedDirectory::Begin(dir));
+  struct stat st;
+  ASSERT_EQ(::lstat((staged.path() + "/checkpoint.pt").c_str(), &st), 0);
+  EXPECT_TRUE(S_ISLNK(st.st_mode));
+  ASSERT_OK(WriteFileAtomically(staged.path() + "/report.md", "new"));
+  ASSERT_OK(staged.CommitAndContinue());
+  ASSERT_OK(staged.Commit());
+  ASSERT_EQ(::lstat((dir + "/checkpoint.pt").c_str(), &st), 0);
+  EXPECT_TRUE(S_ISLNK(st.st_mode));
+  EXPECT_THAT(ReadFileToString(dir + "/checkpoint.pt"), IsOkAndHolds("weights"));
+  EXPECT_THAT(ReadFileToString(dir + "/report.md"), IsOkAndHolds("new"));
+  EXPECT_THAT(ReadFileToString(shared), IsOkAndHolds("weights"));
+}
+
+TEST(FileTest, FilesWrittenTogetherAppearTogetherOrNotAtAll) {
+  const std::string dir = TempDir() + "/together";
+  ASSERT_OK(WriteFilesAtomically({{dir + "/a.json", "a1"}, {dir + "/a.summary.json", "s1"}}));
+  EXPECT_THAT(ReadFileToString(dir + "/a.json"), IsOkAndHolds("a1"));
+  EXPECT_THAT(ReadFileToString(dir + "/a.summary.json"), IsOkAndHolds("s1"));
+  // The second cannot be written (its folder is a file): neither changes, no temporary stays.
+  ASSERT_OK(WriteFileAtomically(dir + "/blocker", "x"));
+  EXPECT_FALSE(
+      WriteFilesAtomically({{dir + "/a.json", "a2"}, {dir + "/blocker/s.json", "s2"}}).ok());
+  EXPECT_THAT(ReadFileToString(dir + "/a.json"), IsOkAndHolds("a1"));
+  EXPECT_FALSE(FileExists(dir + "/a.json.tmp." + std::to_string(::getpid())));
+  // Two outputs on one path, also through "..", are refused before anything is written.
+  EXPECT_THAT(WriteFilesAtomically({{dir + "/a.json", "a3"}, {dir + "/../together/a.json", "b"}}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("name one file")));
+  EXPECT_THAT(ReadFileToString(dir + "/a.json"), IsOkAndHolds("a1"));
+  // ... and through a link.
+  ASSERT_EQ(::symlink((dir + "/a.json").c_str(), (dir + "/alias.json").c_str()), 0);
+  EXPECT_THAT(CheckDistinctPaths({{"--out", dir + "/a.json"}, {"--summary", dir + "/alias.json"}}),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("--out and --summary"), HasSubstr("alias.json"))));
+  EXPECT_OK(CheckDistinctPaths({{"--out", dir + "/a.json"}, {"--summary", dir + "/b.json"}}));
+}
+
+TEST(FileTest, ARunDirectoryIsNeverAUsersDirectoryOrFile) {
+  const std::string root = TempDir() + "/claims";
+  // A user's folder with files of their own: refused, named, untouched, no lock beside it.
+  ASSERT_OK(WriteFileAtomically(root + "/mine/thesis.tex", "text"));
+  EXPECT_THAT(ClaimRunDirectory(root + "/mine"),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       AllOf(HasSubstr(root + "/mine"), HasSubstr("1 entry: thesis.tex"),
+                             HasSubstr("did not make"))));
+  EXPECT_FALSE(FileExists(root + "/mine.lock"));
+  // A regular file: refused, no lock beside it.
+  ASSERT_OK(WriteFileAtomically(root + "/file.txt", "x"));
+  EXPECT_THAT(ClaimRunDirectory(root + "/file.txt"),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("not a directory")));
+  EXPECT_FALSE(FileExists(root + "/file.txt.lock"));
+  // New, empty, marked, or made before the marker (its config.textproto): claimed.
+  EXPECT_OK(ClaimRunDirectory(root + "/new"));
+  ASSERT_OK(MakeDirectories(root + "/empty"));
+  EXPECT_OK(ClaimRunDirectory(root + "/empty"));
+  ASSERT_OK(MarkRunDirectory(root + "/marked"));
+  ASSERT_OK(WriteFileAtomically(root + "/marked/report.md", "r"));
+  EXPECT_OK(ClaimRunDirectory(root + "/marked"));
+  ASSERT_OK(WriteFileAtomically(root + "/older/config.textproto", "seed: 1\n"));
+  EXPECT_OK(ClaimRunDirectory(root + "/older"));
+}
+
 TEST(FileTest, AFifoIsRefusedInsteadOfWaitedOn) {
   const std::string fifo = TempDir() + "/table.json";
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);

@@ -79,3 +79,17 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "user_files_test",
+    size = "small",
+    srcs = ["user_files_test.cc"],
+    deps = [
+        ":catalogue",
+        "//base:file",
+        "//base:status_macros",
+        "//experiments:pipeline",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+    ],
+)

@@ -58,4 +58,21 @@ nan_out=$(grep -o '"velocity":\[NaN,NaN\]' "$tmp/refined_nan.json" | wc -l)
 [ "$nan_out" -eq "$nan_in" ] || fail "$nan_in NaN velocities in, $nan_out out"
 "$results_check" --results="$tmp/refined_nan.json" > "$tmp/check_nan.txt"
 grep -q '^0 errors' "$tmp/check_nan.txt" || fail "results_check found errors in the NaN file"
+
+# Two outputs on one path, or an output on the input: refused before anything is read or
+# written, naming both flags; the files there stay as they were.
+cp "$tmp/tracks.json" "$tmp/tracks_copy.json"
+for flags in "--out=$tmp/same.json --summary=$tmp/same.json" \
+             "--out=$tmp/tracks_copy.json" \
+             "--out=$tmp/x.json --summary=$tmp/../$(basename "$tmp")/tracks_copy.json"; do
+  # shellcheck disable=SC2086  # $flags holds two flags
+  if "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+      --tracking="$tmp/tracks_copy.json" --checkpoint="$tmp/checkpoint.pt" $flags \
+      > /dev/null 2> "$tmp/same.txt"; then
+    fail "refine_tracks accepted $flags"
+  fi
+  grep -q "name one file" "$tmp/same.txt" || fail "no 'name one file' for $flags: $(cat "$tmp/same.txt")"
+  cmp -s "$tmp/tracks.json" "$tmp/tracks_copy.json" || fail "$flags changed the input"
+  [ ! -e "$tmp/same.json" ] || fail "$flags wrote $tmp/same.json"
+done
 echo PASS
