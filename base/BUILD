@@ -63,7 +63,11 @@ cc_library(
     name = "cli",
     srcs = ["cli.cc"],
     hdrs = ["cli.h"],
-    deps = ["//third_party:absl"],
+    linkopts = ["-pthread"],
+    deps = [
+        ":file",
+        "//third_party:absl",
+    ],
 )
 
 cc_library(

@@ -16,17 +16,26 @@
 
 namespace bevel {
 
-// Sets the usage text, parses flags (exits on --help or on an unknown flag) and returns the
-// positional arguments, argv[0] first.
+// Sets the usage text, parses flags (exits on --help or on an unknown flag), installs
+// CleanUpOnSignals, and returns the positional arguments, argv[0] first.
 std::vector<char*> InitProgram(int argc, char** argv, const char* usage);
+
+// SIGINT (Ctrl-C) and SIGTERM end the program with exit code 128 + the signal, after removing
+// the staging folders of its unfinished steps (RemoveOwnStaging): what was committed stays,
+// nothing half-made is left, and the run directory's lock is free. Call before any thread
+// starts (InitProgram does).
+void CleanUpOnSignals();
 
 // `bazel run` starts binaries in their runfiles tree; BUILD_WORKING_DIRECTORY is where the user
 // stands. Relative paths are taken from there, so --out=runs/demo lands beside the user.
 std::string ResolveUserPath(const std::string& path);
 
 // Prints `status` to stderr as "<program>: error: <message>" and returns the exit code 1
-// (or 0 when OK). For `return ExitWith(Run());` at the end of main.
+// (or 0 when OK). Paths in this process's staging folders are printed as the user's paths. For
+// `return ExitWith(Run());` at the end of main.
 int ExitWith(const absl::Status& status);
+// The message ExitWith prints.
+std::string ErrorText(const absl::Status& status);
 
 }  // namespace bevel
 

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -261,6 +262,45 @@ absl::Status ReplaceDirectory(const std::string& staged, const std::string& targ
   return RemoveTree(staged);
 }
 
+namespace {
+
+// The staging folders this process has open, for the signal path (RemoveOwnStaging). Leaked:
+// a signal may come during static destruction.
+std::mutex& StagingMutex() {
+  static auto* mu = new std::mutex();
+  return *mu;
+}
+std::set<std::string>& OpenStaging() {
+  static auto* open = new std::set<std::string>();
+  return *open;
+}
+void AddStaging(const std::string& path) {
+  std::lock_guard<std::mutex> guard(StagingMutex());
+  OpenStaging().insert(path);
+}
+void DropStaging(const std::string& path) {
+  std::lock_guard<std::mutex> guard(StagingMutex());
+  OpenStaging().erase(path);
+}
+
+}  // namespace
+
+int RemoveOwnStaging() {
+  std::lock_guard<std::mutex> guard(StagingMutex());
+  int removed = 0;
+  for (const std::string& path : OpenStaging()) {
+    std::error_code ignored;
+    removed += std::filesystem::remove_all(path, ignored) > 0;
+  }
+  OpenStaging().clear();
+  return removed;
+}
+
+StagedDirectory::StagedDirectory(std::string target, std::string staged)
+    : target_(std::move(target)), staged_(std::move(staged)) {
+  AddStaging(staged_);
+}
+
 absl::StatusOr<StagedDirectory> StagedDirectory::Begin(const std::string& dir, bool empty) {
   const std::string target = WithoutTrailingSlashes(dir);
   absl::StatusOr<std::string> staged = MakeStagingDirectory(target);
@@ -315,6 +355,7 @@ void StagedDirectory::Discard() {
   if (staged_.empty()) return;
   std::error_code ignored;  // best effort: a leftover is stale once this process is gone
   std::filesystem::remove_all(staged_, ignored);
+  DropStaging(staged_);
   staged_.clear();
 }
 
@@ -332,7 +373,10 @@ absl::Status StagedDirectory::Commit() {
     return absl::FailedPreconditionError(absl::StrCat(target_, ": committed already"));
   }
   absl::Status s = ReplaceDirectory(staged_, target_);
-  if (s.ok()) staged_.clear();
+  if (s.ok()) {
+    DropStaging(staged_);
+    staged_.clear();
+  }
   return s;
 }
 
@@ -354,11 +398,14 @@ int PidAfter(const std::string& name, const std::string& marker) {
 
 bool ProcessAlive(int pid) { return pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM); }
 
-absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir) {
+absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir, bool lock_held) {
   int removed = 0;
   auto remove_if_stale = [&](const std::string& path, int pid) -> absl::Status {
-    if (pid < 0 || ProcessAlive(pid)) return absl::OkStatus();
-    std::fprintf(stderr, "removing %s, left by a process (%d) that is gone\n", path.c_str(), pid);
+    if (pid < 0 || pid == ::getpid()) return absl::OkStatus();
+    // Under the lock no other process stages here: a live pid is a reused one.
+    if (!lock_held && ProcessAlive(pid)) return absl::OkStatus();
+    std::fprintf(stderr, "removing %s, left by a process (%d) that %s\n", path.c_str(), pid,
+                 ProcessAlive(pid) ? "does not hold the lock" : "is gone");
     ++removed;
     return RemoveTree(path);
   };
@@ -460,18 +507,35 @@ void DirectoryLock::Release() {
 
 DirectoryLock::~DirectoryLock() { Release(); }
 
+namespace {
+
+// The locks HoldDirectoryForProcess holds. Leaked: they live until the process ends.
+std::mutex& HeldMutex() {
+  static auto* mu = new std::mutex();
+  return *mu;
+}
+std::vector<DirectoryLock>& Held() {
+  static auto* held = new std::vector<DirectoryLock>();
+  return *held;
+}
+
+}  // namespace
+
 absl::Status HoldDirectoryForProcess(const std::string& dir) {
-  static std::mutex mu;
-  static std::vector<DirectoryLock>* held = new std::vector<DirectoryLock>();
   const std::string lock = WithoutTrailingSlashes(dir) + ".lock";
-  std::lock_guard<std::mutex> guard(mu);
-  for (const DirectoryLock& l : *held) {
+  std::lock_guard<std::mutex> guard(HeldMutex());
+  for (const DirectoryLock& l : Held()) {
     if (l.path() == lock) return absl::OkStatus();  // this process holds it already
   }
   absl::StatusOr<DirectoryLock> acquired = DirectoryLock::Acquire(dir);
   if (!acquired.ok()) return acquired.status();
-  held->push_back(*std::move(acquired));
+  Held().push_back(*std::move(acquired));
   return absl::OkStatus();
+}
+
+void ReleaseHeldDirectories() {
+  std::lock_guard<std::mutex> guard(HeldMutex());
+  Held().clear();  // each lock emptied and released, as a normal exit would leave it
 }
 
 absl::Status ClaimRunDirectory(const std::string& dir) {
@@ -510,7 +574,7 @@ absl::Status ClaimRunDirectory(const std::string& dir) {
   }
   absl::Status held = HoldDirectoryForProcess(path);
   if (!held.ok()) return held;
-  return RemoveStaleTemporaries(path).status();
+  return RemoveStaleTemporaries(path, /*lock_held=*/true).status();
 }
 
 absl::Status MarkRunDirectory(const std::string& staged) {

@@ -86,17 +86,23 @@ class StagedDirectory {
   absl::Status CommitAndContinue();
 
  private:
-  StagedDirectory(std::string target, std::string staged)
-      : target_(std::move(target)), staged_(std::move(staged)) {}
+  StagedDirectory(std::string target, std::string staged);
   void Discard();
   std::string target_;
   std::string staged_;  // empty once committed or moved from
 };
 
+// Removes every staging folder of this process's open StagedDirectory objects, for a process
+// that is about to exit on a signal; returns how many. The directories they stage stay as
+// they were.
+int RemoveOwnStaging();
+
 // Removes what a killed process of this kind left beside or inside `dir`: siblings
 // <dir>.partial.<pid> and files <name>.tmp.<pid> directly in `dir` whose process is gone.
-// Returns how many it removed; a live process's are left alone.
-absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir);
+// Returns how many it removed; a live process's are left alone, unless `lock_held` (the caller
+// holds dir's DirectoryLock, without which nobody stages there): then only this process's
+// are, as a live pid is then a dead one's, reused.
+absl::StatusOr<int> RemoveStaleTemporaries(const std::string& dir, bool lock_held = false);
 
 // An exclusive claim on a directory for one process: an flock on the file <dir>.lock, which
 // holds the holder's pid. A live holder's lock is an error naming its pid; a dead holder's is
@@ -135,6 +141,8 @@ absl::Status MarkRunDirectory(const std::string& staged);
 // A DirectoryLock on `dir` held until this process exits (the kernel then frees it, however the
 // process ends). Holding it again from the same process is a no-op, not a conflict.
 absl::Status HoldDirectoryForProcess(const std::string& dir);
+// Releases them all now (a process about to exit on a signal).
+void ReleaseHeldDirectories();
 
 // Whether process `pid` is alive (on this machine).
 bool ProcessAlive(int pid);

@@ -93,3 +93,18 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "signals_test",
+    size = "small",
+    srcs = ["signals_test.cc"],
+    deps = [
+        ":catalogue",
+        "//base:cli",
+        "//base:file",
+        "//base:status_macros",
+        "//experiments:pipeline",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+    ],
+)
