@@ -71,3 +71,19 @@ cc_test(
         "//third_party:libtorch",
     ],
 )
+
+cc_test(
+    name = "checkpoint_test",
+    size = "small",
+    srcs = ["checkpoint_test.cc"],
+    deps = [
+        ":small_model",
+        "//base:file",
+        "//base:status_matchers",
+        "//base:test_dir",
+        "//learning:checkpoint",
+        "//learning:model",
+        "//third_party:gtest_main",
+        "//third_party:libtorch",
+    ],
+)

@@ -108,3 +108,19 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "artefacts_test",
+    size = "small",
+    srcs = ["artefacts_test.cc"],
+    deps = [
+        ":catalogue",
+        "//base:file",
+        "//base:status_macros",
+        "//learning:checkpoint",
+        "//learning/refiner",
+        "//learning/refiner:refiner_headers",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+    ],
+)
