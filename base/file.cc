@@ -580,7 +580,9 @@ absl::Status ClaimRunDirectory(const std::string& dir) {
 absl::Status MarkRunDirectory(const std::string& staged) {
   const std::string marker = absl::StrCat(WithoutTrailingSlashes(staged), "/", kRunMarker);
   if (FileExists(marker)) return absl::OkStatus();
-  return WriteFileAtomically(marker, "a bevel run directory\n");
+  // Empty: it needs no data block, so it is made even on a full disk, where the step's own
+  // writes then fail and name their files.
+  return WriteFileAtomically(marker, "");
 }
 
 }  // namespace bevel

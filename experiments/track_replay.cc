@@ -89,7 +89,7 @@ absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& cha
 
 refiner::Track TrackOf(const nuscenes::ResultBox& box) {
   refiner::Track t;
-  t.track_id = box.tracking_id;
+  t.track_id = absl::StrCat(box.name, "/", box.tracking_id);  // an id is a track within a class
   t.box.center_m = box.translation;
   t.box.size_wlh_m = box.size_wlh;
   t.box.rotation_wxyz = box.rotation;
@@ -153,7 +153,9 @@ absl::StatusOr<nuscenes::Results> RefineTracking(
     for (size_t b = 0; b < it->second.size(); ++b) {
       const nuscenes::ResultBox& box = it->second[b];
       if (!refined_class(box.name)) continue;
-      if (auto [first, inserted] = seen.emplace(box.tracking_id, static_cast<int>(b)); !inserted) {
+      // ValidateResults refuses these first; a track is an id within its class.
+      if (auto [first, inserted] = seen.emplace(TrackOf(box).track_id, static_cast<int>(b));
+          !inserted) {
         return absl::InvalidArgumentError(absl::StrCat(file, ": sample ", it->first, " box ", b,
                                                        ": tracking_id '", box.tracking_id,
                                                        "' is also box ", first->second, "'s"));

@@ -41,8 +41,9 @@ absl::Status ReplayScenes(const nuscenes::NuScenes& nusc, const std::string& cha
                           const std::function<void(size_t done, size_t total)>& progress = nullptr,
                           const std::function<bool(int32_t scene)>& include = nullptr);
 
-// A results file's box as the refiner's track: its id, global box, score, and its velocity
-// where the file has a finite one.
+// A results file's box as the refiner's track: its id ("<tracking_name>/<tracking_id>", as the
+// devkit evaluates every class alone), global box, score, and its velocity where the file has a
+// finite one.
 refiner::Track TrackOf(const nuscenes::ResultBox& box);
 
 struct ReplayOptions {

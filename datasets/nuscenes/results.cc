@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <map>
 #include <set>
 #include <tuple>
 #include <utility>
@@ -500,6 +501,28 @@ void CheckMissingSamples(const Results& results, const std::string& file,
 
 }  // namespace
 
+namespace {
+
+// One track is one box per sample: the devkit's tracking evaluation, class by class, gives a
+// hypothesis id to one box of a frame, and bevel's refiner keeps one history per id. The same
+// id under two tracking names is two tracks, as the devkit evaluates each class alone.
+void CheckTrackingIds(const std::string& file, const std::string& sample,
+                      const std::vector<ResultBox>& boxes, std::vector<std::string>* problems) {
+  std::map<std::pair<std::string, std::string>, size_t> first_box;
+  for (size_t i = 0; i < boxes.size(); ++i) {
+    const auto [at, inserted] =
+        first_box.emplace(std::pair(boxes[i].name, boxes[i].tracking_id), i);
+    if (!inserted) {
+      problems->push_back(absl::StrCat(file, "results[\"", sample, "\"][", i, "].tracking_id: '",
+                                       boxes[i].tracking_id, "' is also box ", at->second,
+                                       "'s, of the same tracking_name ", boxes[i].name,
+                                       ": one track has one box per sample"));
+    }
+  }
+}
+
+}  // namespace
+
 std::vector<std::string> ValidateResults(const Results& results, const NuScenes* nusc,
                                          const std::vector<std::string>* expected_samples,
                                          std::vector<std::string>* warnings) {
@@ -517,6 +540,7 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
     for (size_t i = 0; i < boxes.size(); ++i) {
       CheckBox(rules, file, sample, i, boxes[i], &problems, &warned);
     }
+    if (results.tracking) CheckTrackingIds(file, sample, boxes, &problems);
     if (nusc != nullptr) {
       auto token = Token::Parse(sample);
       if (!token.ok() || nusc->FindSample(*token) == kNone) {

@@ -148,7 +148,9 @@ TEST(EstimatorRegistryTest, EveryMethodIsTheFunctionItNames) {
   ASSERT_EQ(box_only.size(), EstimatorNames(false).size());
   for (const auto& [name, estimate] : box_only) {
     const auto expected = direct.find(name);
-    if (expected != direct.end()) EXPECT_EQ(estimate.velocity, expected->second.velocity) << name;
+    if (expected != direct.end()) {
+      EXPECT_EQ(estimate.velocity, expected->second.velocity) << name;
+    }
   }
 }
 

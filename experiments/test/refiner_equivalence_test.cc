@@ -262,7 +262,8 @@ TEST(RefinerEquivalenceTest, ShortWindowsWithTheDetectorPriorEqualThePredictor) 
     const nuscenes::Window& w = *windows.tracks[i].window;
     const std::string& final_token = w.frames(w.frames_size() - 1).sample_token();
     const int32_t sample = s.nusc->FindSample(*nuscenes::Token::Parse(final_token));
-    auto it = online.find({sample, windows.track_ids[i]});
+    // TrackOf names a track by its class and its id.
+    auto it = online.find({sample, absl::StrCat("car/", windows.track_ids[i])});
     ASSERT_NE(it, online.end()) << "window " << w.id();
     const refiner::Result& r = it->second;
     ASSERT_EQ(r.outcome, refiner::Outcome::kRefined) << "window " << w.id() << ": " << r.reason;

@@ -289,6 +289,21 @@ TEST(ResultsTest, UnknownDetectionName) {
                               "10 detection classes")));
 }
 
+TEST(ResultsTest, OneTrackHasOneBoxPerSample) {
+  // Box 2 repeats box 0's id in the same class: refused, naming both (refine_tracks and
+  // results_check both run this check, so they agree).
+  const std::string moved = Box("[1.5, -2, 0.9]", "[9, 4, 0.9]", kTrackBox);
+  const std::string truck = Box("\"car\"", "\"truck\"", kTrackBox);
+  const auto problems = Problems(
+      "dup_id.json", absl::StrCat(kTrackBox, ",", Box("\"7\"", "\"8\"", kTrackBox), ",", moved));
+  ASSERT_THAT(problems, SizeIs(1));
+  EXPECT_THAT(problems[0],
+              AllOf(HasSubstr("dup_id.json: "), HasSubstr("results[\"S\"][2].tracking_id: '7'"),
+                    HasSubstr("also box 0's"), HasSubstr("car")));
+  // The same id in another class is another track, as the devkit evaluates each class alone.
+  EXPECT_THAT(Problems("id_two_classes.json", absl::StrCat(kTrackBox, ",", truck)), IsEmpty());
+}
+
 TEST(ResultsTest, UnknownTrackingName) {
   // A detection class that is no tracking class.
   const auto problems = Problems(
