@@ -141,7 +141,14 @@ absl::StatusOr<std::string> WriteTemporary(const std::string& path, absl::string
 }  // namespace
 
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents) {
-  return WriteFilesAtomically({{path, std::string(contents)}});
+  absl::StatusOr<std::string> temp = WriteTemporary(path, contents);
+  if (!temp.ok()) return temp.status();
+  if (::rename(temp->c_str(), path.c_str()) != 0) {
+    int error = errno;
+    ::unlink(temp->c_str());
+    return ErrnoStatus(error, "rename into place", path);
+  }
+  return absl::OkStatus();
 }
 
 absl::Status WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files) {
@@ -222,21 +229,31 @@ absl::StatusOr<std::string> MakeStagingDirectory(const std::string& target) {
   return staged;
 }
 
-absl::Status CheckOnlyOwnFiles(const std::string& dir,
-                               const std::function<bool(const std::string& name)>& ours,
-                               const std::string& tool) {
-  if (!FileExists(dir)) return absl::OkStatus();
+namespace {
+
+// The names in `dir`, sorted (so that errors name the same first one on every machine).
+absl::StatusOr<std::vector<std::string>> SortedEntries(const std::string& dir) {
   std::error_code error;
   std::vector<std::string> names;
   for (const auto& entry : std::filesystem::directory_iterator(dir, error)) {
     names.push_back(entry.path().filename().string());
   }
-  if (error) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("--out=", dir, " cannot be listed: ", error.message()));
-  }
+  if (error) return absl::InternalError(absl::StrCat(dir, " cannot be listed: ", error.message()));
   std::sort(names.begin(), names.end());
-  for (const std::string& name : names) {
+  return names;
+}
+
+}  // namespace
+
+absl::Status CheckOnlyOwnFiles(const std::string& dir,
+                               const std::function<bool(const std::string& name)>& ours,
+                               const std::string& tool) {
+  if (!FileExists(dir)) return absl::OkStatus();
+  absl::StatusOr<std::vector<std::string>> names = SortedEntries(dir);
+  if (!names.ok()) {
+    return absl::FailedPreconditionError(absl::StrCat("--out=", names.status().message()));
+  }
+  for (const std::string& name : *names) {
     if (!ours(name)) {
       return absl::FailedPreconditionError(absl::StrCat("--out=", dir, " holds ", name, ", which ",
                                                         tool,
@@ -555,16 +572,10 @@ absl::Status ClaimRunDirectory(const std::string& dir) {
     const bool ours = FileExists(absl::StrCat(path, "/", kRunMarker)) ||
                       FileExists(absl::StrCat(path, "/config.textproto"));
     if (!ours) {
-      std::error_code error;
-      std::vector<std::string> names;
-      for (const auto& entry : std::filesystem::directory_iterator(path, error)) {
-        names.push_back(entry.path().filename().string());
-      }
-      if (error)
-        return absl::FailedPreconditionError(
-            absl::StrCat(path, ": cannot list: ", error.message()));
+      absl::StatusOr<std::vector<std::string>> entries = SortedEntries(path);
+      if (!entries.ok()) return absl::FailedPreconditionError(entries.status().message());
+      const std::vector<std::string>& names = *entries;
       if (!names.empty()) {
-        std::sort(names.begin(), names.end());
         return absl::FailedPreconditionError(absl::StrCat(
             path, " is not a run directory: it holds what bevel did not make (", names.size(),
             names.size() == 1 ? " entry: " : " entries, the first: ", names.front(),

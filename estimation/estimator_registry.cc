@@ -12,8 +12,8 @@
 namespace bevel::estimation {
 namespace {
 
-// Leaked on purpose: registrations run at static initialization in any order, and lookups may
-// run during static destruction.
+// In rank order. Leaked on purpose: registrations run at static initialization in any order,
+// and lookups may run during static destruction.
 std::vector<EstimatorFamily>& Families() {
   static auto* families = new std::vector<EstimatorFamily>();
   return *families;
@@ -46,7 +46,12 @@ bool RegisterEstimators(EstimatorFamily family) {
                                   "' already held by '", f.methods[0].name, "'"));
     }
   }
-  Families().push_back(std::move(family));
+  // Kept in rank order, so that the per-window lookups need not sort.
+  auto& families = Families();
+  const auto at =
+      std::upper_bound(families.begin(), families.end(), family.rank,
+                       [](int rank, const EstimatorFamily& f) { return rank < f.rank; });
+  families.insert(at, std::move(family));
   return true;
 }
 
@@ -55,7 +60,6 @@ std::vector<const EstimatorFamily*> RegisteredEstimators(bool with_points) {
   for (const EstimatorFamily& f : Families()) {
     if (with_points || !f.needs_points) out.push_back(&f);
   }
-  std::sort(out.begin(), out.end(), [](const auto* a, const auto* b) { return a->rank < b->rank; });
   return out;
 }
 

@@ -153,14 +153,14 @@ absl::StatusOr<nuscenes::Results> RefineTracking(
     for (size_t b = 0; b < it->second.size(); ++b) {
       const nuscenes::ResultBox& box = it->second[b];
       if (!refined_class(box.name)) continue;
+      refiner::Track track = TrackOf(box);
       // ValidateResults refuses these first; a track is an id within its class.
-      if (auto [first, inserted] = seen.emplace(TrackOf(box).track_id, static_cast<int>(b));
-          !inserted) {
+      if (auto [first, inserted] = seen.emplace(track.track_id, static_cast<int>(b)); !inserted) {
         return absl::InvalidArgumentError(absl::StrCat(file, ": sample ", it->first, " box ", b,
                                                        ": tracking_id '", box.tracking_id,
                                                        "' is also box ", first->second, "'s"));
       }
-      tracks.push_back(TrackOf(box));
+      tracks.push_back(std::move(track));
       box_of_track.push_back(static_cast<int>(b));
     }
     return tracks;

@@ -100,6 +100,15 @@ std::vector<estimation::WindowResult> MadeUpResults(int n) {
   return results;
 }
 
+std::string WriteRunConfig(const std::string& dir, const std::string& extra) {
+  const std::string path = dir + "/c.textproto";
+  EXPECT_TRUE(
+      WriteFileAtomically(path, absl::StrCat("data { dataroot: \"", dir,
+                                             "/data\" version: \"v1.0-synthetic-tiny\" }\n", extra))
+          .ok());
+  return path;
+}
+
 absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done) {
   constexpr int kFrames = 4, kChannels = 22;
   learning::ModelConfig model;

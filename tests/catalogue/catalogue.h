@@ -49,6 +49,10 @@ std::vector<estimation::WindowResult> MadeUpResults(int n);
 // LoadCheckpoint reads back.
 absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done = 0);
 
+// Writes <dir>/c.textproto: a config a run can start from (data under <dir>/data, which
+// StartRun never reads), then `extra`; its path.
+std::string WriteRunConfig(const std::string& dir, const std::string& extra = "");
+
 // The synthetic "tiny" preset (seed 7), generated once per test process; its dataroot.
 const std::string& TinySynthetic();
 

@@ -23,15 +23,6 @@ namespace {
 
 using C = absl::StatusCode;
 
-std::string WriteConfig(const std::string& dir) {
-  const std::string path = dir + "/c.textproto";
-  EXPECT_TRUE(
-      WriteFileAtomically(path, absl::StrCat("data { dataroot: \"", dir,
-                                             "/data\" version: \"v1.0-synthetic-tiny\" }\n"))
-          .ok());
-  return path;
-}
-
 std::vector<std::string> StagingOf(const std::string& run) {
   std::vector<std::string> out;
   const std::string stem = std::filesystem::path(run).filename().string() + ".partial.";
@@ -45,7 +36,7 @@ std::vector<std::string> StagingOf(const std::string& run) {
 // A step that is stopped by `sig` halfway: a committed run, then a second step that has written
 // into its staging when the signal comes.
 absl::Status StopAStepWith(const std::string& dir, int sig) {
-  const std::string config = WriteConfig(dir), run = dir + "/run";
+  const std::string config = WriteRunConfig(dir), run = dir + "/run";
   {
     BEVEL_ASSIGN_OR_RETURN(auto first, experiments::StartRun(config, "", run));
     BEVEL_RETURN_IF_ERROR(WriteFileAtomically(first.dir.path() + "/report.md", "first"));
@@ -98,7 +89,7 @@ std::vector<Case> SignalCases() {
       Case{"signals",
            "a staging folder whose pid a live process took again",
            [](const std::string& dir) -> absl::Status {
-             const std::string config = WriteConfig(dir), run = dir + "/run";
+             const std::string config = WriteRunConfig(dir), run = dir + "/run";
              // pid 1 is always alive; no bevel step of it holds this run's lock.
              BEVEL_RETURN_IF_ERROR(WriteFileAtomically(run + ".partial.1/report.md", "old"));
              BEVEL_RETURN_IF_ERROR(experiments::StartRun(config, "", run).status());
@@ -110,7 +101,7 @@ std::vector<Case> SignalCases() {
       Case{"signals",
            "an error inside a staging folder names the user's path",
            [](const std::string& dir) -> absl::Status {
-             const std::string config = WriteConfig(dir), run = dir + "/run";
+             const std::string config = WriteRunConfig(dir), run = dir + "/run";
              BEVEL_ASSIGN_OR_RETURN(auto step, experiments::StartRun(config, "", run));
              // A folder where the step wants a file.
              BEVEL_RETURN_IF_ERROR(MakeDirectories(step.dir.path() + "/report.md/x"));

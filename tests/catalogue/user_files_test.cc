@@ -23,16 +23,6 @@ namespace {
 
 using C = absl::StatusCode;
 
-// A config a run can start from (the data is never read by StartRun).
-std::string WriteConfig(const std::string& dir, const std::string& extra = "") {
-  const std::string path = dir + "/c.textproto";
-  EXPECT_TRUE(
-      WriteFileAtomically(path, absl::StrCat("data { dataroot: \"", dir,
-                                             "/data\" version: \"v1.0-synthetic-tiny\" }\n", extra))
-          .ok());
-  return path;
-}
-
 absl::Status Start(const std::string& dir, const std::string& out) {
   return experiments::StartRun(dir + "/c.textproto", "", out).status();
 }
@@ -45,7 +35,7 @@ std::vector<Case> UserFileCases() {
            C::kFailedPrecondition,
            {"run.lock", "symbolic link"},
            [](const std::string& dir) {
-             WriteConfig(dir);
+             WriteRunConfig(dir);
              EXPECT_TRUE(WriteFileAtomically(dir + "/notes.txt", "my notes\n").ok());
              EXPECT_EQ(::symlink((dir + "/notes.txt").c_str(), (dir + "/run.lock").c_str()), 0);
            }},
@@ -55,7 +45,7 @@ std::vector<Case> UserFileCases() {
            C::kFailedPrecondition,
            {"/mine", "2 entries, the first: figures", "did not make"},
            [](const std::string& dir) {
-             WriteConfig(dir);
+             WriteRunConfig(dir);
              EXPECT_TRUE(WriteFileAtomically(dir + "/mine/thesis.tex", "text").ok());
              EXPECT_TRUE(WriteFileAtomically(dir + "/mine/figures/a.png", "png").ok());
            }},
@@ -70,7 +60,7 @@ std::vector<Case> UserFileCases() {
            C::kFailedPrecondition,
            {"/mine", "thesis.tex"},
            [](const std::string& dir) {
-             WriteConfig(dir, "seed: 3\n");
+             WriteRunConfig(dir, "seed: 3\n");
              EXPECT_TRUE(WriteFileAtomically(dir + "/mine/thesis.tex", "text").ok());
            }},
       Case{"user files",
@@ -85,14 +75,14 @@ std::vector<Case> UserFileCases() {
            C::kFailedPrecondition,
            {"results.json", "not a directory"},
            [](const std::string& dir) {
-             WriteConfig(dir);
+             WriteRunConfig(dir);
              EXPECT_TRUE(WriteFileAtomically(dir + "/results.json", "{}").ok());
            }},
       Case{"user files",
            "a run folder holding a link (checkpoint.pt on shared storage)",
            [](const std::string& dir) -> absl::Status {
              const std::string run = dir + "/run", shared = dir + "/shared/checkpoint.pt";
-             WriteConfig(dir);
+             WriteRunConfig(dir);
              {
                BEVEL_ASSIGN_OR_RETURN(auto first,
                                       experiments::StartRun(dir + "/c.textproto", "", run));
