@@ -13,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <mutex>
 #include <set>
 #include <sstream>
@@ -58,6 +59,11 @@ absl::Status CheckRegularFile(const std::string& path) {
 }
 
 absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
+  return ReadFileToString(path, std::numeric_limits<uint64_t>::max(), "");
+}
+
+absl::StatusOr<std::string> ReadFileToString(const std::string& path, uint64_t max_bytes,
+                                             const std::string& limit) {
   // Before open: opening a FIFO for reading would wait for a writer forever.
   absl::Status regular = CheckRegularFile(path);
   if (!regular.ok()) return regular;
@@ -72,6 +78,12 @@ absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
   if (S_ISDIR(st.st_mode)) {
     ::close(fd);
     return absl::InvalidArgumentError(absl::StrCat(path, ": is a directory, not a file"));
+  }
+  if (static_cast<uint64_t>(st.st_size) > max_bytes) {
+    ::close(fd);
+    return absl::ResourceExhaustedError(absl::StrCat(path, ": ", st.st_size,
+                                                     " bytes, more than the limit of ", max_bytes,
+                                                     " bytes (", limit, "); not read"));
   }
   std::string contents;
   contents.resize(static_cast<size_t>(st.st_size));

@@ -2,6 +2,7 @@
 #ifndef BEVEL_BASE_FILE_H_
 #define BEVEL_BASE_FILE_H_
 
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <utility>
@@ -20,6 +21,11 @@ absl::Status CheckRegularFile(const std::string& path);
 // The whole file. kNotFound if it does not exist, kInvalidArgument if it is not a regular
 // file, kPermissionDenied or kInternal otherwise.
 absl::StatusOr<std::string> ReadFileToString(const std::string& path);
+// The same for a file of at most `max_bytes`, checked before anything is allocated: a larger
+// one is kResourceExhausted naming the file, its size and `limit` (the config field that sets
+// it, e.g. "InputConfig.max_point_file_mib = 64").
+absl::StatusOr<std::string> ReadFileToString(const std::string& path, uint64_t max_bytes,
+                                             const std::string& limit);
 
 // Writes `contents` to a temporary file beside `path`, flushes it to disk and renames it over
 // `path`, so that readers see the old file or the new one, never a torn one. Creates missing

@@ -182,6 +182,50 @@ absl::Status CheckFinite(const google::protobuf::Message& message, absl::string_
                                                  path, ": every number must be finite"));
 }
 
+namespace {
+
+// The path of the first repeated field of `m` (or of a message in it) with more than `max`
+// entries, and its size; false when there is none.
+bool FindOversized(const google::protobuf::Message& m, int64_t max, std::string* path,
+                   int64_t* size) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Reflection* r = m.GetReflection();
+  std::vector<const FieldDescriptor*> fields;
+  r->ListFields(m, &fields);
+  for (const FieldDescriptor* f : fields) {
+    const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
+    if (n > max) {
+      *path = f->name();
+      *size = n;
+      return true;
+    }
+    if (f->cpp_type() != FieldDescriptor::CPPTYPE_MESSAGE) continue;
+    for (int i = 0; i < n; ++i) {
+      const google::protobuf::Message& sub =
+          f->is_repeated() ? r->GetRepeatedMessage(m, f, i) : r->GetMessage(m, f);
+      std::string inner;
+      if (FindOversized(sub, max, &inner, size)) {
+        *path = f->is_repeated() ? absl::StrCat(f->name(), "[", i, "].", inner)
+                                 : absl::StrCat(f->name(), ".", inner);
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+absl::Status CheckRepeatedSizes(const google::protobuf::Message& message, int64_t max_entries,
+                                absl::string_view source_name, absl::string_view limit) {
+  std::string path;
+  int64_t size = 0;
+  if (!FindOversized(message, max_entries, &path, &size)) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(source_name, ": ", message.GetTypeName(), ".",
+                                                 path, ": ", size, " entries, more than ", limit,
+                                                 " (", max_entries, ") allows"));
+}
+
 absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message) {
   BEVEL_ASSIGN_OR_RETURN(std::string text, ReadFileToString(path));
   return ParseTextProto(text, path, message);

@@ -6,6 +6,7 @@
 #ifndef BEVEL_BASE_TEXTPROTO_H_
 #define BEVEL_BASE_TEXTPROTO_H_
 
+#include <cstdint>
 #include <string>
 
 #include "absl/status/status.h"
@@ -35,6 +36,12 @@ absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* m
 // An error naming the first float or double field (nested and repeated ones included) that is
 // NaN or infinite: the text format reads "inf" and "nan", which no config value may be.
 absl::Status CheckFinite(const google::protobuf::Message& message, absl::string_view source_name);
+
+// An error naming the first repeated field (nested ones included) with more than `max_entries`
+// entries, and `limit`, the config field that sets the bound: a config is read by people, and
+// a million entries is a mistake that would otherwise cost memory and time before it fails.
+absl::Status CheckRepeatedSizes(const google::protobuf::Message& message, int64_t max_entries,
+                                absl::string_view source_name, absl::string_view limit);
 
 // The text form of `message` with a header that names its schema, as checked-in configs have.
 std::string ToTextProto(const google::protobuf::Message& message);

@@ -91,7 +91,8 @@ absl::StatusOr<learning::ModelConfig> AblatedModel(const ExperimentConfig& confi
                                                    const AblationConfig& ablation) {
   learning::ModelConfig model = config.model();
   Overlay(ablation.model(), &model);
-  const absl::Status resolved = learning::ResolveModelConfig(&model);
+  absl::Status resolved = learning::ResolveModelConfig(&model);
+  if (resolved.ok()) resolved = learning::CheckModelFitsInput(model, config.input());
   if (!resolved.ok()) {
     return Annotate(resolved, absl::StrCat("ablation \"", ablation.name(), "\""));
   }
@@ -156,6 +157,7 @@ absl::Status ResolveInputAndModel(const std::string& path, ExperimentConfig* c) 
     input.set_bev_cache_dir(ResolveUserPath(input.bev_cache_dir()));
   BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(config.mutable_model()));
+  BEVEL_RETURN_IF_ERROR(learning::CheckModelFitsInput(config.model(), input));
   if (input.min_frames() == 1 && config.model().prior() != learning::ModelConfig::DETECTOR) {
     return absl::InvalidArgumentError(absl::StrCat(
         path,
@@ -287,6 +289,12 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
   ExperimentConfig config;
   BEVEL_RETURN_IF_ERROR(LoadOverlays(source, 0, &config));
   BEVEL_RETURN_IF_ERROR(CheckFinite(config, source));
+  if (config.max_repeated_entries() < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        source, ": max_repeated_entries (", config.max_repeated_entries(), ") must be positive"));
+  }
+  BEVEL_RETURN_IF_ERROR(
+      CheckRepeatedSizes(config, config.max_repeated_entries(), source, "max_repeated_entries"));
   DataConfig& data = *config.mutable_data();
   FillScalarDefaults(&data);
   data.set_dataroot(ResolveUserPath(data.dataroot()));

@@ -5,12 +5,15 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "datasets/nuscenes/point_cloud.h"
 #include "learning/learning.pb.h"
 
 namespace bevel::learning {
 
 absl::Status ResolveModelConfig(ModelConfig* config);
 absl::Status ResolveInputConfig(InputConfig* config);
+// The point-file limit `config` (resolved) sets, for nuscenes::SweepOptions.
+nuscenes::PointFileLimit PointFileLimitOf(const InputConfig& config);
 absl::Status ResolveTrainConfig(TrainConfig* config);
 
 // The width of the per-frame fusion, the Transformer's d_model.
@@ -18,6 +21,15 @@ int FusionWidth(const ModelConfig& config);
 
 // InputConfig.min_frames, with unset or 0 read as num_frames.
 int MinFrames(const InputConfig& config);
+
+// Parameters and buffers (float32 values) of the model `model` describes for `input`, counted
+// from the config as learning/model.cc builds it, without building it.
+double ModelValueCount(const ModelConfig& model, const InputConfig& input);
+
+// Whether `model` (resolved) fits `input` (resolved) before anything is allocated: every BEV
+// stage and crop layer halves a grid of more than one cell, and the model holds at most
+// ModelConfig.max_parameters values. InvalidArgument naming the field.
+absl::Status CheckModelFitsInput(const ModelConfig& model, const InputConfig& input);
 
 // Whether a checkpoint was made with these (resolved) input, model and train configs. Its own
 // input and train configs are resolved first, so that one from before a field existed, which

@@ -76,8 +76,13 @@ std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s) 
   return f;
 }
 
-void TileCropPoints(std::vector<float> xyzi, Keyframe* kf) {
-  const size_t n = xyzi.size() / 4;
+void TileCropPoints(std::vector<float> xyzi, double range_m, Keyframe* kf) {
+  size_t n = 0;
+  for (size_t i = 0; i < xyzi.size() / 4; ++i) {
+    if (std::abs(xyzi[4 * i]) > range_m || std::abs(xyzi[4 * i + 1]) > range_m) continue;
+    std::copy_n(&xyzi[4 * i], 4, &xyzi[4 * n++]);
+  }
+  xyzi.resize(4 * n);
   double min_x = 0, min_y = 0, max_x = 0, max_y = 0;
   for (size_t i = 0; i < n; ++i) {
     min_x = std::min<double>(min_x, xyzi[4 * i]);
@@ -224,9 +229,11 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     if (!s.ok()) return s;
   }
   data->nusc_ = &nusc;
-  // The cache key: a hash of the BEV config, so that another grid never reads these files.
+  // The cache key: a hash of the BEV config and the file format's version, so that another grid
+  // or an older build's files (version 1 had no checksum) are never read.
   data->bev_key_ = absl::StrCat(
-      absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16));
+      absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16), "_v",
+      bev::kSparseHalfVersion);
   const size_t total = data->keyframes_->size();
   std::vector<absl::Status> status(total);
   std::atomic<size_t> done{0};
@@ -311,6 +318,7 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   options.channel = input_.reference_channel();
   options.frame = nuscenes::SweepFrame::kReferenceEgo;
   options.nsweeps = input_.bev().nsweeps();
+  options.point_file_limit = PointFileLimitOf(input_);
   bev::BevImage image;
   const std::string cache_path =
       input_.bev_cache_dir().empty()
@@ -348,7 +356,7 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
   options.nsweeps = input_.crop().nsweeps();
   auto cloud = nuscenes::AccumulateSweeps(nusc, kf->sample, options);
   if (!cloud.ok()) return cloud.status();
-  SetKeyframePoints(model_, *std::move(cloud), kf);
+  SetKeyframePoints(model_, input_, *std::move(cloud), kf);
   return absl::OkStatus();
 }
 
@@ -365,7 +373,8 @@ void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from
   }
 }
 
-void SetKeyframePoints(const ModelConfig& model, nuscenes::PointCloud cloud, Keyframe* kf) {
+void SetKeyframePoints(const ModelConfig& model, const InputConfig& input,
+                       nuscenes::PointCloud cloud, Keyframe* kf) {
   kf->prior_xyz.clear();
   if (model.prior() == ModelConfig::LIDAR_REFIT_KALMAN) {
     for (size_t p = 0; p < cloud.size(); ++p) {
@@ -375,7 +384,7 @@ void SetKeyframePoints(const ModelConfig& model, nuscenes::PointCloud cloud, Key
       kf->prior_xyz.insert(kf->prior_xyz.end(), {cloud.x(p), cloud.y(p), cloud.z(p)});
     }
   }
-  TileCropPoints(std::move(cloud.xyzi), kf);
+  TileCropPoints(std::move(cloud.xyzi), input.crop_point_range_m(), kf);
 }
 
 size_t WindowDataset::keyframes_held() const {

@@ -57,8 +57,10 @@ struct Keyframe {
   void SpansNear(double x, double y, double radius_m, std::vector<bev::PointSpan>* out) const;
 };
 
-// Groups `xyzi` by tiles (see Keyframe) into `kf`.
-void TileCropPoints(std::vector<float> xyzi, Keyframe* kf);
+// Groups `xyzi` by tiles (see Keyframe) into `kf`, dropping every point farther than
+// `range_m` from the origin along x or y (InputConfig.crop_point_range_m): the tile grid is at
+// most (2 range_m / kCropTileM + 1)^2 whatever the points.
+void TileCropPoints(std::vector<float> xyzi, double range_m, Keyframe* kf);
 
 struct DatasetFrame {
   int32_t keyframe = 0;  // into keyframes()
@@ -235,7 +237,8 @@ void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from
 
 // A keyframe's crop points (tiled) and, for the LiDAR prior, its keyframe-sweep points, from the
 // crop sweeps accumulated in its ego frame.
-void SetKeyframePoints(const ModelConfig& model, nuscenes::PointCloud crop_cloud, Keyframe* kf);
+void SetKeyframePoints(const ModelConfig& model, const InputConfig& input,
+                       nuscenes::PointCloud crop_cloud, Keyframe* kf);
 
 // A seed for (base, epoch) draws that differ from the evaluation draw.
 uint64_t EpochNoiseSeed(uint64_t base_seed, int epoch);

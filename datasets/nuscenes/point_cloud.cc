@@ -13,8 +13,8 @@ namespace bevel::nuscenes {
 
 static_assert(sizeof(float) == 4, "pcd.bin holds IEEE float32");
 
-absl::StatusOr<PointCloud> ReadPcdBin(const std::string& path) {
-  BEVEL_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
+absl::StatusOr<PointCloud> ReadPcdBin(const std::string& path, const PointFileLimit& limit) {
+  BEVEL_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path, limit.max_bytes, limit.field));
   constexpr std::size_t kPointBytes = kPcdBinColumns * sizeof(float);
   if (bytes.size() % kPointBytes != 0) {
     return absl::DataLossError(

@@ -7,6 +7,7 @@
 #define BEVEL_DATASETS_NUSCENES_POINT_CLOUD_H_
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,16 @@
 namespace bevel::nuscenes {
 
 inline constexpr std::size_t kPcdBinColumns = 5;
+
+// The largest point file read by default: a nuScenes LIDAR_TOP sweep is about 0.7 MB. The
+// default of InputConfig.max_point_file_mib (learning/learning_config.cc), which may raise it.
+inline constexpr int kDefaultMaxPointFileMib = 64;
+
+// How large a point file may be, and the config field that says so (for the error).
+struct PointFileLimit {
+  std::uint64_t max_bytes = std::uint64_t{kDefaultMaxPointFileMib} << 20;
+  std::string field = "the default point-file limit, datasets/nuscenes/point_cloud.h";
+};
 
 // Points as the devkit's LidarPointCloud keeps them: x, y, z, intensity (the ring column is
 // dropped), 4 floats per point, plus an optional per-point time lag in seconds.
@@ -32,10 +43,10 @@ struct PointCloud {
   float intensity(std::size_t i) const { return xyzi[i * kStride + 3]; }
 };
 
-// Reads a `.pcd.bin`. Errors name the file: kNotFound when absent, kDataLoss when its size is
-// not a multiple of 20 bytes (truncated), kInvalidArgument naming the point and column when a
-// value is not finite.
-absl::StatusOr<PointCloud> ReadPcdBin(const std::string& path);
+// Reads a `.pcd.bin`. Errors name the file: kNotFound when absent, kResourceExhausted when it is
+// larger than `limit` (checked before it is read), kDataLoss when its size is not a multiple of
+// 20 bytes (truncated), kInvalidArgument naming the point and column when a value is not finite.
+absl::StatusOr<PointCloud> ReadPcdBin(const std::string& path, const PointFileLimit& limit = {});
 
 // Writes `points` (kPcdBinColumns floats per point) as a `.pcd.bin`, atomically.
 absl::Status WritePcdBin(const std::string& path, const std::vector<float>& points);

@@ -88,7 +88,7 @@ absl::StatusOr<PointCloud> AccumulateSweeps(const NuScenes& nusc, int32_t sample
        sd_index != kNone && static_cast<int>(clouds.size()) < options.nsweeps;
        sd_index = nusc.sample_data()[sd_index].prev) {
     const SampleData& sd = nusc.sample_data()[sd_index];
-    BEVEL_ASSIGN_OR_RETURN(PointCloud cloud, ReadPcdBin(nusc.PathOf(sd)));
+    BEVEL_ASSIGN_OR_RETURN(PointCloud cloud, ReadPcdBin(nusc.PathOf(sd), options.point_file_limit));
     clouds.push_back(std::move(cloud));
     const Eigen::Matrix4d global_from_car = GlobalFromEgo(nusc, sd).ToMatrix();
     const Eigen::Matrix4d car_from_current = EgoFromSensor(nusc, sd).ToMatrix();

@@ -31,6 +31,7 @@ struct SweepOptions {
   int nsweeps = 10;
   double min_distance_m = 1.0;
   SweepFrame frame = SweepFrame::kReferenceSensor;
+  PointFileLimit point_file_limit;
 };
 
 // Reads and accumulates the sweeps for `sample`. Errors name the point file.

@@ -210,8 +210,8 @@ struct Refiner::Impl {
                              KeyframeState* kf, BevScratch* scratch) {
     const learning::InputConfig& input = meta.input();
     auto points = std::make_shared<learning::Keyframe>();
-    learning::SetKeyframePoints(meta.model(), Accumulate(newest_first, input.crop().nsweeps()),
-                                points.get());
+    learning::SetKeyframePoints(meta.model(), input,
+                                Accumulate(newest_first, input.crop().nsweeps()), points.get());
     kf->points = std::move(points);
     if (!meta.model().use_bev()) return absl::OkStatus();
     const nuscenes::PointCloud cloud = Accumulate(newest_first, input.bev().nsweeps());

@@ -202,6 +202,67 @@ TEST(ConfigTest, ErrorsNameTheField) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("CropConfig.size_cells")));
 }
 
+// The count from the config is the built model's, parameters and buffers, for every branch
+// layout: the bound is checked on the same numbers that would be allocated.
+TEST(ConfigTest, ModelValueCountIsTheBuiltModels) {
+  ModelConfig paper;
+  ASSERT_OK(ResolveModelConfig(&paper));
+  InputConfig paper_input;
+  ASSERT_OK(ResolveInputConfig(&paper_input));
+  std::vector<std::pair<ModelConfig, InputConfig>> configs = {{SmallModel(), SmallInput()},
+                                                              {paper, paper_input}};
+  for (const auto& [use_bev, use_crop, blocks] :
+       {std::tuple{false, true, 1}, {true, false, 1}, {true, true, 3}, {false, false, 1}}) {
+    ModelConfig m = SmallModel();
+    m.set_use_bev(use_bev);
+    m.set_use_crop(use_crop);
+    m.set_bev_blocks_per_stage(blocks);
+    m.set_transformer_layers(3);
+    configs.push_back({m, SmallInput()});
+  }
+  for (const auto& [m, input] : configs) {
+    TemporalVelocityPredictor model(m, input.num_frames(), bev::NumChannels(input.bev()));
+    int64_t built = CountParameters(*model);
+    for (const torch::Tensor& b : model->buffers()) built += b.numel();
+    EXPECT_EQ(ModelValueCount(m, input), static_cast<double>(built)) << m.DebugString();
+    EXPECT_OK(CheckModelFitsInput(m, input));
+  }
+}
+
+TEST(ConfigTest, ModelsThatDoNotFitTheirInputAreRefusedBeforeTheyAreBuilt) {
+  const InputConfig input = SmallInput();  // a 25-cell BEV, a 16-cell crop
+  ModelConfig stages = SmallModel();
+  for (int i = 0; i < 20000; ++i) stages.add_bev_stage_channels(8);
+  ASSERT_OK(ResolveModelConfig(&stages));
+  // The stem gives 13 cells, stages 1-4 give 7, 4, 2, 1: stage 5 would start on one cell.
+  EXPECT_THAT(
+      CheckModelFitsInput(stages, input),
+      StatusIs(absl::StatusCode::kInvalidArgument,
+               AllOf(HasSubstr("ModelConfig.bev_stage_channels"), HasSubstr("layer 5 of 20002"))));
+  stages.mutable_bev_stage_channels()->Truncate(4);
+  EXPECT_OK(CheckModelFitsInput(stages, input));
+  ModelConfig crop = SmallModel();
+  crop.clear_crop_channels();
+  for (int i = 0; i < 5; ++i) crop.add_crop_channels(8);  // 16, 8, 4, 2, 1
+  EXPECT_THAT(CheckModelFitsInput(crop, input),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("ModelConfig.crop_channels"), HasSubstr("layer 5 of 5"))));
+  ModelConfig wide = SmallModel();
+  wide.set_transformer_ffn_dim(1 << 30);
+  ASSERT_OK(ResolveModelConfig(&wide));
+  EXPECT_THAT(CheckModelFitsInput(wide, input), StatusIs(absl::StatusCode::kInvalidArgument,
+                                                         HasSubstr("ModelConfig.max_parameters")));
+  ModelConfig limit = SmallModel();
+  limit.set_max_parameters(int64_t{1} << 40);
+  EXPECT_THAT(ResolveModelConfig(&limit), StatusIs(absl::StatusCode::kInvalidArgument,
+                                                   HasSubstr("ModelConfig.max_parameters")));
+  // The crop points' range reaches every crop of a target on the grid.
+  InputConfig near = SmallInput();
+  near.set_crop_point_range_m(60);  // 50 m to the grid's edge and a 22.6 m crop diagonal
+  EXPECT_THAT(ResolveInputConfig(&near), StatusIs(absl::StatusCode::kInvalidArgument,
+                                                  HasSubstr("InputConfig.crop_point_range_m")));
+}
+
 TEST(BoxFeaturesTest, KnownValues) {
   estimation::Track track(3);
   for (int k = 0; k < 3; ++k) {
@@ -514,8 +575,16 @@ TEST(KeyframeTest, CropsFromNearbyTilesEqualCropsFromAllPoints) {
   for (int i = 0; i < 20000; ++i)
     points.insert(points.end(), {xy(rng), xy(rng), z(rng), intensity(rng)});
   Keyframe kf;
-  TileCropPoints(points, &kf);
+  TileCropPoints(points, 200, &kf);
   EXPECT_EQ(kf.crop_points.size(), points.size());
+  // One point far away is dropped and does not size the tile grid: at most 2 x 200 m of tiles.
+  std::vector<float> far = points;
+  far.insert(far.end(), {1e6f, -1e6f, 0.0f, 1.0f});
+  Keyframe bounded;
+  TileCropPoints(far, 200, &bounded);
+  EXPECT_EQ(bounded.crop_points, kf.crop_points);
+  EXPECT_EQ(bounded.tile_rows, kf.tile_rows);
+  EXPECT_LE(bounded.tile_rows, static_cast<int>(400 / Keyframe::kCropTileM) + 1);
   const InputConfig input = SmallInput();
   bev::BevRasterizer rasterizer(bev::CropGridConfig(input.bev(), input.crop()));
   const double radius = (0.5 * std::sqrt(2.0) * 16 + 1) * 1.0;

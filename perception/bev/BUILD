@@ -57,6 +57,7 @@ cc_library(
     copts = ["-O2"],
     deps = [
         ":bev_rasterizer",
+        "//base:fnv",
         "//third_party:absl",
         "//third_party:eigen",
     ],

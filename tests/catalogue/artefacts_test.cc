@@ -1,6 +1,9 @@
 // The catalogue's persisted artefacts (issue 29, family 2): a checkpoint with one flipped byte,
-// one whose archive was altered with its file checksum made valid again, one truncated, and the
-// refiner given a corrupted checkpoint: each a DataLoss naming the file, never an abort.
+// one whose archive was altered with its file checksum made valid again, one truncated, one
+// whose meta describes a model too large to build, the refiner given a corrupted checkpoint, and
+// a BEV cache file with flipped bytes: each a DataLoss naming the file, never an abort.
+#include <algorithm>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -9,8 +12,12 @@
 #include "base/fnv.h"
 #include "base/status_macros.h"
 #include "bevel/refiner.h"
+#include "experiments/pipeline.h"
 #include "gtest/gtest.h"
 #include "learning/checkpoint.h"
+#include "learning/learning_config.h"
+#include "learning/model.h"
+#include "learning/window_dataset.h"
 #include "tests/catalogue/catalogue.h"
 
 namespace bevel::catalogue {
@@ -52,6 +59,66 @@ std::string FlipWithAValidChecksum(const std::string& b) {
 
 std::string Truncated(const std::string& b) { return b.substr(0, b.size() * 2 / 3); }
 
+// A checkpoint written with valid checksums whose meta describes a model of 1.9e12 values
+// (and weights of the default one): a loader that built what the meta says would ask for 7 TB.
+absl::Status SaveForgedMeta(const std::string& path) {
+  learning::ModelConfig model;
+  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
+  learning::TemporalVelocityPredictor net(model, 4, 22);
+  learning::CheckpointMeta meta;
+  *meta.mutable_model() = model;
+  meta.mutable_model()->set_transformer_ffn_dim(1 << 30);
+  meta.mutable_input()->set_num_frames(4);
+  for (int c = 0; c < 22; ++c) {
+    meta.mutable_normalization()->mutable_bev()->add_mean(0);
+    meta.mutable_normalization()->mutable_bev()->add_std(1);
+  }
+  return learning::SaveCheckpoint(path, meta, net, nullptr);
+}
+
+// The tiny synthetic dataset's training windows with their BEVs cached in <dir>/cache: built
+// once (which writes the cache), then `spoil` applied to the first cache file, then built again.
+absl::Status BuildWithSpoiltCache(const std::string& dir, void (*spoil)(std::string*)) {
+  const std::string config_path = dir + "/c.textproto";
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(
+      config_path,
+      absl::StrCat("data { dataroot: \"", TinySynthetic(),
+                   "\" version: \"v1.0-synthetic-tiny\" synthetic_preset: \"\" }\n"
+                   "windows { split_file: \"splits.textproto\" }\n"
+                   "input { bev { extent_m: 40 cell_size_m: 2 } crop { size_cells: 16 } "
+                   "bev_cache_dir: \"",
+                   dir, "/cache\" }\n",
+                   "model { bev_stage_channels: [8, 8] crop_channels: [8, 8] }\n")));
+  BEVEL_ASSIGN_OR_RETURN(experiments::ExperimentConfig config,
+                         experiments::LoadExperimentConfig(config_path, ""));
+  BEVEL_ASSIGN_OR_RETURN(experiments::DataAndWindows data,
+                         experiments::LoadDataAndWindows(&config, 0));
+  const auto build = [&] {
+    return learning::WindowDataset::Build(*data.nusc,
+                                          experiments::WindowsOf(data.index, config.train_split()),
+                                          config.input(), config.model(), 1)
+        .status();
+  };
+  BEVEL_RETURN_IF_ERROR(build());
+  std::vector<std::string> files;
+  for (const auto& entry : std::filesystem::directory_iterator(dir + "/cache")) {
+    files.push_back(entry.path().string());
+  }
+  if (files.empty()) return absl::InternalError("no BEV cache file was written");
+  std::sort(files.begin(), files.end());
+  std::string bytes = *ReadFileToString(files[0]);
+  spoil(&bytes);
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(files[0], bytes));
+  return build();
+}
+
+// 64 bytes flipped in the middle of the file, as in the issue (they gave a NaN normalization).
+void Flip64(std::string* b) {
+  for (size_t i = b->size() / 2; i < b->size() / 2 + 64 && i < b->size(); ++i) {
+    (*b)[i] = static_cast<char>(~(*b)[i]);
+  }
+}
+
 std::vector<Case> ArtefactCases() {
   return {
       Case{"artefacts",
@@ -76,13 +143,26 @@ std::vector<Case> ArtefactCases() {
            },
            C::kDataLoss,
            {"c.pt", "corrupted"}},
+      Case{"artefacts",
+           "a checkpoint whose meta describes a model of 1.9 trillion values, its checksums valid",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_RETURN_IF_ERROR(SaveForgedMeta(dir + "/forged.pt"));
+             return Load(dir + "/forged.pt");
+           },
+           C::kDataLoss,
+           {"forged.pt", "corrupted", "ModelConfig.max_parameters"}},
+      Case{"artefacts",
+           "a BEV cache file with 64 flipped bytes",
+           [](const std::string& dir) { return BuildWithSpoiltCache(dir, Flip64); },
+           C::kDataLoss,
+           {"/cache/", ".bevc", "checksum"}},
   };
 }
 
 TEST(ArtefactsCatalogue, CorruptedArtefactsAreDataLossNeverAnAbort) {
   const std::vector<Case> cases = ArtefactCases();
   RunCases(cases, "artefact");
-  EXPECT_EQ(cases.size(), 4u);
+  EXPECT_EQ(cases.size(), 6u);
 }
 
 }  // namespace

@@ -39,6 +39,7 @@
 #include "learning/checkpoint.h"
 #include "learning/learning_config.h"
 #include "learning/model.h"
+#include "learning/window_dataset.h"
 #include "tests/catalogue/catalogue.h"
 
 namespace bevel::catalogue {
@@ -195,6 +196,54 @@ std::vector<Case> PointCases() {
       point("a point file that is a directory", "", C::kInvalidArgument,
             {"sweep.pcd.bin", "directory"}, /*directory=*/true),
       point("an empty point file (the devkit reads no points: a warning)", "", C::kOk, {}),
+      // Issue 29, family 3: a point file's size is checked before it is read.
+      Case{"point files",
+           "a point file above InputConfig.max_point_file_mib",
+           [](const std::string& dir) {
+             learning::InputConfig input;
+             input.set_max_point_file_mib(1);
+             return nuscenes::ReadPcdBin(dir + "/two_mib.pcd.bin",
+                                         learning::PointFileLimitOf(input))
+                 .status();
+           },
+           C::kResourceExhausted,
+           {"two_mib.pcd.bin", "2097160 bytes", "InputConfig.max_point_file_mib = 1", "not read"},
+           [](const std::string& dir) {
+             ASSERT_OK(WriteFileAtomically(dir + "/two_mib.pcd.bin", std::string(2097160, '\0')));
+           }},
+      Case{"point files",
+           "an 8 GB sparse point file (read whole, it would abort under a 4 GB address limit)",
+           [](const std::string& dir) {
+             const std::string path = dir + "/huge.pcd.bin";
+             if (absl::Status s = WriteFileAtomically(path, ""); !s.ok()) return s;
+             std::filesystem::resize_file(path, uint64_t{8} << 30);
+             const absl::Status s = nuscenes::ReadPcdBin(path).status();
+             std::filesystem::remove(path);  // the runner reads what is left
+             return s;
+           },
+           C::kResourceExhausted,
+           {"huge.pcd.bin", "8589934592 bytes", "point_cloud.h", "not read"},
+           nullptr},
+      Case{"point files",
+           "one crop point at x = y = 1e6 m (it sized a tile grid of 6e10 tiles)",
+           [](const std::string&) -> absl::Status {
+             learning::InputConfig input;
+             BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
+             std::vector<float> points = {1, 2, 0, 10, -30, 40, 1, 20, 1e6f, 1e6f, 0, 5};
+             learning::Keyframe kf;
+             learning::TileCropPoints(points, input.crop_point_range_m(), &kf);
+             const int most =
+                 static_cast<int>(2 * input.crop_point_range_m() / learning::Keyframe::kCropTileM) +
+                 1;
+             if (kf.crop_points.size() != 8 || kf.tile_rows > most || kf.tile_cols > most) {
+               return absl::InternalError(absl::StrCat(kf.crop_points.size() / 4, " points in ",
+                                                       kf.tile_rows, " x ", kf.tile_cols,
+                                                       " tiles"));
+             }
+             return absl::OkStatus();
+           },
+           C::kOk,
+           {}},
       Case{"point files",
            "a missing point file",
            [](const std::string& dir) {
@@ -285,6 +334,13 @@ std::vector<Case> ResultsCases() {
   };
 }
 
+// `item` `n` times, comma-separated.
+std::string Repeated(const std::string& item, int n) {
+  std::string out;
+  for (int i = 0; i < n; ++i) absl::StrAppend(&out, i ? ", " : "", item);
+  return out;
+}
+
 // Configs: each through the experiment loader and its one resolve step.
 std::vector<Case> ConfigCases() {
   auto config = [](std::string name, std::string text, absl::StatusCode code,
@@ -333,6 +389,20 @@ std::vector<Case> ConfigCases() {
              {"c.textproto", "bootstrap_resamples"}),
       config("a base that names itself", "base: \"c.textproto\"\n" + data, C::kInvalidArgument,
              {"c.textproto", "base"}),
+      // Issue 29, family 3: bounds before allocation.
+      config("twenty thousand cameras",
+             data + "windows { cameras: [" + Repeated("'CAM_FRONT'", 20000) + "] }",
+             C::kInvalidArgument,
+             {"c.textproto", "windows.cameras", "20000 entries", "max_repeated_entries"}),
+      config("forty BEV stages", data + "model { bev_stage_channels: [" + Repeated("8", 40) + "] }",
+             C::kInvalidArgument,
+             {"c.textproto", "ModelConfig.bev_stage_channels", "of 40", "1-cell BEV grid"}),
+      config("a model of a trillion parameters", data + "model { transformer_ffn_dim: 1000000000 }",
+             C::kInvalidArgument, {"c.textproto", "ModelConfig.max_parameters"}),
+      config("crop points clipped inside the BEV grid", data + "input { crop_point_range_m: 10 }",
+             C::kInvalidArgument, {"c.textproto", "InputConfig.crop_point_range_m"}),
+      config("a point-file limit of 0 MiB", data + "input { max_point_file_mib: 0 }",
+             C::kInvalidArgument, {"c.textproto", "InputConfig.max_point_file_mib"}),
   };
 }
 

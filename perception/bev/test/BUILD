@@ -16,6 +16,7 @@ cc_test(
     name = "bev_cache_test",
     srcs = ["bev_cache_test.cc"],
     deps = [
+        "//base:fnv",
         "//base:status_matchers",
         "//perception/bev:bev_cache",
         "//perception/bev:bev_rasterizer",
