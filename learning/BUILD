@@ -111,6 +111,26 @@ cc_library(
     ],
 )
 
+# Earlier builds' LibTorch-archive checkpoints, for //tools:convert_checkpoint only.
+cc_library(
+    name = "legacy_checkpoint",
+    srcs = ["legacy_checkpoint.cc"],
+    hdrs = ["legacy_checkpoint.h"],
+    visibility = ["//tools:__pkg__", "//learning/test:__pkg__"],
+    deps = [
+        ":learning_config",
+        ":learning_proto",
+        ":model",
+        "//base:file",
+        "//base:fnv",
+        "//base:status_macros",
+        "//base:textproto",
+        "//perception/bev:bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:libtorch",
+    ],
+)
+
 cc_library(
     name = "trainer",
     srcs = ["trainer.cc"],

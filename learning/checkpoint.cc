@@ -2,128 +2,71 @@
 
 #include <cstdint>
 #include <cstdio>
-#include <exception>
+#include <cstring>
 #include <filesystem>
-#include <sstream>
 
 #include "absl/strings/str_cat.h"
 #include "base/file.h"
 #include "base/fnv.h"
 #include "base/status_macros.h"
-#include "base/textproto.h"
 #include "learning/learning_config.h"
 #include "perception/bev/bev_rasterizer.h"
 
 namespace bevel::learning {
 namespace {
 
-// A checkpoint file is this header, then LibTorch's archive: the FNV-1a of the archive's bytes
-// is checked before LibTorch parses any of them (its parser aborts on some corruptions).
-constexpr char kMagic[] = "BEVELCKPT1\n";
+// A checkpoint file is this header, then a CheckpointFile (learning.proto): the FNV-1a of the
+// body's bytes is checked before protobuf parses them, and every tensor is checked against the
+// model its meta describes before a value is copied.
+constexpr char kMagic[] = "BEVELCKPT2\n";
+// Earlier bevel checkpoints: LibTorch archives, with (1) or without this header.
+constexpr char kLegacyMagic[] = "BEVELCKPT1\n";
 constexpr size_t kMagicBytes = sizeof(kMagic) - 1;
 constexpr size_t kHeaderBytes = kMagicBytes + 17;  // 16 hex digits and '\n'
-// Far above any model bevel trains (the paper's is tens of MB); a larger file is not one.
-constexpr uintmax_t kMaxCheckpointBytes = uintmax_t{4} << 30;
+// Protobuf parses at most 2 GiB; the paper's model and its AdamW state are about 54 MB.
+constexpr uintmax_t kMaxCheckpointBytes = (uintmax_t{2} << 30) - 1;
 
 std::string Hex64(uint64_t v) { return absl::StrCat(absl::Hex(v, absl::kZeroPad16)); }
 
-std::string Framed(const std::string& archive) {
+std::string Framed(const std::string& body) {
   Fnv1a64 hash;
-  hash.Mix(archive.data(), archive.size());
-  return absl::StrCat(kMagic, Hex64(hash.value()), "\n", archive);
+  hash.Mix(body.data(), body.size());
+  return absl::StrCat(kMagic, Hex64(hash.value()), "\n", body);
 }
 
-// The archive's bytes of the checkpoint file at `path`, its checksum verified.
-absl::StatusOr<std::string> ArchiveBytes(const std::string& path) {
+// The checkpoint file at `path`, its checksum verified, parsed.
+absl::StatusOr<CheckpointFile> ReadCheckpointFile(const std::string& path) {
   if (!FileExists(path)) return absl::NotFoundError(absl::StrCat(path, ": no such checkpoint"));
-  std::error_code error;
-  const uintmax_t size = std::filesystem::file_size(path, error);
-  if (error) return absl::DataLossError(absl::StrCat(path, ": not a file: ", error.message()));
-  if (size > kMaxCheckpointBytes) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        path, ": ", size, " bytes; a checkpoint is at most ", kMaxCheckpointBytes, " bytes"));
+  BEVEL_ASSIGN_OR_RETURN(
+      const std::string bytes,
+      ReadFileToString(path, kMaxCheckpointBytes, "a checkpoint's most, protobuf's 2 GiB"));
+  if (bytes.compare(0, kMagicBytes, kLegacyMagic) == 0 || bytes.compare(0, 4, "PK\x03\x04") == 0) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        path,
+        ": a checkpoint of an earlier bevel (a LibTorch archive), which this build no longer "
+        "reads: LibTorch's parser aborts on some corrupt archives. If you trust the file, convert "
+        "it: bazel run //tools:convert_checkpoint -- --in=",
+        path, " --out=NEW.pt"));
   }
-  absl::StatusOr<std::string> bytes = ReadFileToString(path);
-  if (!bytes.ok()) return bytes.status();
-  if (bytes->compare(0, kMagicBytes, kMagic) != 0) {
-    std::fprintf(stderr, "%s: written before checkpoint files carried a checksum; not verified\n",
-                 path.c_str());
-    return bytes;
+  if (bytes.compare(0, kMagicBytes, kMagic) != 0) {
+    return absl::DataLossError(absl::StrCat(path, ": not a bevel checkpoint (no header)"));
   }
-  if (bytes->size() < kHeaderBytes || (*bytes)[kHeaderBytes - 1] != '\n') {
+  if (bytes.size() < kHeaderBytes || bytes[kHeaderBytes - 1] != '\n') {
     return absl::DataLossError(absl::StrCat(path, ": corrupted: a truncated checkpoint header"));
   }
-  const std::string stored = bytes->substr(kMagicBytes, 16);
+  const std::string stored = bytes.substr(kMagicBytes, 16);
   Fnv1a64 hash;
-  hash.Mix(bytes->data() + kHeaderBytes, bytes->size() - kHeaderBytes);
+  hash.Mix(bytes.data() + kHeaderBytes, bytes.size() - kHeaderBytes);
   if (Hex64(hash.value()) != stored) {
     return absl::DataLossError(absl::StrCat(path, ": corrupted: the file's checksum is ",
                                             Hex64(hash.value()), ", its header says ", stored));
   }
-  return bytes->substr(kHeaderBytes);
-}
-
-absl::Status LoadArchive(const std::string& path, torch::serialize::InputArchive* archive) {
-  absl::StatusOr<std::string> bytes = ArchiveBytes(path);
-  if (!bytes.ok()) return bytes.status();
-  try {
-    std::istringstream in(*bytes);
-    archive->load_from(in);
-  } catch (const std::exception& e) {  // c10::Error, and what the pickler throws
-    return absl::DataLossError(absl::StrCat(path, ": not a readable checkpoint: ", e.what()));
+  CheckpointFile file;
+  if (!file.ParseFromArray(bytes.data() + kHeaderBytes,
+                           static_cast<int>(bytes.size() - kHeaderBytes))) {
+    return absl::DataLossError(absl::StrCat(path, ": corrupted: the body does not parse"));
   }
-  return absl::OkStatus();
-}
-
-// The name of the first tensor of `named` with a non-finite value, or "".
-template <typename Named>
-std::string FirstNonFinite(const Named& named, const std::string& prefix) {
-  torch::NoGradGuard no_grad;
-  for (const auto& item : named) {
-    const torch::Tensor& t = item.value();
-    if (t.defined() && t.is_floating_point() && !torch::isfinite(t).all().item<bool>()) {
-      return absl::StrCat(prefix, item.key());
-    }
-  }
-  return "";
-}
-
-// The model's first non-finite parameter or buffer, or "".
-std::string NonFiniteTensor(TemporalVelocityPredictor& model) {
-  std::string name = FirstNonFinite(model->named_parameters(), "");
-  return name.empty() ? FirstNonFinite(model->named_buffers(), "") : name;
-}
-
-// The optimizer state's first non-finite moment, or "" (AdamW, as learning/trainer.cc uses).
-std::string NonFiniteState(torch::optim::Optimizer& optimizer) {
-  torch::NoGradGuard no_grad;
-  for (const auto& [key, state] : optimizer.state()) {
-    const auto* adamw = dynamic_cast<const torch::optim::AdamWParamState*>(state.get());
-    if (adamw == nullptr) continue;
-    const std::pair<const char*, torch::Tensor> moments[] = {
-        {"exp_avg", adamw->exp_avg()},
-        {"exp_avg_sq", adamw->exp_avg_sq()},
-        {"max_exp_avg_sq", adamw->max_exp_avg_sq()}};
-    for (const auto& [name, t] : moments) {
-      if (t.defined() && !torch::isfinite(t).all().item<bool>()) {
-        return absl::StrCat("the optimizer's ", name);
-      }
-    }
-  }
-  return "";
-}
-
-absl::StatusOr<CheckpointMeta> MetaOf(const std::string& path,
-                                      torch::serialize::InputArchive& archive) {
-  c10::IValue value;
-  if (!archive.try_read("meta", value) || !value.isString()) {
-    return absl::DataLossError(absl::StrCat(path, ": checkpoint has no meta record"));
-  }
-  CheckpointMeta meta;
-  absl::Status s = ParseTextProto(value.toStringRef(), absl::StrCat(path, ":meta"), &meta);
-  // Inside a checkpoint, a meta that does not parse is a corrupted file, not a user's typo.
-  if (!s.ok()) return absl::DataLossError(s.message());
-  return meta;
+  return file;
 }
 
 // Whether the meta describes a model this build may make, before any tensor is made: its configs
@@ -145,123 +88,224 @@ absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointM
       path, ": corrupted: its meta describes no model this build makes: ", s.message()));
 }
 
-// FNV-1a over the meta text and every parameter and buffer (name, then raw bytes): a corrupted
-// tensor in a checkpoint is an error at load, not a model that quietly predicts NaN.
-std::string ContentChecksum(const std::string& meta_text, TemporalVelocityPredictor& model) {
-  Fnv1a64 hash;
-  hash.Mix(meta_text.data(), meta_text.size());
-  auto tensors = [&](const auto& named) {
-    for (const auto& item : named) {
-      hash.Mix(item.key().data(), item.key().size());
-      const torch::Tensor t = item.value().detach().to(torch::kCPU).contiguous();
-      hash.Mix(t.data_ptr(), t.numel() * t.element_size());
-    }
+absl::StatusOr<StoredTensor> ToStored(const std::string& name, const torch::Tensor& tensor) {
+  const torch::Tensor t = tensor.detach().to(torch::kCPU).contiguous();
+  StoredTensor out;
+  out.set_name(name);
+  for (const int64_t d : t.sizes()) out.add_shape(d);
+  if (t.scalar_type() == torch::kFloat) {
+    out.set_dtype(StoredTensor::FLOAT32);
+  } else if (t.scalar_type() == torch::kLong) {
+    out.set_dtype(StoredTensor::INT64);
+  } else {
+    return absl::InternalError(absl::StrCat("tensor ", name, " has dtype ",
+                                            c10::toString(t.scalar_type()),
+                                            "; a checkpoint holds float32 and int64"));
+  }
+  out.set_data(static_cast<const char*>(t.data_ptr()), t.numel() * t.element_size());
+  return out;
+}
+
+// Copies `stored` into `into` (a contiguous CPU tensor), after checking that it is the tensor
+// `name` of `into`'s dtype and shape, every value finite. DataLoss naming the file and `label`
+// (the tensor, as a user would find it).
+absl::Status FromStored(const std::string& path, const StoredTensor& stored,
+                        const std::string& name, const std::string& label, torch::Tensor& into) {
+  auto bad = [&](const std::string& what) {
+    return absl::DataLossError(absl::StrCat(path, ": ", label, ": ", what));
   };
+  if (stored.name() != name) return bad(absl::StrCat("the file has \"", stored.name(), "\" here"));
+  const bool is_float = into.scalar_type() == torch::kFloat;
+  if (!(is_float ? stored.dtype() == StoredTensor::FLOAT32
+                 : stored.dtype() == StoredTensor::INT64)) {
+    return bad(absl::StrCat("dtype ", StoredTensor::DType_Name(stored.dtype()), ", the model's is ",
+                            c10::toString(into.scalar_type())));
+  }
+  if (std::vector<int64_t>(stored.shape().begin(), stored.shape().end()) != into.sizes().vec()) {
+    return bad(absl::StrCat("shape does not match the model's ", c10::str(into.sizes())));
+  }
+  const size_t bytes = static_cast<size_t>(into.numel()) * into.element_size();
+  if (stored.data().size() != bytes) {
+    return bad(absl::StrCat(stored.data().size(), " bytes, the shape needs ", bytes));
+  }
   torch::NoGradGuard no_grad;
-  tensors(model->named_parameters());
-  tensors(model->named_buffers());
-  return absl::StrCat(absl::Hex(hash.value(), absl::kZeroPad16));
+  std::memcpy(into.data_ptr(), stored.data().data(), bytes);
+  if (is_float && !torch::isfinite(into).all().item<bool>()) {
+    return bad("holds a non-finite value");
+  }
+  return absl::OkStatus();
+}
+
+// The model's parameters, then its buffers, as the file stores them.
+std::vector<std::pair<std::string, torch::Tensor>> ModelTensors(TemporalVelocityPredictor& model) {
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  for (const auto& item : model->named_parameters()) out.emplace_back(item.key(), item.value());
+  for (const auto& item : model->named_buffers()) out.emplace_back(item.key(), item.value());
+  return out;
+}
+
+// The name of the first of `tensors` with a non-finite value, or "".
+std::string FirstNonFinite(const std::vector<std::pair<std::string, torch::Tensor>>& tensors) {
+  torch::NoGradGuard no_grad;
+  for (const auto& [name, t] : tensors) {
+    if (t.defined() && t.is_floating_point() && !torch::isfinite(t).all().item<bool>()) {
+      return name;
+    }
+  }
+  return "";
+}
+
+// The optimizer's parameters, in the order the file stores their states.
+std::vector<torch::Tensor> OptimizerParams(torch::optim::Optimizer& optimizer) {
+  std::vector<torch::Tensor> out;
+  for (const auto& group : optimizer.param_groups()) {
+    for (const torch::Tensor& p : group.params()) out.push_back(p);
+  }
+  return out;
+}
+
+torch::optim::AdamWParamState* AdamWStateOf(torch::optim::Optimizer& optimizer,
+                                            const torch::Tensor& p) {
+  const auto it = optimizer.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+  if (it == optimizer.state().end()) return nullptr;
+  return dynamic_cast<torch::optim::AdamWParamState*>(it->second.get());
+}
+
+// The optimizer's AdamW states (learning/trainer.cc's optimizer), or an error naming the first
+// non-finite moment.
+absl::Status StoreOptimizer(const std::string& path, torch::optim::Optimizer& optimizer,
+                            CheckpointFile* file) {
+  file->set_has_optimizer(true);
+  const std::vector<torch::Tensor> params = OptimizerParams(optimizer);
+  for (size_t i = 0; i < params.size(); ++i) {
+    StoredAdamWState& out = *file->add_optimizer();
+    const torch::optim::AdamWParamState* state = AdamWStateOf(optimizer, params[i]);
+    out.set_present(state != nullptr);
+    if (state == nullptr) continue;
+    out.set_step(state->step());
+    const std::pair<const char*, torch::Tensor> moments[] = {
+        {"exp_avg", state->exp_avg()},
+        {"exp_avg_sq", state->exp_avg_sq()},
+        {"max_exp_avg_sq", state->max_exp_avg_sq()}};
+    StoredTensor* slots[] = {out.mutable_exp_avg(), out.mutable_exp_avg_sq(),
+                             out.mutable_max_exp_avg_sq()};
+    for (int m = 0; m < 3; ++m) {
+      const torch::Tensor& t = moments[m].second;
+      if (!t.defined() && m == 2) {  // no amsgrad
+        out.clear_max_exp_avg_sq();
+        continue;
+      }
+      if (!torch::isfinite(t).all().item<bool>()) {
+        return absl::FailedPreconditionError(
+            absl::StrCat(path, ": not written: the optimizer's ", moments[m].first,
+                         " of parameter ", i, " holds a non-finite value (the training diverged)"));
+      }
+      BEVEL_ASSIGN_OR_RETURN(*slots[m], ToStored(moments[m].first, t));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Moment `name` of parameter `i` (`p`) from the file, checked as FromStored checks a weight.
+absl::StatusOr<torch::Tensor> MomentFrom(const std::string& path, const StoredTensor& stored,
+                                         const std::string& name, size_t i,
+                                         const torch::Tensor& p) {
+  torch::Tensor t = torch::empty_like(p, torch::MemoryFormat::Contiguous).detach();
+  BEVEL_RETURN_IF_ERROR(FromStored(path, stored, name,
+                                   absl::StrCat("the optimizer's ", name, " of parameter ", i), t));
+  return t;
 }
 
 }  // namespace
 
 absl::Status SaveCheckpoint(const std::string& path, const CheckpointMeta& meta,
                             TemporalVelocityPredictor& model, torch::optim::Optimizer* optimizer) {
-  std::string bad = NonFiniteTensor(model);
-  if (bad.empty() && optimizer != nullptr) bad = NonFiniteState(*optimizer);
+  const auto tensors = ModelTensors(model);
+  const std::string bad = FirstNonFinite(tensors);
   if (!bad.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
         path, ": not written: ", bad, " holds a non-finite value (the training diverged)"));
   }
-  std::ostringstream bytes;
-  try {
-    torch::serialize::OutputArchive archive;
-    const std::string meta_text = ToTextProto(meta);
-    archive.write("meta", c10::IValue(meta_text));
-    archive.write("checksum", c10::IValue(ContentChecksum(meta_text, model)));
-    torch::serialize::OutputArchive weights;
-    model->save(weights);
-    archive.write("model", weights);
-    if (optimizer != nullptr) {
-      torch::serialize::OutputArchive state;
-      optimizer->save(state);
-      archive.write("optimizer", state);
-    }
-    archive.save_to(bytes);
-  } catch (const c10::Error& e) {
-    return absl::InternalError(
-        absl::StrCat(path, ": serializing the checkpoint failed: ", e.what_without_backtrace()));
+  CheckpointFile file;
+  *file.mutable_meta() = meta;
+  for (const auto& [name, t] : tensors) {
+    BEVEL_ASSIGN_OR_RETURN(*file.add_tensors(), ToStored(name, t));
   }
-  return WriteFileAtomically(path, Framed(bytes.str()));
+  if (optimizer != nullptr) BEVEL_RETURN_IF_ERROR(StoreOptimizer(path, *optimizer, &file));
+  std::string body;
+  if (!file.SerializeToString(&body)) {
+    return absl::InternalError(absl::StrCat(path, ": the checkpoint does not serialize"));
+  }
+  return WriteFileAtomically(path, Framed(body));
 }
 
 absl::StatusOr<CheckpointMeta> ReadCheckpointMeta(const std::string& path) {
-  torch::serialize::InputArchive archive;
-  absl::Status s = LoadArchive(path, &archive);
-  if (!s.ok()) return s;
-  return MetaOf(path, archive);
+  BEVEL_ASSIGN_OR_RETURN(CheckpointFile file, ReadCheckpointFile(path));
+  return std::move(*file.mutable_meta());
 }
 
 absl::StatusOr<TemporalVelocityPredictor> LoadCheckpoint(const std::string& path,
                                                          CheckpointMeta* meta) {
-  torch::serialize::InputArchive archive;
-  absl::Status s = LoadArchive(path, &archive);
-  if (!s.ok()) return s;
-  auto m = MetaOf(path, archive);
-  if (!m.ok()) return m.status();
-  *meta = *std::move(m);
-  BEVEL_RETURN_IF_ERROR(CheckMetaDescribesAModel(path, *meta));
-  try {
-    TemporalVelocityPredictor model(meta->model(), meta->input().num_frames(),
-                                    meta->normalization().bev().mean_size());
-    torch::serialize::InputArchive weights;
-    archive.read("model", weights);
-    model->load(weights);
-    const std::string bad = NonFiniteTensor(model);
-    if (!bad.empty()) {
-      return absl::DataLossError(absl::StrCat(path, ": tensor ", bad, " holds a non-finite value"));
-    }
-    c10::IValue stored;
-    if (!archive.try_read("checksum", stored) || !stored.isString()) {
-      std::fprintf(stderr, "%s: written before checkpoints carried a checksum; not verified\n",
-                   path.c_str());
-      return model;
-    }
-    c10::IValue meta_text;
-    archive.read("meta", meta_text);
-    const std::string computed = ContentChecksum(meta_text.toStringRef(), model);
-    if (computed != stored.toStringRef()) {
-      return absl::DataLossError(absl::StrCat(path,
-                                              ": corrupted: the checksum of its meta and "
-                                              "weights is ",
-                                              computed, ", the checkpoint says ",
-                                              stored.toStringRef()));
-    }
-    return model;
-  } catch (const c10::Error& e) {
-    return absl::DataLossError(absl::StrCat(path,
-                                            ": weights do not match the model its meta "
-                                            "describes: ",
-                                            e.what_without_backtrace()));
-  } catch (const std::exception& e) {
-    return absl::DataLossError(absl::StrCat(path, ": unreadable weights: ", e.what()));
+  BEVEL_ASSIGN_OR_RETURN(const CheckpointFile file, ReadCheckpointFile(path));
+  BEVEL_RETURN_IF_ERROR(CheckMetaDescribesAModel(path, file.meta()));
+  *meta = file.meta();
+  TemporalVelocityPredictor model(meta->model(), meta->input().num_frames(),
+                                  meta->normalization().bev().mean_size());
+  const auto tensors = ModelTensors(model);
+  if (static_cast<size_t>(file.tensors_size()) != tensors.size()) {
+    return absl::DataLossError(absl::StrCat(path, ": ", file.tensors_size(),
+                                            " tensors, the model its meta describes has ",
+                                            tensors.size()));
   }
+  for (size_t i = 0; i < tensors.size(); ++i) {
+    torch::Tensor into = tensors[i].second;
+    BEVEL_RETURN_IF_ERROR(FromStored(path, file.tensors(static_cast<int>(i)), tensors[i].first,
+                                     absl::StrCat("tensor ", tensors[i].first), into));
+  }
+  return model;
 }
 
 absl::Status LoadOptimizerState(const std::string& path, torch::optim::Optimizer* optimizer) {
-  torch::serialize::InputArchive archive;
-  absl::Status s = LoadArchive(path, &archive);
-  if (!s.ok()) return s;
-  try {
-    torch::serialize::InputArchive state;
-    archive.read("optimizer", state);
-    optimizer->load(state);
-  } catch (const std::exception& e) {
-    return absl::DataLossError(absl::StrCat(path, ": optimizer state unreadable: ", e.what()));
+  BEVEL_ASSIGN_OR_RETURN(const CheckpointFile file, ReadCheckpointFile(path));
+  if (!file.has_optimizer()) {
+    return absl::DataLossError(absl::StrCat(path, ": the checkpoint holds no optimizer state"));
   }
-  const std::string bad = NonFiniteState(*optimizer);
-  if (!bad.empty()) {
-    return absl::DataLossError(absl::StrCat(path, ": ", bad, " holds a non-finite value"));
+  const std::vector<torch::Tensor> params = OptimizerParams(*optimizer);
+  if (static_cast<size_t>(file.optimizer_size()) != params.size()) {
+    return absl::DataLossError(absl::StrCat(path, ": optimizer state for ", file.optimizer_size(),
+                                            " parameters, the optimizer has ", params.size()));
+  }
+  // Read whole before the optimizer changes: a bad state leaves it as it was.
+  std::vector<std::unique_ptr<torch::optim::AdamWParamState>> states(params.size());
+  for (size_t i = 0; i < params.size(); ++i) {
+    const StoredAdamWState& stored = file.optimizer(static_cast<int>(i));
+    if (!stored.present()) continue;
+    if (stored.step() < 0) {
+      return absl::DataLossError(
+          absl::StrCat(path, ": the optimizer's step of parameter ", i, " is ", stored.step()));
+    }
+    auto state = std::make_unique<torch::optim::AdamWParamState>();
+    state->step(stored.step());
+    BEVEL_ASSIGN_OR_RETURN(torch::Tensor exp_avg,
+                           MomentFrom(path, stored.exp_avg(), "exp_avg", i, params[i]));
+    BEVEL_ASSIGN_OR_RETURN(torch::Tensor exp_avg_sq,
+                           MomentFrom(path, stored.exp_avg_sq(), "exp_avg_sq", i, params[i]));
+    state->exp_avg(exp_avg);
+    state->exp_avg_sq(exp_avg_sq);
+    if (stored.has_max_exp_avg_sq()) {
+      BEVEL_ASSIGN_OR_RETURN(torch::Tensor max_sq, MomentFrom(path, stored.max_exp_avg_sq(),
+                                                              "max_exp_avg_sq", i, params[i]));
+      state->max_exp_avg_sq(max_sq);
+    }
+    states[i] = std::move(state);
+  }
+  for (size_t i = 0; i < params.size(); ++i) {
+    const std::string key = c10::guts::to_string(params[i].unsafeGetTensorImpl());
+    if (states[i]) {
+      optimizer->state()[key] = std::move(states[i]);
+    } else {
+      optimizer->state().erase(key);
+    }
   }
   return absl::OkStatus();
 }

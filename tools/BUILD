@@ -120,3 +120,17 @@ cc_binary(
         "//third_party:absl",
     ],
 )
+
+cc_binary(
+    name = "convert_checkpoint",
+    srcs = ["convert_checkpoint_main.cc"],
+    deps = [
+        "//base:cli",
+        "//base:file",
+        "//base:status_macros",
+        "//learning:checkpoint",
+        "//learning:legacy_checkpoint",
+        "//third_party:absl",
+        "//third_party:libtorch",
+    ],
+)

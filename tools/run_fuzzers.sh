@@ -21,7 +21,7 @@ usage() {
   exit 2
 }
 
-ALL_FUZZERS=(table_fuzzer point_cloud_fuzzer results_fuzzer config_fuzzer)
+ALL_FUZZERS=(table_fuzzer point_cloud_fuzzer results_fuzzer config_fuzzer checkpoint_fuzzer)
 seconds=30
 runs=""
 fuzzers=()
@@ -59,6 +59,10 @@ if [ -d /dev/shm ] && [ -w /dev/shm ]; then tmp_root=/dev/shm; fi
 work=$(mktemp -d "$tmp_root/bevel-fuzz-run.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 if [ -n "$runs" ]; then limit=("-runs=$runs"); else limit=("-max_total_time=$seconds"); fi
+
+# LibTorch's own leaks on corrupt archives (tests/fuzz/lsan_suppressions.txt names only system
+# libraries).
+export LSAN_OPTIONS="suppressions=$(pwd)/tests/fuzz/lsan_suppressions.txt${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
 
 # File and line in sanitizer reports (llvm-14; addr2line otherwise).
 if [ -x /usr/bin/llvm-symbolizer-14 ]; then export ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14; fi

@@ -76,11 +76,24 @@ cc_library(
 )
 
 cc_library(
+    name = "invariants",
+    srcs = ["invariants.cc"],
+    hdrs = ["invariants.h"],
+    deps = [
+        ":tables",
+        ":token",
+        "//base:status_macros",
+        "//third_party:absl",
+    ],
+)
+
+cc_library(
     name = "nuscenes",
     srcs = ["nuscenes.cc"],
     hdrs = ["nuscenes.h"],
     copts = SIMDJSON_COPTS,
     deps = [
+        ":invariants",
         ":json_table",
         ":tables",
         ":token",

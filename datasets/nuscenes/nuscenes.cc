@@ -14,6 +14,7 @@
 #include "base/file.h"
 #include "base/parallel.h"
 #include "base/status_macros.h"
+#include "datasets/nuscenes/invariants.h"
 #include "datasets/nuscenes/json_table.h"
 #include "datasets/nuscenes/schema.h"
 #include "datasets/nuscenes/token_index.h"
@@ -604,6 +605,8 @@ absl::Status NuScenesLoader::ResolveAndIndex() {
 
 absl::Status NuScenesLoader::Validate() {
   const NuScenes& n = nusc_;
+  BEVEL_RETURN_IF_ERROR(CheckTableInvariants(
+      n.tables_, [&](absl::string_view table) { return TablePath(std::string(table).c_str()); }));
   // The devkit refuses a dataroot whose map table is empty, misses a log, or names map files
   // that do not exist.
   const std::string map_path = TablePath("map");

@@ -1,7 +1,10 @@
 // Checkpoints as persisted artefacts (issue 29, family 2): a checksum over the file's bytes,
-// checked before LibTorch parses them, so that any flipped byte is DataLoss naming the file and
-// never an abort; bytes that keep that checksum valid reach LibTorch and still give a status;
-// and no checkpoint with a non-finite weight or optimizer moment is written or loaded.
+// checked before they are parsed, so that any flipped byte is DataLoss naming the file; bytes
+// that keep that checksum valid reach the parser and the tensor checks and still give a status
+// (no byte reaches LibTorch's parser, which aborts on some); a save and a load give back every
+// weight and optimizer moment bit for bit; an earlier build's LibTorch archive is refused, naming
+// the converter; and no checkpoint with a non-finite weight or optimizer moment is written or
+// loaded.
 #include "learning/checkpoint.h"
 
 #include <random>
@@ -22,7 +25,7 @@ using ::bevel::testing::StatusIs;
 using ::testing::AllOf;
 using ::testing::HasSubstr;
 
-constexpr size_t kHeaderBytes = 28;  // "BEVELCKPT1\n", 16 hex digits, '\n'
+constexpr size_t kHeaderBytes = 28;  // "BEVELCKPT2\n", 16 hex digits, '\n'
 
 struct Saved {
   std::string path, bytes;
@@ -51,7 +54,7 @@ Saved SaveSmall(const std::string& name) {
 std::string Frame(const std::string& payload) {
   Fnv1a64 hash;
   hash.Mix(payload.data(), payload.size());
-  return absl::StrCat("BEVELCKPT1\n", absl::Hex(hash.value(), absl::kZeroPad16), "\n", payload);
+  return absl::StrCat("BEVELCKPT2\n", absl::Hex(hash.value(), absl::kZeroPad16), "\n", payload);
 }
 
 absl::Status LoadBoth(const std::string& path) {
@@ -67,10 +70,78 @@ TEST(CheckpointTest, TheFileCarriesTheChecksumOfItsBytes) {
   ASSERT_GT(s.bytes.size(), kHeaderBytes);
   EXPECT_EQ(s.bytes, Frame(s.bytes.substr(kHeaderBytes)));
   EXPECT_OK(LoadBoth(s.path));
-  // A checkpoint written before the header (LibTorch's archive alone) still loads.
+  // An earlier build's checkpoints (LibTorch archives, with the version-1 header or none) are
+  // refused before a byte is parsed, naming the converter.
   const std::string old = s.path + ".old";
-  ASSERT_OK(WriteFileAtomically(old, s.bytes.substr(kHeaderBytes)));
-  EXPECT_OK(LoadBoth(old));
+  for (const std::string& start :
+       {std::string("BEVELCKPT1\n0123456789abcdef\nPK"), std::string("PK\x03\x04\x14\x00")}) {
+    ASSERT_OK(WriteFileAtomically(old, start + std::string(100, 'x')));
+    EXPECT_THAT(LoadBoth(old),
+                StatusIs(absl::StatusCode::kFailedPrecondition,
+                         AllOf(HasSubstr(old), HasSubstr("//tools:convert_checkpoint"))));
+  }
+}
+
+// What is saved is what loads: every weight, buffer and AdamW moment bit for bit, and the step.
+TEST(CheckpointTest, SaveThenLoadGivesEveryTensorBack) {
+  const ModelConfig model = SmallModel();
+  torch::manual_seed(6);
+  TemporalVelocityPredictor net(model, 4, 22);
+  torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(1e-3));
+  for (int step = 0; step < 3; ++step) {
+    optimizer.zero_grad();
+    torch::Tensor loss = torch::zeros({});
+    for (const auto& p : net->parameters()) loss = loss + (p * p).sum();
+    loss.backward();
+    optimizer.step();
+  }
+  CheckpointMeta meta;
+  *meta.mutable_model() = model;
+  meta.mutable_input()->set_num_frames(4);
+  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  meta.set_epochs_done(2);
+  const std::string path = TestDir() + "_round_trip.pt";
+  ASSERT_OK(SaveCheckpoint(path, meta, net, &optimizer));
+  CheckpointMeta loaded_meta;
+  ASSERT_OK_AND_ASSIGN(TemporalVelocityPredictor loaded, LoadCheckpoint(path, &loaded_meta));
+  EXPECT_EQ(loaded_meta.SerializeAsString(), meta.SerializeAsString());
+  const auto a = net->named_parameters(), b = loaded->named_parameters();
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i)
+    EXPECT_TRUE(torch::equal(a[i].value(), b[i].value())) << a[i].key();
+  const auto ab = net->named_buffers(), bb = loaded->named_buffers();
+  ASSERT_EQ(ab.size(), bb.size());
+  for (size_t i = 0; i < ab.size(); ++i)
+    EXPECT_TRUE(torch::equal(ab[i].value(), bb[i].value())) << ab[i].key();
+  torch::optim::AdamW again(loaded->parameters(), torch::optim::AdamWOptions(1e-3));
+  ASSERT_OK(LoadOptimizerState(path, &again));
+  const auto pa = net->parameters(), pb = loaded->parameters();
+  for (size_t i = 0; i < pa.size(); ++i) {
+    const auto& sa = static_cast<torch::optim::AdamWParamState&>(
+        *optimizer.state().at(c10::guts::to_string(pa[i].unsafeGetTensorImpl())));
+    const auto& sb = static_cast<torch::optim::AdamWParamState&>(
+        *again.state().at(c10::guts::to_string(pb[i].unsafeGetTensorImpl())));
+    EXPECT_EQ(sa.step(), sb.step()) << i;
+    EXPECT_TRUE(torch::equal(sa.exp_avg(), sb.exp_avg())) << i;
+    EXPECT_TRUE(torch::equal(sa.exp_avg_sq(), sb.exp_avg_sq())) << i;
+  }
+  // One more step from each gives the same weights.
+  for (auto* opt : {&optimizer, &again}) {
+    opt->zero_grad();
+    torch::Tensor loss = torch::zeros({});
+    for (const auto& p : opt->param_groups()[0].params()) loss = loss + (p * p).sum();
+    loss.backward();
+    opt->step();
+  }
+  for (size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::equal(pa[i], pb[i])) << i;
+  // An optimizer over other parameters is refused, and left as it was.
+  TemporalVelocityPredictor other(SmallModel(), 4, 22);
+  std::vector<torch::Tensor> fewer = other->parameters();
+  fewer.pop_back();
+  torch::optim::AdamW mismatched(fewer, torch::optim::AdamWOptions(1e-3));
+  EXPECT_THAT(LoadOptimizerState(path, &mismatched),
+              StatusIs(absl::StatusCode::kDataLoss, HasSubstr("optimizer state for")));
+  EXPECT_TRUE(mismatched.state().empty());
 }
 
 TEST(CheckpointTest, EveryFlippedByteIsDataLossNamingTheFile) {
@@ -93,7 +164,7 @@ TEST(CheckpointTest, EveryFlippedByteIsDataLossNamingTheFile) {
   }
 }
 
-TEST(CheckpointTest, BytesThatKeepTheChecksumValidReachLibTorchAndGiveAStatus) {
+TEST(CheckpointTest, BytesThatKeepTheChecksumValidReachTheParserAndGiveAStatus) {
   const Saved s = SaveSmall("valid_checksum.pt");
   const std::string payload = s.bytes.substr(kHeaderBytes);
   std::mt19937_64 rng(12);
@@ -111,9 +182,9 @@ TEST(CheckpointTest, BytesThatKeepTheChecksumValidReachLibTorchAndGiveAStatus) {
       EXPECT_THAT(std::string(status.message()), HasSubstr(bad));
     }
   }
-  // Some land where the zip's records, the pickles, the meta or the content checksum refuse
-  // them (a byte of the optimizer's moments, or the zip's padding, loads).
-  EXPECT_GT(refused, 10);
+  // Some land where the body's structure, the meta or a tensor's checks refuse them (most bytes
+  // are weights and moments, and a changed finite value loads).
+  EXPECT_GT(refused, 0);
 }
 
 TEST(CheckpointTest, NoNonFiniteTensorIsEverWritten) {

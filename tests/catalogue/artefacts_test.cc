@@ -46,15 +46,14 @@ std::string FlipInTheMiddle(const std::string& b) {
   return out;
 }
 
-// The archive's pickled data records changed and the file checksum recomputed: LibTorch parses
-// them, so its own checks (and the content checksum) must answer.
+// The body's first 40 bytes (the meta's field tags and lengths) changed and the file checksum
+// recomputed: the parser and the meta's checks must answer.
 std::string FlipWithAValidChecksum(const std::string& b) {
   std::string payload = b.substr(kHeaderBytes);
-  const size_t at = payload.find("data.pkl");
-  for (size_t i = at + 40; i < at + 80 && i < payload.size(); ++i) payload[i] = '\xff';
+  for (size_t i = 0; i < 40 && i < payload.size(); ++i) payload[i] = '\xff';
   Fnv1a64 hash;
   hash.Mix(payload.data(), payload.size());
-  return absl::StrCat("BEVELCKPT1\n", absl::Hex(hash.value(), absl::kZeroPad16), "\n", payload);
+  return absl::StrCat("BEVELCKPT2\n", absl::Hex(hash.value(), absl::kZeroPad16), "\n", payload);
 }
 
 std::string Truncated(const std::string& b) { return b.substr(0, b.size() * 2 / 3); }
@@ -127,7 +126,7 @@ std::vector<Case> ArtefactCases() {
            C::kDataLoss,
            {"c.pt", "corrupted", "checksum"}},
       Case{"artefacts",
-           "a checkpoint's data.pkl altered, its file checksum made valid again",
+           "a checkpoint's body altered, its file checksum made valid again",
            [](const std::string& dir) { return Load(Changed(dir, FlipWithAValidChecksum)); },
            C::kDataLoss,
            {"c.pt"}},

@@ -63,6 +63,33 @@ void Corrupt(const std::string& dir, const std::string& table, const std::string
 absl::Status Load(const std::string& dir) {
   return nuscenes::NuScenes::Load(dir, kVersion).status();
 }
+// The text span of the value of `field` in record `record` of a table as written (a number or
+// a flat array).
+std::pair<size_t, size_t> FieldSpan(const std::string& text, int record, const std::string& field) {
+  const std::string key = "\"" + field + "\":";
+  size_t at = text.find(key);
+  for (int r = 0; r < record && at != std::string::npos; ++r) at = text.find(key, at + 1);
+  if (at == std::string::npos) return {std::string::npos, 0};
+  const size_t begin = at + key.size();
+  const size_t end =
+      text[begin] == '[' ? text.find(']', begin) + 1 : text.find_first_of(",}", begin);
+  return {begin, end - begin};
+}
+// Sets the value of `field` in record `record` of `table` to `value`.
+void SetField(const std::string& dir, const std::string& table, int record,
+              const std::string& field, const std::string& value) {
+  std::string text = *ReadFileToString(Table(dir, table));
+  const auto [begin, size] = FieldSpan(text, record, field);
+  ASSERT_NE(begin, std::string::npos) << field << " of record " << record << " not in " << table;
+  text.replace(begin, size, value);
+  ASSERT_OK(WriteFileAtomically(Table(dir, table), text));
+}
+std::string GetField(const std::string& dir, const std::string& table, int record,
+                     const std::string& field) {
+  const std::string text = *ReadFileToString(Table(dir, table));
+  const auto [begin, size] = FieldSpan(text, record, field);
+  return begin == std::string::npos ? "" : text.substr(begin, size);
+}
 // The first token of a table, as written.
 std::string FirstToken(const std::string& dir, const std::string& table, const std::string& key) {
   const std::string text = *ReadFileToString(Table(dir, table));
@@ -160,6 +187,44 @@ std::vector<Case> TableCases() {
               ASSERT_OK(WriteFileAtomically(Table(d, "calibrated_sensor"), t));
             },
             C::kInvalidArgument, {"calibrated_sensor.json", "'camera_intrinsic'"}),
+      // Issue 29, family 4: the invariants the devkit assumes, checked at load.
+      table("an ego translation of 1e300 (inf in every derived box)",
+            [](auto& d) { SetField(d, "ego_pose", 0, "translation", "[1e300,0,0]"); },
+            C::kInvalidArgument,
+            {"ego_pose.json", "record 0", "(token", "'translation'", "1e+300"}),
+      table("a sensor mounted 1 km from the ego",
+            [](auto& d) { SetField(d, "calibrated_sensor", 0, "translation", "[1000,0,1.8]"); },
+            C::kInvalidArgument, {"calibrated_sensor.json", "record 0", "'translation'", "100 m"}),
+      table("a zero quaternion in an ego pose (it was read as the identity)",
+            [](auto& d) { SetField(d, "ego_pose", 1, "rotation", "[0,0,0,0]"); },
+            C::kInvalidArgument, {"ego_pose.json", "record 1", "(token", "'rotation'", "norm 0"}),
+      table("an annotation's quaternion of norm 2",
+            [](auto& d) { SetField(d, "sample_annotation", 0, "rotation", "[2,0,0,0]"); },
+            C::kInvalidArgument, {"sample_annotation.json", "record 0", "'rotation'", "norm 2"}),
+      table("an annotation of zero width",
+            [](auto& d) { SetField(d, "sample_annotation", 1, "size", "[0,4.6,1.7]"); },
+            C::kInvalidArgument, {"sample_annotation.json", "record 1", "(token", "'size'"}),
+      table("a sample at timestamp 0", [](auto& d) { SetField(d, "sample", 0, "timestamp", "0"); },
+            C::kInvalidArgument, {"sample.json", "record 0", "'timestamp'", "2^52"}),
+      table("two samples whose timestamps are swapped",
+            [](auto& d) {
+              const std::string t0 = GetField(d, "sample", 0, "timestamp");
+              const std::string t1 = GetField(d, "sample", 1, "timestamp");
+              SetField(d, "sample", 0, "timestamp", t1);
+              SetField(d, "sample", 1, "timestamp", t0);
+            },
+            C::kInvalidArgument, {"sample.json", "record 0", "(token", "'next'", "time order"}),
+      table("two samples at one timestamp (a velocity of inf)",
+            [](auto& d) {
+              SetField(d, "sample", 1, "timestamp", GetField(d, "sample", 0, "timestamp"));
+            },
+            C::kInvalidArgument, {"sample.json", "record 0", "'next'", "not after"}),
+      table("two LIDAR_TOP sweeps at one timestamp",
+            [](auto& d) {
+              SetField(d, "sample_data", 1, "timestamp",
+                       GetField(d, "sample_data", 0, "timestamp"));
+            },
+            C::kInvalidArgument, {"sample_data.json", "'next'", "not after"}),
       table("a camera image without a width",
             [](auto& d) { Corrupt(d, "sample_data", "\"width\":1600", "\"width\":0"); },
             C::kInvalidArgument, {"sample_data.json", "'width'"}),

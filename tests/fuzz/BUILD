@@ -88,3 +88,36 @@ cc_binary(
         "//experiments:pipeline",
     ],
 )
+
+cc_binary(
+    name = "checkpoint_fuzzer",
+    srcs = ["checkpoint_fuzzer.cc"],
+    tags = FUZZ_TAGS,
+    deps = [
+        ":fuzz_support",
+        ":replay_main",
+        "//base:fnv",
+        "//learning:checkpoint",
+        "//learning:model",
+        "//third_party:absl",
+        "//third_party:libtorch",
+    ],
+)
+
+# Writes the checkpoint fuzzer's seeds (corpus/checkpoint_fuzzer); not a fuzzer itself.
+cc_binary(
+    name = "checkpoint_corpus",
+    srcs = ["checkpoint_corpus_main.cc"],
+    tags = ["manual"],
+    deps = [
+        "//base:file",
+        "//base:status_macros",
+        "//base:textproto",
+        "//learning:checkpoint",
+        "//learning:learning_config",
+        "//learning:model",
+        "//perception/bev:bev_rasterizer",
+        "//third_party:absl",
+        "//third_party:libtorch",
+    ],
+)
