@@ -42,6 +42,14 @@ struct Moments {
   }
 };
 
+// The cache files' key: a hash of the BEV config and the file format's version, so that another
+// grid or an older build's files (version 1 had no checksum) are never read.
+std::string BevCacheKey(const bev::BevConfig& bev) {
+  return absl::StrCat(
+      absl::Hex(std::hash<std::string>()(bev.SerializeAsString()), absl::kZeroPad16), "_v",
+      bev::kSparseHalfVersion);
+}
+
 }  // namespace
 
 uint64_t EpochNoiseSeed(uint64_t base_seed, int epoch) {
@@ -229,11 +237,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     if (!s.ok()) return s;
   }
   data->nusc_ = &nusc;
-  // The cache key: a hash of the BEV config and the file format's version, so that another grid
-  // or an older build's files (version 1 had no checksum) are never read.
-  data->bev_key_ = absl::StrCat(
-      absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16), "_v",
-      bev::kSparseHalfVersion);
+  data->bev_key_ = BevCacheKey(input.bev());
   const size_t total = data->keyframes_->size();
   std::vector<absl::Status> status(total);
   std::atomic<size_t> done{0};
@@ -270,8 +274,7 @@ absl::StatusOr<std::pair<size_t, size_t>> WindowDataset::FillBevCache(
   // The keyframes as Build numbers them: samples in the order the windows' frames name them.
   std::unique_ptr<WindowDataset> data(new WindowDataset(input, model));
   data->nusc_ = &nusc;
-  data->bev_key_ = absl::StrCat(
-      absl::Hex(std::hash<std::string>()(input.bev().SerializeAsString()), absl::kZeroPad16));
+  data->bev_key_ = BevCacheKey(input.bev());
   std::map<int32_t, int32_t> seen;
   for (const nuscenes::Window* w : windows) {
     for (const nuscenes::WindowFrame& f : w->frames()) {

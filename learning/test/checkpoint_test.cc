@@ -15,7 +15,9 @@
 #include "base/fnv.h"
 #include "base/status_matchers.h"
 #include "base/test_dir.h"
+#include "base/textproto.h"
 #include "gtest/gtest.h"
+#include "learning/legacy_checkpoint.h"
 #include "learning/test/small_model.h"
 
 namespace bevel::learning {
@@ -162,6 +164,42 @@ TEST(CheckpointTest, EveryFlippedByteIsDataLossNamingTheFile) {
     ASSERT_OK(WriteFileAtomically(bad, s.bytes.substr(0, size)));
     EXPECT_THAT(LoadBoth(bad), StatusIs(absl::StatusCode::kDataLoss, HasSubstr(bad))) << size;
   }
+}
+
+// An earlier build's checkpoint (a LibTorch archive of the meta's text, the model and the
+// optimizer, as it was written) converts: the legacy reader loads it, and the new format saved
+// from that loads the same weights.
+TEST(CheckpointTest, LegacyArchivesConvert) {
+  const ModelConfig model = SmallModel();
+  torch::manual_seed(8);
+  TemporalVelocityPredictor net(model, 4, 22);
+  torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(1e-3));
+  CheckpointMeta meta;
+  *meta.mutable_model() = model;
+  meta.mutable_input()->set_num_frames(4);
+  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  const std::string legacy = TestDir() + "_legacy.pt";
+  {
+    torch::serialize::OutputArchive archive, weights, state;
+    archive.write("meta", c10::IValue(ToTextProto(meta)));
+    net->save(weights);
+    archive.write("model", weights);
+    optimizer.save(state);
+    archive.write("optimizer", state);
+    archive.save_to(legacy);
+  }
+  CheckpointMeta read;
+  EXPECT_THAT(LoadCheckpoint(legacy, &read).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("convert_checkpoint")));
+  ASSERT_OK_AND_ASSIGN(TemporalVelocityPredictor old, LoadLegacyCheckpoint(legacy, &read));
+  torch::optim::AdamW old_optimizer(old->parameters(), torch::optim::AdamWOptions(1e-3));
+  ASSERT_OK(LoadLegacyOptimizerState(legacy, &old_optimizer));
+  const std::string converted = TestDir() + "_converted.pt";
+  ASSERT_OK(SaveCheckpoint(converted, read, old, &old_optimizer));
+  ASSERT_OK_AND_ASSIGN(TemporalVelocityPredictor back, LoadCheckpoint(converted, &read));
+  const auto a = net->parameters(), b = back->parameters();
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(torch::equal(a[i], b[i])) << i;
 }
 
 TEST(CheckpointTest, BytesThatKeepTheChecksumValidReachTheParserAndGiveAStatus) {

@@ -219,12 +219,14 @@ std::vector<Case> TableCases() {
               SetField(d, "sample", 1, "timestamp", GetField(d, "sample", 0, "timestamp"));
             },
             C::kInvalidArgument, {"sample.json", "record 0", "'next'", "not after"}),
+      // Records 7 and 8 are the two LIDAR_TOP sweeps before the second keyframe (0 is the first
+      // keyframe's, 1-6 its cameras').
       table("two LIDAR_TOP sweeps at one timestamp",
             [](auto& d) {
-              SetField(d, "sample_data", 1, "timestamp",
-                       GetField(d, "sample_data", 0, "timestamp"));
+              SetField(d, "sample_data", 8, "timestamp",
+                       GetField(d, "sample_data", 7, "timestamp"));
             },
-            C::kInvalidArgument, {"sample_data.json", "'next'", "not after"}),
+            C::kInvalidArgument, {"sample_data.json", "record 7", "'next'", "not after"}),
       table("a camera image without a width",
             [](auto& d) { Corrupt(d, "sample_data", "\"width\":1600", "\"width\":0"); },
             C::kInvalidArgument, {"sample_data.json", "'width'"}),
