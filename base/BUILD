@@ -98,11 +98,20 @@ cc_library(
 )
 
 cc_library(
+    name = "font_caches",
+    srcs = ["font_caches.cc"],
+    hdrs = ["font_caches.h"],
+    linkopts = ["-lfontconfig"],
+    deps = ["//third_party:cairo"],
+)
+
+cc_library(
     name = "plot",
     srcs = ["plot.cc"],
     hdrs = ["plot.h"],
     deps = [
         ":file",
+        ":font_caches",
         "//third_party:absl",
         "//third_party:cairo",
     ],

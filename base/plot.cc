@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/file.h"
+#include "base/font_caches.h"
 
 namespace bevel {
 namespace {
@@ -215,6 +216,7 @@ Figure::Figure(int width_px, int height_px, int columns, int rows)
       panels_(static_cast<size_t>(columns * rows)) {}
 
 absl::Status Figure::WritePng(const std::string& path) const {
+  ReleaseFontCachesAtExit();
   cairo_surface_t* surface = cairo_image_surface_create(CAIRO_FORMAT_RGB24, width_, height_);
   cairo_t* cr = cairo_create(surface);
   cairo_set_source_rgb(cr, 1, 1, 1);

@@ -50,6 +50,10 @@ absl::Status Run() {
       out.c_str(), report.version.c_str(), static_cast<long long>(report.samples),
       static_cast<long long>(report.sample_data), static_cast<long long>(report.annotations),
       1e-6 * report.lidar_points, 1e-6 * report.rays);
+  if (report.removed_point_files > 0) {
+    std::printf("removed %lld point files of an earlier generation of preset %s\n",
+                static_cast<long long>(report.removed_point_files), config.preset().c_str());
+  }
   return absl::OkStatus();
 }
 

@@ -58,16 +58,5 @@ TEST(PlotTest, UnwritablePathIsAnError) {
   EXPECT_FALSE(fig.WritePng(file + "/x.png").ok());
 }
 
-// Releases cairo's and fontconfig's process-lifetime caches at exit, so that LeakSanitizer
-// (bazel test --config=asan) reports only real leaks.
-class ReleaseFontCaches : public ::testing::Environment {
- public:
-  void TearDown() override {
-    cairo_debug_reset_static_data();
-    FcFini();
-  }
-};
-const auto* const kReleaseFontCaches = ::testing::AddGlobalTestEnvironment(new ReleaseFontCaches);
-
 }  // namespace
 }  // namespace bevel

@@ -2,8 +2,11 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <map>
 
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/file.h"
@@ -279,6 +282,7 @@ class TableAssembler {
     BEVEL_RETURN_IF_ERROR(WriteTextProto(absl::StrCat(staged, "/splits.textproto"), split_file_));
     BEVEL_RETURN_IF_ERROR(WriteTextProto(absl::StrCat(staged, "/synthetic.textproto"), config_));
     BEVEL_RETURN_IF_ERROR(ReplaceDirectory(staged, target));
+    if (config_.write_points()) BEVEL_RETURN_IF_ERROR(RemoveStalePointFiles(out_dir));
     report_.samples = static_cast<int64_t>(b_.tables().sample.size());
     report_.sample_data = static_cast<int64_t>(b_.tables().sample_data.size());
     report_.annotations = static_cast<int64_t>(b_.tables().sample_annotation.size());
@@ -343,6 +347,42 @@ class TableAssembler {
       b_.AddAnnotation((*instance_of)[v], sample, sim.labels[k][v],
                        std::max(1, sim.visibility[k][v]), {attribute}, points);
     }
+  }
+
+  // Regeneration (another seed, other sweep times) writes other point files than the dataroot's
+  // earlier generation of this preset did: the point files named after this preset's scenes
+  // ("synthetic-<preset>-") that the new tables do not name are removed, once the new tables are
+  // in place (killed before, the old dataset stays whole; killed after, only unnamed files are
+  // left, which the next generation removes). Other presets' files and any other file stay.
+  absl::Status RemoveStalePointFiles(const std::string& out_dir) {
+    absl::flat_hash_set<std::string> named;
+    for (const nuscenes::SampleData& sd : b_.tables().sample_data) {
+      named.insert(std::string(sd.filename));
+    }
+    const std::string prefix = absl::StrCat("synthetic-", config_.preset(), "-");
+    for (const char* folder : {"samples/LIDAR_TOP", "sweeps/LIDAR_TOP"}) {
+      std::error_code error;
+      for (const auto& entry :
+           std::filesystem::directory_iterator(absl::StrCat(out_dir, "/", folder), error)) {
+        const std::string name = entry.path().filename().string();
+        if (!entry.is_regular_file() || !absl::StartsWith(name, prefix) ||
+            !absl::EndsWith(name, ".pcd.bin") || named.contains(absl::StrCat(folder, "/", name))) {
+          continue;
+        }
+        if (!std::filesystem::remove(entry.path(), error) && error) {
+          return absl::InternalError(absl::StrCat(entry.path().string(),
+                                                  ": cannot remove a point file of an earlier "
+                                                  "generation: ",
+                                                  error.message()));
+        }
+        ++report_.removed_point_files;
+      }
+      if (error) {
+        return absl::InternalError(
+            absl::StrCat(out_dir, "/", folder, ": cannot list: ", error.message()));
+      }
+    }
+    return absl::OkStatus();
   }
 
   // A camera's or radar's keyframe record, and the frames between keyframes when asked for

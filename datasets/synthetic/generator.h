@@ -35,6 +35,9 @@ struct GenerationReport {
   int64_t annotations = 0;
   int64_t lidar_points = 0;
   int64_t rays = 0;
+  // Point files of an earlier generation of this preset in the dataroot, not named by the new
+  // tables, removed.
+  int64_t removed_point_files = 0;
   // instance table index -> (scene index, vehicle index in MakeWorld's World::vehicles).
   std::vector<std::pair<int32_t, int32_t>> instance_vehicle;
 };

@@ -45,6 +45,7 @@ cc_library(
     deps = [
         ":bev_proto",
         ":bev_rasterizer",
+        "//base:font_caches",
         "//third_party:absl",
         "//third_party:cairo",
     ],

@@ -9,6 +9,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/font_caches.h"
 
 namespace bevel::bev {
 namespace {
@@ -56,6 +57,7 @@ absl::Status WriteChannelPng(const BevImage& image, int channel, double extent_m
   const int ppc = std::max(1, pixels_per_cell);
   const int caption_px = 22;
   const int w = image.cols * ppc, h = image.rows * ppc + caption_px;
+  ReleaseFontCachesAtExit();
   cairo_surface_t* surface = cairo_image_surface_create(CAIRO_FORMAT_RGB24, w, h);
   // Colour range over occupied cells.
   const size_t plane = image.plane();

@@ -314,6 +314,37 @@ TEST(GeneratorTest, SameSeedGivesByteIdenticalFilesWhateverTheThreads) {
             a.at("v1.0-synthetic-tiny/sample_annotation.json"));
 }
 
+// Issue 29: regenerating with another seed leaves no point file of the old seed, and touches no
+// file that is not a point file of this preset.
+TEST(GeneratorTest, RegenerationRemovesWhatTheNewTablesDoNotName) {
+  const std::string dir = TmpDir("regenerated");
+  ASSERT_OK(GenerateDataset(Tiny(2), dir).status());
+  const std::string mine = dir + "/sweeps/LIDAR_TOP/mine.pcd.bin";
+  const std::string other = dir + "/samples/LIDAR_TOP/synthetic-mini-0001__LIDAR_TOP__1.pcd.bin";
+  ASSERT_OK(WriteFileAtomically(mine, "user"));
+  ASSERT_OK(WriteFileAtomically(other, "other preset"));
+  SyntheticConfig reseeded = Tiny(2);
+  reseeded.set_seed(8);
+  ASSERT_OK_AND_ASSIGN(const GenerationReport report, GenerateDataset(reseeded, dir));
+  EXPECT_GT(report.removed_point_files, 0);
+  // Every point file of this preset is one the new tables name; the others stay as they were.
+  ASSERT_OK_AND_ASSIGN(auto nusc, nuscenes::NuScenes::Load(dir, "v1.0-synthetic-tiny"));
+  std::set<std::string> named;
+  for (const auto& sd : nusc->sample_data()) named.insert(std::string(sd.filename));
+  size_t point_files = 0;
+  for (const auto& [path, bytes] : Files(dir)) {
+    if (path.rfind("synthetic-tiny-") == std::string::npos ||
+        path.find(".pcd.bin") == std::string::npos) {
+      continue;
+    }
+    ++point_files;
+    EXPECT_TRUE(named.count(path)) << path << " is a point file of the old seed";
+  }
+  EXPECT_GT(point_files, 100u);  // 2 scenes of 8 keyframes, about 9 sweeps apart
+  EXPECT_EQ(*ReadFileToString(mine), "user");
+  EXPECT_EQ(*ReadFileToString(other), "other preset");
+}
+
 TEST(GeneratorTest, AKilledGenerationRerunGivesTheUninterruptedDataroot) {
   const std::string killed = TmpDir("killed"), whole = TmpDir("uninterrupted");
   ASSERT_OK(GenerateDataset(Tiny(2), whole).status());
