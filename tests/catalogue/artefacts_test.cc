@@ -3,7 +3,9 @@
 // whose meta describes a model too large to build, the refiner given a corrupted checkpoint, and
 // a BEV cache file with flipped bytes: each a DataLoss naming the file, never an abort.
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -38,6 +40,79 @@ std::string Changed(const std::string& dir, std::string (*change)(const std::str
 absl::Status Load(const std::string& path) {
   learning::CheckpointMeta meta;
   return learning::LoadCheckpoint(path, &meta).status();
+}
+
+// `body` framed as a checkpoint file, its checksum valid (computed here independently).
+std::string Frame(const std::string& body) {
+  Fnv1a64 hash;
+  hash.Mix(body.data(), body.size());
+  return absl::StrCat("BEVELCKPT2\n", absl::Hex(hash.value(), absl::kZeroPad16), "\n", body);
+}
+
+// A small model after one AdamW step, saved with its optimizer at <dir>/c.pt, then its body
+// changed by `change` and the file framed again with a valid checksum: what a writer that did
+// not check, or a deliberate edit, would leave.
+absl::StatusOr<std::string> Recrafted(const std::string& dir,
+                                      void (*change)(learning::CheckpointFile*)) {
+  const std::string path = dir + "/c.pt";
+  learning::ModelConfig model;
+  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
+  learning::TemporalVelocityPredictor net(model, 4, 22);
+  torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(1e-3));
+  torch::Tensor loss = torch::zeros({});
+  for (const auto& p : net->parameters()) loss = loss + p.sum();
+  loss.backward();
+  optimizer.step();
+  BEVEL_RETURN_IF_ERROR(SaveTestCheckpoint(path));  // the meta of the default model
+  learning::CheckpointFile file;
+  const std::string bytes = *ReadFileToString(path);
+  if (!file.ParseFromString(bytes.substr(kHeaderBytes))) return absl::InternalError("no parse");
+  const learning::CheckpointMeta meta = file.meta();
+  BEVEL_RETURN_IF_ERROR(learning::SaveCheckpoint(path, meta, net, &optimizer));
+  if (!file.ParseFromString(ReadFileToString(path)->substr(kHeaderBytes))) {
+    return absl::InternalError("no parse");
+  }
+  change(&file);
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(path, Frame(file.SerializeAsString())));
+  return path;
+}
+
+// A NaN as the first value of a stored float32 tensor.
+void PoisonFirstValue(learning::StoredTensor* t) {
+  const float nan = std::nanf("");
+  t->mutable_data()->replace(0, sizeof(float), reinterpret_cast<const char*>(&nan), sizeof(float));
+}
+void NanExpAvgSq(learning::CheckpointFile* f) {
+  PoisonFirstValue(f->mutable_optimizer(0)->mutable_exp_avg_sq());
+}
+void NanWeight(learning::CheckpointFile* f) { PoisonFirstValue(f->mutable_tensors(0)); }
+
+// The trainer's --resume: the model, then the optimizer's state into an AdamW over it.
+absl::Status Resume(const std::string& path) {
+  learning::CheckpointMeta meta;
+  BEVEL_ASSIGN_OR_RETURN(auto model, learning::LoadCheckpoint(path, &meta));
+  torch::optim::AdamW optimizer(model->parameters(), torch::optim::AdamWOptions(1e-3));
+  return learning::LoadOptimizerState(path, &optimizer);
+}
+
+// 16 checkpoints, each with one random bit flipped (2 of 16 aborted inside torch::jit before):
+// each must be DataLoss naming the file; the first one that is not is the error.
+absl::Status SixteenBitFlips(const std::string& dir) {
+  const std::string path = dir + "/c.pt";
+  BEVEL_RETURN_IF_ERROR(SaveTestCheckpoint(path));
+  const std::string good = *ReadFileToString(path);
+  std::mt19937_64 rng(29);
+  for (int i = 0; i < 16; ++i) {
+    std::string bytes = good;
+    const size_t at = rng() % bytes.size();
+    bytes[at] = static_cast<char>(bytes[at] ^ (1 << (rng() % 8)));
+    BEVEL_RETURN_IF_ERROR(WriteFileAtomically(path, bytes));
+    const absl::Status s = Load(path);
+    if (s.code() != absl::StatusCode::kDataLoss) {
+      return absl::InternalError(absl::StrCat("flip ", i, " at byte ", at, ": ", s.ToString()));
+    }
+  }
+  return absl::DataLossError(absl::StrCat(path, ": 16 flips, 16 DataLoss errors"));
 }
 
 std::string FlipInTheMiddle(const std::string& b) {
@@ -151,6 +226,44 @@ std::vector<Case> ArtefactCases() {
            C::kDataLoss,
            {"forged.pt", "corrupted", "ModelConfig.max_parameters"}},
       Case{"artefacts",
+           "16 checkpoints with one random bit flipped each",
+           SixteenBitFlips,
+           C::kDataLoss,
+           {"c.pt", "16 DataLoss"}},
+      Case{"artefacts",
+           "train --resume from a checkpoint with a NaN in the optimizer's exp_avg_sq",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_ASSIGN_OR_RETURN(const std::string path, Recrafted(dir, NanExpAvgSq));
+             return Resume(path);
+           },
+           C::kDataLoss,
+           {"c.pt", "exp_avg_sq of parameter 0", "non-finite"}},
+      Case{"artefacts",
+           "a checkpoint with a NaN weight given to the online refiner",
+           [](const std::string& dir) -> absl::Status {
+             BEVEL_ASSIGN_OR_RETURN(const std::string path, Recrafted(dir, NanWeight));
+             return bevel::refiner::Refiner::Create(path, {}).status();
+           },
+           C::kDataLoss,
+           {"c.pt", "tensor", "non-finite"}},
+      Case{"artefacts",
+           "an epoch checkpoint with NaN weights is never written",
+           [](const std::string& dir) -> absl::Status {
+             learning::ModelConfig model;
+             BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
+             learning::TemporalVelocityPredictor net(model, 4, 22);
+             {
+               torch::NoGradGuard no_grad;
+               net->parameters()[3].view(-1)[7] = std::nan("");
+             }
+             learning::CheckpointMeta meta;
+             const absl::Status s = learning::SaveCheckpoint(dir + "/epoch.pt", meta, net, nullptr);
+             if (FileExists(dir + "/epoch.pt")) return absl::InternalError("it was written");
+             return s;
+           },
+           C::kFailedPrecondition,
+           {"epoch.pt", "not written", "non-finite"}},
+      Case{"artefacts",
            "a BEV cache file with 64 flipped bytes",
            [](const std::string& dir) { return BuildWithSpoiltCache(dir, Flip64); },
            C::kDataLoss,
@@ -161,7 +274,7 @@ std::vector<Case> ArtefactCases() {
 TEST(ArtefactsCatalogue, CorruptedArtefactsAreDataLossNeverAnAbort) {
   const std::vector<Case> cases = ArtefactCases();
   RunCases(cases, "artefact");
-  EXPECT_EQ(cases.size(), 6u);
+  EXPECT_EQ(cases.size(), 10u);
 }
 
 }  // namespace

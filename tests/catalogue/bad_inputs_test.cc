@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -312,6 +313,18 @@ std::vector<Case> PointCases() {
            C::kOk,
            {}},
       Case{"point files",
+           "one crop point at x = 1e12 m (it threw std::length_error)",
+           [](const std::string&) -> absl::Status {
+             std::vector<float> points = {1, 2, 0, 10, 1e12f, 3, 0, 5};
+             learning::Keyframe kf;
+             learning::TileCropPoints(points, 200, &kf);
+             return kf.crop_points.size() == 4 && kf.tile_rows == 1
+                        ? absl::OkStatus()
+                        : absl::InternalError(absl::StrCat(kf.tile_rows, " tile rows"));
+           },
+           C::kOk,
+           {}},
+      Case{"point files",
            "a missing point file",
            [](const std::string& dir) {
              return nuscenes::ReadPcdBin(dir + "/absent.pcd.bin").status();
@@ -381,6 +394,22 @@ std::vector<Case> ResultsCases() {
               {"detections.json", "S", "1", "detection_score"}),
       results("a NaN velocity (the devkit's no-velocity: a warning)", "[3.25, -0.5]", "[NaN, NaN]",
               C::kOk, {}),
+      // Issue 29, family 5: results_check and refine_tracks agree (both run ValidateResults).
+      Case{"results files",
+           "a tracking file with one tracking_id twice in a sample",
+           [](const std::string& dir) { return CheckResults(dir + "/tracks.json"); },
+           C::kInvalidArgument,
+           {"tracks.json", "S", "tracking_id", "7"},
+           [](const std::string& dir) {
+             const std::string box =
+                 R"({"sample_token": "S", "translation": [1.5, -2, 0.9], "size": [1.9, 4.6, 1.7],
+                     "rotation": [1, 0, 0, 0], "velocity": [3.25, -0.5], "tracking_id": "7",
+                     "tracking_name": "car", "tracking_score": 0.8})";
+             ASSERT_OK(
+                 WriteFileAtomically(dir + "/tracks.json",
+                                     absl::StrCat(R"({"meta": )", kMeta, R"(, "results": {"S": [)",
+                                                  box, ", ", box, "]}}")));
+           }},
       Case{"results files",
            "malformed JSON",
            [](const std::string& dir) { return CheckResults(dir + "/r.json"); },
@@ -757,6 +786,33 @@ std::vector<Case> FaultCases() {
            },
            C::kInvalidArgument,
            {"/run", "window 3", "method fd", "not finite"}},
+      Case{"faults",
+           "a dataroot regenerated with another seed keeps no point file of the old seed",
+           [](const std::string& dir) -> absl::Status {
+             const std::string root = dir + "/data";
+             BEVEL_ASSIGN_OR_RETURN(synthetic::SyntheticConfig config,
+                                    synthetic::PresetConfig("tiny", 7));
+             BEVEL_RETURN_IF_ERROR(synthetic::GenerateDataset(config, root).status());
+             config.set_seed(8);
+             BEVEL_ASSIGN_OR_RETURN(const synthetic::GenerationReport report,
+                                    synthetic::GenerateDataset(config, root));
+             BEVEL_ASSIGN_OR_RETURN(auto nusc,
+                                    nuscenes::NuScenes::Load(root, "v1.0-synthetic-tiny"));
+             std::set<std::string> named;
+             for (const auto& sd : nusc->sample_data()) named.insert(std::string(sd.filename));
+             for (const char* folder : {"/samples/LIDAR_TOP", "/sweeps/LIDAR_TOP"}) {
+               for (const auto& entry : fs::directory_iterator(root + folder)) {
+                 const std::string rel =
+                     absl::StrCat(folder + 1, "/", entry.path().filename().string());
+                 if (!named.count(rel)) return absl::InternalError(rel + " was left");
+               }
+             }
+             return report.removed_point_files > 0
+                        ? absl::OkStatus()
+                        : absl::InternalError("nothing was removed: the seeds wrote one set");
+           },
+           C::kOk,
+           {}},
       Case{"faults",
            "kill -9 during an export, then a rerun",
            [](const std::string& dir) -> absl::Status {
