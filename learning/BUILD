@@ -118,6 +118,7 @@ cc_library(
     hdrs = ["legacy_checkpoint.h"],
     visibility = ["//tools:__pkg__", "//learning/test:__pkg__"],
     deps = [
+        ":checkpoint",
         ":learning_config",
         ":learning_proto",
         ":model",

@@ -69,25 +69,6 @@ absl::StatusOr<CheckpointFile> ReadCheckpointFile(const std::string& path) {
   return file;
 }
 
-// Whether the meta describes a model this build may make, before any tensor is made: its configs
-// resolve, the model fits its input and max_parameters (whatever a file says, at most 2^27), and
-// the normalization has a mean per BEV channel.
-absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointMeta& meta) {
-  InputConfig input = meta.input();
-  ModelConfig model = meta.model();
-  absl::Status s = ResolveInputConfig(&input);
-  if (s.ok()) s = ResolveModelConfig(&model);
-  if (s.ok()) s = CheckModelFitsInput(model, input);
-  if (s.ok() && meta.normalization().bev().mean_size() != bev::NumChannels(input.bev())) {
-    s = absl::InvalidArgumentError(
-        absl::StrCat("normalization.bev has ", meta.normalization().bev().mean_size(),
-                     " means for ", bev::NumChannels(input.bev()), " BEV channels"));
-  }
-  if (s.ok()) return s;
-  return absl::DataLossError(absl::StrCat(
-      path, ": corrupted: its meta describes no model this build makes: ", s.message()));
-}
-
 absl::StatusOr<StoredTensor> ToStored(const std::string& name, const torch::Tensor& tensor) {
   const torch::Tensor t = tensor.detach().to(torch::kCPU).contiguous();
   StoredTensor out;
@@ -217,6 +198,22 @@ absl::StatusOr<torch::Tensor> MomentFrom(const std::string& path, const StoredTe
 }
 
 }  // namespace
+
+absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointMeta& meta) {
+  InputConfig input = meta.input();
+  ModelConfig model = meta.model();
+  absl::Status s = ResolveInputConfig(&input);
+  if (s.ok()) s = ResolveModelConfig(&model);
+  if (s.ok()) s = CheckModelFitsInput(model, input);
+  if (s.ok() && meta.normalization().bev().mean_size() != bev::NumChannels(input.bev())) {
+    s = absl::InvalidArgumentError(
+        absl::StrCat("normalization.bev has ", meta.normalization().bev().mean_size(),
+                     " means for ", bev::NumChannels(input.bev()), " BEV channels"));
+  }
+  if (s.ok()) return s;
+  return absl::DataLossError(absl::StrCat(
+      path, ": corrupted: its meta describes no model this build makes: ", s.message()));
+}
 
 absl::Status SaveCheckpoint(const std::string& path, const CheckpointMeta& meta,
                             TemporalVelocityPredictor& model, torch::optim::Optimizer* optimizer) {

@@ -17,6 +17,11 @@ namespace bevel::learning {
 absl::Status SaveCheckpoint(const std::string& path, const CheckpointMeta& meta,
                             TemporalVelocityPredictor& model, torch::optim::Optimizer* optimizer);
 
+// Whether `meta` describes a model this build may make, before any tensor is made: its configs
+// resolve, the model fits its input and ModelConfig.max_parameters (whatever a file says, at
+// most 2^27), and the normalization has a mean per BEV channel. DataLoss naming `path`.
+absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointMeta& meta);
+
 // Reads the meta only.
 absl::StatusOr<CheckpointMeta> ReadCheckpointMeta(const std::string& path);
 

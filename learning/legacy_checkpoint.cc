@@ -15,8 +15,7 @@
 #include "base/fnv.h"
 #include "base/status_macros.h"
 #include "base/textproto.h"
-#include "learning/learning_config.h"
-#include "perception/bev/bev_rasterizer.h"
+#include "learning/checkpoint.h"
 
 namespace bevel::learning {
 namespace {
@@ -122,25 +121,6 @@ absl::StatusOr<CheckpointMeta> MetaOf(const std::string& path,
   // Inside a checkpoint, a meta that does not parse is a corrupted file, not a user's typo.
   if (!s.ok()) return absl::DataLossError(s.message());
   return meta;
-}
-
-// Whether the meta describes a model this build may make, before any tensor is made: its configs
-// resolve, the model fits its input and max_parameters (whatever a file says, at most 2^27), and
-// the normalization has a mean per BEV channel.
-absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointMeta& meta) {
-  InputConfig input = meta.input();
-  ModelConfig model = meta.model();
-  absl::Status s = ResolveInputConfig(&input);
-  if (s.ok()) s = ResolveModelConfig(&model);
-  if (s.ok()) s = CheckModelFitsInput(model, input);
-  if (s.ok() && meta.normalization().bev().mean_size() != bev::NumChannels(input.bev())) {
-    s = absl::InvalidArgumentError(
-        absl::StrCat("normalization.bev has ", meta.normalization().bev().mean_size(),
-                     " means for ", bev::NumChannels(input.bev()), " BEV channels"));
-  }
-  if (s.ok()) return s;
-  return absl::DataLossError(absl::StrCat(
-      path, ": corrupted: its meta describes no model this build makes: ", s.message()));
 }
 
 // FNV-1a over the meta text and every parameter and buffer (name, then raw bytes): a corrupted
