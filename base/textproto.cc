@@ -1,6 +1,7 @@
 #include "base/textproto.h"
 
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -132,79 +133,30 @@ absl::Status ParseTextProto(absl::string_view text, absl::string_view source_nam
 
 namespace {
 
-// The path (a.b[2].c) of the first float or double field of `m` that is NaN or infinite.
-bool FindNonFinite(const google::protobuf::Message& m, std::string* path) {
+// The path (a.b[2].c) of the first field of `m`, or of a message in it, for which
+// `finding(m, f)` describes something wrong (non-empty); the path ends with that description.
+// The one walk of CheckFinite and CheckRepeatedSizes.
+bool FindField(const google::protobuf::Message& m,
+               const std::function<std::string(const google::protobuf::Message&,
+                                               const google::protobuf::FieldDescriptor*)>& finding,
+               std::string* path) {
   using google::protobuf::FieldDescriptor;
   const google::protobuf::Reflection* r = m.GetReflection();
   std::vector<const FieldDescriptor*> fields;
   r->ListFields(m, &fields);
   for (const FieldDescriptor* f : fields) {
-    const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
-    for (int i = 0; i < n; ++i) {
-      const std::string here =
-          f->is_repeated() ? absl::StrCat(f->name(), "[", i, "]") : std::string(f->name());
-      double v = 0;
-      switch (f->cpp_type()) {
-        case FieldDescriptor::CPPTYPE_DOUBLE:
-          v = f->is_repeated() ? r->GetRepeatedDouble(m, f, i) : r->GetDouble(m, f);
-          break;
-        case FieldDescriptor::CPPTYPE_FLOAT:
-          v = f->is_repeated() ? r->GetRepeatedFloat(m, f, i) : r->GetFloat(m, f);
-          break;
-        case FieldDescriptor::CPPTYPE_MESSAGE: {
-          const google::protobuf::Message& sub =
-              f->is_repeated() ? r->GetRepeatedMessage(m, f, i) : r->GetMessage(m, f);
-          std::string inner;
-          if (FindNonFinite(sub, &inner)) {
-            *path = absl::StrCat(here, ".", inner);
-            return true;
-          }
-          continue;
-        }
-        default:
-          continue;
-      }
-      if (!std::isfinite(v)) {
-        *path = absl::StrCat(here, " = ", v);
-        return true;
-      }
-    }
-  }
-  return false;
-}
-
-}  // namespace
-
-absl::Status CheckFinite(const google::protobuf::Message& message, absl::string_view source_name) {
-  std::string path;
-  if (!FindNonFinite(message, &path)) return absl::OkStatus();
-  return absl::InvalidArgumentError(absl::StrCat(source_name, ": ", message.GetTypeName(), ".",
-                                                 path, ": every number must be finite"));
-}
-
-namespace {
-
-// The path of the first repeated field of `m` (or of a message in it) with more than `max`
-// entries, and its size; false when there is none.
-bool FindOversized(const google::protobuf::Message& m, int64_t max, std::string* path,
-                   int64_t* size) {
-  using google::protobuf::FieldDescriptor;
-  const google::protobuf::Reflection* r = m.GetReflection();
-  std::vector<const FieldDescriptor*> fields;
-  r->ListFields(m, &fields);
-  for (const FieldDescriptor* f : fields) {
-    const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
-    if (n > max) {
-      *path = f->name();
-      *size = n;
+    const std::string found = finding(m, f);
+    if (!found.empty()) {
+      *path = absl::StrCat(f->name(), found);
       return true;
     }
     if (f->cpp_type() != FieldDescriptor::CPPTYPE_MESSAGE) continue;
+    const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
     for (int i = 0; i < n; ++i) {
       const google::protobuf::Message& sub =
           f->is_repeated() ? r->GetRepeatedMessage(m, f, i) : r->GetMessage(m, f);
       std::string inner;
-      if (FindOversized(sub, max, &inner, size)) {
+      if (FindField(sub, finding, &inner)) {
         *path = f->is_repeated() ? absl::StrCat(f->name(), "[", i, "].", inner)
                                  : absl::StrCat(f->name(), ".", inner);
         return true;
@@ -214,16 +166,50 @@ bool FindOversized(const google::protobuf::Message& m, int64_t max, std::string*
   return false;
 }
 
+// " = v" (or "[i] = v") for the first value of float or double field `f` of `m` that is NaN or
+// infinite, else "".
+std::string NonFiniteValue(const google::protobuf::Message& m,
+                           const google::protobuf::FieldDescriptor* f) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Reflection* r = m.GetReflection();
+  if (f->cpp_type() != FieldDescriptor::CPPTYPE_DOUBLE &&
+      f->cpp_type() != FieldDescriptor::CPPTYPE_FLOAT) {
+    return "";
+  }
+  const bool is_double = f->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE;
+  const int n = f->is_repeated() ? r->FieldSize(m, f) : 1;
+  for (int i = 0; i < n; ++i) {
+    const double v = f->is_repeated() ? (is_double ? r->GetRepeatedDouble(m, f, i)
+                                                   : r->GetRepeatedFloat(m, f, i))
+                                      : (is_double ? r->GetDouble(m, f) : r->GetFloat(m, f));
+    if (!std::isfinite(v)) {
+      return f->is_repeated() ? absl::StrCat("[", i, "] = ", v) : absl::StrCat(" = ", v);
+    }
+  }
+  return "";
+}
+
 }  // namespace
+
+absl::Status CheckFinite(const google::protobuf::Message& message, absl::string_view source_name) {
+  std::string path;
+  if (!FindField(message, NonFiniteValue, &path)) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(source_name, ": ", message.GetTypeName(), ".",
+                                                 path, ": every number must be finite"));
+}
 
 absl::Status CheckRepeatedSizes(const google::protobuf::Message& message, int64_t max_entries,
                                 absl::string_view source_name, absl::string_view limit) {
+  const auto oversized = [max_entries](const google::protobuf::Message& m,
+                                       const google::protobuf::FieldDescriptor* f) {
+    const int n = f->is_repeated() ? m.GetReflection()->FieldSize(m, f) : 1;
+    return n > max_entries ? absl::StrCat(": ", n, " entries") : std::string();
+  };
   std::string path;
-  int64_t size = 0;
-  if (!FindOversized(message, max_entries, &path, &size)) return absl::OkStatus();
+  if (!FindField(message, oversized, &path)) return absl::OkStatus();
   return absl::InvalidArgumentError(absl::StrCat(source_name, ": ", message.GetTypeName(), ".",
-                                                 path, ": ", size, " entries, more than ", limit,
-                                                 " (", max_entries, ") allows"));
+                                                 path, ", more than ", limit, " (", max_entries,
+                                                 ") allows"));
 }
 
 absl::Status LoadTextProto(const std::string& path, google::protobuf::Message* message) {

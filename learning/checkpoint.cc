@@ -1,9 +1,7 @@
 #include "learning/checkpoint.h"
 
 #include <cstdint>
-#include <cstdio>
 #include <cstring>
-#include <filesystem>
 
 #include "absl/strings/str_cat.h"
 #include "base/file.h"

@@ -29,6 +29,15 @@ using ::testing::HasSubstr;
 
 constexpr size_t kHeaderBytes = 28;  // "BEVELCKPT2\n", 16 hex digits, '\n'
 
+// The meta of a 4-frame, 22-channel checkpoint of `model`.
+CheckpointMeta SmallMeta(const ModelConfig& model) {
+  CheckpointMeta meta;
+  *meta.mutable_model() = model;
+  meta.mutable_input()->set_num_frames(4);
+  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  return meta;
+}
+
 struct Saved {
   std::string path, bytes;
 };
@@ -43,10 +52,7 @@ Saved SaveSmall(const std::string& name) {
   for (const auto& p : net->parameters()) loss = loss + p.sum();
   loss.backward();
   optimizer.step();
-  CheckpointMeta meta;
-  *meta.mutable_model() = model;
-  meta.mutable_input()->set_num_frames(4);
-  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  CheckpointMeta meta = SmallMeta(model);
   const std::string path = absl::StrCat(TestDir(), "_", name);
   EXPECT_OK(SaveCheckpoint(path, meta, net, &optimizer));
   return {path, *ReadFileToString(path)};
@@ -97,10 +103,7 @@ TEST(CheckpointTest, SaveThenLoadGivesEveryTensorBack) {
     loss.backward();
     optimizer.step();
   }
-  CheckpointMeta meta;
-  *meta.mutable_model() = model;
-  meta.mutable_input()->set_num_frames(4);
-  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  CheckpointMeta meta = SmallMeta(model);
   meta.set_epochs_done(2);
   const std::string path = TestDir() + "_round_trip.pt";
   ASSERT_OK(SaveCheckpoint(path, meta, net, &optimizer));
@@ -174,10 +177,7 @@ TEST(CheckpointTest, LegacyArchivesConvert) {
   torch::manual_seed(8);
   TemporalVelocityPredictor net(model, 4, 22);
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(1e-3));
-  CheckpointMeta meta;
-  *meta.mutable_model() = model;
-  meta.mutable_input()->set_num_frames(4);
-  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  CheckpointMeta meta = SmallMeta(model);
   const std::string legacy = TestDir() + "_legacy.pt";
   {
     torch::serialize::OutputArchive archive, weights, state;
@@ -228,10 +228,7 @@ TEST(CheckpointTest, BytesThatKeepTheChecksumValidReachTheParserAndGiveAStatus) 
 TEST(CheckpointTest, NoNonFiniteTensorIsEverWritten) {
   const ModelConfig model = SmallModel();
   TemporalVelocityPredictor net(model, 4, 22);
-  CheckpointMeta meta;
-  *meta.mutable_model() = model;
-  meta.mutable_input()->set_num_frames(4);
-  for (int c = 0; c < 22; ++c) meta.mutable_normalization()->mutable_bev()->add_mean(0);
+  CheckpointMeta meta = SmallMeta(model);
   const std::string path = TestDir() + "_nan.pt";
   // A NaN in the optimizer's second moment.
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(1e-3));

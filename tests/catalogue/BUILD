@@ -16,6 +16,7 @@ cc_library(
         "//estimation:track",
         "//learning:checkpoint",
         "//learning:learning_config",
+        "//learning:learning_proto",
         "//learning:model",
         "//third_party:absl",
         "//third_party:gtest",

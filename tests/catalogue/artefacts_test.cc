@@ -55,20 +55,16 @@ std::string Frame(const std::string& body) {
 absl::StatusOr<std::string> Recrafted(const std::string& dir,
                                       void (*change)(learning::CheckpointFile*)) {
   const std::string path = dir + "/c.pt";
-  learning::ModelConfig model;
-  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
-  learning::TemporalVelocityPredictor net(model, 4, 22);
+  const learning::CheckpointMeta meta = TestCheckpointMeta();
+  learning::TemporalVelocityPredictor net(meta.model(), kTestCheckpointFrames,
+                                          kTestCheckpointChannels);
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(1e-3));
   torch::Tensor loss = torch::zeros({});
   for (const auto& p : net->parameters()) loss = loss + p.sum();
   loss.backward();
   optimizer.step();
-  BEVEL_RETURN_IF_ERROR(SaveTestCheckpoint(path));  // the meta of the default model
-  learning::CheckpointFile file;
-  const std::string bytes = *ReadFileToString(path);
-  if (!file.ParseFromString(bytes.substr(kHeaderBytes))) return absl::InternalError("no parse");
-  const learning::CheckpointMeta meta = file.meta();
   BEVEL_RETURN_IF_ERROR(learning::SaveCheckpoint(path, meta, net, &optimizer));
+  learning::CheckpointFile file;
   if (!file.ParseFromString(ReadFileToString(path)->substr(kHeaderBytes))) {
     return absl::InternalError("no parse");
   }
@@ -136,17 +132,10 @@ std::string Truncated(const std::string& b) { return b.substr(0, b.size() * 2 / 
 // A checkpoint written with valid checksums whose meta describes a model of 1.9e12 values
 // (and weights of the default one): a loader that built what the meta says would ask for 7 TB.
 absl::Status SaveForgedMeta(const std::string& path) {
-  learning::ModelConfig model;
-  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
-  learning::TemporalVelocityPredictor net(model, 4, 22);
-  learning::CheckpointMeta meta;
-  *meta.mutable_model() = model;
+  learning::CheckpointMeta meta = TestCheckpointMeta();
+  learning::TemporalVelocityPredictor net(meta.model(), kTestCheckpointFrames,
+                                          kTestCheckpointChannels);
   meta.mutable_model()->set_transformer_ffn_dim(1 << 30);
-  meta.mutable_input()->set_num_frames(4);
-  for (int c = 0; c < 22; ++c) {
-    meta.mutable_normalization()->mutable_bev()->add_mean(0);
-    meta.mutable_normalization()->mutable_bev()->add_std(1);
-  }
   return learning::SaveCheckpoint(path, meta, net, nullptr);
 }
 
@@ -249,14 +238,13 @@ std::vector<Case> ArtefactCases() {
       Case{"artefacts",
            "an epoch checkpoint with NaN weights is never written",
            [](const std::string& dir) -> absl::Status {
-             learning::ModelConfig model;
-             BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
-             learning::TemporalVelocityPredictor net(model, 4, 22);
+             const learning::CheckpointMeta meta = TestCheckpointMeta();
+             learning::TemporalVelocityPredictor net(meta.model(), kTestCheckpointFrames,
+                                                     kTestCheckpointChannels);
              {
                torch::NoGradGuard no_grad;
                net->parameters()[3].view(-1)[7] = std::nan("");
              }
-             learning::CheckpointMeta meta;
              const absl::Status s = learning::SaveCheckpoint(dir + "/epoch.pt", meta, net, nullptr);
              if (FileExists(dir + "/epoch.pt")) return absl::InternalError("it was written");
              return s;

@@ -432,9 +432,7 @@ std::vector<Case> ResultsCases() {
 
 // `item` `n` times, comma-separated.
 std::string Repeated(const std::string& item, int n) {
-  std::string out;
-  for (int i = 0; i < n; ++i) absl::StrAppend(&out, i ? ", " : "", item);
-  return out;
+  return absl::StrJoin(std::vector<std::string>(n, item), ", ");
 }
 
 // Configs: each through the experiment loader and its one resolve step.

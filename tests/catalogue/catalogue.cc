@@ -109,18 +109,21 @@ std::string WriteRunConfig(const std::string& dir, const std::string& extra) {
   return path;
 }
 
-absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done) {
-  constexpr int kFrames = 4, kChannels = 22;
-  learning::ModelConfig model;
-  BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
-  learning::TemporalVelocityPredictor net(model, kFrames, kChannels);
+learning::CheckpointMeta TestCheckpointMeta() {
   learning::CheckpointMeta meta;
-  *meta.mutable_model() = model;
-  meta.mutable_input()->set_num_frames(kFrames);
-  for (int c = 0; c < kChannels; ++c) {
+  EXPECT_OK(learning::ResolveModelConfig(meta.mutable_model()));
+  meta.mutable_input()->set_num_frames(kTestCheckpointFrames);
+  for (int c = 0; c < kTestCheckpointChannels; ++c) {
     meta.mutable_normalization()->mutable_bev()->add_mean(0);
     meta.mutable_normalization()->mutable_bev()->add_std(1);
   }
+  return meta;
+}
+
+absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done) {
+  learning::CheckpointMeta meta = TestCheckpointMeta();
+  learning::TemporalVelocityPredictor net(meta.model(), kTestCheckpointFrames,
+                                          kTestCheckpointChannels);
   meta.set_epochs_done(epochs_done);
   return learning::SaveCheckpoint(path, meta, net, nullptr);
 }

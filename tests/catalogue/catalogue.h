@@ -11,6 +11,7 @@
 
 #include "absl/status/status.h"
 #include "estimation/evaluation.h"
+#include "learning/learning.pb.h"
 
 namespace bevel::catalogue {
 
@@ -45,8 +46,12 @@ std::string SmallDataroot(const std::string& dir);
 // for the steps that write reports.
 std::vector<estimation::WindowResult> MadeUpResults(int n);
 
-// Saves a checkpoint of the default model (4 frames, 22 BEV channels, `epochs_done`) that
-// LoadCheckpoint reads back.
+// The meta of the test checkpoints: the default model, 4 frames, 22 BEV channels (mean 0, std 1).
+inline constexpr int kTestCheckpointFrames = 4, kTestCheckpointChannels = 22;
+learning::CheckpointMeta TestCheckpointMeta();
+
+// Saves a checkpoint of TestCheckpointMeta's model (with `epochs_done`) that LoadCheckpoint reads
+// back.
 absl::Status SaveTestCheckpoint(const std::string& path, int epochs_done = 0);
 
 // Writes <dir>/c.textproto: a config a run can start from (data under <dir>/data, which
