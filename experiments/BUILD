@@ -155,6 +155,8 @@ cc_library(
         ":model_steps",
         ":pipeline",
         ":tracker_training",
+        "//base:file",
+        "//base:json",
         "//base:status_macros",
         "//base:textproto",
         "//datasets/nuscenes:nuscenes",
@@ -269,6 +271,21 @@ cc_binary(
         "//base:status_macros",
         "//base:textproto",
         "//learning:predictor",
+        "//third_party:absl",
+    ],
+)
+
+cc_binary(
+    name = "tracker_output",
+    srcs = ["tracker_output_main.cc"],
+    data = ["configs/bench.textproto"],
+    deps = [
+        ":grade_replay",
+        ":pipeline",
+        ":tracker_scoring",
+        ":tracker_training",
+        "//base:cli",
+        "//base:status_macros",
         "//third_party:absl",
     ],
 )

@@ -61,7 +61,8 @@ std::string SeedDir(const std::string& out, uint64_t seed) {
 }
 
 // A model trained where it is used (ExperimentConfig.grade_models): a seed's config trained
-// on the grade's tracker output, in grade_<grade>_seed<s>/.
+// on the grade's tracker output, in grade_<grade>_seed<s>/; a warm start names the committed
+// run's seed model, so that the config, which a resumed run compares, names no staging path.
 std::string GradeDir(const std::string& out, const std::string& grade, uint64_t seed) {
   return absl::StrCat(out, "/grade_", grade.empty() ? "detector" : grade, "_seed", seed);
 }
@@ -74,11 +75,16 @@ std::string GradeCheckpoint(const std::string& out, const std::string& grade, ui
 }
 absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentConfig& config,
                                                          uint64_t seed,
-                                                         const ex::GradeModelConfig& grade) {
+                                                         const ex::GradeModelConfig& grade,
+                                                         const std::string& committed_run) {
   BEVEL_ASSIGN_OR_RETURN(
       ex::ExperimentConfig c,
       ex::TrackerTrainedConfig(SeedConfig(config, seed), grade.grade(), grade.epochs()));
   c.mutable_tracker_training()->set_train_draws(grade.train_draws());
+  if (grade.warm_start()) {
+    c.mutable_tracker_training()->set_init_checkpoint(
+        absl::StrCat(SeedDir(committed_run, seed), "/checkpoint.pt"));
+  }
   return c;
 }
 
@@ -313,7 +319,7 @@ absl::Status TrainExtraModels(const bevel::nuscenes::NuScenes& nusc,
           "epochs), seed %d",
           grade.grade(), grade.train_draws(), grade.epochs(), seed));
       BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig grade_config,
-                             GradeTrainingConfig(config, seed, grade));
+                             GradeTrainingConfig(config, seed, grade, staged.target()));
       BEVEL_RETURN_IF_ERROR(TrainExtraModel(
           nusc, index, grade_config, GradeDir(run, grade.grade(), seed),
           absl::StrCat("grade_models' ", grade.grade(), " entry, seed ", seed), staged));
@@ -451,22 +457,6 @@ bevel::Json PairedJson(const bevel::estimation::Report& report, const std::strin
   return nullptr;
 }
 
-// report.md and report.json of a scoring both ways: the paper's filter in `dir`, every window
-// in `dir`/all.
-absl::Status WriteBothWays(const ex::ScoredBothWays& scoring, const ex::ExperimentConfig& config,
-                           const std::string& title, const std::string& dir,
-                           const std::string& about) {
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(absl::StrCat(dir, "/all")));
-  if (!scoring.filtered.empty()) {
-    BEVEL_RETURN_IF_ERROR(ex::WriteReports(scoring.filtered_report, scoring.filtered, config,
-                                           absl::StrCat(title, ", the paper's filter at scoring"),
-                                           dir, bevel::Json::object(), about));
-  }
-  return ex::WriteReports(scoring.all_report, scoring.results, config,
-                          absl::StrCat(title, ", every window"), absl::StrCat(dir, "/all"),
-                          bevel::Json::object(), about);
-}
-
 // Every method on each grade's tracker output on the test scenes, window by window
 // (tracker_<grade>/: the paper's filter at scoring; all/: every box), and the 2 x 2 noise
 // table, seed by seed, of the model trained on box noise and the one trained on that grade's
@@ -512,11 +502,11 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> TrackerOutputSection(
                            ex::ScoreOnTrackerOutput(nusc, config, tracking, test, models));
     const std::string summary = ex::TrackerWindowSummaryText(test, scoring.windows.summary);
     BEVEL_RETURN_IF_ERROR(
-        WriteBothWays(scoring, config,
-                      absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
-                                   " grade's tracker output, ", test),
-                      absl::StrCat(run, "/tracker_", grade.grade()),
-                      absl::StrCat("## The windows\n\n", summary, "\n")));
+        ex::WriteScoredBothWays(scoring, config,
+                                absl::StrCat("bevel benchmark: every method on the ", grade.grade(),
+                                             " grade's tracker output, ", test),
+                                absl::StrCat(run, "/tracker_", grade.grade()),
+                                absl::StrCat("## The windows\n\n", summary, "\n")));
     absl::StrAppendFormat(
         &md, "\nThe %s grade (%s; %d scored with the paper's filter; tracker_%s/):\n\n",
         grade.grade(), summary, scoring.filtered.size(), grade.grade());
@@ -560,10 +550,10 @@ absl::StatusOr<std::pair<std::string, bevel::Json>> UnfilteredSection(
                          ex::ScoreUnfilteredWindows(nusc, config, test, models));
   const std::string about = absl::StrCat("## The windows\n\n```\n", scoring.summary, "```\n");
   BEVEL_RETURN_IF_ERROR(
-      WriteBothWays(scoring, config,
-                    absl::StrCat("bevel benchmark: every method on ", test,
-                                 "'s paper-protocol windows built without the filter"),
-                    absl::StrCat(run, "/paper_unfiltered"), about));
+      ex::WriteScoredBothWays(scoring, config,
+                              absl::StrCat("bevel benchmark: every method on ", test,
+                                           "'s paper-protocol windows built without the filter"),
+                              absl::StrCat(run, "/paper_unfiltered"), about));
   std::string md = absl::StrFormat(
       "\n## The paper's protocol without its filter (%s)\n\nThe same noise draws of "
       "annotations, built again with no speed bound and no camera-visibility test (parked and "

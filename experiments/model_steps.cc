@@ -159,6 +159,8 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
   setup.checkpoint_path = main_rank ? absl::StrCat(run_dir, "/checkpoint.pt") : "";
   setup.resume_path = absl::StrCat(shared_dir, "/checkpoint.pt");
   setup.resume = resume;
+  if (config.has_tracker_training())
+    setup.init_checkpoint = config.tracker_training().init_checkpoint();
   setup.after_checkpoint = main_rank ? after_checkpoint : nullptr;
   setup.distributed = distributed;
   std::fprintf(stderr, "  training on %s%s\n",

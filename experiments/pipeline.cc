@@ -299,6 +299,10 @@ absl::StatusOr<ExperimentConfig> LoadAndResolve(const std::string& source,
   FillScalarDefaults(&data);
   data.set_dataroot(ResolveUserPath(data.dataroot()));
   FillScalarDefaults(&config);
+  if (config.has_tracker_training() && !config.tracker_training().init_checkpoint().empty()) {
+    TrackerTrainingConfig& tracker = *config.mutable_tracker_training();
+    tracker.set_init_checkpoint(ResolveUserPath(tracker.init_checkpoint()));
+  }
   config.clear_base();  // resolved: the base's values are in
   BEVEL_RETURN_IF_ERROR(nuscenes::ResolveWindowConfig(config.mutable_windows()));
   BEVEL_RETURN_IF_ERROR(estimation::ResolveNoiseConfig(config.mutable_noise()));

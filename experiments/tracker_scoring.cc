@@ -5,6 +5,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/json.h"
 #include "base/status_macros.h"
 #include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
@@ -84,6 +86,20 @@ absl::StatusOr<UnfilteredScoring> ScoreUnfilteredWindows(
   BEVEL_ASSIGN_OR_RETURN(out.results, EvaluateBaselines(nusc, windows, config));
   BEVEL_RETURN_IF_ERROR(ScoreBothWays(nusc, config, windows, BaselineNames(config), models, &out));
   return out;
+}
+
+absl::Status WriteScoredBothWays(const ScoredBothWays& scoring, const ExperimentConfig& config,
+                                 const std::string& title, const std::string& dir,
+                                 const std::string& about) {
+  BEVEL_RETURN_IF_ERROR(MakeDirectories(absl::StrCat(dir, "/all")));
+  if (!scoring.filtered.empty()) {
+    BEVEL_RETURN_IF_ERROR(WriteReports(scoring.filtered_report, scoring.filtered, config,
+                                       absl::StrCat(title, ", the paper's filter at scoring"), dir,
+                                       Json::object(), about));
+  }
+  return WriteReports(scoring.all_report, scoring.results, config,
+                      absl::StrCat(title, ", every window"), absl::StrCat(dir, "/all"),
+                      Json::object(), about);
 }
 
 absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(

@@ -42,6 +42,12 @@ struct TrackerScoring : ScoredBothWays {
   estimation::TrackerWindows windows;
 };
 
+// report.md and report.json of a scoring both ways: the paper's filter in `dir` (when any
+// window passes it), every window in `dir`/all; `about` opens both.
+absl::Status WriteScoredBothWays(const ScoredBothWays& scoring, const ExperimentConfig& config,
+                                 const std::string& title, const std::string& dir,
+                                 const std::string& about);
+
 // `models`: (method name, checkpoint) pairs, each model given the windows as they are (a
 // DETECTOR-prior model reads the tracker's velocity; an FD-prior one its boxes).
 absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(

@@ -232,4 +232,14 @@ absl::StatusOr<bool> SameConfigs(const CheckpointMeta& saved, const InputConfig&
          MessageDifferencer::Equals(saved_train, train);
 }
 
+bool SameArchitecture(const ModelConfig& a, const ModelConfig& b) {
+  ModelConfig a_net = a;
+  ModelConfig b_net = b;
+  for (ModelConfig* c : {&a_net, &b_net}) {
+    c->clear_prior();
+    c->clear_max_parameters();
+  }
+  return google::protobuf::util::MessageDifferencer::Equals(a_net, b_net);
+}
+
 }  // namespace bevel::learning

@@ -37,6 +37,11 @@ absl::Status CheckModelFitsInput(const ModelConfig& model, const InputConfig& in
 absl::StatusOr<bool> SameConfigs(const CheckpointMeta& saved, const InputConfig& input,
                                  const ModelConfig& model, const TrainConfig& train);
 
+// Whether two model configs build the same network, so that one's weights can start the
+// other's training: every field but the prior (which only says what the output is added to)
+// and the parameter cap.
+bool SameArchitecture(const ModelConfig& a, const ModelConfig& b);
+
 }  // namespace bevel::learning
 
 #endif  // BEVEL_LEARNING_LEARNING_CONFIG_H_

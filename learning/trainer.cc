@@ -15,7 +15,6 @@
 #include "base/file.h"
 #include "base/parallel.h"
 #include "base/status_macros.h"
-#include "google/protobuf/util/message_differencer.h"
 #include "learning/batch.h"
 #include "learning/checkpoint.h"
 #include "learning/collectives.h"
@@ -213,9 +212,15 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
     if (!setup.init_checkpoint.empty()) {
       CheckpointMeta pretrained;
       BEVEL_ASSIGN_OR_RETURN(model, LoadCheckpoint(setup.init_checkpoint, &pretrained));
-      if (!google::protobuf::util::MessageDifferencer::Equals(pretrained.model(), mc)) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            setup.init_checkpoint, ": its model config differs from the one to train"));
+      const int pretrained_channels = pretrained.normalization().bev().mean_size();
+      if (!SameArchitecture(pretrained.model(), mc) ||
+          pretrained.input().num_frames() != train.num_frames() ||
+          pretrained_channels != train.channels()) {
+        return absl::FailedPreconditionError(absl::StrFormat(
+            "%s: its network (model config, %d frames, %d BEV channels) differs from the one to "
+            "train (%d frames, %d BEV channels)",
+            setup.init_checkpoint, pretrained.input().num_frames(), pretrained_channels,
+            train.num_frames(), train.channels()));
       }
     }
     meta->set_epochs_done(0);

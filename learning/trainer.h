@@ -42,8 +42,9 @@ struct TrainSetup {
   std::function<absl::Status()> after_checkpoint;
   // Continue from checkpoint_path when it exists (its configs must match).
   bool resume = false;
-  // Start from these weights (a pretrained checkpoint with the same model config) instead of
-  // a fresh initialization; its optimizer state and history are not used.
+  // Start from these weights (a pretrained checkpoint of the same network: learning_config.h
+  // SameArchitecture, frames and channels) instead of a fresh initialization; its optimizer
+  // state, history and normalization are not used.
   std::string init_checkpoint;
   // > 0: return once this many epochs are done (an interruption, for tests).
   int stop_after_epochs = 0;

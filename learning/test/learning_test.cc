@@ -897,6 +897,58 @@ TEST_F(TinyTest, FrozenSubmodulesDoNotChange) {
   EXPECT_GT(changed, 10);
 }
 
+// A warm start (TrainSetup.init_checkpoint) from a model of another prior: the frozen encoders
+// keep the pretrained weights, not the seed's fresh ones; a network of another width is refused.
+TEST_F(TinyTest, WarmStartBeginsFromAPretrainedNetworkOfAnotherPrior) {
+  const ModelConfig fd_model = SmallModel();
+  Data fd_data = MakeData(fd_model);
+  TrainSetup pretrain = Setup(fd_data, fd_model, 1, TmpPath("pretrained.pt"));
+  pretrain.meta.mutable_train()->set_seed(7);
+  ASSERT_OK(Train(pretrain, *fd_data.train, nullptr).status());
+
+  ModelConfig kalman_model = fd_model;
+  kalman_model.set_prior(ModelConfig::KALMAN_RTS);
+  EXPECT_TRUE(SameArchitecture(fd_model, kalman_model));
+  Data kalman_data = MakeData(kalman_model);
+  TrainSetup warm = Setup(kalman_data, kalman_model, 1, TmpPath("warm.pt"));
+  warm.init_checkpoint = pretrain.checkpoint_path;
+  warm.meta.mutable_train()->add_freeze("bev_encoder");
+  warm.meta.mutable_train()->add_freeze("crop_encoder");
+  ASSERT_OK(Train(warm, *kalman_data.train, nullptr).status());
+  const auto pretrained = Weights(pretrain.checkpoint_path);
+  int frozen = 0, changed = 0;
+  for (const auto& [name, tensor] : Weights(warm.checkpoint_path)) {
+    if (name.rfind("bev_encoder.", 0) == 0 || name.rfind("crop_encoder.", 0) == 0) {
+      ++frozen;
+      EXPECT_TRUE(torch::equal(tensor, pretrained.at(name))) << name;
+    } else if (!torch::equal(tensor, pretrained.at(name))) {
+      ++changed;  // trained on from the pretrained values
+    }
+  }
+  EXPECT_GT(frozen, 10);
+  EXPECT_GT(changed, 10);
+  // Without the warm start the same seed's encoders are its fresh ones, not the pretrained.
+  torch::manual_seed(warm.meta.train().seed());
+  TemporalVelocityPredictor fresh(kalman_model, 4, 22);
+  int differ = 0;
+  for (const auto& p : fresh->named_parameters()) {
+    if (p.key().rfind("bev_encoder.", 0) == 0 && !torch::equal(p.value(), pretrained.at(p.key()))) {
+      ++differ;
+    }
+  }
+  EXPECT_GT(differ, 5);
+
+  ModelConfig wider = kalman_model;
+  wider.set_box_embed_dim(kalman_model.box_embed_dim() * 2);
+  EXPECT_FALSE(SameArchitecture(fd_model, wider));
+  TrainSetup mismatched = Setup(kalman_data, wider, 1, TmpPath("mismatched.pt"));
+  mismatched.init_checkpoint = pretrain.checkpoint_path;
+  EXPECT_THAT(Train(mismatched, *kalman_data.train, nullptr).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       AllOf(HasSubstr("pretrained.pt"), HasSubstr("differs"))));
+  EXPECT_FALSE(FileExists(TmpPath("mismatched.pt")));
+}
+
 TEST_F(TinyTest, BadCheckpointsAreErrorsNamingTheFile) {
   EXPECT_THAT(Predictor::Load(TmpPath("missing.pt")).status(),
               StatusIs(absl::StatusCode::kNotFound, HasSubstr("missing.pt")));

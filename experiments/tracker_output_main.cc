@@ -1,0 +1,110 @@
+// Scores trained models beside every classical method on a grade's synthetic tracker output
+// (experiments/tracker_scoring.h): the windows of the benchmark's "trained on one noise, tested
+// on the other" section, for models trained outside it. report.md holds the paper's filter at
+// scoring, all/report.md every box; both with each method's paired difference to the best
+// classical one, over instances and over scenes.
+//   bazel run //experiments:tracker_output -- --grade=lidar \
+//       --models=fresh=runs/a/checkpoint.pt,warm=runs/b/checkpoint.pt --out=runs/tracker_lidar
+#include <cctype>
+#include <cstdio>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "base/cli.h"
+#include "base/status_macros.h"
+#include "experiments/grade_replay.h"
+#include "experiments/pipeline.h"
+#include "experiments/tracker_scoring.h"
+#include "experiments/tracker_training.h"
+
+ABSL_FLAG(std::string, config, "",
+          "ExperimentConfig text proto for the data, windows and detector (default: "
+          "experiments/configs/bench.textproto).");
+ABSL_FLAG(std::string, grade, "lidar",
+          "The synthetic detector's grade whose tracker output is scored: lidar, camera, paper, "
+          "or \"\" for the config's transfer.synthetic_detector.");
+ABSL_FLAG(std::string, models, "",
+          "Comma-separated name=checkpoint pairs, each a method of the report (required).");
+ABSL_FLAG(std::string, split, "", "The scenes scored (default: the config's test_split).");
+ABSL_FLAG(std::string, out, "runs/tracker_output", "Run directory.");
+
+namespace {
+
+namespace ex = bevel::experiments;
+
+bool ValidName(const std::string& name) {
+  if (name.empty()) return false;
+  for (char c : name) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_') return false;
+  }
+  return true;
+}
+
+// --models as (name, checkpoint) pairs: names unique and not a classical method's.
+absl::StatusOr<std::vector<std::pair<std::string, std::string>>> ParseModels(
+    const std::string& flag, const ex::ExperimentConfig& config) {
+  std::set<std::string> taken;
+  for (const std::string& method : ex::BaselineNames(config)) taken.insert(method);
+  taken.insert(ex::kTrackerMethod);
+  std::vector<std::pair<std::string, std::string>> models;
+  for (const absl::string_view entry : absl::StrSplit(flag, ',', absl::SkipEmpty())) {
+    const std::vector<std::string> parts = absl::StrSplit(entry, absl::MaxSplits('=', 1));
+    if (parts.size() != 2 || !ValidName(parts[0]) || parts[1].empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--models: \"", entry, "\" is not name=checkpoint (a name of letters, digits and _)"));
+    }
+    if (!taken.insert(parts[0]).second) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--models: the name \"", parts[0], "\" is taken (twice, or a classical method's)"));
+    }
+    models.push_back({parts[0], bevel::ResolveUserPath(parts[1])});
+  }
+  if (models.empty()) return absl::InvalidArgumentError("--models is required");
+  return models;
+}
+
+absl::Status Run() {
+  const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
+  BEVEL_ASSIGN_OR_RETURN(
+      ex::OpenedRun run,
+      ex::OpenRun(absl::GetFlag(FLAGS_config), "experiments/configs/bench.textproto", out));
+  auto& [config, nusc, index, staged] = run;
+  BEVEL_ASSIGN_OR_RETURN(const auto models, ParseModels(absl::GetFlag(FLAGS_models), config));
+  const std::string split =
+      absl::GetFlag(FLAGS_split).empty() ? ex::FinalSplit(config) : absl::GetFlag(FLAGS_split);
+  const std::string grade = absl::GetFlag(FLAGS_grade);
+  BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
+                         ex::GradeTracks(*nusc, grade, config.transfer().synthetic_detector()));
+  BEVEL_ASSIGN_OR_RETURN(const ex::TrackerScoring scoring,
+                         ex::ScoreOnTrackerOutput(*nusc, config, tracking, split, models));
+  std::string about = absl::StrCat("## The windows\n\n",
+                                   ex::TrackerWindowSummaryText(split, scoring.windows.summary),
+                                   "\n\n## The models\n\n");
+  for (const auto& [name, checkpoint] : models) {
+    absl::StrAppend(&about, "- ", name, ": ", checkpoint, "\n");
+  }
+  BEVEL_RETURN_IF_ERROR(ex::WriteScoredBothWays(
+      scoring, config,
+      absl::StrCat("bevel: every method on the ", grade.empty() ? "configured" : grade,
+                   " grade's tracker output, ", split),
+      staged.path(), about));
+  BEVEL_RETURN_IF_ERROR(staged.Commit());
+  BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
+  std::printf("wrote %s: report.md (the paper's filter), all/report.md (every box)\n", out.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bevel::InitProgram(argc, argv,
+                     "Scores models and the classical methods on a grade's tracker output.\n"
+                     "Usage: tracker_output --models=NAME=CKPT[,...] [--grade=lidar] "
+                     "[--config=FILE] [--split=S] [--out=DIR]");
+  return bevel::ExitWith(Run());
+}
