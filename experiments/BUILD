@@ -281,11 +281,14 @@ cc_binary(
     data = ["configs/bench.textproto"],
     deps = [
         ":grade_replay",
+        ":model_steps",
         ":pipeline",
         ":tracker_scoring",
         ":tracker_training",
         "//base:cli",
+        "//base:file",
         "//base:status_macros",
+        "//learning:predictor",
         "//third_party:absl",
     ],
 )

@@ -1,8 +1,10 @@
 // Scores trained models beside every classical method on a grade's synthetic tracker output
 // (experiments/tracker_scoring.h): the windows of the benchmark's "trained on one noise, tested
 // on the other" section, for models trained outside it. report.md holds the paper's filter at
-// scoring, all/report.md every box; both with each method's paired difference to the best
-// classical one, over instances and over scenes.
+// scoring, all/report.md every box, paper_windows/report.md the paper-protocol windows of the
+// same scenes (a DETECTOR-prior model given a Kalman filter's velocity up to each frame); each
+// with every method's paired difference to the best classical one, over instances and over
+// scenes. noise_table.md puts each model's three cells side by side.
 //   bazel run //experiments:tracker_output -- --grade=lidar \
 //       --models=fresh=runs/a/checkpoint.pt,warm=runs/b/checkpoint.pt --out=runs/tracker_lidar
 #include <cctype>
@@ -16,11 +18,14 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "base/cli.h"
+#include "base/file.h"
 #include "base/status_macros.h"
 #include "experiments/grade_replay.h"
+#include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
+#include "learning/predictor.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto for the data, windows and detector (default: "
@@ -68,6 +73,35 @@ absl::StatusOr<std::vector<std::pair<std::string, std::string>>> ParseModels(
   return models;
 }
 
+// Every classical method and each model on the paper-protocol windows of `split`.
+absl::StatusOr<bevel::estimation::Report> ScorePaperWindows(
+    const bevel::nuscenes::NuScenes& nusc, const bevel::nuscenes::WindowIndex& index,
+    const ex::ExperimentConfig& config, const std::string& split,
+    const std::vector<std::pair<std::string, std::string>>& models, const std::string& dir) {
+  BEVEL_ASSIGN_OR_RETURN(const auto windows, ex::ResolveSplit(nusc, index, config, split));
+  BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(nusc, windows, config));
+  if (results.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split, "'"));
+  }
+  const auto with_velocity = ex::WithFilterVelocities(windows, config.estimators());
+  std::vector<std::string> methods = ex::BaselineNames(config);
+  for (const auto& [name, checkpoint] : models) {
+    BEVEL_ASSIGN_OR_RETURN(const auto predictor, bevel::learning::Predictor::Load(checkpoint));
+    const bool detector =
+        predictor->meta().model().prior() == bevel::learning::ModelConfig::DETECTOR;
+    const auto& given = detector ? with_velocity : windows;
+    BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
+                           ex::LoadModelOnWindows(nusc, checkpoint, given, ex::Threads(config)));
+    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, given, name, &results));
+    methods.push_back(name);
+  }
+  bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
+  BEVEL_RETURN_IF_ERROR(ex::WriteReports(
+      report, results, config, absl::StrCat("bevel: the paper-protocol windows of ", split), dir));
+  return report;
+}
+
 absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(
@@ -93,9 +127,25 @@ absl::Status Run() {
       absl::StrCat("bevel: every method on the ", grade.empty() ? "configured" : grade,
                    " grade's tracker output, ", split),
       staged.path(), about));
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::estimation::Report paper,
+      ScorePaperWindows(*nusc, index, config, split, models, staged.path() + "/paper_windows"));
+  std::vector<ex::NoiseRow> rows;
+  for (const auto& [name, checkpoint] : models) rows.push_back({name, name});
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
+      staged.path() + "/noise_table.md",
+      ex::NoiseTableMarkdown(
+          rows, {{"paper-protocol windows", &paper},
+                 {absl::StrCat(grade, " tracker, paper filter"), &scoring.filtered_report},
+                 {absl::StrCat(grade, " tracker, every box"), &scoring.all_report}})));
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
-  std::printf("wrote %s: report.md (the paper's filter), all/report.md (every box)\n", out.c_str());
+  BEVEL_ASSIGN_OR_RETURN(const std::string table,
+                         bevel::ReadFileToString(absl::StrCat(out, "/noise_table.md")));
+  std::printf(
+      "%s\nwrote %s: report.md (the paper's filter), all/ (every box), paper_windows/, "
+      "noise_table.md\n",
+      table.c_str(), out.c_str());
   return absl::OkStatus();
 }
 
