@@ -8,7 +8,10 @@ exports_files(glob(["configs/*.textproto"]))
 
 filegroup(
     name = "configs",
-    srcs = glob(["configs/*.textproto"]),
+    srcs = glob([
+        "configs/*.textproto",
+        "configs/issue27/*.textproto",
+    ]),
 )
 
 bevel_cc_proto(

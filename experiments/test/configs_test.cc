@@ -125,6 +125,36 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   }
 }
 
+// The models of docs/benchmark.md's warm-started grade models, trained one at a time with
+// `train` from configs/issue27/: each is what the benchmark trains for that seed (SeedConfig)
+// and grade entry (warm from runs/i27/seed_<s>/ instead of the benchmark's own seed_<s>/).
+TEST(ConfigsTest, Issue27OverlaysAreTheBenchmarksModels) {
+  const ExperimentConfig bench = Load("bench.textproto");
+  for (int s = 1; s <= 3; ++s) {
+    ExperimentConfig seed = Load(absl::StrCat("issue27/seed", s, ".textproto"));
+    ExperimentConfig expected = bench;
+    expected.mutable_train()->set_seed(s);
+    EXPECT_EQ(ToTextProto(seed.train()), ToTextProto(expected.train())) << s;
+    EXPECT_EQ(ToTextProto(seed.model()), ToTextProto(expected.model())) << s;
+    EXPECT_EQ(ToTextProto(seed.input()), ToTextProto(expected.input())) << s;
+    for (const GradeModelConfig& g : bench.grade_models()) {
+      EXPECT_TRUE(g.warm_start()) << g.grade();
+      ExperimentConfig c = Load(absl::StrCat("issue27/", g.grade(), "_warm_seed", s, ".textproto"));
+      EXPECT_THAT(c.tracker_training().init_checkpoint(),
+                  ::testing::EndsWith(absl::StrCat("runs/i27/seed_", s, "/checkpoint.pt")));
+      ASSERT_OK_AND_ASSIGN(ExperimentConfig want,
+                           TrackerTrainedConfig(expected, g.grade(), g.epochs()));
+      want.mutable_tracker_training()->set_train_draws(g.train_draws());
+      want.mutable_tracker_training()->set_init_checkpoint(c.tracker_training().init_checkpoint());
+      for (ExperimentConfig* x : {&c, &want}) {
+        x->clear_name();
+        x->clear_train_seeds();
+      }
+      EXPECT_EQ(ToTextProto(c), ToTextProto(want)) << g.grade() << " seed " << s;
+    }
+  }
+}
+
 TEST(ConfigsTest, OneFrameWindowsNeedTheDetectorPrior) {
   const std::string dir = std::getenv("TEST_TMPDIR");
   ASSERT_OK(
