@@ -5,8 +5,8 @@
 // same scenes (a DETECTOR-prior model given a Kalman filter's velocity up to each frame); each
 // with every method's paired difference to the best classical one, over instances and over
 // scenes. noise_table.md puts each model's three cells side by side.
-//   bazel run //experiments:tracker_output -- --grade=lidar \
-//       --models=fresh=runs/a/checkpoint.pt,warm=runs/b/checkpoint.pt --out=runs/tracker_lidar
+//   bazel run //experiments:tracker_output -- --grade=lidar --out=runs/tracker_lidar
+//       --models=fresh=runs/a/checkpoint.pt,warm=runs/b/checkpoint.pt
 #include <cctype>
 #include <cstdio>
 #include <set>
