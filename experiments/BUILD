@@ -168,6 +168,8 @@ cc_library(
         "//estimation:estimators",
         "//estimation:evaluation",
         "//estimation:tracker_windows",
+        "//learning:learning_proto",
+        "//learning:predictor",
         "//third_party:absl",
         "//third_party:eigen",
     ],
@@ -284,14 +286,12 @@ cc_binary(
     data = ["configs/bench.textproto"],
     deps = [
         ":grade_replay",
-        ":model_steps",
         ":pipeline",
         ":tracker_scoring",
         ":tracker_training",
         "//base:cli",
         "//base:file",
         "//base:status_macros",
-        "//learning:predictor",
         "//third_party:absl",
     ],
 )

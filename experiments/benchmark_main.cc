@@ -61,8 +61,7 @@ std::string SeedDir(const std::string& out, uint64_t seed) {
 }
 
 // A model trained where it is used (ExperimentConfig.grade_models): a seed's config trained
-// on the grade's tracker output, in grade_<grade>_seed<s>/; a warm start names the committed
-// run's seed model, so that the config, which a resumed run compares, names no staging path.
+// on the grade's tracker output, in grade_<grade>_seed<s>/.
 std::string GradeDir(const std::string& out, const std::string& grade, uint64_t seed) {
   return absl::StrCat(out, "/grade_", grade.empty() ? "detector" : grade, "_seed", seed);
 }
@@ -73,6 +72,8 @@ std::string GradeModelName(const std::string& grade, uint64_t seed) {
 std::string GradeCheckpoint(const std::string& out, const std::string& grade, uint64_t seed) {
   return absl::StrCat(GradeDir(out, grade, seed), "/checkpoint.pt");
 }
+// A warm start names the committed run's seed model, so that the config, which a resumed run
+// compares, names no staging path.
 absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentConfig& config,
                                                          uint64_t seed,
                                                          const ex::GradeModelConfig& grade,
@@ -420,19 +421,14 @@ absl::Status AddGradeModels(const bevel::nuscenes::NuScenes& nusc,
                             const std::vector<bevel::estimation::WindowTracks>& windows,
                             std::vector<bevel::estimation::WindowResult>* results,
                             std::vector<std::string>* methods) {
-  if (config.grade_models().empty()) return absl::OkStatus();
-  const auto with_velocity = ex::WithFilterVelocities(windows, config.estimators());
+  std::vector<std::pair<std::string, std::string>> models;
   for (const ex::GradeModelConfig& grade : config.grade_models()) {
     for (uint64_t seed : seeds) {
-      BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
-                             ex::LoadModelOnWindows(nusc, GradeCheckpoint(run, grade.grade(), seed),
-                                                    with_velocity, ex::Threads(config)));
-      const std::string name = GradeModelName(grade.grade(), seed);
-      BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, with_velocity, name, results));
-      methods->push_back(name);
+      models.push_back(
+          {GradeModelName(grade.grade(), seed), GradeCheckpoint(run, grade.grade(), seed)});
     }
   }
-  return absl::OkStatus();
+  return ex::AddModelsOnNoiseWindows(nusc, config, windows, models, results, methods);
 }
 
 // A method's row of `report` in report.json: its mean and its paired difference to the

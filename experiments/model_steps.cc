@@ -177,9 +177,17 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
 absl::StatusOr<ModelOnWindows> LoadModelOnWindows(
     const nuscenes::NuScenes& nusc, const std::string& checkpoint,
     const std::vector<estimation::WindowTracks>& windows, int threads) {
+  BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
+  return ModelOnWindowsOf(nusc, checkpoint, std::move(predictor), windows, threads);
+}
+
+absl::StatusOr<ModelOnWindows> ModelOnWindowsOf(
+    const nuscenes::NuScenes& nusc, const std::string& checkpoint,
+    std::unique_ptr<learning::Predictor> predictor,
+    const std::vector<estimation::WindowTracks>& windows, int threads) {
   ModelOnWindows model;
   model.checkpoint = checkpoint;
-  BEVEL_ASSIGN_OR_RETURN(model.predictor, learning::Predictor::Load(checkpoint));
+  model.predictor = std::move(predictor);
   BEVEL_ASSIGN_OR_RETURN(model.data, model.predictor->BuildDataset(nusc, windows, threads,
                                                                    KeyframeProgress("evaluation")));
   return model;

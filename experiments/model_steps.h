@@ -68,6 +68,12 @@ struct ModelOnWindows {
 absl::StatusOr<ModelOnWindows> LoadModelOnWindows(
     const nuscenes::NuScenes& nusc, const std::string& checkpoint,
     const std::vector<estimation::WindowTracks>& windows, int threads);
+// The same for a predictor already loaded from `checkpoint` (read once by a caller that needed
+// its meta first).
+absl::StatusOr<ModelOnWindows> ModelOnWindowsOf(
+    const nuscenes::NuScenes& nusc, const std::string& checkpoint,
+    std::unique_ptr<learning::Predictor> predictor,
+    const std::vector<estimation::WindowTracks>& windows, int threads);
 
 // Adds the model's estimate from each window's input track, named `method`, to `results` (the
 // results of EvaluateBaselines on the same windows). `windows` may be `model`'s windows with

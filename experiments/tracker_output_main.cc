@@ -21,11 +21,9 @@
 #include "base/file.h"
 #include "base/status_macros.h"
 #include "experiments/grade_replay.h"
-#include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
-#include "learning/predictor.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto for the data, windows and detector (default: "
@@ -83,18 +81,9 @@ absl::StatusOr<bevel::estimation::Report> ScorePaperWindows(
   if (results.empty()) {
     return absl::FailedPreconditionError(absl::StrCat("no windows in split '", split, "'"));
   }
-  const auto with_velocity = ex::WithFilterVelocities(windows, config.estimators());
   std::vector<std::string> methods = ex::BaselineNames(config);
-  for (const auto& [name, checkpoint] : models) {
-    BEVEL_ASSIGN_OR_RETURN(const auto predictor, bevel::learning::Predictor::Load(checkpoint));
-    const bool detector =
-        predictor->meta().model().prior() == bevel::learning::ModelConfig::DETECTOR;
-    const auto& given = detector ? with_velocity : windows;
-    BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
-                           ex::LoadModelOnWindows(nusc, checkpoint, given, ex::Threads(config)));
-    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, given, name, &results));
-    methods.push_back(name);
-  }
+  BEVEL_RETURN_IF_ERROR(
+      ex::AddModelsOnNoiseWindows(nusc, config, windows, models, &results, &methods));
   bevel::estimation::Report report = ex::EvaluateMethods(results, methods, config);
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir));
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
@@ -132,16 +121,13 @@ absl::Status Run() {
       ScorePaperWindows(*nusc, index, config, split, models, staged.path() + "/paper_windows"));
   std::vector<ex::NoiseRow> rows;
   for (const auto& [name, checkpoint] : models) rows.push_back({name, name});
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
-      staged.path() + "/noise_table.md",
-      ex::NoiseTableMarkdown(
-          rows, {{"paper-protocol windows", &paper},
-                 {absl::StrCat(grade, " tracker, paper filter"), &scoring.filtered_report},
-                 {absl::StrCat(grade, " tracker, every box"), &scoring.all_report}})));
+  const std::string table = ex::NoiseTableMarkdown(
+      rows, {{"paper-protocol windows", &paper},
+             {absl::StrCat(grade, " tracker, paper filter"), &scoring.filtered_report},
+             {absl::StrCat(grade, " tracker, every box"), &scoring.all_report}});
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged.path() + "/noise_table.md", table));
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
-  BEVEL_ASSIGN_OR_RETURN(const std::string table,
-                         bevel::ReadFileToString(absl::StrCat(out, "/noise_table.md")));
   std::printf(
       "%s\nwrote %s: report.md (the paper's filter), all/ (every box), paper_windows/, "
       "noise_table.md\n",

@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <limits>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -14,6 +15,7 @@
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
+#include "learning/predictor.h"
 
 namespace bevel::experiments {
 
@@ -148,6 +150,28 @@ std::vector<estimation::WindowTracks> WithFilterVelocities(
     }
   }
   return out;
+}
+
+absl::Status AddModelsOnNoiseWindows(const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+                                     const std::vector<estimation::WindowTracks>& windows,
+                                     const std::vector<std::pair<std::string, std::string>>& models,
+                                     std::vector<estimation::WindowResult>* results,
+                                     std::vector<std::string>* methods) {
+  std::optional<std::vector<estimation::WindowTracks>> with_velocity;  // made when first needed
+  for (const auto& [name, checkpoint] : models) {
+    BEVEL_ASSIGN_OR_RETURN(auto predictor, learning::Predictor::Load(checkpoint));
+    const std::vector<estimation::WindowTracks>* given = &windows;
+    if (predictor->meta().model().prior() == learning::ModelConfig::DETECTOR) {
+      if (!with_velocity) with_velocity = WithFilterVelocities(windows, config.estimators());
+      given = &*with_velocity;
+    }
+    BEVEL_ASSIGN_OR_RETURN(
+        const ModelOnWindows model,
+        ModelOnWindowsOf(nusc, checkpoint, std::move(predictor), *given, Threads(config)));
+    BEVEL_RETURN_IF_ERROR(AddModelEstimates(model, *given, name, results));
+    methods->push_back(name);
+  }
+  return absl::OkStatus();
 }
 
 std::string NoiseTableMarkdown(const std::vector<NoiseRow>& rows,

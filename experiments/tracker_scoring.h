@@ -81,6 +81,16 @@ std::vector<estimation::WindowTracks> WithFilterVelocities(
     const std::vector<estimation::WindowTracks>& windows,
     const estimation::EstimatorConfig& estimators);
 
+// Each (name, checkpoint) model's estimates on noise draws of annotations (`windows`, the
+// baselines' rows of `results`), added under its name to `results` and `methods`: a
+// DETECTOR-prior model is given WithFilterVelocities' windows, any other the windows as they
+// are. Each checkpoint is read once.
+absl::Status AddModelsOnNoiseWindows(const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+                                     const std::vector<estimation::WindowTracks>& windows,
+                                     const std::vector<std::pair<std::string, std::string>>& models,
+                                     std::vector<estimation::WindowResult>* results,
+                                     std::vector<std::string>* methods);
+
 // The 2 x 2 noise table: each model (rows) on each kind of test windows (columns), its mean
 // error and its paired difference to that column's best classical method, with both
 // intervals and the relative change.
