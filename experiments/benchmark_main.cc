@@ -82,6 +82,7 @@ absl::StatusOr<ex::ExperimentConfig> GradeTrainingConfig(const ex::ExperimentCon
       ex::ExperimentConfig c,
       ex::TrackerTrainedConfig(SeedConfig(config, seed), grade.grade(), grade.epochs()));
   c.mutable_tracker_training()->set_train_draws(grade.train_draws());
+  if (grade.learning_rate() > 0) c.mutable_train()->set_learning_rate(grade.learning_rate());
   if (grade.warm_start()) {
     c.mutable_tracker_training()->set_init_checkpoint(
         absl::StrCat(SeedDir(committed_run, seed), "/checkpoint.pt"));

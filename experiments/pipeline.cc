@@ -187,6 +187,11 @@ absl::Status ResolveExtraModels(const std::string& path, ExperimentConfig* c) {
       return absl::InvalidArgumentError(
           absl::StrCat(path, ": ", field, ".epochs (", g.epochs(), ") must be in [1, 10000]"));
     }
+    if (!(g.learning_rate() >= 0 && g.learning_rate() <= 1)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": ", field, ".learning_rate (", g.learning_rate(),
+                       ") must be in [0, 1] (0: train.learning_rate)"));
+    }
     for (int j = 0; j < i; ++j) {
       if (config.grade_models(j).grade() == g.grade()) {
         return absl::InvalidArgumentError(absl::StrCat(path, ": ", field, ".grade \"", g.grade(),

@@ -104,9 +104,9 @@ TEST(ConfigsTest, BenchmarkConfigs) {
   one.set_name(bench.name());
   EXPECT_EQ(ToTextProto(one), ToTextProto(bench));
   // Trained where it is used: each of the benchmark's grade models is the one-seed benchmark
-  // as TrackerTrainedConfig makes it (the demo's second model) with its draws and epochs
-  // (chosen per grade on val, docs/benchmark.md), and bench_detector_<grade>.textproto trains
-  // the same model alone.
+  // as TrackerTrainedConfig makes it (the demo's second model) with its draws, epochs and rate
+  // (chosen per grade on val, docs/benchmark.md). bench_detector_<grade>.textproto trains the
+  // same model alone, from a fresh start, with the draws and epochs chosen on val for that.
   ASSERT_EQ(bench.grade_models_size(), 2);
   EXPECT_EQ(bench.grade_models(0).grade(), "lidar");
   EXPECT_EQ(bench.grade_models(1).grade(), "camera");
@@ -114,13 +114,15 @@ TEST(ConfigsTest, BenchmarkConfigs) {
     ExperimentConfig c = Load(absl::StrCat("bench_detector_", g.grade(), ".textproto"));
     EXPECT_EQ(c.model().prior(), learning::ModelConfig::DETECTOR);
     EXPECT_EQ(c.input().min_frames(), 1);
-    EXPECT_EQ(c.tracker_training().train_draws(), g.train_draws());
-    EXPECT_EQ(c.train().epochs(), g.epochs());
     ASSERT_OK_AND_ASSIGN(
         ExperimentConfig expected,
         TrackerTrainedConfig(Load("bench_one_seed.textproto"), g.grade(), g.epochs()));
     expected.set_name(c.name());
     expected.mutable_tracker_training()->set_train_draws(g.train_draws());
+    if (g.learning_rate() > 0) expected.mutable_train()->set_learning_rate(g.learning_rate());
+    c.mutable_tracker_training()->set_train_draws(g.train_draws());
+    c.mutable_train()->set_epochs(g.epochs());
+    if (g.learning_rate() > 0) c.mutable_train()->set_learning_rate(g.learning_rate());
     EXPECT_EQ(ToTextProto(c), ToTextProto(expected)) << g.grade();
   }
 }
@@ -145,6 +147,7 @@ TEST(ConfigsTest, Issue27OverlaysAreTheBenchmarksModels) {
       ASSERT_OK_AND_ASSIGN(ExperimentConfig want,
                            TrackerTrainedConfig(expected, g.grade(), g.epochs()));
       want.mutable_tracker_training()->set_train_draws(g.train_draws());
+      if (g.learning_rate() > 0) want.mutable_train()->set_learning_rate(g.learning_rate());
       want.mutable_tracker_training()->set_init_checkpoint(c.tracker_training().init_checkpoint());
       for (ExperimentConfig* x : {&c, &want}) {
         x->clear_name();
@@ -174,6 +177,8 @@ TEST(ConfigsTest, OneFrameWindowsNeedTheDetectorPrior) {
   for (const auto& [text, message] :
        {std::pair("grade_models { grade: \"radar\" }", "grade_models[0].grade"),
         std::pair("grade_models { grade: \"lidar\" epochs: 0 }", "grade_models[0].epochs (0)"),
+        std::pair("grade_models { grade: \"lidar\" learning_rate: -0.001 }",
+                  "grade_models[0].learning_rate (-0.001)"),
         std::pair("grade_models { grade: \"camera\" } grade_models { train_draws: 101 }",
                   "grade_models[1].train_draws (101)"),
         std::pair("grade_models { grade: \"camera\" } grade_models { grade: \"camera\" }",
