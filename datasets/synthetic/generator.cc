@@ -95,9 +95,10 @@ struct SceneSim {
   absl::Status status;
   World world;
   Timeline timeline;
-  // [keyframe][vehicle]: the annotator's box.
+  // [keyframe][agent]: the annotator's box. Agents are the world's vehicles, then its
+  // pedestrians (agent V + p is pedestrian p).
   std::vector<std::vector<geometry::Box3d>> labels;
-  // [keyframe][vehicle]: lidar returns at that keyframe's sweep and visibility level.
+  // [keyframe][agent]: lidar returns at that keyframe's sweep and visibility level.
   std::vector<std::vector<int32_t>> points;
   std::vector<std::vector<int32_t>> visibility;
   int64_t lidar_points = 0;
@@ -137,35 +138,89 @@ int32_t PointsInBox(const std::vector<float>& points, const geometry::Box3d& box
   return n;
 }
 
+// Every agent's annotation box at every keyframe, from a stream of their own, so that the
+// lidar's draws do not move them; the pedestrians' from a second one, so that the vehicles'
+// labels are those of the world before pedestrians were annotated.
+std::vector<std::vector<geometry::Box3d>> SceneLabels(const SyntheticConfig& config, int scene,
+                                                      const World& w, const Timeline& timeline) {
+  const size_t V = w.vehicles.size(), P = w.pedestrians.size();
+  Rng label_rng(SplitMix64(SplitMix64(config.seed() ^ 0x1abe15ULL) + static_cast<uint64_t>(scene)));
+  Rng pedestrian_rng(
+      SplitMix64(SplitMix64(config.seed() ^ 0x9ede57ULL) + static_cast<uint64_t>(scene)));
+  auto size_factor = [&](Rng& rng) {
+    Eigen::Vector3d f;
+    for (int i = 0; i < 3; ++i) f[i] = std::exp(rng.Normal(0, config.labels().size_jitter()));
+    return f;
+  };
+  std::vector<Eigen::Vector3d> factor(V + P);
+  for (size_t v = 0; v < V; ++v) factor[v] = size_factor(label_rng);
+  for (size_t p = 0; p < P; ++p) factor[V + p] = size_factor(pedestrian_rng);
+  std::vector<std::vector<geometry::Box3d>> labels(timeline.keyframes.size(),
+                                                   std::vector<geometry::Box3d>(V + P));
+  for (size_t k = 0; k < labels.size(); ++k) {
+    const double t = 1e-6 * static_cast<double>(timeline.sweep_us[timeline.keyframes[k]]);
+    for (size_t v = 0; v < V; ++v) {
+      labels[k][v] = LabelBox(w.vehicles[v].BoxAt(t), factor[v], config.labels(), label_rng);
+    }
+    for (size_t p = 0; p < P; ++p) {
+      labels[k][V + p] =
+          LabelBox(w.pedestrians[p].BoxAt(t), factor[V + p], config.labels(), pedestrian_rng);
+    }
+  }
+  return labels;
+}
+
+// One keyframe's visibility level per agent within the annotation range, from the sensor with
+// every agent where it truly is (and, for tables-only presets, a plausible point count). The
+// vehicles' is measured among the vehicles alone, as before pedestrians were annotated; a
+// pedestrian's among the vehicles and the other pedestrians.
+void SceneVisibility(const SyntheticConfig& config, const World& w, double t,
+                     const RigidTransform& T_ego_from_lidar, Raycaster* caster,
+                     std::vector<int32_t>* visibility, std::vector<int32_t>* points) {
+  const RigidTransform ego = w.ego.PoseAt(t);
+  const size_t V = w.vehicles.size(), A = V + w.pedestrians.size();
+  std::vector<OrientedBox> shapes;
+  std::vector<geometry::Box3d> boxes(A);
+  for (size_t v = 0; v < V; ++v) {
+    boxes[v] = w.vehicles[v].BoxAt(t);
+    VehicleShape(w.vehicles[v], static_cast<int32_t>(v), boxes[v], &shapes);
+  }
+  const Eigen::Vector3d viewpoint = (ego * T_ego_from_lidar).translation();
+  for (int pass = 0; pass < 2; ++pass) {
+    if (pass == 1) {
+      for (size_t a = V; a < A; ++a) {
+        boxes[a] = w.pedestrians[a - V].BoxAt(t);
+        PedestrianShape(boxes[a], static_cast<int32_t>(a), &shapes);
+      }
+    }
+    caster->SetDynamic(shapes);
+    for (size_t a = pass == 0 ? 0 : V; a < (pass == 0 ? V : A); ++a) {
+      const double d = PlanarDistance(boxes[a], ego);
+      if (d > config.annotation_range_m()) continue;
+      (*visibility)[a] = VisibilityLevel(*caster, boxes[a], static_cast<int32_t>(a), viewpoint);
+      if (!config.write_points()) {
+        // Tables only: a plausible count, falling with the square of the range (a
+        // pedestrian's also with its side's area against a car's, 4.6 m by 1.73 m).
+        const double face =
+            a < V ? 1.0 : boxes[a].size_wlh_m[1] * boxes[a].size_wlh_m[2] / (4.6 * 1.73);
+        (*points)[a] = static_cast<int32_t>(
+            std::lround(6000.0 * face * (*visibility)[a] / 4.0 / std::max(9.0, d * d)));
+      }
+    }
+  }
+}
+
 SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::string& out_dir) {
   const auto start = std::chrono::steady_clock::now();
   SceneSim sim;
   sim.world = MakeWorld(config, scene);
   const World& w = sim.world;
   const int K = config.keyframes_per_scene();
-  const size_t V = w.vehicles.size();
+  const size_t V = w.vehicles.size(), A = V + w.pedestrians.size();
   sim.timeline = MakeTimeline(config, scene);
-  sim.points.assign(K, std::vector<int32_t>(V, 0));
-  sim.visibility.assign(K, std::vector<int32_t>(V, 0));
-  // Labels first, from their own stream, so that the lidar's draws do not move them.
-  {
-    Rng label_rng(
-        SplitMix64(SplitMix64(config.seed() ^ 0x1abe15ULL) + static_cast<uint64_t>(scene)));
-    std::vector<Eigen::Vector3d> size_factor(V);
-    for (size_t v = 0; v < V; ++v) {
-      for (int i = 0; i < 3; ++i) {
-        size_factor[v][i] = std::exp(label_rng.Normal(0, config.labels().size_jitter()));
-      }
-    }
-    sim.labels.assign(K, std::vector<geometry::Box3d>(V));
-    for (int k = 0; k < K; ++k) {
-      const double t = 1e-6 * static_cast<double>(sim.timeline.sweep_us[sim.timeline.keyframes[k]]);
-      for (size_t v = 0; v < V; ++v) {
-        sim.labels[k][v] =
-            LabelBox(w.vehicles[v].BoxAt(t), size_factor[v], config.labels(), label_rng);
-      }
-    }
-  }
+  sim.points.assign(K, std::vector<int32_t>(A, 0));
+  sim.visibility.assign(K, std::vector<int32_t>(A, 0));
+  sim.labels = SceneLabels(config, scene, w, sim.timeline);
   Raycaster caster(w);
   Rng rng(SplitMix64(SplitMix64(config.seed() ^ 0x11da5ULL) + static_cast<uint64_t>(scene)));
   const RigidTransform T_ego_from_lidar = LidarCalibration();
@@ -188,32 +243,13 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
       if (keyframe) {
         // num_lidar_pts as the devkit counts it: every point inside the annotation box.
         const RigidTransform T_global_from_lidar = w.ego.PoseAt(t) * T_ego_from_lidar;
-        for (size_t v = 0; v < V; ++v) {
-          sim.points[k][v] = PointsInBox(lidar.points, sim.labels[k][v], T_global_from_lidar);
+        for (size_t a = 0; a < A; ++a) {
+          sim.points[k][a] = PointsInBox(lidar.points, sim.labels[k][a], T_global_from_lidar);
         }
       }
     }
     if (!keyframe) continue;
-    // Visibility from the sensor, with every vehicle where it truly is.
-    const RigidTransform ego = w.ego.PoseAt(t);
-    std::vector<OrientedBox> shapes;
-    std::vector<geometry::Box3d> boxes(V);
-    for (size_t v = 0; v < V; ++v) {
-      boxes[v] = w.vehicles[v].BoxAt(t);
-      VehicleShape(w.vehicles[v], static_cast<int32_t>(v), boxes[v], &shapes);
-    }
-    caster.SetDynamic(std::move(shapes));
-    const Eigen::Vector3d viewpoint = (ego * T_ego_from_lidar).translation();
-    for (size_t v = 0; v < V; ++v) {
-      const double d = PlanarDistance(boxes[v], ego);
-      if (d > range) continue;
-      sim.visibility[k][v] = VisibilityLevel(caster, boxes[v], static_cast<int32_t>(v), viewpoint);
-      if (!config.write_points()) {
-        // Tables only: a plausible count, falling with the square of the range.
-        sim.points[k][v] = static_cast<int32_t>(
-            std::lround(6000.0 * sim.visibility[k][v] / 4.0 / std::max(9.0, d * d)));
-      }
-    }
+    SceneVisibility(config, w, t, T_ego_from_lidar, &caster, &sim.visibility[k], &sim.points[k]);
     ++k;
   }
   sim.rays = caster.rays_cast();
@@ -261,7 +297,7 @@ class TableAssembler {
     const int32_t log = b_.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
     logs_.push_back(log);
     const int32_t scene = b_.AddScene(w.scene_name, Describe(w), log);
-    std::vector<int32_t> instance_of(w.vehicles.size(), nuscenes::kNone);
+    std::vector<int32_t> instance_of(w.vehicles.size() + w.pedestrians.size(), nuscenes::kNone);
     for (int k = 0; k < config_.keyframes_per_scene(); ++k) {
       AddKeyframe(s, sim, scene, k, &instance_of);
     }
@@ -339,13 +375,29 @@ class TableAssembler {
       if ((*instance_of)[v] == nuscenes::kNone) {
         (*instance_of)[v] =
             b_.AddInstance(vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car");
-        report_.instance_vehicle.push_back({s, static_cast<int32_t>(v)});
+        report_.instance_agent.push_back({s, AgentKind::kVehicle, static_cast<int32_t>(v)});
       }
       const char* attribute = vehicle.parked()                     ? "vehicle.parked"
                               : vehicle.VelocityAt(t).norm() > 0.5 ? "vehicle.moving"
                                                                    : "vehicle.stopped";
       b_.AddAnnotation((*instance_of)[v], sample, sim.labels[k][v],
                        std::max(1, sim.visibility[k][v]), {attribute}, points);
+    }
+    // The pedestrians after the vehicles, so that the vehicles' records keep their order.
+    for (size_t p = 0; p < w.pedestrians.size(); ++p) {
+      const size_t a = w.vehicles.size() + p;
+      const Pedestrian& pedestrian = w.pedestrians[p];
+      if (PlanarDistance(pedestrian.BoxAt(t), ego) > config_.annotation_range_m()) continue;
+      const int32_t points = sim.points[k][a];
+      if (config_.write_points() && points == 0) continue;
+      if ((*instance_of)[a] == nuscenes::kNone) {
+        (*instance_of)[a] = b_.AddInstance("human.pedestrian.adult");
+        report_.instance_agent.push_back({s, AgentKind::kPedestrian, static_cast<int32_t>(p)});
+      }
+      // nuScenes' pedestrian.moving is walking; a sway never stops a walker.
+      const char* attribute = pedestrian.standing() ? "pedestrian.standing" : "pedestrian.moving";
+      b_.AddAnnotation((*instance_of)[a], sample, sim.labels[k][a],
+                       std::max(1, sim.visibility[k][a]), {attribute}, points);
     }
   }
 

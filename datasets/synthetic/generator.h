@@ -27,6 +27,14 @@
 
 namespace bevel::synthetic {
 
+enum class AgentKind { kVehicle, kPedestrian };
+// An annotated agent: World::vehicles[index] or World::pedestrians[index] of scene `scene`.
+struct AgentRef {
+  int32_t scene = 0;
+  AgentKind kind = AgentKind::kVehicle;
+  int32_t index = 0;
+};
+
 struct GenerationReport {
   std::string dataroot;
   std::string version;
@@ -38,8 +46,8 @@ struct GenerationReport {
   // Point files of an earlier generation of this preset in the dataroot, not named by the new
   // tables, removed.
   int64_t removed_point_files = 0;
-  // instance table index -> (scene index, vehicle index in MakeWorld's World::vehicles).
-  std::vector<std::pair<int32_t, int32_t>> instance_vehicle;
+  // instance table index -> its scene, and its vehicle or pedestrian in MakeWorld's World.
+  std::vector<AgentRef> instance_agent;
 };
 
 // Called after each scene with (scenes done, scenes in all, a one-line status).

@@ -136,6 +136,11 @@ void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& 
   }
 }
 
+void PedestrianShape(const geometry::Box3d& box, int32_t object, std::vector<OrientedBox>* out) {
+  out->push_back(MakeBox(box.center_m, {box.size_wlh_m[1], box.size_wlh_m[0], box.size_wlh_m[2]},
+                         box.yaw_rad(), object, 25));
+}
+
 void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<OrientedBox>* out) {
   const Eigen::Matrix3d& R = T_global_from_ego.rotation();
   const double yaw = std::atan2(R(1, 0), R(0, 0));
@@ -314,10 +319,7 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
                    &shapes);
     }
     for (const Pedestrian& p : world.pedestrians) {
-      const geometry::Box3d box = p.BoxAt(t_mid);
-      shapes.push_back(MakeBox(box.center_m,
-                               {box.size_wlh_m[1], box.size_wlh_m[0], box.size_wlh_m[2]},
-                               box.yaw_rad(), RayHit::kPedestrian, 25));
+      PedestrianShape(p.BoxAt(t_mid), RayHit::kPedestrian, &shapes);
     }
     if (config.ego_body()) EgoShape(world.ego.PoseAt(t_mid), &shapes);
     caster->SetDynamic(shapes);

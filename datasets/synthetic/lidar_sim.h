@@ -20,7 +20,8 @@
 
 namespace bevel::synthetic {
 
-// A box rotated about z; `object` >= 0 is a vehicle index, kStatic a structure.
+// A box rotated about z; `object` >= 0 is an agent index (the vehicles, then the pedestrians),
+// kStatic a structure.
 struct OrientedBox {
   Eigen::Vector3d center_m;
   Eigen::Vector3d half_m;
@@ -41,6 +42,9 @@ struct RayHit {
 // and mirrors (which stand out of the box, so that a car's points are not its box).
 void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& box,
                   std::vector<OrientedBox>* out);
+// A pedestrian at a pose: one box (`object` kPedestrian in sweeps, where no count is kept, or
+// an agent index for visibility).
+void PedestrianShape(const geometry::Box3d& box, int32_t object, std::vector<OrientedBox>* out);
 // The ego's own body, which the lowest beams hit.
 void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<OrientedBox>* out);
 

@@ -185,8 +185,8 @@ Detection FalsePositive(const std::string& token, const Eigen::Vector3d& centre,
   return {std::move(b), nuscenes::kNone};
 }
 
-// Clutter: the keyframe's returns 0.6-2.3 m up within 50 m (global) that no annotated box
-// explains.
+// Clutter: the keyframe's returns 0.6-2.3 m up within 50 m (global) that no annotated car or
+// truck box explains.
 absl::StatusOr<std::vector<Eigen::Vector3d>> ClutterPoints(
     const nuscenes::NuScenes& nusc, const nuscenes::SampleData& lidar, const nuscenes::EgoPose& ego,
     const std::vector<geometry::Box3d>& annotated) {
@@ -228,13 +228,14 @@ absl::Status DetectKeyframe(const nuscenes::NuScenes& nusc, const SyntheticDetec
   for (int32_t a : nusc.SampleAnnotations(sample)) {
     const auto& ann = nusc.sample_annotations()[a];
     const std::string category = nusc.CategoryNameOf(ann);
-    annotated.push_back(nuscenes::GlobalBox(ann));
     if (category != "vehicle.car" && category != "vehicle.truck") continue;
+    // Clutter is what no car or truck explains: a pedestrian may draw a false car.
+    annotated.push_back(nuscenes::GlobalBox(ann));
     std::optional<Detection> d =
         DetectAnnotation(nusc, config, a, ego, t_now, token, tracks[ann.instance], rng);
     if (d) detections.push_back(*std::move(d));
   }
-  // False positives on clutter: returns off the ground that no annotation explains.
+  // False positives on clutter: returns off the ground that no car or truck explains.
   const int on_clutter = rng.Poisson(config.clutter_false_positives_per_sample());
   if (on_clutter > 0) {
     BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector3d> clutter,

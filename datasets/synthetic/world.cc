@@ -274,6 +274,11 @@ geometry::RigidTransform Ego::PoseAt(double t) const {
                                                 {q.w(), q.x(), q.y(), q.z()});
 }
 
+Eigen::Vector2d Pedestrian::VelocityAt(double t) const {
+  constexpr double h = 1e-3;
+  return (BoxAt(t + h).center_m - BoxAt(t - h).center_m).head<2>() / (2 * h);
+}
+
 geometry::Box3d Pedestrian::BoxAt(double t) const {
   const double s = start_s + speed_mps * t +
                    sway_mps * sway_period_s / (2 * M_PI) *

@@ -152,7 +152,8 @@ struct Ego {
   geometry::RigidTransform PoseAt(double t_s) const;
 };
 
-// Someone walking along a sidewalk: an obstacle for the LiDAR, not annotated.
+// Someone walking along a sidewalk, or standing on it (speed 0), annotated as
+// human.pedestrian.adult with pedestrian.moving or pedestrian.standing.
 struct Pedestrian {
   Path path;
   double start_s = 0, speed_mps = 1.3;
@@ -161,6 +162,8 @@ struct Pedestrian {
   Terrain terrain;
   double ground_offset_m = 0;  // the sidewalk's kerb height
   geometry::Box3d BoxAt(double t_s) const;
+  Eigen::Vector2d VelocityAt(double t_s) const;  // exact derivative of BoxAt's centre (numeric)
+  bool standing() const { return speed_mps == 0; }
 };
 
 struct Structure {

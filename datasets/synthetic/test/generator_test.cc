@@ -17,9 +17,11 @@
 #include "base/file.h"
 #include "base/status_matchers.h"
 #include "base/textproto.h"
+#include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/point_cloud.h"
+#include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/splits.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/presets.h"
@@ -51,6 +53,19 @@ std::map<std::string, std::string> Files(const std::string& root) {
     out[fs::relative(entry.path(), root).string()] = *ReadFileToString(entry.path().string());
   }
   return out;
+}
+
+// The simulated truth of an annotated agent.
+geometry::Box3d TruthAt(const std::vector<World>& worlds, const AgentRef& agent, double t_s) {
+  const World& w = worlds[agent.scene];
+  return agent.kind == AgentKind::kVehicle ? w.vehicles[agent.index].BoxAt(t_s)
+                                           : w.pedestrians[agent.index].BoxAt(t_s);
+}
+Eigen::Vector2d TrueVelocityAt(const std::vector<World>& worlds, const AgentRef& agent,
+                               double t_s) {
+  const World& w = worlds[agent.scene];
+  return agent.kind == AgentKind::kVehicle ? w.vehicles[agent.index].VelocityAt(t_s)
+                                           : w.pedestrians[agent.index].VelocityAt(t_s);
 }
 
 class TinyDatasetTest : public ::testing::Test {
@@ -112,10 +127,10 @@ TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
   for (int s = 0; s < config.num_scenes(); ++s) worlds.push_back(MakeWorld(config, s));
   int checked = 0, nan = 0;
   std::vector<double> errors;
+  int pedestrians_checked = 0;
   for (size_t i = 0; i < n.instances().size(); ++i) {
-    const auto [scene, vehicle] = report_->instance_vehicle[i];
-    const Vehicle& v = worlds[scene].vehicles[vehicle];
-    const int64_t t0_us = n.samples()[n.SceneSamples(scene)[0]].timestamp_us;
+    const AgentRef& agent = report_->instance_agent[i];
+    const int64_t t0_us = n.samples()[n.SceneSamples(agent.scene)[0]].timestamp_us;
     auto time_of = [&](int32_t a) {
       return 1e-6 * static_cast<double>(n.samples()[n.sample_annotations()[a].sample].timestamp_us -
                                         t0_us);
@@ -134,7 +149,8 @@ TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
       }
       // Labels carry an annotator's jitter: the chord of the labels is the true chord plus
       // the difference of two jitters over the time between.
-      const Eigen::Vector3d true_chord = (v.BoxAt(t2).center_m - v.BoxAt(t1).center_m) / (t2 - t1);
+      const Eigen::Vector3d true_chord =
+          (TruthAt(worlds, agent, t2).center_m - TruthAt(worlds, agent, t1).center_m) / (t2 - t1);
       const LabelConfig& jitter = config.labels();
       const double tol_xy = 5 * std::sqrt(2.0) * jitter.center_jitter_m() / (t2 - t1) + 1e-6;
       const double tol_z = 5 * std::sqrt(2.0) * jitter.height_jitter_m() / (t2 - t1) + 1e-6;
@@ -143,16 +159,21 @@ TEST_F(TinyDatasetTest, BoxVelocityMatchesTheSimulatedTruth) {
       EXPECT_NEAR(label.z(), true_chord.z(), tol_z);
       double a_max = 0;
       for (double s = t1; s < t2; s += 0.01) {
-        a_max = std::max(a_max, (v.VelocityAt(s + 0.01) - v.VelocityAt(s)).norm() / 0.01);
+        a_max = std::max(
+            a_max,
+            (TrueVelocityAt(worlds, agent, s + 0.01) - TrueVelocityAt(worlds, agent, s)).norm() /
+                0.01);
       }
-      const double err = (label.head<2>() - v.VelocityAt(t)).norm();
+      const double err = (label.head<2>() - TrueVelocityAt(worlds, agent, t)).norm();
       EXPECT_LE(err, a_max * std::max(t - t1, t2 - t) + tol_xy * std::sqrt(2.0) + 0.01)
-          << BehaviourName(v.behaviour) << " at t=" << t;
+          << n.CategoryNameOf(ann) << " at t=" << t;
       errors.push_back(err);
       ++checked;
+      pedestrians_checked += agent.kind == AgentKind::kPedestrian;
     }
   }
   EXPECT_GT(checked, 40);
+  EXPECT_GT(pedestrians_checked, 5);
   std::sort(errors.begin(), errors.end());
   std::printf("box_velocity vs true velocity: %d labels, median %.3f m/s, max %.3f m/s; %d NaN\n",
               checked, errors[errors.size() / 2], errors.back(), nan);
@@ -175,13 +196,12 @@ TEST_F(TinyDatasetTest, LabelJitterHasTheConfiguredSpread) {
   for (int s = 0; s < config.num_scenes(); ++s) worlds.push_back(MakeWorld(config, s));
   std::vector<double> dxy, dz, dyaw_deg;
   for (size_t i = 0; i < n.instances().size(); ++i) {
-    const auto [scene, vehicle] = report_->instance_vehicle[i];
-    const Vehicle& v = worlds[scene].vehicles[vehicle];
-    const int64_t t0_us = n.samples()[n.SceneSamples(scene)[0]].timestamp_us;
+    const AgentRef& agent = report_->instance_agent[i];
+    const int64_t t0_us = n.samples()[n.SceneSamples(agent.scene)[0]].timestamp_us;
     for (int32_t a : n.InstanceAnnotations(static_cast<int32_t>(i))) {
       const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
       const double t = 1e-6 * static_cast<double>(n.samples()[ann.sample].timestamp_us - t0_us);
-      const geometry::Box3d truth = v.BoxAt(t);
+      const geometry::Box3d truth = TruthAt(worlds, agent, t);
       dxy.push_back(ann.translation[0] - truth.center_m.x());
       dxy.push_back(ann.translation[1] - truth.center_m.y());
       dz.push_back(ann.translation[2] - truth.center_m.z());
@@ -291,6 +311,93 @@ TEST_F(TinyDatasetTest, WindowsInTrainAndVal) {
   ASSERT_EQ(index.summary().splits_size(), 2);
   EXPECT_GT(index.summary().splits(0).windows(), 0) << nuscenes::WindowSummaryText(index);
   EXPECT_GT(index.summary().splits(1).windows(), 0) << nuscenes::WindowSummaryText(index);
+}
+
+TEST_F(TinyDatasetTest, PedestriansAreAnnotatedWithTheirCategoryAndAttribute) {
+  // Every instance's category is its agent's; every annotation has exactly one attribute, the
+  // one nuScenes allows its class, and a pedestrian's says whether it walks.
+  const nuscenes::NuScenes& n = *nusc_;
+  const SyntheticConfig config = Tiny();
+  std::vector<World> worlds;
+  for (int s = 0; s < config.num_scenes(); ++s) worlds.push_back(MakeWorld(config, s));
+  ASSERT_EQ(report_->instance_agent.size(), n.instances().size());
+  std::map<std::string, int> annotations_of;
+  for (size_t i = 0; i < n.instances().size(); ++i) {
+    const AgentRef& agent = report_->instance_agent[i];
+    const int64_t t0_us = n.samples()[n.SceneSamples(agent.scene)[0]].timestamp_us;
+    for (int32_t a : n.InstanceAnnotations(static_cast<int32_t>(i))) {
+      const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
+      const std::string& category = n.CategoryNameOf(ann);
+      ++annotations_of[category];
+      ASSERT_EQ(ann.attributes.size(), 1u) << category;
+      const std::string& attribute = n.attributes()[ann.attributes[0]].name;
+      if (agent.kind == AgentKind::kVehicle) {
+        EXPECT_TRUE(category == "vehicle.car" || category == "vehicle.truck") << category;
+        EXPECT_THAT(attribute, ::testing::StartsWith("vehicle.")) << category;
+        continue;
+      }
+      EXPECT_EQ(category, "human.pedestrian.adult");
+      const Pedestrian& p = worlds[agent.scene].pedestrians[agent.index];
+      const double t = 1e-6 * static_cast<double>(n.samples()[ann.sample].timestamp_us - t0_us);
+      const double speed = p.VelocityAt(t).norm();
+      if (attribute == "pedestrian.standing") {
+        EXPECT_EQ(speed, 0.0);
+      } else {
+        EXPECT_EQ(attribute, "pedestrian.moving");
+        EXPECT_GT(speed, 0.3);
+      }
+      EXPECT_GE(ann.num_lidar_pts, 1);
+    }
+  }
+  EXPECT_GT(annotations_of["human.pedestrian.adult"], 10);
+  EXPECT_GT(annotations_of["vehicle.car"], 40);
+}
+
+TEST_F(TinyDatasetTest, TheDevkitScoresPerfectPedestriansAsPerfect) {
+  // Every annotation of a detection class as a prediction (its box, box_velocity and
+  // attribute): the devkit's semantics read the pedestrians as the pedestrian class, with AP 1,
+  // no velocity error and no attribute error, as for the cars; each attribute is one the
+  // devkit lists for its class.
+  const nuscenes::NuScenes& n = *nusc_;
+  nuscenes::Results r;
+  r.meta_json =
+      R"({"use_camera":false,"use_lidar":true,"use_radar":false,"use_map":false,"use_external":false})";
+  for (size_t s = 0; s < n.samples().size(); ++s) {
+    const std::string token = n.samples()[s].token.ToString();
+    r.samples.push_back(token);
+    std::vector<nuscenes::ResultBox>& boxes = r.boxes[token];
+    for (int32_t a : n.SampleAnnotations(static_cast<int32_t>(s))) {
+      const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
+      nuscenes::ResultBox b;
+      b.name = nuscenes::DetectionNameOf(n.CategoryNameOf(ann));
+      ASSERT_FALSE(b.name.empty()) << n.CategoryNameOf(ann);
+      b.sample_token = token;
+      b.translation = {ann.translation[0], ann.translation[1], ann.translation[2]};
+      b.size_wlh = {ann.size_wlh[0], ann.size_wlh[1], ann.size_wlh[2]};
+      b.rotation = ann.rotation;
+      const Eigen::Vector3d v = nuscenes::BoxVelocity(n, a);
+      b.velocity = {v.x(), v.y()};
+      b.score = 0.9;
+      ASSERT_EQ(ann.attributes.size(), 1u);
+      b.attribute_name = n.attributes()[ann.attributes[0]].name;
+      EXPECT_THAT(nuscenes::AttributesOfClass(b.name), ::testing::Contains(b.attribute_name))
+          << b.name;
+      boxes.push_back(b);
+    }
+  }
+  ASSERT_OK_AND_ASSIGN(const nuscenes::DetectionEvalConfig config,
+                       nuscenes::DetectionEvalConfigNamed("detection_cvpr_2019"));
+  ASSERT_OK_AND_ASSIGN(
+      const nuscenes::DetectionMetrics m,
+      nuscenes::EvaluateDetections(n, r, {n.scenes()[0].name, n.scenes()[1].name}, config));
+  for (const char* name : {"car", "pedestrian"}) {
+    const nuscenes::ClassDetectionMetrics& c = *m.Find(name);
+    EXPECT_GT(c.num_gt, 10) << name;
+    EXPECT_EQ(c.num_predictions, c.num_gt) << name;
+    EXPECT_NEAR(c.mean_ap, 1.0, 1e-12) << name;
+    EXPECT_NEAR(c.tp_errors[nuscenes::kVelErr], 0.0, 1e-9) << name;
+    EXPECT_NEAR(c.tp_errors[nuscenes::kNumTpMetrics - 1], 0.0, 1e-12) << name;  // AAE
+  }
 }
 
 TEST(GeneratorTest, SameSeedGivesByteIdenticalFilesWhateverTheThreads) {

@@ -51,6 +51,56 @@ TEST(WorldTest, NoTwoVehiclesOverlapAtAnySweep) {
   std::printf("%d emergency stops in %d vehicle steps\n", stops, steps);
 }
 
+// Pedestrians' discs (the circle around their footprint) that overlap a vehicle's or the ego's
+// footprint, every `step_s` of a world: the disc as a square of its diameter, turned with the
+// vehicle, so that the test is FootprintsOverlap's (conservative by the square's corners).
+int PedestrianOverlaps(const World& w, double step_s) {
+  int overlaps = 0;
+  for (double t = 0; t <= w.duration_s + 0.6; t += step_s) {
+    std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
+    for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
+    for (const Pedestrian& p : w.pedestrians) {
+      geometry::Box3d disc = p.BoxAt(t);
+      const double d = std::hypot(disc.size_wlh_m[0], disc.size_wlh_m[1]);
+      for (const geometry::Box3d& b : boxes) {
+        disc.size_wlh_m = {d, d, disc.size_wlh_m[2]};
+        disc.rotation = b.rotation;
+        overlaps += FootprintsOverlap(disc, b);
+      }
+    }
+  }
+  return overlaps;
+}
+
+TEST(WorldTest, NoPedestrianWalksThroughAVehicle) {
+  const SyntheticConfig config = *PresetConfig("mini", 1);
+  int pedestrians = 0, standing = 0;
+  for (int scene = 0; scene < config.num_scenes(); ++scene) {
+    const World w = MakeWorld(config, scene);
+    EXPECT_EQ(PedestrianOverlaps(w, 0.05), 0) << w.scene_name;
+    pedestrians += static_cast<int>(w.pedestrians.size());
+    for (const Pedestrian& p : w.pedestrians) standing += p.standing();
+  }
+  // The check can fail: a pedestrian moved onto a parked car's spot overlaps it.
+  World w = MakeWorld(config, 0);
+  ASSERT_FALSE(w.pedestrians.empty());
+  const Vehicle* parked = nullptr;
+  for (const Vehicle& v : w.vehicles) {
+    if (v.parked()) parked = &v;
+  }
+  ASSERT_NE(parked, nullptr);
+  Pedestrian& p = w.pedestrians[0];
+  p.path = Path({parked->BoxAt(0).center_m.head<2>(),
+                 parked->BoxAt(0).center_m.head<2>() + Eigen::Vector2d(1, 0)});
+  p.start_s = 0;
+  p.speed_mps = 0;
+  p.sway_mps = 0;
+  EXPECT_GT(PedestrianOverlaps(w, 0.5), 0);
+  EXPECT_GT(pedestrians, 100);
+  EXPECT_GT(standing, 0.05 * pedestrians);
+  EXPECT_LT(standing, 0.3 * pedestrians);
+}
+
 TEST(WorldTest, WithoutCarFollowingVehiclesDriveThroughEachOther) {
   // The check above can fail: blind to each other, the same worlds' vehicles do overlap.
   SyntheticConfig config = *PresetConfig("mini", 1);
