@@ -225,7 +225,6 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
   Rng rng(SplitMix64(SplitMix64(config.seed() ^ 0x11da5ULL) + static_cast<uint64_t>(scene)));
   const RigidTransform T_ego_from_lidar = LidarCalibration();
   const int64_t t0 = SceneStartUs(scene);
-  const double range = config.annotation_range_m();
   int k = 0;  // the next keyframe
   for (size_t sweep = 0; sweep < sim.timeline.sweep_us.size(); ++sweep) {
     const bool keyframe = sim.timeline.keyframes[k] == static_cast<int>(sweep);
