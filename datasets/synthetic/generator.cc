@@ -186,15 +186,10 @@ void SceneVisibility(const SyntheticConfig& config, const World& w, double t,
     VehicleShape(w.vehicles[v], static_cast<int32_t>(v), boxes[v], &shapes);
   }
   const Eigen::Vector3d viewpoint = (ego * T_ego_from_lidar).translation();
-  for (int pass = 0; pass < 2; ++pass) {
-    if (pass == 1) {
-      for (size_t a = V; a < A; ++a) {
-        boxes[a] = w.pedestrians[a - V].BoxAt(t);
-        PedestrianShape(boxes[a], static_cast<int32_t>(a), &shapes);
-      }
-    }
+  // Agents [from, to) against the shapes set so far.
+  auto measure = [&](size_t from, size_t to) {
     caster->SetDynamic(shapes);
-    for (size_t a = pass == 0 ? 0 : V; a < (pass == 0 ? V : A); ++a) {
+    for (size_t a = from; a < to; ++a) {
       const double d = PlanarDistance(boxes[a], ego);
       if (d > config.annotation_range_m()) continue;
       (*visibility)[a] = VisibilityLevel(*caster, boxes[a], static_cast<int32_t>(a), viewpoint);
@@ -207,7 +202,13 @@ void SceneVisibility(const SyntheticConfig& config, const World& w, double t,
             std::lround(6000.0 * face * (*visibility)[a] / 4.0 / std::max(9.0, d * d)));
       }
     }
+  };
+  measure(0, V);
+  for (size_t a = V; a < A; ++a) {
+    boxes[a] = w.pedestrians[a - V].BoxAt(t);
+    PedestrianShape(boxes[a], static_cast<int32_t>(a), &shapes);
   }
+  measure(V, A);
 }
 
 SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::string& out_dir) {
@@ -368,36 +369,42 @@ class TableAssembler {
     const RigidTransform ego = w.ego.PoseAt(t);
     for (size_t v = 0; v < w.vehicles.size(); ++v) {
       const Vehicle& vehicle = w.vehicles[v];
-      if (PlanarDistance(vehicle.BoxAt(t), ego) > config_.annotation_range_m()) continue;
-      const int32_t points = sim.points[k][v];
-      if (config_.write_points() && points == 0) continue;
-      if ((*instance_of)[v] == nuscenes::kNone) {
-        (*instance_of)[v] =
-            b_.AddInstance(vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car");
-        report_.instance_agent.push_back({s, AgentKind::kVehicle, static_cast<int32_t>(v)});
-      }
       const char* attribute = vehicle.parked()                     ? "vehicle.parked"
                               : vehicle.VelocityAt(t).norm() > 0.5 ? "vehicle.moving"
                                                                    : "vehicle.stopped";
-      b_.AddAnnotation((*instance_of)[v], sample, sim.labels[k][v],
-                       std::max(1, sim.visibility[k][v]), {attribute}, points);
+      AnnotateAgent(sim, k, sample, ego, {s, AgentKind::kVehicle, static_cast<int32_t>(v)},
+                    vehicle.BoxAt(t),
+                    vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car",
+                    attribute, instance_of);
     }
     // The pedestrians after the vehicles, so that the vehicles' records keep their order.
     for (size_t p = 0; p < w.pedestrians.size(); ++p) {
-      const size_t a = w.vehicles.size() + p;
       const Pedestrian& pedestrian = w.pedestrians[p];
-      if (PlanarDistance(pedestrian.BoxAt(t), ego) > config_.annotation_range_m()) continue;
-      const int32_t points = sim.points[k][a];
-      if (config_.write_points() && points == 0) continue;
-      if ((*instance_of)[a] == nuscenes::kNone) {
-        (*instance_of)[a] = b_.AddInstance("human.pedestrian.adult");
-        report_.instance_agent.push_back({s, AgentKind::kPedestrian, static_cast<int32_t>(p)});
-      }
       // nuScenes' pedestrian.moving is walking; a sway never stops a walker.
-      const char* attribute = pedestrian.standing() ? "pedestrian.standing" : "pedestrian.moving";
-      b_.AddAnnotation((*instance_of)[a], sample, sim.labels[k][a],
-                       std::max(1, sim.visibility[k][a]), {attribute}, points);
+      AnnotateAgent(sim, k, sample, ego, {s, AgentKind::kPedestrian, static_cast<int32_t>(p)},
+                    pedestrian.BoxAt(t), "human.pedestrian.adult",
+                    pedestrian.standing() ? "pedestrian.standing" : "pedestrian.moving",
+                    instance_of);
     }
+  }
+
+  // An agent's annotation at keyframe k where it is within the annotation range and (with
+  // point files) has a lidar point; its instance is made at its first annotation.
+  void AnnotateAgent(const SceneSim& sim, int k, int32_t sample, const RigidTransform& ego,
+                     const AgentRef& agent, const geometry::Box3d& truth, const char* category,
+                     const char* attribute, std::vector<int32_t>* instance_of) {
+    const size_t a = agent.kind == AgentKind::kVehicle
+                         ? static_cast<size_t>(agent.index)
+                         : sim.world.vehicles.size() + static_cast<size_t>(agent.index);
+    if (PlanarDistance(truth, ego) > config_.annotation_range_m()) return;
+    const int32_t points = sim.points[k][a];
+    if (config_.write_points() && points == 0) return;
+    if ((*instance_of)[a] == nuscenes::kNone) {
+      (*instance_of)[a] = b_.AddInstance(category);
+      report_.instance_agent.push_back(agent);
+    }
+    b_.AddAnnotation((*instance_of)[a], sample, sim.labels[k][a], std::max(1, sim.visibility[k][a]),
+                     {attribute}, points);
   }
 
   // Regeneration (another seed, other sweep times) writes other point files than the dataroot's
