@@ -17,6 +17,21 @@ cc_library(
     ],
 )
 
+cc_library(
+    name = "perfect_results",
+    testonly = True,
+    visibility = ["//datasets:__subpackages__"],
+    srcs = ["perfect_results.cc"],
+    hdrs = ["perfect_results.h"],
+    deps = [
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//third_party:eigen",
+    ],
+)
+
 TEST_DEPS = [
     ":small_dataset",
     "//third_party:gtest_main",
@@ -147,6 +162,7 @@ cc_test(
     size = "small",
     srcs = ["detection_eval_test.cc"],
     deps = TEST_DEPS + [
+        ":perfect_results",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:labels",
         "//third_party:nlohmann_json",

@@ -12,6 +12,7 @@
 #include "base/status_matchers.h"
 #include "base/test_dir.h"
 #include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/test/perfect_results.h"
 #include "datasets/nuscenes/test/small_dataset.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -24,17 +25,6 @@ using ::testing::HasSubstr;
 using testing::kVersion;
 using testing::SmallDataset;
 
-constexpr char kMeta[] =
-    R"({"use_camera":false,"use_lidar":true,"use_radar":false,"use_map":false,"use_external":false})";
-
-std::string ClassOf(const std::string& category) {
-  if (category == "vehicle.car") return "car";
-  if (category == "movable_object.barrier") return "barrier";
-  if (category == "movable_object.trafficcone") return "traffic_cone";
-  if (category == "vehicle.bicycle") return "bicycle";
-  return "";
-}
-
 class DetectionEvalTest : public ::testing::Test {
  protected:
   // Writes and loads data_ after `add` put its objects in.
@@ -42,32 +32,9 @@ class DetectionEvalTest : public ::testing::Test {
     ASSERT_OK_AND_ASSIGN(nusc_, NuScenes::Load(data_.Write(TestDir()), kVersion));
     ASSERT_OK_AND_ASSIGN(config_, DetectionEvalConfigNamed("detection_cvpr_2019"));
   }
-  // Every annotation of a detection class as a prediction: the box, box_velocity, its
-  // attribute, score 0.9. `edit` may change or drop (return false) each.
+  // Every annotation of a detection class as a prediction (testing::PerfectResults).
   Results Perfect(const std::function<bool(int32_t, ResultBox*)>& edit = nullptr) const {
-    Results r;
-    r.meta_json = kMeta;
-    for (size_t s = 0; s < nusc_->samples().size(); ++s) {
-      const std::string token = nusc_->samples()[s].token.ToString();
-      r.samples.push_back(token);
-      std::vector<ResultBox>& boxes = r.boxes[token];
-      for (int32_t a : nusc_->SampleAnnotations(static_cast<int32_t>(s))) {
-        const SampleAnnotation& ann = nusc_->sample_annotations()[a];
-        ResultBox b;
-        b.name = ClassOf(nusc_->CategoryNameOf(ann));
-        if (b.name.empty()) continue;
-        b.sample_token = token;
-        b.translation = {ann.translation[0], ann.translation[1], ann.translation[2]};
-        b.size_wlh = {ann.size_wlh[0], ann.size_wlh[1], ann.size_wlh[2]};
-        b.rotation = ann.rotation;
-        const Eigen::Vector3d v = BoxVelocity(*nusc_, a);
-        b.velocity = {v.x(), v.y()};
-        b.score = 0.9;
-        if (!ann.attributes.empty()) b.attribute_name = nusc_->attributes()[ann.attributes[0]].name;
-        if (edit == nullptr || edit(a, &b)) boxes.push_back(b);
-      }
-    }
-    return r;
+    return testing::PerfectResults(*nusc_, edit);
   }
   DetectionMetrics Eval(const Results& r) const {
     absl::StatusOr<DetectionMetrics> m = EvaluateDetections(*nusc_, r, {"scene-0061"}, config_);
@@ -277,7 +244,7 @@ TEST_F(DetectionEvalTest, SummaryJsonHasTheDevkitsLayout) {
   data_.AddCar({110, 201, 0.8}, {8, 1});
   Load();
   const DetectionMetrics m = Eval(Perfect());
-  ASSERT_OK_AND_ASSIGN(const std::string text, MetricsSummaryJson(m, config_, kMeta));
+  ASSERT_OK_AND_ASSIGN(const std::string text, MetricsSummaryJson(m, config_, testing::kLidarMeta));
   const nlohmann::json j = nlohmann::json::parse(text);
   for (const char* key : {"label_aps", "mean_dist_aps", "mean_ap", "label_tp_errors", "tp_errors",
                           "tp_scores", "nd_score", "eval_time", "cfg", "meta"}) {

@@ -23,6 +23,7 @@ cc_test(
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:splits",
         "//datasets/nuscenes:windows",
+        "//datasets/nuscenes/test:perfect_results",
         "//datasets/synthetic:generator",
         "//datasets/synthetic:presets",
         "//datasets/synthetic:world",

@@ -23,6 +23,7 @@
 #include "datasets/nuscenes/point_cloud.h"
 #include "datasets/nuscenes/results.h"
 #include "datasets/nuscenes/splits.h"
+#include "datasets/nuscenes/test/perfect_results.h"
 #include "datasets/nuscenes/windows.h"
 #include "datasets/synthetic/presets.h"
 #include "datasets/synthetic/world.h"
@@ -359,32 +360,15 @@ TEST_F(TinyDatasetTest, TheDevkitScoresPerfectPedestriansAsPerfect) {
   // no velocity error and no attribute error, as for the cars; each attribute is one the
   // devkit lists for its class.
   const nuscenes::NuScenes& n = *nusc_;
-  nuscenes::Results r;
-  r.meta_json =
-      R"({"use_camera":false,"use_lidar":true,"use_radar":false,"use_map":false,"use_external":false})";
-  for (size_t s = 0; s < n.samples().size(); ++s) {
-    const std::string token = n.samples()[s].token.ToString();
-    r.samples.push_back(token);
-    std::vector<nuscenes::ResultBox>& boxes = r.boxes[token];
-    for (int32_t a : n.SampleAnnotations(static_cast<int32_t>(s))) {
-      const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
-      nuscenes::ResultBox b;
-      b.name = nuscenes::DetectionNameOf(n.CategoryNameOf(ann));
-      ASSERT_FALSE(b.name.empty()) << n.CategoryNameOf(ann);
-      b.sample_token = token;
-      b.translation = {ann.translation[0], ann.translation[1], ann.translation[2]};
-      b.size_wlh = {ann.size_wlh[0], ann.size_wlh[1], ann.size_wlh[2]};
-      b.rotation = ann.rotation;
-      const Eigen::Vector3d v = nuscenes::BoxVelocity(n, a);
-      b.velocity = {v.x(), v.y()};
-      b.score = 0.9;
-      ASSERT_EQ(ann.attributes.size(), 1u);
-      b.attribute_name = n.attributes()[ann.attributes[0]].name;
-      EXPECT_THAT(nuscenes::AttributesOfClass(b.name), ::testing::Contains(b.attribute_name))
-          << b.name;
-      boxes.push_back(b);
-    }
-  }
+  const nuscenes::Results r =
+      nuscenes::testing::PerfectResults(n, [&](int32_t a, nuscenes::ResultBox* b) {
+        EXPECT_EQ(n.sample_annotations()[a].attributes.size(), 1u);
+        EXPECT_THAT(nuscenes::AttributesOfClass(b->name), ::testing::Contains(b->attribute_name))
+            << b->name;
+        return true;
+      });
+  // Every annotation is of a detection class: none was left out.
+  ASSERT_EQ(r.num_boxes(), n.sample_annotations().size());
   ASSERT_OK_AND_ASSIGN(const nuscenes::DetectionEvalConfig config,
                        nuscenes::DetectionEvalConfigNamed("detection_cvpr_2019"));
   ASSERT_OK_AND_ASSIGN(

@@ -21,13 +21,19 @@ geometry::Box3d EgoBox(const World& w, double t) {
   return box;
 }
 
+// The ego's footprint and the vehicles' at t.
+std::vector<geometry::Box3d> EgoAndVehicleBoxes(const World& w, double t) {
+  std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
+  for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
+  return boxes;
+}
+
 // Overlapping pairs of footprints (the vehicles' and the ego's) every 10 ms of a world, so at
 // every sweep whatever its timestamp's jitter.
 int Overlaps(const World& w, double step_s = 0.01) {
   int overlaps = 0;
   for (double t = 0; t <= w.duration_s + 0.6; t += step_s) {
-    std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
-    for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
+    const std::vector<geometry::Box3d> boxes = EgoAndVehicleBoxes(w, t);
     for (size_t i = 0; i < boxes.size(); ++i) {
       for (size_t j = i + 1; j < boxes.size(); ++j)
         overlaps += FootprintsOverlap(boxes[i], boxes[j]);
@@ -57,8 +63,7 @@ TEST(WorldTest, NoTwoVehiclesOverlapAtAnySweep) {
 int PedestrianOverlaps(const World& w, double step_s) {
   int overlaps = 0;
   for (double t = 0; t <= w.duration_s + 0.6; t += step_s) {
-    std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
-    for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
+    const std::vector<geometry::Box3d> boxes = EgoAndVehicleBoxes(w, t);
     for (const Pedestrian& p : w.pedestrians) {
       geometry::Box3d disc = p.BoxAt(t);
       const double d = std::hypot(disc.size_wlh_m[0], disc.size_wlh_m[1]);
