@@ -259,14 +259,20 @@ SceneSim SimulateScene(const SyntheticConfig& config, int scene, const std::stri
 
 std::string Describe(const World& w) {
   std::map<std::string, int> counts;
-  for (const Vehicle& v : w.vehicles) ++counts[BehaviourName(v.behaviour)];
+  std::map<std::string, int> kinds;
+  for (const Vehicle& v : w.vehicles) {
+    ++counts[BehaviourName(v.behaviour)];
+    if (v.kind != VehicleKind::kCar) ++kinds[CategoryOf(v.kind)];
+  }
   std::string out = absl::StrCat("synthetic: ", w.vehicles.size(), " vehicles (");
   bool first = true;
   for (const auto& [name, n] : counts) {
     absl::StrAppend(&out, first ? "" : ", ", n, " ", name);
     first = false;
   }
-  absl::StrAppend(&out, "), ", w.pedestrians.size(), " pedestrians, ", w.structures.size(),
+  absl::StrAppend(&out, ")");
+  for (const auto& [category, n] : kinds) absl::StrAppend(&out, ", ", n, " ", category);
+  absl::StrAppend(&out, ", ", w.pedestrians.size(), " pedestrians, ", w.structures.size(),
                   " structures, ", w.roads.size() - 1, " crossings");
   return out;
 }
@@ -369,13 +375,9 @@ class TableAssembler {
     const RigidTransform ego = w.ego.PoseAt(t);
     for (size_t v = 0; v < w.vehicles.size(); ++v) {
       const Vehicle& vehicle = w.vehicles[v];
-      const char* attribute = vehicle.parked()                     ? "vehicle.parked"
-                              : vehicle.VelocityAt(t).norm() > 0.5 ? "vehicle.moving"
-                                                                   : "vehicle.stopped";
       AnnotateAgent(sim, k, sample, ego, {s, AgentKind::kVehicle, static_cast<int32_t>(v)},
-                    vehicle.BoxAt(t),
-                    vehicle.kind == VehicleKind::kTruck ? "vehicle.truck" : "vehicle.car",
-                    attribute, instance_of);
+                    vehicle.BoxAt(t), CategoryOf(vehicle.kind), vehicle.AttributeAt(t),
+                    instance_of);
     }
     // The pedestrians after the vehicles, so that the vehicles' records keep their order.
     for (size_t p = 0; p < w.pedestrians.size(); ++p) {

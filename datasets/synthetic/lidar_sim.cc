@@ -48,24 +48,61 @@ double Intersect(const OrientedBox& b, const Eigen::Vector3d& o, const Eigen::Ve
   return t_near > kEps ? t_near : std::numeric_limits<double>::infinity();
 }
 
+// The parts of one object's shape, placed in its box's frame.
+class Parts {
+ public:
+  Parts(const geometry::Box3d& box, int32_t index, std::vector<OrientedBox>* out)
+      : yaw_(box.yaw_rad()),
+        fwd_(std::cos(yaw_), std::sin(yaw_), 0),
+        left_(-std::sin(yaw_), std::cos(yaw_), 0),
+        base_(box.center_m.x(), box.center_m.y(), box.center_m.z() - 0.5 * box.size_wlh_m[2]),
+        index_(index),
+        out_(out) {}
+  // A part: `along` and `across` from the box centre, from z0 to z1 above the ground.
+  void operator()(double along, double across, double z0, double z1, double length, double width,
+                  double intensity) const {
+    out_->push_back(
+        MakeBox(base_ + along * fwd_ + across * left_ + Eigen::Vector3d(0, 0, 0.5 * (z0 + z1)),
+                {length, width, z1 - z0}, yaw_, index_, intensity));
+  }
+
+ private:
+  double yaw_;
+  Eigen::Vector3d fwd_, left_, base_;
+  int32_t index_;
+  std::vector<OrientedBox>* out_;
+};
+
+constexpr double kTyre = 3, kGlass = 4, kLamp = 140, kClothes = 25;
+
+// A motorcycle or bicycle: two thin wheels, a frame (a motorcycle's a body), a handlebar and,
+// when ridden, a rider leaning over it, to the box's height.
+void TwoWheelerShape(const Vehicle& vehicle, const Parts& part, double w, double l, double h) {
+  const bool motorcycle = vehicle.kind == VehicleKind::kMotorcycle;
+  const double wheel = motorcycle ? 0.62 : 0.68, tyre_width = motorcycle ? 0.12 : 0.05;
+  for (double along : {0.5 * l - 0.5 * wheel, -0.5 * l + 0.5 * wheel}) {
+    part(along, 0, 0, wheel, wheel, tyre_width, kTyre);
+  }
+  const double seat = motorcycle ? 0.78 : 0.92;
+  part(0, 0, 0.3, motorcycle ? 0.95 : seat, l - wheel, motorcycle ? 0.4 : 0.06, vehicle.intensity);
+  part(0.5 * l - 0.55 * wheel, 0, seat + 0.1, seat + 0.16, 0.06, w, vehicle.intensity);
+  if (!vehicle.rider) return;
+  // Legs down both sides, the torso from the seat leaning forward, the head on top.
+  for (double side : {-1.0, 1.0}) {
+    part(0.05 * l, side * 0.16, 0.25, seat, 0.16, 0.13, kClothes);
+  }
+  part(-0.05 * l, 0, seat, h - 0.26, 0.32, 0.42, kClothes);
+  part(0.02 * l, 0, h - 0.26, h, 0.22, 0.2, kClothes);
+}
+
 }  // namespace
 
 void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& box,
                   std::vector<OrientedBox>* out) {
   const double w = box.size_wlh_m[0], l = box.size_wlh_m[1], h = box.size_wlh_m[2];
-  const double yaw = box.yaw_rad();
-  const Eigen::Vector3d fwd(std::cos(yaw), std::sin(yaw), 0),
-      left(-std::sin(yaw), std::cos(yaw), 0);
-  const Eigen::Vector3d base(box.center_m.x(), box.center_m.y(), box.center_m.z() - 0.5 * h);
   const double paint = vehicle.intensity;
-  // A part: `along` and `across` from the box centre, from z0 to z1 above the ground.
-  auto part = [&](double along, double across, double z0, double z1, double length, double width,
-                  double intensity) {
-    out->push_back(
-        MakeBox(base + along * fwd + across * left + Eigen::Vector3d(0, 0, 0.5 * (z0 + z1)),
-                {length, width, z1 - z0}, yaw, index, intensity));
-  };
-  constexpr double kTyre = 3, kGlass = 4, kLamp = 140;
+  const Parts part(box, index, out);
+  if (vehicle.two_wheeler()) return TwoWheelerShape(vehicle, part, w, l, h);
   auto wheels = [&](double front, double rear, double diameter) {
     for (double along : {front, rear}) {
       for (double side : {-1.0, 1.0}) {
@@ -84,6 +121,17 @@ void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& 
   const double clearance = vehicle.profile == Profile::kSedan ? 0.18 : 0.26;
   const double wheel = vehicle.profile == Profile::kSedan ? 0.62 : 0.74;
   switch (vehicle.profile) {
+    case Profile::kBus: {
+      // One tall body on small wheels with a band of windows along it.
+      part(0, 0, 0.35, h, l, w, paint);
+      part(0, 0, 0.45 * h, 0.85 * h, l - 0.4, w + 0.01, kGlass);
+      wheels(0.5 * l - 2.5, -0.5 * l + 3.0, 1.0);
+      lamps_and_mirrors(0.6, 0.5 * l - 0.3, 0.6 * h);
+      return;
+    }
+    case Profile::kMotorcycle:
+    case Profile::kBicycle:
+      return;  // TwoWheelerShape
     case Profile::kTruck: {
       const double cab_l = 2.0;
       part(0.5 * l - 0.5 * cab_l, 0, 0.4, 0.9 * h, cab_l, w, paint);

@@ -28,6 +28,12 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.set_num_val_scenes(10);
     c.set_num_test_scenes(30);
     c.set_keyframes_per_scene(40);
+    // Buses and cycles at three to five times nuScenes' shares of the vehicles, so that each
+    // class has at least 20 test instances (issue 30); docs/benchmark.md says so.
+    c.mutable_classes()->set_bus_fraction(0.1);
+    c.mutable_classes()->set_motorcycle_fraction(0.1);
+    c.mutable_classes()->set_bicycle_fraction(0.12);
+    c.mutable_classes()->set_parked_two_wheeler_fraction(0.1);
   } else if (preset == "trainval-tables") {
     // Real v1.0-trainval: 850 scenes, 34,149 samples, 2.63 M sample_data, 1.17 M annotations.
     c.set_num_scenes(850);
@@ -51,6 +57,7 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
   FillScalarDefaults(c.mutable_surroundings());
   FillScalarDefaults(c.mutable_timing());
   FillScalarDefaults(c.mutable_labels());
+  FillScalarDefaults(c.mutable_classes());
   return c;
 }
 
@@ -95,6 +102,7 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
   const SurroundingsConfig& s = c.surroundings();
   const TimingConfig& m = c.timing();
   const LabelConfig& b = c.labels();
+  const ClassMixConfig& k = c.classes();
   for (const absl::Status& st : {
            in("lidar.range_noise_std_m", l.range_noise_std_m(), 0, 1),
            in("lidar.dropout_near", l.dropout_near(), 0, 1),
@@ -124,6 +132,11 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
            in("labels.height_jitter_m", b.height_jitter_m(), 0, 1),
            in("labels.yaw_jitter_deg", b.yaw_jitter_deg(), 0, 30),
            in("labels.size_jitter", b.size_jitter(), 0, 0.3),
+           in("classes.bus_fraction", k.bus_fraction(), 0, 1),
+           in("classes.motorcycle_fraction", k.motorcycle_fraction(), 0, 1),
+           in("classes.bicycle_fraction", k.bicycle_fraction(), 0,
+              1 - k.bus_fraction() - k.motorcycle_fraction()),
+           in("classes.parked_two_wheeler_fraction", k.parked_two_wheeler_fraction(), 0, 1),
        }) {
     if (!st.ok()) return st;
   }

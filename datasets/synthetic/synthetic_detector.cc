@@ -125,18 +125,27 @@ struct KeyframeDetections {
 std::string AttributeOf(const std::string& name, double speed_mps) {
   const bool moving = speed_mps > 0.5;
   if (name == "pedestrian") return moving ? "pedestrian.moving" : "pedestrian.standing";
-  if (name == "bicycle" || name == "motorcycle") return "cycle.with_rider";
+  // A cycle that moves has its rider; one that stands is most often parked.
+  if (name == "bicycle" || name == "motorcycle") {
+    return moving ? "cycle.with_rider" : "cycle.without_rider";
+  }
   if (nuscenes::AttributesOfClass(name).empty()) return "";
   return moving ? "vehicle.moving" : "vehicle.parked";
 }
 
-// The name the detector gives an annotation of class `cls`: a car is called a truck, and a
-// truck a car, when the class draw `u_class` falls under the confusion probability.
+// The name the detector gives an annotation of class `cls`: when the class draw `u_class` falls
+// under the confusion probability, a car is called a truck and a truck a car, a bicycle a
+// motorcycle and a motorcycle a bicycle, and a bus a truck.
 std::string NameOf(const DetectedClass& cls, const SyntheticDetectorConfig& config,
                    double u_class) {
   const std::string& name = cls.detection_name();
-  if (name != "car" && name != "truck") return name;
-  return (u_class < config.class_confusion_probability()) != (name == "truck") ? "truck" : "car";
+  const bool confused = u_class < config.class_confusion_probability();
+  if (name == "car" || name == "truck") return confused != (name == "truck") ? "truck" : "car";
+  if (!confused) return name;
+  if (name == "bicycle") return "motorcycle";
+  if (name == "motorcycle") return "bicycle";
+  if (name == "bus") return "truck";
+  return name;
 }
 
 // One annotation's detection at keyframe time `t_now` (none when it is missed), of class
@@ -214,8 +223,8 @@ Detection FalsePositive(const std::string& token, const Eigen::Vector3d& centre,
   return {std::move(b), nuscenes::kNone};
 }
 
-// Clutter: the keyframe's returns 0.6-2.3 m up within 50 m (global) that no annotated car or
-// truck box explains.
+// Clutter: the keyframe's returns 0.6-2.3 m up within 50 m (global) that no annotated vehicle's
+// box explains.
 absl::StatusOr<std::vector<Eigen::Vector3d>> ClutterPoints(
     const nuscenes::NuScenes& nusc, const nuscenes::SampleData& lidar, const nuscenes::EgoPose& ego,
     const std::vector<geometry::Box3d>& annotated) {
@@ -271,8 +280,14 @@ const DetectedClass* ClassOf(const nuscenes::NuScenes& nusc, const SyntheticDete
   return nullptr;
 }
 
+// Whether an annotation of class `name` explains the returns on it: every vehicle does.
+bool ExplainsClutter(const std::string& name) {
+  return name == "car" || name == "truck" || name == "bus" || name == "trailer" ||
+         name == "construction_vehicle" || name == "motorcycle" || name == "bicycle";
+}
+
 // The false positives of one keyframe, from the vehicles' stream: on clutter (returns off the
-// ground that no car or truck in `annotated` explains), and a few anywhere near the ego.
+// ground that no vehicle in `annotated` explains), and a few anywhere near the ego.
 absl::Status FalsePositives(const nuscenes::NuScenes& nusc, const SyntheticDetectorConfig& config,
                             const nuscenes::SampleData& lidar, const nuscenes::EgoPose& ego,
                             const std::vector<geometry::Box3d>& annotated, const std::string& token,
@@ -311,15 +326,18 @@ absl::Status DetectKeyframe(const nuscenes::NuScenes& nusc, const SyntheticDetec
   std::vector<geometry::Box3d> annotated;
   std::vector<std::pair<int32_t, const DetectedClass*>> others;
   for (int32_t a : nusc.SampleAnnotations(sample)) {
+    const auto& ann = nusc.sample_annotations()[a];
+    // Clutter is what no vehicle explains, whichever classes are detected: a pedestrian may
+    // draw a false car.
+    if (ExplainsClutter(nuscenes::DetectionNameOf(nusc.CategoryNameOf(ann)))) {
+      annotated.push_back(nuscenes::GlobalBox(ann));
+    }
     const DetectedClass* cls = ClassOf(nusc, config, a);
     if (cls == nullptr) continue;
-    const auto& ann = nusc.sample_annotations()[a];
     if (!Streams::IsVehicleStream(cls->detection_name())) {
       others.emplace_back(a, cls);
       continue;
     }
-    // Clutter is what no car or truck explains: a pedestrian may draw a false car.
-    annotated.push_back(nuscenes::GlobalBox(ann));
     std::optional<Detection> d = DetectAnnotation(nusc, config, *cls, a, ego, t_now, token,
                                                   tracks[ann.instance], streams.vehicles);
     if (d) detections.push_back(*std::move(d));
@@ -421,8 +439,15 @@ std::vector<DetectedClass> DefaultClasses(const std::string& grade) {
     return c;
   };
   const bool camera = grade == "camera";
-  return {make("car", 1, 1, 1, 1, 1), make("truck", 1, 1, 1, 1, 1),
-          make("pedestrian", camera ? 1.05 : 0.8, camera ? 6 : 10, 2, camera ? 1.0 : 1.5, 3)};
+  // The bus, motorcycle and bicycle are not yet set against real detectors' logs (issue 30):
+  // a bus is found with fewer of its points and placed less well along its length; cycles are
+  // thin, turn easily and are missed more, a bicycle most.
+  return {make("car", 1, 1, 1, 1, 1),
+          make("truck", 1, 1, 1, 1, 1),
+          make("pedestrian", camera ? 1.05 : 0.8, camera ? 6 : 10, 2, camera ? 1.0 : 1.5, 3),
+          make("bus", 1.6, 1.2, 1.5, 1.5, 0.3),
+          make("motorcycle", camera ? 1.0 : 0.9, 3, 2, 1.8, 2.5),
+          make("bicycle", camera ? 1.0 : 0.8, 4, 2, camera ? 2.0 : 2.5, 3)};
 }
 
 }  // namespace

@@ -21,8 +21,9 @@ constexpr double kSidewalkWidth = 3.0;
 constexpr double kPoleLine = kKerbLine + 0.4;
 constexpr double kFenceLine = kKerbLine + kSidewalkWidth + 0.3;
 constexpr double kBuildingLine = kFenceLine + 1.0;
-constexpr double kRoadBehindEgo = 250.0;  // main road length behind the ego's start
-constexpr double kSampleStep = 1.0;       // polyline spacing, m
+constexpr double kCycleLateral = 1.5 * kLaneWidth + 1.0;  // a cyclist, right of the outer lane
+constexpr double kRoadBehindEgo = 250.0;                  // main road length behind the ego's start
+constexpr double kSampleStep = 1.0;                       // polyline spacing, m
 
 }  // namespace
 
@@ -181,8 +182,37 @@ const char* ProfileName(Profile p) {
       return "pickup";
     case Profile::kTruck:
       return "truck";
+    case Profile::kBus:
+      return "bus";
+    case Profile::kMotorcycle:
+      return "motorcycle";
+    case Profile::kBicycle:
+      return "bicycle";
   }
   return "?";
+}
+
+const char* CategoryOf(VehicleKind kind) {
+  switch (kind) {
+    case VehicleKind::kCar:
+      return "vehicle.car";
+    case VehicleKind::kTruck:
+      return "vehicle.truck";
+    case VehicleKind::kBus:
+      return "vehicle.bus.rigid";
+    case VehicleKind::kMotorcycle:
+      return "vehicle.motorcycle";
+    case VehicleKind::kBicycle:
+      return "vehicle.bicycle";
+  }
+  return "?";
+}
+
+const char* Vehicle::AttributeAt(double t) const {
+  // nuScenes gives a cycle whether someone rides it, and every other vehicle its motion.
+  if (two_wheeler()) return rider ? "cycle.with_rider" : "cycle.without_rider";
+  if (parked()) return "vehicle.parked";
+  return VelocityAt(t).norm() > 0.5 ? "vehicle.moving" : "vehicle.stopped";
 }
 
 double Terrain::Height(double x, double y) const {
@@ -407,10 +437,64 @@ Eigen::Vector3d VehicleSize(Rng& rng, Profile profile) {
       return {draw(1.98, 0.06, 1.8, 2.15), draw(5.0, 0.35, 4.3, 5.9), draw(2.1, 0.15, 1.8, 2.6)};
     case Profile::kPickup:
       return {draw(2.0, 0.06, 1.85, 2.15), draw(5.3, 0.3, 4.8, 6.0), draw(1.85, 0.06, 1.7, 2.0)};
+    case Profile::kBus:
+    case Profile::kMotorcycle:
+    case Profile::kBicycle:  // ClassSize's; a sedan's draws here
     case Profile::kSedan:
       break;
   }
   return {draw(1.82, 0.07, 1.65, 2.0), draw(4.5, 0.25, 3.8, 5.1), draw(1.46, 0.05, 1.35, 1.6)};
+}
+
+// The other classes' sizes, near nuScenes' per-class means (bus 2.94 x 11.1 x 3.47 m, motorcycle
+// 0.77 x 2.11 x 1.47, bicycle 0.60 x 1.68 x 1.27, width x length x height; the cycles' heights
+// average ridden and parked ones, so that a rider stands taller and a parked cycle lower).
+Eigen::Vector3d ClassSize(Rng& rng, Profile profile, bool rider) {
+  auto draw = [&](double mean, double std, double lo, double hi) {
+    return std::clamp(rng.Normal(mean, std), lo, hi);
+  };
+  switch (profile) {
+    case Profile::kBus:
+      return {draw(2.95, 0.08, 2.6, 3.2), draw(11.2, 0.8, 9.0, 13.5), draw(3.4, 0.15, 3.0, 3.9)};
+    case Profile::kMotorcycle:
+      return {draw(0.8, 0.08, 0.6, 1.0), draw(2.1, 0.15, 1.7, 2.5),
+              rider ? draw(1.58, 0.08, 1.35, 1.8) : draw(1.2, 0.08, 1.0, 1.4)};
+    case Profile::kBicycle:
+      return {draw(0.62, 0.06, 0.45, 0.8), draw(1.72, 0.1, 1.5, 2.0),
+              rider ? draw(1.72, 0.08, 1.5, 1.95) : draw(1.05, 0.06, 0.9, 1.2)};
+    default:
+      return VehicleSize(rng, profile);
+  }
+}
+
+// What a wish speed of a car's plan (up to 30 m/s) becomes for a kind: a bus keeps to city
+// speeds, a cyclist rides at 2-8 m/s; a stop stays a stop.
+double KindSpeed(VehicleKind kind, double car_speed_mps) {
+  if (car_speed_mps <= 0) return car_speed_mps;
+  switch (kind) {
+    case VehicleKind::kBus:
+      return std::min(15.0, 1.5 + 0.55 * car_speed_mps);
+    case VehicleKind::kBicycle:
+      return std::min(8.0, 1.5 + car_speed_mps * 6.5 / 30.0);
+    default:
+      return car_speed_mps;
+  }
+}
+
+Profile ProfileOf(VehicleKind kind) {
+  switch (kind) {
+    case VehicleKind::kBus:
+      return Profile::kBus;
+    case VehicleKind::kMotorcycle:
+      return Profile::kMotorcycle;
+    case VehicleKind::kBicycle:
+      return Profile::kBicycle;
+    case VehicleKind::kTruck:
+      return Profile::kTruck;
+    case VehicleKind::kCar:
+      break;
+  }
+  return Profile::kSedan;
 }
 
 Profile CarProfile(Rng& rng) {
@@ -478,7 +562,9 @@ class WorldBuilder {
  public:
   WorldBuilder(const SyntheticConfig& config, int scene_index)
       : config_(config),
-        rng_(SplitMix64(SplitMix64(config.seed()) ^ static_cast<uint64_t>(scene_index))) {
+        rng_(SplitMix64(SplitMix64(config.seed()) ^ static_cast<uint64_t>(scene_index))),
+        mix_rng_(SplitMix64(SplitMix64(config.seed() ^ kClassMixSalt) ^
+                            static_cast<uint64_t>(scene_index))) {
     w_.scene_name = absl::StrFormat("synthetic-%s-%04d", config.preset(), scene_index + 1);
     w_.duration_s = 0.05 * config.sweeps_per_keyframe() * (config.keyframes_per_scene() - 1);
     D_ = w_.duration_s;
@@ -544,6 +630,10 @@ class WorldBuilder {
   }
 
   void Keep(Vehicle v, Plan plan) {
+    plan.v0 = KindSpeed(v.kind, plan.v0);
+    for (Motion::Target& target : plan.targets) {
+      target.speed_mps = KindSpeed(v.kind, target.speed_mps);
+    }
     v.terrain = w_.terrain;
     v.motion = Motion(plan.v0, plan.targets, 2.0, plan.decel, D_);
     w_.vehicles.push_back(std::move(v));
@@ -563,6 +653,8 @@ class WorldBuilder {
         v.behaviour = Behaviour::kParked;
         v.profile = CarProfile(rng_);
         v.size_wlh_m = VehicleSize(rng_, v.profile);
+        const double two_wheeler = config_.classes().parked_two_wheeler_fraction();
+        MixClass(&v, 0, 0.5 * two_wheeler, 0.5 * two_wheeler, /*rider=*/false);
         v.intensity = rng_.Uniform(5, 60);
         v.path = main_;
         v.start_s = s + 0.5 * v.size_wlh_m.y();
@@ -584,6 +676,11 @@ class WorldBuilder {
     v.kind = rng_.Bernoulli(config_.truck_fraction()) ? VehicleKind::kTruck : VehicleKind::kCar;
     v.profile = v.kind == VehicleKind::kTruck ? Profile::kTruck : CarProfile(rng_);
     v.size_wlh_m = VehicleSize(rng_, v.profile);
+    if (v.kind == VehicleKind::kCar) {
+      const ClassMixConfig& mix = config_.classes();
+      MixClass(&v, mix.bus_fraction(), mix.motorcycle_fraction(), mix.bicycle_fraction(),
+               /*rider=*/true);
+    }
     const double u = rng_.Uniform();
     if (u < 0.14 && !crossings_.empty()) {
       AddCrossingOrTurning(std::move(v));
@@ -618,7 +715,8 @@ class WorldBuilder {
 
   void AddOncoming(Vehicle v) {
     v.behaviour = Behaviour::kOncoming;
-    const double lane = rng_.Bernoulli(0.6) ? 0.5 * kLaneWidth : 1.5 * kLaneWidth;
+    double lane = rng_.Bernoulli(0.6) ? 0.5 * kLaneWidth : 1.5 * kLaneWidth;
+    if (v.kind == VehicleKind::kBicycle) lane = kCycleLateral;
     v.path = main_.Reversed();
     v.lateral_from_m = v.lateral_to_m = -lane;
     v.start_s = main_.length() - (kRoadBehindEgo + rng_.Uniform(10, 40 * D_ + 40));
@@ -631,7 +729,11 @@ class WorldBuilder {
 
   // Same direction as the ego; `b` in [0, 1) picks the behaviour.
   void AddSameDirection(Vehicle v, double b) {
-    const double lane = rng_.Bernoulli(0.5) ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
+    double lane = rng_.Bernoulli(0.5) ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
+    // A cyclist keeps to the outer lane's kerb side; neither it nor a bus changes lanes (a
+    // bus's length would turn its ends through the gap the guard keeps).
+    if (v.kind == VehicleKind::kBicycle) lane = -kCycleLateral;
+    if ((v.kind == VehicleKind::kBicycle || v.kind == VehicleKind::kBus) && b >= 0.82) b = 0.15;
     double s = 0;
     bool free = false;
     for (int tries = 0; tries < 20 && !free; ++tries) {
@@ -662,8 +764,25 @@ class WorldBuilder {
     Keep(std::move(v), std::move(plan));
   }
 
+  // Turns a vehicle of the main stream into one of the other classes (ClassMixConfig), by
+  // draws of their own stream: the main stream's draws are the same whatever the mix.
+  void MixClass(Vehicle* v, double bus, double motorcycle, double bicycle, bool rider) {
+    const double u = mix_rng_.Uniform();
+    const VehicleKind kind = u < bus                          ? VehicleKind::kBus
+                             : u < bus + motorcycle           ? VehicleKind::kMotorcycle
+                             : u < bus + motorcycle + bicycle ? VehicleKind::kBicycle
+                                                              : VehicleKind::kCar;
+    if (kind == VehicleKind::kCar) return;
+    v->kind = kind;
+    v->profile = ProfileOf(kind);
+    v->rider = rider && v->two_wheeler();
+    v->size_wlh_m = ClassSize(mix_rng_, v->profile, v->rider);
+  }
+
+  static constexpr uint64_t kClassMixSalt = 0x636c6173736d6978ULL;  // "classmix"
   const SyntheticConfig& config_;
   Rng rng_;
+  Rng mix_rng_;
   World w_;
   double D_ = 0;
   Path main_;

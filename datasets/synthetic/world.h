@@ -1,5 +1,6 @@
 // One synthetic scene's world: roads (a curving main road with crossings) on rolling terrain, the
-// ego's drive, 10-40 other vehicles of five shapes that follow each other (the intelligent driver
+// ego's drive, 10-40 other vehicles (cars of four shapes, trucks, buses, motorcycles and
+// bicycles with their riders, ClassMixConfig) that follow each other (the intelligent driver
 // model, with jerk limits and slowing for curves), parked rows, pedestrians, and what stands
 // beside the road: buildings, walls, poles, fences, vegetation and raised sidewalks. Everything
 // is a deterministic function of (seed, scene index); positions are global, metres, and times
@@ -95,10 +96,13 @@ class Motion {
   std::vector<double> s_, v_;
 };
 
-enum class VehicleKind { kCar, kTruck };
-// What the LiDAR sees of a vehicle; every profile but kTruck is a vehicle.car.
-enum class Profile { kSedan, kSuv, kVan, kPickup, kTruck };
+// The annotated class of a vehicle (CategoryOf), and what the LiDAR sees of it: the four car
+// profiles are vehicle.car, the others their own kind's.
+enum class VehicleKind { kCar, kTruck, kBus, kMotorcycle, kBicycle };
+enum class Profile { kSedan, kSuv, kVan, kPickup, kTruck, kBus, kMotorcycle, kBicycle };
 const char* ProfileName(Profile p);
+// nuScenes' category of a kind ("vehicle.bus.rigid", ...).
+const char* CategoryOf(VehicleKind kind);
 enum class Behaviour {
   kCruise,
   kAccelerate,
@@ -130,12 +134,21 @@ struct Vehicle {
   // `start_s` and the lane change then only describe what the driver wished.
   Trace trace;
   Terrain terrain;  // where the wheels stand
+  // A motorcycle or bicycle in traffic carries its rider (inside its box, as nuScenes annotates
+  // cycle.with_rider); a parked one stands alone.
+  bool rider = false;
 
   Eigen::Vector2d PositionAt(double t_s) const;
   double YawAt(double t_s) const;
   geometry::Box3d BoxAt(double t_s) const;       // the annotation box (centre at h / 2)
   Eigen::Vector2d VelocityAt(double t_s) const;  // exact derivative of PositionAt (numeric)
   bool parked() const { return behaviour == Behaviour::kParked; }
+  bool two_wheeler() const {
+    return kind == VehicleKind::kMotorcycle || kind == VehicleKind::kBicycle;
+  }
+  // nuScenes' attribute at t: vehicle.moving, .stopped or .parked; a two-wheeler's
+  // cycle.with_rider or cycle.without_rider.
+  const char* AttributeAt(double t_s) const;
 };
 
 // The ego drives along its own lane; its frame's origin is on the ground, x forward.

@@ -46,6 +46,18 @@ SyntheticConfig Tiny(int threads = 2) {
   return config;
 }
 
+// The tiny preset with more vehicles and pedestrians, the bench's class mix and more buses, so
+// that its two scenes hold every class near the ego.
+SyntheticConfig EveryClass() {
+  SyntheticConfig config = Tiny();
+  config.set_min_cars(24);
+  config.set_max_cars(30);
+  config.mutable_traffic()->set_pedestrians_per_100m(6);
+  *config.mutable_classes() = PresetConfig("bench", 7)->classes();
+  config.mutable_classes()->set_bus_fraction(0.3);
+  return config;
+}
+
 // Every file under `root`, relative path -> contents.
 std::map<std::string, std::string> Files(const std::string& root) {
   std::map<std::string, std::string> out;
@@ -69,24 +81,27 @@ Eigen::Vector2d TrueVelocityAt(const std::vector<World>& worlds, const AgentRef&
                                            : w.pedestrians[agent.index].VelocityAt(t_s);
 }
 
-class TinyDatasetTest : public ::testing::Test {
+// A dataset of a config, generated once for the test suite.
+template <SyntheticConfig (*kConfig)(), const char* kName>
+class DatasetTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new std::string(TmpDir("tiny"));
-    auto report = GenerateDataset(Tiny(), *dir_);
+    dir_ = new std::string(TmpDir(kName));
+    auto report = GenerateDataset(kConfig(), *dir_);
     ASSERT_OK(report.status());
     report_ = new GenerationReport(*std::move(report));
     auto nusc = nuscenes::NuScenes::Load(*dir_, "v1.0-synthetic-tiny");
     ASSERT_OK(nusc.status());
     nusc_ = nusc->release();
   }
-  static std::string* dir_;
-  static GenerationReport* report_;
-  static nuscenes::NuScenes* nusc_;
+  static inline std::string* dir_ = nullptr;
+  static inline GenerationReport* report_ = nullptr;
+  static inline nuscenes::NuScenes* nusc_ = nullptr;
 };
-std::string* TinyDatasetTest::dir_ = nullptr;
-GenerationReport* TinyDatasetTest::report_ = nullptr;
-nuscenes::NuScenes* TinyDatasetTest::nusc_ = nullptr;
+SyntheticConfig TinyOnTwoThreads() { return Tiny(); }
+constexpr char kTiny[] = "tiny", kEveryClass[] = "every_class";
+using TinyDatasetTest = DatasetTest<TinyOnTwoThreads, kTiny>;
+using EveryClassDatasetTest = DatasetTest<EveryClass, kEveryClass>;
 
 TEST_F(TinyDatasetTest, TheReaderLoadsEveryTableAndPointFile) {
   const nuscenes::NuScenes& n = *nusc_;
@@ -314,11 +329,12 @@ TEST_F(TinyDatasetTest, WindowsInTrainAndVal) {
   EXPECT_GT(index.summary().splits(1).windows(), 0) << nuscenes::WindowSummaryText(index);
 }
 
-TEST_F(TinyDatasetTest, PedestriansAreAnnotatedWithTheirCategoryAndAttribute) {
+TEST_F(EveryClassDatasetTest, EveryAgentIsAnnotatedWithItsCategoryAndAttribute) {
   // Every instance's category is its agent's; every annotation has exactly one attribute, the
-  // one nuScenes allows its class, and a pedestrian's says whether it walks.
+  // one nuScenes allows its class: a vehicle's says how it moves, a cycle's whether it is
+  // ridden, a pedestrian's whether it walks.
   const nuscenes::NuScenes& n = *nusc_;
-  const SyntheticConfig config = Tiny();
+  const SyntheticConfig config = EveryClass();
   std::vector<World> worlds;
   for (int s = 0; s < config.num_scenes(); ++s) worlds.push_back(MakeWorld(config, s));
   ASSERT_EQ(report_->instance_agent.size(), n.instances().size());
@@ -332,14 +348,26 @@ TEST_F(TinyDatasetTest, PedestriansAreAnnotatedWithTheirCategoryAndAttribute) {
       ++annotations_of[category];
       ASSERT_EQ(ann.attributes.size(), 1u) << category;
       const std::string& attribute = n.attributes()[ann.attributes[0]].name;
+      EXPECT_THAT(nuscenes::AttributesOfClass(nuscenes::DetectionNameOf(category)),
+                  ::testing::Contains(attribute))
+          << category;
+      const double t = 1e-6 * static_cast<double>(n.samples()[ann.sample].timestamp_us - t0_us);
       if (agent.kind == AgentKind::kVehicle) {
-        EXPECT_TRUE(category == "vehicle.car" || category == "vehicle.truck") << category;
-        EXPECT_THAT(attribute, ::testing::StartsWith("vehicle.")) << category;
+        const Vehicle& v = worlds[agent.scene].vehicles[agent.index];
+        EXPECT_EQ(category, CategoryOf(v.kind));
+        const double speed = v.VelocityAt(t).norm();
+        if (v.two_wheeler()) {
+          EXPECT_EQ(attribute, v.parked() ? "cycle.without_rider" : "cycle.with_rider");
+        } else if (attribute == "vehicle.moving") {
+          EXPECT_GT(speed, 0.5);
+        } else {
+          EXPECT_EQ(attribute, v.parked() ? "vehicle.parked" : "vehicle.stopped");
+          EXPECT_LE(speed, 0.5);
+        }
         continue;
       }
       EXPECT_EQ(category, "human.pedestrian.adult");
       const Pedestrian& p = worlds[agent.scene].pedestrians[agent.index];
-      const double t = 1e-6 * static_cast<double>(n.samples()[ann.sample].timestamp_us - t0_us);
       const double speed = p.VelocityAt(t).norm();
       if (attribute == "pedestrian.standing") {
         EXPECT_EQ(speed, 0.0);
@@ -352,13 +380,17 @@ TEST_F(TinyDatasetTest, PedestriansAreAnnotatedWithTheirCategoryAndAttribute) {
   }
   EXPECT_GT(annotations_of["human.pedestrian.adult"], 10);
   EXPECT_GT(annotations_of["vehicle.car"], 40);
+  for (const char* category :
+       {"vehicle.truck", "vehicle.bus.rigid", "vehicle.motorcycle", "vehicle.bicycle"}) {
+    EXPECT_GT(annotations_of[category], 0) << category;
+  }
 }
 
-TEST_F(TinyDatasetTest, TheDevkitScoresPerfectPedestriansAsPerfect) {
+TEST_F(EveryClassDatasetTest, TheDevkitScoresPerfectBoxesOfEveryClassAsPerfect) {
   // Every annotation of a detection class as a prediction (its box, box_velocity and
-  // attribute): the devkit's semantics read the pedestrians as the pedestrian class, with AP 1,
-  // no velocity error and no attribute error, as for the cars; each attribute is one the
-  // devkit lists for its class.
+  // attribute): the devkit's semantics read each category as its class (the rigid bus as bus),
+  // with AP 1, no velocity error and no attribute error; each attribute is one the devkit
+  // lists for its class.
   const nuscenes::NuScenes& n = *nusc_;
   const nuscenes::Results r =
       nuscenes::testing::PerfectResults(n, [&](int32_t a, nuscenes::ResultBox* b) {
@@ -374,9 +406,10 @@ TEST_F(TinyDatasetTest, TheDevkitScoresPerfectPedestriansAsPerfect) {
   ASSERT_OK_AND_ASSIGN(
       const nuscenes::DetectionMetrics m,
       nuscenes::EvaluateDetections(n, r, {n.scenes()[0].name, n.scenes()[1].name}, config));
-  for (const char* name : {"car", "pedestrian"}) {
+  for (const char* name : {"car", "pedestrian", "bus", "motorcycle", "bicycle"}) {
     const nuscenes::ClassDetectionMetrics& c = *m.Find(name);
-    EXPECT_GT(c.num_gt, 10) << name;
+    EXPECT_GT(c.num_gt, std::string(name) == "car" || std::string(name) == "pedestrian" ? 10 : 0)
+        << name;
     EXPECT_EQ(c.num_predictions, c.num_gt) << name;
     EXPECT_NEAR(c.mean_ap, 1.0, 1e-12) << name;
     EXPECT_NEAR(c.tp_errors[nuscenes::kVelErr], 0.0, 1e-9) << name;

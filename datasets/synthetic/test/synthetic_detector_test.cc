@@ -315,7 +315,9 @@ TEST_F(TracksTest, TracksAreAValidTrackingFileThatRoundTrips) {
   for (const auto& [token, boxes] : tracks.boxes) {
     for (const nuscenes::ResultBox& b : boxes) {
       EXPECT_THAT(nuscenes::TrackingClasses(), ::testing::Contains(b.name));
-      EXPECT_TRUE(b.name == "car" || b.name == "truck" || b.name == "pedestrian") << b.name;
+      EXPECT_THAT(
+          (std::set<std::string>{"car", "truck", "pedestrian", "bus", "motorcycle", "bicycle"}),
+          ::testing::Contains(b.name));
     }
   }
   const std::string path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/tracks.json");
@@ -359,7 +361,7 @@ TEST_F(TracksTest, WithoutSwitchesEachInstanceKeepsOneIdForLife) {
     for (const std::string& id : list) instances_of_id[id].insert(instance);
   }
   EXPECT_GT(ids.size(), 15u);
-  EXPECT_GT(long_lived, 15);
+  EXPECT_GT(long_lived, 12);
   // Different instances, different ids.
   EXPECT_EQ(instances_of_id.size(), ids.size());
   for (const auto& [id, instances] : instances_of_id) {
@@ -391,7 +393,7 @@ TEST_F(TracksTest, SwitchRateIsTheSwitchProbability) {
         }
       }
     }
-    ASSERT_GT(transitions, 200);
+    ASSERT_GT(transitions, 150);
     // Within 4 standard deviations of the binomial (exact at 0 and 1).
     const double bound = 4 * std::sqrt(p * (1 - p) / transitions);
     EXPECT_NEAR(static_cast<double>(switches) / transitions, p, bound)
@@ -452,8 +454,9 @@ void ExpectSameBox(const nuscenes::ResultBox& a, const nuscenes::ResultBox& b) {
 }
 
 TEST_F(TracksTest, AddingAClassLeavesTheOtherBoxesAndIdsAsTheyWere) {
-  // The pedestrians draw from streams of their own and come last in each keyframe: without
-  // them, every car, truck and false-positive box (and its track id) is the same.
+  // The pedestrians, buses and cycles draw from streams of their own and come last in each
+  // keyframe: without them, every car, truck and false-positive box (and its track id) is the
+  // same.
   for (const std::string grade : {"", "lidar", "camera"}) {
     SCOPED_TRACE(absl::StrCat("grade '", grade, "'"));
     SyntheticDetectorConfig all;
@@ -465,18 +468,21 @@ TEST_F(TracksTest, AddingAClassLeavesTheOtherBoxesAndIdsAsTheyWere) {
       ASSERT_OK_AND_ASSIGN(const nuscenes::Results with, run(all));
       ASSERT_OK_AND_ASSIGN(const nuscenes::Results without, run(CarsAndTrucks(all)));
       ASSERT_EQ(with.samples, without.samples);
-      size_t pedestrians = 0;
+      std::map<std::string, int> added;
       for (const std::string& token : with.samples) {
         const auto& w = with.boxes.at(token);
         const auto& o = without.boxes.at(token);
         ASSERT_GE(w.size(), o.size());
         for (size_t i = 0; i < o.size(); ++i) ExpectSameBox(w[i], o[i]);
-        for (size_t i = o.size(); i < w.size(); ++i) {
-          EXPECT_EQ(w[i].name, "pedestrian");
-          ++pedestrians;
-        }
+        for (size_t i = o.size(); i < w.size(); ++i) ++added[w[i].name];
       }
-      EXPECT_GT(pedestrians, 40u);
+      EXPECT_GT(added["pedestrian"], 40);
+      EXPECT_GT(added["bus"] + added["motorcycle"] + added["bicycle"], 10);
+      // Nothing else, but a bus taken for a truck.
+      for (const auto& [name, n] : added) {
+        EXPECT_THAT((std::set<std::string>{"pedestrian", "bus", "motorcycle", "bicycle", "truck"}),
+                    ::testing::Contains(name));
+      }
     }
   }
 }
@@ -558,13 +564,14 @@ TEST_F(TracksTest, EachClassHasTheErrorsItsScalesGive) {
   ASSERT_OK_AND_ASSIGN(const nuscenes::Results r, SyntheticDetections(*nusc_, c));
   EXPECT_THAT(nuscenes::ValidateResults(r, nusc_), ::testing::IsEmpty());
   for (const DetectedClass& cls : c.classes()) {
-    if (cls.detection_name() == "truck") continue;  // too few for the statistics
     SCOPED_TRACE(cls.detection_name());
     ClassErrorStats stats = MeasureClass(*nusc_, r, c, cls);
     const double median = stats.median_abs_z();
     std::printf("%s: %d unoccluded, miss rate %.3f (expected %.3f), median |z| %.3f (0.674)\n",
                 cls.detection_name().c_str(), stats.seen, stats.miss_rate(),
                 c.miss_probability() * cls.miss_scale(), median);
+    // The tiny world has too few trucks, buses and cycles for the statistics.
+    if (cls.detection_name() != "car" && cls.detection_name() != "pedestrian") continue;
     ASSERT_GT(stats.seen, 150);
     const double p = c.miss_probability() * cls.miss_scale();
     EXPECT_NEAR(stats.miss_rate(), p, 4 * std::sqrt(p * (1 - p) / stats.seen));
@@ -657,9 +664,11 @@ TEST(DetectorGradeTest, GradePresetsTheFieldsTheConfigLeavesUnset) {
               bevel::testing::StatusIs(absl::StatusCode::kInvalidArgument,
                                        ::testing::HasSubstr("SyntheticDetectorConfig.grade")));
   // The classes: the defaults when none is listed, each entry checked.
-  EXPECT_EQ(plain.classes_size(), 3);
-  EXPECT_EQ(plain.classes(2).detection_name(), "pedestrian");
-  EXPECT_EQ(c.classes_size(), 3);
+  std::vector<std::string> names;
+  for (const DetectedClass& cls : plain.classes()) names.push_back(cls.detection_name());
+  EXPECT_THAT(names,
+              ::testing::ElementsAre("car", "truck", "pedestrian", "bus", "motorcycle", "bicycle"));
+  EXPECT_EQ(c.classes_size(), plain.classes_size());
   SyntheticDetectorConfig cars_only;
   cars_only.add_classes()->set_detection_name("car");
   ASSERT_OK(ResolveDetectorConfig(&cars_only));

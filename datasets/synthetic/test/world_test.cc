@@ -1,7 +1,9 @@
 #include "datasets/synthetic/world.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 
 #include "datasets/synthetic/presets.h"
 #include "gtest/gtest.h"
@@ -42,9 +44,16 @@ int Overlaps(const World& w, double step_s = 0.01) {
   return overlaps;
 }
 
+// The mini preset's ten worlds with the bench's share of buses and cycles.
+SyntheticConfig MiniWithEveryClass() {
+  SyntheticConfig config = *PresetConfig("mini", 1);
+  *config.mutable_classes() = PresetConfig("bench", 1)->classes();
+  return config;
+}
+
 TEST(WorldTest, NoTwoVehiclesOverlapAtAnySweep) {
-  // The mini preset's ten worlds, every sweep, every pair (the ego included).
-  const SyntheticConfig config = *PresetConfig("mini", 1);
+  // Every sweep, every pair (the ego, buses and cycles included).
+  const SyntheticConfig config = MiniWithEveryClass();
   int stops = 0, steps = 0;
   for (int scene = 0; scene < config.num_scenes(); ++scene) {
     const World w = MakeWorld(config, scene);
@@ -78,7 +87,7 @@ int PedestrianOverlaps(const World& w, double step_s) {
 }
 
 TEST(WorldTest, NoPedestrianWalksThroughAVehicle) {
-  const SyntheticConfig config = *PresetConfig("mini", 1);
+  const SyntheticConfig config = MiniWithEveryClass();
   int pedestrians = 0, standing = 0;
   for (int scene = 0; scene < config.num_scenes(); ++scene) {
     const World w = MakeWorld(config, scene);
@@ -104,6 +113,64 @@ TEST(WorldTest, NoPedestrianWalksThroughAVehicle) {
   EXPECT_GT(pedestrians, 100);
   EXPECT_GT(standing, 0.05 * pedestrians);
   EXPECT_LT(standing, 0.3 * pedestrians);
+}
+
+TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
+  // Sizes near nuScenes' class means, city speeds for a bus, a cyclist's for a bicycle at the
+  // outer lane's kerb side, a rider on every moving cycle and none on a parked one.
+  const SyntheticConfig config = MiniWithEveryClass();
+  std::map<VehicleKind, int> moving, parked;
+  for (int scene = 0; scene < config.num_scenes(); ++scene) {
+    const World w = MakeWorld(config, scene);
+    for (const Vehicle& v : w.vehicles) {
+      ++(v.parked() ? parked : moving)[v.kind];
+      const double width = v.size_wlh_m.x(), length = v.size_wlh_m.y(), h = v.size_wlh_m.z();
+      double top_speed = 0;
+      for (double t = 0; t <= w.duration_s; t += 0.5) {
+        top_speed = std::max(top_speed, v.VelocityAt(t).norm());
+      }
+      EXPECT_EQ(v.rider, v.two_wheeler() && !v.parked());
+      switch (v.kind) {
+        case VehicleKind::kBus:
+          EXPECT_TRUE(length >= 9 && length <= 13.5 && width >= 2.6 && h >= 3) << length;
+          EXPECT_LE(top_speed, 15 * 1.15);  // a wish speed wanders by up to 12 %
+          EXPECT_NE(v.behaviour, Behaviour::kLaneChange);
+          break;
+        case VehicleKind::kMotorcycle:
+          EXPECT_TRUE(length >= 1.7 && length <= 2.5 && width <= 1.0) << length;
+          EXPECT_GT(h, v.rider ? 1.34 : 0.99);
+          EXPECT_LT(h, v.rider ? 1.81 : 1.41);
+          break;
+        case VehicleKind::kBicycle:
+          EXPECT_TRUE(length >= 1.5 && length <= 2.0 && width <= 0.8) << length;
+          EXPECT_GT(h, v.rider ? 1.49 : 0.89);
+          EXPECT_LT(h, v.rider ? 1.96 : 1.21);
+          EXPECT_LE(top_speed, 8 * 1.15);
+          if (v.behaviour != Behaviour::kCrossing && v.behaviour != Behaviour::kTurn &&
+              !v.parked()) {
+            EXPECT_NEAR(std::abs(v.lateral_from_m), 6.25, 1e-9);
+            EXPECT_EQ(v.lateral_to_m, v.lateral_from_m);  // no lane change
+          }
+          break;
+        default:
+          break;
+      }
+    }
+  }
+  for (VehicleKind kind : {VehicleKind::kBus, VehicleKind::kMotorcycle, VehicleKind::kBicycle}) {
+    EXPECT_GE(moving[kind], 10) << CategoryOf(kind);
+  }
+  EXPECT_EQ(parked[VehicleKind::kBus], 0);
+  EXPECT_GE(parked[VehicleKind::kMotorcycle] + parked[VehicleKind::kBicycle], 5);
+  // With every share 0, the world has cars and trucks alone.
+  SyntheticConfig none = config;
+  none.mutable_classes()->set_bus_fraction(0);
+  none.mutable_classes()->set_motorcycle_fraction(0);
+  none.mutable_classes()->set_bicycle_fraction(0);
+  none.mutable_classes()->set_parked_two_wheeler_fraction(0);
+  for (const Vehicle& v : MakeWorld(none, 0).vehicles) {
+    EXPECT_TRUE(v.kind == VehicleKind::kCar || v.kind == VehicleKind::kTruck);
+  }
 }
 
 TEST(WorldTest, WithoutCarFollowingVehiclesDriveThroughEachOther) {
