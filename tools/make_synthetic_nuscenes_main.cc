@@ -50,6 +50,11 @@ absl::Status Run() {
       out.c_str(), report.version.c_str(), static_cast<long long>(report.samples),
       static_cast<long long>(report.sample_data), static_cast<long long>(report.annotations),
       1e-6 * report.lidar_points, 1e-6 * report.rays);
+  std::printf("%-24s %8s %8s %8s  (instances)\n", "category", "train", "val", "test");
+  for (const auto& [category, n] : report.instances_per_category) {
+    std::printf("%-24s %8lld %8lld %8lld\n", category.c_str(), static_cast<long long>(n[0]),
+                static_cast<long long>(n[1]), static_cast<long long>(n[2]));
+  }
   if (report.removed_point_files > 0) {
     std::printf("removed %lld point files of an earlier generation of preset %s\n",
                 static_cast<long long>(report.removed_point_files), config.preset().c_str());

@@ -300,6 +300,7 @@ class TableAssembler {
     const int N = config_.num_scenes(), T = config_.num_test_scenes();
     const int split = s >= N - T ? 2 : s >= N - T - config_.num_val_scenes() ? 1 : 0;
     split_file_.mutable_splits(split)->add_scenes(w.scene_name);
+    split_ = split;
     const int32_t log = b_.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
     logs_.push_back(log);
     const int32_t scene = b_.AddScene(w.scene_name, Describe(w), log);
@@ -404,6 +405,7 @@ class TableAssembler {
     if ((*instance_of)[a] == nuscenes::kNone) {
       (*instance_of)[a] = b_.AddInstance(category);
       report_.instance_agent.push_back(agent);
+      ++report_.instances_per_category[category][split_];
     }
     b_.AddAnnotation((*instance_of)[a], sample, sim.labels[k][a], std::max(1, sim.visibility[k][a]),
                      {attribute}, points);
@@ -474,6 +476,7 @@ class TableAssembler {
   std::vector<int32_t> logs_;
   nuscenes::SceneSplit split_file_;
   GenerationReport report_;
+  int split_ = 0;  // the split of the scene being added: train, val, test
 };
 
 }  // namespace

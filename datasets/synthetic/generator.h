@@ -17,8 +17,10 @@
 #ifndef BEVEL_DATASETS_SYNTHETIC_GENERATOR_H_
 #define BEVEL_DATASETS_SYNTHETIC_GENERATOR_H_
 
+#include <array>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -48,6 +50,8 @@ struct GenerationReport {
   int64_t removed_point_files = 0;
   // instance table index -> its scene, and its vehicle or pedestrian in MakeWorld's World.
   std::vector<AgentRef> instance_agent;
+  // category -> its instances in the train, val and test scenes.
+  std::map<std::string, std::array<int64_t, 3>> instances_per_category;
 };
 
 // Called after each scene with (scenes done, scenes in all, a one-line status).

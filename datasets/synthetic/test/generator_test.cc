@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -384,6 +385,13 @@ TEST_F(EveryClassDatasetTest, EveryAgentIsAnnotatedWithItsCategoryAndAttribute) 
        {"vehicle.truck", "vehicle.bus.rigid", "vehicle.motorcycle", "vehicle.bicycle"}) {
     EXPECT_GT(annotations_of[category], 0) << category;
   }
+  // The report's instances per category and split are the tables' (one train and one val scene).
+  std::map<std::string, std::array<int64_t, 3>> counted;
+  for (size_t i = 0; i < n.instances().size(); ++i) {
+    const int split = report_->instance_agent[i].scene == 0 ? 0 : 1;
+    ++counted[n.categories()[n.instances()[i].category].name][split];
+  }
+  EXPECT_EQ(report_->instances_per_category, counted);
 }
 
 TEST_F(EveryClassDatasetTest, TheDevkitScoresPerfectBoxesOfEveryClassAsPerfect) {
