@@ -28,11 +28,14 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.set_num_val_scenes(10);
     c.set_num_test_scenes(30);
     c.set_keyframes_per_scene(40);
-    // Buses and cycles at three to five times nuScenes' shares of the vehicles, so that each
-    // class has at least 20 test instances (issue 30); docs/benchmark.md says so.
-    c.mutable_classes()->set_bus_fraction(0.1);
-    c.mutable_classes()->set_motorcycle_fraction(0.1);
-    c.mutable_classes()->set_bicycle_fraction(0.12);
+    // Buses and cycles at four to six times nuScenes' shares of the vehicles, and 14-48
+    // vehicles a scene, so that the test split's windows hold at least 20 instances of each
+    // class and 150 cars (issue 30); docs/benchmark.md says so.
+    c.set_min_cars(14);
+    c.set_max_cars(48);
+    c.mutable_classes()->set_bus_fraction(0.12);
+    c.mutable_classes()->set_motorcycle_fraction(0.13);
+    c.mutable_classes()->set_bicycle_fraction(0.15);
     c.mutable_classes()->set_parked_two_wheeler_fraction(0.1);
   } else if (preset == "trainval-tables") {
     // Real v1.0-trainval: 850 scenes, 34,149 samples, 2.63 M sample_data, 1.17 M annotations.

@@ -439,15 +439,16 @@ std::vector<DetectedClass> DefaultClasses(const std::string& grade) {
     return c;
   };
   const bool camera = grade == "camera";
-  // The bus, motorcycle and bicycle are not yet set against real detectors' logs (issue 30):
-  // a bus is found with fewer of its points and placed less well along its length; cycles are
-  // thin, turn easily and are missed more, a bicycle most.
+  // The bus, motorcycle and bicycle, set on val against per-class logs of real detectors
+  // (datasets/README.md): a bus is found with fewer of its points; cycles are thin, turn
+  // easily and are missed more, a bicycle most; to a LiDAR detector their offsets are larger
+  // against a car's than a pedestrian's are.
   return {make("car", 1, 1, 1, 1, 1),
           make("truck", 1, 1, 1, 1, 1),
           make("pedestrian", camera ? 1.05 : 0.8, camera ? 6 : 10, 2, camera ? 1.0 : 1.5, 3),
-          make("bus", 1.6, 1.2, 1.5, 1.5, 0.3),
-          make("motorcycle", camera ? 1.0 : 0.9, 3, 2, 1.8, 2.5),
-          make("bicycle", camera ? 1.0 : 0.8, 4, 2, camera ? 2.0 : 2.5, 3)};
+          make("bus", camera ? 0.9 : 1.05, 1.2, 1.5, 1.5, 0.3),
+          make("motorcycle", camera ? 1.0 : 1.55, 3, 2, camera ? 1.8 : 3.0, 2.5),
+          make("bicycle", camera ? 1.0 : 1.25, 4, 2, camera ? 2.0 : 4.0, 3)};
 }
 
 }  // namespace

@@ -37,6 +37,7 @@ struct Agent {
   double wish_speed = 0, wander = 0;
   double headway_s = 1.4, accel = 1.5, decel = 2.5;
   double length = 4.6, width = 1.95, centre_ahead = 0, yaw_offset = 0;
+  double extra_yaw = 0;  // the footprint's turn beyond the path's heading and yaw_offset
   bool parked = false;
   double gap = std::numeric_limits<double>::infinity(), leader_speed = 0;
   geometry::Box3d footprint;
@@ -53,11 +54,15 @@ std::vector<double> Curvature(const Path& path) {
   return k;
 }
 
-// An agent's footprint as it moves: a lane change turns it by its lateral rate.
+// How far a lane change turns an agent: by its lateral rate against its speed.
+double ExtraYaw(const Agent& g, double lateral_rate) {
+  return g.parked ? 0.0 : std::atan2(lateral_rate, std::max(g.v, 0.5));
+}
+
+// An agent's footprint as it moves.
 geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
-  const double extra_yaw = g.parked ? 0.0 : std::atan2(lateral_rate, std::max(g.v, 0.5));
-  return PathFootprint(*g.path, s, lateral, g.yaw_offset, extra_yaw, g.length, g.width,
-                       g.centre_ahead, 0);
+  return PathFootprint(*g.path, s, lateral, g.yaw_offset, ExtraYaw(g, lateral_rate), g.length,
+                       g.width, g.centre_ahead, 0);
 }
 
 double LateralAt(const Agent& g, double u) {
@@ -245,12 +250,21 @@ bool StepAgent(const TrafficConfig& c, double t, double dt, double wander_kick, 
   }
   const double s_new = g.s + 0.5 * (g.v + v_new) * dt;
   double lat_new = g.lateral, u_new = g.lc_u;
+  if (t >= g.lc_start && g.lc_u == 0 && g.lat_to != g.lat_from &&
+      !Clear(agents, i,
+             PathFootprint(*g.path, g.s, g.lat_to, g.yaw_offset, 0, g.length + 2 * (g.v + 2),
+                           g.width, g.centre_ahead, 0))) {
+    // A driver starts a lane change only into a gap: the target lane clear of other vehicles
+    // within a second and 2 m ahead and behind; otherwise it looks again a second later.
+    g.lc_start = t + 1.0;
+  }
   if (t >= g.lc_start && g.lc_u < 1 && g.v > 0.5) {
     u_new = std::min(1.0, g.lc_u + dt / g.lc_duration);
     lat_new = LateralAt(g, u_new);
   }
   const geometry::Box3d proposed = Footprint(g, s_new, lat_new, (lat_new - g.lateral) / dt);
   const bool clear = Clear(agents, i, proposed);
+  const double extra_yaw = ExtraYaw(g, (lat_new - g.lateral) / dt);
   if (!clear) {
     // The guard: a vehicle that would touch another stops where it is.
     g.v = g.a = 0;
@@ -260,6 +274,7 @@ bool StepAgent(const TrafficConfig& c, double t, double dt, double wander_kick, 
   g.v = v_new;
   g.lateral = lat_new;
   g.lc_u = u_new;
+  g.extra_yaw = extra_yaw;
   g.footprint = proposed;
   return true;
 }
@@ -280,6 +295,7 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
         g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.lateral : w->ego.trace.lateral;
     s.reserve(n);
     lat.reserve(n);
+    (g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace).extra_yaw.reserve(n);
   }
   const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / kWanderTau);
   int stops = 0;
@@ -290,6 +306,7 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
       Trace& trace = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace;
       trace.s.push_back(g.s);
       trace.lateral.push_back(g.lateral);
+      trace.extra_yaw.push_back(g.extra_yaw);
     }
     if (step % 5 == 0) {
       for (size_t i = 0; i < agents.size(); ++i) {

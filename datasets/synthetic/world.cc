@@ -261,7 +261,9 @@ double Vehicle::YawAt(double t) const {
   const double s = trace.empty() ? start_s + motion.DistanceAt(t) : Trace::At(trace.s, t);
   const Eigen::Vector2d tangent = path.TangentAt(s);
   double yaw = std::atan2(tangent.y(), tangent.x()) + yaw_offset_rad;
-  if (!parked()) {
+  if (!trace.extra_yaw.empty()) {
+    yaw += Trace::At(trace.extra_yaw, t);
+  } else if (!parked()) {
     const Eigen::Vector2d v = VelocityAt(t);
     if (v.norm() > 0.05) yaw = std::atan2(v.y(), v.x());
   }

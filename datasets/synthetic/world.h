@@ -52,6 +52,9 @@ struct Terrain {
 struct Trace {
   static constexpr double kStep = 0.01;
   std::vector<double> s, lateral;
+  // The yaw beyond the path's heading that the simulation gave the footprint (a lane change's
+  // turn): what the annotation's box shows, also while the vehicle stands mid-change.
+  std::vector<double> extra_yaw;
   bool empty() const { return s.empty(); }
   static double At(const std::vector<double>& x, double t_s);
 };

@@ -50,10 +50,13 @@ TEST(ConfigsTest, PaperConfigurationIsTheSpecs) {
 TEST(ConfigsTest, PerClassModelsAreTheLidarGradesOnTheirClass) {
   // issue30/: each seed's lidar grade model with the class's windows (and the pedestrian's
   // crop cells), from the same seed's box-noise model; nothing else differs.
-  for (const auto& [file, category, cell_m] :
-       {std::tuple{"pedestrian", "human.pedestrian.adult", 0.25},
-        std::tuple{"truck", "vehicle.truck", 0.5}}) {
-    for (int s = 1; s <= 3; ++s) {
+  for (const auto& [file, category, cell_m, seeds] :
+       {std::tuple{"pedestrian", "human.pedestrian.adult", 0.25, 3},
+        std::tuple{"truck", "vehicle.truck", 0.5, 3},
+        std::tuple{"bus", "vehicle.bus.rigid", 0.5, 1},
+        std::tuple{"motorcycle", "vehicle.motorcycle", 0.25, 1},
+        std::tuple{"bicycle", "vehicle.bicycle", 0.25, 1}}) {
+    for (int s = 1; s <= seeds; ++s) {
       SCOPED_TRACE(absl::StrCat(file, " seed ", s));
       ExperimentConfig c = Load(absl::StrCat("issue30/", file, "_lidar_seed", s, ".textproto"));
       const ExperimentConfig lidar = Load(absl::StrCat("issue27/lidar_warm_seed", s, ".textproto"));
