@@ -295,12 +295,15 @@ class TableAssembler {
     if (config.num_test_scenes() > 0) split_file_.add_splits()->set_name("test");
   }
 
+  // The split of scene `s`: 0 train, 1 val, 2 test (the last scenes).
+  int SplitOf(int s) const {
+    const int N = config_.num_scenes(), T = config_.num_test_scenes();
+    return s >= N - T ? 2 : s >= N - T - config_.num_val_scenes() ? 1 : 0;
+  }
+
   void AddScene(int s, const SceneSim& sim) {
     const World& w = sim.world;
-    const int N = config_.num_scenes(), T = config_.num_test_scenes();
-    const int split = s >= N - T ? 2 : s >= N - T - config_.num_val_scenes() ? 1 : 0;
-    split_file_.mutable_splits(split)->add_scenes(w.scene_name);
-    split_ = split;
+    split_file_.mutable_splits(SplitOf(s))->add_scenes(w.scene_name);
     const int32_t log = b_.AddLog("synthetic-town", absl::StrCat(w.scene_name, "-log"));
     logs_.push_back(log);
     const int32_t scene = b_.AddScene(w.scene_name, Describe(w), log);
@@ -405,7 +408,7 @@ class TableAssembler {
     if ((*instance_of)[a] == nuscenes::kNone) {
       (*instance_of)[a] = b_.AddInstance(category);
       report_.instance_agent.push_back(agent);
-      ++report_.instances_per_category[category][split_];
+      ++report_.instances_per_category[category][SplitOf(agent.scene)];
     }
     b_.AddAnnotation((*instance_of)[a], sample, sim.labels[k][a], std::max(1, sim.visibility[k][a]),
                      {attribute}, points);
@@ -476,7 +479,6 @@ class TableAssembler {
   std::vector<int32_t> logs_;
   nuscenes::SceneSplit split_file_;
   GenerationReport report_;
-  int split_ = 0;  // the split of the scene being added: train, val, test
 };
 
 }  // namespace

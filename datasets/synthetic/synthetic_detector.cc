@@ -269,21 +269,18 @@ struct Streams {
   std::map<std::string, Rng> others;
 };
 
-// The detected class of an annotation (nullptr when its class is not detected).
-const DetectedClass* ClassOf(const nuscenes::NuScenes& nusc, const SyntheticDetectorConfig& config,
-                             int32_t a) {
-  const std::string name =
-      nuscenes::DetectionNameOf(nusc.CategoryNameOf(nusc.sample_annotations()[a]));
+// The detected class of detection name `name` (nullptr when the class is not detected).
+const DetectedClass* ClassOf(const SyntheticDetectorConfig& config, const std::string& name) {
   for (const DetectedClass& c : config.classes()) {
     if (c.detection_name() == name) return &c;
   }
   return nullptr;
 }
 
-// Whether an annotation of class `name` explains the returns on it: every vehicle does.
+// Whether an annotation of class `name` explains the returns on it: every vehicle does, the
+// classes the devkit gives vehicle or cycle attributes.
 bool ExplainsClutter(const std::string& name) {
-  return name == "car" || name == "truck" || name == "bus" || name == "trailer" ||
-         name == "construction_vehicle" || name == "motorcycle" || name == "bicycle";
+  return name != "pedestrian" && !nuscenes::AttributesOfClass(name).empty();
 }
 
 // The false positives of one keyframe, from the vehicles' stream: on clutter (returns off the
@@ -327,12 +324,11 @@ absl::Status DetectKeyframe(const nuscenes::NuScenes& nusc, const SyntheticDetec
   std::vector<std::pair<int32_t, const DetectedClass*>> others;
   for (int32_t a : nusc.SampleAnnotations(sample)) {
     const auto& ann = nusc.sample_annotations()[a];
+    const std::string name = nuscenes::DetectionNameOf(nusc.CategoryNameOf(ann));
     // Clutter is what no vehicle explains, whichever classes are detected: a pedestrian may
     // draw a false car.
-    if (ExplainsClutter(nuscenes::DetectionNameOf(nusc.CategoryNameOf(ann)))) {
-      annotated.push_back(nuscenes::GlobalBox(ann));
-    }
-    const DetectedClass* cls = ClassOf(nusc, config, a);
+    if (ExplainsClutter(name)) annotated.push_back(nuscenes::GlobalBox(ann));
+    const DetectedClass* cls = ClassOf(config, name);
     if (cls == nullptr) continue;
     if (!Streams::IsVehicleStream(cls->detection_name())) {
       others.emplace_back(a, cls);

@@ -59,10 +59,10 @@ double ExtraYaw(const Agent& g, double lateral_rate) {
   return g.parked ? 0.0 : std::atan2(lateral_rate, std::max(g.v, 0.5));
 }
 
-// An agent's footprint as it moves.
-geometry::Box3d Footprint(const Agent& g, double s, double lateral, double lateral_rate) {
-  return PathFootprint(*g.path, s, lateral, g.yaw_offset, ExtraYaw(g, lateral_rate), g.length,
-                       g.width, g.centre_ahead, 0);
+// An agent's footprint, turned by `extra_yaw` beyond its path's heading (ExtraYaw).
+geometry::Box3d Footprint(const Agent& g, double s, double lateral, double extra_yaw) {
+  return PathFootprint(*g.path, s, lateral, g.yaw_offset, extra_yaw, g.length, g.width,
+                       g.centre_ahead, 0);
 }
 
 double LateralAt(const Agent& g, double u) {
@@ -262,9 +262,9 @@ bool StepAgent(const TrafficConfig& c, double t, double dt, double wander_kick, 
     u_new = std::min(1.0, g.lc_u + dt / g.lc_duration);
     lat_new = LateralAt(g, u_new);
   }
-  const geometry::Box3d proposed = Footprint(g, s_new, lat_new, (lat_new - g.lateral) / dt);
-  const bool clear = Clear(agents, i, proposed);
   const double extra_yaw = ExtraYaw(g, (lat_new - g.lateral) / dt);
+  const geometry::Box3d proposed = Footprint(g, s_new, lat_new, extra_yaw);
+  const bool clear = Clear(agents, i, proposed);
   if (!clear) {
     // The guard: a vehicle that would touch another stops where it is.
     g.v = g.a = 0;
@@ -290,12 +290,10 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
   const int n = static_cast<int>(std::ceil((duration_s + 3.0) / dt)) + 1;
   for (Agent& g : agents) {
     if (g.parked) continue;
-    std::vector<double>& s = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.s : w->ego.trace.s;
-    std::vector<double>& lat =
-        g.vehicle >= 0 ? w->vehicles[g.vehicle].trace.lateral : w->ego.trace.lateral;
-    s.reserve(n);
-    lat.reserve(n);
-    (g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace).extra_yaw.reserve(n);
+    Trace& trace = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace;
+    trace.s.reserve(n);
+    trace.lateral.reserve(n);
+    trace.extra_yaw.reserve(n);
   }
   const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / kWanderTau);
   int stops = 0;
