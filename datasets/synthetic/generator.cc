@@ -206,7 +206,7 @@ void SceneVisibility(const SyntheticConfig& config, const World& w, double t,
   measure(0, V);
   for (size_t a = V; a < A; ++a) {
     boxes[a] = w.pedestrians[a - V].BoxAt(t);
-    PedestrianShape(boxes[a], static_cast<int32_t>(a), &shapes);
+    PedestrianShape(w.pedestrians[a - V], t, boxes[a], static_cast<int32_t>(a), &shapes);
   }
   measure(V, A);
 }
@@ -386,10 +386,8 @@ class TableAssembler {
     // The pedestrians after the vehicles, so that the vehicles' records keep their order.
     for (size_t p = 0; p < w.pedestrians.size(); ++p) {
       const Pedestrian& pedestrian = w.pedestrians[p];
-      // nuScenes' pedestrian.moving is walking; a sway never stops a walker.
       AnnotateAgent(sim, k, sample, ego, {s, AgentKind::kPedestrian, static_cast<int32_t>(p)},
-                    pedestrian.BoxAt(t), "human.pedestrian.adult",
-                    pedestrian.standing() ? "pedestrian.standing" : "pedestrian.moving",
+                    pedestrian.BoxAt(t), "human.pedestrian.adult", pedestrian.Attribute(),
                     instance_of);
     }
   }
@@ -410,8 +408,11 @@ class TableAssembler {
       report_.instance_agent.push_back(agent);
       ++report_.instances_per_category[category][SplitOf(agent.scene)];
     }
+    // A barrier or a cone has no attribute ("").
+    std::vector<std::string> attributes;
+    if (*attribute != '\0') attributes.push_back(attribute);
     b_.AddAnnotation((*instance_of)[a], sample, sim.labels[k][a], std::max(1, sim.visibility[k][a]),
-                     {attribute}, points);
+                     attributes, points);
   }
 
   // Regeneration (another seed, other sweep times) writes other point files than the dataroot's

@@ -132,6 +132,43 @@ void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& 
     case Profile::kMotorcycle:
     case Profile::kBicycle:
       return;  // TwoWheelerShape
+    case Profile::kTrailer: {
+      // A box body on a raised floor over tandem axles near its middle (a centre-axle trailer;
+      // its drawbar is outside the box, as nuScenes' annotators draw it).
+      part(0, 0, 1.0, h, l, w, paint);
+      part(0, 0, 0.75, 1.0, l - 0.6, w - 0.3, paint * 0.5);  // the chassis under the floor
+      for (double along : {-0.05 * l + 0.6, -0.05 * l - 0.6}) {
+        for (double side : {-1.0, 1.0})
+          part(along, side * (0.5 * w - 0.2), 0, 0.9, 0.9, 0.3, kTyre);
+      }
+      for (double side : {-1.0, 1.0}) {
+        part(-0.5 * l + 0.02, side * (0.5 * w - 0.25), 0.9, 1.05, 0.04, 0.3, kLamp);
+      }
+      return;
+    }
+    case Profile::kConstruction: {
+      // An excavator-like machine: a low chassis on big wheels, a cab on one side and a boom
+      // rising from the middle over the front.
+      part(0, 0, 0.5, 0.45 * h, l, w, paint);
+      part(0.15 * l, 0.22 * w, 0.45 * h, 0.95 * h, 0.3 * l, 0.5 * w, paint);
+      part(0.15 * l, 0.22 * w, 0.6 * h, 0.9 * h, 0.3 * l + 0.02, 0.5 * w + 0.02, kGlass);
+      part(0.2 * l, -0.25 * w, 0.45 * h, 0.65 * h, 0.45 * l, 0.25 * w, paint * 1.3);  // boom foot
+      part(0.4 * l, -0.25 * w, 0.65 * h, h, 0.2 * l, 0.2 * w, paint * 1.3);           // boom
+      wheels(0.5 * l - 0.9, -0.5 * l + 0.9, 1.3);
+      return;
+    }
+    case Profile::kBarrier:
+      // A concrete barrier: its long side across its heading (nuScenes' convention).
+      part(0, 0, 0, 0.25 * h, l, w, vehicle.intensity);
+      part(0, 0, 0.25 * h, h, 0.6 * l, w, vehicle.intensity);
+      return;
+    case Profile::kTrafficCone:
+      // A cone as a stack of shrinking squares, with a retro-reflective band.
+      part(0, 0, 0, 0.05, l, w, vehicle.intensity);
+      part(0, 0, 0.05, 0.4 * h, 0.6 * l, 0.6 * w, vehicle.intensity);
+      part(0, 0, 0.4 * h, 0.7 * h, 0.42 * l, 0.42 * w, kLamp);
+      part(0, 0, 0.7 * h, h, 0.25 * l, 0.25 * w, vehicle.intensity);
+      return;
     case Profile::kTruck: {
       const double cab_l = 2.0;
       part(0.5 * l - 0.5 * cab_l, 0, 0.4, 0.9 * h, cab_l, w, paint);
@@ -184,9 +221,26 @@ void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& 
   }
 }
 
-void PedestrianShape(const geometry::Box3d& box, int32_t object, std::vector<OrientedBox>* out) {
-  out->push_back(MakeBox(box.center_m, {box.size_wlh_m[1], box.size_wlh_m[0], box.size_wlh_m[2]},
-                         box.yaw_rad(), object, 25));
+void PedestrianShape(const Pedestrian& pedestrian, double t, const geometry::Box3d& box,
+                     int32_t object, std::vector<OrientedBox>* out) {
+  const double w = box.size_wlh_m[0], l = box.size_wlh_m[1], h = box.size_wlh_m[2];
+  const Parts part(box, object, out);
+  if (pedestrian.sitting) {
+    // Thighs forward from the seat, shins down at the front, the torso upright at the back.
+    part(0.1 * l, 0, 0.33 * h, 0.45 * h, 0.55 * l, 0.7 * w, kClothes);
+    part(0.38 * l, 0, 0, 0.42 * h, 0.2 * l, 0.6 * w, kClothes);
+    part(-0.28 * l, 0, 0.33 * h, 0.82 * h, 0.4 * l, 0.8 * w, kClothes);
+    part(-0.28 * l, 0, 0.82 * h, h, 0.3 * l, 0.35 * w, kClothes);
+    return;
+  }
+  // Each leg swings a quarter of the box's length to either side, in opposite phase.
+  const double swing =
+      pedestrian.standing() ? 0.0 : std::sin(2 * M_PI * pedestrian.DistanceAt(t) / 1.4) * 0.25 * l;
+  for (double side : {-1.0, 1.0}) {
+    part(side * swing, side * 0.2 * w, 0, 0.47 * h, 0.3 * l, 0.25 * w, kClothes);
+  }
+  part(0, 0, 0.47 * h, 0.86 * h, 0.55 * l, 0.8 * w, kClothes);
+  part(0, 0, 0.86 * h, h, 0.4 * l, 0.35 * w, kClothes);
 }
 
 void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<OrientedBox>* out) {
@@ -367,7 +421,7 @@ LidarSweep SimulateSweep(const World& world, const LidarConfig& config,
                    &shapes);
     }
     for (const Pedestrian& p : world.pedestrians) {
-      PedestrianShape(p.BoxAt(t_mid), RayHit::kPedestrian, &shapes);
+      PedestrianShape(p, t_mid, p.BoxAt(t_mid), RayHit::kPedestrian, &shapes);
     }
     if (config.ego_body()) EgoShape(world.ego.PoseAt(t_mid), &shapes);
     caster->SetDynamic(shapes);

@@ -42,9 +42,11 @@ struct RayHit {
 // and mirrors (which stand out of the box, so that a car's points are not its box).
 void VehicleShape(const Vehicle& vehicle, int32_t index, const geometry::Box3d& box,
                   std::vector<OrientedBox>* out);
-// A pedestrian at a pose: one box (`object` kPedestrian in sweeps, where no count is kept, or
-// an agent index for visibility).
-void PedestrianShape(const geometry::Box3d& box, int32_t object, std::vector<OrientedBox>* out);
+// A pedestrian at t, in its box `box`: legs that swing with its gait as it walks (a stride per
+// 1.4 m walked), or that reach forward from a seat, a torso and a head (`object` kPedestrian in
+// sweeps, where no count is kept, or an agent index for visibility).
+void PedestrianShape(const Pedestrian& pedestrian, double t_s, const geometry::Box3d& box,
+                     int32_t object, std::vector<OrientedBox>* out);
 // The ego's own body, which the lowest beams hit.
 void EgoShape(const geometry::RigidTransform& T_global_from_ego, std::vector<OrientedBox>* out);
 

@@ -15,6 +15,14 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.set_keyframes_per_scene(8);
     c.set_min_cars(10);
     c.set_max_cars(16);
+    // The unit tests' world keeps the classes it had before trailers, construction vehicles,
+    // road works and seated pedestrians (their own tests make worlds with them).
+    ClassMixConfig& mix = *c.mutable_classes();
+    mix.set_construction_fraction(0);
+    mix.set_trailer_fraction(0);
+    mix.set_parked_trailer_fraction(0);
+    mix.set_work_zone_fraction(0);
+    mix.set_sitting_fraction(0);
   } else if (preset == "mini") {
     // Like v1.0-mini: 10 scenes of 20 s, 8 for training and 2 for validation.
     c.set_num_scenes(10);
@@ -37,6 +45,12 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.mutable_classes()->set_motorcycle_fraction(0.13);
     c.mutable_classes()->set_bicycle_fraction(0.15);
     c.mutable_classes()->set_parked_two_wheeler_fraction(0.1);
+    // Trailers, construction vehicles and road works at about twice nuScenes' shares; their
+    // velocities count in mAVE, but no issue asks them for 20 test instances.
+    c.mutable_classes()->set_construction_fraction(0.05);
+    c.mutable_classes()->set_trailer_fraction(0.4);
+    c.mutable_classes()->set_parked_trailer_fraction(0.04);
+    c.mutable_classes()->set_work_zone_fraction(0.25);
   } else if (preset == "trainval-tables") {
     // Real v1.0-trainval: 850 scenes, 34,149 samples, 2.63 M sample_data, 1.17 M annotations.
     c.set_num_scenes(850);
@@ -140,6 +154,13 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
            in("classes.bicycle_fraction", k.bicycle_fraction(), 0,
               1 - k.bus_fraction() - k.motorcycle_fraction()),
            in("classes.parked_two_wheeler_fraction", k.parked_two_wheeler_fraction(), 0, 1),
+           in("classes.construction_fraction", k.construction_fraction(), 0,
+              1 - k.bus_fraction() - k.motorcycle_fraction() - k.bicycle_fraction()),
+           in("classes.trailer_fraction", k.trailer_fraction(), 0, 1),
+           in("classes.parked_trailer_fraction", k.parked_trailer_fraction(), 0,
+              1 - k.parked_two_wheeler_fraction()),
+           in("classes.work_zone_fraction", k.work_zone_fraction(), 0, 1),
+           in("classes.sitting_fraction", k.sitting_fraction(), 0, 1),
        }) {
     if (!st.ok()) return st;
   }

@@ -135,7 +135,7 @@ std::string AttributeOf(const std::string& name, double speed_mps) {
 
 // The name the detector gives an annotation of class `cls`: when the class draw `u_class` falls
 // under the confusion probability, a car is called a truck and a truck a car, a bicycle a
-// motorcycle and a motorcycle a bicycle, and a bus a truck.
+// motorcycle and a motorcycle a bicycle, and a bus, a trailer or a construction vehicle a truck.
 std::string NameOf(const DetectedClass& cls, const SyntheticDetectorConfig& config,
                    double u_class) {
   const std::string& name = cls.detection_name();
@@ -144,7 +144,7 @@ std::string NameOf(const DetectedClass& cls, const SyntheticDetectorConfig& conf
   if (!confused) return name;
   if (name == "bicycle") return "motorcycle";
   if (name == "motorcycle") return "bicycle";
-  if (name == "bus") return "truck";
+  if (name == "bus" || name == "trailer" || name == "construction_vehicle") return "truck";
   return name;
 }
 
@@ -438,13 +438,19 @@ std::vector<DetectedClass> DefaultClasses(const std::string& grade) {
   // The bus, motorcycle and bicycle, set on val against per-class logs of real detectors
   // (datasets/README.md): a bus is found with fewer of its points; cycles are thin, turn
   // easily and are missed more, a bicycle most; to a LiDAR detector their offsets are larger
-  // against a car's than a pedestrian's are.
+  // against a car's than a pedestrian's are. Trailers and construction vehicles are the
+  // classes real detectors find worst (AP 0.2-0.6): long, rare and odd in shape; barriers and
+  // cones are found well but placed loosely against their size.
   return {make("car", 1, 1, 1, 1, 1),
           make("truck", 1, 1, 1, 1, 1),
           make("pedestrian", camera ? 1.05 : 0.8, camera ? 6 : 10, 2, camera ? 1.0 : 1.5, 3),
           make("bus", camera ? 0.9 : 1.05, 1.2, 1.5, 1.5, 0.3),
           make("motorcycle", camera ? 1.0 : 1.55, 3, 2, camera ? 1.8 : 3.0, 2.5),
-          make("bicycle", camera ? 1.0 : 1.25, 4, 2, camera ? 2.0 : 4.0, 3)};
+          make("bicycle", camera ? 1.0 : 1.25, 4, 2, camera ? 2.0 : 4.0, 3),
+          make("trailer", camera ? 1.3 : 1.4, 2, 1.5, camera ? 3.0 : 2.5, 0.3),
+          make("construction_vehicle", camera ? 1.3 : 1.4, 3, 1.5, camera ? 3.5 : 3.0, 0.5),
+          make("barrier", camera ? 0.9 : 0.7, 2, 1.5, 1.5, 1.5),
+          make("traffic_cone", camera ? 0.8 : 0.6, 1, 2, camera ? 2.0 : 1.5, 3)};
 }
 
 }  // namespace
@@ -587,6 +593,17 @@ absl::StatusOr<nuscenes::Results> SyntheticTracks(const nuscenes::NuScenes& nusc
         assign(k.detections[i], boxes[i], own_stream ? other_switches : switches);
       }
     }
+  }
+  // The devkit tracks seven classes: construction vehicles, barriers and cones are detected but
+  // not tracked (after every id is drawn, so that the tracked classes keep theirs).
+  const std::vector<std::string>& tracked = nuscenes::TrackingClasses();
+  for (auto& [sample, boxes] : out.boxes) {
+    boxes.erase(std::remove_if(boxes.begin(), boxes.end(),
+                               [&](const nuscenes::ResultBox& b) {
+                                 return std::find(tracked.begin(), tracked.end(), b.name) ==
+                                        tracked.end();
+                               }),
+                boxes.end());
   }
   return out;
 }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
 #include <vector>
 
 namespace bevel::synthetic {
@@ -39,6 +40,11 @@ struct Agent {
   double length = 4.6, width = 1.95, centre_ahead = 0, yaw_offset = 0;
   double extra_yaw = 0;  // the footprint's turn beyond the path's heading and yaw_offset
   bool parked = false;
+  // A truck's trailer agent, and a trailer's truck (-1: none). A trailer is no driver: its
+  // truck moves it (TowedYaw), so the guard checks both before the truck moves.
+  int trailer = -1, tow = -1;
+  double tow_yaw = 0;              // a trailer's unwrapped yaw
+  const Vehicle* towed = nullptr;  // a trailer's hitch geometry
   double gap = std::numeric_limits<double>::infinity(), leader_speed = 0;
   geometry::Box3d footprint;
 };
@@ -173,7 +179,8 @@ bool Clear(const std::vector<Agent>& agents, size_t i, const geometry::Box3d& pr
   inflated.size_wlh_m[0] += 0.15;
   inflated.size_wlh_m[1] += 0.15;
   for (size_t j = 0; j < agents.size(); ++j) {
-    if (j == i) continue;
+    // A truck and its trailer are hitched: the drawbar keeps them apart.
+    if (j == i || static_cast<int>(j) == g.trailer || static_cast<int>(j) == g.tow) continue;
     const Agent& o = agents[j];
     const double reach = 0.5 * (g.length + o.length) + 0.5 * (g.width + o.width);
     if ((o.footprint.center_m - proposed.center_m).head<2>().squaredNorm() > reach * reach) {
@@ -182,6 +189,28 @@ bool Clear(const std::vector<Agent>& agents, size_t i, const geometry::Box3d& pr
     if (FootprintsOverlap(inflated, o.footprint)) return false;
   }
   return true;
+}
+
+// Hitches trailer agent `t` to truck agent `k`: the trailer starts heading from where its axle
+// is on the truck's path towards the hitch, as if it had followed the truck along it.
+void Hitch(const std::vector<Vehicle>& vehicles, int k, int t, std::vector<Agent>& agents) {
+  Agent& truck = agents[k];
+  Agent& g = agents[t];
+  const Vehicle& trailer = vehicles[t];
+  truck.trailer = t;
+  g.tow = k;
+  g.towed = &trailer;
+  g.curvature.clear();
+  const Eigen::Vector2d hitch =
+      HitchPoint(trailer, truck.footprint.center_m.head<2>(), truck.footprint.yaw_rad());
+  const double s_axle = truck.s - trailer.hitch_behind_m - trailer.axle_m;
+  const Eigen::Vector2d axle =
+      truck.path->PointAt(s_axle) + truck.lateral * LeftNormal(truck.path->TangentAt(s_axle));
+  const Eigen::Vector2d d = hitch - axle;
+  g.tow_yaw = std::atan2(d.y(), d.x());
+  g.footprint.center_m.head<2>() = TrailerCentre(trailer, hitch, g.tow_yaw);
+  g.footprint.rotation = geometry::QuaternionFromYaw(g.tow_yaw);
+  g.v = truck.v;
 }
 
 // The agents: every vehicle of the world, then the ego, none faster than the gap ahead allows.
@@ -220,13 +249,14 @@ std::vector<Agent> MakeAgents(const TrafficConfig& c, const std::vector<Plan>& p
     add(static_cast<int>(i), &v.path, v.start_s, plans[i], v.lateral_from_m, v.lateral_to_m,
         v.lane_change_start_s, v.lane_change_duration_s, v.size_wlh_m.y(), v.size_wlh_m.x(), 0,
         v.yaw_offset_rad, v.parked());
+    if (v.towed_by >= 0) Hitch(w->vehicles, v.towed_by, static_cast<int>(i), agents);
   }
   add(-1, &w->ego.path, w->ego.start_s, ego_plan, 0, 0, 1e9, 4, Ego::kLength, Ego::kWidth,
       Ego::kCentreAhead, 0, false);
 
   // Nobody starts faster than the gap ahead allows.
   for (size_t i = 0; i < agents.size(); ++i) {
-    if (agents[i].parked) continue;
+    if (agents[i].parked || agents[i].tow >= 0) continue;
     FindLeader(agents, i);
     Agent& g = agents[i];
     if (std::isfinite(g.gap)) {
@@ -236,11 +266,25 @@ std::vector<Agent> MakeAgents(const TrafficConfig& c, const std::vector<Plan>& p
   return agents;
 }
 
+// Where trailer agent `g` goes when its truck moves from footprint `from` to `to`: its yaw
+// (TowedYaw) and footprint.
+std::pair<double, geometry::Box3d> TowedTo(const Agent& g, const geometry::Box3d& from,
+                                           const geometry::Box3d& to) {
+  const Vehicle& trailer = *g.towed;
+  const Eigen::Vector2d h0 = HitchPoint(trailer, from.center_m.head<2>(), from.yaw_rad());
+  const Eigen::Vector2d h1 = HitchPoint(trailer, to.center_m.head<2>(), to.yaw_rad());
+  const double yaw = TowedYaw(g.tow_yaw, h0, h1, trailer.axle_m);
+  geometry::Box3d box = g.footprint;
+  box.center_m.head<2>() = TrailerCentre(trailer, h1, yaw);
+  box.rotation = geometry::QuaternionFromYaw(yaw);
+  return {yaw, box};
+}
+
 // One agent's step of `dt` at `t`; false when the guard held it (an emergency stop).
 bool StepAgent(const TrafficConfig& c, double t, double dt, double wander_kick, Rng& rng,
                std::vector<Agent>& agents, size_t i) {
   Agent& g = agents[i];
-  if (g.parked) return true;
+  if (g.parked || g.tow >= 0) return true;  // a trailer moves with its truck
   const double v_des = WishSpeed(c, t, wander_kick, rng, &g);
   g.a = JerkLimited(c, g.a, IdmAcceleration(c, v_des, &g), dt);
   double v_new = g.v + g.a * dt;
@@ -264,11 +308,21 @@ bool StepAgent(const TrafficConfig& c, double t, double dt, double wander_kick, 
   }
   const double extra_yaw = ExtraYaw(g, (lat_new - g.lateral) / dt);
   const geometry::Box3d proposed = Footprint(g, s_new, lat_new, extra_yaw);
-  const bool clear = Clear(agents, i, proposed);
+  std::pair<double, geometry::Box3d> towed;
+  if (g.trailer >= 0) towed = TowedTo(agents[g.trailer], g.footprint, proposed);
+  const bool clear =
+      Clear(agents, i, proposed) && (g.trailer < 0 || Clear(agents, g.trailer, towed.second));
   if (!clear) {
-    // The guard: a vehicle that would touch another stops where it is.
+    // The guard: a vehicle that would touch another (or whose trailer would) stops where it is.
     g.v = g.a = 0;
+    if (g.trailer >= 0) agents[g.trailer].v = 0;
     return false;
+  }
+  if (g.trailer >= 0) {
+    Agent& trailer = agents[g.trailer];
+    trailer.v = (towed.second.center_m - trailer.footprint.center_m).head<2>().norm() / dt;
+    trailer.tow_yaw = towed.first;
+    trailer.footprint = towed.second;
   }
   g.s = s_new;
   g.v = v_new;
@@ -291,9 +345,11 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
   for (Agent& g : agents) {
     if (g.parked) continue;
     Trace& trace = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace;
-    trace.s.reserve(n);
-    trace.lateral.reserve(n);
-    trace.extra_yaw.reserve(n);
+    for (std::vector<double>* x : g.tow >= 0
+                                      ? std::vector{&trace.x, &trace.y, &trace.yaw}
+                                      : std::vector{&trace.s, &trace.lateral, &trace.extra_yaw}) {
+      x->reserve(n);
+    }
   }
   const double wander_kick = c.desired_speed_wander() * std::sqrt(2 * dt / kWanderTau);
   int stops = 0;
@@ -302,13 +358,19 @@ int SimulateTraffic(const TrafficConfig& c, double duration_s, const std::vector
     for (Agent& g : agents) {
       if (g.parked) continue;
       Trace& trace = g.vehicle >= 0 ? w->vehicles[g.vehicle].trace : w->ego.trace;
+      if (g.tow >= 0) {
+        trace.x.push_back(g.footprint.center_m.x());
+        trace.y.push_back(g.footprint.center_m.y());
+        trace.yaw.push_back(g.tow_yaw);
+        continue;
+      }
       trace.s.push_back(g.s);
       trace.lateral.push_back(g.lateral);
       trace.extra_yaw.push_back(g.extra_yaw);
     }
     if (step % 5 == 0) {
       for (size_t i = 0; i < agents.size(); ++i) {
-        if (!agents[i].parked) FindLeader(agents, i);
+        if (!agents[i].parked && agents[i].tow < 0) FindLeader(agents, i);
       }
     }
     for (size_t i = 0; i < agents.size(); ++i) {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
+#include <utility>
 
 #include "absl/strings/str_format.h"
 #include "base/splitmix.h"
@@ -188,6 +190,14 @@ const char* ProfileName(Profile p) {
       return "motorcycle";
     case Profile::kBicycle:
       return "bicycle";
+    case Profile::kTrailer:
+      return "trailer";
+    case Profile::kConstruction:
+      return "construction";
+    case Profile::kBarrier:
+      return "barrier";
+    case Profile::kTrafficCone:
+      return "traffic-cone";
   }
   return "?";
 }
@@ -204,12 +214,22 @@ const char* CategoryOf(VehicleKind kind) {
       return "vehicle.motorcycle";
     case VehicleKind::kBicycle:
       return "vehicle.bicycle";
+    case VehicleKind::kTrailer:
+      return "vehicle.trailer";
+    case VehicleKind::kConstruction:
+      return "vehicle.construction";
+    case VehicleKind::kBarrier:
+      return "movable_object.barrier";
+    case VehicleKind::kTrafficCone:
+      return "movable_object.trafficcone";
   }
   return "?";
 }
 
 const char* Vehicle::AttributeAt(double t) const {
-  // nuScenes gives a cycle whether someone rides it, and every other vehicle its motion.
+  // nuScenes gives a cycle whether someone rides it, every other vehicle its motion, and a
+  // movable object nothing.
+  if (movable_object()) return "";
   if (two_wheeler()) return rider ? "cycle.with_rider" : "cycle.without_rider";
   if (parked()) return "vehicle.parked";
   return VelocityAt(t).norm() > 0.5 ? "vehicle.moving" : "vehicle.stopped";
@@ -239,6 +259,7 @@ double Trace::At(const std::vector<double>& x, double t) {
 }
 
 Eigen::Vector2d Vehicle::PositionAt(double t) const {
+  if (!trace.x.empty()) return {Trace::At(trace.x, t), Trace::At(trace.y, t)};
   if (!trace.empty()) {
     const double s = Trace::At(trace.s, t);
     return path.PointAt(s) + Trace::At(trace.lateral, t) * LeftNormal(path.TangentAt(s));
@@ -258,6 +279,7 @@ Eigen::Vector2d Vehicle::VelocityAt(double t) const {
 }
 
 double Vehicle::YawAt(double t) const {
+  if (!trace.yaw.empty()) return geometry::WrapToPi(Trace::At(trace.yaw, t));
   const double s = trace.empty() ? start_s + motion.DistanceAt(t) : Trace::At(trace.s, t);
   const Eigen::Vector2d tangent = path.TangentAt(s);
   double yaw = std::atan2(tangent.y(), tangent.x()) + yaw_offset_rad;
@@ -306,15 +328,43 @@ geometry::RigidTransform Ego::PoseAt(double t) const {
                                                 {q.w(), q.x(), q.y(), q.z()});
 }
 
+const char* Pedestrian::Attribute() const {
+  // nuScenes' pedestrian.moving is walking; a sway never stops a walker.
+  if (sitting) return "pedestrian.sitting_lying_down";
+  return standing() ? "pedestrian.standing" : "pedestrian.moving";
+}
+
+double TowedYaw(double yaw, const Eigen::Vector2d& hitch_from, const Eigen::Vector2d& hitch_to,
+                double axle_m) {
+  const Eigen::Vector2d d = hitch_to - hitch_from;
+  auto rate = [&](double y) { return (-std::sin(y) * d.x() + std::cos(y) * d.y()) / axle_m; };
+  return yaw + rate(yaw + 0.5 * rate(yaw));
+}
+
+Eigen::Vector2d HitchPoint(const Vehicle& trailer, const Eigen::Vector2d& tow_centre,
+                           double tow_yaw) {
+  return tow_centre -
+         trailer.hitch_behind_m * Eigen::Vector2d(std::cos(tow_yaw), std::sin(tow_yaw));
+}
+
+Eigen::Vector2d TrailerCentre(const Vehicle& trailer, const Eigen::Vector2d& hitch, double yaw) {
+  return hitch - (trailer.drawbar_m + 0.5 * trailer.size_wlh_m.y()) *
+                     Eigen::Vector2d(std::cos(yaw), std::sin(yaw));
+}
+
 Eigen::Vector2d Pedestrian::VelocityAt(double t) const {
   constexpr double h = 1e-3;
   return (BoxAt(t + h).center_m - BoxAt(t - h).center_m).head<2>() / (2 * h);
 }
 
+double Pedestrian::DistanceAt(double t) const {
+  return start_s + speed_mps * t +
+         sway_mps * sway_period_s / (2 * M_PI) *
+             (std::sin(2 * M_PI * t / sway_period_s + phase) - std::sin(phase));
+}
+
 geometry::Box3d Pedestrian::BoxAt(double t) const {
-  const double s = start_s + speed_mps * t +
-                   sway_mps * sway_period_s / (2 * M_PI) *
-                       (std::sin(2 * M_PI * t / sway_period_s + phase) - std::sin(phase));
+  const double s = DistanceAt(t);
   const Eigen::Vector2d p = path.PointAt(s);
   const Eigen::Vector2d tangent = path.TangentAt(s);
   geometry::Box3d box;
@@ -442,6 +492,10 @@ Eigen::Vector3d VehicleSize(Rng& rng, Profile profile) {
     case Profile::kBus:
     case Profile::kMotorcycle:
     case Profile::kBicycle:  // ClassSize's; a sedan's draws here
+    case Profile::kTrailer:
+    case Profile::kConstruction:
+    case Profile::kBarrier:
+    case Profile::kTrafficCone:
     case Profile::kSedan:
       break;
   }
@@ -449,9 +503,12 @@ Eigen::Vector3d VehicleSize(Rng& rng, Profile profile) {
 }
 
 // The other classes' sizes, near nuScenes' per-class means (bus 2.94 x 11.1 x 3.47 m, motorcycle
-// 0.77 x 2.11 x 1.47, bicycle 0.60 x 1.68 x 1.27, width x length x height; the cycles' heights
-// average ridden and parked ones, so that a rider stands taller and a parked cycle lower).
-Eigen::Vector3d ClassSize(Rng& rng, Profile profile, bool rider) {
+// 0.77 x 2.11 x 1.47, bicycle 0.60 x 1.68 x 1.27, trailer 2.87 x 12.0 x 3.82, construction
+// vehicle 2.73 x 6.38 x 3.13, barrier 2.49 x 0.49 x 0.98, traffic cone 0.40 x 0.40 x 1.06, width
+// x length x height; the cycles' heights average ridden and parked ones, so that a rider stands
+// taller and a parked cycle lower). A towed trailer is a centre-axle one, shorter than
+// nuScenes' mean, which semi-trailers make: its length is `towed`'s.
+Eigen::Vector3d ClassSize(Rng& rng, Profile profile, bool rider, bool towed = false) {
   auto draw = [&](double mean, double std, double lo, double hi) {
     return std::clamp(rng.Normal(mean, std), lo, hi);
   };
@@ -464,13 +521,24 @@ Eigen::Vector3d ClassSize(Rng& rng, Profile profile, bool rider) {
     case Profile::kBicycle:
       return {draw(0.62, 0.06, 0.45, 0.8), draw(1.72, 0.1, 1.5, 2.0),
               rider ? draw(1.72, 0.08, 1.5, 1.95) : draw(1.05, 0.06, 0.9, 1.2)};
+    case Profile::kTrailer:
+      return {draw(2.75, 0.12, 2.4, 3.0),
+              towed ? draw(7.5, 1.0, 5.5, 9.5) : draw(12.0, 1.5, 7.0, 14.5),
+              draw(3.6, 0.3, 2.8, 4.1)};
+    case Profile::kConstruction:
+      return {draw(2.73, 0.2, 2.3, 3.2), draw(6.4, 0.9, 4.5, 8.5), draw(3.1, 0.3, 2.5, 3.8)};
+    case Profile::kBarrier:
+      return {draw(2.49, 0.25, 1.8, 3.0), draw(0.49, 0.06, 0.35, 0.65), draw(0.98, 0.08, 0.8, 1.2)};
+    case Profile::kTrafficCone:
+      return {draw(0.40, 0.04, 0.3, 0.5), draw(0.40, 0.04, 0.3, 0.5), draw(1.0, 0.12, 0.7, 1.25)};
     default:
       return VehicleSize(rng, profile);
   }
 }
 
 // What a wish speed of a car's plan (up to 30 m/s) becomes for a kind: a bus keeps to city
-// speeds, a cyclist rides at 2-8 m/s; a stop stays a stop.
+// speeds, a cyclist rides at 2-8 m/s, a construction vehicle crawls at 1-6 m/s; a stop stays a
+// stop.
 double KindSpeed(VehicleKind kind, double car_speed_mps) {
   if (car_speed_mps <= 0) return car_speed_mps;
   switch (kind) {
@@ -478,6 +546,8 @@ double KindSpeed(VehicleKind kind, double car_speed_mps) {
       return std::min(15.0, 1.5 + 0.55 * car_speed_mps);
     case VehicleKind::kBicycle:
       return std::min(8.0, 1.5 + car_speed_mps * 6.5 / 30.0);
+    case VehicleKind::kConstruction:
+      return std::min(6.0, 1.0 + car_speed_mps * 5.0 / 30.0);
     default:
       return car_speed_mps;
   }
@@ -493,10 +563,24 @@ Profile ProfileOf(VehicleKind kind) {
       return Profile::kBicycle;
     case VehicleKind::kTruck:
       return Profile::kTruck;
+    case VehicleKind::kTrailer:
+      return Profile::kTrailer;
+    case VehicleKind::kConstruction:
+      return Profile::kConstruction;
+    case VehicleKind::kBarrier:
+      return Profile::kBarrier;
+    case VehicleKind::kTrafficCone:
+      return Profile::kTrafficCone;
     case VehicleKind::kCar:
       break;
   }
   return Profile::kSedan;
+}
+
+// Where a parked vehicle `width_m` wide stands on a parking line at `lateral_m`: one wider than
+// a car keeps its kerb side where a car's would be, off the sidewalk.
+double ParkedLateral(double lateral_m, double width_m) {
+  return lateral_m - std::max(0.0, 0.5 * (width_m - 2.2));
 }
 
 Profile CarProfile(Rng& rng) {
@@ -522,6 +606,57 @@ Terrain MakeTerrain(Rng& rng, double max_slope) {
 
 // Parked rows, bushes, trees, fences, buildings, walls, poles and the raised sidewalks.
 void AddSurroundings(const SyntheticConfig& config, Rng& rng, World* w);
+
+// Whether pedestrian `p`'s disc, grown by `margin_m`, touches footprint `b` at t: the disc as a
+// square of its diameter turned with the footprint (conservative by the square's corners).
+bool DiscTouches(const Pedestrian& p, double t, const geometry::Box3d& b, double margin_m) {
+  geometry::Box3d disc = p.BoxAt(t);
+  const double d = std::hypot(disc.size_wlh_m[0], disc.size_wlh_m[1]) + 2 * margin_m;
+  disc.size_wlh_m = {d, d, disc.size_wlh_m[2]};
+  disc.rotation = b.rotation;
+  return FootprintsOverlap(disc, b);
+}
+
+// The sidewalks cross the side roads, where turning and crossing traffic drives: a pedestrian
+// whose walk would touch a vehicle's or the ego's footprint (checked every 20 ms over the scene
+// and the sweeps' jitter after it, with what a moving one covers in 20 ms to spare) is not
+// placed.
+void DropPedestriansInTheWay(World* w) {
+  std::vector<geometry::Box3d> boxes;
+  std::vector<double> margin_m{0.6};  // the ego's
+  for (const Vehicle& v : w->vehicles) margin_m.push_back(v.parked() ? 0.02 : 0.6);
+  std::vector<bool> in_the_way(w->pedestrians.size(), false);
+  for (double t = 0; t <= w->duration_s + 1.0; t += 0.02) {
+    boxes.clear();
+    const geometry::RigidTransform ego = w->ego.PoseAt(t);
+    const double ego_yaw = geometry::YawOf(ego.rotation());
+    geometry::Box3d ego_box;
+    ego_box.center_m = ego.translation() +
+                       Ego::kCentreAhead * Eigen::Vector3d(std::cos(ego_yaw), std::sin(ego_yaw), 0);
+    ego_box.size_wlh_m = {Ego::kWidth, Ego::kLength, Ego::kHeight};
+    ego_box.rotation = geometry::QuaternionFromYaw(ego_yaw);
+    boxes.push_back(ego_box);
+    for (const Vehicle& v : w->vehicles) boxes.push_back(v.BoxAt(t));
+    for (size_t i = 0; i < w->pedestrians.size(); ++i) {
+      if (in_the_way[i]) continue;
+      const Eigen::Vector2d p = w->pedestrians[i].BoxAt(t).center_m.head<2>();
+      for (size_t j = 0; j < boxes.size(); ++j) {
+        const geometry::Box3d& b = boxes[j];
+        const double reach = 0.5 * std::hypot(b.size_wlh_m[0], b.size_wlh_m[1]) + 2.0;
+        if ((b.center_m.head<2>() - p).squaredNorm() > reach * reach) continue;
+        if (DiscTouches(w->pedestrians[i], t, b, margin_m[j])) {
+          in_the_way[i] = true;
+          break;
+        }
+      }
+    }
+  }
+  std::vector<Pedestrian> kept;
+  for (size_t i = 0; i < w->pedestrians.size(); ++i) {
+    if (!in_the_way[i]) kept.push_back(std::move(w->pedestrians[i]));
+  }
+  w->pedestrians = std::move(kept);
+}
 void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w);
 
 // The wish speeds of the same-direction behaviours: one factory each. Each draws from `rng` in
@@ -584,6 +719,7 @@ class WorldBuilder {
     AddPedestrians(config_, rng_, &w_);
     if (config_.traffic().car_following()) {
       w_.emergency_stops = SimulateTraffic(config_.traffic(), D_, plans_, ego_plan_, rng_, &w_);
+      DropPedestriansInTheWay(&w_);
     }
     return std::move(w_);
   }
@@ -619,11 +755,14 @@ class WorldBuilder {
   }
 
   // Every start is clear of every other by a metre (the ego included), so that the traffic
-  // starts without contact; a clear start is taken.
+  // starts without contact; a clear start is taken. A towing truck's start reaches `behind_m`
+  // further back, over its trailer (TowLength).
   bool TakeStart(const Path& path, double s, double lateral, double yaw_offset,
-                 const Eigen::Vector3d& size_wlh) {
-    const geometry::Box3d box =
-        PathFootprint(path, s, lateral, yaw_offset, 0, size_wlh.y(), size_wlh.x(), 0, 0.5);
+                 const Eigen::Vector3d& size_wlh, double behind_m = 0) {
+    const double width =
+        behind_m > 0 ? std::max(size_wlh.x(), trailer_->size_wlh_m.x()) : size_wlh.x();
+    const geometry::Box3d box = PathFootprint(path, s, lateral, yaw_offset, 0,
+                                              size_wlh.y() + behind_m, width, -0.5 * behind_m, 0.5);
     for (const geometry::Box3d& other : starts_) {
       if (FootprintsOverlap(box, other)) return false;
     }
@@ -640,6 +779,80 @@ class WorldBuilder {
     v.motion = Motion(plan.v0, plan.targets, 2.0, plan.decel, D_);
     w_.vehicles.push_back(std::move(v));
     plans_.push_back(std::move(plan));
+    if (trailer_ && w_.vehicles.back().kind == VehicleKind::kTruck) KeepTrailer();
+  }
+
+  // The trailer a truck tows (MakeTrailer), behind it on its path and lane, with its plan (what
+  // it follows when there is no car-following to tow it).
+  void KeepTrailer() {
+    const Vehicle& truck = w_.vehicles.back();
+    Vehicle t = *std::exchange(trailer_, std::nullopt);
+    t.towed_by = static_cast<int>(w_.vehicles.size()) - 1;
+    t.behaviour = truck.behaviour;
+    t.path = truck.path;
+    t.start_s = truck.start_s - (t.hitch_behind_m + t.drawbar_m + 0.5 * t.size_wlh_m.y());
+    t.lateral_from_m = t.lateral_to_m = truck.lateral_from_m;
+    t.terrain = truck.terrain;
+    t.motion = truck.motion;
+    w_.vehicles.push_back(std::move(t));
+    plans_.push_back(plans_.back());
+  }
+
+  // A centre-axle trailer for `truck`, hitched 0.4 m behind its rear on a 1.1 m drawbar.
+  Vehicle MakeTrailer(const Vehicle& truck) {
+    Vehicle t;
+    t.kind = VehicleKind::kTrailer;
+    t.profile = Profile::kTrailer;
+    t.size_wlh_m = ClassSize(mix_rng_, t.profile, /*rider=*/false, /*towed=*/true);
+    t.hitch_behind_m = 0.5 * truck.size_wlh_m.y() + 0.4;
+    t.drawbar_m = 1.1;
+    t.axle_m = t.drawbar_m + 0.55 * t.size_wlh_m.y();
+    t.intensity = truck.intensity;
+    return t;
+  }
+
+  // How far a towing truck's start reaches behind its rear: its trailer, hitch and drawbar.
+  double TowLength() const {
+    return trailer_ ? 0.4 + trailer_->drawbar_m + trailer_->size_wlh_m.y() : 0.0;
+  }
+
+  // Road works in place of a parking row of `places` places from `s` on `side`: barriers along
+  // the row's line (each across its own heading, as nuScenes annotates them), a taper of
+  // traffic cones before and after them on the traffic side, and half the time a parked
+  // construction vehicle in the middle. Every piece takes a clear start like a parked car, and
+  // none stands within 20 m of a crossing, where turning traffic cuts the corner.
+  void AddWorkZone(double side, double s, int places) {
+    const double length = std::max(20.0, 6.0 * places);
+    auto add = [&](VehicleKind kind, double s_centre, double lateral, double yaw_offset) {
+      for (const Crossing& c : crossings_) {
+        if (std::abs(s_centre - c.main_s) < 20) return;
+      }
+      Vehicle v;
+      v.kind = kind;
+      v.profile = ProfileOf(kind);
+      v.behaviour = Behaviour::kParked;
+      v.size_wlh_m = ClassSize(mix_rng_, v.profile, /*rider=*/false);
+      v.intensity = kind == VehicleKind::kTrafficCone ? 80 : mix_rng_.Uniform(30, 70);
+      v.path = main_;
+      v.start_s = s_centre;
+      v.lateral_from_m = v.lateral_to_m =
+          side * (yaw_offset == 0 ? ParkedLateral(lateral, v.size_wlh_m.x()) : lateral);
+      v.yaw_offset_rad = yaw_offset;
+      if (!TakeStart(v.path, v.start_s, v.lateral_from_m, v.yaw_offset_rad, v.size_wlh_m)) return;
+      Keep(std::move(v), Plan{0, {}, 1});
+    };
+    const double cone_line = kParkedOffset - 0.7;
+    for (int k = 0; k < 3; ++k) {
+      add(VehicleKind::kTrafficCone, s + 1.6 * k, cone_line, 0);
+      add(VehicleKind::kTrafficCone, s + length - 1.6 * k, cone_line, 0);
+    }
+    const bool machine = mix_rng_.Bernoulli(0.5);
+    const double mid = s + 0.5 * length;
+    if (machine) add(VehicleKind::kConstruction, mid, kParkedOffset, 0);
+    for (double u = s + 5.0; u < s + length - 5.0; u += 3.6) {
+      if (machine && std::abs(u - mid) < 5.5) continue;
+      add(VehicleKind::kBarrier, u, kParkedOffset, 0.5 * M_PI);
+    }
   }
 
   // Parked rows at the kerb, bumper to bumper.
@@ -650,17 +863,25 @@ class WorldBuilder {
       double s = kRoadBehindEgo + rng_.Uniform(-60, 40 * D_ * 0.4 + 80);
       const int in_row = std::min(parked_left, rng_.UniformInt(2, 6));
       const bool reversed_row = rng_.Bernoulli(0.3);
+      const double works = config_.classes().work_zone_fraction();
+      if (works > 0 && mix_rng_.Bernoulli(works)) {
+        AddWorkZone(side, s, in_row);
+        continue;
+      }
       for (int k = 0; k < in_row; ++k) {
         Vehicle v;
         v.behaviour = Behaviour::kParked;
         v.profile = CarProfile(rng_);
         v.size_wlh_m = VehicleSize(rng_, v.profile);
-        const double two_wheeler = config_.classes().parked_two_wheeler_fraction();
-        MixClass(&v, 0, 0.5 * two_wheeler, 0.5 * two_wheeler, /*rider=*/false);
+        const ClassMixConfig& mix = config_.classes();
+        const double two_wheeler = mix.parked_two_wheeler_fraction();
+        MixClass(&v, {0, 0.5 * two_wheeler, 0.5 * two_wheeler, 0, mix.parked_trailer_fraction()},
+                 /*rider=*/false);
         v.intensity = rng_.Uniform(5, 60);
         v.path = main_;
         v.start_s = s + 0.5 * v.size_wlh_m.y();
-        v.lateral_from_m = v.lateral_to_m = side * kParkedOffset + rng_.Normal(0, 0.1);
+        v.lateral_from_m = v.lateral_to_m =
+            side * ParkedLateral(kParkedOffset, v.size_wlh_m.x()) + rng_.Normal(0, 0.1);
         v.yaw_offset_rad = rng_.Normal(0, 0.03) + (reversed_row ? M_PI : 0.0);
         s += v.size_wlh_m.y() + rng_.Uniform(around.parked_gap_min_m(), around.parked_gap_max_m());
         if (!TakeStart(v.path, v.start_s, v.lateral_from_m, v.yaw_offset_rad, v.size_wlh_m)) {
@@ -678,10 +899,15 @@ class WorldBuilder {
     v.kind = rng_.Bernoulli(config_.truck_fraction()) ? VehicleKind::kTruck : VehicleKind::kCar;
     v.profile = v.kind == VehicleKind::kTruck ? Profile::kTruck : CarProfile(rng_);
     v.size_wlh_m = VehicleSize(rng_, v.profile);
+    const ClassMixConfig& mix = config_.classes();
+    trailer_.reset();
     if (v.kind == VehicleKind::kCar) {
-      const ClassMixConfig& mix = config_.classes();
-      MixClass(&v, mix.bus_fraction(), mix.motorcycle_fraction(), mix.bicycle_fraction(),
+      MixClass(&v,
+               {mix.bus_fraction(), mix.motorcycle_fraction(), mix.bicycle_fraction(),
+                mix.construction_fraction(), 0},
                /*rider=*/true);
+    } else if (mix.trailer_fraction() > 0 && mix_rng_.Bernoulli(mix.trailer_fraction())) {
+      trailer_ = MakeTrailer(v);
     }
     const double u = rng_.Uniform();
     if (u < 0.14 && !crossings_.empty()) {
@@ -700,7 +926,8 @@ class WorldBuilder {
     const Eigen::Vector2d dir = rng_.Bernoulli(0.5) ? n : Eigen::Vector2d(-n);
     const double speed = rng_.Uniform(5, 12);
     const double t_pass = rng_.Uniform(0, D_);
-    if (rng_.Bernoulli(0.5)) {
+    // A trailer would cut the turn's corner: a towing truck goes straight over.
+    if (rng_.Bernoulli(0.5) || trailer_) {
       v.behaviour = Behaviour::kCrossing;
       const Eigen::Vector2d centre = main_.PointAt(c.main_s);
       v.path = StraightPath(centre - 90 * dir, dir, 180).Offset(-0.5 * kLaneWidth);
@@ -711,7 +938,7 @@ class WorldBuilder {
       v.path = TurnPath(main_, c.main_s, dir, forward, (forward ? -1 : 1) * 0.5 * kLaneWidth);
       v.start_s = 80 - speed * t_pass;
     }
-    if (!TakeStart(v.path, v.start_s, 0, 0, v.size_wlh_m)) return;
+    if (!TakeStart(v.path, v.start_s, 0, 0, v.size_wlh_m, TowLength())) return;
     Keep(std::move(v), Plan{speed, {}, 3});
   }
 
@@ -725,22 +952,28 @@ class WorldBuilder {
     const double speed = CruiseSpeed(rng_);
     Plan plan{speed, {}, 3};
     if (rng_.Bernoulli(0.3)) plan.targets.push_back({rng_.Uniform(0, D_), rng_.Uniform(0, speed)});
-    if (!TakeStart(v.path, v.start_s, v.lateral_from_m, 0, v.size_wlh_m)) return;
+    if (!TakeStart(v.path, v.start_s, v.lateral_from_m, 0, v.size_wlh_m, TowLength())) return;
     Keep(std::move(v), std::move(plan));
   }
 
   // Same direction as the ego; `b` in [0, 1) picks the behaviour.
   void AddSameDirection(Vehicle v, double b) {
     double lane = rng_.Bernoulli(0.5) ? -0.5 * kLaneWidth : -1.5 * kLaneWidth;
-    // A cyclist keeps to the outer lane's kerb side; neither it nor a bus changes lanes (a
-    // bus's length would turn its ends through the gap the guard keeps).
+    // A cyclist keeps to the outer lane's kerb side; neither it nor a bus nor a towing truck
+    // changes lanes (their length would turn their ends through the gap the guard keeps). A
+    // construction vehicle brakes to a stop or stops and goes.
     if (v.kind == VehicleKind::kBicycle) lane = -kCycleLateral;
-    if ((v.kind == VehicleKind::kBicycle || v.kind == VehicleKind::kBus) && b >= 0.82) b = 0.15;
+    if ((v.kind == VehicleKind::kBicycle || v.kind == VehicleKind::kBus ||
+         v.kind == VehicleKind::kConstruction || trailer_) &&
+        b >= 0.82) {
+      b = 0.15;
+    }
+    if (v.kind == VehicleKind::kConstruction) b = 0.48 + 0.34 * b;
     double s = 0;
     bool free = false;
     for (int tries = 0; tries < 20 && !free; ++tries) {
       s = kRoadBehindEgo + rng_.Uniform(-70, 120);
-      free = TakeStart(main_, s, lane, 0, v.size_wlh_m);
+      free = TakeStart(main_, s, lane, 0, v.size_wlh_m, TowLength());
     }
     if (!free) return;  // the lane is full
     v.path = main_;
@@ -766,14 +999,27 @@ class WorldBuilder {
     Keep(std::move(v), std::move(plan));
   }
 
+  // The shares of the other classes among a stream's cars, drawn in this order.
+  struct Shares {
+    double bus, motorcycle, bicycle, construction, trailer;
+  };
+
   // Turns a vehicle of the main stream into one of the other classes (ClassMixConfig), by
   // draws of their own stream: the main stream's draws are the same whatever the mix.
-  void MixClass(Vehicle* v, double bus, double motorcycle, double bicycle, bool rider) {
-    const double u = mix_rng_.Uniform();
-    const VehicleKind kind = u < bus                          ? VehicleKind::kBus
-                             : u < bus + motorcycle           ? VehicleKind::kMotorcycle
-                             : u < bus + motorcycle + bicycle ? VehicleKind::kBicycle
-                                                              : VehicleKind::kCar;
+  void MixClass(Vehicle* v, const Shares& shares, bool rider) {
+    double u = mix_rng_.Uniform();
+    VehicleKind kind = VehicleKind::kCar;
+    for (const auto& [share, k] : {std::pair{shares.bus, VehicleKind::kBus},
+                                   {shares.motorcycle, VehicleKind::kMotorcycle},
+                                   {shares.bicycle, VehicleKind::kBicycle},
+                                   {shares.construction, VehicleKind::kConstruction},
+                                   {shares.trailer, VehicleKind::kTrailer}}) {
+      if (u < share) {
+        kind = k;
+        break;
+      }
+      u -= share;
+    }
     if (kind == VehicleKind::kCar) return;
     v->kind = kind;
     v->profile = ProfileOf(kind);
@@ -792,6 +1038,8 @@ class WorldBuilder {
   std::vector<geometry::Box3d> starts_;
   std::vector<Plan> plans_;
   Plan ego_plan_;
+  // The trailer the moving truck being placed tows, if it tows one (MakeTrailer).
+  std::optional<Vehicle> trailer_;
 };
 
 }  // namespace
@@ -990,10 +1238,15 @@ void AddPedestrians(const SyntheticConfig& config, Rng& rng, World* w) {
     const double s = rng.Uniform(lo, hi);
     p.start_s = forward ? s : p.path.length() - s;
     p.speed_mps = rng.Bernoulli(0.15) ? 0.0 : rng.Uniform(0.8, 1.7);
+    // A share of 0 draws nothing: the world is the one before that share existed.
+    const double sitting = config.classes().sitting_fraction();
+    p.sitting = p.speed_mps == 0 && sitting > 0 && rng.Bernoulli(sitting);
     p.sway_mps = p.speed_mps > 0 ? rng.Uniform(0.05, 0.3) : 0.0;
     p.sway_period_s = rng.Uniform(4, 10);
     p.phase = rng.Uniform(0, 2 * M_PI);
     p.size_wlh_m = {rng.Uniform(0.5, 0.7), rng.Uniform(0.4, 0.6), rng.Uniform(1.5, 1.9)};
+    // Seated, the legs reach forward and the head is lower.
+    if (p.sitting) p.size_wlh_m.tail<2>() << rng.Uniform(0.7, 0.95), rng.Uniform(1.1, 1.4);
     p.terrain = w->terrain;
     p.ground_offset_m = config.surroundings().kerb_height_m();
     w->pedestrians.push_back(std::move(p));

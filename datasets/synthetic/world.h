@@ -55,7 +55,10 @@ struct Trace {
   // The yaw beyond the path's heading that the simulation gave the footprint (a lane change's
   // turn): what the annotation's box shows, also while the vehicle stands mid-change.
   std::vector<double> extra_yaw;
-  bool empty() const { return s.empty(); }
+  // A towed trailer's pose (global x, y and unwrapped yaw), which no path describes: where set,
+  // it is the trace, and s, lateral and extra_yaw are empty.
+  std::vector<double> x, y, yaw;
+  bool empty() const { return s.empty() && x.empty(); }
   static double At(const std::vector<double>& x, double t_s);
 };
 
@@ -99,10 +102,35 @@ class Motion {
   std::vector<double> s_, v_;
 };
 
-// The annotated class of a vehicle (CategoryOf), and what the LiDAR sees of it: the four car
-// profiles are vehicle.car, the others their own kind's.
-enum class VehicleKind { kCar, kTruck, kBus, kMotorcycle, kBicycle };
-enum class Profile { kSedan, kSuv, kVan, kPickup, kTruck, kBus, kMotorcycle, kBicycle };
+// The annotated class of a rigid agent (CategoryOf), and what the LiDAR sees of it: the four
+// car profiles are vehicle.car, the others their own kind's. Barriers and traffic cones are
+// rigid agents that never move (road works, in the parking rows), so they live with the
+// vehicles: the same boxes, shapes, annotations and no-overlap guarantee.
+enum class VehicleKind {
+  kCar,
+  kTruck,
+  kBus,
+  kMotorcycle,
+  kBicycle,
+  kTrailer,
+  kConstruction,
+  kBarrier,
+  kTrafficCone
+};
+enum class Profile {
+  kSedan,
+  kSuv,
+  kVan,
+  kPickup,
+  kTruck,
+  kBus,
+  kMotorcycle,
+  kBicycle,
+  kTrailer,
+  kConstruction,
+  kBarrier,
+  kTrafficCone
+};
 const char* ProfileName(Profile p);
 // nuScenes' category of a kind ("vehicle.bus.rigid", ...).
 const char* CategoryOf(VehicleKind kind);
@@ -140,6 +168,11 @@ struct Vehicle {
   // A motorcycle or bicycle in traffic carries its rider (inside its box, as nuScenes annotates
   // cycle.with_rider); a parked one stands alone.
   bool rider = false;
+  // A trailer towed by vehicle `towed_by` (an index into World::vehicles, -1: not towed) hangs
+  // on a hitch `hitch_behind_m` behind the tow's centre; its front is `drawbar_m` behind the
+  // hitch and its axle `axle_m`. Its pose is the trace's x, y and yaw (TowedYaw).
+  int towed_by = -1;
+  double hitch_behind_m = 0, drawbar_m = 0, axle_m = 0;
 
   Eigen::Vector2d PositionAt(double t_s) const;
   double YawAt(double t_s) const;
@@ -149,8 +182,11 @@ struct Vehicle {
   bool two_wheeler() const {
     return kind == VehicleKind::kMotorcycle || kind == VehicleKind::kBicycle;
   }
+  bool movable_object() const {
+    return kind == VehicleKind::kBarrier || kind == VehicleKind::kTrafficCone;
+  }
   // nuScenes' attribute at t: vehicle.moving, .stopped or .parked; a two-wheeler's
-  // cycle.with_rider or cycle.without_rider.
+  // cycle.with_rider or cycle.without_rider; none ("") for a barrier or a cone.
   const char* AttributeAt(double t_s) const;
 };
 
@@ -168,18 +204,22 @@ struct Ego {
   geometry::RigidTransform PoseAt(double t_s) const;
 };
 
-// Someone walking along a sidewalk, or standing on it (speed 0), annotated as
-// human.pedestrian.adult with pedestrian.moving or pedestrian.standing.
+// Someone walking along a sidewalk, or standing or sitting on it (speed 0), annotated as
+// human.pedestrian.adult with pedestrian.moving, pedestrian.standing or
+// pedestrian.sitting_lying_down.
 struct Pedestrian {
   Path path;
   double start_s = 0, speed_mps = 1.3;
   double sway_mps = 0.2, sway_period_s = 7, phase = 0;  // speeds vary a little
   Eigen::Vector3d size_wlh_m{0.6, 0.5, 1.75};
   Terrain terrain;
-  double ground_offset_m = 0;  // the sidewalk's kerb height
+  double ground_offset_m = 0;           // the sidewalk's kerb height
+  bool sitting = false;                 // on a bench or the kerb: lower, and never moving
+  double DistanceAt(double t_s) const;  // arc length along the path
   geometry::Box3d BoxAt(double t_s) const;
   Eigen::Vector2d VelocityAt(double t_s) const;  // exact derivative of BoxAt's centre (numeric)
-  bool standing() const { return speed_mps == 0; }
+  bool standing() const { return speed_mps == 0 && !sitting; }
+  const char* Attribute() const;
 };
 
 struct Structure {
@@ -202,6 +242,17 @@ struct World {
   // Steps at which the car-following guard had to stop a vehicle dead to avoid an overlap.
   int emergency_stops = 0;
 };
+
+// A towed trailer's yaw after its hitch moved from `hitch_from` to `hitch_to`: its axle,
+// `axle_m` behind the hitch, moves only along the trailer's heading, so the yaw turns by the
+// hitch's motion across that heading over the axle distance (integrated at the midpoint).
+double TowedYaw(double yaw_rad, const Eigen::Vector2d& hitch_from, const Eigen::Vector2d& hitch_to,
+                double axle_m);
+// Where a trailer's hitch is on its tow at `tow_centre` heading `tow_yaw_rad`, and where the
+// trailer's centre is when its hitch is at `hitch` and it heads `yaw_rad`.
+Eigen::Vector2d HitchPoint(const Vehicle& trailer, const Eigen::Vector2d& tow_centre,
+                           double tow_yaw_rad);
+Eigen::Vector2d TrailerCentre(const Vehicle& trailer, const Eigen::Vector2d& hitch, double yaw_rad);
 
 // Whether two footprints (oriented rectangles in the plane) overlap.
 bool FootprintsOverlap(const geometry::Box3d& a, const geometry::Box3d& b);

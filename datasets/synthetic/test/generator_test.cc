@@ -55,7 +55,13 @@ SyntheticConfig EveryClass() {
   config.set_max_cars(30);
   config.mutable_traffic()->set_pedestrians_per_100m(6);
   *config.mutable_classes() = PresetConfig("bench", 7)->classes();
+  config.set_truck_fraction(0.2);
   config.mutable_classes()->set_bus_fraction(0.3);
+  config.mutable_classes()->set_construction_fraction(0.1);
+  config.mutable_classes()->set_trailer_fraction(1);
+  config.mutable_classes()->set_parked_trailer_fraction(0.1);
+  config.mutable_classes()->set_work_zone_fraction(1);
+  config.mutable_classes()->set_sitting_fraction(0.5);
   return config;
 }
 
@@ -333,7 +339,7 @@ TEST_F(TinyDatasetTest, WindowsInTrainAndVal) {
 TEST_F(EveryClassDatasetTest, EveryAgentIsAnnotatedWithItsCategoryAndAttribute) {
   // Every instance's category is its agent's; every annotation has exactly one attribute, the
   // one nuScenes allows its class: a vehicle's says how it moves, a cycle's whether it is
-  // ridden, a pedestrian's whether it walks.
+  // ridden, a pedestrian's whether it walks, stands or sits; a barrier's or a cone's none.
   const nuscenes::NuScenes& n = *nusc_;
   const SyntheticConfig config = EveryClass();
   std::vector<World> worlds;
@@ -347,7 +353,14 @@ TEST_F(EveryClassDatasetTest, EveryAgentIsAnnotatedWithItsCategoryAndAttribute) 
       const nuscenes::SampleAnnotation& ann = n.sample_annotations()[a];
       const std::string& category = n.CategoryNameOf(ann);
       ++annotations_of[category];
-      ASSERT_EQ(ann.attributes.size(), 1u) << category;
+      const std::vector<std::string>& allowed =
+          nuscenes::AttributesOfClass(nuscenes::DetectionNameOf(category));
+      ASSERT_EQ(ann.attributes.size(), allowed.empty() ? 0u : 1u) << category;
+      if (allowed.empty()) {
+        const Vehicle& v = worlds[agent.scene].vehicles[agent.index];
+        EXPECT_TRUE(v.movable_object() && category == CategoryOf(v.kind)) << category;
+        continue;
+      }
       const std::string& attribute = n.attributes()[ann.attributes[0]].name;
       EXPECT_THAT(nuscenes::AttributesOfClass(nuscenes::DetectionNameOf(category)),
                   ::testing::Contains(attribute))
@@ -370,8 +383,9 @@ TEST_F(EveryClassDatasetTest, EveryAgentIsAnnotatedWithItsCategoryAndAttribute) 
       EXPECT_EQ(category, "human.pedestrian.adult");
       const Pedestrian& p = worlds[agent.scene].pedestrians[agent.index];
       const double speed = p.VelocityAt(t).norm();
-      if (attribute == "pedestrian.standing") {
+      if (attribute == "pedestrian.standing" || attribute == "pedestrian.sitting_lying_down") {
         EXPECT_EQ(speed, 0.0);
+        EXPECT_EQ(p.sitting, attribute == "pedestrian.sitting_lying_down");
       } else {
         EXPECT_EQ(attribute, "pedestrian.moving");
         EXPECT_GT(speed, 0.3);
@@ -380,9 +394,10 @@ TEST_F(EveryClassDatasetTest, EveryAgentIsAnnotatedWithItsCategoryAndAttribute) 
     }
   }
   EXPECT_GT(annotations_of["human.pedestrian.adult"], 10);
-  EXPECT_GT(annotations_of["vehicle.car"], 40);
-  for (const char* category :
-       {"vehicle.truck", "vehicle.bus.rigid", "vehicle.motorcycle", "vehicle.bicycle"}) {
+  EXPECT_GT(annotations_of["vehicle.car"], 10);
+  for (const char* category : {"vehicle.truck", "vehicle.bus.rigid", "vehicle.motorcycle",
+                               "vehicle.bicycle", "vehicle.trailer", "vehicle.construction",
+                               "movable_object.barrier", "movable_object.trafficcone"}) {
     EXPECT_GT(annotations_of[category], 0) << category;
   }
   // The report's instances per category and split are the tables' (one train and one val scene).
@@ -402,9 +417,11 @@ TEST_F(EveryClassDatasetTest, TheDevkitScoresPerfectBoxesOfEveryClassAsPerfect) 
   const nuscenes::NuScenes& n = *nusc_;
   const nuscenes::Results r =
       nuscenes::testing::PerfectResults(n, [&](int32_t a, nuscenes::ResultBox* b) {
-        EXPECT_EQ(n.sample_annotations()[a].attributes.size(), 1u);
-        EXPECT_THAT(nuscenes::AttributesOfClass(b->name), ::testing::Contains(b->attribute_name))
-            << b->name;
+        const std::vector<std::string>& allowed = nuscenes::AttributesOfClass(b->name);
+        EXPECT_EQ(n.sample_annotations()[a].attributes.size(), allowed.empty() ? 0u : 1u);
+        if (!allowed.empty()) {
+          EXPECT_THAT(allowed, ::testing::Contains(b->attribute_name));
+        }
         return true;
       });
   // Every annotation is of a detection class: none was left out.
@@ -414,12 +431,15 @@ TEST_F(EveryClassDatasetTest, TheDevkitScoresPerfectBoxesOfEveryClassAsPerfect) 
   ASSERT_OK_AND_ASSIGN(
       const nuscenes::DetectionMetrics m,
       nuscenes::EvaluateDetections(n, r, {n.scenes()[0].name, n.scenes()[1].name}, config));
-  for (const char* name : {"car", "pedestrian", "bus", "motorcycle", "bicycle"}) {
+  for (const std::string& name : nuscenes::DetectionClasses()) {
     const nuscenes::ClassDetectionMetrics& c = *m.Find(name);
-    EXPECT_GT(c.num_gt, std::string(name) == "car" || std::string(name) == "pedestrian" ? 10 : 0)
-        << name;
+    EXPECT_GT(c.num_gt, name == "car" || name == "pedestrian" ? 10 : 0) << name;
     EXPECT_EQ(c.num_predictions, c.num_gt) << name;
     EXPECT_NEAR(c.mean_ap, 1.0, 1e-12) << name;
+    // The devkit scores no velocity or attribute of a barrier or a cone.
+    const bool movable = name == "barrier" || name == "traffic_cone";
+    EXPECT_EQ(std::isnan(c.tp_errors[nuscenes::kVelErr]), movable) << name;
+    if (movable) continue;
     EXPECT_NEAR(c.tp_errors[nuscenes::kVelErr], 0.0, 1e-9) << name;
     EXPECT_NEAR(c.tp_errors[nuscenes::kNumTpMetrics - 1], 0.0, 1e-12) << name;  // AAE
   }

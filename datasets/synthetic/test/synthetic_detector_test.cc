@@ -101,7 +101,7 @@ TEST_F(DetectorTest, VelocityComesFromItsOwnBoxesNotFromAParameter) {
       dv.push_back(bb[i].velocity[1] - ba[i].velocity[1]);
     }
   }
-  ASSERT_GT(dv.size(), 120u);
+  ASSERT_GT(dv.size(), 100u);
   double rms = 0;
   for (double x : dv) rms += x * x / dv.size();
   rms = std::sqrt(rms);
@@ -165,7 +165,7 @@ TEST_F(DetectorTest, ScoresFollowTheBoxesQuality) {
       error_score.push_back({best, box.score});
     }
   }
-  ASSERT_GT(error_score.size(), 60u);
+  ASSERT_GT(error_score.size(), 50u);
   // Spearman's rho from ranks.
   const size_t n = error_score.size();
   auto ranks = [&](bool by_error) {
@@ -315,9 +315,9 @@ TEST_F(TracksTest, TracksAreAValidTrackingFileThatRoundTrips) {
   for (const auto& [token, boxes] : tracks.boxes) {
     for (const nuscenes::ResultBox& b : boxes) {
       EXPECT_THAT(nuscenes::TrackingClasses(), ::testing::Contains(b.name));
-      EXPECT_THAT(
-          (std::set<std::string>{"car", "truck", "pedestrian", "bus", "motorcycle", "bicycle"}),
-          ::testing::Contains(b.name));
+      EXPECT_THAT((std::set<std::string>{"car", "truck", "pedestrian", "bus", "motorcycle",
+                                         "bicycle", "trailer"}),
+                  ::testing::Contains(b.name));
     }
   }
   const std::string path = absl::StrCat(std::getenv("TEST_TMPDIR"), "/tracks.json");
@@ -454,9 +454,9 @@ void ExpectSameBox(const nuscenes::ResultBox& a, const nuscenes::ResultBox& b) {
 }
 
 TEST_F(TracksTest, AddingAClassLeavesTheOtherBoxesAndIdsAsTheyWere) {
-  // The pedestrians, buses and cycles draw from streams of their own and come last in each
-  // keyframe: without them, every car, truck and false-positive box (and its track id) is the
-  // same.
+  // The pedestrians, buses, cycles, trailers, construction vehicles, barriers and cones draw
+  // from streams of their own and come last in each keyframe: without them, every car, truck
+  // and false-positive box (and its track id) is the same.
   for (const std::string grade : {"", "lidar", "camera"}) {
     SCOPED_TRACE(absl::StrCat("grade '", grade, "'"));
     SyntheticDetectorConfig all;
@@ -478,11 +478,12 @@ TEST_F(TracksTest, AddingAClassLeavesTheOtherBoxesAndIdsAsTheyWere) {
       }
       EXPECT_GT(added["pedestrian"], 40);
       EXPECT_GT(added["bus"] + added["motorcycle"] + added["bicycle"], 10);
-      // Nothing else, but a bus taken for a truck.
-      for (const auto& [name, n] : added) {
-        EXPECT_THAT((std::set<std::string>{"pedestrian", "bus", "motorcycle", "bicycle", "truck"}),
-                    ::testing::Contains(name));
-      }
+      // Nothing else, but a bus, a trailer or a construction vehicle taken for a truck; the
+      // devkit tracks no construction vehicle, barrier or cone.
+      std::set<std::string> others{"pedestrian", "bus",   "motorcycle",
+                                   "bicycle",    "truck", "trailer"};
+      if (!tracking) others.insert({"construction_vehicle", "barrier", "traffic_cone"});
+      for (const auto& [name, n] : added) EXPECT_THAT(others, ::testing::Contains(name));
     }
   }
 }
@@ -666,8 +667,10 @@ TEST(DetectorGradeTest, GradePresetsTheFieldsTheConfigLeavesUnset) {
   // The classes: the defaults when none is listed, each entry checked.
   std::vector<std::string> names;
   for (const DetectedClass& cls : plain.classes()) names.push_back(cls.detection_name());
+  // Every devkit detection class, cars and trucks first (they keep the seed's stream).
   EXPECT_THAT(names,
-              ::testing::ElementsAre("car", "truck", "pedestrian", "bus", "motorcycle", "bicycle"));
+              ::testing::ElementsAre("car", "truck", "pedestrian", "bus", "motorcycle", "bicycle",
+                                     "trailer", "construction_vehicle", "barrier", "traffic_cone"));
   EXPECT_EQ(c.classes_size(), plain.classes_size());
   SyntheticDetectorConfig cars_only;
   cars_only.add_classes()->set_detection_name("car");

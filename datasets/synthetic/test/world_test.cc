@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <string>
 
 #include "datasets/synthetic/presets.h"
 #include "gtest/gtest.h"
@@ -69,17 +70,25 @@ TEST(WorldTest, NoTwoVehiclesOverlapAtAnySweep) {
 // Pedestrians' discs (the circle around their footprint) that overlap a vehicle's or the ego's
 // footprint, every `step_s` of a world: the disc as a square of its diameter, turned with the
 // vehicle, so that the test is FootprintsOverlap's (conservative by the square's corners).
-int PedestrianOverlaps(const World& w, double step_s) {
+// The first overlap's vehicle, its category and the time go to `first` (the ego is "ego").
+int PedestrianOverlaps(const World& w, double step_s, std::string* first = nullptr) {
   int overlaps = 0;
   for (double t = 0; t <= w.duration_s + 0.6; t += step_s) {
     const std::vector<geometry::Box3d> boxes = EgoAndVehicleBoxes(w, t);
     for (const Pedestrian& p : w.pedestrians) {
       geometry::Box3d disc = p.BoxAt(t);
       const double d = std::hypot(disc.size_wlh_m[0], disc.size_wlh_m[1]);
-      for (const geometry::Box3d& b : boxes) {
+      for (size_t i = 0; i < boxes.size(); ++i) {
         disc.size_wlh_m = {d, d, disc.size_wlh_m[2]};
-        disc.rotation = b.rotation;
-        overlaps += FootprintsOverlap(disc, b);
+        disc.rotation = boxes[i].rotation;
+        const bool overlap = FootprintsOverlap(disc, boxes[i]);
+        if (overlap && overlaps == 0 && first != nullptr) {
+          const Vehicle* v = i == 0 ? nullptr : &w.vehicles[i - 1];
+          *first = v == nullptr ? "ego"
+                                : std::string(CategoryOf(v->kind)) + " " +
+                                      BehaviourName(v->behaviour) + " at t " + std::to_string(t);
+        }
+        overlaps += overlap;
       }
     }
   }
@@ -91,7 +100,8 @@ TEST(WorldTest, NoPedestrianWalksThroughAVehicle) {
   int pedestrians = 0, standing = 0;
   for (int scene = 0; scene < config.num_scenes(); ++scene) {
     const World w = MakeWorld(config, scene);
-    EXPECT_EQ(PedestrianOverlaps(w, 0.05), 0) << w.scene_name;
+    std::string first;
+    EXPECT_EQ(PedestrianOverlaps(w, 0.05, &first), 0) << w.scene_name << ": " << first;
     pedestrians += static_cast<int>(w.pedestrians.size());
     for (const Pedestrian& p : w.pedestrians) standing += p.standing();
   }
@@ -152,14 +162,48 @@ TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
             EXPECT_EQ(v.lateral_to_m, v.lateral_from_m);  // no lane change
           }
           break;
+        case VehicleKind::kTrailer:
+          EXPECT_TRUE(width >= 2.4 && width <= 3.0 && h >= 2.8) << width;
+          // Towed: a centre-axle trailer; parked: nuScenes' mean of 12 m, semi-trailers too.
+          if (v.towed_by >= 0) {
+            EXPECT_TRUE(length >= 5.5 && length <= 9.5) << length;
+            EXPECT_EQ(w.vehicles[v.towed_by].kind, VehicleKind::kTruck);
+          } else {
+            EXPECT_TRUE(v.parked() && length >= 7 && length <= 14.5) << length;
+          }
+          break;
+        case VehicleKind::kConstruction:
+          EXPECT_TRUE(length >= 4.5 && length <= 8.5 && width >= 2.3 && h >= 2.5) << length;
+          EXPECT_LE(top_speed, 6 * 1.15);
+          EXPECT_NE(v.behaviour, Behaviour::kLaneChange);
+          break;
+        case VehicleKind::kBarrier:
+        case VehicleKind::kTrafficCone:
+          EXPECT_TRUE(v.parked() && v.movable_object());
+          EXPECT_EQ(top_speed, 0);
+          EXPECT_STREQ(v.AttributeAt(0), "");
+          if (v.kind == VehicleKind::kBarrier) {
+            // Across its own heading, as nuScenes annotates barriers: long side along the road.
+            EXPECT_GT(width, 3 * length);
+            EXPECT_NEAR(std::abs(v.yaw_offset_rad), 0.5 * M_PI, 1e-9);
+          } else {
+            EXPECT_TRUE(width <= 0.5 && length <= 0.5 && h >= 0.7 && h <= 1.25) << h;
+          }
+          break;
         default:
           break;
       }
     }
   }
-  for (VehicleKind kind : {VehicleKind::kBus, VehicleKind::kMotorcycle, VehicleKind::kBicycle}) {
-    EXPECT_GE(moving[kind], 10) << CategoryOf(kind);
+  for (VehicleKind kind : {VehicleKind::kBus, VehicleKind::kMotorcycle, VehicleKind::kBicycle,
+                           VehicleKind::kTrailer, VehicleKind::kConstruction}) {
+    EXPECT_GE(moving[kind], 3) << CategoryOf(kind);
   }
+  EXPECT_GE(
+      moving[VehicleKind::kBus] + moving[VehicleKind::kMotorcycle] + moving[VehicleKind::kBicycle],
+      30);
+  EXPECT_GE(parked[VehicleKind::kBarrier], 3);
+  EXPECT_GE(parked[VehicleKind::kTrafficCone], 10);
   EXPECT_EQ(parked[VehicleKind::kBus], 0);
   EXPECT_GE(parked[VehicleKind::kMotorcycle] + parked[VehicleKind::kBicycle], 5);
   // With every share 0, the world has cars and trucks alone.
@@ -168,9 +212,67 @@ TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
   none.mutable_classes()->set_motorcycle_fraction(0);
   none.mutable_classes()->set_bicycle_fraction(0);
   none.mutable_classes()->set_parked_two_wheeler_fraction(0);
+  none.mutable_classes()->set_construction_fraction(0);
+  none.mutable_classes()->set_trailer_fraction(0);
+  none.mutable_classes()->set_parked_trailer_fraction(0);
+  none.mutable_classes()->set_work_zone_fraction(0);
   for (const Vehicle& v : MakeWorld(none, 0).vehicles) {
     EXPECT_TRUE(v.kind == VehicleKind::kCar || v.kind == VehicleKind::kTruck);
   }
+}
+
+Eigen::Vector2d Heading(double yaw) { return {std::cos(yaw), std::sin(yaw)}; }
+
+TEST(WorldTest, ATowedTrailerBendsAgainstItsTruckAndItsBoxMovesAsItsHitchPullsIt) {
+  const SyntheticConfig config = MiniWithEveryClass();
+  int trailers = 0;
+  double most_bent = 0, worst_rigid_slip = 0;
+  for (int scene = 0; scene < config.num_scenes(); ++scene) {
+    const World w = MakeWorld(config, scene);
+    for (const Vehicle& v : w.vehicles) {
+      if (v.towed_by < 0) continue;
+      ++trailers;
+      const Vehicle& truck = w.vehicles[v.towed_by];
+      // Differences over 0.1 s, and over 2 ms within one step of the simulation's 10 ms grid
+      // (the trace interpolates linearly between its steps) for the velocity.
+      constexpr double h = 0.05, dt = 1e-3;
+      for (double t = h + 0.005; t + h <= w.duration_s; t += 0.1) {
+        auto hitch = [&](double at) {
+          const geometry::Box3d b = truck.BoxAt(at);
+          return Eigen::Vector2d(b.center_m.head<2>() - v.hitch_behind_m * Heading(b.yaw_rad()));
+        };
+        const geometry::Box3d box = v.BoxAt(t);
+        const double yaw = box.yaw_rad();
+        const Eigen::Vector2d e = Heading(yaw), n(-e.y(), e.x());
+        // The drawbar holds the trailer's front `drawbar_m` behind the hitch, along its heading.
+        const Eigen::Vector2d front = box.center_m.head<2>() + 0.5 * v.size_wlh_m.y() * e;
+        EXPECT_LT((hitch(t) - front - v.drawbar_m * e).norm(), 2e-3) << w.scene_name << " t " << t;
+        // No side slip: the axle moves along the trailer's heading.
+        auto axle = [&](double at) {
+          return Eigen::Vector2d(hitch(at) - v.axle_m * Heading(v.YawAt(at)));
+        };
+        const Eigen::Vector2d axle_velocity = (axle(t + h) - axle(t - h)) / (2 * h);
+        EXPECT_LT(std::abs(axle_velocity.dot(n)), 0.02 + 0.02 * axle_velocity.norm())
+            << w.scene_name << " t " << t;
+        // A trailer bolted rigidly to its truck would slip sideways on a curve.
+        const Eigen::Vector2d rigid_n(-std::sin(truck.YawAt(t)), std::cos(truck.YawAt(t)));
+        worst_rigid_slip = std::max(worst_rigid_slip, std::abs(axle_velocity.dot(rigid_n)));
+        // The annotated velocity is the rigid body's: the hitch's, less the turn about it.
+        const double yaw_rate = geometry::WrapToPi(v.YawAt(t + dt) - v.YawAt(t - dt)) / (2 * dt);
+        const Eigen::Vector2d hitch_velocity = (hitch(t + dt) - hitch(t - dt)) / (2 * dt);
+        const Eigen::Vector2d expected =
+            hitch_velocity - (v.drawbar_m + 0.5 * v.size_wlh_m.y()) * yaw_rate * n;
+        // (to 4 cm/s: the truck's path is a polyline, whose blended tangent the hitch follows)
+        EXPECT_LT((v.VelocityAt(t) - expected).norm(), 0.04) << w.scene_name << " t " << t;
+        most_bent = std::max(most_bent, std::abs(geometry::WrapToPi(yaw - truck.YawAt(t))));
+      }
+    }
+  }
+  EXPECT_GE(trailers, 3);
+  EXPECT_GT(most_bent, 0.05);  // trailers yaw against their trucks on curves
+  EXPECT_LT(most_bent, 0.8);
+  EXPECT_GT(worst_rigid_slip, 0.1);
+  std::printf("%d trailers, most bent %.2f rad\n", trailers, most_bent);
 }
 
 TEST(WorldTest, WithoutCarFollowingVehiclesDriveThroughEachOther) {
@@ -192,7 +294,7 @@ TEST(WorldTest, DriversBrakeAndAccelerateWithinHumanLimitsAndNobodyHoldsOneSpeed
   for (int scene = 0; scene < config.num_scenes(); ++scene) {
     const World w = MakeWorld(config, scene);
     for (const Vehicle& v : w.vehicles) {
-      if (v.parked()) continue;
+      if (v.parked() || v.towed_by >= 0) continue;  // a trailer has no driver
       ASSERT_FALSE(v.trace.empty());
       // Speeds along the path, 0.1 s apart.
       std::vector<double> speed;
