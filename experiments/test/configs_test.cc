@@ -47,25 +47,30 @@ TEST(ConfigsTest, PaperConfigurationIsTheSpecs) {
   EXPECT_TRUE(c.model().use_bev() && c.model().use_crop() && c.model().residual());
 }
 
-TEST(ConfigsTest, PerClassModelsAreTheLidarGradesOnTheirClass) {
-  // issue30/: each seed's lidar grade model with the class's windows (and the pedestrian's
-  // crop cells), from the same seed's box-noise model; nothing else differs.
+TEST(ConfigsTest, PerClassModelsAreTheCarGradeModelsOnTheirClass) {
+  // issue30/: each seed's lidar (and seed 1's camera) grade model with the class's windows (and
+  // the pedestrian's crop cells), from the same seed's box-noise model; nothing else differs.
   for (const auto& [file, category, cell_m, seeds] :
        {std::tuple{"pedestrian", "human.pedestrian.adult", 0.25, 3},
         std::tuple{"truck", "vehicle.truck", 0.5, 3},
         std::tuple{"bus", "vehicle.bus.rigid", 0.5, 1},
         std::tuple{"motorcycle", "vehicle.motorcycle", 0.25, 1},
-        std::tuple{"bicycle", "vehicle.bicycle", 0.25, 1}}) {
-    for (int s = 1; s <= seeds; ++s) {
-      SCOPED_TRACE(absl::StrCat(file, " seed ", s));
-      ExperimentConfig c = Load(absl::StrCat("issue30/", file, "_lidar_seed", s, ".textproto"));
-      const ExperimentConfig lidar = Load(absl::StrCat("issue27/lidar_warm_seed", s, ".textproto"));
-      EXPECT_EQ(c.windows().category(), category);
-      EXPECT_EQ(c.input().crop().cell_size_m(), cell_m);
-      c.mutable_windows()->set_category(lidar.windows().category());
-      c.mutable_input()->mutable_crop()->set_cell_size_m(lidar.input().crop().cell_size_m());
-      c.set_name(lidar.name());
-      EXPECT_EQ(ToTextProto(c), ToTextProto(lidar));
+        std::tuple{"bicycle", "vehicle.bicycle", 0.25, 1},
+        std::tuple{"trailer", "vehicle.trailer", 0.5, 1}}) {
+    for (const std::string grade : {"lidar", "camera"}) {
+      for (int s = 1; s <= (grade == "lidar" ? seeds : 1); ++s) {
+        SCOPED_TRACE(absl::StrCat(file, " ", grade, " seed ", s));
+        ExperimentConfig c =
+            Load(absl::StrCat("issue30/", file, "_", grade, "_seed", s, ".textproto"));
+        const ExperimentConfig car =
+            Load(absl::StrCat("issue27/", grade, "_warm_seed", s, ".textproto"));
+        EXPECT_EQ(c.windows().category(), category);
+        EXPECT_EQ(c.input().crop().cell_size_m(), cell_m);
+        c.mutable_windows()->set_category(car.windows().category());
+        c.mutable_input()->mutable_crop()->set_cell_size_m(car.input().crop().cell_size_m());
+        c.set_name(car.name());
+        EXPECT_EQ(ToTextProto(c), ToTextProto(car));
+      }
     }
   }
 }
