@@ -533,6 +533,22 @@ cc_library(
 )
 
 cc_binary(
+    name = "compare_results",
+    srcs = ["compare_results_main.cc"],
+    deps = [
+        ":devkit_score",
+        "//base:cli",
+        "//base:file",
+        "//base:json",
+        "//base:status_macros",
+        "//datasets/nuscenes:detection_eval",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//third_party:absl",
+    ],
+)
+
+cc_binary(
     name = "grades",
     srcs = ["grades_main.cc"],
     deps = [

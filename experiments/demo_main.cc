@@ -48,6 +48,18 @@ namespace nu = bevel::nuscenes;
 // two minutes more; 20 keep the demo within its time.
 constexpr int kDetectorEpochs = 20;
 
+// One model per class (issue 30): beside the car's camera-tracker model, a pedestrian's and a
+// bicycle's, on their own tracks with crop cells for their size, for fewer epochs (they have
+// fewer windows than cars and the demo keeps within ten minutes).
+struct ClassModel {
+  const char* name;      // the devkit's detection name
+  const char* category;  // the windows' category
+  double crop_cell_m;
+};
+constexpr ClassModel kClassModels[] = {{"pedestrian", "human.pedestrian.adult", 0.25},
+                                       {"bicycle", "vehicle.bicycle", 0.25}};
+constexpr int kClassEpochs = 12;
+
 absl::Status WriteMetrics(const ex::DevkitComparison& row, const nu::Results& before,
                           const nu::Results& after, const std::string& before_name,
                           const std::string& after_name, const std::string& dir) {
@@ -171,6 +183,62 @@ absl::StatusOr<std::string> TrainCameraTrackerModel(const bevel::nuscenes::NuSce
   return absl::StrCat(detector_dir, "/checkpoint.pt");
 }
 
+// Trains kClassModels on the camera grade's tracker output (per_class/<name>/); returns their
+// checkpoints.
+absl::StatusOr<std::vector<std::string>> TrainClassModels(const bevel::nuscenes::NuScenes& nusc,
+                                                          const bevel::nuscenes::WindowIndex& index,
+                                                          const ex::ExperimentConfig& config,
+                                                          const std::string& dir) {
+  std::vector<std::string> checkpoints;
+  for (const ClassModel& cls : kClassModels) {
+    BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig c,
+                           ex::TrackerTrainedConfig(config, "camera", kClassEpochs));
+    c.set_name(absl::StrCat(config.name(), "_camera_", cls.name));
+    // The tracker's windows follow the category; `index` only names the splits.
+    c.mutable_windows()->set_category(cls.category);
+    c.mutable_input()->mutable_crop()->set_cell_size_m(cls.crop_cell_m);
+    const std::string class_dir = absl::StrCat(dir, "/per_class/", cls.name);
+    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(class_dir));
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(class_dir, "/config.textproto"),
+                                                     bevel::ToTextProto(c)));
+    BEVEL_RETURN_IF_ERROR(ex::TrainModel(nusc, index, c, class_dir, /*resume=*/false).status());
+    checkpoints.push_back(absl::StrCat(class_dir, "/checkpoint.pt"));
+  }
+  return checkpoints;
+}
+
+// The camera grade's tracks of `scenes` replayed through one model per class (the car's
+// camera-tracker model and TrainClassModels'), scored by the devkit per class with paired
+// intervals; the files go to per_class/.
+absl::StatusOr<std::vector<ex::DevkitComparison>> ScorePerClass(
+    const bevel::nuscenes::NuScenes& nusc, const ex::ExperimentConfig& config,
+    const std::vector<std::string>& scenes, const std::vector<std::string>& checkpoints,
+    const std::string& dir) {
+  BEVEL_ASSIGN_OR_RETURN(const nu::Results all,
+                         ex::GradeTracks(nusc, "camera", config.transfer().synthetic_detector()));
+  BEVEL_ASSIGN_OR_RETURN(const nu::Results tracks, nu::ResultsOfScenes(nusc, all, scenes));
+  ex::ReplayOptions replay;
+  replay.refiner.num_threads = ex::Threads(config);
+  replay.scenes.insert(scenes.begin(), scenes.end());
+  std::vector<ex::ReplaySummary> summaries;
+  BEVEL_ASSIGN_OR_RETURN(const nu::Results refined,
+                         ex::RefineTrackingPerClass(nusc, tracks, checkpoints, replay, &summaries));
+  BEVEL_RETURN_IF_ERROR(
+      nu::WriteResults(absl::StrCat(dir, "/per_class/tracks_camera.json"), tracks));
+  BEVEL_RETURN_IF_ERROR(
+      nu::WriteResults(absl::StrCat(dir, "/per_class/refined_tracks_camera.json"), refined));
+  const bevel::estimation::BootstrapConfig bootstrap{config.bootstrap_resamples(), 0.95,
+                                                     config.seed()};
+  std::vector<ex::DevkitComparison> rows;
+  for (const char* name : {"car", "pedestrian", "bicycle"}) {
+    BEVEL_ASSIGN_OR_RETURN(
+        rows.emplace_back(),
+        ex::CompareWithDevkit(nusc, tracks, refined, nullptr, scenes, name, bootstrap));
+    rows.back().label = absl::StrCat("camera grade tracker, one model per class: ", name);
+  }
+  return rows;
+}
+
 absl::Status Run() {
   const Clock::time_point start = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
@@ -181,14 +249,14 @@ absl::Status Run() {
   ex::ExperimentConfig& config = run.config;
   const std::string& dir = run.dir.path();  // committed to `out` when the demo has succeeded
 
-  std::fprintf(stderr, "[1/9 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
+  std::fprintf(stderr, "[1/10 %5.0fs] data: %s/%s\n", elapsed(), config.data().dataroot().c_str(),
                config.data().version().c_str());
   BEVEL_ASSIGN_OR_RETURN(auto nusc, ex::LoadData(config.data()));
-  std::fprintf(stderr, "[2/9 %5.0fs] windows\n", elapsed());
+  std::fprintf(stderr, "[2/10 %5.0fs] windows\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto index, ex::PrepareWindows(*nusc, &config, dir));
   std::fprintf(stderr, "%s\n", bevel::nuscenes::WindowSummaryText(index).c_str());
   const std::string& split = ex::FinalSplit(config);
-  std::fprintf(stderr, "[3/9 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
+  std::fprintf(stderr, "[3/10 %5.0fs] baselines on %s\n", elapsed(), split.c_str());
   // Resolved once: the baselines, the model and transfer all get these windows' tracks.
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
@@ -197,17 +265,17 @@ absl::Status Run() {
                                                       "'; the windows built:\n",
                                                       bevel::nuscenes::WindowSummaryText(index)));
   }
-  std::fprintf(stderr, "[4/9 %5.0fs] training the residual model\n", elapsed());
+  std::fprintf(stderr, "[4/10 %5.0fs] training the residual model\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(auto meta,
                          ex::TrainModel(*nusc, index, config, dir, absl::GetFlag(FLAGS_resume)));
-  std::fprintf(stderr, "[5/9 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
+  std::fprintf(stderr, "[5/10 %5.0fs] evaluating every method from the checkpoint\n", elapsed());
   const std::string checkpoint = absl::StrCat(dir, "/checkpoint.pt");
   BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
                          ex::LoadModelOnWindows(*nusc, checkpoint, windows, ex::Threads(config)));
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
-  std::fprintf(stderr, "[6/9 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
+  std::fprintf(stderr, "[6/10 %5.0fs] detector transfer with the synthetic detector\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::nuscenes::Results detections,
       bevel::synthetic::SyntheticDetections(*nusc, config.transfer().synthetic_detector()));
@@ -217,23 +285,31 @@ absl::Status Run() {
                          ex::RunTransfer(*nusc, config, model, windows, detections, dir));
   // The same detector as a tracker (its own ids, with identity switches), replayed through
   // the online refiner frame by frame with no annotation, then scored on the held-out scenes.
-  std::fprintf(stderr, "[7/9 %5.0fs] tracking replay through the online refiner\n", elapsed());
+  std::fprintf(stderr, "[7/10 %5.0fs] tracking replay through the online refiner\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(const TrackingReplay replay,
                          ReplayTracking(*nusc, config, windows, checkpoint, dir));
-  std::fprintf(stderr, "[8/9 %5.0fs] training on the camera grade's tracker output\n", elapsed());
+  std::fprintf(stderr, "[8/10 %5.0fs] training on the camera grade's tracker output\n", elapsed());
   BEVEL_ASSIGN_OR_RETURN(const std::string detector_checkpoint,
                          TrainCameraTrackerModel(*nusc, index, config, dir));
   // The users' metric: the devkit's detection metrics of the four files on the held-out scenes,
   // and the camera grade's tracker replayed through the refiner the same way.
-  std::fprintf(stderr, "[9/9 %5.0fs] the devkit's detection metrics on %s\n", elapsed(),
+  std::fprintf(stderr, "[9/10 %5.0fs] one model per class: pedestrians and bicycles\n", elapsed());
+  BEVEL_ASSIGN_OR_RETURN(std::vector<std::string> class_checkpoints,
+                         TrainClassModels(*nusc, index, config, dir));
+  class_checkpoints.insert(class_checkpoints.begin(), detector_checkpoint);
+  std::fprintf(stderr, "[10/10 %5.0fs] the devkit's detection metrics on %s\n", elapsed(),
                split.c_str());
   BEVEL_ASSIGN_OR_RETURN(
-      const std::vector<ex::DevkitComparison> devkit,
+      std::vector<ex::DevkitComparison> devkit,
       ScoreAsUsersDo(*nusc, config, split, detections, replay.tracks, replay.refined_tracks,
                      replay.outcomes, checkpoint, detector_checkpoint, dir));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes, nu::EvalSplitScenes(*nusc, split));
+  BEVEL_ASSIGN_OR_RETURN(const std::vector<ex::DevkitComparison> per_class,
+                         ScorePerClass(*nusc, config, scenes, class_checkpoints, dir));
+  devkit.insert(devkit.end(), per_class.begin(), per_class.end());
   const std::string devkit_markdown = absl::StrCat(
-      "\n## The devkit's detection metrics (car)\n\nAs `bazel run //tools:nuscenes_eval` scores "
-      "them, on the ",
+      "\n## The devkit's detection metrics (car; the last rows one class each)\n\nAs "
+      "`bazel run //tools:nuscenes_eval` scores them, on the ",
       split,
       " scenes; `metrics_*.json` hold each file's metrics_summary.json. "
       "The first row's refined boxes were chosen by matching to annotations (the detector "
@@ -264,7 +340,7 @@ absl::Status Run() {
       "done in %.0f s. Run directory %s: report.md, report.json, windows.csv, "
       "figures/, checkpoint.pt, detections.json, refined_results.json, tracks.json, "
       "refined_tracks.json, metrics_*.json, grades/, detector_camera/, grades_detector/, "
-      "config.textproto\n",
+      "per_class/, config.textproto\n",
       elapsed(), out.c_str());
   return absl::OkStatus();
 }

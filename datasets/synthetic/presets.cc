@@ -23,9 +23,13 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     mix.set_parked_trailer_fraction(0);
     mix.set_work_zone_fraction(0);
     mix.set_sitting_fraction(0);
+    mix.set_bendy_bus_fraction(0);
   } else if (preset == "mini") {
-    // Like v1.0-mini: 10 scenes of 20 s, 8 for training and 2 for validation.
+    // Like v1.0-mini: 10 scenes of 20 s, 8 for training and 2 for validation; cycles at six
+    // times nuScenes' share, so that the demo has bicycles to train a model on and to score.
     c.set_num_scenes(10);
+    c.mutable_classes()->set_motorcycle_fraction(0.08);
+    c.mutable_classes()->set_bicycle_fraction(0.15);
     c.set_num_val_scenes(2);
     c.set_keyframes_per_scene(40);
   } else if (preset == "bench") {
@@ -51,6 +55,8 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     c.mutable_classes()->set_trailer_fraction(0.4);
     c.mutable_classes()->set_parked_trailer_fraction(0.04);
     c.mutable_classes()->set_work_zone_fraction(0.25);
+    // No bendy buses yet: the bench regenerated at 9c78955 (docs/benchmark.md) predates them.
+    c.mutable_classes()->set_bendy_bus_fraction(0);
   } else if (preset == "trainval-tables") {
     // Real v1.0-trainval: 850 scenes, 34,149 samples, 2.63 M sample_data, 1.17 M annotations.
     c.set_num_scenes(850);
@@ -161,6 +167,7 @@ absl::Status ValidateConfig(const SyntheticConfig& c) {
               1 - k.parked_two_wheeler_fraction()),
            in("classes.work_zone_fraction", k.work_zone_fraction(), 0, 1),
            in("classes.sitting_fraction", k.sitting_fraction(), 0, 1),
+           in("classes.bendy_bus_fraction", k.bendy_bus_fraction(), 0, 1),
        }) {
     if (!st.ok()) return st;
   }

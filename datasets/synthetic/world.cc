@@ -222,6 +222,8 @@ const char* CategoryOf(VehicleKind kind) {
       return "movable_object.barrier";
     case VehicleKind::kTrafficCone:
       return "movable_object.trafficcone";
+    case VehicleKind::kBendyBus:
+      return "vehicle.bus.bendy";
   }
   return "?";
 }
@@ -543,6 +545,7 @@ double KindSpeed(VehicleKind kind, double car_speed_mps) {
   if (car_speed_mps <= 0) return car_speed_mps;
   switch (kind) {
     case VehicleKind::kBus:
+    case VehicleKind::kBendyBus:
       return std::min(15.0, 1.5 + 0.55 * car_speed_mps);
     case VehicleKind::kBicycle:
       return std::min(8.0, 1.5 + car_speed_mps * 6.5 / 30.0);
@@ -556,6 +559,7 @@ double KindSpeed(VehicleKind kind, double car_speed_mps) {
 Profile ProfileOf(VehicleKind kind) {
   switch (kind) {
     case VehicleKind::kBus:
+    case VehicleKind::kBendyBus:
       return Profile::kBus;
     case VehicleKind::kMotorcycle:
       return Profile::kMotorcycle;
@@ -779,11 +783,12 @@ class WorldBuilder {
     v.motion = Motion(plan.v0, plan.targets, 2.0, plan.decel, D_);
     w_.vehicles.push_back(std::move(v));
     plans_.push_back(std::move(plan));
-    if (trailer_ && w_.vehicles.back().kind == VehicleKind::kTruck) KeepTrailer();
+    if (trailer_) KeepTrailer();
   }
 
-  // The trailer a truck tows (MakeTrailer), behind it on its path and lane, with its plan (what
-  // it follows when there is no car-following to tow it).
+  // The trailer a truck tows (MakeTrailer) or a bendy bus's rear section (MakeRearSection),
+  // behind it on its path and lane, with its plan (what it follows when there is no
+  // car-following to tow it).
   void KeepTrailer() {
     const Vehicle& truck = w_.vehicles.back();
     Vehicle t = *std::exchange(trailer_, std::nullopt);
@@ -804,16 +809,31 @@ class WorldBuilder {
     t.kind = VehicleKind::kTrailer;
     t.profile = Profile::kTrailer;
     t.size_wlh_m = ClassSize(mix_rng_, t.profile, /*rider=*/false, /*towed=*/true);
-    t.hitch_behind_m = 0.5 * truck.size_wlh_m.y() + 0.4;
+    tow_gap_m_ = 0.4;
+    t.hitch_behind_m = 0.5 * truck.size_wlh_m.y() + tow_gap_m_;
     t.drawbar_m = 1.1;
     t.axle_m = t.drawbar_m + 0.55 * t.size_wlh_m.y();
     t.intensity = truck.intensity;
     return t;
   }
 
-  // How far a towing truck's start reaches behind its rear: its trailer, hitch and drawbar.
+  // A bendy bus's rear section for its front section `bus`: as wide and tall, 5.5-7.5 m long,
+  // 0.3 m behind the front on a pivot, 0.6 m ahead of the section (the bellows between are not
+  // annotated), its axle near its rear.
+  Vehicle MakeRearSection(const Vehicle& bus) {
+    Vehicle t = bus;
+    t.size_wlh_m.y() = std::clamp(mix_rng_.Normal(6.5, 0.4), 5.5, 7.5);
+    tow_gap_m_ = 0.3;
+    t.hitch_behind_m = 0.5 * bus.size_wlh_m.y() + tow_gap_m_;
+    t.drawbar_m = 0.3;
+    t.axle_m = t.drawbar_m + 0.7 * t.size_wlh_m.y();
+    return t;
+  }
+
+  // How far a towing vehicle's start reaches behind its rear: the hitch, the drawbar and what
+  // it tows.
   double TowLength() const {
-    return trailer_ ? 0.4 + trailer_->drawbar_m + trailer_->size_wlh_m.y() : 0.0;
+    return trailer_ ? tow_gap_m_ + trailer_->drawbar_m + trailer_->size_wlh_m.y() : 0.0;
   }
 
   // Road works in place of a parking row of `places` places from `s` on `side`: barriers along
@@ -906,6 +926,12 @@ class WorldBuilder {
                {mix.bus_fraction(), mix.motorcycle_fraction(), mix.bicycle_fraction(),
                 mix.construction_fraction(), 0},
                /*rider=*/true);
+      const double bendy = mix.bendy_bus_fraction();
+      if (v.kind == VehicleKind::kBus && bendy > 0 && mix_rng_.Bernoulli(bendy)) {
+        v.kind = VehicleKind::kBendyBus;
+        v.size_wlh_m.y() = std::clamp(mix_rng_.Normal(11.0, 0.5), 10.0, 12.0);
+        trailer_ = MakeRearSection(v);
+      }
     } else if (mix.trailer_fraction() > 0 && mix_rng_.Bernoulli(mix.trailer_fraction())) {
       trailer_ = MakeTrailer(v);
     }
@@ -964,7 +990,7 @@ class WorldBuilder {
     // construction vehicle brakes to a stop or stops and goes.
     if (v.kind == VehicleKind::kBicycle) lane = -kCycleLateral;
     if ((v.kind == VehicleKind::kBicycle || v.kind == VehicleKind::kBus ||
-         v.kind == VehicleKind::kConstruction || trailer_) &&
+         v.kind == VehicleKind::kBendyBus || v.kind == VehicleKind::kConstruction || trailer_) &&
         b >= 0.82) {
       b = 0.15;
     }
@@ -1040,6 +1066,7 @@ class WorldBuilder {
   Plan ego_plan_;
   // The trailer the moving truck being placed tows, if it tows one (MakeTrailer).
   std::optional<Vehicle> trailer_;
+  double tow_gap_m_ = 0;  // from the towing vehicle's rear to the hitch
 };
 
 }  // namespace

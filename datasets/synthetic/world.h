@@ -115,7 +115,8 @@ enum class VehicleKind {
   kTrailer,
   kConstruction,
   kBarrier,
-  kTrafficCone
+  kTrafficCone,
+  kBendyBus  // either section of a bendy bus; the rear one is towed by the front
 };
 enum class Profile {
   kSedan,

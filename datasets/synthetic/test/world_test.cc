@@ -128,7 +128,8 @@ TEST(WorldTest, NoPedestrianWalksThroughAVehicle) {
 TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
   // Sizes near nuScenes' class means, city speeds for a bus, a cyclist's for a bicycle at the
   // outer lane's kerb side, a rider on every moving cycle and none on a parked one.
-  const SyntheticConfig config = MiniWithEveryClass();
+  SyntheticConfig config = MiniWithEveryClass();
+  config.mutable_classes()->set_bendy_bus_fraction(0.5);
   std::map<VehicleKind, int> moving, parked;
   for (int scene = 0; scene < config.num_scenes(); ++scene) {
     const World w = MakeWorld(config, scene);
@@ -172,6 +173,18 @@ TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
             EXPECT_TRUE(v.parked() && length >= 7 && length <= 14.5) << length;
           }
           break;
+        case VehicleKind::kBendyBus:
+          // Two sections, each annotated: the front 10-12 m, the rear 5.5-7.5 m towed by it.
+          EXPECT_TRUE(width >= 2.6 && h >= 3) << width;
+          if (v.towed_by >= 0) {
+            EXPECT_EQ(w.vehicles[v.towed_by].kind, VehicleKind::kBendyBus);
+            EXPECT_TRUE(length >= 5.5 && length <= 7.5) << length;
+          } else {
+            EXPECT_TRUE(length >= 10 && length <= 12) << length;
+          }
+          EXPECT_NE(v.behaviour, Behaviour::kLaneChange);
+          EXPECT_LE(top_speed, 15 * 1.15);
+          break;
         case VehicleKind::kConstruction:
           EXPECT_TRUE(length >= 4.5 && length <= 8.5 && width >= 2.3 && h >= 2.5) << length;
           EXPECT_LE(top_speed, 6 * 1.15);
@@ -195,8 +208,9 @@ TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
       }
     }
   }
-  for (VehicleKind kind : {VehicleKind::kBus, VehicleKind::kMotorcycle, VehicleKind::kBicycle,
-                           VehicleKind::kTrailer, VehicleKind::kConstruction}) {
+  for (VehicleKind kind :
+       {VehicleKind::kBus, VehicleKind::kMotorcycle, VehicleKind::kBicycle, VehicleKind::kTrailer,
+        VehicleKind::kConstruction, VehicleKind::kBendyBus}) {
     EXPECT_GE(moving[kind], 3) << CategoryOf(kind);
   }
   EXPECT_GE(
@@ -216,6 +230,7 @@ TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
   none.mutable_classes()->set_trailer_fraction(0);
   none.mutable_classes()->set_parked_trailer_fraction(0);
   none.mutable_classes()->set_work_zone_fraction(0);
+  none.mutable_classes()->set_bendy_bus_fraction(0);
   for (const Vehicle& v : MakeWorld(none, 0).vehicles) {
     EXPECT_TRUE(v.kind == VehicleKind::kCar || v.kind == VehicleKind::kTruck);
   }
@@ -223,30 +238,34 @@ TEST(WorldTest, EveryClassHasItsSizeSpeedAndRider) {
 
 Eigen::Vector2d Heading(double yaw) { return {std::cos(yaw), std::sin(yaw)}; }
 
+// Trailers and bendy buses' rear sections alike, in worlds with bendy buses too.
 TEST(WorldTest, ATowedTrailerBendsAgainstItsTruckAndItsBoxMovesAsItsHitchPullsIt) {
-  const SyntheticConfig config = MiniWithEveryClass();
-  int trailers = 0;
+  SyntheticConfig config = MiniWithEveryClass();
+  config.mutable_classes()->set_bendy_bus_fraction(0.5);
+  int trailers = 0, bendy = 0;
   double most_bent = 0, worst_rigid_slip = 0;
   for (int scene = 0; scene < config.num_scenes(); ++scene) {
     const World w = MakeWorld(config, scene);
+    EXPECT_EQ(Overlaps(w, 0.05), 0) << w.scene_name;  // sections and trailers included
     for (const Vehicle& v : w.vehicles) {
       if (v.towed_by < 0) continue;
       ++trailers;
+      bendy += v.kind == VehicleKind::kBendyBus;
       const Vehicle& truck = w.vehicles[v.towed_by];
-      // Differences over 0.1 s, and over 2 ms within one step of the simulation's 10 ms grid
-      // (the trace interpolates linearly between its steps) for the velocity.
-      constexpr double h = 0.05, dt = 1e-3;
-      for (double t = h + 0.005; t + h <= w.duration_s; t += 0.1) {
-        auto hitch = [&](double at) {
-          const geometry::Box3d b = truck.BoxAt(at);
-          return Eigen::Vector2d(b.center_m.head<2>() - v.hitch_behind_m * Heading(b.yaw_rad()));
-        };
+      auto hitch = [&](double at) {
+        const geometry::Box3d b = truck.BoxAt(at);
+        return Eigen::Vector2d(b.center_m.head<2>() - v.hitch_behind_m * Heading(b.yaw_rad()));
+      };
+      // At the simulation's steps (every 10th), where the trace holds the pose; between them
+      // it interpolates linearly.
+      constexpr double h = 0.05;
+      for (double t = 0.1; t + h <= w.duration_s; t += 0.1) {
         const geometry::Box3d box = v.BoxAt(t);
         const double yaw = box.yaw_rad();
         const Eigen::Vector2d e = Heading(yaw), n(-e.y(), e.x());
         // The drawbar holds the trailer's front `drawbar_m` behind the hitch, along its heading.
         const Eigen::Vector2d front = box.center_m.head<2>() + 0.5 * v.size_wlh_m.y() * e;
-        EXPECT_LT((hitch(t) - front - v.drawbar_m * e).norm(), 2e-3) << w.scene_name << " t " << t;
+        EXPECT_LT((hitch(t) - front - v.drawbar_m * e).norm(), 1e-6) << w.scene_name << " t " << t;
         // No side slip: the axle moves along the trailer's heading.
         auto axle = [&](double at) {
           return Eigen::Vector2d(hitch(at) - v.axle_m * Heading(v.YawAt(at)));
@@ -257,22 +276,25 @@ TEST(WorldTest, ATowedTrailerBendsAgainstItsTruckAndItsBoxMovesAsItsHitchPullsIt
         // A trailer bolted rigidly to its truck would slip sideways on a curve.
         const Eigen::Vector2d rigid_n(-std::sin(truck.YawAt(t)), std::cos(truck.YawAt(t)));
         worst_rigid_slip = std::max(worst_rigid_slip, std::abs(axle_velocity.dot(rigid_n)));
-        // The annotated velocity is the rigid body's: the hitch's, less the turn about it.
-        const double yaw_rate = geometry::WrapToPi(v.YawAt(t + dt) - v.YawAt(t - dt)) / (2 * dt);
-        const Eigen::Vector2d hitch_velocity = (hitch(t + dt) - hitch(t - dt)) / (2 * dt);
-        const Eigen::Vector2d expected =
-            hitch_velocity - (v.drawbar_m + 0.5 * v.size_wlh_m.y()) * yaw_rate * n;
-        // (to 4 cm/s: the truck's path is a polyline, whose blended tangent the hitch follows)
-        EXPECT_LT((v.VelocityAt(t) - expected).norm(), 0.04) << w.scene_name << " t " << t;
         most_bent = std::max(most_bent, std::abs(geometry::WrapToPi(yaw - truck.YawAt(t))));
+        // The annotated velocity within the next step is the rigid body's: the hitch's, less
+        // the turn about it (differences across the step: within it the trace is linear).
+        const double t0 = t + 1e-6, t1 = t + Trace::kStep - 1e-6, mid = 0.5 * (t0 + t1);
+        const double yaw_rate = geometry::WrapToPi(v.YawAt(t1) - v.YawAt(t0)) / (t1 - t0);
+        const Eigen::Vector2d n_mid(-std::sin(v.YawAt(mid)), std::cos(v.YawAt(mid)));
+        const Eigen::Vector2d expected = (hitch(t1) - hitch(t0)) / (t1 - t0) -
+                                         (v.drawbar_m + 0.5 * v.size_wlh_m.y()) * yaw_rate * n_mid;
+        EXPECT_LT((v.VelocityAt(mid) - expected).norm(), 0.01) << w.scene_name << " t " << t;
       }
     }
   }
-  EXPECT_GE(trailers, 3);
+  EXPECT_GE(trailers - bendy, 3);
+  EXPECT_GE(bendy, 3);
   EXPECT_GT(most_bent, 0.05);  // trailers yaw against their trucks on curves
   EXPECT_LT(most_bent, 0.8);
   EXPECT_GT(worst_rigid_slip, 0.1);
-  std::printf("%d trailers, most bent %.2f rad\n", trailers, most_bent);
+  std::printf("%d trailers, %d of them bendy buses' rear sections, most bent %.2f rad\n", trailers,
+              bendy, most_bent);
 }
 
 TEST(WorldTest, WithoutCarFollowingVehiclesDriveThroughEachOther) {
