@@ -25,11 +25,10 @@ absl::StatusOr<SyntheticConfig> PresetConfig(absl::string_view preset, uint64_t 
     mix.set_sitting_fraction(0);
     mix.set_bendy_bus_fraction(0);
   } else if (preset == "mini") {
-    // Like v1.0-mini: 10 scenes of 20 s, 8 for training and 2 for validation; cycles at six
-    // times nuScenes' share, so that the demo has bicycles to train a model on and to score.
+    // Like v1.0-mini: 10 scenes of 20 s, 8 for training and 2 for validation; bicycles at
+    // twelve times nuScenes' share, so that the demo has some to train a model on and to score.
     c.set_num_scenes(10);
-    c.mutable_classes()->set_motorcycle_fraction(0.08);
-    c.mutable_classes()->set_bicycle_fraction(0.15);
+    c.mutable_classes()->set_bicycle_fraction(0.3);
     c.set_num_val_scenes(2);
     c.set_keyframes_per_scene(40);
   } else if (preset == "bench") {
