@@ -483,6 +483,7 @@ cc_library(
     srcs = ["devkit_score.cc"],
     hdrs = ["devkit_score.h"],
     deps = [
+        "//base:file",
         "//base:json",
         "//base:status_macros",
         "//datasets/nuscenes:detection_eval",
@@ -539,7 +540,6 @@ cc_binary(
         ":devkit_score",
         "//base:cli",
         "//base:file",
-        "//base:json",
         "//base:status_macros",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:nuscenes",
@@ -555,7 +555,6 @@ cc_binary(
         ":grade_replay",
         "//base:cli",
         "//base:file",
-        "//base:json",
         "//base:status_macros",
         "//datasets/nuscenes:detection_eval",
         "//datasets/nuscenes:nuscenes",

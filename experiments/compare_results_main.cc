@@ -1,4 +1,4 @@
-// Two results files of the same samples (a tracker's and a refiner's, or any two detectors')
+// Two results files of the same boxes with other velocities (a tracker's and the refiner's)
 // scored by the devkit per class on a split's scenes, with the paired difference of their
 // velocity errors and its 95 % intervals over instances and over scenes
 // (experiments/devkit_score.h), one row per class. Reads annotations only to score. Writes
@@ -17,7 +17,6 @@
 #include "absl/strings/str_split.h"
 #include "base/cli.h"
 #include "base/file.h"
-#include "base/json.h"
 #include "base/status_macros.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/nuscenes.h"
@@ -29,8 +28,10 @@ ABSL_FLAG(std::string, version, "v1.0-synthetic-bench", "The version under --dat
 ABSL_FLAG(std::string, split, "test",
           "The scenes scored (the dataroot's splits.textproto first, then the official ones).");
 ABSL_FLAG(std::string, before, "", "The first results file, e.g. a tracker's (required).");
-ABSL_FLAG(std::string, after, "", "The second results file, e.g. the refiner's (required).");
-ABSL_FLAG(std::string, classes, "car,truck,bus,trailer,construction_vehicle,pedestrian,motorcycle,bicycle",
+ABSL_FLAG(std::string, after, "",
+          "The second results file: the same boxes, e.g. the refiner's (required).");
+ABSL_FLAG(std::string, classes,
+          "car,truck,bus,trailer,construction_vehicle,pedestrian,motorcycle,bicycle",
           "Comma-separated devkit classes, one row each (the classes whose velocity mAVE "
           "averages by default).");
 ABSL_FLAG(int, bootstrap_resamples, 2000, "Bootstrap resamples (seed 1).");
@@ -72,8 +73,8 @@ absl::Status Run() {
       },
       "compare_results"));
   BEVEL_ASSIGN_OR_RETURN(bevel::StagedDirectory staged, bevel::StagedDirectory::Begin(out, true));
-  const bevel::estimation::BootstrapConfig bootstrap{absl::GetFlag(FLAGS_bootstrap_resamples),
-                                                     0.95, 1};
+  const bevel::estimation::BootstrapConfig bootstrap{absl::GetFlag(FLAGS_bootstrap_resamples), 0.95,
+                                                     1};
   std::vector<ex::DevkitComparison> rows;
   for (const std::string& name : classes) {
     BEVEL_ASSIGN_OR_RETURN(rows.emplace_back(), ex::CompareWithDevkit(*nusc, before, after, nullptr,
@@ -88,17 +89,13 @@ absl::Status Run() {
       "`\n\n", absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (",
       scenes.size(), " scenes); each row's AVE is its class's, mAVE and NDS the files' own\n\n",
       ex::DevkitComparisonMarkdown(rows));
-  bevel::Json json = bevel::Json::array();
-  for (const ex::DevkitComparison& row : rows) json.push_back(row.ToJson());
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged.path() + "/report.md", md));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(staged.path() + "/report.json", json));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
-      staged.path() + "/config.txt",
-      absl::StrCat("dataroot: ", absl::GetFlag(FLAGS_dataroot),
-                   "\nversion: ", absl::GetFlag(FLAGS_version),
-                   "\nsplit: ", absl::GetFlag(FLAGS_split), "\nbefore: ", absl::GetFlag(FLAGS_before),
-                   "\nafter: ", absl::GetFlag(FLAGS_after), "\nclasses: ", absl::GetFlag(FLAGS_classes),
-                   "\nbootstrap_resamples: ", absl::GetFlag(FLAGS_bootstrap_resamples), "\n")));
+  BEVEL_RETURN_IF_ERROR(ex::WriteComparisonReport(
+      staged.path(), md, rows,
+      absl::StrCat(
+          "dataroot: ", absl::GetFlag(FLAGS_dataroot), "\nversion: ", absl::GetFlag(FLAGS_version),
+          "\nsplit: ", absl::GetFlag(FLAGS_split), "\nbefore: ", absl::GetFlag(FLAGS_before),
+          "\nafter: ", absl::GetFlag(FLAGS_after), "\nclasses: ", absl::GetFlag(FLAGS_classes),
+          "\nbootstrap_resamples: ", absl::GetFlag(FLAGS_bootstrap_resamples), "\n")));
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   std::printf("%s\nwrote %s\n", md.c_str(), out.c_str());
   return absl::OkStatus();

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
 #include "base/status_macros.h"
 
 namespace bevel::experiments {
@@ -166,6 +167,16 @@ std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows) 
                   "one over scenes (whose tracks share the ego, the traffic and the keyframes); "
                   "below 0 is better.\n");
   return out;
+}
+
+absl::Status WriteComparisonReport(const std::string& dir, const std::string& markdown,
+                                   const std::vector<DevkitComparison>& rows,
+                                   const std::string& config_text) {
+  Json json = Json::array();
+  for (const DevkitComparison& row : rows) json.push_back(row.ToJson());
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(dir + "/report.md", markdown));
+  BEVEL_RETURN_IF_ERROR(WriteJsonAtomically(dir + "/report.json", json));
+  return WriteFileAtomically(dir + "/config.txt", config_text);
 }
 
 }  // namespace bevel::experiments

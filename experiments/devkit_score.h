@@ -54,6 +54,12 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
 // and NDS before and after, the refined share and the paired intervals (instances, scenes).
 std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows);
 
+// A comparison's run directory: report.md (`markdown`), report.json (the rows) and config.txt
+// (`config_text`, what made them) in `dir`, each written atomically.
+absl::Status WriteComparisonReport(const std::string& dir, const std::string& markdown,
+                                   const std::vector<DevkitComparison>& rows,
+                                   const std::string& config_text);
+
 }  // namespace bevel::experiments
 
 #endif  // BEVEL_EXPERIMENTS_DEVKIT_SCORE_H_

@@ -16,7 +16,6 @@
 #include "absl/strings/str_split.h"
 #include "base/cli.h"
 #include "base/file.h"
-#include "base/json.h"
 #include "base/status_macros.h"
 #include "datasets/nuscenes/detection_eval.h"
 #include "datasets/nuscenes/nuscenes.h"
@@ -89,12 +88,8 @@ absl::Status Run() {
                    absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (",
                    scenes.size(), " scenes), detector seed ", absl::GetFlag(FLAGS_seed), "\n\n",
                    ex::DevkitComparisonMarkdown(rows));
-  bevel::Json json = bevel::Json::array();
-  for (const ex::DevkitComparison& row : rows) json.push_back(row.ToJson());
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(staged.path() + "/report.md", md));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(staged.path() + "/report.json", json));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
-      staged.path() + "/config.txt",
+  BEVEL_RETURN_IF_ERROR(ex::WriteComparisonReport(
+      staged.path(), md, rows,
       absl::StrCat("dataroot: ", absl::GetFlag(FLAGS_dataroot),
                    "\nversion: ", absl::GetFlag(FLAGS_version),
                    "\nsplit: ", absl::GetFlag(FLAGS_split), "\ncheckpoint: ", checkpoint,

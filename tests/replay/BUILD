@@ -35,3 +35,26 @@ sh_test(
         "//tools:synthetic_tracks",
     ],
 )
+
+# Two results files per class with paired velocity intervals, with the binaries a user runs.
+sh_test(
+    name = "compare_results_test",
+    size = "large",
+    srcs = ["compare_results_test.sh"],
+    args = [
+        "$(location //tools:make_synthetic_nuscenes)",
+        "$(location //tools:synthetic_tracks)",
+        "$(location //tools:nuscenes_eval)",
+        "$(location //experiments:compare_results)",
+        "$(location //learning/refiner/test:make_test_checkpoint)",
+        "$(location //tools:refine_tracks)",
+    ],
+    data = [
+        "//experiments:compare_results",
+        "//learning/refiner/test:make_test_checkpoint",
+        "//tools:refine_tracks",
+        "//tools:make_synthetic_nuscenes",
+        "//tools:nuscenes_eval",
+        "//tools:synthetic_tracks",
+    ],
+)
