@@ -5,6 +5,7 @@
 //   bazel run //experiments:demo [-- --out=runs/demo] [--config=FILE] [--resume]
 #include <chrono>
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <set>
 #include <string>
@@ -165,22 +166,22 @@ absl::StatusOr<TrackingReplay> ReplayTracking(
   return out;
 }
 
-// Trained where it is used: a second model on the camera grade's tracker output of the
-// training scenes, correcting that tracker's own velocity from a track's first keyframe on
-// (detector_camera/). Returns its checkpoint.
-absl::StatusOr<std::string> TrainCameraTrackerModel(const bevel::nuscenes::NuScenes& nusc,
-                                                    const bevel::nuscenes::WindowIndex& index,
-                                                    const ex::ExperimentConfig& config,
-                                                    const std::string& dir) {
-  BEVEL_ASSIGN_OR_RETURN(const ex::ExperimentConfig detector_config,
-                         ex::TrackerTrainedConfig(config, "camera", kDetectorEpochs));
-  const std::string detector_dir = absl::StrCat(dir, "/detector_camera");
-  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(detector_dir));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(detector_dir, "/config.textproto"),
-                                                   bevel::ToTextProto(detector_config)));
-  BEVEL_RETURN_IF_ERROR(
-      ex::TrainModel(nusc, index, detector_config, detector_dir, /*resume=*/false).status());
-  return absl::StrCat(detector_dir, "/checkpoint.pt");
+// Trained where it is used: a model on the camera grade's tracker output of the training
+// scenes for `epochs`, correcting that tracker's own velocity from a track's first keyframe on,
+// written with its config into `model_dir`; `adjust`, when set, changes the config first.
+// Returns its checkpoint.
+absl::StatusOr<std::string> TrainOnCameraTracks(
+    const bevel::nuscenes::NuScenes& nusc, const bevel::nuscenes::WindowIndex& index,
+    const ex::ExperimentConfig& config, int epochs, const std::string& model_dir,
+    const std::function<void(ex::ExperimentConfig*)>& adjust = nullptr) {
+  BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig c,
+                         ex::TrackerTrainedConfig(config, "camera", epochs));
+  if (adjust) adjust(&c);
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(model_dir));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(model_dir, "/config.textproto"),
+                                                   bevel::ToTextProto(c)));
+  BEVEL_RETURN_IF_ERROR(ex::TrainModel(nusc, index, c, model_dir, /*resume=*/false).status());
+  return absl::StrCat(model_dir, "/checkpoint.pt");
 }
 
 // Trains kClassModels on the camera grade's tracker output (per_class/<name>/); returns their
@@ -191,18 +192,17 @@ absl::StatusOr<std::vector<std::string>> TrainClassModels(const bevel::nuscenes:
                                                           const std::string& dir) {
   std::vector<std::string> checkpoints;
   for (const ClassModel& cls : kClassModels) {
-    BEVEL_ASSIGN_OR_RETURN(ex::ExperimentConfig c,
-                           ex::TrackerTrainedConfig(config, "camera", kClassEpochs));
-    c.set_name(absl::StrCat(config.name(), "_camera_", cls.name));
-    // The tracker's windows follow the category; `index` only names the splits.
-    c.mutable_windows()->set_category(cls.category);
-    c.mutable_input()->mutable_crop()->set_cell_size_m(cls.crop_cell_m);
-    const std::string class_dir = absl::StrCat(dir, "/per_class/", cls.name);
-    BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(class_dir));
-    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(absl::StrCat(class_dir, "/config.textproto"),
-                                                     bevel::ToTextProto(c)));
-    BEVEL_RETURN_IF_ERROR(ex::TrainModel(nusc, index, c, class_dir, /*resume=*/false).status());
-    checkpoints.push_back(absl::StrCat(class_dir, "/checkpoint.pt"));
+    BEVEL_ASSIGN_OR_RETURN(
+        checkpoints.emplace_back(),
+        TrainOnCameraTracks(nusc, index, config, kClassEpochs,
+                            absl::StrCat(dir, "/per_class/", cls.name),
+                            [&](ex::ExperimentConfig* c) {
+                              c->set_name(absl::StrCat(config.name(), "_camera_", cls.name));
+                              // The tracker's windows follow the category; `index` only names
+                              // the splits.
+                              c->mutable_windows()->set_category(cls.category);
+                              c->mutable_input()->mutable_crop()->set_cell_size_m(cls.crop_cell_m);
+                            }));
   }
   return checkpoints;
 }
@@ -229,8 +229,10 @@ absl::StatusOr<std::vector<ex::DevkitComparison>> ScorePerClass(
       nu::WriteResults(absl::StrCat(dir, "/per_class/refined_tracks_camera.json"), refined));
   const bevel::estimation::BootstrapConfig bootstrap{config.bootstrap_resamples(), 0.95,
                                                      config.seed()};
+  std::vector<const char*> names{"car"};  // the car's model comes first in `checkpoints`
+  for (const ClassModel& cls : kClassModels) names.push_back(cls.name);
   std::vector<ex::DevkitComparison> rows;
-  for (const char* name : {"car", "pedestrian", "bicycle"}) {
+  for (const char* name : names) {
     BEVEL_ASSIGN_OR_RETURN(
         rows.emplace_back(),
         ex::CompareWithDevkit(nusc, tracks, refined, nullptr, scenes, name, bootstrap));
@@ -289,8 +291,9 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(const TrackingReplay replay,
                          ReplayTracking(*nusc, config, windows, checkpoint, dir));
   std::fprintf(stderr, "[8/10 %5.0fs] training on the camera grade's tracker output\n", elapsed());
-  BEVEL_ASSIGN_OR_RETURN(const std::string detector_checkpoint,
-                         TrainCameraTrackerModel(*nusc, index, config, dir));
+  BEVEL_ASSIGN_OR_RETURN(
+      const std::string detector_checkpoint,
+      TrainOnCameraTracks(*nusc, index, config, kDetectorEpochs, dir + "/detector_camera"));
   // The users' metric: the devkit's detection metrics of the four files on the held-out scenes,
   // and the camera grade's tracker replayed through the refiner the same way.
   std::fprintf(stderr, "[9/10 %5.0fs] one model per class: pedestrians and bicycles\n", elapsed());

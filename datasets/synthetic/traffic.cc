@@ -200,7 +200,6 @@ void Hitch(const std::vector<Vehicle>& vehicles, int k, int t, std::vector<Agent
   truck.trailer = t;
   g.tow = k;
   g.towed = &trailer;
-  g.curvature.clear();
   const Eigen::Vector2d hitch =
       HitchPoint(trailer, truck.footprint.center_m.head<2>(), truck.footprint.yaw_rad());
   const double s_axle = truck.s - trailer.hitch_behind_m - trailer.axle_m;
@@ -240,7 +239,10 @@ std::vector<Agent> MakeAgents(const TrafficConfig& c, const std::vector<Plan>& p
     g.centre_ahead = centre_ahead;
     g.yaw_offset = yaw_offset;
     g.parked = parked;
-    if (!parked) g.curvature = Curvature(*path);
+    // A trailer follows its truck, not its path's curves.
+    if (!parked && (vehicle < 0 || w->vehicles[vehicle].towed_by < 0)) {
+      g.curvature = Curvature(*path);
+    }
     g.footprint = Footprint(g, g.s, g.lateral, 0);
     agents.push_back(std::move(g));
   };

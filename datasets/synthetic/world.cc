@@ -330,6 +330,17 @@ geometry::RigidTransform Ego::PoseAt(double t) const {
                                                 {q.w(), q.x(), q.y(), q.z()});
 }
 
+geometry::Box3d Ego::BoxAt(double t) const {
+  const geometry::RigidTransform pose = PoseAt(t);
+  const double yaw = geometry::YawOf(pose.rotation());
+  geometry::Box3d box;
+  box.center_m =
+      pose.translation() + kCentreAhead * Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0);
+  box.size_wlh_m = {kWidth, kLength, kHeight};
+  box.rotation = geometry::QuaternionFromYaw(yaw);
+  return box;
+}
+
 const char* Pedestrian::Attribute() const {
   // nuScenes' pedestrian.moving is walking; a sway never stops a walker.
   if (sitting) return "pedestrian.sitting_lying_down";
@@ -631,15 +642,7 @@ void DropPedestriansInTheWay(World* w) {
   for (const Vehicle& v : w->vehicles) margin_m.push_back(v.parked() ? 0.02 : 0.6);
   std::vector<bool> in_the_way(w->pedestrians.size(), false);
   for (double t = 0; t <= w->duration_s + 1.0; t += 0.02) {
-    boxes.clear();
-    const geometry::RigidTransform ego = w->ego.PoseAt(t);
-    const double ego_yaw = geometry::YawOf(ego.rotation());
-    geometry::Box3d ego_box;
-    ego_box.center_m = ego.translation() +
-                       Ego::kCentreAhead * Eigen::Vector3d(std::cos(ego_yaw), std::sin(ego_yaw), 0);
-    ego_box.size_wlh_m = {Ego::kWidth, Ego::kLength, Ego::kHeight};
-    ego_box.rotation = geometry::QuaternionFromYaw(ego_yaw);
-    boxes.push_back(ego_box);
+    boxes.assign(1, w->ego.BoxAt(t));
     for (const Vehicle& v : w->vehicles) boxes.push_back(v.BoxAt(t));
     for (size_t i = 0; i < w->pedestrians.size(); ++i) {
       if (in_the_way[i]) continue;

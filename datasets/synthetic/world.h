@@ -203,6 +203,8 @@ struct Ego {
   double DistanceAt(double t_s) const;
   // On terrain the pose pitches and rolls with the ground.
   geometry::RigidTransform PoseAt(double t_s) const;
+  // The body's box at t, ahead of the rear axle, turned with the pose's yaw.
+  geometry::Box3d BoxAt(double t_s) const;
 };
 
 // Someone walking along a sidewalk, or standing or sitting on it (speed 0), annotated as

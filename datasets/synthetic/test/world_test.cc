@@ -12,21 +12,9 @@
 namespace bevel::synthetic {
 namespace {
 
-// The ego's footprint at t (its body is ahead of the rear axle, the frame's origin).
-geometry::Box3d EgoBox(const World& w, double t) {
-  const geometry::RigidTransform pose = w.ego.PoseAt(t);
-  const double yaw = geometry::YawOf(pose.rotation());
-  geometry::Box3d box;
-  box.center_m =
-      pose.translation() + Ego::kCentreAhead * Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0);
-  box.size_wlh_m = {Ego::kWidth, Ego::kLength, Ego::kHeight};
-  box.rotation = geometry::QuaternionFromYaw(yaw);
-  return box;
-}
-
 // The ego's footprint and the vehicles' at t.
 std::vector<geometry::Box3d> EgoAndVehicleBoxes(const World& w, double t) {
-  std::vector<geometry::Box3d> boxes{EgoBox(w, t)};
+  std::vector<geometry::Box3d> boxes{w.ego.BoxAt(t)};
   for (const Vehicle& v : w.vehicles) boxes.push_back(v.BoxAt(t));
   return boxes;
 }
