@@ -168,6 +168,42 @@ cc_library(
 )
 
 cc_library(
+    name = "calibration",
+    srcs = ["calibration.cc"],
+    hdrs = ["calibration.h"],
+    deps = [
+        ":evaluation",
+        "//base:json",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
+    name = "standing",
+    srcs = ["standing.cc"],
+    hdrs = ["standing.h"],
+    deps = [
+        ":bootstrap",
+        ":evaluation",
+        "//base:json",
+        "//third_party:absl",
+    ],
+)
+
+cc_library(
+    name = "fused_tracker",
+    srcs = ["fused_tracker.cc"],
+    hdrs = ["fused_tracker.h"],
+    copts = HOT_COPTS,
+    deps = [
+        ":estimation_proto",
+        ":estimators",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
     name = "window_tracks",
     srcs = ["window_tracks.cc"],
     hdrs = ["window_tracks.h"],

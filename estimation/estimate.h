@@ -3,6 +3,7 @@
 #ifndef BEVEL_ESTIMATION_ESTIMATE_H_
 #define BEVEL_ESTIMATION_ESTIMATE_H_
 
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -30,6 +31,9 @@ enum LidarFlag : uint32_t {
 struct Estimate {
   Eigen::Vector2d velocity = Eigen::Vector2d::Zero();  // final ego frame, m/s
   uint32_t flags = kLidarOk;                           // the union over the frames used
+  // The velocity's covariance, (m/s)^2, from the estimators that keep one (a Kalman filter's);
+  // NaN from the others.
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Constant(std::nan(""));
 };
 
 }  // namespace bevel::estimation

@@ -73,7 +73,8 @@ Eigen::Vector2d FiniteDifference(const Track& track) {
 
 std::vector<Eigen::Vector4d> KalmanRtsStates(
     const EstimatorConfig& c, const Track& track,
-    const std::vector<Eigen::Matrix2d>* measurement_covariances) {
+    const std::vector<Eigen::Matrix2d>* measurement_covariances,
+    Eigen::Matrix4d* final_covariance) {
   using Mat4 = Eigen::Matrix4d;
   const size_t n = track.size();
   std::vector<Eigen::Vector4d> x_f(n), x_p(n);
@@ -111,6 +112,7 @@ std::vector<Eigen::Vector4d> KalmanRtsStates(
     x_s[k] = x_f[k] + G * (x_s[k + 1] - x_p[k + 1]);
     P_s[k] = P_f[k] + G * (P_s[k + 1] - P_p[k + 1]) * G.transpose();
   }
+  if (final_covariance != nullptr) *final_covariance = P_s.back();
   return x_s;
 }
 
@@ -207,6 +209,15 @@ namespace {
 
 std::vector<Estimate> One(const Eigen::Vector2d& velocity) { return {Estimate{velocity}}; }
 
+// kalman_rts's final velocity with its covariance.
+std::vector<Estimate> KalmanRtsEstimate(const EstimatorConfig& config, const Track& noisy) {
+  Eigen::Matrix4d P;
+  Estimate e;
+  e.velocity = KalmanRtsStates(config, noisy, nullptr, &P).back().tail<2>();
+  e.covariance = P.bottomRightCorner<2, 2>();
+  return {e};
+}
+
 }  // namespace
 
 BEVEL_REGISTER_ESTIMATORS(fd, 10, false,
@@ -215,16 +226,14 @@ BEVEL_REGISTER_ESTIMATORS(fd, 10, false,
 BEVEL_REGISTER_ESTIMATORS(
     kalman_rts, 20, false,
     {{"kalman_rts", "Constant-velocity Kalman filter + RTS smoother over the T frames", "#1f77b4"}},
-    [](const EstimatorInput& in) {
-      return One(KalmanRtsStates(in.estimators, in.noisy).back().tail<2>());
-    })
+    [](const EstimatorInput& in) { return KalmanRtsEstimate(in.estimators, in.noisy); })
 BEVEL_REGISTER_ESTIMATORS(kalman_rts_tuned, 30, false,
                           {{"kalman_rts_tuned", "kalman_rts with its process noise tuned on val",
                             "#aec7e8"}},
                           [](const EstimatorInput& in) {
                             EstimatorConfig tuned = in.estimators;
                             tuned.set_sigma_a_mps2(in.estimators.tuned_sigma_a_mps2());
-                            return One(KalmanRtsStates(tuned, in.noisy).back().tail<2>());
+                            return KalmanRtsEstimate(tuned, in.noisy);
                           })
 BEVEL_REGISTER_ESTIMATORS(
     ceres_cv, 40, false,

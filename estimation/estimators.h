@@ -35,9 +35,12 @@ Eigen::Vector2d FiniteDifference(const Track& track);
 // The forward Kalman filter and RTS smoother; returns the smoothed state (px, py, vx, vy) at
 // every frame. Measurement covariances: `measurement_covariances` (one per frame) when given,
 // else MeasurementCovariance of each box centre.
+// `final_covariance`, when given, gets the state's covariance at the final frame (where the
+// smoothed and filtered ones are the same).
 std::vector<Eigen::Vector4d> KalmanRtsStates(
     const EstimatorConfig& config, const Track& track,
-    const std::vector<Eigen::Matrix2d>* measurement_covariances = nullptr);
+    const std::vector<Eigen::Matrix2d>* measurement_covariances = nullptr,
+    Eigen::Matrix4d* final_covariance = nullptr);
 
 enum class MotionModel { kConstantVelocity, kConstantTurnRate };
 // Robust weighted least-squares fit of a motion model to the centres with Ceres.

@@ -30,6 +30,13 @@ struct WindowResult {
   std::map<std::string, Eigen::Vector2d> estimates;
   // The point-based estimators' LidarFlag bits, per method (absent: a plain fit).
   std::map<std::string, uint32_t> flags;
+  // Per method that gives one (estimation/calibration.h): its velocity's covariance, final ego
+  // frame, (m/s)^2.
+  std::map<std::string, Eigen::Matrix2d> covariances;
+  // The final frame's annotation, to score by state, never an input: its attribute ("" when
+  // none) and its nuScenes visibility level (1..4: 0-40 % .. 80-100 % visible; 0 unknown).
+  std::string attribute;
+  int visibility_level = 0;
   double distance_m() const;  // target's planar distance from the final ego origin
   double speed_mps() const { return label.norm(); }
 };

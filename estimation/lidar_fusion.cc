@@ -206,13 +206,17 @@ Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool 
   if (flows == 0 && !any_fit) out.flags |= kFallback;
   const FilterRun fused = Forward(events, use, c.fused_sigma_a_mps2(), initial_var);
   out.velocity = fused.x_f.back().tail<2>();
+  out.covariance = fused.P_f.back().bottomRightCorner<2, 2>();
   if (along_heading) {
+    // Projected on one axis, the covariance is singular: no Gaussian to score.
+    out.covariance.setConstant(std::nan(""));
     const double yaw = parts.fits.back().yaw;
     const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw));
     out.velocity = out.velocity.dot(u) * u;
   }
   if (!out.velocity.allFinite()) {
     out.velocity = centres.x_f.back().tail<2>();
+    if (!along_heading) out.covariance = centres.P_f.back().bottomRightCorner<2, 2>();
     out.flags |= kFallback;
   }
   return out;

@@ -34,7 +34,8 @@ struct FusedParts {
 FusedParts ComputeFusedParts(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
                              const Track& noisy, const std::vector<TargetPoints>& points);
 
-// The fused velocity at the final keyframe from `parts` under config's fused_* knobs. Flags:
+// The fused velocity at the final keyframe from `parts` under config's fused_* knobs, with the
+// filter's covariance of it (NaN along the heading, where it would be singular). Flags:
 // the fits' union; kFallback when neither a fit nor a flow came from the points;
 // kRegistrationFailed when every flow failed or was gated out.
 Estimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts, bool along_heading);

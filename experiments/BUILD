@@ -100,6 +100,7 @@ cc_library(
     hdrs = ["figures.h"],
     deps = [
         "//base:plot",
+        "//estimation:calibration",
         "//estimation:estimator_registry",
         "//estimation:evaluation",
         "//learning:learning_proto",
@@ -122,6 +123,7 @@ cc_library(
         "//datasets/nuscenes:nuscenes",
         "//estimation:evaluation",
         "//estimation:window_tracks",
+        "//learning:checkpoint",
         "//learning:distributed",
         "//learning:learning_proto",
         "//learning:predictor",
@@ -163,6 +165,7 @@ cc_library(
         "//base:json",
         "//base:status_macros",
         "//base:textproto",
+        "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//datasets/nuscenes:windows",
@@ -286,13 +289,54 @@ cc_binary(
     srcs = ["tracker_output_main.cc"],
     data = ["configs/bench.textproto"],
     deps = [
+        ":figures",
         ":grade_replay",
         ":pipeline",
         ":tracker_scoring",
         ":tracker_training",
         "//base:cli",
         "//base:file",
+        "//base:json",
         "//base:status_macros",
+        "//datasets/nuscenes:results",
+        "//estimation:calibration",
+        "//estimation:standing",
+        "//third_party:absl",
+    ],
+)
+
+cc_library(
+    name = "track_fusion",
+    srcs = ["track_fusion.cc"],
+    hdrs = ["track_fusion.h"],
+    deps = [
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//estimation:estimation_proto",
+        "//estimation:estimators",
+        "//estimation:fused_tracker",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
+cc_binary(
+    name = "calibrate",
+    srcs = ["calibrate_main.cc"],
+    data = ["configs/bench.textproto"],
+    deps = [
+        ":figures",
+        ":grade_replay",
+        ":model_steps",
+        ":pipeline",
+        ":tracker_scoring",
+        "//base:cli",
+        "//base:file",
+        "//base:json",
+        "//base:status_macros",
+        "//estimation:calibration",
+        "//learning:checkpoint",
+        "//learning:model",
         "//third_party:absl",
     ],
 )

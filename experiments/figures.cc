@@ -165,4 +165,40 @@ absl::Status PlotPairedDifferences(const estimation::Report& report, const std::
   return fig.WritePng(path);
 }
 
+absl::Status PlotReliability(const std::vector<estimation::CalibrationReport>& reports,
+                             const std::string& path) {
+  Figure fig(1300, 560, 2, 1);
+  fig.title = "Reliability: the share of errors inside each predicted ellipse";
+  for (int i = 0; i < 2; ++i) {
+    Panel& p = fig.panel(i);
+    p.x_label = "nominal coverage of the ellipse";
+    p.y_label = "observed share inside";
+    p.x_min = p.y_min = 0;
+    p.x_max = p.y_max = 1;
+    p.series.push_back({"calibrated", {0, 1}, {0, 1}, "#000000", true, false});
+  }
+  fig.panel(0).title = "every window, by method";
+  for (const estimation::CalibrationReport& r : reports) {
+    fig.panel(0).series.push_back(
+        {absl::StrFormat("%s (n %d, error/std %.2f)", r.method, r.all.windows, r.all.z_rms),
+         r.nominal, r.observed, ColorOf(r.method), false, true});
+  }
+  if (!reports.empty()) {
+    const estimation::CalibrationReport& first = reports.front();
+    Panel& p = fig.panel(1);
+    p.title = absl::StrCat(first.method, ": by true speed (68 % and 95 % marked)");
+    for (const estimation::CalibrationBin& b : first.by_speed) {
+      if (b.windows == 0) continue;
+      p.series.push_back({absl::StrFormat("%s, n %d: 68 %% %.1f, 95 %% %.1f", b.label, b.windows,
+                                          100 * b.coverage[1], 100 * b.coverage[3]),
+                          {0.68, 0.95},
+                          {b.coverage[1], b.coverage[3]},
+                          "",
+                          false,
+                          true});
+    }
+  }
+  return fig.WritePng(path);
+}
+
 }  // namespace bevel::experiments

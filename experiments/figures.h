@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "estimation/calibration.h"
 #include "estimation/evaluation.h"
 #include "learning/learning.pb.h"
 
@@ -29,6 +30,11 @@ absl::Status PlotErrorDistribution(const std::vector<estimation::WindowResult>& 
 // Every method's paired difference to the report's reference method with its interval, one row
 // each, and the line of no difference.
 absl::Status PlotPairedDifferences(const estimation::Report& report, const std::string& path);
+
+// The reliability diagram: each method's observed share inside its p ellipse against p, with
+// the diagonal a calibrated method follows; a second panel by true speed for the first report.
+absl::Status PlotReliability(const std::vector<estimation::CalibrationReport>& reports,
+                             const std::string& path);
 
 }  // namespace bevel::experiments
 

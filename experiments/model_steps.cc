@@ -13,6 +13,7 @@
 #include "experiments/figures.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
+#include "learning/checkpoint.h"
 #include "learning/predictor.h"
 #include "learning/trainer.h"
 #include "learning/window_dataset.h"
@@ -134,7 +135,16 @@ absl::StatusOr<learning::CheckpointMeta> TrainModel(
   BEVEL_ASSIGN_OR_RETURN(std::optional<learning::Normalization> prepared,
                          ReadPreparedNormalization(shared_dir, config));
   learning::Normalization normalization;
-  if (prepared.has_value()) {
+  if (config.tracker_training().init_normalization()) {
+    const std::string& init = config.tracker_training().init_checkpoint();
+    if (init.empty()) {
+      return absl::InvalidArgumentError(
+          "tracker_training.init_normalization needs tracker_training.init_checkpoint");
+    }
+    BEVEL_ASSIGN_OR_RETURN(const learning::CheckpointMeta meta, learning::ReadCheckpointMeta(init));
+    normalization = meta.normalization();
+    std::fprintf(stderr, "  normalization: %s's\n", init.c_str());
+  } else if (prepared.has_value()) {
     normalization = *std::move(prepared);
     std::fprintf(stderr, "  normalization: read %s/%s\n", shared_dir.c_str(), kNormalizationFile);
   } else {
@@ -215,9 +225,14 @@ absl::Status AddModelEstimates(const ModelOnWindows& model,
     }
     inputs.push_back(windows[i].input);
   }
-  BEVEL_ASSIGN_OR_RETURN(const std::vector<Eigen::Vector2d> v,
-                         model.predictor->PredictTracks(*model.data, inputs));
-  for (size_t i = 0; i < windows.size(); ++i) (*results)[i].estimates[method] = v[i];
+  std::vector<Eigen::Matrix2d> covariances;
+  BEVEL_ASSIGN_OR_RETURN(
+      const std::vector<Eigen::Vector2d> v,
+      model.predictor->PredictTracks(*model.data, inputs, /*batch_size=*/32, &covariances));
+  for (size_t i = 0; i < windows.size(); ++i) {
+    (*results)[i].estimates[method] = v[i];
+    if (covariances[i].allFinite()) (*results)[i].covariances[method] = covariances[i];
+  }
   return absl::OkStatus();
 }
 

@@ -76,7 +76,8 @@ absl::StatusOr<ModelOnWindows> ModelOnWindowsOf(
     const std::vector<estimation::WindowTracks>& windows, int threads);
 
 // Adds the model's estimate from each window's input track, named `method`, to `results` (the
-// results of EvaluateBaselines on the same windows). `windows` may be `model`'s windows with
+// results of EvaluateBaselines on the same windows), with its covariance where the model has
+// the covariance head. `windows` may be `model`'s windows with
 // their inputs drawn again (estimation::RedrawInputs).
 absl::Status AddModelEstimates(const ModelOnWindows& model,
                                const std::vector<estimation::WindowTracks>& windows,

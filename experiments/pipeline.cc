@@ -177,6 +177,10 @@ absl::Status ResolveExtraModels(const std::string& path, ExperimentConfig* c) {
       return absl::InvalidArgumentError(absl::StrCat(path, ": tracker_training.match_threshold_m (",
                                                      t.match_threshold_m(), ") must be positive"));
     }
+    if (t.first_draw() < 0 || t.first_draw() > 1000) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": tracker_training.first_draw (",
+                                                     t.first_draw(), ") must be in [0, 1000]"));
+    }
   }
   for (int i = 0; i < config.grade_models_size(); ++i) {
     GradeModelConfig& g = *config.mutable_grade_models(i);
@@ -514,6 +518,26 @@ absl::StatusOr<std::vector<estimation::WindowTracks>> ResolveSplit(
                                     Threads(config));
 }
 
+void SetAnnotationState(const nuscenes::NuScenes& nusc, const nuscenes::Window& window,
+                        estimation::WindowResult* r) {
+  if (window.frames().empty()) return;
+  const absl::StatusOr<nuscenes::Token> token =
+      nuscenes::Token::Parse(window.frames().rbegin()->annotation_token());
+  if (!token.ok()) return;
+  const int32_t a = nusc.FindSampleAnnotation(*token);
+  if (a == nuscenes::kNone) return;
+  const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
+  if (!ann.attributes.empty()) r->attribute = nusc.attributes()[ann.attributes[0]].name;
+  if (ann.visibility != nuscenes::kNone) {
+    // visibility.json's levels, tokens "1".."4".
+    const std::string& level = nusc.visibilities()[ann.visibility].level;
+    const char* kLevels[] = {"v0-40", "v40-60", "v60-80", "v80-100"};
+    for (int k = 0; k < 4; ++k) {
+      if (level == kLevels[k]) r->visibility_level = k + 1;
+    }
+  }
+}
+
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
     const ExperimentConfig& config) {
@@ -544,7 +568,9 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     for (const auto& [name, e] : estimation::EstimateAll(input, config.lidar_baselines())) {
       r.estimates[name] = e.velocity;
       if (e.flags != estimation::kLidarOk) r.flags[name] = e.flags;
+      if (e.covariance.allFinite()) r.covariances[name] = e.covariance;
     }
+    SetAnnotationState(nusc, *w.window, &r);
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
   return results;

@@ -103,6 +103,11 @@ absl::StatusOr<std::vector<estimation::WindowTracks>> ResolveSplit(
     const nuscenes::NuScenes& nusc, const nuscenes::WindowIndex& index,
     const ExperimentConfig& config, const std::string& split);
 
+// The final frame's annotation state (attribute, visibility level) of `window` into `r`; left
+// empty where the window names no annotation.
+void SetAnnotationState(const nuscenes::NuScenes& nusc, const nuscenes::Window& window,
+                        estimation::WindowResult* r);
+
 // Every baseline's estimate (BaselineNames) from each window's input track, on worker threads,
 // one result per window in their order. The point-based estimators read each window's
 // keyframes' sweeps; errors name the window and the file.

@@ -187,7 +187,10 @@ absl::StatusOr<nuscenes::Results> RefineWith(
       const refiner::Result& r = results[t];
       ++summary->outcomes[refiner::OutcomeName(r.outcome)];
       if (outcomes != nullptr) (*outcomes)[box_of_track[t]] = refiner::OutcomeName(r.outcome);
-      if (r.outcome == refiner::Outcome::kRefined) boxes[box_of_track[t]].velocity = r.velocity_mps;
+      if (r.outcome != refiner::Outcome::kRefined) continue;
+      boxes[box_of_track[t]].velocity = r.velocity_mps;
+      // A covariance model's uncertainty; a file refined by one without keeps none.
+      boxes[box_of_track[t]].velocity_covariance = r.velocity_covariance_mps2;
     }
   };
   const auto include = [&](int32_t scene) {

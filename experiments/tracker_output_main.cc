@@ -19,7 +19,12 @@
 #include "absl/strings/str_split.h"
 #include "base/cli.h"
 #include "base/file.h"
+#include "base/json.h"
 #include "base/status_macros.h"
+#include "datasets/nuscenes/results.h"
+#include "estimation/calibration.h"
+#include "estimation/standing.h"
+#include "experiments/figures.h"
 #include "experiments/grade_replay.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
@@ -33,6 +38,12 @@ ABSL_FLAG(std::string, grade, "lidar",
           "or \"\" for the config's transfer.synthetic_detector.");
 ABSL_FLAG(std::string, models, "",
           "Comma-separated name=checkpoint pairs, each a method of the report (required).");
+ABSL_FLAG(std::string, tracking_files, "",
+          "Comma-separated name=FILE pairs: tracking files of the same boxes (refine_tracks' or "
+          "fuse_tracks' output), each a method after the models, its velocity at each window's "
+          "box.");
+ABSL_FLAG(std::string, classical_tracking_files, "",
+          "The same for files no model made (fuse_tracks --centres_only): classical rivals.");
 ABSL_FLAG(std::string, split, "", "The scenes scored (default: the config's test_split).");
 ABSL_FLAG(std::string, out, "runs/tracker_output", "Run directory.");
 
@@ -48,27 +59,41 @@ bool ValidName(const std::string& name) {
   return true;
 }
 
-// --models as (name, checkpoint) pairs: names unique and not a classical method's.
-absl::StatusOr<std::vector<std::pair<std::string, std::string>>> ParseModels(
-    const std::string& flag, const ex::ExperimentConfig& config) {
-  std::set<std::string> taken;
-  for (const std::string& method : ex::BaselineNames(config)) taken.insert(method);
-  taken.insert(ex::kTrackerMethod);
+// --models (and the files' flags) as (name, path) pairs: names unique and not a classical
+// method's; `taken` gathers them.
+absl::StatusOr<std::vector<std::pair<std::string, std::string>>> ParsePairs(
+    const std::string& name, const std::string& flag, std::set<std::string>* taken_names) {
+  std::set<std::string>& taken = *taken_names;
   std::vector<std::pair<std::string, std::string>> models;
   for (const absl::string_view entry : absl::StrSplit(flag, ',', absl::SkipEmpty())) {
     const std::vector<std::string> parts = absl::StrSplit(entry, absl::MaxSplits('=', 1));
     if (parts.size() != 2 || !ValidName(parts[0]) || parts[1].empty()) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "--models: \"", entry, "\" is not name=checkpoint (a name of letters, digits and _)"));
+          "--", name, ": \"", entry, "\" is not name=path (a name of letters, digits and _)"));
     }
     if (!taken.insert(parts[0]).second) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "--models: the name \"", parts[0], "\" is taken (twice, or a classical method's)"));
+          "--", name, ": the name \"", parts[0], "\" is taken (twice, or a classical method's)"));
     }
     models.push_back({parts[0], bevel::ResolveUserPath(parts[1])});
   }
-  if (models.empty()) return absl::InvalidArgumentError("--models is required");
   return models;
+}
+
+// Each file of `pairs`, read and checked against the dataroot.
+absl::Status ReadTrackingFiles(const std::vector<std::pair<std::string, std::string>>& pairs,
+                               const bevel::nuscenes::NuScenes& nusc,
+                               std::vector<bevel::nuscenes::Results>* out) {
+  for (const auto& [name, path] : pairs) {
+    BEVEL_ASSIGN_OR_RETURN(bevel::nuscenes::Results r, bevel::nuscenes::ReadResults(path));
+    const std::vector<std::string> problems = bevel::nuscenes::ValidateResults(r, &nusc);
+    if (!problems.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(path, " (", name, "): ", problems.size(),
+                                                     " problems, the first: ", problems[0]));
+    }
+    out->push_back(std::move(r));
+  }
+  return absl::OkStatus();
 }
 
 // Every classical method and each model on the paper-protocol windows of `split`.
@@ -91,31 +116,85 @@ absl::StatusOr<bevel::estimation::Report> ScorePaperWindows(
   return report;
 }
 
+// standing.md and .json: every method on the standing targets among every window.
+// calibration.md, .json and figures/reliability.png: every method that gives a covariance.
+absl::Status WriteTrustReports(const ex::TrackerScoring& scoring,
+                               const ex::ExperimentConfig& config, const std::string& dir) {
+  bevel::estimation::StandingOptions standing_options;
+  standing_options.bootstrap = ex::EvaluationOptions(config).bootstrap;
+  const bevel::estimation::StandingReport standing =
+      bevel::estimation::ScoreStanding(scoring.results, scoring.methods, standing_options);
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
+      dir + "/standing.md", absl::StrCat("# Standing targets, every window\n\n",
+                                         bevel::estimation::StandingMarkdown(standing))));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(dir + "/standing.json",
+                                                   bevel::estimation::StandingJson(standing)));
+  std::vector<bevel::estimation::CalibrationReport> calibration;
+  for (const std::string& method : scoring.methods) {
+    bevel::estimation::CalibrationReport r =
+        bevel::estimation::Calibrate(scoring.results, method, {0, 0.5, 2, 5, 10});
+    if (r.all.windows > 0) calibration.push_back(std::move(r));
+  }
+  if (calibration.empty()) return absl::OkStatus();
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
+      dir + "/calibration.md",
+      absl::StrCat("# Calibration of every method with a covariance, every window\n\n",
+                   bevel::estimation::CalibrationMarkdown(calibration))));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(
+      dir + "/calibration.json", bevel::estimation::CalibrationJson(calibration)));
+  BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir + "/figures"));
+  return ex::PlotReliability(calibration, dir + "/figures/reliability.png");
+}
+
 absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(
       ex::OpenedRun run,
       ex::OpenRun(absl::GetFlag(FLAGS_config), "experiments/configs/bench.textproto", out));
   auto& [config, nusc, index, staged] = run;
-  BEVEL_ASSIGN_OR_RETURN(const auto models, ParseModels(absl::GetFlag(FLAGS_models), config));
+  std::set<std::string> taken;
+  for (const std::string& method : ex::BaselineNames(config)) taken.insert(method);
+  taken.insert(ex::kTrackerMethod);
+  BEVEL_ASSIGN_OR_RETURN(const auto models,
+                         ParsePairs("models", absl::GetFlag(FLAGS_models), &taken));
+  if (models.empty()) return absl::InvalidArgumentError("--models is required");
+  BEVEL_ASSIGN_OR_RETURN(const auto file_pairs,
+                         ParsePairs("tracking_files", absl::GetFlag(FLAGS_tracking_files), &taken));
+  BEVEL_ASSIGN_OR_RETURN(const auto classical_pairs,
+                         ParsePairs("classical_tracking_files",
+                                    absl::GetFlag(FLAGS_classical_tracking_files), &taken));
+  std::vector<bevel::nuscenes::Results> file_results;
+  BEVEL_RETURN_IF_ERROR(ReadTrackingFiles(file_pairs, *nusc, &file_results));
+  BEVEL_RETURN_IF_ERROR(ReadTrackingFiles(classical_pairs, *nusc, &file_results));
+  std::vector<ex::TrackingFileMethod> files;
+  for (size_t i = 0; i < file_results.size(); ++i) {
+    const bool classical = i >= file_pairs.size();
+    files.push_back({classical ? classical_pairs[i - file_pairs.size()].first : file_pairs[i].first,
+                     &file_results[i], classical});
+  }
   const std::string split =
       absl::GetFlag(FLAGS_split).empty() ? ex::FinalSplit(config) : absl::GetFlag(FLAGS_split);
   const std::string grade = absl::GetFlag(FLAGS_grade);
   BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
                          ex::GradeTracks(*nusc, grade, config.transfer().synthetic_detector()));
   BEVEL_ASSIGN_OR_RETURN(const ex::TrackerScoring scoring,
-                         ex::ScoreOnTrackerOutput(*nusc, config, tracking, split, models));
+                         ex::ScoreOnTrackerOutput(*nusc, config, tracking, split, models, files));
   std::string about = absl::StrCat("## The windows\n\n",
                                    ex::TrackerWindowSummaryText(split, scoring.windows.summary),
                                    "\n\n## The models\n\n");
   for (const auto& [name, checkpoint] : models) {
     absl::StrAppend(&about, "- ", name, ": ", checkpoint, "\n");
   }
+  for (const auto& [name, path] : file_pairs) absl::StrAppend(&about, "- ", name, ": ", path, "\n");
+  for (const auto& [name, path] : classical_pairs) {
+    absl::StrAppend(&about, "- ", name, " (classical): ", path, "\n");
+  }
   BEVEL_RETURN_IF_ERROR(ex::WriteScoredBothWays(
       scoring, config,
       absl::StrCat("bevel: every method on the ", grade.empty() ? "configured" : grade,
                    " grade's tracker output, ", split),
       staged.path(), about));
+  BEVEL_RETURN_IF_ERROR(WriteTrustReports(scoring, config, staged.path()));
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::estimation::Report paper,
       ScorePaperWindows(*nusc, index, config, split, models, staged.path() + "/paper_windows"));
@@ -130,7 +209,7 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf(
       "%s\nwrote %s: report.md (the paper's filter), all/ (every box), paper_windows/, "
-      "noise_table.md\n",
+      "noise_table.md, standing.md, calibration.md\n",
       table.c_str(), out.c_str());
   return absl::OkStatus();
 }

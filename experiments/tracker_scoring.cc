@@ -10,6 +10,7 @@
 #include "base/json.h"
 #include "base/status_macros.h"
 #include "base/textproto.h"
+#include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/windows.h"
 #include "estimation/estimators.h"
 #include "experiments/model_steps.h"
@@ -36,7 +37,7 @@ absl::Status ScoreBothWays(const nuscenes::NuScenes& nusc, const ExperimentConfi
                            const std::vector<estimation::WindowTracks>& windows,
                            const std::vector<std::string>& classical,
                            const std::vector<std::pair<std::string, std::string>>& models,
-                           ScoredBothWays* out) {
+                           ScoredBothWays* out, const std::vector<std::string>& others = {}) {
   out->methods = classical;
   estimation::EvaluateOptions options = EvaluationOptions(config);
   options.classical = classical;
@@ -47,6 +48,7 @@ absl::Status ScoreBothWays(const nuscenes::NuScenes& nusc, const ExperimentConfi
     BEVEL_RETURN_IF_ERROR(AddModelEstimates(model, windows, name, &out->results));
     out->methods.push_back(name);
   }
+  out->methods.insert(out->methods.end(), others.begin(), others.end());
   for (const estimation::WindowResult& r : out->results) {
     if (PassesPaperFilter(config.windows(), r)) out->filtered.push_back(r);
   }
@@ -104,20 +106,30 @@ absl::Status WriteScoredBothWays(const ScoredBothWays& scoring, const Experiment
                       Json::object(), about);
 }
 
-absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
-    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
-    const nuscenes::Results& tracking, const std::string& split,
-    const std::vector<std::pair<std::string, std::string>>& models) {
+absl::StatusOr<estimation::TrackerWindows> ScoringTrackerWindows(const nuscenes::NuScenes& nusc,
+                                                                 const ExperimentConfig& config,
+                                                                 const nuscenes::Results& tracking,
+                                                                 const std::string& split) {
   ExperimentConfig c = config;
   FillScalarDefaults(c.mutable_tracker_training());
   // T keyframes of the box's own track: every method gets its whole window.
   c.mutable_input()->set_min_frames(c.input().num_frames());
-  TrackerScoring out;
-  BEVEL_ASSIGN_OR_RETURN(out.windows, TrackerTrainingWindows(nusc, c, tracking, split));
-  if (out.windows.tracks.empty()) {
+  BEVEL_ASSIGN_OR_RETURN(estimation::TrackerWindows windows,
+                         TrackerTrainingWindows(nusc, c, tracking, split));
+  if (windows.tracks.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
-        "no tracker windows to score: ", TrackerWindowSummaryText(split, out.windows.summary)));
+        "no tracker windows to score: ", TrackerWindowSummaryText(split, windows.summary)));
   }
+  return windows;
+}
+
+absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
+    const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
+    const nuscenes::Results& tracking, const std::string& split,
+    const std::vector<std::pair<std::string, std::string>>& models,
+    const std::vector<TrackingFileMethod>& files) {
+  TrackerScoring out;
+  BEVEL_ASSIGN_OR_RETURN(out.windows, ScoringTrackerWindows(nusc, config, tracking, split));
   BEVEL_ASSIGN_OR_RETURN(out.results, EvaluateBaselines(nusc, out.windows.tracks, config));
   int64_t no_velocity = 0;
   for (size_t i = 0; i < out.results.size(); ++i) {
@@ -135,8 +147,60 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
   }
   std::vector<std::string> classical = BaselineNames(config);
   classical.push_back(kTrackerMethod);  // the tracker's own velocity is a rival too
-  BEVEL_RETURN_IF_ERROR(ScoreBothWays(nusc, config, out.windows.tracks, classical, models, &out));
+  std::vector<std::string> others;
+  for (const TrackingFileMethod& f : files) {
+    BEVEL_RETURN_IF_ERROR(AddTrackingFileEstimates(
+        nusc, out.windows, f.name, *f.results, config.windows().reference_channel(), &out.results));
+    (f.classical ? classical : others).push_back(f.name);
+  }
+  BEVEL_RETURN_IF_ERROR(
+      ScoreBothWays(nusc, config, out.windows.tracks, classical, models, &out, others));
   return out;
+}
+
+absl::Status AddTrackingFileEstimates(const nuscenes::NuScenes& nusc,
+                                      const estimation::TrackerWindows& windows,
+                                      const std::string& name, const nuscenes::Results& file,
+                                      const std::string& reference_channel,
+                                      std::vector<estimation::WindowResult>* results) {
+  for (size_t i = 0; i < windows.tracks.size(); ++i) {
+    const nuscenes::Window& w = *windows.tracks[i].window;
+    const std::string& sample_token = w.frames().rbegin()->sample_token();
+    const auto boxes = file.boxes.find(sample_token);
+    const nuscenes::ResultBox* box = nullptr;
+    if (boxes != file.boxes.end()) {
+      for (const nuscenes::ResultBox& b : boxes->second) {
+        if (b.tracking_id == windows.track_ids[i]) box = &b;
+      }
+    }
+    if (box == nullptr) {
+      return absl::NotFoundError(absl::StrCat(file.source, " (", name, "): sample ", sample_token,
+                                              " has no box of tracking_id \"", windows.track_ids[i],
+                                              "\" (window ", w.id(), ")"));
+    }
+    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Token token, nuscenes::Token::Parse(sample_token));
+    const int32_t sample = nusc.FindSample(token);
+    const int32_t sd =
+        sample == nuscenes::kNone ? nuscenes::kNone : nusc.SampleDataOf(sample, reference_channel);
+    if (sd == nuscenes::kNone) {
+      return absl::NotFoundError(
+          absl::StrCat("sample ", sample_token, " has no ", reference_channel));
+    }
+    const nuscenes::EgoPose& ego = nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
+    // The planar rotation into the ego frame, from the images of the global axes.
+    Eigen::Matrix2d R;
+    R.col(0) = nuscenes::VectorToEgo({1, 0, 0}, ego).head<2>();
+    R.col(1) = nuscenes::VectorToEgo({0, 1, 0}, ego).head<2>();
+    estimation::WindowResult& r = (*results)[i];
+    r.estimates[name] = R * Eigen::Vector2d(box->velocity[0], box->velocity[1]);
+    if (box->velocity_covariance.has_value()) {
+      const std::array<double, 3>& c = *box->velocity_covariance;
+      Eigen::Matrix2d cov;
+      cov << c[0], c[1], c[1], c[2];
+      r.covariances[name] = R * cov * R.transpose();
+    }
+  }
+  return absl::OkStatus();
 }
 
 std::vector<estimation::WindowTracks> WithFilterVelocities(

@@ -48,12 +48,40 @@ absl::Status WriteScoredBothWays(const ScoredBothWays& scoring, const Experiment
                                  const std::string& title, const std::string& dir,
                                  const std::string& about);
 
+// The windows ScoreOnTrackerOutput scores: every tracked box of the config's class on `split`
+// matched to an annotation, with T consecutive keyframes of its own track. FailedPrecondition
+// when there are none.
+absl::StatusOr<estimation::TrackerWindows> ScoringTrackerWindows(const nuscenes::NuScenes& nusc,
+                                                                 const ExperimentConfig& config,
+                                                                 const nuscenes::Results& tracking,
+                                                                 const std::string& split);
+
+// A tracking file on the same boxes (a refined or fused one) scored as a method: its velocity
+// (and velocity_covariance, where it has one) of each window's final box, the box of the same
+// tracking id in the same sample. `classical`: a rival (no model made it).
+struct TrackingFileMethod {
+  std::string name;
+  const nuscenes::Results* results = nullptr;
+  bool classical = false;
+};
+
 // `models`: (method name, checkpoint) pairs, each model given the windows as they are (a
-// DETECTOR-prior model reads the tracker's velocity; an FD-prior one its boxes).
+// DETECTOR-prior model reads the tracker's velocity; an FD-prior one its boxes). `files`: more
+// methods, after the models.
 absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config,
     const nuscenes::Results& tracking, const std::string& split,
-    const std::vector<std::pair<std::string, std::string>>& models);
+    const std::vector<std::pair<std::string, std::string>>& models,
+    const std::vector<TrackingFileMethod>& files = {});
+
+// `file`'s velocity at each window's final box (TrackingFileMethod), in the window's final ego
+// frame, added as `name` to results (index-aligned with windows.tracks). An error names the
+// first window whose box the file lacks.
+absl::Status AddTrackingFileEstimates(const nuscenes::NuScenes& nusc,
+                                      const estimation::TrackerWindows& windows,
+                                      const std::string& name, const nuscenes::Results& file,
+                                      const std::string& reference_channel,
+                                      std::vector<estimation::WindowResult>* results);
 
 // The paper-protocol windows (noise draws of annotations, config.noise) of `split` built again
 // without the paper's filter: parked and unseen cars too. Kept: T consecutive keyframes with a

@@ -54,7 +54,8 @@ namespace {
 
 // The detector seed of tracker draw `d`.
 uint64_t DrawSeed(const ExperimentConfig& config, int d) {
-  return config.transfer().synthetic_detector().seed() + static_cast<uint64_t>(d);
+  return config.transfer().synthetic_detector().seed() +
+         static_cast<uint64_t>(config.tracker_training().first_draw()) + static_cast<uint64_t>(d);
 }
 
 }  // namespace

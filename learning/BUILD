@@ -76,6 +76,7 @@ cc_library(
     hdrs = ["model.h"],
     deps = [
         ":cpu_kernels",
+        ":learning_config",
         ":learning_proto",
         "//third_party:libtorch",
     ],

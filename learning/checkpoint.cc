@@ -1,5 +1,7 @@
 #include "learning/checkpoint.h"
 
+#include <cmath>
+
 #include <cstdint>
 #include <cstring>
 
@@ -207,6 +209,10 @@ absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointM
     s = absl::InvalidArgumentError(
         absl::StrCat("normalization.bev has ", meta.normalization().bev().mean_size(),
                      " means for ", bev::NumChannels(input.bev()), " BEV channels"));
+  }
+  if (s.ok() && !(meta.covariance_scale() > 0 && std::isfinite(meta.covariance_scale()))) {
+    s = absl::InvalidArgumentError(
+        absl::StrCat("covariance_scale is ", meta.covariance_scale(), " (must be finite and > 0)"));
   }
   if (s.ok()) return s;
   return absl::DataLossError(absl::StrCat(

@@ -138,6 +138,7 @@ double ModelValueCount(const ModelConfig& m, const InputConfig& input) {
   n += m.transformer_layers() *
        (linear(d, 3 * d) + linear(d, d) + linear(d, f) + linear(f, d) + 2 * 2 * d);
   n += linear(d, m.head_hidden_dim()) + linear(m.head_hidden_dim(), 2);
+  if (m.uncertainty()) n += linear(d, m.head_hidden_dim()) + linear(m.head_hidden_dim(), 3);
   return n;
 }
 
@@ -203,6 +204,7 @@ absl::Status ResolveTrainConfig(TrainConfig* c) {
   BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.weight_decay", c->weight_decay(), 0, 1));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.grad_clip_norm", c->grad_clip_norm()));
   BEVEL_RETURN_IF_ERROR(Positive("TrainConfig.huber_delta", c->huber_delta()));
+  BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.nll_weight", c->nll_weight(), 0, 100));
   BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.data_threads", c->data_threads(), 0, 64));
   BEVEL_RETURN_IF_ERROR(InRange("TrainConfig.intra_op_threads", c->intra_op_threads(), 0, 1024));
   if (c->device() != "auto" && c->device() != "cpu" && c->device() != "cuda") {
@@ -224,10 +226,13 @@ absl::StatusOr<bool> SameConfigs(const CheckpointMeta& saved, const InputConfig&
                                  const ModelConfig& model, const TrainConfig& train) {
   InputConfig saved_input = saved.input();
   TrainConfig saved_train = saved.train();
+  // A checkpoint from before a field existed holds it unset: its default then.
+  ModelConfig saved_model = saved.model();
+  FillScalarDefaults(&saved_model);
   BEVEL_RETURN_IF_ERROR(ResolveInputConfig(&saved_input));
   BEVEL_RETURN_IF_ERROR(ResolveTrainConfig(&saved_train));
   using google::protobuf::util::MessageDifferencer;
-  return MessageDifferencer::Equals(saved.model(), model) &&
+  return MessageDifferencer::Equals(saved_model, model) &&
          MessageDifferencer::Equals(saved_input, input) &&
          MessageDifferencer::Equals(saved_train, train);
 }
@@ -238,6 +243,7 @@ bool SameArchitecture(const ModelConfig& a, const ModelConfig& b) {
   for (ModelConfig* c : {&a_net, &b_net}) {
     c->clear_prior();
     c->clear_max_parameters();
+    c->clear_uncertainty();  // the trainer adds or drops the covariance head (trainer.cc)
   }
   return google::protobuf::util::MessageDifferencer::Equals(a_net, b_net);
 }

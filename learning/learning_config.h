@@ -10,6 +10,11 @@
 
 namespace bevel::learning {
 
+// The covariance head's log Cholesky diagonal is clamped to this range (normalized units), in
+// training (model.h GaussianNll) and decoding (window_dataset.h DecodeCovariance) alike: a
+// scale between 0.0025 and 55 target stds.
+inline constexpr double kMinLogScale = -6.0, kMaxLogScale = 4.0;
+
 absl::Status ResolveModelConfig(ModelConfig* config);
 absl::Status ResolveInputConfig(InputConfig* config);
 // The point-file limit `config` (resolved) sets, for nuscenes::SweepOptions.
@@ -38,8 +43,9 @@ absl::StatusOr<bool> SameConfigs(const CheckpointMeta& saved, const InputConfig&
                                  const ModelConfig& model, const TrainConfig& train);
 
 // Whether two model configs build the same network, so that one's weights can start the
-// other's training: every field but the prior (which only says what the output is added to)
-// and the parameter cap.
+// other's training: every field but the prior (which only says what the output is added to),
+// the parameter cap and the covariance head (uncertainty), which the trainer starts fresh or
+// drops.
 bool SameArchitecture(const ModelConfig& a, const ModelConfig& b);
 
 }  // namespace bevel::learning

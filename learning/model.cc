@@ -2,6 +2,8 @@
 
 #include <stdexcept>
 
+#include "learning/learning_config.h"
+
 namespace bevel::learning {
 namespace {
 
@@ -127,6 +129,12 @@ TemporalVelocityPredictorImpl::TemporalVelocityPredictorImpl(const ModelConfig& 
   head_ = register_module("head", nn::Sequential(nn::Linear(d_model, config.head_hidden_dim()),
                                                  nn::ReLU(), nn::Dropout(config.head_dropout()),
                                                  nn::Linear(config.head_hidden_dim(), 2)));
+  if (config.uncertainty()) {
+    // Registered after every other module: a checkpoint's tensors before it keep their order.
+    uncertainty_head_ = register_module(
+        "uncertainty", nn::Sequential(nn::Linear(d_model, config.head_hidden_dim()), nn::ReLU(),
+                                      nn::Linear(config.head_hidden_dim(), 3)));
+  }
 }
 
 torch::Tensor TemporalVelocityPredictorImpl::EncodeBev(const torch::Tensor& bev) {
@@ -165,7 +173,10 @@ torch::Tensor TemporalVelocityPredictorImpl::ForwardFromEmbeddings(
   if (config_.use_bev()) parts.push_back(bev_embeddings);
   if (config_.use_crop()) parts.push_back(crop_embeddings);
   parts.push_back(box_encoder_(inputs.boxes));
-  return head_->forward(temporal_->forward(torch::cat(parts, /*dim=*/2), inputs.padding));
+  const torch::Tensor pooled = temporal_->forward(torch::cat(parts, /*dim=*/2), inputs.padding);
+  const torch::Tensor velocity = head_->forward(pooled);
+  if (!config_.uncertainty()) return velocity;
+  return torch::cat({velocity, uncertainty_head_->forward(pooled)}, /*dim=*/1);
 }
 
 void TemporalVelocityPredictorImpl::Freeze(const std::vector<std::string>& names) {
@@ -186,6 +197,17 @@ void TemporalVelocityPredictorImpl::SetTraining(bool on) {
   for (const auto& item : named_children()) {
     if (frozen_.count(item.key())) item.value()->eval();
   }
+}
+
+torch::Tensor GaussianNll(const torch::Tensor& output, const torch::Tensor& target) {
+  const torch::Tensor out = output.to(torch::kFloat32);
+  const torch::Tensor r = target.to(torch::kFloat32) - out.slice(1, 0, 2).detach();
+  const torch::Tensor log_l11 = out.select(1, 2).clamp(kMinLogScale, kMaxLogScale);
+  const torch::Tensor log_l22 = out.select(1, 3).clamp(kMinLogScale, kMaxLogScale);
+  // L^-1 r by forward substitution; |Sigma|^(1/2) = l11 l22.
+  const torch::Tensor z1 = r.select(1, 0) * torch::exp(-log_l11);
+  const torch::Tensor z2 = (r.select(1, 1) - out.select(1, 4) * z1) * torch::exp(-log_l22);
+  return (0.5 * (z1 * z1 + z2 * z2) + log_l11 + log_l22).mean();
 }
 
 int64_t CountParameters(torch::nn::Module& module) {

@@ -88,7 +88,9 @@ class TemporalVelocityPredictorImpl : public torch::nn::Module {
  public:
   TemporalVelocityPredictorImpl(const ModelConfig& config, int num_frames, int channels);
 
-  torch::Tensor forward(const ModelInputs& inputs);  // B x 2
+  // B x OutputWidth(config): the normalized velocity (residual), then with
+  // ModelConfig.uncertainty the covariance's Cholesky parameters (see GaussianNll).
+  torch::Tensor forward(const ModelInputs& inputs);
   // The full-BEV embedding of K keyframes, for callers that cache it per keyframe.
   torch::Tensor EncodeBev(const torch::Tensor& bev);
   // forward() given each frame's BEV embedding (B x T x E) instead of the keyframes.
@@ -118,8 +120,18 @@ class TemporalVelocityPredictorImpl : public torch::nn::Module {
   torch::nn::Linear box_encoder_{nullptr};
   TemporalEncoder temporal_{nullptr};
   torch::nn::Sequential head_{nullptr};
+  torch::nn::Sequential uncertainty_head_{nullptr};  // with ModelConfig.uncertainty only
 };
 TORCH_MODULE(TemporalVelocityPredictor);
+
+// The model's output columns: 2, or 5 with the covariance head.
+inline int OutputWidth(const ModelConfig& config) { return config.uncertainty() ? 5 : 2; }
+
+// The mean Gaussian negative log-likelihood (less log 2 pi) of `target` (B x 2) under the
+// output's covariance (columns 2-4 of B x 5: log l11, log l22, l21 of the Cholesky factor L,
+// Sigma = L L^T, each log clamped to [kMinLogScale, kMaxLogScale]) about the output's velocity
+// (columns 0-1), detached: only the covariance learns from it.
+torch::Tensor GaussianNll(const torch::Tensor& output, const torch::Tensor& target);
 
 int64_t CountParameters(torch::nn::Module& module);
 

@@ -53,11 +53,16 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> Predictor::Normalized(
 
 absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::Run(
     const WindowDataset& data,
-    const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,
-    int batch_size) const {
+    const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make, int batch_size,
+    std::vector<Eigen::Matrix2d>* covariances) const {
   torch::NoGradGuard no_grad;
   impl_->model->SetTraining(false);
   std::vector<Eigen::Vector2d> out(data.size());
+  const ModelConfig& model = impl_->meta.model();
+  const int width = OutputWidth(model);
+  if (covariances != nullptr) {
+    covariances->assign(data.size(), Eigen::Matrix2d::Constant(std::nan("")));
+  }
   for (size_t begin = 0; begin < data.size(); begin += batch_size) {
     std::vector<size_t> indices;
     for (size_t i = begin; i < std::min(data.size(), begin + batch_size); ++i) indices.push_back(i);
@@ -66,31 +71,37 @@ absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::Run(
     const torch::Tensor y = impl_->model->forward(batch.inputs).contiguous();
     const float* values = y.data_ptr<float>();
     for (size_t j = 0; j < samples.size(); ++j) {
-      out[begin + j] = data.Decode(values + 2 * j, samples[j]);
+      out[begin + j] = data.Decode(values + width * j, samples[j]);
+      if (covariances != nullptr && model.uncertainty()) {
+        (*covariances)[begin + j] = DecodeCovariance(
+            impl_->meta.normalization(), values + width * j + 2, impl_->meta.covariance_scale());
+      }
     }
   }
   return out;
 }
 
 absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::Predict(
-    const WindowDataset& data, const estimation::NoiseConfig& noise, int batch_size) const {
+    const WindowDataset& data, const estimation::NoiseConfig& noise, int batch_size,
+    std::vector<Eigen::Matrix2d>* covariances) const {
   const estimation::BoxNoise box_noise(noise);
   return Run(
       data,
       [&](const std::vector<size_t>& indices) {
         return MakeSamples(data, indices, box_noise, HardwareThreads());
       },
-      batch_size);
+      batch_size, covariances);
 }
 
 absl::StatusOr<std::vector<Eigen::Vector2d>> Predictor::PredictTracks(
-    const WindowDataset& data, const std::vector<estimation::Track>& tracks, int batch_size) const {
+    const WindowDataset& data, const std::vector<estimation::Track>& tracks, int batch_size,
+    std::vector<Eigen::Matrix2d>* covariances) const {
   return Run(
       data,
       [&](const std::vector<size_t>& indices) {
         return MakeSamplesFromTracks(data, indices, tracks, HardwareThreads());
       },
-      batch_size);
+      batch_size, covariances);
 }
 
 }  // namespace bevel::learning

@@ -34,13 +34,15 @@ class Predictor {
       const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
       int num_threads, const ProgressFn& progress = nullptr) const;
   // The velocity of every window, final ego frame, m/s, under the noise drawn for its id.
-  absl::StatusOr<std::vector<Eigen::Vector2d>> Predict(const WindowDataset& data,
-                                                       const estimation::NoiseConfig& noise,
-                                                       int batch_size = 32) const;
+  // `covariances`, when given, gets each velocity's covariance, (m/s)^2, from a model with the
+  // covariance head (ModelConfig.uncertainty); NaN from one without.
+  absl::StatusOr<std::vector<Eigen::Vector2d>> Predict(
+      const WindowDataset& data, const estimation::NoiseConfig& noise, int batch_size = 32,
+      std::vector<Eigen::Matrix2d>* covariances = nullptr) const;
   // The same with given input boxes per window (a detector's), index-aligned with `data`.
   absl::StatusOr<std::vector<Eigen::Vector2d>> PredictTracks(
-      const WindowDataset& data, const std::vector<estimation::Track>& tracks,
-      int batch_size = 32) const;
+      const WindowDataset& data, const std::vector<estimation::Track>& tracks, int batch_size = 32,
+      std::vector<Eigen::Matrix2d>* covariances = nullptr) const;
 
  private:
   struct Impl;
@@ -49,8 +51,8 @@ class Predictor {
       absl::StatusOr<std::unique_ptr<WindowDataset>> data) const;
   absl::StatusOr<std::vector<Eigen::Vector2d>> Run(
       const WindowDataset& data,
-      const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make,
-      int batch_size) const;
+      const std::function<std::vector<Sample>(const std::vector<size_t>&)>& make, int batch_size,
+      std::vector<Eigen::Matrix2d>* covariances) const;
   std::unique_ptr<Impl> impl_;
 };
 

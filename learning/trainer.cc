@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <random>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/file.h"
@@ -118,9 +119,14 @@ class Prefetcher {
   std::unique_ptr<OrderedParallelMap<std::vector<Sample>>> map_;
 };
 
-torch::Tensor Loss(const torch::Tensor& out, const torch::Tensor& target, double delta) {
-  return torch::nn::functional::huber_loss(
-      out.to(torch::kFloat32), target, torch::nn::functional::HuberLossFuncOptions().delta(delta));
+// The Huber loss of the velocity, plus, with the covariance head (5 columns), its weighted
+// negative log-likelihood.
+torch::Tensor Loss(const torch::Tensor& out, const torch::Tensor& target, const TrainConfig& tc) {
+  const torch::Tensor huber = torch::nn::functional::huber_loss(
+      out.slice(1, 0, 2).to(torch::kFloat32), target,
+      torch::nn::functional::HuberLossFuncOptions().delta(tc.huber_delta()));
+  if (out.size(1) == 2) return huber;
+  return huber + tc.nll_weight() * GaussianNll(out, target);
 }
 
 std::string FormatDuration(double s) {
@@ -133,7 +139,8 @@ std::string FormatDuration(double s) {
 // so they are the same every time, and a big split's crops never all sit in memory.
 absl::StatusOr<double> ValidationLoss(TemporalVelocityPredictor& model, const WindowDataset& val,
                                       const TrainSetup& setup, const ModelConfig& model_config,
-                                      const torch::Device& device, bool bf16, double delta) {
+                                      const torch::Device& device, bool bf16,
+                                      const TrainConfig& tc) {
   torch::NoGradGuard no_grad;
   model->SetTraining(false);
   const estimation::BoxNoise noise(setup.val_noise);
@@ -149,7 +156,7 @@ absl::StatusOr<double> ValidationLoss(TemporalVelocityPredictor& model, const Wi
     BEVEL_ASSIGN_OR_RETURN(Batch batch, Collate(val, model_config, samples));
     AutocastScope autocast(bf16, device);
     torch::Tensor out = model->forward(batch.inputs.to(device));
-    sum += Loss(out, batch.targets.to(device), delta).item<double>() * part.size();
+    sum += Loss(out, batch.targets.to(device), tc).item<double>() * part.size();
   }
   return val.size() == 0 ? std::nan("") : sum / val.size();
 }
@@ -190,6 +197,32 @@ std::string ResumePath(const TrainSetup& setup) {
   return setup.resume_path.empty() ? setup.checkpoint_path : setup.resume_path;
 }
 
+// `pretrained`'s weights in a network of `mc`, which adds the covariance head (started as
+// torch initializes it) or drops it; every other tensor is copied by name.
+absl::StatusOr<TemporalVelocityPredictor> WithCovarianceHead(TemporalVelocityPredictor pretrained,
+                                                             const ModelConfig& mc,
+                                                             const WindowDataset& train) {
+  TemporalVelocityPredictor model(mc, train.num_frames(), train.channels());
+  torch::NoGradGuard no_grad;
+  const auto from_parameters = pretrained->named_parameters();
+  const auto from_buffers = pretrained->named_buffers();
+  auto copy = [](const torch::OrderedDict<std::string, torch::Tensor>& from,
+                 torch::OrderedDict<std::string, torch::Tensor> into) -> absl::Status {
+    for (auto& item : into) {
+      if (absl::StartsWith(item.key(), "uncertainty.")) continue;
+      const torch::Tensor* source = from.find(item.key());
+      if (source == nullptr || !source->sizes().equals(item.value().sizes())) {
+        return absl::InternalError(absl::StrCat("warm start: no tensor ", item.key()));
+      }
+      item.value().copy_(*source);
+    }
+    return absl::OkStatus();
+  };
+  BEVEL_RETURN_IF_ERROR(copy(from_parameters, model->named_parameters()));
+  BEVEL_RETURN_IF_ERROR(copy(from_buffers, model->named_buffers()));
+  return model;
+}
+
 absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
                                                        const WindowDataset& train,
                                                        CheckpointMeta* meta) {
@@ -221,6 +254,9 @@ absl::StatusOr<TemporalVelocityPredictor> PrepareModel(const TrainSetup& setup,
             "train (%d frames, %d BEV channels)",
             setup.init_checkpoint, pretrained.input().num_frames(), pretrained_channels,
             train.num_frames(), train.channels()));
+      }
+      if (pretrained.model().uncertainty() != mc.uncertainty()) {
+        BEVEL_ASSIGN_OR_RETURN(model, WithCovarianceHead(model, mc, train));
       }
     }
     meta->set_epochs_done(0);
@@ -304,7 +340,7 @@ class TrainingRun {
         {
           AutocastScope autocast(bf16_, device_);
           torch::Tensor out = model_->forward(batch.inputs.to(device_));
-          loss = Loss(out, batch.targets.to(device_), tc_.huber_delta());
+          loss = Loss(out, batch.targets.to(device_), tc_);
         }
         // Weighted so that the ranks' averaged gradient is the whole global batch's mean.
         const double weight = static_cast<double>(bs * world_) / GlobalBatchSize(b);
@@ -340,8 +376,8 @@ class TrainingRun {
     double val_loss = std::nan("");
     // Rank 0 validates (the others go on and wait for it in the next all-reduce).
     if (val_ != nullptr && tc_.validate() && val_->size() > 0 && rank_ == 0) {
-      BEVEL_ASSIGN_OR_RETURN(
-          val_loss, ValidationLoss(model_, *val_, setup_, mc_, device_, bf16_, tc_.huber_delta()));
+      BEVEL_ASSIGN_OR_RETURN(val_loss,
+                             ValidationLoss(model_, *val_, setup_, mc_, device_, bf16_, tc_));
     }
     record->set_val_loss(val_loss);
     record->set_learning_rate(LearningRateAt(meta_.optimizer_steps()));

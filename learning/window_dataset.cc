@@ -571,6 +571,17 @@ Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelCo
   return model.residual() ? Eigen::Vector2d(v + prior) : v;
 }
 
+Eigen::Matrix2d DecodeCovariance(const Normalization& normalization, const float output[3],
+                                 double scale) {
+  const double l11 = std::exp(std::clamp<double>(output[0], kMinLogScale, kMaxLogScale));
+  const double l22 = std::exp(std::clamp<double>(output[1], kMinLogScale, kMaxLogScale));
+  Eigen::Matrix2d lower;
+  lower << l11, 0, output[2], l22;
+  const Eigen::Vector2d std_mps(normalization.target_std(0), normalization.target_std(1));
+  const Eigen::Matrix2d scaled = std_mps.asDiagonal() * lower;
+  return scale * (scaled * scaled.transpose());
+}
+
 void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
                          const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
                          Sample* s) const {

@@ -229,6 +229,12 @@ void PadFrames(int num_frames, Sample* s);
 // The model's normalized output as a velocity (final ego frame, m/s) given the sample's prior.
 Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,
                                const float output[2], const Eigen::Vector2d& prior);
+// The covariance head's output (log l11, log l22, l21 of the normalized target's Cholesky
+// factor, model.h GaussianNll) as the velocity's covariance, final ego frame, (m/s)^2: the
+// normalization's per-axis std scales it (the prior adds no variance: the input fixes it), and
+// `scale` (CheckpointMeta.covariance_scale) multiplies it.
+Eigen::Matrix2d DecodeCovariance(const Normalization& normalization, const float output[3],
+                                 double scale);
 
 // The planar transform of every frame from the final frame's ego frame (p_k = R p + t), given
 // each frame's T_global_from_ego.

@@ -92,6 +92,21 @@ cc_binary(
 )
 
 cc_binary(
+    name = "fuse_tracks",
+    srcs = ["fuse_tracks_main.cc"],
+    deps = [
+        "//base:cli",
+        "//base:file",
+        "//base:status_macros",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//estimation:estimators",
+        "//experiments:track_fusion",
+        "//third_party:absl",
+    ],
+)
+
+cc_binary(
     name = "synthetic_tracks",
     srcs = ["synthetic_tracks_main.cc"],
     deps = [

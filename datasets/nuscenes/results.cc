@@ -342,6 +342,16 @@ absl::StatusOr<ResultBox> ReadBox(const BoxReader& read, bool tracking) {
     }
     b.num_pts = static_cast<int>(std::trunc(num_pts));  // Python's int()
   }
+  if (read.Has("velocity_covariance")) {
+    std::array<double, 3> c{};
+    BEVEL_RETURN_IF_ERROR(read.Numbers("velocity_covariance", false, &c));
+    if (!(c[0] > 0 && c[2] > 0 && c[0] * c[2] - c[1] * c[1] > 0)) {
+      return read.Error("velocity_covariance",
+                        absl::StrCat("[", c[0], ", ", c[1], ", ", c[2],
+                                     "] is not a positive definite [xx, xy, yy]"));
+    }
+    b.velocity_covariance = c;
+  }
   return b;
 }
 
@@ -602,6 +612,7 @@ absl::StatusOr<std::string> BoxJson(const Results& results, const std::string& s
   }
   tail["attribute_name"] = b.attribute_name;
   if (b.num_pts != -1) tail["num_pts"] = b.num_pts;
+  if (b.velocity_covariance.has_value()) tail["velocity_covariance"] = *b.velocity_covariance;
   // Checked box by box so that the error names the sample and the box, as ReadResults'.
   for (const Json* part : {&head, &tail}) {
     const std::string bad = FirstNonFinite(*part);

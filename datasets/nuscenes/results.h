@@ -13,6 +13,7 @@
 
 #include <array>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,10 @@ struct ResultBox {
   // The optional num_pts a box may carry (DetectionBox and TrackingBox read it); -1 when absent.
   // The devkit's evaluation drops boxes with 0, predictions included.
   int num_pts = -1;
+  // bevel's extra field "velocity_covariance": the velocity's covariance, global, (m/s)^2, as
+  // [xx, xy, yy] (refine_tracks writes it where the model gives one). The devkit ignores it;
+  // the reader checks that it is positive definite.
+  std::optional<std::array<double, 3>> velocity_covariance;
 };
 
 struct Results {

@@ -36,7 +36,8 @@ struct Attribute {
 
 struct Visibility {
   Token token;
-  // "1".."4": 0-40 %, 40-60 %, 60-80 %, 80-100 % of the object visible in the cameras.
+  // "v0-40", "v40-60", "v60-80", "v80-100" (tokens "1".."4"): the share of the object visible
+  // in the cameras.
   std::string level;
   std::string description;
 };

@@ -84,3 +84,35 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "calibration_test",
+    size = "small",
+    srcs = ["calibration_test.cc"],
+    deps = [
+        "//estimation:calibration",
+        "//third_party:eigen",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
+    name = "standing_test",
+    size = "small",
+    srcs = ["standing_test.cc"],
+    deps = [
+        "//estimation:standing",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
+    name = "fused_tracker_test",
+    size = "small",
+    srcs = ["fused_tracker_test.cc"],
+    deps = [
+        "//estimation:estimators",
+        "//estimation:fused_tracker",
+        "//third_party:gtest_main",
+    ],
+)

@@ -772,11 +772,26 @@ void Refiner::Impl::StoreBatch(const torch::Tensor& y, const Batch& batch,
                                std::vector<Result>* results) const {
   const float* values = y.data_ptr<float>();
   const Eigen::Matrix3d& R = keyframes.back().global_from_ego.rotation();
+  const int width = learning::OutputWidth(meta.model());
   for (size_t j = 0; j < batch.samples.size(); ++j) {
     const learning::Sample& sample = batch.samples[j];
     Result& r = (*results)[refine[begin + j]];
+    const float* out = values + width * j;
     const Eigen::Vector2d v_ego =
-        learning::DecodeVelocity(meta.normalization(), meta.model(), values + 2 * j, sample.prior);
+        learning::DecodeVelocity(meta.normalization(), meta.model(), out, sample.prior);
+    std::optional<Eigen::Matrix2d> covariance;
+    if (meta.model().uncertainty()) {
+      // The planar rotation only: the ego's roll and pitch are near 0 and leave z out.
+      const Eigen::Matrix2d R2 = R.topLeftCorner<2, 2>();
+      covariance =
+          R2 * learning::DecodeCovariance(meta.normalization(), out + 2, meta.covariance_scale()) *
+          R2.transpose();
+      if (!covariance->allFinite()) {
+        r.outcome = Outcome::kNonFinite;
+        r.reason = "the model gave a non-finite covariance";
+        continue;
+      }
+    }
     const Eigen::Vector3d v = R * Eigen::Vector3d(v_ego.x(), v_ego.y(), 0.0);
     const Eigen::Vector3d p = R * Eigen::Vector3d(sample.prior.x(), sample.prior.y(), 0.0);
     if (!v.allFinite() || !p.allFinite()) {
@@ -789,6 +804,11 @@ void Refiner::Impl::StoreBatch(const torch::Tensor& y, const Batch& batch,
     r.has_velocity = true;
     r.velocity_mps = {v.x(), v.y()};
     r.prior_mps = std::array<double, 2>{p.x(), p.y()};
+    r.velocity_covariance_mps2.reset();
+    if (covariance.has_value()) {
+      r.velocity_covariance_mps2 =
+          std::array<double, 3>{(*covariance)(0, 0), (*covariance)(0, 1), (*covariance)(1, 1)};
+    }
     r.reason.clear();
   }
 }

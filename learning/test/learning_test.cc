@@ -93,6 +93,52 @@ TEST(ModelTest, OutputShapes) {
   }
 }
 
+TEST(ModelTest, CovarianceHeadAddsThreeColumnsThatOnlyItsLikelihoodTrains) {
+  torch::manual_seed(0);
+  ModelConfig m = SmallModel();
+  m.set_uncertainty(true);
+  TemporalVelocityPredictor model(m, 4, 22);
+  const ModelInputs in = RandomInputs(m, 3, 5, 25, 16);
+  EXPECT_EQ(model->forward(in).sizes(), (std::vector<int64_t>{3, OutputWidth(m)}));
+  EXPECT_EQ(OutputWidth(m), 5);
+  EXPECT_EQ(OutputWidth(SmallModel()), 2);
+  // The config's value count includes the head, as the built model's.
+  InputConfig input = SmallInput();
+  ASSERT_OK(ResolveInputConfig(&input));
+  TemporalVelocityPredictor plain(SmallModel(), 4, 22);
+  EXPECT_EQ(ModelValueCount(m, input) - ModelValueCount(SmallModel(), input),
+            static_cast<double>(CountParameters(*model) - CountParameters(*plain)));
+
+  // Known value: L = [[2, 0], [0.5, 1]], r = (2, 1.5): z = (1, 1), NLL = 1 + log 2.
+  torch::Tensor out = torch::tensor({{0.f, 0.f, std::log(2.f), 0.f, 0.5f}}).requires_grad_(true);
+  const torch::Tensor target = torch::tensor({{2.f, 1.5f}});
+  const torch::Tensor nll = GaussianNll(out, target);
+  EXPECT_NEAR(nll.item<double>(), 1 + std::log(2.0), 1e-6);
+  nll.backward();
+  // The mean is detached: the likelihood moves the covariance alone.
+  EXPECT_EQ(out.grad()[0][0].item<float>(), 0.f);
+  EXPECT_EQ(out.grad()[0][1].item<float>(), 0.f);
+  EXPECT_NE(out.grad()[0][2].item<float>(), 0.f);
+
+  // Decoded: the normalization's stds scale the factor, the checkpoint's scale the covariance.
+  Normalization n;
+  for (double v : {0.0, 0.0}) n.add_target_mean(v);
+  for (double v : {2.0, 3.0}) n.add_target_std(v);
+  const float unit[3] = {0.f, 0.f, 0.f};
+  const Eigen::Matrix2d c = DecodeCovariance(n, unit, 1.5);
+  EXPECT_DOUBLE_EQ(c(0, 0), 1.5 * 4);
+  EXPECT_DOUBLE_EQ(c(1, 1), 1.5 * 9);
+  EXPECT_DOUBLE_EQ(c(0, 1), 0);
+  const float correlated[3] = {0.f, 0.f, 1.f};  // L = [[1, 0], [1, 1]]: Sigma = [[1, 1], [1, 2]]
+  const Eigen::Matrix2d d = DecodeCovariance(n, correlated, 1.0);
+  EXPECT_DOUBLE_EQ(d(0, 1), 2 * 3 * 1.0);
+  EXPECT_DOUBLE_EQ(d(1, 1), 9 * 2.0);
+  const float huge[3] = {100.f, -100.f, 0.f};  // clamped, never inf or 0
+  const Eigen::Matrix2d e = DecodeCovariance(n, huge, 1.0);
+  EXPECT_NEAR(e(0, 0), 4 * std::exp(2 * kMaxLogScale), 1e-6 * e(0, 0));
+  EXPECT_NEAR(e(1, 1), 9 * std::exp(2 * kMinLogScale), 1e-12);
+}
+
 TEST(ModelTest, PaperConfigurationHasAbout4point5MParameters) {
   ModelConfig m;
   ASSERT_OK(ResolveModelConfig(&m));
@@ -947,6 +993,60 @@ TEST_F(TinyTest, WarmStartBeginsFromAPretrainedNetworkOfAnotherPrior) {
               StatusIs(absl::StatusCode::kFailedPrecondition,
                        AllOf(HasSubstr("pretrained.pt"), HasSubstr("differs"))));
   EXPECT_FALSE(FileExists(TmpPath("mismatched.pt")));
+}
+
+// A covariance head added to a trained model with everything else frozen: the velocities stay
+// the trained model's to the bit, the covariances are finite and positive definite, and the
+// head is the only part that changed.
+TEST_F(TinyTest, CovarianceHeadOnAFrozenTrainedModelKeepsItsVelocities) {
+  const ModelConfig plain = SmallModel();
+  Data d = MakeData(plain);
+  TrainSetup pretrain = Setup(d, plain, 1, TmpPath("plain.pt"));
+  ASSERT_OK(Train(pretrain, *d.train, nullptr).status());
+
+  ModelConfig with_head = plain;
+  with_head.set_uncertainty(true);
+  TrainSetup head = Setup(d, with_head, 2, TmpPath("with_head.pt"));
+  head.init_checkpoint = pretrain.checkpoint_path;
+  for (const char* name : {"bev_encoder", "crop_encoder", "box_encoder", "temporal", "head"}) {
+    head.meta.mutable_train()->add_freeze(name);
+  }
+  ASSERT_OK(Train(head, *d.train, d.val.get()).status());
+  const auto before = Weights(pretrain.checkpoint_path);
+  int head_tensors = 0;
+  for (const auto& [name, tensor] : Weights(head.checkpoint_path)) {
+    if (name.rfind("uncertainty.", 0) == 0) {
+      ++head_tensors;
+      continue;
+    }
+    EXPECT_TRUE(torch::equal(tensor, before.at(name))) << name;
+  }
+  EXPECT_EQ(head_tensors, 4);  // two Linear layers
+
+  ASSERT_OK_AND_ASSIGN(auto p_plain, Predictor::Load(pretrain.checkpoint_path));
+  ASSERT_OK_AND_ASSIGN(auto p_head, Predictor::Load(head.checkpoint_path));
+  ASSERT_OK_AND_ASSIGN(auto data, p_plain->BuildDataset(*nusc_, Split("val"), 2));
+  std::vector<Eigen::Matrix2d> none, covariances;
+  ASSERT_OK_AND_ASSIGN(const auto v_plain, p_plain->Predict(*data, head.val_noise, 16, &none));
+  ASSERT_OK_AND_ASSIGN(const auto v_head, p_head->Predict(*data, head.val_noise, 16, &covariances));
+  ASSERT_EQ(v_plain.size(), v_head.size());
+  ASSERT_GT(v_plain.size(), 5u);
+  for (size_t i = 0; i < v_plain.size(); ++i) {
+    EXPECT_EQ(v_plain[i], v_head[i]) << i;
+    EXPECT_FALSE(none[i].allFinite()) << i;  // no head, no covariance
+    const Eigen::Matrix2d& c = covariances[i];
+    EXPECT_TRUE(c.allFinite()) << i;
+    EXPECT_GT(c(0, 0), 0) << i;
+    EXPECT_GT(c.determinant(), 0) << i;
+    EXPECT_DOUBLE_EQ(c(0, 1), c(1, 0)) << i;
+  }
+  // A head dropped again: a warm start from the covariance model into a plain one.
+  TrainSetup drop = Setup(d, plain, 1, TmpPath("dropped.pt"));
+  drop.init_checkpoint = head.checkpoint_path;
+  ASSERT_OK(Train(drop, *d.train, nullptr).status());
+  for (const auto& [name, tensor] : Weights(drop.checkpoint_path)) {
+    EXPECT_EQ(name.rfind("uncertainty.", 0), std::string::npos) << name;
+  }
 }
 
 TEST_F(TinyTest, BadCheckpointsAreErrorsNamingTheFile) {

@@ -58,3 +58,26 @@ sh_test(
         "//tools:synthetic_tracks",
     ],
 )
+
+# A covariance model's refined file through the fused tracker, with the binaries a user runs.
+sh_test(
+    name = "fuse_tracks_test",
+    size = "large",
+    srcs = ["fuse_tracks_test.sh"],
+    args = [
+        "$(location //tools:make_synthetic_nuscenes)",
+        "$(location //tools:synthetic_tracks)",
+        "$(location //learning/refiner/test:make_test_checkpoint)",
+        "$(location //tools:refine_tracks)",
+        "$(location //tools:results_check)",
+        "$(location //tools:fuse_tracks)",
+    ],
+    data = [
+        "//learning/refiner/test:make_test_checkpoint",
+        "//tools:fuse_tracks",
+        "//tools:make_synthetic_nuscenes",
+        "//tools:refine_tracks",
+        "//tools:results_check",
+        "//tools:synthetic_tracks",
+    ],
+)

@@ -116,6 +116,36 @@ TEST(ResultsTest, ReadsBoxesAndRoundTrips) {
   EXPECT_EQ(c.attribute_name, b.attribute_name);
 }
 
+// bevel's extra "velocity_covariance" (the refiner's uncertainty): read, written back after the
+// devkit's keys, and refused unless it is a positive definite [xx, xy, yy].
+TEST(ResultsTest, VelocityCovarianceRoundTripsAndMustBePositiveDefinite) {
+  const std::string with =
+      Box(R"("tracking_score": 0.8})",
+          R"("tracking_score": 0.8, "velocity_covariance": [0.25, -0.1, 0.5]})", kTrackBox);
+  ASSERT_OK_AND_ASSIGN(Results r, ReadResults(Write("cov.json", File(with))));
+  ASSERT_TRUE(r.boxes.at("S")[0].velocity_covariance.has_value());
+  EXPECT_EQ(*r.boxes.at("S")[0].velocity_covariance, (std::array<double, 3>{0.25, -0.1, 0.5}));
+  EXPECT_THAT(ValidateResults(r, nullptr), IsEmpty());
+  ASSERT_OK_AND_ASSIGN(const std::string text, ResultsToJson(r));
+  EXPECT_THAT(text, HasSubstr(R"("attribute_name":"","velocity_covariance":[0.25,-0.1,0.5]})"));
+  const std::string again = Write("cov_again.json", text);
+  ASSERT_OK_AND_ASSIGN(Results back, ReadResults(again));
+  EXPECT_EQ(back.boxes.at("S")[0].velocity_covariance, r.boxes.at("S")[0].velocity_covariance);
+  // Without it, none is written.
+  ASSERT_OK_AND_ASSIGN(Results plain, ReadResults(Write("plain.json", File(kTrackBox))));
+  EXPECT_FALSE(plain.boxes.at("S")[0].velocity_covariance.has_value());
+  EXPECT_THAT(ResultsToJson(plain), IsOkAndHolds(::testing::Not(HasSubstr("covariance"))));
+  for (const char* bad : {"[0.25, 1, 0.5]", "[-1, 0, 1]", "[1, 0, 0]", "[1, 0]", "[1, 0, \"x\"]"}) {
+    const std::string box =
+        Box(R"("tracking_score": 0.8})",
+            absl::StrCat(R"("tracking_score": 0.8, "velocity_covariance": )", bad, "}"), kTrackBox);
+    EXPECT_THAT(ReadResults(Write("bad_cov.json", File(box))).status(),
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         AllOf(HasSubstr("bad_cov.json"), HasSubstr("velocity_covariance"))))
+        << bad;
+  }
+}
+
 TEST(ResultsTest, ValidTrackingFileHasNoProblemsNorWarnings) {
   std::vector<std::string> warnings;
   ASSERT_OK_AND_ASSIGN(Results r, ReadResults(Write("track.json", File(kTrackBox)), &warnings));

@@ -1,6 +1,7 @@
 // Writes a small random-weight checkpoint for the refiner example's test:
-//   make_test_checkpoint OUT_PATH [CLASS ...]
-// with the detection classes it says it was trained on (none given: none recorded, car).
+//   make_test_checkpoint OUT_PATH [--uncertainty] [CLASS ...]
+// with the detection classes it says it was trained on (none given: none recorded, car), and
+// with --uncertainty a covariance head (ModelConfig.uncertainty).
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -10,7 +11,7 @@
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: make_test_checkpoint OUT_PATH [CLASS ...]\n");
+    std::fprintf(stderr, "usage: make_test_checkpoint OUT_PATH [--uncertainty] [CLASS ...]\n");
     return 2;
   }
   bevel::learning::InputConfig input;
@@ -26,7 +27,11 @@ int main(int argc, char** argv) {
           "transformer_ffn_dim: 32 head_hidden_dim: 32",
           &model);
   if (!ok) return 1;
-  const std::vector<std::string> classes(argv + 2, argv + argc);
+  std::vector<std::string> classes(argv + 2, argv + argc);
+  if (!classes.empty() && classes.front() == "--uncertainty") {
+    model.set_uncertainty(true);
+    classes.erase(classes.begin());
+  }
   const absl::Status s =
       bevel::refiner::testing::SaveRandomCheckpoint(argv[1], input, model, 1, classes);
   if (!s.ok()) {

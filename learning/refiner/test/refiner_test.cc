@@ -23,7 +23,8 @@ using ::testing::HasSubstr;
 
 // The tests' small random-weight checkpoint at `path`, trained on `classes` (none recorded:
 // car).
-void SaveTestCheckpoint(const std::string& path, const std::vector<std::string>& classes) {
+void SaveTestCheckpoint(const std::string& path, const std::vector<std::string>& classes,
+                        bool uncertainty = false, double covariance_scale = 1.0) {
   learning::InputConfig input;
   input.mutable_bev()->set_extent_m(100);
   input.mutable_bev()->set_cell_size_m(4);
@@ -41,7 +42,10 @@ void SaveTestCheckpoint(const std::string& path, const std::vector<std::string>&
   model.set_box_embed_dim(16);
   model.set_transformer_ffn_dim(32);
   model.set_head_hidden_dim(32);
-  if (!testing::SaveRandomCheckpoint(path, input, model, 3, classes).ok()) std::abort();
+  model.set_uncertainty(uncertainty);
+  if (!testing::SaveRandomCheckpoint(path, input, model, 3, classes, covariance_scale).ok()) {
+    std::abort();
+  }
 }
 
 const std::string& Checkpoint() {
@@ -142,6 +146,49 @@ TEST(RefinerTest, RefinesOnceATrackHasAFullWindowAndSaysWhyNotBefore) {
       EXPECT_NEAR((*results[0].prior_mps)[1], 0.0, 1e-6);
     }
   }
+}
+
+// A model with a covariance head: every refined velocity comes with a positive definite
+// covariance, scaled by the checkpoint's covariance_scale (the velocities unchanged); fallbacks
+// and a model without the head give none.
+TEST(RefinerTest, ACovarianceModelReturnsTheVelocitysCovariance) {
+  const std::string base = absl::StrCat(std::getenv("TEST_TMPDIR"), "/covariance");
+  SaveTestCheckpoint(base + "1.pt", {}, true, 1.0);
+  SaveTestCheckpoint(base + "3.pt", {}, true, 3.0);
+  std::vector<std::vector<Result>> runs;
+  for (const std::string& path : {base + "1.pt", base + "3.pt", Checkpoint()}) {
+    ASSERT_OK_AND_ASSIGN(auto r, Refiner::Create(path, Options()));
+    int sweep = 0;
+    std::vector<Result> all;
+    for (int k = 0; k < 6; ++k) {
+      AddSweepsTo(r.get(), &sweep, k);
+      ASSERT_OK_AND_ASSIGN(auto results, r->Refine(Us(10 * k), {CarAt("a", 0.5 * k)}));
+      all.insert(all.end(), results.begin(), results.end());
+    }
+    runs.push_back(all);
+  }
+  int refined = 0;
+  for (size_t i = 0; i < runs[0].size(); ++i) {
+    const Result& one = runs[0][i];
+    const Result& three = runs[1][i];
+    EXPECT_FALSE(runs[2][i].velocity_covariance_mps2.has_value()) << i;
+    if (one.outcome != Outcome::kRefined) {
+      EXPECT_FALSE(one.velocity_covariance_mps2.has_value()) << i;
+      continue;
+    }
+    ++refined;
+    ASSERT_TRUE(one.velocity_covariance_mps2.has_value()) << i;
+    ASSERT_TRUE(three.velocity_covariance_mps2.has_value()) << i;
+    const auto& c = *one.velocity_covariance_mps2;
+    EXPECT_GT(c[0], 0) << i;
+    EXPECT_GT(c[2], 0) << i;
+    EXPECT_GT(c[0] * c[2] - c[1] * c[1], 0) << i;
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR((*three.velocity_covariance_mps2)[k], 3 * c[k], 1e-9 * (1 + std::abs(c[k])));
+    }
+    EXPECT_EQ(one.velocity_mps, three.velocity_mps) << i;
+  }
+  EXPECT_EQ(refined, 3);
 }
 
 TEST(RefinerTest, AMissedKeyframeOrAnIdSwitchStartsTheHistoryAgain) {

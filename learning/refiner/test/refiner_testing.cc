@@ -12,7 +12,8 @@ namespace bevel::refiner::testing {
 
 absl::Status SaveRandomCheckpoint(const std::string& path, learning::InputConfig input,
                                   learning::ModelConfig model, uint64_t seed,
-                                  const std::vector<std::string>& classes) {
+                                  const std::vector<std::string>& classes,
+                                  double covariance_scale) {
   BEVEL_RETURN_IF_ERROR(learning::ResolveInputConfig(&input));
   BEVEL_RETURN_IF_ERROR(learning::ResolveModelConfig(&model));
   const int channels = bev::NumChannels(input.bev());
@@ -22,6 +23,7 @@ absl::Status SaveRandomCheckpoint(const std::string& path, learning::InputConfig
   *meta.mutable_model() = model;
   *meta.mutable_input() = input;
   for (const std::string& c : classes) meta.add_detection_names(c);
+  meta.set_covariance_scale(covariance_scale);
   learning::Normalization* n = meta.mutable_normalization();
   for (int c = 0; c < channels; ++c) {
     n->mutable_bev()->add_mean(0);

@@ -18,7 +18,8 @@ namespace bevel::refiner::testing {
 // `classes`: the meta's detection_names (none: a checkpoint from before they were recorded).
 absl::Status SaveRandomCheckpoint(const std::string& path, learning::InputConfig input,
                                   learning::ModelConfig model, uint64_t seed,
-                                  const std::vector<std::string>& classes = {});
+                                  const std::vector<std::string>& classes = {},
+                                  double covariance_scale = 1.0);
 
 }  // namespace bevel::refiner::testing
 

@@ -108,6 +108,11 @@ struct Result {
   std::array<double, 2> velocity_mps = {0.0, 0.0};  // global vx, vy
   // The classical estimate the model corrected (global, m/s); set only when refined.
   std::optional<std::array<double, 2>> prior_mps;
+  // The refined velocity's covariance, global frame, (m/s)^2, as {xx, xy, yy}: set only when
+  // refined by a model trained with a covariance head (ModelConfig.uncertainty; the model's
+  // Gaussian, calibrated on val where its checkpoint says so). A tracker fuses the velocity
+  // as a measurement with it (estimation/fused_tracker.h does).
+  std::optional<std::array<double, 3>> velocity_covariance_mps2;
   int history_frames = 0;  // consecutive keyframes of this track, this one included
   std::string reason;      // why it fell back, in words; empty when refined
 };
