@@ -185,6 +185,7 @@ cc_library(
     hdrs = ["standing.h"],
     deps = [
         ":bootstrap",
+        ":calibration",
         ":evaluation",
         "//base:json",
         "//third_party:absl",

@@ -13,27 +13,30 @@ namespace {
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 struct Scored {
-  double d2, log_det;
+  double d2, nll;
   double speed_mps;
   int visibility_level;
 };
 
-// Every window of `method` with a usable covariance.
+// Every window of `method` with a usable covariance, scaled by s2.
 std::vector<Scored> ScoredWindows(const std::vector<WindowResult>& results,
-                                  const std::string& method) {
+                                  const std::string& method, double dof, double s2 = 1) {
   std::vector<Scored> out;
   for (const WindowResult& r : results) {
     const auto cov = r.covariances.find(method);
     const auto estimate = r.estimates.find(method);
     if (cov == r.covariances.end() || estimate == r.estimates.end()) continue;
-    const double d2 = SquaredMahalanobis(estimate->second - r.label, cov->second);
+    const Eigen::Vector2d e = estimate->second - r.label;
+    const double d2 = SquaredMahalanobis(e, s2 * cov->second);
     if (!std::isfinite(d2)) continue;
-    out.push_back({d2, std::log(cov->second.determinant()), r.speed_mps(), r.visibility_level});
+    out.push_back(
+        {d2, NegativeLogLikelihood(e, s2 * cov->second, dof), r.speed_mps(), r.visibility_level});
   }
   return out;
 }
 
-CalibrationBin BinOf(const std::string& label, const std::vector<const Scored*>& windows) {
+CalibrationBin BinOf(const std::string& label, const std::vector<const Scored*>& windows,
+                     double dof) {
   CalibrationBin bin;
   bin.label = label;
   bin.windows = static_cast<int64_t>(windows.size());
@@ -46,9 +49,9 @@ CalibrationBin BinOf(const std::string& label, const std::vector<const Scored*>&
   std::array<int64_t, kCoverageLevels.size()> inside{};
   for (const Scored* s : windows) {
     d2_sum += s->d2;
-    nll_sum += 0.5 * s->d2 + 0.5 * s->log_det + std::log(2 * M_PI);
+    nll_sum += s->nll;
     for (size_t k = 0; k < kCoverageLevels.size(); ++k) {
-      inside[k] += s->d2 <= EllipseRadius2(kCoverageLevels[k]);
+      inside[k] += s->d2 <= EllipseRadius2(kCoverageLevels[k], dof);
     }
   }
   const double n = static_cast<double>(windows.size());
@@ -86,16 +89,30 @@ double SquaredMahalanobis(const Eigen::Vector2d& error, const Eigen::Matrix2d& c
   return error.dot(llt.solve(error));
 }
 
-double EllipseRadius2(double p) { return -2.0 * std::log1p(-p); }
+double EllipseRadius2(double p, double dof) {
+  if (dof <= 0) return -2.0 * std::log1p(-p);
+  return (dof - 2) * (std::pow(1 - p, -2 / dof) - 1);
+}
+
+double NegativeLogLikelihood(const Eigen::Vector2d& e, const Eigen::Matrix2d& cov, double dof) {
+  const double d2 = SquaredMahalanobis(e, cov);
+  const double log_det = std::log(cov.determinant());
+  if (dof <= 0) return 0.5 * d2 + 0.5 * log_det + std::log(2 * M_PI);
+  // The t's scale matrix S = cov (dof - 2) / dof: e^T S^-1 e = d2 dof / (dof - 2).
+  const double ratio = dof / (dof - 2);
+  return -(std::lgamma((dof + 2) / 2) - std::lgamma(dof / 2) - std::log(dof * M_PI)) +
+         0.5 * (log_det - 2 * std::log(ratio)) + (dof + 2) / 2 * std::log1p(d2 * ratio / dof);
+}
 
 CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std::string& method,
-                            const std::vector<double>& speed_edges_mps) {
+                            const std::vector<double>& speed_edges_mps, double dof) {
   CalibrationReport out;
   out.method = method;
-  const std::vector<Scored> scored = ScoredWindows(results, method);
+  out.dof = dof;
+  const std::vector<Scored> scored = ScoredWindows(results, method, dof);
   std::vector<const Scored*> all;
   for (const Scored& s : scored) all.push_back(&s);
-  out.all = BinOf("all", all);
+  out.all = BinOf("all", all, dof);
   for (size_t k = 0; k < speed_edges_mps.size(); ++k) {
     const double lo = speed_edges_mps[k];
     const bool last = k + 1 == speed_edges_mps.size();
@@ -104,9 +121,8 @@ CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std:
     for (const Scored& s : scored) {
       if (s.speed_mps >= lo && s.speed_mps < hi) bin.push_back(&s);
     }
-    out.by_speed.push_back(BinOf(last ? absl::StrFormat(">= %g m/s", lo)
-                                      : absl::StrFormat("%g-%g m/s", lo, hi),
-                                 bin));
+    out.by_speed.push_back(BinOf(
+        last ? absl::StrFormat(">= %g m/s", lo) : absl::StrFormat("%g-%g m/s", lo, hi), bin, dof));
   }
   // nuScenes' visibility levels: the share of the object visible in the cameras.
   const char* kLevels[] = {"unknown", "0-40 %", "40-60 %", "60-80 %", "80-100 %"};
@@ -116,12 +132,12 @@ CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std:
       if (s.visibility_level == level) bin.push_back(&s);
     }
     if (bin.empty()) continue;
-    out.by_visibility.push_back(BinOf(absl::StrCat("visible ", kLevels[level]), bin));
+    out.by_visibility.push_back(BinOf(absl::StrCat("visible ", kLevels[level]), bin, dof));
   }
   for (int k = 1; k <= 19; ++k) {
     const double p = 0.05 * k;
     int64_t inside = 0;
-    for (const Scored& s : scored) inside += s.d2 <= EllipseRadius2(p);
+    for (const Scored& s : scored) inside += s.d2 <= EllipseRadius2(p, dof);
     out.nominal.push_back(p);
     out.observed.push_back(scored.empty() ? kNan : inside / static_cast<double>(scored.size()));
   }
@@ -129,11 +145,67 @@ CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std:
 }
 
 double FitTemperature(const std::vector<WindowResult>& results, const std::string& method) {
-  const std::vector<Scored> scored = ScoredWindows(results, method);
+  const std::vector<Scored> scored = ScoredWindows(results, method, 0);
   if (scored.empty()) return kNan;
   double sum = 0;
   for (const Scored& s : scored) sum += s.d2;
   return sum / static_cast<double>(scored.size()) / 2;
+}
+
+// The mean negative log-likelihood of errors of squared Mahalanobis distances d2 and log
+// determinants log_det under s2 times their covariances, Gaussian (dof 0) or Student t.
+static double MeanNll(const std::vector<double>& d2, const std::vector<double>& log_det, double s2,
+                      double dof) {
+  double sum = 0;
+  const double log_s2 = std::log(s2);
+  const double ratio = dof > 0 ? dof / (dof - 2) : 1;
+  const double t_norm =
+      dof > 0 ? std::lgamma((dof + 2) / 2) - std::lgamma(dof / 2) - std::log(dof * M_PI) : 0;
+  for (size_t i = 0; i < d2.size(); ++i) {
+    const double q = d2[i] / s2, ld = log_det[i] + 2 * log_s2;
+    sum += dof > 0 ? -t_norm + 0.5 * (ld - 2 * std::log(ratio)) +
+                         (dof + 2) / 2 * std::log1p(q * ratio / dof)
+                   : 0.5 * q + 0.5 * ld + std::log(2 * M_PI);
+  }
+  return sum / static_cast<double>(d2.size());
+}
+
+PredictiveFit FitPredictive(const std::vector<WindowResult>& results, const std::string& method) {
+  PredictiveFit best{kNan, 0, std::numeric_limits<double>::infinity()};
+  std::vector<double> d2, log_det;
+  for (const WindowResult& r : results) {
+    const auto cov = r.covariances.find(method);
+    const auto estimate = r.estimates.find(method);
+    if (cov == r.covariances.end() || estimate == r.estimates.end()) continue;
+    const double q = SquaredMahalanobis(estimate->second - r.label, cov->second);
+    if (!std::isfinite(q)) continue;
+    d2.push_back(q);
+    log_det.push_back(std::log(cov->second.determinant()));
+  }
+  if (d2.empty()) return best;
+  double gaussian_s2 = 0;
+  for (double q : d2) gaussian_s2 += q;
+  gaussian_s2 /= 2 * static_cast<double>(d2.size());  // the Gaussian's, closed form
+  for (const double dof : kDofGrid) {
+    double s2 = gaussian_s2;
+    if (dof > 0) {
+      // The t's: golden-section search of the log temperature, the NLL being unimodal in it.
+      double lo = std::log(s2) - 3, hi = std::log(s2) + 3;
+      const double g = (std::sqrt(5.0) - 1) / 2;
+      for (int it = 0; it < 60; ++it) {
+        const double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
+        if (MeanNll(d2, log_det, std::exp(a), dof) < MeanNll(d2, log_det, std::exp(b), dof)) {
+          hi = b;
+        } else {
+          lo = a;
+        }
+      }
+      s2 = std::exp(0.5 * (lo + hi));
+    }
+    const double nll = MeanNll(d2, log_det, s2, dof);
+    if (nll < best.nll) best = {s2, dof, nll};
+  }
+  return best;
 }
 
 void AddScaledMethod(const std::string& from, const std::string& to, double s2,
@@ -147,6 +219,26 @@ void AddScaledMethod(const std::string& from, const std::string& to, double s2,
   }
 }
 
+std::string CalibrationCsv(const std::vector<WindowResult>& results,
+                           const std::vector<std::string>& methods) {
+  std::string out =
+      "window_id,instance_token,speed_mps,method,error_x,error_y,cov_xx,cov_xy,cov_yy,d2\n";
+  for (const WindowResult& r : results) {
+    for (const std::string& m : methods) {
+      const auto cov = r.covariances.find(m);
+      const auto estimate = r.estimates.find(m);
+      if (cov == r.covariances.end() || estimate == r.estimates.end()) continue;
+      const Eigen::Vector2d e = estimate->second - r.label;
+      const Eigen::Matrix2d& c = cov->second;
+      absl::StrAppend(
+          &out, absl::StrFormat("%d,%s,%.9g,%s,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", r.window_id,
+                                r.instance_token, r.speed_mps(), m, e.x(), e.y(), c(0, 0), c(0, 1),
+                                c(1, 1), SquaredMahalanobis(e, c)));
+    }
+  }
+  return out;
+}
+
 std::string CalibrationMarkdown(const std::vector<CalibrationReport>& reports) {
   std::string header = "| method | windows by | n |";
   std::string rule = "|---|---|---:|";
@@ -158,9 +250,11 @@ std::string CalibrationMarkdown(const std::vector<CalibrationReport>& reports) {
   absl::StrAppend(&rule, "---:|---:|\n");
   std::string out = absl::StrCat(header, rule);
   for (const CalibrationReport& r : reports) {
-    absl::StrAppend(&out, BinRow(r.method, r.all));
-    for (const CalibrationBin& b : r.by_speed) absl::StrAppend(&out, BinRow(r.method, b));
-    for (const CalibrationBin& b : r.by_visibility) absl::StrAppend(&out, BinRow(r.method, b));
+    const std::string name =
+        r.dof > 0 ? absl::StrFormat("%s (Student t, %g dof)", r.method, r.dof) : r.method;
+    absl::StrAppend(&out, BinRow(name, r.all));
+    for (const CalibrationBin& b : r.by_speed) absl::StrAppend(&out, BinRow(name, b));
+    for (const CalibrationBin& b : r.by_visibility) absl::StrAppend(&out, BinRow(name, b));
   }
   return out;
 }
@@ -175,6 +269,7 @@ Json CalibrationJson(const std::vector<CalibrationReport>& reports) {
       reliability.push_back({{"nominal", r.nominal[k]}, {"observed", FiniteOrNull(r.observed[k])}});
     }
     out.push_back({{"method", r.method},
+                   {"dof", r.dof},
                    {"all", BinJson(r.all)},
                    {"by_speed", by_speed},
                    {"by_visibility", by_visibility},

@@ -19,7 +19,7 @@ namespace bevel::estimation {
 
 struct FusedMeasurement {
   int64_t timestamp_us = 0;
-  Eigen::Vector2d centre_xy = Eigen::Vector2d::Zero();  // m
+  Eigen::Vector2d centre_xy = Eigen::Vector2d::Zero();              // m
   Eigen::Matrix2d centre_covariance = Eigen::Matrix2d::Identity();  // m^2
   // A velocity measurement at the same time, m/s, with its covariance, (m/s)^2.
   std::optional<Eigen::Vector2d> velocity_mps;

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "estimation/calibration.h"
 
 namespace bevel::estimation {
 namespace {
@@ -15,7 +16,9 @@ double Mean(const std::vector<double>& v) {
   return v.empty() ? std::nan("") : s / static_cast<double>(v.size());
 }
 
-Json IntervalJson(const Interval& i) { return Json::array({FiniteOrNull(i.lo), FiniteOrNull(i.hi)}); }
+Json IntervalJson(const Interval& i) {
+  return Json::array({FiniteOrNull(i.lo), FiniteOrNull(i.hi)});
+}
 
 }  // namespace
 
@@ -67,6 +70,27 @@ StandingReport ScoreStanding(const std::vector<WindowResult>& results,
   return out;
 }
 
+int64_t AddStandingTest(const std::string& from, const std::string& to, double p, double dof,
+                        std::vector<WindowResult>* results) {
+  int64_t zeroed = 0;
+  const double radius2 = EllipseRadius2(p, dof);
+  for (WindowResult& r : *results) {
+    const auto estimate = r.estimates.find(from);
+    if (estimate == r.estimates.end()) continue;
+    Eigen::Vector2d v = estimate->second;
+    const auto cov = r.covariances.find(from);
+    if (cov != r.covariances.end()) {
+      r.covariances[to] = cov->second;
+      if (SquaredMahalanobis(v, cov->second) <= radius2) {
+        v.setZero();
+        ++zeroed;
+      }
+    }
+    r.estimates[to] = v;
+  }
+  return zeroed;
+}
+
 std::string StandingMarkdown(const StandingReport& report) {
   const StandingOptions& o = report.options;
   std::string out = absl::StrFormat(
@@ -77,13 +101,13 @@ std::string StandingMarkdown(const StandingReport& report) {
       "|\n|---|---:|---:|---:|---:|\n",
       report.windows, report.instances, o.max_true_speed_mps, o.moving_mps, o.fast_mps);
   for (const StandingRow& r : report.rows) {
-    absl::StrAppend(
-        &out, absl::StrFormat("| %s | %.1f %% [%.1f, %.1f] | %.1f %% [%.1f, %.1f] | %.3f "
-                              "[%.3f, %.3f] | %.3f |\n",
-                              r.method, 100 * r.moving_rate, 100 * r.moving_ci.lo,
-                              100 * r.moving_ci.hi, 100 * r.fast_rate, 100 * r.fast_ci.lo,
-                              100 * r.fast_ci.hi, r.speed_error_mps, r.speed_error_ci.lo,
-                              r.speed_error_ci.hi, r.mean_error_mps));
+    absl::StrAppend(&out,
+                    absl::StrFormat("| %s | %.1f %% [%.1f, %.1f] | %.1f %% [%.1f, %.1f] | %.3f "
+                                    "[%.3f, %.3f] | %.3f |\n",
+                                    r.method, 100 * r.moving_rate, 100 * r.moving_ci.lo,
+                                    100 * r.moving_ci.hi, 100 * r.fast_rate, 100 * r.fast_ci.lo,
+                                    100 * r.fast_ci.hi, r.speed_error_mps, r.speed_error_ci.lo,
+                                    r.speed_error_ci.hi, r.mean_error_mps));
   }
   return out;
 }

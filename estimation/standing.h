@@ -49,6 +49,13 @@ StandingReport ScoreStanding(const std::vector<WindowResult>& results,
                              const std::vector<std::string>& methods,
                              const StandingOptions& options);
 
+// The standing test a tracker can make with a calibrated covariance: `from`'s velocity, set to
+// 0 where 0 lies inside its own p ellipse (estimation/calibration.h EllipseRadius2 of its
+// predictive dof), added as `to` with `from`'s covariance. Windows without a covariance keep
+// the velocity. Returns how many were set to 0.
+int64_t AddStandingTest(const std::string& from, const std::string& to, double p, double dof,
+                        std::vector<WindowResult>* results);
+
 std::string StandingMarkdown(const StandingReport& report);
 Json StandingJson(const StandingReport& report);
 

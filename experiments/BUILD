@@ -12,6 +12,7 @@ filegroup(
         "configs/*.textproto",
         "configs/issue27/*.textproto",
         "configs/issue30/*.textproto",
+        "configs/issue31/*.textproto",
     ]),
 )
 
@@ -301,6 +302,7 @@ cc_binary(
         "//datasets/nuscenes:results",
         "//estimation:calibration",
         "//estimation:standing",
+        "//learning:checkpoint",
         "//third_party:absl",
     ],
 )

@@ -1,10 +1,13 @@
 // Post-hoc calibration of a model's covariance (ModelConfig.uncertainty): the temperature s^2
-// that makes its covariances fit its errors (estimation/calibration.h FitTemperature), fitted
-// on val's windows of a grade's tracker output, never on test. Writes the checkpoint again with
-// CheckpointMeta.covariance_scale multiplied by s^2 (the velocities are unchanged), and the
-// calibration on val before and after.
-//   bazel run //experiments:calibrate -- --config=experiments/configs/issue31/lidar_covariance_seed1.textproto
-//       --grade=lidar --checkpoint=runs/i46/lidar_covariance/checkpoint.pt --out=runs/i46/lidar_calibrated
+// and the predictive distribution's shape (a Gaussian or a Student t) that make its covariances
+// fit its errors (estimation/calibration.h FitPredictive), fitted by maximum likelihood on val's
+// windows of a grade's tracker output, never on test. Writes the checkpoint again with
+// CheckpointMeta.covariance_scale multiplied by s^2 and velocity_dof set (the velocities are
+// unchanged), and the calibration on val before and after.
+//   bazel run //experiments:calibrate --
+//   --config=experiments/configs/issue31/lidar_covariance_seed1.textproto
+//       --grade=lidar --checkpoint=runs/i46/lidar_covariance/checkpoint.pt
+//       --out=runs/i46/lidar_calibrated
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -41,6 +44,7 @@ namespace ex = bevel::experiments;
 namespace est = bevel::estimation;
 
 constexpr char kRaw[] = "model";
+constexpr char kGaussian[] = "model_temperature";
 constexpr char kCalibrated[] = "model_calibrated";
 
 absl::Status Run() {
@@ -52,8 +56,8 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(const bevel::learning::CheckpointMeta probe,
                          bevel::learning::ReadCheckpointMeta(checkpoint));
   if (!probe.model().uncertainty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        checkpoint, ": the model has no covariance head (ModelConfig.uncertainty)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(checkpoint, ": the model has no covariance head (ModelConfig.uncertainty)"));
   }
   BEVEL_ASSIGN_OR_RETURN(
       ex::OpenedRun run,
@@ -65,9 +69,9 @@ absl::Status Run() {
     return absl::InvalidArgumentError(
         absl::StrCat("--split ", split, " is the final evaluation's: fit on val"));
   }
-  BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
-                         ex::GradeTracks(*nusc, absl::GetFlag(FLAGS_grade),
-                                         config.transfer().synthetic_detector()));
+  BEVEL_ASSIGN_OR_RETURN(
+      const bevel::nuscenes::Results tracking,
+      ex::GradeTracks(*nusc, absl::GetFlag(FLAGS_grade), config.transfer().synthetic_detector()));
   BEVEL_ASSIGN_OR_RETURN(const est::TrackerWindows windows,
                          ex::ScoringTrackerWindows(*nusc, config, tracking, split));
   std::vector<est::WindowResult> results(windows.tracks.size());
@@ -78,40 +82,55 @@ absl::Status Run() {
     ex::SetAnnotationState(*nusc, *windows.tracks[i].window, &results[i]);
   }
   {
-    BEVEL_ASSIGN_OR_RETURN(const ex::ModelOnWindows model,
-                           ex::LoadModelOnWindows(*nusc, checkpoint, windows.tracks,
-                                                  ex::Threads(config)));
+    BEVEL_ASSIGN_OR_RETURN(
+        const ex::ModelOnWindows model,
+        ex::LoadModelOnWindows(*nusc, checkpoint, windows.tracks, ex::Threads(config)));
     BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows.tracks, kRaw, &results));
   }
-  const double s2 = est::FitTemperature(results, kRaw);
-  if (!(s2 > 0) || !std::isfinite(s2)) {
+  // The Gaussian's temperature alone, and the shape and temperature of the likeliest predictive
+  // distribution (a Student t where the errors' tails are heavier), which the checkpoint keeps.
+  const double gaussian_s2 = est::FitTemperature(results, kRaw);
+  const est::PredictiveFit fit = est::FitPredictive(results, kRaw);
+  if (!(fit.s2 > 0) || !std::isfinite(fit.s2)) {
     return absl::FailedPreconditionError(
         absl::StrCat("no temperature: the model gave no usable covariance on ", split));
   }
-  est::AddScaledMethod(kRaw, kCalibrated, s2, &results);
+  est::AddScaledMethod(kRaw, kGaussian, gaussian_s2, &results);
+  est::AddScaledMethod(kRaw, kCalibrated, fit.s2, &results);
   const std::vector<double> speed_edges = {0, 0.5, 2, 5, 10};
   const std::vector<est::CalibrationReport> reports = {
-      est::Calibrate(results, kRaw, speed_edges), est::Calibrate(results, kCalibrated, speed_edges)};
+      est::Calibrate(results, kRaw, speed_edges), est::Calibrate(results, kGaussian, speed_edges),
+      est::Calibrate(results, kCalibrated, speed_edges, fit.dof)};
 
   bevel::learning::CheckpointMeta meta;
   BEVEL_ASSIGN_OR_RETURN(auto model, bevel::learning::LoadCheckpoint(checkpoint, &meta));
+  const double s2 = fit.s2;
   meta.set_covariance_scale(meta.covariance_scale() * s2);
+  meta.set_velocity_dof(fit.dof);
   const std::string dir = staged.path();
   BEVEL_RETURN_IF_ERROR(
       bevel::learning::SaveCheckpoint(dir + "/checkpoint.pt", meta, model, nullptr));
   const std::string text = absl::StrFormat(
-      "# Calibration of %s on %s (%s grade tracker, %zu windows)\n\nTemperature s^2 = %.4f "
-      "(covariance_scale now %.4f). `model` is the raw covariance, `model_calibrated` it times "
-      "s^2.\n\n%s",
-      checkpoint, split, absl::GetFlag(FLAGS_grade), results.size(), s2,
-      meta.covariance_scale(), est::CalibrationMarkdown(reports));
+      "# Calibration of %s on %s (%s grade tracker, %zu windows)\n\n"
+      "`model` is the raw covariance; `model_temperature` it times the Gaussian temperature "
+      "%.4f; `model_calibrated` the likeliest predictive distribution: %s with the covariance "
+      "times %.4f (NLL %.4f per window). The checkpoint keeps the last (covariance_scale %.4f, "
+      "velocity_dof %g).\n\n%s",
+      checkpoint, split, absl::GetFlag(FLAGS_grade), results.size(), gaussian_s2,
+      fit.dof > 0 ? absl::StrFormat("a Student t of %g degrees of freedom", fit.dof)
+                  : std::string("a Gaussian"),
+      s2, fit.nll, meta.covariance_scale(), meta.velocity_dof(), est::CalibrationMarkdown(reports));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/calibration.md", text));
-  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(
-      dir + "/calibration.json", {{"checkpoint", checkpoint},
-                                  {"split", split},
-                                  {"temperature", s2},
-                                  {"covariance_scale", meta.covariance_scale()},
-                                  {"reports", est::CalibrationJson(reports)}}));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(dir + "/calibration.json",
+                                                   {{"checkpoint", checkpoint},
+                                                    {"split", split},
+                                                    {"gaussian_temperature", gaussian_s2},
+                                                    {"temperature", s2},
+                                                    {"velocity_dof", fit.dof},
+                                                    {"covariance_scale", meta.covariance_scale()},
+                                                    {"reports", est::CalibrationJson(reports)}}));
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/calibration_windows.csv",
+                                                   est::CalibrationCsv(results, {kRaw})));
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir + "/figures"));
   BEVEL_RETURN_IF_ERROR(ex::PlotReliability(reports, dir + "/figures/reliability.png"));
   BEVEL_RETURN_IF_ERROR(staged.Commit());

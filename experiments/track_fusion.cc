@@ -69,8 +69,8 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
       visited.insert(token);
       const int32_t sd = nusc.SampleDataOf(samples[j], options.reference_channel);
       if (sd == nuscenes::kNone) {
-        return absl::NotFoundError(absl::StrCat("sample ", token, " has no ",
-                                                options.reference_channel));
+        return absl::NotFoundError(
+            absl::StrCat("sample ", token, " has no ", options.reference_channel));
       }
       const auto& ego = nusc.ego_poses()[nusc.sample_data()[sd].ego_pose].translation;
       const Eigen::Vector2d ego_xy(ego[0], ego[1]);
@@ -80,9 +80,9 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
         if (!Fused(options, b.name)) continue;
         const std::string key = absl::StrCat(b.name, "/", b.tracking_id);
         if (!seen.insert(key).second) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              tracking.source, ": results[\"", token, "\"][", i, "]: tracking_id \"",
-              b.tracking_id, "\" appears twice in the sample for ", b.name));
+          return absl::InvalidArgumentError(
+              absl::StrCat(tracking.source, ": results[\"", token, "\"][", i, "]: tracking_id \"",
+                           b.tracking_id, "\" appears twice in the sample for ", b.name));
         }
         auto r = running.find(key);
         if (r == running.end() || r->second.last_keyframe + 1 != j) {

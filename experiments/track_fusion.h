@@ -30,9 +30,9 @@ struct FusionOptions {
 };
 
 struct FusionSummary {
-  int64_t boxes = 0;            // fused
-  int64_t with_velocity = 0;    // of them, with a velocity measurement
-  int64_t track_restarts = 0;   // tracks (re)started, first boxes included
+  int64_t boxes = 0;           // fused
+  int64_t with_velocity = 0;   // of them, with a velocity measurement
+  int64_t track_restarts = 0;  // tracks (re)started, first boxes included
 };
 
 // `tracking` (a tracking file) fused; `estimators` resolved (its sigma_a_mps2 is the process

@@ -9,6 +9,7 @@
 //       --models=fresh=runs/a/checkpoint.pt,warm=runs/b/checkpoint.pt
 #include <cctype>
 #include <cstdio>
+#include <map>
 #include <set>
 #include <string>
 #include <utility>
@@ -29,6 +30,7 @@
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
+#include "learning/checkpoint.h"
 
 ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto for the data, windows and detector (default: "
@@ -44,6 +46,9 @@ ABSL_FLAG(std::string, tracking_files, "",
           "box.");
 ABSL_FLAG(std::string, classical_tracking_files, "",
           "The same for files no model made (fuse_tracks --centres_only): classical rivals.");
+ABSL_FLAG(double, standing_test, 0,
+          "With P in (0, 1): each model with a covariance also as <name>_standing, its velocity "
+          "set to 0 where 0 lies inside its own P ellipse (a tracker's standing test).");
 ABSL_FLAG(std::string, split, "", "The scenes scored (default: the config's test_split).");
 ABSL_FLAG(std::string, out, "runs/tracker_output", "Run directory.");
 
@@ -118,8 +123,10 @@ absl::StatusOr<bevel::estimation::Report> ScorePaperWindows(
 
 // standing.md and .json: every method on the standing targets among every window.
 // calibration.md, .json and figures/reliability.png: every method that gives a covariance.
+// `dof`: each model's predictive shape (CheckpointMeta.velocity_dof); other methods Gaussian.
 absl::Status WriteTrustReports(const ex::TrackerScoring& scoring,
-                               const ex::ExperimentConfig& config, const std::string& dir) {
+                               const ex::ExperimentConfig& config,
+                               const std::map<std::string, double>& dof, const std::string& dir) {
   bevel::estimation::StandingOptions standing_options;
   standing_options.bootstrap = ex::EvaluationOptions(config).bootstrap;
   const bevel::estimation::StandingReport standing =
@@ -131,11 +138,15 @@ absl::Status WriteTrustReports(const ex::TrackerScoring& scoring,
                                                    bevel::estimation::StandingJson(standing)));
   std::vector<bevel::estimation::CalibrationReport> calibration;
   for (const std::string& method : scoring.methods) {
-    bevel::estimation::CalibrationReport r =
-        bevel::estimation::Calibrate(scoring.results, method, {0, 0.5, 2, 5, 10});
+    const auto shape = dof.find(method);
+    bevel::estimation::CalibrationReport r = bevel::estimation::Calibrate(
+        scoring.results, method, {0, 0.5, 2, 5, 10}, shape == dof.end() ? 0 : shape->second);
     if (r.all.windows > 0) calibration.push_back(std::move(r));
   }
   if (calibration.empty()) return absl::OkStatus();
+  BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
+      dir + "/calibration_windows.csv",
+      bevel::estimation::CalibrationCsv(scoring.results, scoring.methods)));
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(
       dir + "/calibration.md",
       absl::StrCat("# Calibration of every method with a covariance, every window\n\n",
@@ -177,8 +188,33 @@ absl::Status Run() {
   const std::string grade = absl::GetFlag(FLAGS_grade);
   BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
                          ex::GradeTracks(*nusc, grade, config.transfer().synthetic_detector()));
-  BEVEL_ASSIGN_OR_RETURN(const ex::TrackerScoring scoring,
+  BEVEL_ASSIGN_OR_RETURN(ex::TrackerScoring scoring,
                          ex::ScoreOnTrackerOutput(*nusc, config, tracking, split, models, files));
+  std::map<std::string, double> dof;
+  for (const auto& [name, checkpoint] : models) {
+    BEVEL_ASSIGN_OR_RETURN(const bevel::learning::CheckpointMeta meta,
+                           bevel::learning::ReadCheckpointMeta(checkpoint));
+    dof[name] = meta.velocity_dof();
+  }
+  const double standing_p = absl::GetFlag(FLAGS_standing_test);
+  if (standing_p != 0) {
+    if (!(standing_p > 0 && standing_p < 1)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--standing_test must be in (0, 1), got ", standing_p));
+    }
+    for (const auto& [name, checkpoint] : models) {
+      const std::string tested = absl::StrCat(name, "_standing");
+      const int64_t zeroed =
+          bevel::estimation::AddStandingTest(name, tested, standing_p, dof[name], &scoring.results);
+      if (zeroed == 0 && scoring.results.front().covariances.count(name) == 0) continue;
+      scoring.methods.push_back(tested);
+      dof[tested] = dof[name];
+      std::fprintf(stderr, "  %s: %lld of %zu velocities inside their %g ellipse of 0\n",
+                   tested.c_str(), static_cast<long long>(zeroed), scoring.results.size(),
+                   standing_p);
+    }
+    ex::EvaluateBothWays(config, &scoring);
+  }
   std::string about = absl::StrCat("## The windows\n\n",
                                    ex::TrackerWindowSummaryText(split, scoring.windows.summary),
                                    "\n\n## The models\n\n");
@@ -194,7 +230,7 @@ absl::Status Run() {
       absl::StrCat("bevel: every method on the ", grade.empty() ? "configured" : grade,
                    " grade's tracker output, ", split),
       staged.path(), about));
-  BEVEL_RETURN_IF_ERROR(WriteTrustReports(scoring, config, staged.path()));
+  BEVEL_RETURN_IF_ERROR(WriteTrustReports(scoring, config, dof, staged.path()));
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::estimation::Report paper,
       ScorePaperWindows(*nusc, index, config, split, models, staged.path() + "/paper_windows"));

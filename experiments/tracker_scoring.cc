@@ -39,8 +39,6 @@ absl::Status ScoreBothWays(const nuscenes::NuScenes& nusc, const ExperimentConfi
                            const std::vector<std::pair<std::string, std::string>>& models,
                            ScoredBothWays* out, const std::vector<std::string>& others = {}) {
   out->methods = classical;
-  estimation::EvaluateOptions options = EvaluationOptions(config);
-  options.classical = classical;
   for (const auto& [name, checkpoint] : models) {
     // One model's dataset at a time: each holds every window's tensors.
     BEVEL_ASSIGN_OR_RETURN(const ModelOnWindows model,
@@ -49,18 +47,27 @@ absl::Status ScoreBothWays(const nuscenes::NuScenes& nusc, const ExperimentConfi
     out->methods.push_back(name);
   }
   out->methods.insert(out->methods.end(), others.begin(), others.end());
+  out->classical = classical;
+  EvaluateBothWays(config, out);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+void EvaluateBothWays(const ExperimentConfig& config, ScoredBothWays* out) {
+  estimation::EvaluateOptions options = EvaluationOptions(config);
+  options.classical = out->classical;
+  out->filtered.clear();
   for (const estimation::WindowResult& r : out->results) {
     if (PassesPaperFilter(config.windows(), r)) out->filtered.push_back(r);
   }
   out->all_report = estimation::Evaluate(out->results, out->methods, options);
   // A small dataset may have none: its report is then empty.
+  out->filtered_report = estimation::Report();
   if (!out->filtered.empty()) {
     out->filtered_report = estimation::Evaluate(out->filtered, out->methods, options);
   }
-  return absl::OkStatus();
 }
-
-}  // namespace
 
 nuscenes::WindowConfig UnfilteredWindowConfig(const nuscenes::WindowConfig& windows,
                                               const std::string& split) {

@@ -36,11 +36,16 @@ struct ScoredBothWays {
   std::vector<estimation::WindowResult> results;   // every window, index-aligned with them
   std::vector<estimation::WindowResult> filtered;  // the paper's filter
   std::vector<std::string> methods;                // report order
+  std::vector<std::string> classical;              // the rivals among them
   estimation::Report all_report, filtered_report;  // the latter empty when `filtered` is
 };
 struct TrackerScoring : ScoredBothWays {
   estimation::TrackerWindows windows;
 };
+
+// Both selections and both reports again from `out`'s results, methods and classical rivals:
+// after methods were added to the results.
+void EvaluateBothWays(const ExperimentConfig& config, ScoredBothWays* out);
 
 // report.md and report.json of a scoring both ways: the paper's filter in `dir` (when any
 // window passes it), every window in `dir`/all; `about` opens both.

@@ -214,6 +214,11 @@ absl::Status CheckMetaDescribesAModel(const std::string& path, const CheckpointM
     s = absl::InvalidArgumentError(
         absl::StrCat("covariance_scale is ", meta.covariance_scale(), " (must be finite and > 0)"));
   }
+  if (s.ok() && !(meta.velocity_dof() == 0 ||
+                  (meta.velocity_dof() > 2 && std::isfinite(meta.velocity_dof())))) {
+    s = absl::InvalidArgumentError(
+        absl::StrCat("velocity_dof is ", meta.velocity_dof(), " (must be 0 or finite and > 2)"));
+  }
   if (s.ok()) return s;
   return absl::DataLossError(absl::StrCat(
       path, ": corrupted: its meta describes no model this build makes: ", s.message()));

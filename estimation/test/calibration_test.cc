@@ -77,6 +77,41 @@ TEST(CalibrationTest, CalibratedGaussianCoversNominal) {
   EXPECT_TRUE(std::isnan(FitTemperature(results, "no_cov")));
 }
 
+// Errors drawn from a bivariate Student t of 5 dof with the covariances reported: the Gaussian's
+// ellipses hold too many at 50 % and too few at 95 %, the t's hold each share, and the fit finds
+// the t and its scale.
+TEST(CalibrationTest, HeavyTailedErrorsAreAStudentT) {
+  std::vector<WindowResult> results = GaussianWindows(20000, 1.0, 11);
+  std::mt19937_64 rng(12);
+  std::chi_squared_distribution<double> chi2(5);
+  for (WindowResult& r : results) {
+    // A t of covariance C: a Gaussian of covariance C (dof - 2) / dof over sqrt(chi2 / dof).
+    const Eigen::Vector2d g = r.estimates.at("m") - r.label;
+    r.estimates["m"] = r.label + g * std::sqrt(3.0 / 5.0) / std::sqrt(chi2(rng) / 5);
+  }
+  const CalibrationReport gaussian = Calibrate(results, "m", {0});
+  EXPECT_GT(gaussian.all.coverage[0], 0.53);
+  EXPECT_LT(gaussian.all.coverage[3], 0.94);
+  const CalibrationReport t = Calibrate(results, "m", {0}, 5);
+  for (size_t k = 0; k < kCoverageLevels.size(); ++k) {
+    EXPECT_NEAR(t.all.coverage[k], kCoverageLevels[k], 0.012) << kCoverageLevels[k];
+  }
+  EXPECT_LT(t.all.nll, gaussian.all.nll);
+  // The t's p ellipse: P(d^2 / 2 under the scale matrix <= x) = 1 - (1 + 2 x / dof)^(-dof / 2).
+  for (double p : kCoverageLevels) {
+    const double x = EllipseRadius2(p, 5) * 5.0 / 3.0 / 2;
+    EXPECT_NEAR(1 - std::pow(1 + 2 * x / 5, -2.5), p, 1e-12);
+  }
+  EXPECT_NEAR(EllipseRadius2(0.9, 1e7), EllipseRadius2(0.9), 1e-5);  // the Gaussian's limit
+  const PredictiveFit fit = FitPredictive(results, "m");
+  EXPECT_EQ(fit.dof, 5);
+  EXPECT_NEAR(fit.s2, 1.0, 0.05);
+  // Gaussian errors fit a Gaussian (or a t so wide it is one).
+  const PredictiveFit normal = FitPredictive(GaussianWindows(20000, 2.0, 13), "m");
+  EXPECT_TRUE(normal.dof == 0 || normal.dof >= 30) << normal.dof;
+  EXPECT_NEAR(normal.s2, 4.0, 0.2);
+}
+
 TEST(CalibrationTest, TemperatureUndoesAnOverconfidentScale) {
   // Errors twice as large as the covariances say: too few inside every ellipse until the
   // covariances are scaled by the fitted temperature (about 4).

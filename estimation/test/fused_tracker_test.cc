@@ -81,8 +81,8 @@ TEST(FusedTrackerTest, FusingBeatsEitherAlone) {
     for (size_t k = 0; k < ms.size(); ++k) {
       without.Update(ms[k]);
       if (k >= 2) {
-        last_measured = Eigen::Vector2d(4, -1) +
-                        velocity_std * Eigen::Vector2d(normal(rng), normal(rng));
+        last_measured =
+            Eigen::Vector2d(4, -1) + velocity_std * Eigen::Vector2d(normal(rng), normal(rng));
         ms[k].velocity_mps = last_measured;
         ms[k].velocity_covariance = velocity_std * velocity_std * Eigen::Matrix2d::Identity();
       }

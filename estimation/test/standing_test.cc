@@ -54,6 +54,23 @@ TEST(StandingTest, RatesOverStandingWindowsOnly) {
   EXPECT_EQ(ScoreStanding(results, {"a"}, strict).windows, 2);
 }
 
+TEST(StandingTest, TheStandingTestZeroesVelocitiesConsistentWithStanding) {
+  std::vector<WindowResult> results(3);
+  results[0].estimates["m"] = {0.3, 0};  // 1.5 sigma from 0: inside the 68 % ellipse
+  results[0].covariances["m"] = 0.04 * Eigen::Matrix2d::Identity();
+  results[1].estimates["m"] = {1.0, 0};  // 5 sigma: kept
+  results[1].covariances["m"] = 0.04 * Eigen::Matrix2d::Identity();
+  results[2].estimates["m"] = {0.01, 0};  // no covariance: kept as it is
+  EXPECT_EQ(AddStandingTest("m", "m_test", 0.68, 0, &results), 1);
+  EXPECT_EQ(results[0].estimates.at("m_test"), Eigen::Vector2d::Zero());
+  EXPECT_EQ(results[1].estimates.at("m_test"), Eigen::Vector2d(1.0, 0));
+  EXPECT_EQ(results[2].estimates.at("m_test"), Eigen::Vector2d(0.01, 0));
+  EXPECT_EQ(results[0].covariances.at("m_test"), results[0].covariances.at("m"));
+  EXPECT_EQ(results[0].estimates.at("m"), Eigen::Vector2d(0.3, 0));  // the source unchanged
+  // 1.5 sigma is outside the 50 % ellipse (radius 1.18 sigma).
+  EXPECT_EQ(AddStandingTest("m", "m_50", 0.5, 0, &results), 0);
+}
+
 TEST(StandingTest, Attributes) {
   for (const char* a : {"vehicle.parked", "vehicle.stopped", "pedestrian.standing",
                         "pedestrian.sitting_lying_down", "cycle.without_rider"}) {

@@ -75,6 +75,31 @@ TEST(ConfigsTest, PerClassModelsAreTheCarGradeModelsOnTheirClass) {
   }
 }
 
+TEST(ConfigsTest, CovarianceConfigsAreTheCarGradeModelsWithAHeadAlone) {
+  // issue31/: the grade's car model (issue27/<grade>_warm_seed1) with a covariance head and
+  // every other submodule frozen, warm from its trained checkpoint; the fresh variant fits the
+  // head on unseen tracker draws with that model's normalization. Nothing else differs.
+  for (const std::string grade : {"lidar", "camera"}) {
+    SCOPED_TRACE(grade);
+    const ExperimentConfig car = Load(absl::StrCat("issue27/", grade, "_warm_seed1.textproto"));
+    for (const std::string variant : {"covariance", "covariance_fresh"}) {
+      ExperimentConfig c = Load(absl::StrCat("issue31/", grade, "_", variant, "_seed1.textproto"));
+      EXPECT_TRUE(c.model().uncertainty());
+      EXPECT_EQ(c.train().freeze_size(), 5);
+      EXPECT_EQ(c.tracker_training().init_checkpoint(),
+                absl::StrCat("runs/i45/", grade, "_car/checkpoint.pt"));
+      const bool fresh = variant == "covariance_fresh";
+      EXPECT_EQ(c.tracker_training().first_draw(), fresh ? 3 : 0);
+      EXPECT_EQ(c.tracker_training().init_normalization(), fresh);
+      c.mutable_model()->set_uncertainty(false);
+      *c.mutable_train() = car.train();
+      *c.mutable_tracker_training() = car.tracker_training();
+      c.set_name(car.name());
+      EXPECT_EQ(ToTextProto(c), ToTextProto(car));
+    }
+  }
+}
+
 TEST(ConfigsTest, AblationsChangeOneThingEach) {
   const ExperimentConfig demo = Load("demo.textproto");
   EXPECT_TRUE(demo.model().use_bev() && demo.model().use_crop() && demo.model().residual());

@@ -805,6 +805,7 @@ void Refiner::Impl::StoreBatch(const torch::Tensor& y, const Batch& batch,
     r.velocity_mps = {v.x(), v.y()};
     r.prior_mps = std::array<double, 2>{p.x(), p.y()};
     r.velocity_covariance_mps2.reset();
+    r.velocity_dof = meta.velocity_dof();
     if (covariance.has_value()) {
       r.velocity_covariance_mps2 =
           std::array<double, 3>{(*covariance)(0, 0), (*covariance)(0, 1), (*covariance)(1, 1)};

@@ -113,6 +113,9 @@ struct Result {
   // Gaussian, calibrated on val where its checkpoint says so). A tracker fuses the velocity
   // as a measurement with it (estimation/fused_tracker.h does).
   std::optional<std::array<double, 3>> velocity_covariance_mps2;
+  // The shape of the velocity's distribution with that covariance: 0 a Gaussian, else a Student
+  // t of this many degrees of freedom (heavier tails, fitted on val with the covariance's scale).
+  double velocity_dof = 0;
   int history_frames = 0;  // consecutive keyframes of this track, this one included
   std::string reason;      // why it fell back, in words; empty when refined
 };
