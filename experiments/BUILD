@@ -301,6 +301,7 @@ cc_binary(
         "//base:status_macros",
         "//datasets/nuscenes:results",
         "//estimation:calibration",
+        "//estimation:evaluation",
         "//estimation:standing",
         "//learning:checkpoint",
         "//third_party:absl",

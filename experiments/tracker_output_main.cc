@@ -7,6 +7,7 @@
 // scenes. noise_table.md puts each model's three cells side by side.
 //   bazel run //experiments:tracker_output -- --grade=lidar --out=runs/tracker_lidar
 //       --models=fresh=runs/a/checkpoint.pt,warm=runs/b/checkpoint.pt
+#include <algorithm>
 #include <cctype>
 #include <cstdio>
 #include <map>
@@ -17,6 +18,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "base/cli.h"
 #include "base/file.h"
@@ -24,6 +26,7 @@
 #include "base/status_macros.h"
 #include "datasets/nuscenes/results.h"
 #include "estimation/calibration.h"
+#include "estimation/evaluation.h"
 #include "estimation/standing.h"
 #include "experiments/figures.h"
 #include "experiments/grade_replay.h"
@@ -49,6 +52,9 @@ ABSL_FLAG(std::string, classical_tracking_files, "",
 ABSL_FLAG(double, standing_test, 0,
           "With P in (0, 1): each model with a covariance also as <name>_standing, its velocity "
           "set to 0 where 0 lies inside its own P ellipse (a tracker's standing test).");
+ABSL_FLAG(std::string, pair_with, "",
+          "A method every other one is also paired with (paired_<method>.md, every window and the "
+          "paper's filter), e.g. the refined file against the fused tracker.");
 ABSL_FLAG(std::string, split, "", "The scenes scored (default: the config's test_split).");
 ABSL_FLAG(std::string, out, "runs/tracker_output", "Run directory.");
 
@@ -157,6 +163,38 @@ absl::Status WriteTrustReports(const ex::TrackerScoring& scoring,
   return ex::PlotReliability(calibration, dir + "/figures/reliability.png");
 }
 
+// paired_<method>.md: every method's paired difference to `method`, every window and under the
+// paper's filter (nothing when `method` is empty).
+absl::Status WritePairedWith(const ex::TrackerScoring& scoring, const ex::ExperimentConfig& config,
+                             const std::string& method, const std::string& dir) {
+  if (method.empty()) return absl::OkStatus();
+  if (std::find(scoring.methods.begin(), scoring.methods.end(), method) == scoring.methods.end()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--pair_with: no method \"", method, "\" among the scored ones"));
+  }
+  bevel::estimation::EvaluateOptions options = ex::EvaluationOptions(config);
+  options.classical = {method};
+  std::string text = absl::StrCat("# Every method paired with ", method, "\n\n");
+  for (const auto& [title, results] :
+       std::vector<std::pair<std::string, const std::vector<bevel::estimation::WindowResult>*>>{
+           {"every window", &scoring.results}, {"the paper's filter", &scoring.filtered}}) {
+    if (results->empty()) continue;
+    const bevel::estimation::Report report =
+        bevel::estimation::Evaluate(*results, scoring.methods, options);
+    absl::StrAppend(&text, "## ", title,
+                    "\n\n| method | mean difference, m/s | 95 % interval, "
+                    "instances | 95 % interval, scenes | verdict |\n|---|---|---|---|---|\n");
+    for (const bevel::estimation::PairedDifference& d : report.paired) {
+      absl::StrAppend(&text,
+                      absl::StrFormat("| %s | %+.4f | [%+.4f, %+.4f] | [%+.4f, %+.4f] | %s |\n",
+                                      d.method, d.mean_mps, d.ci.lo, d.ci.hi, d.scene_ci.lo,
+                                      d.scene_ci.hi, bevel::estimation::ShortVerdict(d)));
+    }
+    absl::StrAppend(&text, "\n");
+  }
+  return bevel::WriteFileAtomically(absl::StrCat(dir, "/paired_", method, ".md"), text);
+}
+
 absl::Status Run() {
   const std::string out = bevel::ResolveUserPath(absl::GetFlag(FLAGS_out));
   BEVEL_ASSIGN_OR_RETURN(
@@ -231,6 +269,8 @@ absl::Status Run() {
                    " grade's tracker output, ", split),
       staged.path(), about));
   BEVEL_RETURN_IF_ERROR(WriteTrustReports(scoring, config, dof, staged.path()));
+  BEVEL_RETURN_IF_ERROR(
+      WritePairedWith(scoring, config, absl::GetFlag(FLAGS_pair_with), staged.path()));
   BEVEL_ASSIGN_OR_RETURN(
       const bevel::estimation::Report paper,
       ScorePaperWindows(*nusc, index, config, split, models, staged.path() + "/paper_windows"));
