@@ -60,16 +60,8 @@ absl::Status Run() {
   BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
                                               bevel::ResolveUserPath(absl::GetFlag(FLAGS_dataroot)),
                                               absl::GetFlag(FLAGS_version), load));
-  std::vector<std::string> warnings;
   BEVEL_ASSIGN_OR_RETURN(const bevel::nuscenes::Results tracking,
-                         bevel::nuscenes::ReadResults(tracking_path, &warnings));
-  for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
-  const std::vector<std::string> problems = bevel::nuscenes::ValidateResults(tracking, nusc.get());
-  if (!problems.empty()) {
-    for (const std::string& p : problems) std::fprintf(stderr, "error: %s\n", p.c_str());
-    return absl::InvalidArgumentError(
-        absl::StrCat(tracking.source, ": ", problems.size(), " problems (listed above)"));
-  }
+                         bevel::nuscenes::ReadCheckedResults(tracking_path, *nusc));
   bevel::experiments::ReplayOptions options;
   options.tracking_names =
       absl::StrSplit(absl::GetFlag(FLAGS_tracking_names), ',', absl::SkipEmpty());

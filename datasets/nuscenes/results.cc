@@ -1,5 +1,7 @@
 #include "datasets/nuscenes/results.h"
 
+#include <cstdio>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -669,6 +671,19 @@ absl::Status WriteResults(const std::string& path, const Results& results) {
   absl::StatusOr<std::string> text = ResultsToJson(results);
   if (!text.ok()) return Annotate(text.status(), path);
   return WriteFileAtomically(path, *text);
+}
+
+absl::StatusOr<Results> ReadCheckedResults(const std::string& path, const NuScenes& nusc) {
+  std::vector<std::string> warnings;
+  BEVEL_ASSIGN_OR_RETURN(Results results, ReadResults(path, &warnings));
+  for (const std::string& w : warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  const std::vector<std::string> problems = ValidateResults(results, &nusc);
+  if (!problems.empty()) {
+    for (const std::string& p : problems) std::fprintf(stderr, "error: %s\n", p.c_str());
+    return absl::InvalidArgumentError(
+        absl::StrCat(results.source, ": ", problems.size(), " problems (listed above)"));
+  }
+  return results;
 }
 
 }  // namespace bevel::nuscenes

@@ -107,6 +107,11 @@ std::vector<std::string> ValidateResults(const Results& results, const NuScenes*
                                          const std::vector<std::string>* expected_samples = nullptr,
                                          std::vector<std::string>* warnings = nullptr);
 
+// A tool's input file: ReadResults, then ValidateResults against `nusc`, the warnings and the
+// problems each on stderr ("warning: ...", "error: ..."); any problem is an InvalidArgument
+// naming the file and their count.
+absl::StatusOr<Results> ReadCheckedResults(const std::string& path, const NuScenes& nusc);
+
 // The file back as compact JSON, every number exact: ReadResults of it gives `results` back.
 // A NaN velocity component is written as a bare NaN, as the devkit's json module writes it (a
 // tracker's box with no velocity passes through); any other non-finite number is an error
