@@ -132,7 +132,8 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/calibration_windows.csv",
                                                    est::CalibrationCsv(results, {kRaw})));
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir + "/figures"));
-  BEVEL_RETURN_IF_ERROR(ex::PlotReliability(reports, dir + "/figures/reliability.png"));
+  BEVEL_RETURN_IF_ERROR(
+      ex::PlotReliability(reports, kCalibrated, dir + "/figures/reliability.png"));
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   std::printf("%s\nwrote %s/checkpoint.pt\n", text.c_str(), out.c_str());
   return absl::OkStatus();

@@ -166,7 +166,7 @@ absl::Status PlotPairedDifferences(const estimation::Report& report, const std::
 }
 
 absl::Status PlotReliability(const std::vector<estimation::CalibrationReport>& reports,
-                             const std::string& path) {
+                             const std::string& focus, const std::string& path) {
   Figure fig(1300, 560, 2, 1);
   fig.title = "Reliability: the share of errors inside each predicted ellipse";
   for (int i = 0; i < 2; ++i) {
@@ -184,18 +184,20 @@ absl::Status PlotReliability(const std::vector<estimation::CalibrationReport>& r
          r.nominal, r.observed, ColorOf(r.method), false, true});
   }
   if (!reports.empty()) {
-    const estimation::CalibrationReport& first = reports.front();
+    const estimation::CalibrationReport* shown = &reports.back();
+    for (const estimation::CalibrationReport& r : reports) {
+      if (r.method == focus) shown = &r;
+    }
     Panel& p = fig.panel(1);
-    p.title = absl::StrCat(first.method, ": by true speed (68 % and 95 % marked)");
-    for (const estimation::CalibrationBin& b : first.by_speed) {
+    p.title = absl::StrCat(shown->method, ": by true speed, at the 50, 68, 90 and 95 % ellipses");
+    const std::vector<double> levels(estimation::kCoverageLevels.begin(),
+                                     estimation::kCoverageLevels.end());
+    for (const estimation::CalibrationBin& b : shown->by_speed) {
       if (b.windows == 0) continue;
       p.series.push_back({absl::StrFormat("%s, n %d: 68 %% %.1f, 95 %% %.1f", b.label, b.windows,
                                           100 * b.coverage[1], 100 * b.coverage[3]),
-                          {0.68, 0.95},
-                          {b.coverage[1], b.coverage[3]},
-                          "",
-                          false,
-                          true});
+                          levels, std::vector<double>(b.coverage.begin(), b.coverage.end()), "",
+                          false, true});
     }
   }
   return fig.WritePng(path);

@@ -32,9 +32,10 @@ absl::Status PlotErrorDistribution(const std::vector<estimation::WindowResult>& 
 absl::Status PlotPairedDifferences(const estimation::Report& report, const std::string& path);
 
 // The reliability diagram: each method's observed share inside its p ellipse against p, with
-// the diagonal a calibrated method follows; a second panel by true speed for the first report.
+// the diagonal a calibrated method follows; a second panel by true speed for `focus` (a
+// method among the reports; the last report when absent).
 absl::Status PlotReliability(const std::vector<estimation::CalibrationReport>& reports,
-                             const std::string& path);
+                             const std::string& focus, const std::string& path);
 
 }  // namespace bevel::experiments
 

@@ -160,7 +160,12 @@ absl::Status WriteTrustReports(const ex::TrackerScoring& scoring,
   BEVEL_RETURN_IF_ERROR(bevel::WriteJsonAtomically(
       dir + "/calibration.json", bevel::estimation::CalibrationJson(calibration)));
   BEVEL_RETURN_IF_ERROR(bevel::MakeDirectories(dir + "/figures"));
-  return ex::PlotReliability(calibration, dir + "/figures/reliability.png");
+  // The speed panel shows the first model (in report order) with a covariance.
+  std::string focus;
+  for (const bevel::estimation::CalibrationReport& r : calibration) {
+    if (focus.empty() && dof.count(r.method) > 0) focus = r.method;
+  }
+  return ex::PlotReliability(calibration, focus, dir + "/figures/reliability.png");
 }
 
 // paired_<method>.md: every method's paired difference to `method`, every window and under the

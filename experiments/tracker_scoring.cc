@@ -157,7 +157,8 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
   std::vector<std::string> others;
   for (const TrackingFileMethod& f : files) {
     BEVEL_RETURN_IF_ERROR(AddTrackingFileEstimates(
-        nusc, out.windows, f.name, *f.results, config.windows().reference_channel(), &out.results));
+        nusc, out.windows, nuscenes::DetectionNameOf(config.windows().category()), f.name,
+        *f.results, config.windows().reference_channel(), &out.results));
     (f.classical ? classical : others).push_back(f.name);
   }
   BEVEL_RETURN_IF_ERROR(
@@ -167,7 +168,8 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
 
 absl::Status AddTrackingFileEstimates(const nuscenes::NuScenes& nusc,
                                       const estimation::TrackerWindows& windows,
-                                      const std::string& name, const nuscenes::Results& file,
+                                      const std::string& tracking_name, const std::string& name,
+                                      const nuscenes::Results& file,
                                       const std::string& reference_channel,
                                       std::vector<estimation::WindowResult>* results) {
   for (size_t i = 0; i < windows.tracks.size(); ++i) {
@@ -177,13 +179,13 @@ absl::Status AddTrackingFileEstimates(const nuscenes::NuScenes& nusc,
     const nuscenes::ResultBox* box = nullptr;
     if (boxes != file.boxes.end()) {
       for (const nuscenes::ResultBox& b : boxes->second) {
-        if (b.tracking_id == windows.track_ids[i]) box = &b;
+        if (b.name == tracking_name && b.tracking_id == windows.track_ids[i]) box = &b;
       }
     }
     if (box == nullptr) {
       return absl::NotFoundError(absl::StrCat(file.source, " (", name, "): sample ", sample_token,
-                                              " has no box of tracking_id \"", windows.track_ids[i],
-                                              "\" (window ", w.id(), ")"));
+                                              " has no ", tracking_name, " of tracking_id \"",
+                                              windows.track_ids[i], "\" (window ", w.id(), ")"));
     }
     BEVEL_ASSIGN_OR_RETURN(const nuscenes::Token token, nuscenes::Token::Parse(sample_token));
     const int32_t sample = nusc.FindSample(token);

@@ -79,12 +79,13 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
     const std::vector<std::pair<std::string, std::string>>& models,
     const std::vector<TrackingFileMethod>& files = {});
 
-// `file`'s velocity at each window's final box (TrackingFileMethod), in the window's final ego
-// frame, added as `name` to results (index-aligned with windows.tracks). An error names the
-// first window whose box the file lacks.
+// `file`'s velocity at each window's final box (TrackingFileMethod: the box of `tracking_name`
+// with the window's tracking id), in the window's final ego frame, added as `name` to results
+// (index-aligned with windows.tracks). An error names the first window whose box the file lacks.
 absl::Status AddTrackingFileEstimates(const nuscenes::NuScenes& nusc,
                                       const estimation::TrackerWindows& windows,
-                                      const std::string& name, const nuscenes::Results& file,
+                                      const std::string& tracking_name, const std::string& name,
+                                      const nuscenes::Results& file,
                                       const std::string& reference_channel,
                                       std::vector<estimation::WindowResult>* results);
 

@@ -1,6 +1,7 @@
 // The paper-protocol windows built again without the filter (ScoreUnfilteredWindows): every
 // window the paper's filter keeps is among them, parked cars are added, and the filter at
 // scoring keeps exactly the windows whose label speed and box distance pass it.
+#include <algorithm>
 #include <cstdlib>
 #include <set>
 #include <string>
@@ -16,10 +17,14 @@
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace bevel::experiments {
 namespace {
+
+using ::bevel::testing::StatusIs;
+using ::testing::HasSubstr;
 
 constexpr char kConfig[] = R"txt(
 name: "tracker_scoring_test"
@@ -132,6 +137,41 @@ TEST(TrackerTrainingWindowsTest, AWindowConfigOfPedestriansCutsThePedestriansTra
     EXPECT_EQ(nusc->categories()[nusc->instances()[instance].category].name,
               "human.pedestrian.adult");
   }
+}
+
+// A tracking file scored as a method (TrackingFileMethod) is its velocity at each window's box,
+// moved into the window's ego frame: the tracker's own file gives the "tracker" row exactly,
+// standing windows carry their attribute, and a file without a window's box is an error.
+TEST(TrackingFileMethodTest, TheTrackersOwnFileIsTheTrackerRow) {
+  ASSERT_OK_AND_ASSIGN(
+      ExperimentConfig config,
+      TinyExperiment("file_method", 7, -1, "tracker_training { grade: \"lidar\" }\n"));
+  ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
+  ASSERT_OK_AND_ASSIGN(const std::vector<nuscenes::Results> tracks,
+                       TrackerTrainingTracks(*nusc, config, 1));
+  ASSERT_OK_AND_ASSIGN(const TrackerScoring s,
+                       ScoreOnTrackerOutput(*nusc, config, tracks[0], "train", {},
+                                            {{"same_file", &tracks[0], true}}));
+  ASSERT_GT(s.results.size(), 5u);
+  int compared = 0, with_attribute = 0;
+  for (const estimation::WindowResult& r : s.results) {
+    const Eigen::Vector2d tracker = r.estimates.at(kTrackerMethod);
+    const Eigen::Vector2d file = r.estimates.at("same_file");
+    with_attribute += !r.attribute.empty();
+    if (!file.allFinite()) continue;  // the tracker gave none: its row is the FD
+    EXPECT_LT((tracker - file).norm(), 1e-9) << r.window_id;
+    ++compared;
+  }
+  EXPECT_GT(compared, 5);
+  EXPECT_EQ(with_attribute, static_cast<int>(s.results.size()));  // cars carry one
+  EXPECT_NE(std::find(s.classical.begin(), s.classical.end(), "same_file"), s.classical.end());
+  // A file that lacks the boxes.
+  nuscenes::Results empty = tracks[0];
+  for (auto& [token, boxes] : empty.boxes) boxes.clear();
+  EXPECT_THAT(
+      ScoreOnTrackerOutput(*nusc, config, tracks[0], "train", {}, {{"empty", &empty, false}})
+          .status(),
+      StatusIs(absl::StatusCode::kNotFound, HasSubstr("has no car of tracking_id")));
 }
 
 }  // namespace
