@@ -13,26 +13,50 @@ namespace {
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 struct Scored {
-  double d2, nll;
+  double d2, log_det;  // of the error under the covariance, and the covariance's
   double speed_mps;
   int visibility_level;
 };
 
-// Every window of `method` with a usable covariance, scaled by s2.
+// Every window of `method` with a usable covariance.
 std::vector<Scored> ScoredWindows(const std::vector<WindowResult>& results,
-                                  const std::string& method, double dof, double s2 = 1) {
+                                  const std::string& method) {
   std::vector<Scored> out;
   for (const WindowResult& r : results) {
     const auto cov = r.covariances.find(method);
     const auto estimate = r.estimates.find(method);
     if (cov == r.covariances.end() || estimate == r.estimates.end()) continue;
-    const Eigen::Vector2d e = estimate->second - r.label;
-    const double d2 = SquaredMahalanobis(e, s2 * cov->second);
+    const double d2 = SquaredMahalanobis(estimate->second - r.label, cov->second);
     if (!std::isfinite(d2)) continue;
-    out.push_back(
-        {d2, NegativeLogLikelihood(e, s2 * cov->second, dof), r.speed_mps(), r.visibility_level});
+    out.push_back({d2, std::log(cov->second.determinant()), r.speed_mps(), r.visibility_level});
   }
   return out;
+}
+
+// The negative log-likelihood of an error of squared Mahalanobis distance d2 under a covariance
+// of log determinant log_det: the Gaussian's (dof 0) or the Student t's of that covariance.
+double NllOf(double d2, double log_det, double dof) {
+  if (dof <= 0) return 0.5 * d2 + 0.5 * log_det + std::log(2 * M_PI);
+  // The t's scale matrix S = cov (dof - 2) / dof: e^T S^-1 e = d2 dof / (dof - 2).
+  const double ratio = dof / (dof - 2);
+  return -(std::lgamma((dof + 2) / 2) - std::lgamma(dof / 2) - std::log(dof * M_PI)) +
+         0.5 * (log_det - 2 * std::log(ratio)) + (dof + 2) / 2 * std::log1p(d2 * ratio / dof);
+}
+
+// The Gaussian temperature's maximum-likelihood value, mean(d2) / 2; NaN without windows.
+double TemperatureOf(const std::vector<Scored>& scored) {
+  if (scored.empty()) return kNan;
+  double sum = 0;
+  for (const Scored& s : scored) sum += s.d2;
+  return sum / static_cast<double>(scored.size()) / 2;
+}
+
+// The mean negative log-likelihood of the windows' errors under s2 times their covariances.
+double MeanNll(const std::vector<Scored>& scored, double s2, double dof) {
+  double sum = 0;
+  const double log_s2 = std::log(s2);
+  for (const Scored& s : scored) sum += NllOf(s.d2 / s2, s.log_det + 2 * log_s2, dof);
+  return sum / static_cast<double>(scored.size());
 }
 
 CalibrationBin BinOf(const std::string& label, const std::vector<const Scored*>& windows,
@@ -49,7 +73,7 @@ CalibrationBin BinOf(const std::string& label, const std::vector<const Scored*>&
   std::array<int64_t, kCoverageLevels.size()> inside{};
   for (const Scored* s : windows) {
     d2_sum += s->d2;
-    nll_sum += s->nll;
+    nll_sum += NllOf(s->d2, s->log_det, dof);
     for (size_t k = 0; k < kCoverageLevels.size(); ++k) {
       inside[k] += s->d2 <= EllipseRadius2(kCoverageLevels[k], dof);
     }
@@ -95,13 +119,7 @@ double EllipseRadius2(double p, double dof) {
 }
 
 double NegativeLogLikelihood(const Eigen::Vector2d& e, const Eigen::Matrix2d& cov, double dof) {
-  const double d2 = SquaredMahalanobis(e, cov);
-  const double log_det = std::log(cov.determinant());
-  if (dof <= 0) return 0.5 * d2 + 0.5 * log_det + std::log(2 * M_PI);
-  // The t's scale matrix S = cov (dof - 2) / dof: e^T S^-1 e = d2 dof / (dof - 2).
-  const double ratio = dof / (dof - 2);
-  return -(std::lgamma((dof + 2) / 2) - std::lgamma(dof / 2) - std::log(dof * M_PI)) +
-         0.5 * (log_det - 2 * std::log(ratio)) + (dof + 2) / 2 * std::log1p(d2 * ratio / dof);
+  return NllOf(SquaredMahalanobis(e, cov), std::log(cov.determinant()), dof);
 }
 
 CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std::string& method,
@@ -109,7 +127,7 @@ CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std:
   CalibrationReport out;
   out.method = method;
   out.dof = dof;
-  const std::vector<Scored> scored = ScoredWindows(results, method, dof);
+  const std::vector<Scored> scored = ScoredWindows(results, method);
   std::vector<const Scored*> all;
   for (const Scored& s : scored) all.push_back(&s);
   out.all = BinOf("all", all, dof);
@@ -145,47 +163,14 @@ CalibrationReport Calibrate(const std::vector<WindowResult>& results, const std:
 }
 
 double FitTemperature(const std::vector<WindowResult>& results, const std::string& method) {
-  const std::vector<Scored> scored = ScoredWindows(results, method, 0);
-  if (scored.empty()) return kNan;
-  double sum = 0;
-  for (const Scored& s : scored) sum += s.d2;
-  return sum / static_cast<double>(scored.size()) / 2;
-}
-
-// The mean negative log-likelihood of errors of squared Mahalanobis distances d2 and log
-// determinants log_det under s2 times their covariances, Gaussian (dof 0) or Student t.
-static double MeanNll(const std::vector<double>& d2, const std::vector<double>& log_det, double s2,
-                      double dof) {
-  double sum = 0;
-  const double log_s2 = std::log(s2);
-  const double ratio = dof > 0 ? dof / (dof - 2) : 1;
-  const double t_norm =
-      dof > 0 ? std::lgamma((dof + 2) / 2) - std::lgamma(dof / 2) - std::log(dof * M_PI) : 0;
-  for (size_t i = 0; i < d2.size(); ++i) {
-    const double q = d2[i] / s2, ld = log_det[i] + 2 * log_s2;
-    sum += dof > 0 ? -t_norm + 0.5 * (ld - 2 * std::log(ratio)) +
-                         (dof + 2) / 2 * std::log1p(q * ratio / dof)
-                   : 0.5 * q + 0.5 * ld + std::log(2 * M_PI);
-  }
-  return sum / static_cast<double>(d2.size());
+  return TemperatureOf(ScoredWindows(results, method));
 }
 
 PredictiveFit FitPredictive(const std::vector<WindowResult>& results, const std::string& method) {
   PredictiveFit best{kNan, 0, std::numeric_limits<double>::infinity()};
-  std::vector<double> d2, log_det;
-  for (const WindowResult& r : results) {
-    const auto cov = r.covariances.find(method);
-    const auto estimate = r.estimates.find(method);
-    if (cov == r.covariances.end() || estimate == r.estimates.end()) continue;
-    const double q = SquaredMahalanobis(estimate->second - r.label, cov->second);
-    if (!std::isfinite(q)) continue;
-    d2.push_back(q);
-    log_det.push_back(std::log(cov->second.determinant()));
-  }
-  if (d2.empty()) return best;
-  double gaussian_s2 = 0;
-  for (double q : d2) gaussian_s2 += q;
-  gaussian_s2 /= 2 * static_cast<double>(d2.size());  // the Gaussian's, closed form
+  const std::vector<Scored> scored = ScoredWindows(results, method);
+  if (scored.empty()) return best;
+  const double gaussian_s2 = TemperatureOf(scored);  // closed form
   for (const double dof : kDofGrid) {
     double s2 = gaussian_s2;
     if (dof > 0) {
@@ -194,7 +179,7 @@ PredictiveFit FitPredictive(const std::vector<WindowResult>& results, const std:
       const double g = (std::sqrt(5.0) - 1) / 2;
       for (int it = 0; it < 60; ++it) {
         const double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
-        if (MeanNll(d2, log_det, std::exp(a), dof) < MeanNll(d2, log_det, std::exp(b), dof)) {
+        if (MeanNll(scored, std::exp(a), dof) < MeanNll(scored, std::exp(b), dof)) {
           hi = b;
         } else {
           lo = a;
@@ -202,7 +187,7 @@ PredictiveFit FitPredictive(const std::vector<WindowResult>& results, const std:
       }
       s2 = std::exp(0.5 * (lo + hi));
     }
-    const double nll = MeanNll(d2, log_det, s2, dof);
+    const double nll = MeanNll(scored, s2, dof);
     if (nll < best.nll) best = {s2, dof, nll};
   }
   return best;

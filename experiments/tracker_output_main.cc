@@ -96,13 +96,11 @@ absl::Status ReadTrackingFiles(const std::vector<std::pair<std::string, std::str
                                const bevel::nuscenes::NuScenes& nusc,
                                std::vector<bevel::nuscenes::Results>* out) {
   for (const auto& [name, path] : pairs) {
-    BEVEL_ASSIGN_OR_RETURN(bevel::nuscenes::Results r, bevel::nuscenes::ReadResults(path));
-    const std::vector<std::string> problems = bevel::nuscenes::ValidateResults(r, &nusc);
-    if (!problems.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat(path, " (", name, "): ", problems.size(),
-                                                     " problems, the first: ", problems[0]));
+    absl::StatusOr<bevel::nuscenes::Results> r = bevel::nuscenes::ReadCheckedResults(path, nusc);
+    if (!r.ok()) {
+      return absl::Status(r.status().code(), absl::StrCat(name, ": ", r.status().message()));
     }
-    out->push_back(std::move(r));
+    out->push_back(*std::move(r));
   }
   return absl::OkStatus();
 }
