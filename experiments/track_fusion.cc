@@ -28,13 +28,14 @@ bool Fused(const FusionOptions& options, const std::string& name) {
 estimation::FusedMeasurement MeasurementOf(const nuscenes::ResultBox& b, int64_t timestamp_us,
                                            const Eigen::Vector2d& ego_xy,
                                            const estimation::EstimatorConfig& estimators,
-                                           bool use_velocities) {
+                                           const FusionOptions& options) {
   estimation::FusedMeasurement m;
   m.timestamp_us = timestamp_us;
   m.centre_xy = {b.translation[0], b.translation[1]};
-  m.centre_covariance = estimation::MeasurementCovariance(estimators, m.centre_xy, ego_xy);
+  m.centre_covariance = options.centre_noise_scale *
+                        estimation::MeasurementCovariance(estimators, m.centre_xy, ego_xy);
   const bool has_velocity = std::isfinite(b.velocity[0]) && std::isfinite(b.velocity[1]);
-  if (use_velocities && has_velocity && b.velocity_covariance.has_value()) {
+  if (options.use_velocities && has_velocity && b.velocity_covariance.has_value()) {
     const std::array<double, 3>& c = *b.velocity_covariance;
     m.velocity_mps = Eigen::Vector2d(b.velocity[0], b.velocity[1]);
     m.velocity_covariance << c[0], c[1], c[1], c[2];
@@ -90,7 +91,7 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
           ++s.track_restarts;
         }
         const estimation::FusedMeasurement m =
-            MeasurementOf(b, sample.timestamp_us, ego_xy, estimators, options.use_velocities);
+            MeasurementOf(b, sample.timestamp_us, ego_xy, estimators, options);
         const Eigen::Vector4d x = r->second.tracker.Update(m);
         r->second.last_keyframe = j;
         const Eigen::Matrix2d P = r->second.tracker.covariance().bottomRightCorner<2, 2>();

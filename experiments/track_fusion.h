@@ -24,6 +24,9 @@ namespace bevel::experiments {
 struct FusionOptions {
   // false: centres only (the same tracker without the refined velocities, for comparison).
   bool use_velocities = true;
+  // Scales the centres' covariance (kalman_rts's, made for annotation boxes): a tracker's boxes
+  // err more than that, the camera grade's most, so the scale is tuned on val per grade.
+  double centre_noise_scale = 1.0;
   // The classes fused; the other boxes are copied unchanged. Empty: every tracking class.
   std::vector<std::string> tracking_names;
   std::string reference_channel = "LIDAR_TOP";  // whose ego pose a keyframe's centre is seen from

@@ -30,6 +30,8 @@ ABSL_FLAG(std::string, tracking_names, "",
 ABSL_FLAG(double, sigma_a_mps2, -1,
           "The tracker's process noise, m/s^2 (default: EstimatorConfig's tuned_sigma_a_mps2, "
           "kalman_rts_tuned's, tuned on the benchmark's val split).");
+ABSL_FLAG(double, centre_noise_scale, 1.0,
+          "Scales the centres' measurement covariance (kalman_rts's); tune it on val per grade.");
 ABSL_FLAG(bool, centres_only, false,
           "Ignore the boxes' velocities: the same tracker on the centres alone, for comparison.");
 
@@ -54,6 +56,11 @@ absl::Status Run() {
         absl::StrCat("--sigma_a_mps2 must be finite and > 0, got ", sigma_a));
   }
   estimators.set_sigma_a_mps2(sigma_a);
+  const double centre_noise_scale = absl::GetFlag(FLAGS_centre_noise_scale);
+  if (!(centre_noise_scale > 0) || !std::isfinite(centre_noise_scale)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--centre_noise_scale must be finite and > 0, got ", centre_noise_scale));
+  }
   bevel::nuscenes::LoadOptions load;
   load.annotations = false;  // provably no ground truth
   BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(
@@ -63,6 +70,7 @@ absl::Status Run() {
                          bevel::nuscenes::ReadCheckedResults(tracking_path, *nusc));
   bevel::experiments::FusionOptions options;
   options.use_velocities = !absl::GetFlag(FLAGS_centres_only);
+  options.centre_noise_scale = centre_noise_scale;
   options.tracking_names =
       absl::StrSplit(absl::GetFlag(FLAGS_tracking_names), ',', absl::SkipEmpty());
   bevel::experiments::FusionSummary summary;
@@ -72,9 +80,9 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::nuscenes::WriteResults(out, fused));
   std::printf(
       "fuse_tracks: %lld boxes fused (%lld with a velocity measurement), %lld track starts, "
-      "sigma_a %g m/s^2%s\nwrote %s\n",
+      "sigma_a %g m/s^2, centre noise x %g%s\nwrote %s\n",
       static_cast<long long>(summary.boxes), static_cast<long long>(summary.with_velocity),
-      static_cast<long long>(summary.track_restarts), sigma_a,
+      static_cast<long long>(summary.track_restarts), sigma_a, centre_noise_scale,
       options.use_velocities ? "" : ", centres only", out.c_str());
   if (options.use_velocities && summary.with_velocity == 0) {
     std::fprintf(stderr,

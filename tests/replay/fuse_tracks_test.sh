@@ -48,6 +48,15 @@ for f in refined fused centres; do
 done
 # The refined velocities changed the fused track: the two fused files differ.
 if cmp -s "$tmp/fused.json" "$tmp/centres.json"; then fail "the velocities changed nothing"; fi
+# A larger centre noise trusts the centres less: the fused velocities change. A scale that is
+# not a positive number is refused.
+"$fuse_tracks" "${D[@]}" --tracking="$tmp/refined.json" --centre_noise_scale=16 \
+  --out="$tmp/fused_16.json" > /dev/null
+if cmp -s "$tmp/fused.json" "$tmp/fused_16.json"; then fail "--centre_noise_scale changed nothing"; fi
+"$fuse_tracks" "${D[@]}" --tracking="$tmp/refined.json" --centre_noise_scale=0 \
+  --out="$tmp/fused_0.json" 2> "$tmp/scale.err" && fail "--centre_noise_scale=0 was accepted"
+grep -q "centre_noise_scale" "$tmp/scale.err" || fail "the error names no flag: $(cat "$tmp/scale.err")"
+[ ! -e "$tmp/fused_0.json" ] || fail "a refused scale wrote an output"
 # The same input gives the same bytes.
 "$fuse_tracks" "${D[@]}" --tracking="$tmp/refined.json" --out="$tmp/fused_again.json" > /dev/null
 cmp "$tmp/fused.json" "$tmp/fused_again.json" || fail "not deterministic"
