@@ -21,6 +21,7 @@ cc_library(
     deps = [
         "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
         "//datasets/nuscenes:windows_proto",
         "//third_party:absl",
         "//third_party:eigen",
@@ -140,6 +141,7 @@ cc_library(
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:sweeps",
         "//datasets/nuscenes:token",
+        "//datasets/nuscenes:windows",
         "//datasets/nuscenes:windows_proto",
         "//third_party:absl",
         "//third_party:eigen",
@@ -215,6 +217,7 @@ cc_library(
         "//base:parallel",
         "//base:status_macros",
         "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
         "//datasets/nuscenes:windows_proto",
         "//third_party:absl",
         "//third_party:eigen",

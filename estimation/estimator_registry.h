@@ -34,6 +34,9 @@ struct EstimatorInput {
   // Per frame, the LiDAR returns near the noisy box; empty when the run has no points (then
   // only the families with needs_points false run).
   const std::vector<TargetPoints>& points;
+  // The frame whose velocity is estimated, an index into `noisy` (nuscenes::TargetFrameOf);
+  // -1: the last, as a causal window has it. Offline windows have frames after it.
+  int target = -1;
 };
 
 // A report column.

@@ -63,18 +63,17 @@ Eigen::Matrix4d ConstantVelocityProcessNoise(double sigma_a_mps2, double dt_s) {
   return Q;
 }
 
-Eigen::Vector2d FiniteDifference(const Track& track) {
-  const size_t n = track.size();
-  const double dt = SecondsBetween(track[n - 2], track[n - 1]);
-  return Eigen::Vector2d(track[n - 1].box.x - track[n - 2].box.x,
-                         track[n - 1].box.y - track[n - 2].box.y) /
-         dt;
+Eigen::Vector2d FiniteDifference(const Track& track, int target) {
+  const size_t t = TargetIndex(track, target);
+  const size_t a = t == 0 ? 0 : t - 1, b = t + 1 < track.size() ? t + 1 : t;
+  const double dt = SecondsBetween(track[a], track[b]);
+  return Eigen::Vector2d(track[b].box.x - track[a].box.x, track[b].box.y - track[a].box.y) / dt;
 }
 
 std::vector<Eigen::Vector4d> KalmanRtsStates(
     const EstimatorConfig& c, const Track& track,
-    const std::vector<Eigen::Matrix2d>* measurement_covariances,
-    Eigen::Matrix4d* final_covariance) {
+    const std::vector<Eigen::Matrix2d>* measurement_covariances, Eigen::Matrix4d* final_covariance,
+    std::vector<Eigen::Matrix4d>* smoothed_covariances) {
   using Mat4 = Eigen::Matrix4d;
   const size_t n = track.size();
   std::vector<Eigen::Vector4d> x_f(n), x_p(n);
@@ -113,6 +112,7 @@ std::vector<Eigen::Vector4d> KalmanRtsStates(
     P_s[k] = P_f[k] + G * (P_s[k + 1] - P_p[k + 1]) * G.transpose();
   }
   if (final_covariance != nullptr) *final_covariance = P_s.back();
+  if (smoothed_covariances != nullptr) *smoothed_covariances = P_s;
   return x_s;
 }
 
@@ -157,12 +157,12 @@ struct CtrvResidual {
 
 }  // namespace
 
-Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& c, const Track& track,
-                                   MotionModel model) {
-  const TrackFrame& last = track.back();
+Eigen::Vector2d CeresTrajectoryFit(const EstimatorConfig& c, const Track& track, MotionModel model,
+                                   int target) {
+  const TrackFrame& last = track[TargetIndex(track, target)];  // the parameters' time
   double cv[4] = {last.box.x, last.box.y, 0, 0};
   {
-    const Eigen::Vector2d v = FiniteDifference(track);
+    const Eigen::Vector2d v = FiniteDifference(track, target);
     cv[2] = v.x();
     cv[3] = v.y();
   }
@@ -209,43 +209,49 @@ namespace {
 
 std::vector<Estimate> One(const Eigen::Vector2d& velocity) { return {Estimate{velocity}}; }
 
-// kalman_rts's final velocity with its covariance.
-std::vector<Estimate> KalmanRtsEstimate(const EstimatorConfig& config, const Track& noisy) {
-  Eigen::Matrix4d P;
+// kalman_rts's smoothed velocity at the target frame with its covariance.
+std::vector<Estimate> KalmanRtsEstimate(const EstimatorConfig& config, const Track& noisy,
+                                        int target) {
+  std::vector<Eigen::Matrix4d> P;
+  const size_t t = TargetIndex(noisy, target);
   Estimate e;
-  e.velocity = KalmanRtsStates(config, noisy, nullptr, &P).back().tail<2>();
-  e.covariance = P.bottomRightCorner<2, 2>();
+  e.velocity = KalmanRtsStates(config, noisy, nullptr, nullptr, &P)[t].tail<2>();
+  e.covariance = P[t].bottomRightCorner<2, 2>();
   return {e};
 }
 
 }  // namespace
 
-BEVEL_REGISTER_ESTIMATORS(fd, 10, false,
-                          {{"fd", "No training; uses the last two noisy box centres", "#ff7f0e"}},
-                          [](const EstimatorInput& in) { return One(FiniteDifference(in.noisy)); })
+BEVEL_REGISTER_ESTIMATORS(
+    fd, 10, false,
+    {{"fd", "No training; the last two noisy box centres (offline: the target's neighbours)",
+      "#ff7f0e"}},
+    [](const EstimatorInput& in) { return One(FiniteDifference(in.noisy, in.target)); })
 BEVEL_REGISTER_ESTIMATORS(
     kalman_rts, 20, false,
     {{"kalman_rts", "Constant-velocity Kalman filter + RTS smoother over the T frames", "#1f77b4"}},
-    [](const EstimatorInput& in) { return KalmanRtsEstimate(in.estimators, in.noisy); })
+    [](const EstimatorInput& in) { return KalmanRtsEstimate(in.estimators, in.noisy, in.target); })
 BEVEL_REGISTER_ESTIMATORS(kalman_rts_tuned, 30, false,
                           {{"kalman_rts_tuned", "kalman_rts with its process noise tuned on val",
                             "#aec7e8"}},
                           [](const EstimatorInput& in) {
                             EstimatorConfig tuned = in.estimators;
                             tuned.set_sigma_a_mps2(in.estimators.tuned_sigma_a_mps2());
-                            return KalmanRtsEstimate(tuned, in.noisy);
+                            return KalmanRtsEstimate(tuned, in.noisy, in.target);
                           })
 BEVEL_REGISTER_ESTIMATORS(
     ceres_cv, 40, false,
     {{"ceres_cv", "Robust constant-velocity trajectory fit (Ceres)", "#9467bd"}},
     [](const EstimatorInput& in) {
-      return One(CeresTrajectoryFit(in.estimators, in.noisy, MotionModel::kConstantVelocity));
+      return One(
+          CeresTrajectoryFit(in.estimators, in.noisy, MotionModel::kConstantVelocity, in.target));
     })
 BEVEL_REGISTER_ESTIMATORS(
     ceres_ctrv, 50, false,
     {{"ceres_ctrv", "Robust constant-turn-rate trajectory fit (Ceres)", "#8c564b"}},
     [](const EstimatorInput& in) {
-      return One(CeresTrajectoryFit(in.estimators, in.noisy, MotionModel::kConstantTurnRate));
+      return One(
+          CeresTrajectoryFit(in.estimators, in.noisy, MotionModel::kConstantTurnRate, in.target));
     })
 
 }  // namespace bevel::estimation

@@ -53,7 +53,9 @@ Json IntervalJson(const Interval& i) { return Json::array({i.lo, i.hi}); }
 }  // namespace
 
 double WindowResult::distance_m() const {
-  return truth.empty() ? 0.0 : std::hypot(truth.back().box.x, truth.back().box.y);
+  if (truth.empty()) return 0.0;
+  const TrackFrame& at = truth[TargetIndex(truth, target_frame)];
+  return std::hypot(at.box.x, at.box.y);
 }
 
 ErrorStats Stats(std::vector<double> e) {
@@ -196,6 +198,12 @@ namespace {
 // The report's note on a method: the registered estimator's description, or the model's.
 std::string MethodNote(const std::string& method) {
   if (const EstimatorMethod* m = FindEstimator(method)) return m->description;
+  const std::string online = kOnlineSuffix;
+  if (method.size() > online.size() &&
+      method.compare(method.size() - online.size(), online.size(), online) == 0) {
+    return absl::StrCat(method.substr(0, method.size() - online.size()),
+                        " on the window cut at its target, as it runs online");
+  }
   if (method.rfind("residual_model", 0) == 0) {
     return "BEV, crop and box features with a temporal Transformer, on its prior";
   }
@@ -341,7 +349,7 @@ std::string WindowsCsv(const std::vector<WindowResult>& results,
       for (double v : {g.x, g.y, g.z, g.w, g.l, g.h, g.yaw, n.x, n.y, n.z, n.w, n.l, n.h, n.yaw}) {
         absl::StrAppend(&csv, ",", Csv(v));
       }
-      const bool last = k + 1 == w.truth.size();
+      const bool last = k == TargetIndex(w.truth, w.target_frame);  // the labelled frame
       if (last) {
         absl::StrAppend(&csv, ",", Csv(w.label.x()), ",", Csv(w.label.y()));
       } else {

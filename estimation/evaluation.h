@@ -18,6 +18,10 @@
 namespace bevel::estimation {
 
 // One evaluated window: its truth and noisy tracks, the label and every method's estimate.
+// A method's name with this suffix is its estimate on an offline window (one with frames after
+// its target) cut at the target: the same method as it runs online, on the same boxes.
+inline constexpr char kOnlineSuffix[] = "_online";
+
 struct WindowResult {
   int64_t window_id = 0;
   std::string instance_token;
@@ -26,18 +30,20 @@ struct WindowResult {
   std::string scene_name;
   std::vector<std::string> sample_tokens;
   Track truth, noisy;
-  Eigen::Vector2d label = Eigen::Vector2d::Zero();  // final ego frame, m/s
+  Eigen::Vector2d label = Eigen::Vector2d::Zero();  // target ego frame, m/s
+  // The index in truth and noisy of the frame the velocity is at; -1: the last (causal).
+  int target_frame = -1;
   std::map<std::string, Eigen::Vector2d> estimates;
   // The point-based estimators' LidarFlag bits, per method (absent: a plain fit).
   std::map<std::string, uint32_t> flags;
-  // Per method that gives one (estimation/calibration.h): its velocity's covariance, final ego
+  // Per method that gives one (estimation/calibration.h): its velocity's covariance, target ego
   // frame, (m/s)^2.
   std::map<std::string, Eigen::Matrix2d> covariances;
-  // The final frame's annotation, to score by state, never an input: its attribute ("" when
+  // The target frame's annotation, to score by state, never an input: its attribute ("" when
   // none) and its nuScenes visibility level (1..4: 0-40 % .. 80-100 % visible; 0 unknown).
   std::string attribute;
   int visibility_level = 0;
-  double distance_m() const;  // target's planar distance from the final ego origin
+  double distance_m() const;  // target's planar distance from the target frame's ego origin
   double speed_mps() const { return label.norm(); }
 };
 
@@ -117,7 +123,8 @@ std::string ReportMarkdown(const Report& report, const std::string& title,
 Json ReportJson(const Report& report);
 
 // One row per (window, frame): ids, the frame's ego origin, truth and noisy boxes; labels and
-// estimates on the final frame's row only. Columns <method>_vx,<method>_vy in `methods` order.
+// estimates on the target frame's row only (the final frame's, causal). Columns
+// <method>_vx,<method>_vy in `methods` order.
 std::string WindowsCsv(const std::vector<WindowResult>& results,
                        const std::vector<std::string>& methods);
 

@@ -175,9 +175,10 @@ Eigen::Vector2d RobustVelocityAtZero(const LidarEstimatorConfig& c, const std::v
   return out.allFinite() ? out : v.front();
 }
 
-// Velocity of the noisy boxes' Kalman + RTS at the final frame: fallbacks and initial guesses.
-Eigen::Vector2d NoisyKalmanVelocity(const EstimatorConfig& estimators, const Track& noisy) {
-  return KalmanRtsStates(estimators, noisy).back().tail<2>();
+// Velocity of the noisy boxes' Kalman + RTS at the target frame: fallbacks and initial guesses.
+Eigen::Vector2d NoisyKalmanVelocity(const EstimatorConfig& estimators, const Track& noisy,
+                                    int target) {
+  return KalmanRtsStates(estimators, noisy)[TargetIndex(noisy, target)].tail<2>();
 }
 
 // One point per occupied `cell` (their centroid).
@@ -531,7 +532,8 @@ PlanarMotion RegisterIcp(const LidarEstimatorConfig& c, const std::vector<Eigen:
 }
 
 Estimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                             const Track& noisy, const std::vector<TargetPoints>& points) {
+                             const Track& noisy, const std::vector<TargetPoints>& points,
+                             int target) {
   Estimate out;
   Track refit = noisy;
   std::vector<Eigen::Matrix2d> R(noisy.size());
@@ -546,17 +548,52 @@ Estimate RefitKalmanEstimate(const LidarEstimatorConfig& c, const EstimatorConfi
     fitted += (fit.flags & (kTooFewPoints | kOversized)) == 0;
   }
   if (fitted == 0) out.flags |= kFallback;
-  out.velocity = KalmanRtsStates(estimators, refit, &R).back().tail<2>();
+  out.velocity = KalmanRtsStates(estimators, refit, &R)[TargetIndex(noisy, target)].tail<2>();
   if (!out.velocity.allFinite()) {
-    out.velocity = NoisyKalmanVelocity(estimators, noisy);
+    out.velocity = NoisyKalmanVelocity(estimators, noisy, target);
     out.flags |= kFallback;
   }
   return out;
 }
 
+namespace {
+
+// The planar motion of the target points from frame k to k + 1 (clusters, fits and the noisy
+// boxes as RegistrationEstimate has them), from the starts that doc names.
+PlanarMotion RegisterPair(const LidarEstimatorConfig& c, const Track& noisy,
+                          const std::vector<std::vector<Eigen::Vector2d>>& clusters,
+                          const std::vector<BoxFit>& fits, const Eigen::Vector2d& v_kalman,
+                          size_t k) {
+  const Eigen::Vector2d m0 = clusters[k].empty()
+                                 ? CentreOf(noisy[k])
+                                 : std::accumulate(clusters[k].begin(), clusters[k].end(),
+                                                   Eigen::Vector2d(Eigen::Vector2d::Zero())) /
+                                       static_cast<double>(clusters[k].size());
+  double theta = WrapAngle(noisy[k + 1].box.yaw - noisy[k].box.yaw);
+  if (std::abs(theta) > 0.5) theta = 0;  // a yaw flip of the noisy box, not a turn
+  // Starts: the noisy boxes' motion, the refitted boxes' motion, the Kalman velocity.
+  std::vector<Eigen::Vector2d> moves = {CentreOf(noisy[k + 1]) - CentreOf(noisy[k]),
+                                        v_kalman * SecondsBetween(noisy[k], noisy[k + 1])};
+  if (fits[k].flags == kLidarOk && fits[k + 1].flags == kLidarOk) {
+    moves.push_back(fits[k + 1].centre - fits[k].centre);
+  }
+  std::vector<PlanarMotion> starts;
+  for (const Eigen::Vector2d& move : moves) {
+    PlanarMotion init;
+    init.theta = theta;
+    init.t = m0 + move - Rot(theta) * m0;
+    starts.push_back(init);
+  }
+  return RegisterFromStarts(c, clusters[k], clusters[k + 1], starts);
+}
+
+}  // namespace
+
 Estimate RegistrationEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                              const Track& noisy, const std::vector<TargetPoints>& points) {
+                              const Track& noisy, const std::vector<TargetPoints>& points,
+                              int target) {
   const size_t n = noisy.size();
+  const size_t t = TargetIndex(noisy, target);
   std::vector<std::vector<Eigen::Vector2d>> clusters(n);
   for (size_t k = 0; k < n; ++k) {
     clusters[k] = TargetCluster(c, noisy[k], points[k], -1.0, kKeyframeSweepLagS);
@@ -564,49 +601,42 @@ Estimate RegistrationEstimate(const LidarEstimatorConfig& c, const EstimatorConf
   Estimate out;
   std::vector<BoxFit> fits(n);
   for (size_t k = 0; k < n; ++k) fits[k] = FitRectangle(c, estimators, noisy[k], clusters[k]);
-  const Eigen::Vector2d v_kalman = NoisyKalmanVelocity(estimators, noisy);
-  // The material point followed back from the final frame: the refitted centre there.
-  const BoxFit& last = fits[n - 1];
-  out.flags |= last.flags & (kTooFewPoints | kOversized | kOneSide);
-  Eigen::Vector2d r = last.centre;
+  const Eigen::Vector2d v_kalman = NoisyKalmanVelocity(estimators, noisy, target);
+  // The material point followed from the target frame: the refitted centre there.
+  out.flags |= fits[t].flags & (kTooFewPoints | kOversized | kOneSide);
   std::vector<double> tau;
   std::vector<Eigen::Vector2d> v;
-  for (size_t k = n - 1; k-- > 0;) {
-    const Eigen::Vector2d m0 = clusters[k].empty()
-                                   ? CentreOf(noisy[k])
-                                   : std::accumulate(clusters[k].begin(), clusters[k].end(),
-                                                     Eigen::Vector2d(Eigen::Vector2d::Zero())) /
-                                         static_cast<double>(clusters[k].size());
-    double theta = WrapAngle(noisy[k + 1].box.yaw - noisy[k].box.yaw);
-    if (std::abs(theta) > 0.5) theta = 0;  // a yaw flip of the noisy box, not a turn
-    // Starts: the noisy boxes' motion, the refitted boxes' motion, the Kalman velocity.
-    std::vector<Eigen::Vector2d> moves = {CentreOf(noisy[k + 1]) - CentreOf(noisy[k]),
-                                          v_kalman * SecondsBetween(noisy[k], noisy[k + 1])};
-    if (fits[k].flags == kLidarOk && fits[k + 1].flags == kLidarOk) {
-      moves.push_back(fits[k + 1].centre - fits[k].centre);
-    }
-    std::vector<PlanarMotion> starts;
-    for (const Eigen::Vector2d& move : moves) {
-      PlanarMotion init;
-      init.theta = theta;
-      init.t = m0 + move - Rot(theta) * m0;
-      starts.push_back(init);
-    }
-    const PlanarMotion m = RegisterFromStarts(c, clusters[k], clusters[k + 1], starts);
+  auto add_pair = [&](size_t k, const Eigen::Vector2d& r_k, const Eigen::Vector2d& r_k1) {
     const double dt = std::max(estimators.min_dt_s(), SecondsBetween(noisy[k], noisy[k + 1]));
-    if (!m.ok) {
-      out.flags |= kRegistrationFailed;
-      break;  // the chain back from the final frame is broken here
-    }
-    const Eigen::Vector2d r_prev = Rot(-m.theta) * (r - m.t);
     tau.push_back(1e-6 *
                   static_cast<double>((noisy[k].timestamp_us + noisy[k + 1].timestamp_us) / 2 -
-                                      noisy[n - 1].timestamp_us));
-    v.push_back((r - r_prev) / dt);
+                                      noisy[t].timestamp_us));
+    v.push_back((r_k1 - r_k) / dt);
+  };
+  Eigen::Vector2d r = fits[t].centre;
+  for (size_t k = t; k-- > 0;) {  // back: r at k + 1, followed to k
+    const PlanarMotion m = RegisterPair(c, noisy, clusters, fits, v_kalman, k);
+    if (!m.ok) {
+      out.flags |= kRegistrationFailed;
+      break;  // the chain back from the target frame is broken here
+    }
+    const Eigen::Vector2d r_prev = Rot(-m.theta) * (r - m.t);
+    add_pair(k, r_prev, r);
     r = r_prev;
   }
+  r = fits[t].centre;
+  for (size_t k = t; k + 1 < n; ++k) {  // on (offline windows): r at k, followed to k + 1
+    const PlanarMotion m = RegisterPair(c, noisy, clusters, fits, v_kalman, k);
+    if (!m.ok) {
+      out.flags |= kRegistrationFailed;
+      break;
+    }
+    const Eigen::Vector2d r_next = Rot(m.theta) * r + m.t;
+    add_pair(k, r, r_next);
+    r = r_next;
+  }
   if (v.empty()) {
-    const Estimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
+    const Estimate refit = RefitKalmanEstimate(c, estimators, noisy, points, target);
     out.velocity = refit.velocity;
     out.flags |= refit.flags | kFallback;
     return out;
@@ -661,10 +691,13 @@ SweepFlow SweepFlowOfFrame(const LidarEstimatorConfig& c, const EstimatorConfig&
 }
 
 Estimate SweepFlowEstimate(const LidarEstimatorConfig& c, const EstimatorConfig& estimators,
-                           const Track& noisy, const std::vector<TargetPoints>& points) {
-  const Estimate refit = RefitKalmanEstimate(c, estimators, noisy, points);
-  const SweepFlow flow = SweepFlowOfFrame(c, estimators, noisy.back(), points.back(),
-                                          {NoisyKalmanVelocity(estimators, noisy), refit.velocity});
+                           const Track& noisy, const std::vector<TargetPoints>& points,
+                           int target) {
+  const size_t t = TargetIndex(noisy, target);
+  const Estimate refit = RefitKalmanEstimate(c, estimators, noisy, points, target);
+  const SweepFlow flow =
+      SweepFlowOfFrame(c, estimators, noisy[t], points[t],
+                       {NoisyKalmanVelocity(estimators, noisy, target), refit.velocity});
   Estimate out;
   if (!flow.ok) {
     out.velocity = refit.velocity;
@@ -681,23 +714,24 @@ BEVEL_REGISTER_ESTIMATORS(lidar_refit_kalman, 110, true,
                             "Rectangle refit of every keyframe's points, then Kalman + RTS",
                             "#2ca02c"}},
                           [](const EstimatorInput& in) {
-                            return std::vector<Estimate>{
-                                RefitKalmanEstimate(in.lidar, in.estimators, in.noisy, in.points)};
+                            return std::vector<Estimate>{RefitKalmanEstimate(
+                                in.lidar, in.estimators, in.noisy, in.points, in.target)};
                           })
 BEVEL_REGISTER_ESTIMATORS(lidar_icp, 120, true,
-                          {{"lidar_icp", "ICP between consecutive keyframes' points, chained back",
+                          {{"lidar_icp",
+                            "ICP between consecutive keyframes' points, chained from the target",
                             "#17becf"}},
                           [](const EstimatorInput& in) {
-                            return std::vector<Estimate>{
-                                RegistrationEstimate(in.lidar, in.estimators, in.noisy, in.points)};
+                            return std::vector<Estimate>{RegistrationEstimate(
+                                in.lidar, in.estimators, in.noisy, in.points, in.target)};
                           })
 BEVEL_REGISTER_ESTIMATORS(lidar_sweep_flow, 130, true,
                           {{"lidar_sweep_flow",
-                            "The final keyframe's earliest sweep registered to its latest",
+                            "The target keyframe's earliest sweep registered to its latest",
                             "#bcbd22"}},
                           [](const EstimatorInput& in) {
-                            return std::vector<Estimate>{
-                                SweepFlowEstimate(in.lidar, in.estimators, in.noisy, in.points)};
+                            return std::vector<Estimate>{SweepFlowEstimate(
+                                in.lidar, in.estimators, in.noisy, in.points, in.target)};
                           })
 
 }  // namespace bevel::estimation

@@ -74,19 +74,26 @@ PlanarMotion RegisterIcp(const LidarEstimatorConfig& config,
                          const std::vector<Eigen::Vector2d>& source,
                          const std::vector<Eigen::Vector2d>& target, const PlanarMotion& initial);
 
+// Each estimates the velocity at frame `target` (TargetIndex: -1 is the last, a causal
+// window's; an offline window's target has frames after it, which the estimate uses too).
+//
 // Box refit at every frame, then Kalman + RTS with the fits' covariances.
 Estimate RefitKalmanEstimate(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
-                             const Track& noisy, const std::vector<TargetPoints>& points);
+                             const Track& noisy, const std::vector<TargetPoints>& points,
+                             int target = -1);
 // Registration of consecutive keyframes' target points, initialised from the noisy boxes'
 // motion (and, as further starts, the refitted boxes' motion and the noisy boxes' Kalman
-// velocity; the start whose result explains the points best wins), chained back from the final
-// frame's refitted centre; the velocity at the final frame from a robust fit over the pairs'
-// velocities, linear in time with a prior on the acceleration.
+// velocity; the start whose result explains the points best wins), chained from the target
+// frame's refitted centre back to the first frame (and on to the last, offline); the velocity
+// at the target from a robust fit over the pairs' velocities, linear in time with a prior on the
+// acceleration.
 Estimate RegistrationEstimate(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
-                              const Track& noisy, const std::vector<TargetPoints>& points);
-// The final keyframe alone: its earliest sweeps registered to its latest ones.
+                              const Track& noisy, const std::vector<TargetPoints>& points,
+                              int target = -1);
+// The target keyframe alone: its earliest sweeps registered to its latest ones.
 Estimate SweepFlowEstimate(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
-                           const Track& noisy, const std::vector<TargetPoints>& points);
+                           const Track& noisy, const std::vector<TargetPoints>& points,
+                           int target = -1);
 
 // The motion within one keyframe's accumulated sweeps: its earliest flow_sweeps sweeps
 // registered to its latest ones, the velocity of the rectangle fitted to the latest ones.

@@ -23,10 +23,11 @@ double Median(std::vector<double> v) {
 // One measurement of the fused filter: a position (a refitted centre) or a velocity (a sweep
 // flow), at its own time.
 struct Event {
-  double t_s = 0;  // relative to the final keyframe
+  double t_s = 0;  // relative to the final keyframe (only differences are used)
   bool velocity = false;
   Eigen::Vector2d z = Eigen::Vector2d::Zero();
   Eigen::Matrix2d R = Eigen::Matrix2d::Identity();
+  int keyframe = -1;  // a centre's keyframe index; -1 for a flow
 };
 
 struct FilterRun {
@@ -108,7 +109,8 @@ std::vector<Event> Events(const LidarEstimatorConfig& c, const FusedParts& parts
       events.push_back(
           {t - flow.mid_lag_s, true, flow.velocity, flow_var * Eigen::Matrix2d::Identity()});
     }
-    events.push_back({t, false, parts.fits[k].centre, parts.fits[k].covariance});
+    events.push_back(
+        {t, false, parts.fits[k].centre, parts.fits[k].covariance, static_cast<int>(k)});
   }
   std::stable_sort(events.begin(), events.end(),
                    [](const Event& a, const Event& b) { return a.t_s < b.t_s; });
@@ -177,7 +179,9 @@ FusedParts ComputeFusedParts(const LidarEstimatorConfig& c, const EstimatorConfi
   return parts;
 }
 
-Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool along_heading) {
+Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool along_heading,
+                   int target) {
+  const int t = target < 0 ? static_cast<int>(parts.fits.size()) - 1 : target;
   Estimate out;
   bool any_fit = false;
   for (const BoxFit& fit : parts.fits) {
@@ -205,18 +209,31 @@ Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool 
   if (flows == 0) out.flags |= kRegistrationFailed;
   if (flows == 0 && !any_fit) out.flags |= kFallback;
   const FilterRun fused = Forward(events, use, c.fused_sigma_a_mps2(), initial_var);
-  out.velocity = fused.x_f.back().tail<2>();
-  out.covariance = fused.P_f.back().bottomRightCorner<2, 2>();
+  // The target keyframe's centre event. The last event is the last keyframe's centre (a flow
+  // comes before its keyframe), where the filtered state is the smoothed one; before it (an
+  // offline window's target), the smoothed state.
+  size_t at = events.size() - 1;
+  while (events[at].keyframe != t) --at;
+  if (at + 1 == events.size()) {
+    out.velocity = fused.x_f.back().tail<2>();
+    out.covariance = fused.P_f.back().bottomRightCorner<2, 2>();
+  } else {
+    std::vector<Eigen::Vector4d> fused_x_s;
+    std::vector<Mat4> fused_P_s;
+    Smooth(fused, &fused_x_s, &fused_P_s);
+    out.velocity = fused_x_s[at].tail<2>();
+    out.covariance = fused_P_s[at].bottomRightCorner<2, 2>();
+  }
   if (along_heading) {
     // Projected on one axis, the covariance is singular: no Gaussian to score.
     out.covariance.setConstant(std::nan(""));
-    const double yaw = parts.fits.back().yaw;
+    const double yaw = parts.fits[t].yaw;
     const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw));
     out.velocity = out.velocity.dot(u) * u;
   }
   if (!out.velocity.allFinite()) {
-    out.velocity = centres.x_f.back().tail<2>();
-    if (!along_heading) out.covariance = centres.P_f.back().bottomRightCorner<2, 2>();
+    out.velocity = x_s[at].tail<2>();  // the centres' smoothed (the filtered, at the last)
+    if (!along_heading) out.covariance = P_s[at].bottomRightCorner<2, 2>();
     out.flags |= kFallback;
   }
   return out;
@@ -229,8 +246,8 @@ BEVEL_REGISTER_ESTIMATORS(
      {"lidar_fused_heading", "lidar_fused along the refitted heading", "#e377c2"}},
     [](const EstimatorInput& in) {
       const FusedParts parts = ComputeFusedParts(in.lidar, in.estimators, in.noisy, in.points);
-      return std::vector<Estimate>{FuseParts(in.lidar, parts, false),
-                                   FuseParts(in.lidar, parts, true)};
+      return std::vector<Estimate>{FuseParts(in.lidar, parts, false, in.target),
+                                   FuseParts(in.lidar, parts, true, in.target)};
     })
 
 }  // namespace bevel::estimation

@@ -34,11 +34,13 @@ struct FusedParts {
 FusedParts ComputeFusedParts(const LidarEstimatorConfig& config, const EstimatorConfig& estimators,
                              const Track& noisy, const std::vector<TargetPoints>& points);
 
-// The fused velocity at the final keyframe from `parts` under config's fused_* knobs, with the
-// filter's covariance of it (NaN along the heading, where it would be singular). Flags:
-// the fits' union; kFallback when neither a fit nor a flow came from the points;
-// kRegistrationFailed when every flow failed or was gated out.
-Estimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts, bool along_heading);
+// The fused velocity at keyframe `target` (-1: the final one, where the filter's state is its
+// smoothed state; before it, an offline window's target, the smoothed state) from `parts` under
+// config's fused_* knobs, with the covariance of it (NaN along the heading, where it would be
+// singular). Flags: the fits' union; kFallback when neither a fit nor a flow came from the
+// points; kRegistrationFailed when every flow failed or was gated out.
+Estimate FuseParts(const LidarEstimatorConfig& config, const FusedParts& parts, bool along_heading,
+                   int target = -1);
 
 }  // namespace bevel::estimation
 

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/sweeps.h"
 #include "datasets/nuscenes/token.h"
+#include "datasets/nuscenes/windows.h"
 
 namespace bevel::estimation {
 namespace {
@@ -70,7 +71,9 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscen
     }
     return sample;
   };
-  auto final_sample = sample_of(window.frames(window.frames_size() - 1));
+  // Every point moves into the target keyframe's ego frame (the final one's, causal).
+  const int target = nuscenes::TargetFrameOf(window);
+  auto final_sample = sample_of(window.frames(target));
   if (!final_sample.ok()) return final_sample.status();
   const geometry::RigidTransform final_from_global =
       nuscenes::GlobalFromEgo(nusc_,
@@ -80,7 +83,7 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscen
   for (size_t k = 0; k < noisy.size(); ++k) {
     auto sample = sample_of(window.frames(static_cast<int>(k)));
     if (!sample.ok()) return sample.status();
-    const bool last = k + 1 == noisy.size();
+    const bool last = static_cast<int>(k) == target;
     auto cloud = Keyframe(*sample, last ? config_.nsweeps() : 1);
     if (!cloud.ok()) {
       return absl::Status(cloud.status().code(), absl::StrCat("window ", window.id(), " frame ", k,

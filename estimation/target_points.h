@@ -1,7 +1,8 @@
 // The LiDAR points the point-based estimators see: for every frame of a window, the keyframe's
-// accumulated sweeps (devkit semantics, datasets/nuscenes/sweeps.h) moved into the final
-// keyframe's ego frame, keeping only the points near that frame's noisy box. The search
-// region comes from the noisy box alone: ground truth never selects a point.
+// accumulated sweeps (devkit semantics, datasets/nuscenes/sweeps.h) moved into the target
+// keyframe's ego frame (the final one's, for a causal window), keeping only the points near that
+// frame's noisy box. The search region comes from the noisy box alone: ground truth never selects a
+// point.
 //
 //   TargetPointSource source(nusc, config.lidar());
 //   BEVEL_ASSIGN_OR_RETURN(std::vector<TargetPoints> pts, source.Gather(window, noisy));
@@ -33,14 +34,14 @@ class TargetPointSource {
                     size_t cache_keyframes = 32);
 
   // Points within the search radius (lidar_estimators.h) plus 1 m of each noisy box, per frame:
-  // the keyframe sweep, and for the final frame also the earliest flow_sweeps sweeps (within
+  // the keyframe sweep, and for the target frame also the earliest flow_sweeps sweeps (within
   // 8 m more: they saw a moving target further back).
   // Errors name the window and the point file.
   absl::StatusOr<std::vector<TargetPoints>> Gather(const nuscenes::Window& window,
                                                    const Track& noisy) const;
 
  private:
-  // The keyframe sweep alone (earlier frames of a window), or nsweeps of them (the final frame,
+  // The keyframe sweep alone (the other frames of a window), or nsweeps of them (the target,
   // for the within-keyframe motion). Cached by (sample, nsweeps).
   absl::StatusOr<std::shared_ptr<const nuscenes::PointCloud>> Keyframe(int32_t sample,
                                                                        int nsweeps) const;

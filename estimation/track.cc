@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/windows.h"
 
 namespace bevel::estimation {
 
@@ -10,6 +11,12 @@ absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
                                        const std::string& reference_channel) {
   if (window.frames_size() == 0) {
     return absl::InvalidArgumentError(absl::StrCat("window ", window.id(), " has no frames"));
+  }
+  const int target = nuscenes::TargetFrameOf(window);
+  if (target < 0 || target >= window.frames_size()) {
+    return absl::InvalidArgumentError(absl::StrCat("window ", window.id(), ": target_frame ",
+                                                   target, " is outside its ", window.frames_size(),
+                                                   " frames"));
   }
   auto ego_of = [&](const nuscenes::WindowFrame& f) -> absl::StatusOr<const nuscenes::EgoPose*> {
     auto token = nuscenes::Token::Parse(f.sample_token());
@@ -23,8 +30,8 @@ absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
     }
     return &nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
   };
-  auto final_ego = ego_of(window.frames(window.frames_size() - 1));
-  if (!final_ego.ok()) return final_ego.status();
+  auto target_ego = ego_of(window.frames(target));
+  if (!target_ego.ok()) return target_ego.status();
   Track track;
   for (const nuscenes::WindowFrame& f : window.frames()) {
     auto token = nuscenes::Token::Parse(f.annotation_token());
@@ -37,14 +44,15 @@ absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
     auto ego = ego_of(f);
     if (!ego.ok()) return ego.status();
     const geometry::Box3d box =
-        nuscenes::BoxToEgo(nuscenes::GlobalBox(nusc.sample_annotations()[a]), **final_ego);
+        nuscenes::BoxToEgo(nuscenes::GlobalBox(nusc.sample_annotations()[a]), **target_ego);
     TrackFrame frame;
     frame.timestamp_us = f.timestamp_us();
     const Eigen::Vector3d origin((*ego)->translation[0], (*ego)->translation[1],
                                  (*ego)->translation[2]);
-    const Eigen::Vector3d final_origin((*final_ego)->translation[0], (*final_ego)->translation[1],
-                                       (*final_ego)->translation[2]);
-    frame.ego_xy = nuscenes::VectorToEgo(origin - final_origin, **final_ego).head<2>();
+    const Eigen::Vector3d target_origin((*target_ego)->translation[0],
+                                        (*target_ego)->translation[1],
+                                        (*target_ego)->translation[2]);
+    frame.ego_xy = nuscenes::VectorToEgo(origin - target_origin, **target_ego).head<2>();
     frame.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
                  box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
     frame.num_lidar_pts = nusc.sample_annotations()[a].num_lidar_pts;

@@ -1,5 +1,6 @@
-// A window's box track as the estimators see it: every position in the final keyframe's ego
-// frame, with each frame's own ego origin (the line of sight of its measurement).
+// A window's box track as the estimators see it: every position in the target keyframe's ego
+// frame (the final keyframe's, for a causal window; nuscenes::TargetFrameOf), with each frame's
+// own ego origin (the line of sight of its measurement).
 #ifndef BEVEL_ESTIMATION_TRACK_H_
 #define BEVEL_ESTIMATION_TRACK_H_
 
@@ -37,11 +38,17 @@ struct TrackFrame {
 
 using Track = std::vector<TrackFrame>;
 
-// The ground-truth track of a window (annotation boxes moved into the final keyframe's ego
+// The ground-truth track of a window (annotation boxes moved into the target keyframe's ego
 // frame, through that keyframe's LIDAR_TOP ego pose).
 absl::StatusOr<Track> GroundTruthTrack(const nuscenes::NuScenes& nusc,
                                        const nuscenes::Window& window,
                                        const std::string& reference_channel = "LIDAR_TOP");
+
+// The index of the frame a velocity is estimated at: `target`, or the last frame when it is
+// negative (causal windows). Estimators take the target as an index (nuscenes::TargetFrameOf).
+inline size_t TargetIndex(const Track& track, int target) {
+  return target < 0 ? track.size() - 1 : static_cast<size_t>(target);
+}
 
 inline double SecondsBetween(const TrackFrame& a, const TrackFrame& b) {
   return 1e-6 * static_cast<double>(b.timestamp_us - a.timestamp_us);

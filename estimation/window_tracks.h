@@ -15,6 +15,7 @@
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
 #include "datasets/nuscenes/nuscenes.h"
+#include "datasets/nuscenes/windows.h"
 #include "datasets/nuscenes/windows.pb.h"
 #include "estimation/estimation.pb.h"
 #include "estimation/track.h"
@@ -25,11 +26,14 @@ struct WindowTracks {
   const nuscenes::Window* window = nullptr;  // owned by the run's WindowIndex
   Track truth;  // scoring and the noise model only: never a method's input
   Track input;  // the noise model's draw for this window's id
-  Eigen::Vector2d label = Eigen::Vector2d::Zero();  // final ego frame, m/s
+  Eigen::Vector2d label = Eigen::Vector2d::Zero();  // target ego frame, m/s
   // The input is a tracker's boxes (estimation/tracker_windows.h), not a noise draw: a model
   // trains on them as they are, and `truth` is only a copy of them.
   bool given_input = false;
 };
+
+// The index of the window's target frame in its tracks (nuscenes::TargetFrameOf).
+inline int TargetOf(const WindowTracks& w) { return nuscenes::TargetFrameOf(*w.window); }
 
 // The truth and input tracks of `windows`, in their order, on `threads` threads. `noise`
 // resolved. Errors name the window.

@@ -13,6 +13,7 @@ filegroup(
         "configs/issue27/*.textproto",
         "configs/issue30/*.textproto",
         "configs/issue31/*.textproto",
+        "configs/issue32/*.textproto",
     ]),
 )
 
@@ -237,17 +238,29 @@ cc_binary(
     ],
 )
 
+cc_library(
+    name = "offline_report",
+    srcs = ["offline_report.cc"],
+    hdrs = ["offline_report.h"],
+    deps = [
+        "//estimation:evaluation",
+        "//third_party:absl",
+    ],
+)
+
 cc_binary(
     name = "baselines",
     srcs = ["baselines_main.cc"],
     data = ["configs/demo.textproto"],
     deps = [
+        ":offline_report",
         ":pipeline",
         "//base:cli",
         "//base:file",
         "//base:status_macros",
         "//base:textproto",
         "//datasets/nuscenes:windows",
+        "//estimation:estimator_registry",
         "//estimation:evaluation",
         "//third_party:absl",
     ],

@@ -47,7 +47,9 @@ absl::StatusOr<BaselineTuning> TuneBaselines(
     estimation::EstimatorConfig e = config.estimators();
     e.set_sigma_a_mps2(sigma_a);
     const estimation::ErrorStats s = ErrorsOf(windows, threads, [&](size_t i) {
-      return Eigen::Vector2d(estimation::KalmanRtsStates(e, windows[i].input).back().tail<2>());
+      return Eigen::Vector2d(
+          estimation::KalmanRtsStates(e, windows[i].input)[estimation::TargetOf(windows[i])]
+              .tail<2>());
     });
     out.kalman.push_back({sigma_a, 0, 0, s.mean, s.median, 0});
   }
@@ -55,7 +57,9 @@ absl::StatusOr<BaselineTuning> TuneBaselines(
   out.spec_kalman_mean_mps =
       ErrorsOf(windows, threads, [&](size_t i) {
         return Eigen::Vector2d(
-            estimation::KalmanRtsStates(config.estimators(), windows[i].input).back().tail<2>());
+            estimation::KalmanRtsStates(config.estimators(),
+                                        windows[i].input)[estimation::TargetOf(windows[i])]
+                .tail<2>());
       }).mean;
 
   say(absl::StrFormat("every classical method at the config's knobs on %d %s windows",
@@ -96,10 +100,12 @@ absl::StatusOr<BaselineTuning> TuneBaselines(
         c.set_fused_sigma_a_mps2(sigma_a);
         c.set_fused_flow_std_mps(flow_std);
         c.set_fused_gate_sigma(gate);
-        const estimation::ErrorStats free = ErrorsOf(
-            windows, threads, [&](size_t i) { return FuseParts(c, parts[i], false).velocity; });
-        const estimation::ErrorStats along = ErrorsOf(
-            windows, threads, [&](size_t i) { return FuseParts(c, parts[i], true).velocity; });
+        const estimation::ErrorStats free = ErrorsOf(windows, threads, [&](size_t i) {
+          return FuseParts(c, parts[i], false, estimation::TargetOf(windows[i])).velocity;
+        });
+        const estimation::ErrorStats along = ErrorsOf(windows, threads, [&](size_t i) {
+          return FuseParts(c, parts[i], true, estimation::TargetOf(windows[i])).velocity;
+        });
         out.fused.push_back({sigma_a, flow_std, gate, free.mean, free.median, along.mean});
       }
     }

@@ -10,6 +10,8 @@
 #include "base/status_macros.h"
 #include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
+#include "estimation/estimator_registry.h"
+#include "experiments/offline_report.h"
 #include "experiments/pipeline.h"
 
 ABSL_FLAG(std::string, config, "",
@@ -53,9 +55,21 @@ absl::Status Run() {
       bevel::experiments::EvaluateMethods(results, bevel::experiments::BaselineNames(config),
                                           config),
       results, config, absl::StrCat("Baselines on ", config.data().version(), " ", split), dir));
+  const int future = config.windows().num_future_frames();
+  if (future > 0) {
+    // Offline windows: every method against itself on the window cut at its target.
+    const std::string md = bevel::experiments::OfflineMarkdown(
+        bevel::experiments::OfflineRows(results,
+                                        bevel::estimation::EstimatorNames(config.lidar_baselines()),
+                                        bevel::experiments::EvaluationOptions(config)),
+        config.windows().num_frames() - 1 - future, future);
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/offline.md", md));
+    std::printf("%s\n", md.c_str());
+  }
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(bevel::experiments::PrintReport(out));
-  std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto\n", out.c_str());
+  std::printf("wrote %s: report.md, report.json, windows.csv, config.textproto%s\n", out.c_str(),
+              future > 0 ? ", offline.md" : "");
   return absl::OkStatus();
 }
 

@@ -55,7 +55,12 @@ int Threads(const ExperimentConfig& config) {
 }
 
 std::vector<std::string> BaselineNames(const ExperimentConfig& config) {
-  return estimation::EstimatorNames(config.lidar_baselines());
+  std::vector<std::string> names = estimation::EstimatorNames(config.lidar_baselines());
+  if (config.windows().num_future_frames() > 0) {
+    const size_t offline = names.size();
+    for (size_t i = 0; i < offline; ++i) names.push_back(names[i] + estimation::kOnlineSuffix);
+  }
+  return names;
 }
 
 const std::string& FinalSplit(const ExperimentConfig& config) {
@@ -522,7 +527,7 @@ void SetAnnotationState(const nuscenes::NuScenes& nusc, const nuscenes::Window& 
                         estimation::WindowResult* r) {
   if (window.frames().empty()) return;
   const absl::StatusOr<nuscenes::Token> token =
-      nuscenes::Token::Parse(window.frames().rbegin()->annotation_token());
+      nuscenes::Token::Parse(window.frames(nuscenes::TargetFrameOf(window)).annotation_token());
   if (!token.ok()) return;
   const int32_t a = nusc.FindSampleAnnotation(*token);
   if (a == nuscenes::kNone) return;
@@ -537,6 +542,20 @@ void SetAnnotationState(const nuscenes::NuScenes& nusc, const nuscenes::Window& 
     }
   }
 }
+
+namespace {
+
+// Every registered method's estimate of `input` into r, its names ending in `suffix`.
+void AddEstimates(const estimation::EstimatorInput& input, bool with_points,
+                  const std::string& suffix, estimation::WindowResult* r) {
+  for (const auto& [name, e] : estimation::EstimateAll(input, with_points)) {
+    r->estimates[name + suffix] = e.velocity;
+    if (e.flags != estimation::kLidarOk) r->flags[name + suffix] = e.flags;
+    if (e.covariance.allFinite()) r->covariances[name + suffix] = e.covariance;
+  }
+}
+
+}  // namespace
 
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
@@ -555,20 +574,27 @@ absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     r.truth = w.truth;  // for scoring and figures
     r.noisy = w.input;
     r.label = w.label;
-    std::vector<estimation::TargetPoints> target;
+    std::vector<estimation::TargetPoints> near;
     if (config.lidar_baselines()) {
       auto gathered = points.Gather(*w.window, w.input);  // selected by the input boxes alone
       if (!gathered.ok()) {
         status[i] = gathered.status();
         return;
       }
-      target = *std::move(gathered);
+      near = *std::move(gathered);
     }
-    const estimation::EstimatorInput input{config.estimators(), config.lidar(), w.input, target};
-    for (const auto& [name, e] : estimation::EstimateAll(input, config.lidar_baselines())) {
-      r.estimates[name] = e.velocity;
-      if (e.flags != estimation::kLidarOk) r.flags[name] = e.flags;
-      if (e.covariance.allFinite()) r.covariances[name] = e.covariance;
+    const int at = estimation::TargetOf(w);
+    if (w.window->has_target_frame()) r.target_frame = at;
+    AddEstimates({config.estimators(), config.lidar(), w.input, near, at}, config.lidar_baselines(),
+                 "", &r);
+    if (static_cast<size_t>(at) + 1 < w.input.size()) {
+      // An offline window: the same methods on the window cut at its target, as they would run
+      // online, paired with the offline estimates on the same boxes.
+      const estimation::Track causal(w.input.begin(), w.input.begin() + at + 1);
+      const std::vector<estimation::TargetPoints> causal_points(
+          near.begin(), near.begin() + std::min(near.size(), causal.size()));
+      AddEstimates({config.estimators(), config.lidar(), causal, causal_points, -1},
+                   config.lidar_baselines(), estimation::kOnlineSuffix, &r);
     }
     SetAnnotationState(nusc, *w.window, &r);
   });

@@ -108,15 +108,17 @@ absl::StatusOr<std::vector<estimation::WindowTracks>> ResolveSplit(
 void SetAnnotationState(const nuscenes::NuScenes& nusc, const nuscenes::Window& window,
                         estimation::WindowResult* r);
 
-// Every baseline's estimate (BaselineNames) from each window's input track, on worker threads,
-// one result per window in their order. The point-based estimators read each window's
-// keyframes' sweeps; errors name the window and the file.
+// Every baseline's estimate (BaselineNames) from each window's input track at its target frame,
+// on worker threads, one result per window in their order. The point-based estimators read each
+// window's keyframes' sweeps; errors name the window and the file.
 absl::StatusOr<std::vector<estimation::WindowResult>> EvaluateBaselines(
     const nuscenes::NuScenes& nusc, const std::vector<estimation::WindowTracks>& windows,
     const ExperimentConfig& config);
 
 // fd, kalman_rts, kalman_rts_tuned, ceres_cv, ceres_ctrv, then the point-based estimators when
-// config.lidar_baselines.
+// config.lidar_baselines. With offline windows (WindowConfig.num_future_frames > 0), each again
+// with estimation::kOnlineSuffix: the same method on the window cut at its target, as it runs
+// online.
 std::vector<std::string> BaselineNames(const ExperimentConfig& config);
 
 // The run's evaluation options: the bootstrap (config.seed, config.bootstrap_resamples) and

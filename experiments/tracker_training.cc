@@ -34,6 +34,11 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes
                                                                   const nuscenes::Results& tracking,
                                                                   const std::string& split,
                                                                   int32_t first_id) {
+  if (config.windows().num_future_frames() > 0) {
+    return absl::UnimplementedError(
+        "WindowConfig.num_future_frames: offline windows are built from annotations only; a "
+        "tracker's output gives causal windows (set num_future_frames to 0)");
+  }
   BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes, ScenesOfSplit(nusc, config, split));
   estimation::TrackerWindowConfig c;
   // The class of the window config's category: vehicle.car is the devkit's car,

@@ -47,6 +47,7 @@ cc_library(
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:point_cloud",
         "//datasets/nuscenes:sweeps",
+        "//datasets/nuscenes:windows",
         "//datasets/nuscenes:windows_proto",
         "//estimation:box_noise",
         "//estimation:estimators",

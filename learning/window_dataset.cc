@@ -11,6 +11,7 @@
 #include "base/parallel.h"
 #include "base/status_macros.h"
 #include "datasets/nuscenes/sweeps.h"
+#include "datasets/nuscenes/windows.h"
 #include "estimation/estimators.h"
 #include "estimation/lidar_estimators.h"
 #include "learning/learning_config.h"
@@ -189,6 +190,13 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
       return absl::InvalidArgumentError(absl::StrCat(
           "window ", w->id(), " has ", w->frames_size(), " frames; InputConfig.num_frames is ",
           input.num_frames(), " and min_frames ", MinFrames(input)));
+    }
+    if (nuscenes::TargetFrameOf(*w) != w->frames_size() - 1) {
+      return absl::UnimplementedError(
+          absl::StrCat("window ", w->id(), " is offline (its target is frame ",
+                       nuscenes::TargetFrameOf(*w), " of ", w->frames_size(),
+                       "): the model takes causal windows only, for now "
+                       "(WindowConfig.num_future_frames 0)"));
     }
     DatasetWindow dw;
     dw.window = *w;

@@ -24,6 +24,7 @@ absl::Status ResolveWindowConfig(WindowConfig* config) {
   }
   // Make every default explicit, so the resolved config written beside results says it all.
   config->set_num_frames(config->num_frames());
+  config->set_num_future_frames(config->num_future_frames());
   config->set_stride(config->stride());
   config->set_category(config->category());
   config->set_min_speed_mps(config->min_speed_mps());
@@ -37,6 +38,10 @@ absl::Status ResolveWindowConfig(WindowConfig* config) {
   };
   if (config->num_frames() < 2 || config->num_frames() > 8) {
     return bad("num_frames", absl::StrCat(config->num_frames(), " is outside 2..8"));
+  }
+  if (config->num_future_frames() < 0 || config->num_future_frames() >= config->num_frames()) {
+    return bad("num_future_frames", absl::StrCat(config->num_future_frames(), " is outside 0..",
+                                                 config->num_frames() - 1, " (num_frames - 1)"));
   }
   if (config->stride() < 1) return bad("stride", absl::StrCat(config->stride(), " < 1"));
   if (!(config->min_speed_mps() >= 0) || !(config->max_speed_mps() >= config->min_speed_mps())) {
@@ -184,9 +189,11 @@ int AddRunWindows(const NuScenes& nusc, const WindowConfig& config, const std::s
       f.set_annotation_token(ann.token.ToString());
       f.set_timestamp_us(nusc.samples()[ann.sample].timestamp_us);
     }
-    const Eigen::Vector2d& label = labels[run[start + T - 1]];
+    const int target = T - 1 - config.num_future_frames();
+    const Eigen::Vector2d& label = labels[run[start + target]];
     w.set_label_vx_mps(label.x());
     w.set_label_vy_mps(label.y());
+    if (config.num_future_frames() > 0) w.set_target_frame(target);
     ++added;
   }
   return added;
@@ -265,9 +272,14 @@ absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfi
 
 std::string WindowSummaryText(const WindowIndex& index) {
   const WindowSummary& s = index.summary();
-  std::string out =
-      absl::StrFormat("windows of %d frames, %s, from %s/%s\n\n", index.config().num_frames(),
-                      index.config().category(), index.dataroot(), index.version());
+  std::string out = absl::StrFormat(
+      "windows of %d frames%s, %s, from %s/%s\n\n", index.config().num_frames(),
+      index.config().num_future_frames() > 0
+          ? absl::StrFormat(" (%d past, the target, %d future)",
+                            index.config().num_frames() - 1 - index.config().num_future_frames(),
+                            index.config().num_future_frames())
+          : "",
+      index.config().category(), index.dataroot(), index.version());
   absl::StrAppendFormat(&out, "%-12s %8s %18s %10s %8s\n", "split", "scenes", "scenes w/ windows",
                         "instances", "windows");
   for (const SplitSummary& split : s.splits()) {

@@ -1,8 +1,9 @@
 // Training windows (SPEC.md section 3): an annotation is kept when its category, label speed,
 // distance from the ego and camera visibility pass the config's filters; a window is T
 // consecutive kept annotations of one instance at consecutive keyframes of one scene, with
-// stride 1 by default. Window ids follow scene table order, then instance first appearance,
-// then window start, so they are stable run to run.
+// stride 1 by default. Its target (the labelled keyframe) is the last, or num_future_frames
+// before the last for offline windows. Window ids follow scene table order, then instance first
+// appearance, then window start, so they are stable run to run.
 //
 //   WindowConfig config;  // defaults from windows.proto
 //   BEVEL_RETURN_IF_ERROR(ResolveWindowConfig(&config));
@@ -35,6 +36,12 @@ enum class KeepResult { kKept, kCategory, kNanLabel, kSpeed, kDistance, kVisibil
 // given) is the label: box_velocity's (x, y) rotated into the keyframe's ego frame.
 KeepResult CheckAnnotation(const NuScenes& nusc, int32_t annotation, const WindowConfig& config,
                            Eigen::Vector2d* label_ego_mps = nullptr);
+
+// The index in window.frames of its target keyframe (Window.target_frame; the last when absent).
+// Callers hold a window that passed BuildWindows or a reader's checks, so it is in range.
+inline int TargetFrameOf(const Window& window) {
+  return window.has_target_frame() ? window.target_frame() : window.frames_size() - 1;
+}
 
 // `config` must be resolved.
 absl::StatusOr<WindowIndex> BuildWindows(const NuScenes& nusc, const WindowConfig& config);

@@ -116,3 +116,20 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "track_test",
+    size = "small",
+    srcs = ["track_test.cc"],
+    deps = [
+        "//base:status_matchers",
+        "//base:test_dir",
+        "//base:textproto",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:windows",
+        "//datasets/nuscenes/test:small_dataset",
+        "//estimation:track",
+        "//third_party:absl",
+        "//third_party:gtest_main",
+    ],
+)

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <random>
 
 #include "Eigen/Dense"
 #include "base/status_matchers.h"
@@ -214,6 +215,76 @@ TEST(EstimatorsTest, FiniteDifferenceIsExactOnConstantVelocity) {
   EXPECT_NEAR(v.y(), 2, 1e-12);
 }
 
+// Offline windows (issue 32): the estimate at an interior target reads both sides.
+TEST(EstimatorsTest, FiniteDifferenceAtATargetIsCentral) {
+  // Constant acceleration: a central difference is exact at its centre, a one-sided one at the
+  // midpoint of its two frames.
+  auto p = [](double s) {
+    return Eigen::Vector2d(5 + 7 * s + 1.5 * s * s, -3 + 2 * s - 0.5 * s * s);
+  };
+  auto v = [](double s) { return Eigen::Vector2d(7 + 3 * s, 2 - s); };
+  const Track t = MakeTrack(p, 7);
+  EXPECT_NEAR((FiniteDifference(t, 3) - v(1.5)).norm(), 0, 1e-9);
+  EXPECT_NEAR((FiniteDifference(t) - v(2.75)).norm(), 0, 1e-9);
+  EXPECT_NEAR((FiniteDifference(t, 6) - v(2.75)).norm(), 0, 1e-9);
+  EXPECT_NEAR((FiniteDifference(t, 0) - v(0.25)).norm(), 0, 1e-9);
+}
+
+TEST(EstimatorsTest, CeresFitsAtAnInteriorTarget) {
+  const EstimatorConfig c = Estimators();
+  const Track cv = MakeTrack([](double s) { return Eigen::Vector2d(-8 + 9 * s, 15 - 4 * s); }, 7);
+  EXPECT_NEAR(
+      (CeresTrajectoryFit(c, cv, MotionModel::kConstantVelocity, 3) - Eigen::Vector2d(9, -4))
+          .norm(),
+      0, 1e-6);
+  const double w = 10.0 / 30.0;  // a circle of radius 30 m at 10 m/s
+  const Track turn = MakeTrack(
+      [w](double s) { return Eigen::Vector2d(30 * std::sin(w * s), 30 - 30 * std::cos(w * s)); }, 7,
+      {-5, 0});
+  for (int target : {0, 3, 6}) {
+    const double s = 0.5 * target;
+    const Eigen::Vector2d v = CeresTrajectoryFit(c, turn, MotionModel::kConstantTurnRate, target);
+    EXPECT_NEAR((v - 10 * Eigen::Vector2d(std::cos(w * s), std::sin(w * s))).norm(), 0, 1e-5)
+        << target;
+  }
+}
+
+TEST(EstimatorsTest, KalmanRtsAtTheCentreBeatsTheFilterAtTheEnd) {
+  // The registry's kalman_rts at a target is the smoothed state there with its smoothed
+  // covariance; at the centre of seven frames it is tighter than at the end of the four up to
+  // it (the same boxes, cut at the target, as the method runs online), and on drawn noise its
+  // error is smaller.
+  const EstimatorConfig c = Estimators();
+  const LidarEstimatorConfig lidar;
+  const std::vector<TargetPoints> no_points;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n(0, 0.4);
+  double offline_error = 0, online_error = 0;
+  const int draws = 400;
+  for (int d = 0; d < draws; ++d) {
+    Track t = MakeTrack([](double s) { return Eigen::Vector2d(20 + 8 * s, 5 - 1 * s); }, 7);
+    for (TrackFrame& f : t) {
+      f.box.x += n(rng);
+      f.box.y += n(rng);
+    }
+    const Track causal(t.begin(), t.begin() + 4);
+    const auto offline = EstimateByName("kalman_rts", {c, lidar, t, no_points, 3});
+    const auto online = EstimateByName("kalman_rts", {c, lidar, causal, no_points});
+    ASSERT_TRUE(offline.ok() && online.ok());
+    if (d == 0) {
+      std::vector<Eigen::Matrix4d> P;
+      const auto states = KalmanRtsStates(c, t, nullptr, nullptr, &P);
+      EXPECT_EQ(offline->velocity, states[3].tail<2>());
+      const Eigen::Matrix2d P_v = P[3].bottomRightCorner<2, 2>();
+      EXPECT_EQ(offline->covariance, P_v);
+      EXPECT_LT(offline->covariance.trace(), 0.8 * online->covariance.trace());
+    }
+    offline_error += (offline->velocity - Eigen::Vector2d(8, -1)).norm() / draws;
+    online_error += (online->velocity - Eigen::Vector2d(8, -1)).norm() / draws;
+  }
+  EXPECT_LT(offline_error, 0.8 * online_error) << offline_error << " vs " << online_error;
+}
+
 TEST(EstimatorsTest, KalmanRtsEqualsTheBatchPosterior) {
   // The smoothed states are the posterior means of a linear-Gaussian model, which the normal
   // equations of the stacked problem give directly.
@@ -222,7 +293,9 @@ TEST(EstimatorsTest, KalmanRtsEqualsTheBatchPosterior) {
       MakeTrack([](double s) { return Eigen::Vector2d(12 + 6 * s + 0.3 * std::sin(5 * s), 4 + s); },
                 5, {1, -2});
   t[3].timestamp_us += 20'000;  // uneven spacing
-  const std::vector<Eigen::Vector4d> smoothed = KalmanRtsStates(c, t);
+  std::vector<Eigen::Matrix4d> smoothed_P;
+  const std::vector<Eigen::Vector4d> smoothed =
+      KalmanRtsStates(c, t, nullptr, nullptr, &smoothed_P);
   // Prior: x_0 ~ N((z_0, 0), diag(R_xx, R_yy, 100, 100)), x_k = F x_(k-1) + w_k; the filter
   // starts from z_0, so z_1 .. z_(n-1) are the observations. Condition the joint Gaussian.
   const int n = static_cast<int>(t.size()), N = 4 * n, M = 2 * (n - 1);
@@ -263,8 +336,12 @@ TEST(EstimatorsTest, KalmanRtsEqualsTheBatchPosterior) {
   }
   const Eigen::VectorXd x =
       mu + S * Hs.transpose() * (Hs * S * Hs.transpose() + Rs).ldlt().solve(z - Hs * mu);
+  const Eigen::MatrixXd gain = S * Hs.transpose() * (Hs * S * Hs.transpose() + Rs).inverse();
+  const Eigen::MatrixXd posterior = S - gain * Hs * S;  // the smoothed covariances, block-diagonal
+  ASSERT_EQ(smoothed_P.size(), static_cast<size_t>(n));
   for (int k = 0; k < n; ++k) {
     for (int i = 0; i < 4; ++i) EXPECT_NEAR(smoothed[k][i], x[4 * k + i], 1e-8) << k << " " << i;
+    EXPECT_LT((smoothed_P[k] - posterior.block<4, 4>(4 * k, 4 * k)).norm(), 1e-8) << k;
   }
 }
 

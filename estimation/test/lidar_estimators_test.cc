@@ -32,8 +32,8 @@ std::vector<std::string> PointBasedNames() {
 
 Estimate ByName(const std::string& name, const LidarEstimatorConfig& lidar,
                 const EstimatorConfig& estimators, const Track& noisy,
-                const std::vector<TargetPoints>& points) {
-  auto e = EstimateByName(name, {estimators, lidar, noisy, points});
+                const std::vector<TargetPoints>& points, int target = -1) {
+  auto e = EstimateByName(name, {estimators, lidar, noisy, points, target});
   EXPECT_TRUE(e.ok()) << e.status();
   return e.ok() ? *e : Estimate{Eigen::Vector2d::Constant(std::nan(""))};
 }
@@ -169,6 +169,41 @@ TEST(LidarEstimatorsTest, VelocitiesOfACarAtConstantVelocity) {
     EXPECT_EQ(est.flags, kLidarOk) << name << ": " << FlagNames(est.flags);
     EXPECT_LT((est.velocity - s.velocity).norm(), 0.1) << name;
     EXPECT_LT((est.velocity - s.velocity).norm(), box_only) << name;
+  }
+}
+
+// An offline window (issue 32): a car braking at 2 m/s^2 through seven keyframes, the target the
+// middle one. Its velocity there is 3 m/s above the last frame's, so an estimate made at the
+// wrong frame is far off; each point-based estimator, reading the frames on both sides, is near
+// the target's.
+TEST(LidarEstimatorsTest, OfflineTargetsAreEstimatedFromBothSides) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0, 0.4);
+  const Eigen::Vector2d v0(10.0, 1.0), a(-2.0, 0.0);  // velocity at the target, acceleration
+  const int frames = 7, target = 3;
+  Track noisy;
+  std::vector<TargetPoints> points;
+  for (int k = 0; k < frames; ++k) {
+    const double t = 0.5 * (k - target);
+    const Eigen::Vector2d c = Eigen::Vector2d(15, 8) + v0 * t + 0.5 * a * t * t;
+    const Eigen::Vector2d v = v0 + a * t;
+    const double yaw = std::atan2(v.y(), v.x());
+    noisy.push_back(Frame(1'000'000 + 500'000 * k, c.x() + n(rng), c.y() + n(rng), yaw, 4.8, 2.0));
+    TargetPoints p;
+    for (int sweep = 0; sweep < (k == target ? 10 : 1); ++sweep) {
+      const double lag = 0.05 * sweep;
+      const Eigen::Vector2d cs = c - v * lag;
+      AddCar(cs.x(), cs.y(), yaw, Eigen::Vector2d::Zero(), lag, &p, 0.05, sweep == 0);
+    }
+    points.push_back(p);
+  }
+  const Eigen::Vector2d v_last = v0 + a * 0.5 * (frames - 1 - target);
+  ASSERT_GT((v_last - v0).norm(), 2.9);
+  for (const std::string& name : PointBasedNames()) {
+    const Estimate est = ByName(name, Config(), Estimators(), noisy, points, target);
+    const Eigen::Vector2d truth =
+        name == "lidar_fused_heading" ? v0.dot(v0.normalized()) * v0.normalized() : v0;
+    EXPECT_LT((est.velocity - truth).norm(), 0.3) << name << ": " << est.velocity.transpose();
   }
 }
 

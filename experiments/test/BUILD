@@ -149,3 +149,24 @@ cc_test(
         "//third_party:gtest_main",
     ],
 )
+
+cc_test(
+    name = "offline_test",
+    size = "medium",
+    srcs = ["offline_test.cc"],
+    deps = [
+        "//base:file",
+        "//base:status_matchers",
+        "//datasets/nuscenes:windows",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//estimation:estimator_registry",
+        "//estimation:estimators",
+        "//estimation:evaluation",
+        "//experiments:offline_report",
+        "//experiments:pipeline",
+        "//third_party:absl",
+        "//third_party:eigen",
+        "//third_party:gtest_main",
+    ],
+)

@@ -100,6 +100,24 @@ TEST(ConfigsTest, CovarianceConfigsAreTheCarGradeModelsWithAHeadAlone) {
   }
 }
 
+TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
+  // issue32/offline_val: the bench with 3 + 1 + 3 windows, scored on val; nothing else differs.
+  const ExperimentConfig bench = Load("bench.textproto");
+  ExperimentConfig c = Load("issue32/offline_val.textproto");
+  EXPECT_EQ(c.windows().num_frames(), 7);
+  EXPECT_EQ(c.windows().num_future_frames(), 3);
+  EXPECT_EQ(FinalSplit(c), "val");
+  c.mutable_windows()->set_num_frames(bench.windows().num_frames());
+  c.mutable_windows()->set_num_future_frames(0);
+  // The model input's frame counts follow the windows' (resolved from them).
+  EXPECT_EQ(c.input().num_frames(), 7);
+  c.mutable_input()->set_num_frames(bench.input().num_frames());
+  c.mutable_input()->set_min_frames(bench.input().min_frames());
+  c.set_test_split(bench.test_split());
+  c.set_name(bench.name());
+  EXPECT_EQ(ToTextProto(c), ToTextProto(bench));
+}
+
 TEST(ConfigsTest, AblationsChangeOneThingEach) {
   const ExperimentConfig demo = Load("demo.textproto");
   EXPECT_TRUE(demo.model().use_bev() && demo.model().use_crop() && demo.model().residual());

@@ -3,6 +3,7 @@ cc_library(
     testonly = True,
     visibility = [
         "//datasets:__subpackages__",
+        "//estimation/test:__pkg__",
         "//tests/catalogue:__pkg__",
     ],
     srcs = ["small_dataset.cc"],

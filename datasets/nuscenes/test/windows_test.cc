@@ -161,6 +161,40 @@ TEST_F(WindowsTest, GapsAndMissingFramesSplitRuns) {
   EXPECT_EQ(s2.windows_size(), 2);  // (0,1) and (4,5)
 }
 
+// Offline windows (issue 32): num_future_frames keyframes after the target, which is labelled.
+TEST_F(WindowsTest, OfflineWindowsLabelTheirTargetFrame) {
+  const int32_t car = data_.AddCar({115, 202, 0.8}, {8, 0});
+  Load();
+  ASSERT_OK_AND_ASSIGN(WindowIndex causal, BuildWindows(*nusc_, TrainConfig("num_frames: 5")));
+  ASSERT_OK_AND_ASSIGN(WindowIndex offline,
+                       BuildWindows(*nusc_, TrainConfig("num_frames: 5 num_future_frames: 2")));
+  // The same runs of five; only the target differs.
+  ASSERT_EQ(offline.windows_size(), 2);
+  ASSERT_EQ(causal.windows_size(), 2);
+  for (int i = 0; i < 2; ++i) {
+    const Window& w = offline.windows(i);
+    EXPECT_FALSE(causal.windows(i).has_target_frame());
+    EXPECT_EQ(TargetFrameOf(causal.windows(i)), 4);
+    ASSERT_TRUE(w.has_target_frame());
+    EXPECT_EQ(TargetFrameOf(w), 2);
+    const int32_t a = nusc_->InstanceAnnotations(car)[i + 2];
+    EXPECT_EQ(w.frames(2).annotation_token(), nusc_->sample_annotations()[a].token.ToString());
+    Eigen::Vector2d label;
+    ASSERT_EQ(Check(car, i + 2, &label), KeepResult::kKept);
+    EXPECT_EQ(w.label_vx_mps(), label.x());
+    EXPECT_EQ(w.label_vy_mps(), label.y());
+    EXPECT_EQ(w.frames_size(), 5);
+  }
+  EXPECT_THAT(WindowSummaryText(offline), HasSubstr("(2 past, the target, 2 future)"));
+  for (const char* bad : {"num_frames: 5 num_future_frames: 5", "num_future_frames: -1"}) {
+    WindowConfig config;
+    ASSERT_OK(ParseTextProto(bad, "test config", &config));
+    EXPECT_THAT(ResolveWindowConfig(&config),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("num_future_frames")))
+        << bad;
+  }
+}
+
 TEST_F(WindowsTest, SplitsFromConfigFileOrOfficialNames) {
   data_.AddCar({115, 202, 0.8}, {8, 0});
   Load();

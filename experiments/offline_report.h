@@ -1,0 +1,34 @@
+// Offline windows (WindowConfig.num_future_frames > 0) scored against themselves cut at their
+// target (issue 32): for each method, its offline estimate and its online one
+// (estimation::kOnlineSuffix, the same boxes up to the target), the paired difference with 95 %
+// intervals over instances and over scenes, and the relative change of the mean.
+//
+//   const std::string md = OfflineMarkdown(results, estimation::EstimatorNames(lidar), options);
+#ifndef BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
+#define BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
+
+#include <string>
+#include <vector>
+
+#include "estimation/evaluation.h"
+
+namespace bevel::experiments {
+
+struct OfflineRow {
+  std::string method;
+  double offline_mean_mps = 0, online_mean_mps = 0;
+  estimation::PairedDifference paired;  // offline minus online
+  double relative_change() const { return paired.mean_mps / online_mean_mps; }
+};
+
+// One row per method of `methods` (offline names) whose online twin every result holds.
+std::vector<OfflineRow> OfflineRows(const std::vector<estimation::WindowResult>& results,
+                                    const std::vector<std::string>& methods,
+                                    const estimation::EvaluateOptions& options);
+
+// The rows as a markdown table with its heading.
+std::string OfflineMarkdown(const std::vector<OfflineRow>& rows, int past, int future);
+
+}  // namespace bevel::experiments
+
+#endif  // BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
