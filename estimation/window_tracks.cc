@@ -1,5 +1,7 @@
 #include "estimation/window_tracks.h"
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "base/parallel.h"
 #include "base/status_macros.h"
@@ -27,6 +29,24 @@ absl::StatusOr<std::vector<WindowTracks>> ResolveWindows(
     r.label = Eigen::Vector2d(w.label_vx_mps(), w.label_vy_mps());
   });
   for (const absl::Status& s : status) BEVEL_RETURN_IF_ERROR(s);
+  return out;
+}
+
+std::vector<WindowTracks> CutAtTargets(const std::vector<WindowTracks>& windows,
+                                       std::deque<nuscenes::Window>* cut) {
+  std::vector<WindowTracks> out;
+  out.reserve(windows.size());
+  for (const WindowTracks& w : windows) {
+    const int n = TargetOf(w) + 1;
+    nuscenes::Window& window = cut->emplace_back(*w.window);
+    window.clear_target_frame();
+    window.mutable_frames()->DeleteSubrange(n, window.frames_size() - n);
+    WindowTracks c = w;
+    c.window = &window;
+    c.truth.resize(std::min<size_t>(c.truth.size(), n));
+    c.input.resize(std::min<size_t>(c.input.size(), n));
+    out.push_back(std::move(c));
+  }
   return out;
 }
 

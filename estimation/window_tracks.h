@@ -9,6 +9,7 @@
 #ifndef BEVEL_ESTIMATION_WINDOW_TRACKS_H_
 #define BEVEL_ESTIMATION_WINDOW_TRACKS_H_
 
+#include <deque>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,13 @@ struct WindowTracks {
 
 // The index of the window's target frame in its tracks (nuscenes::TargetFrameOf).
 inline int TargetOf(const WindowTracks& w) { return nuscenes::TargetFrameOf(*w.window); }
+
+// Offline windows cut at their targets: each window's frames up to its target, as a causal
+// window of the same id (no target_frame), with its truth and input tracks cut the same way, so
+// that an online method sees the very boxes the offline one saw up to the target. The cut
+// Window protos are appended to `cut`, which must outlive the result (a deque keeps them put).
+std::vector<WindowTracks> CutAtTargets(const std::vector<WindowTracks>& windows,
+                                       std::deque<nuscenes::Window>* cut);
 
 // The truth and input tracks of `windows`, in their order, on `threads` threads. `noise`
 // resolved. Errors name the window.

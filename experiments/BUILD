@@ -288,7 +288,11 @@ cc_binary(
     data = glob(["configs/*.textproto"]),
     deps = [
         ":model_steps",
+        ":offline_report",
         ":pipeline",
+        "//estimation:estimator_registry",
+        "//estimation:evaluation",
+        "//estimation:window_tracks",
         "//base:cli",
         "//base:file",
         "//base:status_macros",

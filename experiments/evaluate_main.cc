@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
 #include <string>
 #include <utility>
 
@@ -14,7 +15,11 @@
 #include "base/file.h"
 #include "base/status_macros.h"
 #include "base/textproto.h"
+#include "estimation/estimator_registry.h"
+#include "estimation/evaluation.h"
+#include "estimation/window_tracks.h"
 #include "experiments/model_steps.h"
+#include "experiments/offline_report.h"
 #include "experiments/pipeline.h"
 #include "learning/predictor.h"
 
@@ -23,6 +28,10 @@ ABSL_FLAG(std::string, config, "",
           "ExperimentConfig text proto for the data, windows and noise (default: the one "
           "stored in the checkpoint).");
 ABSL_FLAG(std::string, out, "runs/evaluate", "Run directory.");
+ABSL_FLAG(std::string, online_checkpoint, "",
+          "With offline windows (WindowConfig.num_future_frames > 0): a causal model, scored on "
+          "the windows cut at their target (the same boxes up to it) as the model's online "
+          "twin; offline.md pairs every method with its online one.");
 
 namespace {
 
@@ -71,11 +80,37 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
+  const std::string online_checkpoint =
+      bevel::ResolveUserPath(absl::GetFlag(FLAGS_online_checkpoint));
+  const int future = config.windows().num_future_frames();
+  if (!online_checkpoint.empty() && future == 0) {
+    return absl::InvalidArgumentError(
+        "--online_checkpoint needs offline windows (windows.num_future_frames > 0)");
+  }
+  if (!online_checkpoint.empty()) {
+    std::deque<bevel::nuscenes::Window> cut_protos;
+    const auto cut = bevel::estimation::CutAtTargets(windows, &cut_protos);
+    BEVEL_ASSIGN_OR_RETURN(
+        const ex::ModelOnWindows online,
+        ex::LoadModelOnWindows(*nusc, online_checkpoint, cut, ex::Threads(config)));
+    const std::string name = absl::StrCat(ex::kModelName, bevel::estimation::kOnlineSuffix);
+    BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(online, cut, name, &results));
+    methods.push_back(name);
+  }
   BEVEL_RETURN_IF_ERROR(ex::WriteReports(
       ex::EvaluateMethods(results, methods, config), results, config,
       absl::StrCat("Evaluation of ", checkpoint, " on ", config.data().version(), " ", split),
       dir));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
+  if (future > 0) {
+    std::vector<std::string> offline = bevel::estimation::EstimatorNames(config.lidar_baselines());
+    offline.push_back(ex::kModelName);
+    const std::string md =
+        ex::OfflineMarkdown(ex::OfflineRows(results, offline, ex::EvaluationOptions(config)),
+                            config.windows().num_frames() - 1 - future, future);
+    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/offline.md", md));
+    std::printf("%s\n", md.c_str());
+  }
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
   std::printf("wrote %s: report.md, report.json, windows.csv, figures/\n", out.c_str());

@@ -42,12 +42,12 @@ std::string OfflineMarkdown(const std::vector<OfflineRow>& rows, int past, int f
       past, future, estimation::kOnlineSuffix);
   for (const OfflineRow& r : rows) {
     absl::StrAppend(
-        &md, absl::StrFormat("| %s | %.4f | %.4f | %+.4f | [%+.4f, %+.4f] | [%+.4f, %+.4f] | "
-                             "%+.1f %% | %s |\n",
-                             r.method, r.offline_mean_mps, r.online_mean_mps, r.paired.mean_mps,
-                             r.paired.ci.lo, r.paired.ci.hi, r.paired.scene_ci.lo,
-                             r.paired.scene_ci.hi, 100 * r.relative_change(),
-                             estimation::ShortVerdict(r.paired)));
+        &md,
+        absl::StrFormat("| %s | %.4f | %.4f | %+.4f | [%+.4f, %+.4f] | [%+.4f, %+.4f] | "
+                        "%+.1f %% | %s |\n",
+                        r.method, r.offline_mean_mps, r.online_mean_mps, r.paired.mean_mps,
+                        r.paired.ci.lo, r.paired.ci.hi, r.paired.scene_ci.lo, r.paired.scene_ci.hi,
+                        100 * r.relative_change(), estimation::ShortVerdict(r.paired)));
   }
   return md;
 }

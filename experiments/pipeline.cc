@@ -134,6 +134,17 @@ absl::Status ResolveInputAndModel(const std::string& path, ExperimentConfig* c) 
         config.windows().num_frames(), "); set windows.num_frames only"));
   }
   input.set_num_frames(config.windows().num_frames());
+  if (input.has_num_future_frames() &&
+      input.num_future_frames() != config.windows().num_future_frames()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": input.num_future_frames (", input.num_future_frames(),
+        ") differs from windows.num_future_frames (", config.windows().num_future_frames(),
+        "); set windows.num_future_frames only"));
+  }
+  // Only an offline model's: causal configs and checkpoints stay as they were.
+  if (config.windows().num_future_frames() > 0) {
+    input.set_num_future_frames(config.windows().num_future_frames());
+  }
   // Derived values: a user value that contradicts one is an error, never overwritten.
   if (input.has_reference_channel() &&
       input.reference_channel() != config.windows().reference_channel()) {

@@ -191,12 +191,14 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
           "window ", w->id(), " has ", w->frames_size(), " frames; InputConfig.num_frames is ",
           input.num_frames(), " and min_frames ", MinFrames(input)));
     }
-    if (nuscenes::TargetFrameOf(*w) != w->frames_size() - 1) {
-      return absl::UnimplementedError(
-          absl::StrCat("window ", w->id(), " is offline (its target is frame ",
-                       nuscenes::TargetFrameOf(*w), " of ", w->frames_size(),
-                       "): the model takes causal windows only, for now "
-                       "(WindowConfig.num_future_frames 0)"));
+    const int future = w->frames_size() - 1 - nuscenes::TargetFrameOf(*w);
+    if (future != input.num_future_frames()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "window ", w->id(), " has ", future,
+          " frames after its target; the model's "
+          "InputConfig.num_future_frames is ",
+          input.num_future_frames(),
+          " (an online model takes causal windows, an offline one windows like its training's)"));
     }
     DatasetWindow dw;
     dw.window = *w;
@@ -234,7 +236,7 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
     }
     std::vector<geometry::RigidTransform> poses;
     for (const DatasetFrame& frame : dw.frames) poses.push_back(global_from_ego[frame.keyframe]);
-    SetFrameTransforms(poses, &dw.frames);
+    SetFrameTransforms(poses, &dw.frames, nuscenes::TargetFrameOf(*w));
     data->windows_.push_back(std::move(dw));
   }
 
@@ -372,9 +374,10 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
 }
 
 void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from_ego,
-                        std::vector<DatasetFrame>* frames) {
-  // Planar transform from the final keyframe's ego frame to each frame's.
-  const geometry::RigidTransform& final_pose = global_from_ego.back();
+                        std::vector<DatasetFrame>* frames, int target) {
+  // Planar transform from the target keyframe's ego frame to each frame's.
+  const geometry::RigidTransform& final_pose =
+      target < 0 ? global_from_ego.back() : global_from_ego[target];
   for (size_t k = 0; k < frames->size(); ++k) {
     const geometry::RigidTransform k_from_final = global_from_ego[k].inverse() * final_pose;
     DatasetFrame& frame = (*frames)[k];
@@ -454,16 +457,20 @@ namespace {
 // sweeps.
 Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
                         const std::vector<const Keyframe*>& keyframes,
-                        const std::vector<DatasetFrame>& frames, const estimation::Track& noisy) {
+                        const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
+                        int target) {
+  const size_t at = estimation::TargetIndex(noisy, target);
   if (model.prior() == ModelConfig::KALMAN_RTS) {
-    return Eigen::Vector2d(estimation::KalmanRtsStates(input.estimators(), noisy).back().tail<2>());
+    return Eigen::Vector2d(estimation::KalmanRtsStates(input.estimators(), noisy)[at].tail<2>());
   }
-  if (model.prior() == ModelConfig::DETECTOR && noisy.back().velocity_mps.allFinite()) {
-    return noisy.back().velocity_mps;
+  if (model.prior() == ModelConfig::DETECTOR && noisy[at].velocity_mps.allFinite()) {
+    return noisy[at].velocity_mps;
   }
   if (noisy.size() < 2) return Eigen::Vector2d::Constant(std::nan(""));  // refused before
-  if (model.prior() != ModelConfig::LIDAR_REFIT_KALMAN) return estimation::FiniteDifference(noisy);
-  // Each frame's keyframe-sweep points near its noisy box, moved into the final ego frame.
+  if (model.prior() != ModelConfig::LIDAR_REFIT_KALMAN) {
+    return estimation::FiniteDifference(noisy, target);
+  }
+  // Each frame's keyframe-sweep points near its noisy box, moved into the target's ego frame.
   std::vector<estimation::TargetPoints> points(noisy.size());
   for (size_t k = 0; k < noisy.size(); ++k) {
     const DatasetFrame& f = frames[k];
@@ -482,7 +489,8 @@ Eigen::Vector2d PriorOf(const InputConfig& input, const ModelConfig& model,
       points[k].time_lag_s.push_back(0.0);
     }
   }
-  return estimation::RefitKalmanEstimate(input.lidar(), input.estimators(), noisy, points).velocity;
+  return estimation::RefitKalmanEstimate(input.lidar(), input.estimators(), noisy, points, target)
+      .velocity;
 }
 
 }  // namespace
@@ -491,7 +499,7 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& given,
                       const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
-                      Sample* s, const std::vector<bool>* crop_frames) {
+                      Sample* s, const std::vector<bool>* crop_frames, int target) {
   // The no-yaw ablation (ModelConfig.use_yaw false): the model sees no heading, neither as a
   // box feature nor as the crops' orientation (aligned with each keyframe's ego frame).
   estimation::Track yawless;
@@ -551,7 +559,7 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
       }
     }
   }
-  s->prior = PriorOf(input, model, keyframes, frames, noisy);
+  s->prior = PriorOf(input, model, keyframes, frames, noisy, target);
 }
 
 void PadFrames(int num_frames, Sample* s) {
@@ -608,7 +616,8 @@ void WindowDataset::Fill(size_t i, const estimation::Track& noisy,
     keyframes.push_back(kf->get());
     held.push_back(*std::move(kf));
   }
-  FillWindowInputs(input_, model_, keyframes, w.frames, noisy, normalization, crop_rasterizer, s);
+  FillWindowInputs(input_, model_, keyframes, w.frames, noisy, normalization, crop_rasterizer, s,
+                   nullptr, nuscenes::TargetFrameOf(w.window));
   const Eigen::Vector2d target = model_.residual() ? Eigen::Vector2d(w.label - s->prior) : w.label;
   s->target = {static_cast<float>(target.x()), static_cast<float>(target.y())};
 }

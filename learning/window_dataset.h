@@ -64,7 +64,8 @@ void TileCropPoints(std::vector<float> xyzi, double range_m, Keyframe* kf);
 
 struct DatasetFrame {
   int32_t keyframe = 0;  // into keyframes()
-  // The final keyframe's ego frame to this frame's, in the plane: p_k = R(theta) p + t.
+  // The target keyframe's ego frame (the final one's, causal) to this frame's, in the plane:
+  // p_k = R(theta) p + t.
   double theta_rad = 0, tx_m = 0, ty_m = 0;
 };
 
@@ -210,17 +211,18 @@ class WindowDataset {
 std::vector<float> BoxFeatures(const estimation::Track& noisy, double min_dt_s);
 
 // One window's crops, box features and prior from its frames' keyframes (keyframes[k] is
-// frames[k]'s), under the noisy boxes `noisy` (final keyframe's ego frame), one per frame: as
-// many frames as the window has, unpadded. With `normalization` the crops (normalized as they
-// are rasterized) and box features come out normalized, the target untouched; without, raw.
-// WindowDataset and the online refiner (learning/refiner) both build samples with it, so
-// that they give the same inputs. `crop_frames`, when given, says which frames' crops to
+// frames[k]'s), under the noisy boxes `noisy` (target keyframe's ego frame), one per frame: as
+// many frames as the window has, unpadded. The prior is at frame `target` (-1: the last, a
+// causal window's; an offline window's target has frames after it). With `normalization` the crops
+// (normalized as they are rasterized) and box features come out normalized, the target untouched;
+// without, raw. WindowDataset and the online refiner (learning/refiner) both build samples with it,
+// so that they give the same inputs. `crop_frames`, when given, says which frames' crops to
 // rasterize (the others are left 0): the refiner keeps the crops' embeddings of earlier frames.
 void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const std::vector<const Keyframe*>& keyframes,
                       const std::vector<DatasetFrame>& frames, const estimation::Track& noisy,
                       const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
-                      Sample* s, const std::vector<bool>* crop_frames = nullptr);
+                      Sample* s, const std::vector<bool>* crop_frames = nullptr, int target = -1);
 
 // Pads a filled sample of n <= num_frames frames to num_frames at the front (see
 // Sample.valid_frames); a whole one only gets valid_frames set.
@@ -236,10 +238,10 @@ Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelCo
 Eigen::Matrix2d DecodeCovariance(const Normalization& normalization, const float output[3],
                                  double scale);
 
-// The planar transform of every frame from the final frame's ego frame (p_k = R p + t), given
-// each frame's T_global_from_ego.
+// The planar transform of every frame from the target frame's ego frame (p_k = R p + t), given
+// each frame's T_global_from_ego; `target` -1 is the last frame (causal windows).
 void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from_ego,
-                        std::vector<DatasetFrame>* frames);
+                        std::vector<DatasetFrame>* frames, int target = -1);
 
 // A keyframe's crop points (tiled) and, for the LiDAR prior, its keyframe-sweep points, from the
 // crop sweeps accumulated in its ego frame.

@@ -27,8 +27,8 @@ TEST(GroundTruthTrackTest, AnOfflineWindowIsSeenFromItsTarget) {
   // The ego drives along +x at 5 m/s from (100, 200); a car along +x at 8 m/s from (115, 202).
   nuscenes::testing::SmallDataset data(6, 0, 5.0, "handmade-0001");
   data.AddCar({115, 202, 0.8}, {8, 0});
-  ASSERT_OK_AND_ASSIGN(auto nusc, nuscenes::NuScenes::Load(data.Write(TestDir()),
-                                                           nuscenes::testing::kVersion));
+  ASSERT_OK_AND_ASSIGN(
+      auto nusc, nuscenes::NuScenes::Load(data.Write(TestDir()), nuscenes::testing::kVersion));
   const nuscenes::WindowIndex offline = Windows(*nusc, "num_frames: 5 num_future_frames: 2");
   const nuscenes::WindowIndex causal = Windows(*nusc, "num_frames: 3");
   ASSERT_EQ(offline.windows_size(), 2);

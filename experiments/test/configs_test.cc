@@ -113,9 +113,22 @@ TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   EXPECT_EQ(c.input().num_frames(), 7);
   c.mutable_input()->set_num_frames(bench.input().num_frames());
   c.mutable_input()->set_min_frames(bench.input().min_frames());
+  c.mutable_input()->clear_num_future_frames();
   c.set_test_split(bench.test_split());
   c.set_name(bench.name());
   EXPECT_EQ(ToTextProto(c), ToTextProto(bench));
+  // issue32/offline_seed1: issue27/seed1's model on those windows, an offline model input.
+  const ExperimentConfig seed1 = Load("issue27/seed1.textproto");
+  ExperimentConfig m = Load("issue32/offline_seed1.textproto");
+  EXPECT_EQ(m.input().num_future_frames(), 3);
+  EXPECT_FALSE(seed1.input().has_num_future_frames());  // causal configs stay as they were
+  m.mutable_windows()->set_num_frames(seed1.windows().num_frames());
+  m.mutable_windows()->set_num_future_frames(0);
+  m.mutable_input()->set_num_frames(seed1.input().num_frames());
+  m.mutable_input()->set_min_frames(seed1.input().min_frames());
+  m.mutable_input()->clear_num_future_frames();
+  m.set_name(seed1.name());
+  EXPECT_EQ(ToTextProto(m), ToTextProto(seed1));
 }
 
 TEST(ConfigsTest, AblationsChangeOneThingEach) {

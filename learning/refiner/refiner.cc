@@ -384,6 +384,11 @@ absl::StatusOr<std::unique_ptr<Refiner>> Refiner::Create(const std::string& chec
   const learning::InputConfig& input = impl->meta.input();
   impl->ego_from_lidar = RigidTransform::FromNuScenes(options.T_ego_from_lidar.translation_m,
                                                       options.T_ego_from_lidar.rotation_wxyz);
+  if (input.num_future_frames() > 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(checkpoint_path, ": an offline model (", input.num_future_frames(),
+                     " keyframes after its target); the online refiner needs a causal one"));
+  }
   impl->num_frames = input.num_frames();
   impl->min_frames = learning::MinFrames(input);
   impl->channels = bev::NumChannels(input.bev());

@@ -445,6 +445,52 @@ TEST_F(TinyTest, DatasetHasWindowsSharedKeyframesAndNoGroundTruthInInputs) {
   EXPECT_NEAR((sa.prior - estimation::FiniteDifference(sa.noisy)).norm(), 0.0, 1e-12);
 }
 
+// Offline windows (issue 32): 2 past keyframes, the target, 2 future. The frames are seen from
+// the target's ego frame, the prior is at the target, and a causal model's input refuses them.
+TEST_F(TinyTest, AnOfflineWindowIsSeenFromItsTarget) {
+  nuscenes::WindowConfig wc;
+  wc.set_split_file("splits.textproto");
+  wc.set_num_frames(5);
+  wc.set_num_future_frames(2);
+  ASSERT_OK(nuscenes::ResolveWindowConfig(&wc));
+  ASSERT_OK_AND_ASSIGN(const nuscenes::WindowIndex index, nuscenes::BuildWindows(*nusc_, wc));
+  std::vector<const nuscenes::Window*> windows;
+  for (const auto& w : index.windows()) {
+    if (w.split() == "train") windows.push_back(&w);
+  }
+  ASSERT_GT(windows.size(), 2u);
+  InputConfig input = SmallInput();
+  input.set_num_frames(5);
+  input.set_min_frames(5);
+  input.set_num_future_frames(2);
+  ASSERT_OK(ResolveInputConfig(&input));
+  ASSERT_OK_AND_ASSIGN(auto data, WindowDataset::Build(*nusc_, windows, input, SmallModel(), 2));
+  const DatasetWindow& w = data->window(0);
+  ASSERT_EQ(w.frames.size(), 5u);
+  EXPECT_NEAR(w.frames[2].theta_rad, 0.0, 1e-12);  // the inverse of a pose times the pose
+  EXPECT_NEAR(w.frames[2].tx_m, 0.0, 1e-9);
+  EXPECT_NEAR(w.frames[2].ty_m, 0.0, 1e-9);
+  EXPECT_NEAR(w.truth[2].ego_xy.norm(), 0.0, 1e-9);
+  // The ego moves: the other frames' transforms are not the identity.
+  EXPECT_GT(std::hypot(w.frames[4].tx_m, w.frames[4].ty_m), 0.1);
+  bev::BevRasterizer rasterizer(data->crop_grid());
+  const Sample s = data->MakeSample(0, estimation::BoxNoise(Noise()), &rasterizer);
+  EXPECT_EQ(s.prior, estimation::FiniteDifference(s.noisy, 2));
+  EXPECT_NE(s.prior, estimation::FiniteDifference(s.noisy));
+  // A causal model's input (num_future_frames 0) refuses these windows, naming one.
+  InputConfig causal = input;
+  causal.clear_num_future_frames();
+  EXPECT_THAT(
+      WindowDataset::Build(*nusc_, windows, causal, SmallModel(), 2).status(),
+      StatusIs(absl::StatusCode::kInvalidArgument,
+               HasSubstr(absl::StrCat("window ", windows[0]->id(), " has 2 frames after"))));
+  // An offline input must take whole windows.
+  InputConfig short_ok = input;
+  short_ok.set_min_frames(3);
+  EXPECT_THAT(ResolveInputConfig(&short_ok),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("min_frames")));
+}
+
 // `json` (a sample_annotation.json) with every record's translation moved by up to 0.4 m a
 // record, differently for each: the truth and every label velocity change, nothing else.
 std::string MoveAnnotations(const std::string& json) {
