@@ -163,6 +163,7 @@ cc_test(
         "//estimation:estimator_registry",
         "//estimation:estimators",
         "//estimation:evaluation",
+        "//estimation:window_tracks",
         "//experiments:offline_report",
         "//experiments:pipeline",
         "//third_party:absl",

@@ -3,6 +3,7 @@
 // there from both sides, and again on the same boxes cut at the target, as it runs online. The
 // two are checked against independent computations, and the offline report pairs them.
 #include <cstdlib>
+#include <deque>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
@@ -13,6 +14,7 @@
 #include "datasets/synthetic/presets.h"
 #include "estimation/estimator_registry.h"
 #include "estimation/estimators.h"
+#include "estimation/window_tracks.h"
 #include "experiments/offline_report.h"
 #include "experiments/pipeline.h"
 #include "gtest/gtest.h"
@@ -80,6 +82,30 @@ TEST(OfflineTest, EveryMethodAtTheTargetAndOnTheWindowCutThere) {
     online_error += (r.estimates.at("kalman_rts_online") - r.label).norm();
   }
   EXPECT_LT(offline_error, online_error);
+
+  // The windows cut at their targets: causal windows of the same ids and the same boxes up to
+  // the target, which the baselines' online estimates equal.
+  std::deque<nuscenes::Window> protos;
+  const std::vector<estimation::WindowTracks> cut = estimation::CutAtTargets(windows, &protos);
+  ASSERT_EQ(cut.size(), windows.size());
+  ExperimentConfig causal_config = config;
+  causal_config.mutable_windows()->set_num_future_frames(0);
+  ASSERT_OK_AND_ASSIGN(auto causal_results, EvaluateBaselines(*nusc, cut, causal_config));
+  for (size_t i = 0; i < cut.size(); ++i) {
+    EXPECT_EQ(cut[i].window->id(), windows[i].window->id());
+    EXPECT_FALSE(cut[i].window->has_target_frame());
+    ASSERT_EQ(cut[i].window->frames_size(), 4);
+    EXPECT_EQ(cut[i].window->frames(3).annotation_token(),
+              windows[i].window->frames(3).annotation_token());
+    ASSERT_EQ(cut[i].input.size(), 4u);
+    for (size_t k = 0; k < 4; ++k) EXPECT_EQ(cut[i].input[k].box.x, windows[i].input[k].box.x);
+    EXPECT_EQ(cut[i].label, windows[i].label);
+    for (const std::string& name : offline) {
+      EXPECT_EQ(causal_results[i].estimates.at(name),
+                results[i].estimates.at(name + estimation::kOnlineSuffix))
+          << name << " window " << i;
+    }
+  }
 
   // The report: one row per method, the paired difference offline minus online.
   const std::vector<OfflineRow> rows = OfflineRows(results, offline, EvaluationOptions(config));
