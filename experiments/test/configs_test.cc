@@ -117,6 +117,18 @@ TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   c.set_test_split(bench.test_split());
   c.set_name(bench.name());
   EXPECT_EQ(ToTextProto(c), ToTextProto(bench));
+  // issue32/offline_val_tuned: the same with lidar_fused's knobs tuned on those windows.
+  ExperimentConfig tuned = Load("issue32/offline_val_tuned.textproto");
+  EXPECT_EQ(tuned.lidar().fused_flow_std_mps(), 0.2);
+  *tuned.mutable_lidar() = Load("issue32/offline_val.textproto").lidar();
+  tuned.set_name("bench_offline_val");
+  EXPECT_EQ(ToTextProto(tuned), ToTextProto(Load("issue32/offline_val.textproto")));
+  // issue32/offline_test: that config on the test split, nothing else.
+  ExperimentConfig final_config = Load("issue32/offline_test.textproto");
+  EXPECT_EQ(FinalSplit(final_config), "test");
+  final_config.set_test_split("");
+  final_config.set_name("bench_offline_val_tuned");
+  EXPECT_EQ(ToTextProto(final_config), ToTextProto(Load("issue32/offline_val_tuned.textproto")));
   // issue32/offline_seed1: issue27/seed1's model on those windows, an offline model input.
   const ExperimentConfig seed1 = Load("issue27/seed1.textproto");
   ExperimentConfig m = Load("issue32/offline_seed1.textproto");
