@@ -17,11 +17,11 @@
 
 namespace bevel::estimation {
 
-// One evaluated window: its truth and noisy tracks, the label and every method's estimate.
 // A method's name with this suffix is its estimate on an offline window (one with frames after
 // its target) cut at the target: the same method as it runs online, on the same boxes.
 inline constexpr char kOnlineSuffix[] = "_online";
 
+// One evaluated window: its truth and noisy tracks, the label and every method's estimate.
 struct WindowResult {
   int64_t window_id = 0;
   std::string instance_token;

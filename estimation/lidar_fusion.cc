@@ -181,7 +181,8 @@ FusedParts ComputeFusedParts(const LidarEstimatorConfig& c, const EstimatorConfi
 
 Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool along_heading,
                    int target) {
-  const int t = target < 0 ? static_cast<int>(parts.fits.size()) - 1 : target;
+  const int last_k = static_cast<int>(parts.fits.size()) - 1;
+  const int target_k = target < 0 || target > last_k ? last_k : target;
   Estimate out;
   bool any_fit = false;
   for (const BoxFit& fit : parts.fits) {
@@ -209,12 +210,12 @@ Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool 
   if (flows == 0) out.flags |= kRegistrationFailed;
   if (flows == 0 && !any_fit) out.flags |= kFallback;
   const FilterRun fused = Forward(events, use, c.fused_sigma_a_mps2(), initial_var);
-  // The target keyframe's centre event. The last event is the last keyframe's centre (a flow
-  // comes before its keyframe), where the filtered state is the smoothed one; before it (an
-  // offline window's target), the smoothed state.
+  // The target keyframe's centre event: at the last keyframe the filtered state (the smoothed
+  // one there, as causal windows have always had it); before it (an offline window's target),
+  // the smoothed state.
   size_t at = events.size() - 1;
-  while (events[at].keyframe != t) --at;
-  if (at + 1 == events.size()) {
+  while (at > 0 && events[at].keyframe != target_k) --at;
+  if (target_k == last_k) {
     out.velocity = fused.x_f.back().tail<2>();
     out.covariance = fused.P_f.back().bottomRightCorner<2, 2>();
   } else {
@@ -227,13 +228,17 @@ Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool 
   if (along_heading) {
     // Projected on one axis, the covariance is singular: no Gaussian to score.
     out.covariance.setConstant(std::nan(""));
-    const double yaw = parts.fits[t].yaw;
+    const double yaw = parts.fits[target_k].yaw;
     const Eigen::Vector2d u(std::cos(yaw), std::sin(yaw));
     out.velocity = out.velocity.dot(u) * u;
   }
   if (!out.velocity.allFinite()) {
-    out.velocity = x_s[at].tail<2>();  // the centres' smoothed (the filtered, at the last)
-    if (!along_heading) out.covariance = P_s[at].bottomRightCorner<2, 2>();
+    // The centres' filter: filtered at the last keyframe, smoothed before it.
+    const bool last = target_k == last_k;
+    out.velocity = (last ? centres.x_f.back() : x_s[at]).tail<2>();
+    if (!along_heading) {
+      out.covariance = (last ? centres.P_f.back() : P_s[at]).bottomRightCorner<2, 2>();
+    }
     out.flags |= kFallback;
   }
   return out;

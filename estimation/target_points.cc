@@ -73,29 +73,34 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscen
   };
   // Every point moves into the target keyframe's ego frame (the final one's, causal).
   const int target = nuscenes::TargetFrameOf(window);
-  auto final_sample = sample_of(window.frames(target));
-  if (!final_sample.ok()) return final_sample.status();
-  const geometry::RigidTransform final_from_global =
+  if (target < 0 || target >= window.frames_size()) {
+    return absl::InvalidArgumentError(absl::StrCat("window ", window.id(), ": target_frame ",
+                                                   target, " is outside its ", window.frames_size(),
+                                                   " frames"));
+  }
+  auto target_sample = sample_of(window.frames(target));
+  if (!target_sample.ok()) return target_sample.status();
+  const geometry::RigidTransform target_from_global =
       nuscenes::GlobalFromEgo(nusc_,
-                              nusc_.sample_data()[nusc_.SampleDataOf(*final_sample, channel_)])
+                              nusc_.sample_data()[nusc_.SampleDataOf(*target_sample, channel_)])
           .inverse();
   std::vector<TargetPoints> out(noisy.size());
   for (size_t k = 0; k < noisy.size(); ++k) {
     auto sample = sample_of(window.frames(static_cast<int>(k)));
     if (!sample.ok()) return sample.status();
-    const bool last = static_cast<int>(k) == target;
-    auto cloud = Keyframe(*sample, last ? config_.nsweeps() : 1);
+    const bool at_target = static_cast<int>(k) == target;
+    auto cloud = Keyframe(*sample, at_target ? config_.nsweeps() : 1);
     if (!cloud.ok()) {
       return absl::Status(cloud.status().code(), absl::StrCat("window ", window.id(), " frame ", k,
                                                               ": ", cloud.status().message()));
     }
-    const geometry::RigidTransform final_from_k =
-        final_from_global *
+    const geometry::RigidTransform target_from_k =
+        target_from_global *
         nuscenes::GlobalFromEgo(nusc_, nusc_.sample_data()[nusc_.SampleDataOf(*sample, channel_)]);
     // Select in frame k (the noisy centre moved there), move only the kept points.
-    const geometry::RigidTransform k_from_final = final_from_k.inverse();
+    const geometry::RigidTransform k_from_target = target_from_k.inverse();
     const TrackFrame& f = noisy[k];
-    const Eigen::Vector3d centre_k = k_from_final * Eigen::Vector3d(f.box.x, f.box.y, f.box.z);
+    const Eigen::Vector3d centre_k = k_from_target * Eigen::Vector3d(f.box.x, f.box.y, f.box.z);
     const double radius = SearchRadius(config_, f) + 1.0;
     const double r2 = radius * radius;
     // Earlier sweeps saw the target up to half a second back along its path.
@@ -111,7 +116,7 @@ absl::StatusOr<std::vector<TargetPoints>> TargetPointSource::Gather(const nuscen
       const bool keyframe_sweep = pc.time_lag_s.empty() || pc.time_lag_s[i] < kKeyframeSweepLagS;
       if (!keyframe_sweep && pc.time_lag_s[i] < flow_from_lag) continue;
       if (dx * dx + dy * dy > (keyframe_sweep ? r2 : r2_earlier)) continue;
-      out[k].xyz.push_back(final_from_k * Eigen::Vector3d(pc.x(i), pc.y(i), pc.z(i)));
+      out[k].xyz.push_back(target_from_k * Eigen::Vector3d(pc.x(i), pc.y(i), pc.z(i)));
       out[k].time_lag_s.push_back(pc.time_lag_s.empty() ? 0.0 : pc.time_lag_s[i]);
     }
   }

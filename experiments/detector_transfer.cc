@@ -110,6 +110,11 @@ absl::StatusOr<std::vector<TransferRow>> RunTransfer(
     const nuscenes::NuScenes& nusc, const ExperimentConfig& config, const ModelOnWindows& model,
     const std::vector<estimation::WindowTracks>& windows, const nuscenes::Results& results,
     const std::string& out_dir) {
+  if (config.windows().num_future_frames() > 0) {
+    return absl::UnimplementedError(
+        "WindowConfig.num_future_frames: detector transfer matches causal windows only (the "
+        "detector's boxes are moved into the last keyframe's ego frame); set it to 0");
+  }
   const TransferConfig& tc = config.transfer();  // resolved by LoadExperimentConfig
   const learning::Predictor* predictor = model.predictor.get();
   const std::string& checkpoint = model.checkpoint;

@@ -70,6 +70,13 @@ absl::Status Run() {
   auto& [config, nusc, index, staged] = run;
   const std::string& dir = staged.path();  // committed to `out` when the step has succeeded
   const std::string& split = ex::FinalSplit(config);
+  const std::string online_checkpoint =
+      bevel::ResolveUserPath(absl::GetFlag(FLAGS_online_checkpoint));
+  const int future = config.windows().num_future_frames();
+  if (!online_checkpoint.empty() && future == 0) {
+    return absl::InvalidArgumentError(
+        "--online_checkpoint needs offline windows (windows.num_future_frames > 0)");
+  }
   BEVEL_ASSIGN_OR_RETURN(auto windows, ex::ResolveSplit(*nusc, index, config, split));
   BEVEL_ASSIGN_OR_RETURN(auto results, ex::EvaluateBaselines(*nusc, windows, config));
   if (results.empty()) {
@@ -80,13 +87,6 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(ex::AddModelEstimates(model, windows, ex::kModelName, &results));
   std::vector<std::string> methods = ex::BaselineNames(config);
   methods.push_back(ex::kModelName);
-  const std::string online_checkpoint =
-      bevel::ResolveUserPath(absl::GetFlag(FLAGS_online_checkpoint));
-  const int future = config.windows().num_future_frames();
-  if (!online_checkpoint.empty() && future == 0) {
-    return absl::InvalidArgumentError(
-        "--online_checkpoint needs offline windows (windows.num_future_frames > 0)");
-  }
   if (!online_checkpoint.empty()) {
     std::deque<bevel::nuscenes::Window> cut_protos;
     const auto cut = bevel::estimation::CutAtTargets(windows, &cut_protos);
@@ -113,7 +113,8 @@ absl::Status Run() {
   }
   BEVEL_RETURN_IF_ERROR(staged.Commit());
   BEVEL_RETURN_IF_ERROR(ex::PrintReport(out));
-  std::printf("wrote %s: report.md, report.json, windows.csv, figures/\n", out.c_str());
+  std::printf("wrote %s: report.md, report.json, windows.csv, figures/%s\n", out.c_str(),
+              future > 0 ? ", offline.md" : "");
   return absl::OkStatus();
 }
 

@@ -20,6 +20,11 @@ std::string ColorOf(const std::string& method) {
   return m == nullptr ? "" : m->color;
 }
 
+// When a window's velocity holds: its target frame's time (the last frame's, causal).
+int64_t TargetUs(const estimation::WindowResult& r) {
+  return r.truth[estimation::TargetIndex(r.truth, r.target_frame)].timestamp_us;
+}
+
 }  // namespace
 
 absl::Status PlotLossCurves(const learning::CheckpointMeta& meta, const std::string& path) {
@@ -65,13 +70,12 @@ absl::Status PlotVelocityCurves(const std::vector<estimation::WindowResult>& res
   }
   const int rows = std::max<int>(1, instances.size());
   Figure fig(1500, 330 * rows, 3, rows);
-  fig.title = "Velocity at each window's final frame (final ego frame): ground truth and estimates";
+  fig.title = "Velocity at each window's target frame (its ego frame): ground truth and estimates";
   for (int i = 0; i < static_cast<int>(instances.size()); ++i) {
     auto& windows = instances[i].second;
-    std::sort(windows.begin(), windows.end(), [](const auto* a, const auto* b) {
-      return a->truth.back().timestamp_us < b->truth.back().timestamp_us;
-    });
-    const int64_t t0 = windows.front()->truth.back().timestamp_us;
+    std::sort(windows.begin(), windows.end(),
+              [](const auto* a, const auto* b) { return TargetUs(*a) < TargetUs(*b); });
+    const int64_t t0 = TargetUs(*windows.front());
     const char* component_names[] = {"vx", "vy", "speed"};
     for (int c = 0; c < 3; ++c) {
       Panel& p = fig.panel(i * 3 + c);
@@ -85,7 +89,7 @@ absl::Status PlotVelocityCurves(const std::vector<estimation::WindowResult>& res
       for (const std::string& m : shown)
         estimates.push_back({m, {}, {}, ColorOf(m), m == "fd", true});
       for (const auto* r : windows) {
-        const double t = 1e-6 * (r->truth.back().timestamp_us - t0);
+        const double t = 1e-6 * (TargetUs(*r) - t0);
         truth.x.push_back(t);
         truth.y.push_back(value(r->label));
         for (size_t k = 0; k < shown.size(); ++k) {

@@ -3,7 +3,9 @@
 // (estimation::kOnlineSuffix, the same boxes up to the target), the paired difference with 95 %
 // intervals over instances and over scenes, and the relative change of the mean.
 //
-//   const std::string md = OfflineMarkdown(results, estimation::EstimatorNames(lidar), options);
+//   const std::string md = OfflineMarkdown(
+//       OfflineRows(results, estimation::EstimatorNames(lidar), options), /*past=*/3,
+//       /*future=*/3);
 #ifndef BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
 #define BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
 

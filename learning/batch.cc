@@ -51,7 +51,11 @@ torch::Tensor PaddingMask(const std::vector<Sample>& samples, int64_t t_count) {
   torch::Tensor mask = torch::zeros({batch, t_count}, torch::kBool);
   bool* pad = mask.data_ptr<bool>();
   for (int64_t b = 0; b < batch; ++b) {
-    for (int64_t k = 0; k < t_count - samples[b].valid_frames; ++k) pad[b * t_count + k] = true;
+    // Own frames [front, front + valid_frames); the rest is padding.
+    const int64_t front = t_count - samples[b].valid_frames - samples[b].pad_back;
+    for (int64_t k = 0; k < t_count; ++k) {
+      pad[b * t_count + k] = k < front || k >= front + samples[b].valid_frames;
+    }
   }
   return mask;
 }

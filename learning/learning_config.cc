@@ -170,7 +170,7 @@ absl::Status ResolveInputConfig(InputConfig* c) {
   c->set_min_frames(MinFrames(*c));
   BEVEL_RETURN_IF_ERROR(InRange("InputConfig.min_frames", c->min_frames(), 1, c->num_frames()));
   BEVEL_RETURN_IF_ERROR(
-      InRange("InputConfig.num_future_frames", c->num_future_frames(), 0, c->num_frames() - 1));
+      InRange("InputConfig.num_future_frames", c->num_future_frames(), 0, c->num_frames() - 2));
   if (c->num_future_frames() > 0 && c->min_frames() != c->num_frames()) {
     return absl::InvalidArgumentError(absl::StrCat(
         "InputConfig.min_frames: ", c->min_frames(), " with num_future_frames ",

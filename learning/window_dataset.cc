@@ -562,22 +562,33 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
   s->prior = PriorOf(input, model, keyframes, frames, noisy, target);
 }
 
-void PadFrames(int num_frames, Sample* s) {
+void PadFrames(int num_frames, Sample* s, int num_future_frames, int target) {
   const int n = static_cast<int>(s->keyframes.size());
   s->valid_frames = n;
-  const int pad = num_frames - n;
-  if (pad <= 0 || n == 0) return;
-  s->keyframes.insert(s->keyframes.begin(), pad, s->keyframes.front());
+  s->pad_back = 0;
+  if (n == 0) return;
+  const int t = target < 0 ? n - 1 : target;
+  const int front = (num_frames - 1 - num_future_frames) - t;
+  const int back = num_future_frames - (n - 1 - t);
+  if (front < 0 || back < 0 || front + back == 0) return;
+  const size_t crop_size = s->crops.empty() ? 0 : s->crops.size() / n;
+  // Copies of the first frame before it, of the last after it.
+  const int32_t first_keyframe = s->keyframes.front(), last_keyframe = s->keyframes.back();
   const std::vector<float> first_box(s->boxes.begin(), s->boxes.begin() + 10);
-  for (int k = 0; k < pad; ++k)
+  const std::vector<float> last_box(s->boxes.end() - 10, s->boxes.end());
+  const std::vector<float> first_crop(s->crops.begin(), s->crops.begin() + crop_size);
+  const std::vector<float> last_crop(s->crops.end() - crop_size, s->crops.end());
+  s->keyframes.insert(s->keyframes.begin(), front, first_keyframe);
+  s->keyframes.insert(s->keyframes.end(), back, last_keyframe);
+  for (int k = 0; k < front; ++k) {
     s->boxes.insert(s->boxes.begin(), first_box.begin(), first_box.end());
-  if (!s->crops.empty()) {
-    const size_t crop_size = s->crops.size() / n;
-    const std::vector<float> first_crop(s->crops.begin(), s->crops.begin() + crop_size);
-    for (int k = 0; k < pad; ++k) {
-      s->crops.insert(s->crops.begin(), first_crop.begin(), first_crop.end());
-    }
+    s->crops.insert(s->crops.begin(), first_crop.begin(), first_crop.end());
   }
+  for (int k = 0; k < back; ++k) {
+    s->boxes.insert(s->boxes.end(), last_box.begin(), last_box.end());
+    s->crops.insert(s->crops.end(), last_crop.begin(), last_crop.end());
+  }
+  s->pad_back = back;
 }
 
 Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,
@@ -756,7 +767,8 @@ Sample WindowDataset::MakeSampleFromTrack(size_t i, const estimation::Track& box
   }
   Fill(i, boxes, normalized_ ? &normalization_ : nullptr, crop_rasterizer, &s);
   if (!normalized_ || !s.status.ok()) return s;  // an incomplete sample is only its status
-  PadFrames(num_frames(), &s);
+  PadFrames(num_frames(), &s, input_.num_future_frames(),
+            nuscenes::TargetFrameOf(windows_[i].window));
   for (int d = 0; d < 2; ++d) {
     s.target[d] = static_cast<float>((s.target[d] - normalization_.target_mean(d)) /
                                      normalization_.target_std(d));

@@ -86,10 +86,13 @@ struct Sample {
   std::vector<int32_t> keyframes;  // T
   std::vector<float> crops;        // T x C x S x S
   std::vector<float> boxes;        // T x 10
-  // The window's own frames: the last valid_frames of the T. A window shorter than T (at
-  // least InputConfig.min_frames) is padded at the front by repeating its first frame's
-  // keyframe, crop and box features (PadFrames); the model masks the padding.
+  // The window's own frames: valid_frames of the T, followed by pad_back padding frames. A
+  // window shorter than T (at least InputConfig.min_frames) is padded at the front by repeating
+  // its first frame's keyframe, crop and box features, and, where an offline window has fewer
+  // frames after its target than the model, at the back by repeating its last (PadFrames), so
+  // that the target keeps its place; the model masks the padding.
   int valid_frames = 0;
+  int pad_back = 0;
   std::array<float, 2> target{};  // normalized
   Eigen::Vector2d prior = Eigen::Vector2d::Zero();
   Eigen::Vector2d label = Eigen::Vector2d::Zero();
@@ -224,9 +227,13 @@ void FillWindowInputs(const InputConfig& input, const ModelConfig& model,
                       const Normalization* normalization, bev::BevRasterizer* crop_rasterizer,
                       Sample* s, const std::vector<bool>* crop_frames = nullptr, int target = -1);
 
-// Pads a filled sample of n <= num_frames frames to num_frames at the front (see
-// Sample.valid_frames); a whole one only gets valid_frames set.
-void PadFrames(int num_frames, Sample* s);
+// Pads a filled sample of n <= num_frames frames to num_frames (see Sample.valid_frames) so
+// that its target frame (`target`, an index into its own frames; -1: the last) lands at
+// num_frames - 1 - num_future_frames: at the front, and at the back for an offline window with
+// fewer than num_future_frames after its target. A whole one only gets valid_frames set. A
+// sample with more frames before or after its target than that allows is left unpadded, for
+// Collate to refuse.
+void PadFrames(int num_frames, Sample* s, int num_future_frames = 0, int target = -1);
 
 // The model's normalized output as a velocity (final ego frame, m/s) given the sample's prior.
 Eigen::Vector2d DecodeVelocity(const Normalization& normalization, const ModelConfig& model,

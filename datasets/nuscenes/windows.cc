@@ -24,7 +24,8 @@ absl::Status ResolveWindowConfig(WindowConfig* config) {
   }
   // Make every default explicit, so the resolved config written beside results says it all.
   config->set_num_frames(config->num_frames());
-  config->set_num_future_frames(config->num_future_frames());
+  // Set only for offline windows: a causal config resolves to what it did before the field.
+  if (config->num_future_frames() == 0) config->clear_num_future_frames();
   config->set_stride(config->stride());
   config->set_category(config->category());
   config->set_min_speed_mps(config->min_speed_mps());
@@ -39,9 +40,10 @@ absl::Status ResolveWindowConfig(WindowConfig* config) {
   if (config->num_frames() < 2 || config->num_frames() > 8) {
     return bad("num_frames", absl::StrCat(config->num_frames(), " is outside 2..8"));
   }
-  if (config->num_future_frames() < 0 || config->num_future_frames() >= config->num_frames()) {
+  // At least one keyframe before the target: its online twin needs two frames.
+  if (config->num_future_frames() < 0 || config->num_future_frames() > config->num_frames() - 2) {
     return bad("num_future_frames", absl::StrCat(config->num_future_frames(), " is outside 0..",
-                                                 config->num_frames() - 1, " (num_frames - 1)"));
+                                                 config->num_frames() - 2, " (num_frames - 2)"));
   }
   if (config->stride() < 1) return bad("stride", absl::StrCat(config->stride(), " < 1"));
   if (!(config->min_speed_mps() >= 0) || !(config->max_speed_mps() >= config->min_speed_mps())) {
@@ -320,6 +322,17 @@ absl::StatusOr<WindowIndex> ReadWindowIndex(const std::string& path) {
   WindowIndex index;
   if (!index.ParseFromString(bytes)) {
     return absl::DataLossError(absl::StrCat(path, ": not a WindowIndex (truncated or corrupt)"));
+  }
+  // Every reader indexes frames by the target: a target outside the frames, or a window whose
+  // frames after it disagree with the config's, is refused here, naming it.
+  const int future = index.config().num_future_frames();
+  for (const Window& w : index.windows()) {
+    const int target = TargetFrameOf(w);
+    if (target < 0 || target >= w.frames_size() || w.frames_size() - 1 - target != future) {
+      return absl::DataLossError(
+          absl::StrCat(path, ": window ", w.id(), ": target_frame ", target, " of ",
+                       w.frames_size(), " frames, where config.num_future_frames is ", future));
+    }
   }
   return index;
 }

@@ -38,7 +38,7 @@ KeepResult CheckAnnotation(const NuScenes& nusc, int32_t annotation, const Windo
                            Eigen::Vector2d* label_ego_mps = nullptr);
 
 // The index in window.frames of its target keyframe (Window.target_frame; the last when absent).
-// Callers hold a window that passed BuildWindows or a reader's checks, so it is in range.
+// Callers hold a window from BuildWindows or ReadWindowIndex, which checks it is in range.
 inline int TargetFrameOf(const Window& window) {
   return window.has_target_frame() ? window.target_frame() : window.frames_size() - 1;
 }

@@ -133,6 +133,12 @@ TEST(EstimatorRegistryTest, EveryMethodIsTheFunctionItNames) {
     const auto one = EstimateByName(name, input);
     ASSERT_TRUE(one.ok()) << one.status();
     EXPECT_EQ(one->velocity, expected->second.velocity) << name;
+    // The last frame named as the target is the causal estimate, to the bit.
+    const int last = static_cast<int>(w.noisy.size()) - 1;
+    const auto at_last = EstimateByName(name, {e, l, w.noisy, w.points, last});
+    ASSERT_TRUE(at_last.ok()) << at_last.status();
+    EXPECT_EQ(at_last->velocity, expected->second.velocity) << name;
+    EXPECT_EQ(at_last->flags, expected->second.flags) << name;
   }
   EXPECT_EQ(checked, static_cast<int>(direct.size()));
   // The two Kalmans differ here, so the tuned one is not the untuned one by mistake.

@@ -108,7 +108,7 @@ TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   EXPECT_EQ(c.windows().num_future_frames(), 3);
   EXPECT_EQ(FinalSplit(c), "val");
   c.mutable_windows()->set_num_frames(bench.windows().num_frames());
-  c.mutable_windows()->set_num_future_frames(0);
+  c.mutable_windows()->clear_num_future_frames();
   // The model input's frame counts follow the windows' (resolved from them).
   EXPECT_EQ(c.input().num_frames(), 7);
   c.mutable_input()->set_num_frames(bench.input().num_frames());
@@ -135,7 +135,7 @@ TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   EXPECT_EQ(m.input().num_future_frames(), 3);
   EXPECT_FALSE(seed1.input().has_num_future_frames());  // causal configs stay as they were
   m.mutable_windows()->set_num_frames(seed1.windows().num_frames());
-  m.mutable_windows()->set_num_future_frames(0);
+  m.mutable_windows()->clear_num_future_frames();
   m.mutable_input()->set_num_frames(seed1.input().num_frames());
   m.mutable_input()->set_min_frames(seed1.input().min_frames());
   m.mutable_input()->clear_num_future_frames();
@@ -340,6 +340,9 @@ TEST(ConfigsTest, AUserValueThatContradictsADerivedOneIsAnError) {
   const std::string dir = std::getenv("TEST_TMPDIR");
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"input { num_frames: 6 }", "input.num_frames"},
+      {"input { num_future_frames: 2 }", "input.num_future_frames"},
+      {"windows { num_frames: 7 num_future_frames: 3 } input { num_future_frames: 1 }",
+       "input.num_future_frames"},
       {"input { reference_channel: \"CAM_FRONT\" }", "input.reference_channel"},
       {"input { estimators { sigma_a_mps2: 3 } }", "input.estimators"},
       {"input { lidar { margin_m: 2 } }", "input.lidar"},

@@ -309,6 +309,56 @@ TEST(ConfigTest, ModelsThatDoNotFitTheirInputAreRefusedBeforeTheyAreBuilt) {
                                                   HasSubstr("InputConfig.crop_point_range_m")));
 }
 
+// A sample of n frames padded so that its target lands where the model has it: at the front
+// for a causal window, at both ends for an offline one that is short on either side.
+TEST(PadFramesTest, TheTargetKeepsItsPlace) {
+  auto sample = [](int n) {
+    Sample s;
+    for (int k = 0; k < n; ++k) {
+      s.keyframes.push_back(10 + k);
+      for (int d = 0; d < 10; ++d) s.boxes.push_back(100 * k + d);
+      s.crops.insert(s.crops.end(), {static_cast<float>(k), static_cast<float>(-k)});
+    }
+    return s;
+  };
+  auto mask = [](const Sample& s, int t_count) {
+    const torch::Tensor m = PaddingMask({s}, t_count);
+    std::vector<int> out;
+    for (int k = 0; k < t_count; ++k) out.push_back(m.defined() ? m[0][k].item<bool>() : 0);
+    return out;
+  };
+  // Causal: 3 frames to 4, one in front.
+  Sample causal = sample(3);
+  PadFrames(4, &causal);
+  EXPECT_EQ(causal.keyframes, (std::vector<int32_t>{10, 10, 11, 12}));
+  EXPECT_EQ(causal.valid_frames, 3);
+  EXPECT_EQ(causal.pad_back, 0);
+  EXPECT_EQ(mask(causal, 4), (std::vector<int>{1, 0, 0, 0}));
+  // Offline, 3 + 1 + 3: one frame before the target and two after it. Two copies of the first
+  // frame in front and one of the last behind put the target (keyframe 11) at index 3.
+  Sample offline = sample(4);
+  PadFrames(7, &offline, /*num_future_frames=*/3, /*target=*/1);
+  EXPECT_EQ(offline.keyframes, (std::vector<int32_t>{10, 10, 10, 11, 12, 13, 13}));
+  EXPECT_EQ(offline.keyframes[3], 11);
+  EXPECT_EQ(offline.valid_frames, 4);
+  EXPECT_EQ(offline.pad_back, 1);
+  ASSERT_EQ(offline.boxes.size(), 70u);
+  EXPECT_EQ(offline.boxes[0], 0);     // frame 0's first feature, copied
+  EXPECT_EQ(offline.boxes[30], 100);  // the target's
+  EXPECT_EQ(offline.boxes[60], 300);  // the last frame's, copied
+  EXPECT_EQ(offline.crops, (std::vector<float>{0, 0, 0, 0, 0, 0, 1, -1, 2, -2, 3, -3, 3, -3}));
+  EXPECT_EQ(mask(offline, 7), (std::vector<int>{1, 1, 0, 0, 0, 0, 1}));
+  // A whole window is left as it is, unmasked.
+  Sample whole = sample(7);
+  PadFrames(7, &whole, 3, 3);
+  EXPECT_EQ(whole.keyframes.size(), 7u);
+  EXPECT_FALSE(PaddingMask({whole}, 7).defined());
+  // More frames before the target than the model has: left unpadded (Collate refuses it).
+  Sample long_past = sample(5);
+  PadFrames(7, &long_past, 3, 4);
+  EXPECT_EQ(long_past.keyframes.size(), 5u);
+}
+
 TEST(BoxFeaturesTest, KnownValues) {
   estimation::Track track(3);
   for (int k = 0; k < 3; ++k) {

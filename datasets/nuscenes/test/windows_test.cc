@@ -186,7 +186,8 @@ TEST_F(WindowsTest, OfflineWindowsLabelTheirTargetFrame) {
     EXPECT_EQ(w.frames_size(), 5);
   }
   EXPECT_THAT(WindowSummaryText(offline), HasSubstr("(2 past, the target, 2 future)"));
-  for (const char* bad : {"num_frames: 5 num_future_frames: 5", "num_future_frames: -1"}) {
+  for (const char* bad : {"num_frames: 5 num_future_frames: 5",
+                          "num_frames: 5 num_future_frames: 4", "num_future_frames: -1"}) {
     WindowConfig config;
     ASSERT_OK(ParseTextProto(bad, "test config", &config));
     EXPECT_THAT(ResolveWindowConfig(&config),
@@ -270,6 +271,19 @@ TEST_F(WindowsTest, IndexRoundTripsThroughDisk) {
               StatusIs(absl::StatusCode::kDataLoss, HasSubstr("broken.pb")));
   EXPECT_THAT(ReadWindowIndex(absl::StrCat(out, "/missing.pb")),
               StatusIs(absl::StatusCode::kNotFound, HasSubstr("missing.pb")));
+
+  // A target outside a window's frames, or one that disagrees with the config's future frames,
+  // is refused on reading, naming the window.
+  for (int target : {9, -1, 1}) {
+    WindowIndex bad = index;
+    bad.mutable_windows(1)->set_target_frame(target);
+    ASSERT_OK(WriteWindowIndex(out, bad));
+    EXPECT_THAT(
+        ReadWindowIndex(absl::StrCat(out, "/windows.pb")),
+        StatusIs(absl::StatusCode::kDataLoss, HasSubstr(absl::StrCat("window ", bad.windows(1).id(),
+                                                                     ": target_frame ", target))))
+        << target;
+  }
 }
 
 }  // namespace

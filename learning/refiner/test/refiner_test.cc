@@ -24,8 +24,10 @@ using ::testing::HasSubstr;
 // The tests' small random-weight checkpoint at `path`, trained on `classes` (none recorded:
 // car).
 void SaveTestCheckpoint(const std::string& path, const std::vector<std::string>& classes,
-                        bool uncertainty = false, double covariance_scale = 1.0) {
+                        bool uncertainty = false, double covariance_scale = 1.0,
+                        int num_future_frames = 0) {
   learning::InputConfig input;
+  if (num_future_frames > 0) input.set_num_future_frames(num_future_frames);
   input.mutable_bev()->set_extent_m(100);
   input.mutable_bev()->set_cell_size_m(4);
   input.mutable_crop()->set_size_cells(16);
@@ -285,6 +287,12 @@ TEST(RefinerTest, CreateNamesTheFileAndTheOption) {
   options.T_ego_from_lidar.rotation_wxyz = {0, 0, 0, 0};
   EXPECT_THAT(Refiner::Create(Checkpoint(), options).status(),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("T_ego_from_lidar")));
+  // An offline model (frames after its target) cannot run online.
+  const std::string offline = absl::StrCat(std::getenv("TEST_TMPDIR"), "/offline.pt");
+  SaveTestCheckpoint(offline, {}, false, 1.0, /*num_future_frames=*/2);
+  EXPECT_THAT(Refiner::Create(offline).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr(offline), HasSubstr("offline model"))));
 }
 
 TEST(RefinerTest, ClassesAreTheCheckpointsOrCarBeforeTheyWereRecorded) {
