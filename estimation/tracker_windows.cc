@@ -72,21 +72,22 @@ std::map<std::string, int32_t> MatchAt(const nuscenes::NuScenes& nusc, int32_t s
 }
 
 TrackFrame FrameOf(const nuscenes::ResultBox& r, int64_t timestamp_us, const nuscenes::EgoPose& ego,
-                   const nuscenes::EgoPose& final_ego) {
+                   const nuscenes::EgoPose& reference_ego) {
   geometry::Box3d global;
   global.center_m = {r.translation[0], r.translation[1], r.translation[2]};
   global.size_wlh_m = r.size_wlh;
   global.rotation = r.rotation;
-  const geometry::Box3d box = nuscenes::BoxToEgo(global, final_ego);
+  const geometry::Box3d box = nuscenes::BoxToEgo(global, reference_ego);
   TrackFrame f;
   f.timestamp_us = timestamp_us;
   const Eigen::Vector3d origin(ego.translation[0], ego.translation[1], ego.translation[2]);
-  const Eigen::Vector3d final_origin(final_ego.translation[0], final_ego.translation[1],
-                                     final_ego.translation[2]);
-  f.ego_xy = nuscenes::VectorToEgo(origin - final_origin, final_ego).head<2>();
+  const Eigen::Vector3d reference_origin(reference_ego.translation[0], reference_ego.translation[1],
+                                         reference_ego.translation[2]);
+  f.ego_xy = nuscenes::VectorToEgo(origin - reference_origin, reference_ego).head<2>();
   f.box = {box.center_m.x(),  box.center_m.y(),  box.center_m.z(), box.size_wlh_m[1],
            box.size_wlh_m[0], box.size_wlh_m[2], box.yaw_rad()};
-  f.velocity_mps = nuscenes::VectorToEgo({r.velocity[0], r.velocity[1], 0.0}, final_ego).head<2>();
+  f.velocity_mps =
+      nuscenes::VectorToEgo({r.velocity[0], r.velocity[1], 0.0}, reference_ego).head<2>();
   return f;
 }
 
@@ -126,20 +127,22 @@ absl::StatusOr<SceneKeyframes> SceneKeyframesOf(const nuscenes::NuScenes& nusc,
 }
 
 // The window of track `id`'s box at keyframe j, matched to annotation a: the track's boxes at
-// the consecutive keyframes before it, oldest first (at most num_frames). Counted in
-// out->summary where it cannot be one.
+// the consecutive keyframes before it (and, offline, after it), oldest first (at most
+// num_frames). Counted in out->summary where it cannot be one.
 void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size_t j,
                const std::string& id, const nuscenes::ResultBox& final_box, int32_t a,
                const std::string& split, const TrackerWindowConfig& config, int32_t* next_id,
                TrackerWindows* out) {
-  size_t first = j;
-  while (first > 0 && j - first + 1 < static_cast<size_t>(config.num_frames) &&
-         scene.boxes[first - 1].count(id)) {
-    --first;
+  const size_t past = static_cast<size_t>(config.num_frames - 1 - config.num_future_frames);
+  const size_t future = static_cast<size_t>(config.num_future_frames);
+  size_t first = j, last = j;
+  while (first > 0 && j - first < past && scene.boxes[first - 1].count(id)) --first;
+  while (last + 1 < scene.boxes.size() && last - j < future && scene.boxes[last + 1].count(id)) {
+    ++last;
   }
-  const bool one_box_without_velocity =
-      j == first && !(std::isfinite(final_box.velocity[0]) && std::isfinite(final_box.velocity[1]));
-  if (static_cast<int>(j - first + 1) < config.min_frames || one_box_without_velocity) {
+  const bool one_box_without_velocity = last == first && !(std::isfinite(final_box.velocity[0]) &&
+                                                           std::isfinite(final_box.velocity[1]));
+  if (static_cast<int>(last - first + 1) < config.min_frames || one_box_without_velocity) {
     ++out->summary.short_history;
     return;
   }
@@ -149,20 +152,22 @@ void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size
     ++out->summary.nan_label;
     return;
   }
-  const nuscenes::EgoPose& final_ego = *scene.egos[j];
-  Track input;
-  for (size_t k = first; k <= j; ++k) {
+  const nuscenes::EgoPose& target_ego = *scene.egos[j];
+  Track input;  // in the target box's ego frame
+  for (size_t k = first; k <= last; ++k) {
     input.push_back(FrameOf(*scene.boxes[k].at(id), nusc.samples()[scene.samples[k]].timestamp_us,
-                            *scene.egos[k], final_ego));
+                            *scene.egos[k], target_ego));
   }
-  if (std::abs(input.back().box.x) > config.max_abs_xy_m ||
-      std::abs(input.back().box.y) > config.max_abs_xy_m) {
+  const TrackFrame& target = input[j - first];
+  if (std::abs(target.box.x) > config.max_abs_xy_m ||
+      std::abs(target.box.y) > config.max_abs_xy_m) {
     ++out->summary.out_of_range;
     return;
   }
+  out->summary.shrunk += future > 0 && (j - first < past || last - j < future);
   // The planar velocity, as the window index labels (and the devkit scores) it.
   const Eigen::Vector2d label =
-      nuscenes::VectorToEgo({v_global.x(), v_global.y(), 0.0}, final_ego).head<2>();
+      nuscenes::VectorToEgo({v_global.x(), v_global.y(), 0.0}, target_ego).head<2>();
   nuscenes::Window w;
   w.set_id((*next_id)++);
   w.set_split(split);
@@ -170,13 +175,14 @@ void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size
   w.set_instance_token(ann.instance_token.ToString());
   w.set_label_vx_mps(label.x());
   w.set_label_vy_mps(label.y());
-  for (size_t k = first; k <= j; ++k) {
+  for (size_t k = first; k <= last; ++k) {
     const nuscenes::Sample& s = nusc.samples()[scene.samples[k]];
     nuscenes::WindowFrame* f = w.add_frames();
     f->set_sample_token(s.token.ToString());
     f->set_timestamp_us(s.timestamp_us);
     if (k == j) f->set_annotation_token(ann.token.ToString());
   }
+  if (future > 0) w.set_target_frame(static_cast<int>(j - first));
   out->windows.push_back(std::move(w));
   WindowTracks t;
   t.window = &out->windows.back();
@@ -198,6 +204,11 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
   if (!tracking.tracking) {
     return absl::InvalidArgumentError(
         absl::StrCat(tracking.source, ": not a tracking file (no tracking_id)"));
+  }
+  if (config.num_future_frames < 0 || config.num_future_frames > config.num_frames - 2) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker windows: num_future_frames ",
+                                                   config.num_future_frames, " outside [0, ",
+                                                   config.num_frames - 2, "]"));
   }
   if (config.min_frames < 1 || config.min_frames > config.num_frames) {
     return absl::InvalidArgumentError(absl::StrCat("tracker windows: min_frames ",

@@ -1,7 +1,8 @@
 // Windows from a tracker's output, for training and scoring where the model is used: at every
 // keyframe, each tracked box of the class with its own track's boxes at the keyframes before
-// (as many consecutive ones as the tracker gives, up to T), labelled by the annotation the final
-// box matches. The boxes, and the tracker's velocities, are the window's input as they are.
+// (as many consecutive ones as the tracker gives, up to T; offline, also those after), labelled
+// by the annotation the target box matches. The boxes, and the tracker's velocities, are the
+// window's input as they are.
 //
 // Annotations enter only to label and to select what is trained on and scored (a box matching
 // none, a false positive, gets no window); the input never reads them.
@@ -29,6 +30,11 @@ struct TrackerWindowConfig {
   std::string tracking_name = "car";
   std::string category = "vehicle.car";  // the annotations that label
   int num_frames = 4;                    // T: a window's most frames
+  // Of them, the most after the labelled (target) box, for offline windows (WindowConfig's field
+  // of the same name): up to T - 1 - num_future_frames boxes before it and num_future_frames
+  // after, as many consecutive ones as the track has, so a window shrinks near a track's ends.
+  // 0: causal, the target is the last box.
+  int num_future_frames = 0;
   // Its fewest: 2 from the track's second keyframe on; 1 from its first, where the tracker
   // gives a velocity (the DETECTOR prior's one-box window).
   int min_frames = 2;
@@ -46,6 +52,7 @@ struct TrackerWindowSummary {
   int64_t boxes = 0;          // of the class, on the scenes
   int64_t matched = 0;        // their final boxes matched to an annotation
   int64_t short_history = 0;  // matched, but fewer than min_frames consecutive keyframes
+  int64_t shrunk = 0;         // offline windows with fewer past or future boxes than the most
   int64_t nan_label = 0;      // matched, but the annotation's velocity is undefined
   int64_t out_of_range = 0;   // matched, but outside max_abs_xy_m
   int64_t windows = 0;

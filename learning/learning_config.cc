@@ -171,11 +171,6 @@ absl::Status ResolveInputConfig(InputConfig* c) {
   BEVEL_RETURN_IF_ERROR(InRange("InputConfig.min_frames", c->min_frames(), 1, c->num_frames()));
   BEVEL_RETURN_IF_ERROR(
       InRange("InputConfig.num_future_frames", c->num_future_frames(), 0, c->num_frames() - 2));
-  if (c->num_future_frames() > 0 && c->min_frames() != c->num_frames()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "InputConfig.min_frames: ", c->min_frames(), " with num_future_frames ",
-        c->num_future_frames(), "; offline windows are whole (min_frames = num_frames)"));
-  }
   BEVEL_RETURN_IF_ERROR(bev::ResolveBevConfig(c->mutable_bev()));
   BEVEL_RETURN_IF_ERROR(bev::ResolveCropConfig(c->mutable_crop()));
   c->set_crop_point_range_m(c->crop_point_range_m());

@@ -191,14 +191,16 @@ absl::StatusOr<std::unique_ptr<WindowDataset>> WindowDataset::Build(
           "window ", w->id(), " has ", w->frames_size(), " frames; InputConfig.num_frames is ",
           input.num_frames(), " and min_frames ", MinFrames(input)));
     }
-    const int future = w->frames_size() - 1 - nuscenes::TargetFrameOf(*w);
-    if (future != input.num_future_frames()) {
+    // A window may have fewer frames on either side of its target than the model (PadFrames
+    // keeps the target in place), never more; an online model takes causal windows only.
+    const int target = nuscenes::TargetFrameOf(*w);
+    const int future = w->frames_size() - 1 - target;
+    const int max_past = input.num_frames() - 1 - input.num_future_frames();
+    if (future > input.num_future_frames() || target > max_past) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "window ", w->id(), " has ", future,
-          " frames after its target; the model's "
-          "InputConfig.num_future_frames is ",
-          input.num_future_frames(),
-          " (an online model takes causal windows, an offline one windows like its training's)"));
+          "window ", w->id(), " has ", target, " frames before its target and ", future,
+          " after; the model takes at most ", max_past, " and ", input.num_future_frames(),
+          " (InputConfig.num_future_frames; an online model takes causal windows)"));
     }
     DatasetWindow dw;
     dw.window = *w;

@@ -151,6 +151,72 @@ TEST_F(TrackerWindowsTest, PerfectTrackerGivesTheAnnotationsOwnTracksAndLabels) 
   EXPECT_LT(whole, s.windows);  // tracks' second and third keyframes give shorter windows
 }
 
+// Offline (issue 32): 3 boxes before the target and 3 after where the track has them, fewer
+// near its ends; the window is seen from the target's ego frame and labelled by its annotation.
+TEST_F(TrackerWindowsTest, OfflineWindowsCentreTheTargetAndShrinkAtTheEnds) {
+  TrackerWindowConfig config;
+  config.num_frames = 7;
+  config.num_future_frames = 3;
+  auto built = BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all", config);
+  ASSERT_OK(built.status());
+  auto causal = BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all", {});
+  ASSERT_OK(causal.status());
+  // Every matched box accounted for; a track's first box, which has no box before it, gets an
+  // offline window from the boxes after it.
+  const TrackerWindowSummary& s = built->summary;
+  EXPECT_EQ(s.windows, s.matched - s.short_history - s.nan_label - s.out_of_range);
+  EXPECT_EQ(s.matched, causal->summary.matched);
+  EXPECT_LT(s.short_history, causal->summary.short_history);
+  EXPECT_GT(s.windows, causal->summary.windows);
+  EXPECT_GT(built->summary.shrunk, 0);
+  EXPECT_LT(built->summary.shrunk, built->summary.windows);
+  // The annotation windows of the same shape, by target annotation: an independent label.
+  nuscenes::WindowConfig wc;
+  wc.set_split_file("splits.textproto");
+  wc.set_min_speed_mps(0.0);
+  wc.set_num_frames(7);
+  wc.set_num_future_frames(3);
+  ASSERT_OK(nuscenes::ResolveWindowConfig(&wc));
+  auto index = nuscenes::BuildWindows(*nusc_, wc);
+  ASSERT_OK(index.status());
+  std::map<std::string, const nuscenes::Window*> by_target;
+  for (const auto& w : index->windows()) by_target[w.frames(3).annotation_token()] = &w;
+  int whole = 0, compared = 0;
+  for (const WindowTracks& t : built->tracks) {
+    const nuscenes::Window& w = *t.window;
+    const int target = nuscenes::TargetFrameOf(w);
+    ASSERT_TRUE(w.has_target_frame());
+    ASSERT_LE(target, 3);
+    ASSERT_LE(w.frames_size() - 1 - target, 3);
+    ASSERT_FALSE(w.frames(target).annotation_token().empty());
+    // Seen from the target: its ego origin is 0, its velocity the label (a perfect tracker).
+    EXPECT_NEAR(t.input[target].ego_xy.norm(), 0.0, 1e-9);
+    EXPECT_NEAR((t.input[target].velocity_mps - t.label).norm(), 0.0, 1e-9);
+    if (w.frames_size() == 7) {
+      ++whole;
+      EXPECT_EQ(target, 3);
+      auto it = by_target.find(w.frames(3).annotation_token());
+      if (it != by_target.end()) {
+        ++compared;
+        EXPECT_NEAR(it->second->label_vx_mps(), t.label.x(), 1e-9);
+        EXPECT_NEAR(it->second->label_vy_mps(), t.label.y(), 1e-9);
+        // The same boxes as the annotations' track, in the same target frame.
+        auto truth = GroundTruthTrack(*nusc_, *it->second);
+        ASSERT_OK(truth.status());
+        for (int k = 0; k < 7; ++k) {
+          EXPECT_NEAR((*truth)[k].box.x, t.input[k].box.x, 1e-9);
+          EXPECT_NEAR((*truth)[k].box.y, t.input[k].box.y, 1e-9);
+        }
+      }
+    }
+  }
+  EXPECT_GT(whole, 10);
+  EXPECT_GT(compared, 5);
+  config.num_future_frames = 6;
+  EXPECT_THAT(BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all", config).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("num_future_frames")));
+}
+
 TEST_F(TrackerWindowsTest, MatchingIsStrictAtTheThresholdAndFalsePositivesGetNoWindow) {
   nuscenes::Results tracks = PerfectTracks();
   TrackerWindowConfig config;

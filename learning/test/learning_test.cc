@@ -530,15 +530,29 @@ TEST_F(TinyTest, AnOfflineWindowIsSeenFromItsTarget) {
   // A causal model's input (num_future_frames 0) refuses these windows, naming one.
   InputConfig causal = input;
   causal.clear_num_future_frames();
-  EXPECT_THAT(
-      WindowDataset::Build(*nusc_, windows, causal, SmallModel(), 2).status(),
-      StatusIs(absl::StatusCode::kInvalidArgument,
-               HasSubstr(absl::StrCat("window ", windows[0]->id(), " has 2 frames after"))));
-  // An offline input must take whole windows.
-  InputConfig short_ok = input;
-  short_ok.set_min_frames(3);
-  EXPECT_THAT(ResolveInputConfig(&short_ok),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("min_frames")));
+  EXPECT_THAT(WindowDataset::Build(*nusc_, windows, causal, SmallModel(), 2).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr(absl::StrCat("window ", windows[0]->id(),
+                                              " has 2 frames before its target and 2 after"))));
+  // A window short of a future frame (a track's end) is padded at the back, so that its target
+  // stays at index 2 of 5.
+  nuscenes::Window shrunk = *windows[0];
+  shrunk.mutable_frames()->RemoveLast();
+  InputConfig shorter = input;
+  shorter.set_min_frames(4);
+  ASSERT_OK(ResolveInputConfig(&shorter));
+  ASSERT_OK_AND_ASSIGN(auto short_data,
+                       WindowDataset::Build(*nusc_, {&shrunk}, shorter, SmallModel(), 1));
+  Data d = MakeData(SmallModel());
+  ASSERT_OK(short_data->SetNormalization(d.normalization));
+  const Sample padded = short_data->MakeSample(0, estimation::BoxNoise(Noise()), &rasterizer);
+  ASSERT_OK(padded.status);
+  ASSERT_EQ(padded.keyframes.size(), 5u);
+  EXPECT_EQ(padded.valid_frames, 4);
+  EXPECT_EQ(padded.pad_back, 1);
+  EXPECT_EQ(padded.keyframes[2], short_data->window(0).frames[2].keyframe);
+  EXPECT_EQ(padded.keyframes[4], padded.keyframes[3]);
+  EXPECT_EQ(padded.prior, estimation::FiniteDifference(padded.noisy, 2));
 }
 
 // `json` (a sample_annotation.json) with every record's translation moved by up to 0.4 m a
