@@ -13,6 +13,7 @@
 #include "datasets/nuscenes/labels.h"
 #include "datasets/nuscenes/windows.h"
 #include "estimation/estimators.h"
+#include "estimation/window_tracks.h"
 #include "experiments/model_steps.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_training.h"
@@ -23,8 +24,9 @@ namespace bevel::experiments {
 bool PassesPaperFilter(const nuscenes::WindowConfig& windows,
                        const estimation::WindowResult& result) {
   const double speed_mps = result.label.norm();
-  const estimation::TrackFrame& last = result.noisy.back();
-  const double distance_m = (Eigen::Vector2d(last.box.x, last.box.y) - last.ego_xy).norm();
+  const estimation::TrackFrame& target =
+      result.noisy[estimation::TargetIndex(result.noisy, result.target_frame)];
+  const double distance_m = (Eigen::Vector2d(target.box.x, target.box.y) - target.ego_xy).norm();
   return speed_mps >= windows.min_speed_mps() && speed_mps <= windows.max_speed_mps() &&
          distance_m <= windows.max_distance_m();
 }
@@ -141,9 +143,10 @@ absl::StatusOr<TrackerScoring> ScoreOnTrackerOutput(
   int64_t no_velocity = 0;
   for (size_t i = 0; i < out.results.size(); ++i) {
     const estimation::Track& input = out.windows.tracks[i].input;
-    Eigen::Vector2d v = input.back().velocity_mps;
+    const int target = estimation::TargetOf(out.windows.tracks[i]);
+    Eigen::Vector2d v = input[target].velocity_mps;
     if (!v.allFinite()) {  // a tracker that gave none: its boxes' finite difference
-      v = estimation::FiniteDifference(input);
+      v = estimation::FiniteDifference(input, target);
       ++no_velocity;
     }
     out.results[i].estimates[kTrackerMethod] = v;
@@ -174,7 +177,7 @@ absl::Status AddTrackingFileEstimates(const nuscenes::NuScenes& nusc,
                                       std::vector<estimation::WindowResult>* results) {
   for (size_t i = 0; i < windows.tracks.size(); ++i) {
     const nuscenes::Window& w = *windows.tracks[i].window;
-    const std::string& sample_token = w.frames().rbegin()->sample_token();
+    const std::string& sample_token = w.frames(nuscenes::TargetFrameOf(w)).sample_token();
     const auto boxes = file.boxes.find(sample_token);
     const nuscenes::ResultBox* box = nullptr;
     if (boxes != file.boxes.end()) {

@@ -34,11 +34,6 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes
                                                                   const nuscenes::Results& tracking,
                                                                   const std::string& split,
                                                                   int32_t first_id) {
-  if (config.windows().num_future_frames() > 0) {
-    return absl::UnimplementedError(
-        "WindowConfig.num_future_frames: offline windows are built from annotations only; a "
-        "tracker's output gives causal windows (set num_future_frames to 0)");
-  }
   BEVEL_ASSIGN_OR_RETURN(const std::vector<std::string> scenes, ScenesOfSplit(nusc, config, split));
   estimation::TrackerWindowConfig c;
   // The class of the window config's category: vehicle.car is the devkit's car,
@@ -46,6 +41,7 @@ absl::StatusOr<estimation::TrackerWindows> TrackerTrainingWindows(const nuscenes
   c.category = config.windows().category();
   c.tracking_name = nuscenes::DetectionNameOf(c.category);
   c.num_frames = config.input().num_frames();
+  c.num_future_frames = config.windows().num_future_frames();
   c.min_frames = learning::MinFrames(config.input());
   c.match_threshold_m = config.tracker_training().match_threshold_m();
   c.max_time_diff_s = config.windows().max_time_diff_s();

@@ -14,6 +14,8 @@
 #include "base/status_matchers.h"
 #include "datasets/synthetic/generator.h"
 #include "datasets/synthetic/presets.h"
+#include "estimation/estimators.h"
+#include "estimation/window_tracks.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
@@ -172,6 +174,46 @@ TEST(TrackingFileMethodTest, TheTrackersOwnFileIsTheTrackerRow) {
       ScoreOnTrackerOutput(*nusc, config, tracks[0], "train", {}, {{"empty", &empty, false}})
           .status(),
       StatusIs(absl::StatusCode::kNotFound, HasSubstr("has no car of tracking_id")));
+}
+
+// Offline (issue 32): the tracker's windows centred on each matched box (scoring takes whole
+// windows only: 3 boxes before the target and 3 after); every method is scored at the target,
+// and again on the window cut there.
+TEST(TrackingFileMethodTest, OfflineTrackerWindowsAreScoredAtTheirTarget) {
+  ASSERT_OK_AND_ASSIGN(ExperimentConfig config,
+                       TinyExperiment("offline", 7, -1,
+                                      "windows { num_frames: 7 num_future_frames: 3 }\n"
+                                      "tracker_training { grade: \"lidar\" }\n"));
+  ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
+  ASSERT_OK_AND_ASSIGN(const std::vector<nuscenes::Results> tracks,
+                       TrackerTrainingTracks(*nusc, config, 1));
+  ASSERT_OK_AND_ASSIGN(const TrackerScoring s,
+                       ScoreOnTrackerOutput(*nusc, config, tracks[0], "train", {},
+                                            {{"same_file", &tracks[0], true}}));
+  ASSERT_GE(s.results.size(), 3u);
+  int compared = 0;
+  for (size_t i = 0; i < s.results.size(); ++i) {
+    const estimation::WindowResult& r = s.results[i];
+    const estimation::Track& input = s.windows.tracks[i].input;
+    const int target = estimation::TargetOf(s.windows.tracks[i]);
+    ASSERT_EQ(r.target_frame, target);
+    ASSERT_EQ(target, 3);
+    ASSERT_EQ(input.size(), 7u);
+    // Kalman + RTS at the target, and on the boxes up to it.
+    EXPECT_EQ(
+        r.estimates.at("kalman_rts"),
+        Eigen::Vector2d(estimation::KalmanRtsStates(config.estimators(), input)[target].tail<2>()));
+    const estimation::Track cut(input.begin(), input.begin() + target + 1);
+    EXPECT_EQ(
+        r.estimates.at("kalman_rts_online"),
+        Eigen::Vector2d(estimation::KalmanRtsStates(config.estimators(), cut).back().tail<2>()));
+    // The tracker's own velocity at the target box, as its file gives it.
+    const Eigen::Vector2d file = r.estimates.at("same_file");
+    if (!file.allFinite()) continue;
+    EXPECT_LT((r.estimates.at(kTrackerMethod) - file).norm(), 1e-9) << r.window_id;
+    ++compared;
+  }
+  EXPECT_GE(compared, 3);
 }
 
 }  // namespace
