@@ -72,7 +72,7 @@ Eigen::Vector2d FiniteDifference(const Track& track, int target) {
 
 std::vector<Eigen::Vector4d> KalmanRtsStates(
     const EstimatorConfig& c, const Track& track,
-    const std::vector<Eigen::Matrix2d>* measurement_covariances, Eigen::Matrix4d* final_covariance,
+    const std::vector<Eigen::Matrix2d>* measurement_covariances,
     std::vector<Eigen::Matrix4d>* smoothed_covariances) {
   using Mat4 = Eigen::Matrix4d;
   const size_t n = track.size();
@@ -111,7 +111,6 @@ std::vector<Eigen::Vector4d> KalmanRtsStates(
     x_s[k] = x_f[k] + G * (x_s[k + 1] - x_p[k + 1]);
     P_s[k] = P_f[k] + G * (P_s[k + 1] - P_p[k + 1]) * G.transpose();
   }
-  if (final_covariance != nullptr) *final_covariance = P_s.back();
   if (smoothed_covariances != nullptr) *smoothed_covariances = P_s;
   return x_s;
 }
@@ -215,7 +214,7 @@ std::vector<Estimate> KalmanRtsEstimate(const EstimatorConfig& config, const Tra
   std::vector<Eigen::Matrix4d> P;
   const size_t t = TargetIndex(noisy, target);
   Estimate e;
-  e.velocity = KalmanRtsStates(config, noisy, nullptr, nullptr, &P)[t].tail<2>();
+  e.velocity = KalmanRtsStates(config, noisy, nullptr, &P)[t].tail<2>();
   e.covariance = P[t].bottomRightCorner<2, 2>();
   return {e};
 }

@@ -37,12 +37,11 @@ Eigen::Vector2d FiniteDifference(const Track& track, int target = -1);
 // The forward Kalman filter and RTS smoother; returns the smoothed state (px, py, vx, vy) at
 // every frame. Measurement covariances: `measurement_covariances` (one per frame) when given,
 // else MeasurementCovariance of each box centre.
-// `final_covariance`, when given, gets the state's covariance at the final frame (where the
-// smoothed and filtered ones are the same); `smoothed_covariances`, every frame's.
+// `smoothed_covariances`, when given, gets every frame's state covariance (at the final frame
+// the smoothed and filtered ones are the same).
 std::vector<Eigen::Vector4d> KalmanRtsStates(
     const EstimatorConfig& config, const Track& track,
     const std::vector<Eigen::Matrix2d>* measurement_covariances = nullptr,
-    Eigen::Matrix4d* final_covariance = nullptr,
     std::vector<Eigen::Matrix4d>* smoothed_covariances = nullptr);
 
 enum class MotionModel { kConstantVelocity, kConstantTurnRate };

@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/strip.h"
 #include "base/json.h"
 #include "estimation/estimator_registry.h"
 
@@ -198,11 +199,9 @@ namespace {
 // The report's note on a method: the registered estimator's description, or the model's.
 std::string MethodNote(const std::string& method) {
   if (const EstimatorMethod* m = FindEstimator(method)) return m->description;
-  const std::string online = kOnlineSuffix;
-  if (method.size() > online.size() &&
-      method.compare(method.size() - online.size(), online.size(), online) == 0) {
-    return absl::StrCat(method.substr(0, method.size() - online.size()),
-                        " on the window cut at its target, as it runs online");
+  absl::string_view base = method;
+  if (absl::ConsumeSuffix(&base, kOnlineSuffix) && !base.empty()) {
+    return absl::StrCat(base, " on the window cut at its target, as it runs online");
   }
   if (method.rfind("residual_model", 0) == 0) {
     return "BEV, crop and box features with a temporal Transformer, on its prior";

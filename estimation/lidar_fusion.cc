@@ -215,7 +215,8 @@ Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool 
   // the smoothed state.
   size_t at = events.size() - 1;
   while (at > 0 && events[at].keyframe != target_k) --at;
-  if (target_k == last_k) {
+  const bool at_last = target_k == last_k;
+  if (at_last) {
     out.velocity = fused.x_f.back().tail<2>();
     out.covariance = fused.P_f.back().bottomRightCorner<2, 2>();
   } else {
@@ -234,10 +235,9 @@ Estimate FuseParts(const LidarEstimatorConfig& c, const FusedParts& parts, bool 
   }
   if (!out.velocity.allFinite()) {
     // The centres' filter: filtered at the last keyframe, smoothed before it.
-    const bool last = target_k == last_k;
-    out.velocity = (last ? centres.x_f.back() : x_s[at]).tail<2>();
+    out.velocity = (at_last ? centres.x_f.back() : x_s[at]).tail<2>();
     if (!along_heading) {
-      out.covariance = (last ? centres.P_f.back() : P_s[at]).bottomRightCorner<2, 2>();
+      out.covariance = (at_last ? centres.P_f.back() : P_s[at]).bottomRightCorner<2, 2>();
     }
     out.flags |= kFallback;
   }

@@ -10,7 +10,6 @@
 #include "base/status_macros.h"
 #include "base/textproto.h"
 #include "datasets/nuscenes/windows.h"
-#include "estimation/estimator_registry.h"
 #include "experiments/offline_report.h"
 #include "experiments/pipeline.h"
 
@@ -51,19 +50,17 @@ absl::Status Run() {
                                                       "'; the windows built:\n",
                                                       bevel::nuscenes::WindowSummaryText(index)));
   }
+  const std::vector<std::string> methods = bevel::experiments::BaselineNames(config);
   BEVEL_RETURN_IF_ERROR(bevel::experiments::WriteReports(
-      bevel::experiments::EvaluateMethods(results, bevel::experiments::BaselineNames(config),
-                                          config),
-      results, config, absl::StrCat("Baselines on ", config.data().version(), " ", split), dir));
+      bevel::experiments::EvaluateMethods(results, methods, config), results, config,
+      absl::StrCat("Baselines on ", config.data().version(), " ", split), dir));
   const int future = config.windows().num_future_frames();
   if (future > 0) {
     // Offline windows: every method against itself on the window cut at its target.
-    const std::string md = bevel::experiments::OfflineMarkdown(
-        bevel::experiments::OfflineRows(results,
-                                        bevel::estimation::EstimatorNames(config.lidar_baselines()),
-                                        bevel::experiments::EvaluationOptions(config)),
-        config.windows().num_frames() - 1 - future, future);
-    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/offline.md", md));
+    BEVEL_ASSIGN_OR_RETURN(const std::string md,
+                           bevel::experiments::WriteOfflineReport(
+                               results, methods, bevel::experiments::EvaluationOptions(config),
+                               config.windows().num_frames(), future, dir));
     std::printf("%s\n", md.c_str());
   }
   BEVEL_RETURN_IF_ERROR(staged.Commit());

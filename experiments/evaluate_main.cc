@@ -15,7 +15,6 @@
 #include "base/file.h"
 #include "base/status_macros.h"
 #include "base/textproto.h"
-#include "estimation/estimator_registry.h"
 #include "estimation/evaluation.h"
 #include "estimation/window_tracks.h"
 #include "experiments/model_steps.h"
@@ -103,12 +102,9 @@ absl::Status Run() {
       dir));
   BEVEL_RETURN_IF_ERROR(ex::WriteFigures(results, methods, &meta, dir));
   if (future > 0) {
-    std::vector<std::string> offline = bevel::estimation::EstimatorNames(config.lidar_baselines());
-    offline.push_back(ex::kModelName);
-    const std::string md =
-        ex::OfflineMarkdown(ex::OfflineRows(results, offline, ex::EvaluationOptions(config)),
-                            config.windows().num_frames() - 1 - future, future);
-    BEVEL_RETURN_IF_ERROR(bevel::WriteFileAtomically(dir + "/offline.md", md));
+    BEVEL_ASSIGN_OR_RETURN(const std::string md,
+                           ex::WriteOfflineReport(results, methods, ex::EvaluationOptions(config),
+                                                  config.windows().num_frames(), future, dir));
     std::printf("%s\n", md.c_str());
   }
   BEVEL_RETURN_IF_ERROR(staged.Commit());

@@ -2,6 +2,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/file.h"
+#include "base/status_macros.h"
 
 namespace bevel::experiments {
 
@@ -49,6 +51,17 @@ std::string OfflineMarkdown(const std::vector<OfflineRow>& rows, int past, int f
                         r.paired.ci.lo, r.paired.ci.hi, r.paired.scene_ci.lo, r.paired.scene_ci.hi,
                         100 * r.relative_change(), estimation::ShortVerdict(r.paired)));
   }
+  return md;
+}
+
+absl::StatusOr<std::string> WriteOfflineReport(const std::vector<estimation::WindowResult>& results,
+                                               const std::vector<std::string>& methods,
+                                               const estimation::EvaluateOptions& options,
+                                               int num_frames, int num_future_frames,
+                                               const std::string& dir) {
+  const std::string md = OfflineMarkdown(OfflineRows(results, methods, options),
+                                         num_frames - 1 - num_future_frames, num_future_frames);
+  BEVEL_RETURN_IF_ERROR(WriteFileAtomically(absl::StrCat(dir, "/offline.md"), md));
   return md;
 }
 

@@ -3,15 +3,15 @@
 // (estimation::kOnlineSuffix, the same boxes up to the target), the paired difference with 95 %
 // intervals over instances and over scenes, and the relative change of the mean.
 //
-//   const std::string md = OfflineMarkdown(
-//       OfflineRows(results, estimation::EstimatorNames(lidar), options), /*past=*/3,
-//       /*future=*/3);
+//   BEVEL_ASSIGN_OR_RETURN(const std::string md,
+//                          WriteOfflineReport(results, methods, options, 7, 3, run_dir));
 #ifndef BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
 #define BEVEL_EXPERIMENTS_OFFLINE_REPORT_H_
 
 #include <string>
 #include <vector>
 
+#include "absl/status/statusor.h"
 #include "estimation/evaluation.h"
 
 namespace bevel::experiments {
@@ -23,13 +23,22 @@ struct OfflineRow {
   double relative_change() const { return paired.mean_mps / online_mean_mps; }
 };
 
-// One row per method of `methods` (offline names) whose online twin every result holds.
+// One row per method of `methods` whose online twin every result holds (the others, the twins
+// themselves included, are skipped).
 std::vector<OfflineRow> OfflineRows(const std::vector<estimation::WindowResult>& results,
                                     const std::vector<std::string>& methods,
                                     const estimation::EvaluateOptions& options);
 
 // The rows as a markdown table with its heading.
 std::string OfflineMarkdown(const std::vector<OfflineRow>& rows, int past, int future);
+
+// The rows of `methods` (OfflineRows) written to <dir>/offline.md for windows of `num_frames`
+// keyframes, `num_future_frames` of them after the target; returns the markdown.
+absl::StatusOr<std::string> WriteOfflineReport(const std::vector<estimation::WindowResult>& results,
+                                               const std::vector<std::string>& methods,
+                                               const estimation::EvaluateOptions& options,
+                                               int num_frames, int num_future_frames,
+                                               const std::string& dir);
 
 }  // namespace bevel::experiments
 

@@ -378,14 +378,14 @@ absl::Status WindowDataset::LoadKeyframe(int32_t k, Keyframe* kf) const {
 void SetFrameTransforms(const std::vector<geometry::RigidTransform>& global_from_ego,
                         std::vector<DatasetFrame>* frames, int target) {
   // Planar transform from the target keyframe's ego frame to each frame's.
-  const geometry::RigidTransform& final_pose =
+  const geometry::RigidTransform& target_pose =
       target < 0 ? global_from_ego.back() : global_from_ego[target];
   for (size_t k = 0; k < frames->size(); ++k) {
-    const geometry::RigidTransform k_from_final = global_from_ego[k].inverse() * final_pose;
+    const geometry::RigidTransform k_from_target = global_from_ego[k].inverse() * target_pose;
     DatasetFrame& frame = (*frames)[k];
-    frame.theta_rad = k_from_final.yaw();
-    frame.tx_m = k_from_final.translation().x();
-    frame.ty_m = k_from_final.translation().y();
+    frame.theta_rad = k_from_target.yaw();
+    frame.tx_m = k_from_target.translation().x();
+    frame.ty_m = k_from_target.translation().y();
   }
 }
 

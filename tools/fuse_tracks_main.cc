@@ -49,18 +49,18 @@ absl::Status Run() {
   BEVEL_RETURN_IF_ERROR(bevel::CheckDistinctPaths({{"--tracking", tracking_path}, {"--out", out}}));
   bevel::estimation::EstimatorConfig estimators;
   BEVEL_RETURN_IF_ERROR(bevel::estimation::ResolveEstimatorConfig(&estimators));
+  auto positive = [](const char* flag, double value) {
+    return value > 0 && std::isfinite(value)
+               ? absl::OkStatus()
+               : absl::InvalidArgumentError(
+                     absl::StrCat("--", flag, " must be finite and > 0, got ", value));
+  };
   const double sigma_a = absl::GetFlag(FLAGS_sigma_a_mps2) < 0 ? estimators.tuned_sigma_a_mps2()
                                                                : absl::GetFlag(FLAGS_sigma_a_mps2);
-  if (!(sigma_a > 0) || !std::isfinite(sigma_a)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--sigma_a_mps2 must be finite and > 0, got ", sigma_a));
-  }
+  BEVEL_RETURN_IF_ERROR(positive("sigma_a_mps2", sigma_a));
   estimators.set_sigma_a_mps2(sigma_a);
   const double centre_noise_scale = absl::GetFlag(FLAGS_centre_noise_scale);
-  if (!(centre_noise_scale > 0) || !std::isfinite(centre_noise_scale)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--centre_noise_scale must be finite and > 0, got ", centre_noise_scale));
-  }
+  BEVEL_RETURN_IF_ERROR(positive("centre_noise_scale", centre_noise_scale));
   bevel::nuscenes::LoadOptions load;
   load.annotations = false;  // provably no ground truth
   BEVEL_ASSIGN_OR_RETURN(const auto nusc, bevel::nuscenes::NuScenes::Load(

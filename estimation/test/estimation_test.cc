@@ -273,7 +273,7 @@ TEST(EstimatorsTest, KalmanRtsAtTheCentreBeatsTheFilterAtTheEnd) {
     ASSERT_TRUE(offline.ok() && online.ok());
     if (d == 0) {
       std::vector<Eigen::Matrix4d> P;
-      const auto states = KalmanRtsStates(c, t, nullptr, nullptr, &P);
+      const auto states = KalmanRtsStates(c, t, nullptr, &P);
       EXPECT_EQ(offline->velocity, states[3].tail<2>());
       const Eigen::Matrix2d P_v = P[3].bottomRightCorner<2, 2>();
       EXPECT_EQ(offline->covariance, P_v);
@@ -294,8 +294,7 @@ TEST(EstimatorsTest, KalmanRtsEqualsTheBatchPosterior) {
                 5, {1, -2});
   t[3].timestamp_us += 20'000;  // uneven spacing
   std::vector<Eigen::Matrix4d> smoothed_P;
-  const std::vector<Eigen::Vector4d> smoothed =
-      KalmanRtsStates(c, t, nullptr, nullptr, &smoothed_P);
+  const std::vector<Eigen::Vector4d> smoothed = KalmanRtsStates(c, t, nullptr, &smoothed_P);
   // Prior: x_0 ~ N((z_0, 0), diag(R_xx, R_yy, 100, 100)), x_k = F x_(k-1) + w_k; the filter
   // starts from z_0, so z_1 .. z_(n-1) are the observations. Condition the joint Gaussian.
   const int n = static_cast<int>(t.size()), N = 4 * n, M = 2 * (n - 1);

@@ -43,11 +43,11 @@ TEST(FusedTrackerTest, WithoutVelocitiesItIsKalmanRtsAtTheLastFrame) {
     track.push_back(f);
     R.push_back(m.centre_covariance);
   }
-  Eigen::Matrix4d P;
+  std::vector<Eigen::Matrix4d> P;
   // The smoother's last state is the forward filter's.
   const Eigen::Vector4d rts = KalmanRtsStates(Config(), track, &R, &P).back();
   EXPECT_LT((x - rts).norm(), 1e-9);
-  EXPECT_LT((tracker.covariance() - P).norm(), 1e-9);
+  EXPECT_LT((tracker.covariance() - P.back()).norm(), 1e-9);
 }
 
 TEST(FusedTrackerTest, AnExactVelocityIsTaken) {

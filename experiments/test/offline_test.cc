@@ -126,6 +126,12 @@ TEST(OfflineTest, EveryMethodAtTheTargetAndOnTheWindowCutThere) {
   const std::string md = OfflineMarkdown(rows, 3, 3);
   EXPECT_NE(md.find("3 past keyframes, the target, 3 future"), std::string::npos);
   EXPECT_NE(md.find("| kalman_rts |"), std::string::npos);
+  // The binaries pass every name, the twins' too, which add no row.
+  ASSERT_OK_AND_ASSIGN(const std::string written,
+                       WriteOfflineReport(results, names, EvaluationOptions(config), 7, 3, tmp));
+  EXPECT_EQ(written, md);
+  ASSERT_OK_AND_ASSIGN(const std::string on_disk, ReadFileToString(tmp + "/offline.md"));
+  EXPECT_EQ(on_disk, md);
 }
 
 }  // namespace

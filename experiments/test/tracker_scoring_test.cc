@@ -3,6 +3,7 @@
 // scoring keeps exactly the windows whose label speed and box distance pass it.
 #include <algorithm>
 #include <cstdlib>
+#include <memory>
 #include <set>
 #include <string>
 #include <utility>
@@ -141,19 +142,35 @@ TEST(TrackerTrainingWindowsTest, AWindowConfigOfPedestriansCutsThePedestriansTra
   }
 }
 
+// A tiny experiment (TinyExperiment's arguments), its lidar tracker's file of draw 1, and that
+// file scored on train with itself as the tracking-file method "same_file".
+struct OwnFileScoring {
+  ExperimentConfig config;
+  std::unique_ptr<nuscenes::NuScenes> nusc;
+  std::vector<nuscenes::Results> tracks;
+  TrackerScoring scoring;
+};
+absl::StatusOr<OwnFileScoring> ScoreTheTrackersOwnFile(const std::string& name,
+                                                       const std::string& extra) {
+  OwnFileScoring out;
+  BEVEL_ASSIGN_OR_RETURN(out.config, TinyExperiment(name, 7, -1,
+                                                    absl::StrCat(extra,
+                                                                 "tracker_training { grade: "
+                                                                 "\"lidar\" }\n")));
+  BEVEL_ASSIGN_OR_RETURN(out.nusc, LoadData(out.config.data()));
+  BEVEL_ASSIGN_OR_RETURN(out.tracks, TrackerTrainingTracks(*out.nusc, out.config, 1));
+  BEVEL_ASSIGN_OR_RETURN(out.scoring,
+                         ScoreOnTrackerOutput(*out.nusc, out.config, out.tracks[0], "train", {},
+                                              {{"same_file", &out.tracks[0], true}}));
+  return out;
+}
+
 // A tracking file scored as a method (TrackingFileMethod) is its velocity at each window's box,
 // moved into the window's ego frame: the tracker's own file gives the "tracker" row exactly,
 // standing windows carry their attribute, and a file without a window's box is an error.
 TEST(TrackingFileMethodTest, TheTrackersOwnFileIsTheTrackerRow) {
-  ASSERT_OK_AND_ASSIGN(
-      ExperimentConfig config,
-      TinyExperiment("file_method", 7, -1, "tracker_training { grade: \"lidar\" }\n"));
-  ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
-  ASSERT_OK_AND_ASSIGN(const std::vector<nuscenes::Results> tracks,
-                       TrackerTrainingTracks(*nusc, config, 1));
-  ASSERT_OK_AND_ASSIGN(const TrackerScoring s,
-                       ScoreOnTrackerOutput(*nusc, config, tracks[0], "train", {},
-                                            {{"same_file", &tracks[0], true}}));
+  ASSERT_OK_AND_ASSIGN(const OwnFileScoring own, ScoreTheTrackersOwnFile("file_method", ""));
+  const auto& [config, nusc, tracks, s] = own;
   ASSERT_GT(s.results.size(), 5u);
   int compared = 0, with_attribute = 0;
   for (const estimation::WindowResult& r : s.results) {
@@ -180,16 +197,10 @@ TEST(TrackingFileMethodTest, TheTrackersOwnFileIsTheTrackerRow) {
 // windows only: 3 boxes before the target and 3 after); every method is scored at the target,
 // and again on the window cut there.
 TEST(TrackingFileMethodTest, OfflineTrackerWindowsAreScoredAtTheirTarget) {
-  ASSERT_OK_AND_ASSIGN(ExperimentConfig config,
-                       TinyExperiment("offline", 7, -1,
-                                      "windows { num_frames: 7 num_future_frames: 3 }\n"
-                                      "tracker_training { grade: \"lidar\" }\n"));
-  ASSERT_OK_AND_ASSIGN(auto nusc, LoadData(config.data()));
-  ASSERT_OK_AND_ASSIGN(const std::vector<nuscenes::Results> tracks,
-                       TrackerTrainingTracks(*nusc, config, 1));
-  ASSERT_OK_AND_ASSIGN(const TrackerScoring s,
-                       ScoreOnTrackerOutput(*nusc, config, tracks[0], "train", {},
-                                            {{"same_file", &tracks[0], true}}));
+  ASSERT_OK_AND_ASSIGN(
+      const OwnFileScoring own,
+      ScoreTheTrackersOwnFile("offline", "windows { num_frames: 7 num_future_frames: 3 }\n"));
+  const auto& [config, nusc, tracks, s] = own;
   ASSERT_GE(s.results.size(), 3u);
   int compared = 0;
   for (size_t i = 0; i < s.results.size(); ++i) {
