@@ -195,6 +195,16 @@ cc_library(
 )
 
 cc_library(
+    name = "static_tracks",
+    srcs = ["static_tracks.cc"],
+    hdrs = ["static_tracks.h"],
+    deps = [
+        "//datasets/nuscenes:results",
+        "//third_party:eigen",
+    ],
+)
+
+cc_library(
     name = "fused_tracker",
     srcs = ["fused_tracker.cc"],
     hdrs = ["fused_tracker.h"],

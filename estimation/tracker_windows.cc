@@ -126,7 +126,8 @@ absl::StatusOr<SceneKeyframes> SceneKeyframesOf(const nuscenes::NuScenes& nusc,
   return out;
 }
 
-// The window of track `id`'s box at keyframe j, matched to annotation a: the track's boxes at
+// The window of track `id`'s box at keyframe j, matched to annotation a (kNone: unlabelled): the
+// track's boxes at
 // the consecutive keyframes before it (and, offline, after it), oldest first (at most
 // num_frames). Counted in out->summary where it cannot be one.
 void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size_t j,
@@ -146,11 +147,14 @@ void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size
     ++out->summary.short_history;
     return;
   }
-  const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
-  const Eigen::Vector3d v_global = nuscenes::BoxVelocity(nusc, a, config.max_time_diff_s);
-  if (!v_global.allFinite()) {
-    ++out->summary.nan_label;
-    return;
+  // Unlabelled (a == kNone): NaN, and no annotation read.
+  Eigen::Vector3d v_global = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  if (a != nuscenes::kNone) {
+    v_global = nuscenes::BoxVelocity(nusc, a, config.max_time_diff_s);
+    if (!v_global.allFinite()) {
+      ++out->summary.nan_label;
+      return;
+    }
   }
   const nuscenes::EgoPose& target_ego = *scene.egos[j];
   Track input;  // in the target box's ego frame
@@ -172,7 +176,9 @@ void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size
   w.set_id((*next_id)++);
   w.set_split(split);
   w.set_scene_name(scene.name);
-  w.set_instance_token(ann.instance_token.ToString());
+  if (a != nuscenes::kNone) {
+    w.set_instance_token(nusc.sample_annotations()[a].instance_token.ToString());
+  }
   w.set_label_vx_mps(label.x());
   w.set_label_vy_mps(label.y());
   for (size_t k = first; k <= last; ++k) {
@@ -180,7 +186,9 @@ void AddWindow(const nuscenes::NuScenes& nusc, const SceneKeyframes& scene, size
     nuscenes::WindowFrame* f = w.add_frames();
     f->set_sample_token(s.token.ToString());
     f->set_timestamp_us(s.timestamp_us);
-    if (k == j) f->set_annotation_token(ann.token.ToString());
+    if (k == j && a != nuscenes::kNone) {
+      f->set_annotation_token(nusc.sample_annotations()[a].token.ToString());
+    }
   }
   if (future > 0) w.set_target_frame(static_cast<int>(j - first));
   out->windows.push_back(std::move(w));
@@ -222,11 +230,12 @@ absl::StatusOr<TrackerWindows> BuildTrackerWindows(const nuscenes::NuScenes& nus
                            SceneKeyframesOf(nusc, tracking, name, config));
     for (size_t j = 0; j < scene.samples.size(); ++j) {
       const std::map<std::string, int32_t> match =
-          MatchAt(nusc, scene.samples[j], scene.boxes[j], config);
+          config.label ? MatchAt(nusc, scene.samples[j], scene.boxes[j], config)
+                       : std::map<std::string, int32_t>();
       for (const auto& [id, final_box] : scene.boxes[j]) {
         ++out.summary.boxes;
-        const int32_t a = match.at(id);
-        if (a == nuscenes::kNone) continue;
+        const int32_t a = config.label ? match.at(id) : nuscenes::kNone;
+        if (config.label && a == nuscenes::kNone) continue;
         ++out.summary.matched;
         AddWindow(nusc, scene, j, id, *final_box, a, split, config, &next_id, &out);
       }

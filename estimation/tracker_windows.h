@@ -46,11 +46,15 @@ struct TrackerWindowConfig {
   double max_abs_xy_m = 1e9;
   std::string reference_channel = "LIDAR_TOP";
   int32_t first_id = 0;  // the first window's id; the others count up
+  // false: every box of the class gets a window, unlabelled (label NaN, no instance or
+  // annotation token), and no annotation is read: for inference on a whole file
+  // (experiments/offline_refine.h). category, match_threshold_m and max_time_diff_s are unused.
+  bool label = true;
 };
 
 struct TrackerWindowSummary {
   int64_t boxes = 0;          // of the class, on the scenes
-  int64_t matched = 0;        // their final boxes matched to an annotation
+  int64_t matched = 0;        // their final boxes matched to an annotation (unlabelled: all)
   int64_t short_history = 0;  // matched, but fewer than min_frames consecutive keyframes
   int64_t shrunk = 0;         // offline windows with fewer past or future boxes than the most
   int64_t nan_label = 0;      // matched, but the annotation's velocity is undefined

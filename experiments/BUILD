@@ -503,6 +503,25 @@ cc_library(
     ],
 )
 
+cc_library(
+    name = "offline_refine",
+    srcs = ["offline_refine.cc"],
+    hdrs = ["offline_refine.h"],
+    deps = [
+        "//base:json",
+        "//base:status_macros",
+        "//datasets/nuscenes:labels",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:results",
+        "//estimation:static_tracks",
+        "//estimation:tracker_windows",
+        "//learning:learning_config",
+        "//learning:predictor",
+        "//third_party:absl",
+        "//third_party:eigen",
+    ],
+)
+
 # The online refiner's latency and memory (docs/benchmarks.md). Not a test:
 # bazel run -c opt //experiments:refiner_benchmark
 cc_binary(

@@ -71,6 +71,16 @@ cc_test(
 )
 
 cc_test(
+    name = "static_tracks_test",
+    size = "small",
+    srcs = ["static_tracks_test.cc"],
+    deps = [
+        "//estimation:static_tracks",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
     name = "estimator_registry_test",
     size = "small",
     srcs = ["estimator_registry_test.cc"],

@@ -3,6 +3,7 @@
 // histories restart where the id changes; bad files are errors naming the box.
 #include "estimation/tracker_windows.h"
 
+#include <cmath>
 #include <cstdlib>
 #include <map>
 
@@ -215,6 +216,81 @@ TEST_F(TrackerWindowsTest, OfflineWindowsCentreTheTargetAndShrinkAtTheEnds) {
   config.num_future_frames = 6;
   EXPECT_THAT(BuildTrackerWindows(*nusc_, PerfectTracks(), AllScenes(), "all", config).status(),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("num_future_frames")));
+}
+
+// Unlabelled windows, for inference on a whole file: every box gets one, with no annotation read
+// (the dataset loaded without them gives the same windows), and each labelled window's box has
+// an unlabelled one with the same frames and input, to the bit.
+bool SameFrame(const TrackFrame& a, const TrackFrame& b) {
+  return a.timestamp_us == b.timestamp_us && a.ego_xy == b.ego_xy && a.box.x == b.box.x &&
+         a.box.y == b.box.y && a.box.z == b.box.z && a.box.l == b.box.l && a.box.w == b.box.w &&
+         a.box.h == b.box.h && a.box.yaw == b.box.yaw && a.velocity_mps == b.velocity_mps;
+}
+
+TEST_F(TrackerWindowsTest, UnlabelledWindowsCoverEveryBoxAndReadNoAnnotation) {
+  nuscenes::Results tracks = PerfectTracks();
+  // A false positive far from every annotation: no labelled window, an unlabelled one.
+  for (auto& [token, boxes] : tracks.boxes) {
+    if (boxes.empty()) continue;
+    nuscenes::ResultBox fp = boxes.front();
+    fp.translation[0] += 5.0;
+    fp.tracking_id = "false-positive";
+    boxes.push_back(fp);
+  }
+  TrackerWindowConfig config;
+  config.num_frames = 7;
+  config.num_future_frames = 3;
+  auto labelled = BuildTrackerWindows(*nusc_, tracks, AllScenes(), "all", config);
+  ASSERT_OK(labelled.status());
+  config.label = false;
+  auto unlabelled = BuildTrackerWindows(*nusc_, tracks, AllScenes(), "all", config);
+  ASSERT_OK(unlabelled.status());
+  const TrackerWindowSummary& s = unlabelled->summary;
+  EXPECT_EQ(s.matched, s.boxes);
+  EXPECT_EQ(s.nan_label, 0);
+  EXPECT_EQ(s.windows, s.boxes - s.short_history - s.out_of_range);
+  EXPECT_GT(s.windows, labelled->summary.windows);
+  std::map<std::pair<std::string, std::string>, size_t> by_box;  // (target sample, id)
+  int false_positives = 0;
+  for (size_t i = 0; i < unlabelled->tracks.size(); ++i) {
+    const nuscenes::Window& w = *unlabelled->tracks[i].window;
+    EXPECT_TRUE(std::isnan(w.label_vx_mps()) && std::isnan(w.label_vy_mps()));
+    EXPECT_TRUE(w.instance_token().empty());
+    for (const auto& f : w.frames()) EXPECT_TRUE(f.annotation_token().empty());
+    by_box[{w.frames(nuscenes::TargetFrameOf(w)).sample_token(), unlabelled->track_ids[i]}] = i;
+    false_positives += unlabelled->track_ids[i] == "false-positive";
+  }
+  EXPECT_GT(false_positives, 0);
+  for (size_t i = 0; i < labelled->tracks.size(); ++i) {
+    const nuscenes::Window& w = *labelled->tracks[i].window;
+    auto it =
+        by_box.find({w.frames(nuscenes::TargetFrameOf(w)).sample_token(), labelled->track_ids[i]});
+    ASSERT_NE(it, by_box.end()) << "window " << w.id();
+    const WindowTracks& u = unlabelled->tracks[it->second];
+    ASSERT_EQ(u.window->frames_size(), w.frames_size());
+    EXPECT_EQ(u.window->target_frame(), w.target_frame());
+    for (int k = 0; k < w.frames_size(); ++k) {
+      EXPECT_EQ(u.window->frames(k).sample_token(), w.frames(k).sample_token());
+      EXPECT_TRUE(SameFrame(u.input[k], labelled->tracks[i].input[k])) << "window " << w.id();
+    }
+  }
+  // Without the annotations loaded: the same windows.
+  nuscenes::LoadOptions load;
+  load.annotations = false;
+  auto bare = nuscenes::NuScenes::Load(absl::StrCat(std::getenv("TEST_TMPDIR"), "/tiny"),
+                                       "v1.0-synthetic-tiny", load);
+  ASSERT_OK(bare.status());
+  EXPECT_TRUE((*bare)->sample_annotations().empty());
+  auto again = BuildTrackerWindows(**bare, tracks, AllScenes(), "all", config);
+  ASSERT_OK(again.status());
+  ASSERT_EQ(again->tracks.size(), unlabelled->tracks.size());
+  for (size_t i = 0; i < again->tracks.size(); ++i) {
+    EXPECT_EQ(again->track_ids[i], unlabelled->track_ids[i]);
+    EXPECT_EQ(again->windows[i].SerializeAsString(), unlabelled->windows[i].SerializeAsString());
+    for (size_t k = 0; k < again->tracks[i].input.size(); ++k) {
+      EXPECT_TRUE(SameFrame(again->tracks[i].input[k], unlabelled->tracks[i].input[k]));
+    }
+  }
 }
 
 TEST_F(TrackerWindowsTest, MatchingIsStrictAtTheThresholdAndFalsePositivesGetNoWindow) {

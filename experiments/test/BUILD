@@ -114,6 +114,26 @@ cc_test(
 )
 
 cc_test(
+    name = "offline_refine_test",
+    size = "medium",
+    srcs = ["offline_refine_test.cc"],
+    deps = [
+        "//base/geometry:rigid_transform",
+        "//base:status_matchers",
+        "//datasets/nuscenes:nuscenes",
+        "//datasets/nuscenes:sweeps",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:synthetic_detector",
+        "//estimation:tracker_windows",
+        "//experiments:offline_refine",
+        "//learning/refiner/test:refiner_testing",
+        "//learning:predictor",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
     name = "grades_test",
     size = "medium",
     srcs = ["grades_test.cc"],

@@ -16,6 +16,10 @@ fail() { echo "FAIL: $*" >&2; exit 1; }
 # (a leak of an annotation into the refiner would show as a difference).
 "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --tracking="$tmp/tracks.json" \
   --checkpoint="$tmp/checkpoint.pt" --out="$tmp/refined_with_annotations.json" > /dev/null
+"$make_checkpoint" "$tmp/offline.pt" --offline car
+"$refine_tracks" --offline --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+  --tracking="$tmp/tracks.json" --checkpoint="$tmp/offline.pt" \
+  --out="$tmp/offline_with_annotations.json" > /dev/null
 rm "$tmp/data/v1.0-synthetic-tiny/sample_annotation.json" "$tmp/data/v1.0-synthetic-tiny/instance.json"
 
 "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --tracking="$tmp/tracks.json" \
@@ -87,6 +91,49 @@ if "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny --track
 fi
 grep -q "were both trained on car" "$tmp/twice.txt" || fail "no 'both trained on car': $(cat "$tmp/twice.txt")"
 [ ! -e "$tmp/twice.json" ] || fail "a refused run wrote its output"
+
+# Whole tracks (--offline), the annotations still deleted: the same bytes as with them; every car
+# box refined or kept with its reason; windows shrunk at the tracks' ends; the static split's
+# attributes; the output passes results_check with the input's boxes.
+"$refine_tracks" --offline --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+  --tracking="$tmp/tracks.json" --checkpoint="$tmp/offline.pt" --out="$tmp/offline.json" \
+  | tee "$tmp/offline.txt"
+cmp "$tmp/offline.json" "$tmp/offline_with_annotations.json" \
+  || fail "the offline replay differs with the annotations deleted"
+grep -q '"mode": "offline"' "$tmp/offline.summary.json" || fail "no offline summary"
+grep -q 'refined from a shrunk window' "$tmp/offline.txt" || fail "no shrunk count printed"
+o_boxes=$(grep -o '"boxes": [0-9]*' "$tmp/offline.summary.json" | grep -o '[0-9]*$')
+o_other=$(grep -o '"other_class": [0-9]*' "$tmp/offline.summary.json" | grep -o '[0-9]*$')
+o_refined=$(grep -o '"refined": [0-9]*' "$tmp/offline.summary.json" | head -1 | grep -o '[0-9]*$')
+o_shrunk=$(grep -o '"shrunk": [0-9]*' "$tmp/offline.summary.json" | grep -o '[0-9]*$')
+o_static=$(grep -o '"static_boxes": [0-9]*' "$tmp/offline.summary.json" | grep -o '[0-9]*$')
+[ "$((o_boxes - o_other))" -eq "$cars" ] || fail "offline: $((o_boxes - o_other)) boxes, the file has $cars cars"
+[ "$o_refined" -gt "$refined" ] || fail "offline refined $o_refined, online $refined: a track's first boxes have a future"
+[ "$o_shrunk" -gt 0 ] || fail "no window shrunk at a track's end"
+# The split: every static track's box parked (the tiny file's tracks are mostly too short to
+# split; offline_refine_test has static ones), the dynamic ones moving.
+parked=$( (grep -o '"attribute_name":"vehicle.parked"' "$tmp/offline.json" || true) | wc -l)
+[ "$parked" -eq "$o_static" ] || fail "$parked parked boxes, $o_static boxes of static tracks"
+grep -q '"attribute_name":"vehicle.moving"' "$tmp/offline.json" || fail "no moving attribute written"
+"$results_check" --results="$tmp/offline.json" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+  > "$tmp/check_offline.txt"
+grep -q '^0 errors' "$tmp/check_offline.txt" || fail "results_check found errors in the offline file"
+diff <(grep -E '^(tracking results|  )' "$tmp/check_offline.txt") \
+     <(grep -E '^(tracking results|  )' "$tmp/check_input.txt") || fail "offline boxes differ from the input's"
+# A causal checkpoint with --offline, and the offline one without it: refused, nothing written.
+if "$refine_tracks" --offline --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+    --tracking="$tmp/tracks.json" --checkpoint="$tmp/checkpoint.pt" --out="$tmp/causal_offline.json" \
+    > /dev/null 2> "$tmp/causal_offline.txt"; then
+  fail "--offline accepted a causal checkpoint"
+fi
+grep -q "causal checkpoint" "$tmp/causal_offline.txt" || fail "no 'causal checkpoint': $(cat "$tmp/causal_offline.txt")"
+if "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+    --tracking="$tmp/tracks.json" --checkpoint="$tmp/offline.pt" --out="$tmp/offline_online.json" \
+    > /dev/null 2> "$tmp/offline_online.txt"; then
+  fail "the online replay accepted an offline checkpoint"
+fi
+grep -qi "offline" "$tmp/offline_online.txt" || fail "no 'offline' in: $(cat "$tmp/offline_online.txt")"
+[ ! -e "$tmp/causal_offline.json" ] && [ ! -e "$tmp/offline_online.json" ] || fail "a refused run wrote"
 
 # Two outputs on one path, or an output on the input: refused before anything is read or
 # written, naming both flags; the files there stay as they were.

@@ -1,7 +1,8 @@
 // Writes a small random-weight checkpoint for the refiner example's test:
-//   make_test_checkpoint OUT_PATH [--uncertainty] [CLASS ...]
-// with the detection classes it says it was trained on (none given: none recorded, car), and
-// with --uncertainty a covariance head (ModelConfig.uncertainty).
+//   make_test_checkpoint OUT_PATH [--uncertainty] [--offline] [CLASS ...]
+// with the detection classes it says it was trained on (none given: none recorded, car), with
+// --uncertainty a covariance head (ModelConfig.uncertainty), and with --offline windows of
+// 2 + 1 + 1 keyframes centred on their target (InputConfig.num_future_frames 1, min_frames 2).
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -11,7 +12,8 @@
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: make_test_checkpoint OUT_PATH [--uncertainty] [CLASS ...]\n");
+    std::fprintf(stderr,
+                 "usage: make_test_checkpoint OUT_PATH [--uncertainty] [--offline] [CLASS ...]\n");
     return 2;
   }
   bevel::learning::InputConfig input;
@@ -28,8 +30,16 @@ int main(int argc, char** argv) {
           &model);
   if (!ok) return 1;
   std::vector<std::string> classes(argv + 2, argv + argc);
-  if (!classes.empty() && classes.front() == "--uncertainty") {
-    model.set_uncertainty(true);
+  while (!classes.empty() && classes.front().rfind("--", 0) == 0) {
+    if (classes.front() == "--uncertainty") {
+      model.set_uncertainty(true);
+    } else if (classes.front() == "--offline") {
+      input.set_num_future_frames(1);
+      input.set_min_frames(2);
+    } else {
+      std::fprintf(stderr, "make_test_checkpoint: unknown flag %s\n", classes.front().c_str());
+      return 2;
+    }
     classes.erase(classes.begin());
   }
   const absl::Status s =
