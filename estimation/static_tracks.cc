@@ -55,9 +55,9 @@ MotionState ClassifyTrack(const std::vector<Eigen::Vector2d>& centres_m,
   // Halves of a track shorter than twice end_boxes: its ends do not overlap.
   const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(centres_m.size());
   const std::ptrdiff_t k = std::clamp<std::ptrdiff_t>(config.end_boxes, 1, n / 2);
-  const double displacement_m =
-      (MeanOf(centres_m.end() - k, centres_m.end()) - MeanOf(centres_m.begin(), centres_m.begin() + k))
-          .norm();
+  const double displacement_m = (MeanOf(centres_m.end() - k, centres_m.end()) -
+                                 MeanOf(centres_m.begin(), centres_m.begin() + k))
+                                    .norm();
   if (!(displacement_m < config.max_displacement_m)) return MotionState::kDynamic;
   const Eigen::Vector2d median = MedianOf(centres_m);
   for (const Eigen::Vector2d& c : centres_m) {

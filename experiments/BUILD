@@ -573,6 +573,7 @@ cc_library(
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
         "//estimation:bootstrap",
+        "//estimation:standing",
         "//third_party:absl",
     ],
 )

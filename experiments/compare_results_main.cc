@@ -88,7 +88,8 @@ absl::Status Run() {
       "# Per class: `", absl::GetFlag(FLAGS_before), "` against `", absl::GetFlag(FLAGS_after),
       "`\n\n", absl::GetFlag(FLAGS_version), " split ", absl::GetFlag(FLAGS_split), " (",
       scenes.size(), " scenes); each row's AVE is its class's, mAVE and NDS the files' own\n\n",
-      ex::DevkitComparisonMarkdown(rows));
+      ex::DevkitComparisonMarkdown(rows), "\n## By true attribute\n\n",
+      ex::AttributeTableMarkdown(rows));
   BEVEL_RETURN_IF_ERROR(ex::WriteComparisonReport(
       staged.path(), md, rows,
       absl::StrCat(

@@ -1,11 +1,13 @@
 #include "experiments/devkit_score.h"
 
 #include <cmath>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/file.h"
 #include "base/status_macros.h"
+#include "estimation/standing.h"
 
 namespace bevel::experiments {
 namespace {
@@ -45,6 +47,41 @@ void CountRefined(const nuscenes::NuScenes& nusc, const nuscenes::Results& resul
 
 std::string F3(double v) { return std::isfinite(v) ? absl::StrFormat("%.3f", v) : "nan"; }
 
+// One pair's contribution to its true attribute's row.
+struct AttributePairs {
+  std::map<std::string, AttributeRow> rows;
+  std::map<std::string, std::set<int32_t>> instances;
+  void Add(const nuscenes::NuScenes& nusc, int32_t annotation, const std::string& called,
+           double before_mps, double after_mps) {
+    const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[annotation];
+    const std::string truth =
+        ann.attributes.empty() ? "" : nusc.attributes()[ann.attributes[0]].name;
+    AttributeRow& row = rows[truth];
+    row.attribute = truth;
+    ++row.pairs;
+    instances[truth].insert(ann.instance);
+    row.before_mps += before_mps;
+    row.after_mps += after_mps;
+    if (called.empty()) {
+      ++row.called_none;
+    } else if (estimation::IsStandingAttribute(called)) {
+      ++row.called_standing;
+    } else {
+      ++row.called_moving;
+    }
+  }
+  std::vector<AttributeRow> Rows() const {
+    std::vector<AttributeRow> out;
+    for (const auto& [name, row] : rows) {
+      out.push_back(row);
+      out.back().instances = static_cast<int64_t>(instances.at(name).size());
+      out.back().before_mps /= static_cast<double>(row.pairs);
+      out.back().after_mps /= static_cast<double>(row.pairs);
+    }
+    return out;
+  }
+};
+
 }  // namespace
 
 double DevkitComparison::RefinedShare() const {
@@ -80,6 +117,7 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
   }
   std::vector<double> difference;
   std::vector<std::string> instance_of, scene_of;
+  AttributePairs by_attribute;
   for (size_t i = 0; i < cb->matches.size(); ++i) {
     const nuscenes::DetectionMatch& mb = cb->matches[i];
     const nuscenes::DetectionMatch& ma = ca->matches[i];
@@ -89,12 +127,15 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
     }
     if (!std::isfinite(mb.vel_err_mps) || !std::isfinite(ma.vel_err_mps)) continue;
     difference.push_back(ma.vel_err_mps - mb.vel_err_mps);
+    by_attribute.Add(nusc, mb.annotation, a.boxes.at(ma.sample_token)[ma.box_index].attribute_name,
+                     mb.vel_err_mps, ma.vel_err_mps);
     instance_of.push_back(
         nusc.instances()[nusc.sample_annotations()[mb.annotation].instance].token.ToString());
     scene_of.push_back(
         nusc.samples()[nusc.sample_annotations()[mb.annotation].sample].scene_token.ToString());
   }
   out.pairs = static_cast<int64_t>(difference.size());
+  out.by_attribute = by_attribute.Rows();
   if (difference.empty()) return out;
   const estimation::InstanceBootstrap boot(instance_of, bootstrap);
   out.instances = boot.instances();
@@ -118,8 +159,20 @@ Json DevkitComparison::ToJson() const {
                 {"nds", FiniteOrNull(m.nd_score)},
                 {"map", FiniteOrNull(m.mean_ap)}};
   };
+  Json attributes = Json::array();
+  for (const AttributeRow& a : by_attribute) {
+    attributes.push_back({{"attribute", a.attribute},
+                          {"pairs", a.pairs},
+                          {"instances", a.instances},
+                          {"before_mps", FiniteOrNull(a.before_mps)},
+                          {"after_mps", FiniteOrNull(a.after_mps)},
+                          {"called_standing", a.called_standing},
+                          {"called_moving", a.called_moving},
+                          {"called_none", a.called_none}});
+  }
   return {{"label", label},
           {"class", class_name},
+          {"by_attribute", attributes},
           {"before", side(before)},
           {"after", side(after)},
           {"class_boxes_in_range", class_boxes},
@@ -166,6 +219,30 @@ std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows) 
                   "error minus the tracker's, with a 95 % bootstrap interval over instances and "
                   "one over scenes (whose tracks share the ego, the traffic and the keyframes); "
                   "below 0 is better.\n");
+  return out;
+}
+
+std::string AttributeTableMarkdown(const std::vector<DevkitComparison>& rows) {
+  std::string out =
+      "| file | true attribute | pairs (instances) | velocity error before (m/s) | after (m/s) | "
+      "called standing | called moving | no attribute |\n|---|---|---|---|---|---|---|---|\n";
+  for (const DevkitComparison& r : rows) {
+    for (const AttributeRow& a : r.by_attribute) {
+      const double n = static_cast<double>(a.pairs);
+      absl::StrAppend(&out, "| ", r.label, " | ", a.attribute.empty() ? "(none)" : a.attribute,
+                      " | ", a.pairs, " (", a.instances, ") | ", F3(a.before_mps), " | ",
+                      F3(a.after_mps), " | ",
+                      absl::StrFormat("%.1f %% | %.1f %% | %.1f %%", 100 * a.called_standing / n,
+                                      100 * a.called_moving / n, 100 * a.called_none / n),
+                      " |\n");
+    }
+  }
+  absl::StrAppend(&out,
+                  "\nThe same pairs as the table above, by the matched annotation's attribute "
+                  "(the truth selects what is scored here, never what is refined), and how the "
+                  "after file's own attribute calls them: standing (vehicle.parked, "
+                  "vehicle.stopped, pedestrian.standing, pedestrian.sitting_lying_down, "
+                  "cycle.without_rider), moving (any other), or none.\n");
   return out;
 }
 

@@ -27,6 +27,17 @@
 
 namespace bevel::experiments {
 
+// The pairs of one true attribute (the matched annotation's; "" where it has none): their mean
+// velocity error before and after, and how the after file's attribute calls them (standing:
+// estimation::IsStandingAttribute; moving: any other; none: no attribute), which scores a
+// static/dynamic split (experiments/offline_refine.h) by the truth.
+struct AttributeRow {
+  std::string attribute;
+  int64_t pairs = 0, instances = 0;
+  double before_mps = 0, after_mps = 0;
+  int64_t called_standing = 0, called_moving = 0, called_none = 0;
+};
+
 struct DevkitComparison {
   std::string label;       // the row's name, e.g. "camera grade, DETECTOR prior"
   std::string class_name;  // the class compared, e.g. "car"
@@ -35,9 +46,10 @@ struct DevkitComparison {
   int64_t class_boxes = 0, refined_boxes = 0;
   // Matched true positives at the TP threshold with a finite velocity error on both sides.
   int64_t pairs = 0, instances = 0, scenes = 0;
-  double mean_difference_mps = 0;      // AVE-like mean of after - before over the pairs
-  estimation::Interval difference_ci;  // its 95 % interval, resampling instances
-  estimation::Interval scene_ci;       // the same, resampling scenes
+  double mean_difference_mps = 0;          // AVE-like mean of after - before over the pairs
+  estimation::Interval difference_ci;      // its 95 % interval, resampling instances
+  estimation::Interval scene_ci;           // the same, resampling scenes
+  std::vector<AttributeRow> by_attribute;  // the pairs by true attribute, in name order
   double RefinedShare() const;
   Json ToJson() const;
 };
@@ -53,6 +65,10 @@ absl::StatusOr<DevkitComparison> CompareWithDevkit(
 // One table: per row the class's AP at 2 m, its AVE before and after (and their ratio), mAVE
 // and NDS before and after, the refined share and the paired intervals (instances, scenes).
 std::string DevkitComparisonMarkdown(const std::vector<DevkitComparison>& rows);
+
+// Per row and true attribute: the pairs, AVE-like means before and after, and the shares the
+// after file calls standing and moving.
+std::string AttributeTableMarkdown(const std::vector<DevkitComparison>& rows);
 
 // A comparison's run directory: report.md (`markdown`), report.json (the rows) and config.txt
 // (`config_text`, what made them) in `dir`, each written atomically.

@@ -56,8 +56,8 @@ absl::StatusOr<Eigen::Matrix2d> GlobalFromEgoRotation(const nuscenes::NuScenes& 
                                                       int32_t sample, const std::string& channel) {
   const int32_t sd = nusc.SampleDataOf(sample, channel);
   if (sd == nuscenes::kNone) {
-    return absl::NotFoundError(absl::StrCat("sample ", nusc.samples()[sample].token.ToString(),
-                                            " has no ", channel));
+    return absl::NotFoundError(
+        absl::StrCat("sample ", nusc.samples()[sample].token.ToString(), " has no ", channel));
   }
   const nuscenes::EgoPose& ego = nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
   Eigen::Matrix2d ego_from_global;
@@ -90,21 +90,24 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
   config.min_frames = learning::MinFrames(input);
   config.max_abs_xy_m = 0.5 * input.bev().extent_m();
   config.reference_channel = input.reference_channel();
-  BEVEL_ASSIGN_OR_RETURN(const estimation::TrackerWindows w,
-                         estimation::BuildTrackerWindows(r.nusc, r.tracking, {scene}, "offline", config));
+  BEVEL_ASSIGN_OR_RETURN(
+      const estimation::TrackerWindows w,
+      estimation::BuildTrackerWindows(r.nusc, r.tracking, {scene}, "offline", config));
   r.summary->outcomes["short_history"] += w.summary.short_history;
   r.summary->outcomes["out_of_range"] += w.summary.out_of_range;
   r.summary->shrunk += w.summary.shrunk;
   cost->windows += static_cast<int64_t>(w.tracks.size());
   if (w.tracks.empty()) return absl::OkStatus();
-  BEVEL_ASSIGN_OR_RETURN(const auto data, r.predictor.BuildDataset(r.nusc, w.tracks, r.options.threads));
+  BEVEL_ASSIGN_OR_RETURN(const auto data,
+                         r.predictor.BuildDataset(r.nusc, w.tracks, r.options.threads));
   std::vector<estimation::Track> inputs;
   for (const estimation::WindowTracks& t : w.tracks) inputs.push_back(t.input);
   std::vector<Eigen::Matrix2d> covariances;
   absl::StatusOr<std::vector<Eigen::Vector2d>> v =
       r.predictor.PredictTracks(*data, inputs, r.options.batch_size, &covariances);
   if (!v.ok()) {
-    return absl::Status(v.status().code(), absl::StrCat("scene ", scene, ": ", v.status().message()));
+    return absl::Status(v.status().code(),
+                        absl::StrCat("scene ", scene, ": ", v.status().message()));
   }
   for (size_t i = 0; i < w.tracks.size(); ++i) {
     const nuscenes::Window& window = *w.tracks[i].window;
@@ -118,9 +121,9 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
     }
     ++r.summary->outcomes["refined"];
     BEVEL_ASSIGN_OR_RETURN(const nuscenes::Token t, nuscenes::Token::Parse(token));
-    BEVEL_ASSIGN_OR_RETURN(const Eigen::Matrix2d R,
-                           GlobalFromEgoRotation(r.nusc, r.nusc.FindSample(t),
-                                                 input.reference_channel()));
+    BEVEL_ASSIGN_OR_RETURN(
+        const Eigen::Matrix2d R,
+        GlobalFromEgoRotation(r.nusc, r.nusc.FindSample(t), input.reference_channel()));
     const Eigen::Vector2d global = R * (*v)[i];
     box.velocity = {global.x(), global.y()};
     box.velocity_covariance.reset();
@@ -224,8 +227,8 @@ std::string OfflineSummary::ToText() const {
   const int64_t considered = boxes - other_class;
   std::string out = absl::StrCat(
       checkpoint, ", offline (", num_frames - 1 - num_future_frames, " + 1 + ", num_future_frames,
-      " keyframes), refining ", absl::StrJoin(tracking_names, ", "), ": ", boxes, " boxes: ",
-      other_class, " of other classes or scenes written as they were, and ", considered,
+      " keyframes), refining ", absl::StrJoin(tracking_names, ", "), ": ", boxes,
+      " boxes: ", other_class, " of other classes or scenes written as they were, and ", considered,
       " refined or kept:\n");
   for (const auto& [name, n] : outcomes) {
     absl::StrAppend(&out, "  ", name, ": ", n,
@@ -248,19 +251,24 @@ std::string OfflineSummary::ToText() const {
     max_keyframes = std::max(max_keyframes, s.keyframes);
   }
   if (!scenes.empty()) {
-    absl::StrAppend(&out, absl::StrFormat(
-        "  %zu scenes: %.2f s a scene on average, %.2f s at most; at most %d keyframes held; "
-        "resident memory at most %.0f MB after a scene, peak %.0f MB\n",
-        scenes.size(), seconds / static_cast<double>(scenes.size()), max_seconds, max_keyframes,
-        max_rss, peak_rss_mb));
+    absl::StrAppend(
+        &out,
+        absl::StrFormat(
+            "  %zu scenes: %.2f s a scene on average, %.2f s at most; at most %d keyframes held; "
+            "resident memory at most %.0f MB after a scene, peak %.0f MB\n",
+            scenes.size(), seconds / static_cast<double>(scenes.size()), max_seconds, max_keyframes,
+            max_rss, peak_rss_mb));
   }
   return out;
 }
 
 Json OfflineSummary::ToJson() const {
-  Json j = {{"boxes", boxes},       {"other_class", other_class},
-            {"shrunk", shrunk},     {"static_boxes", static_boxes},
-            {"num_frames", num_frames}, {"num_future_frames", num_future_frames},
+  Json j = {{"boxes", boxes},
+            {"other_class", other_class},
+            {"shrunk", shrunk},
+            {"static_boxes", static_boxes},
+            {"num_frames", num_frames},
+            {"num_future_frames", num_future_frames},
             {"peak_rss_mb", peak_rss_mb}};
   j["mode"] = "offline";
   j["checkpoint"] = checkpoint;

@@ -37,7 +37,7 @@ struct OfflineOptions {
   std::vector<std::string> tracking_names;
   // Scene names to refine; empty: every scene. The others' boxes pass unchanged.
   std::set<std::string> scenes;
-  int threads = 2;     // for the keyframes and crops (the output does not depend on it)
+  int threads = 2;      // for the keyframes and crops (the output does not depend on it)
   int batch_size = 32;  // windows per model call
   bool static_split = true;
   estimation::StaticTrackConfig static_tracks;
@@ -57,7 +57,7 @@ struct OfflineSummary {
   std::string checkpoint;
   std::vector<std::string> tracking_names;
   int num_frames = 0, num_future_frames = 0;  // the checkpoint's window
-  int64_t boxes = 0;        // in the file
+  int64_t boxes = 0;                          // in the file
   int64_t other_class = 0;  // not of tracking_names, or in a scene not refined: unchanged
   // The boxes of tracking_names by how their velocity was decided: "refined" (the model's),
   // "short_history" (a track of fewer than min_frames boxes in a row), "out_of_range" (outside

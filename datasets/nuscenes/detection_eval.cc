@@ -740,8 +740,9 @@ std::string MetricsMarkdown(const DetectionMetrics& metrics, const DetectionEval
   absl::StrAppend(&out, ", NDS ", Fmt(metrics.nd_score), " (", metrics.num_samples, " samples)\n");
   if (metrics.tracking_input) {
     out +=
-        "\nA tracking file: scored as its boxes would be as detections with an empty attribute, "
-        "so AAE is 1 wherever the annotation has an attribute, and NDS is lower by that.\n";
+        "\nA tracking file: scored as its boxes would be as detections, with the attribute a "
+        "box carries (the devkit's TrackingBox has none; bevel's offline split writes one), so "
+        "AAE is 1 wherever a box has none and the annotation has one, and NDS is lower by that.\n";
   }
   out +=
       "\nUnits: AP in [0, 1]; ATE m, ASE 1 - IoU, AOE rad, AVE m/s, AAE 1 - accuracy. A class "

@@ -27,8 +27,10 @@
 //   std::cout << MetricsMarkdown(m);
 //
 // A tracking results file is scored as the devkit would score the same boxes as detections:
-// tracking_name as detection_name, tracking_score as detection_score and an empty attribute,
-// so its AAE is 1 wherever the annotation has an attribute (DetectionMetrics::tracking_input).
+// tracking_name as detection_name, tracking_score as detection_score and the attribute_name a
+// box carries (the devkit's TrackingBox has none: empty, unless bevel's offline split wrote
+// one), so its AAE is 1 wherever a box has none and the annotation has one
+// (DetectionMetrics::tracking_input).
 #ifndef BEVEL_DATASETS_NUSCENES_DETECTION_EVAL_H_
 #define BEVEL_DATASETS_NUSCENES_DETECTION_EVAL_H_
 

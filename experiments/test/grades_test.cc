@@ -130,6 +130,42 @@ TEST_F(GradesTest, ComparisonPairsTheSameMatchesAndCountsTheRefinedShare) {
   EXPECT_EQ(c.class_boxes, boxes);
   EXPECT_EQ(c.refined_boxes, marked);
   EXPECT_THAT(DevkitComparisonMarkdown({c}), ::testing::HasSubstr("% ("));
+  // By true attribute: the pairs counted from the matches themselves, their before errors'
+  // means, and the after file's attribute (parked on every car of the first box of a sample,
+  // none on the others) called standing there and none elsewhere.
+  nuscenes::Results called = after;
+  for (auto& [token, list] : called.boxes) {
+    for (size_t b = 0; b < list.size(); ++b) {
+      if (list[b].name == "car") list[b].attribute_name = b == 0 ? "vehicle.parked" : "";
+    }
+  }
+  ASSERT_OK_AND_ASSIGN(const DevkitComparison by,
+                       CompareWithDevkit(*nusc_, before, called, nullptr, scenes, "car", {}));
+  std::map<std::string, std::pair<int64_t, double>> expected;  // attribute -> (pairs, error sum)
+  std::map<std::string, int64_t> first_box;
+  for (const nuscenes::DetectionMatch& m : cb->matches) {
+    if (!std::isfinite(m.vel_err_mps)) continue;
+    const auto& ann = nusc_->sample_annotations()[m.annotation];
+    const std::string truth =
+        ann.attributes.empty() ? "" : nusc_->attributes()[ann.attributes[0]].name;
+    ++expected[truth].first;
+    expected[truth].second += m.vel_err_mps;
+    first_box[truth] += m.box_index == 0;
+  }
+  ASSERT_EQ(by.by_attribute.size(), expected.size());
+  int64_t pairs = 0;
+  for (const AttributeRow& row : by.by_attribute) {
+    ASSERT_TRUE(expected.count(row.attribute)) << row.attribute;
+    EXPECT_EQ(row.pairs, expected[row.attribute].first);
+    EXPECT_NEAR(row.before_mps, expected[row.attribute].second / row.pairs, 1e-9);
+    EXPECT_NEAR(row.after_mps, 0.0, 1e-9);
+    EXPECT_EQ(row.called_standing, first_box[row.attribute]);
+    EXPECT_EQ(row.called_moving, 0);
+    EXPECT_EQ(row.called_none, row.pairs - row.called_standing);
+    pairs += row.pairs;
+  }
+  EXPECT_EQ(pairs, by.pairs);
+  EXPECT_THAT(AttributeTableMarkdown({by}), ::testing::HasSubstr("vehicle."));
   // Files that do not hold the same boxes are refused.
   nuscenes::Results fewer = after;
   for (auto& [token, list] : fewer.boxes) {

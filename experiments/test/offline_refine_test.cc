@@ -17,8 +17,8 @@
 #include "datasets/synthetic/synthetic_detector.h"
 #include "estimation/tracker_windows.h"
 #include "gmock/gmock.h"
-#include "gtest/gtest.h"
 #include "google/protobuf/text_format.h"
+#include "gtest/gtest.h"
 #include "learning/predictor.h"
 #include "learning/refiner/test/refiner_testing.h"
 
@@ -141,7 +141,8 @@ TEST(OfflineRefineTest, EachBoxIsThePredictorsVelocityOnItsLabelledWindow) {
     const Eigen::Matrix2d c = R * covariances[i] * R.transpose();
     const std::array<double, 3> expected_c = {c(0, 0), c(0, 1), c(1, 1)};
     for (int k = 0; k < 3; ++k) {
-      EXPECT_NEAR((*box.velocity_covariance)[k], expected_c[k], 1e-5 * (1 + std::abs(expected_c[k])));
+      EXPECT_NEAR((*box.velocity_covariance)[k], expected_c[k],
+                  1e-5 * (1 + std::abs(expected_c[k])));
     }
     shrunk += w.frames_size() < 4;
   }

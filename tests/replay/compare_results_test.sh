@@ -24,7 +24,8 @@ split=$(grep -o "name: \"[a-z]*\"" "$tmp/data/$v/splits.textproto" | tail -1 | c
 "$compare" "${d[@]}" --split="$split" --before="$tmp/lidar.json" --after="$tmp/refined.json" \
   --classes=car,pedestrian --bootstrap_resamples=200 --out="$tmp/cmp" > "$tmp/cmp.txt"
 for f in report.md report.json config.txt; do [ -f "$tmp/cmp/$f" ] || fail "no $f"; done
-column() { grep "^| $1 |" "$2" | awk -F'|' -v c="$3" '{ print $c }' | tr -d ' '; }
+# The class's row of the first table (the per-attribute table below it has rows of the class too).
+column() { grep -m1 "^| $1 |" "$2" | awk -F'|' -v c="$3" '{ print $c }' | tr -d ' '; }
 for file in lidar refined; do
   "$nuscenes_eval" --results="$tmp/$file.json" "${d[@]}" --split="$split" --only_split_samples \
     --out="$tmp/eval_$file" > "$tmp/eval_$file.txt"
@@ -39,11 +40,15 @@ for cls in car pedestrian; do
 done
 [ "$(column car "$tmp/cmp/report.md" 4)" != "$(column car "$tmp/cmp/report.md" 5)" ] ||
   fail "the refiner left the car AVE as it was"
+# By true attribute: the online refiner writes no attribute, so every pair has none.
+grep -q "^## By true attribute" "$tmp/cmp/report.md" || fail "no per-attribute table"
+awk -F'|' '/^\| car \| (vehicle|\(none)/ { if ($9 !~ /100.0 %/) bad = 1; n++ } END { exit (n == 0 || bad) }' \
+  "$tmp/cmp/report.md" || fail "car rows by attribute: $(grep '^| car | vehicle' "$tmp/cmp/report.md")"
 
 # A file against itself: every pair differs by 0, and so does its interval.
 "$compare" "${d[@]}" --split="$split" --before="$tmp/lidar.json" --after="$tmp/lidar.json" \
   --classes=car --bootstrap_resamples=200 --out="$tmp/self" > /dev/null
-grep "^| car |" "$tmp/self/report.md" | grep -q "0.000 \[0.000, 0.000\]" ||
+grep -m1 "^| car |" "$tmp/self/report.md" | grep -q "0.000 \[0.000, 0.000\]" ||
   fail "a file against itself: $(grep '^| car |' "$tmp/self/report.md")"
 
 # Refused, naming why, with no --out left behind.
