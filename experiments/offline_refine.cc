@@ -31,7 +31,7 @@ double ResidentMb() {
 double PeakResidentMb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
-  return static_cast<double>(usage.ru_maxrss) / 1e3;  // kB
+  return static_cast<double>(usage.ru_maxrss) * 1024 / 1e6;  // KiB
 }
 
 // Where each (class, tracking id) box of a sample sits in its box list.

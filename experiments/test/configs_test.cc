@@ -143,6 +143,34 @@ TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   EXPECT_EQ(ToTextProto(m), ToTextProto(seed1));
 }
 
+// `offline` with its window's frames set back to `base`'s: equal to `base` but for the name.
+void ExpectTheOfflineTwinOf(ExperimentConfig offline, const ExperimentConfig& base) {
+  EXPECT_EQ(offline.windows().num_frames(), 7);
+  EXPECT_EQ(offline.input().num_future_frames(), 3);
+  offline.mutable_windows()->set_num_frames(base.windows().num_frames());
+  offline.mutable_windows()->clear_num_future_frames();
+  offline.mutable_input()->set_num_frames(base.input().num_frames());
+  offline.mutable_input()->set_min_frames(base.input().min_frames());
+  offline.mutable_input()->clear_num_future_frames();
+  offline.set_name(base.name());
+  EXPECT_EQ(ToTextProto(offline), ToTextProto(base));
+}
+
+TEST(ConfigsTest, TheWholeTrackModelsAreTheirOnlineTwinsOnCentredWindows) {
+  // issue32/lidar_offline_seed1: bench_detector_lidar (tracker-trained) on offline windows.
+  const ExperimentConfig lidar = Load("issue32/lidar_offline_seed1.textproto");
+  EXPECT_EQ(lidar.input().min_frames(), 1);
+  ExpectTheOfflineTwinOf(lidar, Load("bench_detector_lidar.textproto"));
+  // issue32/demo_offline: the demo's model on offline windows.
+  const ExperimentConfig demo = Load("issue32/demo_offline.textproto");
+  ExpectTheOfflineTwinOf(demo, Load("demo.textproto"));
+  // issue32/demo_offline_tracker: that, trained as the demo's second model is.
+  ExperimentConfig tracker = Load("issue32/demo_offline_tracker.textproto");
+  ASSERT_OK_AND_ASSIGN(ExperimentConfig expected, TrackerTrainedConfig(demo, "camera", 12));
+  tracker.set_name(expected.name());
+  EXPECT_EQ(ToTextProto(tracker), ToTextProto(expected));
+}
+
 TEST(ConfigsTest, AblationsChangeOneThingEach) {
   const ExperimentConfig demo = Load("demo.textproto");
   EXPECT_TRUE(demo.model().use_bev() && demo.model().use_crop() && demo.model().residual());
