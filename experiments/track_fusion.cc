@@ -43,6 +43,32 @@ estimation::FusedMeasurement MeasurementOf(const nuscenes::ResultBox& b, int64_t
   return m;
 }
 
+// A run of one track's boxes at consecutive keyframes, seen from each keyframe's ego position.
+struct Segment {
+  std::vector<nuscenes::ResultBox*> boxes;
+  estimation::Track track;  // global frame: the centres, and ego_xy the ego's position
+  size_t last_keyframe = 0;
+};
+
+// Kalman + RTS over the segment's centres; the smoothed velocity and its covariance per box.
+void SmoothSegment(const estimation::EstimatorConfig& estimators, const FusionOptions& options,
+                   Segment* segment) {
+  std::vector<Eigen::Matrix2d> R;
+  for (const estimation::TrackFrame& f : segment->track) {
+    R.push_back(options.centre_noise_scale *
+                estimation::MeasurementCovariance(estimators, {f.box.x, f.box.y}, f.ego_xy));
+  }
+  std::vector<Eigen::Matrix4d> P;
+  const std::vector<Eigen::Vector4d> x =
+      estimation::KalmanRtsStates(estimators, segment->track, &R, &P);
+  for (size_t k = 0; k < segment->boxes.size(); ++k) {
+    const Eigen::Matrix2d Pv = P[k].bottomRightCorner<2, 2>();
+    segment->boxes[k]->velocity = {x[k][2], x[k][3]};
+    segment->boxes[k]->velocity_covariance =
+        std::array<double, 3>{Pv(0, 0), 0.5 * (Pv(0, 1) + Pv(1, 0)), Pv(1, 1)};
+  }
+}
+
 }  // namespace
 
 absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
@@ -54,6 +80,10 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
     return absl::InvalidArgumentError(
         absl::StrCat(tracking.source, ": not a tracking file (no tracking_id)"));
   }
+  if (options.smooth && options.use_velocities) {
+    return absl::InvalidArgumentError(
+        "smoothing (offline) fuses the centres only: the velocities must not be used");
+  }
   FusionSummary local;
   FusionSummary& s = summary != nullptr ? *summary : local;
   s = FusionSummary();
@@ -62,6 +92,7 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
   for (int32_t scene = 0; scene < static_cast<int32_t>(nusc.scenes().size()); ++scene) {
     const std::vector<int32_t> samples = nusc.SceneSamples(scene);
     std::map<std::string, Running> running;
+    std::map<std::string, Segment> segments;  // smooth: each track's current run
     for (size_t j = 0; j < samples.size(); ++j) {
       const nuscenes::Sample& sample = nusc.samples()[samples[j]];
       const std::string token = sample.token.ToString();
@@ -85,6 +116,24 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
               absl::StrCat(tracking.source, ": results[\"", token, "\"][", i, "]: tracking_id \"",
                            b.tracking_id, "\" appears twice in the sample for ", b.name));
         }
+        if (options.smooth) {
+          auto seg = segments.find(key);
+          if (seg == segments.end() || seg->second.last_keyframe + 1 != j) {
+            if (seg != segments.end()) SmoothSegment(estimators, options, &seg->second);
+            seg = segments.insert_or_assign(key, Segment()).first;
+            ++s.track_restarts;
+          }
+          estimation::TrackFrame f;
+          f.timestamp_us = sample.timestamp_us;
+          f.ego_xy = ego_xy;
+          f.box.x = b.translation[0];
+          f.box.y = b.translation[1];
+          seg->second.track.push_back(f);
+          seg->second.boxes.push_back(&b);
+          seg->second.last_keyframe = j;
+          ++s.boxes;
+          continue;
+        }
         auto r = running.find(key);
         if (r == running.end() || r->second.last_keyframe + 1 != j) {
           r = running.insert_or_assign(key, Running{estimation::FusedTracker(estimators), j}).first;
@@ -101,6 +150,7 @@ absl::StatusOr<nuscenes::Results> FuseTracking(const nuscenes::NuScenes& nusc,
         s.with_velocity += m.velocity_mps.has_value();
       }
     }
+    for (auto& [key, segment] : segments) SmoothSegment(estimators, options, &segment);
   }
   for (const auto& [token, boxes] : out.boxes) {
     if (!visited.count(token) && !boxes.empty()) {

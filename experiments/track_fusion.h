@@ -4,6 +4,9 @@
 // with a covariance head), its velocity as a measurement with that covariance. Each box's
 // velocity becomes the tracker's filtered one, and its velocity_covariance the filter's. A track
 // restarts where it skips a keyframe. Causal, as an online tracker, and it reads no annotation.
+// FusionOptions::smooth makes it offline: Kalman + RTS over each whole run of a track's
+// consecutive keyframes, on the centres (estimation::KalmanRtsStates), each box's velocity the
+// smoothed one at its keyframe: the offline classical rival of whole-track refinement.
 //
 //   BEVEL_ASSIGN_OR_RETURN(nuscenes::Results fused,
 //                          FuseTracking(nusc, refined, config.estimators(), {}));
@@ -30,6 +33,9 @@ struct FusionOptions {
   // The classes fused; the other boxes are copied unchanged. Empty: every tracking class.
   std::vector<std::string> tracking_names;
   std::string reference_channel = "LIDAR_TOP";  // whose ego pose a keyframe's centre is seen from
+  // Offline: the RTS-smoothed velocity from the whole track, past and future (centres only, so
+  // use_velocities must be false).
+  bool smooth = false;
 };
 
 struct FusionSummary {

@@ -34,6 +34,9 @@ ABSL_FLAG(double, centre_noise_scale, 1.0,
           "Scales the centres' measurement covariance (kalman_rts's); tune it on val per grade.");
 ABSL_FLAG(bool, centres_only, false,
           "Ignore the boxes' velocities: the same tracker on the centres alone, for comparison.");
+ABSL_FLAG(bool, offline, false,
+          "With --centres_only: Kalman + RTS over each whole track (its past and future), the "
+          "offline classical rival of refine_tracks --offline.");
 
 namespace {
 
@@ -70,6 +73,10 @@ absl::Status Run() {
                          bevel::nuscenes::ReadCheckedResults(tracking_path, *nusc));
   bevel::experiments::FusionOptions options;
   options.use_velocities = !absl::GetFlag(FLAGS_centres_only);
+  options.smooth = absl::GetFlag(FLAGS_offline);
+  if (options.smooth && options.use_velocities) {
+    return absl::InvalidArgumentError("--offline smooths the centres only: add --centres_only");
+  }
   options.centre_noise_scale = centre_noise_scale;
   options.tracking_names =
       absl::StrSplit(absl::GetFlag(FLAGS_tracking_names), ',', absl::SkipEmpty());
@@ -83,7 +90,10 @@ absl::Status Run() {
       "sigma_a %g m/s^2, centre noise x %g%s\nwrote %s\n",
       static_cast<long long>(summary.boxes), static_cast<long long>(summary.with_velocity),
       static_cast<long long>(summary.track_restarts), sigma_a, centre_noise_scale,
-      options.use_velocities ? "" : ", centres only", out.c_str());
+      options.use_velocities ? ""
+      : options.smooth       ? ", centres only, smoothed (offline)"
+                             : ", centres only",
+      out.c_str());
   if (options.use_velocities && summary.with_velocity == 0) {
     std::fprintf(stderr,
                  "warning: no box carried a velocity_covariance: the file was not refined by a "

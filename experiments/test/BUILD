@@ -134,6 +134,21 @@ cc_test(
 )
 
 cc_test(
+    name = "track_fusion_test",
+    size = "small",
+    srcs = ["track_fusion_test.cc"],
+    deps = [
+        "//base:status_matchers",
+        "//datasets/synthetic:generator",
+        "//datasets/synthetic:presets",
+        "//datasets/synthetic:synthetic_detector",
+        "//estimation:estimators",
+        "//experiments:track_fusion",
+        "//third_party:gtest_main",
+    ],
+)
+
+cc_test(
     name = "grades_test",
     size = "medium",
     srcs = ["grades_test.cc"],

@@ -57,6 +57,15 @@ if cmp -s "$tmp/fused.json" "$tmp/fused_16.json"; then fail "--centre_noise_scal
   --out="$tmp/fused_0.json" 2> "$tmp/scale.err" && fail "--centre_noise_scale=0 was accepted"
 grep -q "centre_noise_scale" "$tmp/scale.err" || fail "the error names no flag: $(cat "$tmp/scale.err")"
 [ ! -e "$tmp/fused_0.json" ] || fail "a refused scale wrote an output"
+# Offline: Kalman + RTS over whole tracks, centres only; with the velocities it is refused.
+"$fuse_tracks" "${D[@]}" --tracking="$tmp/tracks.json" --centres_only --offline \
+  --out="$tmp/smoothed.json" | grep -q "smoothed (offline)" || fail "no offline fusion"
+"$results_check" --results="$tmp/smoothed.json" "${D[@]}" > "$tmp/check_smoothed.txt"
+grep -q '^0 errors' "$tmp/check_smoothed.txt" || fail "results_check found errors in smoothed.json"
+if cmp -s "$tmp/smoothed.json" "$tmp/centres.json"; then fail "smoothing changed nothing"; fi
+"$fuse_tracks" "${D[@]}" --tracking="$tmp/refined.json" --offline --out="$tmp/smoothed_v.json" \
+  2> "$tmp/smoothed_v.err" && fail "--offline with velocities was accepted"
+grep -q "centres_only" "$tmp/smoothed_v.err" || fail "no --centres_only in: $(cat "$tmp/smoothed_v.err")"
 # The same input gives the same bytes.
 "$fuse_tracks" "${D[@]}" --tracking="$tmp/refined.json" --out="$tmp/fused_again.json" > /dev/null
 cmp "$tmp/fused.json" "$tmp/fused_again.json" || fail "not deterministic"
