@@ -109,12 +109,17 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
     return absl::Status(v.status().code(),
                         absl::StrCat("scene ", scene, ": ", v.status().message()));
   }
+  std::map<std::string, BoxIndex> index_of;  // by sample token
   for (size_t i = 0; i < w.tracks.size(); ++i) {
     const nuscenes::Window& window = *w.tracks[i].window;
     const std::string& token = window.frames(nuscenes::TargetFrameOf(window)).sample_token();
     std::vector<nuscenes::ResultBox>& boxes = r.out->boxes.at(token);
-    BEVEL_ASSIGN_OR_RETURN(const BoxIndex index, IndexBoxes(r.file, token, boxes));
-    nuscenes::ResultBox& box = boxes[index.at({name, w.track_ids[i]})];
+    auto index = index_of.find(token);
+    if (index == index_of.end()) {
+      BEVEL_ASSIGN_OR_RETURN(BoxIndex made, IndexBoxes(r.file, token, boxes));
+      index = index_of.emplace(token, std::move(made)).first;
+    }
+    nuscenes::ResultBox& box = boxes[index->second.at({name, w.track_ids[i]})];
     if (!(*v)[i].allFinite()) {
       ++r.summary->outcomes["non_finite"];
       continue;
@@ -212,7 +217,7 @@ absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& 
     }
     if (options.static_split) SplitTracksInScene(r, static_cast<int32_t>(scene));
     cost.seconds = absl::ToDoubleSeconds(absl::Now() - start);
-    summary->scenes.push_back(cost);
+    if (cost.windows > 0) summary->scenes.push_back(cost);  // the file's scenes
     if (options.progress) options.progress(scene + 1, scenes);
   }
   int64_t counted = 0;

@@ -78,8 +78,8 @@ TEST(TrackFusionTest, SmoothingEndsAtTheFilterAndDiffersInside) {
           }
         } else {
           ++inside;
-          inside_differ += std::hypot(s.velocity[0] - f.velocity[0],
-                                      s.velocity[1] - f.velocity[1]) > 1e-6;
+          inside_differ +=
+              std::hypot(s.velocity[0] - f.velocity[0], s.velocity[1] - f.velocity[1]) > 1e-6;
         }
       }
     }
