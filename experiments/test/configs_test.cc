@@ -100,6 +100,19 @@ TEST(ConfigsTest, CovarianceConfigsAreTheCarGradeModelsWithAHeadAlone) {
   }
 }
 
+// `offline` with its window's frames set back to `base`'s: equal to `base` but for the name.
+void ExpectTheOfflineTwinOf(ExperimentConfig offline, const ExperimentConfig& base) {
+  EXPECT_EQ(offline.windows().num_frames(), 7);
+  EXPECT_EQ(offline.input().num_future_frames(), 3);
+  offline.mutable_windows()->set_num_frames(base.windows().num_frames());
+  offline.mutable_windows()->clear_num_future_frames();
+  offline.mutable_input()->set_num_frames(base.input().num_frames());
+  offline.mutable_input()->set_min_frames(base.input().min_frames());
+  offline.mutable_input()->clear_num_future_frames();
+  offline.set_name(base.name());
+  EXPECT_EQ(ToTextProto(offline), ToTextProto(base));
+}
+
 TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   // issue32/offline_val: the bench with 3 + 1 + 3 windows, scored on val; nothing else differs.
   const ExperimentConfig bench = Load("bench.textproto");
@@ -131,29 +144,8 @@ TEST(ConfigsTest, TheOfflineConfigIsTheBenchWithCentredWindowsOnVal) {
   EXPECT_EQ(ToTextProto(final_config), ToTextProto(Load("issue32/offline_val_tuned.textproto")));
   // issue32/offline_seed1: issue27/seed1's model on those windows, an offline model input.
   const ExperimentConfig seed1 = Load("issue27/seed1.textproto");
-  ExperimentConfig m = Load("issue32/offline_seed1.textproto");
-  EXPECT_EQ(m.input().num_future_frames(), 3);
   EXPECT_FALSE(seed1.input().has_num_future_frames());  // causal configs stay as they were
-  m.mutable_windows()->set_num_frames(seed1.windows().num_frames());
-  m.mutable_windows()->clear_num_future_frames();
-  m.mutable_input()->set_num_frames(seed1.input().num_frames());
-  m.mutable_input()->set_min_frames(seed1.input().min_frames());
-  m.mutable_input()->clear_num_future_frames();
-  m.set_name(seed1.name());
-  EXPECT_EQ(ToTextProto(m), ToTextProto(seed1));
-}
-
-// `offline` with its window's frames set back to `base`'s: equal to `base` but for the name.
-void ExpectTheOfflineTwinOf(ExperimentConfig offline, const ExperimentConfig& base) {
-  EXPECT_EQ(offline.windows().num_frames(), 7);
-  EXPECT_EQ(offline.input().num_future_frames(), 3);
-  offline.mutable_windows()->set_num_frames(base.windows().num_frames());
-  offline.mutable_windows()->clear_num_future_frames();
-  offline.mutable_input()->set_num_frames(base.input().num_frames());
-  offline.mutable_input()->set_min_frames(base.input().min_frames());
-  offline.mutable_input()->clear_num_future_frames();
-  offline.set_name(base.name());
-  EXPECT_EQ(ToTextProto(offline), ToTextProto(base));
+  ExpectTheOfflineTwinOf(Load("issue32/offline_seed1.textproto"), seed1);
 }
 
 TEST(ConfigsTest, TheWholeTrackModelsAreTheirOnlineTwinsOnCentredWindows) {
