@@ -309,6 +309,7 @@ cc_binary(
     deps = [
         ":figures",
         ":grade_replay",
+        ":offline_report",
         ":pipeline",
         ":tracker_scoring",
         ":tracker_training",

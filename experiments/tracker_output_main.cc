@@ -30,6 +30,7 @@
 #include "estimation/standing.h"
 #include "experiments/figures.h"
 #include "experiments/grade_replay.h"
+#include "experiments/offline_report.h"
 #include "experiments/pipeline.h"
 #include "experiments/tracker_scoring.h"
 #include "experiments/tracker_training.h"
@@ -272,6 +273,16 @@ absl::Status Run() {
                    " grade's tracker output, ", split),
       staged.path(), about));
   BEVEL_RETURN_IF_ERROR(WriteTrustReports(scoring, config, dof, staged.path()));
+  // Offline windows: every method against its online twin on the same boxes (a model's twin is
+  // a method named <model>_online, e.g. the online refiner's file given as a tracking file).
+  if (config.windows().num_future_frames() > 0) {
+    BEVEL_ASSIGN_OR_RETURN(
+        const std::string offline,
+        ex::WriteOfflineReport(scoring.results, scoring.methods, ex::EvaluationOptions(config),
+                               config.windows().num_frames(), config.windows().num_future_frames(),
+                               staged.path()));
+    std::printf("%s\n", offline.c_str());
+  }
   BEVEL_RETURN_IF_ERROR(
       WritePairedWith(scoring, config, absl::GetFlag(FLAGS_pair_with), staged.path()));
   BEVEL_ASSIGN_OR_RETURN(
