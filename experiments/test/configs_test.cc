@@ -153,6 +153,12 @@ TEST(ConfigsTest, TheWholeTrackModelsAreTheirOnlineTwinsOnCentredWindows) {
   const ExperimentConfig lidar = Load("issue32/lidar_offline_seed1.textproto");
   EXPECT_EQ(lidar.input().min_frames(), 1);
   ExpectTheOfflineTwinOf(lidar, Load("bench_detector_lidar.textproto"));
+  // issue32/camera_offline_seed1: issue32/camera_online_seed1 on offline windows, and that the
+  // camera grade's model with one tracker draw and 8 epochs.
+  const ExperimentConfig camera = Load("issue32/camera_online_seed1.textproto");
+  EXPECT_EQ(camera.tracker_training().train_draws(), 1);
+  EXPECT_EQ(camera.train().epochs(), 8);
+  ExpectTheOfflineTwinOf(Load("issue32/camera_offline_seed1.textproto"), camera);
   // issue32/demo_offline: the demo's model on offline windows.
   const ExperimentConfig demo = Load("issue32/demo_offline.textproto");
   ExpectTheOfflineTwinOf(demo, Load("demo.textproto"));
