@@ -153,6 +153,14 @@ TEST(ConfigsTest, TheWholeTrackModelsAreTheirOnlineTwinsOnCentredWindows) {
   const ExperimentConfig lidar = Load("issue32/lidar_offline_seed1.textproto");
   EXPECT_EQ(lidar.input().min_frames(), 1);
   ExpectTheOfflineTwinOf(lidar, Load("bench_detector_lidar.textproto"));
+  // issue32/lidar_offline_rts_seed1: that model correcting the Kalman + RTS velocity instead.
+  ExperimentConfig rts = Load("issue32/lidar_offline_rts_seed1.textproto");
+  EXPECT_EQ(rts.model().prior(), learning::ModelConfig::KALMAN_RTS);
+  EXPECT_EQ(rts.input().min_frames(), 2);
+  rts.mutable_model()->set_prior(lidar.model().prior());
+  rts.mutable_input()->set_min_frames(lidar.input().min_frames());
+  rts.set_name(lidar.name());
+  EXPECT_EQ(ToTextProto(rts), ToTextProto(lidar));
   // issue32/camera_offline_seed1: issue32/camera_online_seed1 on offline windows, and that the
   // camera grade's model with one tracker draw and 8 epochs.
   const ExperimentConfig camera = Load("issue32/camera_online_seed1.textproto");
