@@ -153,14 +153,20 @@ TEST(ConfigsTest, TheWholeTrackModelsAreTheirOnlineTwinsOnCentredWindows) {
   const ExperimentConfig lidar = Load("issue32/lidar_offline_seed1.textproto");
   EXPECT_EQ(lidar.input().min_frames(), 1);
   ExpectTheOfflineTwinOf(lidar, Load("bench_detector_lidar.textproto"));
-  // issue32/lidar_offline_rts_seed1: that model correcting the Kalman + RTS velocity instead.
-  ExperimentConfig rts = Load("issue32/lidar_offline_rts_seed1.textproto");
-  EXPECT_EQ(rts.model().prior(), learning::ModelConfig::KALMAN_RTS);
-  EXPECT_EQ(rts.input().min_frames(), 2);
-  rts.mutable_model()->set_prior(lidar.model().prior());
-  rts.mutable_input()->set_min_frames(lidar.input().min_frames());
-  rts.set_name(lidar.name());
-  EXPECT_EQ(ToTextProto(rts), ToTextProto(lidar));
+  // issue32/lidar_offline_rts_seed1 and _fd_seed1: that model correcting the Kalman + RTS
+  // velocity, or the finite difference, instead.
+  for (const auto& [file, prior] :
+       {std::pair{"issue32/lidar_offline_rts_seed1.textproto", learning::ModelConfig::KALMAN_RTS},
+        std::pair{"issue32/lidar_offline_fd_seed1.textproto",
+                  learning::ModelConfig::FINITE_DIFFERENCE}}) {
+    ExperimentConfig other = Load(file);
+    EXPECT_EQ(other.model().prior(), prior);
+    EXPECT_EQ(other.input().min_frames(), 2);
+    other.mutable_model()->set_prior(lidar.model().prior());
+    other.mutable_input()->set_min_frames(lidar.input().min_frames());
+    other.set_name(lidar.name());
+    EXPECT_EQ(ToTextProto(other), ToTextProto(lidar)) << file;
+  }
   // issue32/camera_offline_seed1: issue32/camera_online_seed1 on offline windows, and that the
   // camera grade's model with one tracker draw and 8 epochs.
   const ExperimentConfig camera = Load("issue32/camera_online_seed1.textproto");
