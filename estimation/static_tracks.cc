@@ -46,7 +46,8 @@ const char* MotionStateName(MotionState state) {
 
 MotionState ClassifyTrack(const std::vector<Eigen::Vector2d>& centres_m,
                           const StaticTrackConfig& config) {
-  if (static_cast<int>(centres_m.size()) < std::max(1, config.min_boxes)) {
+  // Two boxes at least: one has no displacement.
+  if (static_cast<int>(centres_m.size()) < std::max(2, config.min_boxes)) {
     return MotionState::kUndecided;
   }
   for (const Eigen::Vector2d& c : centres_m) {

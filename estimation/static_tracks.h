@@ -6,8 +6,8 @@
 //    one's drift), and
 //  - no centre lies max_spread_m or more from the median centre (a car that leaves and comes back
 //    is not standing);
-// dynamic otherwise. Tracks of fewer than min_boxes boxes are undecided: too short to tell a
-// slow car from noise, they keep the refined velocity.
+// dynamic otherwise. Tracks of fewer than min_boxes boxes (and of one) are undecided: too short
+// to tell a slow car from noise, they keep the refined velocity.
 //
 //   const MotionState s = ClassifyTrack(centres_xy_m, StaticTrackConfig());
 #ifndef BEVEL_ESTIMATION_STATIC_TRACKS_H_

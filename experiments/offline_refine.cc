@@ -95,7 +95,7 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
       estimation::BuildTrackerWindows(r.nusc, r.tracking, {scene}, "offline", config));
   r.summary->outcomes["short_history"] += w.summary.short_history;
   r.summary->outcomes["out_of_range"] += w.summary.out_of_range;
-  r.summary->shrunk += w.summary.shrunk;
+  cost->boxes += w.summary.boxes;
   cost->windows += static_cast<int64_t>(w.tracks.size());
   if (w.tracks.empty()) return absl::OkStatus();
   BEVEL_ASSIGN_OR_RETURN(const auto data,
@@ -109,6 +109,7 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
     return absl::Status(v.status().code(),
                         absl::StrCat("scene ", scene, ": ", v.status().message()));
   }
+  const bool with_covariance = r.predictor.meta().model().uncertainty();
   std::map<std::string, BoxIndex> index_of;  // by sample token
   for (size_t i = 0; i < w.tracks.size(); ++i) {
     const nuscenes::Window& window = *w.tracks[i].window;
@@ -120,11 +121,15 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
       index = index_of.emplace(token, std::move(made)).first;
     }
     nuscenes::ResultBox& box = boxes[index->second.at({name, w.track_ids[i]})];
-    if (!(*v)[i].allFinite()) {
+    // As the online refiner: a non-finite velocity or covariance keeps the file's.
+    if (!(*v)[i].allFinite() || (with_covariance && !covariances[i].allFinite())) {
       ++r.summary->outcomes["non_finite"];
       continue;
     }
     ++r.summary->outcomes["refined"];
+    const int target = nuscenes::TargetFrameOf(window);
+    r.summary->shrunk += target < config.num_frames - 1 - config.num_future_frames ||
+                         window.frames_size() - 1 - target < config.num_future_frames;
     BEVEL_ASSIGN_OR_RETURN(const nuscenes::Token t, nuscenes::Token::Parse(token));
     BEVEL_ASSIGN_OR_RETURN(
         const Eigen::Matrix2d R,
@@ -132,7 +137,7 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
     const Eigen::Vector2d global = R * (*v)[i];
     box.velocity = {global.x(), global.y()};
     box.velocity_covariance.reset();
-    if (covariances[i].allFinite()) {
+    if (with_covariance) {
       const Eigen::Matrix2d c = R * covariances[i] * R.transpose();
       box.velocity_covariance = std::array<double, 3>{c(0, 0), c(0, 1), c(1, 1)};
     }
@@ -187,6 +192,7 @@ absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& 
         file, ": not a tracking results file (its boxes have no tracking_id / tracking_name)"));
   }
   BEVEL_ASSIGN_OR_RETURN(const auto predictor, learning::Predictor::Load(checkpoint_path));
+  if (options.set_torch_threads) learning::Predictor::SetIntraOpThreads(options.threads);
   const learning::CheckpointMeta& meta = predictor->meta();
   if (meta.input().num_future_frames() <= 0) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -197,6 +203,13 @@ absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& 
   std::vector<std::string> names = options.tracking_names;
   if (names.empty()) names.assign(meta.detection_names().begin(), meta.detection_names().end());
   if (names.empty()) names = {"car"};  // checkpoints from before classes were recorded
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (std::find(names.begin(), names.begin() + static_cast<std::ptrdiff_t>(i), names[i]) !=
+        names.begin() + static_cast<std::ptrdiff_t>(i)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("tracking class '", names[i], "' given twice: refine it once"));
+    }
+  }
   *summary = OfflineSummary();
   summary->checkpoint = checkpoint_path;
   summary->tracking_names = names;
@@ -205,20 +218,25 @@ absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& 
   summary->boxes = static_cast<int64_t>(tracking.num_boxes());
   nuscenes::Results out = tracking;
   const Refining r{nusc, *predictor, options, names, file, tracking, &out, summary};
-  const size_t scenes = nusc.scenes().size();
-  for (size_t scene = 0; scene < scenes; ++scene) {
+  std::vector<int32_t> scenes;  // those refined, in the scene table's order
+  for (size_t scene = 0; scene < nusc.scenes().size(); ++scene) {
+    if (options.scenes.empty() || options.scenes.count(nusc.scenes()[scene].name)) {
+      scenes.push_back(static_cast<int32_t>(scene));
+    }
+  }
+  for (size_t done = 0; done < scenes.size(); ++done) {
+    const int32_t scene = scenes[done];
     const std::string& scene_name = nusc.scenes()[scene].name;
-    if (!options.scenes.empty() && !options.scenes.count(scene_name)) continue;
     const absl::Time start = absl::Now();
     SceneCost cost;
     cost.scene = scene_name;
     for (const std::string& name : names) {
       BEVEL_RETURN_IF_ERROR(RefineClassInScene(r, scene_name, name, &cost));
     }
-    if (options.static_split) SplitTracksInScene(r, static_cast<int32_t>(scene));
+    if (options.static_split) SplitTracksInScene(r, scene);
     cost.seconds = absl::ToDoubleSeconds(absl::Now() - start);
-    if (cost.windows > 0) summary->scenes.push_back(cost);  // the file's scenes
-    if (options.progress) options.progress(scene + 1, scenes);
+    if (cost.boxes > 0) summary->scenes.push_back(cost);  // the scenes the file has boxes in
+    if (options.progress) options.progress(done + 1, scenes.size());
   }
   int64_t counted = 0;
   for (const auto& [outcome, n] : summary->outcomes) counted += n;

@@ -37,17 +37,23 @@ struct OfflineOptions {
   std::vector<std::string> tracking_names;
   // Scene names to refine; empty: every scene. The others' boxes pass unchanged.
   std::set<std::string> scenes;
-  int threads = 2;      // for the keyframes and crops (the output does not depend on it)
+  // For the keyframes and crops (the output does not depend on it), and LibTorch's intra-op
+  // threads when set_torch_threads (as the online refiner's Options).
+  int threads = 2;
+  bool set_torch_threads = false;
   int batch_size = 32;  // windows per model call
   bool static_split = true;
   estimation::StaticTrackConfig static_tracks;
-  std::function<void(size_t done, size_t total)> progress;  // scenes done (optional)
+  // Scenes done of those refined (optional).
+  std::function<void(size_t done, size_t total)> progress;
 };
 
-// What one scene cost: its keyframes held at once, its windows, the wall time and the
-// process's resident memory after it (while its keyframes were still held).
+// What one scene cost: its boxes, its keyframes held at once, its windows, the wall time and the
+// process's resident memory after it (while its keyframes were still held). Scenes without a
+// box of the refined classes are not listed.
 struct SceneCost {
   std::string scene;
+  int64_t boxes = 0;  // of the refined classes
   int64_t keyframes = 0, windows = 0;
   double seconds = 0;
   double rss_mb = 0;
@@ -64,7 +70,8 @@ struct OfflineSummary {
   // the model's BEV grid), "non_finite" (the model gave a non-finite velocity); the last three
   // keep the file's velocity.
   std::map<std::string, int64_t> outcomes;
-  // Refined from a window with fewer boxes before or after the target than the model takes.
+  // Refined (finite) from a window with fewer boxes before or after the target than the model
+  // takes.
   int64_t shrunk = 0;
   // The static/dynamic split, over the tracks of tracking_names (a tracking id within a class
   // and a scene), and the boxes of the static ones (their velocity set to 0).
@@ -79,9 +86,10 @@ struct OfflineSummary {
 // The tracking file with every refined box's velocity (global, m/s) and covariance (where the
 // model has the covariance head) replaced, and with the split, every decided track's attribute
 // and its static boxes' velocity 0 (their covariance dropped: the model's does not describe
-// it). Every other field and box as it was. Fails on a file that is not a tracking file, a
-// causal checkpoint (it names the online refiner), a tracking id given twice in a sample
-// (naming the file, sample and box), or a model error naming the scene.
+// it). Every other field and box as it was. A non-finite velocity or covariance from the model
+// keeps the file's (counted "non_finite"). Fails on a file that is not a tracking file, a
+// causal checkpoint (it names the online refiner), a class given twice, a tracking id given
+// twice in a sample (naming the file, sample and box), or a model error naming the scene.
 absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& nusc,
                                                       const nuscenes::Results& tracking,
                                                       const std::string& checkpoint_path,

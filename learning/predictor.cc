@@ -2,6 +2,8 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
+
 #include "base/parallel.h"
 #include "base/status_macros.h"
 #include "learning/batch.h"
@@ -17,6 +19,8 @@ struct Predictor::Impl {
 
 Predictor::Predictor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Predictor::~Predictor() = default;
+
+void Predictor::SetIntraOpThreads(int threads) { torch::set_num_threads(std::max(1, threads)); }
 
 absl::StatusOr<std::unique_ptr<Predictor>> Predictor::Load(const std::string& checkpoint_path) {
   auto impl = std::make_unique<Impl>();

@@ -22,6 +22,9 @@ namespace bevel::learning {
 class Predictor {
  public:
   static absl::StatusOr<std::unique_ptr<Predictor>> Load(const std::string& checkpoint_path);
+  // LibTorch's process-wide intra-op thread count (at least 1): the numbers can depend on it
+  // (docs/reproducibility.md), so a tool pins it as the online refiner does.
+  static void SetIntraOpThreads(int threads);
   ~Predictor();
 
   const CheckpointMeta& meta() const;

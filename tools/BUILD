@@ -86,6 +86,7 @@ cc_binary(
         "//base:status_macros",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
+        "//estimation:static_tracks",
         "//experiments:offline_refine",
         "//experiments:track_replay",
         "//third_party:absl",

@@ -23,6 +23,7 @@
 #include "base/status_macros.h"
 #include "datasets/nuscenes/nuscenes.h"
 #include "datasets/nuscenes/results.h"
+#include "estimation/static_tracks.h"
 #include "experiments/offline_refine.h"
 #include "experiments/track_replay.h"
 
@@ -79,6 +80,7 @@ absl::Status RunOffline(const bevel::nuscenes::NuScenes& nusc,
       absl::StrSplit(absl::GetFlag(FLAGS_tracking_names), ',', absl::SkipEmpty());
   options.scenes = scenes;
   options.threads = absl::GetFlag(FLAGS_threads);
+  options.set_torch_threads = true;
   options.static_split = absl::GetFlag(FLAGS_static_split);
   options.static_tracks.max_displacement_m = absl::GetFlag(FLAGS_static_max_displacement_m);
   options.static_tracks.max_spread_m = absl::GetFlag(FLAGS_static_max_spread_m);
@@ -141,6 +143,15 @@ absl::Status Run() {
       return absl::NotFoundError(
           absl::StrCat("--scenes: no scene \"", scene, "\" in ", absl::GetFlag(FLAGS_version)));
     }
+  }
+  const bevel::estimation::StaticTrackConfig split_defaults;
+  if (!absl::GetFlag(FLAGS_offline) &&
+      (!absl::GetFlag(FLAGS_static_split) ||
+       absl::GetFlag(FLAGS_static_max_displacement_m) != split_defaults.max_displacement_m ||
+       absl::GetFlag(FLAGS_static_max_spread_m) != split_defaults.max_spread_m ||
+       absl::GetFlag(FLAGS_static_min_boxes) != split_defaults.min_boxes)) {
+    return absl::InvalidArgumentError(
+        "--static_split and --static_* split whole tracks: they need --offline");
   }
   if (absl::GetFlag(FLAGS_offline)) {
     if (checkpoints.size() != 1) {

@@ -445,7 +445,7 @@ void LoadPredictions(const std::vector<ResultBox>& boxes, const ClassIndex& clas
     b.rotation = r.rotation;
     b.velocity = r.velocity;
     b.score = r.score;
-    b.attribute = r.attribute_name;  // empty for a tracking box
+    b.attribute = r.attribute_name;  // a tracking box's only where the file carries one
     b.box_index = static_cast<int>(i);
     out->pred.push_back(b);
     num_pts.push_back(r.num_pts);

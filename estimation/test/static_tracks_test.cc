@@ -60,6 +60,11 @@ TEST(StaticTracksTest, ShortOrNonFiniteTracksAreUndecided) {
   track[2].y() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(ClassifyTrack(track, config), MotionState::kUndecided);
   EXPECT_EQ(ClassifyTrack({}, config), MotionState::kUndecided);
+  // One box has no displacement, whatever min_boxes says.
+  StaticTrackConfig any;
+  any.min_boxes = 0;
+  EXPECT_EQ(ClassifyTrack({{1, 2}}, any), MotionState::kUndecided);
+  EXPECT_EQ(ClassifyTrack({{1, 2}, {1, 2}}, any), MotionState::kStatic);
   EXPECT_STREQ(MotionStateName(MotionState::kStatic), "static");
   EXPECT_STREQ(MotionStateName(MotionState::kDynamic), "dynamic");
   EXPECT_STREQ(MotionStateName(MotionState::kUndecided), "undecided");

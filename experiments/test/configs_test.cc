@@ -173,6 +173,14 @@ TEST(ConfigsTest, TheWholeTrackModelsAreTheirOnlineTwinsOnCentredWindows) {
   EXPECT_EQ(camera.tracker_training().train_draws(), 1);
   EXPECT_EQ(camera.train().epochs(), 8);
   ExpectTheOfflineTwinOf(Load("issue32/camera_offline_seed1.textproto"), camera);
+  // issue32/camera_offline_fd_seed1: that on the finite-difference prior.
+  ExperimentConfig camera_fd = Load("issue32/camera_offline_fd_seed1.textproto");
+  EXPECT_EQ(camera_fd.model().prior(), learning::ModelConfig::FINITE_DIFFERENCE);
+  EXPECT_EQ(camera_fd.input().min_frames(), 2);
+  camera_fd.mutable_model()->set_prior(learning::ModelConfig::DETECTOR);
+  camera_fd.mutable_input()->set_min_frames(1);
+  camera_fd.set_name("bench_detector_camera_offline_seed1");
+  EXPECT_EQ(ToTextProto(camera_fd), ToTextProto(Load("issue32/camera_offline_seed1.textproto")));
   // issue32/demo_offline: the demo's model on offline windows.
   const ExperimentConfig demo = Load("issue32/demo_offline.textproto");
   ExpectTheOfflineTwinOf(demo, Load("demo.textproto"));

@@ -199,11 +199,15 @@ TEST(OfflineRefineTest, StaticTracksGetZeroAndTheStandingAttribute) {
   EXPECT_GT(summary.tracks_by_state.at("dynamic"), 0);
 }
 
-TEST(OfflineRefineTest, ACausalCheckpointAndANonTrackingFileAreRefused) {
+TEST(OfflineRefineTest, ACausalCheckpointAClassTwiceAndANonTrackingFileAreRefused) {
   const Fixture& f = TheFixture();
   OfflineSummary summary;
   EXPECT_THAT(RefineTracksOffline(*f.bare, f.tracks, f.causal, {}, &summary).status(),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("causal checkpoint")));
+  OfflineOptions twice;
+  twice.tracking_names = {"car", "car"};
+  EXPECT_THAT(RefineTracksOffline(*f.bare, f.tracks, f.offline, twice, &summary).status(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("given twice")));
   nuscenes::Results detections = f.tracks;
   detections.tracking = false;
   EXPECT_THAT(RefineTracksOffline(*f.bare, detections, f.offline, {}, &summary).status(),

@@ -135,6 +135,28 @@ fi
 grep -qi "offline" "$tmp/offline_online.txt" || fail "no 'offline' in: $(cat "$tmp/offline_online.txt")"
 [ ! -e "$tmp/causal_offline.json" ] && [ ! -e "$tmp/offline_online.json" ] || fail "a refused run wrote"
 
+# --scenes: one scene refines only its boxes (the others written as they were); a scene the
+# dataroot lacks is refused, naming it; the split's flags need --offline.
+scene=$(grep -m1 -o '"synthetic-tiny-[0-9]*"' "$tmp/data/v1.0-synthetic-tiny/scene.json" | tr -d '"')
+"$refine_tracks" --offline --dataroot="$tmp/data" --version=v1.0-synthetic-tiny \
+  --tracking="$tmp/tracks.json" --checkpoint="$tmp/offline.pt" --scenes="$scene" \
+  --out="$tmp/one_scene.json" > /dev/null
+s_other=$(grep -o '"other_class": [0-9]*' "$tmp/one_scene.summary.json" | grep -o '[0-9]*$')
+s_scenes=$(grep -o '"scene": "[^"]*"' "$tmp/one_scene.summary.json" | sort -u | wc -l)
+[ "$s_other" -gt "$o_other" ] || fail "--scenes=$scene wrote $s_other boxes as they were, every scene $o_other"
+[ "$s_scenes" -eq 1 ] || fail "--scenes=$scene refined $s_scenes scenes"
+for flags in "--offline --scenes=no-such-scene" "--scenes=no-such-scene" "--static_split=false" \
+             "--static_max_displacement_m=2"; do
+  # shellcheck disable=SC2086  # $flags holds flags
+  if "$refine_tracks" --dataroot="$tmp/data" --version=v1.0-synthetic-tiny $flags \
+      --tracking="$tmp/tracks.json" --checkpoint="$tmp/offline.pt" --out="$tmp/refused.json" \
+      > /dev/null 2> "$tmp/refused.txt"; then
+    fail "refine_tracks accepted $flags"
+  fi
+  grep -qE "no-such-scene|need --offline" "$tmp/refused.txt" || fail "$flags: $(cat "$tmp/refused.txt")"
+  [ ! -e "$tmp/refused.json" ] || fail "$flags wrote an output"
+done
+
 # Two outputs on one path, or an output on the input: refused before anything is read or
 # written, naming both flags; the files there stay as they were.
 cp "$tmp/tracks.json" "$tmp/tracks_copy.json"
