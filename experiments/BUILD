@@ -511,9 +511,9 @@ cc_library(
     deps = [
         "//base:json",
         "//base:status_macros",
-        "//datasets/nuscenes:labels",
         "//datasets/nuscenes:nuscenes",
         "//datasets/nuscenes:results",
+        "//datasets/nuscenes:sweeps",
         "//estimation:static_tracks",
         "//estimation:tracker_windows",
         "//learning:learning_config",

@@ -54,8 +54,7 @@ struct AttributePairs {
   void Add(const nuscenes::NuScenes& nusc, int32_t annotation, const std::string& called,
            double before_mps, double after_mps) {
     const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[annotation];
-    const std::string truth =
-        ann.attributes.empty() ? "" : nusc.attributes()[ann.attributes[0]].name;
+    const std::string truth = nusc.AttributeNameOf(ann);
     AttributeRow& row = rows[truth];
     row.attribute = truth;
     ++row.pairs;

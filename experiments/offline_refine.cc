@@ -7,13 +7,14 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
 #include "base/status_macros.h"
-#include "datasets/nuscenes/labels.h"
+#include "datasets/nuscenes/sweeps.h"
 #include "estimation/tracker_windows.h"
 #include "learning/learning_config.h"
 #include "learning/predictor.h"
@@ -34,36 +35,28 @@ double PeakResidentMb() {
   return static_cast<double>(usage.ru_maxrss) * 1024 / 1e6;  // KiB
 }
 
-// Where each (class, tracking id) box of a sample sits in its box list.
-using BoxIndex = std::map<std::pair<std::string, std::string>, size_t>;
+// A target keyframe's boxes of one class by tracking id (BuildTrackerWindows has refused an id
+// given twice), and the planar rotation from its reference ego frame, the windows' frame, into
+// the global frame.
+struct TargetSample {
+  std::map<std::string, size_t> box_of_id;
+  Eigen::Matrix2d global_from_ego;
+};
 
-absl::StatusOr<BoxIndex> IndexBoxes(const std::string& file, const std::string& sample,
-                                    const std::vector<nuscenes::ResultBox>& boxes) {
-  BoxIndex out;
+TargetSample TargetSampleOf(const nuscenes::NuScenes& nusc, const std::string& token,
+                            const std::vector<nuscenes::ResultBox>& boxes, const std::string& name,
+                            const std::string& channel) {
+  TargetSample out;
   for (size_t b = 0; b < boxes.size(); ++b) {
-    if (auto [it, fresh] = out.emplace(std::make_pair(boxes[b].name, boxes[b].tracking_id), b);
-        !fresh) {
-      return absl::InvalidArgumentError(absl::StrCat(file, ": sample ", sample, " box ", b,
-                                                     ": tracking_id '", boxes[b].tracking_id,
-                                                     "' is also box ", it->second, "'s"));
-    }
+    if (boxes[b].name == name) out.box_of_id.emplace(boxes[b].tracking_id, b);
   }
+  // The windows' samples are the dataroot's and have the channel (BuildDataset checked both).
+  const int32_t sample = nusc.FindSample(nuscenes::Token::FromStringOrDie(token));
+  out.global_from_ego =
+      nuscenes::GlobalFromEgo(nusc, nusc.sample_data()[nusc.SampleDataOf(sample, channel)])
+          .rotation()
+          .topLeftCorner<2, 2>();
   return out;
-}
-
-// The planar rotation from the ego frame of `sample`'s reference sweep into the global frame.
-absl::StatusOr<Eigen::Matrix2d> GlobalFromEgoRotation(const nuscenes::NuScenes& nusc,
-                                                      int32_t sample, const std::string& channel) {
-  const int32_t sd = nusc.SampleDataOf(sample, channel);
-  if (sd == nuscenes::kNone) {
-    return absl::NotFoundError(
-        absl::StrCat("sample ", nusc.samples()[sample].token.ToString(), " has no ", channel));
-  }
-  const nuscenes::EgoPose& ego = nusc.ego_poses()[nusc.sample_data()[sd].ego_pose];
-  Eigen::Matrix2d ego_from_global;
-  ego_from_global.col(0) = nuscenes::VectorToEgo({1, 0, 0}, ego).head<2>();
-  ego_from_global.col(1) = nuscenes::VectorToEgo({0, 1, 0}, ego).head<2>();
-  return Eigen::Matrix2d(ego_from_global.transpose());
 }
 
 struct Refining {
@@ -71,7 +64,6 @@ struct Refining {
   const learning::Predictor& predictor;
   const OfflineOptions& options;
   const std::vector<std::string>& names;
-  const std::string& file;
   const nuscenes::Results& tracking;  // the file as read: the windows' input
   nuscenes::Results* out;
   OfflineSummary* summary;
@@ -110,30 +102,29 @@ absl::Status RefineClassInScene(const Refining& r, const std::string& scene,
                         absl::StrCat("scene ", scene, ": ", v.status().message()));
   }
   const bool with_covariance = r.predictor.meta().model().uncertainty();
-  std::map<std::string, BoxIndex> index_of;  // by sample token
+  std::map<std::string, TargetSample> targets;  // by sample token
   for (size_t i = 0; i < w.tracks.size(); ++i) {
     const nuscenes::Window& window = *w.tracks[i].window;
     const std::string& token = window.frames(nuscenes::TargetFrameOf(window)).sample_token();
     std::vector<nuscenes::ResultBox>& boxes = r.out->boxes.at(token);
-    auto index = index_of.find(token);
-    if (index == index_of.end()) {
-      BEVEL_ASSIGN_OR_RETURN(BoxIndex made, IndexBoxes(r.file, token, boxes));
-      index = index_of.emplace(token, std::move(made)).first;
+    auto target = targets.find(token);
+    if (target == targets.end()) {
+      target =
+          targets
+              .emplace(token, TargetSampleOf(r.nusc, token, boxes, name, input.reference_channel()))
+              .first;
     }
-    nuscenes::ResultBox& box = boxes[index->second.at({name, w.track_ids[i]})];
+    nuscenes::ResultBox& box = boxes[target->second.box_of_id.at(w.track_ids[i])];
     // As the online refiner: a non-finite velocity or covariance keeps the file's.
     if (!(*v)[i].allFinite() || (with_covariance && !covariances[i].allFinite())) {
       ++r.summary->outcomes["non_finite"];
       continue;
     }
     ++r.summary->outcomes["refined"];
-    const int target = nuscenes::TargetFrameOf(window);
-    r.summary->shrunk += target < config.num_frames - 1 - config.num_future_frames ||
-                         window.frames_size() - 1 - target < config.num_future_frames;
-    BEVEL_ASSIGN_OR_RETURN(const nuscenes::Token t, nuscenes::Token::Parse(token));
-    BEVEL_ASSIGN_OR_RETURN(
-        const Eigen::Matrix2d R,
-        GlobalFromEgoRotation(r.nusc, r.nusc.FindSample(t), input.reference_channel()));
+    const int target_frame = nuscenes::TargetFrameOf(window);
+    r.summary->shrunk += target_frame < config.num_frames - 1 - config.num_future_frames ||
+                         window.frames_size() - 1 - target_frame < config.num_future_frames;
+    const Eigen::Matrix2d& R = target->second.global_from_ego;
     const Eigen::Vector2d global = R * (*v)[i];
     box.velocity = {global.x(), global.y()};
     box.velocity_covariance.reset();
@@ -203,11 +194,11 @@ absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& 
   std::vector<std::string> names = options.tracking_names;
   if (names.empty()) names.assign(meta.detection_names().begin(), meta.detection_names().end());
   if (names.empty()) names = {"car"};  // checkpoints from before classes were recorded
-  for (size_t i = 0; i < names.size(); ++i) {
-    if (std::find(names.begin(), names.begin() + static_cast<std::ptrdiff_t>(i), names[i]) !=
-        names.begin() + static_cast<std::ptrdiff_t>(i)) {
+  std::set<std::string> seen;
+  for (const std::string& name : names) {
+    if (!seen.insert(name).second) {
       return absl::InvalidArgumentError(
-          absl::StrCat("tracking class '", names[i], "' given twice: refine it once"));
+          absl::StrCat("tracking class '", name, "' given twice: refine it once"));
     }
   }
   *summary = OfflineSummary();
@@ -217,7 +208,7 @@ absl::StatusOr<nuscenes::Results> RefineTracksOffline(const nuscenes::NuScenes& 
   summary->num_future_frames = meta.input().num_future_frames();
   summary->boxes = static_cast<int64_t>(tracking.num_boxes());
   nuscenes::Results out = tracking;
-  const Refining r{nusc, *predictor, options, names, file, tracking, &out, summary};
+  const Refining r{nusc, *predictor, options, names, tracking, &out, summary};
   std::vector<int32_t> scenes;  // those refined, in the scene table's order
   for (size_t scene = 0; scene < nusc.scenes().size(); ++scene) {
     if (options.scenes.empty() || options.scenes.count(nusc.scenes()[scene].name)) {

@@ -543,7 +543,7 @@ void SetAnnotationState(const nuscenes::NuScenes& nusc, const nuscenes::Window& 
   const int32_t a = nusc.FindSampleAnnotation(*token);
   if (a == nuscenes::kNone) return;
   const nuscenes::SampleAnnotation& ann = nusc.sample_annotations()[a];
-  if (!ann.attributes.empty()) r->attribute = nusc.attributes()[ann.attributes[0]].name;
+  r->attribute = nusc.AttributeNameOf(ann);
   if (ann.visibility != nuscenes::kNone) {
     // visibility.json's levels, tokens "1".."4".
     const std::string& level = nusc.visibilities()[ann.visibility].level;

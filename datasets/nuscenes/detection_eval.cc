@@ -211,7 +211,7 @@ absl::Status LoadGroundTruth(const NuScenes& nusc, int32_t sample, const ClassIn
     b.rotation = ann.rotation;
     const Eigen::Vector3d v = BoxVelocity(nusc, a);
     b.velocity = {v.x(), v.y()};
-    if (!ann.attributes.empty()) b.attribute = nusc.attributes()[ann.attributes[0]].name;
+    b.attribute = nusc.AttributeNameOf(ann);
     b.annotation = a;
     out->gt.push_back(b);
     num_pts.push_back(ann.num_lidar_pts + ann.num_radar_pts);

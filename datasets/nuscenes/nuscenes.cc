@@ -724,6 +724,10 @@ const std::string& NuScenes::CategoryNameOf(const SampleAnnotation& ann) const {
   return tables_.category[tables_.instance[ann.instance].category].name;
 }
 
+std::string NuScenes::AttributeNameOf(const SampleAnnotation& ann) const {
+  return ann.attributes.empty() ? "" : tables_.attribute[ann.attributes[0]].name;
+}
+
 std::string NuScenes::PathOf(const SampleData& sd) const {
   return absl::StrCat(dataroot_, "/", sd.filename);
 }

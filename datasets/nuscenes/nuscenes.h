@@ -106,9 +106,11 @@ class NuScenes {
   std::vector<int32_t> InstanceAnnotations(int32_t instance) const;
 
   // Derived fields the devkit adds: the sensor channel and modality of a sample_data, the
-  // category name of an annotation.
+  // category name of an annotation; and its first attribute's name, "" where it has none (the
+  // devkit's evaluation takes at most one).
   const Sensor& SensorOf(const SampleData& sd) const;
   const std::string& CategoryNameOf(const SampleAnnotation& ann) const;
+  std::string AttributeNameOf(const SampleAnnotation& ann) const;
 
   // Absolute path of a sample_data's file.
   std::string PathOf(const SampleData& sd) const;
